@@ -1,0 +1,40 @@
+"""The built-in demo: a 2-task reach (EE pose ≺ posture) on the simulated Panda, headless."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hqp_bench.controller import Controller
+from hqp_bench.plant import MujocoPlant
+from hqp_bench.robot import RobotModel
+from hqp_bench.sim import run
+from hqp_bench.tasks import FrameTask, PostureTask
+from hqp_bench.trace import Trace
+from hqp_bench.trajectory import Quintic
+
+
+def reach_demo(offset=(0.1, 0.0, 0.0), move_time: float = 1.0, duration: float = 2.0,
+               backend: str = "proxsuite") -> Trace:
+    """The flange moves ``offset`` (m, world frame) in ``move_time`` s; posture held below it."""
+    robot = RobotModel.from_xml()
+    plant = MujocoPlant()
+    ee = FrameTask("ee", kp=400.0, trajectory=Quintic(offset, 0.0, move_time))
+    posture = PostureTask("posture", kp=100.0)
+    controller = Controller(robot, [ee, posture], ["ee", "posture"], backend=backend)
+    return run(plant, controller, duration, ee_task="ee")
+
+
+def summarise(trace: Trace) -> str:
+    err = np.linalg.norm(trace.ee_pos - trace.ee_target, axis=1)
+    st = trace.solve_time * 1e3
+    lines = [
+        f"ticks                 {trace.n_ticks} ({trace.n_ticks * trace.dt:.2f} s at {1 / trace.dt:.0f} Hz)",
+        f"EE error final / max  {err[-1] * 1e3:.4f} mm / {err.max() * 1e3:.4f} mm",
+        f"EE travel             {np.linalg.norm(trace.ee_pos[-1] - trace.ee_pos[0]) * 1e3:.1f} mm",
+        f"peak |tau| per joint  {np.array2string(np.abs(trace.tau).max(0), precision=2)} Nm",
+        f"max per-tick dtau     {np.abs(np.diff(trace.tau, axis=0)).max():.4f} Nm",
+        f"QPs per tick          {trace.n_qp.mean():.2f} mean, {trace.n_qp.max()} max",
+        f"controller time       {st.mean():.3f} ms mean, {np.percentile(st, 99):.3f} ms p99",
+        f"solver failures       {int(np.count_nonzero(trace.status))}",
+    ]
+    return "\n".join(lines)

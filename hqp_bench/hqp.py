@@ -1,0 +1,549 @@
+"""Strict hierarchical quadratic programming (HQP), the cascade of Kim et al. eqs. (5) and (8).
+
+Pure numpy plus a QP backend (proxsuite by default); nothing here knows about robots.
+
+A hierarchy is a list of :class:`Level` objects, highest priority first. Each level is a set
+of rows ``lower <= A x <= upper`` (``lower == upper`` is an equality, ``±inf`` a one-sided
+row). Level k minimises ``||w_k||²`` subject to ``lower_k <= A_k x + w_k <= upper_k`` while
+every higher level i keeps its optimal slack ``w_i*`` (eq. 5/8), and the optional ``hard``
+rows hold exactly in every QP. Among all lexicographic optima the minimum-norm ``x`` is
+returned.
+
+How the cascade is solved (and why it is robust):
+
+* The optimal slack of a level is unique (it is the shortest vector between two convex sets),
+  and every row whose slack is non-zero — all equality rows and every violated inequality row —
+  has a *unique* value ``A_i x`` over the level's optimal set. Those rows are **pinned**: they
+  are eliminated by writing ``x = x_p + Z y`` with ``Z`` an orthonormal basis of their null
+  space. Lower levels are solved for ``y`` only, so pinned rows never appear as (degenerate,
+  two-sided) inequality rows of a QP, which is what makes a naive cascade report false
+  infeasibility. Redundant pinned rows drop out of the SVD rank; a level with no freedom left
+  (``Z`` has no columns) is not solved at all, its slack is just its residual.
+* Inequality rows that are satisfied at a level's optimum are inherited by all lower levels as
+  inequality constraints, together with the ``hard`` rows.
+* A level made only of equality rows is first solved in closed form (minimum-norm least squares
+  in the null space). If that point satisfies every inherited inequality it *is* the level's
+  constrained optimum (exact); otherwise, and for every level with inequality rows, a QP over
+  ``(y, slacks of the inequality rows)`` is solved by the backend, warm-started per level slot.
+  The QP carries a tiny Tikhonov term ``eps_reg ||x||²`` that selects the minimum-norm point and
+  makes it strictly convex; it perturbs slacks by ``O(eps_reg / σ²)``, far below 1e-6.
+* A QP that does not report success is re-solved cold; if that fails too, the solution is
+  returned with a failure status, ``failed_level`` set and ``x`` equal to the last point that
+  satisfies all levels above the failing one. A failure is never reported as SOLVED.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
+
+_BIG = 1e20  # stands in for an infinite bound inside the QP backends
+
+
+class HQPStatus(IntEnum):
+    """Outcome of :meth:`HierarchicalQP.solve`; anything but SOLVED is a failure."""
+
+    SOLVED = 0
+    MAX_ITER = 1  # a level's QP hit its iteration bound (cold re-solve included)
+    INFEASIBLE = 2  # the hard rows (or inherited constraints) admit no point
+    NUMERICAL = 3  # the backend returned a non-finite or otherwise unusable point
+
+
+@dataclass(frozen=True)
+class Level:
+    """One priority level: rows ``lower <= A x <= upper`` (eq. 8, one line of the constraints)."""
+
+    A: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        A = np.atleast_2d(np.asarray(self.A, dtype=float))
+        lo = np.atleast_1d(np.asarray(self.lower, dtype=float)).ravel()
+        hi = np.atleast_1d(np.asarray(self.upper, dtype=float)).ravel()
+        label = f"level {self.name!r}" if self.name else "level"
+        if A.ndim != 2:
+            raise ValueError(f"{label}: A must be 2-D, got shape {A.shape}")
+        m = A.shape[0]
+        if lo.shape != (m,) or hi.shape != (m,):
+            raise ValueError(
+                f"{label}: A has {m} rows but lower/upper have shapes {lo.shape}/{hi.shape}"
+            )
+        if not np.all(np.isfinite(A)):
+            bad = np.argwhere(~np.isfinite(A))[0]
+            raise ValueError(f"{label}: A[{bad[0]}, {bad[1]}] is {A[tuple(bad)]} (not finite)")
+        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
+            row = int(np.flatnonzero(np.isnan(lo) | np.isnan(hi))[0])
+            raise ValueError(f"{label}: bound of row {row} is NaN")
+        if np.any(lo > hi):
+            row = int(np.flatnonzero(lo > hi)[0])
+            raise ValueError(f"{label}: row {row} has lower {lo[row]} > upper {hi[row]}")
+        if np.any(lo == np.inf) or np.any(hi == -np.inf):
+            row = int(np.flatnonzero((lo == np.inf) | (hi == -np.inf))[0])
+            raise ValueError(f"{label}: row {row} has an unreachable bound ({lo[row]}, {hi[row]})")
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+
+    @property
+    def m(self) -> int:
+        """Number of rows."""
+        return self.A.shape[0]
+
+    def slack(self, x: np.ndarray) -> np.ndarray:
+        """The smallest ``w`` with ``lower <= A x + w <= upper``."""
+        ax = self.A @ x
+        return np.clip(ax, self.lower, self.upper) - ax
+
+
+@dataclass
+class HQPSolution:
+    """Result of one cascade."""
+
+    x: np.ndarray
+    slacks: list[np.ndarray]
+    n_qp: int
+    status: HQPStatus
+    failed_level: int | None = None
+    message: str = ""
+    n_backend_qp: int = 0  # how many of the n_qp level solves needed the QP backend
+    freedom: list[int] = field(default_factory=list)  # null-space dimension entering each level
+
+    @property
+    def ok(self) -> bool:
+        return self.status == HQPStatus.SOLVED
+
+
+@dataclass
+class CascadeState:
+    """The cascade after some levels: ``x = x_p + Z y`` spans their lexicographic optima.
+
+    ``x`` is the current optimum (minimum norm), ``C, c_lo, c_hi`` the inequality rows every
+    lower level must respect (hard rows and satisfied inequality rows of higher levels).
+    States are values: :meth:`HierarchicalQP.push` returns a new one, so a shared prefix of
+    several cascades is solved once and continued from.
+    """
+
+    x: np.ndarray
+    x_p: np.ndarray
+    Z: np.ndarray
+    C: np.ndarray
+    c_lo: np.ndarray
+    c_hi: np.ndarray
+    slacks: list[np.ndarray] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    levels: list[Level] = field(default_factory=list)
+    freedom: list[int] = field(default_factory=list)
+    n_qp: int = 0
+    n_backend: int = 0
+    status: HQPStatus = HQPStatus.SOLVED
+    failed_level: int | None = None
+    message: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == HQPStatus.SOLVED
+
+    def copy(self) -> "CascadeState":
+        return CascadeState(self.x, self.x_p, self.Z, self.C, self.c_lo, self.c_hi,
+                            list(self.slacks), list(self.names), list(self.levels),
+                            list(self.freedom), self.n_qp,
+                            self.n_backend, self.status, self.failed_level, self.message)
+
+    def failed(self, status: HQPStatus, level: int | None, message: str) -> "CascadeState":
+        self.status, self.failed_level, self.message = status, level, message
+        return self
+
+    def solution(self) -> HQPSolution:
+        return HQPSolution(x=self.x.copy(), slacks=list(self.slacks), n_qp=self.n_qp,
+                           status=self.status, failed_level=self.failed_level,
+                           message=self.message, n_backend_qp=self.n_backend,
+                           freedom=list(self.freedom))
+
+
+class HierarchicalQP:
+    """Strict lexicographic solver for a list of :class:`Level` (eqs. 5 and 8).
+
+    Keep one instance per cascade that is solved every tick: the backend keeps one warm QP
+    object per level slot and problem shape.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        warm_start: bool = True,
+        backend: str | QPBackend = "proxsuite",
+        rank_tol: float = 1e-9,
+        feas_tol: float = 1e-7,
+        eps_reg: float = 1e-9,
+        polish: bool = True,
+        fallback: str | QPBackend | None = "quadprog",
+    ) -> None:
+        if n <= 0:
+            raise ValueError(f"HierarchicalQP: n must be positive, got {n}")
+        self.n = int(n)
+        self.warm_start = bool(warm_start)
+        self.backend = make_backend(backend) if isinstance(backend, str) else backend
+        self.rank_tol = float(rank_tol)
+        self.feas_tol = float(feas_tol)
+        self.eps_reg = float(eps_reg)
+        self.polish = bool(polish)
+        self.relax_tol = 1e-9  # inherited rows are widened by this (relative) in a level's QP
+        self.n_polished = 0  # level QPs whose answer was made exact on their active set
+        if isinstance(fallback, str):
+            fallback = None if fallback == getattr(self.backend, "name", "") else make_backend(fallback)
+        self.fallback = fallback
+        self.n_fallback = 0  # level QPs the fallback backend solved after the main one failed
+        self._eye = np.eye(self.n)
+
+    # ------------------------------------------------------------------ public
+    def solve(self, levels: list[Level], hard: Level | None = None, slot: str = "") -> HQPSolution:
+        """Solve the cascade, highest priority first; ``hard`` holds in every QP.
+
+        ``slot`` names the cascade for warm starting: cascades solved every tick under the same
+        slot reuse each other's QP objects level by level.
+        """
+        state = self.begin(hard, slot)
+        for lvl in levels:
+            state = self.push(state, lvl, slot)
+        return self.finish(state, slot).solution()
+
+    def finish(self, state: "CascadeState", slot: str = "") -> "CascadeState":
+        """Select the minimum-norm point of the lexicographic optimal set (the final answer).
+
+        That set is ``{x_p + Z y}`` restricted by the inherited inequality rows; ``x_p`` is its
+        affine part's minimum-norm point, so the answer is ``x_p`` unless an inequality cuts it
+        off, in which case one QP ``min ||y||²`` over those rows decides.
+        """
+        if not state.ok:
+            return state
+        if state.Z.shape[1] == 0:
+            st = state.copy()
+            st.slacks = [lvl.slack(st.x) for lvl in st.levels]
+            return st
+        if self._feasible(state.C, state.c_lo, state.c_hi, state.x_p):
+            st = state.copy()
+            st.x = state.x_p.copy()
+            st.slacks = [lvl.slack(st.x) for lvl in st.levels]
+            return st
+        empty = np.zeros((0, self.n))
+        res = self._solve_level_qp((slot, "min_norm"), state.x_p, state.Z, empty, np.zeros(0),
+                                   empty, np.zeros(0), np.zeros(0), state.C, state.c_lo,
+                                   state.c_hi)
+        st = state.copy()
+        st.n_backend += 1
+        if res is None or not res[1].ok:
+            return st  # keep the (optimal, possibly not minimum-norm) point of the last level
+        st.x = res[0]
+        st.slacks = [lvl.slack(st.x) for lvl in st.levels]
+        return st
+
+    def begin(self, hard: Level | None = None, slot: str = "") -> "CascadeState":
+        """The state before any level: the hard rows eliminated (equalities) or inherited."""
+        n = self.n
+        state = CascadeState(x=np.zeros(n), x_p=np.zeros(n), Z=self._eye, C=np.zeros((0, n)),
+                             c_lo=np.zeros(0), c_hi=np.zeros(0))
+        if hard is None:
+            return state
+        if hard.A.shape[1] != n:
+            raise ValueError(f"hard level: A has {hard.A.shape[1]} columns, solver expects {n}")
+        eq = hard.lower == hard.upper
+        if np.any(eq):
+            x_p, Z, ok = self._pin(state.x_p, state.Z, hard.A[eq], hard.lower[eq], exact=True)
+            state.x_p, state.Z, state.x = x_p, Z, x_p.copy()
+            if not ok:
+                return state.failed(HQPStatus.INFEASIBLE, None, "hard equality rows are inconsistent")
+        ineq = ~eq & (np.isfinite(hard.lower) | np.isfinite(hard.upper))
+        state.C, state.c_lo, state.c_hi = hard.A[ineq], hard.lower[ineq], hard.upper[ineq]
+        if state.C.shape[0] and not self._feasible(state.C, state.c_lo, state.c_hi, state.x):
+            # The minimum-norm point of the hard equalities violates the hard inequalities:
+            # find a feasible point first, so that an infeasible `hard` is caught here and every
+            # level below starts from a point that satisfies it.
+            empty = np.zeros((0, n))
+            res = self._solve_level_qp((slot, -1), state.x_p, state.Z, empty, np.zeros(0), empty,
+                                       np.zeros(0), np.zeros(0), state.C, state.c_lo, state.c_hi)
+            state.n_qp += 1
+            state.n_backend += 1
+            if res is None or not res[1].ok:
+                return state.failed(self._status_of(res[1] if res else None), None,
+                                    "hard rows admit no solution")
+            state.x = res[0]
+            state.x_p = self._orthogonalise(state.x, state.Z)
+        return state
+
+    def push(self, state: "CascadeState", lvl: Level, slot: str = "") -> "CascadeState":
+        """Solve one more (lower-priority) level on top of ``state``; returns a new state."""
+        if lvl.A.shape[1] != self.n:
+            raise ValueError(
+                f"level {lvl.name!r}: A has {lvl.A.shape[1]} columns, solver expects {self.n}")
+        st = state.copy()
+        k = len(st.slacks)
+        st.names.append(lvl.name)
+        st.levels.append(lvl)
+        if not st.ok:
+            st.slacks.append(np.full(lvl.m, np.nan))
+            st.freedom.append(0)
+            return st
+        x_p, Z, C, c_lo, c_hi = st.x_p, st.Z, st.C, st.c_lo, st.c_hi
+        p = Z.shape[1]
+        st.freedom.append(p)
+        if p == 0:
+            st.slacks.append(lvl.slack(st.x))
+            return st
+        lo, hi, A = lvl.lower, lvl.upper, lvl.A
+        is_eq = lo == hi
+        is_in = ~is_eq & (np.isfinite(lo) | np.isfinite(hi))
+        st.n_qp += 1
+        if not np.any(is_in):
+            # Closed form: minimum-norm least squares of the equality rows in the null space.
+            Ae = A[is_eq]
+            r = lo[is_eq] - Ae @ x_p
+            y, V_null = self._lstsq_min_norm(Ae @ Z, r)
+            x_try = x_p + Z @ y
+            if self._feasible(C, c_lo, c_hi, x_try):
+                st.x = x_try
+                st.slacks.append(lvl.slack(x_try))
+                st.Z = Z @ V_null
+                st.x_p = self._orthogonalise(x_try, st.Z)
+                return st
+        # QP path.
+        res = self._solve_level_qp((slot, k), x_p, Z, A[is_eq], lo[is_eq], A[is_in], lo[is_in],
+                                   hi[is_in], C, c_lo, c_hi)
+        st.n_backend += 1
+        if res is None or not res[1].ok:
+            status = self._status_of(res[1] if res else None)
+            st.slacks.append(np.full(lvl.m, np.nan))
+            return st.failed(status, k, f"level {k} ({lvl.name!r}): QP failed ({status.name})")
+        x = res[0]
+        w = lvl.slack(x)
+        st.x = x
+        st.slacks.append(w)
+        # Pin equality rows and violated inequality rows; inherit satisfied inequalities.
+        violated = is_in & (np.abs(w) > self.feas_tol * (1.0 + np.abs(A @ x)))
+        satisfied = is_in & ~violated
+        pin = is_eq | violated
+        pin_rows = A[pin]
+        if res[1].pins is not None:
+            pin_rows = np.vstack([pin_rows, res[1].pins])
+        if pin_rows.shape[0]:
+            st.x_p, st.Z, _ = self._pin(x, Z, pin_rows, pin_rows @ x, exact=False)
+        else:
+            st.x_p = self._orthogonalise(x, Z)
+        if np.any(satisfied):
+            st.C = np.vstack([C, A[satisfied]])
+            st.c_lo = np.concatenate([c_lo, lo[satisfied]])
+            st.c_hi = np.concatenate([c_hi, hi[satisfied]])
+        return st
+
+    # ---------------------------------------------------------------- helpers
+    def _lstsq_min_norm(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Minimum-norm solution of ``min ||B y - r||`` and an orthonormal basis of null(B)."""
+        p = B.shape[1]
+        if B.shape[0] == 0:
+            return np.zeros(p), np.eye(p)
+        U, s, Vt = np.linalg.svd(B, full_matrices=True)
+        tol = self.rank_tol * max(1.0, s[0] if s.size else 0.0)
+        rank = int(np.count_nonzero(s > tol))
+        y = Vt[:rank].T @ ((U[:, :rank].T @ r) / s[:rank])
+        return y, Vt[rank:].T
+
+    def _pin(self, x_ref: np.ndarray, Z: np.ndarray, A: np.ndarray, target: np.ndarray,
+             exact: bool) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Restrict ``x = x_p + Z y`` to ``A x = target``; returns (x_p, Z, consistent)."""
+        B = A @ Z
+        r = target - A @ x_ref
+        y, V_null = self._lstsq_min_norm(B, r)
+        x_new = x_ref + Z @ y
+        Z_new = Z @ V_null
+        ok = True
+        if exact:
+            res = A @ x_new - target
+            ok = bool(np.all(np.abs(res) <= self.feas_tol * (1.0 + np.abs(target))))
+        return self._orthogonalise(x_new, Z_new), Z_new, ok
+
+    @staticmethod
+    def _orthogonalise(x: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """Remove from ``x`` its component in span(Z): then ``||x_p + Z y||² = ||x_p||² + ||y||²``."""
+        if Z.shape[1] == 0:
+            return x.copy()
+        return x - Z @ (Z.T @ x)
+
+    def _feasible(self, C: np.ndarray, lo: np.ndarray, hi: np.ndarray, x: np.ndarray) -> bool:
+        if C.shape[0] == 0:
+            return True
+        cx = C @ x
+        tol = self.feas_tol * (1.0 + np.abs(cx))
+        return bool(np.all(cx >= lo - tol) and np.all(cx <= hi + tol))
+
+    def _solve_level_qp(self, k: tuple, x_p: np.ndarray, Z: np.ndarray,
+                        Ae: np.ndarray, be: np.ndarray,
+                        Ai: np.ndarray, li: np.ndarray, ui: np.ndarray,
+                        C: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray
+                        ) -> tuple[np.ndarray, QPResult] | None:
+        """One level as a QP in ``v = (y, s)``; returns (x, backend result).
+
+        min ½||Ae Z y - re||² + ½||s||² + ½ eps ||y||²
+        s.t. li - Ai x_p <= Ai Z y + s <= ui - Ai x_p        (the level's inequality rows)
+             c_lo - C x_p <= C Z y <= c_hi - C x_p            (inherited inequalities)
+        """
+        p = Z.shape[1]
+        mi = Ai.shape[0]
+        Be = Ae @ Z
+        re = be - Ae @ x_p
+        H = np.zeros((p + mi, p + mi))
+        HB = Be.T @ Be
+        if Be.shape[0] == 0 and mi == 0:
+            eps = 1.0  # nothing but the minimum-norm objective
+        else:
+            eps = self.eps_reg * max(1.0, float(np.trace(HB)) / max(p, 1))
+        H[:p, :p] = HB + eps * np.eye(p)
+        H[p:, p:] = np.eye(mi)
+        g = np.zeros(p + mi)
+        g[:p] = -Be.T @ re
+        # Inherited rows that no free direction reaches are already satisfied by x_p.
+        CZ = C @ Z
+        reach = np.zeros(0, dtype=bool)
+        if CZ.shape[0]:
+            reach = np.any(np.abs(CZ) > 1e-12, axis=1)
+            CZ = CZ[reach]
+            cx = C[reach] @ x_p
+            # Relax by the feasibility tolerance: a higher level's optimum often sits on a vertex
+            # of these rows, and rounding must not make the remaining interval empty.
+            slack = self.relax_tol * (1.0 + np.abs(cx))
+            cl, cu = c_lo[reach] - cx - slack, c_hi[reach] - cx + slack
+        else:
+            cl = cu = np.zeros(0)
+        m_c = CZ.shape[0]
+        G = np.zeros((mi + m_c, p + mi))
+        G[:mi, :p] = Ai @ Z
+        G[:mi, p:] = np.eye(mi)
+        G[mi:, :p] = CZ
+        ax = Ai @ x_p
+        lo_all = np.concatenate([li - ax, cl])
+        hi_all = np.concatenate([ui - ax, cu])
+        np.clip(lo_all, -_BIG, _BIG, out=lo_all)
+        np.clip(hi_all, -_BIG, _BIG, out=hi_all)
+        key = (*k, p + mi, mi + m_c)
+        res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=self.warm_start)
+        if not res.ok:
+            res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=False)
+        if not res.ok and self.fallback is not None:
+            # An iterative solver can stall on a nearly degenerate feasible set (a 1-D interval
+            # of width 1e-5 made proxsuite hit max_iter); an exact active-set method cannot.
+            alt = self.fallback.solve(key, H, g, G, lo_all, hi_all, warm=False)
+            if alt.ok:
+                res = alt
+                self.n_fallback += 1
+        if not res.ok:
+            return None if res.x is None else (x_p + Z @ res.x[:p], res)
+        v = res.x
+        if not np.all(np.isfinite(v)):
+            return (x_p, QPResult(None, False, "non-finite solution"))
+        if self.polish:
+            # Exact answer on the active set the QP found (without the regularisation).
+            E = np.zeros((Be.shape[0] + mi, p + mi))
+            E[: Be.shape[0], :p] = Be
+            E[Be.shape[0]:, p:] = np.eye(mi)
+            e = np.concatenate([re, np.zeros(mi)])
+            lo_x = lo_all.copy()
+            hi_x = hi_all.copy()
+            if m_c:
+                lo_x[mi:] += slack
+                hi_x[mi:] -= slack
+            polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v)
+            if polished is None and self.fallback is not None:
+                # The iterative answer was too rough to name the active set: take the exact
+                # solver's active set instead.
+                alt = self.fallback.solve(key, H, g, G, lo_all, hi_all, warm=False)
+                if alt.ok and np.all(np.isfinite(alt.x)):
+                    self.n_fallback += 1
+                    v = alt.x
+                    polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v)
+            if polished is not None:
+                v, strong = polished
+                self.n_polished += 1
+                # Rows with a non-zero multiplier stay active on the whole optimal set: pin them
+                # (as equalities) so lower levels do not see a degenerate sliver of inequalities.
+                if np.any(strong):
+                    idx = np.flatnonzero(strong)
+                    own = idx[idx < mi]
+                    inh = idx[idx >= mi] - mi
+                    rows = [Ai[own]] if own.size else []
+                    if inh.size:
+                        rows.append(C[reach][inh])
+                    if rows:
+                        pins = np.vstack(rows)
+                        res = QPResult(res.x, True, "", pins)
+        return x_p + Z @ v[:p], res
+
+    def _polish(self, E: np.ndarray, e: np.ndarray, G: np.ndarray, lo: np.ndarray,
+                hi: np.ndarray, lo_relaxed: np.ndarray, hi_relaxed: np.ndarray,
+                v: np.ndarray, max_iter: int = 12) -> tuple[np.ndarray, np.ndarray] | None:
+        """Exact ``min ||E v - e||`` (minimum norm) s.t. ``lo <= G v <= hi``, from the QP's guess.
+
+        A few primal active-set iterations, started from the rows active at the QP's (inexact,
+        regularised) solution: solve with the active rows as equalities; add the most violated
+        row, or drop the row whose multiplier has the wrong sign, until the KKT conditions hold.
+        Returns ``(v, strong)`` — ``strong`` marks the rows with a non-zero multiplier, which are
+        active on the *whole* optimal set (complementary slackness) — or None when the
+        iterations do not settle (the caller keeps the QP's own answer).
+        """
+        gv = G @ v
+        tol = 1e-5 * (1.0 + np.abs(gv))
+        at_lo = gv - lo_relaxed <= tol
+        at_hi = (hi_relaxed - gv <= tol) & ~at_lo
+        for _ in range(max_iter):
+            active = at_lo | at_hi
+            if np.any(active):
+                target = np.where(at_lo, lo, hi)[active]
+                GA = G[active]
+                v0, N = self._lstsq_min_norm(GA, target)
+                if np.any(np.abs(GA @ v0 - target) > self.feas_tol * (1.0 + np.abs(target))):
+                    # inconsistent active rows: drop the one the QP was least sure about
+                    idx = np.flatnonzero(active)
+                    worst = idx[np.argmax(np.abs(GA @ v0 - target))]
+                    at_lo[worst] = at_hi[worst] = False
+                    continue
+            else:
+                v0, N = np.zeros(v.size), np.eye(v.size)
+            t, _ = self._lstsq_min_norm(E @ N, e - E @ v0)
+            v_new = v0 + N @ t
+            gn = G @ v_new
+            ftol = self.feas_tol * (1.0 + np.abs(gn))
+            viol = np.maximum(lo_relaxed - ftol - gn, gn - hi_relaxed - ftol)
+            if np.any(viol > 0):
+                i = int(np.argmax(viol))
+                if gn[i] < lo_relaxed[i]:
+                    at_lo[i] = True
+                else:
+                    at_hi[i] = True
+                continue
+            if not np.any(active):
+                return v_new, active
+            grad = E.T @ (E @ v_new - e)
+            lam = np.linalg.lstsq(GA.T, grad, rcond=None)[0]
+            ltol = 1e-9 * (1.0 + float(np.abs(grad).max(initial=0.0)))
+            # grad = Gᵀλ: a lower-bound row needs λ >= 0, an upper-bound row λ <= 0.
+            wrong = np.where(at_lo[active], -lam, lam)
+            if np.all(wrong <= ltol):
+                strong = np.zeros_like(active)
+                strong[np.flatnonzero(active)[np.abs(lam) > 1e3 * ltol]] = True
+                return v_new, strong
+            worst = np.flatnonzero(active)[int(np.argmax(wrong))]
+            at_lo[worst] = at_hi[worst] = False
+        return None
+
+    @staticmethod
+    def _status_of(res: QPResult | None) -> HQPStatus:
+        if res is None or res.x is None:
+            return HQPStatus.NUMERICAL
+        if res.reason == "max_iter":
+            return HQPStatus.MAX_ITER
+        if res.reason == "infeasible":
+            return HQPStatus.INFEASIBLE
+        return HQPStatus.NUMERICAL

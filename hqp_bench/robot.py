@@ -1,0 +1,149 @@
+"""The controller's own model of the arm (rigid-body dynamics and kinematics from MuJoCo).
+
+It owns a private ``MjData`` fed with the *measured* joint state each tick; it never sees the
+plant's simulation state. Everything the tasks and the controller need comes from here:
+``M`` (mj_fullM), ``h`` (the non-inertial joint torques, eq. 6: ``C q̇ + g`` plus the model's
+passive joint damping, so that ``τ = M q̈ + h`` is exactly MuJoCo's inverse dynamics), frame
+poses, Jacobians and ``J̇ q̇`` (mj_jacDot).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+DEFAULT_MODEL = MODELS_DIR / "panda.xml"
+
+
+def load_model(path: str | Path = DEFAULT_MODEL) -> mujoco.MjModel:
+    """Load an MJCF file, with a message that names the file when it cannot be loaded."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file {path} does not exist")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:  # mujoco reports XML and compile errors as ValueError
+        raise ValueError(f"model file {path} does not load: {exc}") from None
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Position, velocity and torque limits of the actuated joints."""
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    tau_max: np.ndarray
+
+
+class RobotModel:
+    """Dynamics and kinematics of a fixed-base, fully actuated arm at the measured state."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        if model.nv != model.nq:
+            raise ValueError("RobotModel expects hinge/slide joints only (nq == nv)")
+        if model.nu != model.nv:
+            raise ValueError(f"RobotModel expects one actuator per joint, got nu={model.nu}, nv={model.nv}")
+        # A private copy: contacts are of no use to the controller (distances come from
+        # mj_geomDistance), so the collision pipeline is switched off in its model only.
+        model = copy.copy(model)
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.n = model.nv
+        self.joint_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
+                            for j in range(model.njnt)]
+        self.limits = JointLimits(
+            q_min=model.jnt_range[:, 0].copy(),
+            q_max=model.jnt_range[:, 1].copy(),
+            tau_max=np.abs(model.actuator_ctrlrange[:, 1]).copy(),
+        )
+        self._M = np.zeros((self.n, self.n))
+        self._h = np.zeros(self.n)
+        self._jac = np.zeros((6, self.n))
+        self._jacdot = np.zeros((6, self.n))
+        self._site_cache: dict[str, int] = {}
+        self.q = np.zeros(self.n)
+        self.qd = np.zeros(self.n)
+
+    @classmethod
+    def from_xml(cls, path: str | Path = DEFAULT_MODEL) -> "RobotModel":
+        return cls(load_model(path))
+
+    # -------------------------------------------------------------- state update
+    def update(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Set the measured state and recompute kinematics, ``M`` and ``h``."""
+        d = self.data
+        d.qpos[:] = q
+        d.qvel[:] = qd
+        d.qacc[:] = 0.0
+        m = self.model
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fwdVelocity(m, d)
+        mujoco.mj_fullM(m, d, self._M)
+        np.subtract(d.qfrc_bias, d.qfrc_passive, out=self._h)
+        self.q = d.qpos.copy()
+        self.qd = d.qvel.copy()
+
+    @property
+    def M(self) -> np.ndarray:
+        """Joint-space inertia matrix (armature included)."""
+        return self._M
+
+    @property
+    def h(self) -> np.ndarray:
+        """``C q̇ + g`` minus passive joint torques: ``τ = M q̈ + h`` (eq. 6)."""
+        return self._h
+
+    def inverse_dynamics(self, qdd: np.ndarray) -> np.ndarray:
+        """``τ = M q̈ + h`` (eq. 6 with τ eliminated)."""
+        return self._M @ qdd + self._h
+
+    # -------------------------------------------------------------- kinematics
+    def site_id(self, name: str) -> int:
+        sid = self._site_cache.get(name)
+        if sid is None:
+            sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+            if sid < 0:
+                raise KeyError(f"site {name!r} is not in the model")
+            self._site_cache[name] = sid
+        return sid
+
+    def body_id(self, name: str) -> int:
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if bid < 0:
+            raise KeyError(f"body {name!r} is not in the model")
+        return bid
+
+    def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World position (3,) and rotation matrix (3, 3) of a site."""
+        sid = self.site_id(name)
+        return self.data.site_xpos[sid].copy(), self.data.site_xmat[sid].reshape(3, 3).copy()
+
+    def site_jacobian(self, name: str) -> np.ndarray:
+        """(6, n) world-frame Jacobian of a site: linear rows then angular rows."""
+        sid = self.site_id(name)
+        jac = np.zeros((6, self.n))
+        mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], sid)
+        return jac
+
+    def site_jdot_qdot(self, name: str) -> np.ndarray:
+        """``J̇ q̇`` (6,) of a site, world frame, linear then angular (mj_jacDot)."""
+        sid = self.site_id(name)
+        return self.point_jdot_qdot(self.data.site_xpos[sid], int(self.model.site_bodyid[sid]))
+
+    def point_jacobian(self, point: np.ndarray, body: int) -> np.ndarray:
+        """(6, n) world-frame Jacobian of a world point rigidly attached to ``body``."""
+        jac = np.zeros((6, self.n))
+        mujoco.mj_jac(self.model, self.data, jac[:3], jac[3:], np.asarray(point, float), body)
+        return jac
+
+    def point_jdot_qdot(self, point: np.ndarray, body: int) -> np.ndarray:
+        """``J̇ q̇`` (6,) of a world point attached to ``body`` (linear then angular)."""
+        jd = self._jacdot
+        mujoco.mj_jacDot(self.model, self.data, jd[:3], jd[3:], np.asarray(point, float), body)
+        return jd @ self.data.qvel

@@ -1,0 +1,78 @@
+"""The 2 kHz loop: plant.read -> controller.step -> plant.write -> plant.step.
+
+Per-tick data go into a preallocated :class:`~hqp_bench.trace.Trace`; nothing in the loop does
+I/O. A Ctrl-C (KeyboardInterrupt) or an exception ends the loop early: the trace keeps every
+tick recorded so far and says why it stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from hqp_bench.controller import Controller
+from hqp_bench.plant import MujocoPlant, Plant
+from hqp_bench.trace import Trace
+
+TickHook = Callable[[int, float], None]
+
+
+def manipulability(J: np.ndarray) -> float:
+    """Yoshikawa's index sqrt(det(J Jᵀ)) (the paper's singularity criterion, Sec. IV-B)."""
+    d = float(np.linalg.det(J @ J.T))
+    return math.sqrt(d) if d > 0.0 else 0.0
+
+
+def run(plant: Plant, controller: Controller, duration: float, ee_task: str | None = None,
+        ee_site: str = "ee", on_tick: TickHook | None = None,
+        progress_every: int = 2000) -> Trace:
+    """Run ``duration`` seconds of closed loop; returns the trace (truncated if interrupted).
+
+    ``on_tick(i, t)`` is called every ``progress_every`` ticks (progress bars; never I/O-heavy).
+    """
+    n_ticks = int(round(duration / plant.dt))
+    robot = controller.robot
+    trace = Trace(joint_names=list(robot.joint_names), task_names=list(controller.tasks),
+                  capacity=n_ticks, dt=plant.dt)
+    ee = controller.tasks.get(ee_task) if ee_task else None
+    saturated = getattr(plant, "saturated", None)
+    applied = getattr(plant, "applied", None)
+    i = 0
+    try:
+        for i in range(n_ticks):
+            state = plant.read()
+            out = controller.step(state.t, state.q, state.qd)
+            plant.write(out.tau)
+            plant.step()
+            trace.record(i, state.t, state.q, state.qd, out,
+                         applied if applied is not None else out.tau,
+                         bool(saturated.any()) if saturated is not None else False)
+            # Kinematic diagnostics from the controller's model (already at the measured state).
+            sid = robot.site_id(ee_site)
+            trace.ee_pos[i] = robot.data.site_xpos[sid]
+            trace.ee_quat[i] = _mat2quat(robot.data.site_xmat[sid])
+            if ee is not None and hasattr(ee, "target_pos"):
+                trace.ee_target[i] = ee.target_pos
+                trace.manipulability[i] = manipulability(robot.site_jacobian(ee_site))
+            if on_tick is not None and i % progress_every == 0:
+                on_tick(i, state.t)
+    except KeyboardInterrupt:
+        trace.interrupted = True
+        trace.error = f"interrupted at tick {i}"
+    except Exception as exc:  # keep what was recorded; the caller reports the error
+        trace.error = f"{type(exc).__name__} at t={i * plant.dt:.4f} s: {exc}"
+    trace.events = list(controller.events)
+    return trace.truncated()
+
+
+def _mat2quat(xmat: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(xmat, dtype=float))
+    return quat
+
+
+__all__ = ["run", "manipulability", "MujocoPlant"]

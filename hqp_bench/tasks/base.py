@@ -1,0 +1,67 @@
+"""What every task is: robot state in, acceleration-level rows out.
+
+A task of dimension m produces ``TaskRows(J, J̇q̇, lower, upper)`` meaning
+``lower <= J q̈ + J̇ q̇ <= upper`` (the constraint lines of eq. 8). The controller turns them
+into an HQP :class:`~hqp_bench.hqp.Level` on q̈ by moving ``J̇ q̇`` to the bounds.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from hqp_bench.hqp import Level
+from hqp_bench.robot import RobotModel
+
+
+@dataclass
+class TaskRows:
+    """``lower <= J q̈ + Jdqd <= upper``; ``lower == upper`` for an equality task."""
+
+    J: np.ndarray
+    Jdqd: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def m(self) -> int:
+        return self.J.shape[0]
+
+    def level(self, name: str = "") -> Level:
+        """The HQP level on q̈: ``lower - J̇q̇ <= J q̈ <= upper - J̇q̇`` (eq. 8)."""
+        return Level(self.J, self.lower - self.Jdqd, self.upper - self.Jdqd, name)
+
+
+class Task(ABC):
+    """A named task. ``start`` fixes its reference origin; ``rows`` is called once per tick."""
+
+    name: str
+    dim: int
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.error = np.zeros(0)  # task-space error of the last ``rows`` call
+
+    def start(self, robot: RobotModel, t: float) -> None:
+        """Called when the controller starts (or the task is first used) at time t."""
+
+    @abstractmethod
+    def rows(self, robot: RobotModel, t: float) -> TaskRows:
+        """Acceleration-level rows at the robot model's current state and time t."""
+
+    @property
+    def error_norm(self) -> float:
+        return float(np.linalg.norm(self.error)) if self.error.size else 0.0
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, dim={self.dim})"
+
+
+def as_gain(value: float | np.ndarray, dim: int, what: str) -> np.ndarray:
+    """A scalar or per-axis gain as a (dim,) array of finite non-negative values."""
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (dim,)).copy()
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"{what} must be finite and non-negative, got {value!r}")
+    return arr

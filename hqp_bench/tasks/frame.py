@@ -1,0 +1,84 @@
+"""6-D end-effector pose task: PD on the SE(3) error with feed-forward (eqs. 6-8).
+
+Frame convention: the position error, the orientation error and the Jacobian are all in the
+**world frame** at the site origin (MuJoCo's ``mj_jacSite`` convention): linear rows first,
+then angular rows. The orientation error is the rotation vector ``log(R_ref Rᵀ)`` (world frame),
+so ``ω̇_des = K_p e_R - K_d ω`` drives R towards R_ref along the shortest rotation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hqp_bench.robot import RobotModel
+from hqp_bench.tasks.base import Task, TaskRows, as_gain
+from hqp_bench.trajectory import Hold, Trajectory
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis × angle) of a rotation matrix, robust near 0 and π."""
+    cos = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return 0.5 * skew
+    if np.pi - angle < 1e-4:
+        # near π: axis from the symmetric part
+        B = 0.5 * (R + np.eye(3))
+        i = int(np.argmax(np.diag(B)))
+        axis = B[:, i] / np.sqrt(max(B[i, i], 1e-12))
+        if axis @ skew < 0:
+            axis = -axis
+        return axis * angle
+    return skew * (angle / (2.0 * np.sin(angle)))
+
+
+class FrameTask(Task):
+    """Track a site's pose: position follows ``origin + trajectory``, orientation is held.
+
+    The desired acceleration is ``a_ref + K_d (v_ref - v) + K_p e`` (6-D, world frame) with
+    ``v = J q̇``; the rows are ``J q̈ + J̇ q̇ = a_des`` (an equality task).
+    """
+
+    def __init__(self, name: str, site: str = "ee", kp: float | np.ndarray = 400.0,
+                 kd: float | np.ndarray | None = None, trajectory: Trajectory | None = None,
+                 position_only: bool = False) -> None:
+        super().__init__(name)
+        self.site = site
+        self.dim = 3 if position_only else 6
+        self.position_only = position_only
+        self.kp = as_gain(kp, 6, f"task {name!r}: kp")
+        self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, 6, f"task {name!r}: kd")
+        self.trajectory = trajectory if trajectory is not None else Hold(3)
+        if self.trajectory.dim != 3:
+            raise ValueError(f"task {name!r}: trajectory must be 3-D, got {self.trajectory.dim}")
+        self.origin: np.ndarray | None = None
+        self.R_ref: np.ndarray | None = None
+        self.target_pos = np.zeros(3)
+
+    def start(self, robot: RobotModel, t: float) -> None:
+        self.origin, self.R_ref = robot.site_pose(self.site)
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference position, velocity and acceleration (world frame) at time t."""
+        off, vel, acc = self.trajectory.sample(t)
+        return self.origin + off, vel, acc
+
+    def rows(self, robot: RobotModel, t: float) -> TaskRows:
+        if self.origin is None:
+            self.start(robot, t)
+        p, R = robot.site_pose(self.site)
+        J = robot.site_jacobian(self.site)
+        jdqd = robot.site_jdot_qdot(self.site)
+        p_ref, v_ref, a_ref = self.reference(t)
+        self.target_pos = p_ref
+        e = np.empty(6)
+        e[:3] = p_ref - p
+        e[3:] = rotation_log(self.R_ref @ R.T)
+        v = J @ robot.qd
+        a = self.kp * e - self.kd * v
+        a[:3] += a_ref + self.kd[:3] * v_ref
+        if self.position_only:
+            J, jdqd, a, e = J[:3], jdqd[:3], a[:3], e[:3]
+        self.error = e
+        return TaskRows(J=J, Jdqd=jdqd, lower=a, upper=a.copy())

@@ -1,0 +1,297 @@
+"""Continuous task transitions (Kim et al., Section III, eqs. 11-18). Pure numpy + the HQP.
+
+Three pieces:
+
+* **Activation profiles** β(t): cubic smoothstep (the authors' choice) and a tanh sigmoid
+  (the paper names both), monotone, C¹, exactly 0 before and 1 after the transition.
+* **Transition plans**: for any change of stack (insert, remove, replace, swap, any reordering,
+  or several at once), which task keeps its full bounds (``keep``), which blends in from the
+  old stack's solution (``arrive``, β: 0 → 1, eq. 11 insertion / the task moving up in eq. 17)
+  and which blends out towards the new stack's solution (``depart``, β: 1 → 0, eq. 11 removal /
+  the task moving down in eq. 17), and in which order the blended cascade holds them.
+* **Cascade specs and their solver**: a cascade is a tuple of :class:`Entry` (task, β, the cascade
+  whose solution the blended rows are offset by). :class:`CascadeSolver` solves a spec, solving
+  the offset cascades first, every cascade at most once per tick, and every prefix shared by
+  several cascades once.
+
+The blended rows of a task with bounds ``[l, u]`` on ``J q̈`` (after ``J̇q̇``) are (eq. 11/17)::
+
+    β l + (1-β) J q̈_ref  <=  J q̈  <=  β u + (1-β) J q̈_ref
+
+with ``q̈_ref`` the solution of the offset cascade: at β = 1 the task is itself, at β = 0 it is
+pinned to the value it has in ``q̈_ref``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPSolution, HQPStatus, Level
+
+# ---------------------------------------------------------------------------- profiles
+
+
+def smoothstep(s: float) -> float:
+    """Cubic smoothstep 3s² - 2s³ on s clamped to [0, 1] (C¹, zero slope at both ends)."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def tanh_sigmoid(s: float, steepness: float = 6.0) -> float:
+    """A tanh sigmoid rescaled to be exactly 0 at s <= 0 and 1 at s >= 1, monotone and C¹ inside.
+
+    ``σ(s) = (tanh(k(s - ½)) + tanh(k/2)) / (2 tanh(k/2))``. Its slope at the ends is
+    ``k (1 - tanh²(k/2)) / (2 tanh(k/2))`` (about 0.06 for k = 6), small but not zero: the
+    profile is continuous, its derivative jumps by that much at the ends.
+    """
+    if s <= 0.0:
+        return 0.0
+    if s >= 1.0:
+        return 1.0
+    h = math.tanh(steepness / 2.0)
+    return (math.tanh(steepness * (s - 0.5)) + h) / (2.0 * h)
+
+
+PROFILES: dict[str, Callable[[float], float]] = {"smoothstep": smoothstep, "tanh": tanh_sigmoid}
+STRATEGIES = ("continuous", "abrupt", "interpolate")
+
+
+@dataclass(frozen=True)
+class Activation:
+    """β(t) rising from 0 at ``start`` to 1 at ``start + duration`` along a named profile."""
+
+    start: float
+    duration: float
+    profile: str = "smoothstep"
+
+    def __post_init__(self) -> None:
+        if self.profile not in PROFILES:
+            raise ValueError(f"unknown activation profile {self.profile!r}; "
+                             f"choose one of {sorted(PROFILES)}")
+        if not (math.isfinite(self.start) and math.isfinite(self.duration)) or self.duration < 0:
+            raise ValueError(f"activation needs a finite start and a duration >= 0, "
+                             f"got start={self.start}, duration={self.duration}")
+
+    @property
+    def end(self) -> float:
+        return self.start + self.duration
+
+    def __call__(self, t: float) -> float:
+        if self.duration == 0.0:
+            return 1.0 if t >= self.start else 0.0
+        return PROFILES[self.profile]((t - self.start) / self.duration)
+
+
+# ---------------------------------------------------------------------------- plans
+
+KEEP, ARRIVE, DEPART = "keep", "arrive", "depart"
+
+
+@dataclass(frozen=True)
+class TransitionPlan:
+    """How the blended cascade is built for a change from ``old`` to ``new`` (names, top first).
+
+    ``order`` lists every task of old ∪ new in the blended cascade's priority order (the old
+    stack's structure, with inserted tasks placed in it) and ``kind[name]`` says how each is
+    blended:
+
+    * ``depart`` (β: 1 → 0, offset by the new stack's solution): removed tasks, and every task
+      that some task overtakes, i.e. a task above it in the new stack was not above it in the
+      old one (the task moving down in eq. 17, T_k in eq. 13-16, the removal of eq. 11);
+    * ``arrive`` (β: 0 → 1, offset by the old stack's solution): inserted tasks (eq. 11,
+      T_k̂ in eq. 13-16) and tasks that overtake others without being overtaken (the task
+      moving up in eq. 17);
+    * ``keep``: tasks whose set of higher-priority tasks does not change.
+
+    Why this reproduces both stacks exactly (docs/transitions.md): at β_start every task with
+    full bounds (keep, depart) has above it in the blended cascade everything that was above
+    it in the old stack, and arriving tasks are pinned to the old solution; at β_end the same
+    holds for the new stack with departing tasks pinned to the new solution.
+    """
+
+    old: tuple[str, ...]
+    new: tuple[str, ...]
+    order: tuple[str, ...]
+    kind: Mapping[str, str]
+
+    @staticmethod
+    def build(old: Sequence[str], new: Sequence[str]) -> "TransitionPlan":
+        old, new = tuple(old), tuple(new)
+        for label, seq in (("old", old), ("new", new)):
+            if len(set(seq)) != len(seq):
+                raise ValueError(f"{label} stack has a task twice: {list(seq)}")
+        old_set, new_set = set(old), set(new)
+        above_old = {t: set(old[:i]) & new_set for i, t in enumerate(old)}
+        above_new = {t: set(new[:i]) & old_set for i, t in enumerate(new)}
+        kind: dict[str, str] = {}
+        for name in old:
+            if name not in new_set or not above_new[name] <= above_old[name]:
+                kind[name] = DEPART
+            elif above_old[name] - above_new[name]:
+                kind[name] = ARRIVE
+            else:
+                kind[name] = KEEP
+        order = list(old)
+        pos_new = {t: i for i, t in enumerate(new)}
+        for name in new:
+            if name in old_set:
+                continue
+            kind[name] = ARRIVE
+            # As low as possible: just above the first full-at-end task that is below it in new.
+            at = len(order)
+            for i, other in enumerate(order):
+                if kind[other] != DEPART and pos_new.get(other, -1) > pos_new[name]:
+                    at = i
+                    break
+            order.insert(at, name)
+        return TransitionPlan(old, new, tuple(order), kind)
+
+    @property
+    def moving(self) -> tuple[str, ...]:
+        """The tasks that blend (arrive or depart)."""
+        return tuple(t for t in self.order if self.kind[t] != KEEP)
+
+    def betas(self, s: float) -> dict[str, float]:
+        """β of every task in ``order`` at profile value s in [0, 1]."""
+        out = {}
+        for name in self.order:
+            k = self.kind[name]
+            out[name] = 1.0 if k == KEEP else (s if k == ARRIVE else 1.0 - s)
+        return out
+
+
+# ---------------------------------------------------------------------------- cascades
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One level of a cascade spec.
+
+    ``beta`` is a float (all rows) or a tuple (one per row); ``offset`` is the spec whose
+    solution the blended rows are pulled towards (``None``: the task with its own bounds).
+    ``rows`` optionally selects a subset of the task's rows (e.g. a singular split).
+    """
+
+    task: str
+    beta: float | tuple[float, ...] = 1.0
+    offset: "tuple[Entry, ...] | None" = None
+    rows: str = ""  # a key into the task's row variants ("" = all rows)
+
+    @property
+    def plain(self) -> bool:
+        return self.offset is None
+
+
+Spec = tuple[Entry, ...]
+
+
+def plain_spec(names: Sequence[str]) -> Spec:
+    return tuple(Entry(n) for n in names)
+
+
+def blended_spec(plan: TransitionPlan, s: float) -> Spec:
+    """The blended cascade of a plan at profile value s (eqs. 11, 13-17)."""
+    old, new = plain_spec(plan.old), plain_spec(plan.new)
+    betas = plan.betas(s)
+    out = []
+    for name in plan.order:
+        k = plan.kind[name]
+        if k == KEEP:
+            out.append(Entry(name))
+        elif k == ARRIVE:
+            out.append(Entry(name, betas[name], old) if betas[name] < 1.0 else Entry(name))
+        else:
+            out.append(Entry(name, betas[name], new) if betas[name] < 1.0 else Entry(name))
+    return tuple(out)
+
+
+def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Level:
+    """Eq. (11): ``β l + (1-β) J x_ref <= J x <= β u + (1-β) J x_ref`` (per-row β allowed).
+
+    Infinite bounds stay infinite while β > 0; at β = 0 the row is pinned to ``J x_ref``.
+    """
+    beta = np.broadcast_to(np.asarray(beta, dtype=float), (level.m,))
+    ref = level.A @ x_ref
+    with np.errstate(invalid="ignore"):
+        lo = beta * level.lower + (1.0 - beta) * ref
+        hi = beta * level.upper + (1.0 - beta) * ref
+    zero = beta == 0.0
+    lo = np.where(zero, ref, np.where(np.isneginf(level.lower), -np.inf, lo))
+    hi = np.where(zero, ref, np.where(np.isposinf(level.upper), np.inf, hi))
+    return Level(level.A, lo, hi, level.name)
+
+
+LevelSource = Callable[[Entry], Level]
+
+
+@dataclass
+class CascadeSolver:
+    """Solves cascade specs for one tick; every spec and every shared prefix at most once.
+
+    ``levels(entry)`` returns the *unblended* level of an entry's task (rows selected); the
+    solver applies the blending. Cascades are warm-started per role (``slot``) across ticks.
+    """
+
+    hqp: HierarchicalQP
+    hard: Level | None
+    levels: LevelSource
+    _prefix: dict = field(default_factory=dict)
+    _solutions: dict = field(default_factory=dict)
+    n_qp: int = 0
+    n_backend_qp: int = 0
+
+    def solve(self, spec: Spec, slot: str = "main") -> CascadeState:
+        done = self._solutions.get(spec)
+        if done is not None:
+            return done
+        # Longest prefix already solved this tick.
+        j = len(spec)
+        state = None
+        while j > 0:
+            state = self._prefix.get(spec[:j])
+            if state is not None:
+                break
+            j -= 1
+        if state is None:
+            state = self._prefix.get(())
+            if state is None:
+                state = self.hqp.begin(self.hard, slot)
+                self._count(None, state)
+                self._prefix[()] = state
+        for i in range(j, len(spec)):
+            entry = spec[i]
+            lvl = self.levels(entry)
+            if entry.offset is not None:
+                ref = self.solve(entry.offset, slot=_offset_slot(slot, entry))
+                if not ref.ok:
+                    state = state.copy().failed(ref.status, i, f"offset cascade failed: {ref.message}")
+                    break
+                lvl = blend_level(lvl, np.asarray(entry.beta), ref.x)
+            before = state
+            state = self.hqp.push(state, lvl, slot)
+            self._count(before, state)
+            self._prefix[spec[: i + 1]] = state
+        before = state
+        state = self.hqp.finish(state, slot)
+        self._count(before, state)
+        self._solutions[spec] = state
+        return state
+
+    def _count(self, before: CascadeState | None, after: CascadeState) -> None:
+        self.n_qp += after.n_qp - (before.n_qp if before else 0)
+        self.n_backend_qp += after.n_backend - (before.n_backend if before else 0)
+
+
+def _offset_slot(slot: str, entry: Entry) -> str:
+    return f"{slot}>{entry.task}"
+
+
+__all__ = [
+    "Activation", "smoothstep", "tanh_sigmoid", "PROFILES", "STRATEGIES", "TransitionPlan",
+    "Entry", "Spec", "plain_spec", "blended_spec", "blend_level", "CascadeSolver",
+    "KEEP", "ARRIVE", "DEPART", "HQPSolution", "HQPStatus",
+]
