@@ -41,19 +41,19 @@ def smoothstep(s: float) -> float:
     return s * s * (3.0 - 2.0 * s)
 
 
-def tanh_sigmoid(s: float, steepness: float = 6.0) -> float:
-    """A tanh sigmoid rescaled to be exactly 0 at s <= 0 and 1 at s >= 1, monotone and C¹ inside.
+def tanh_sigmoid(s: float, steepness: float = 1.0) -> float:
+    """A hyperbolic-tangent sigmoid that is exactly 0 at s <= 0 and 1 at s >= 1.
 
-    ``σ(s) = (tanh(k(s - ½)) + tanh(k/2)) / (2 tanh(k/2))``. Its slope at the ends is
-    ``k (1 - tanh²(k/2)) / (2 tanh(k/2))`` (about 0.06 for k = 6), small but not zero: the
-    profile is continuous, its derivative jumps by that much at the ends.
+    ``½ (1 + tanh(k (s - ½) / (s (1 - s))))``: the argument runs from -∞ to +∞ over (0, 1)
+    and its derivative ``((s - ½)² + ¼) / (s (1 - s))²`` is positive, so the profile is
+    monotone, and every derivative vanishes at both ends (C^∞, flatter ends than smoothstep).
     """
     if s <= 0.0:
         return 0.0
     if s >= 1.0:
         return 1.0
-    h = math.tanh(steepness / 2.0)
-    return (math.tanh(steepness * (s - 0.5)) + h) / (2.0 * h)
+    arg = steepness * (s - 0.5) / (s * (1.0 - s))
+    return 0.5 * (1.0 + math.tanh(arg))
 
 
 PROFILES: dict[str, Callable[[float], float]] = {"smoothstep": smoothstep, "tanh": tanh_sigmoid}
