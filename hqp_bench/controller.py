@@ -26,10 +26,15 @@ import numpy as np
 from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task
+from hqp_bench.tasks.avoidance import AvoidanceRow
+from hqp_bench.tasks.base import TaskRows
+from hqp_bench.tasks.singularity import SingularityAvoidance
 from hqp_bench.transition import (
-    ARRIVE, DEPART, STRATEGIES, Activation, CascadeSolver, Entry, TransitionPlan, blended_spec,
-    plain_spec,
+    ARRIVE, DEPART, STRATEGIES, Activation, CascadeSolver, Entry, Spec, TransitionPlan,
+    blended_spec, plain_spec, split_spec, with_group,
 )
+
+AVOID = "avoidance"  # name of the state-driven avoidance level at the top of every cascade
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,8 @@ class ControlOutput:
     in_transition: bool
     fallback: bool = False
     message: str = ""
+    min_obstacle_distance: float = float("nan")
+    avoidance_rows: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -88,14 +95,27 @@ class Controller:
 
     def __init__(self, robot: RobotModel, tasks: Sequence[Task], stack: Sequence[str],
                  backend: str = "proxsuite", torque_limits: bool = True,
-                 strategy: str = "continuous", fallback_damping: float = 5.0) -> None:
+                 strategy: str = "continuous", fallback_damping: float = 5.0,
+                 avoidance: Sequence = (), singularity: Sequence[SingularityAvoidance] = (),
+                 startup_ramp: float = 0.2) -> None:
         self.robot = robot
         self.tasks: dict[str, Task] = {}
         for task in tasks:
             if task.name in self.tasks:
                 raise ValueError(f"two tasks are named {task.name!r}")
             self.tasks[task.name] = task
+        if AVOID in self.tasks:
+            raise ValueError(f"the task name {AVOID!r} is reserved for the avoidance level")
         self._check_stack(stack, "initial stack")
+        self.avoidance = list(avoidance)
+        # Avoidance rows already active on the first tick have no earlier solution to blend
+        # from: their activation is faded in over this many seconds after the start.
+        self.startup_ramp = float(startup_ramp)
+        self._t_start: float | None = None
+        self.singularity = {sa.task: sa for sa in singularity}
+        for name in self.singularity:
+            if name not in self.tasks:
+                raise ValueError(f"singularity avoidance names unknown task {name!r}")
         self.stack: tuple[str, ...] = tuple(stack)
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}; choose one of {list(STRATEGIES)}")
@@ -108,6 +128,9 @@ class Controller:
         self._running: _Running | None = None
         self._started = False
         self._rows: dict[str, Level] = {}
+        self._task_rows: dict[str, TaskRows] = {}
+        self._avoid_level: Level | None = None
+        self._avoid_present: set[str] = set()
         self._t = 0.0
         self._last_end = -np.inf
         self.last_state: CascadeState | None = None
@@ -225,19 +248,89 @@ class Controller:
             self.events.append(Event(t, "transition_end", run.request.label))
             self._running = None
 
+    @property
+    def diagnostic_names(self) -> list[str]:
+        """Names of the β / error columns a trace keeps: tasks, then avoidance sources."""
+        names = list(self.tasks)
+        names += [src.name for src in self.avoidance]
+        names += [f"{t}:singular" for t in self.singularity]
+        return names
+
+    def _task_rows_of(self, name: str) -> TaskRows:
+        rows = self._task_rows.get(name)
+        if rows is None:
+            rows = self.tasks[name].rows(self.robot, self._t)
+            self._task_rows[name] = rows
+        return rows
+
     def _level(self, entry: Entry) -> Level:
-        lvl = self._rows.get(entry.task)
-        if lvl is None:
-            task = self.tasks[entry.task]
-            lvl = task.rows(self.robot, self._t).level(entry.task)
-            self._rows[entry.task] = lvl
+        key = entry.task if not entry.rows else f"{entry.task}|{entry.rows}"
+        lvl = self._rows.get(key)
+        if lvl is not None:
+            return lvl
+        if entry.task == AVOID:
+            lvl = self._avoid_level
+        elif entry.rows:
+            rows = self._task_rows_of(entry.task)
+            sa = self.singularity[entry.task]
+            if np.any(rows.lower != rows.upper):
+                raise ValueError(f"singularity avoidance needs an equality task; {entry.task!r} "
+                                 "has inequality rows")
+            J, b = sa.split(rows.J, rows.lower - rows.Jdqd)
+            if entry.rows == "ns":
+                J, b = J[: sa.n_kept], b[: sa.n_kept]
+            lvl = Level(J, b, b.copy(), key)
+        else:
+            lvl = self._task_rows_of(entry.task).level(entry.task)
+        self._rows[key] = lvl
         return lvl
 
     def _hard(self) -> Level | None:
+        """Torque limits as hard rows on q̈: ``-τ_max - h <= M q̈ <= τ_max - h``."""
         if not self.torque_limits:
             return None
         r = self.robot
         return Level(r.M, -r.limits.tau_max - r.h, r.limits.tau_max - r.h, "torque_limits")
+
+    def _avoidance_rows(self, t: float) -> list[tuple[object, AvoidanceRow]]:
+        rows = []
+        for src in self.avoidance:
+            rows.extend((src, r) for r in src.rows(self.robot, t))
+        present = {r.key for _, r in rows}
+        for key in sorted(present - self._avoid_present):
+            self.events.append(Event(t, "task_inserted", key))
+        for key in sorted(self._avoid_present - present):
+            self.events.append(Event(t, "task_removed", key))
+        self._avoid_present = present
+        if rows:
+            A = np.array([r.J for _, r in rows])
+            jd = np.array([r.Jdqd for _, r in rows])
+            lo = np.array([r.lower for _, r in rows]) - jd
+            hi = np.array([r.upper for _, r in rows]) - jd
+            self._avoid_level = Level(A, lo, hi, AVOID)
+        else:
+            self._avoid_level = None
+        return rows
+
+    def _specs(self, s: float, group_beta: tuple[float, ...],
+               split: dict[str, tuple[int, int, float]]) -> tuple[str, Spec, Spec | None, Spec | None]:
+        """The cascade(s) of this tick: (mode, main spec, old spec, new spec)."""
+        def wrap(spec: Spec) -> Spec:
+            spec = split_spec(spec, split)
+            return with_group(AVOID, group_beta, spec, spec)
+
+        run = self._running
+        if run is None:
+            return "plain", wrap(plain_spec(self.stack)), None, None
+        plan = run.plan
+        old, new = plain_spec(plan.old), plain_spec(plan.new)
+        if run.request.strategy == "interpolate":
+            return "interpolate", wrap(new), wrap(old), wrap(new)
+        # continuous: the group level is offset by the blended cascade without it, while the
+        # blended tasks are offset by the old/new stacks *with* it (exact endpoints, see docs).
+        inner = split_spec(blended_spec(plan, s, split_spec(old, split), split_spec(new, split)), split)
+        body = split_spec(blended_spec(plan, s, wrap(old), wrap(new)), split)
+        return "blend", with_group(AVOID, group_beta, inner, body), None, None
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> ControlOutput:
         """One control tick at time t from the measured joint state."""
@@ -249,28 +342,41 @@ class Controller:
                 if task.name in self.stack:
                     task.start(robot, t)
             self._started = True
+            self._t_start = t
         self._t = t
         self._rows = {}
+        self._task_rows = {}
         s = self._advance_transitions(t)
+        avoid = self._avoidance_rows(t)
+        ramp = 1.0
+        if self.startup_ramp > 0.0 and t - self._t_start < self.startup_ramp:
+            u = (t - self._t_start) / self.startup_ramp
+            ramp = u * u * (3.0 - 2.0 * u)
+        group_beta = tuple(r.beta * ramp for _, r in avoid)
+        in_use = set(self.stack) | (set(self._running.plan.order) if self._running else set())
+        split: dict[str, tuple[int, int, float]] = {}
+        for name, sa in self.singularity.items():
+            if name in in_use:
+                beta = sa.update(self._task_rows_of(name).J)
+                if sa.active:
+                    split[name] = (sa.n_kept, sa.directions, beta)
+        mode, spec, old_spec, new_spec = self._specs(s, group_beta, split)
         cs = CascadeSolver(self.hqp, self._hard(), self._level)
-        betas: dict[str, float] = {}
         run = self._running
-        if run is None:
-            state = cs.solve(plain_spec(self.stack), "main")
-            qdd = state.x
-            betas = {name: 1.0 for name in self.stack}
+        if mode == "interpolate":
+            old = cs.solve(old_spec, "old")
+            new = cs.solve(new_spec, "new")
+            state = old if not old.ok else new
+            qdd = (1.0 - s) * old.x + s * new.x
         else:
-            plan = run.plan
-            strategy = run.request.strategy
-            betas = plan.betas(s)
-            if strategy == "continuous":
-                state = cs.solve(blended_spec(plan, s), "blend")
-                qdd = state.x
-            else:  # interpolate (abrupt has zero duration and never gets here)
-                old = cs.solve(plain_spec(plan.old), "old")
-                new = cs.solve(plain_spec(plan.new), "new")
-                state = old if not old.ok else new
-                qdd = (1.0 - s) * old.x + s * new.x
+            state = cs.solve(spec, "main" if mode == "plain" else "blend")
+            qdd = state.x
+        betas = run.plan.betas(s) if run is not None else {name: 1.0 for name in self.stack}
+        for src in self.avoidance:
+            bs = [r.beta for o, r in avoid if o is src]
+            betas[src.name] = max(bs) if bs else 0.0
+        for name, sa in self.singularity.items():
+            betas[f"{name}:singular"] = sa.beta
         self.last_state = state
         fallback = not state.ok or not np.all(np.isfinite(qdd))
         if fallback:
@@ -285,11 +391,16 @@ class Controller:
                 # so the drive does not report it as saturation.
                 np.clip(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
             status = HQPStatus.SOLVED
-        errors = {name: self.tasks[name].error_norm for name in self._rows}
+        errors = {name: self.tasks[name].error_norm for name in self._task_rows}
+        dmin = float("nan")
+        for src in self.avoidance:
+            if hasattr(src, "min_distance"):
+                dmin = src.min_distance if np.isnan(dmin) else min(dmin, src.min_distance)
         return ControlOutput(
             tau=tau, qdd=qdd, status=status, n_qp=cs.n_qp, n_backend_qp=cs.n_backend_qp,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,
             in_transition=run is not None, fallback=fallback, message=state.message,
+            min_obstacle_distance=dmin, avoidance_rows=tuple(r.key for _, r in avoid),
         )
 
 

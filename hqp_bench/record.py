@@ -20,8 +20,9 @@ arrays directly (fixed layouts, vectorised over a batch of ticks), not through
 ``mcap_ros2``'s per-message encoder, and :func:`load` decodes them the same way.
 
 Writing never happens inside the control step: :class:`McapRecorder` takes rows of a
-:class:`~hqp_bench.trace.Trace` in batches (``write_ticks``), optionally on a writer thread,
-and is a context manager whose exit always finishes the file, so an interrupted run
+:class:`~hqp_bench.trace.Trace` in batches (``write_ticks``, waited for or queued), writes
+them on its own thread (so a signal can never interrupt a half-written record), and is a
+context manager whose exit always finishes the file, so an interrupted run
 (KeyboardInterrupt, an exception, a signal turned into an exception by the caller) still
 leaves a complete, indexed MCAP up to the last batch written. Nothing here installs signal
 handlers. See docs/recording.md.
@@ -34,13 +35,11 @@ import datetime as _dt
 import io
 import json
 import math
-import queue
 import struct
 import subprocess
 import sys
-import threading
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -48,7 +47,7 @@ from hqp_bench.controller import Event
 from hqp_bench.trace import Trace
 
 __all__ = [
-    "write_mcap", "McapRecorder", "recording", "load", "run_metadata",
+    "write_mcap", "McapRecorder", "recording", "load", "run_metadata", "provenance",
     "TOPIC_JOINT_STATES", "TOPIC_STATUS", "TOPIC_EVENTS", "TOPIC_EE_POSE", "TOPIC_EE_TARGET",
     "SCHEMAS",
 ]
@@ -165,7 +164,7 @@ class _Layout:
 
     def __init__(self) -> None:
         self.buf = bytearray(b"\x00\x01\x00\x00")  # CDR_LE encapsulation
-        self.slots: dict[str, tuple[int, np.dtype, int]] = {}
+        self.slots: dict[str, tuple[int, np.dtype, int, bool]] = {}  # offset, dtype, count, seq
 
     def _align(self, n: int) -> None:
         pad = (-(len(self.buf) - 4)) % n
@@ -174,7 +173,7 @@ class _Layout:
     def _prim(self, fmt: str, size: int, value: Any, slot: str | None, dtype: str) -> None:
         self._align(size)
         if slot is not None:
-            self.slots[slot] = (len(self.buf), np.dtype(dtype), 1)
+            self.slots[slot] = (len(self.buf), np.dtype(dtype), 1, False)
         self.buf += struct.pack("<" + fmt, value)
 
     def u8(self, value: int = 0, slot: str | None = None) -> None:
@@ -203,7 +202,7 @@ class _Layout:
         self.u32(count)
         if count:
             self._align(8)
-        self.slots[slot] = (len(self.buf), np.dtype("<f8"), count)
+        self.slots[slot] = (len(self.buf), np.dtype("<f8"), count, True)
         self.buf += b"\x00" * (8 * count)
 
     def header(self, frame_id: str = FRAME_ID) -> None:
@@ -217,10 +216,10 @@ class _Layout:
 
     # -- batch encode / decode
     def fill(self, n: int, values: dict[str, np.ndarray]) -> np.ndarray:
-        """``n`` messages as an ``(n, size)`` uint8 array; ``values[slot]`` is (n,) or (n, count)."""
+        """``n`` messages as an ``(n, size)`` uint8 array; ``values[slot]``: (n,) or (n, count)."""
         out = np.empty((n, self.size), dtype=np.uint8)
         out[:] = np.frombuffer(bytes(self.buf), dtype=np.uint8)
-        for name, (off, dt, count) in self.slots.items():
+        for name, (off, dt, count, _) in self.slots.items():
             if count == 0:
                 continue
             v = np.ascontiguousarray(np.asarray(values[name]).reshape(n, count), dtype=dt)
@@ -229,14 +228,10 @@ class _Layout:
 
     def extract(self, rows: np.ndarray, name: str) -> np.ndarray:
         """Slot ``name`` of an ``(n, size)`` uint8 array: (n,) or (n, count)."""
-        off, dt, count = self.slots[name]
+        off, dt, count, seq = self.slots[name]
         raw = np.ascontiguousarray(rows[:, off:off + dt.itemsize * count])
-        vals = raw.view(dt).reshape(len(rows), count)
-        return vals[:, 0].astype(dt.newbyteorder("=")) if count == 1 and name not in _SEQ_SLOTS \
-            else vals.astype(dt.newbyteorder("="))
-
-
-_SEQ_SLOTS = {"position", "velocity", "effort", "activation", "task_error", "effort_applied"}
+        vals = raw.view(dt).reshape(len(rows), count).astype(dt.newbyteorder("="))
+        return vals if seq else vals[:, 0]
 
 
 def _joint_state_layout(names: Sequence[str]) -> _Layout:
@@ -309,7 +304,11 @@ def _jsonable(x: Any) -> Any:
 
 
 def _git_commit() -> str:
+    """``git rev-parse HEAD`` of the source checkout (``-dirty`` if tracked files changed);
+    "" when not run from a checkout or git is unavailable. Never raises."""
     root = Path(__file__).resolve().parents[1]
+    if not (root / "pyproject.toml").is_file():  # an installed copy: no checkout of ours
+        return ""
     try:
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
                              text=True, timeout=2.0, check=False)
@@ -339,15 +338,9 @@ _RESERVED = {"format", "hqp_bench_version", "git_commit", "mujoco_version", "pro
              "meta_encoding"}
 
 
-def run_metadata(joint_names: Sequence[str], task_names: Sequence[str], dt: float,
-                 meta: dict | None = None) -> dict[str, str]:
-    """The ``hqp_bench`` MCAP metadata record: provenance, the run's layout and ``meta``.
-
-    ``meta`` values are stored as-is when they are strings (so a scenario's YAML text reads
-    naturally in Foxglove/Rerun) and as JSON otherwise; ``meta_encoding`` says which, so
-    :func:`load` gives the dict back. Keys that clash with the record's own get a ``meta.``
-    prefix.
-    """
+def provenance() -> dict[str, str]:
+    """Versions, git commit, command line and creation time (the fixed part of the
+    ``hqp_bench`` metadata record; computed once, when a recorder is created)."""
     import hqp_bench
 
     try:
@@ -356,7 +349,7 @@ def run_metadata(joint_names: Sequence[str], task_names: Sequence[str], dt: floa
         mj_version = mujoco.__version__
     except Exception:  # noqa: BLE001
         mj_version = ""
-    rec = {
+    return {
         "format": FORMAT,
         "hqp_bench_version": getattr(hqp_bench, "__version__", ""),
         "git_commit": _git_commit(),
@@ -365,10 +358,24 @@ def run_metadata(joint_names: Sequence[str], task_names: Sequence[str], dt: floa
         "python_version": sys.version.split()[0],
         "command_line": json.dumps(list(sys.argv)),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def run_metadata(joint_names: Sequence[str], task_names: Sequence[str], dt: float,
+                 meta: dict | None = None, prov: dict[str, str] | None = None) -> dict[str, str]:
+    """The ``hqp_bench`` MCAP metadata record: provenance, the run's layout and ``meta``.
+
+    ``meta`` values are stored as-is when they are strings (so a scenario's YAML text reads
+    naturally in Foxglove/Rerun) and as JSON otherwise; ``meta_encoding`` says which, so
+    :func:`load` gives the dict back. Keys that clash with the record's own get a ``meta.``
+    prefix.
+    """
+    rec = dict(prov if prov is not None else provenance())
+    rec.update({
         "joint_names": json.dumps(list(joint_names)),
         "task_names": json.dumps(list(task_names)),
         "dt": repr(float(dt)),
-    }
+    })
     encoding: dict[str, list[str]] = {}
     for key, value in (meta or {}).items():
         key = str(key)
@@ -406,11 +413,18 @@ def _meta_from_record(rec: dict[str, str]) -> dict:
 class McapRecorder:
     """Writes the rows of a :class:`Trace` to one MCAP file, batch by batch.
 
-    Feed it from the run loop between ticks (``write_ticks(trace)`` every N ticks writes the
-    rows not yet written; about 20 µs a tick, so every 200 ticks is a ~4 ms pause between two
-    control steps, never inside one) or pass ``background=True`` to do the encoding and
-    compression on a writer thread (``write_ticks`` then only enqueues the row range; note the
-    thread shares the GIL with the loop, which shows up as jitter in measured solve times).
+    Feed it from the run loop between ticks: ``write_ticks(trace)`` every N ticks writes the
+    rows not yet written, 15-20 µs a tick, so every 200 ticks is a pause of ~3 ms (rarely tens
+    of ms, when a chunk is compressed) between two control steps, never inside one. With
+    ``background=True`` ``write_ticks`` only queues the row range and returns at once (the
+    encoding then competes with the loop for the GIL, which shows up as jitter in measured
+    solve times; the default keeps the loop waiting, so its timing is untouched).
+
+    All writing happens on one private writer thread, even in the default (waiting) mode:
+    Python raises the exceptions of signal handlers (KeyboardInterrupt for Ctrl-C, whatever
+    the runner's SIGTERM handler raises) only in the main thread, so a signal can never cut a
+    message record in half. One that arrives during ``write_ticks`` or :meth:`finish` is held
+    back until that call's work is in the file, then re-raised.
 
     Rows ``[start, stop)`` must be complete when written (in ``sim.run`` a row is complete
     once the tick's kinematic diagnostics are stored, i.e. after the ``trace.record`` call
@@ -421,14 +435,19 @@ class McapRecorder:
 
     def __init__(self, path: str | Path, meta: dict | None = None, *, background: bool = False,
                  chunk_size: int = 1 << 20, compression: str = "zstd") -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
         from mcap.writer import CompressionType, Writer
 
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}.get(compression)
+        if comp is None:
+            raise ValueError(f"compression must be zstd, lz4 or none, not {compression!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._meta = dict(meta or {})
+        self._provenance = provenance()  # git etc. now, not during the first batch
         self._file = open(self.path, "wb")
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}[compression]
         try:
             self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
             self._writer.start(profile="ros2", library=f"hqp_bench {_pkg_version()}")
@@ -439,28 +458,25 @@ class McapRecorder:
         except BaseException:
             self._file.close()
             raise
-        self._lock = threading.Lock()
+        self.background = background
         self._wrote_meta = False
         self._layout_key: tuple | None = None
         self._js_layout: _Layout | None = None
         self._pose_layout = _pose_layout()
         self._status_layouts: dict[tuple, _Layout] = {}
-        self.ticks_written = 0
+        self.ticks_written = 0  # rows handed to the recorder (queued or written)
+        self._rows_done = 0  # rows encoded into the file (writer thread)
         self.events_written = 0
         self.finished = False
         self._trace: Trace | None = None
         self._last_t = -math.inf
-        self._error: BaseException | None = None
-        self._queue: queue.Queue | None = None
-        self._thread: threading.Thread | None = None
-        if background:
-            self._queue = queue.Queue()
-            self._thread = threading.Thread(target=self._worker, name="mcap-writer", daemon=True)
-            self._thread.start()
+        self._pending: list = []  # futures of background batches not yet checked
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-writer")
 
     @classmethod
     def for_trace(cls, path: str | Path, trace: Trace, meta: dict | None = None,
                   **kw: Any) -> "McapRecorder":
+        """A recorder whose metadata holds ``trace.meta`` updated with ``meta``."""
         merged = dict(trace.meta)
         merged.update(meta or {})
         return cls(path, merged, **kw)
@@ -479,94 +495,89 @@ class McapRecorder:
                     events: Sequence[Event] | None = None) -> int:
         """Write rows ``[start, stop)`` of ``trace`` (default: from the first row not yet
         written to ``trace.n_ticks``) and the ``events`` (default ``trace.events``) not yet
-        written whose time is not after the last row. Returns the number of rows queued."""
+        written whose time is not after the last row. Returns the number of rows."""
         if self.finished:
             raise RuntimeError(f"recorder for {self.path} is already finished")
-        self._raise_worker_error()
+        self._check_pending()
         start = self.ticks_written if start is None else int(start)
         stop = trace.n_ticks if stop is None else int(stop)
         if stop <= start:
             return 0
-        if self._queue is not None:
-            self._queue.put((trace, start, stop, None if events is None else list(events)))
-            self.ticks_written = stop  # rows handed over
-            return stop - start
-        self._write(trace, start, stop, events)
+        ev = None if events is None else list(events)
+        fut = self._pool.submit(self._write, trace, start, stop, ev)
+        self.ticks_written = max(self.ticks_written, stop)
+        if self.background:
+            self._pending.append(fut)
+        else:
+            _wait(fut)
         return stop - start
 
     def write_events(self, events: Sequence[Event]) -> None:
         """Write the events of ``events`` (an append-only list) not yet written."""
-        with self._lock:
-            self._write_events(events, upto=math.inf)
+        if self.finished:
+            raise RuntimeError(f"recorder for {self.path} is already finished")
+        _wait(self._pool.submit(self._write_events, list(events), math.inf))
 
     def finish(self, trace: Trace | None = None, *, interrupted: bool | None = None,
                error: str | None = None) -> None:
-        """Write whatever is pending (and the remaining rows/events of ``trace`` if given), the
-        run summary record, the MCAP summary and footer; close the file. Idempotent."""
+        """Write what is pending (and the remaining rows and events of ``trace`` if given),
+        the ``hqp_bench.run`` record, the MCAP summary and footer; close the file. Idempotent.
+        Raises the error of a failed background batch (the file is finished anyway)."""
         if self.finished:
             return
-        worker_error = None
+        self.finished = True
         try:
-            if self._thread is not None:
-                self._queue.put(None)
-                self._thread.join()
-            worker_error = self._error
-            if worker_error is None:
+            _wait(self._pool.submit(self._finish, trace, interrupted, error))
+        finally:
+            self._pool.shutdown(wait=True)
+            if not self._file.closed:
+                self._file.close()
+        self._check_pending()
+
+    # -- internals (all run on the writer thread)
+    def _check_pending(self) -> None:
+        done = [f for f in self._pending if f.done()]
+        self._pending = [f for f in self._pending if not f.done()]
+        for f in done:
+            exc = f.exception()
+            if exc is not None:
+                self._pending = []
+                raise RuntimeError(f"writing {self.path} failed in the background") from exc
+
+    def _finish(self, trace: Trace | None, interrupted: bool | None, error: str | None) -> None:
+        failed = [f.exception() for f in self._pending if f.exception() is not None]
+        try:
+            if not failed:
                 if trace is not None:
-                    done = max(self.ticks_written, self._rows_done)
-                    if trace.n_ticks > done:
-                        self._write(trace, done, trace.n_ticks, None)
+                    if trace.n_ticks > self._rows_done:
+                        self._write(trace, self._rows_done, trace.n_ticks, None)
                     self._write_events(trace.events, upto=math.inf)
                 elif self._trace is not None:
                     self._write_events(self._trace.events, upto=self._last_t)
-            trace = trace if trace is not None else self._trace
+        finally:
+            tr = trace if trace is not None else self._trace
             if not self._wrote_meta:
-                names = (trace.joint_names, trace.task_names, trace.dt) if trace else ([], [], 0.0)
+                names = (tr.joint_names, tr.task_names, tr.dt) if tr is not None else ([], [], 0.0)
                 self._write_meta(*names)
             run = {
                 "n_ticks": str(self._rows_done),
                 "n_events": str(self.events_written),
                 "interrupted": json.dumps(bool(interrupted if interrupted is not None
-                                               else getattr(trace, "interrupted", False))),
-                "error": error if error is not None else getattr(trace, "error", ""),
-                "stacks": json.dumps([list(s) for s in trace.stacks] if trace else []),
+                                               else getattr(tr, "interrupted", False))),
+                "error": error if error is not None else getattr(tr, "error", ""),
+                "stacks": json.dumps([list(x) for x in tr.stacks] if tr is not None else []),
                 "finished_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             }
-            if worker_error is not None:
+            if failed:
                 run["error"] = (run["error"] + "; " if run["error"] else "") + \
-                    f"writer thread failed: {worker_error!r}"
+                    f"a batch failed to be written: {failed[0]!r}"
             self._writer.add_metadata(RUN_METADATA_NAME, run)
             self._writer.finish()
-        finally:
-            self.finished = True
             self._file.close()
-        if worker_error is not None:
-            raise RuntimeError(f"MCAP writer thread failed for {self.path}") from worker_error
-
-    # -- internals
-    _rows_done = 0  # rows actually encoded into the file
-
-    def _worker(self) -> None:
-        assert self._queue is not None
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            if self._error is not None:
-                continue
-            trace, start, stop, events = item
-            try:
-                self._write(trace, start, stop, events)
-            except BaseException as exc:  # noqa: BLE001 - reported by finish()
-                self._error = exc
-
-    def _raise_worker_error(self) -> None:
-        if self._error is not None:
-            raise RuntimeError(f"MCAP writer thread failed for {self.path}") from self._error
 
     def _write_meta(self, joint_names, task_names, dt) -> None:
-        self._writer.add_metadata(METADATA_NAME,
-                                  run_metadata(joint_names, task_names, dt, self._meta))
+        self._writer.add_metadata(METADATA_NAME, run_metadata(joint_names, task_names, dt,
+                                                              self._meta, self._provenance))
         self._wrote_meta = True
 
     def _write_events(self, events: Sequence[Event], upto: float) -> None:
@@ -582,18 +593,21 @@ class McapRecorder:
             self.events_written += 1
 
     def _write(self, trace: Trace, start: int, stop: int, events: Sequence[Event] | None) -> None:
-        with self._lock:
-            self._trace = trace
-            if not self._wrote_meta:
-                merged = dict(trace.meta)
-                merged.update(self._meta)
-                self._meta = merged
-                self._write_meta(trace.joint_names, trace.task_names, trace.dt)
-            self._encode_and_add(trace, start, stop)
-            self._rows_done = max(self._rows_done, stop)
-            if self._queue is None:
-                self.ticks_written = max(self.ticks_written, stop)
-            self._write_events(trace.events if events is None else events, upto=self._last_t)
+        self._trace = trace
+        if not self._wrote_meta:
+            merged = dict(trace.meta)
+            merged.update(self._meta)
+            self._meta = merged
+            self._write_meta(trace.joint_names, trace.task_names, trace.dt)
+        if start > self._rows_done:
+            raise ValueError(f"{self.path}: rows {self._rows_done}..{start - 1} were never "
+                             f"written; batches must follow each other")
+        start = self._rows_done  # rows already in the file are not written twice
+        if stop <= start:
+            return
+        self._encode_and_add(trace, start, stop)
+        self._rows_done = max(self._rows_done, stop)
+        self._write_events(trace.events if events is None else events, upto=self._last_t)
 
     def _encode_and_add(self, tr: Trace, a: int, b: int) -> None:
         n = b - a
@@ -702,6 +716,25 @@ class McapRecorder:
             for j, i in enumerate(rows.tolist()):
                 out[i] = blob[j * size:(j + 1) * size]
         return out
+
+
+def _wait(fut) -> Any:
+    """The result of a writer-thread future. An exception raised in this (main) thread while
+    waiting, i.e. by a signal handler, is held back until the work is done, then re-raised."""
+    held: BaseException | None = None
+    while True:
+        try:
+            result = fut.result()
+            break
+        except BaseException as exc:  # noqa: BLE001
+            if fut.done():  # the work itself failed
+                if held is not None:
+                    raise held from exc
+                raise
+            held = exc if held is None else held
+    if held is not None:
+        raise held
+    return result
 
 
 def _pkg_version() -> str:

@@ -34,7 +34,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     """
     n_ticks = int(round(duration / plant.dt))
     robot = controller.robot
-    trace = Trace(joint_names=list(robot.joint_names), task_names=list(controller.tasks),
+    trace = Trace(joint_names=list(robot.joint_names), task_names=controller.diagnostic_names,
                   capacity=n_ticks, dt=plant.dt)
     ee = controller.tasks.get(ee_task) if ee_task else None
     saturated = getattr(plant, "saturated", None)
@@ -49,6 +49,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
             trace.record(i, state.t, state.q, state.qd, out,
                          applied if applied is not None else out.tau,
                          bool(saturated.any()) if saturated is not None else False)
+            trace.min_obstacle_distance[i] = out.min_obstacle_distance
             # Kinematic diagnostics from the controller's model (already at the measured state).
             sid = robot.site_id(ee_site)
             trace.ee_pos[i] = robot.data.site_xpos[sid]

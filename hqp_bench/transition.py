@@ -19,7 +19,7 @@ The blended rows of a task with bounds ``[l, u]`` on ``J q̈`` (after ``J̇q̇``
     β l + (1-β) J q̈_ref  <=  J q̈  <=  β u + (1-β) J q̈_ref
 
 with ``q̈_ref`` the solution of the offset cascade: at β = 1 the task is itself, at β = 0 it is
-pinned to the value it has in ``q̈_ref``.
+pinned to the value it has in ``q̈_ref`` (an infinite bound stays infinite).
 """
 
 from __future__ import annotations
@@ -193,9 +193,15 @@ def plain_spec(names: Sequence[str]) -> Spec:
     return tuple(Entry(n) for n in names)
 
 
-def blended_spec(plan: TransitionPlan, s: float) -> Spec:
-    """The blended cascade of a plan at profile value s (eqs. 11, 13-17)."""
-    old, new = plain_spec(plan.old), plain_spec(plan.new)
+def blended_spec(plan: TransitionPlan, s: float, old: Spec | None = None,
+                 new: Spec | None = None) -> Spec:
+    """The blended cascade of a plan at profile value s (eqs. 11, 13-17).
+
+    ``old``/``new`` are the cascades whose solutions the arriving/departing tasks are offset by
+    (default: the plain old and new stacks).
+    """
+    old = plain_spec(plan.old) if old is None else old
+    new = plain_spec(plan.new) if new is None else new
     betas = plan.betas(s)
     out = []
     for name in plan.order:
@@ -209,19 +215,63 @@ def blended_spec(plan: TransitionPlan, s: float) -> Spec:
     return tuple(out)
 
 
+def split_spec(spec: Spec, split: Mapping[str, tuple[int, int, float]]) -> Spec:
+    """Apply the singular split (eqs. 20-22) to the plain entries of ``spec`` (recursively).
+
+    ``split[task] = (n_kept, n_singular, β_s)``: the task's level becomes its rotated rows
+    ``Qᵀ J`` with the singular ones blended out towards the stack without them (eq. 11, β_s
+    falling); at β_s = 0 only the kept rows remain.
+    """
+    if not split:
+        return spec
+
+    def visit(e: Entry) -> Entry:
+        return e if e.offset is None else Entry(e.task, e.beta, split_spec(e.offset, split), e.rows)
+
+    ns = tuple(Entry(e.task, rows="ns") if (e.plain and e.rows == "" and e.task in split)
+               else visit(e) for e in spec)
+    out = []
+    for e in spec:
+        if e.plain and e.rows == "" and e.task in split:
+            kept, sing, beta = split[e.task]
+            if beta <= 0.0:
+                out.append(Entry(e.task, rows="ns"))
+            else:
+                out.append(Entry(e.task, (1.0,) * kept + (beta,) * sing, ns, "split"))
+        else:
+            out.append(visit(e))
+    return tuple(out)
+
+
+def with_group(group: str, beta: tuple[float, ...], reference: Spec, body: Spec) -> Spec:
+    """Put the avoidance level ``group`` on top of ``body`` (eq. 11, per-row β).
+
+    Rows with β < 1 are offset by the solution of ``reference`` (the same stack without the
+    group level); a fully active group needs no offset.
+    """
+    if not beta:
+        return body
+    if all(b >= 1.0 for b in beta):
+        return (Entry(group),) + body
+    return (Entry(group, beta, reference),) + body
+
+
 def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Level:
     """Eq. (11): ``β l + (1-β) J x_ref <= J x <= β u + (1-β) J x_ref`` (per-row β allowed).
 
-    Infinite bounds stay infinite while β > 0; at β = 0 the row is pinned to ``J x_ref``.
+    An infinite bound stays infinite for every β, also β = 0: a one-sided row blends only its
+    finite side, so at β = 0 it reads ``J x >= J x_ref`` (satisfied by the reference solution)
+    rather than an equality. Both endpoints stay exact (the reference solution is feasible and
+    optimal either way), and a one-sided row that enters or leaves at β = 0 while other blended
+    rows are active does not pin anything.
     """
     beta = np.broadcast_to(np.asarray(beta, dtype=float), (level.m,))
     ref = level.A @ x_ref
     with np.errstate(invalid="ignore"):
         lo = beta * level.lower + (1.0 - beta) * ref
         hi = beta * level.upper + (1.0 - beta) * ref
-    zero = beta == 0.0
-    lo = np.where(zero, ref, np.where(np.isneginf(level.lower), -np.inf, lo))
-    hi = np.where(zero, ref, np.where(np.isposinf(level.upper), np.inf, hi))
+    lo = np.where(np.isneginf(level.lower), -np.inf, lo)
+    hi = np.where(np.isposinf(level.upper), np.inf, hi)
     return Level(level.A, lo, hi, level.name)
 
 
@@ -292,6 +342,7 @@ def _offset_slot(slot: str, entry: Entry) -> str:
 
 __all__ = [
     "Activation", "smoothstep", "tanh_sigmoid", "PROFILES", "STRATEGIES", "TransitionPlan",
-    "Entry", "Spec", "plain_spec", "blended_spec", "blend_level", "CascadeSolver",
+    "Entry", "Spec", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level",
+    "CascadeSolver",
     "KEEP", "ARRIVE", "DEPART", "HQPSolution", "HQPStatus",
 ]

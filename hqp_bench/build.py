@@ -1,0 +1,145 @@
+"""Turn a validated :class:`~hqp_bench.scenario.Scenario` into a plant and a controller.
+
+``build(scenario)`` compiles the model with the scenario's obstacles, creates the plant at the
+initial configuration, the controller's model, the tasks, the avoidance sources, the controller
+with the initial stack, and queues every event as a controller request in order.
+``build(scenario, abrupt=True)`` is the paper's "without transition" variant of the same
+experiment: every event uses the ``abrupt`` strategy and every avoidance source its abrupt
+variant (rows inserted with β = 1 as soon as they are present).
+
+The plant options of the scenario (``scenario.plant``: noise, delay, friction, pushes) are not
+applied here; they are kept on the scenario for the plant that implements them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from hqp_bench.controller import Controller, TransitionRequest
+from hqp_bench.plant import MujocoPlant
+from hqp_bench.robot import RobotModel
+from hqp_bench.scenario import Scenario
+from hqp_bench.tasks import FrameTask, JointTask, PostureTask
+from hqp_bench.tasks.joint_limit import JointLimitAvoidance
+from hqp_bench.tasks.obstacle import ObstacleAvoidance
+from hqp_bench.tasks.singularity import SingularityAvoidance
+from hqp_bench.trajectory import Ellipse, Hold, Quintic, Trajectory
+
+
+@dataclass
+class Built:
+    """Everything a run needs, made from one scenario."""
+
+    plant: MujocoPlant
+    controller: Controller
+    duration: float
+    ee_task: str | None  # the first frame task (for the trace's EE diagnostics), or None
+    model: mujoco.MjModel  # compiled, obstacles included (the plant's model)
+    soft_limits: tuple[np.ndarray, np.ndarray] | None  # (q_min, q_max) of joint-limit avoidance
+    obstacles: list[str]  # obstacle geom names
+    scenario: Scenario
+    robot: RobotModel
+    requests: list[TransitionRequest] = field(default_factory=list)  # the queued events, in order
+    abrupt: bool = False
+
+
+def _trajectory(spec, dim: int, degrees_ok: bool) -> Trajectory:
+    if spec.type == "hold":
+        return Hold(dim)
+    if spec.type in ("quintic", "line"):
+        off = np.radians(spec.offset_deg) if spec.offset_deg is not None else np.asarray(spec.offset, float)
+        return Quintic(off, spec.start, spec.duration)
+    u = np.asarray(spec.u, float)
+    v = np.asarray(spec.v, float)
+    return Ellipse(spec.a, spec.b, u / np.linalg.norm(u), v / np.linalg.norm(v), spec.period,
+                   spec.start, spec.ramp)
+
+
+def _target(spec) -> np.ndarray | None:
+    if spec.target is not None:
+        return np.asarray(spec.target, float)
+    if spec.target_deg is not None:
+        return np.radians(spec.target_deg)
+    return None
+
+
+def make_task(scenario: Scenario, spec, n: int):
+    """The runtime task of one task spec."""
+    if spec.type == "frame":
+        return FrameTask(spec.name, site=spec.site, kp=spec.kp, kd=spec.kd,
+                         trajectory=_trajectory(spec.trajectory, 3, False),
+                         position_only=spec.position_only)
+    if spec.type == "posture":
+        return PostureTask(spec.name, n=n, kp=spec.kp, kd=spec.kd,
+                           trajectory=_trajectory(spec.trajectory, n, True), target=_target(spec))
+    joints = [scenario.joint_index(j) for j in spec.joints]
+    return JointTask(spec.name, joints=joints, kp=spec.kp, kd=spec.kd,
+                     trajectory=_trajectory(spec.trajectory, len(joints), True), target=_target(spec))
+
+
+def build(scenario: Scenario, abrupt: bool = False) -> Built:
+    """Plant, controller (events queued) and metadata of a validated scenario."""
+    model = scenario.compile_model()
+    plant = MujocoPlant(model, q0=scenario.q0)
+    robot = RobotModel(model)
+    n = robot.n
+    tasks = [make_task(scenario, spec, n) for spec in scenario.tasks]
+
+    avoidance = []
+    soft = None
+    jl = scenario.avoidance.joint_limits
+    if jl is not None and jl.enabled:
+        q_min, q_max = robot.limits.q_min.copy(), robot.limits.q_max.copy()
+        for name, (lo, hi) in jl.soft_limits_deg.items():
+            j = scenario.joint_index(name)
+            q_min[j], q_max[j] = math.radians(lo), math.radians(hi)
+        soft = (q_min, q_max)
+        avoidance.append(JointLimitAvoidance(
+            q_min, q_max, buffer=math.radians(jl.buffer_deg), kp=jl.kp, kv=jl.kv,
+            default_accel=jl.default_accel, hysteresis=jl.hysteresis, abrupt=abrupt,
+            joint_names=robot.joint_names))
+    ob = scenario.avoidance.obstacles
+    if ob is not None and ob.enabled and scenario.obstacles:
+        avoidance.append(ObstacleAvoidance(
+            robot, scenario.obstacle_names, links=ob.links, d_ref=ob.d_ref, alpha=ob.alpha,
+            kp=ob.kp, kv=ob.kv, hysteresis=ob.hysteresis, abrupt=abrupt))
+    singularity = []
+    sg = scenario.avoidance.singularity
+    if sg is not None and sg.enabled:
+        singularity.append(SingularityAvoidance(sg.task, w_low=sg.w_low, w_high=sg.w_high,
+                                                directions=sg.directions, abrupt=abrupt,
+                                                hysteresis=sg.hysteresis))
+
+    cs = scenario.controller
+    default_strategy = "abrupt" if abrupt else cs.strategy
+    controller = Controller(robot, tasks, list(scenario.stack), backend=cs.backend,
+                            torque_limits=cs.torque_limits, strategy=default_strategy,
+                            avoidance=avoidance, singularity=singularity)
+    requests = []
+    for ev in scenario.events:
+        kw = dict(profile=ev.profile, strategy="abrupt" if abrupt else (ev.strategy or cs.strategy),
+                  label=ev.label)
+        kind = ev.kind
+        if kind == "stack":
+            req = controller.request(list(ev.stack), ev.t, ev.duration, **kw)
+        elif kind == "insert":
+            req = controller.insert(ev.insert, ev.level or 0, ev.t, ev.duration, **kw)
+        elif kind == "remove":
+            req = controller.remove(ev.remove, ev.t, ev.duration, **kw)
+        elif kind == "replace":
+            req = controller.replace(ev.replace, ev.with_, ev.t, ev.duration, **kw)
+        else:
+            req = controller.swap(ev.swap[0], ev.swap[1], ev.t, ev.duration, **kw)
+        requests.append(req)
+
+    ee_task = next((s.name for s in scenario.tasks if s.type == "frame"), None)
+    return Built(plant=plant, controller=controller, duration=scenario.duration, ee_task=ee_task,
+                 model=model, soft_limits=soft, obstacles=scenario.obstacle_names,
+                 scenario=scenario, robot=robot, requests=requests, abrupt=abrupt)
+
+
+__all__ = ["Built", "build", "make_task"]

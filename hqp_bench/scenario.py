@@ -1,0 +1,1325 @@
+"""Scenario files: the YAML description of one experiment, validated before anything runs.
+
+A scenario names the model, the initial configuration, the tasks, the initial stack, the timed
+stack changes (events), the state-driven avoidance tasks and the obstacles. Loading it
+(:func:`load_scenario`) parses the YAML with the line of every key, applies ``--set``
+overrides, validates the structure with pydantic (``extra="forbid"`` everywhere, strict types,
+finite numbers) and then the meaning against the model (names of tasks, joints, sites, geoms
+and bodies, the stack through every event, joint limits, obstacles clear of the arm at the
+start). Every problem is one :class:`ScenarioError` naming the file, the key path and the line::
+
+    scenarios/x.yaml:12: tasks[1].kp: must be >= 0 (got -3)
+
+:mod:`hqp_bench.build` turns a validated :class:`Scenario` into a plant and a controller.
+Full reference: ``docs/scenarios.md``.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import re
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import mujoco
+import numpy as np
+import yaml
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
+from pydantic_core import PydanticCustomError
+
+from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench.transition import PROFILES, STRATEGIES
+
+SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
+BACKENDS = ("proxsuite", "quadprog")
+RESERVED_TASK_NAMES = ("avoidance",)  # the controller's state-driven avoidance level
+MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
+EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
+_EPS = 1e-9  # s, tolerance of the event overlap test
+
+
+# ============================================================================ the error
+
+
+class ScenarioError(Exception):
+    """One readable problem of a scenario: ``file:line: [--set K=V: ]key: reason``.
+
+    ``path`` is the scenario file, ``key`` the key path (``tasks[1].trajectory.duration``,
+    ``""`` for the whole document), ``line`` the 1-based YAML line (``None`` when there is none,
+    e.g. a value that came from an override), ``reason`` one line, ``override`` the ``--set``
+    argument the problem comes from (or ``None``).
+    """
+
+    def __init__(self, path: str, key: str, line: int | None, reason: str,
+                 override: str | None = None) -> None:
+        self.path = str(path)
+        self.key = key
+        self.line = line
+        self.reason = reason
+        self.override = override
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        parts = [f"{self.path}:{self.line}" if self.line else self.path]
+        if self.override is not None:
+            parts.append(f"--set {self.override}")
+        if self.key:
+            parts.append(self.key)
+        parts.append(self.reason)
+        return ": ".join(parts)
+
+    def __reduce__(self):
+        return (type(self), (self.path, self.key, self.line, self.reason, self.override))
+
+
+Path_ = tuple  # a key path into the raw data: ("tasks", 1, "trajectory", "duration")
+
+
+def format_key(path: tuple) -> str:
+    """``("tasks", 1, "kp")`` -> ``tasks[1].kp``."""
+    out = ""
+    for p in path:
+        if isinstance(p, int) and not isinstance(p, bool):
+            out += f"[{p}]"
+        else:
+            out += ("." if out else "") + str(p)
+    return out
+
+
+def _show(value: Any, limit: int = 40) -> str:
+    """A short YAML-like rendering of an offending value for a message."""
+    if value is None:
+        s = "null"
+    elif isinstance(value, bool):
+        s = "true" if value else "false"
+    elif isinstance(value, str):
+        s = repr(value)
+    elif isinstance(value, float):
+        s = "nan" if math.isnan(value) else (".inf" if value == math.inf else
+                                               "-.inf" if value == -math.inf else f"{value:g}")
+    elif isinstance(value, int):
+        s = str(value)
+        if len(s) > 20:
+            s = f"{s[:8]}...({len(s)} digits)"
+    elif isinstance(value, dict):
+        s = "a mapping"
+    elif isinstance(value, list):
+        s = "[" + ", ".join(_show(v, limit) for v in value[:8]) + (", ...]" if len(value) > 8 else "]")
+    else:
+        s = repr(value)
+    return s if len(s) <= limit else s[: limit - 3] + "..."
+
+
+# ============================================================================ YAML with lines
+
+_MAP_TAG = "tag:yaml.org,2002:map"
+_SEQ_TAG = "tag:yaml.org,2002:seq"
+_MAX_NODES = 200_000  # guards against alias bombs
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader; :func:`_parse_yaml` builds the data itself to record lines."""
+
+
+def _parse_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
+    """Safe-load ``text``; also return the 1-based line of every mapping key / sequence item."""
+    lines: dict[tuple, int] = {(): 1}
+    try:
+        loader = _Loader(text)
+    except yaml.reader.ReaderError as exc:  # non-printable characters
+        line = text[: max(exc.position, 0)].count("\n") + 1
+        raise ScenarioError(source, "", line, f"YAML error: character #x{exc.character:04x} "
+                            "is not allowed") from None
+    count = [0]
+
+    def fail(node: yaml.Node, reason: str) -> ScenarioError:
+        return ScenarioError(source, "", node.start_mark.line + 1, reason)
+
+    def build(node: yaml.Node, path: tuple, active: frozenset) -> Any:
+        count[0] += 1
+        if count[0] > _MAX_NODES:
+            raise fail(node, f"document too large (more than {_MAX_NODES} nodes after aliases)")
+        if id(node) in active:
+            raise fail(node, "recursive YAML alias")
+        if isinstance(node, yaml.ScalarNode):
+            return loader.construct_object(node, deep=True)
+        active = active | {id(node)}
+        if isinstance(node, yaml.SequenceNode):
+            if node.tag != _SEQ_TAG:
+                raise fail(node, f"unsupported YAML tag {node.tag!r}")
+            out = []
+            for i, item in enumerate(node.value):
+                lines[path + (i,)] = item.start_mark.line + 1
+                out.append(build(item, path + (i,), active))
+            return out
+        if isinstance(node, yaml.MappingNode):
+            if node.tag != _MAP_TAG:
+                raise fail(node, f"unsupported YAML tag {node.tag!r}")
+            loader.flatten_mapping(node)  # merge keys (<<: *anchor)
+            out: dict = {}
+            first: dict = {}
+            for knode, vnode in node.value:
+                if not isinstance(knode, yaml.ScalarNode):
+                    raise fail(knode, "mapping keys must be plain scalars")
+                key = loader.construct_object(knode, deep=True)
+                try:
+                    hash(key)
+                except TypeError:
+                    raise fail(knode, "mapping keys must be plain scalars") from None
+                line = knode.start_mark.line + 1
+                if key in out:
+                    raise ScenarioError(source, format_key(path + (key,)), line,
+                                        f"duplicate key {_show(key)} (first on line {first[key]})")
+                first[key] = line
+                lines[path + (key,)] = line
+                out[key] = build(vnode, path + (key,), active)
+            return out
+        raise fail(node, f"unsupported YAML node {type(node).__name__}")
+
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None, lines
+        return build(node, (), frozenset()), lines
+    except ScenarioError:
+        raise
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        reason = " ".join(str(p) for p in (exc.context, exc.problem) if p) or "invalid YAML"
+        raise ScenarioError(source, "", mark.line + 1 if mark else None,
+                            f"YAML syntax error: {reason}") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(source, "", None, "YAML error: " + " ".join(str(exc).split())) from None
+    except (ValueError, OverflowError, RecursionError) as exc:  # e.g. bad timestamps, deep nesting
+        raise ScenarioError(source, "", None, f"YAML error: {type(exc).__name__}: {exc}") from None
+    finally:
+        loader.dispose()
+
+
+# ============================================================================ schema
+
+
+def _vec(n: int):
+    def check(v: list[float]) -> list[float]:
+        if len(v) != n:
+            raise PydanticCustomError("vector_length", "must have exactly {n} values (got {m})",
+                                      {"n": n, "m": len(v)})
+        return v
+    return AfterValidator(check)
+
+
+def _gain(v: Any) -> float | list[float]:
+    """A gain: a number or a list of numbers, finite and >= 0 (its length is checked later)."""
+    items = v if isinstance(v, list) else [v]
+    if isinstance(v, list) and not v:
+        raise PydanticCustomError("gain", "must be a number or a non-empty list of numbers")
+    for i, x in enumerate(items):
+        where = f"[{i}] " if isinstance(v, list) else ""
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise PydanticCustomError("gain", "{w}must be a number (got {got})",
+                                      {"w": where, "got": _show(x)})
+        try:
+            xf = float(x)
+        except OverflowError:
+            xf = math.inf
+        if not math.isfinite(xf):
+            raise PydanticCustomError("gain", "{w}must be a finite number (got {got})",
+                                      {"w": where, "got": _show(x)})
+        if xf < 0:
+            raise PydanticCustomError("gain", "{w}must be >= 0 (got {got})",
+                                      {"w": where, "got": _show(x)})
+    return [float(x) for x in v] if isinstance(v, list) else float(v)
+
+
+Gain = Annotated[Any, AfterValidator(_gain)]
+NonNeg = Annotated[float, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0)]
+Vec3 = Annotated[list[float], _vec(3)]
+Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
+                              validate_default=False)
+
+
+# ---------------------------------------------------------------- trajectories
+class HoldSpec(_Model):
+    """Stay at the start pose / configuration."""
+
+    type: Literal["hold"]
+
+
+class QuinticSpec(_Model):
+    """Minimum-jerk straight line from the start to ``offset`` over [start, start + duration]."""
+
+    type: Literal["quintic", "line"]
+    offset: list[float] | None = None  # m (frame tasks) or rad (joint tasks)
+    offset_deg: list[float] | None = None  # degrees, joint-space tasks only
+    start: NonNeg = 0.0
+    duration: Positive
+
+
+class EllipseSpec(_Model):
+    """offset(θ) = a (cos θ - 1) u + b sin θ v, θ ramping up to 2π/period over ``ramp`` s."""
+
+    type: Literal["ellipse"]
+    a: NonNeg
+    b: NonNeg
+    u: list[float] = [1.0, 0.0, 0.0]
+    v: list[float] = [0.0, 1.0, 0.0]
+    period: Positive
+    start: NonNeg = 0.0
+    ramp: NonNeg = 1.0
+
+
+TrajectorySpec = Annotated[Union[HoldSpec, QuinticSpec, EllipseSpec], Field(discriminator="type")]
+
+
+# ---------------------------------------------------------------- tasks
+class _TaskSpec(_Model):
+    name: Name
+    kp: Gain = 400.0  # hqp_bench.tasks default
+    kd: Gain | None = None  # None: 2 sqrt(kp) (critically damped)
+    trajectory: TrajectorySpec = HoldSpec(type="hold")
+
+
+class FrameTaskSpec(_TaskSpec):
+    """6-D (or 3-D, ``position_only``) world-frame pose of a site."""
+
+    type: Literal["frame"]
+    site: str = "ee"
+    position_only: bool = False
+
+
+class PostureTaskSpec(_TaskSpec):
+    """All joints (7-D on the Panda)."""
+
+    type: Literal["posture"]
+    target: list[float] | None = None  # rad; default: the configuration at start
+    target_deg: list[float] | None = None
+
+
+class JointsTaskSpec(_TaskSpec):
+    """A subset of joints, by name (``joint1`` .. ``joint7``)."""
+
+    type: Literal["joints"]
+    joints: Annotated[list[str], Field(min_length=1)]
+    target: list[float] | None = None
+    target_deg: list[float] | None = None
+
+
+TaskSpec = Annotated[Union[FrameTaskSpec, PostureTaskSpec, JointsTaskSpec], Field(discriminator="type")]
+
+
+# ---------------------------------------------------------------- events
+class EventSpec(_Model):
+    """One timed stack change: exactly one of stack / insert / remove / replace / swap."""
+
+    t: NonNeg
+    duration: NonNeg  # > 0 unless the strategy is abrupt (checked later)
+    profile: Literal[tuple(sorted(PROFILES))] = "smoothstep"  # type: ignore[valid-type]
+    strategy: Literal[STRATEGIES] | None = None  # type: ignore[valid-type]  # None: controller.strategy
+    label: str = ""
+    stack: Annotated[list[str], Field(min_length=1)] | None = None
+    insert: str | None = None
+    level: Annotated[int, Field(ge=0)] | None = None  # with insert; default 0 (the top)
+    remove: str | None = None
+    replace: str | None = None
+    with_: str | None = Field(None, alias="with")
+    swap: Annotated[list[str], _vec(2)] | None = None
+
+    @property
+    def kind(self) -> str:
+        for k in EVENT_KINDS:
+            if getattr(self, k) is not None:
+                return k
+        raise ValueError("event without a kind")  # excluded by validation
+
+
+# ---------------------------------------------------------------- avoidance
+class JointLimitsSpec(_Model):
+    """Eq. (19) on every joint; soft limits default to the model's ranges."""
+
+    enabled: bool = True
+    buffer_deg: Positive = 5.0
+    kp: NonNeg = 400.0
+    kv: NonNeg = 20.0
+    default_accel: Positive = 2000.0
+    hysteresis: NonNeg = 0.1
+    soft_limits_deg: dict[str, Annotated[list[float], _vec(2)]] = {}
+
+
+class SingularitySpec(_Model):
+    """Eqs. (20)-(22) on one 6-D frame task."""
+
+    enabled: bool = True
+    task: str | None = None
+    w_low: NonNeg = 0.005
+    w_high: Positive = 0.02
+    directions: Annotated[int, Field(ge=1)] = 1
+    hysteresis: NonNeg = 0.1
+
+
+class ObstacleAvoidanceSpec(_Model):
+    """Eqs. (23)-(24) between the arm geoms (``links``) and every scenario obstacle."""
+
+    enabled: bool = True
+    d_ref: Positive = 0.15
+    alpha: Positive = 0.05
+    kp: NonNeg = 400.0
+    kv: NonNeg = 40.0
+    hysteresis: NonNeg = 0.1
+    links: list[str] | None = None  # None: every geom on a moving body
+
+
+class AvoidanceSpec(_Model):
+    joint_limits: JointLimitsSpec | None = None
+    singularity: SingularitySpec | None = None
+    obstacles: ObstacleAvoidanceSpec | None = None
+
+
+# ---------------------------------------------------------------- obstacles
+Rgba = Annotated[list[Annotated[float, Field(ge=0, le=1)]], _vec(4)]
+
+
+class _ObstacleSpec(_Model):
+    name: Name
+    rgba: Rgba = [0.85, 0.3, 0.2, 0.6]
+
+
+class SphereSpec(_ObstacleSpec):
+    type: Literal["sphere"]
+    pos: Vec3
+    radius: Positive
+
+
+class SegmentSpec(_ObstacleSpec):
+    """Capsule or cylinder between two points (MuJoCo ``fromto``)."""
+
+    type: Literal["capsule", "cylinder"]
+    from_: Vec3 = Field(alias="from")
+    to: Vec3
+    radius: Positive
+
+
+class BoxSpec(_ObstacleSpec):
+    type: Literal["box"]
+    pos: Vec3
+    size: Annotated[list[Positive], _vec(3)]  # half-extents, m
+    euler_deg: Vec3 = [0.0, 0.0, 0.0]  # intrinsic x-y-z (MuJoCo's default eulerseq)
+
+
+ObstacleSpec = Annotated[Union[SphereSpec, SegmentSpec, BoxSpec], Field(discriminator="type")]
+
+
+# ---------------------------------------------------------------- the rest
+class InitialSpec(_Model):
+    """Exactly one of ``keyframe``, ``q`` (rad), ``q_deg`` (degrees)."""
+
+    keyframe: str | None = None
+    q: list[float] | None = None
+    q_deg: list[float] | None = None
+
+
+class ControllerSpec(_Model):
+    backend: Literal[BACKENDS] = "proxsuite"  # type: ignore[valid-type]
+    torque_limits: bool = True
+    strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
+
+
+class PushSpec(_Model):
+    """An external force (N, world frame) on a body's origin during [t, t + duration]."""
+
+    t: NonNeg
+    duration: Positive
+    body: str
+    force: Vec3
+
+
+class PlantSpec(_Model):
+    """Plant realism options (kept for the plant; see docs/scenarios.md)."""
+
+    noise_std: NonNeg = 0.0  # rad, std of the joint-position measurement noise
+    delay_ticks: Annotated[int, Field(ge=0, le=1000)] = 0
+    friction: bool = False  # the identified Gaz et al. joint friction
+    pushes: list[PushSpec] = []
+
+
+class Scenario(_Model):
+    """A validated scenario. ``text``: its YAML after overrides; ``source``: the file."""
+
+    name: Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
+    description: str = ""
+    model: str = "panda"
+    duration: Annotated[float, Field(gt=0, le=MAX_DURATION)]
+    initial: InitialSpec = InitialSpec(keyframe="ready")
+    controller: ControllerSpec = ControllerSpec()
+    plant: PlantSpec = PlantSpec()
+    tasks: Annotated[list[TaskSpec], Field(min_length=1)]
+    stack: Annotated[list[str], Field(min_length=1)]
+    events: list[EventSpec] = []
+    avoidance: AvoidanceSpec = AvoidanceSpec()
+    obstacles: list[ObstacleSpec] = []
+
+    _source: str = PrivateAttr("<string>")
+    _text: str = PrivateAttr("")
+    _overrides: tuple[str, ...] = PrivateAttr(())
+    _model_path: Path = PrivateAttr(DEFAULT_MODEL)
+    _q0: np.ndarray = PrivateAttr(None)
+    _joint_index: dict[str, int] = PrivateAttr(default_factory=dict)
+
+    # ------------------------------------------------------------ derived facts
+    @property
+    def source(self) -> str:
+        """The scenario file (``<string>`` when parsed from text)."""
+        return self._source
+
+    @property
+    def text(self) -> str:
+        """The scenario YAML after overrides (the file's own text when there were none)."""
+        return self._text
+
+    @property
+    def overrides(self) -> tuple[str, ...]:
+        return self._overrides
+
+    @property
+    def model_path(self) -> Path:
+        """The resolved MJCF file."""
+        return self._model_path
+
+    @property
+    def q0(self) -> np.ndarray:
+        """The initial configuration (rad)."""
+        return self._q0.copy()
+
+    def joint_index(self, name: str) -> int:
+        """0-based index (into q) of a joint named in the YAML (``joint1`` -> 0)."""
+        return self._joint_index[name]
+
+    def task(self, name: str):
+        for t in self.tasks:
+            if t.name == name:
+                return t
+        raise KeyError(name)
+
+    @property
+    def obstacle_names(self) -> list[str]:
+        return [o.name for o in self.obstacles]
+
+    def compile_model(self) -> mujoco.MjModel:
+        """A fresh MjModel: the scenario's model with its obstacles added as world geoms."""
+        return _compile(self._model_path, self.obstacles)
+
+
+# ============================================================================ pydantic errors -> key paths
+
+
+def _unwrap(ann: Any) -> Any:
+    """Strip Annotated and Optional."""
+    while True:
+        origin = typing.get_origin(ann)
+        if origin is Annotated:
+            ann = typing.get_args(ann)[0]
+        elif origin in (Union, types.UnionType):
+            args = [a for a in typing.get_args(ann) if a is not type(None)]
+            if len(args) == 1:
+                ann = args[0]
+            else:
+                return ann
+        else:
+            return ann
+
+
+def _union_members(ann: Any) -> list[type[BaseModel]]:
+    ann = _unwrap(ann)
+    if typing.get_origin(ann) in (Union, types.UnionType):
+        return [a for a in typing.get_args(ann) if isinstance(a, type) and issubclass(a, BaseModel)]
+    return []
+
+
+def _tags(model: type[BaseModel]) -> tuple[str, ...]:
+    return typing.get_args(model.model_fields["type"].annotation)
+
+
+def _field_by_key(model: type[BaseModel], key: Any):
+    for name, f in model.model_fields.items():
+        if (f.alias or name) == key:
+            return f
+    return None
+
+
+def _keys(model: type[BaseModel]) -> list[str]:
+    return [f.alias or name for name, f in model.model_fields.items()]
+
+
+def _schema_at(data: Any, path: tuple) -> Any:
+    """The annotation that validates the value at ``path`` (best effort; None if unknown)."""
+    ann: Any = Scenario
+    cur = data
+    for p in path:
+        ann = _unwrap(ann)
+        members = _union_members(ann)
+        if members:
+            tag = cur.get("type") if isinstance(cur, dict) else None
+            ann = next((m for m in members if tag in _tags(m)), None)
+            if ann is None:
+                return None
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            f = _field_by_key(ann, p)
+            if f is None:
+                return None
+            ann = f.annotation
+        else:
+            origin = typing.get_origin(ann)
+            args = typing.get_args(ann)
+            if origin is list and args:
+                ann = args[0]
+            elif origin is dict and len(args) == 2:
+                ann = args[1]
+            else:
+                return None
+        cur = cur[p] if isinstance(cur, (dict, list)) and _has(cur, p) else None
+    return ann
+
+
+def _has(cur: Any, p: Any) -> bool:
+    if isinstance(cur, dict):
+        return p in cur
+    if isinstance(cur, list):
+        return isinstance(p, int) and not isinstance(p, bool) and 0 <= p < len(cur)
+    return False
+
+
+def _data_path(data: Any, loc: tuple, missing: bool) -> tuple:
+    """Map a pydantic ``loc`` to a path into the raw data, dropping union tags and the like."""
+    out: list = []
+    cur = data
+    for i, p in enumerate(loc):
+        last = i == len(loc) - 1
+        if isinstance(cur, dict) and isinstance(p, str) and p not in cur and cur.get("type") == p:
+            continue  # discriminated-union tag
+        if _has(cur, p):
+            out.append(p)
+            cur = cur[p]
+        elif last and missing:
+            out.append(p)
+        # else: a tag such as '[key]' or 'function-after[...]': skip
+    return tuple(out)
+
+
+def _reason(err: dict, data: Any, path: tuple) -> str:
+    t = err["type"]
+    ctx = err.get("ctx") or {}
+    got = _show(err.get("input"))
+    if t == "missing":
+        return "required key is missing"
+    if t == "extra_forbidden":
+        model = _unwrap(_schema_at(data, path[:-1]))
+        members = _union_members(model)
+        if members:
+            parent = _get(data, path[:-1])
+            tag = parent.get("type") if isinstance(parent, dict) else None
+            model = next((m for m in members if tag in _tags(m)), None)
+        key = path[-1] if path else "?"
+        if isinstance(model, type) and issubclass(model, BaseModel):
+            allowed = _keys(model)
+            close = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            return f"unknown key {_show(key)}{hint} (allowed: {', '.join(allowed)})"
+        return f"unknown key {_show(key)}"
+    if t in ("union_tag_invalid", "union_tag_not_found"):
+        members = _union_members(_schema_at(data, path))
+        tags = [tag for m in members for tag in _tags(m)]
+        what = ", ".join(tags) if tags else str(ctx.get("expected_tags", ""))
+        if t == "union_tag_not_found":
+            return f"needs a 'type' key (one of {what})"
+        return f"unknown type {_show(ctx.get('tag'))} (choose one of {what})"
+    if t == "greater_than":
+        return f"must be > {ctx.get('gt')} (got {got})"
+    if t == "greater_than_equal":
+        return f"must be >= {ctx.get('ge')} (got {got})"
+    if t == "less_than":
+        return f"must be < {ctx.get('lt')} (got {got})"
+    if t == "less_than_equal":
+        return f"must be <= {ctx.get('le')} (got {got})"
+    if t == "finite_number":
+        return f"must be a finite number (got {got})"
+    if t in ("float_type", "float_parsing"):
+        return f"must be a number (got {got})"
+    if t in ("int_type", "int_parsing", "int_from_float"):
+        return f"must be an integer (got {got})"
+    if t in ("bool_type", "bool_parsing"):
+        return f"must be true or false (got {got})"
+    if t in ("string_type",):
+        return f"must be a string (got {got})"
+    if t in ("list_type", "tuple_type"):
+        return f"must be a list (got {got})"
+    if t in ("dict_type", "model_type", "model_attributes_type", "mapping_type"):
+        return f"must be a mapping (got {got})"
+    if t == "invalid_key":
+        return f"keys must be strings (got {got})"
+    if t == "too_short":
+        n = ctx.get("min_length")
+        return f"must not be empty" if n == 1 else f"needs at least {n} items (got {ctx.get('actual_length')})"
+    if t == "too_long":
+        return f"needs at most {ctx.get('max_length')} items (got {ctx.get('actual_length')})"
+    if t == "literal_error":
+        return f"must be one of {ctx.get('expected')} (got {got})"
+    if t == "string_pattern_mismatch":
+        return f"must match {ctx.get('pattern')} (got {got})"
+    if t == "value_error":
+        return str(err["msg"]).removeprefix("Value error, ")
+    if t in ("vector_length", "gain"):
+        return str(err["msg"])
+    return f"{err['msg']} (got {got})"
+
+
+def _get(data: Any, path: tuple) -> Any:
+    cur = data
+    for p in path:
+        if not _has(cur, p):
+            return None
+        cur = cur[p]
+    return cur
+
+
+# ============================================================================ overrides
+
+_PART = re.compile(r"^([^\[\]=]+)?((?:\[-?\d+\])*)$")
+
+
+def _parse_key(key: str) -> list:
+    tokens: list = []
+    if not key:
+        raise ValueError("empty key")
+    for part in key.split("."):
+        m = _PART.match(part.strip())
+        if not m or (m.group(1) is None and not m.group(2)):
+            raise ValueError(f"malformed key path {key!r} (expected e.g. tasks[0].kp or tasks.ee.kp)")
+        if m.group(1) is not None:
+            tokens.append(m.group(1).strip())
+        tokens.extend(int(i) for i in re.findall(r"\[(-?\d+)\]", m.group(2)))
+    return tokens
+
+
+def _apply_override(data: dict, spec: str) -> tuple:
+    """Apply ``KEY.PATH=VALUE`` to ``data`` in place; returns the resolved data path."""
+    if "=" not in spec:
+        raise ValueError("expected KEY.PATH=VALUE")
+    key, _, text = spec.partition("=")
+    tokens = _parse_key(key.strip())
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"value is not valid YAML: {str(exc).splitlines()[0]}") from None
+    except (ValueError, OverflowError, RecursionError) as exc:
+        raise ValueError(f"value is not valid YAML: {exc}") from None
+    cur: Any = data
+    path: list = []
+    for i, tok in enumerate(tokens):
+        last = i == len(tokens) - 1
+        where = format_key(tuple(path)) or "the scenario"
+        if isinstance(cur, dict):
+            if isinstance(tok, int):
+                raise ValueError(f"{where} is a mapping, not a list: cannot index it with [{tok}]")
+            if last:
+                cur[tok] = value
+            elif not isinstance(cur.get(tok), (dict, list)):
+                if tok in cur and cur[tok] is not None:
+                    raise ValueError(f"{format_key(tuple(path + [tok]))} is {_show(cur[tok])}, "
+                                     "not a mapping or list")
+                cur[tok] = {}
+            path.append(tok)
+        elif isinstance(cur, list):
+            if isinstance(tok, str) and re.fullmatch(r"-?\d+", tok):
+                tok = int(tok)
+            if isinstance(tok, int):
+                if not -len(cur) <= tok < len(cur):
+                    raise ValueError(f"index [{tok}] out of range: {where} has {len(cur)} item(s)")
+                idx = tok % len(cur)
+            else:
+                names = [it.get("name") for it in cur if isinstance(it, dict)]
+                if tok not in names:
+                    raise ValueError(f"{where} has no item named {tok!r} "
+                                     f"(names: {', '.join(str(n) for n in names if n is not None)})")
+                idx = names.index(tok)
+            if last:
+                cur[idx] = value
+            path.append(idx)
+        else:
+            raise ValueError(f"{where} is {_show(cur)}, not a mapping or list")
+        if not last:
+            cur = cur[path[-1]]
+    return tuple(path)
+
+
+# ============================================================================ loading
+
+
+class _Context:
+    """What an error needs to be placed: file, line map, override attribution."""
+
+    def __init__(self, source: str, lines: dict[tuple, int], overrides: list[tuple[tuple, str]]) -> None:
+        self.source = source
+        self.lines = lines
+        self.overrides = overrides
+
+    def line(self, path: tuple) -> int | None:
+        p = tuple(path)
+        while p not in self.lines and p:
+            p = p[:-1]
+        return self.lines.get(p)
+
+    def error(self, path: tuple, reason: str) -> ScenarioError:
+        path = tuple(path)
+        for opath, spec in reversed(self.overrides):
+            # the override set this value, or created the key the error is about
+            if path[: len(opath)] == opath or (
+                    path and opath[: len(path)] == path and path not in self.lines):
+                return ScenarioError(self.source, format_key(path), None, reason, override=spec)
+        return ScenarioError(self.source, format_key(path), self.line(path), reason)
+
+
+def parse_scenario(text: str, source: str | Path = "<string>", overrides: typing.Iterable[str] = (),
+                   base_dir: str | Path | None = None) -> Scenario:
+    """Validate scenario YAML ``text`` (``source`` names it in errors; relative model paths are
+    resolved against ``base_dir``, default the directory of ``source``)."""
+    source = str(source)
+    if base_dir is None:
+        base_dir = Path(source).parent if source != "<string>" else Path.cwd()
+    data, lines = _parse_yaml(text, source)
+    if not isinstance(data, dict):
+        raise ScenarioError(source, "", 1, "the scenario must be a YAML mapping of keys "
+                            f"(name, duration, tasks, stack, ...), got {_show(data)}")
+    overrides = [str(o) for o in overrides]
+    applied: list[tuple[tuple, str]] = []
+    if overrides:
+        data = copy.deepcopy(data)
+        for spec in overrides:
+            try:
+                applied.append((_apply_override(data, spec), spec))
+            except ValueError as exc:
+                key = spec.partition("=")[0].strip()
+                raise ScenarioError(source, key, None, str(exc), override=spec) from None
+    ctx = _Context(source, lines, applied)
+    try:
+        sc = Scenario.model_validate(data)
+    except ValidationError as exc:
+        errs = exc.errors()
+        placed = []
+        for k, e in enumerate(errs):
+            path = _data_path(data, tuple(e["loc"]), e["type"] == "missing")
+            if e["type"] in ("union_tag_invalid",) and isinstance(_get(data, path), dict):
+                path = path + ("type",)
+            placed.append((ctx.line(path) or 0, k, path, e))
+        placed.sort(key=lambda x: (x[0], x[1]))  # the first problem in reading order
+        _, _, path, e = placed[0]
+        raise ctx.error(path, _reason(e, data, path)) from None
+    sc._source = source
+    sc._overrides = tuple(overrides)
+    if overrides:
+        header = f"# {source} with " + " ".join(f"--set {o}" for o in overrides) + "\n"
+        sc._text = header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+    else:
+        sc._text = text
+    _Checker(sc, data, ctx, Path(base_dir)).run()
+    return sc
+
+
+def load_scenario(path: str | Path, overrides: typing.Iterable[str] = ()) -> Scenario:
+    """Load and validate a scenario file, after applying ``KEY.PATH=VALUE`` overrides."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(str(path), "", None, "scenario file does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), "", None, f"cannot read the scenario file: {exc}") from None
+    return parse_scenario(text, str(path), overrides, base_dir=p.parent)
+
+
+def resolve_scenario(name_or_path: str | Path, directory: str | Path = SCENARIOS_DIR) -> Path:
+    """A scenario file from a path, or from the name of a shipped scenario (``joint_limit``)."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    cand = Path(directory) / f"{name_or_path}.yaml"
+    return cand if cand.exists() else p
+
+
+def list_scenarios(directory: str | Path = SCENARIOS_DIR) -> list[tuple[str, str]]:
+    """``(name, description)`` of every ``*.yaml`` in ``directory`` (default: the shipped ones),
+    sorted by file name. Reads only the two keys; use :func:`load_scenario` to validate."""
+    out = []
+    for f in sorted(Path(directory).glob("*.yaml")):
+        try:
+            data = yaml.safe_load(f.read_text(encoding="utf-8"))
+        except (yaml.YAMLError, OSError, UnicodeDecodeError, ValueError) as exc:
+            out.append((f.stem, f"(unreadable: {type(exc).__name__})"))
+            continue
+        if not isinstance(data, dict):
+            out.append((f.stem, "(not a scenario mapping)"))
+            continue
+        name = data.get("name", f.stem)
+        desc = data.get("description", "")
+        out.append((str(name), " ".join(str(desc).split())))
+    return out
+
+
+# ============================================================================ the model
+
+
+def _resolve_model(model: str, base_dir: Path) -> Path:
+    if model in BUILTIN_MODELS:
+        return BUILTIN_MODELS[model]
+    p = Path(model)
+    return p if p.is_absolute() else base_dir / p
+
+
+def _compile(model_path: Path, obstacles: typing.Sequence[Any]) -> mujoco.MjModel:
+    spec = mujoco.MjSpec.from_file(str(model_path))
+    for ob in obstacles:
+        g = spec.worldbody.add_geom()
+        g.name = ob.name
+        g.contype = 1
+        g.conaffinity = 1
+        g.rgba = list(ob.rgba)
+        if ob.type == "sphere":
+            g.type = mujoco.mjtGeom.mjGEOM_SPHERE
+            g.size = [ob.radius, 0.0, 0.0]
+            g.pos = list(ob.pos)
+        elif ob.type in ("capsule", "cylinder"):
+            g.type = mujoco.mjtGeom.mjGEOM_CAPSULE if ob.type == "capsule" else mujoco.mjtGeom.mjGEOM_CYLINDER
+            g.size = [ob.radius, 0.0, 0.0]
+            g.fromto = list(ob.from_) + list(ob.to)
+        else:
+            g.type = mujoco.mjtGeom.mjGEOM_BOX
+            g.size = list(ob.size)
+            g.pos = list(ob.pos)
+            quat = np.zeros(4)
+            mujoco.mju_euler2Quat(quat, np.radians(ob.euler_deg), "xyz")
+            g.quat = quat
+    return spec.compile()
+
+
+def _moving_geoms(m: mujoco.MjModel) -> list[int]:
+    def moves(body: int) -> bool:
+        while body > 0:
+            if m.body_jntnum[body] > 0:
+                return True
+            body = int(m.body_parentid[body])
+        return False
+    return [g for g in range(m.ngeom) if moves(int(m.geom_bodyid[g]))]
+
+
+def _names(m: mujoco.MjModel, obj: mujoco.mjtObj, n: int) -> list[str]:
+    return [mujoco.mj_id2name(m, obj, i) or "" for i in range(n)]
+
+
+def _listing(names: typing.Iterable[str], limit: int = 12) -> str:
+    names = [n for n in names if n]
+    s = ", ".join(names[:limit])
+    return s + (", ..." if len(names) > limit else "") if names else "(none)"
+
+
+def _unknown(kind: str, name: Any, known: typing.Sequence[str]) -> str:
+    close = difflib.get_close_matches(str(name), list(known), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"unknown {kind} {_show(name)}{hint} (the model has: {_listing(known)})"
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(x):.1f}°"
+
+
+# ============================================================================ semantic checks
+
+
+class _Checker:
+    """Checks that need the model or several keys at once; fills the scenario's derived data."""
+
+    def __init__(self, sc: Scenario, data: dict, ctx: _Context, base_dir: Path) -> None:
+        self.sc, self.data, self.ctx, self.base_dir = sc, data, ctx, base_dir
+
+    def fail(self, *path: Any, reason: str) -> ScenarioError:
+        return self.ctx.error(tuple(path), reason)
+
+    def run(self) -> None:
+        sc = self.sc
+        m = self.model()
+        self.m = m
+        self.joint_names = _names(m, mujoco.mjtObj.mjOBJ_JOINT, m.njnt)
+        sc._joint_index = {n: int(m.jnt_qposadr[j]) for j, n in enumerate(self.joint_names) if n}
+        self.q_lo = m.jnt_range[:, 0].copy()
+        self.q_hi = m.jnt_range[:, 1].copy()
+        self.limited = m.jnt_limited.astype(bool)
+        self.tasks()
+        self.stack_and_events()
+        self.avoidance()
+        self.plant()
+        self.initial()
+        self.obstacles()
+
+    # ------------------------------------------------------------ model
+    def model(self) -> mujoco.MjModel:
+        sc = self.sc
+        path = _resolve_model(sc.model, self.base_dir)
+        sc._model_path = path
+        if not path.is_file():
+            raise self.fail("model", reason=f"model file {path} does not exist "
+                            f"(use 'panda' or a path relative to the scenario file)")
+        try:
+            m = mujoco.MjSpec.from_file(str(path)).compile()
+        except Exception as exc:  # mujoco reports parse and compile errors as ValueError
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise self.fail("model", reason=f"model file {path} does not load: {first}") from None
+        if m.nq != m.nv or m.nu != m.nv or m.nv == 0:
+            raise self.fail("model", reason=f"model file {path} is not a fixed-base arm with one motor "
+                            f"per hinge/slide joint (nq={m.nq}, nv={m.nv}, nu={m.nu})")
+        geoms = set(_names(m, mujoco.mjtObj.mjOBJ_GEOM, m.ngeom))
+        seen: dict[str, int] = {}
+        for i, ob in enumerate(sc.obstacles):
+            if ob.name in geoms:
+                raise self.fail("obstacles", i, "name",
+                                reason=f"{ob.name!r} is already a geom of the model")
+            if ob.name in seen:
+                raise self.fail("obstacles", i, "name",
+                                reason=f"duplicate obstacle name {ob.name!r} (also obstacles[{seen[ob.name]}])")
+            seen[ob.name] = i
+            if ob.type in ("capsule", "cylinder") and np.allclose(ob.from_, ob.to, atol=1e-9, rtol=0):
+                raise self.fail("obstacles", i, "to", reason="must differ from 'from' (zero length)")
+        if sc.obstacles:
+            try:
+                m = _compile(path, sc.obstacles)
+            except Exception as exc:
+                raise self.fail("obstacles", reason=f"the model does not compile with the obstacles: "
+                                f"{str(exc).strip().splitlines()[0] if str(exc).strip() else exc}") from None
+        return m
+
+    # ------------------------------------------------------------ tasks
+    def tasks(self) -> None:
+        sc, m = self.sc, self.m
+        n = m.nv
+        sites = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
+        seen: dict[str, int] = {}
+        self.dims: dict[str, int] = {}
+        for i, t in enumerate(sc.tasks):
+            if t.name in RESERVED_TASK_NAMES:
+                raise self.fail("tasks", i, "name", reason=f"the task name {t.name!r} is reserved "
+                                "(the controller's avoidance level)")
+            if t.name in seen:
+                raise self.fail("tasks", i, "name",
+                                reason=f"duplicate task name {t.name!r} (also tasks[{seen[t.name]}])")
+            seen[t.name] = i
+            if t.type == "frame":
+                if t.site not in sites:
+                    raise self.fail("tasks", i, "site", reason=_unknown("site", t.site, sites))
+                dim, traj_dim, gain_dim = (3 if t.position_only else 6), 3, 6
+            elif t.type == "posture":
+                dim = traj_dim = gain_dim = n
+            else:
+                jseen: dict[str, int] = {}
+                for k, j in enumerate(t.joints):
+                    if j not in sc._joint_index:
+                        raise self.fail("tasks", i, "joints", k, reason=_unknown("joint", j, self.joint_names))
+                    if j in jseen:
+                        raise self.fail("tasks", i, "joints", k,
+                                        reason=f"joint {j!r} is listed twice (also joints[{jseen[j]}])")
+                    jseen[j] = k
+                dim = traj_dim = gain_dim = len(t.joints)
+            self.dims[t.name] = dim
+            for gname in ("kp", "kd"):
+                g = getattr(t, gname)
+                if isinstance(g, list) and len(g) not in (1, gain_dim):
+                    raise self.fail("tasks", i, gname,
+                                    reason=f"needs one value or {gain_dim} values (got {len(g)})")
+            self.trajectory(i, t, traj_dim)
+            if t.type in ("posture", "joints"):
+                self.target(i, t, dim)
+
+    def trajectory(self, i: int, t: Any, dim: int) -> None:
+        tr = t.trajectory
+        base = ("tasks", i, "trajectory")
+        joint_space = t.type != "frame"
+        unit = "rad" if joint_space else "m"
+        if tr.type in ("quintic", "line"):
+            if tr.offset is not None and tr.offset_deg is not None:
+                raise self.fail(*base, "offset_deg", reason="give offset or offset_deg, not both")
+            if tr.offset_deg is not None and not joint_space:
+                raise self.fail(*base, "offset_deg", reason="offset_deg is for joint-space tasks; "
+                                "a frame task's offset is in metres (use offset)")
+            if tr.offset is None and tr.offset_deg is None:
+                raise self.fail(*base, "offset", reason=f"required key is missing "
+                                f"({dim} values, {unit}{' (or offset_deg)' if joint_space else ''})")
+            key = "offset" if tr.offset is not None else "offset_deg"
+            off = getattr(tr, key)
+            if len(off) != dim:
+                raise self.fail(*base, key, reason=f"needs {dim} values for task {t.name!r} (got {len(off)})")
+        elif tr.type == "ellipse":
+            for key in ("u", "v"):
+                vec = getattr(tr, key)
+                if len(vec) != dim:
+                    raise self.fail(*base, key, reason=f"needs {dim} values for task {t.name!r} (got {len(vec)})")
+                if np.linalg.norm(vec) < 1e-9:
+                    raise self.fail(*base, key, reason="must not be the zero vector")
+            u = np.asarray(tr.u) / np.linalg.norm(tr.u)
+            v = np.asarray(tr.v) / np.linalg.norm(tr.v)
+            if abs(float(u @ v)) > 0.999:
+                raise self.fail(*base, "v", reason="must not be parallel to u (the ellipse's plane)")
+
+    def target(self, i: int, t: Any, dim: int) -> None:
+        if t.target is not None and t.target_deg is not None:
+            raise self.fail("tasks", i, "target_deg", reason="give target or target_deg, not both")
+        key = "target" if t.target is not None else "target_deg" if t.target_deg is not None else None
+        if key is None:
+            return
+        vals = getattr(t, key)
+        if len(vals) != dim:
+            raise self.fail("tasks", i, key, reason=f"needs {dim} values (got {len(vals)})")
+        idx = list(range(self.m.nv)) if t.type == "posture" else [self.sc.joint_index(j) for j in t.joints]
+        for k, (j, x) in enumerate(zip(idx, vals)):
+            q = math.radians(x) if key == "target_deg" else x
+            if self.limited[j] and not self.q_lo[j] <= q <= self.q_hi[j]:
+                raise self.fail("tasks", i, key, k, reason=f"{self.joint_names[j]} = {_deg(q)} is outside "
+                                f"its range [{_deg(self.q_lo[j])}, {_deg(self.q_hi[j])}]")
+
+    # ------------------------------------------------------------ stack and events
+    def check_stack(self, stack: list[str], *path: Any) -> None:
+        known = [t.name for t in self.sc.tasks]
+        seen: dict[str, int] = {}
+        for k, name in enumerate(stack):
+            if name not in known:
+                raise self.fail(*path, k, reason=_unknown("task", name, known).replace("the model has", "tasks"))
+            if name in seen:
+                raise self.fail(*path, k, reason=f"task {name!r} appears twice (also {format_key(path)}[{seen[name]}])")
+            seen[name] = k
+
+    def stack_and_events(self) -> None:
+        sc = self.sc
+        known = [t.name for t in sc.tasks]
+
+        def unknown(name: str) -> str:
+            return _unknown("task", name, known).replace("the model has", "tasks")
+
+        self.check_stack(sc.stack, "stack")
+        cur = list(sc.stack)
+        prev_t, prev_end, prev_i = -math.inf, -math.inf, -1
+        for i, ev in enumerate(sc.events):
+            base = ("events", i)
+            kinds = [k for k in EVENT_KINDS if getattr(ev, k) is not None]
+            if not kinds:
+                raise self.fail(*base, reason=f"needs one of {', '.join(EVENT_KINDS)}")
+            if len(kinds) > 1:
+                raise self.fail(*base, kinds[1], reason=f"one change per event: {kinds[0]!r} and "
+                                f"{kinds[1]!r} are both given")
+            kind = kinds[0]
+            if ev.level is not None and kind != "insert":
+                raise self.fail(*base, "level", reason="'level' goes with 'insert' only")
+            if ev.with_ is not None and kind != "replace":
+                raise self.fail(*base, "with", reason="'with' goes with 'replace' only")
+            if kind == "replace" and ev.with_ is None:
+                raise self.fail(*base, "with", reason="required key is missing (the task that replaces "
+                                f"{ev.replace!r})")
+            strategy = ev.strategy or sc.controller.strategy
+            if ev.duration <= 0 and strategy != "abrupt":
+                raise self.fail(*base, "duration", reason=f"must be > 0 for a {strategy} transition "
+                                f"(got {_show(ev.duration)}); only strategy abrupt allows 0")
+            if ev.t < prev_t:
+                raise self.fail(*base, "t", reason=f"events must be in time order (t {ev.t:g} < "
+                                f"t {prev_t:g} of events[{prev_i}])")
+            if ev.t < prev_end - _EPS:
+                raise self.fail(*base, "t", reason=f"overlaps events[{prev_i}] ({prev_t:g} s to "
+                                f"{prev_end:g} s): the controller runs one transition at a time, "
+                                f"so start at {prev_end:g} s or later")
+            if ev.t >= sc.duration:
+                raise self.fail(*base, "t", reason=f"starts at or after the end of the scenario "
+                                f"(duration {sc.duration:g} s)")
+            prev_t, prev_end, prev_i = ev.t, ev.t + ev.duration, i
+            at = f"at t={ev.t:g} s the stack is [{', '.join(cur)}]"
+            if kind == "stack":
+                self.check_stack(ev.stack, *base, "stack")
+                if list(ev.stack) == cur:
+                    raise self.fail(*base, "stack", reason=f"changes nothing: {at}")
+                new = list(ev.stack)
+            elif kind == "insert":
+                if ev.insert not in known:
+                    raise self.fail(*base, "insert", reason=unknown(ev.insert))
+                if ev.insert in cur:
+                    raise self.fail(*base, "insert", reason=f"{ev.insert!r} is already in the stack: {at}")
+                level = 0 if ev.level is None else ev.level
+                if level > len(cur):
+                    raise self.fail(*base, "level", reason=f"must be 0..{len(cur)} (got {level}): {at}")
+                new = cur[:level] + [ev.insert] + cur[level:]
+            elif kind == "remove":
+                if ev.remove not in known:
+                    raise self.fail(*base, "remove", reason=unknown(ev.remove))
+                if ev.remove not in cur:
+                    raise self.fail(*base, "remove", reason=f"{ev.remove!r} is not in the stack: {at}")
+                if len(cur) == 1:
+                    raise self.fail(*base, "remove", reason=f"would leave the stack empty: {at}")
+                new = [x for x in cur if x != ev.remove]
+            elif kind == "replace":
+                if ev.replace not in known:
+                    raise self.fail(*base, "replace", reason=unknown(ev.replace))
+                if ev.replace not in cur:
+                    raise self.fail(*base, "replace", reason=f"{ev.replace!r} is not in the stack: {at}")
+                if ev.with_ not in known:
+                    raise self.fail(*base, "with", reason=unknown(ev.with_))
+                if ev.with_ in cur:
+                    raise self.fail(*base, "with", reason=f"{ev.with_!r} is already in the stack: {at}")
+                new = [ev.with_ if x == ev.replace else x for x in cur]
+            else:
+                a, b = ev.swap
+                for k, name in enumerate(ev.swap):
+                    if name not in known:
+                        raise self.fail(*base, "swap", k, reason=unknown(name))
+                    if name not in cur:
+                        raise self.fail(*base, "swap", k, reason=f"{name!r} is not in the stack: {at}")
+                if a == b:
+                    raise self.fail(*base, "swap", 1, reason=f"swaps {a!r} with itself")
+                new = list(cur)
+                ia, ib = new.index(a), new.index(b)
+                new[ia], new[ib] = new[ib], new[ia]
+            cur = new
+
+    # ------------------------------------------------------------ avoidance
+    def avoidance(self) -> None:
+        sc = self.sc
+        av = sc.avoidance
+        jl = av.joint_limits
+        self.soft = None
+        if jl is not None:
+            base = ("avoidance", "joint_limits")
+            lo, hi = self.q_lo.copy(), self.q_hi.copy()
+            for name, (a, b) in jl.soft_limits_deg.items():
+                p = base + ("soft_limits_deg", name)
+                if name not in sc._joint_index:
+                    raise self.fail(*p, reason=_unknown("joint", name, self.joint_names))
+                j = sc.joint_index(name)
+                ra, rb = math.radians(a), math.radians(b)
+                if not ra < rb:
+                    raise self.fail(*p, reason=f"the lower limit must be below the upper (got [{a:g}, {b:g}])")
+                if self.limited[j] and (ra < self.q_lo[j] - 1e-9 or rb > self.q_hi[j] + 1e-9):
+                    raise self.fail(*p, reason=f"soft limits can only narrow the model's range "
+                                    f"[{_deg(self.q_lo[j])}, {_deg(self.q_hi[j])}] (got [{a:g}, {b:g}])")
+                lo[j], hi[j] = ra, rb
+            buf = math.radians(jl.buffer_deg)
+            narrow = np.flatnonzero(2 * buf >= hi - lo)
+            if narrow.size:
+                j = int(narrow[0])
+                raise self.fail(*base, "buffer_deg", reason=f"must be less than half of every joint's soft "
+                                f"range ({self.joint_names[j]}: {math.degrees(hi[j] - lo[j]):.1f}°)")
+            if jl.enabled:
+                self.soft = (lo, hi)
+        sg = av.singularity
+        if sg is not None:
+            base = ("avoidance", "singularity")
+            if sg.w_high <= sg.w_low:
+                raise self.fail(*base, "w_high", reason=f"must be > w_low ({sg.w_low:g}) (got {sg.w_high:g})")
+            if sg.task is None:
+                if sg.enabled:
+                    raise self.fail(*base, "task", reason="required key is missing (the 6-D frame task to protect)")
+            else:
+                known = [t.name for t in sc.tasks]
+                if sg.task not in known:
+                    raise self.fail(*base, "task", reason=_unknown("task", sg.task, known).replace("the model has", "tasks"))
+                t = sc.task(sg.task)
+                if t.type != "frame" or t.position_only:
+                    what = "a position_only (3-D) frame task" if t.type == "frame" else f"a {t.type} task"
+                    raise self.fail(*base, "task", reason=f"must be a 6-D frame task (an equality task); "
+                                    f"{sg.task!r} is {what}")
+                if sg.directions >= 6:
+                    raise self.fail(*base, "directions", reason=f"must be < 6 (the task's rows) (got {sg.directions})")
+        ob = av.obstacles
+        if ob is not None and ob.enabled:
+            base = ("avoidance", "obstacles")
+            if not sc.obstacles:
+                raise self.fail(*base, reason="obstacle avoidance is enabled but the scenario has no "
+                                "obstacles (add some or set enabled: false)")
+            if ob.links is not None:
+                m = self.m
+                geoms = _names(m, mujoco.mjtObj.mjOBJ_GEOM, m.ngeom)
+                moving = {geoms[g] for g in _moving_geoms(m)}
+                for k, name in enumerate(ob.links):
+                    if name not in geoms or name in sc.obstacle_names:
+                        arm = [g for g in geoms if g in moving]
+                        raise self.fail(*base, "links", k, reason=_unknown("arm geom", name, arm))
+                    if name not in moving:
+                        raise self.fail(*base, "links", k, reason=f"geom {name!r} is not on a moving body")
+                if not ob.links:
+                    raise self.fail(*base, "links", reason="must not be empty (null: every arm geom)")
+
+    def plant(self) -> None:
+        m = self.m
+        bodies = _names(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody)
+        for i, push in enumerate(self.sc.plant.pushes):
+            if push.body not in bodies or push.body == "world":
+                raise self.fail("plant", "pushes", i, "body",
+                                reason=_unknown("body", push.body, [b for b in bodies if b != "world"]))
+
+    # ------------------------------------------------------------ initial configuration
+    def initial(self) -> None:
+        sc, m = self.sc, self.m
+        ini = sc.initial
+        given = [k for k in ("keyframe", "q", "q_deg") if getattr(ini, k) is not None]
+        if not given:
+            raise self.fail("initial", reason="needs one of keyframe, q (rad), q_deg (degrees)")
+        if len(given) > 1:
+            raise self.fail("initial", given[1], reason=f"give one of keyframe, q, q_deg "
+                            f"({given[0]!r} is given too)")
+        key = given[0]
+        if key == "keyframe":
+            keys = _names(m, mujoco.mjtObj.mjOBJ_KEY, m.nkey)
+            if ini.keyframe not in keys:
+                raise self.fail("initial", "keyframe", reason=_unknown("keyframe", ini.keyframe, keys))
+            q = m.key_qpos[keys.index(ini.keyframe)].copy()
+        else:
+            vals = getattr(ini, key)
+            if len(vals) != m.nq:
+                raise self.fail("initial", key, reason=f"needs {m.nq} values (got {len(vals)})")
+            q = np.radians(vals) if key == "q_deg" else np.asarray(vals, dtype=float)
+        for j in range(m.nq):
+            if self.limited[j] and not self.q_lo[j] <= q[j] <= self.q_hi[j]:
+                raise self.fail("initial", key, j, reason=f"{self.joint_names[j]} = {_deg(q[j])} is outside "
+                                f"its range [{_deg(self.q_lo[j])}, {_deg(self.q_hi[j])}]")
+            if self.soft is not None:
+                lo, hi = self.soft
+                if not lo[j] <= q[j] <= hi[j]:
+                    raise self.fail("initial", key, j, reason=f"{self.joint_names[j]} = {_deg(q[j])} is "
+                                    f"outside its soft limits [{_deg(lo[j])}, {_deg(hi[j])}] "
+                                    "(avoidance.joint_limits)")
+        sc._q0 = q
+
+    def obstacles(self) -> None:
+        sc, m = self.sc, self.m
+        if not sc.obstacles:
+            return
+        d = mujoco.MjData(m)
+        d.qpos[:] = sc._q0
+        mujoco.mj_forward(m, d)
+        geoms = _names(m, mujoco.mjtObj.mjOBJ_GEOM, m.ngeom)
+        arm = _moving_geoms(m)
+        fromto = np.zeros(6)
+        for i, ob in enumerate(sc.obstacles):
+            g_ob = geoms.index(ob.name)
+            worst = (math.inf, "")
+            for g in arm:
+                dist = mujoco.mj_geomDistance(m, d, g, g_ob, 0.01, fromto)
+                if dist < worst[0]:
+                    worst = (dist, geoms[g])
+            if worst[0] <= 0.0:
+                raise self.fail("obstacles", i, reason=f"obstacle {ob.name!r} intersects the arm geom "
+                                f"{worst[1]!r} at the initial configuration (distance {worst[0]:.3f} m)")
+
+
+__all__ = [
+    "Scenario", "ScenarioError", "load_scenario", "parse_scenario", "list_scenarios",
+    "resolve_scenario", "format_key", "SCENARIOS_DIR",
+]

@@ -1,0 +1,48 @@
+"""State-driven avoidance rows (paper Sec. IV): what a joint-limit or obstacle constraint gives.
+
+Avoidance constraints are 1-row inequalities that appear when the robot comes near a limit and
+disappear when it moves away. Each tick every avoidance source returns the rows that are
+*present* with their activation β in [0, 1]; the controller stacks them into one level at the
+top of the stack and blends every row with eq. 11 against the solution of the stack without
+that level. A row is present from the moment its activation leaves 0 until the state has moved
+back past a hysteresis margin, so a row never appears and vanishes on alternate ticks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class AvoidanceRow:
+    """``lower <= J q̈ + Jdqd <= upper`` with activation ``beta``; ``key`` names it uniquely."""
+
+    key: str
+    J: np.ndarray  # (n,)
+    Jdqd: float
+    lower: float
+    upper: float
+    beta: float
+
+
+def activation_ramp(u: float) -> float:
+    """Smoothstep of the depth ``u`` into an activation buffer (0 at its edge, 1 at the limit)."""
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+class Hysteresis:
+    """Present once ``u > 0``; absent again only after ``u < -margin`` (u: depth into the buffer)."""
+
+    def __init__(self, margin: float) -> None:
+        self.margin = margin
+        self.present: set[str] = set()
+
+    def update(self, key: str, u: float) -> bool:
+        if u > 0.0:
+            self.present.add(key)
+        elif u < -self.margin:
+            self.present.discard(key)
+        return key in self.present

@@ -1,0 +1,77 @@
+"""Joint-limit avoidance (paper eq. 19), both limits of every joint.
+
+Per joint i one bilateral row on q̈_i (J = e_iᵀ):
+
+    lower = kp((q_min + α) - q) - kv q̇   inside the lower buffer (q < q_min + α), else -a_default
+    upper = kp((q_max - α) - q) - kv q̇   inside the upper buffer (q > q_max - α), else +a_default
+
+of which only the side of the nearer limit is kept (the other is unbounded, see ``rows``).
+
+Its activation rises from 0 at the buffer edge to 1 at the soft limit (smoothstep of the depth,
+Fig. 5a); the controller blends the row in with eq. 11 (``continuous``) or, with ``abrupt``,
+inserts it with β = 1 as soon as the joint enters the buffer (the paper's "without transition").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from hqp_bench.robot import RobotModel
+from hqp_bench.tasks.avoidance import AvoidanceRow, Hysteresis, activation_ramp
+
+
+class JointLimitAvoidance:
+    """Eq. (19) rows for the joints nearest their (soft) limits."""
+
+    name = "joint_limits"
+
+    def __init__(self, q_min: Sequence[float], q_max: Sequence[float], buffer: float = np.radians(5),
+                 kp: float = 400.0, kv: float = 20.0, default_accel: float = 2000.0,
+                 hysteresis: float = 0.1, abrupt: bool = False,
+                 joint_names: Sequence[str] | None = None) -> None:
+        self.q_min = np.asarray(q_min, dtype=float)
+        self.q_max = np.asarray(q_max, dtype=float)
+        if self.q_min.shape != self.q_max.shape or np.any(self.q_min >= self.q_max):
+            raise ValueError("joint limits: every soft lower limit must be below its upper limit")
+        if buffer <= 0 or np.any(2 * buffer >= self.q_max - self.q_min):
+            raise ValueError(f"joint limits: buffer {buffer} rad must be positive and less than "
+                             "half of every joint's soft range")
+        self.n = self.q_min.size
+        self.buffer = float(buffer)
+        self.kp, self.kv = float(kp), float(kv)
+        self.default_accel = float(default_accel)
+        self.abrupt = abrupt
+        self.joint_names = list(joint_names) if joint_names else [f"joint{i + 1}" for i in range(self.n)]
+        self._hyst = Hysteresis(hysteresis)
+        self._eye = np.eye(self.n)
+
+    def depth(self, q: np.ndarray) -> np.ndarray:
+        """How far each joint is into its nearer buffer, in buffers (0 edge, 1 soft limit)."""
+        lo = (self.q_min + self.buffer - q) / self.buffer
+        hi = (q - (self.q_max - self.buffer)) / self.buffer
+        return np.maximum(lo, hi)
+
+    def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
+        q, qd = robot.q, robot.qd
+        u = self.depth(q)
+        out = []
+        for i in range(self.n):
+            key = f"joint_limit:{self.joint_names[i]}"
+            if not self._hyst.update(key, float(u[i])):
+                continue
+            # The side away from the limit is unbounded (the paper's default ±a bound there would
+            # make the blended row an equality at β = 0, eq. 11); ``default_accel`` bounds the
+            # limit side while the joint sits in the hysteresis band outside the buffer.
+            lower, upper = -np.inf, np.inf
+            near_low = q[i] - self.q_min[i] < self.q_max[i] - q[i]
+            if near_low:
+                lower = (self.kp * ((self.q_min[i] + self.buffer) - q[i]) - self.kv * qd[i]
+                         if q[i] < self.q_min[i] + self.buffer else -self.default_accel)
+            else:
+                upper = (self.kp * ((self.q_max[i] - self.buffer) - q[i]) - self.kv * qd[i]
+                         if q[i] > self.q_max[i] - self.buffer else self.default_accel)
+            beta = 1.0 if self.abrupt else activation_ramp(float(u[i]))
+            out.append(AvoidanceRow(key, self._eye[i], 0.0, lower, upper, beta))
+        return out

@@ -1,0 +1,131 @@
+"""Obstacle avoidance (paper eqs. 23-24): one row per close (link geom, obstacle) pair.
+
+For a pair at distance d (``mj_geomDistance``; witness points p_link, p_obs), with
+``u_c = (p_link - p_obs)/|...|`` and J_i the translational Jacobian of the link's witness point
+(a point fixed in the link), the row is
+
+    u_cᵀ (J_i q̈ + J̇_i q̇)  >=  kp((d_ref + α_c) - d) - kv ḋ,      ḋ = u_cᵀ J_i q̇
+
+i.e. a lower bound on the distance acceleration d̈ ≈ u_cᵀ (J_i q̈ + J̇_i q̇) (the rotation of
+u_c and the sliding of the witness points are second order and neglected). Activation: 0 at
+d = d_ref + α_c, rising (smoothstep) to 1 at d = d_ref.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from hqp_bench.robot import RobotModel
+from hqp_bench.tasks.avoidance import AvoidanceRow, Hysteresis, activation_ramp
+
+
+def geom_name(model: mujoco.MjModel, g: int) -> str:
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+
+
+class ObstacleAvoidance:
+    """Eq. (23)-(24) rows for every (arm geom, obstacle geom) pair closer than d_ref + α_c."""
+
+    name = "obstacles"
+
+    def __init__(self, robot: RobotModel, obstacles: Sequence[str], links: Sequence[str] | None = None,
+                 d_ref: float = 0.15, alpha: float = 0.05, kp: float = 400.0, kv: float = 40.0,
+                 hysteresis: float = 0.1, abrupt: bool = False, enabled: bool = True) -> None:
+        m = robot.model
+        self.enabled = enabled  # False: only measure distances (the "without avoidance" runs)
+        self.robot = robot
+        ids = []
+        for name in obstacles:
+            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+            if g < 0:
+                raise KeyError(f"obstacle geom {name!r} is not in the model")
+            ids.append(g)
+        self.obstacles = np.array(ids, dtype=int)
+        if links is None:  # every geom on a moving body (a body with a joint in its chain)
+            arm = [g for g in range(m.ngeom) if _moves(m, int(m.geom_bodyid[g]))]
+        else:
+            arm = []
+            for name in links:
+                g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+                if g < 0:
+                    raise KeyError(f"link geom {name!r} is not in the model")
+                arm.append(g)
+        self.links = np.array(sorted(set(arm) - set(ids)), dtype=int)
+        if d_ref <= 0 or alpha <= 0:
+            raise ValueError("obstacles: d_ref and alpha must be positive")
+        self.d_ref, self.alpha = float(d_ref), float(alpha)
+        self.kp, self.kv = float(kp), float(kv)
+        self.abrupt = abrupt
+        self._hyst = Hysteresis(hysteresis)
+        self._fromto = np.zeros(6)
+        self._jac = np.zeros((3, robot.n))
+        self._jacdot = np.zeros((3, robot.n))
+        self.min_distance = np.inf
+        self.closest = ""
+        self._names = {int(g): geom_name(m, int(g)) for g in np.concatenate([self.links, self.obstacles])}
+
+    def distance(self, link: int, obstacle: int, distmax: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """Distance and witness points (on the link, on the obstacle)."""
+        d = mujoco.mj_geomDistance(self.robot.model, self.robot.data, int(link), int(obstacle),
+                                   distmax, self._fromto)
+        return d, self._fromto[:3].copy(), self._fromto[3:].copy()
+
+    def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
+        m, d = robot.model, robot.data
+        reach = self.d_ref + self.alpha
+        distmax = reach * (1.0 + self._hyst.margin) + 0.05
+        out = []
+        self.min_distance = np.inf
+        # Cheap pre-filter on bounding spheres before the exact distance.
+        xpos, rb = d.geom_xpos, m.geom_rbound
+        for o in self.obstacles:
+            centre = np.linalg.norm(xpos[self.links] - xpos[o], axis=1) - rb[self.links] - rb[o]
+            for k in np.flatnonzero(centre < distmax):
+                g = int(self.links[k])
+                dist, p_link, p_obs = self.distance(g, int(o), distmax)
+                self.min_distance = min(self.min_distance, dist)
+                if not self.enabled:
+                    continue
+                key = f"obstacle:{self._names[g]}:{self._names[int(o)]}"
+                u = (reach - dist) / self.alpha  # depth into the activation band
+                if not self._hyst.update(key, u):
+                    continue
+                diff = p_link - p_obs
+                norm = float(np.linalg.norm(diff))
+                if norm < 1e-9:  # touching or penetrating: push along the centre line
+                    diff = xpos[g] - xpos[o]
+                    norm = float(np.linalg.norm(diff)) or 1.0
+                uc = diff / norm
+                body = int(m.geom_bodyid[g])
+                mujoco.mj_jac(m, d, self._jac, None, p_link, body)
+                mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
+                J = uc @ self._jac
+                dd = float(J @ robot.qd)
+                lower = self.kp * (reach - dist) - self.kv * dd
+                beta = 1.0 if self.abrupt else activation_ramp(u)
+                out.append(AvoidanceRow(key, J, float(uc @ (self._jacdot @ robot.qd)), lower,
+                                        np.inf, beta))
+        if self.min_distance == np.inf and self.obstacles.size and self.links.size:
+            self.min_distance = self._far_distance()
+        return out
+
+    def _far_distance(self, candidates: int = 3) -> float:
+        """Minimum distance when every pair is beyond the pre-filter (diagnostics only): the
+        exact distance of the few pairs whose bounding spheres are closest."""
+        d, rb = self.robot.data.geom_xpos, self.robot.model.geom_rbound
+        pairs = [(float(np.linalg.norm(d[g] - d[o]) - rb[g] - rb[o]), int(g), int(o))
+                 for o in self.obstacles for g in self.links]
+        pairs.sort()
+        return min(self.distance(g, o, 10.0)[0] for _, g, o in pairs[:candidates])
+
+
+def _moves(m: mujoco.MjModel, body: int) -> bool:
+    """True if the body is moved by some joint (it or an ancestor has degrees of freedom)."""
+    while body > 0:
+        if m.body_jntnum[body] > 0:
+            return True
+        body = int(m.body_parentid[body])
+    return False

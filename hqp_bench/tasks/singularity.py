@@ -1,0 +1,102 @@
+"""Singularity avoidance (paper eqs. 20-22): split a task along its singular directions.
+
+Householder QR with column pivoting of the task Jacobian, ``J P = Q R``, gives an orthonormal
+``Q = [Q_ns Q_s]``: ``Q_ns`` spans the well-conditioned (non-singular) directions, ``Q_s`` the
+ones that lose rank first. The task becomes ``Q_nsᵀ J`` (kept) and ``Q_sᵀ J`` (bounds likewise,
+eq. 22), and the singular rows are removed continuously (eq. 11, β falling) as the
+manipulability ``w = sqrt(det(J Jᵀ))`` falls from ``w_high`` to ``w_low``; they come back as it
+rises again.
+
+Choosing the singular directions *near* (not only at) a singularity: the number of singular
+directions is fixed (``directions``, default 1: a 6-D task on a 7-DoF arm loses one direction at
+a time at its boundary, elbow and wrist singularities). At the tick the split starts (β first
+below 1) the column permutation P of the pivoted QR is frozen for the whole episode, and on
+later ticks Q comes from the unpivoted QR of ``J P`` with each column's sign aligned with the
+previous tick's. Pivoting anew every tick could swap pivot columns between ticks and make
+``Q_s`` jump; with P frozen, Q varies continuously with J (its leading r columns stay well
+conditioned), and at an exact singularity ``Q_s`` is exactly the left null space of J. A sign flip
+of a row of ``Qᵀ J`` flips its bounds with it, so it would not change the constraint either.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+
+def manipulability(J: np.ndarray) -> float:
+    """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's criterion)."""
+    d = float(np.linalg.det(J @ J.T))
+    return float(np.sqrt(d)) if d > 0.0 else 0.0
+
+
+def _smooth(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+class SingularityAvoidance:
+    """Per-tick split basis and activation of the singular rows of one task."""
+
+    def __init__(self, task: str, w_low: float = 0.005, w_high: float = 0.02, directions: int = 1,
+                 abrupt: bool = False, hysteresis: float = 0.1) -> None:
+        if not 0.0 <= w_low < w_high:
+            raise ValueError(f"singularity ({task}): need 0 <= w_low < w_high, got {w_low}, {w_high}")
+        if directions < 1:
+            raise ValueError(f"singularity ({task}): directions must be >= 1")
+        self.task = task
+        self.w_low, self.w_high = float(w_low), float(w_high)
+        self.directions = int(directions)
+        self.abrupt = abrupt
+        self.hysteresis = hysteresis
+        self.perm: np.ndarray | None = None  # frozen pivot order during an episode
+        self.Q: np.ndarray | None = None
+        self.beta = 1.0
+        self.w = np.nan
+        self._abrupt_removed = False
+
+    @property
+    def active(self) -> bool:
+        """True while the task is split (singular rows partially or fully removed)."""
+        return self.beta < 1.0
+
+    def update(self, J: np.ndarray) -> float:
+        """Recompute w, β and (if splitting) the basis Q from the task Jacobian; returns β."""
+        m = J.shape[0]
+        if self.directions >= m:
+            raise ValueError(f"singularity ({self.task}): {self.directions} singular directions "
+                             f"of a {m}-row task leave nothing")
+        self.w = manipulability(J)
+        if self.abrupt:
+            # without transition: remove at once below the middle of the band, with hysteresis
+            mid = 0.5 * (self.w_low + self.w_high)
+            if self.w < mid:
+                self._abrupt_removed = True
+            elif self.w > mid * (1.0 + self.hysteresis):
+                self._abrupt_removed = False
+            beta = 0.0 if self._abrupt_removed else 1.0
+        else:
+            beta = _smooth((self.w - self.w_low) / (self.w_high - self.w_low))
+        if beta >= 1.0:
+            self.beta, self.perm, self.Q = 1.0, None, None
+            return 1.0
+        if self.perm is None:
+            _, _, perm = scipy.linalg.qr(J, mode="economic", pivoting=True, check_finite=False)
+            self.perm = perm
+        Q, _ = np.linalg.qr(J[:, self.perm], mode="complete")
+        if self.Q is not None:
+            flip = np.einsum("ij,ij->j", Q, self.Q) < 0.0
+            Q[:, flip] *= -1.0
+        self.Q = Q
+        self.beta = beta
+        return beta
+
+    @property
+    def n_kept(self) -> int:
+        assert self.Q is not None
+        return self.Q.shape[0] - self.directions
+
+    def split(self, J: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. (21)-(22): rows ``Qᵀ J`` and bounds ``Qᵀ b`` (non-singular rows first)."""
+        assert self.Q is not None
+        return self.Q.T @ J, self.Q.T @ bound

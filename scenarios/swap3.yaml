@@ -1,0 +1,38 @@
+# Three-task priority swaps (Kim et al. 2019, Sec. V-C, Fig. 9): any reordering of a 3-task
+# stack, continuously. T1 posture (7-D), T2 end-effector +10 cm in x (6-D), T3 joints 1 and 4
+# fold the elbow (2-D). The first and last changes are not single adjacent swaps.
+name: swap3
+description: >
+  T1 posture, T2 EE +10 cm x, T3 joints 1 and 4; [T1<T3<T2 -> T2<T3<T1] 0-5 s,
+  [-> T3<T2<T1] 6-16 s, [-> T1<T3<T2] 18-28 s
+model: panda
+duration: 30.0                      # s (paper: the last transition ends at 28 s)
+initial: {keyframe: ready}          # not given by the paper
+controller: {backend: proxsuite, torque_limits: true, strategy: continuous}
+tasks:
+  - name: T1                        # posture, 7-D (paper)
+    type: posture
+    kp: 100                         # not given by the paper
+  - name: T2                        # end-effector pose, 6-D (paper)
+    type: frame
+    site: ee
+    kp: 400                         # not given by the paper
+    trajectory:
+      type: quintic
+      offset: [0.10, 0.0, 0.0]      # m: +10 cm in x (paper)
+      start: 0.0                    # s (not given by the paper)
+      duration: 2.0                 # s (not given by the paper)
+  - name: T3                        # joints 1 and 4 fold the elbow, 2-D (paper)
+    type: joints
+    joints: [joint1, joint4]
+    kp: 100                         # not given by the paper
+    trajectory:
+      type: quintic
+      offset_deg: [20, -30]         # deg (not given by the paper; -30 deg on joint 4 folds the elbow)
+      start: 0.0                    # s (not given by the paper)
+      duration: 2.0                 # s (not given by the paper)
+stack: [T1, T3, T2]                 # paper: T1 < T3 < T2 (highest priority first)
+events:                             # times and durations: paper
+  - {t: 0.0, duration: 5.0, stack: [T2, T3, T1], profile: smoothstep}
+  - {t: 6.0, duration: 10.0, stack: [T3, T2, T1], profile: smoothstep}
+  - {t: 18.0, duration: 10.0, stack: [T1, T3, T2], profile: smoothstep}

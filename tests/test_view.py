@@ -1,0 +1,293 @@
+"""Rerun conversion (hqp_bench.view): entity paths, row counts, 3D geometry, CLI entry."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from hqp_bench import record, view
+from hqp_bench.controller import Event
+from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench.trace import Trace
+
+
+@pytest.fixture(scope="module")
+def reach() -> Trace:
+    from hqp_bench.demo import reach_demo
+
+    tr = reach_demo(duration=0.5)
+    tr.events = [Event(0.1, "transition_start", "ee -> ee < posture"),
+                 Event(0.2, "transition_end", "ee -> ee < posture"),
+                 Event(0.3, "saturation", "joint4")]
+    return tr
+
+
+def _rrd_rows(path: Path) -> tuple[dict[str, int], dict[str, int], list]:
+    """Temporal and static row counts per entity path, as Rerun itself reads the .rrd."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    temporal: dict[str, int] = defaultdict(int)
+    static: dict[str, int] = defaultdict(int)
+    for ch in reader.stream():
+        if ch.is_static:
+            static[ch.entity_path] += ch.num_rows
+        else:
+            assert ch.timeline_names == ["sim_time"], ch.entity_path
+            temporal[ch.entity_path] += ch.num_rows
+    return dict(temporal), dict(static), reader.blueprints()
+
+
+def _column(path: Path, entity: str, component: str) -> tuple[np.ndarray, list]:
+    from rerun.chunk import RrdReader
+
+    times, values = [], []
+    for ch in RrdReader(path).stream():
+        if ch.entity_path == entity and not ch.is_static:
+            rb = ch.to_record_batch()
+            times.extend(rb.column("sim_time").cast("int64").to_pylist())
+            values.extend(rb.column(component).to_pylist())
+    order = np.argsort(times, kind="stable")
+    return np.asarray(times)[order], [values[i] for i in order]
+
+
+def _blueprint_views(path: Path) -> set[tuple[str, str]]:
+    """(view class, view name) of the views in the .rrd's blueprint."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    views: dict[str, dict[str, str]] = defaultdict(dict)
+    for ch in reader.stream(store=reader.blueprints()[0]):
+        rb = ch.to_record_batch()
+        for col, key in (("ViewBlueprint:class_identifier", "cls"),
+                         ("ViewBlueprint:display_name", "name")):
+            if col in rb.schema.names:
+                views[ch.entity_path][key] = rb.column(col).to_pylist()[-1][0]
+    return {(v.get("cls", ""), v.get("name", "")) for v in views.values()}
+
+
+def _decimated(n: int, dt: float) -> int:
+    step = max(1, int(round(1.0 / (view.VIEW_HZ * dt))))
+    idx = np.arange(0, n, step)
+    return len(idx) + (idx[-1] != n - 1)
+
+
+def test_two_runs_overlaid_in_one_rrd(reach, tmp_path):
+    other = Trace.__new__(Trace)
+    other.__dict__.update(reach.__dict__)
+    other.beta = reach.beta.copy()
+    other.beta[:300, 1] = np.nan  # posture not in use at first
+    other.events = []
+    out = tmp_path / "x.rrd"
+    res = view.build_recording([("with transition", reach), ("without", other)], save=out)
+    assert res["path"] == out and out.stat().st_size > 0 and res["warnings"] == []
+    temporal, static, blueprints = _rrd_rows(out)
+    assert len(blueprints) == 1
+    N = reach.n_ticks
+    for label in ("with_transition", "without"):
+        b = f"/runs/{label}"
+        for i in range(1, 8):
+            assert temporal[f"{b}/torque/joint{i}"] == N
+            assert temporal[f"{b}/torque_change/joint{i}"] == N - 1
+            assert temporal[f"{b}/joints/q{i}"] == N
+            assert temporal[f"{b}/joints/q{i}/hard_min"] == 2
+            assert temporal[f"{b}/joints/q{i}/hard_max"] == 2
+        assert temporal[f"{b}/activation/ee"] == N
+        assert temporal[f"{b}/task_error/ee"] == N
+        for name in ("manipulability", "controller_time", "ee_error", "in_transition"):
+            assert temporal[f"{b}/{name}"] == N
+        assert f"{b}/obstacle_distance" not in temporal  # all NaN: no obstacles
+        n3 = _decimated(N, reach.dt)
+        for body in ("link0", "link1", "link7", "hand"):
+            assert temporal[f"{b}/arm/{body}"] == n3
+            assert static[f"{b}/arm/{body}/geoms/capsules"] == 1
+        assert temporal[f"{b}/ee_target"] == n3
+        assert static[f"{b}/ee_path"] == 1 and static[f"{b}/ee_target_path"] == 1
+    views = _blueprint_views(out)
+    assert {("3D", "Arm"), ("TextLog", "Events"), ("TimeSeries", "Torque τ [N m]"),
+            ("TimeSeries", "Activation β"), ("TimeSeries", "q7 [rad]"),
+            ("TimeSeries", "Controller time [ms]")} <= views
+    assert sum(cls == "TimeSeries" for cls, _ in views) == 5 + 7 + 4
+    assert temporal["/runs/without/activation/posture"] == N - 300  # NaN rows left out
+    assert temporal["/runs/with_transition/events"] == 3
+    assert "/runs/without/events" not in temporal
+
+    # values and times as Rerun reads them back
+    t, tau = _column(out, "/runs/with_transition/torque/joint4", "Scalars:scalars")
+    np.testing.assert_array_equal(np.array([v[0] for v in tau]), reach.tau[:, 3])
+    np.testing.assert_array_equal(t, np.round(reach.t * 1e9).astype(np.int64))
+    _, dtau = _column(out, "/runs/with_transition/torque_change/joint4", "Scalars:scalars")
+    np.testing.assert_allclose([v[0] for v in dtau], np.diff(reach.tau[:, 3]))
+    t, flag = _column(out, "/runs/with_transition/in_transition", "Scalars:scalars")
+    flag = np.array([v[0] for v in flag])
+    inside = (reach.t >= 0.1 - 1e-12) & (reach.t < 0.2 - 1e-12)
+    np.testing.assert_array_equal(flag, inside.astype(float))
+    t, text = _column(out, "/runs/with_transition/events", "TextLog:text")
+    assert text[0] == ["transition_start: ee -> ee < posture"]
+    assert t[2] == 300_000_000
+
+
+def test_arm_geometry_matches_mujoco(reach):
+    """Capsule end points from the logged body poses + body-frame specs = MuJoCo's geoms."""
+    geom = view._ArmGeometry(DEFAULT_MODEL)
+    m = geom.model
+    qidx = geom.qpos_index(reach.joint_names)
+    q = reach.q[[0, reach.n_ticks - 1]] + np.array([0.3, -0.2, 0.4, 0.1, -0.5, 0.2, 0.6])
+    pos, quat = geom.poses(q, qidx)
+    d = mujoco.MjData(m)
+    for k in range(len(q)):
+        d.qpos[qidx] = q[k]
+        mujoco.mj_kinematics(m, d)
+        for bi, b in enumerate(geom.arm_bodies):
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, np.r_[quat[k, bi, 3], quat[k, bi, :3]])
+            R = R.reshape(3, 3)
+            gs = [g for g in geom.arm_geoms if m.geom_bodyid[g] == b]
+            spec = geom.geom_specs(gs, world=False)["capsules"]
+            for j, g in enumerate(gs):
+                qr = np.empty(9)
+                qv = spec["quaternions"][j]
+                mujoco.mju_quat2Mat(qr, np.r_[qv[3], qv[:3]])
+                axis = R @ qr.reshape(3, 3)[:, 2]
+                start = pos[k, bi] + R @ spec["translations"][j]
+                end = start + axis * spec["lengths"][j]
+                half = m.geom_size[g, 1]
+                z = d.geom_xmat[g].reshape(3, 3)[:, 2]
+                np.testing.assert_allclose(start, d.geom_xpos[g] - half * z, atol=1e-9)
+                np.testing.assert_allclose(end, d.geom_xpos[g] + half * z, atol=1e-9)
+                assert spec["radii"][j] == m.geom_size[g, 0]
+    assert geom.obstacle_geoms == []  # the floor plane is not an obstacle
+
+
+def test_obstacles_and_soft_limits(reach, tmp_path):
+    xml = DEFAULT_MODEL.read_text().replace(
+        "</worldbody>",
+        '<body name="table" pos="0.5 0 0.2"><geom name="tabletop" type="box" size="0.2 0.3 0.02"/>'
+        '</body><geom name="ball" type="sphere" size="0.05" pos="0.4 0.2 0.5"/></worldbody>')
+    model = tmp_path / "with_obstacles.xml"
+    model.write_text(xml)
+    tr = Trace.__new__(Trace)
+    tr.__dict__.update(reach.__dict__)
+    lo, hi = np.full(7, -1.0), np.full(7, 1.0)
+    tr.meta = {"model_path": str(model),
+               "soft_limits": {"q_min": lo.tolist(), "q_max": hi.tolist()},
+               "obstacles": [{"name": "extra", "type": "sphere", "pos": [0.3, -0.3, 0.4],
+                              "size": 0.04}]}
+    tr.min_obstacle_distance = np.linspace(0.3, 0.1, reach.n_ticks)
+    geom = view._ArmGeometry(model)
+    names = [mujoco.mj_id2name(geom.model, mujoco.mjtObj.mjOBJ_GEOM, g)
+             for g in geom.obstacle_geoms]
+    assert sorted(names) == ["ball", "tabletop"]
+    specs = geom.geom_specs(geom.obstacle_geoms, world=True)
+    np.testing.assert_allclose(sorted(map(tuple, specs["boxes"]["centers"])), [(0.5, 0, 0.2)])
+    np.testing.assert_allclose(specs["ellipsoids"]["half_sizes"], [[0.05] * 3])
+
+    out = tmp_path / "obst.rrd"
+    res = view.build_recording([("obst", tr)], save=out)
+    temporal, static, _ = _rrd_rows(out)
+    assert static["/runs/obst/obstacles/ball"] == 1
+    assert static["/runs/obst/obstacles/tabletop"] == 1
+    assert static["/runs/obst/obstacles/extra"] == 1
+    assert temporal["/runs/obst/obstacle_distance"] == reach.n_ticks
+    assert temporal["/runs/obst/joints/q3/soft_min"] == 2
+    assert temporal["/runs/obst/joints/q3/soft_max"] == 2
+    _, v = _column(out, "/runs/obst/joints/q3/soft_max", "Scalars:scalars")
+    assert v == [[1.0], [1.0]]
+    assert "runs/obst/obstacles/ball" in res["entities"]
+
+
+SCENARIO = """
+name: demo
+model: panda
+obstacles:
+  - {name: ball, type: sphere, pos: [0.4, 0.2, 0.5], radius: 0.05}
+  - {name: pole, type: capsule, from: [0.5, -0.3, 0.0], to: [0.5, -0.3, 0.6], radius: 0.03}
+  - {name: shelf, type: box, pos: [0.6, 0, 0.3], size: [0.1, 0.2, 0.01], euler_deg: [0, 0, 30]}
+avoidance:
+  joint_limits:
+    soft_limits_deg:
+      joint1: [-10, 10]
+"""
+
+
+def test_obstacles_and_soft_limits_from_the_scenario_yaml(reach, tmp_path):
+    """The scenario compiles its obstacles into the model at run time; the view reads them
+    (and the soft limits, in degrees by joint name) from the scenario text in meta."""
+    tr = Trace.__new__(Trace)
+    tr.__dict__.update(reach.__dict__)
+    tr.meta = {"scenario": SCENARIO}
+    path = record.write_mcap(tr, tmp_path / "scen.mcap")
+    out = tmp_path / "scen.rrd"
+    assert view.view_main([str(path)], str(out)) == 0
+    temporal, static, _ = _rrd_rows(out)
+    for name in ("ball", "pole", "shelf"):
+        assert static[f"/runs/scen/obstacles/{name}"] == 1
+    _, v = _column(out, "/runs/scen/joints/q1/soft_max", "Scalars:scalars")
+    np.testing.assert_allclose([x[0] for x in v], [np.radians(10)] * 2)
+    assert "/runs/scen/joints/q2/soft_max" not in temporal  # joint 2 has no soft limit
+    assert temporal["/runs/scen/joints/q2/hard_max"] == 2
+
+
+def test_missing_model_only_drops_the_3d_view(reach, tmp_path):
+    out = tmp_path / "nomodel.rrd"
+    res = view.build_recording([("r", reach)], save=out, model_path=tmp_path / "nope.xml")
+    assert any("nope.xml" in w for w in res["warnings"])
+    temporal, _, _ = _rrd_rows(out)
+    assert temporal["/runs/r/torque/joint1"] == reach.n_ticks
+    assert not any("/arm/" in k for k in temporal)
+
+
+def test_view_main_from_mcap_files(reach, tmp_path, capsys):
+    a = record.write_mcap(reach, tmp_path / "a" / "run.mcap")
+    b = record.write_mcap(reach, tmp_path / "b" / "run.mcap")  # same stem: gets a suffix
+    c = record.write_mcap(reach, tmp_path / "no transition.mcap")
+    out = tmp_path / "out.rrd"
+    assert view.view_main([str(a), str(b), str(c)], str(out)) == 0
+    assert "wrote" in capsys.readouterr().out
+    temporal, _, blueprints = _rrd_rows(out)
+    for label in ("run", "run-2", "no_transition"):
+        assert temporal[f"/runs/{label}/torque/joint1"] == reach.n_ticks
+    assert blueprints
+
+
+def test_view_main_bad_inputs(reach, tmp_path, capsys):
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("not an mcap")
+    good = record.write_mcap(reach, tmp_path / "good.mcap")
+    cases = [([str(tmp_path / "missing.mcap")], str(tmp_path / "o.rrd"), "missing.mcap"),
+             ([str(junk)], str(tmp_path / "o.rrd"), "not an MCAP"),
+             ([], str(tmp_path / "o.rrd"), "no MCAP files"),
+             ([str(good)], str(tmp_path / "o.png"), ".rrd")]
+    for paths, save, what in cases:
+        assert view.view_main(paths, save) == 2
+        err = capsys.readouterr().err.strip()
+        assert what in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "o.rrd").exists()
+    with pytest.raises(ValueError, match="no runs"):
+        view.build_recording([], save=tmp_path / "z.rrd")
+    with pytest.raises(ValueError, match="unique"):
+        view.build_recording([("a b", reach), ("a_b", reach)], save=tmp_path / "z.rrd")
+
+
+def test_convert_speed(reach, tmp_path):
+    """10 s at 2 kHz (20,000 ticks) converts well within a few seconds."""
+    reps = 20
+    N = reach.n_ticks * reps
+    big = Trace(joint_names=reach.joint_names, task_names=reach.task_names, capacity=N,
+                dt=reach.dt)
+    for k, v in reach.__dict__.items():
+        if isinstance(v, np.ndarray) and v.shape[:1] == (reach.n_ticks,):
+            getattr(big, k)[:] = np.concatenate([v] * reps)
+    big.t[:] = np.arange(N) * reach.dt
+    big.stacks, big.n_ticks = list(reach.stacks), N
+    t0 = time.perf_counter()
+    view.build_recording([("big", big)], save=tmp_path / "big.rrd")
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 8.0, elapsed
+    temporal, _, _ = _rrd_rows(tmp_path / "big.rrd")
+    assert temporal["/runs/big/torque/joint7"] == N
