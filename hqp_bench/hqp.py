@@ -63,32 +63,41 @@ class Level:
     name: str = ""
 
     def __post_init__(self) -> None:
-        A = np.atleast_2d(np.asarray(self.A, dtype=float))
-        lo = np.atleast_1d(np.asarray(self.lower, dtype=float)).ravel()
-        hi = np.atleast_1d(np.asarray(self.upper, dtype=float)).ravel()
+        A, lo, hi = self.A, self.lower, self.upper
+        if not (type(A) is np.ndarray and A.dtype == np.float64 and A.ndim == 2):
+            A = np.atleast_2d(np.asarray(A, dtype=float))
+        if not (type(lo) is np.ndarray and lo.dtype == np.float64 and lo.ndim == 1):
+            lo = np.atleast_1d(np.asarray(lo, dtype=float)).ravel()
+        if not (type(hi) is np.ndarray and hi.dtype == np.float64 and hi.ndim == 1):
+            hi = np.atleast_1d(np.asarray(hi, dtype=float)).ravel()
+        m = A.shape[0]
+        if A.ndim != 2 or lo.shape != (m,) or hi.shape != (m,) or not (
+                np.isfinite(A.sum()) and (lo <= hi).all() and (lo < np.inf).all()
+                and (hi > -np.inf).all()):
+            self._explain(A, lo, hi)  # raises with the reason
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+
+    def _explain(self, A: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
         label = f"level {self.name!r}" if self.name else "level"
         if A.ndim != 2:
             raise ValueError(f"{label}: A must be 2-D, got shape {A.shape}")
         m = A.shape[0]
         if lo.shape != (m,) or hi.shape != (m,):
             raise ValueError(
-                f"{label}: A has {m} rows but lower/upper have shapes {lo.shape}/{hi.shape}"
-            )
-        if not np.all(np.isfinite(A)):
+                f"{label}: A has {m} rows but lower/upper have shapes {lo.shape}/{hi.shape}")
+        if not np.isfinite(A).all():
             bad = np.argwhere(~np.isfinite(A))[0]
             raise ValueError(f"{label}: A[{bad[0]}, {bad[1]}] is {A[tuple(bad)]} (not finite)")
-        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)):
+        if np.isnan(lo).any() or np.isnan(hi).any():
             row = int(np.flatnonzero(np.isnan(lo) | np.isnan(hi))[0])
             raise ValueError(f"{label}: bound of row {row} is NaN")
-        if np.any(lo > hi):
+        if (lo > hi).any():
             row = int(np.flatnonzero(lo > hi)[0])
             raise ValueError(f"{label}: row {row} has lower {lo[row]} > upper {hi[row]}")
-        if np.any(lo == np.inf) or np.any(hi == -np.inf):
-            row = int(np.flatnonzero((lo == np.inf) | (hi == -np.inf))[0])
-            raise ValueError(f"{label}: row {row} has an unreachable bound ({lo[row]}, {hi[row]})")
-        object.__setattr__(self, "A", A)
-        object.__setattr__(self, "lower", lo)
-        object.__setattr__(self, "upper", hi)
+        row = int(np.flatnonzero((lo == np.inf) | (hi == -np.inf))[0])
+        raise ValueError(f"{label}: row {row} has an unreachable bound ({lo[row]}, {hi[row]})")
 
     @property
     def m(self) -> int:
@@ -98,7 +107,7 @@ class Level:
     def slack(self, x: np.ndarray) -> np.ndarray:
         """The smallest ``w`` with ``lower <= A x + w <= upper``."""
         ax = self.A @ x
-        return np.clip(ax, self.lower, self.upper) - ax
+        return np.minimum(np.maximum(ax, self.lower), self.upper) - ax
 
 
 @dataclass
@@ -253,13 +262,16 @@ class HierarchicalQP:
         if hard.A.shape[1] != n:
             raise ValueError(f"hard level: A has {hard.A.shape[1]} columns, solver expects {n}")
         eq = hard.lower == hard.upper
-        if np.any(eq):
+        if eq.any():
             x_p, Z, ok = self._pin(state.x_p, state.Z, hard.A[eq], hard.lower[eq], exact=True)
             state.x_p, state.Z, state.x = x_p, Z, x_p.copy()
             if not ok:
                 return state.failed(HQPStatus.INFEASIBLE, None, "hard equality rows are inconsistent")
         ineq = ~eq & (np.isfinite(hard.lower) | np.isfinite(hard.upper))
-        state.C, state.c_lo, state.c_hi = hard.A[ineq], hard.lower[ineq], hard.upper[ineq]
+        if ineq.all():
+            state.C, state.c_lo, state.c_hi = hard.A, hard.lower, hard.upper
+        else:
+            state.C, state.c_lo, state.c_hi = hard.A[ineq], hard.lower[ineq], hard.upper[ineq]
         if state.C.shape[0] and not self._feasible(state.C, state.c_lo, state.c_hi, state.x):
             # The minimum-norm point of the hard equalities violates the hard inequalities:
             # find a feasible point first, so that an infeasible `hard` is caught here and every
@@ -299,15 +311,16 @@ class HierarchicalQP:
         is_eq = lo == hi
         is_in = ~is_eq & (np.isfinite(lo) | np.isfinite(hi))
         st.n_qp += 1
-        if not np.any(is_in):
+        if not is_in.any():
             # Closed form: minimum-norm least squares of the equality rows in the null space.
-            Ae = A[is_eq]
-            r = lo[is_eq] - Ae @ x_p
+            all_eq = is_eq.all()
+            Ae = A if all_eq else A[is_eq]
+            r = (lo if all_eq else lo[is_eq]) - Ae @ x_p
             y, V_null = self._lstsq_min_norm(Ae @ Z, r)
             x_try = x_p + Z @ y
             if self._feasible(C, c_lo, c_hi, x_try):
                 st.x = x_try
-                st.slacks.append(lvl.slack(x_try))
+                st.slacks.append(lo - A @ x_try if all_eq else lvl.slack(x_try))
                 st.Z = Z @ V_null
                 st.x_p = self._orthogonalise(x_try, st.Z)
                 return st
@@ -334,7 +347,7 @@ class HierarchicalQP:
             st.x_p, st.Z, _ = self._pin(x, Z, pin_rows, pin_rows @ x, exact=False)
         else:
             st.x_p = self._orthogonalise(x, Z)
-        if np.any(satisfied):
+        if satisfied.any():
             st.C = np.vstack([C, A[satisfied]])
             st.c_lo = np.concatenate([c_lo, lo[satisfied]])
             st.c_hi = np.concatenate([c_hi, hi[satisfied]])
@@ -378,7 +391,7 @@ class HierarchicalQP:
             return True
         cx = C @ x
         tol = self.feas_tol * (1.0 + np.abs(cx))
-        return bool(np.all(cx >= lo - tol) and np.all(cx <= hi + tol))
+        return bool((cx >= lo - tol).all() and (cx <= hi + tol).all())
 
     def _solve_level_qp(self, k: tuple, x_p: np.ndarray, Z: np.ndarray,
                         Ae: np.ndarray, be: np.ndarray,

@@ -58,9 +58,9 @@ class ScenarioError(Exception):
     def __init__(self, path: str, key: str, line: int | None, reason: str,
                  override: str | None = None) -> None:
         self.path = str(path)
-        self.key = key
+        self.key = _one_line(key)
         self.line = line
-        self.reason = reason
+        self.reason = _one_line(reason)
         self.override = override
         super().__init__(str(self))
 
@@ -77,17 +77,23 @@ class ScenarioError(Exception):
         return (type(self), (self.path, self.key, self.line, self.reason, self.override))
 
 
-Path_ = tuple  # a key path into the raw data: ("tasks", 1, "trajectory", "duration")
+def _one_line(s: str) -> str:
+    return str(s).replace("\r", "\\r").replace("\n", "\\n")
+
+
+_PLAIN_KEY = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_-]*$")
 
 
 def format_key(path: tuple) -> str:
-    """``("tasks", 1, "kp")`` -> ``tasks[1].kp``."""
+    """``("tasks", 1, "kp")`` -> ``tasks[1].kp`` (odd keys quoted: ``plant['a b']``)."""
     out = ""
     for p in path:
         if isinstance(p, int) and not isinstance(p, bool):
             out += f"[{p}]"
+        elif isinstance(p, str) and _PLAIN_KEY.match(p):
+            out += ("." if out else "") + p
         else:
-            out += ("." if out else "") + str(p)
+            out += f"[{_show(p, 30)}]"
     return out
 
 
@@ -601,13 +607,19 @@ def _data_path(data: Any, loc: tuple, missing: bool) -> tuple:
     """Map a pydantic ``loc`` to a path into the raw data, dropping union tags and the like."""
     out: list = []
     cur = data
+    tag_skipped = False
     for i, p in enumerate(loc):
         last = i == len(loc) - 1
-        if isinstance(cur, dict) and isinstance(p, str) and p not in cur and cur.get("type") == p:
-            continue  # discriminated-union tag
+        if (isinstance(cur, dict) and isinstance(p, str) and cur.get("type") == p and not last
+                and not tag_skipped):
+            # a discriminated-union tag (pydantic puts it before the member's field; it wins over a
+            # field of the same name, e.g. the 'joints' field of a 'joints' task)
+            tag_skipped = True
+            continue
         if _has(cur, p):
             out.append(p)
             cur = cur[p]
+            tag_skipped = False
         elif last and missing:
             out.append(p)
         # else: a tag such as '[key]' or 'function-after[...]': skip
@@ -639,7 +651,7 @@ def _reason(err: dict, data: Any, path: tuple) -> str:
         tags = [tag for m in members for tag in _tags(m)]
         what = ", ".join(tags) if tags else str(ctx.get("expected_tags", ""))
         if t == "union_tag_not_found":
-            return f"needs a 'type' key (one of {what})"
+            return f"needs a 'type' key (one of {what})" if what else "needs a 'type' key"
         return f"unknown type {_show(ctx.get('tag'))} (choose one of {what})"
     if t == "greater_than":
         return f"must be > {ctx.get('gt')} (got {got})"
@@ -1061,12 +1073,12 @@ class _Checker:
             key = "offset" if tr.offset is not None else "offset_deg"
             off = getattr(tr, key)
             if len(off) != dim:
-                raise self.fail(*base, key, reason=f"needs {dim} values for task {t.name!r} (got {len(off)})")
+                raise self.fail(*base, key, reason=f"needs {dim} value(s) for task {t.name!r} (got {len(off)})")
         elif tr.type == "ellipse":
             for key in ("u", "v"):
                 vec = getattr(tr, key)
                 if len(vec) != dim:
-                    raise self.fail(*base, key, reason=f"needs {dim} values for task {t.name!r} (got {len(vec)})")
+                    raise self.fail(*base, key, reason=f"needs {dim} value(s) for task {t.name!r} (got {len(vec)})")
                 if np.linalg.norm(vec) < 1e-9:
                     raise self.fail(*base, key, reason="must not be the zero vector")
             u = np.asarray(tr.u) / np.linalg.norm(tr.u)
@@ -1082,7 +1094,7 @@ class _Checker:
             return
         vals = getattr(t, key)
         if len(vals) != dim:
-            raise self.fail("tasks", i, key, reason=f"needs {dim} values (got {len(vals)})")
+            raise self.fail("tasks", i, key, reason=f"needs {dim} value(s) (got {len(vals)})")
         idx = list(range(self.m.nv)) if t.type == "posture" else [self.sc.joint_index(j) for j in t.joints]
         for k, (j, x) in enumerate(zip(idx, vals)):
             q = math.radians(x) if key == "target_deg" else x

@@ -102,6 +102,19 @@ CASES = [
     # unknown names
     ("unknown-stack-task", sub("stack: [ee, posture]", "stack: [ee, posturre]"), "stack[1]", 7),
     ("unknown-joint", sub("[joint1, joint4]", "[joint1, joint9]"), "tasks[2].joints[1]", 6),
+    ("joint-name-not-string", sub("[joint1, joint4]", "[joint1, 4]"), "tasks[2].joints[1]", 6),
+    ("joints-task-bad-trajectory-type", sub("kp: 100}\nstack", "kp: 100, trajectory: {type: spline}}\nstack"),
+     "tasks[2].trajectory.type", 6),
+    ("offset-wrong-length", sub("kp: 400}", "kp: 400, trajectory: {type: quintic, offset: [0, 0.1], duration: 1}}"),
+     "tasks[0].trajectory.offset", 4),
+    ("offset-deg-on-frame-task",
+     sub("kp: 400}", "kp: 400, trajectory: {type: quintic, offset_deg: [0, 0, 1], duration: 1}}"),
+     "tasks[0].trajectory.offset_deg", 4),
+    ("ellipse-parallel-axes",
+     sub("kp: 400}", "kp: 400, trajectory: {type: ellipse, a: 0.1, b: 0.1, u: [1, 0, 0], v: [2, 0, 0], period: 4}}"),
+     "tasks[0].trajectory.v", 4),
+    ("posture-target-outside-limits", sub("kp: 100}", "kp: 100, target_deg: [0, 0, 0, 0, 0, 90, 0]}"),
+     "tasks[1].target_deg[3]", 5),
     ("unknown-site", sub("kp: 400}", "kp: 400, site: hand}"), "tasks[0].site", 4),
     ("unknown-link-geom", add("""\
         obstacles:
