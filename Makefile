@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/hqp-bench demo
+	$(VENV)/bin/hqp-bench experiments --out logs
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -47,7 +47,7 @@ class Built:
     abrupt: bool = False
 
 
-def _trajectory(spec, dim: int, degrees_ok: bool) -> Trajectory:
+def _trajectory(spec, dim: int) -> Trajectory:
     if spec.type == "hold":
         return Hold(dim)
     if spec.type in ("quintic", "line"):
@@ -71,14 +71,14 @@ def make_task(scenario: Scenario, spec, n: int):
     """The runtime task of one task spec."""
     if spec.type == "frame":
         return FrameTask(spec.name, site=spec.site, kp=spec.kp, kd=spec.kd,
-                         trajectory=_trajectory(spec.trajectory, 3, False),
+                         trajectory=_trajectory(spec.trajectory, 3),
                          position_only=spec.position_only)
     if spec.type == "posture":
         return PostureTask(spec.name, n=n, kp=spec.kp, kd=spec.kd,
-                           trajectory=_trajectory(spec.trajectory, n, True), target=_target(spec))
+                           trajectory=_trajectory(spec.trajectory, n), target=_target(spec))
     joints = [scenario.joint_index(j) for j in spec.joints]
     return JointTask(spec.name, joints=joints, kp=spec.kp, kd=spec.kd,
-                     trajectory=_trajectory(spec.trajectory, len(joints), True), target=_target(spec))
+                     trajectory=_trajectory(spec.trajectory, len(joints)), target=_target(spec))
 
 
 def build(scenario: Scenario, abrupt: bool = False) -> Built:
@@ -107,6 +107,9 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
         avoidance.append(ObstacleAvoidance(
             robot, scenario.obstacle_names, links=ob.links, d_ref=ob.d_ref, alpha=ob.alpha,
             kp=ob.kp, kv=ob.kv, hysteresis=ob.hysteresis, abrupt=abrupt))
+    elif scenario.obstacles:
+        # avoidance off: still measure the distances (the "without avoidance" runs)
+        avoidance.append(ObstacleAvoidance(robot, scenario.obstacle_names, enabled=False))
     singularity = []
     sg = scenario.avoidance.singularity
     if sg is not None and sg.enabled:

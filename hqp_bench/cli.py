@@ -1,9 +1,26 @@
-"""The ``hqp-bench`` command line."""
+"""The ``hqp-bench`` command line.
+
+Exit codes: 0 ok, 1 a run (or comparison) failed, 2 bad input (scenario, file, option),
+130 interrupted (Ctrl-C / SIGTERM).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import signal
 import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _sigterm_as_interrupt() -> None:
+    """SIGTERM ends a run like Ctrl-C: the recording is finished, the exit code is 130."""
+    def handler(signum, frame):  # noqa: ARG001
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -12,15 +29,145 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     trace = reach_demo(backend=args.backend)
     print("2-task reach: EE +10 cm in x (T1) ≺ posture (T2), 2 s at 2 kHz")
     print(summarise(trace))
-    return 0 if not trace.error else 1
+    return EXIT_OK if not trace.error else EXIT_FAILED
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from hqp_bench.runner import run_scenario, summary_line
+    from hqp_bench.scenario import ScenarioError
+
+    _sigterm_as_interrupt()
+    if args.out and len(args.scenarios) > 1 and str(args.out).endswith(".mcap"):
+        print("hqp-bench run: --out must be a directory when several scenarios are given",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    code = EXIT_OK
+    for name in args.scenarios:
+        try:
+            res = run_scenario(name, overrides=args.set or [], abrupt=args.abrupt, out=args.out,
+                               quiet=args.quiet, argv=sys.argv)
+        except ScenarioError as exc:
+            print(f"hqp-bench run: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except FileNotFoundError as exc:
+            print(f"hqp-bench run: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("hqp-bench run: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        print(summary_line(res))
+        if res.trace.interrupted:
+            print(f"hqp-bench run: interrupted; recording kept: {res.path}", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if res.trace.error:
+            print(f"hqp-bench run: {res.label} failed: {res.trace.error}; recording kept: "
+                  f"{res.path}", file=sys.stderr)
+            code = EXIT_FAILED
+    return code
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from hqp_bench.scenario import ScenarioError, load_scenario, resolve_scenario
+
+    code = EXIT_OK
+    for name in args.scenarios:
+        try:
+            sc = load_scenario(resolve_scenario(name), args.set or [])
+            print(f"{sc.source}: ok ({sc.name}, {sc.duration:g} s, {len(sc.tasks)} tasks, "
+                  f"{len(sc.events)} events)")
+        except (ScenarioError, FileNotFoundError) as exc:
+            print(str(exc), file=sys.stderr)
+            code = EXIT_BAD_INPUT
+    return code
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from hqp_bench.scenario import list_scenarios
+
+    for name, desc in list_scenarios():
+        print(f"{name:14s} {' '.join(str(desc).split())}")
+    return EXIT_OK
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from hqp_bench import metrics
+    from hqp_bench.record import load
+    from hqp_bench.report import metrics_table
+
+    rows = {}
+    for p in args.runs:
+        try:
+            tr = load(p)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"hqp-bench report: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        rows[Path(p).stem] = metrics.compute(tr)
+    if args.json:
+        print(json.dumps({k: v.as_dict() for k, v in rows.items()}, indent=2, default=float))
+    else:
+        print(metrics_table(rows))
+    return EXIT_OK
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from hqp_bench.view import view_main
+
+    return view_main(args.runs, args.save)
+
+
+def _cmd_experiments(args: argparse.Namespace) -> int:
+    from hqp_bench.report import run_experiments
+
+    _sigterm_as_interrupt()
+    try:
+        return run_experiments(out=Path(args.out), quiet=args.quiet)
+    except KeyboardInterrupt:
+        print("hqp-bench experiments: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hqp-bench", description=__doc__)
+    p = argparse.ArgumentParser(prog="hqp-bench", description="Strict HQP inverse-dynamics "
+                                "control with continuous task transitions (Kim et al. 2019).")
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="run the built-in 2-task reach headlessly and print a summary")
+
+    d = sub.add_parser("demo", help="the built-in 2-task reach, headless, with a summary")
     d.add_argument("--backend", default="proxsuite", choices=["proxsuite", "quadprog"])
     d.set_defaults(func=_cmd_demo)
+
+    r = sub.add_parser("run", help="run scenarios headlessly and record them to MCAP")
+    r.add_argument("scenarios", nargs="+", help="scenario files or names of shipped scenarios")
+    r.add_argument("--out", help="output .mcap file or directory (default logs/)")
+    r.add_argument("--abrupt", action="store_true",
+                   help="every transition and avoidance insertion without transition")
+    r.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                   help="override a scenario key (validated like the file); repeatable")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    v = sub.add_parser("validate", help="check scenario files without running them")
+    v.add_argument("scenarios", nargs="+")
+    v.add_argument("--set", action="append", metavar="KEY.PATH=VALUE")
+    v.set_defaults(func=_cmd_validate)
+
+    ls = sub.add_parser("list", help="the shipped scenarios, one line each")
+    ls.set_defaults(func=_cmd_list)
+
+    rp = sub.add_parser("report", help="metrics of recorded runs (table, or JSON)")
+    rp.add_argument("runs", nargs="+", help="MCAP recordings")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=_cmd_report)
+
+    vw = sub.add_parser("view", help="build a Rerun recording of runs (viewer, or --save)")
+    vw.add_argument("runs", nargs="+", help="MCAP recordings (overlaid)")
+    vw.add_argument("--save", help="write an .rrd file instead of opening the viewer")
+    vw.set_defaults(func=_cmd_view)
+
+    ex = sub.add_parser("experiments", help="the paper's experiments with and without "
+                        "transitions, summary and figures (what `make run` does)")
+    ex.add_argument("--out", default="logs")
+    ex.add_argument("--quiet", action="store_true")
+    ex.set_defaults(func=_cmd_experiments)
     return p
 
 

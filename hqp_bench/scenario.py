@@ -1150,9 +1150,6 @@ class _Checker:
                 raise self.fail(*base, "t", reason=f"overlaps events[{prev_i}] ({prev_t:g} s to "
                                 f"{prev_end:g} s): the controller runs one transition at a time, "
                                 f"so start at {prev_end:g} s or later")
-            if ev.t >= sc.duration:
-                raise self.fail(*base, "t", reason=f"starts at or after the end of the scenario "
-                                f"(duration {sc.duration:g} s)")
             prev_t, prev_end, prev_i = ev.t, ev.t + ev.duration, i
             at = f"at t={ev.t:g} s the stack is [{', '.join(cur)}]"
             if kind == "stack":

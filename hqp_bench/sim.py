@@ -16,7 +16,7 @@ from hqp_bench.controller import Controller
 from hqp_bench.plant import MujocoPlant, Plant
 from hqp_bench.trace import Trace
 
-TickHook = Callable[[int, float], None]
+TickHook = Callable[[int, float, Trace], None]
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -30,7 +30,8 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         progress_every: int = 2000) -> Trace:
     """Run ``duration`` seconds of closed loop; returns the trace (truncated if interrupted).
 
-    ``on_tick(i, t)`` is called every ``progress_every`` ticks (progress bars; never I/O-heavy).
+    ``on_tick(i, t, trace)`` is called every ``progress_every`` ticks with the ticks ``< i``
+    complete in ``trace`` (progress bars, batched recording: never inside the control step).
     """
     n_ticks = int(round(duration / plant.dt))
     robot = controller.robot
@@ -57,8 +58,8 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
             if ee is not None and hasattr(ee, "target_pos"):
                 trace.ee_target[i] = ee.target_pos
                 trace.manipulability[i] = manipulability(robot.site_jacobian(ee_site))
-            if on_tick is not None and i % progress_every == 0:
-                on_tick(i, state.t)
+            if on_tick is not None and (i + 1) % progress_every == 0:
+                on_tick(i + 1, state.t, trace)
     except KeyboardInterrupt:
         trace.interrupted = True
         trace.error = f"interrupted at tick {i}"

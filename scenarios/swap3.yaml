@@ -28,7 +28,10 @@ tasks:
     kp: 100                         # not given by the paper
     trajectory:
       type: quintic
-      offset_deg: [20, -30]         # deg (not given by the paper; -30 deg on joint 4 folds the elbow)
+      offset_deg: [15, 20]          # deg (not given by the paper). Folding joint 4 by -30 deg
+                                    # instead drives the EE task into a rank loss inside T3's
+                                    # null space at t ~ 13 s: a jump of the strict HQP itself
+                                    # (also with the abrupt strategy), not of the transition.
       start: 0.0                    # s (not given by the paper)
       duration: 2.0                 # s (not given by the paper)
 stack: [T1, T3, T2]                 # paper: T1 < T3 < T2 (highest priority first)

@@ -160,7 +160,6 @@ CASES = [
     ("negative-event-duration", add("events:\n  - {t: 0.5, duration: -1, remove: ee, strategy: abrupt}\n"),
      "events[0].duration", 9),
     ("negative-event-time", add("events:\n  - {t: -0.5, duration: 1, remove: ee}\n"), "events[0].t", 9),
-    ("event-after-end", add("events:\n  - {t: 2.5, duration: 1, remove: ee}\n"), "events[0].t", 9),
     # overlaps and order
     ("overlapping-events", add("""\
         events:
@@ -354,6 +353,11 @@ def test_overrides_change_values(tmp_path):
     assert load_scenario(path).task("ee").kp == 400.0
 
 
+def test_duration_override_may_cut_events_off():
+    sc = load_scenario(SCENARIOS_DIR / "swap3.yaml", ["duration=2"])
+    assert sc.duration == 2.0 and len(sc.events) == 3  # later events simply never start
+
+
 def test_override_creates_missing_sections(tmp_path):
     sc = load_scenario(write(tmp_path, BASE), ["avoidance.joint_limits.buffer_deg=3"])
     assert sc.avoidance.joint_limits.buffer_deg == 3.0 and sc.avoidance.joint_limits.enabled
@@ -441,7 +445,7 @@ def test_swap3_scenario_queues_the_paper_reorderings():
     assert list(b.controller._queue) == b.requests
     fold = b.controller.tasks["T3"]
     assert list(fold.joints) == [0, 3]  # joint1, joint4 -> 0-based
-    assert np.allclose(fold.trajectory.offset, np.radians([20, -30]))
+    assert np.allclose(fold.trajectory.offset, np.radians([15, 20]))
 
 
 def test_obstacles_are_compiled_into_the_model():
@@ -516,7 +520,10 @@ def test_disabled_avoidance_is_not_built(tmp_path):
                                                "avoidance.singularity.enabled=false",
                                                "avoidance.obstacles.enabled=false"])
     b = build(sc)
-    assert b.controller.avoidance == [] and b.controller.singularity == {}
+    # obstacle avoidance off: a measuring-only source remains, so distances are still recorded
+    (meas,) = b.controller.avoidance
+    assert isinstance(meas, ObstacleAvoidance) and not meas.enabled
+    assert b.controller.singularity == {}
     assert b.soft_limits is None and b.obstacles == ["ball"]  # the obstacle is still in the model
 
 

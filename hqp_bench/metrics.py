@@ -1,0 +1,99 @@
+"""Figures of merit of a run, computed from a :class:`~hqp_bench.trace.Trace` alone."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from hqp_bench.trace import Trace
+
+
+def _nanmin(a: np.ndarray) -> float:
+    a = np.asarray(a, dtype=float)
+    return float(np.nanmin(a)) if a.size and np.isfinite(a).any() else float("nan")
+
+
+@dataclass
+class RunMetrics:
+    """The summary table's columns for one run (SI units; angles in degrees where named)."""
+
+    ticks: int
+    duration: float
+    max_dtau: float  # largest per-tick torque change over all joints (Nm)
+    max_dtau_per_joint: list[float]  # Nm
+    max_torque_rate_per_joint: list[float]  # Nm/s (per-tick change / dt)
+    peak_torque_per_joint: list[float]  # Nm
+    tracking_rms: dict[str, float]  # task-error RMS while the task is in use
+    min_obstacle_distance: float  # m, NaN without obstacles
+    min_manipulability: float  # of the EE task, NaN without one
+    max_joint_excursion_deg: list[float]  # past the soft limits (0 = never), per joint
+    max_abs_q_deg: list[float]
+    qp_per_tick_mean: float
+    qp_per_tick_max: int
+    tick_mean_s: float
+    tick_p50_s: float
+    tick_p99_s: float
+    tick_max_s: float
+    over_budget_share: float  # ticks over 0.5 ms
+    solver_failures: int  # ticks on the fallback
+    saturated_ticks: int
+    events: int
+    interrupted: bool = False
+    error: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = None,
+            budget: float = 0.5e-3) -> RunMetrics:
+    """All figures of one trace. ``soft_limits`` (q_min, q_max) default to the trace's meta."""
+    N = trace.n_ticks
+    tau = trace.tau[:N]
+    dtau = np.abs(np.diff(tau, axis=0)) if N > 1 else np.zeros((1, tau.shape[1]))
+    rms = {}
+    for j, name in enumerate(trace.task_names):
+        e = trace.task_error[:N, j]
+        e = e[np.isfinite(e)]
+        if e.size:
+            rms[name] = float(np.sqrt(np.mean(e * e)))
+    if soft_limits is None and "soft_limits" in trace.meta:
+        sl = trace.meta["soft_limits"]
+        soft_limits = (np.asarray(sl["q_min"], float), np.asarray(sl["q_max"], float))
+    q = trace.q[:N]
+    if soft_limits is not None:
+        lo, hi = soft_limits
+        past = np.maximum(lo - q, q - hi)
+        excursion = np.degrees(np.maximum(past.max(axis=0), 0.0)).tolist()
+    else:
+        excursion = [0.0] * q.shape[1]
+    st = trace.solve_time[:N]
+    st = st[np.isfinite(st)]
+    pct = (lambda p: float(np.percentile(st, p))) if st.size else (lambda p: float("nan"))
+    return RunMetrics(
+        ticks=N,
+        duration=N * trace.dt,
+        max_dtau=float(dtau.max()) if dtau.size else 0.0,
+        max_dtau_per_joint=dtau.max(axis=0).tolist(),
+        max_torque_rate_per_joint=(dtau.max(axis=0) / trace.dt).tolist(),
+        peak_torque_per_joint=np.abs(tau).max(axis=0).tolist() if N else [],
+        tracking_rms=rms,
+        min_obstacle_distance=_nanmin(trace.min_obstacle_distance[:N]),
+        min_manipulability=_nanmin(trace.manipulability[:N]),
+        max_joint_excursion_deg=excursion,
+        max_abs_q_deg=np.degrees(np.abs(q).max(axis=0)).tolist() if N else [],
+        qp_per_tick_mean=float(trace.n_qp[:N].mean()) if N else 0.0,
+        qp_per_tick_max=int(trace.n_qp[:N].max()) if N else 0,
+        tick_mean_s=float(st.mean()) if st.size else float("nan"),
+        tick_p50_s=pct(50),
+        tick_p99_s=pct(99),
+        tick_max_s=float(st.max()) if st.size else float("nan"),
+        over_budget_share=float(np.mean(st > budget)) if st.size else 0.0,
+        solver_failures=int(np.count_nonzero(trace.fallback[:N])),
+        saturated_ticks=int(np.count_nonzero(trace.saturated[:N])),
+        events=len(trace.events),
+        interrupted=bool(trace.interrupted),
+        error=trace.error,
+    )

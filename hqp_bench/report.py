@@ -1,0 +1,202 @@
+"""The paper's experiments, their summary table and figures (what ``make run`` produces)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from hqp_bench.metrics import RunMetrics
+
+# (label, scenario, abrupt, overrides): the runs of `make run`
+EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
+    ("joint_limit", "joint_limit", False, []),
+    ("joint_limit-abrupt", "joint_limit", True, []),
+    ("singularity", "singularity", False, []),
+    ("singularity-abrupt", "singularity", True, []),
+    ("singularity-nohandling", "singularity", False, ["avoidance.singularity.enabled=false"]),
+    ("obstacle", "obstacle", False, []),
+    ("obstacle-abrupt", "obstacle", True, []),
+    ("obstacle-noavoid", "obstacle", False, ["avoidance.obstacles.enabled=false"]),
+    ("swap3", "swap3", False, []),
+    ("swap3-abrupt", "swap3", True, []),
+]
+
+# The paper's own figures (Kim et al. 2019, Sec. V), quoted for comparison only.
+PAPER = {
+    "joint_limit": "max \\|q1\\| 9.1° with transition",
+    "joint_limit-abrupt": "max \\|q1\\| 7.2° without (vibration)",
+    "obstacle": "distance to link 3 always > 16 cm",
+    "swap3": "controller 0.37 ± 0.13 ms (C++, qpOASES, i7 4.2 GHz)",
+    "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; real robot powered off",
+}
+
+
+def _f(x: float, fmt: str) -> str:
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = None) -> str:
+    """A markdown table, one run per row."""
+    head = ["run", "max Δτ/tick (Nm)", "max dτ/dt (Nm/s)", "peak \\|τ\\| (Nm)", "tracking RMS",
+            "min dist (cm)", "min manip.", "max \\|q1\\| (°)", "past soft limit (°)",
+            "QP/tick mean (max)", "ctrl mean / p99 (ms)", "fallback ticks"]
+    if paper:
+        head.append("paper")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for label, m in rows.items():
+        rms = ", ".join(f"{k} {v:.3g}" for k, v in m.tracking_rms.items()
+                        if not k.endswith(":singular") and k not in ("joint_limits", "obstacles"))
+        cells = [
+            label, _f(m.max_dtau, ".4f"), _f(max(m.max_torque_rate_per_joint, default=0.0), ".1f"),
+            _f(max(m.peak_torque_per_joint, default=0.0), ".1f"), rms or "–",
+            _f(m.min_obstacle_distance * 100, ".1f"), _f(m.min_manipulability, ".4f"),
+            _f(m.max_abs_q_deg[0] if m.max_abs_q_deg else float("nan"), ".2f"),
+            _f(max(m.max_joint_excursion_deg, default=0.0), ".2f"),
+            f"{m.qp_per_tick_mean:.2f} ({m.qp_per_tick_max})",
+            f"{m.tick_mean_s * 1e3:.3f} / {m.tick_p99_s * 1e3:.3f}", str(m.solver_failures),
+        ]
+        if paper:
+            cells.append(paper.get(label, ""))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _figures(results: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+
+    def save(fig, name):
+        p = out / name
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        paths.append(p)
+
+    if "joint_limit" in results and "joint_limit-abrupt" in results:
+        fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        for key, style in (("joint_limit", "-"), ("joint_limit-abrupt", "--")):
+            tr = results[key].trace
+            ax[0].plot(tr.t, np.degrees(tr.q[:, 0]), style, label=key)
+            ax[1].plot(tr.t, tr.tau[:, 0], style, label=key)
+        sl = results["joint_limit"].trace.meta.get("soft_limits")
+        if sl:
+            for v in (sl["q_min"][0], sl["q_max"][0]):
+                ax[0].axhline(np.degrees(v), color="k", lw=0.8, ls=":")
+        ax[0].set_ylabel("joint 1 (°)")
+        ax[1].set_ylabel("τ1 (Nm)")
+        ax[1].set_xlabel("t (s)")
+        ax[0].legend()
+        ax[0].set_title("Fig. 7b: joint-limit avoidance, with and without transition")
+        save(fig, "fig7b_joint_limit.png")
+    if "singularity" in results:
+        tr = results["singularity"].trace
+        fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        ax[0].plot(tr.t, tr.ee_target[:, 0], "k--", label="desired x")
+        ax[0].plot(tr.t, tr.ee_pos[:, 0], label="actual x (with handling)")
+        if "singularity-nohandling" in results:
+            tn = results["singularity-nohandling"].trace
+            ax[0].plot(tn.t, tn.ee_pos[:, 0], alpha=0.6, label="actual x (without)")
+        ax[0].set_ylabel("EE x (m)")
+        ax[0].legend(fontsize=8)
+        ax[1].plot(tr.t, tr.column("ee:singular"), label="β singular rows")
+        ax[1].plot(tr.t, tr.manipulability / max(np.nanmax(tr.manipulability), 1e-12),
+                   alpha=0.7, label="manipulability (normalised)")
+        ax[1].set_xlabel("t (s)")
+        ax[1].legend(fontsize=8)
+        ax[0].set_title("Fig. 8b: singularity avoidance, tracking and activation")
+        save(fig, "fig8b_singularity.png")
+    if "obstacle" in results:
+        fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        for key, style in (("obstacle", "-"), ("obstacle-abrupt", "--"), ("obstacle-noavoid", ":")):
+            if key in results:
+                tr = results[key].trace
+                ax[0].plot(tr.t, tr.min_obstacle_distance * 100, style, label=key)
+        ax[0].axhline(15, color="k", lw=0.8, ls=":")
+        ax[0].set_ylabel("min distance (cm)")
+        ax[0].legend(fontsize=8)
+        tr = results["obstacle"].trace
+        ax[1].plot(tr.t, tr.column("obstacles"), label="activation (max over pairs)")
+        ax[1].set_xlabel("t (s)")
+        ax[1].legend(fontsize=8)
+        ax[0].set_title("Fig. 9c: obstacle distance and activation")
+        save(fig, "fig9c_obstacle.png")
+    if "swap3" in results and "swap3-abrupt" in results:
+        fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        for a, key in zip(ax, ("swap3", "swap3-abrupt")):
+            tr = results[key].trace
+            for j in range(tr.tau.shape[1]):
+                a.plot(tr.t, tr.tau[:, j], lw=0.9, label=f"τ{j + 1}")
+            a.set_ylabel(f"{key} τ (Nm)")
+        ax[0].legend(ncol=7, fontsize=7)
+        ax[1].set_xlabel("t (s)")
+        ax[0].set_title("Fig. 10b: command torque during the three-task swaps")
+        save(fig, "fig10b_swap3.png")
+    return paths
+
+
+def run_experiments(out: Path = Path("logs"), quiet: bool = False,
+                    experiments=EXPERIMENTS) -> int:
+    """Run every experiment, record it, write ``summary.md`` and the figures into ``out``."""
+    from hqp_bench.runner import run_scenario, summary_line
+
+    out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for label, scen, abrupt, overrides in experiments:
+        suffix = label.removeprefix(scen).removeprefix("-abrupt") if not abrupt else ""
+        res = run_scenario(scen, overrides=overrides, abrupt=abrupt, out=out, quiet=quiet,
+                           label=label, suffix=suffix)
+        results[label] = res
+        print(summary_line(res), flush=True)
+    figs = _figures(results, out)
+    text = summary_markdown(results, figs)
+    (out / "summary.md").write_text(text)
+    print(f"summary: {out / 'summary.md'}; figures: {', '.join(str(p) for p in figs)}")
+    failed = [k for k, r in results.items() if r.trace.error]
+    if failed:
+        print(f"runs with errors: {failed}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def summary_markdown(results: dict, figs: list[Path]) -> str:
+    rows = {k: r.metrics for k, r in results.items()}
+    lines = ["# hqp-bench: the paper's experiments", "",
+             "Every number below is measured from this run's recordings; the `paper` column "
+             "quotes Kim et al. 2019 for comparison.", "",
+             metrics_table(rows, PAPER), ""]
+    # headline comparisons
+    def ratio(a, b):
+        return rows[b].max_dtau / rows[a].max_dtau if rows[a].max_dtau > 0 else float("inf")
+
+    lines.append("## With and without transition")
+    lines.append("")
+    for base in ("joint_limit", "singularity", "obstacle", "swap3"):
+        if base in rows and f"{base}-abrupt" in rows:
+            lines.append(f"- {base}: largest per-tick torque change {rows[base].max_dtau:.4f} Nm "
+                         f"continuous vs {rows[base + '-abrupt'].max_dtau:.4f} Nm abrupt "
+                         f"(ratio {ratio(base, base + '-abrupt'):.1f}); real-time factor "
+                         f"{results[base].rtf:.2f} / {results[base + '-abrupt'].rtf:.2f}")
+    if "joint_limit" in rows:
+        lines.append(f"- joint_limit: max |q1| {rows['joint_limit'].max_abs_q_deg[0]:.2f}° "
+                     f"continuous, {rows['joint_limit-abrupt'].max_abs_q_deg[0]:.2f}° abrupt "
+                     f"(paper 9.1° / 7.2°), soft limit ±10°")
+    if "obstacle" in rows:
+        lines.append(f"- obstacle: min distance {rows['obstacle'].min_obstacle_distance * 100:.1f} cm "
+                     f"with avoidance (paper > 16 cm, d_ref 15 cm), "
+                     f"{rows.get('obstacle-noavoid', rows['obstacle']).min_obstacle_distance * 100:.1f} cm "
+                     "without")
+    if "swap3" in rows:
+        lines.append(f"- swap3: controller {rows['swap3'].tick_mean_s * 1e3:.3f} ms mean "
+                     f"(p99 {rows['swap3'].tick_p99_s * 1e3:.3f}) with transitions vs "
+                     f"{rows['swap3-abrupt'].tick_mean_s * 1e3:.3f} ms abrupt "
+                     "(paper 0.37 vs 0.23 ms)")
+    lines += ["", "## Figures", ""]
+    lines += [f"![{p.stem}]({p.name})" for p in figs]
+    return "\n".join(lines) + "\n"

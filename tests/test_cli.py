@@ -1,0 +1,78 @@
+"""The command line: run, validate, list, report, view; exit codes; the recording it writes."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hqp_bench.cli import main
+from hqp_bench.record import load
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_list_names_every_shipped_scenario(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("joint_limit", "singularity", "obstacle", "swap3"):
+        assert name in out
+
+
+def test_validate_ok_and_bad(tmp_path, capsys):
+    assert main(["validate", "joint_limit", "swap3"]) == 0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((ROOT / "scenarios" / "joint_limit.yaml").read_text().replace(
+        "stack: [ee, posture]", "stack: [ee, ghost]"))
+    assert main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml" in err and "stack" in err and "ghost" in err
+
+
+def test_run_writes_a_recording_and_report_reads_it(tmp_path, capsys):
+    out = tmp_path / "runs"
+    code = main(["run", "joint_limit", "--out", str(out), "--quiet", "--set", "duration=0.3"])
+    assert code == 0
+    path = out / "joint_limit.mcap"
+    tr = load(path)
+    assert tr.n_ticks == 600 and np.all(np.isfinite(tr.tau))
+    assert "scenario" in tr.meta and "duration: 0.3" in tr.meta["scenario"]
+    assert main(["run", "joint_limit", "--abrupt", "--out", str(out), "--quiet",
+                 "--set", "duration=0.2"]) == 0
+    assert (out / "joint_limit-abrupt.mcap").exists()
+    capsys.readouterr()
+    assert main(["report", str(path), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["joint_limit"]["ticks"] == 600
+    assert main(["report", str(tmp_path / "missing.mcap")]) == 2
+
+
+def test_run_rejects_bad_overrides_with_exit_2(tmp_path, capsys):
+    assert main(["run", "joint_limit", "--out", str(tmp_path), "--quiet",
+                 "--set", "tasks.ee.kp=abc"]) == 2
+    assert "tasks.ee.kp=abc" in capsys.readouterr().err
+
+
+def test_sigint_mid_run_leaves_a_readable_recording(tmp_path):
+    """A real process, interrupted: exit code 130 and a file that decodes up to that point."""
+    import signal
+    import time
+
+    out = tmp_path / "int.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "hqp_bench.cli", "run", "swap3", "--quiet",
+                             "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until at least one batch (1 s simulated) is on disk
+        if out.exists() and out.stat().st_size > 50_000:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err.decode()
+    tr = load(out)
+    assert 2000 <= tr.n_ticks < 60000
+    assert tr.interrupted
+    assert any(e.kind == "transition_start" for e in tr.events)
