@@ -37,6 +37,10 @@ from hqp_bench.transition import (
 AVOID = "avoidance"  # name of the state-driven avoidance level at the top of every cascade
 
 
+class ControllerFault(RuntimeError):
+    """Raised by a controller with ``on_fault="stop"`` when it would fall back."""
+
+
 @dataclass(frozen=True)
 class Event:
     """Something that happened at time ``t``: kind in {transition_start, transition_end,
@@ -96,6 +100,7 @@ class Controller:
     def __init__(self, robot: RobotModel, tasks: Sequence[Task], stack: Sequence[str],
                  backend: str = "proxsuite", torque_limits: bool = True,
                  strategy: str = "continuous", fallback_damping: float = 5.0,
+                 fallback_decay: float = 0.05, on_fault: str = "continue",
                  avoidance: Sequence = (), singularity: Sequence[SingularityAvoidance] = (),
                  startup_ramp: float = 0.2) -> None:
         self.robot = robot
@@ -123,6 +128,13 @@ class Controller:
         self.hqp = HierarchicalQP(robot.n, backend=backend)
         self.torque_limits = torque_limits
         self.fallback_damping = fallback_damping
+        self.fallback_decay = fallback_decay
+        if on_fault not in ("continue", "stop"):
+            raise ValueError(f"on_fault must be 'continue' or 'stop', got {on_fault!r}")
+        self.on_fault = on_fault
+        self._last_good: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # q, q̇, τ
+        self._fault_since: float | None = None
+        self.fault_ticks = 0
         self.events: list[Event] = []
         self._queue: deque[TransitionRequest] = deque()
         self._running: _Running | None = None
@@ -285,6 +297,42 @@ class Controller:
         self._rows[key] = lvl
         return lvl
 
+    def _fault(self, t: float, t0: float, why: str,
+               status: HQPStatus = HQPStatus.NUMERICAL) -> ControlOutput:
+        """The safe fallback: the last good torque decaying into gravity compensation.
+
+        ``τ = a τ_good + (1 - a) (g(q) - D q̇)``, ``a = exp(-(t - t_fault) / fallback_decay)``,
+        with ``g`` and the state taken from the measurement when it is finite, else from the
+        last good one; clipped to the torque limits; never non-finite. Logged as a ``fallback``
+        event when the fault starts and ``recovered`` when a tick solves again. With
+        ``on_fault="stop"`` a :class:`ControllerFault` is raised instead (the run ends cleanly).
+        """
+        robot = self.robot
+        if self._fault_since is None:
+            self._fault_since = t
+            self.events.append(Event(t, "fallback", why))
+            if self.on_fault == "stop":
+                raise ControllerFault(f"t={t:.4f} s: {why}")
+        self.fault_ticks += 1
+        q_now, qd_now = robot.q, robot.qd
+        if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()) and self._last_good:
+            q_now, qd_now = self._last_good[0], self._last_good[1]
+        if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()):
+            q_now, qd_now = np.zeros(robot.n), np.zeros(robot.n)
+        robot.update(q_now, np.zeros(robot.n))  # gravity only
+        gravity = robot.h.copy()
+        robot.update(q_now, qd_now)
+        safe = gravity - self.fallback_damping * qd_now
+        a = float(np.exp(-(t - self._fault_since) / self.fallback_decay)) if self.fallback_decay > 0 else 0.0
+        tau = safe if self._last_good is None else a * self._last_good[2] + (1.0 - a) * safe
+        tau = np.clip(np.nan_to_num(tau, nan=0.0, posinf=0.0, neginf=0.0),
+                      -robot.limits.tau_max, robot.limits.tau_max)
+        qdd = np.linalg.solve(robot.M, tau - robot.h)
+        return ControlOutput(
+            tau=tau, qdd=qdd, status=status, n_qp=0, n_backend_qp=0,
+            solve_time=time.perf_counter() - t0, stack=self.stack, betas={}, errors={},
+            in_transition=self._running is not None, fallback=True, message=why)
+
     def _hard(self) -> Level | None:
         """Torque limits as hard rows on q̈: ``-τ_max - h <= M q̈ <= τ_max - h``."""
         if not self.torque_limits:
@@ -336,6 +384,14 @@ class Controller:
         """One control tick at time t from the measured joint state."""
         t0 = time.perf_counter()
         robot = self.robot
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        if q.shape != (robot.n,) or qd.shape != (robot.n,):
+            raise ValueError(f"measured state must be {robot.n} positions and velocities, got "
+                             f"shapes {q.shape} and {qd.shape}")
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            bad = [robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
+            return self._fault(t, t0, f"non-finite measured state ({', '.join(bad)})")
         robot.update(q, qd)
         if not self._started:
             for task in self.tasks.values():
@@ -378,19 +434,22 @@ class Controller:
         for name, sa in self.singularity.items():
             betas[f"{name}:singular"] = sa.beta
         self.last_state = state
-        fallback = not state.ok or not np.all(np.isfinite(qdd))
-        if fallback:
-            tau = np.clip(robot.h - self.fallback_damping * robot.qd,
-                          -robot.limits.tau_max, robot.limits.tau_max)
-            qdd = np.linalg.solve(robot.M, tau - robot.h)
-            status = state.status if not state.ok else HQPStatus.NUMERICAL
-        else:
-            tau = robot.inverse_dynamics(qdd)
-            if self.torque_limits:
-                # The hard rows hold to the solver tolerance (~1e-7 relative); clip that rounding
-                # so the drive does not report it as saturation.
-                np.clip(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
-            status = HQPStatus.SOLVED
+        if not state.ok or not np.isfinite(qdd).all():
+            why = state.message if not state.ok else "non-finite solution"
+            out = self._fault(t, t0, why, status=state.status if not state.ok else HQPStatus.NUMERICAL)
+            out.n_qp, out.n_backend_qp, out.betas = cs.n_qp, cs.n_backend_qp, betas
+            return out
+        tau = robot.inverse_dynamics(qdd)
+        if self.torque_limits:
+            # The hard rows hold to the solver tolerance (~1e-7 relative); clip that rounding
+            # so the drive does not report it as saturation.
+            np.clip(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
+        status = HQPStatus.SOLVED
+        fallback = False
+        if self._fault_since is not None:
+            self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))
+            self._fault_since = None
+        self._last_good = (q.copy(), qd.copy(), tau.copy())
         errors = {name: self.tasks[name].error_norm for name in self._task_rows}
         dmin = float("nan")
         for src in self.avoidance:

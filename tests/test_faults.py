@@ -1,0 +1,95 @@
+"""Run-time faults: NaN measurements, failing solver, stop-cleanly; never a non-finite torque."""
+
+import numpy as np
+import pytest
+
+from hqp_bench.controller import Controller, ControllerFault
+from hqp_bench.hqp import HQPStatus
+from hqp_bench.plant import MujocoPlant
+from hqp_bench.robot import RobotModel
+from hqp_bench.sim import run
+from hqp_bench.tasks import FrameTask, PostureTask
+from hqp_bench.trajectory import Quintic
+
+
+class FaultyPlant(MujocoPlant):
+    """Reports NaN joint positions during [t0, t1)."""
+
+    def __init__(self, t0, t1, **kw):
+        super().__init__(**kw)
+        self.window = (t0, t1)
+
+    def read(self):
+        st = super().read()
+        if self.window[0] <= st.t < self.window[1]:
+            q = st.q.copy()
+            q[2] = np.nan
+            return type(st)(st.t, q, st.qd)
+        return st
+
+
+def make(plant, on_fault="continue"):
+    robot = RobotModel.from_xml()
+    ee = FrameTask("ee", kp=400.0, trajectory=Quintic([0.1, 0.0, 0.0], 0.0, 1.0))
+    post = PostureTask("posture", kp=100.0)
+    return Controller(robot, [ee, post], ["ee", "posture"], on_fault=on_fault)
+
+
+def break_solver(ctrl, t0, t1):
+    """Every cascade fails while the controller's clock is in [t0, t1)."""
+    hqp = ctrl.hqp
+    orig = hqp.push
+
+    def push(state, lvl, slot=""):
+        st = orig(state, lvl, slot)
+        if t0 <= ctrl._t < t1:
+            st = st.copy().failed(HQPStatus.MAX_ITER, 0, "injected failure")
+        return st
+
+    hqp.push = push
+
+
+def test_nan_measurement_falls_back_and_recovers():
+    plant = FaultyPlant(0.49975, 0.52475)  # 50 ticks of NaN (windows centred between ticks)
+    ctrl = make(plant)
+    tr = run(plant, ctrl, 2.0, ee_task="ee")
+    assert np.all(np.isfinite(tr.tau)) and not tr.error
+    assert tr.fallback.sum() == 50
+    kinds = [e.kind for e in tr.events]
+    assert "fallback" in kinds and "recovered" in kinds
+    fb = next(e for e in tr.events if e.kind == "fallback")
+    assert "joint3" in fb.detail
+    err = np.linalg.norm(tr.ee_pos[-1] - tr.ee_target[-1])
+    assert err < 1e-3  # tracking recovers
+
+
+def test_failed_solver_for_50_ticks_decays_to_gravity_and_recovers():
+    plant = MujocoPlant()
+    ctrl = make(plant)
+    break_solver(ctrl, 0.49975, 0.52475)
+    tr = run(plant, ctrl, 2.0, ee_task="ee")
+    assert np.all(np.isfinite(tr.tau))
+    assert tr.fallback.sum() == 50
+    i = np.flatnonzero(tr.fallback)
+    # the fallback starts from the last good torque: no jump on its first tick
+    assert np.abs(tr.tau[i[0]] - tr.tau[i[0] - 1]).max() < 1.0
+    assert np.linalg.norm(tr.ee_pos[-1] - tr.ee_target[-1]) < 1e-3
+    assert [e.kind for e in tr.events].count("fallback") == 1
+
+
+def test_stop_on_fault_ends_the_run_cleanly():
+    plant = MujocoPlant()
+    ctrl = make(plant, on_fault="stop")
+    break_solver(ctrl, 0.25, 1.0)
+    tr = run(plant, ctrl, 1.0, ee_task="ee")
+    assert "ControllerFault" in tr.error and "injected failure" in tr.error
+    assert tr.n_ticks == 500 and np.all(np.isfinite(tr.tau))
+    with pytest.raises(ValueError, match="on_fault"):
+        make(plant, on_fault="panic")
+
+
+def test_controller_rejects_wrong_state_shapes():
+    ctrl = make(MujocoPlant())
+    with pytest.raises(ValueError, match="7 positions"):
+        ctrl.step(0.0, np.zeros(6), np.zeros(7))
+    assert isinstance(ControllerFault("x"), RuntimeError)
