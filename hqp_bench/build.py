@@ -7,8 +7,8 @@ with the initial stack, and queues every event as a controller request in order.
 experiment: every event uses the ``abrupt`` strategy and every avoidance source its abrupt
 variant (rows inserted with β = 1 as soon as they are present).
 
-The plant options of the scenario (``scenario.plant``: noise, delay, friction, pushes) are not
-applied here; they are kept on the scenario for the plant that implements them.
+The plant options of the scenario (``scenario.plant``: noise, delay, friction, pushes) are
+passed to the :class:`~hqp_bench.plant.MujocoPlant` (``docs/plant.md``).
 """
 
 from __future__ import annotations
@@ -84,7 +84,9 @@ def make_task(scenario: Scenario, spec, n: int):
 def build(scenario: Scenario, abrupt: bool = False) -> Built:
     """Plant, controller (events queued) and metadata of a validated scenario."""
     model = scenario.compile_model()
-    plant = MujocoPlant(model, q0=scenario.q0)
+    ps = scenario.plant
+    plant = MujocoPlant(model, q0=scenario.q0, noise_std=ps.noise_std, delay_ticks=ps.delay_ticks,
+                        friction=ps.friction, pushes=list(ps.pushes))
     robot = RobotModel(model)
     n = robot.n
     tasks = [make_task(scenario, spec, n) for spec in scenario.tasks]

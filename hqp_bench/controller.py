@@ -338,7 +338,7 @@ class Controller:
         if not self.torque_limits:
             return None
         r = self.robot
-        return Level(r.M, -r.limits.tau_max - r.h, r.limits.tau_max - r.h, "torque_limits")
+        return Level.trusted(r.M, -r.limits.tau_max - r.h, r.limits.tau_max - r.h, "torque_limits")
 
     def _avoidance_rows(self, t: float) -> list[tuple[object, AvoidanceRow]]:
         rows = []

@@ -99,6 +99,17 @@ class Level:
         row = int(np.flatnonzero((lo == np.inf) | (hi == -np.inf))[0])
         raise ValueError(f"{label}: row {row} has an unreachable bound ({lo[row]}, {hi[row]})")
 
+    @classmethod
+    def trusted(cls, A: np.ndarray, lower: np.ndarray, upper: np.ndarray, name: str = "") -> "Level":
+        """A level from arrays already known to be valid (float64, right shapes, finite A,
+        lower <= upper): no checks, for levels the library builds itself every tick."""
+        lvl = object.__new__(cls)
+        object.__setattr__(lvl, "A", A)
+        object.__setattr__(lvl, "lower", lower)
+        object.__setattr__(lvl, "upper", upper)
+        object.__setattr__(lvl, "name", name)
+        return lvl
+
     @property
     def m(self) -> int:
         """Number of rows."""
@@ -144,8 +155,6 @@ class CascadeState:
     C: np.ndarray
     c_lo: np.ndarray
     c_hi: np.ndarray
-    slacks: list[np.ndarray] = field(default_factory=list)
-    names: list[str] = field(default_factory=list)
     levels: list[Level] = field(default_factory=list)
     freedom: list[int] = field(default_factory=list)
     n_qp: int = 0
@@ -158,18 +167,30 @@ class CascadeState:
     def ok(self) -> bool:
         return self.status == HQPStatus.SOLVED
 
+    @property
+    def names(self) -> list[str]:
+        return [lvl.name for lvl in self.levels]
+
+    @property
+    def slacks(self) -> list[np.ndarray]:
+        """Each level's slack at ``x`` (NaN from a failed level on)."""
+        bad = len(self.levels) if self.failed_level is None else self.failed_level
+        if not self.ok and self.failed_level is None:
+            bad = 0
+        return [lvl.slack(self.x) if i < bad else np.full(lvl.m, np.nan)
+                for i, lvl in enumerate(self.levels)]
+
     def copy(self) -> "CascadeState":
         return CascadeState(self.x, self.x_p, self.Z, self.C, self.c_lo, self.c_hi,
-                            list(self.slacks), list(self.names), list(self.levels),
-                            list(self.freedom), self.n_qp,
-                            self.n_backend, self.status, self.failed_level, self.message)
+                            list(self.levels), list(self.freedom), self.n_qp, self.n_backend,
+                            self.status, self.failed_level, self.message)
 
     def failed(self, status: HQPStatus, level: int | None, message: str) -> "CascadeState":
         self.status, self.failed_level, self.message = status, level, message
         return self
 
     def solution(self) -> HQPSolution:
-        return HQPSolution(x=self.x.copy(), slacks=list(self.slacks), n_qp=self.n_qp,
+        return HQPSolution(x=self.x.copy(), slacks=self.slacks, n_qp=self.n_qp,
                            status=self.status, failed_level=self.failed_level,
                            message=self.message, n_backend_qp=self.n_backend,
                            freedom=list(self.freedom))
@@ -229,27 +250,21 @@ class HierarchicalQP:
         affine part's minimum-norm point, so the answer is ``x_p`` unless an inequality cuts it
         off, in which case one QP ``min ||y||²`` over those rows decides.
         """
-        if not state.ok:
+        if not state.ok or state.Z.shape[1] == 0:
             return state
-        if state.Z.shape[1] == 0:
-            st = state.copy()
-            st.slacks = [lvl.slack(st.x) for lvl in st.levels]
-            return st
         if self._feasible(state.C, state.c_lo, state.c_hi, state.x_p):
             st = state.copy()
-            st.x = state.x_p.copy()
-            st.slacks = [lvl.slack(st.x) for lvl in st.levels]
+            st.x = state.x_p
             return st
         empty = np.zeros((0, self.n))
         res = self._solve_level_qp((slot, "min_norm"), state.x_p, state.Z, empty, np.zeros(0),
                                    empty, np.zeros(0), np.zeros(0), state.C, state.c_lo,
-                                   state.c_hi)
+                                   state.c_hi, min_norm=True)
         st = state.copy()
-        st.n_backend += 1
+        st.n_backend += 1 if (res is None or res[1].backend) else 0
         if res is None or not res[1].ok:
             return st  # keep the (optimal, possibly not minimum-norm) point of the last level
         st.x = res[0]
-        st.slacks = [lvl.slack(st.x) for lvl in st.levels]
         return st
 
     def begin(self, hard: Level | None = None, slot: str = "") -> "CascadeState":
@@ -278,9 +293,10 @@ class HierarchicalQP:
             # level below starts from a point that satisfies it.
             empty = np.zeros((0, n))
             res = self._solve_level_qp((slot, -1), state.x_p, state.Z, empty, np.zeros(0), empty,
-                                       np.zeros(0), np.zeros(0), state.C, state.c_lo, state.c_hi)
+                                       np.zeros(0), np.zeros(0), state.C, state.c_lo, state.c_hi,
+                                       min_norm=True)
             state.n_qp += 1
-            state.n_backend += 1
+            state.n_backend += 1 if (res is None or res[1].backend) else 0
             if res is None or not res[1].ok:
                 return state.failed(self._status_of(res[1] if res else None), None,
                                     "hard rows admit no solution")
@@ -294,22 +310,21 @@ class HierarchicalQP:
             raise ValueError(
                 f"level {lvl.name!r}: A has {lvl.A.shape[1]} columns, solver expects {self.n}")
         st = state.copy()
-        k = len(st.slacks)
-        st.names.append(lvl.name)
+        k = len(st.levels)
         st.levels.append(lvl)
         if not st.ok:
-            st.slacks.append(np.full(lvl.m, np.nan))
             st.freedom.append(0)
             return st
         x_p, Z, C, c_lo, c_hi = st.x_p, st.Z, st.C, st.c_lo, st.c_hi
         p = Z.shape[1]
         st.freedom.append(p)
         if p == 0:
-            st.slacks.append(lvl.slack(st.x))
             return st
         lo, hi, A = lvl.lower, lvl.upper, lvl.A
         is_eq = lo == hi
         is_in = ~is_eq & (np.isfinite(lo) | np.isfinite(hi))
+        if not is_in.any() and not is_eq.any():
+            return st  # only free rows: the optimal set does not change
         st.n_qp += 1
         if not is_in.any():
             # Closed form: minimum-norm least squares of the equality rows in the null space.
@@ -320,22 +335,20 @@ class HierarchicalQP:
             x_try = x_p + Z @ y
             if self._feasible(C, c_lo, c_hi, x_try):
                 st.x = x_try
-                st.slacks.append(lo - A @ x_try if all_eq else lvl.slack(x_try))
                 st.Z = Z @ V_null
                 st.x_p = self._orthogonalise(x_try, st.Z)
                 return st
-        # QP path.
+        # QP path (the least-squares point, when there is one, starts the active-set solve).
+        y_guess = None if is_in.any() else y
         res = self._solve_level_qp((slot, k), x_p, Z, A[is_eq], lo[is_eq], A[is_in], lo[is_in],
-                                   hi[is_in], C, c_lo, c_hi)
-        st.n_backend += 1
+                                   hi[is_in], C, c_lo, c_hi, y_guess)
+        st.n_backend += 1 if (res is None or res[1].backend) else 0
         if res is None or not res[1].ok:
             status = self._status_of(res[1] if res else None)
-            st.slacks.append(np.full(lvl.m, np.nan))
             return st.failed(status, k, f"level {k} ({lvl.name!r}): QP failed ({status.name})")
         x = res[0]
         w = lvl.slack(x)
         st.x = x
-        st.slacks.append(w)
         # Pin equality rows and violated inequality rows; inherit satisfied inequalities.
         violated = is_in & (np.abs(w) > self.feas_tol * (1.0 + np.abs(A @ x)))
         satisfied = is_in & ~violated
@@ -396,7 +409,8 @@ class HierarchicalQP:
     def _solve_level_qp(self, k: tuple, x_p: np.ndarray, Z: np.ndarray,
                         Ae: np.ndarray, be: np.ndarray,
                         Ai: np.ndarray, li: np.ndarray, ui: np.ndarray,
-                        C: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray
+                        C: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray,
+                        y_guess: np.ndarray | None = None, min_norm: bool = False
                         ) -> tuple[np.ndarray, QPResult] | None:
         """One level as a QP in ``v = (y, s)``; returns (x, backend result).
 
@@ -410,7 +424,7 @@ class HierarchicalQP:
         re = be - Ae @ x_p
         H = np.zeros((p + mi, p + mi))
         HB = Be.T @ Be
-        if Be.shape[0] == 0 and mi == 0:
+        if min_norm:
             eps = 1.0  # nothing but the minimum-norm objective
         else:
             eps = self.eps_reg * max(1.0, float(np.trace(HB)) / max(p, 1))
@@ -442,56 +456,74 @@ class HierarchicalQP:
         np.clip(lo_all, -_BIG, _BIG, out=lo_all)
         np.clip(hi_all, -_BIG, _BIG, out=hi_all)
         key = (*k, p + mi, mi + m_c)
-        res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=self.warm_start)
-        if not res.ok:
-            res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=False)
-        if not res.ok and self.fallback is not None:
-            # An iterative solver can stall on a nearly degenerate feasible set (a 1-D interval
-            # of width 1e-5 made proxsuite hit max_iter); an exact active-set method cannot.
-            alt = self.fallback.solve(key, H, g, G, lo_all, hi_all, warm=False)
-            if alt.ok:
-                res = alt
-                self.n_fallback += 1
-        if not res.ok:
-            return None if res.x is None else (x_p + Z @ res.x[:p], res)
-        v = res.x
-        if not np.all(np.isfinite(v)):
-            return (x_p, QPResult(None, False, "non-finite solution"))
-        if self.polish:
-            # Exact answer on the active set the QP found (without the regularisation).
+        if min_norm:
+            E, e = np.eye(p), np.zeros(p)  # the minimum-norm problem: min ||y||² itself
+        else:
             E = np.zeros((Be.shape[0] + mi, p + mi))
             E[: Be.shape[0], :p] = Be
             E[Be.shape[0]:, p:] = np.eye(mi)
             e = np.concatenate([re, np.zeros(mi)])
-            lo_x = lo_all.copy()
-            hi_x = hi_all.copy()
-            if m_c:
-                lo_x[mi:] += slack
-                hi_x[mi:] -= slack
-            polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v)
-            if polished is None and self.fallback is not None:
-                # The iterative answer was too rough to name the active set: take the exact
-                # solver's active set instead.
-                alt = self.fallback.solve(key, H, g, G, lo_all, hi_all, warm=False)
-                if alt.ok and np.all(np.isfinite(alt.x)):
-                    self.n_fallback += 1
-                    v = alt.x
-                    polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v)
+        lo_x = lo_all.copy()  # the exact (unrelaxed) bounds
+        hi_x = hi_all.copy()
+        if m_c:
+            lo_x[mi:] += slack
+            hi_x[mi:] -= slack
+        polished = None
+        res = QPResult(None, False, "not run", backend=False)
+        if self.polish:
+            # First an exact primal active-set solve started from the unconstrained optimum
+            # (the rows it violates are the first active set): on most ticks it settles in one
+            # or two steps and no iterative QP is needed at all.
+            v0 = np.zeros(p + mi)
+            if y_guess is not None:
+                v0[:p] = y_guess
+            if mi:
+                r = G[:mi, :p] @ v0[:p]
+                v0[p:] = np.minimum(np.maximum(r, lo_all[:mi]), hi_all[:mi]) - r
+            polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0)
             if polished is not None:
-                v, strong = polished
-                self.n_polished += 1
-                # Rows with a non-zero multiplier stay active on the whole optimal set: pin them
-                # (as equalities) so lower levels do not see a degenerate sliver of inequalities.
-                if np.any(strong):
-                    idx = np.flatnonzero(strong)
-                    own = idx[idx < mi]
-                    inh = idx[idx >= mi] - mi
-                    rows = [Ai[own]] if own.size else []
-                    if inh.size:
-                        rows.append(C[reach][inh])
-                    if rows:
-                        pins = np.vstack(rows)
-                        res = QPResult(res.x, True, "", pins)
+                res = QPResult(polished[0], True, "", backend=False)
+        if polished is None:
+            res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=self.warm_start)
+            if not res.ok:
+                res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=False)
+            if not res.ok and self.fallback is not None:
+                # An iterative solver can stall on a nearly degenerate feasible set (a 1-D
+                # interval of width 1e-5 made proxsuite hit max_iter); an active-set one cannot.
+                alt = self.fallback.solve(key, H, g, G, lo_all, hi_all, warm=False)
+                if alt.ok:
+                    res = alt
+                    self.n_fallback += 1
+            if not res.ok:
+                return None if res.x is None else (x_p + Z @ res.x[:p], res)
+            v = res.x
+            if not np.all(np.isfinite(v)):
+                return (x_p, QPResult(None, False, "non-finite solution"))
+            if self.polish:
+                # Exact answer on the active set the QP found (without the regularisation).
+                polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v)
+                if polished is None and self.fallback is not None:
+                    # The iterative answer was too rough to name the active set: take the
+                    # exact solver's active set instead.
+                    alt = self.fallback.solve(key, H, g, G, lo_all, hi_all, warm=False)
+                    if alt.ok and np.all(np.isfinite(alt.x)):
+                        self.n_fallback += 1
+                        v = alt.x
+                        polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v)
+        if polished is not None:
+            v, strong = polished
+            self.n_polished += 1
+            # Rows with a non-zero multiplier stay active on the whole optimal set: pin them
+            # (as equalities) so lower levels do not see a degenerate sliver of inequalities.
+            if strong.any():
+                idx = np.flatnonzero(strong)
+                own = idx[idx < mi]
+                inh = idx[idx >= mi] - mi
+                rows = [Ai[own]] if own.size else []
+                if inh.size:
+                    rows.append(C[reach][inh])
+                if rows:
+                    res = QPResult(res.x, True, "", np.vstack(rows), backend=res.backend)
         return x_p + Z @ v[:p], res
 
     def _polish(self, E: np.ndarray, e: np.ndarray, G: np.ndarray, lo: np.ndarray,

@@ -24,6 +24,7 @@ class QPResult:
     ok: bool
     reason: str = ""  # "", "max_iter", "infeasible", "numerical"
     pins: np.ndarray | None = None  # rows (in x) active on the whole optimal set, set by the HQP
+    backend: bool = True  # False when the HQP's own active-set step answered without a backend
 
 
 class QPBackend(Protocol):

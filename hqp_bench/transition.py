@@ -181,6 +181,14 @@ class Entry:
     offset: "tuple[Entry, ...] | None" = None
     rows: str = ""  # a key into the task's row variants ("" = all rows)
 
+    def __post_init__(self) -> None:
+        # Specs are dictionary keys many times per tick: hash once (nested tuples would
+        # otherwise rehash their whole tree on every lookup).
+        object.__setattr__(self, "_hash", hash((self.task, self.beta, self.offset, self.rows)))
+
+    def __hash__(self) -> int:
+        return self._hash
+
     @property
     def plain(self) -> bool:
         return self.offset is None
@@ -265,14 +273,17 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
     optimal either way), and a one-sided row that enters or leaves at β = 0 while other blended
     rows are active does not pin anything.
     """
-    beta = np.broadcast_to(np.asarray(beta, dtype=float), (level.m,))
+    beta = np.asarray(beta, dtype=float)
     ref = level.A @ x_ref
-    with np.errstate(invalid="ignore"):
-        lo = beta * level.lower + (1.0 - beta) * ref
-        hi = beta * level.upper + (1.0 - beta) * ref
-    lo = np.where(np.isneginf(level.lower), -np.inf, lo)
-    hi = np.where(np.isposinf(level.upper), np.inf, hi)
-    return Level(level.A, lo, hi, level.name)
+    lower, upper = level.lower, level.upper
+    fin_lo, fin_hi = np.isfinite(lower), np.isfinite(upper)
+    if fin_lo.all() and fin_hi.all():
+        lo = beta * lower + (1.0 - beta) * ref
+        hi = beta * upper + (1.0 - beta) * ref
+    else:
+        lo = np.where(fin_lo, beta * np.where(fin_lo, lower, 0.0) + (1.0 - beta) * ref, lower)
+        hi = np.where(fin_hi, beta * np.where(fin_hi, upper, 0.0) + (1.0 - beta) * ref, upper)
+    return Level.trusted(level.A, lo, hi, level.name)
 
 
 LevelSource = Callable[[Entry], Level]

@@ -563,6 +563,8 @@ def mutated(draw):
             parent[last]
         except (KeyError, IndexError, TypeError):
             continue
+        if not isinstance(parent, (dict, list)):  # an earlier mutation left a scalar here
+            continue
         op = draw(st.sampled_from(["delete", "value", "nan", "dup", "rename"]))
         if op == "delete":
             del parent[last]
@@ -592,13 +594,14 @@ def _load_or_error(text: str):
     return sc
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_mutated_scenario_loads_or_raises_scenario_error(data):
     _load_or_error(yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
 @given(st.one_of(st.text(max_size=80),
                  st.lists(st.sampled_from(FULL.splitlines()), max_size=25).map("\n".join)))
 def test_random_text_loads_or_raises_scenario_error(text):
