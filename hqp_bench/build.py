@@ -123,6 +123,7 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     default_strategy = "abrupt" if abrupt else cs.strategy
     controller = Controller(robot, tasks, list(scenario.stack), backend=cs.backend,
                             torque_limits=cs.torque_limits, strategy=default_strategy,
+                            on_fault=cs.on_fault,
                             avoidance=avoidance, singularity=singularity)
     requests = []
     for ev in scenario.events:

@@ -126,6 +126,12 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
         return EXIT_INTERRUPTED
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from hqp_bench.bench import bench_main
+
+    return bench_main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hqp-bench", description="Strict HQP inverse-dynamics "
                                 "control with continuous task transitions (Kim et al. 2019).")
@@ -168,6 +174,15 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", default="logs")
     ex.add_argument("--quiet", action="store_true")
     ex.set_defaults(func=_cmd_experiments)
+    b = sub.add_parser("bench", help="controller time, QPs per tick and real-time factor of "
+                       "every shipped scenario, with and without transitions, per QP backend")
+    b.add_argument("--scenario", action="append", help="only these scenarios (repeatable)")
+    b.add_argument("--backend", action="append", choices=["proxsuite", "quadprog"],
+                   help="backends to compare (default: proxsuite and quadprog)")
+    b.add_argument("--duration", type=float, help="shorten every run to this many seconds")
+    b.add_argument("--json", help="also write the figures to this JSON file")
+    b.add_argument("--quiet", action="store_true")
+    b.set_defaults(func=_cmd_bench)
     return p
 
 

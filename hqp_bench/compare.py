@@ -45,8 +45,9 @@ TASK_CHANNELS = ("beta", "task_error")  # columns are tasks (by name)
 DEFAULT_DECIMATION = 10  # 2 kHz -> 200 Hz
 
 #: Default absolute tolerances per channel (units: rad, rad/s, N m, 1, task-error units).
-#: Chosen in docs/regression.md: ~1e3-1e4 x above the drift of a 1e-9-relative numerical
-#: perturbation of the controller, ~1e2-1e5 x below what a 1 % gain change does.
+#: Measured in docs/regression.md: a 1e-9-relative perturbation of every torque on every
+#: tick uses at most 1/10 of them (typically < 1/100), 1e-12 at most 1/10000; a 1 % change of
+#: a gain that acts on the motion exceeds them 40-10^7 times.
 DEFAULT_ATOL: dict[str, float] = {
     "q": 1e-7,
     "qd": 1e-6,
@@ -55,7 +56,7 @@ DEFAULT_ATOL: dict[str, float] = {
     "task_error": 1e-7,
 }
 #: Default relative tolerance (of the reference's value), the same for every channel.
-DEFAULT_RTOL = 1e-6
+DEFAULT_RTOL = 1e-7
 
 _UNITS = {"q": "rad", "qd": "rad/s", "tau": "N m", "beta": "", "task_error": ""}
 

@@ -115,6 +115,19 @@ class Level:
         """Number of rows."""
         return self.A.shape[0]
 
+    @property
+    def row_kinds(self) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+        """(equality mask, inequality mask, all rows equalities, any inequality), cached: a
+        level is pushed into several cascades per tick."""
+        kinds = self.__dict__.get("_kinds")
+        if kinds is None:
+            lo, hi = self.lower, self.upper
+            is_eq = lo == hi
+            is_in = ~is_eq & (np.isfinite(lo) | np.isfinite(hi))
+            kinds = (is_eq, is_in, bool(is_eq.all()), bool(is_in.any()))
+            object.__setattr__(self, "_kinds", kinds)
+        return kinds
+
     def slack(self, x: np.ndarray) -> np.ndarray:
         """The smallest ``w`` with ``lower <= A x + w <= upper``."""
         ax = self.A @ x
@@ -321,14 +334,12 @@ class HierarchicalQP:
         if p == 0:
             return st
         lo, hi, A = lvl.lower, lvl.upper, lvl.A
-        is_eq = lo == hi
-        is_in = ~is_eq & (np.isfinite(lo) | np.isfinite(hi))
-        if not is_in.any() and not is_eq.any():
+        is_eq, is_in, all_eq, any_in = lvl.row_kinds
+        if not any_in and not (all_eq or is_eq.any()):
             return st  # only free rows: the optimal set does not change
         st.n_qp += 1
-        if not is_in.any():
+        if not any_in:
             # Closed form: minimum-norm least squares of the equality rows in the null space.
-            all_eq = is_eq.all()
             Ae = A if all_eq else A[is_eq]
             r = (lo if all_eq else lo[is_eq]) - Ae @ x_p
             y, V_null = self._lstsq_min_norm(Ae @ Z, r)
@@ -339,7 +350,7 @@ class HierarchicalQP:
                 st.x_p = self._orthogonalise(x_try, st.Z)
                 return st
         # QP path (the least-squares point, when there is one, starts the active-set solve).
-        y_guess = None if is_in.any() else y
+        y_guess = None if any_in else y
         res = self._solve_level_qp((slot, k), x_p, Z, A[is_eq], lo[is_eq], A[is_in], lo[is_in],
                                    hi[is_in], C, c_lo, c_hi, y_guess)
         st.n_backend += 1 if (res is None or res[1].backend) else 0
@@ -480,7 +491,7 @@ class HierarchicalQP:
             if mi:
                 r = G[:mi, :p] @ v0[:p]
                 v0[p:] = np.minimum(np.maximum(r, lo_all[:mi]), hi_all[:mi]) - r
-            polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0)
+            polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, cold=True)
             if polished is not None:
                 res = QPResult(polished[0], True, "", backend=False)
         if polished is None:
@@ -528,58 +539,88 @@ class HierarchicalQP:
 
     def _polish(self, E: np.ndarray, e: np.ndarray, G: np.ndarray, lo: np.ndarray,
                 hi: np.ndarray, lo_relaxed: np.ndarray, hi_relaxed: np.ndarray,
-                v: np.ndarray, max_iter: int = 12) -> tuple[np.ndarray, np.ndarray] | None:
-        """Exact ``min ||E v - e||`` (minimum norm) s.t. ``lo <= G v <= hi``, from the QP's guess.
+                v: np.ndarray, max_iter: int = 25, cold: bool = False
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi``, by primal active-set steps from ``v``.
 
-        A few primal active-set iterations, started from the rows active at the QP's (inexact,
-        regularised) solution: solve with the active rows as equalities; add the most violated
-        row, or drop the row whose multiplier has the wrong sign, until the KKT conditions hold.
-        Returns ``(v, strong)`` — ``strong`` marks the rows with a non-zero multiplier, which are
-        active on the *whole* optimal set (complementary slackness) — or None when the
-        iterations do not settle (the caller keeps the QP's own answer).
+        The rows active at ``v`` (a QP's answer) are the first active set; from an unconstrained
+        point (``cold``) only its most violated row is, and the others are added one by one. Each step solves the
+        equality-constrained problem with those rows through its KKT system (one small linear
+        solve gives the point and the multipliers; a 1e-12 relative proximal term keeps it
+        regular in directions the objective leaves flat, which only picks a point of the same
+        optimal face); then it adds the most violated row, or drops the row whose multiplier
+        has the wrong sign, until the KKT conditions hold. Returns ``(v, strong)`` — ``strong``
+        marks rows with a non-zero multiplier, active on the *whole* optimal set
+        (complementary slackness) — or None when the steps do not settle.
         """
+        nv = E.shape[1]
+        EtE = E.T @ E
+        Ete = E.T @ e
+        delta = 1e-12 * max(1.0, float(np.trace(EtE)) / max(nv, 1))
+        EtE[np.diag_indices(nv)] += delta
         gv = G @ v
         tol = 1e-5 * (1.0 + np.abs(gv))
         at_lo = gv - lo_relaxed <= tol
         at_hi = (hi_relaxed - gv <= tol) & ~at_lo
+        last = -1  # the row added last: an inconsistency is resolved by dropping another one
+        if cold and (at_lo | at_hi).sum() > 1:
+            depth = np.maximum(lo_relaxed - gv, gv - hi_relaxed)
+            depth[~(at_lo | at_hi)] = -np.inf
+            last = int(np.argmax(depth))
+            keep_lo, keep_hi = at_lo[last], at_hi[last]
+            at_lo[:] = False
+            at_hi[:] = False
+            at_lo[last], at_hi[last] = keep_lo, keep_hi
+        scale = 1.0 + float(np.abs(Ete).max(initial=0.0))
         for _ in range(max_iter):
             active = at_lo | at_hi
-            if np.any(active):
-                target = np.where(at_lo, lo, hi)[active]
-                GA = G[active]
-                v0, N = self._lstsq_min_norm(GA, target)
-                if np.any(np.abs(GA @ v0 - target) > self.feas_tol * (1.0 + np.abs(target))):
-                    # inconsistent active rows: drop the one the QP was least sure about
-                    idx = np.flatnonzero(active)
-                    worst = idx[np.argmax(np.abs(GA @ v0 - target))]
+            idx = np.flatnonzero(active)
+            k = idx.size
+            target = np.where(at_lo, lo, hi)[idx]
+            GA = G[idx]
+            K = np.zeros((nv + k, nv + k))
+            K[:nv, :nv] = EtE
+            K[:nv, nv:] = GA.T
+            K[nv:, :nv] = GA
+            rhs = np.concatenate([Ete, target])
+            try:
+                sol = np.linalg.solve(K, rhs)
+                if not np.isfinite(sol).all() or np.abs(sol).max() > 1e12 * scale:
+                    raise np.linalg.LinAlgError
+            except np.linalg.LinAlgError:
+                sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+            v_new, mu = sol[:nv], sol[nv:]
+            if k:
+                res = np.abs(GA @ v_new - target)
+                if (res > self.feas_tol * (1.0 + np.abs(target))).any():
+                    # dependent, inconsistent active rows: drop the worst one but the newest
+                    res[idx == last] = -1.0
+                    worst = idx[int(np.argmax(res))]
                     at_lo[worst] = at_hi[worst] = False
                     continue
-            else:
-                v0, N = np.zeros(v.size), np.eye(v.size)
-            t, _ = self._lstsq_min_norm(E @ N, e - E @ v0)
-            v_new = v0 + N @ t
             gn = G @ v_new
-            ftol = self.feas_tol * (1.0 + np.abs(gn))
+            ftol = 1e-9 * (1.0 + np.abs(gn))  # accept only (near-)exact feasibility
             viol = np.maximum(lo_relaxed - ftol - gn, gn - hi_relaxed - ftol)
-            if np.any(viol > 0):
+            if (viol > 0).any():
                 i = int(np.argmax(viol))
                 if gn[i] < lo_relaxed[i]:
                     at_lo[i] = True
                 else:
                     at_hi[i] = True
+                last = i
                 continue
-            if not np.any(active):
+            if not k:
                 return v_new, active
-            grad = E.T @ (E @ v_new - e)
-            lam = np.linalg.lstsq(GA.T, grad, rcond=None)[0]
-            ltol = 1e-9 * (1.0 + float(np.abs(grad).max(initial=0.0)))
-            # grad = Gᵀλ: a lower-bound row needs λ >= 0, an upper-bound row λ <= 0.
-            wrong = np.where(at_lo[active], -lam, lam)
-            if np.all(wrong <= ltol):
+            # stationarity: EᵀE v - Eᵀe + GAᵀ mu = 0, i.e. grad = GAᵀ λ with λ = -mu; a
+            # lower-bound row needs λ >= 0, an upper-bound row λ <= 0.
+            lam = -mu
+            ltol = 1e-9 * scale
+            wrong = np.where(at_lo[idx], -lam, lam)
+            if (wrong <= ltol).all():
                 strong = np.zeros_like(active)
-                strong[np.flatnonzero(active)[np.abs(lam) > 1e3 * ltol]] = True
+                strong[idx[np.abs(lam) > 1e3 * ltol]] = True
                 return v_new, strong
-            worst = np.flatnonzero(active)[int(np.argmax(wrong))]
+            worst = idx[int(np.argmax(wrong))]
             at_lo[worst] = at_hi[worst] = False
         return None
 

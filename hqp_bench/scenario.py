@@ -437,10 +437,11 @@ class ControllerSpec(_Model):
     backend: Literal[BACKENDS] = "proxsuite"  # type: ignore[valid-type]
     torque_limits: bool = True
     strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
+    on_fault: Literal["continue", "stop"] = "continue"  # safe fallback, or end the run cleanly
 
 
 class PushSpec(_Model):
-    """An external force (N, world frame) on a body's origin during [t, t + duration]."""
+    """An external force (N, world frame) at a body's centre of mass during [t, t + duration)."""
 
     t: NonNeg
     duration: Positive

@@ -93,3 +93,13 @@ def test_controller_rejects_wrong_state_shapes():
     with pytest.raises(ValueError, match="7 positions"):
         ctrl.step(0.0, np.zeros(6), np.zeros(7))
     assert isinstance(ControllerFault("x"), RuntimeError)
+
+
+def test_on_fault_comes_from_the_scenario():
+    from hqp_bench.build import build
+    from hqp_bench.scenario import ScenarioError, load_scenario, resolve_scenario
+
+    sc = load_scenario(resolve_scenario("joint_limit"), ["controller.on_fault=stop"])
+    assert build(sc).controller.on_fault == "stop"
+    with pytest.raises(ScenarioError, match="on_fault"):
+        load_scenario(resolve_scenario("joint_limit"), ["controller.on_fault=explode"])

@@ -30,7 +30,11 @@ class TaskRows:
         return self.J.shape[0]
 
     def level(self, name: str = "") -> Level:
-        """The HQP level on q̈: ``lower - J̇q̇ <= J q̈ <= upper - J̇q̇`` (eq. 8)."""
+        """The HQP level on q̈: ``lower - J̇q̇ <= J q̈ <= upper - J̇q̇`` (eq. 8).
+
+        Validated (shapes, finite J, lower <= upper): a task that produces NaN is named in the
+        error instead of surfacing later as a failed solve.
+        """
         return Level(self.J, self.lower - self.Jdqd, self.upper - self.Jdqd, name)
 
 
