@@ -516,6 +516,9 @@ def compare(run: Any, golden: Any, atol: Any = None, rtol: Any = None,
             for c in cr.columns:
                 if c.note and c.nan_mismatch:
                     notes.append(f"{ch}: {c.column}: {c.note}")
+    if all(c.skipped and not c.skipped_as_failure for c in results):
+        raise ValueError(f"none of the channels {', '.join(chans)} is in the golden "
+                         f"(it has {', '.join(sb.arrays) or 'none'})")
     if not len(common):
         t0 = t1 = float("nan")
     else:
@@ -566,7 +569,7 @@ class _Series:
     @classmethod
     def of(cls, x: Any) -> "_Series":
         if isinstance(x, Golden):
-            label = str(x.path) if x.path is not None else x.meta.get("case", "golden")
+            label = _short(x.path) if x.path is not None else x.meta.get("case", "golden")
             return cls(label, x.tick, x.t, x.dt, list(x.joint_names), list(x.task_names),
                        dict(x.arrays), str(x.header.get("error", "")))
         n = int(x.n_ticks)
@@ -578,6 +581,8 @@ class _Series:
         meta = getattr(x, "meta", {}) or {}
         prov = getattr(x, "provenance", {}) or {}
         label = prov.get("path") or meta.get("path") or meta.get("label") or "run"
+        if prov.get("path") or meta.get("path"):
+            label = _short(label)
         return cls(str(label), tick, t, float(x.dt), list(x.joint_names), list(x.task_names),
                    arrays, str(getattr(x, "error", "") or ""))
 
@@ -588,6 +593,15 @@ class _Series:
     def column(self, ch: str, name: str) -> np.ndarray | None:
         idx = (self._tindex if ch in TASK_CHANNELS else self._jindex).get(name)
         return None if idx is None else self.arrays[ch][:, idx]
+
+
+def _short(path: Any) -> str:
+    """A path relative to the working directory when it is inside it."""
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except (ValueError, OSError):
+        return str(p)
 
 
 def _ticks(t: np.ndarray, dt: float) -> np.ndarray:

@@ -429,7 +429,7 @@ class Controller:
             qdd = state.x
         betas = run.plan.betas(s) if run is not None else {name: 1.0 for name in self.stack}
         for src in self.avoidance:
-            bs = [r.beta for o, r in avoid if o is src]
+            bs = [r.beta * ramp for o, r in avoid if o is src]
             betas[src.name] = max(bs) if bs else 0.0
         for name, sa in self.singularity.items():
             betas[f"{name}:singular"] = sa.beta

@@ -19,7 +19,7 @@ from typing import Any, Sequence
 from hqp_bench.compare import DEFAULT_DECIMATION, Report, compare, load_golden, save_golden
 
 __all__ = ["GoldenCase", "GOLDEN_CASES", "GOLDEN_DIR", "case_by_name", "run_case", "make_golden",
-           "check_case", "golden_main", "add_golden_arguments"]
+           "check_case", "goldens_from_runs", "golden_main", "add_golden_arguments"]
 
 #: where the shipped goldens live (in the source checkout)
 GOLDEN_DIR = Path(__file__).resolve().parents[1] / "tests" / "golden"
@@ -163,7 +163,41 @@ def add_golden_arguments(p: Any) -> Any:
                    help="compare fresh runs with the goldens instead of regenerating them")
     p.add_argument("--list", action="store_true", help="list the cases and exit")
     p.add_argument("--jobs", type=int, default=1, help="cases run in parallel (processes)")
+    p.add_argument("--from", dest="from_runs", nargs="+", default=None, metavar="RUN.mcap",
+                   help="instead: make a golden of each of these recordings (hqp-bench run), "
+                   "written to --out (default: the current directory) as <stem>.npz")
+    p.add_argument("--decimation", type=int, default=DEFAULT_DECIMATION,
+                   help=f"with --from: keep every N-th tick (default {DEFAULT_DECIMATION})")
     return p
+
+
+def goldens_from_runs(runs: Sequence[str | Path], out: str | Path | None = None,
+                      decimation: int = DEFAULT_DECIMATION,
+                      argv: Sequence[str] | None = None) -> list[Path]:
+    """A golden ``<out>/<stem>.npz`` of each MCAP recording (your own scenarios' goldens)."""
+    from hqp_bench.record import load
+
+    paths = []
+    for run in runs:
+        tr = load(run)
+        if tr.error:
+            raise RuntimeError(f"{run}: the run failed ({tr.error}); no golden written")
+        m = tr.meta or {}
+        meta = {
+            "case": Path(run).stem,
+            "scenario": m.get("scenario_name", ""),
+            "overrides": list(m.get("overrides", [])),
+            "abrupt": bool(m.get("abrupt", False)),
+            "duration": tr.n_ticks * tr.dt,
+            "decimation": int(decimation),
+            "source": str(run),
+            "run_command_line": m.get("command_line", ""),
+            "command": "hqp-bench golden --from",
+            "command_line": " ".join(argv if argv is not None else sys.argv),
+        }
+        dest = Path(out if out is not None else ".") / f"{Path(run).stem}.npz"
+        paths.append(save_golden(tr, dest, meta, decimation=decimation))
+    return paths
 
 
 def _one(name: str, out: str | None, check: bool, argv: list[str]) -> tuple[str, bool, str, float]:
@@ -178,16 +212,32 @@ def _one(name: str, out: str | None, check: bool, argv: list[str]) -> tuple[str,
 
 
 def golden_main(args: Any) -> int:
-    """``hqp-bench golden [CASE ...] [--out DIR] [--check] [--list] [--jobs N]``.
+    """``hqp-bench golden [CASE ...] [--out DIR] [--check] [--list] [--jobs N]`` and
+    ``hqp-bench golden --from RUN.mcap ... [--out DIR] [--decimation N]``.
 
-    Regenerates the goldens (0 ok, 1 a run failed), or with ``--check`` compares fresh runs
-    with them (0 all within tolerance, 1 a regression); 2 on bad input (unknown case, missing
-    golden for --check)."""
+    Regenerates the goldens of :data:`GOLDEN_CASES` (0 ok, 1 a run failed), or with
+    ``--check`` compares fresh runs with them (0 all within tolerance, 1 a regression), or
+    with ``--from`` makes goldens of recordings; 2 on bad input (unknown case, missing or
+    unreadable file). ``args`` attributes other than these are ignored; missing ones take
+    their defaults."""
     prog = "hqp-bench golden"
     names = list(getattr(args, "cases", None) or [c.name for c in GOLDEN_CASES])
     out = getattr(args, "out", None)
     check = bool(getattr(args, "check", False))
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))
+    from_runs = getattr(args, "from_runs", None)
+    if from_runs:
+        try:
+            for path in goldens_from_runs(from_runs, out, int(getattr(args, "decimation", None)
+                                                             or DEFAULT_DECIMATION)):
+                print(f"{path}  ({path.stat().st_size / 1024:.0f} KiB)")
+        except RuntimeError as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 1
+        except (FileNotFoundError, ValueError, OSError) as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 2
+        return 0
     if getattr(args, "list", False):
         for c in GOLDEN_CASES:
             print(f"{c.name:20s} {c.duration:5.2f} s  {c.covers}")
