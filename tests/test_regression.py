@@ -21,10 +21,13 @@ import numpy as np
 import pytest
 
 from hqp_bench.compare import (
-    CHANNELS, DEFAULT_ATOL, Golden, compare, compare_main, golden_from_trace, load_golden,
-    save_golden,
+    CHANNELS, DEFAULT_ATOL, Golden, add_compare_arguments, compare, compare_main,
+    golden_from_trace, load_golden, save_golden,
 )
-from hqp_bench.golden import GOLDEN_CASES, GOLDEN_DIR, case_by_name, check_case, run_case
+from hqp_bench.golden import (
+    GOLDEN_CASES, GOLDEN_DIR, add_golden_arguments, case_by_name, check_case, golden_main,
+    run_case,
+)
 from hqp_bench.record import write_mcap
 from hqp_bench.runner import run_scenario
 from hqp_bench.scenario import list_scenarios
@@ -257,11 +260,36 @@ def test_compare_main_exit_codes(tmp_path, capsys):
                  _args(tmp_path / "corrupt.mcap", golden),
                  _args(good, golden, channels="q,torque"),
                  _args(good, golden, atol="-1"),
+                 _args(good, golden, channels="qd"),  # nothing of it in the golden
                  _args(good, tmp_path / "other_dt.npz")):
         assert compare_main(args) == 2, args
         err = capsys.readouterr().err
         assert err.startswith("hqp-bench compare: ") and err.count("\n") == 1, err
 
 
-def test_golden_dir_is_the_checkouts():
+def test_own_golden_from_a_recording_via_the_cli_parsers(tmp_path, capsys):
+    """What a user's CI does: record a run, make its golden once (golden --from), compare
+    later runs with it; through the argparse options the CLI wires."""
+    import argparse
+
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers(dest="command", required=True)
+    add_compare_arguments(sub.add_parser("compare")).set_defaults(func=compare_main)
+    add_golden_arguments(sub.add_parser("golden")).set_defaults(func=golden_main)
+    run = write_mcap(_trace("joint_limit"), tmp_path / "mine.mcap")
+    args = p.parse_args(["golden", "--from", str(run), "--out", str(tmp_path / "golden")])
+    assert args.func(args) == 0
+    made = tmp_path / "golden" / "mine.npz"
+    assert made.is_file() and load_golden(made).meta["scenario"] == "joint_limit"
+    args = p.parse_args(["compare", str(run), str(made), "--channels", "q,tau,beta"])
+    assert args.func(args) == 0
+    args = p.parse_args(["compare", str(run), str(case_by_name("joint_limit-abrupt").path())])
+    assert args.func(args) == 1  # with vs without transitions: a different trace
+    args = p.parse_args(["golden", "--from", str(tmp_path / "nope.mcap")])
+    assert args.func(args) == 2
+    args = p.parse_args(["golden", "no_such_case", "--check"])
+    assert args.func(args) == 2
+    args = p.parse_args(["golden", "--list"])
+    assert args.func(args) == 0
+    assert all(c.name in capsys.readouterr().out for c in GOLDEN_CASES)
     assert GOLDEN_DIR == ROOT / "tests" / "golden"
