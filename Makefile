@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench clean venv
+.PHONY: run test bench golden clean venv
 
 venv: $(STAMP)
 
@@ -23,6 +23,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/hqp-bench bench
+
+# Regenerate the regression goldens (tests/golden/) on purpose, after an intended change.
+golden: $(STAMP)
+	$(VENV)/bin/hqp-bench golden
 
 clean:
 	rm -rf $(VENV) logs .pytest_cache .hypothesis *.egg-info

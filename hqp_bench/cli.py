@@ -174,6 +174,18 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", default="logs")
     ex.add_argument("--quiet", action="store_true")
     ex.set_defaults(func=_cmd_experiments)
+    from hqp_bench.compare import add_compare_arguments, compare_main
+    from hqp_bench.golden import add_golden_arguments, golden_main
+
+    c = sub.add_parser("compare", help="compare a run with a golden trace "
+                       "(exit 0 within tolerance, 1 regression, 2 bad input)")
+    add_compare_arguments(c)
+    c.set_defaults(func=compare_main)
+    g = sub.add_parser("golden", help="regenerate (or --check) the regression goldens in "
+                       "tests/golden (deliberately; tests never do)")
+    add_golden_arguments(g)
+    g.set_defaults(func=golden_main)
+
     b = sub.add_parser("bench", help="controller time, QPs per tick and real-time factor of "
                        "every shipped scenario, with and without transitions, per QP backend")
     b.add_argument("--scenario", action="append", help="only these scenarios (repeatable)")

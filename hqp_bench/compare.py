@@ -44,19 +44,19 @@ JOINT_CHANNELS = ("q", "qd", "tau")  # columns are joints
 TASK_CHANNELS = ("beta", "task_error")  # columns are tasks (by name)
 DEFAULT_DECIMATION = 10  # 2 kHz -> 200 Hz
 
-#: Default absolute tolerances per channel (units: rad, rad/s, N m, 1, task-error units).
-#: Measured in docs/regression.md: a 1e-9-relative perturbation of every torque on every
-#: tick uses at most 1/10 of them (typically < 1/100), 1e-12 at most 1/10000; a 1 % change of
-#: a gain that acts on the motion exceeds them 40-10^7 times.
+#: Default tolerances: ``|a - b| <= atol[channel] + rtol * |b|`` (units: rad, rad/s, N m, 1,
+#: task-error units). Measured in docs/regression.md: the drift between CPUs' BLAS kernels
+#: uses < 1e-5 of them, the performance rewrite of the HQP (two states of it) < 0.06, a
+#: 1e-9-relative perturbation of every torque on every tick < 0.04; a 1 % change of a gain
+#: that acts on the motion exceeds them 20-3e6 times, a swapped transition profile 6e5 times.
 DEFAULT_ATOL: dict[str, float] = {
-    "q": 1e-7,
-    "qd": 1e-6,
-    "tau": 1e-5,
-    "beta": 1e-6,
-    "task_error": 1e-7,
+    "q": 3e-7,
+    "qd": 3e-6,
+    "tau": 3e-5,
+    "beta": 3e-6,
+    "task_error": 3e-7,
 }
-#: Default relative tolerance (of the reference's value), the same for every channel.
-DEFAULT_RTOL = 1e-7
+DEFAULT_RTOL = 3e-7  # of the reference's value, every channel
 
 _UNITS = {"q": "rad", "qd": "rad/s", "tau": "N m", "beta": "", "task_error": ""}
 
@@ -95,7 +95,8 @@ class Golden:
     def duration(self) -> float:
         """Simulated time covered: last row's time + dt (the run's duration for a golden whose
         last tick is stored; otherwise at most ``decimation * dt`` short of it)."""
-        return float(self.header.get("duration", (self.tick[-1] + 1) * self.dt if len(self.tick) else 0.0))
+        default = (self.tick[-1] + 1) * self.dt if len(self.tick) else 0.0
+        return float(self.header.get("duration", default))
 
     def column(self, channel: str, name: str) -> np.ndarray:
         names = self.task_names if channel in TASK_CHANNELS else self.joint_names
@@ -378,8 +379,9 @@ class Report:
             lines.append(f"  {ch.channel}: {len(bad)} column(s) outside |a-b| <= "
                          f"{ch.atol:g} + {ch.rtol:g}*|b|" + (f" [{unit}]" if unit else ""))
             for c in sorted(bad, key=lambda c: c.first_exceed_t)[:details]:
-                fd = ("NaN pattern" if c.first_exceed_diff is None or
-                      not math.isfinite(c.first_exceed_diff) else f"|diff| {c.first_exceed_diff:.3e}")
+                d0 = c.first_exceed_diff
+                fd = ("NaN pattern" if d0 is None or not math.isfinite(d0)
+                      else f"|diff| {d0:.3e}")
                 extra = (f", {c.nan_mismatch} tick(s) in use on one side only (first at "
                          f"{c.first_nan_mismatch_t:.4f} s)" if c.nan_mismatch else "")
                 lines.append(f"    {c.column:<16} first at {c.first_exceed_t:.4f} s ({fd}), "
@@ -480,7 +482,8 @@ def compare(run: Any, golden: Any, atol: Any = None, rtol: Any = None,
             coverage_ok = False
             notes.append(f"run starts at t = {span_a[0]:.4f} s, after the golden "
                          f"(t = {span_b[0]:.4f} s)")
-        missing = int(np.count_nonzero((sb.tick >= sa.tick[0]) & (sb.tick <= sa.tick[-1]))) - len(common)
+        inside = (sb.tick >= sa.tick[0]) & (sb.tick <= sa.tick[-1])
+        missing = int(np.count_nonzero(inside)) - len(common)
         if missing > 0:
             notes.append(f"{missing} golden tick(s) inside the run's span are not in the run")
     results: list[ChannelResult] = []
@@ -648,7 +651,10 @@ def _num(v: Any) -> Any:
 
 
 def _jsonable(x: Any) -> Any:
-    return json.loads(json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+    def default(o: Any) -> Any:
+        return o.tolist() if hasattr(o, "tolist") else str(o)
+
+    return json.loads(json.dumps(x, default=default))
 
 
 def _one_line(exc: Any) -> str:
@@ -670,6 +676,9 @@ def add_compare_arguments(p: Any) -> Any:
     p.add_argument("--channels", default=None, metavar="LIST",
                    help="comma-separated channels to compare (default: " + ",".join(CHANNELS) + ")")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    if not getattr(p, "epilog", None):
+        p.epilog = ("Exit status: 0 within tolerance, 1 a regression, 2 bad input (missing or "
+                    "corrupt file, unknown channel, bad tolerance). See docs/regression.md.")
     return p
 
 

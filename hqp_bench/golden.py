@@ -168,6 +168,9 @@ def add_golden_arguments(p: Any) -> Any:
                    "written to --out (default: the current directory) as <stem>.npz")
     p.add_argument("--decimation", type=int, default=DEFAULT_DECIMATION,
                    help=f"with --from: keep every N-th tick (default {DEFAULT_DECIMATION})")
+    if not getattr(p, "epilog", None):
+        p.epilog = ("Regenerating the goldens is deliberate: review `hqp-bench golden --check` "
+                    "first, then commit tests/golden/ with the change. See docs/regression.md.")
     return p
 
 
@@ -208,7 +211,8 @@ def _one(name: str, out: str | None, check: bool, argv: list[str]) -> tuple[str,
         return name, rep.ok, rep.format(), time.perf_counter() - t0
     path, wall = make_golden(case, out, argv)
     size = path.stat().st_size
-    return name, True, f"{path}  ({case.duration:g} s sim, {wall:.1f} s wall, {size / 1024:.0f} KiB)", wall
+    text = f"{path}  ({case.duration:g} s sim, {wall:.1f} s wall, {size / 1024:.0f} KiB)"
+    return name, True, text, wall
 
 
 def golden_main(args: Any) -> int:

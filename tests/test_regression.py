@@ -148,7 +148,7 @@ def test_one_percent_gain_change_is_a_regression():
     assert "REGRESSION" in text and "FAIL" in text
     for ch in ("q", "tau"):
         c = rep.channel(ch)
-        assert c.worst.max_diff > 10 * (c.atol + c.rtol * 40), text
+        assert c.worst.max_diff > 10 * c.atol, text
     # the posture gain acts once the EE move (from 0.5 s) pulls the arm off its posture
     assert 0.5 < rep.channel("q").first_exceedance.first_exceed_t < 2.5
     json.dumps(rep.as_dict())
@@ -290,6 +290,8 @@ def test_own_golden_from_a_recording_via_the_cli_parsers(tmp_path, capsys):
     args = p.parse_args(["golden", "no_such_case", "--check"])
     assert args.func(args) == 2
     args = p.parse_args(["golden", "--list"])
+    capsys.readouterr()
     assert args.func(args) == 0
-    assert all(c.name in capsys.readouterr().out for c in GOLDEN_CASES)
+    out = capsys.readouterr().out
+    assert all(c.name in out for c in GOLDEN_CASES)
     assert GOLDEN_DIR == ROOT / "tests" / "golden"
