@@ -23,13 +23,17 @@ How the cascade is solved (and why it is robust):
   inequality constraints, together with the ``hard`` rows.
 * A level made only of equality rows is first solved in closed form (minimum-norm least squares
   in the null space). If that point satisfies every inherited inequality it *is* the level's
-  constrained optimum (exact); otherwise, and for every level with inequality rows, a QP over
-  ``(y, slacks of the inequality rows)`` is solved by the backend, warm-started per level slot.
-  The QP carries a tiny Tikhonov term ``eps_reg ||x||²`` that selects the minimum-norm point and
-  makes it strictly convex; it perturbs slacks by ``O(eps_reg / σ²)``, far below 1e-6.
-* A QP that does not report success is re-solved cold; if that fails too, the solution is
-  returned with a failure status, ``failed_level`` set and ``x`` equal to the last point that
-  satisfies all levels above the failing one. A failure is never reported as SOLVED.
+  constrained optimum (exact). Otherwise, and for every level with inequality rows, the level is
+  a small QP over ``(y, slacks of its inequality rows)``: an exact primal active-set step
+  (KKT-checked, started from the unconstrained point) answers it on most ticks; when it does not
+  settle, the QP backend (proxsuite, warm-started per level slot) solves it with a tiny Tikhonov
+  term and the active-set step makes that answer exact on its active set. Rows with a non-zero
+  multiplier are active on the whole optimal set and are pinned too.
+* The final answer is the minimum-norm point of the last optimal set (:meth:`finish`).
+* A QP that does not report success is re-solved cold, then by the exact quadprog backend; if
+  that fails too, the solution is returned with a failure status, ``failed_level`` set and ``x``
+  equal to the last point that satisfies all levels above the failing one. A failure is never
+  reported as SOLVED.
 """
 
 from __future__ import annotations

@@ -37,22 +37,12 @@ class ObstacleAvoidance:
         m = robot.model
         self.enabled = enabled  # False: only measure distances (the "without avoidance" runs)
         self.robot = robot
-        ids = []
-        for name in obstacles:
-            g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
-            if g < 0:
-                raise KeyError(f"obstacle geom {name!r} is not in the model")
-            ids.append(g)
+        ids = [_geom_id(m, name, "obstacle") for name in obstacles]
         self.obstacles = np.array(ids, dtype=int)
         if links is None:  # every geom on a moving body (a body with a joint in its chain)
             arm = [g for g in range(m.ngeom) if _moves(m, int(m.geom_bodyid[g]))]
         else:
-            arm = []
-            for name in links:
-                g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
-                if g < 0:
-                    raise KeyError(f"link geom {name!r} is not in the model")
-                arm.append(g)
+            arm = [_geom_id(m, name, "link") for name in links]
         self.links = np.array(sorted(set(arm) - set(ids)), dtype=int)
         if d_ref <= 0 or alpha <= 0:
             raise ValueError("obstacles: d_ref and alpha must be positive")
@@ -120,6 +110,13 @@ class ObstacleAvoidance:
                  for o in self.obstacles for g in self.links]
         pairs.sort()
         return min(self.distance(g, o, 10.0)[0] for _, g, o in pairs[:candidates])
+
+
+def _geom_id(m: mujoco.MjModel, name: str, what: str) -> int:
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+    if g < 0:
+        raise KeyError(f"{what} geom {name!r} is not in the model")
+    return g
 
 
 def _moves(m: mujoco.MjModel, body: int) -> bool:
