@@ -197,6 +197,15 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
                      f"(p99 {rows['swap3'].tick_p99_s * 1e3:.3f}) with transitions vs "
                      f"{rows['swap3-abrupt'].tick_mean_s * 1e3:.3f} ms abrupt "
                      "(paper 0.37 vs 0.23 ms)")
+    lines += ["", "## Per joint", "",
+              "Largest per-tick torque change (Nm) / largest torque rate (Nm/s) / peak |τ| (Nm):", ""]
+    n = len(next(iter(rows.values())).max_dtau_per_joint) if rows else 0
+    lines.append("| run | " + " | ".join(f"joint{j + 1}" for j in range(n)) + " |")
+    lines.append("|" + "---|" * (n + 1))
+    for label, m in rows.items():
+        cells = [f"{d:.4f} / {r:.0f} / {p:.1f}" for d, r, p in zip(
+            m.max_dtau_per_joint, m.max_torque_rate_per_joint, m.peak_torque_per_joint)]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", "## Figures", ""]
     lines += [f"![{p.stem}]({p.name})" for p in figs]
     return "\n".join(lines) + "\n"

@@ -1,0 +1,20 @@
+"""`make run`'s summary and figures, on very short versions of the experiments."""
+
+from pathlib import Path
+
+from hqp_bench.report import EXPERIMENTS, run_experiments
+
+
+def test_experiments_write_summary_figures_and_recordings(tmp_path):
+    short = [(label, scen, abrupt, overrides + ["duration=0.3"])
+             for label, scen, abrupt, overrides in EXPERIMENTS]
+    assert run_experiments(out=tmp_path, quiet=True, experiments=short) == 0
+    text = (tmp_path / "summary.md").read_text()
+    for label, *_ in EXPERIMENTS:
+        assert f"| {label} |" in text  # one row per run, in both tables
+        assert (tmp_path / f"{label}.mcap").exists()
+    assert "9.1°" in text and "Per joint" in text
+    for fig in ("fig7b_joint_limit", "fig8b_singularity", "fig9c_obstacle", "fig10b_swap3"):
+        p = Path(tmp_path / f"{fig}.png")
+        assert p.exists() and p.stat().st_size > 10_000
+        assert f"({fig}.png)" in text
