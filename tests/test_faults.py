@@ -103,3 +103,24 @@ def test_on_fault_comes_from_the_scenario():
     assert build(sc).controller.on_fault == "stop"
     with pytest.raises(ScenarioError, match="on_fault"):
         load_scenario(resolve_scenario("joint_limit"), ["controller.on_fault=explode"])
+
+
+def test_exception_in_a_task_keeps_a_readable_recording(tmp_path, monkeypatch):
+    """A task that raises mid-run: the run stops, the error names it, the MCAP stays readable."""
+    from hqp_bench.record import load
+    from hqp_bench.runner import run_scenario
+    from hqp_bench.tasks.frame import FrameTask as FT
+
+    orig = FT.rows
+
+    def rows(self, robot, t):
+        if t >= 1.2:
+            raise RuntimeError("task exploded")
+        return orig(self, robot, t)
+
+    monkeypatch.setattr(FT, "rows", rows)
+    res = run_scenario("joint_limit", out=tmp_path, duration=2.0)
+    assert "task exploded" in res.trace.error
+    assert 2390 <= res.trace.n_ticks <= 2410
+    tr = load(res.path)
+    assert tr.n_ticks == res.trace.n_ticks and "task exploded" in tr.error
