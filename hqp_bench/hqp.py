@@ -43,6 +43,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from scipy.linalg.lapack import dgesdd as _gesdd
+
 from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
 
 _BIG = 1e20  # stands in for an infinite bound inside the QP backends
@@ -385,9 +387,13 @@ class HierarchicalQP:
     def _lstsq_min_norm(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Minimum-norm solution of ``min ||B y - r||`` and an orthonormal basis of null(B)."""
         p = B.shape[1]
-        if B.shape[0] == 0:
+        if B.shape[0] == 0 or p == 0:
             return np.zeros(p), np.eye(p)
-        U, s, Vt = np.linalg.svd(B, full_matrices=True)
+        # LAPACK's divide-and-conquer SVD called directly (what numpy.linalg.svd calls, without
+        # its ~8 µs of wrapper overhead); numpy only if LAPACK reports a problem.
+        U, s, Vt, info = _gesdd(B, compute_uv=1, full_matrices=1)
+        if info != 0:
+            U, s, Vt = np.linalg.svd(B, full_matrices=True)
         tol = self.rank_tol * max(1.0, s[0] if s.size else 0.0)
         rank = int(np.count_nonzero(s > tol))
         y = Vt[:rank].T @ ((U[:, :rank].T @ r) / s[:rank])

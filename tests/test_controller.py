@@ -81,3 +81,18 @@ def test_controller_rejects_bad_stacks():
         Controller(robot, [post], ["posture", "posture"])
     with pytest.raises(ValueError, match="empty"):
         Controller(robot, [post], [])
+
+
+def test_rotation_log_matches_scipy_including_near_pi():
+    from scipy.spatial.transform import Rotation
+
+    from hqp_bench.tasks.frame import rotation_log
+
+    rng = np.random.default_rng(0)
+    for angle in list(rng.uniform(0, np.pi - 1e-3, 200)) + [0.0, 1e-8, np.pi - 1e-5]:
+        axis = rng.normal(size=3)
+        rv = axis / np.linalg.norm(axis) * angle
+        # within 1e-4 rad of π the axis comes from the symmetric part: accurate to O(π - θ)
+        tol = 1e-6 if np.pi - angle > 1e-4 else 1e-4
+        np.testing.assert_allclose(rotation_log(Rotation.from_rotvec(rv).as_matrix()), rv,
+                                   atol=tol)

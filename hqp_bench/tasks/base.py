@@ -7,6 +7,7 @@ into an HQP :class:`~hqp_bench.hqp.Level` on q̈ by moving ``J̇ q̇`` to the bo
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -57,7 +58,8 @@ class Task(ABC):
 
     @property
     def error_norm(self) -> float:
-        return float(np.linalg.norm(self.error)) if self.error.size else 0.0
+        e = self.error
+        return math.sqrt(float(e @ e)) if e.size else 0.0
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, dim={self.dim})"

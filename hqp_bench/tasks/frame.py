@@ -8,6 +8,8 @@ so ``ω̇_des = K_p e_R - K_d ω`` drives R towards R_ref along the shortest rot
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hqp_bench.robot import RobotModel
@@ -17,20 +19,21 @@ from hqp_bench.trajectory import Hold, Trajectory
 
 def rotation_log(R: np.ndarray) -> np.ndarray:
     """Rotation vector (axis × angle) of a rotation matrix, robust near 0 and π."""
-    cos = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    cos = min(max((r00 + r11 + r22 - 1.0) * 0.5, -1.0), 1.0)
+    angle = math.acos(cos)
+    skew = np.array([r21 - r12, r02 - r20, r10 - r01])
     if angle < 1e-6:
         return 0.5 * skew
-    if np.pi - angle < 1e-4:
+    if math.pi - angle < 1e-4:
         # near π: axis from the symmetric part
         B = 0.5 * (R + np.eye(3))
         i = int(np.argmax(np.diag(B)))
-        axis = B[:, i] / np.sqrt(max(B[i, i], 1e-12))
+        axis = B[:, i] / math.sqrt(max(B[i, i], 1e-12))
         if axis @ skew < 0:
             axis = -axis
         return axis * angle
-    return skew * (angle / (2.0 * np.sin(angle)))
+    return skew * (angle / (2.0 * math.sin(angle)))
 
 
 class FrameTask(Task):
