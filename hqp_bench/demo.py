@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hqp_bench.controller import Controller
+from hqp_bench.metrics import compute
 from hqp_bench.plant import MujocoPlant
 from hqp_bench.robot import RobotModel
 from hqp_bench.sim import run
@@ -25,16 +26,16 @@ def reach_demo(offset=(0.1, 0.0, 0.0), move_time: float = 1.0, duration: float =
 
 
 def summarise(trace: Trace) -> str:
+    m = compute(trace)
     err = np.linalg.norm(trace.ee_pos - trace.ee_target, axis=1)
-    st = trace.solve_time * 1e3
     lines = [
-        f"ticks                 {trace.n_ticks} ({trace.n_ticks * trace.dt:.2f} s at {1 / trace.dt:.0f} Hz)",
+        f"ticks                 {m.ticks} ({m.duration:.2f} s at {1 / trace.dt:.0f} Hz)",
         f"EE error final / max  {err[-1] * 1e3:.4f} mm / {err.max() * 1e3:.4f} mm",
         f"EE travel             {np.linalg.norm(trace.ee_pos[-1] - trace.ee_pos[0]) * 1e3:.1f} mm",
-        f"peak |tau| per joint  {np.array2string(np.abs(trace.tau).max(0), precision=2)} Nm",
-        f"max per-tick dtau     {np.abs(np.diff(trace.tau, axis=0)).max():.4f} Nm",
-        f"QPs per tick          {trace.n_qp.mean():.2f} mean, {trace.n_qp.max()} max",
-        f"controller time       {st.mean():.3f} ms mean, {np.percentile(st, 99):.3f} ms p99",
-        f"solver failures       {int(np.count_nonzero(trace.status))}",
+        f"peak |tau| per joint  {np.array2string(np.array(m.peak_torque_per_joint), precision=2)} Nm",
+        f"max per-tick dtau     {m.max_dtau:.4f} Nm",
+        f"QPs per tick          {m.qp_per_tick_mean:.2f} mean, {m.qp_per_tick_max} max",
+        f"controller time       {m.tick_mean_s * 1e3:.3f} ms mean, {m.tick_p99_s * 1e3:.3f} ms p99",
+        f"solver failures       {m.solver_failures}",
     ]
     return "\n".join(lines)

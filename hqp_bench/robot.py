@@ -64,7 +64,6 @@ class RobotModel:
         )
         self._M = np.zeros((self.n, self.n))
         self._h = np.zeros(self.n)
-        self._jac = np.zeros((6, self.n))
         self._jacdot = np.zeros((6, self.n))
         self._site_cache: dict[str, int] = {}
         self.q = np.zeros(self.n)

@@ -97,17 +97,18 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
             bar.set_postfix_str(f"RTF {t / el:.2f}" if el > 0 else "")
             bar.refresh()
 
+    trace: Trace | None = None
     try:
         trace = run(built.plant, built.controller, T, ee_task=built.ee_task,
                     on_tick=on_tick, progress_every=BATCH_TICKS)
         trace.meta.update(meta)
     finally:
         if recorder is not None:
-            tr_final = locals().get("trace")
-            if tr_final is not None:
-                recorder.write_ticks(tr_final, events=list(tr_final.events))
-            recorder.finish(tr_final, interrupted=getattr(tr_final, "interrupted", True),
-                            error=getattr(tr_final, "error", "run ended by an exception"))
+            if trace is None:  # the loop itself raised (it normally keeps its errors)
+                recorder.finish(None, interrupted=True, error="run ended by an exception")
+            else:
+                recorder.write_ticks(trace, events=list(trace.events))
+                recorder.finish(trace, interrupted=trace.interrupted, error=trace.error)
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t_wall

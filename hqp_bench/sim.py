@@ -7,22 +7,16 @@ tick recorded so far and says why it stopped.
 
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
 
 from hqp_bench.controller import Controller
 from hqp_bench.plant import MujocoPlant, Plant
+from hqp_bench.tasks.singularity import manipulability
 from hqp_bench.trace import Trace
 
 TickHook = Callable[[int, float, Trace], None]
-
-
-def manipulability(J: np.ndarray) -> float:
-    """Yoshikawa's index sqrt(det(J Jᵀ)) (the paper's singularity criterion, Sec. IV-B)."""
-    d = float(np.linalg.det(J @ J.T))
-    return math.sqrt(d) if d > 0.0 else 0.0
 
 
 def run(plant: Plant, controller: Controller, duration: float, ee_task: str | None = None,

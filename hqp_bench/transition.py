@@ -30,7 +30,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPSolution, HQPStatus, Level
+from hqp_bench.hqp import CascadeState, HierarchicalQP, Level
 
 # ---------------------------------------------------------------------------- profiles
 
@@ -355,5 +355,5 @@ __all__ = [
     "Activation", "smoothstep", "tanh_sigmoid", "PROFILES", "STRATEGIES", "TransitionPlan",
     "Entry", "Spec", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level",
     "CascadeSolver",
-    "KEEP", "ARRIVE", "DEPART", "HQPSolution", "HQPStatus",
+    "KEEP", "ARRIVE", "DEPART",
 ]
