@@ -291,7 +291,7 @@ class Controller:
             J, b = sa.split(rows.J, rows.lower - rows.Jdqd)
             if entry.rows == "ns":
                 J, b = J[: sa.n_kept], b[: sa.n_kept]
-            lvl = Level(J, b, b.copy(), key)
+            lvl = Level.equality(J, b, key)
         else:
             lvl = self._task_rows_of(entry.task).level(entry.task)
         self._rows[key] = lvl

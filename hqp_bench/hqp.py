@@ -43,7 +43,10 @@ from enum import IntEnum
 
 import numpy as np
 
+from scipy.linalg.lapack import dgeqp3 as _geqp3
 from scipy.linalg.lapack import dgesdd as _gesdd
+from scipy.linalg.lapack import dorgqr as _orgqr
+from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
 
@@ -102,8 +105,11 @@ class Level:
         if (lo > hi).any():
             row = int(np.flatnonzero(lo > hi)[0])
             raise ValueError(f"{label}: row {row} has lower {lo[row]} > upper {hi[row]}")
-        row = int(np.flatnonzero((lo == np.inf) | (hi == -np.inf))[0])
-        raise ValueError(f"{label}: row {row} has an unreachable bound ({lo[row]}, {hi[row]})")
+        bad = np.flatnonzero((lo == np.inf) | (hi == -np.inf))
+        if bad.size:
+            row = int(bad[0])
+            raise ValueError(f"{label}: row {row} has an unreachable bound ({lo[row]}, {hi[row]})")
+        raise ValueError(f"{label}: values too large to be summed (overflow)")
 
     @classmethod
     def trusted(cls, A: np.ndarray, lower: np.ndarray, upper: np.ndarray, name: str = "") -> "Level":
@@ -115,6 +121,31 @@ class Level:
         object.__setattr__(lvl, "upper", upper)
         object.__setattr__(lvl, "name", name)
         return lvl
+
+    @classmethod
+    def equality(cls, A: np.ndarray, b: np.ndarray, name: str = "") -> "Level":
+        """The equality rows ``A x = b``, validated with one check on the fast path.
+
+        ``lower`` and ``upper`` are the same array and the row kinds are known without
+        comparing them: the cheap constructor for the equality tasks built every tick.
+        """
+        if not (type(A) is np.ndarray and A.dtype == np.float64 and A.ndim == 2
+                and type(b) is np.ndarray and b.dtype == np.float64 and b.shape == (A.shape[0],)
+                and np.isfinite(A.sum() + b.sum())):
+            return cls(A, b, b, name)  # the checked constructor: converts or explains
+        return cls._equality_trusted(A, b, name)
+
+    @classmethod
+    def _equality_trusted(cls, A: np.ndarray, b: np.ndarray, name: str) -> "Level":
+        lvl = object.__new__(cls)
+        d = lvl.__dict__
+        d["A"], d["lower"], d["upper"], d["name"] = A, b, b, name
+        return lvl
+
+    @property
+    def is_equality(self) -> bool:
+        """True when every row is an equality (cheap when lower and upper are one array)."""
+        return self.lower is self.upper or self.row_kinds[2]
 
     @property
     def m(self) -> int:
@@ -200,9 +231,13 @@ class CascadeState:
                 for i, lvl in enumerate(self.levels)]
 
     def copy(self) -> "CascadeState":
-        return CascadeState(self.x, self.x_p, self.Z, self.C, self.c_lo, self.c_hi,
-                            list(self.levels), list(self.freedom), self.n_qp, self.n_backend,
-                            self.status, self.failed_level, self.message)
+        """A shallow copy (arrays shared, never modified in place; the lists copied)."""
+        st = object.__new__(CascadeState)
+        d = st.__dict__
+        d.update(self.__dict__)
+        d["levels"] = self.levels.copy()
+        d["freedom"] = self.freedom.copy()
+        return st
 
     def failed(self, status: HQPStatus, level: int | None, message: str) -> "CascadeState":
         self.status, self.failed_level, self.message = status, level, message
@@ -325,9 +360,10 @@ class HierarchicalQP:
 
     def push(self, state: "CascadeState", lvl: Level, slot: str = "") -> "CascadeState":
         """Solve one more (lower-priority) level on top of ``state``; returns a new state."""
-        if lvl.A.shape[1] != self.n:
+        A = lvl.A
+        if A.shape[1] != self.n:
             raise ValueError(
-                f"level {lvl.name!r}: A has {lvl.A.shape[1]} columns, solver expects {self.n}")
+                f"level {lvl.name!r}: A has {A.shape[1]} columns, solver expects {self.n}")
         st = state.copy()
         k = len(st.levels)
         st.levels.append(lvl)
@@ -339,22 +375,32 @@ class HierarchicalQP:
         st.freedom.append(p)
         if p == 0:
             return st
-        lo, hi, A = lvl.lower, lvl.upper, lvl.A
-        is_eq, is_in, all_eq, any_in = lvl.row_kinds
-        if not any_in and not (all_eq or is_eq.any()):
-            return st  # only free rows: the optimal set does not change
+        lo, hi = lvl.lower, lvl.upper
+        if lo is hi:  # an equality level (Level.equality, blended equality rows)
+            is_eq = is_in = None
+            all_eq, any_in = True, False
+        else:
+            is_eq, is_in, all_eq, any_in = lvl.row_kinds
+            if not any_in and not (all_eq or is_eq.any()):
+                return st  # only free rows: the optimal set does not change
         st.n_qp += 1
         if not any_in:
             # Closed form: minimum-norm least squares of the equality rows in the null space.
             Ae = A if all_eq else A[is_eq]
             r = (lo if all_eq else lo[is_eq]) - Ae @ x_p
-            y, V_null = self._lstsq_min_norm(Ae @ Z, r)
-            x_try = x_p + Z @ y
+            full = Z is self._eye  # nothing eliminated yet: skip the products with Z = I
+            y, V_null = self._lstsq_min_norm(Ae if full else Ae @ Z, r)
+            x_try = x_p + (y if full else Z @ y)
             if self._feasible(C, c_lo, c_hi, x_try):
                 st.x = x_try
-                st.Z = Z @ V_null
-                st.x_p = self._orthogonalise(x_try, st.Z)
+                if V_null.shape[1] == 0:  # no freedom left: the point is the optimal set
+                    st.Z, st.x_p = V_null, x_try
+                else:
+                    st.Z = V_null if full else Z @ V_null
+                    st.x_p = self._orthogonalise(x_try, st.Z)
                 return st
+            if is_eq is None:
+                is_eq, is_in, all_eq, any_in = lvl.row_kinds
         # QP path (the least-squares point, when there is one, starts the active-set solve).
         y_guess = None if any_in else y
         res = self._solve_level_qp((slot, k), x_p, Z, A[is_eq], lo[is_eq], A[is_in], lo[is_in],
@@ -385,10 +431,18 @@ class HierarchicalQP:
 
     # ---------------------------------------------------------------- helpers
     def _lstsq_min_norm(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Minimum-norm solution of ``min ||B y - r||`` and an orthonormal basis of null(B)."""
-        p = B.shape[1]
-        if B.shape[0] == 0 or p == 0:
+        """Minimum-norm solution of ``min ||B y - r||`` and an orthonormal basis of null(B).
+
+        A column-pivoted QR answers when it proves ``B`` well conditioned (full rank with a
+        margin, so the SVD would find full rank too); otherwise, near or at a rank loss, the SVD
+        decides the rank. Both give the same solution and null space up to rounding.
+        """
+        m, p = B.shape
+        if m == 0 or p == 0:
             return np.zeros(p), np.eye(p)
+        fast = self._lstsq_qr(B, r)
+        if fast is not None:
+            return fast
         # LAPACK's divide-and-conquer SVD called directly (what numpy.linalg.svd calls, without
         # its ~8 µs of wrapper overhead); numpy only if LAPACK reports a problem.
         U, s, Vt, info = _gesdd(B, compute_uv=1, full_matrices=1)
@@ -398,6 +452,39 @@ class HierarchicalQP:
         rank = int(np.count_nonzero(s > tol))
         y = Vt[:rank].T @ ((U[:, :rank].T @ r) / s[:rank])
         return y, Vt[rank:].T
+
+    def _lstsq_qr(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`_lstsq_min_norm` by column-pivoted QR (LAPACK dgeqp3), or None if ``B`` is not
+        provably well conditioned.
+
+        With pivoting, ``σ_min >= |R_kk| / 43`` and ``σ_max <= 5.3 |R_11|`` for k <= 7 rows
+        (Faddeev-Kublanovskaya bound), so ``|R_kk| > 1e3 rank_tol max(1, |R_11|)`` implies the
+        SVD rank test ``σ_min > rank_tol max(1, σ_max)`` passes too: only then is QR used.
+        """
+        m, p = B.shape
+        if max(m, p) > 7:
+            return None  # the bound above is worked out for up to 7 rows
+        wide = m <= p
+        qr, jpvt, tau, _, info = _geqp3(B.T if wide else B)
+        d = np.abs(qr.diagonal())
+        if info != 0 or not d[-1] > 1e3 * self.rank_tol * max(1.0, d[0]):
+            return None
+        if wide:  # B[jpvt] = Rᵀ Qᵀ: y = Q₁ R⁻ᵀ r[jpvt], null(B) = Q₂
+            z, info = _trtrs(qr, r[jpvt - 1], lower=0, trans=1)
+            a = np.zeros((p, p), order="F")
+            a[:, :m] = qr
+            Q, _, info2 = _orgqr(a, tau)
+            if info or info2:
+                return None
+            return Q[:, :m] @ z, Q[:, m:]
+        # tall, full column rank: B[:, jpvt] = Q R, y[jpvt] = R⁻¹ Qᵀ r, null(B) = {0}
+        Q, _, info2 = _orgqr(qr, tau)
+        z, info = _trtrs(qr, Q.T @ r, lower=0, trans=0)
+        if info or info2:
+            return None
+        y = np.empty(p)
+        y[jpvt - 1] = z
+        return y, np.zeros((p, 0))
 
     def _pin(self, x_ref: np.ndarray, Z: np.ndarray, A: np.ndarray, target: np.ndarray,
              exact: bool) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -167,27 +167,45 @@ class TransitionPlan:
 # ---------------------------------------------------------------------------- cascades
 
 
-@dataclass(frozen=True)
 class Entry:
-    """One level of a cascade spec.
+    """One level of a cascade spec (an immutable value, hashable, compared by value).
 
     ``beta`` is a float (all rows) or a tuple (one per row); ``offset`` is the spec whose
     solution the blended rows are pulled towards (``None``: the task with its own bounds).
     ``rows`` optionally selects a subset of the task's rows (e.g. a singular split).
     """
 
-    task: str
-    beta: float | tuple[float, ...] = 1.0
-    offset: "tuple[Entry, ...] | None" = None
-    rows: str = ""  # a key into the task's row variants ("" = all rows)
+    __slots__ = ("task", "beta", "offset", "rows", "_hash")
 
-    def __post_init__(self) -> None:
-        # Specs are dictionary keys many times per tick: hash once (nested tuples would
-        # otherwise rehash their whole tree on every lookup).
-        object.__setattr__(self, "_hash", hash((self.task, self.beta, self.offset, self.rows)))
+    def __init__(self, task: str, beta: float | tuple[float, ...] = 1.0,
+                 offset: "tuple[Entry, ...] | None" = None, rows: str = "") -> None:
+        # A few specs are built and looked up many times per tick: the hash is computed once
+        # (nested tuples would otherwise rehash their whole tree on every lookup).
+        s = object.__setattr__
+        s(self, "task", task)
+        s(self, "beta", beta)
+        s(self, "offset", offset)
+        s(self, "rows", rows)
+        s(self, "_hash", hash((task, beta, offset, rows)))
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"Entry is immutable (tried to set {name!r})")
 
     def __hash__(self) -> int:
         return self._hash
+
+    def __eq__(self, other: object) -> bool:
+        if self is other:
+            return True
+        if not isinstance(other, Entry):
+            return NotImplemented
+        return (self._hash == other._hash and self.task == other.task
+                and self.rows == other.rows and self.beta == other.beta
+                and self.offset == other.offset)
+
+    def __repr__(self) -> str:
+        return (f"Entry(task={self.task!r}, beta={self.beta!r}, offset={self.offset!r}, "
+                f"rows={self.rows!r})")
 
     @property
     def plain(self) -> bool:
@@ -273,9 +291,14 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
     optimal either way), and a one-sided row that enters or leaves at β = 0 while other blended
     rows are active does not pin anything.
     """
-    beta = np.asarray(beta, dtype=float)
     ref = level.A @ x_ref
     lower, upper = level.lower, level.upper
+    if lower is upper:
+        # An equality level stays one: a single blended target (β may be per row).
+        if type(beta) is not float:
+            beta = np.asarray(beta, dtype=float)
+        return Level._equality_trusted(level.A, beta * lower + (1.0 - beta) * ref, level.name)
+    beta = np.asarray(beta, dtype=float)
     fin_lo, fin_hi = np.isfinite(lower), np.isfinite(upper)
     if fin_lo.all() and fin_hi.all():
         lo = beta * lower + (1.0 - beta) * ref
@@ -295,12 +318,20 @@ class CascadeSolver:
 
     ``levels(entry)`` returns the *unblended* level of an entry's task (rows selected); the
     solver applies the blending. Cascades are warm-started per role (``slot``) across ticks.
+    Solved prefixes are kept in a trie (one dictionary per depth, keyed by entry), so finding
+    the longest solved prefix of a spec costs one lookup per level.
+
+    A blended entry reached with no freedom left cannot move the solution, so its offset
+    cascade is not solved for it (the three-task swap skips a whole cascade that way on most
+    ticks) and the level is recorded with its own, unblended bounds: its slack in
+    :attr:`CascadeState.slacks` is then measured against those bounds.
     """
 
     hqp: HierarchicalQP
     hard: Level | None
     levels: LevelSource
-    _prefix: dict = field(default_factory=dict)
+    _trie: dict = field(default_factory=dict)
+    _root: CascadeState | None = None
     _solutions: dict = field(default_factory=dict)
     n_qp: int = 0
     n_backend_qp: int = 0
@@ -309,33 +340,35 @@ class CascadeSolver:
         done = self._solutions.get(spec)
         if done is not None:
             return done
-        # Longest prefix already solved this tick.
-        j = len(spec)
-        state = None
-        while j > 0:
-            state = self._prefix.get(spec[:j])
-            if state is not None:
-                break
-            j -= 1
+        state = self._root
         if state is None:
-            state = self._prefix.get(())
-            if state is None:
-                state = self.hqp.begin(self.hard, slot)
-                self._count(None, state)
-                self._prefix[()] = state
-        for i in range(j, len(spec)):
+            state = self._root = self.hqp.begin(self.hard, slot)
+            self._count(None, state)
+        # Longest prefix already solved this tick.
+        node = self._trie
+        n = len(spec)
+        i = 0
+        while i < n:
+            hit = node.get(spec[i])
+            if hit is None:
+                break
+            state, node = hit
+            i += 1
+        for i in range(i, n):
             entry = spec[i]
             lvl = self.levels(entry)
-            if entry.offset is not None:
+            if entry.offset is not None and state.ok and state.Z.shape[1] > 0:
                 ref = self.solve(entry.offset, slot=_offset_slot(slot, entry))
                 if not ref.ok:
                     state = state.copy().failed(ref.status, i, f"offset cascade failed: {ref.message}")
                     break
-                lvl = blend_level(lvl, np.asarray(entry.beta), ref.x)
+                lvl = blend_level(lvl, entry.beta, ref.x)
             before = state
             state = self.hqp.push(state, lvl, slot)
             self._count(before, state)
-            self._prefix[spec[: i + 1]] = state
+            child: dict = {}
+            node[entry] = (state, child)
+            node = child
         before = state
         state = self.hqp.finish(state, slot)
         self._count(before, state)

@@ -19,7 +19,7 @@ from hqp_bench.robot import RobotModel
 
 @dataclass
 class TaskRows:
-    """``lower <= J q̈ + Jdqd <= upper``; ``lower == upper`` for an equality task."""
+    """``lower <= J q̈ + Jdqd <= upper``; an equality task passes one array as both bounds."""
 
     J: np.ndarray
     Jdqd: np.ndarray
@@ -34,8 +34,11 @@ class TaskRows:
         """The HQP level on q̈: ``lower - J̇q̇ <= J q̈ <= upper - J̇q̇`` (eq. 8).
 
         Validated (shapes, finite J, lower <= upper): a task that produces NaN is named in the
-        error instead of surfacing later as a failed solve.
+        error instead of surfacing later as a failed solve. An equality task (``lower`` and
+        ``upper`` the same array) takes the cheap :meth:`Level.equality` path.
         """
+        if self.lower is self.upper:
+            return Level.equality(self.J, self.lower - self.Jdqd, name)
         return Level(self.J, self.lower - self.Jdqd, self.upper - self.Jdqd, name)
 
 

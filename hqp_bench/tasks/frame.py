@@ -84,4 +84,4 @@ class FrameTask(Task):
         if self.position_only:
             J, jdqd, a, e = J[:3], jdqd[:3], a[:3], e[:3]
         self.error = e
-        return TaskRows(J=J, Jdqd=jdqd, lower=a, upper=a.copy())
+        return TaskRows(J=J, Jdqd=jdqd, lower=a, upper=a)

@@ -56,7 +56,7 @@ class JointTask(Task):
         e = self.origin + off - q
         a = acc + self.kd * (vel - qd) + self.kp * e
         self.error = e
-        return TaskRows(J=self._J, Jdqd=np.zeros(self.dim), lower=a, upper=a.copy())
+        return TaskRows(J=self._J, Jdqd=np.zeros(self.dim), lower=a, upper=a)
 
 
 class PostureTask(JointTask):
