@@ -16,6 +16,7 @@ once and leaves the running stack untouched.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -377,7 +378,7 @@ class Controller:
         # continuous: the group level is offset by the blended cascade without it, while the
         # blended tasks are offset by the old/new stacks *with* it (exact endpoints, see docs).
         inner = split_spec(blended_spec(plan, s, split_spec(old, split), split_spec(new, split)), split)
-        body = split_spec(blended_spec(plan, s, wrap(old), wrap(new)), split)
+        body = inner if not group_beta else split_spec(blended_spec(plan, s, wrap(old), wrap(new)), split)
         return "blend", with_group(AVOID, group_beta, inner, body), None, None
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> ControlOutput:
@@ -389,7 +390,8 @@ class Controller:
         if q.shape != (robot.n,) or qd.shape != (robot.n,):
             raise ValueError(f"measured state must be {robot.n} positions and velocities, got "
                              f"shapes {q.shape} and {qd.shape}")
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+        if not (math.isfinite(np.add.reduce(q) + np.add.reduce(qd))
+                or (np.isfinite(q).all() and np.isfinite(qd).all())):
             bad = [robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
             return self._fault(t, t0, f"non-finite measured state ({', '.join(bad)})")
         robot.update(q, qd)
@@ -409,10 +411,10 @@ class Controller:
             u = (t - self._t_start) / self.startup_ramp
             ramp = u * u * (3.0 - 2.0 * u)
         group_beta = tuple(r.beta * ramp for _, r in avoid)
-        in_use = set(self.stack) | (set(self._running.plan.order) if self._running else set())
         split: dict[str, tuple[int, int, float]] = {}
+        in_use = self._running.plan.order if self._running else self.stack
         for name, sa in self.singularity.items():
-            if name in in_use:
+            if name in in_use or name in self.stack:
                 beta = sa.update(self._task_rows_of(name).J)
                 if sa.active:
                     split[name] = (sa.n_kept, sa.directions, beta)
@@ -434,7 +436,7 @@ class Controller:
         for name, sa in self.singularity.items():
             betas[f"{name}:singular"] = sa.beta
         self.last_state = state
-        if not state.ok or not np.isfinite(qdd).all():
+        if not state.ok or not (math.isfinite(np.add.reduce(qdd)) or np.isfinite(qdd).all()):
             why = state.message if not state.ok else "non-finite solution"
             out = self._fault(t, t0, why, status=state.status if not state.ok else HQPStatus.NUMERICAL)
             out.n_qp, out.n_backend_qp, out.betas = cs.n_qp, cs.n_backend_qp, betas
@@ -443,7 +445,9 @@ class Controller:
         if self.torque_limits:
             # The hard rows hold to the solver tolerance (~1e-7 relative); clip that rounding
             # so the drive does not report it as saturation.
-            np.clip(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
+            tau_max = robot.limits.tau_max
+            np.minimum(tau, tau_max, out=tau)
+            np.maximum(tau, -tau_max, out=tau)
         status = HQPStatus.SOLVED
         fallback = False
         if self._fault_since is not None:

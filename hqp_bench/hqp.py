@@ -511,6 +511,9 @@ class HierarchicalQP:
         if C.shape[0] == 0:
             return True
         cx = C @ x
+        # Quick accept: every row within feas_tol (<= its relative tolerance) of its bounds.
+        if np.maximum.reduce(np.maximum(lo - cx, cx - hi)) <= self.feas_tol:
+            return True
         tol = self.feas_tol * (1.0 + np.abs(cx))
         return bool((cx >= lo - tol).all() and (cx <= hi + tol).all())
 

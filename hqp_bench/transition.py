@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -216,7 +217,19 @@ Spec = tuple[Entry, ...]
 
 
 def plain_spec(names: Sequence[str]) -> Spec:
+    """The cascade of the tasks ``names`` with their own bounds (top first)."""
+    return _plain_spec(tuple(names))
+
+
+@lru_cache(maxsize=1024)
+def _plain_spec(names: tuple[str, ...]) -> Spec:
+    # The same names give the same tuple object every tick: memo lookups hit by identity.
     return tuple(Entry(n) for n in names)
+
+
+@lru_cache(maxsize=1024)
+def _plain_entry(name: str) -> Entry:
+    return Entry(name)
 
 
 def blended_spec(plan: TransitionPlan, s: float, old: Spec | None = None,
@@ -232,12 +245,11 @@ def blended_spec(plan: TransitionPlan, s: float, old: Spec | None = None,
     out = []
     for name in plan.order:
         k = plan.kind[name]
-        if k == KEEP:
-            out.append(Entry(name))
-        elif k == ARRIVE:
-            out.append(Entry(name, betas[name], old) if betas[name] < 1.0 else Entry(name))
+        b = betas[name]
+        if k == KEEP or b >= 1.0:
+            out.append(_plain_entry(name))
         else:
-            out.append(Entry(name, betas[name], new) if betas[name] < 1.0 else Entry(name))
+            out.append(Entry(name, b, old if k == ARRIVE else new))
     return tuple(out)
 
 
