@@ -531,54 +531,67 @@ class HierarchicalQP:
         """
         p = Z.shape[1]
         mi = Ai.shape[0]
-        Be = Ae @ Z
+        full = Z is self._eye  # nothing eliminated yet: skip the products with Z = I
+        Be = Ae if full else Ae @ Z
         re = be - Ae @ x_p
-        H = np.zeros((p + mi, p + mi))
-        HB = Be.T @ Be
-        if min_norm:
-            eps = 1.0  # nothing but the minimum-norm objective
-        else:
-            eps = self.eps_reg * max(1.0, float(np.trace(HB)) / max(p, 1))
-        H[:p, :p] = HB + eps * np.eye(p)
-        H[p:, p:] = np.eye(mi)
-        g = np.zeros(p + mi)
-        g[:p] = -Be.T @ re
         # Inherited rows that no free direction reaches are already satisfied by x_p.
-        CZ = C @ Z
-        reach = np.zeros(0, dtype=bool)
-        if CZ.shape[0]:
-            reach = np.any(np.abs(CZ) > 1e-12, axis=1)
-            CZ = CZ[reach]
-            cx = C[reach] @ x_p
+        m_c = C.shape[0]
+        if m_c:
+            CZ = C if full else C @ Z
+            reach = np.abs(CZ).max(axis=1, initial=0.0) > 1e-12
+            if reach.all():
+                Cr, cl, cu = C, c_lo, c_hi
+            else:
+                CZ, Cr, cl, cu = CZ[reach], C[reach], c_lo[reach], c_hi[reach]
+            cx = Cr @ x_p
             # Relax by the feasibility tolerance: a higher level's optimum often sits on a vertex
             # of these rows, and rounding must not make the remaining interval empty.
             slack = self.relax_tol * (1.0 + np.abs(cx))
-            cl, cu = c_lo[reach] - cx - slack, c_hi[reach] - cx + slack
+            cl, cu = cl - cx - slack, cu - cx + slack
+            m_c = CZ.shape[0]
         else:
+            reach = np.zeros(0, dtype=bool)
+            CZ = np.zeros((0, p))
             cl = cu = np.zeros(0)
-        m_c = CZ.shape[0]
-        G = np.zeros((mi + m_c, p + mi))
-        G[:mi, :p] = Ai @ Z
-        G[:mi, p:] = np.eye(mi)
-        G[mi:, :p] = CZ
-        ax = Ai @ x_p
-        lo_all = np.concatenate([li - ax, cl])
-        hi_all = np.concatenate([ui - ax, cu])
-        np.clip(lo_all, -_BIG, _BIG, out=lo_all)
-        np.clip(hi_all, -_BIG, _BIG, out=hi_all)
+        if mi:
+            G = np.zeros((mi + m_c, p + mi))
+            G[:mi, :p] = Ai if full else Ai @ Z
+            G[:mi, p:] = np.eye(mi)
+            G[mi:, :p] = CZ
+            ax = Ai @ x_p
+            lo_all = np.concatenate([li - ax, cl])
+            hi_all = np.concatenate([ui - ax, cu])
+        else:  # an equality level under inherited rows: no slack variables
+            G, lo_all, hi_all = CZ, cl, cu
+        np.maximum(np.minimum(lo_all, _BIG, out=lo_all), -_BIG, out=lo_all)
+        np.maximum(np.minimum(hi_all, _BIG, out=hi_all), -_BIG, out=hi_all)
         key = (*k, p + mi, mi + m_c)
         if min_norm:
             E, e = np.eye(p), np.zeros(p)  # the minimum-norm problem: min ||y||² itself
-        else:
+        elif mi:
             E = np.zeros((Be.shape[0] + mi, p + mi))
             E[: Be.shape[0], :p] = Be
             E[Be.shape[0]:, p:] = np.eye(mi)
             e = np.concatenate([re, np.zeros(mi)])
+        else:
+            E, e = Be, re
         lo_x = lo_all.copy()  # the exact (unrelaxed) bounds
         hi_x = hi_all.copy()
         if m_c:
             lo_x[mi:] += slack
             hi_x[mi:] -= slack
+
+        def backend_problem() -> tuple[np.ndarray, np.ndarray]:
+            """H, g of the regularised QP for the iterative backend (built only if needed)."""
+            H = np.zeros((p + mi, p + mi))
+            HB = Be.T @ Be
+            eps = 1.0 if min_norm else self.eps_reg * max(1.0, float(np.trace(HB)) / max(p, 1))
+            H[:p, :p] = HB + eps * np.eye(p)
+            H[p:, p:] = np.eye(mi)
+            g = np.zeros(p + mi)
+            g[:p] = -Be.T @ re
+            return H, g
+
         polished = None
         res = QPResult(None, False, "not run", backend=False)
         if self.polish:
@@ -595,6 +608,7 @@ class HierarchicalQP:
             if polished is not None:
                 res = QPResult(polished[0], True, "", backend=False)
         if polished is None:
+            H, g = backend_problem()
             res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=self.warm_start)
             if not res.ok:
                 res = self.backend.solve(key, H, g, G, lo_all, hi_all, warm=False)
@@ -656,8 +670,8 @@ class HierarchicalQP:
         nv = E.shape[1]
         EtE = E.T @ E
         Ete = E.T @ e
-        delta = 1e-12 * max(1.0, float(np.trace(EtE)) / max(nv, 1))
-        EtE[np.diag_indices(nv)] += delta
+        delta = 1e-12 * max(1.0, float(np.add.reduce(EtE.diagonal())) / max(nv, 1))
+        EtE.flat[:: nv + 1] += delta
         gv = G @ v
         tol = 1e-5 * (1.0 + np.abs(gv))
         at_lo = gv - lo_relaxed <= tol
@@ -674,7 +688,7 @@ class HierarchicalQP:
         scale = 1.0 + float(np.abs(Ete).max(initial=0.0))
         for _ in range(max_iter):
             active = at_lo | at_hi
-            idx = np.flatnonzero(active)
+            idx = active.nonzero()[0]
             k = idx.size
             target = np.where(at_lo, lo, hi)[idx]
             GA = G[idx]
@@ -717,7 +731,7 @@ class HierarchicalQP:
             ltol = 1e-9 * scale
             wrong = np.where(at_lo[idx], -lam, lam)
             if (wrong <= ltol).all():
-                strong = np.zeros_like(active)
+                strong = np.zeros(active.shape, dtype=bool)
                 strong[idx[np.abs(lam) > 1e3 * ltol]] = True
                 return v_new, strong
             worst = idx[int(np.argmax(wrong))]

@@ -56,6 +56,11 @@ class ObstacleAvoidance:
         self.min_distance = np.inf
         self.closest = ""
         self._names = {int(g): geom_name(m, int(g)) for g in np.concatenate([self.links, self.obstacles])}
+        # Per pair, fixed: the row key and the link's body (not rebuilt every tick).
+        self._keys = {(int(g), int(o)): f"obstacle:{self._names[int(g)]}:{self._names[int(o)]}"
+                      for g in self.links for o in self.obstacles}
+        self._link_body = {int(g): int(m.geom_bodyid[g]) for g in self.links}
+        self._link_list = [int(g) for g in self.links]
 
     def distance(self, link: int, obstacle: int, distmax: float) -> tuple[float, np.ndarray, np.ndarray]:
         """Distance and witness points (on the link, on the obstacle)."""
@@ -71,25 +76,31 @@ class ObstacleAvoidance:
         self.min_distance = np.inf
         # Cheap pre-filter on bounding spheres before the exact distance.
         xpos, rb = d.geom_xpos, m.geom_rbound
-        for o in self.obstacles:
-            centre = np.linalg.norm(xpos[self.links] - xpos[o], axis=1) - rb[self.links] - rb[o]
-            for k in np.flatnonzero(centre < distmax):
-                g = int(self.links[k])
-                dist, p_link, p_obs = self.distance(g, int(o), distmax)
-                self.min_distance = min(self.min_distance, dist)
+        links = self.links
+        link_pos, link_rb = xpos[links], rb[links]
+        fromto = self._fromto
+        for o in self.obstacles.tolist():
+            delta = link_pos - xpos[o]
+            centre = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - link_rb - rb[o]
+            for k in np.flatnonzero(centre < distmax).tolist():
+                g = self._link_list[k]
+                dist = mujoco.mj_geomDistance(m, d, g, o, distmax, fromto)
+                if dist < self.min_distance:
+                    self.min_distance = dist
                 if not self.enabled:
                     continue
-                key = f"obstacle:{self._names[g]}:{self._names[int(o)]}"
+                key = self._keys[(g, o)]
                 u = (reach - dist) / self.alpha  # depth into the activation band
                 if not self._hyst.update(key, u):
                     continue
+                p_link, p_obs = fromto[:3].copy(), fromto[3:].copy()
                 diff = p_link - p_obs
                 norm = float(np.linalg.norm(diff))
                 if norm < 1e-9:  # touching or penetrating: push along the centre line
                     diff = xpos[g] - xpos[o]
                     norm = float(np.linalg.norm(diff)) or 1.0
                 uc = diff / norm
-                body = int(m.geom_bodyid[g])
+                body = self._link_body[g]
                 mujoco.mj_jac(m, d, self._jac, None, p_link, body)
                 mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
                 J = uc @ self._jac
