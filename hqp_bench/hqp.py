@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from functools import lru_cache
 
 import numpy as np
 
@@ -60,6 +61,14 @@ class HQPStatus(IntEnum):
     MAX_ITER = 1  # a level's QP hit its iteration bound (cold re-solve included)
     INFEASIBLE = 2  # the hard rows (or inherited constraints) admit no point
     NUMERICAL = 3  # the backend returned a non-finite or otherwise unusable point
+
+
+@lru_cache(maxsize=64)
+def _inequality_kinds(m: int) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+    """Row kinds of ``m`` proper inequality rows (read-only masks, shared)."""
+    is_eq, is_in = np.zeros(m, dtype=bool), np.ones(m, dtype=bool)
+    is_eq.flags.writeable = is_in.flags.writeable = False
+    return is_eq, is_in, False, m > 0
 
 
 @dataclass(frozen=True)
@@ -112,14 +121,19 @@ class Level:
         raise ValueError(f"{label}: values too large to be summed (overflow)")
 
     @classmethod
-    def trusted(cls, A: np.ndarray, lower: np.ndarray, upper: np.ndarray, name: str = "") -> "Level":
+    def trusted(cls, A: np.ndarray, lower: np.ndarray, upper: np.ndarray, name: str = "",
+                inequalities: bool = False) -> "Level":
         """A level from arrays already known to be valid (float64, right shapes, finite A,
-        lower <= upper): no checks, for levels the library builds itself every tick."""
+        lower <= upper): no checks, for levels the library builds itself every tick.
+
+        ``inequalities=True`` states that every row is a proper inequality (``lower < upper``,
+        a finite side), e.g. torque limits: the row kinds are then known without comparing.
+        """
         lvl = object.__new__(cls)
-        object.__setattr__(lvl, "A", A)
-        object.__setattr__(lvl, "lower", lower)
-        object.__setattr__(lvl, "upper", upper)
-        object.__setattr__(lvl, "name", name)
+        d = lvl.__dict__
+        d["A"], d["lower"], d["upper"], d["name"] = A, lower, upper, name
+        if inequalities:
+            d["_kinds"] = _inequality_kinds(A.shape[0])
         return lvl
 
     @classmethod
@@ -250,6 +264,38 @@ class CascadeState:
                            freedom=list(self.freedom))
 
 
+class _MinNormFactor:
+    """A factorised ``B`` (see :meth:`HierarchicalQP._factorise`): ``solve(r)`` is the
+    minimum-norm least-squares solution of ``B y = r``, ``null`` an orthonormal basis of null(B).
+    Kept so that cascades sharing a level and its null space factorise it once per tick."""
+
+    __slots__ = ("kind", "data", "null")
+
+    def __init__(self, kind: str, data: tuple, null: np.ndarray) -> None:
+        self.kind, self.data, self.null = kind, data, null
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        kind = self.kind
+        if kind == "wide":
+            qr, perm, Q1 = self.data
+            z, info = _trtrs(qr, r[perm], lower=0, trans=1)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"triangular solve failed (info={info})")
+            return Q1 @ z
+        if kind == "tall":
+            qr, perm, Qt = self.data
+            z, info = _trtrs(qr, Qt @ r, lower=0, trans=0)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"triangular solve failed (info={info})")
+            y = np.empty(z.shape[0])
+            y[perm] = z
+            return y
+        if kind == "svd":
+            Ut, s, V = self.data
+            return V @ ((Ut @ r) / s)
+        return np.zeros(self.data[0])
+
+
 class HierarchicalQP:
     """Strict lexicographic solver for a list of :class:`Level` (eqs. 5 and 8).
 
@@ -284,6 +330,8 @@ class HierarchicalQP:
         self.fallback = fallback
         self.n_fallback = 0  # level QPs the fallback backend solved after the main one failed
         self._eye = np.eye(self.n)
+        self._no_freedom = np.zeros((self.n, 0))
+        self._factors: dict[tuple[int, int], tuple] = {}  # see _factor_in
 
     # ------------------------------------------------------------------ public
     def solve(self, levels: list[Level], hard: Level | None = None, slot: str = "") -> HQPSolution:
@@ -324,19 +372,19 @@ class HierarchicalQP:
     def begin(self, hard: Level | None = None, slot: str = "") -> "CascadeState":
         """The state before any level: the hard rows eliminated (equalities) or inherited."""
         n = self.n
+        self._factors.clear()  # a new cascade (tick): levels are new arrays
         state = CascadeState(x=np.zeros(n), x_p=np.zeros(n), Z=self._eye, C=np.zeros((0, n)),
                              c_lo=np.zeros(0), c_hi=np.zeros(0))
         if hard is None:
             return state
         if hard.A.shape[1] != n:
             raise ValueError(f"hard level: A has {hard.A.shape[1]} columns, solver expects {n}")
-        eq = hard.lower == hard.upper
-        if eq.any():
+        eq, ineq, all_eq, _ = hard.row_kinds
+        if all_eq or eq.any():
             x_p, Z, ok = self._pin(state.x_p, state.Z, hard.A[eq], hard.lower[eq], exact=True)
             state.x_p, state.Z, state.x = x_p, Z, x_p.copy()
             if not ok:
                 return state.failed(HQPStatus.INFEASIBLE, None, "hard equality rows are inconsistent")
-        ineq = ~eq & (np.isfinite(hard.lower) | np.isfinite(hard.upper))
         if ineq.all():
             state.C, state.c_lo, state.c_hi = hard.A, hard.lower, hard.upper
         else:
@@ -389,15 +437,14 @@ class HierarchicalQP:
             Ae = A if all_eq else A[is_eq]
             r = (lo if all_eq else lo[is_eq]) - Ae @ x_p
             full = Z is self._eye  # nothing eliminated yet: skip the products with Z = I
-            y, V_null = self._lstsq_min_norm(Ae if full else Ae @ Z, r)
+            f, Z_new = self._factor_in(Ae, Z, cache=all_eq)
+            y = f.solve(r)
             x_try = x_p + (y if full else Z @ y)
             if self._feasible(C, c_lo, c_hi, x_try):
                 st.x = x_try
-                if V_null.shape[1] == 0:  # no freedom left: the point is the optimal set
-                    st.Z, st.x_p = V_null, x_try
-                else:
-                    st.Z = V_null if full else Z @ V_null
-                    st.x_p = self._orthogonalise(x_try, st.Z)
+                st.Z = Z_new
+                # no freedom left: the point is the optimal set
+                st.x_p = x_try if Z_new.shape[1] == 0 else self._orthogonalise(x_try, Z_new)
                 return st
             if is_eq is None:
                 is_eq, is_in, all_eq, any_in = lvl.row_kinds
@@ -430,19 +477,66 @@ class HierarchicalQP:
         return st
 
     # ---------------------------------------------------------------- helpers
-    def _lstsq_min_norm(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Minimum-norm solution of ``min ||B y - r||`` and an orthonormal basis of null(B).
+    def _factor_in(self, A: np.ndarray, Z: np.ndarray, cache: bool) -> tuple["_MinNormFactor", np.ndarray]:
+        """The factorisation of ``A Z`` and the null-space basis ``Z null(A Z)`` after it.
 
-        A column-pivoted QR answers when it proves ``B`` well conditioned (full rank with a
-        margin, so the SVD would find full rank too); otherwise, near or at a rank loss, the SVD
-        decides the rank. Both give the same solution and null space up to rounding.
+        With ``cache`` both are kept for the rest of the cascade (until the next :meth:`begin`)
+        under the identity of ``A`` and ``Z``: a level whose rows and entering null space are
+        the very same arrays in several cascades of one tick (a blended level and its plain
+        twin, whose bounds differ but not their rows) is factorised once, and the identical
+        null space it leaves lets the levels below share too. The entry holds references to
+        both arrays, so their ids cannot be reused while it lives; levels are never modified
+        in place.
+        """
+        key = (id(A), id(Z))
+        if cache:
+            hit = self._factors.get(key)
+            if hit is not None:
+                return hit[2], hit[3]
+        full = Z is self._eye
+        f = self._factorise(A if full else A @ Z)
+        null = f.null
+        if null.shape[1] == 0:
+            Z_new = self._no_freedom
+        else:
+            Z_new = null if full else Z @ null
+        if cache:
+            self._factors[key] = (A, Z, f, Z_new)
+        return f, Z_new
+
+    def _lstsq_min_norm(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Minimum-norm solution of ``min ||B y - r||`` and an orthonormal basis of null(B)."""
+        f = self._factorise(B)
+        return f.solve(r), f.null
+
+    def _factorise(self, B: np.ndarray) -> "_MinNormFactor":
+        """A factorisation of ``B`` that gives min-norm least-squares solutions and null(B).
+
+        A column-pivoted QR (LAPACK dgeqp3) answers when it proves ``B`` well conditioned: with
+        pivoting, ``σ_min >= |R_kk| / 43`` and ``σ_max <= 5.3 |R_11|`` for k <= 7 rows
+        (Faddeev-Kublanovskaya bound), so ``|R_kk| > 1e3 rank_tol max(1, |R_11|)`` implies the
+        SVD rank test ``σ_min > rank_tol max(1, σ_max)`` passes too. Otherwise, near or at a
+        rank loss, the SVD decides the rank. Both give the same solution and null space up to
+        rounding.
         """
         m, p = B.shape
         if m == 0 or p == 0:
-            return np.zeros(p), np.eye(p)
-        fast = self._lstsq_qr(B, r)
-        if fast is not None:
-            return fast
+            return _MinNormFactor("empty", (p,), np.eye(p))
+        if max(m, p) <= 7:
+            wide = m <= p
+            qr, jpvt, tau, _, info = _geqp3(B.T if wide else B)
+            d = np.abs(qr.diagonal())
+            if info == 0 and d[-1] > 1e3 * self.rank_tol * max(1.0, d[0]):
+                if wide:  # B[jpvt] = Rᵀ Qᵀ: y = Q₁ R⁻ᵀ r[jpvt], null(B) = Q₂
+                    a = np.zeros((p, p), order="F")
+                    a[:, :m] = qr
+                    Q, _, info = _orgqr(a, tau)
+                    if info == 0:
+                        return _MinNormFactor("wide", (qr, jpvt - 1, Q[:, :m]), Q[:, m:])
+                else:  # tall, full column rank: B[:, jpvt] = Q R, y[jpvt] = R⁻¹ Qᵀ r
+                    Q, _, info = _orgqr(qr, tau)
+                    if info == 0:
+                        return _MinNormFactor("tall", (qr, jpvt - 1, Q.T), np.zeros((p, 0)))
         # LAPACK's divide-and-conquer SVD called directly (what numpy.linalg.svd calls, without
         # its ~8 µs of wrapper overhead); numpy only if LAPACK reports a problem.
         U, s, Vt, info = _gesdd(B, compute_uv=1, full_matrices=1)
@@ -450,41 +544,7 @@ class HierarchicalQP:
             U, s, Vt = np.linalg.svd(B, full_matrices=True)
         tol = self.rank_tol * max(1.0, s[0] if s.size else 0.0)
         rank = int(np.count_nonzero(s > tol))
-        y = Vt[:rank].T @ ((U[:, :rank].T @ r) / s[:rank])
-        return y, Vt[rank:].T
-
-    def _lstsq_qr(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """:meth:`_lstsq_min_norm` by column-pivoted QR (LAPACK dgeqp3), or None if ``B`` is not
-        provably well conditioned.
-
-        With pivoting, ``σ_min >= |R_kk| / 43`` and ``σ_max <= 5.3 |R_11|`` for k <= 7 rows
-        (Faddeev-Kublanovskaya bound), so ``|R_kk| > 1e3 rank_tol max(1, |R_11|)`` implies the
-        SVD rank test ``σ_min > rank_tol max(1, σ_max)`` passes too: only then is QR used.
-        """
-        m, p = B.shape
-        if max(m, p) > 7:
-            return None  # the bound above is worked out for up to 7 rows
-        wide = m <= p
-        qr, jpvt, tau, _, info = _geqp3(B.T if wide else B)
-        d = np.abs(qr.diagonal())
-        if info != 0 or not d[-1] > 1e3 * self.rank_tol * max(1.0, d[0]):
-            return None
-        if wide:  # B[jpvt] = Rᵀ Qᵀ: y = Q₁ R⁻ᵀ r[jpvt], null(B) = Q₂
-            z, info = _trtrs(qr, r[jpvt - 1], lower=0, trans=1)
-            a = np.zeros((p, p), order="F")
-            a[:, :m] = qr
-            Q, _, info2 = _orgqr(a, tau)
-            if info or info2:
-                return None
-            return Q[:, :m] @ z, Q[:, m:]
-        # tall, full column rank: B[:, jpvt] = Q R, y[jpvt] = R⁻¹ Qᵀ r, null(B) = {0}
-        Q, _, info2 = _orgqr(qr, tau)
-        z, info = _trtrs(qr, Q.T @ r, lower=0, trans=0)
-        if info or info2:
-            return None
-        y = np.empty(p)
-        y[jpvt - 1] = z
-        return y, np.zeros((p, 0))
+        return _MinNormFactor("svd", (U[:, :rank].T, s[:rank], Vt[:rank].T), Vt[rank:].T)
 
     def _pin(self, x_ref: np.ndarray, Z: np.ndarray, A: np.ndarray, target: np.ndarray,
              exact: bool) -> tuple[np.ndarray, np.ndarray, bool]:

@@ -645,3 +645,29 @@ def test_duplicated_rows():
         if not (sp.ok and sq.ok) or np.max(np.abs(sp.x - sq.x)) > TOL * scale(sp.x):
             failures.append(report(q, "duplicating the rows of a feasible level changed x", sq))
     fail_if_any(failures, 40, "duplicated rows")
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 100_000), m=st.integers(1, 9), p=st.integers(1, 9),
+       drop=st.integers(0, 3), scale_exp=st.integers(-3, 3))
+def test_min_norm_factorisation_matches_the_pseudo_inverse(seed, m, p, drop, scale_exp):
+    """QR when provably well conditioned, SVD otherwise: the min-norm least-squares point and
+    an orthonormal basis of the null space, rank deficiency included."""
+    rng = np.random.default_rng(seed)
+    k = max(min(m, p) - drop, 0)
+    B = (rng.normal(size=(m, k)) @ rng.normal(size=(k, p)) if k else np.zeros((m, p)))
+    B *= 10.0 ** scale_exp
+    s = np.linalg.svd(B, compute_uv=False)
+    rank = int(np.count_nonzero(s > 1e-9 * max(1.0, s[0])))
+    assume(rank == 0 or s[rank - 1] > 1e-6 * max(1.0, s[0]))  # a clear rank gap
+    r = rng.normal(size=m)
+    solver = HierarchicalQP(p)
+    y, null = solver._lstsq_min_norm(B, r)
+    cond = s[0] / s[rank - 1] if rank else 1.0
+    y_ref = np.linalg.pinv(B, rcond=1e-9) @ r if rank else np.zeros(p)
+    np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-10 * cond * max(1.0, np.abs(y_ref).max()))
+    assert null.shape == (p, p - rank)
+    np.testing.assert_allclose(null.T @ null, np.eye(p - rank), atol=1e-10)
+    np.testing.assert_allclose(B @ null, 0.0, atol=1e-9 * max(1.0, s[0]))
+    if rank < min(m, p):
+        assert solver._factorise(B).kind in ("svd", "empty")  # QR never decides a rank loss

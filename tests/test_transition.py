@@ -8,7 +8,7 @@ import pytest
 from hqp_bench.hqp import HierarchicalQP, Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.transition import (
-    ARRIVE, DEPART, KEEP, PROFILES, Activation, CascadeSolver, TransitionPlan, blended_spec,
+    ARRIVE, DEPART, KEEP, PROFILES, Activation, CascadeSolver, Entry, TransitionPlan, blended_spec,
     plain_spec, smoothstep, tanh_sigmoid,
 )
 
@@ -289,3 +289,52 @@ def test_general_reorder_count():
         has_depart = any(plan.kind[t] == DEPART for t in plan.order)
         expected = p + (5 - p) * (1 + has_arrive + has_depart)
         assert count_qps(levels, names, perm) == expected, perm
+
+
+# ----------------------------------------------------------------------------- shared work
+
+
+def test_blended_entry_without_freedom_skips_its_offset_cascade():
+    """A full-rank top level leaves no freedom: the blended level below cannot move x, so its
+    offset cascade is not solved (one QP, not three) and x is the top level's solution."""
+    rng = np.random.default_rng(11)
+    top = Level(rng.normal(size=(N, N)), *(2 * [rng.normal(size=N)]), "top")
+    low = Level(rng.normal(size=(2, N)), *(2 * [rng.normal(size=2)]), "low")
+    levels = {"top": top, "low": low}
+    cs = solver_for(levels)
+    spec = (plain_spec(["top"])[0], Entry("low", 0.3, plain_spec(["low", "top"])))
+    st = cs.solve(spec)
+    assert st.ok and cs.n_qp == 1
+    np.testing.assert_allclose(st.x, np.linalg.solve(top.A, top.lower), atol=1e-10)
+    assert st.freedom == [N, 0]
+
+
+def test_shared_factorisation_gives_the_answer_of_a_fresh_solver():
+    """A blended level shares its rows (the same array) with its plain twin: the second cascade
+    reuses the factorisation and the null space it leaves, and still gets exactly the answer
+    a solver that factorises everything anew gets."""
+    rng = np.random.default_rng(12)
+    A1, A2, A3 = (rng.normal(size=(m, N)) for m in (3, 2, 1))
+    b1, b1_blend, b2, b3 = (rng.normal(size=k) for k in (3, 3, 2, 1))
+    hqp = HierarchicalQP(N)
+    s0 = hqp.begin()
+    plain = hqp.finish(hqp.push(hqp.push(hqp.push(s0, Level.equality(A1, b1)), Level.equality(A2, b2)),
+                                Level.equality(A3, b3)))
+    n_factors = len(hqp._factors)
+    blend = hqp.finish(hqp.push(hqp.push(hqp.push(s0, Level.equality(A1, b1_blend)),
+                                         Level.equality(A2, b2)), Level.equality(A3, b3)))
+    assert len(hqp._factors) == n_factors == 3  # nothing factorised twice
+    fresh = HierarchicalQP(N).solve([Level(A1.copy(), b1_blend, b1_blend), Level(A2.copy(), b2, b2),
+                                     Level(A3.copy(), b3, b3)])
+    np.testing.assert_allclose(blend.x, fresh.x, rtol=0, atol=1e-12)
+    assert not np.allclose(plain.x, blend.x)
+
+
+def test_entries_are_immutable_values():
+    a = Entry("T1", 0.5, plain_spec(["T2"]))
+    b = Entry("T1", 0.5, plain_spec(["T2"]))
+    assert a == b and hash(a) == hash(b) and a is not b
+    assert a != Entry("T1", 0.5, plain_spec(["T3"])) and a != Entry("T1", 0.25, plain_spec(["T2"]))
+    assert {a: 1}[b] == 1
+    with pytest.raises(AttributeError):
+        a.beta = 1.0
