@@ -205,9 +205,10 @@ class MujocoPlant:
 
     def write(self, tau: np.ndarray) -> None:
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n,) or not np.all(np.isfinite(tau)):
+        if tau.shape != (self.n,) or not (math.isfinite(np.add.reduce(tau))
+                                          or np.isfinite(tau).all()):
             raise ValueError(f"plant: torque must be {self.n} finite values, got {tau!r}")
-        np.clip(tau, -self.tau_max, self.tau_max, out=self.applied)
+        np.maximum(np.minimum(tau, self.tau_max, out=self.applied), -self.tau_max, out=self.applied)
         np.not_equal(self.applied, tau, out=self.saturated)
         self.data.ctrl[:] = self.applied
 

@@ -7,9 +7,10 @@ tick recorded so far and says why it stopped.
 
 from __future__ import annotations
 
+import gc
 from typing import Callable
 
-import numpy as np
+import mujoco
 
 from hqp_bench.controller import Controller
 from hqp_bench.plant import MujocoPlant, Plant
@@ -34,7 +35,17 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     ee = controller.tasks.get(ee_task) if ee_task else None
     saturated = getattr(plant, "saturated", None)
     applied = getattr(plant, "applied", None)
+    try:
+        sid: int | None = robot.site_id(ee_site)
+    except KeyError:
+        sid = None  # a model without that site: no end-effector diagnostics (NaN in the trace)
+    site_xpos, site_xmat = robot.data.site_xpos, robot.data.site_xmat
     i = 0
+    # Everything allocated so far (model, buffers, modules) is moved out of the collector's
+    # reach: its full collections stay short and do not show up as slow ticks.
+    frozen = gc.get_freeze_count() == 0  # nested runs: the outer one froze already
+    if frozen:
+        gc.freeze()
     try:
         for i in range(n_ticks):
             state = plant.read()
@@ -46,9 +57,9 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                          bool(saturated.any()) if saturated is not None else False)
             trace.min_obstacle_distance[i] = out.min_obstacle_distance
             # Kinematic diagnostics from the controller's model (already at the measured state).
-            sid = robot.site_id(ee_site)
-            trace.ee_pos[i] = robot.data.site_xpos[sid]
-            trace.ee_quat[i] = _mat2quat(robot.data.site_xmat[sid])
+            if sid is not None:
+                trace.ee_pos[i] = site_xpos[sid]
+                mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat[sid])
             if ee is not None and hasattr(ee, "target_pos"):
                 trace.ee_target[i] = ee.target_pos
                 trace.manipulability[i] = manipulability(robot.site_jacobian(ee_site))
@@ -59,16 +70,11 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         trace.error = f"interrupted at tick {i}"
     except Exception as exc:  # keep what was recorded; the caller reports the error
         trace.error = f"{type(exc).__name__} at t={i * plant.dt:.4f} s: {exc}"
+    finally:
+        if frozen:
+            gc.unfreeze()
     trace.events = list(controller.events)
     return trace.truncated()
-
-
-def _mat2quat(xmat: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(xmat, dtype=float))
-    return quat
 
 
 __all__ = ["run", "manipulability", "MujocoPlant"]
