@@ -331,6 +331,7 @@ class HierarchicalQP:
         self.n_fallback = 0  # level QPs the fallback backend solved after the main one failed
         self._eye = np.eye(self.n)
         self._no_freedom = np.zeros((self.n, 0))
+        self._no_rows, self._no_bounds = np.zeros((0, self.n)), np.zeros(0)  # never written to
         self._factors: dict[tuple[int, int], tuple] = {}  # see _factor_in
 
     # ------------------------------------------------------------------ public
@@ -446,31 +447,37 @@ class HierarchicalQP:
                 # no freedom left: the point is the optimal set
                 st.x_p = x_try if Z_new.shape[1] == 0 else self._orthogonalise(x_try, Z_new)
                 return st
-            if is_eq is None:
-                is_eq, is_in, all_eq, any_in = lvl.row_kinds
         # QP path (the least-squares point, when there is one, starts the active-set solve).
         y_guess = None if any_in else y
-        res = self._solve_level_qp((slot, k), x_p, Z, A[is_eq], lo[is_eq], A[is_in], lo[is_in],
-                                   hi[is_in], C, c_lo, c_hi, y_guess)
+        if all_eq:  # equality rows only (under violated inherited rows): no masks needed
+            empty = self._no_rows
+            res = self._solve_level_qp((slot, k), x_p, Z, A, lo, empty, self._no_bounds,
+                                       self._no_bounds, C, c_lo, c_hi, y_guess)
+        else:
+            res = self._solve_level_qp((slot, k), x_p, Z, A[is_eq], lo[is_eq], A[is_in],
+                                       lo[is_in], hi[is_in], C, c_lo, c_hi, y_guess)
         st.n_backend += 1 if (res is None or res[1].backend) else 0
         if res is None or not res[1].ok:
             status = self._status_of(res[1] if res else None)
             return st.failed(status, k, f"level {k} ({lvl.name!r}): QP failed ({status.name})")
         x = res[0]
-        w = lvl.slack(x)
         st.x = x
-        # Pin equality rows and violated inequality rows; inherit satisfied inequalities.
-        violated = is_in & (np.abs(w) > self.feas_tol * (1.0 + np.abs(A @ x)))
-        satisfied = is_in & ~violated
-        pin = is_eq | violated
-        pin_rows = A[pin]
+        if all_eq:  # every row is pinned, nothing is inherited
+            pin_rows = A
+            satisfied = None
+        else:
+            # Pin equality rows and violated inequality rows; inherit satisfied inequalities.
+            w = lvl.slack(x)
+            violated = is_in & (np.abs(w) > self.feas_tol * (1.0 + np.abs(A @ x)))
+            satisfied = is_in & ~violated
+            pin_rows = A[is_eq | violated]
         if res[1].pins is not None:
             pin_rows = np.vstack([pin_rows, res[1].pins])
         if pin_rows.shape[0]:
             st.x_p, st.Z, _ = self._pin(x, Z, pin_rows, pin_rows @ x, exact=False)
         else:
             st.x_p = self._orthogonalise(x, Z)
-        if satisfied.any():
+        if satisfied is not None and satisfied.any():
             st.C = np.vstack([C, A[satisfied]])
             st.c_lo = np.concatenate([c_lo, lo[satisfied]])
             st.c_hi = np.concatenate([c_hi, hi[satisfied]])
