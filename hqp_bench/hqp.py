@@ -17,8 +17,9 @@ How the cascade is solved (and why it is robust):
   are eliminated by writing ``x = x_p + Z y`` with ``Z`` an orthonormal basis of their null
   space. Lower levels are solved for ``y`` only, so pinned rows never appear as (degenerate,
   two-sided) inequality rows of a QP, which is what makes a naive cascade report false
-  infeasibility. Redundant pinned rows drop out of the SVD rank; a level with no freedom left
-  (``Z`` has no columns) is not solved at all, its slack is just its residual.
+  infeasibility. Redundant pinned rows drop out of the rank (an SVD decides it whenever a
+  pivoted QR cannot prove full rank); a level with no freedom left (``Z`` has no columns) is
+  not solved at all, its slack is just its residual.
 * Inequality rows that are satisfied at a level's optimum are inherited by all lower levels as
   inequality constraints, together with the ``hard`` rows.
 * A level made only of equality rows is first solved in closed form (minimum-norm least squares
@@ -147,19 +148,15 @@ class Level:
                 and type(b) is np.ndarray and b.dtype == np.float64 and b.shape == (A.shape[0],)
                 and np.isfinite(A.sum() + b.sum())):
             return cls(A, b, b, name)  # the checked constructor: converts or explains
-        return cls._equality_trusted(A, b, name)
+        return cls.trusted_equality(A, b, name)
 
     @classmethod
-    def _equality_trusted(cls, A: np.ndarray, b: np.ndarray, name: str) -> "Level":
+    def trusted_equality(cls, A: np.ndarray, b: np.ndarray, name: str = "") -> "Level":
+        """:meth:`equality` without the check, for rows the library builds itself (blended)."""
         lvl = object.__new__(cls)
         d = lvl.__dict__
         d["A"], d["lower"], d["upper"], d["name"] = A, b, b, name
         return lvl
-
-    @property
-    def is_equality(self) -> bool:
-        """True when every row is an equality (cheap when lower and upper are one array)."""
-        return self.lower is self.upper or self.row_kinds[2]
 
     @property
     def m(self) -> int:

@@ -309,7 +309,7 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
         # An equality level stays one: a single blended target (β may be per row).
         if type(beta) is not float:
             beta = np.asarray(beta, dtype=float)
-        return Level._equality_trusted(level.A, beta * lower + (1.0 - beta) * ref, level.name)
+        return Level.trusted_equality(level.A, beta * lower + (1.0 - beta) * ref, level.name)
     beta = np.asarray(beta, dtype=float)
     fin_lo, fin_hi = np.isfinite(lower), np.isfinite(upper)
     if fin_lo.all() and fin_hi.all():
