@@ -444,6 +444,18 @@ class HierarchicalQP:
                 # no freedom left: the point is the optimal set
                 st.x_p = x_try if Z_new.shape[1] == 0 else self._orthogonalise(x_try, Z_new)
                 return st
+        elif not is_eq.any():
+            # Inequality rows only: if the current optimum already satisfies them, the level's
+            # optimal slack is zero there, so that point stays optimal and every row is merely
+            # inherited (what the QP would conclude, without solving it).
+            Ai, li, ui = A[is_in], lo[is_in], hi[is_in]
+            ax = Ai @ st.x
+            tol = self.feas_tol * (1.0 + np.abs(ax))
+            if (ax >= li - tol).all() and (ax <= ui + tol).all():
+                st.C = np.vstack([C, Ai])
+                st.c_lo = np.concatenate([c_lo, li])
+                st.c_hi = np.concatenate([c_hi, ui])
+                return st
         # QP path (the least-squares point, when there is one, starts the active-set solve).
         y_guess = None if any_in else y
         if all_eq:  # equality rows only (under violated inherited rows): no masks needed
