@@ -39,6 +39,7 @@ How the cascade is solved (and why it is robust):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import lru_cache
@@ -47,6 +48,7 @@ import numpy as np
 
 from scipy.linalg.lapack import dgeqp3 as _geqp3
 from scipy.linalg.lapack import dgesdd as _gesdd
+from scipy.linalg.lapack import dgesv as _gesv
 from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
@@ -773,11 +775,11 @@ class HierarchicalQP:
             K[:nv, nv:] = GA.T
             K[nv:, :nv] = GA
             rhs = np.concatenate([Ete, target])
-            try:
-                sol = np.linalg.solve(K, rhs)
-                if not np.isfinite(sol).all() or np.abs(sol).max() > 1e12 * scale:
-                    raise np.linalg.LinAlgError
-            except np.linalg.LinAlgError:
+            # LAPACK's LU solve called directly (numpy.linalg.solve's routine, without its
+            # wrapper); least squares when K is singular or the answer is absurdly large.
+            _, _, sol, info = _gesv(K, rhs)
+            if info != 0 or not (math.isfinite(np.add.reduce(sol))
+                                 and np.abs(sol).max() <= 1e12 * scale):
                 sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
             v_new, mu = sol[:nv], sol[nv:]
             if k:
