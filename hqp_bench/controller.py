@@ -128,8 +128,6 @@ class Controller:
         self.default_strategy = strategy
         self.hqp = HierarchicalQP(robot.n, backend=backend)
         self.torque_limits = torque_limits
-        self._tau_max_seen: np.ndarray | None = None
-        self._tau_strict = False
         self.fallback_damping = fallback_damping
         self.fallback_decay = fallback_decay
         if on_fault not in ("continue", "stop"):
@@ -342,10 +340,10 @@ class Controller:
             return None
         r = self.robot
         tau_max = r.limits.tau_max
-        if self._tau_max_seen is not tau_max:  # rows are proper inequalities iff every τ_max > 0
-            self._tau_max_seen, self._tau_strict = tau_max, bool((tau_max > 0).all())
+        # the rows are proper inequalities iff every τ_max > 0 (checked each tick: the limits
+        # may be changed in place)
         return Level.trusted(r.M, -tau_max - r.h, tau_max - r.h, "torque_limits",
-                             inequalities=self._tau_strict)
+                             inequalities=bool(tau_max.min() > 0.0))
 
     def _avoidance_rows(self, t: float) -> list[tuple[object, AvoidanceRow]]:
         rows = []

@@ -209,7 +209,9 @@ class CascadeState:
     ``x`` is the current optimum (minimum norm), ``C, c_lo, c_hi`` the inequality rows every
     lower level must respect (hard rows and satisfied inequality rows of higher levels).
     States are values: :meth:`HierarchicalQP.push` returns a new one, so a shared prefix of
-    several cascades is solved once and continued from.
+    several cascades is solved once and continued from. ``factors`` is the factorisation cache
+    shared by every state grown from one :meth:`HierarchicalQP.begin` with
+    ``share_factorisations=True`` (None: no sharing).
     """
 
     x: np.ndarray
@@ -225,6 +227,7 @@ class CascadeState:
     status: HQPStatus = HQPStatus.SOLVED
     failed_level: int | None = None
     message: str = ""
+    factors: dict | None = None
 
     @property
     def ok(self) -> bool:
@@ -331,7 +334,6 @@ class HierarchicalQP:
         self._eye = np.eye(self.n)
         self._no_freedom = np.zeros((self.n, 0))
         self._no_rows, self._no_bounds = np.zeros((0, self.n)), np.zeros(0)  # never written to
-        self._factors: dict[tuple[int, int], tuple] = {}  # see _factor_in
 
     # ------------------------------------------------------------------ public
     def solve(self, levels: list[Level], hard: Level | None = None, slot: str = "") -> HQPSolution:
@@ -369,12 +371,18 @@ class HierarchicalQP:
         st.x = res[0]
         return st
 
-    def begin(self, hard: Level | None = None, slot: str = "") -> "CascadeState":
-        """The state before any level: the hard rows eliminated (equalities) or inherited."""
+    def begin(self, hard: Level | None = None, slot: str = "",
+              share_factorisations: bool = False) -> "CascadeState":
+        """The state before any level: the hard rows eliminated (equalities) or inherited.
+
+        With ``share_factorisations`` every state grown from this one shares a factorisation
+        cache (see :meth:`_factor_in`); the caller then promises not to modify the arrays of
+        the levels it pushes while those states are in use (one tick's cascades do not).
+        """
         n = self.n
-        self._factors.clear()  # a new cascade (tick): levels are new arrays
         state = CascadeState(x=np.zeros(n), x_p=np.zeros(n), Z=self._eye, C=np.zeros((0, n)),
-                             c_lo=np.zeros(0), c_hi=np.zeros(0))
+                             c_lo=np.zeros(0), c_hi=np.zeros(0),
+                             factors={} if share_factorisations else None)
         if hard is None:
             return state
         if hard.A.shape[1] != n:
@@ -437,7 +445,7 @@ class HierarchicalQP:
             Ae = A if all_eq else A[is_eq]
             r = (lo if all_eq else lo[is_eq]) - Ae @ x_p
             full = Z is self._eye  # nothing eliminated yet: skip the products with Z = I
-            f, Z_new = self._factor_in(Ae, Z, cache=all_eq)
+            f, Z_new = self._factor_in(Ae, Z, st.factors if all_eq else None)
             y = f.solve(r)
             x_try = x_p + (y if full else Z @ y)
             if self._feasible(C, c_lo, c_hi, x_try):
@@ -495,20 +503,21 @@ class HierarchicalQP:
         return st
 
     # ---------------------------------------------------------------- helpers
-    def _factor_in(self, A: np.ndarray, Z: np.ndarray, cache: bool) -> tuple["_MinNormFactor", np.ndarray]:
+    def _factor_in(self, A: np.ndarray, Z: np.ndarray,
+                   cache: dict | None) -> tuple["_MinNormFactor", np.ndarray]:
         """The factorisation of ``A Z`` and the null-space basis ``Z null(A Z)`` after it.
 
-        With ``cache`` both are kept for the rest of the cascade (until the next :meth:`begin`)
-        under the identity of ``A`` and ``Z``: a level whose rows and entering null space are
-        the very same arrays in several cascades of one tick (a blended level and its plain
-        twin, whose bounds differ but not their rows) is factorised once, and the identical
-        null space it leaves lets the levels below share too. The entry holds references to
-        both arrays, so their ids cannot be reused while it lives; levels are never modified
-        in place.
+        With a ``cache`` (the states of one :meth:`begin` with ``share_factorisations``) both
+        are kept under the identity of ``A`` and ``Z``: a level whose rows and entering null
+        space are the very same arrays in several cascades of one tick (a blended level and
+        its plain twin, whose bounds differ but not their rows) is factorised once, and the
+        identical null space it leaves lets the levels below share too. The entry holds
+        references to both arrays, so their ids cannot be reused while it lives; the arrays
+        must not be modified in place meanwhile (the contract of ``share_factorisations``).
         """
         key = (id(A), id(Z))
-        if cache:
-            hit = self._factors.get(key)
+        if cache is not None:
+            hit = cache.get(key)
             if hit is not None:
                 return hit[2], hit[3]
         full = Z is self._eye
@@ -518,8 +527,8 @@ class HierarchicalQP:
             Z_new = self._no_freedom
         else:
             Z_new = null if full else Z @ null
-        if cache:
-            self._factors[key] = (A, Z, f, Z_new)
+        if cache is not None:
+            cache[key] = (A, Z, f, Z_new)
         return f, Z_new
 
     def _lstsq_min_norm(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

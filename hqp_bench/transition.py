@@ -192,6 +192,9 @@ class Entry:
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"Entry is immutable (tried to set {name!r})")
 
+    def __reduce__(self):  # copy, deepcopy and pickle rebuild it through __init__
+        return Entry, (self.task, self.beta, self.offset, self.rows)
+
     def __hash__(self) -> int:
         return self._hash
 
@@ -354,7 +357,8 @@ class CascadeSolver:
             return done
         state = self._root
         if state is None:
-            state = self._root = self.hqp.begin(self.hard, slot)
+            # one tick's levels are never modified while it is solved: share factorisations
+            state = self._root = self.hqp.begin(self.hard, slot, share_factorisations=True)
             self._count(None, state)
         # Longest prefix already solved this tick.
         node = self._trie

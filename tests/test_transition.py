@@ -317,13 +317,13 @@ def test_shared_factorisation_gives_the_answer_of_a_fresh_solver():
     A1, A2, A3 = (rng.normal(size=(m, N)) for m in (3, 2, 1))
     b1, b1_blend, b2, b3 = (rng.normal(size=k) for k in (3, 3, 2, 1))
     hqp = HierarchicalQP(N)
-    s0 = hqp.begin()
+    s0 = hqp.begin(share_factorisations=True)
     plain = hqp.finish(hqp.push(hqp.push(hqp.push(s0, Level.equality(A1, b1)), Level.equality(A2, b2)),
                                 Level.equality(A3, b3)))
-    n_factors = len(hqp._factors)
+    n_factors = len(s0.factors)
     blend = hqp.finish(hqp.push(hqp.push(hqp.push(s0, Level.equality(A1, b1_blend)),
                                          Level.equality(A2, b2)), Level.equality(A3, b3)))
-    assert len(hqp._factors) == n_factors == 3  # nothing factorised twice
+    assert len(s0.factors) == n_factors == 3  # nothing factorised twice
     fresh = HierarchicalQP(N).solve([Level(A1.copy(), b1_blend, b1_blend), Level(A2.copy(), b2, b2),
                                      Level(A3.copy(), b3, b3)])
     np.testing.assert_allclose(blend.x, fresh.x, rtol=0, atol=1e-12)
@@ -338,3 +338,27 @@ def test_entries_are_immutable_values():
     assert {a: 1}[b] == 1
     with pytest.raises(AttributeError):
         a.beta = 1.0
+
+
+def test_states_without_sharing_see_rows_changed_in_place():
+    """Without ``share_factorisations`` (the default of ``begin``) nothing is cached: a state
+    kept and continued from after a Jacobian buffer was updated in place sees the new rows."""
+    rng = np.random.default_rng(13)
+    J, b = rng.normal(size=(3, N)), rng.normal(size=3)
+    hqp = HierarchicalQP(N)
+    s0 = hqp.begin()
+    assert s0.factors is None
+    x1 = hqp.finish(hqp.push(s0, Level.equality(J, b))).x
+    J[:] = rng.normal(size=(3, N))  # the same array, new rows
+    x2 = hqp.finish(hqp.push(s0, Level.equality(J, b))).x
+    np.testing.assert_allclose(J @ x2, b, atol=1e-10)
+    assert not np.allclose(x1, x2)
+
+
+def test_entries_copy_and_pickle():
+    import copy
+    import pickle
+
+    e = Entry("T1", (1.0, 0.5), plain_spec(["T2", "T3"]), "split")
+    for clone in (copy.copy(e), copy.deepcopy(e), pickle.loads(pickle.dumps(e))):
+        assert clone == e and hash(clone) == hash(e)
