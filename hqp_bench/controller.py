@@ -16,7 +16,6 @@ once and leaves the running stack untouched.
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
+from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task
@@ -394,8 +394,7 @@ class Controller:
         if q.shape != (robot.n,) or qd.shape != (robot.n,):
             raise ValueError(f"measured state must be {robot.n} positions and velocities, got "
                              f"shapes {q.shape} and {qd.shape}")
-        if not (math.isfinite(np.add.reduce(q) + np.add.reduce(qd))
-                or (np.isfinite(q).all() and np.isfinite(qd).all())):
+        if not all_finite(q, qd):
             bad = [robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
             return self._fault(t, t0, f"non-finite measured state ({', '.join(bad)})")
         robot.update(q, qd)
@@ -416,9 +415,10 @@ class Controller:
             ramp = u * u * (3.0 - 2.0 * u)
         group_beta = tuple(r.beta * ramp for _, r in avoid)
         split: dict[str, tuple[int, int, float]] = {}
+        # during a transition the plan's order holds old ∪ new (the running stack included)
         in_use = self._running.plan.order if self._running else self.stack
         for name, sa in self.singularity.items():
-            if name in in_use or name in self.stack:
+            if name in in_use:
                 beta = sa.update(self._task_rows_of(name).J)
                 if sa.active:
                     split[name] = (sa.n_kept, sa.directions, beta)
@@ -440,7 +440,7 @@ class Controller:
         for name, sa in self.singularity.items():
             betas[f"{name}:singular"] = sa.beta
         self.last_state = state
-        if not state.ok or not (math.isfinite(np.add.reduce(qdd)) or np.isfinite(qdd).all()):
+        if not state.ok or not all_finite(qdd):
             why = state.message if not state.ok else "non-finite solution"
             out = self._fault(t, t0, why, status=state.status if not state.ok else HQPStatus.NUMERICAL)
             out.n_qp, out.n_backend_qp, out.betas = cs.n_qp, cs.n_backend_qp, betas
@@ -449,9 +449,7 @@ class Controller:
         if self.torque_limits:
             # The hard rows hold to the solver tolerance (~1e-7 relative); clip that rounding
             # so the drive does not report it as saturation.
-            tau_max = robot.limits.tau_max
-            np.minimum(tau, tau_max, out=tau)
-            np.maximum(tau, -tau_max, out=tau)
+            clip_into(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
         status = HQPStatus.SOLVED
         fallback = False
         if self._fault_since is not None:

@@ -39,7 +39,6 @@ How the cascade is solved (and why it is robust):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import lru_cache
@@ -52,6 +51,7 @@ from scipy.linalg.lapack import dgesv as _gesv
 from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
+from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
 
 _BIG = 1e20  # stands in for an infinite bound inside the QP backends
@@ -155,10 +155,7 @@ class Level:
     @classmethod
     def trusted_equality(cls, A: np.ndarray, b: np.ndarray, name: str = "") -> "Level":
         """:meth:`equality` without the check, for rows the library builds itself (blended)."""
-        lvl = object.__new__(cls)
-        d = lvl.__dict__
-        d["A"], d["lower"], d["upper"], d["name"] = A, b, b, name
-        return lvl
+        return cls.trusted(A, b, b, name)
 
     @property
     def m(self) -> int:
@@ -531,11 +528,6 @@ class HierarchicalQP:
             cache[key] = (A, Z, f, Z_new)
         return f, Z_new
 
-    def _lstsq_min_norm(self, B: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Minimum-norm solution of ``min ||B y - r||`` and an orthonormal basis of null(B)."""
-        f = self._factorise(B)
-        return f.solve(r), f.null
-
     def _factorise(self, B: np.ndarray) -> "_MinNormFactor":
         """A factorisation of ``B`` that gives min-norm least-squares solutions and null(B).
 
@@ -576,11 +568,8 @@ class HierarchicalQP:
     def _pin(self, x_ref: np.ndarray, Z: np.ndarray, A: np.ndarray, target: np.ndarray,
              exact: bool) -> tuple[np.ndarray, np.ndarray, bool]:
         """Restrict ``x = x_p + Z y`` to ``A x = target``; returns (x_p, Z, consistent)."""
-        B = A @ Z
-        r = target - A @ x_ref
-        y, V_null = self._lstsq_min_norm(B, r)
-        x_new = x_ref + Z @ y
-        Z_new = Z @ V_null
+        f, Z_new = self._factor_in(A, Z, None)
+        x_new = x_ref + Z @ f.solve(target - A @ x_ref)
         ok = True
         if exact:
             res = A @ x_new - target
@@ -650,8 +639,8 @@ class HierarchicalQP:
             hi_all = np.concatenate([ui - ax, cu])
         else:  # an equality level under inherited rows: no slack variables
             G, lo_all, hi_all = CZ, cl, cu
-        np.maximum(np.minimum(lo_all, _BIG, out=lo_all), -_BIG, out=lo_all)
-        np.maximum(np.minimum(hi_all, _BIG, out=hi_all), -_BIG, out=hi_all)
+        clip_into(lo_all, -_BIG, _BIG, out=lo_all)
+        clip_into(hi_all, -_BIG, _BIG, out=hi_all)
         key = (*k, p + mi, mi + m_c)
         if min_norm:
             E, e = np.eye(p), np.zeros(p)  # the minimum-norm problem: min ||y||² itself
@@ -787,8 +776,7 @@ class HierarchicalQP:
             # LAPACK's LU solve called directly (numpy.linalg.solve's routine, without its
             # wrapper); least squares when K is singular or the answer is absurdly large.
             _, _, sol, info = _gesv(K, rhs)
-            if info != 0 or not (math.isfinite(np.add.reduce(sol))
-                                 and np.abs(sol).max() <= 1e12 * scale):
+            if info != 0 or not (all_finite(sol) and np.abs(sol).max() <= 1e12 * scale):
                 sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
             v_new, mu = sol[:nv], sol[nv:]
             if k:

@@ -19,6 +19,7 @@ from typing import Any, Iterable, Protocol
 import mujoco
 import numpy as np
 
+from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.robot import DEFAULT_MODEL, load_model
 
 # Identified Panda joint friction (Gaz et al., RA-L 2019; NOTES.md §3), one value per joint:
@@ -205,10 +206,9 @@ class MujocoPlant:
 
     def write(self, tau: np.ndarray) -> None:
         tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n,) or not (math.isfinite(np.add.reduce(tau))
-                                          or np.isfinite(tau).all()):
+        if tau.shape != (self.n,) or not all_finite(tau):
             raise ValueError(f"plant: torque must be {self.n} finite values, got {tau!r}")
-        np.maximum(np.minimum(tau, self.tau_max, out=self.applied), -self.tau_max, out=self.applied)
+        clip_into(tau, -self.tau_max, self.tau_max, out=self.applied)
         np.not_equal(self.applied, tau, out=self.saturated)
         self.data.ctrl[:] = self.applied
 

@@ -662,7 +662,8 @@ def test_min_norm_factorisation_matches_the_pseudo_inverse(seed, m, p, drop, sca
     assume(rank == 0 or s[rank - 1] > 1e-6 * max(1.0, s[0]))  # a clear rank gap
     r = rng.normal(size=m)
     solver = HierarchicalQP(p)
-    y, null = solver._lstsq_min_norm(B, r)
+    f = solver._factorise(B)
+    y, null = f.solve(r), f.null
     cond = s[0] / s[rank - 1] if rank else 1.0
     y_ref = np.linalg.pinv(B, rcond=1e-9) @ r if rank else np.zeros(p)
     np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-10 * cond * max(1.0, np.abs(y_ref).max()))

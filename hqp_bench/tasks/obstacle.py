@@ -64,9 +64,13 @@ class ObstacleAvoidance:
 
     def distance(self, link: int, obstacle: int, distmax: float) -> tuple[float, np.ndarray, np.ndarray]:
         """Distance and witness points (on the link, on the obstacle)."""
-        d = mujoco.mj_geomDistance(self.robot.model, self.robot.data, int(link), int(obstacle),
-                                   distmax, self._fromto)
+        d = self._distance(int(link), int(obstacle), distmax)
         return d, self._fromto[:3].copy(), self._fromto[3:].copy()
+
+    def _distance(self, link: int, obstacle: int, distmax: float) -> float:
+        """Distance only; the witness points are left in ``self._fromto`` (link, obstacle)."""
+        return mujoco.mj_geomDistance(self.robot.model, self.robot.data, link, obstacle,
+                                      distmax, self._fromto)
 
     def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
         m, d = robot.model, robot.data
@@ -84,7 +88,7 @@ class ObstacleAvoidance:
             centre = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - link_rb - rb[o]
             for k in np.flatnonzero(centre < distmax).tolist():
                 g = self._link_list[k]
-                dist = mujoco.mj_geomDistance(m, d, g, o, distmax, fromto)
+                dist = self._distance(g, o, distmax)
                 if dist < self.min_distance:
                     self.min_distance = dist
                 if not self.enabled:
