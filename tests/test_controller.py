@@ -96,3 +96,25 @@ def test_rotation_log_matches_scipy_including_near_pi():
         tol = 1e-6 if np.pi - angle > 1e-4 else 1e-4
         np.testing.assert_allclose(rotation_log(Rotation.from_rotvec(rv).as_matrix()), rv,
                                    atol=tol)
+
+
+def test_run_freezes_the_collector_only_while_it_runs_and_without_a_diagnostics_site():
+    """The loop moves existing objects out of the collector's reach for its duration and gives
+    them back afterwards; a model without the EE diagnostics site runs with NaN in those
+    columns instead of failing."""
+    import gc
+
+    robot = RobotModel.from_xml()
+    controller = Controller(robot, [PostureTask("posture", kp=100.0)], ["posture"])
+    frozen_during = []
+
+    def on_tick(i, t, trace):
+        frozen_during.append(gc.get_freeze_count())
+
+    before = gc.get_freeze_count()
+    trace = run(MujocoPlant(), controller, 0.01, ee_site="no_such_site", on_tick=on_tick,
+                progress_every=5)
+    assert trace.error in (None, "") and trace.n_ticks == 20
+    assert before == 0 and gc.get_freeze_count() == 0
+    assert frozen_during and all(n > 0 for n in frozen_during)
+    assert np.isnan(trace.ee_pos).all() and np.isnan(trace.ee_quat).all()
