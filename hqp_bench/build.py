@@ -117,7 +117,9 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     if sg is not None and sg.enabled:
         singularity.append(SingularityAvoidance(sg.task, w_low=sg.w_low, w_high=sg.w_high,
                                                 directions=sg.directions, abrupt=abrupt,
-                                                hysteresis=sg.hysteresis))
+                                                hysteresis=sg.hysteresis,
+                                                filter_time=sg.filter_time,
+                                                rate_limit=sg.rate_limit))
 
     cs = scenario.controller
     default_strategy = "abrupt" if abrupt else cs.strategy

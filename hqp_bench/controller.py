@@ -419,7 +419,7 @@ class Controller:
         in_use = self._running.plan.order if self._running else self.stack
         for name, sa in self.singularity.items():
             if name in in_use:
-                beta = sa.update(self._task_rows_of(name).J)
+                beta = sa.update(self._task_rows_of(name).J, t)
                 if sa.active:
                     split[name] = (sa.n_kept, sa.directions, beta)
         mode, spec, old_spec, new_spec = self._specs(s, group_beta, split)

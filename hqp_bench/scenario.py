@@ -369,7 +369,9 @@ class SingularitySpec(_Model):
     w_low: NonNeg = 0.005
     w_high: Positive = 0.02
     directions: Annotated[int, Field(ge=1)] = 1
-    hysteresis: NonNeg = 0.1
+    hysteresis: NonNeg = 0.1  # abrupt variant: restored above (1 + hysteresis) x the band middle
+    filter_time: NonNeg = 0.0  # s: first-order low-pass on β (0: none)
+    rate_limit: NonNeg = 0.0  # 1/s: largest |dβ/dt| (0: none)
 
 
 class ObstacleAvoidanceSpec(_Model):

@@ -36,23 +36,39 @@ def _smooth(u: float) -> float:
 
 
 class SingularityAvoidance:
-    """Per-tick split basis and activation of the singular rows of one task."""
+    """Per-tick split basis and activation of the singular rows of one task.
+
+    β of the singular rows is the paper's ramp of w (smoothstep, 1 at ``w_high``, 0 at
+    ``w_low``, Fig. 5b), optionally followed by a first-order low-pass (``filter_time`` s) and a
+    rate limit (``rate_limit`` 1/s); both need the tick's time (``update(J, t)``) and are off by
+    default. The abrupt variant removes the rows at once below the middle of the band and
+    restores them above ``(1 + hysteresis)`` times it. Why the shipped scenario uses the plain
+    ramp over a wide band, and what a lag on β does: docs/avoidance.md, "Singularity".
+    """
 
     def __init__(self, task: str, w_low: float = 0.005, w_high: float = 0.02, directions: int = 1,
-                 abrupt: bool = False, hysteresis: float = 0.1) -> None:
+                 abrupt: bool = False, hysteresis: float = 0.1, filter_time: float = 0.0,
+                 rate_limit: float = 0.0) -> None:
         if not 0.0 <= w_low < w_high:
             raise ValueError(f"singularity ({task}): need 0 <= w_low < w_high, got {w_low}, {w_high}")
         if directions < 1:
             raise ValueError(f"singularity ({task}): directions must be >= 1")
+        if hysteresis < 0.0 or filter_time < 0.0 or rate_limit < 0.0:
+            raise ValueError(f"singularity ({task}): hysteresis, filter_time and rate_limit must be "
+                             f">= 0, got {hysteresis}, {filter_time}, {rate_limit}")
         self.task = task
         self.w_low, self.w_high = float(w_low), float(w_high)
         self.directions = int(directions)
         self.abrupt = abrupt
-        self.hysteresis = hysteresis
+        self.hysteresis = float(hysteresis)
+        self.filter_time = float(filter_time)  # s, 0: no low-pass
+        self.rate_limit = float(rate_limit)  # 1/s, 0: no rate limit
         self.perm: np.ndarray | None = None  # frozen pivot order during an episode
         self.Q: np.ndarray | None = None
         self.beta = 1.0
+        self.target = 1.0  # β the ramp asks for (before the low-pass and the rate limit)
         self.w = np.nan
+        self._t: float | None = None
         self._abrupt_removed = False
 
     @property
@@ -60,23 +76,44 @@ class SingularityAvoidance:
         """True while the task is split (singular rows partially or fully removed)."""
         return self.beta < 1.0
 
-    def update(self, J: np.ndarray) -> float:
-        """Recompute w, β and (if splitting) the basis Q from the task Jacobian; returns β."""
+    def _target(self, w: float) -> float:
+        """β asked for by w (before the low-pass and the rate limit)."""
+        if self.abrupt:
+            # without transition: remove at once below the middle of the band, with hysteresis
+            mid = 0.5 * (self.w_low + self.w_high)
+            if w < mid:
+                self._abrupt_removed = True
+            elif w > mid * (1.0 + self.hysteresis):
+                self._abrupt_removed = False
+            return 0.0 if self._abrupt_removed else 1.0
+        return _smooth((w - self.w_low) / (self.w_high - self.w_low))
+
+    def _follow(self, target: float, t: float | None) -> float:
+        """β moved towards ``target`` by the low-pass and the rate limit over the last tick."""
+        dt = 0.0 if (t is None or self._t is None) else max(t - self._t, 0.0)
+        self._t = t
+        if self.abrupt or t is None or (self.filter_time == 0.0 and self.rate_limit == 0.0):
+            return target
+        if dt == 0.0:
+            return self.beta
+        step = target - self.beta
+        if self.filter_time > 0.0:
+            step *= -np.expm1(-dt / self.filter_time)
+        if self.rate_limit > 0.0:
+            step = min(max(step, -self.rate_limit * dt), self.rate_limit * dt)
+        beta = self.beta + step
+        return target if abs(target - beta) < 1e-6 else beta
+
+    def update(self, J: np.ndarray, t: float | None = None) -> float:
+        """Recompute w, β and (if splitting) the basis Q from the task Jacobian at time t;
+        returns β."""
         m = J.shape[0]
         if self.directions >= m:
             raise ValueError(f"singularity ({self.task}): {self.directions} singular directions "
                              f"of a {m}-row task leave nothing")
         self.w = manipulability(J)
-        if self.abrupt:
-            # without transition: remove at once below the middle of the band, with hysteresis
-            mid = 0.5 * (self.w_low + self.w_high)
-            if self.w < mid:
-                self._abrupt_removed = True
-            elif self.w > mid * (1.0 + self.hysteresis):
-                self._abrupt_removed = False
-            beta = 0.0 if self._abrupt_removed else 1.0
-        else:
-            beta = _smooth((self.w - self.w_low) / (self.w_high - self.w_low))
+        self.target = self._target(self.w)
+        beta = self._follow(self.target, t)
         if beta >= 1.0:
             self.beta, self.perm, self.Q = 1.0, None, None
             return 1.0
