@@ -1,14 +1,18 @@
-# Obstacle avoidance (Kim et al. 2019, Sec. IV-C, eqs. 23-24).
-# The end-effector moves 20 cm in +y; the forearm and wrist sweep towards +y, towards a ball
-# and a vertical rod. One row per close (link geom, obstacle) pair is blended in at the top
-# of the stack as the distance falls below d_ref + alpha (paper: link 3 stays > 16 cm away).
+# Obstacle avoidance (Kim et al. 2019, Sec. IV-C, eqs. 23-24; Fig. 9).
+# The end-effector moves 20 cm in +y while the posture task holds the rest of the arm; from
+# this start the move swings the elbow (link 3) into a ball. One row per close (link geom,
+# obstacle) pair is blended in at the top of the stack as the distance falls below
+# d_ref + alpha; the arm's redundancy (its elbow self-motion) takes the elbow out of the way
+# while the EE completes its move (paper: link 3 stays > 16 cm from the obstacle).
 name: obstacle
 description: >
-  T1 EE +20 cm in y over 3 s, T2 posture; a ball and a rod in the forearm's path
-  (d_ref 15 cm, alpha 5 cm)
+  T1 EE +20 cm in y over 3 s, T2 posture; a ball in the elbow's (link 3's) path and a rod
+  beside the arm, both outside the activation band at the start (d_ref 15 cm, alpha 5 cm)
 model: panda
 duration: 5.0                       # s (not given by the paper)
-initial: {keyframe: ready}          # not given by the paper
+# Not given by the paper: the arm reaches out towards -y with the elbow raised, so the +20 cm
+# EE move (towards the base) sweeps the elbow 20 cm into the ball when nothing avoids it.
+initial: {q_deg: [-103.9, 35.0, 59.5, -97.6, 11.3, 90.7, 45.0]}
 controller: {backend: proxsuite, torque_limits: true, strategy: continuous}
 tasks:
   - name: ee                        # T1: end-effector pose (6-D)
@@ -24,12 +28,12 @@ tasks:
     kp: 100                         # not given by the paper
 stack: [ee, posture]
 obstacles:
-  # Positions and sizes are not given by the paper. Chosen so that without avoidance the wrist
-  # (link5/6 geoms) touches the ball near the end of the move (min distance <= 0), while at the
-  # start every link is 15.5 cm or more away (inside the 20 cm activation band, above d_ref);
-  # the rod stands beside the hand's path and comes within the band too.
-  - {name: ball, type: sphere, pos: [0.22, 0.345, 0.70], radius: 0.05}
-  - {name: rod, type: capsule, from: [0.36, 0.40, 0.30], to: [0.36, 0.40, 0.60], radius: 0.02}
+  # Positions and sizes are not given by the paper. At the start every (link, obstacle) pair
+  # is outside the 20 cm activation band: the ball is 21.6 cm from link3_c1 (the elbow end of
+  # link 3, its closest geom), the rod 21.5 cm from link1_c1. Without avoidance link 3 hits the
+  # ball at the end of the move (min distance <= 0); the rod is not in the avoided path.
+  - {name: ball, type: sphere, pos: [0.126, 0.099, 0.709], radius: 0.048}
+  - {name: rod, type: capsule, from: [0.30, 0.18, 0.0], to: [0.30, 0.18, 0.8], radius: 0.02}
 avoidance:
   obstacles:
     enabled: true
