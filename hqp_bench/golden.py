@@ -60,15 +60,15 @@ GOLDEN_CASES: tuple[GoldenCase, ...] = (
     GoldenCase("joint_limit", True, 2.5,
                "EE move from 0.5 s; joint-1 limit row switched in at 1.806 s"),
     GoldenCase("obstacle", False, 2.0,
-               "two ball rows in use from 0 s, one removed at 0.16 s; hand/link6/link7-ball "
-               "and hand-rod rows inserted at 1.62-1.98 s"),
+               "EE move from 0.5 s; the link3_c1-ball row inserted at 1.251 s and blended in"),
     GoldenCase("obstacle", True, 2.0,
-               "the same rows switched in/out abruptly (0, 0.15, 1.62, 1.68 s)"),
+               "the same row switched in abruptly at 1.251 s"),
     GoldenCase("singularity", False, 4.5,
-               "ellipse from 0.5 s; the singular direction starts being removed at 4.09 s"),
+               "ellipse from 0.5 s; the singular direction starts being removed at 3.89 s "
+               "(β down to 0.24 by 4.5 s)"),
     GoldenCase("singularity", True, 4.5,
                "ellipse from 0.5 s; the singular direction switched (with hysteresis) from "
-               "4.11 s"),
+               "4.04 s"),
     GoldenCase("swap3", False, 6.5,
                "the whole first 3-task reordering (0-5 s) and the start of the second (6 s)"),
     GoldenCase("swap3", True, 6.5,

@@ -165,6 +165,52 @@ def test_deactivated_direction_is_the_one_that_lost_rank():
     assert worst < 0.05
 
 
+def jacobian_with_manipulability(w: float) -> np.ndarray:
+    """A 6x7 Jacobian whose sqrt(det(J Jᵀ)) is exactly w (one weak direction)."""
+    J = np.zeros((6, 7))
+    J[:6, :6] = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, w])
+    return J
+
+
+def test_beta_low_pass_follows_the_first_order_closed_form():
+    tau, dt = 0.05, 0.0005
+    sa = SingularityAvoidance("ee", w_low=0.01, w_high=0.05, filter_time=tau)
+    t = 0.0
+    assert sa.update(jacobian_with_manipulability(0.08), t) == 1.0
+    for k in range(1, 200):  # w drops below w_low at once: target 0
+        beta = sa.update(jacobian_with_manipulability(0.005), t + k * dt)
+        assert beta == pytest.approx(np.exp(-k * dt / tau), rel=1e-9)
+    assert sa.target == 0.0
+
+
+def test_beta_rate_limit_bounds_every_tick_change():
+    rate, dt = 2.0, 0.0005
+    sa = SingularityAvoidance("ee", w_low=0.01, w_high=0.05, rate_limit=rate)
+    betas = [sa.update(jacobian_with_manipulability(0.08), 0.0)]
+    ws = [0.005] * 1200 + [0.08] * 1200  # removal requested, then the return
+    for k, w in enumerate(ws, start=1):
+        betas.append(sa.update(jacobian_with_manipulability(w), k * dt))
+    steps = np.abs(np.diff(betas))
+    assert steps.max() <= rate * dt * (1 + 1e-9)
+    assert min(betas) == 0.0 and betas[-1] == 1.0  # both ends are reached exactly
+    assert betas[int(0.5 / rate / dt)] == pytest.approx(0.5)  # half-way after 0.5/rate s
+    assert betas[int(1.0 / rate / dt)] == pytest.approx(0.0, abs=1e-9)  # removed after 1/rate s
+
+
+def test_beta_without_filter_is_the_papers_ramp():
+    sa = SingularityAvoidance("ee", w_low=0.01, w_high=0.05)
+    for k, w in enumerate([0.08, 0.04, 0.03, 0.012, 0.03, 0.06]):
+        u = min(max((w - 0.01) / 0.04, 0.0), 1.0)
+        assert sa.update(jacobian_with_manipulability(w), k * 0.0005) == pytest.approx(u * u * (3 - 2 * u))
+
+
+@pytest.mark.parametrize("kw", [dict(filter_time=-0.1), dict(rate_limit=-1.0), dict(hysteresis=-0.1),
+                                dict(w_low=0.02, w_high=0.02)])
+def test_singularity_rejects_out_of_range_parameters(kw):
+    with pytest.raises(ValueError):
+        SingularityAvoidance("ee", **kw)
+
+
 def singular_run(mode, duration=6.0):
     robot = RobotModel.from_xml()
     plant = MujocoPlant()

@@ -49,6 +49,15 @@ def test_run_writes_a_recording_and_report_reads_it(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing.mcap")]) == 2
 
 
+def test_out_of_range_singularity_keys_exit_2(tmp_path, capsys):
+    for override, key in (("avoidance.singularity.filter_time=-0.05", "filter_time"),
+                          ("avoidance.singularity.rate_limit=-1", "rate_limit"),
+                          ("avoidance.singularity.w_high=0.01", "w_high")):
+        assert main(["validate", "singularity", "--set", override]) == 2, override
+        err = capsys.readouterr().err
+        assert f"avoidance.singularity.{key}" in err and "\n" not in err.strip(), err
+
+
 def test_run_rejects_bad_overrides_with_exit_2(tmp_path, capsys):
     assert main(["run", "joint_limit", "--out", str(tmp_path), "--quiet",
                  "--set", "tasks.ee.kp=abc"]) == 2

@@ -27,32 +27,69 @@ def test_joint_limit_scenario():
     assert abrupt.metrics.max_dtau > 10 * with_t.metrics.max_dtau
 
 
-@pytest.mark.slow
-def test_obstacle_scenario():
-    with_a = go("obstacle", 3.6)
-    without = go("obstacle", 3.6, overrides=["avoidance.obstacles.enabled=false"])
-    print(f"\nmin distance: with {with_a.metrics.min_obstacle_distance:.4f} m, without "
-          f"{without.metrics.min_obstacle_distance:.4f} m")
-    assert with_a.metrics.min_obstacle_distance >= 0.15
-    assert without.metrics.min_obstacle_distance <= 0.0  # a link collides
+def reversals(x: np.ndarray, tol: float = 1e-3) -> int:
+    """How often a signal changes direction, ignoring moves smaller than ``tol``."""
+    count, ref, direction = 0, float(x[0]), 0
+    for v in x[1:]:
+        if abs(v - ref) >= tol:
+            d = 1 if v > ref else -1
+            count += direction != 0 and d != direction
+            direction, ref = d, float(v)
+    return count
+
+
+def test_reversals_counts_direction_changes_above_the_tolerance():
+    assert reversals(np.array([1.0, 0.5, 0.0, 0.5, 1.0])) == 1
+    assert reversals(np.array([1.0, 0.0, 1.0, 0.0, 1.0])) == 3
+    assert reversals(1.0 + 4e-4 * np.sin(np.arange(100.0))) == 0  # jitter below 1e-3
 
 
 @pytest.mark.slow
-def test_singularity_scenario():
-    r = go("singularity", 5.0)
-    m = r.metrics
-    tr = r.trace
-    assert m.min_manipulability < 0.005  # it did reach the singular region
-    assert np.all(np.abs(tr.tau) <= TAU_MAX + 1e-9) and m.solver_failures == 0
-    # bounded accelerations: torque changes stay moderate; tracking continues in the
-    # non-singular directions (bounded error), unlike the run without the handling
-    none = go("singularity", 5.0, overrides=["avoidance.singularity.enabled=false"])
+def test_obstacle_scenario_targets():
+    """Issue 13's targets on the shipped scenario, run in full as `make run` runs it."""
+    with_a = go("obstacle", None)
+    tr, m = with_a.trace, with_a.metrics
+    t = tr.t - tr.t[0]
     err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
+    excursion = np.degrees(np.abs(tr.q - tr.q[0]).max())
+    first = [e.detail for e in tr.events if e.kind == "task_inserted" and e.detail.startswith("obstacle:")]
+    print(f"\nobstacle: final EE error {err[-1] * 1e3:.3f} mm, min distance "
+          f"{m.min_obstacle_distance * 100:.2f} cm, max joint excursion {excursion:.1f}°, "
+          f"max Δτ {m.max_dtau:.4f} Nm, rows {first}")
+    assert tr.min_obstacle_distance[0] > 0.20  # every pair starts outside d_ref + α
+    assert np.all(tr.column("obstacles")[t < 0.2] == 0.0)
+    assert first and first[0].startswith("obstacle:link3_")  # the elbow approaches first
+    assert err[-1] <= 1e-3
+    assert m.min_obstacle_distance > 0.16
+    assert excursion <= 45.0
+    assert m.max_dtau <= 0.1 and m.solver_failures == 0
+    without = go("obstacle", 3.6, overrides=["avoidance.obstacles.enabled=false"])
+    print(f"without avoidance: min distance {without.metrics.min_obstacle_distance * 100:.2f} cm")
+    assert without.metrics.min_obstacle_distance <= 0.005  # the same move collides
+
+
+@pytest.mark.slow
+def test_singularity_scenario_targets():
+    """Issue 13's targets on the shipped scenario, run in full as `make run` runs it."""
+    r = go("singularity", None)
+    m, tr = r.metrics, r.trace
+    beta = tr.column("ee:singular")
+    peak = np.abs(tr.tau).max(axis=0) / TAU_MAX
+    err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
+    print(f"\nsingularity: β reversals {reversals(beta)}, min β {beta.min():.3f}, max Δτ "
+          f"{m.max_dtau:.4f} Nm, peak |τ|/limit {peak.max():.3f}, max EE error {err.max() * 1e3:.1f} mm")
+    assert beta.min() < 0.5  # the singular direction was (partly) removed ...
+    assert err.max() > 0.01  # ... and is not tracked while it is
+    assert reversals(beta) <= 4
+    assert m.max_dtau <= 0.1
+    assert peak.max() <= 0.95
+    assert m.solver_failures == 0
+    none = go("singularity", None, overrides=["avoidance.singularity.enabled=false"])
     err_none = np.linalg.norm(none.trace.ee_pos - none.trace.ee_target, axis=1)
-    print(f"\nsingularity: max Δτ {m.max_dtau:.2f} (without {none.metrics.max_dtau:.2f}) Nm, "
-          f"max EE error {err.max() * 1e3:.1f} mm (without {err_none.max() * 1e3:.1f} mm)")
-    assert m.max_dtau < 10.0 < none.metrics.max_dtau
-    assert err.max() < 0.06
+    print(f"without handling: max EE error {err_none.max() * 1e3:.0f} mm, max Δτ "
+          f"{none.metrics.max_dtau:.1f} Nm, min w {none.metrics.min_manipulability:.4f}")
+    assert err_none.max() > 0.1  # tracking is lost ...
+    assert np.any(np.abs(none.trace.tau) >= TAU_MAX - 1e-9)  # ... and the torques saturate
 
 
 @pytest.mark.slow

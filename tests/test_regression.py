@@ -102,14 +102,14 @@ _CHILD = textwrap.dedent("""
     import sys
     import numpy as np
     from hqp_bench.runner import run_scenario
-    tr = run_scenario("obstacle", record=False, duration=0.5).trace
+    tr = run_scenario("obstacle", record=False, duration=1.4).trace
     np.save(sys.argv[1], np.stack([tr.q, tr.tau]))
 """)
 
 
 def test_deterministic_across_processes(tmp_path):
-    """obstacle (rows inserted at 0 s and removed at 0.16 s, kept in dicts) in two fresh
-    processes with different hash seeds, and this process: q and tau bit for bit."""
+    """obstacle (an avoidance row inserted at 1.251 s, kept in dicts) in two fresh processes
+    with different hash seeds, and this process: q and tau bit for bit."""
     procs = []
     for seed in ("1", "2"):
         env = dict(os.environ, PYTHONHASHSEED=seed,
@@ -123,11 +123,11 @@ def test_deterministic_across_processes(tmp_path):
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err
         arrays.append(np.load(out))
-    assert arrays[0].shape == (2, 1000, 7)
+    assert arrays[0].shape == (2, 2800, 7)
     assert _bits(arrays[0]) == _bits(arrays[1])
-    here = _trace("obstacle")  # 2 s run: its first 0.5 s are the same ticks
-    assert _bits(arrays[0][0]) == _bits(here.q[:1000])
-    assert _bits(arrays[0][1]) == _bits(here.tau[:1000])
+    here = _trace("obstacle")  # 2 s run: its first 1.4 s are the same ticks
+    assert _bits(arrays[0][0]) == _bits(here.q[:2800])
+    assert _bits(arrays[0][1]) == _bits(here.tau[:2800])
 
 
 # --------------------------------------------------------------------------- it can fail

@@ -241,6 +241,14 @@ CASES = [
     ("singularity-missing-task", add("avoidance:\n  singularity: {enabled: true}\n"), "avoidance.singularity.task", 9),
     ("singularity-thresholds", add("avoidance:\n  singularity: {task: ee, w_low: 0.03, w_high: 0.02}\n"),
      "avoidance.singularity.w_high", 9),
+    ("singularity-equal-thresholds", add("avoidance:\n  singularity: {task: ee, w_low: 0.02, w_high: 0.02}\n"),
+     "avoidance.singularity.w_high", 9),
+    ("singularity-negative-filter-time", add("avoidance:\n  singularity:\n    task: ee\n    filter_time: -0.1\n"),
+     "avoidance.singularity.filter_time", 11),
+    ("singularity-negative-rate-limit", add("avoidance:\n  singularity:\n    task: ee\n    rate_limit: -2\n"),
+     "avoidance.singularity.rate_limit", 11),
+    ("singularity-filter-time-not-a-number", add("avoidance:\n  singularity: {task: ee, filter_time: fast}\n"),
+     "avoidance.singularity.filter_time", 9),
     # model
     ("model-missing", add("model: nowhere/robot.xml\n"), "model", 8),
 ]
