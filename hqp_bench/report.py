@@ -28,10 +28,30 @@ EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
 PAPER = {
     "joint_limit": "max \\|q1\\| 9.1° with transition",
     "joint_limit-abrupt": "max \\|q1\\| 7.2° without (vibration)",
-    "obstacle": "distance to link 3 always > 16 cm",
+    "singularity": "T1,s removed continuously as w falls; EE stops tracking only in the "
+                   "singular direction (Fig. 8b; no numbers given)",
+    "singularity-nohandling": "the robot \"may become unstable\" near the singularity (no run shown)",
+    "obstacle": "distance to link 3 always > 16 cm; EE completes its 20 cm move",
+    "obstacle-noavoid": "link 3 collides with the obstacle (Fig. 9a)",
     "swap3": "controller 0.37 ± 0.13 ms (C++, qpOASES, i7 4.2 GHz)",
     "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; real robot powered off",
 }
+
+
+def direction_reversals(x: np.ndarray, tol: float = 1e-3) -> int:
+    """How often a signal changes direction, moves smaller than ``tol`` ignored (β chatter)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    count, direction = 0, 0
+    if x.size == 0:
+        return 0
+    ref = float(x[0])
+    for v in x[1:]:
+        if abs(v - ref) >= tol:
+            d = 1 if v > ref else -1
+            count += direction != 0 and d != direction
+            direction, ref = d, float(v)
+    return count
 
 
 def _f(x: float, fmt: str) -> str:
@@ -187,11 +207,32 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
         lines.append(f"- joint_limit: max |q1| {rows['joint_limit'].max_abs_q_deg[0]:.2f}° "
                      f"continuous, {rows['joint_limit-abrupt'].max_abs_q_deg[0]:.2f}° abrupt "
                      f"(paper 9.1° / 7.2°), soft limit ±10°")
+    if "singularity" in rows:
+        tr = results["singularity"].trace
+        beta = tr.column("ee:singular")
+        peak = max(rows["singularity"].peak_torque_per_joint, default=float("nan"))
+        err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
+        line = (f"- singularity: β of the singular row down to {np.nanmin(beta):.2f}, "
+                f"{direction_reversals(beta)} direction reversals (moves < 1e-3 ignored), largest "
+                f"EE error {np.nanmax(err) * 1e3:.0f} mm (in the removed direction), peak |τ| "
+                f"{peak:.1f} Nm, min w {rows['singularity'].min_manipulability:.4f}")
+        if "singularity-nohandling" in rows:
+            tn = results["singularity-nohandling"].trace
+            en = np.linalg.norm(tn.ee_pos - tn.ee_target, axis=1)
+            line += (f"; without the handling: largest EE error {np.nanmax(en) * 1e3:.0f} mm, "
+                     f"{rows['singularity-nohandling'].max_dtau:.0f} Nm per tick, min w "
+                     f"{rows['singularity-nohandling'].min_manipulability:.4f}")
+        lines.append(line + " (paper: Fig. 8b, the EE stops tracking in the singular "
+                     "direction only; no numbers)")
     if "obstacle" in rows:
+        tr = results["obstacle"].trace
+        err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
+        moved = np.degrees(np.abs(tr.q - tr.q[0]).max()) if tr.n_ticks else float("nan")
         lines.append(f"- obstacle: min distance {rows['obstacle'].min_obstacle_distance * 100:.1f} cm "
-                     f"with avoidance (paper > 16 cm, d_ref 15 cm), "
+                     f"with avoidance (paper: link 3 > 16 cm, d_ref 15 cm), "
                      f"{rows.get('obstacle-noavoid', rows['obstacle']).min_obstacle_distance * 100:.1f} cm "
-                     "without")
+                     f"without (paper: a collision); final EE error {err[-1] * 1e3:.2f} mm, largest "
+                     f"joint excursion {moved:.1f}° from the start")
     if "swap3" in rows:
         lines.append(f"- swap3: controller {rows['swap3'].tick_mean_s * 1e3:.3f} ms mean "
                      f"(p99 {rows['swap3'].tick_p99_s * 1e3:.3f}) with transitions vs "

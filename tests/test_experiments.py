@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from hqp_bench.report import direction_reversals as reversals
 from hqp_bench.robot import RobotModel
 from hqp_bench.runner import run_scenario
 
@@ -27,21 +28,11 @@ def test_joint_limit_scenario():
     assert abrupt.metrics.max_dtau > 10 * with_t.metrics.max_dtau
 
 
-def reversals(x: np.ndarray, tol: float = 1e-3) -> int:
-    """How often a signal changes direction, ignoring moves smaller than ``tol``."""
-    count, ref, direction = 0, float(x[0]), 0
-    for v in x[1:]:
-        if abs(v - ref) >= tol:
-            d = 1 if v > ref else -1
-            count += direction != 0 and d != direction
-            direction, ref = d, float(v)
-    return count
-
-
 def test_reversals_counts_direction_changes_above_the_tolerance():
     assert reversals(np.array([1.0, 0.5, 0.0, 0.5, 1.0])) == 1
     assert reversals(np.array([1.0, 0.0, 1.0, 0.0, 1.0])) == 3
     assert reversals(1.0 + 4e-4 * np.sin(np.arange(100.0))) == 0  # jitter below 1e-3
+    assert reversals(np.array([np.nan, 1.0, 0.0, np.nan, 1.0])) == 1  # gaps (task not in use)
 
 
 @pytest.mark.slow
