@@ -45,7 +45,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for name in args.scenarios:
         try:
             res = run_scenario(name, overrides=args.set or [], abrupt=args.abrupt, out=args.out,
-                               quiet=args.quiet, argv=sys.argv)
+                               quiet=args.quiet, argv=sys.argv,
+                               realtime=True if args.realtime else None)
         except ScenarioError as exc:
             print(f"hqp-bench run: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -149,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
                    help="override a scenario key (validated like the file); repeatable")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--realtime", action="store_true",
+                   help="pace the loop at wall-clock 2 kHz; a controller step that misses its "
+                   "0.5 ms deadline makes the drives hold the previous torque (docs/plant.md)")
     r.set_defaults(func=_cmd_run)
 
     v = sub.add_parser("validate", help="check scenario files without running them")

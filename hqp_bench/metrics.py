@@ -35,7 +35,8 @@ class RunMetrics:
     tick_p50_s: float
     tick_p99_s: float
     tick_max_s: float
-    over_budget_share: float  # ticks over 0.5 ms
+    over_budget_share: float  # controller steps over 0.5 ms
+    deadline_miss_share: float  # ticks on which the drives held the previous torque (realtime)
     solver_failures: int  # ticks on the fallback
     saturated_ticks: int
     events: int
@@ -91,6 +92,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         tick_p99_s=pct(99),
         tick_max_s=float(st.max()) if st.size else float("nan"),
         over_budget_share=float(np.mean(st > budget)) if st.size else 0.0,
+        deadline_miss_share=float(np.mean(trace.deadline_missed[:N])) if N else 0.0,
         solver_failures=int(np.count_nonzero(trace.fallback[:N])),
         saturated_ticks=int(np.count_nonzero(trace.saturated[:N])),
         events=len(trace.events),

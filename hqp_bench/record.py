@@ -39,12 +39,14 @@ import struct
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Iterator, Sequence
 
 import numpy as np
 
-from hqp_bench.controller import Event
 from hqp_bench.trace import Trace
+
+if TYPE_CHECKING:
+    from hqp_bench.controller import Event
 
 __all__ = [
     "write_mcap", "McapRecorder", "recording", "load", "run_metadata", "provenance",
@@ -109,6 +111,9 @@ CONTROLLER_STATUS_MSG = (
     "bool fallback\n"
     "# At least one drive saturated this tick.\n"
     "bool saturated\n"
+    "# Realtime runs: no new torque reached the drives by this tick's deadline, so they held the\n"
+    "# previous one (always false in the default, unpaced simulation).\n"
+    "bool deadline_missed\n"
     "# Yoshikawa manipulability of the EE Jacobian (NaN without an EE task).\n"
     "float64 manipulability\n"
     "# Smallest arm-obstacle distance [m] (NaN when there are no obstacles).\n"
@@ -259,6 +264,7 @@ def _status_layout(tasks: Sequence[str], stack_size: int, n_joints: int,
     lay.u8(0, "status")
     lay.u8(0, "fallback")
     lay.u8(0, "saturated")
+    lay.u8(0, "deadline_missed")  # in the padding before the next float64: same size as before
     lay.f64(0.0, "manipulability")
     lay.f64(0.0, "min_obstacle_distance")
     lay.f64_seq(n_joints, "effort_applied")
@@ -361,6 +367,9 @@ def provenance() -> dict[str, str]:
     }
 
 
+_provenance = provenance
+
+
 def run_metadata(joint_names: Sequence[str], task_names: Sequence[str], dt: float,
                  meta: dict | None = None, prov: dict[str, str] | None = None) -> dict[str, str]:
     """The ``hqp_bench`` MCAP metadata record: provenance, the run's layout and ``meta``.
@@ -434,7 +443,8 @@ class McapRecorder:
     """
 
     def __init__(self, path: str | Path, meta: dict | None = None, *, background: bool = False,
-                 chunk_size: int = 1 << 20, compression: str = "zstd") -> None:
+                 chunk_size: int = 1 << 20, compression: str = "zstd",
+                 provenance: dict[str, str] | None = None) -> None:
         from concurrent.futures import ThreadPoolExecutor
 
         from mcap.writer import CompressionType, Writer
@@ -446,7 +456,9 @@ class McapRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._meta = dict(meta or {})
-        self._provenance = provenance()  # git etc. now, not during the first batch
+        # git etc. now, not during the first batch; a recorder in a child process is given the
+        # run's own (its command line is the run's, not the child's)
+        self._provenance = dict(provenance) if provenance is not None else _provenance()
         self._file = open(self.path, "wb")
         try:
             self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
@@ -489,6 +501,19 @@ class McapRecorder:
         interrupted = exc_type is not None and issubclass(exc_type, KeyboardInterrupt)
         error = "" if exc_type is None else f"{exc_type.__name__}: {exc}"
         self.finish(interrupted=interrupted or None, error=error or None)
+
+    # -- as a TraceListener of the loop (hqp_bench.trace.TraceListener; in a child process via
+    #    hqp_bench.listeners.ProcessListener, see hqp_bench.runner)
+    def start(self, trace: Trace) -> None:
+        """Nothing to do before the first tick (the file was opened by the constructor)."""
+
+    def rows(self, trace: Trace, start: int, stop: int) -> None:
+        """Write rows ``[start, stop)`` and the events up to the last of them."""
+        self.write_ticks(trace, start, stop, events=trace.events)
+
+    def close(self, trace: Trace, interrupted: bool, error: str) -> None:
+        """Write the remaining rows and events, the run record and the summary; finish."""
+        self.finish(trace, interrupted=interrupted, error=error)
 
     # -- feeding
     def write_ticks(self, trace: Trace, start: int | None = None, stop: int | None = None,
@@ -708,6 +733,7 @@ class McapRecorder:
                 "status": g(tr.status).astype(np.uint8),
                 "fallback": g(tr.fallback).astype(np.uint8),
                 "saturated": g(tr.saturated).astype(np.uint8),
+                "deadline_missed": g(tr.deadline_missed).astype(np.uint8),
                 "manipulability": g(tr.manipulability),
                 "min_obstacle_distance": g(tr.min_obstacle_distance),
                 "effort_applied": g(tr.tau_applied),
@@ -1040,6 +1066,7 @@ def load(path: str | Path) -> Trace:
         tr.status[ticks] = lay.extract(r, "status")
         tr.fallback[ticks] = lay.extract(r, "fallback") != 0
         tr.saturated[ticks] = lay.extract(r, "saturated") != 0
+        tr.deadline_missed[ticks] = lay.extract(r, "deadline_missed") != 0
         tr.manipulability[ticks] = lay.extract(r, "manipulability")
         tr.min_obstacle_distance[ticks] = lay.extract(r, "min_obstacle_distance")
         tr.tau_applied[ticks] = lay.extract(r, "effort_applied")
@@ -1059,6 +1086,8 @@ def load(path: str | Path) -> Trace:
         pos_arr[idx] = np.stack([pl.extract(r, k) for k in ("px", "py", "pz")], axis=1)
         if quat_arr is not None:
             quat_arr[idx] = np.stack([pl.extract(r, k) for k in ("qw", "qx", "qy", "qz")], axis=1)
+
+    from hqp_bench.controller import Event
 
     ev_datas, ev_ns = _topic(raw, TOPIC_EVENTS)
     events = []

@@ -42,7 +42,7 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
     """A markdown table, one run per row."""
     head = ["run", "max Δτ/tick (Nm)", "max dτ/dt (Nm/s)", "peak \\|τ\\| (Nm)", "tracking RMS",
             "min dist (cm)", "min manip.", "max \\|q1\\| (°)", "past soft limit (°)",
-            "QP/tick mean (max)", "ctrl mean / p99 (ms)", "fallback ticks"]
+            "QP/tick mean (max)", "ctrl mean / p99 (ms)", "deadline missed", "fallback ticks"]
     if paper:
         head.append("paper")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -56,7 +56,8 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
             _f(m.max_abs_q_deg[0] if m.max_abs_q_deg else float("nan"), ".2f"),
             _f(max(m.max_joint_excursion_deg, default=0.0), ".2f"),
             f"{m.qp_per_tick_mean:.2f} ({m.qp_per_tick_max})",
-            f"{m.tick_mean_s * 1e3:.3f} / {m.tick_p99_s * 1e3:.3f}", str(m.solver_failures),
+            f"{m.tick_mean_s * 1e3:.3f} / {m.tick_p99_s * 1e3:.3f}",
+            f"{m.deadline_miss_share * 100:.2f} %", str(m.solver_failures),
         ]
         if paper:
             cells.append(paper.get(label, ""))

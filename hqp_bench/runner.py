@@ -1,9 +1,11 @@
 """Run scenarios headlessly: build, simulate, record to MCAP, summarise.
 
 ``run_scenario`` is what ``hqp-bench run`` and ``make run`` call. The recording is written in
-batches while the loop runs (a background writer thread, never inside the control step) and is
+batches while the loop runs, by an MCAP recorder in a child process that reads the rows from
+the trace's shared memory (:class:`~hqp_bench.listeners.ProcessListener`: the loop's hand-off
+is a few indices, and the encoding never competes with the controller for the GIL). It is
 always finished — also on Ctrl-C, SIGTERM or an exception — so the file is readable up to the
-last batch.
+last batch. Other listeners (a live viewer) plug in the same way (``listeners=``).
 """
 
 from __future__ import annotations
@@ -17,10 +19,12 @@ import numpy as np
 
 from hqp_bench import metrics as metrics_mod
 from hqp_bench.build import build
-from hqp_bench.record import McapRecorder
+from hqp_bench.listeners import ProcessListener
+from hqp_bench.realtime import Pacing, WallClock
+from hqp_bench.record import McapRecorder, provenance
 from hqp_bench.scenario import Scenario, load_scenario, resolve_scenario
 from hqp_bench.sim import run
-from hqp_bench.trace import Trace
+from hqp_bench.trace import Trace, TraceListener
 
 LOGS = Path("logs")
 BATCH_TICKS = 2000  # one recorder batch per simulated second
@@ -56,8 +60,16 @@ def output_path(scenario: Scenario, abrupt: bool, out: str | Path | None, suffix
 def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple = (),
                  abrupt: bool = False, out: str | Path | None = None, quiet: bool = True,
                  record: bool = True, label: str | None = None, suffix: str = "",
-                 duration: float | None = None, argv: list[str] | None = None) -> RunResult:
-    """Build and run one scenario; returns the trace, its metrics and the recording's path."""
+                 duration: float | None = None, argv: list[str] | None = None,
+                 realtime: bool | None = None, pacing: Pacing | None = None,
+                 listeners: list[TraceListener] | tuple = (),
+                 recorder_process: bool = True) -> RunResult:
+    """Build and run one scenario; returns the trace, its metrics and the recording's path.
+
+    ``realtime`` (default: the scenario's ``controller.realtime``) paces the loop at wall-clock
+    2 kHz with deadlines (:mod:`hqp_bench.realtime`); ``pacing`` overrides it (e.g. injected
+    step times). ``listeners`` get the trace's rows as the loop runs, after the recorder.
+    ``recorder_process=False`` records in this process instead (waiting for each batch)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
         resolve_scenario(scenario), overrides)
     built = build(sc, abrupt=abrupt)
@@ -82,38 +94,51 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
 
         bar = tqdm(total=round(T, 3), unit="s sim", desc=label, leave=True,
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s {postfix}")
+    if pacing is None and (realtime if realtime is not None else sc.controller.realtime):
+        pacing = WallClock(built.plant.dt)
+    meta["realtime"] = pacing is not None
     t_wall = time.perf_counter()
-    recorder = None
+    run_listeners: list[TraceListener] = []
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        recorder = McapRecorder(path, meta=meta, background=True)
-
-    def on_tick(i: int, t: float, trace: Trace) -> None:
-        if recorder is not None and i > 0:
-            recorder.write_ticks(trace, stop=i, events=list(built.controller.events))
-        if bar is not None:
-            el = time.perf_counter() - t_wall
-            bar.n = round(t, 3)
-            bar.set_postfix_str(f"RTF {t / el:.2f}" if el > 0 else "")
-            bar.refresh()
-
-    trace: Trace | None = None
+        if recorder_process:
+            run_listeners.append(ProcessListener(McapRecorder, path, meta=meta,
+                                                 provenance=provenance()))
+        else:
+            run_listeners.append(McapRecorder(path, meta=meta))
+    run_listeners.extend(listeners)
+    if bar is not None:
+        run_listeners.append(_ProgressBar(bar, t_wall))
     try:
         trace = run(built.plant, built.controller, T, ee_task=built.ee_task,
-                    on_tick=on_tick, progress_every=BATCH_TICKS)
-        trace.meta.update(meta)
+                    listeners=run_listeners, progress_every=BATCH_TICKS, pacing=pacing)
     finally:
-        if recorder is not None:
-            if trace is None:  # the loop itself raised (it normally keeps its errors)
-                recorder.finish(None, interrupted=True, error="run ended by an exception")
-            else:
-                recorder.write_ticks(trace, events=list(trace.events))
-                recorder.finish(trace, interrupted=trace.interrupted, error=trace.error)
         if bar is not None:
             bar.close()
+    trace.meta.update(meta)
     wall = time.perf_counter() - t_wall
     m = metrics_mod.compute(trace, built.soft_limits)
     return RunResult(label, sc, trace, m, path, wall, abrupt)
+
+
+class _ProgressBar:
+    """A tqdm bar as a listener of the loop: simulated seconds done and the RTF so far."""
+
+    def __init__(self, bar, t_wall: float) -> None:
+        self.bar, self.t_wall = bar, t_wall
+
+    def start(self, trace: Trace) -> None:
+        pass
+
+    def rows(self, trace: Trace, start: int, stop: int) -> None:
+        t = stop * trace.dt
+        el = time.perf_counter() - self.t_wall
+        self.bar.n = round(t, 3)
+        self.bar.set_postfix_str(f"RTF {t / el:.2f}" if el > 0 else "")
+        self.bar.refresh()
+
+    def close(self, trace: Trace, interrupted: bool, error: str) -> None:
+        self.rows(trace, 0, trace.n_ticks)
 
 
 def summary_line(r: RunResult) -> str:
@@ -126,6 +151,8 @@ def summary_line(r: RunResult) -> str:
         f"controller {m.tick_mean_s * 1e3:.3f} ms mean / {m.tick_p99_s * 1e3:.3f} ms p99",
         f"RTF {r.rtf:.2f}",
     ]
+    if r.trace.meta.get("realtime"):
+        parts.append(f"realtime: deadline missed on {m.deadline_miss_share * 100:.2f} % of ticks")
     if np.isfinite(m.min_obstacle_distance):
         parts.append(f"min obstacle distance {m.min_obstacle_distance * 100:.1f} cm")
     if np.isfinite(m.min_manipulability):

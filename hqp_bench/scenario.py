@@ -438,6 +438,7 @@ class ControllerSpec(_Model):
     torque_limits: bool = True
     strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
     on_fault: Literal["continue", "stop"] = "continue"  # safe fallback, or end the run cleanly
+    realtime: bool = False  # pace at wall-clock 2 kHz with deadlines (docs/plant.md)
 
 
 class PushSpec(_Model):

@@ -194,14 +194,26 @@ def test_cdr_bytes_match_mcap_ros2_encoder():
                       tasks=["ee", "posture", "x"], stack_size=2,
                       activation=[1.0, 0.5, 0.25], task_error=[0.1, 0.2, 0.3], n_qp=3,
                       solve_time=1e-4, status=2, fallback=True, saturated=False,
-                      manipulability=0.3, min_obstacle_distance=0.7, effort_applied=[1.5] * 7))
+                      deadline_missed=True, manipulability=0.3, min_obstacle_distance=0.7,
+                      effort_applied=[1.5] * 7))
     lay = record._status_layout(["ee", "posture", "x"], 2, 7)
-    ours = lay.fill(1, {"sec": [1], "nanosec": [5], "activation": [[1.0, 0.5, 0.25]],
-                        "task_error": [[0.1, 0.2, 0.3]], "n_qp": [3], "solve_time": [1e-4],
-                        "status": [2], "fallback": [1], "saturated": [0],
-                        "manipulability": [0.3], "min_obstacle_distance": [0.7],
-                        "effort_applied": [[1.5] * 7]}).tobytes()
+    values = {"sec": [1], "nanosec": [5], "activation": [[1.0, 0.5, 0.25]],
+              "task_error": [[0.1, 0.2, 0.3]], "n_qp": [3], "solve_time": [1e-4],
+              "status": [2], "fallback": [1], "saturated": [0], "deadline_missed": [1],
+              "manipulability": [0.3], "min_obstacle_distance": [0.7],
+              "effort_applied": [[1.5] * 7]}
+    ours = lay.fill(1, values).tobytes()
     assert ours == theirs
+    # Files written before the deadline_missed field existed have the same layout (the byte
+    # sat in padding), so they load with deadline_missed = False.
+    old_schema = record.SCHEMAS[name].replace("bool deadline_missed\n", "")
+    old = serialize_dynamic(name, old_schema)[name](
+        dict(header=dict(stamp=dict(sec=1, nanosec=5), frame_id="world"),
+             tasks=["ee", "posture", "x"], stack_size=2, activation=[1.0, 0.5, 0.25],
+             task_error=[0.1, 0.2, 0.3], n_qp=3, solve_time=1e-4, status=2, fallback=True,
+             saturated=False, manipulability=0.3, min_obstacle_distance=0.7,
+             effort_applied=[1.5] * 7))
+    assert old == lay.fill(1, {**values, "deadline_missed": [0]}).tobytes()
 
     name = "sensor_msgs/msg/JointState"
     enc = serialize_dynamic(name, record.SCHEMAS[name])[name]
