@@ -77,13 +77,43 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                                  "over_budget_share": m.over_budget_share, "rtf": r.rtf,
                                  "backend": backend}
                     traces[key] = r.trace
+    runs_names = scenarios or SCENARIOS
+    rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
+    recording = recording_cost(rec_scenario, backends[0], duration, quiet=quiet)
     # the same runs with another backend: the largest torque difference (regression tolerance)
     for key, tr in traces.items():
         if "@" in key:
             base = traces[key.split("@")[0]]
             n = min(base.n_ticks, tr.n_ticks)
             runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
-    return {"runs": runs, "machine": machine_facts()}
+    return {"runs": runs, "recording": recording, "machine": machine_facts()}
+
+
+def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
+                   duration: float | None = None, pairs: int = 2, quiet: bool = True) -> dict:
+    """Controller step times of one scenario with the MCAP recording on and off, in ``pairs``
+    alternating off/on runs (so a change in the machine's load hits both alike); the ticks of
+    each mode pooled. ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10)."""
+    times: dict[str, list[np.ndarray]] = {"record_off": [], "record_on": []}
+    rtf: dict[str, list[float]] = {"record_off": [], "record_on": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(pairs):
+            for mode in ("record_off", "record_on"):
+                r = run_scenario(scenario, overrides=[f"controller.backend={backend}"],
+                                 out=Path(tmp), record=mode == "record_on", quiet=quiet,
+                                 duration=duration, label=f"{scenario}-{mode}-{k}")
+                st = r.trace.solve_time[:r.trace.n_ticks]
+                times[mode].append(st[np.isfinite(st)])
+                rtf[mode].append(r.rtf)
+    out: dict = {"scenario": scenario, "pairs": pairs}
+    for mode, parts in times.items():
+        st = np.concatenate(parts)  # percentiles as metrics.compute takes them
+        out[mode] = {"ticks": int(len(st)), "tick_mean_s": float(st.mean()),
+                     "tick_p99_s": float(np.percentile(st, 99)), "tick_max_s": float(st.max()),
+                     "rtf": float(np.mean(rtf[mode]))}
+    out["p99_gap"] = out["record_on"]["tick_p99_s"] / out["record_off"]["tick_p99_s"] - 1.0
+    out["mean_gap"] = out["record_on"]["tick_mean_s"] / out["record_off"]["tick_mean_s"] - 1.0
+    return out
 
 
 def table(result: dict) -> str:
@@ -101,6 +131,14 @@ def table(result: dict) -> str:
     if "swap3" in runs and "swap3-abrupt" in runs:
         ratio = runs["swap3"]["tick_mean_s"] / runs["swap3-abrupt"]["tick_mean_s"]
         lines.append(f"swap3 continuous/abrupt mean tick time: {ratio:.2f} (paper: 0.37/0.23 = 1.61)")
+    rec = result.get("recording")
+    if rec:
+        on, off = rec["record_on"], rec["record_off"]
+        lines.append(f"recording cost ({rec['scenario']}, {rec['pairs']} alternating pairs): "
+                     f"p99 {off['tick_p99_s'] * 1e3:.3f} ms off / {on['tick_p99_s'] * 1e3:.3f} ms "
+                     f"on ({rec['p99_gap'] * 100:+.1f} %), mean {off['tick_mean_s'] * 1e3:.3f} / "
+                     f"{on['tick_mean_s'] * 1e3:.3f} ms ({rec['mean_gap'] * 100:+.1f} %), RTF "
+                     f"{off['rtf']:.2f} / {on['rtf']:.2f}")
     m = result["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
                  f"{m['numpy']}, mujoco {m['mujoco']}, proxsuite {m['proxsuite']}")

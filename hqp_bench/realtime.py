@@ -17,7 +17,7 @@ returns given durations, so the rule is testable exactly, without timing.
 from __future__ import annotations
 
 import time
-from typing import Callable, Protocol, Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
 
 def ticks_late(duration: float, dt: float) -> int:
@@ -95,12 +95,12 @@ class WallClock:
 
 
 class InjectedTimes:
-    """Step times given in advance (tests, what-if studies): ``times`` is a sequence indexed by
-    tick or a function ``tick -> seconds`` (from the tick's release); ticks beyond a sequence
-    take ``default``. Every release is on time; ``wake`` optionally maps a tick to the later
+    """Step times given in advance (tests, what-if studies): ``times`` is a mapping or sequence
+    indexed by tick, or a function ``tick -> seconds`` (from the tick's release); ticks it does
+    not cover take ``default``. Every release is on time; ``wake`` optionally maps a tick to the later
     tick the controller wakes up in instead (a descheduled controller)."""
 
-    def __init__(self, times: Sequence[float] | Callable[[int], float],
+    def __init__(self, times: Mapping[int, float] | Sequence[float] | Callable[[int], float],
                  default: float = 0.0, wake: dict[int, int] | None = None) -> None:
         self.times, self.default = times, float(default)
         self.wake = dict(wake or {})
@@ -114,6 +114,8 @@ class InjectedTimes:
     def step_time(self, tick: int, solve_time: float) -> float:
         if callable(self.times):
             return float(self.times(tick))
+        if isinstance(self.times, Mapping):
+            return float(self.times.get(tick, self.default))
         return float(self.times[tick]) if tick < len(self.times) else self.default
 
 

@@ -78,6 +78,13 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
             on_tick(stop, t, trace)
 
     started: list[TraceListener] = []
+    try:  # a listener that cannot start (a recording that cannot be opened) ends the run here
+        for lst in listeners:
+            lst.start(trace)
+            started.append(lst)
+    except BaseException:
+        _close(started, trace, 0)
+        raise
     i = 0
     # Everything allocated so far (model, buffers, modules) is moved out of the collector's
     # reach: its full collections stay short and do not show up as slow ticks.
@@ -85,9 +92,6 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     if frozen:
         gc.freeze()
     try:
-        for lst in listeners:
-            lst.start(trace)
-            started.append(lst)
         if pacing is None:
             for i in range(n_ticks):
                 state = plant.read()
