@@ -42,7 +42,9 @@ class RunResult:
 
     @property
     def rtf(self) -> float:
-        """Real-time factor: simulated seconds per wall-clock second (recording included)."""
+        """Real-time factor: simulated seconds per wall-clock second of the loop, recording
+        included (from the first tick until the recording is finished; the set-up before the
+        first tick, building the model and starting the recorder's process, is not)."""
         return self.trace.n_ticks * self.trace.dt / self.wall_time if self.wall_time > 0 else float("inf")
 
 
@@ -97,7 +99,6 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     if pacing is None and (realtime if realtime is not None else sc.controller.realtime):
         pacing = WallClock(built.plant.dt)
     meta["realtime"] = pacing is not None
-    t_wall = time.perf_counter()
     run_listeners: list[TraceListener] = []
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -108,7 +109,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
             run_listeners.append(McapRecorder(path, meta=meta))
     run_listeners.extend(listeners)
     if bar is not None:
-        run_listeners.append(_ProgressBar(bar, t_wall))
+        run_listeners.append(_ProgressBar(bar))
     try:
         trace = run(built.plant, built.controller, T, ee_task=built.ee_task,
                     listeners=run_listeners, progress_every=BATCH_TICKS, pacing=pacing)
@@ -116,7 +117,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
         if bar is not None:
             bar.close()
     trace.meta.update(meta)
-    wall = time.perf_counter() - t_wall
+    wall = trace.wall_time
     m = metrics_mod.compute(trace, built.soft_limits)
     return RunResult(label, sc, trace, m, path, wall, abrupt)
 
@@ -124,11 +125,11 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
 class _ProgressBar:
     """A tqdm bar as a listener of the loop: simulated seconds done and the RTF so far."""
 
-    def __init__(self, bar, t_wall: float) -> None:
-        self.bar, self.t_wall = bar, t_wall
+    def __init__(self, bar) -> None:
+        self.bar, self.t_wall = bar, time.perf_counter()
 
     def start(self, trace: Trace) -> None:
-        pass
+        self.t_wall = time.perf_counter()
 
     def rows(self, trace: Trace, start: int, stop: int) -> None:
         t = stop * trace.dt

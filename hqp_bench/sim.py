@@ -16,6 +16,7 @@ the previous torque (docs/plant.md, :mod:`hqp_bench.realtime`).
 from __future__ import annotations
 
 import gc
+import time
 from typing import Callable, Sequence
 
 import mujoco
@@ -86,6 +87,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         _close(started, trace, 0)
         raise
     i = 0
+    t_wall = time.perf_counter()
     # Everything allocated so far (model, buffers, modules) is moved out of the collector's
     # reach: its full collections stay short and do not show up as slow ticks.
     frozen = gc.get_freeze_count() == 0  # nested runs: the outer one froze already
@@ -117,7 +119,10 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         if frozen:
             gc.unfreeze()
         trace.events = list(controller.events)
-        _close(started, trace, sent)
+        try:
+            _close(started, trace, sent)
+        finally:
+            trace.wall_time = time.perf_counter() - t_wall
     return trace.truncated()
 
 

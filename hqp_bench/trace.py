@@ -68,7 +68,7 @@ class _SharedBlock:
 
     def __init__(self, size: int) -> None:
         if hasattr(os, "memfd_create"):
-            self.fd = os.memfd_create("hqp-bench-trace", 0)
+            self.fd = os.memfd_create("hqp-bench-trace", os.MFD_CLOEXEC)
         else:  # pragma: no cover - non-Linux: an unlinked temporary file does the same
             self.fd = os.dup(tempfile.TemporaryFile().fileno())
         os.ftruncate(self.fd, size)
@@ -124,6 +124,7 @@ class Trace:
     n_ticks: int = 0
     interrupted: bool = False
     error: str = ""
+    wall_time: float = 0.0  # s of wall clock from the first tick to the listeners' close
 
     def __post_init__(self) -> None:
         N, n, T = self.capacity, len(self.joint_names), len(self.task_names)
@@ -163,7 +164,7 @@ class Trace:
         out.joint_names, out.task_names = list(share.joint_names), list(share.task_names)
         out.capacity, out.dt, out.shared = share.capacity, share.dt, True
         out.stacks, out.events, out.meta = [], [], {}
-        out.n_ticks, out.interrupted, out.error = 0, False, ""
+        out.n_ticks, out.interrupted, out.error, out.wall_time = 0, False, "", 0.0
         out._block = None
         out._map_arrays(mmap.mmap(share.fd, share.size, access=mmap.ACCESS_READ),
                         share.layout, fill=False)
