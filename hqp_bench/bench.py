@@ -80,13 +80,16 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
     runs_names = scenarios or SCENARIOS
     rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
     recording = recording_cost(rec_scenario, backends[0], duration, quiet=quiet)
+    rt_scenario = "obstacle" if "obstacle" in runs_names else runs_names[0]
+    realtime = realtime_run(rt_scenario, backends[0], duration, quiet=quiet)
     # the same runs with another backend: the largest torque difference (regression tolerance)
     for key, tr in traces.items():
         if "@" in key:
             base = traces[key.split("@")[0]]
             n = min(base.n_ticks, tr.n_ticks)
             runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
-    return {"runs": runs, "recording": recording, "machine": machine_facts()}
+    return {"runs": runs, "recording": recording, "realtime": realtime,
+            "machine": machine_facts()}
 
 
 def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
@@ -94,6 +97,9 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
     """Controller step times of one scenario with the MCAP recording on and off, in ``pairs``
     alternating off/on runs (so a change in the machine's load hits both alike); the ticks of
     each mode pooled. ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10)."""
+    import os
+
+    load_before = os.getloadavg()
     times: dict[str, list[np.ndarray]] = {"record_off": [], "record_on": []}
     rtf: dict[str, list[float]] = {"record_off": [], "record_on": []}
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,7 +111,8 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
                 st = r.trace.solve_time[:r.trace.n_ticks]
                 times[mode].append(st[np.isfinite(st)])
                 rtf[mode].append(r.rtf)
-    out: dict = {"scenario": scenario, "pairs": pairs}
+    out: dict = {"scenario": scenario, "pairs": pairs,
+                 "loadavg_1min": [load_before[0], os.getloadavg()[0]]}
     for mode, parts in times.items():
         st = np.concatenate(parts)  # percentiles as metrics.compute takes them
         out[mode] = {"ticks": int(len(st)), "tick_mean_s": float(st.mean()),
@@ -114,6 +121,30 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
     out["p99_gap"] = out["record_on"]["tick_p99_s"] / out["record_off"]["tick_p99_s"] - 1.0
     out["mean_gap"] = out["record_on"]["tick_mean_s"] / out["record_off"]["tick_mean_s"] - 1.0
     return out
+
+
+def realtime_run(scenario: str = "obstacle", backend: str = "proxsuite",
+                 duration: float | None = None, quiet: bool = True) -> dict:
+    """One run paced at wall-clock 2 kHz (``hqp-bench run SCENARIO --realtime``), recording
+    on: the share of ticks on which the drives held the previous torque, the share of
+    controller steps over 0.5 ms, and how late the controller woke up after its releases."""
+    import os
+
+    from hqp_bench.realtime import WallClock
+
+    pacing = WallClock(0.5e-3)
+    with tempfile.TemporaryDirectory() as tmp:
+        r = run_scenario(scenario, overrides=[f"controller.backend={backend}"], out=Path(tmp),
+                         quiet=quiet, duration=duration, pacing=pacing,
+                         label=f"{scenario}-realtime")
+    late = np.asarray(pacing.woke_late) if pacing.woke_late else np.zeros(1)
+    m = r.metrics
+    return {"scenario": scenario, "ticks": m.ticks, "deadline_miss_share": m.deadline_miss_share,
+            "over_budget_share": m.over_budget_share, "tick_mean_s": m.tick_mean_s,
+            "tick_p99_s": m.tick_p99_s, "steps": int(np.isfinite(r.trace.solve_time).sum()),
+            "wake_late_p50_s": float(np.percentile(late, 50)),
+            "wake_late_p99_s": float(np.percentile(late, 99)),
+            "wake_late_max_s": float(late.max()), "loadavg_1min": os.getloadavg()[0]}
 
 
 def table(result: dict) -> str:
@@ -139,6 +170,12 @@ def table(result: dict) -> str:
                      f"on ({rec['p99_gap'] * 100:+.1f} %), mean {off['tick_mean_s'] * 1e3:.3f} / "
                      f"{on['tick_mean_s'] * 1e3:.3f} ms ({rec['mean_gap'] * 100:+.1f} %), RTF "
                      f"{off['rtf']:.2f} / {on['rtf']:.2f}")
+    rt = result.get("realtime")
+    if rt:
+        lines.append(f"realtime {rt['scenario']} (paced at 2 kHz): deadline missed on "
+                     f"{rt['deadline_miss_share'] * 100:.2f} % of ticks; controller steps over "
+                     f"0.5 ms {rt['over_budget_share'] * 100:.1f} %; woke up late p99 "
+                     f"{rt['wake_late_p99_s'] * 1e3:.3f} ms (load {rt['loadavg_1min']:.1f})")
     m = result["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
                  f"{m['numpy']}, mujoco {m['mujoco']}, proxsuite {m['proxsuite']}")

@@ -153,7 +153,8 @@ def summary_line(r: RunResult) -> str:
         f"RTF {r.rtf:.2f}",
     ]
     if r.trace.meta.get("realtime"):
-        parts.append(f"realtime: deadline missed on {m.deadline_miss_share * 100:.2f} % of ticks")
+        parts.append(f"realtime: deadline missed on {m.deadline_miss_share * 100:.2f} % of ticks "
+                     f"(controller steps over 0.5 ms: {m.over_budget_share * 100:.2f} %)")
     if np.isfinite(m.min_obstacle_distance):
         parts.append(f"min obstacle distance {m.min_obstacle_distance * 100:.1f} cm")
     if np.isfinite(m.min_manipulability):
