@@ -36,6 +36,7 @@ from typing import Any, Callable, Iterator, NamedTuple
 from hqp_bench.trace import Trace, TraceShare
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
+CHILD_NICE = 10  # the child's niceness increment
 
 
 class EventRow(NamedTuple):
@@ -180,6 +181,13 @@ class ProcessListener:
 # --------------------------------------------------------------------------- the child
 def _child(to_fd: int, from_fd: int) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when we stop
+    # Background work: a lower priority, so that where the child and the loop want the same
+    # core the loop gets it. (On a saturated machine a hand-off can still cost the loop a few
+    # ms between two ticks: the write wakes the child, which may then take the loop's core.)
+    try:
+        os.nice(CHILD_NICE)
+    except OSError:
+        pass
     inbox, outbox = os.fdopen(to_fd, "rb"), os.fdopen(from_fd, "wb")
     msg = _recv(inbox)
     if msg is None or msg[0] != "start":
