@@ -79,7 +79,8 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                     traces[key] = r.trace
     runs_names = scenarios or SCENARIOS
     rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
-    recording = recording_cost(rec_scenario, backends[0], duration, quiet=quiet)
+    recording = recording_cost(rec_scenario, backends[0], duration if duration else 8.0,
+                               quiet=quiet)
     rt_scenario = "obstacle" if "obstacle" in runs_names else runs_names[0]
     realtime = realtime_run(rt_scenario, backends[0], duration, quiet=quiet)
     # the same runs with another backend: the largest torque difference (regression tolerance)
@@ -95,7 +96,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
 def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
                    duration: float | None = None, pairs: int = 2, quiet: bool = True) -> dict:
     """Controller step times of one scenario with the MCAP recording on and off, in ``pairs``
-    alternating off/on runs (so a change in the machine's load hits both alike); the ticks of
+    alternating off/on runs (``bench`` uses 8 s of swap3 unless ``--duration`` is given) (so a change in the machine's load hits both alike); the ticks of
     each mode pooled. ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10)."""
     import os
 

@@ -1,7 +1,6 @@
 """The loop's listeners: the hand-off protocol, the shared-memory trace and the MCAP recorder
 in a child process (same file as in-process recording; always finished)."""
 
-import os
 import pickle
 import signal
 import subprocess
@@ -158,5 +157,5 @@ def test_sigterm_mid_run_leaves_a_readable_recording(tmp_path):
     assert proc.returncode == 130, err.decode()
     tr = load(out)
     assert tr.interrupted and not tr.error.startswith("recording was not finished")
-    assert 2000 <= tr.n_ticks < 60000 and tr.n_ticks % 2000 != 0 or tr.n_ticks >= 2000
-    assert os.path.getsize(out) > 50_000
+    assert 2000 <= tr.n_ticks < 60000
+    assert any(e.kind == "transition_start" for e in tr.events)
