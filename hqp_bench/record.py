@@ -636,9 +636,14 @@ class McapRecorder:
                            "qw": quat[:, 0]}).tobytes()
         tgt = tr.ee_target[sl]
         tgt_ok = np.isfinite(tgt).all(1)
-        one, zero = np.ones(n), np.zeros(n)
+        # The target's orientation (the EE task's held R_ref); the identity where the trace
+        # has none (a hand-made trace, a recording from before the field existed).
+        tq = getattr(tr, "ee_target_quat", None)
+        tq = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)) if tq is None else tq[sl].copy()
+        tq[~np.isfinite(tq).all(1)] = [1.0, 0.0, 0.0, 0.0]
         target = pl.fill(n, {**stamp, "px": tgt[:, 0], "py": tgt[:, 1], "pz": tgt[:, 2],
-                             "qx": zero, "qy": zero, "qz": zero, "qw": one}).tobytes()
+                             "qx": tq[:, 1], "qy": tq[:, 2], "qz": tq[:, 3],
+                             "qw": tq[:, 0]}).tobytes()
         ps = pl.size
 
         add = self._writer.add_message
@@ -1049,7 +1054,7 @@ def load(path: str | Path) -> Trace:
 
     pl = _pose_layout()
     for topic, pos_arr, quat_arr in ((TOPIC_EE_POSE, tr.ee_pos, tr.ee_quat),
-                                     (TOPIC_EE_TARGET, tr.ee_target, None)):
+                                     (TOPIC_EE_TARGET, tr.ee_target, tr.ee_target_quat)):
         p_datas, p_ns = _topic(raw, topic)
         if not p_datas:
             continue

@@ -62,6 +62,9 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                 mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat[sid])
             if ee is not None and hasattr(ee, "target_pos"):
                 trace.ee_target[i] = ee.target_pos
+                R_ref = getattr(ee, "R_ref", None)  # the held target orientation (FrameTask)
+                if R_ref is not None:
+                    mujoco.mju_mat2Quat(trace.ee_target_quat[i], R_ref.ravel())
                 trace.manipulability[i] = manipulability(robot.site_jacobian(ee_site))
             if on_tick is not None and (i + 1) % progress_every == 0:
                 on_tick(i + 1, state.t, trace)

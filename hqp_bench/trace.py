@@ -36,6 +36,7 @@ class Trace:
     ee_pos: np.ndarray = field(init=False)
     ee_quat: np.ndarray = field(init=False)  # w, x, y, z
     ee_target: np.ndarray = field(init=False)
+    ee_target_quat: np.ndarray = field(init=False)  # w, x, y, z (the EE task's R_ref)
     manipulability: np.ndarray = field(init=False)
     min_obstacle_distance: np.ndarray = field(init=False)
     stack_id: np.ndarray = field(init=False)  # index into `stacks`
@@ -58,6 +59,7 @@ class Trace:
         self.fallback = np.zeros(N, dtype=bool)
         self.beta, self.task_error = f(N, T), f(N, T)
         self.ee_pos, self.ee_quat, self.ee_target = f(N, 3), f(N, 4), f(N, 3)
+        self.ee_target_quat = f(N, 4)
         self.manipulability, self.min_obstacle_distance = f(N), f(N)
         self.stack_id = np.zeros(N, dtype=np.int32)
         self._task_index = {name: i for i, name in enumerate(self.task_names)}

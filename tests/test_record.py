@@ -21,7 +21,7 @@ from hqp_bench.trace import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
 ARRAYS = ["q", "qd", "tau", "tau_applied", "solve_time", "beta", "task_error", "ee_pos", "ee_quat",
-          "ee_target", "manipulability", "min_obstacle_distance"]
+          "ee_target", "ee_target_quat", "manipulability", "min_obstacle_distance"]
 EXACT = ["n_qp", "status", "saturated", "fallback", "stack_id"]
 
 
@@ -174,8 +174,8 @@ def test_decodes_with_mcap_ros2(transition, tmp_path):
         _, _, tgt = msgs[record.TOPIC_EE_TARGET][i]
         assert [tgt.pose.position.x, tgt.pose.position.y, tgt.pose.position.z] == \
             tr.ee_target[i].tolist()
-        assert [tgt.pose.orientation.x, tgt.pose.orientation.y, tgt.pose.orientation.z,
-                tgt.pose.orientation.w] == [0.0, 0.0, 0.0, 1.0]
+        assert [tgt.pose.orientation.w, tgt.pose.orientation.x, tgt.pose.orientation.y,
+                tgt.pose.orientation.z] == tr.ee_target_quat[i].tolist()
     # during the insertion, posture is in use but not yet in the structural stack: appended
     mid = int(round(0.1 / tr.dt))
     _, _, st = msgs[record.TOPIC_STATUS][mid]
@@ -498,3 +498,23 @@ def test_write_and_load_speed(tmp_path):
     assert np.array_equal(tr.q, big.q)
     assert t_write < 6.0, t_write
     assert t_load < 4.0, t_load
+
+
+@pytest.mark.parametrize("scenario", ["swap3", "obstacle", "singularity", "joint_limit"])
+def test_ee_target_orientation_is_the_pose_it_started_at(scenario, tmp_path):
+    """The EE target frame holds the orientation the EE had when its task started: the first
+    /hqp/ee_target orientation equals the first /hqp/ee_pose orientation (up to sign), and
+    stays constant (FrameTask holds R_ref), as decoded by mcap-ros2 from the file."""
+    from hqp_bench.runner import run_scenario
+
+    res = run_scenario(scenario, out=tmp_path / "r.mcap", duration=0.05)
+    msgs = _decoded(res.path)
+    quat = lambda m: np.array([m.pose.orientation.w, m.pose.orientation.x,  # noqa: E731
+                               m.pose.orientation.y, m.pose.orientation.z])
+    poses = [quat(m) for _, _, m in msgs[record.TOPIC_EE_POSE]]
+    targets = [quat(m) for _, _, m in msgs[record.TOPIC_EE_TARGET]]
+    assert len(targets) == res.trace.n_ticks
+    first_pose, first_target = poses[0], targets[0]
+    assert abs(abs(first_pose @ first_target) - 1.0) < 1e-12
+    assert not np.allclose(np.abs(first_target), [1, 0, 0, 0])  # not the identity
+    np.testing.assert_array_equal(np.array(targets), np.tile(first_target, (len(targets), 1)))
