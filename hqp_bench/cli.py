@@ -41,11 +41,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print("hqp-bench run: --out must be a directory when several scenarios are given",
               file=sys.stderr)
         return EXIT_BAD_INPUT
+    live = _live_options(args)
+    if live is None:
+        return EXIT_BAD_INPUT
     code = EXIT_OK
     for name in args.scenarios:
         try:
             res = run_scenario(name, overrides=args.set or [], abrupt=args.abrupt, out=args.out,
-                               quiet=args.quiet, argv=sys.argv)
+                               quiet=args.quiet, argv=sys.argv, live=live or None)
         except ScenarioError as exc:
             print(f"hqp-bench run: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -56,6 +59,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print("hqp-bench run: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         print(summary_line(res))
+        if res.live_error:
+            print(f"hqp-bench run: warning: {res.label}: {res.live_error} (the run and its "
+                  f"recording are complete)", file=sys.stderr)
         if res.trace.interrupted:
             print(f"hqp-bench run: interrupted; recording kept: {res.path}", file=sys.stderr)
             return EXIT_INTERRUPTED
@@ -64,6 +70,32 @@ def _cmd_run(args: argparse.Namespace) -> int:
                   f"{res.path}", file=sys.stderr)
             code = EXIT_FAILED
     return code
+
+
+def _live_options(args: argparse.Namespace) -> dict | None:
+    """LiveStream keyword arguments of ``run --view/--connect/--rrd`` ({} for none); None
+    after printing a one-line error for a bad value."""
+    from hqp_bench.live import grpc_url
+
+    live: dict = {}
+    if args.view:
+        live["spawn"] = True
+    if args.connect:
+        try:
+            live["connect"] = grpc_url(args.connect)
+        except ValueError as exc:
+            print(f"hqp-bench run: {exc}", file=sys.stderr)
+            return None
+    if args.rrd:
+        if Path(args.rrd).suffix != ".rrd":
+            print(f"hqp-bench run: --rrd {args.rrd}: the output must end in .rrd",
+                  file=sys.stderr)
+            return None
+        if len(args.scenarios) > 1:
+            print("hqp-bench run: --rrd takes one scenario (one .rrd per run)", file=sys.stderr)
+            return None
+        live["rrd"] = args.rrd
+    return live
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -149,6 +181,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
                    help="override a scenario key (validated like the file); repeatable")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--view", action="store_true",
+                   help="spawn a Rerun viewer and stream the run to it while it goes")
+    r.add_argument("--connect", metavar="ADDR",
+                   help="stream the run to a running Rerun viewer (host:port or "
+                   "rerun+http://host:port/proxy)")
+    r.add_argument("--rrd", metavar="FILE",
+                   help="stream the run into this .rrd file while it goes (as --view does)")
     r.set_defaults(func=_cmd_run)
 
     v = sub.add_parser("validate", help="check scenario files without running them")

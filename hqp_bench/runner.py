@@ -35,6 +35,7 @@ class RunResult:
     path: Path | None
     wall_time: float
     abrupt: bool
+    live_error: str = ""  # what went wrong with the live stream (the run is not affected)
 
     @property
     def rtf(self) -> float:
@@ -56,8 +57,12 @@ def output_path(scenario: Scenario, abrupt: bool, out: str | Path | None, suffix
 def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple = (),
                  abrupt: bool = False, out: str | Path | None = None, quiet: bool = True,
                  record: bool = True, label: str | None = None, suffix: str = "",
-                 duration: float | None = None, argv: list[str] | None = None) -> RunResult:
-    """Build and run one scenario; returns the trace, its metrics and the recording's path."""
+                 duration: float | None = None, argv: list[str] | None = None,
+                 live: dict | None = None) -> RunResult:
+    """Build and run one scenario; returns the trace, its metrics and the recording's path.
+
+    ``live``: stream the run to Rerun while it goes, keyword arguments of
+    :class:`hqp_bench.live.LiveStream` (``spawn``, ``connect``, ``rrd``, ...)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
         resolve_scenario(scenario), overrides)
     built = build(sc, abrupt=abrupt)
@@ -87,10 +92,21 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         recorder = McapRecorder(path, meta=meta, background=True)
+    stream, live_error = None, ""
+    if live:
+        from hqp_bench.live import LiveStream, live_signals
+
+        try:
+            stream = LiveStream(label, built.robot.joint_names, built.controller.diagnostic_names,
+                                live_signals(built), meta=meta, **live)
+        except Exception as exc:  # noqa: BLE001 - no viewer: the run still goes (and records)
+            live_error = f"no live stream: {type(exc).__name__}: {exc}"
 
     def on_tick(i: int, t: float, trace: Trace) -> None:
         if recorder is not None and i > 0:
             recorder.write_ticks(trace, stop=i, events=list(built.controller.events))
+        if stream is not None and i > 0:
+            stream.on_batch(trace, i, built.controller.events)
         if bar is not None:
             el = time.perf_counter() - t_wall
             bar.n = round(t, 3)
@@ -109,11 +125,13 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
             else:
                 recorder.write_ticks(trace, events=list(trace.events))
                 recorder.finish(trace, interrupted=trace.interrupted, error=trace.error)
+        if stream is not None:  # after the MCAP is complete; waits at most its flush timeout
+            live_error = stream.close(trace)
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t_wall
     m = metrics_mod.compute(trace, built.soft_limits)
-    return RunResult(label, sc, trace, m, path, wall, abrupt)
+    return RunResult(label, sc, trace, m, path, wall, abrupt, live_error)
 
 
 def summary_line(r: RunResult) -> str:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import re
 import sys
 import uuid
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -37,14 +38,26 @@ import numpy as np
 
 from hqp_bench.trace import Trace
 
-__all__ = ["build_recording", "view_main", "entity_label", "VIEW_HZ"]
+__all__ = ["build_recording", "view_main", "entity_label", "blueprint", "run_info", "RunInfo",
+           "RunLogger", "VIEW_HZ", "PANDA_TORQUE_RATE_LIMIT"]
 
-VIEW_HZ = 60.0  # rate of the 3D poses
+VIEW_HZ = 60.0  # rate of the 3D poses in `hqp-bench view`
 TIMELINE = "sim_time"
+PANDA_TORQUE_RATE_LIMIT = 1000.0  # N m/s per joint: Franka's documented limit on dτ/dt
+RATE_AXIS_MAX = 1.5 * PANDA_TORQUE_RATE_LIMIT  # the rate plot shows the limit and what is under it
 
-_JOINT_COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-                 (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
-_RUN_COLORS = [(70, 130, 220), (230, 120, 40), (60, 170, 90), (200, 60, 160), (120, 120, 120)]
+# One clearly different colour per run on the viewer's dark background, named in view titles.
+RUN_COLORS: list[tuple[tuple[int, int, int], str]] = [
+    ((70, 150, 255), "blue"), ((255, 140, 20), "orange"), ((60, 200, 90), "green"),
+    ((235, 80, 200), "magenta"), ((230, 220, 60), "yellow")]
+
+# Per-run diagnostics (entity under the run's path -> view title); a view only with data.
+SIGNALS: dict[str, str] = {
+    "manipulability": "Manipulability (Yoshikawa)",
+    "obstacle_distance": "Min. obstacle distance [m]",
+    "ee_error": "EE position error [m]",
+    "controller_time": "Controller time per tick [ms]",
+}
 
 
 def entity_label(label: str) -> str:
@@ -53,27 +66,15 @@ def entity_label(label: str) -> str:
     return out or "run"
 
 
-def _shade(rgb: tuple[int, int, int], k: int, n: int) -> list[int]:
-    """Colour of series ``rgb`` for run k of n: run 0 as is, later runs lighter/darker."""
-    if n <= 1 or k == 0:
-        return [*rgb, 255]
-    f = [0.55, 1.45, 0.35, 1.7][(k - 1) % 4]
-    if f < 1:
-        c = [int(v * f) for v in rgb]
-    else:
-        c = [int(v + (255 - v) * (f - 1)) for v in rgb]
-    return [*c, 255]
-
-
 # --------------------------------------------------------------------------- model geometry
-def _resolve_model(trace: Trace, model_path: str | Path | None) -> Path:
+def _resolve_model(meta: dict, model_path: str | Path | None) -> Path:
     from hqp_bench.robot import DEFAULT_MODEL
 
     if model_path is not None:
         return Path(model_path)
-    mp = trace.meta.get("model_path") if isinstance(trace.meta, dict) else None
+    mp = meta.get("model_path") if isinstance(meta, dict) else None
     if not mp:
-        model = _scenario(trace.meta).get("model")
+        model = _scenario(meta).get("model")
         if isinstance(model, str) and (DEFAULT_MODEL.parent / f"{model}.xml").is_file():
             return DEFAULT_MODEL.parent / f"{model}.xml"
         return DEFAULT_MODEL
@@ -190,13 +191,14 @@ class _ArmGeometry:
         return {kind: {k: np.asarray(v, dtype=float) for k, v in fields.items()}
                 for kind, fields in specs.items() if fields["quaternions"]}
 
-    def geom_archetypes(self, geoms: Sequence[int], world: bool,
-                        color: list[int]) -> list[tuple[str, Any]]:
+    def geom_archetypes(self, geoms: Sequence[int], world: bool, color: list[int],
+                        fill: str = "solid") -> list[tuple[str, Any]]:
+        """Rerun archetypes of ``geoms``; ``fill``: a FillMode name (``solid``, or
+        ``densewireframe`` for a ghost)."""
         import rerun as rr
 
         cls = {"capsules": rr.Capsules3D, "cylinders": rr.Cylinders3D,
                "ellipsoids": rr.Ellipsoids3D, "boxes": rr.Boxes3D}
-        fill = rr.components.FillMode.Solid
         return [(kind, cls[kind](**fields, colors=[color], fill_mode=fill))
                 for kind, fields in self.geom_specs(geoms, world).items()]
 
@@ -237,8 +239,8 @@ def _meta_obstacles(meta: dict, color: list[int],
     import rerun as rr
 
     items = meta.get("obstacles") if isinstance(meta, dict) else None
-    if not isinstance(items, list):
-        items = _scenario(meta).get("obstacles")
+    if not isinstance(items, list) or not any(isinstance(ob, dict) for ob in items):
+        items = _scenario(meta).get("obstacles")  # (a run's meta lists only their names)
     if not isinstance(items, list):
         return []
     out = []
@@ -358,12 +360,142 @@ def _soft_limits(meta: dict, joint_names: Sequence[str]) -> tuple[np.ndarray, np
     return None
 
 
+# --------------------------------------------------------------------------- runs and the blueprint
+@dataclass
+class RunInfo:
+    """What the blueprint needs to know of one run: label, position among the runs shown (its
+    colour; run 0 is the solid arm, later runs are ghosts), joints, the tasks and diagnostics
+    that have data (views without data for any run shown are left out)."""
+
+    label: str
+    index: int
+    n_joints: int
+    tasks: list[str] = field(default_factory=list)  # task names with data
+    signals: list[str] = field(default_factory=list)  # keys of SIGNALS with data
+
+    @property
+    def base(self) -> str:
+        return f"runs/{entity_label(self.label)}"
+
+    @property
+    def rgb(self) -> tuple[int, int, int]:
+        return RUN_COLORS[self.index % len(RUN_COLORS)][0]
+
+    @property
+    def color_name(self) -> str:
+        return RUN_COLORS[self.index % len(RUN_COLORS)][1]
+
+
+def run_info(label: str, index: int, trace: Trace) -> RunInfo:
+    """The :class:`RunInfo` of a finished run: tasks and diagnostics with at least one value."""
+    N = trace.n_ticks
+    tasks = [name for j, name in enumerate(trace.task_names)
+             if np.isfinite(trace.beta[:N, j]).any() or np.isfinite(trace.task_error[:N, j]).any()]
+    data = {"manipulability": trace.manipulability[:N],
+            "obstacle_distance": trace.min_obstacle_distance[:N],
+            "ee_error": np.linalg.norm(trace.ee_pos[:N] - trace.ee_target[:N], axis=1),
+            "controller_time": trace.solve_time[:N]}
+    signals = [k for k in SIGNALS if np.isfinite(data[k]).any()]
+    return RunInfo(label, index, trace.q.shape[1], tasks, signals)
+
+
+def _title(base: str, infos: Sequence[RunInfo]) -> str:
+    """A view title with the run colour key (the plots' legends are hidden: they covered data)."""
+    if len(infos) < 2:
+        return f"{base}  —  {infos[0].label}" if infos else base
+    return f"{base}  —  " + "  ·  ".join(f"{i.color_name}: {i.label}" for i in infos)
+
+
+def blueprint(infos: Sequence[RunInfo]):
+    """The layout of ``hqp-bench view`` and of the live stream (one function for both).
+
+    Left: the 3-D arm(s) over one events table per run. Right, in tabs: **Torque continuity**
+    (first: per run the largest |Δτ| over the joints per tick, and the torque rate against the
+    Panda's 1,000 N m/s limit, with ▶/◀ markers at transition starts/ends), τ and Δτ per joint
+    (runs overlaid), tasks (β, error), joints with limits, diagnostics with data. Every series
+    has its run's colour; legends are off and each title names the colours.
+    """
+    import rerun.blueprint as rrb
+
+    infos = list(infos)
+    nolegend = rrb.PlotLegend(visible=False)
+
+    def ts(name: str, rels: Sequence[str], runs: Sequence[RunInfo] | None = None,
+           **kw: Any) -> Any:
+        runs = infos if runs is None else runs
+        return rrb.TimeSeriesView(name=_title(name, runs), origin="/", plot_legend=nolegend,
+                                  contents=[f"+ {i.base}/{rel}" for i in runs for rel in rels],
+                                  **kw)
+
+    continuity = rrb.Vertical(
+        ts("Largest |Δτ| over the joints, per tick [N m]   (▶ transition start, ◀ end)",
+           ["continuity/max_abs_dtau", "continuity/transition_start",
+            "continuity/transition_end"]),
+        ts(f"Torque rate, largest over the joints [N m/s]   (grey: Panda limit "
+           f"{PANDA_TORQUE_RATE_LIMIT:,.0f} N m/s; steps above the limit leave the plot)",
+           ["continuity/torque_rate", "continuity/torque_rate_limit",
+            "continuity/rate_transition_start", "continuity/rate_transition_end"],
+           axis_y=rrb.ScalarAxis(range=(0.0, RATE_AXIS_MAX))),
+        name="Torque continuity",
+    )
+    nj = max((i.n_joints for i in infos), default=0)
+    per_joint = lambda what, unit, rel: rrb.Grid(  # noqa: E731
+        *[ts(f"{what} joint{j + 1} [{unit}]", [f"{rel}/joint{j + 1}"]) for j in range(nj)],
+        grid_columns=2, name=f"{what} per joint")
+    tasks: list[str] = []
+    for inf in infos:
+        tasks += [t for t in inf.tasks if t not in tasks]
+    task_views = []
+    for task in tasks:
+        runs = [i for i in infos if task in i.tasks]
+        te = entity_label(task)
+        task_views += [ts(f"β {task}", [f"activation/{te}"], runs),
+                       ts(f"task error {task}", [f"task_error/{te}"], runs)]
+    tabs = [continuity, per_joint("τ", "N m", "torque"), per_joint("Δτ", "N m", "torque_change")]
+    if task_views:
+        tabs.append(rrb.Vertical(rrb.Grid(*task_views, grid_columns=2),
+                                 ts("In transition (1 while a stack transition runs)",
+                                    ["in_transition"]),
+                                 row_shares=[6, 1], name="Tasks"))
+    if nj:
+        tabs.append(rrb.Grid(*[ts(f"q{j + 1} [rad]   (grey: hard limits, amber: soft)",
+                                  [f"joints/q{j + 1}/**"]) for j in range(nj)],
+                             grid_columns=2, name="Joints"))
+    diag = [ts(title, [key], [i for i in infos if key in i.signals])
+            for key, title in SIGNALS.items() if any(key in i.signals for i in infos)]
+    if diag:
+        tabs.append(rrb.Vertical(*diag, name="Diagnostics"))
+    ghosts = [i.label for i in infos[1:]]
+    space_name = "Arm" if not infos else (
+        f"Arm — {infos[0].label} ({infos[0].color_name}, solid)" + "".join(
+            f" · {i.label} ({i.color_name} ghost)" for i in infos[1:])) if ghosts else \
+        f"Arm — {infos[0].label}"
+    space = rrb.Spatial3DView(name=space_name, origin="/",
+                              contents=[f"+ {i.base}/{rel}" for i in infos
+                                        for rel in ("arm/**", "obstacles/**", "ee_path",
+                                                    "ee_target_path", "ee_target/**",
+                                                    "ee_frame/**")])
+    from rerun.blueprint.encodings import TextLogColumn
+
+    columns = rrb.TextLogColumns(text_log_columns=[  # the run is in the title, not a column
+        TextLogColumn("entitypath", visible=False), TextLogColumn("loglevel"),
+        TextLogColumn("body")])
+    events = [rrb.TextLogView(name=f"Events — {i.label}", origin="/", columns=columns,
+                              contents=[f"+ {i.base}/events"]) for i in infos]
+    left = rrb.Vertical(space, *events, row_shares=[3] + [1] * len(events))
+    return rrb.Blueprint(
+        rrb.Horizontal(left, rrb.Tabs(*tabs, active_tab=0), column_shares=[2, 3]),
+        collapse_panels=True,
+    )
+
+
 # --------------------------------------------------------------------------- logging
-def _transition_flag(trace: Trace) -> np.ndarray:
-    t = trace.t[: trace.n_ticks]
+def transition_flag(t: np.ndarray, events: Sequence[Any]) -> np.ndarray:
+    """1 at the times of ``t`` inside a stack transition (transition_start .. transition_end
+    of ``events``; a transition without its end yet runs to the end of ``t``), else 0."""
     flag = np.zeros(len(t))
     start = None
-    for ev in trace.events:
+    for ev in events:
         if ev.kind == "transition_start":
             start = ev.t if start is None else start
         elif ev.kind == "transition_end" and start is not None:
@@ -374,235 +506,329 @@ def _transition_flag(trace: Trace) -> np.ndarray:
     return flag
 
 
-class _Logger:
-    def __init__(self, rec) -> None:
+def _block_peaks(idx: np.ndarray, values: np.ndarray, every: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``idx`` (ascending tick indexes) of ``values`` (n, k) reduced to one row per block
+    of ``every`` ticks (blocks aligned at tick multiples of ``every``): per column the value
+    of largest magnitude in the block, at the block's first tick. Spikes survive decimation."""
+    if every <= 1 or len(idx) == 0:
+        return idx, values
+    blk = idx // every
+    starts = np.flatnonzero(np.r_[True, blk[1:] != blk[:-1]])
+    hi = np.maximum.reduceat(values, starts, axis=0)
+    lo = np.minimum.reduceat(values, starts, axis=0)
+    return idx[starts], np.where(hi >= -lo, hi, lo)
+
+
+class RunLogger:
+    """Logs one run into a Rerun recording: static parts once (:meth:`start`), per-tick rows
+    batch by batch (:meth:`rows`), events as they come (:meth:`events`), paths at the end
+    (:meth:`finish`).
+
+    ``hqp-bench view`` logs a finished run in one batch with every plot row
+    (``plot_every=1``) and the arm at :data:`VIEW_HZ`; the live stream (:mod:`hqp_bench.live`)
+    logs each batch of a running trace with every ``plot_every``-th row (the continuity series
+    and Δτ keep each block's largest value, so no torque step is lost) and every
+    ``arm_every``-th arm pose. Rows must come in order, each batch after the previous one.
+    """
+
+    def __init__(self, rec, info: RunInfo, *, model_path: str | Path | None = None,
+                 plot_every: int = 1, arm_every: int | None = None,
+                 marker_level: float | None = None) -> None:
         import rerun as rr
 
-        self.rr = rr
-        self.rec = rec
+        self.rr, self.rec, self.info = rr, rec, info
+        self.base = info.base
+        self.model_path = model_path
+        self.plot_every = max(1, int(plot_every))
+        self.arm_every = arm_every
+        self.marker_level = marker_level  # height of the ▶/◀ markers in the |Δτ| plot
         self.entities: list[str] = []
+        self.warnings: list[str] = []
+        self._styled: set[str] = set()
+        self._events_done = 0
+        self._events: list[Any] = []
+        self._peak = 0.0  # largest |Δτ| so far (marker height while live)
+        self._geom: _ArmGeometry | None = None
+        self._qidx: np.ndarray | None = None
+        self._limits: list[tuple[str, float, str, list[int]]] = []
 
-    def series(self, path: str, t: np.ndarray, values: np.ndarray, name: str,
-               color: list[int], width: float = 1.5, drop_nan: bool = True) -> None:
+    # ---------------------------------------------------------------- helpers
+    @property
+    def color(self) -> list[int]:
+        return [*self.info.rgb, 255]
+
+    def _series(self, path: str, t: np.ndarray, values: np.ndarray, name: str,
+                color: list[int], width: float = 1.5, policy: str | None = None) -> None:
+        """A scalar series (NaN rows left out); its style is logged with its first value."""
         rr = self.rr
         values = np.asarray(values, dtype=float)
-        if drop_nan:
-            ok = np.isfinite(values)
-            if not ok.any():
-                return
-            if not ok.all():
-                t, values = t[ok], values[ok]
-        rr.log(path, rr.SeriesLines(names=name, colors=[color], widths=width), static=True,
-               recording=self.rec)
+        ok = np.isfinite(values)
+        if not ok.any():
+            return
+        if not ok.all():
+            t, values = t[ok], values[ok]
+        if path not in self._styled:
+            if self.info.index == 0 and color == self.color:
+                width *= 2  # the first run's lines stay visible under the runs drawn over them
+            kw = {} if policy is None else {"aggregation_policy": policy}
+            rr.log(path, rr.SeriesLines(names=name, colors=[color], widths=width, **kw),
+                   static=True, recording=self.rec)
+            self._styled.add(path)
+            self.entities.append(path)
         rr.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                         columns=rr.Scalars.columns(scalars=values), recording=self.rec)
-        self.entities.append(path)
 
-    def constant(self, path: str, t0: float, t1: float, value: float, name: str,
-                 color: list[int]) -> None:
-        self.series(path, np.array([t0, t1]), np.array([value, value]), name, color, width=1.0)
+    def _points(self, path: str, t: np.ndarray, values: np.ndarray, name: str,
+                marker: str) -> None:
+        rr = self.rr
+        if len(t) == 0:
+            return
+        if path not in self._styled:
+            rr.log(path, rr.SeriesPoints(names=name, colors=[self.color], markers=marker,
+                                         marker_sizes=6.0), static=True, recording=self.rec)
+            self._styled.add(path)
+            self.entities.append(path)
+        rr.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                        columns=rr.Scalars.columns(scalars=values), recording=self.rec)
 
+    # ---------------------------------------------------------------- static parts
+    def start(self, tr: Trace, meta: dict | None = None) -> None:
+        """Model geometry, obstacles, joint limits and frames: everything not per tick.
+        ``meta``: the run's meta (scenario, model, soft limits), default ``tr.meta``."""
+        rr, rec, base, label = self.rr, self.rec, self.base, self.info.label
+        meta = tr.meta if meta is None else meta
+        nj = tr.q.shape[1]
+        jnames = list(tr.joint_names) if len(tr.joint_names) == nj else [
+            f"joint{i + 1}" for i in range(nj)]
+        mpath = _resolve_model(meta, self.model_path)
+        try:
+            self._geom = _ArmGeometry(mpath)
+        except (FileNotFoundError, ValueError) as exc:
+            self.warnings.append(f"run {label!r}: no 3D view and no model limits ({exc})")
+        grey, amber = [150, 150, 150, 255], [230, 160, 20, 255]
+        if self._geom is not None:
+            g = self._geom
+            self._qidx = g.qpos_index(tr.joint_names)
+            if self._qidx is None:
+                self.warnings.append(f"run {label!r}: joints {tr.joint_names} do not match the "
+                                     f"model {mpath}; no 3D arm")
+            else:
+                m = g.model
+                jid = {int(m.jnt_qposadr[j]): j for j in range(m.njnt)}
+                for i, a in enumerate(self._qidx):
+                    j = jid.get(int(a))
+                    if j is not None and m.jnt_limited[j]:
+                        qp = f"{base}/joints/q{i + 1}"
+                        self._limits += [(f"{qp}/hard_min", float(m.jnt_range[j, 0]), "hard limit", grey),
+                                         (f"{qp}/hard_max", float(m.jnt_range[j, 1]), "hard limit", grey)]
+                ghost = self.info.index > 0
+                arm_color = [*self.info.rgb, 90 if ghost else 230]
+                fill = "densewireframe" if ghost else "solid"
+                for b in g.arm_bodies:
+                    bp = f"{base}/arm/{entity_label(g.body_names[b])}"
+                    gs = [k for k in g.arm_geoms if int(g.model.geom_bodyid[k]) == b]
+                    for kind, arch in g.geom_archetypes(gs, world=False, color=arm_color,
+                                                        fill=fill):
+                        rr.log(f"{bp}/geoms/{kind}", arch, static=True, recording=rec)
+                for k in g.obstacle_geoms:
+                    name = g._mj.mj_id2name(g.model, g._mj.mjtObj.mjOBJ_GEOM, k) or f"geom{k}"
+                    for _, arch in g.geom_archetypes([k], world=True, color=[200, 60, 60, 160]):
+                        ep = f"{base}/obstacles/{entity_label(name)}"
+                        rr.log(ep, arch, static=True, recording=rec)
+                        self.entities.append(ep)
+        soft = _soft_limits(meta, jnames)
+        if soft is not None:
+            for i in range(nj):
+                if np.isfinite(soft[0][i]):
+                    qp = f"{base}/joints/q{i + 1}"
+                    self._limits += [(f"{qp}/soft_min", float(soft[0][i]), "soft limit", amber),
+                                     (f"{qp}/soft_max", float(soft[1][i]), "soft limit", amber)]
+        self._limits.append((f"{base}/continuity/torque_rate_limit", PANDA_TORQUE_RATE_LIMIT,
+                             "Panda torque-rate limit [N m/s]", grey))
+        drawn = {e.rsplit("/", 1)[-1] for e in self.entities if e.startswith(f"{base}/obstacles/")}
+        for name, arch in _meta_obstacles(meta, [200, 60, 60, 160], skip=drawn):
+            rr.log(f"{base}/obstacles/{name}", arch, static=True, recording=rec)
+            self.entities.append(f"{base}/obstacles/{name}")
+        green = [40, 200, 40, 255]
+        rr.log(f"{base}/ee_target", rr.TransformAxes3D(axis_length=0.08, show_frame=False),
+               static=True, recording=rec)
+        rr.log(f"{base}/ee_target/point", rr.Points3D([[0.0, 0.0, 0.0]], colors=[green],
+                                                       radii=[0.008]),
+               static=True, recording=rec)
+        rr.log(f"{base}/ee_frame", rr.TransformAxes3D(axis_length=0.05, show_frame=False),
+               static=True, recording=rec)
+        self._jnames = jnames
 
-def _log_run(lg: _Logger, k: int, n_runs: int, label: str, tr: Trace,
-             model_path: str | Path | None) -> dict[str, Any]:
-    rr = lg.rr
-    rec = lg.rec
-    L = entity_label(label)
-    base = f"runs/{L}"
-    N = tr.n_ticks
-    t = np.asarray(tr.t[:N], dtype=float)
-    info: dict[str, Any] = {"base": base, "tasks": [], "joints": [], "warnings": []}
-    if N == 0:
-        info["warnings"].append(f"run {label!r} has no ticks")
-        return info
-    nj = tr.q.shape[1]
-    jl = [f"joint{i + 1}" for i in range(nj)]
-    jname = list(tr.joint_names) if len(tr.joint_names) == nj else jl
-    col = lambda i: _shade(_JOINT_COLORS[i % len(_JOINT_COLORS)], k, n_runs)  # noqa: E731
-    run_color = [*_RUN_COLORS[k % len(_RUN_COLORS)], 255]
+    # ---------------------------------------------------------------- per-tick rows
+    def rows(self, tr: Trace, a: int, b: int, events: Sequence[Any] = (),
+             last: bool = False) -> None:
+        """Log ticks ``a .. b-1`` of ``tr`` (``last``: b is the run's end, its final arm pose
+        is drawn too). ``events`` (all so far) set the in-transition flag of these rows."""
+        if b <= a:
+            return
+        base, label, col, p = self.base, self.info.label, self.color, self.plot_every
+        idx = np.arange(a, b)
+        plain = idx[idx % p == 0] if p > 1 else idx
+        t = np.asarray(tr.t, dtype=float)
+        tp = t[plain]
+        for i in range(tr.q.shape[1]):
+            self._series(f"{base}/torque/joint{i + 1}", tp, tr.tau[plain, i],
+                         f"{label} τ {self._jnames[i]}", col)
+            self._series(f"{base}/joints/q{i + 1}", tp, tr.q[plain, i],
+                         f"{label} q {self._jnames[i]}", col)
+        # Δτ needs the row before a; tick 0 has none.
+        d0 = max(a, 1)
+        if b > d0:
+            didx = np.arange(d0, b)
+            dtau = tr.tau[d0:b] - tr.tau[d0 - 1:b - 1]
+            peak = np.abs(dtau).max(axis=1, initial=0.0)
+            pidx, pk = _block_peaks(didx, peak[:, None], p)
+            self._series(f"{base}/continuity/max_abs_dtau", t[pidx], pk[:, 0],
+                         f"{label} max |Δτ| [N m]", col, width=2.0, policy="max")
+            if tr.dt > 0:
+                self._series(f"{base}/continuity/torque_rate", t[pidx], pk[:, 0] / tr.dt,
+                             f"{label} torque rate [N m/s]", col, width=2.0, policy="max")
+            if np.isfinite(peak).any():
+                self._peak = max(self._peak, float(np.nanmax(peak)))
+            jidx, jd = _block_peaks(didx, dtau, p)
+            for i in range(tr.q.shape[1]):
+                self._series(f"{base}/torque_change/joint{i + 1}", t[jidx], jd[:, i],
+                             f"{label} Δτ {self._jnames[i]}", col, policy="minmax")
+        for j, task in enumerate(tr.task_names):
+            te = entity_label(task)
+            self._series(f"{base}/activation/{te}", tp, tr.beta[plain, j], f"{label} β {task}", col)
+            self._series(f"{base}/task_error/{te}", tp, tr.task_error[plain, j],
+                         f"{label} e {task}", col)
+        self._series(f"{base}/in_transition", tp, transition_flag(tp, events),
+                     f"{label} in transition", col, width=1.0)
+        self._series(f"{base}/manipulability", tp, tr.manipulability[plain],
+                     f"{label} manipulability", col)
+        self._series(f"{base}/obstacle_distance", tp, tr.min_obstacle_distance[plain],
+                     f"{label} min obstacle distance [m]", col)
+        self._series(f"{base}/controller_time", tp, tr.solve_time[plain] * 1e3,
+                     f"{label} controller time [ms]", col, policy="max")
+        self._series(f"{base}/ee_error", tp,
+                     np.linalg.norm(tr.ee_pos[plain] - tr.ee_target[plain], axis=1),
+                     f"{label} EE position error [m]", col)
+        ends = np.array([t[a], t[b - 1]])
+        for path, value, name, c in self._limits:
+            self._series(path, ends, np.array([value, value]), name, c, width=1.0)
+        self._arm_rows(tr, a, b, last)
 
-    tau = tr.tau[:N]
-    dtau = np.diff(tau, axis=0)
-    for i in range(nj):
-        lg.series(f"{base}/torque/{jl[i]}", t, tau[:, i], f"{label} τ {jname[i]}", col(i))
-        if N > 1:
-            lg.series(f"{base}/torque_change/{jl[i]}", t[1:], dtau[:, i],
-                      f"{label} Δτ {jname[i]}", col(i))
-    for j, task in enumerate(tr.task_names):
-        te = entity_label(task)
-        c = _shade(_JOINT_COLORS[(j + 3) % len(_JOINT_COLORS)], k, n_runs)
-        lg.series(f"{base}/activation/{te}", t, tr.beta[:N, j], f"{label} β {task}", c)
-        lg.series(f"{base}/task_error/{te}", t, tr.task_error[:N, j], f"{label} e {task}", c)
-        info["tasks"].append(te)
-    lg.series(f"{base}/in_transition", t, _transition_flag(tr), f"{label} in transition",
-              run_color, width=1.0)
+    def _arm_steps(self, tr: Trace) -> int:
+        if self.arm_every is not None:
+            return max(1, int(self.arm_every))
+        return max(1, int(round(1.0 / (VIEW_HZ * tr.dt)))) if tr.dt > 0 else 1
 
-    # joints with limits
-    geom = None
-    mpath = _resolve_model(tr, model_path)
-    try:
-        geom = _ArmGeometry(mpath)
-    except (FileNotFoundError, ValueError) as exc:
-        info["warnings"].append(f"run {label!r}: no 3D view and no model limits ({exc})")
-    hard = None
-    if geom is not None:
-        qidx = geom.qpos_index(tr.joint_names)
-        if qidx is not None:
-            m = geom.model
-            jid = {}
-            for jj in range(m.njnt):
-                jid[int(m.jnt_qposadr[jj])] = jj
-            lo = np.array([m.jnt_range[jid[a], 0] if a in jid and m.jnt_limited[jid[a]] else np.nan
-                           for a in qidx])
-            hi = np.array([m.jnt_range[jid[a], 1] if a in jid and m.jnt_limited[jid[a]] else np.nan
-                           for a in qidx])
-            hard = (lo, hi)
-    soft = _soft_limits(tr.meta, tr.joint_names if len(tr.joint_names) == nj else jl)
-    grey, amber = [90, 90, 90, 255], [230, 160, 20, 255]
-    for i in range(nj):
-        qp = f"{base}/joints/q{i + 1}"
-        lg.series(qp, t, tr.q[:N, i], f"{label} q {jname[i]}", col(i))
-        if hard is not None and np.isfinite(hard[0][i]):
-            lg.constant(f"{qp}/hard_min", t[0], t[-1], hard[0][i], "hard limit", grey)
-            lg.constant(f"{qp}/hard_max", t[0], t[-1], hard[1][i], "hard limit", grey)
-        if soft is not None and np.isfinite(soft[0][i]):
-            lg.constant(f"{qp}/soft_min", t[0], t[-1], soft[0][i], "soft limit", amber)
-            lg.constant(f"{qp}/soft_max", t[0], t[-1], soft[1][i], "soft limit", amber)
-        info["joints"].append(f"q{i + 1}")
-
-    lg.series(f"{base}/manipulability", t, tr.manipulability[:N], f"{label} manipulability",
-              run_color)
-    lg.series(f"{base}/obstacle_distance", t, tr.min_obstacle_distance[:N],
-              f"{label} min obstacle distance [m]", run_color)
-    lg.series(f"{base}/controller_time", t, tr.solve_time[:N] * 1e3,
-              f"{label} controller time [ms]", run_color)
-    ee_err = np.linalg.norm(tr.ee_pos[:N] - tr.ee_target[:N], axis=1)
-    lg.series(f"{base}/ee_error", t, ee_err, f"{label} EE position error [m]", run_color)
-
-    # events
-    if tr.events:
-        ev_t = np.array([e.t for e in tr.events], dtype=float)
-        text = [f"{e.kind}: {e.detail}" if e.detail else e.kind for e in tr.events]
-        level = ["WARN" if e.kind in ("fallback", "saturation") else "INFO" for e in tr.events]
-        rr.send_columns(f"{base}/events", indexes=[rr.TimeColumn(TIMELINE, duration=ev_t)],
-                        columns=rr.TextLog.columns(text=text, level=level), recording=rec)
-        lg.entities.append(f"{base}/events")
-
-    # 3D
-    step = max(1, int(round(1.0 / (VIEW_HZ * tr.dt)))) if tr.dt > 0 else 1
-    idx = np.arange(0, N, step)
-    if idx[-1] != N - 1:
-        idx = np.append(idx, N - 1)
-    t3 = t[idx]
-    if geom is not None:
-        qidx = geom.qpos_index(tr.joint_names)
-        if qidx is None:
-            info["warnings"].append(f"run {label!r}: joints {tr.joint_names} do not match the "
-                                    f"model {mpath}; no 3D arm")
-        else:
-            q = np.nan_to_num(tr.q[idx])
-            pos, quat = geom.poses(q, qidx)
-            arm_color = [*_RUN_COLORS[k % len(_RUN_COLORS)], 200]
-            for bi, b in enumerate(geom.arm_bodies):
-                bp = f"{base}/arm/{entity_label(geom.body_names[b])}"
+    def _arm_rows(self, tr: Trace, a: int, b: int, last: bool) -> None:
+        rr, rec, base = self.rr, self.rec, self.base
+        step = self._arm_steps(tr)
+        idx = np.arange(a + (-a) % step, b, step)
+        if last and (len(idx) == 0 or idx[-1] != b - 1):
+            idx = np.append(idx, b - 1)
+        if len(idx) == 0:
+            return
+        t3 = np.asarray(tr.t[idx], dtype=float)
+        g = self._geom
+        if g is not None and self._qidx is not None:
+            pos, quat = g.poses(np.nan_to_num(tr.q[idx]), self._qidx)
+            for bi, body in enumerate(g.arm_bodies):
+                bp = f"{base}/arm/{entity_label(g.body_names[body])}"
                 rr.send_columns(bp, indexes=[rr.TimeColumn(TIMELINE, duration=t3)],
                                 columns=rr.Transform3D.columns(translation=pos[:, bi],
                                                                quaternion=quat[:, bi]),
                                 recording=rec)
-                lg.entities.append(bp)
-                gs = [g for g in geom.arm_geoms if int(geom.model.geom_bodyid[g]) == b]
-                for kind, arch in geom.geom_archetypes(gs, world=False, color=arm_color):
-                    rr.log(f"{bp}/geoms/{kind}", arch, static=True, recording=rec)
-            obst_color = [200, 60, 60, 160]
-            for g in geom.obstacle_geoms:
-                name = geom._mj.mj_id2name(geom.model, geom._mj.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-                for _, arch in geom.geom_archetypes([g], world=True, color=obst_color):
-                    rr.log(f"{base}/obstacles/{entity_label(name)}", arch, static=True,
-                           recording=rec)
-                    lg.entities.append(f"{base}/obstacles/{entity_label(name)}")
-    drawn = {k.rsplit("/", 1)[-1] for k in lg.entities if k.startswith(f"{base}/obstacles/")}
-    for name, arch in _meta_obstacles(tr.meta, [200, 60, 60, 160], skip=drawn):
-        rr.log(f"{base}/obstacles/{name}", arch, static=True, recording=rec)
-        lg.entities.append(f"{base}/obstacles/{name}")
+                if bp not in self._styled:
+                    self._styled.add(bp)
+                    self.entities.append(bp)
+        for path, pos, quat in ((f"{base}/ee_target", tr.ee_target[idx],
+                                 getattr(tr, "ee_target_quat", None)),
+                                (f"{base}/ee_frame", tr.ee_pos[idx], tr.ee_quat)):
+            ok = np.isfinite(pos).all(1)
+            if not ok.any():
+                continue
+            q = np.tile([1.0, 0.0, 0.0, 0.0], (len(idx), 1)) if quat is None else quat[idx].copy()
+            q[~np.isfinite(q).all(1)] = [1.0, 0.0, 0.0, 0.0]  # no recorded orientation
+            rr.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t3[ok])],
+                            columns=rr.Transform3D.columns(translation=pos[ok],
+                                                           quaternion=q[ok][:, [1, 2, 3, 0]]),
+                            recording=rec)
+            if path not in self._styled:
+                self._styled.add(path)
+                self.entities.append(path)
 
-    ee = tr.ee_pos[idx]
-    ok = np.isfinite(ee).all(1)
-    if ok.sum() >= 2:
-        rr.log(f"{base}/ee_path", rr.LineStrips3D([ee[ok]], colors=[run_color], radii=0.002),
-               static=True, recording=rec)
-    tg = tr.ee_target[idx]
-    okt = np.isfinite(tg).all(1)
-    if okt.sum() >= 2:
-        rr.log(f"{base}/ee_target_path",
-               rr.LineStrips3D([tg[okt]], colors=[[40, 200, 40, 255]], radii=0.0015),
-               static=True, recording=rec)
-    if okt.any():
-        rr.log(f"{base}/ee_target", rr.Points3D.from_fields(colors=[[40, 200, 40, 255]],
-                                                            radii=[0.012]),
-               static=True, recording=rec)
-        rr.send_columns(f"{base}/ee_target", indexes=[rr.TimeColumn(TIMELINE, duration=t3[okt])],
-                        columns=rr.Points3D.columns(positions=tg[okt]), recording=rec)
-        lg.entities.append(f"{base}/ee_target")
-    return info
+    # ---------------------------------------------------------------- events, paths
+    def events(self, events: Sequence[Any]) -> None:
+        """Log the events not logged yet (``events`` is the run's list so far): the events
+        table, and ▶/◀ markers in the continuity plots at transition starts and ends."""
+        rr, rec, base, label = self.rr, self.rec, self.base, self.info.label
+        new = list(events[self._events_done:])
+        if not new:
+            return
+        self._events_done += len(new)
+        ev_t = np.array([e.t for e in new], dtype=float)
+        text = [f"{e.kind}: {e.detail}" if e.detail else e.kind for e in new]
+        level = ["WARN" if e.kind in ("fallback", "saturation") else "INFO" for e in new]
+        rr.send_columns(f"{base}/events", indexes=[rr.TimeColumn(TIMELINE, duration=ev_t)],
+                        columns=rr.TextLog.columns(text=text, level=level), recording=rec)
+        if f"{base}/events" not in self._styled:
+            self._styled.add(f"{base}/events")
+            self.entities.append(f"{base}/events")
+        if self.marker_level is not None:
+            h_dtau = self.marker_level
+        else:  # live: the largest step so far
+            h_dtau = self._peak if self._peak > 0 else 0.5 * PANDA_TORQUE_RATE_LIMIT * 1e-3
+        h_rate = 0.82 * RATE_AXIS_MAX  # between the limit and the top of the rate plot's axis
+        lift = 1.04 + 0.05 * self.info.index  # runs' markers one over the other, not on top
+        for kind, marker, what in (("transition_start", "right", "transition start"),
+                                   ("transition_end", "left", "transition end")):
+            ts = np.array([e.t for e in new if e.kind == kind], dtype=float)
+            self._points(f"{base}/continuity/{kind}", ts, np.full(len(ts), h_dtau * lift),
+                         f"{label} {what}", marker)
+            self._points(f"{base}/continuity/rate_{kind}", ts, np.full(len(ts), h_rate * lift),
+                         f"{label} {what}", marker)
+
+    def finish(self, tr: Trace) -> None:
+        """The EE and target paths of the whole run (static line strips)."""
+        rr, rec, base = self.rr, self.rec, self.base
+        N = tr.n_ticks
+        if N == 0:
+            return
+        step = max(1, int(round(1.0 / (VIEW_HZ * tr.dt)))) if tr.dt > 0 else 1
+        idx = np.append(np.arange(0, N, step), N - 1)
+        for path, arr, color, radius in ((f"{base}/ee_path", tr.ee_pos, self.color, 0.002),
+                                         (f"{base}/ee_target_path", tr.ee_target,
+                                          [40, 200, 40, 255], 0.0015)):
+            pts = arr[idx]
+            pts = pts[np.isfinite(pts).all(1)]
+            if len(pts) >= 2:
+                rr.log(path, rr.LineStrips3D([pts], colors=[color], radii=radius), static=True,
+                       recording=rec)
 
 
-def _blueprint(infos: list[dict[str, Any]]):
-    import rerun.blueprint as rrb
-
-    bases = [inf["base"] for inf in infos]
-
-    def ts(name: str, rel: str) -> Any:
-        return rrb.TimeSeriesView(name=name, origin="/",
-                                  contents=[f"+ {b}/{rel}" for b in bases])
-
-    joints = sorted({j for inf in infos for j in inf["joints"]},
-                    key=lambda s: int(s[1:]) if s[1:].isdigit() else 0)
-    control = rrb.Vertical(
-        ts("Torque τ [N m]", "torque/**"),
-        ts("Torque change Δτ per tick [N m]", "torque_change/**"),
-        ts("Activation β", "activation/**"),
-        ts("Task error", "task_error/**"),
-        ts("In transition", "in_transition"),
-        row_shares=[3, 3, 2, 2, 1],
-        name="Control",
-    )
-    joint_views = [rrb.TimeSeriesView(name=f"{j} [rad]", origin="/",
-                                      contents=[f"+ {b}/joints/{j}/**" for b in bases])
-                   for j in joints]
-    jgrid = rrb.Grid(*joint_views, grid_columns=2, name="Joints") if joint_views else None
-    diag = rrb.Vertical(
-        ts("Manipulability", "manipulability"),
-        ts("Min. obstacle distance [m]", "obstacle_distance"),
-        ts("EE position error [m]", "ee_error"),
-        ts("Controller time [ms]", "controller_time"),
-        name="Diagnostics",
-    )
-    tabs = [control] + ([jgrid] if jgrid is not None else []) + [diag]
-    space = rrb.Spatial3DView(name="Arm", origin="/",
-                              contents=[f"+ {b}/{rel}" for b in bases
-                                        for rel in ("arm/**", "obstacles/**", "ee_path",
-                                                    "ee_target_path", "ee_target")])
-    events = rrb.TextLogView(name="Events", origin="/",
-                             contents=[f"+ {b}/events" for b in bases])
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(space, events, row_shares=[3, 1]),
-            rrb.Tabs(*tabs),
-            column_shares=[2, 3],
-        ),
-        collapse_panels=False,
-    )
+def _marker_level(runs: Sequence[tuple[str, Trace]]) -> float:
+    """Height of the transition markers in the |Δτ| plot: just above the largest |Δτ| of all
+    runs shown, so they sit over the data, never on it."""
+    peak = 0.0
+    for _, tr in runs:
+        N = tr.n_ticks
+        if N > 1:
+            d = np.abs(np.diff(tr.tau[:N], axis=0))
+            if np.isfinite(d).any():
+                peak = max(peak, float(np.nanmax(d)))
+    return peak if peak > 0 else 0.5 * PANDA_TORQUE_RATE_LIMIT * 1e-3
 
 
 def build_recording(runs: list[tuple[str, Trace]], save: str | Path | None,
                     model_path: str | Path | None = None, *, spawn: bool = True) -> dict[str, Any]:
-    """Log ``runs`` (label, trace) into one Rerun recording with a blueprint.
+    """Log ``runs`` (label, trace) into one Rerun recording with :func:`blueprint`.
 
     ``save``: write an ``.rrd`` there (headless); otherwise spawn a viewer (``spawn=True``) and
     stream to it. ``model_path`` overrides each run's ``meta["model_path"]`` (default
     ``models/panda.xml``) for the 3D view and the joint limits; a model that does not load
     only drops those (a warning in the result). Returns a dict with ``entities`` (paths
-    logged), ``warnings``, ``path`` (the .rrd or None) and ``recording`` (the stream).
+    logged), ``warnings``, ``path`` (the .rrd or None), ``recording`` (the stream) and
+    ``infos`` (the :class:`RunInfo` of each run).
     """
     import rerun as rr
 
@@ -612,24 +838,33 @@ def build_recording(runs: list[tuple[str, Trace]], save: str | Path | None,
     if len(set(labels)) != len(labels):
         raise ValueError(f"build_recording: run labels are not unique as entity paths: {labels}")
     rec = rr.RecordingStream("hqp-bench", recording_id=uuid.uuid4())
-    infos_stub = [{"base": f"runs/{lbl}", "joints": [f"q{i + 1}" for i in range(tr.q.shape[1])],
-                   "tasks": []} for lbl, (_, tr) in zip(labels, runs)]
-    bp = _blueprint(infos_stub)
+    infos = [run_info(lbl, k, tr) for k, (lbl, tr) in enumerate(runs)]
+    bp = blueprint(infos)
     if save is not None:
         save = Path(save)
         save.parent.mkdir(parents=True, exist_ok=True)
         rec.save(str(save), default_blueprint=bp)
     elif spawn:
         rec.spawn(default_blueprint=bp)
-    lg = _Logger(rec)
+    level = _marker_level(runs)
+    entities: list[str] = []
     warnings: list[str] = []
-    for k, (label, tr) in enumerate(runs):
-        info = _log_run(lg, k, len(runs), label, tr, model_path)
-        warnings.extend(info["warnings"])
+    for info, (label, tr) in zip(infos, runs):
+        if tr.n_ticks == 0:
+            warnings.append(f"run {label!r} has no ticks")
+            continue
+        lg = RunLogger(rec, info, model_path=model_path, marker_level=level)
+        lg.start(tr)
+        lg.rows(tr, 0, tr.n_ticks, events=tr.events, last=True)
+        lg.events(tr.events)
+        lg.finish(tr)
+        entities += lg.entities
+        warnings += lg.warnings
     rec.flush()
     if save is not None:
         rec.disconnect()  # closes the file sink: the .rrd footer is written now
-    return {"entities": lg.entities, "warnings": warnings, "path": save, "recording": rec}
+    return {"entities": entities, "warnings": warnings, "path": save, "recording": rec,
+            "infos": infos}
 
 
 def _unique_labels(paths: Sequence[Path]) -> list[str]:
