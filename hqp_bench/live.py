@@ -39,7 +39,7 @@ def grpc_url(addr: str) -> str:
     a = addr.strip()
     if re.fullmatch(r"rerun(\+https?)?://[^/\s]+/proxy", a):
         return a
-    m = re.fullmatch(r"(?:([A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:]+\]))?:?(\d{1,5})", a)
+    m = re.fullmatch(r"(?:([A-Za-z0-9_.\-]+|\[[0-9A-Fa-f:]+\])?:)?(\d{1,5})", a)
     if m and 0 < int(m.group(2)) < 65536:
         return f"rerun+http://{m.group(1) or '127.0.0.1'}:{m.group(2)}/proxy"
     raise ValueError(f"--connect {addr}: not a viewer address (host:port, :port, port or "

@@ -44,6 +44,7 @@ __all__ = ["build_recording", "view_main", "entity_label", "blueprint", "run_inf
 VIEW_HZ = 60.0  # rate of the 3D poses in `hqp-bench view`
 TIMELINE = "sim_time"
 PANDA_TORQUE_RATE_LIMIT = 1000.0  # N m/s per joint: Franka's documented limit on dτ/dt
+MARKED_EVENTS = ("transition_start", "transition_end", "task_inserted", "task_removed")
 RATE_AXIS_MAX = 1.5 * PANDA_TORQUE_RATE_LIMIT  # the rate plot shows the limit and what is under it
 
 # One clearly different colour per run on the viewer's dark background, named in view titles.
@@ -399,9 +400,10 @@ def run_info(label: str, index: int, trace: Trace) -> RunInfo:
     return RunInfo(label, index, trace.q.shape[1], tasks, signals)
 
 
-def _title(base: str, infos: Sequence[RunInfo]) -> str:
-    """A view title with the run colour key (the plots' legends are hidden: they covered data)."""
-    if len(infos) < 2:
+def _title(base: str, infos: Sequence[RunInfo], n_runs: int) -> str:
+    """A view title with the colour key of its runs (the plots' legends are hidden: they
+    covered data); with one run shown in all, just its label."""
+    if n_runs < 2:
         return f"{base}  —  {infos[0].label}" if infos else base
     return f"{base}  —  " + "  ·  ".join(f"{i.color_name}: {i.label}" for i in infos)
 
@@ -423,18 +425,18 @@ def blueprint(infos: Sequence[RunInfo]):
     def ts(name: str, rels: Sequence[str], runs: Sequence[RunInfo] | None = None,
            **kw: Any) -> Any:
         runs = infos if runs is None else runs
-        return rrb.TimeSeriesView(name=_title(name, runs), origin="/", plot_legend=nolegend,
+        return rrb.TimeSeriesView(name=_title(name, runs, len(infos)), origin="/", plot_legend=nolegend,
                                   contents=[f"+ {i.base}/{rel}" for i in runs for rel in rels],
                                   **kw)
 
     continuity = rrb.Vertical(
-        ts("Largest |Δτ| over the joints, per tick [N m]   (▶ transition start, ◀ end)",
-           ["continuity/max_abs_dtau", "continuity/transition_start",
-            "continuity/transition_end"]),
+        ts("Largest |Δτ| over the joints, per tick [N m]   (▶ ◀ transition start, end; "
+           "▲ ▼ task inserted, removed)",
+           ["continuity/max_abs_dtau"] + [f"continuity/{k}" for k in MARKED_EVENTS]),
         ts(f"Torque rate, largest over the joints [N m/s]   (grey: Panda limit "
            f"{PANDA_TORQUE_RATE_LIMIT:,.0f} N m/s; steps above the limit leave the plot)",
-           ["continuity/torque_rate", "continuity/torque_rate_limit",
-            "continuity/rate_transition_start", "continuity/rate_transition_end"],
+           ["continuity/torque_rate", "continuity/torque_rate_limit"]
+           + [f"continuity/rate_{k}" for k in MARKED_EVENTS],
            axis_y=rrb.ScalarAxis(range=(0.0, RATE_AXIS_MAX))),
         name="Torque continuity",
     )
@@ -470,7 +472,10 @@ def blueprint(infos: Sequence[RunInfo]):
         f"Arm — {infos[0].label} ({infos[0].color_name}, solid)" + "".join(
             f" · {i.label} ({i.color_name} ghost)" for i in infos[1:])) if ghosts else \
         f"Arm — {infos[0].label}"
-    space = rrb.Spatial3DView(name=space_name, origin="/",
+    # The whole arm and its workspace in sight, seen from the front-right and a little above.
+    eye = rrb.EyeControls3D(kind="orbital", position=[1.25, -0.85, 0.95],
+                            look_target=[0.25, 0.12, 0.42], eye_up=[0.0, 0.0, 1.0])
+    space = rrb.Spatial3DView(name=space_name, origin="/", eye_controls=eye,
                               contents=[f"+ {i.base}/{rel}" for i in infos
                                         for rel in ("arm/**", "obstacles/**", "ee_path",
                                                     "ee_target_path", "ee_target/**",
@@ -551,6 +556,7 @@ class RunLogger:
         self._geom: _ArmGeometry | None = None
         self._qidx: np.ndarray | None = None
         self._limits: list[tuple[str, float, str, list[int]]] = []
+        self._arm_done = -1  # last tick whose arm pose was logged
 
     # ---------------------------------------------------------------- helpers
     @property
@@ -665,6 +671,8 @@ class RunLogger:
         """Log ticks ``a .. b-1`` of ``tr`` (``last``: b is the run's end, its final arm pose
         is drawn too). ``events`` (all so far) set the in-transition flag of these rows."""
         if b <= a:
+            if last and b > 0:
+                self._arm_rows(tr, b, b, last)
             return
         base, label, col, p = self.base, self.info.label, self.color, self.plot_every
         idx = np.arange(a, b)
@@ -724,10 +732,11 @@ class RunLogger:
         rr, rec, base = self.rr, self.rec, self.base
         step = self._arm_steps(tr)
         idx = np.arange(a + (-a) % step, b, step)
-        if last and (len(idx) == 0 or idx[-1] != b - 1):
-            idx = np.append(idx, b - 1)
+        if last and b - 1 != (idx[-1] if len(idx) else self._arm_done):
+            idx = np.append(idx, b - 1)  # the run's final pose
         if len(idx) == 0:
             return
+        self._arm_done = int(idx[-1])
         t3 = np.asarray(tr.t[idx], dtype=float)
         g = self._geom
         if g is not None and self._qidx is not None:
@@ -781,7 +790,9 @@ class RunLogger:
         h_rate = 0.82 * RATE_AXIS_MAX  # between the limit and the top of the rate plot's axis
         lift = 1.04 + 0.05 * self.info.index  # runs' markers one over the other, not on top
         for kind, marker, what in (("transition_start", "right", "transition start"),
-                                   ("transition_end", "left", "transition end")):
+                                   ("transition_end", "left", "transition end"),
+                                   ("task_inserted", "up", "task inserted"),
+                                   ("task_removed", "down", "task removed")):
             ts = np.array([e.t for e in new if e.kind == kind], dtype=float)
             self._points(f"{base}/continuity/{kind}", ts, np.full(len(ts), h_dtau * lift),
                          f"{label} {what}", marker)
@@ -796,9 +807,9 @@ class RunLogger:
             return
         step = max(1, int(round(1.0 / (VIEW_HZ * tr.dt)))) if tr.dt > 0 else 1
         idx = np.append(np.arange(0, N, step), N - 1)
-        for path, arr, color, radius in ((f"{base}/ee_path", tr.ee_pos, self.color, 0.002),
+        for path, arr, color, radius in ((f"{base}/ee_path", tr.ee_pos, self.color, 0.004),
                                          (f"{base}/ee_target_path", tr.ee_target,
-                                          [40, 200, 40, 255], 0.0015)):
+                                          [40, 200, 40, 255], 0.003)):
             pts = arr[idx]
             pts = pts[np.isfinite(pts).all(1)]
             if len(pts) >= 2:

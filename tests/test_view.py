@@ -109,10 +109,19 @@ def test_two_runs_overlaid_in_one_rrd(reach, tmp_path):
         assert temporal[f"{b}/ee_target"] == n3
         assert static[f"{b}/ee_path"] == 1 and static[f"{b}/ee_target_path"] == 1
     views = _blueprint_views(out)
-    assert {("3D", "Arm"), ("TextLog", "Events"), ("TimeSeries", "Torque τ [N m]"),
-            ("TimeSeries", "Activation β"), ("TimeSeries", "q7 [rad]"),
-            ("TimeSeries", "Controller time [ms]")} <= views
-    assert sum(cls == "TimeSeries" for cls, _ in views) == 5 + 7 + 4
+    key = "  —  blue: with transition  ·  orange: without"
+    names = {name for _, name in views}
+    assert ("3D", "Arm — with transition (blue, solid) · without (orange ghost)") in views
+    assert {("TextLog", "Events — with transition"), ("TextLog", "Events — without")} <= views
+    for title in ("τ joint1 [N m]", "Δτ joint7 [N m]", "β ee", "task error posture",
+                  "Manipulability (Yoshikawa)", "Controller time per tick [ms]",
+                  "EE position error [m]"):
+        assert title + key in names, title
+    assert any(n.startswith("Largest |Δτ| over the joints, per tick [N m]") for n in names)
+    assert any(n.startswith("Torque rate, largest over the joints [N m/s]") for n in names)
+    assert not any("obstacle" in n for n in names)  # no obstacle data in these runs
+    # 2 continuity + 7 τ + 7 Δτ + 2×2 tasks + in transition + 7 q + 3 diagnostics
+    assert sum(cls == "TimeSeries" for cls, _ in views) == 2 + 7 + 7 + 4 + 1 + 7 + 3
     assert temporal["/runs/without/activation/posture"] == N - 300  # NaN rows left out
     assert temporal["/runs/with_transition/events"] == 3
     assert "/runs/without/events" not in temporal
@@ -291,3 +300,91 @@ def test_convert_speed(reach, tmp_path):
     assert elapsed < 8.0, elapsed
     temporal, _, _ = _rrd_rows(tmp_path / "big.rrd")
     assert temporal["/runs/big/torque/joint7"] == N
+
+
+# ----------------------------------------------------------------------- torque continuity
+def test_continuity_series_are_the_largest_step_per_tick(reach, tmp_path):
+    """continuity/max_abs_dtau is max_i |τ_i[k] - τ_i[k-1]| at every tick k ≥ 1 (a numpy
+    reference), torque_rate is it over dt, and the Panda limit is a constant 1,000 N m/s."""
+    tr = Trace.__new__(Trace)
+    tr.__dict__.update(reach.__dict__)
+    tr.tau = reach.tau.copy()
+    tr.tau[200:, 2] -= 50.0  # an abrupt −50 N m step on joint 3 at tick 200
+    out = tmp_path / "c.rrd"
+    view.build_recording([("r", tr)], save=out)
+    ref = np.abs(np.diff(tr.tau, axis=0)).max(axis=1)
+    t, v = _column(out, "/runs/r/continuity/max_abs_dtau", "Scalars:scalars")
+    np.testing.assert_array_equal([x[0] for x in v], ref)
+    np.testing.assert_array_equal(t, np.round(tr.t[1:] * 1e9).astype(np.int64))
+    assert v[199][0] == ref[199] > 49.0  # the step, at its tick
+    _, rate = _column(out, "/runs/r/continuity/torque_rate", "Scalars:scalars")
+    np.testing.assert_allclose([x[0] for x in rate], ref / tr.dt)
+    _, lim = _column(out, "/runs/r/continuity/torque_rate_limit", "Scalars:scalars")
+    assert lim == [[1000.0], [1000.0]]
+    # one ▶ per transition start, one ◀ per end, at the events' times, over the data
+    t, v = _column(out, "/runs/r/continuity/transition_start", "Scalars:scalars")
+    assert t.tolist() == [100_000_000] and v[0][0] > ref.max()
+    t, _ = _column(out, "/runs/r/continuity/transition_end", "Scalars:scalars")
+    assert t.tolist() == [200_000_000]
+
+
+def test_block_peaks_keep_every_largest_step():
+    """The live stream's thinning keeps, per block of ticks and per column, the value of
+    largest magnitude (sign included), against a loop reference; blocks are aligned to tick
+    multiples so batches can split anywhere."""
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=(95, 3))
+    idx = np.arange(7, 102)
+    got_idx, got = view._block_peaks(idx, values, 10)
+    ref_idx, ref = [], []
+    for b in range(idx[0] // 10, idx[-1] // 10 + 1):
+        rows = np.flatnonzero(idx // 10 == b)
+        ref_idx.append(idx[rows[0]])
+        ref.append([values[rows, j][np.argmax(np.abs(values[rows, j]))] for j in range(3)])
+    assert got_idx.tolist() == ref_idx
+    np.testing.assert_array_equal(got, ref)
+    same_idx, same = view._block_peaks(idx, values, 1)
+    assert same_idx is idx and same is values
+
+
+def test_views_without_data_are_left_out(reach):
+    """Obstacle distance only with obstacle data; manipulability and EE error only with an
+    EE task; task views only for the tasks that have data; one events table per run."""
+    import rerun.blueprint as rrb
+
+    no_ee = Trace.__new__(Trace)
+    no_ee.__dict__.update(reach.__dict__)
+    no_ee.manipulability = np.full(reach.n_ticks, np.nan)
+    no_ee.ee_target = np.full((reach.n_ticks, 3), np.nan)
+    no_ee.beta = reach.beta.copy()
+    no_ee.task_error = reach.task_error.copy()
+    no_ee.beta[:, 1] = np.nan
+    no_ee.task_error[:, 1] = np.nan
+    info = view.run_info("a", 0, no_ee)
+    assert info.signals == ["controller_time"] and info.tasks == ["ee"]
+    with_obst = Trace.__new__(Trace)
+    with_obst.__dict__.update(reach.__dict__)
+    with_obst.min_obstacle_distance = np.full(reach.n_ticks, 0.2)
+    assert "obstacle_distance" in view.run_info("b", 1, with_obst).signals
+
+    def titles(bp) -> list[str]:
+        out = []
+
+        def walk(node):
+            if isinstance(node, rrb.View):
+                out.append(str(node.name))
+            for c in getattr(node, "contents", None) or []:
+                if not isinstance(c, str):
+                    walk(c)
+
+        walk(bp.root_container)
+        return out
+
+    alone = titles(view.blueprint([info]))
+    assert not any(t.startswith(("Manipulability", "EE position", "Min. obstacle", "β posture"))
+                   for t in alone)
+    assert "β ee  —  a" in alone and "Events — a" in alone
+    both = titles(view.blueprint([info, view.run_info("b", 1, with_obst)]))
+    assert "Min. obstacle distance [m]  —  orange: b" in both  # only the run with data
+    assert "β posture  —  orange: b" in both
+    assert {"Events — a", "Events — b"} <= set(both)
