@@ -44,6 +44,7 @@ __all__ = ["build_recording", "view_main", "entity_label", "blueprint", "run_inf
 VIEW_HZ = 60.0  # rate of the 3D poses in `hqp-bench view`
 TIMELINE = "sim_time"
 PANDA_TORQUE_RATE_LIMIT = 1000.0  # N m/s per joint: Franka's documented limit on dτ/dt
+EYE_POSITION, EYE_TARGET = [1.35, -0.35, 0.95], [0.25, 0.15, 0.42]  # 3-D camera with obstacles
 MARKED_EVENTS = ("transition_start", "transition_end", "task_inserted", "task_removed")
 RATE_AXIS_MAX = 1.5 * PANDA_TORQUE_RATE_LIMIT  # the rate plot shows the limit and what is under it
 
@@ -472,9 +473,11 @@ def blueprint(infos: Sequence[RunInfo]):
         f"Arm — {infos[0].label} ({infos[0].color_name}, solid)" + "".join(
             f" · {i.label} ({i.color_name} ghost)" for i in infos[1:])) if ghosts else \
         f"Arm — {infos[0].label}"
-    # The whole arm and its workspace in sight, seen from the front-right and a little above.
-    eye = rrb.EyeControls3D(kind="orbital", position=[1.25, -0.85, 0.95],
-                            look_target=[0.25, 0.12, 0.42], eye_up=[0.0, 0.0, 1.0])
+    # With obstacles: arm, obstacles and the EE path in sight, from the front-right and a
+    # little above (Rerun's own framing hides them behind the arm); else Rerun's framing.
+    eye = rrb.EyeControls3D(kind="orbital", position=EYE_POSITION, look_target=EYE_TARGET,
+                            eye_up=[0.0, 0.0, 1.0]) if any(
+        "obstacle_distance" in i.signals for i in infos) else None
     space = rrb.Spatial3DView(name=space_name, origin="/", eye_controls=eye,
                               contents=[f"+ {i.base}/{rel}" for i in infos
                                         for rel in ("arm/**", "obstacles/**", "ee_path",
