@@ -1,11 +1,17 @@
-"""Viewing runs in Rerun: one recording with every run overlaid, a blueprint, a 3D arm.
+"""Viewing runs in Rerun: one recording with every run overlaid, made for judging torque
+continuity, with a blueprint and a 3D arm.
 
 :func:`build_recording` turns ``(label, Trace)`` pairs into a Rerun recording, logging each
 per-tick series in bulk with ``rr.send_columns`` on the ``sim_time`` timeline (a duration, s);
 :func:`view_main` is the ``hqp-bench view`` command (MCAP files in, viewer or ``.rrd`` out).
+:class:`RunLogger` logs one run (whole, or batch by batch for the live stream of
+:mod:`hqp_bench.live`); :func:`blueprint` is the one layout of both.
 
 Entity paths, per run ``runs/<label>/``::
 
+    continuity/max_abs_dtau    max_i |τ_i(k) - τ_i(k-1)| per tick [N m] (the worst step)
+    continuity/torque_rate     the same over dt [N m/s]; .../torque_rate_limit: 1,000 N m/s
+    continuity/<event kind>    ▶ ◀ ▲ ▼ markers at transition starts/ends, task insertions/removals
     torque/joint<i>            commanded τ_i [N m]
     torque_change/joint<i>     per-tick Δτ_i [N m]
     activation/<task>          β of each task (only while the task is in use)
@@ -16,13 +22,15 @@ Entity paths, per run ``runs/<label>/``::
     manipulability, obstacle_distance, ee_error, controller_time [ms]
     events                     TextLog of the controller events at their times
     arm/<body>                 Transform3D of each arm body (forward kinematics of q, ~60 Hz),
-    arm/<body>/geoms           its collision geoms (Capsules3D / Ellipsoids3D / Boxes3D / ...)
+    arm/<body>/geoms           its collision geoms (solid for the first run, ghosts after)
     obstacles/<name>           model geoms that are not part of the arm, and the obstacles of
                                meta["obstacles"] or of the scenario YAML in meta["scenario"]
-    ee_path, ee_target_path    LineStrips3D of the EE and target paths; ee_target: moving point
+    ee_path, ee_target_path    LineStrips3D of the EE and target paths
+    ee_target, ee_frame        the EE target and the EE pose as frames (recorded orientation)
 
-The blueprint has one TimeSeriesView per group with every run in it (so "with transition" and
-"without" overlay in the same plots), a Spatial3DView of the arms and a TextLogView of events.
+The blueprint: the 3D arm(s) and one events table per run on the left; tabs on the right,
+"Torque continuity" first, then τ and Δτ per joint (runs overlaid), tasks, joints,
+diagnostics. One colour per run, named in the view titles; views without data left out.
 """
 
 from __future__ import annotations
