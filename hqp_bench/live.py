@@ -18,6 +18,7 @@ reports it; the run and its MCAP go on.
 from __future__ import annotations
 
 import re
+import sys
 import threading
 import uuid
 from pathlib import Path
@@ -84,7 +85,9 @@ class LiveStream:
         self.rec = rec = rr.RecordingStream("hqp-bench", recording_id=uuid.uuid4())
         sinks: list[Any] = []
         if spawn:
-            rr.spawn(port=DEFAULT_PORT, connect=False, hide_welcome_screen=True)
+            exe = Path(sys.executable).with_name("rerun")  # the venv's, also when not on PATH
+            rr.spawn(port=DEFAULT_PORT, connect=False, hide_welcome_screen=True, recording=rec,
+                     executable_path=str(exe) if exe.is_file() else None)
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"))
         if connect:
             url = grpc_url(connect)

@@ -87,11 +87,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
 
         bar = tqdm(total=round(T, 3), unit="s sim", desc=label, leave=True,
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s {postfix}")
-    t_wall = time.perf_counter()
-    recorder = None
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        recorder = McapRecorder(path, meta=meta, background=True)
+    # (opened before the clock starts: spawning a viewer is not the run's time)
     stream, live_error = None, ""
     if live:
         from hqp_bench.live import LiveStream, live_signals
@@ -100,7 +96,13 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
             stream = LiveStream(label, built.robot.joint_names, built.controller.diagnostic_names,
                                 live_signals(built), meta=meta, **live)
         except Exception as exc:  # noqa: BLE001 - no viewer: the run still goes (and records)
-            live_error = f"no live stream: {type(exc).__name__}: {exc}"
+            first = (str(exc).strip().splitlines() or [""])[0]
+            live_error = f"no live stream: {type(exc).__name__}: {first}"
+    t_wall = time.perf_counter()
+    recorder = None
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        recorder = McapRecorder(path, meta=meta, background=True)
 
     def on_tick(i: int, t: float, trace: Trace) -> None:
         if recorder is not None and i > 0:
@@ -125,11 +127,11 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
             else:
                 recorder.write_ticks(trace, events=list(trace.events))
                 recorder.finish(trace, interrupted=trace.interrupted, error=trace.error)
+        wall = time.perf_counter() - t_wall
         if stream is not None:  # after the MCAP is complete; waits at most its flush timeout
             live_error = stream.close(trace)
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - t_wall
     m = metrics_mod.compute(trace, built.soft_limits)
     return RunResult(label, sc, trace, m, path, wall, abrupt, live_error)
 

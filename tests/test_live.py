@@ -3,7 +3,9 @@ the stream into a file, the same blueprint as `hqp-bench view`, a viewer that go
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -150,6 +152,16 @@ def test_a_viewer_that_closes_the_connection_does_not_stop_the_run(small_batches
     assert loaded.n_ticks == res.trace.n_ticks and loaded.error == ""
 
 
+def _port_closed(port: int) -> bool:
+    """Nothing listens on the port any more (waiting up to 10 s for a killed process)."""
+    for _ in range(100):
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) != 0:
+                return True
+        time.sleep(0.1)
+    return False
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -163,9 +175,19 @@ def test_a_viewer_killed_mid_run(small_batches, reference, tmp_path, monkeypatch
     if not RERUN.exists():
         pytest.skip("no rerun executable")
     port = _free_port()
+    # `rerun` is a launcher that starts the native viewer as its child: kill the whole group
     proc = subprocess.Popen([str(RERUN), "--bind", "127.0.0.1", "--port", str(port),
                              "--headless", "--hide-welcome-screen"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+
+    def kill() -> None:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+
     try:
         import rerun as rr
 
@@ -179,14 +201,15 @@ def test_a_viewer_killed_mid_run(small_batches, reference, tmp_path, monkeypatch
                 time.sleep(0.2)
         else:
             pytest.skip("the headless viewer did not come up")
-        seen = []
+        seen: list[int] = []
+        gone: list[bool] = []
         on_batch = live.LiveStream.on_batch
 
         def kill_after_two(self, trace, stop, events):
             seen.append(stop)
             if len(seen) == 3:
-                proc.kill()
-                proc.wait()
+                kill()
+                gone.append(_port_closed(port))
             on_batch(self, trace, stop, events)
 
         monkeypatch.setattr(live.LiveStream, "on_batch", kill_after_two)
@@ -194,9 +217,8 @@ def test_a_viewer_killed_mid_run(small_batches, reference, tmp_path, monkeypatch
         res = runner.run_scenario("swap3", out=mcap, duration=DURATION,
                                   live={"connect": f"127.0.0.1:{port}", "flush_timeout": 0.5})
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        kill()
+    assert gone == [True]  # the viewer was really gone from the third batch on
     assert len(seen) == res.trace.n_ticks // BATCH  # batches kept coming after the kill
     assert res.trace.n_ticks == reference.trace.n_ticks and not res.trace.error
     np.testing.assert_array_equal(res.trace.tau, reference.trace.tau)
