@@ -39,6 +39,7 @@ class RunResult:
     path: Path | None
     wall_time: float
     abrupt: bool
+    live_error: str = ""  # what went wrong with the live stream (the run is not affected)
 
     @property
     def rtf(self) -> float:
@@ -65,13 +66,15 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
                  duration: float | None = None, argv: list[str] | None = None,
                  realtime: bool | None = None, pacing: Pacing | None = None,
                  listeners: list[TraceListener] | tuple = (),
-                 recorder_process: bool = True) -> RunResult:
+                 recorder_process: bool = True, live: dict | None = None) -> RunResult:
     """Build and run one scenario; returns the trace, its metrics and the recording's path.
 
     ``realtime`` (default: the scenario's ``controller.realtime``) paces the loop at wall-clock
     2 kHz with deadlines (:mod:`hqp_bench.realtime`); ``pacing`` overrides it (e.g. injected
     step times). ``listeners`` get the trace's rows as the loop runs, after the recorder.
-    ``recorder_process=False`` records in this process instead (waiting for each batch)."""
+    ``recorder_process=False`` records in this process instead (waiting for each batch).
+    ``live``: stream the run to Rerun while it goes, keyword arguments of
+    :class:`hqp_bench.live.LiveStream` (``spawn``, ``connect``, ``rrd``, ...)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
         resolve_scenario(scenario), overrides)
     built = build(sc, abrupt=abrupt)
@@ -110,16 +113,50 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     run_listeners.extend(listeners)
     if bar is not None:
         run_listeners.append(_ProgressBar(bar))
+    # (opened before the clock starts: spawning a viewer is not the run's time)
+    stream, live_error = None, ""
+    if live:
+        from hqp_bench.live import LiveStream, live_signals
+
+        try:
+            stream = LiveStream(label, built.robot.joint_names, built.controller.diagnostic_names,
+                                live_signals(built), meta=meta, **live)
+        except Exception as exc:  # noqa: BLE001 - no viewer: the run still goes (and records)
+            first = (str(exc).strip().splitlines() or [""])[0]
+            live_error = f"no live stream: {type(exc).__name__}: {first}"
+    if stream is not None:
+        run_listeners.append(_LiveFeed(stream))
+    trace: Trace | None = None
     try:
         trace = run(built.plant, built.controller, T, ee_task=built.ee_task,
                     listeners=run_listeners, progress_every=BATCH_TICKS, pacing=pacing)
     finally:
+        if stream is not None:  # after the MCAP is complete; waits at most its flush timeout
+            live_error = stream.close(trace)
         if bar is not None:
             bar.close()
     trace.meta.update(meta)
     wall = trace.wall_time
     m = metrics_mod.compute(trace, built.soft_limits)
-    return RunResult(label, sc, trace, m, path, wall, abrupt)
+    return RunResult(label, sc, trace, m, path, wall, abrupt, live_error)
+
+
+class _LiveFeed:
+    """The live Rerun stream as a listener of the loop: each batch of rows is handed to the
+    stream's thread (constant time). The stream is closed by the runner once the recording is
+    complete and the loop's clock has stopped, since flushing may wait for the viewer."""
+
+    def __init__(self, stream) -> None:
+        self.stream = stream
+
+    def start(self, trace: Trace) -> None:
+        pass
+
+    def rows(self, trace: Trace, start: int, stop: int) -> None:
+        self.stream.on_batch(trace, stop, trace.events)
+
+    def close(self, trace: Trace, interrupted: bool, error: str) -> None:
+        pass
 
 
 class _ProgressBar:

@@ -43,6 +43,7 @@ _FIELDS: dict[str, tuple[str | int, str, Any]] = {
     "ee_pos": (3, "f8", np.nan),
     "ee_quat": (4, "f8", np.nan),  # w, x, y, z
     "ee_target": (3, "f8", np.nan),
+    "ee_target_quat": (4, "f8", np.nan),  # w, x, y, z (the EE task's held R_ref)
     "manipulability": ("", "f8", np.nan),
     "min_obstacle_distance": ("", "f8", np.nan),
     "stack_id": ("", "i4", 0),  # index into `stacks`
@@ -115,6 +116,7 @@ class Trace:
     ee_pos: np.ndarray = field(init=False)
     ee_quat: np.ndarray = field(init=False)
     ee_target: np.ndarray = field(init=False)
+    ee_target_quat: np.ndarray = field(init=False)  # w, x, y, z (the EE task's R_ref)
     manipulability: np.ndarray = field(init=False)
     min_obstacle_distance: np.ndarray = field(init=False)
     stack_id: np.ndarray = field(init=False)
