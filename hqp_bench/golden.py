@@ -17,12 +17,13 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from hqp_bench.compare import DEFAULT_DECIMATION, Report, compare, load_golden, save_golden
+from hqp_bench.resources import checkout_root
 
 __all__ = ["GoldenCase", "GOLDEN_CASES", "GOLDEN_DIR", "case_by_name", "run_case", "make_golden",
            "check_case", "goldens_from_runs", "golden_main", "add_golden_arguments"]
 
-#: where the shipped goldens live (in the source checkout)
-GOLDEN_DIR = Path(__file__).resolve().parents[1] / "tests" / "golden"
+#: where the shipped goldens live (in the source checkout; from an installed copy: ./tests/golden)
+GOLDEN_DIR = (checkout_root() or Path()) / "tests" / "golden"
 GOLDEN_COMMAND = "hqp-bench golden  (make golden)"
 
 

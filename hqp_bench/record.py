@@ -306,8 +306,10 @@ def _jsonable(x: Any) -> Any:
 def _git_commit() -> str:
     """``git rev-parse HEAD`` of the source checkout (``-dirty`` if tracked files changed);
     "" when not run from a checkout or git is unavailable. Never raises."""
-    root = Path(__file__).resolve().parents[1]
-    if not (root / "pyproject.toml").is_file():  # an installed copy: no checkout of ours
+    from hqp_bench.resources import checkout_root
+
+    root = checkout_root()
+    if root is None:  # an installed copy: no checkout of ours
         return ""
     try:
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,

@@ -16,7 +16,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+from hqp_bench.resources import models_dir
+
+MODELS_DIR = models_dir()
 DEFAULT_MODEL = MODELS_DIR / "panda.xml"
 
 

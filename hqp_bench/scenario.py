@@ -31,10 +31,11 @@ import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
 from pydantic_core import PydanticCustomError
 
+from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
 from hqp_bench.transition import PROFILES, STRATEGIES
 
-SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS_DIR = scenarios_dir()
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
 BACKENDS = ("proxsuite", "quadprog")
 RESERVED_TASK_NAMES = ("avoidance",)  # the controller's state-driven avoidance level

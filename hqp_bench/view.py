@@ -80,8 +80,10 @@ def _resolve_model(trace: Trace, model_path: str | Path | None) -> Path:
     p = Path(str(mp))
     if p.is_absolute() or p.exists():
         return p
-    root = Path(__file__).resolve().parents[1]
-    return root / p if (root / p).exists() else p
+    from hqp_bench.resources import checkout_root
+
+    root = checkout_root()
+    return root / p if root is not None and (root / p).exists() else p
 
 
 class _ArmGeometry:
