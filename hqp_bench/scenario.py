@@ -130,7 +130,25 @@ _MAX_NODES = 200_000  # guards against alias bombs
 
 
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader; :func:`_parse_yaml` builds the data itself to record lines."""
+    """PyYAML's safe loader with YAML 1.2 numbers; :func:`_parse_yaml` builds the data itself
+    to record lines.
+
+    PyYAML follows YAML 1.1, where a float needs a dot and a signed exponent, so ``1e7`` and
+    ``2.5e3`` were strings. The YAML 1.2 core schema's exponent forms (``1e7``, ``1E-3``,
+    ``.5e3``, ``2.e+4``) resolve to floats here; everything else stays as PyYAML reads it
+    (why not ruamel.yaml: docs/scenarios.md, "YAML dialect").
+    """
+
+
+_Loader.add_implicit_resolver(  # copies SafeLoader's table for _Loader first; SafeLoader unchanged
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$"),
+    list("-+.0123456789"))
+
+
+def load_yaml_value(text: str) -> Any:
+    """One YAML value (a ``--set`` value) read with the scenario files' dialect."""
+    return yaml.load(text, Loader=_Loader)
 
 
 def _parse_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
@@ -730,7 +748,7 @@ def _apply_override(data: dict, spec: str) -> tuple:
     key, _, text = spec.partition("=")
     tokens = _parse_key(key.strip())
     try:
-        value = yaml.safe_load(text) if text.strip() else None
+        value = load_yaml_value(text) if text.strip() else None
     except yaml.YAMLError as exc:
         raise ValueError(f"value is not valid YAML: {str(exc).splitlines()[0]}") from None
     except (ValueError, OverflowError, RecursionError) as exc:
@@ -874,7 +892,7 @@ def list_scenarios(directory: str | Path = SCENARIOS_DIR) -> list[tuple[str, str
     out = []
     for f in sorted(Path(directory).glob("*.yaml")):
         try:
-            data = yaml.safe_load(f.read_text(encoding="utf-8"))
+            data = yaml.load(f.read_text(encoding="utf-8"), Loader=_Loader)
         except (yaml.YAMLError, OSError, UnicodeDecodeError, ValueError) as exc:
             out.append((f.stem, f"(unreadable: {type(exc).__name__})"))
             continue

@@ -363,6 +363,30 @@ def test_override_creates_missing_sections(tmp_path):
     assert sc.avoidance.joint_limits.buffer_deg == 3.0 and sc.avoidance.joint_limits.enabled
 
 
+@pytest.mark.parametrize("text, value", [
+    ("1e7", 1e7), ("1E-3", 1e-3), ("2.5e3", 2.5e3), ("-2.5e+3", -2.5e3), (".5e1", 5.0),
+    ("2.e2", 200.0), ("1.0e+20", 1e20), ("400", 400), ("4.5", 4.5), ("1e", "1e"), ("e7", "e7"),
+])
+def test_yaml_1_2_exponent_numbers(text, value):
+    """YAML 1.2 numbers (1e7 is a float; PyYAML's YAML 1.1 read it as a string); the rest as
+    before, and PyYAML's own safe loader is left alone."""
+    from hqp_bench.scenario import load_yaml_value
+
+    got = load_yaml_value(text)
+    assert got == value and type(got) is type(value)
+    assert yaml.safe_load("1e7") == "1e7"
+
+
+def test_exponent_numbers_in_files_and_overrides(tmp_path):
+    sc = load_scenario(write(tmp_path, sub("kp: 100}", "kp: 1e2}")), ["tasks.ee.kp=1e3",
+                                                                     "tasks[2].kd=2.5E1"])
+    assert sc.task("ee").kp == 1e3 and sc.task("posture").kp == 100.0
+    assert sc.task("fold").kd == 25.0 and isinstance(sc.task("fold").kd, float)
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, BASE), ["tasks.ee.kp=-1e3"])
+    assert str(e.value).endswith("tasks[0].kp: must be >= 0 (got -1000)")
+
+
 BAD_OVERRIDES = [
     ("tasks.ee.kp=abc", "tasks[0].kp", "must be a number"),
     ("tasks.ee.kp=-1", "tasks[0].kp", "must be >= 0"),
