@@ -585,89 +585,74 @@ def _keys(model: type[BaseModel]) -> list[str]:
     return [f.alias or name for name, f in model.model_fields.items()]
 
 
-def _schema_at(data: Any, path: tuple) -> Any:
-    """The annotation that validates the value at ``path`` (best effort; None if unknown)."""
+class _Place(typing.NamedTuple):
+    """Where one pydantic error is, read off its ``loc`` with the schema."""
+
+    path: tuple  # the key path into the raw data (union tags dropped)
+    owner: type[BaseModel] | None  # the model whose key the last element is (extra keys)
+    schema: Any  # the annotation of the value at ``path`` (a union: its tags)
+
+
+def _locate(loc: tuple) -> _Place:
+    """Walk pydantic's ``loc`` tuple alongside the schema that produced it.
+
+    Each element is, by the schema at that point: a discriminated union's tag (pydantic inserts
+    the member's tag before the member's fields; dropped from the path), a model field's key, a
+    list index, or a dict key (followed by pydantic's ``'[key]'`` element when the key itself is
+    invalid; dropped). Nothing is guessed from the data, so a field named like its task type
+    (the ``joints`` field of a ``joints`` task) is no special case.
+    """
     ann: Any = Scenario
-    cur = data
-    for p in path:
+    owner: type[BaseModel] | None = None
+    path: list = []
+    i = 0
+    while i < len(loc):
+        p = loc[i]
         ann = _unwrap(ann)
         members = _union_members(ann)
         if members:
-            tag = cur.get("type") if isinstance(cur, dict) else None
-            ann = next((m for m in members if tag in _tags(m)), None)
-            if ann is None:
-                return None
+            member = next((m for m in members if p in _tags(m)), None)
+            if member is None:
+                break
+            ann = member
+            i += 1
+            continue
         if isinstance(ann, type) and issubclass(ann, BaseModel):
             f = _field_by_key(ann, p)
-            if f is None:
-                return None
-            ann = f.annotation
+            owner, ann = ann, (f.annotation if f is not None else None)
         else:
-            origin = typing.get_origin(ann)
-            args = typing.get_args(ann)
+            origin, args = typing.get_origin(ann), typing.get_args(ann)
             if origin is list and args:
                 ann = args[0]
             elif origin is dict and len(args) == 2:
                 ann = args[1]
+                if i + 1 < len(loc) and loc[i + 1] == "[key]":
+                    i += 1
             else:
-                return None
-        cur = cur[p] if isinstance(cur, (dict, list)) and _has(cur, p) else None
-    return ann
+                break
+        path.append(p)
+        i += 1
+    return _Place(tuple(path + [p for p in loc[i:] if not isinstance(p, str) or p != "[key]"]),
+                  owner, ann)
 
 
-def _has(cur: Any, p: Any) -> bool:
-    if isinstance(cur, dict):
-        return p in cur
-    if isinstance(cur, list):
-        return isinstance(p, int) and not isinstance(p, bool) and 0 <= p < len(cur)
-    return False
-
-
-def _data_path(data: Any, loc: tuple, missing: bool) -> tuple:
-    """Map a pydantic ``loc`` to a path into the raw data, dropping union tags and the like."""
-    out: list = []
-    cur = data
-    tag_skipped = False
-    for i, p in enumerate(loc):
-        last = i == len(loc) - 1
-        if (isinstance(cur, dict) and isinstance(p, str) and cur.get("type") == p and not last
-                and not tag_skipped):
-            # a discriminated-union tag (pydantic puts it before the member's field; it wins over a
-            # field of the same name, e.g. the 'joints' field of a 'joints' task)
-            tag_skipped = True
-            continue
-        if _has(cur, p):
-            out.append(p)
-            cur = cur[p]
-            tag_skipped = False
-        elif last and missing:
-            out.append(p)
-        # else: a tag such as '[key]' or 'function-after[...]': skip
-    return tuple(out)
-
-
-def _reason(err: dict, data: Any, path: tuple) -> str:
+def _reason(err: dict, place: _Place) -> str:
+    """The one-line reason of a pydantic error, from its type, ctx and input."""
     t = err["type"]
     ctx = err.get("ctx") or {}
     got = _show(err.get("input"))
     if t == "missing":
         return "required key is missing"
     if t == "extra_forbidden":
-        model = _unwrap(_schema_at(data, path[:-1]))
-        members = _union_members(model)
-        if members:
-            parent = _get(data, path[:-1])
-            tag = parent.get("type") if isinstance(parent, dict) else None
-            model = next((m for m in members if tag in _tags(m)), None)
-        key = path[-1] if path else "?"
-        if isinstance(model, type) and issubclass(model, BaseModel):
-            allowed = _keys(model)
+        key = place.path[-1] if place.path else "?"
+        if place.owner is not None:
+            allowed = _keys(place.owner)
             close = difflib.get_close_matches(str(key), allowed, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             return f"unknown key {_show(key)}{hint} (allowed: {', '.join(allowed)})"
         return f"unknown key {_show(key)}"
     if t in ("union_tag_invalid", "union_tag_not_found"):
-        members = _union_members(_schema_at(data, path))
+        members = _union_members(place.schema)
         tags = [tag for m in members for tag in _tags(m)]
         what = ", ".join(tags) if tags else str(ctx.get("expected_tags", ""))
         if t == "union_tag_not_found":
@@ -711,6 +696,14 @@ def _reason(err: dict, data: Any, path: tuple) -> str:
     if t in ("vector_length", "gain"):
         return str(err["msg"])
     return f"{err['msg']} (got {got})"
+
+
+def _has(cur: Any, p: Any) -> bool:
+    if isinstance(cur, dict):
+        return p in cur
+    if isinstance(cur, list):
+        return isinstance(p, int) and not isinstance(p, bool) and 0 <= p < len(cur)
+    return False
 
 
 def _get(data: Any, path: tuple) -> Any:
@@ -847,13 +840,14 @@ def parse_scenario(text: str, source: str | Path = "<string>", overrides: typing
         errs = exc.errors()
         placed = []
         for k, e in enumerate(errs):
-            path = _data_path(data, tuple(e["loc"]), e["type"] == "missing")
-            if e["type"] in ("union_tag_invalid",) and isinstance(_get(data, path), dict):
+            place = _locate(tuple(e["loc"]))
+            path = place.path
+            if e["type"] == "union_tag_invalid" and isinstance(_get(data, path), dict):
                 path = path + ("type",)
-            placed.append((ctx.line(path) or 0, k, path, e))
+            placed.append((ctx.line(path) or 0, k, path, place, e))
         placed.sort(key=lambda x: (x[0], x[1]))  # the first problem in reading order
-        _, _, path, e = placed[0]
-        raise ctx.error(path, _reason(e, data, path)) from None
+        _, _, path, place, e = placed[0]
+        raise ctx.error(path, _reason(e, place)) from None
     sc._source = source
     sc._overrides = tuple(overrides)
     if overrides:

@@ -630,3 +630,28 @@ def test_mutated_scenario_loads_or_raises_scenario_error(data):
                  st.lists(st.sampled_from(FULL.splitlines()), max_size=25).map("\n".join)))
 def test_random_text_loads_or_raises_scenario_error(text):
     _load_or_error(text)
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("avoidance: {joint_limits: {soft_limits_deg: {1: [-5, 5]}}}\n",
+     "case.yaml:8: avoidance.joint_limits.soft_limits_deg[1]: must be a string (got 1)"),
+    ("avoidance: {joint_limits: {soft_limits_deg: {joint1: [-5, x]}}}\n",
+     "case.yaml:8: avoidance.joint_limits.soft_limits_deg.joint1[1]: must be a number (got 'x')"),
+    ("avoidance: {joint_limits: {soft_limits_deg: {joint1: [-5]}}}\n",
+     "case.yaml:8: avoidance.joint_limits.soft_limits_deg.joint1: must have exactly 2 values (got 1)"),
+    ("tasks:\n  - {name: j, type: joints, joints: [joint1, 3]}\n",
+     "case.yaml:5: tasks[0].joints[1]: must be a string (got 3)"),
+    ("obstacles:\n  - {name: b, type: box, pos: [0, 0, 0], size: [1, 1, 1], colour: red}\n",
+     "case.yaml:9: obstacles[0].colour: unknown key 'colour' (allowed: name, rgba, type, pos, size, "
+     "euler_deg)"),
+])
+def test_errors_are_placed_from_pydantic_loc_and_schema(tmp_path, extra, message):
+    """Dict keys (pydantic's '[key]'), a field named like its union tag (the joints field of a
+    joints task), a union member's allowed keys: placed by walking loc with the schema."""
+    text = add(extra) if not extra.startswith("tasks:") else sub(
+        "tasks:\n  - {name: ee, type: frame, kp: 400}\n  - {name: posture, type: posture, kp: 100}\n"
+        "  - {name: fold, type: joints, joints: [joint1, joint4], kp: 100}\nstack: [ee, posture]\n",
+        "stack: [j]\n") + extra
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, text))
+    assert str(e.value).endswith(message)
