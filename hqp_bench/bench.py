@@ -6,7 +6,6 @@ run of the benchmark (same machine, same moment).
 
 from __future__ import annotations
 
-import json
 import platform
 import tempfile
 from pathlib import Path
@@ -112,5 +111,7 @@ def bench_main(args) -> int:
                    args.duration, quiet=args.quiet)
     print(table(result))
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+        from hqp_bench.jsonout import dumps
+
+        Path(args.json).write_text(dumps(result, indent=2))
     return 0

@@ -7,7 +7,6 @@ Exit codes: 0 ok, 1 a run (or comparison) failed, 2 bad input (scenario, file, o
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 from pathlib import Path
@@ -103,7 +102,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
             return EXIT_BAD_INPUT
         rows[Path(p).stem] = metrics.compute(tr)
     if args.json:
-        print(json.dumps({k: v.as_dict() for k, v in rows.items()}, indent=2, default=float))
+        from hqp_bench.jsonout import dumps
+
+        print(dumps({k: v.as_dict() for k, v in rows.items()}, indent=2))
     else:
         print(metrics_table(rows))
     return EXIT_OK

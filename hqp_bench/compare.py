@@ -704,7 +704,9 @@ def compare_main(args: Any) -> int:
         print(f"{prog}: {_one_line(exc)}", file=sys.stderr)
         return 2
     if getattr(args, "json", False):
-        print(json.dumps(report.as_dict(), indent=2))
+        from hqp_bench.jsonout import dumps
+
+        print(dumps(report.as_dict(), indent=2))
     else:
         print(report.format())
     return 0 if report.ok else 1

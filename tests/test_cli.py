@@ -14,6 +14,15 @@ from hqp_bench.record import load
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _no_constant(name: str):
+    raise ValueError(f"not JSON: {name}")
+
+
+def strict_json(text: str):
+    """Parse as strict JSON: NaN, Infinity and -Infinity are refused."""
+    return json.loads(text, parse_constant=_no_constant)
+
+
 def test_list_names_every_shipped_scenario(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
@@ -44,8 +53,9 @@ def test_run_writes_a_recording_and_report_reads_it(tmp_path, capsys):
     assert (out / "joint_limit-abrupt.mcap").exists()
     capsys.readouterr()
     assert main(["report", str(path), "--json"]) == 0
-    rep = json.loads(capsys.readouterr().out)
+    rep = strict_json(capsys.readouterr().out)  # RFC 8259: no NaN / Infinity
     assert rep["joint_limit"]["ticks"] == 600
+    assert rep["joint_limit"]["min_obstacle_distance"] is None  # NaN (no obstacles) -> null
     assert main(["report", str(tmp_path / "missing.mcap")]) == 2
 
 

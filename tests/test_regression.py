@@ -33,6 +33,10 @@ from hqp_bench.runner import run_scenario
 from hqp_bench.scenario import list_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _no_constant(name: str):
+    raise ValueError(f"not JSON: {name}")
 pytestmark = pytest.mark.slow
 
 
@@ -238,7 +242,8 @@ def test_compare_main_exit_codes(tmp_path, capsys):
     assert compare_main(_args(golden, golden)) == 0  # golden on both sides
     capsys.readouterr()
     assert compare_main(_args(good, golden, channels="q,tau", json=True)) == 0
-    assert json.loads(capsys.readouterr().out)["ok"] is True
+    out = json.loads(capsys.readouterr().out, parse_constant=_no_constant)  # strict JSON
+    assert out["ok"] is True
 
     assert compare_main(_args(bad, golden)) == 1
     out = capsys.readouterr().out
