@@ -24,6 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.events import Event
 from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task
@@ -40,16 +41,6 @@ AVOID = "avoidance"  # name of the state-driven avoidance level at the top of ev
 
 class ControllerFault(RuntimeError):
     """Raised by a controller with ``on_fault="stop"`` when it would fall back."""
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something that happened at time ``t``: kind in {transition_start, transition_end,
-    task_inserted, task_removed, fallback, recovered, saturation}."""
-
-    t: float
-    kind: str
-    detail: str
 
 
 @dataclass

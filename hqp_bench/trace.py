@@ -7,10 +7,14 @@ Recording (MCAP), viewing (Rerun), metrics and regression comparison all read a
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hqp_bench.controller import ControlOutput, Event
+from hqp_bench.events import Event
+
+if TYPE_CHECKING:  # a type hint only: reading a trace needs no controller
+    from hqp_bench.controller import ControlOutput
 
 
 @dataclass
