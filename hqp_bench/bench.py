@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hqp_bench.qp_backends import backend_names
 from hqp_bench.runner import run_scenario
 
 SCENARIOS = ["joint_limit", "singularity", "obstacle", "swap3"]
@@ -107,7 +108,7 @@ def table(result: dict) -> str:
 
 
 def bench_main(args) -> int:
-    result = bench(args.scenario or None, tuple(args.backend or ["proxsuite", "quadprog"]),
+    result = bench(args.scenario or None, tuple(args.backend or backend_names()),
                    args.duration, quiet=args.quiet)
     print(table(result))
     if args.json:

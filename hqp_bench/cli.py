@@ -134,12 +134,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
+
     p = argparse.ArgumentParser(prog="hqp-bench", description="Strict HQP inverse-dynamics "
                                 "control with continuous task transitions (Kim et al. 2019).")
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="the built-in 2-task reach, headless, with a summary")
-    d.add_argument("--backend", default="proxsuite", choices=["proxsuite", "quadprog"])
+    d.add_argument("--backend", default=DEFAULT_BACKEND, choices=backend_names())
     d.set_defaults(func=_cmd_demo)
 
     r = sub.add_parser("run", help="run scenarios headlessly and record them to MCAP")
@@ -190,8 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="controller time, QPs per tick and real-time factor of "
                        "every shipped scenario, with and without transitions, per QP backend")
     b.add_argument("--scenario", action="append", help="only these scenarios (repeatable)")
-    b.add_argument("--backend", action="append", choices=["proxsuite", "quadprog"],
-                   help="backends to compare (default: proxsuite and quadprog)")
+    b.add_argument("--backend", action="append", choices=backend_names(),
+                   help=f"backends to compare (default: {', '.join(backend_names())})")
     b.add_argument("--duration", type=float, help="shorten every run to this many seconds")
     b.add_argument("--json", help="also write the figures to this JSON file")
     b.add_argument("--quiet", action="store_true")

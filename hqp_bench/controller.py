@@ -28,7 +28,7 @@ from hqp_bench.events import Event
 from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task
-from hqp_bench.tasks.avoidance import AvoidanceRow
+from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
 from hqp_bench.tasks.singularity import SingularityAvoidance
 from hqp_bench.transition import (
@@ -93,7 +93,7 @@ class Controller:
                  backend: str = "proxsuite", torque_limits: bool = True,
                  strategy: str = "continuous", fallback_damping: float = 5.0,
                  fallback_decay: float = 0.05, on_fault: str = "continue",
-                 avoidance: Sequence = (), singularity: Sequence[SingularityAvoidance] = (),
+                 avoidance: Sequence[AvoidanceSource] = (), singularity: Sequence[SingularityAvoidance] = (),
                  startup_ramp: float = 0.2) -> None:
         self.robot = robot
         self.tasks: dict[str, Task] = {}
@@ -450,8 +450,9 @@ class Controller:
         errors = {name: self.tasks[name].error_norm for name in self._task_rows}
         dmin = float("nan")
         for src in self.avoidance:
-            if hasattr(src, "min_distance"):
-                dmin = src.min_distance if np.isnan(dmin) else min(dmin, src.min_distance)
+            d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
+            if not np.isnan(d):
+                dmin = d if np.isnan(dmin) else min(dmin, d)
         return ControlOutput(
             tau=tau, qdd=qdd, status=status, n_qp=cs.n_qp, n_backend_qp=cs.n_backend_qp,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,

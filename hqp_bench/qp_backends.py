@@ -34,6 +34,26 @@ class QPBackend(Protocol):
               lo: np.ndarray, hi: np.ndarray, warm: bool) -> QPResult: ...
 
 
+#: The registered QP backends by name: the one list that the scenario schema
+#: (``controller.backend``), the CLI's ``--backend`` choices and the docs read.
+BACKENDS: dict[str, type] = {}
+DEFAULT_BACKEND = "proxsuite"
+
+
+def register_backend(cls: type) -> type:
+    """Class decorator: make a backend class selectable by its ``name``."""
+    if cls.name in BACKENDS:
+        raise ValueError(f"QP backend {cls.name!r} is registered twice")
+    BACKENDS[cls.name] = cls
+    return cls
+
+
+def backend_names() -> tuple[str, ...]:
+    """The registered backend names, the default first."""
+    return (DEFAULT_BACKEND,) + tuple(sorted(n for n in BACKENDS if n != DEFAULT_BACKEND))
+
+
+@register_backend
 class ProxsuiteBackend:
     """proxsuite's dense ProxQP, one persistent QP object per key (warm start, see NOTES §4)."""
 
@@ -89,6 +109,7 @@ class ProxsuiteBackend:
         return QPResult(x, False, "numerical")
 
 
+@register_backend
 class QuadprogBackend:
     """quadprog's Goldfarb-Idnani dual active-set method: exact, always cold."""
 
@@ -117,12 +138,10 @@ class QuadprogBackend:
         return QPResult(np.asarray(x, dtype=float), True)
 
 
-_BACKENDS = {"proxsuite": ProxsuiteBackend, "quadprog": QuadprogBackend}
-
-
 def make_backend(name: str) -> QPBackend:
-    """Backend by name: ``proxsuite`` (default) or ``quadprog``."""
+    """A registered backend by name (:func:`backend_names`; ``proxsuite`` is the default)."""
     try:
-        return _BACKENDS[name]()
+        return BACKENDS[name]()
     except KeyError:
-        raise ValueError(f"unknown QP backend {name!r}; choose one of {sorted(_BACKENDS)}") from None
+        raise ValueError(f"unknown QP backend {name!r}; choose one of "
+                         f"{', '.join(backend_names())}") from None

@@ -31,13 +31,14 @@ import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
 from pydantic_core import PydanticCustomError
 
+from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
 from hqp_bench.transition import PROFILES, STRATEGIES
 
 SCENARIOS_DIR = scenarios_dir()
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
-BACKENDS = ("proxsuite", "quadprog")
+BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp_backends)
 RESERVED_TASK_NAMES = ("avoidance",)  # the controller's state-driven avoidance level
 MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
 EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
@@ -453,7 +454,7 @@ class InitialSpec(_Model):
 
 
 class ControllerSpec(_Model):
-    backend: Literal[BACKENDS] = "proxsuite"  # type: ignore[valid-type]
+    backend: Literal[BACKENDS] = DEFAULT_BACKEND  # type: ignore[valid-type]
     torque_limits: bool = True
     strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
     on_fault: Literal["continue", "stop"] = "continue"  # safe fallback, or end the run cleanly

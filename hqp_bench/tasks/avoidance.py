@@ -10,9 +10,14 @@ back past a hysteresis margin, so a row never appears and vanishes on alternate 
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from hqp_bench.robot import RobotModel
 
 
 @dataclass
@@ -25,6 +30,23 @@ class AvoidanceRow:
     lower: float
     upper: float
     beta: float
+
+
+class AvoidanceSource(ABC):
+    """What the controller's avoidance level asks of a source (joint limits, obstacles).
+
+    ``rows`` returns the rows present at the robot model's state with their activation;
+    ``min_distance`` is the smallest distance (m) the source measured on its last ``rows`` call,
+    NaN for a source that measures no distance (it then does not count towards the trace's
+    ``min_obstacle_distance``).
+    """
+
+    name: str
+    min_distance: float = float("nan")
+
+    @abstractmethod
+    def rows(self, robot: "RobotModel", t: float) -> list[AvoidanceRow]:
+        """The present rows (with β) at time ``t``."""
 
 
 def activation_ramp(u: float) -> float:

@@ -19,10 +19,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from hqp_bench.robot import RobotModel
-from hqp_bench.tasks.avoidance import AvoidanceRow, Hysteresis, activation_ramp
+from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource, Hysteresis, activation_ramp
 
 
-class JointLimitAvoidance:
+class JointLimitAvoidance(AvoidanceSource):
     """Eq. (19) rows for the joints nearest their (soft) limits."""
 
     name = "joint_limits"

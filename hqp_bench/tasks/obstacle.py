@@ -19,14 +19,14 @@ import mujoco
 import numpy as np
 
 from hqp_bench.robot import RobotModel
-from hqp_bench.tasks.avoidance import AvoidanceRow, Hysteresis, activation_ramp
+from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource, Hysteresis, activation_ramp
 
 
 def geom_name(model: mujoco.MjModel, g: int) -> str:
     return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
 
 
-class ObstacleAvoidance:
+class ObstacleAvoidance(AvoidanceSource):
     """Eq. (23)-(24) rows for every (arm geom, obstacle geom) pair closer than d_ref + α_c."""
 
     name = "obstacles"
