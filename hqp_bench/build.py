@@ -23,11 +23,11 @@ from hqp_bench.controller import Controller, TransitionRequest
 from hqp_bench.plant import MujocoPlant
 from hqp_bench.robot import RobotModel
 from hqp_bench.scenario import Scenario
-from hqp_bench.tasks import FrameTask, JointTask, PostureTask
+from hqp_bench.tasks import Task
 from hqp_bench.tasks.joint_limit import JointLimitAvoidance
 from hqp_bench.tasks.obstacle import ObstacleAvoidance
+from hqp_bench.tasks.registry import ModelFacts, TaskSpecBase
 from hqp_bench.tasks.singularity import SingularityAvoidance
-from hqp_bench.trajectory import Ellipse, Hold, Quintic, Trajectory
 
 
 @dataclass
@@ -47,38 +47,10 @@ class Built:
     abrupt: bool = False
 
 
-def _trajectory(spec, dim: int) -> Trajectory:
-    if spec.type == "hold":
-        return Hold(dim)
-    if spec.type in ("quintic", "line"):
-        off = np.radians(spec.offset_deg) if spec.offset_deg is not None else np.asarray(spec.offset, float)
-        return Quintic(off, spec.start, spec.duration)
-    u = np.asarray(spec.u, float)
-    v = np.asarray(spec.v, float)
-    return Ellipse(spec.a, spec.b, u / np.linalg.norm(u), v / np.linalg.norm(v), spec.period,
-                   spec.start, spec.ramp)
-
-
-def _target(spec) -> np.ndarray | None:
-    if spec.target is not None:
-        return np.asarray(spec.target, float)
-    if spec.target_deg is not None:
-        return np.radians(spec.target_deg)
-    return None
-
-
-def make_task(scenario: Scenario, spec, n: int):
-    """The runtime task of one task spec."""
-    if spec.type == "frame":
-        return FrameTask(spec.name, site=spec.site, kp=spec.kp, kd=spec.kd,
-                         trajectory=_trajectory(spec.trajectory, 3),
-                         position_only=spec.position_only)
-    if spec.type == "posture":
-        return PostureTask(spec.name, n=n, kp=spec.kp, kd=spec.kd,
-                           trajectory=_trajectory(spec.trajectory, n), target=_target(spec))
-    joints = [scenario.joint_index(j) for j in spec.joints]
-    return JointTask(spec.name, joints=joints, kp=spec.kp, kd=spec.kd,
-                     trajectory=_trajectory(spec.trajectory, len(joints)), target=_target(spec))
+def make_task(spec: TaskSpecBase, model: ModelFacts) -> Task:
+    """The runtime task of one (validated) task spec: its registered type builds it."""
+    shape = spec.shape(model)
+    return spec.make(model, spec.trajectory.make(shape.trajectory_dim))
 
 
 def build(scenario: Scenario, abrupt: bool = False) -> Built:
@@ -88,8 +60,8 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     plant = MujocoPlant(model, q0=scenario.q0, noise_std=ps.noise_std, delay_ticks=ps.delay_ticks,
                         friction=ps.friction, pushes=list(ps.pushes))
     robot = RobotModel(model)
-    n = robot.n
-    tasks = [make_task(scenario, spec, n) for spec in scenario.tasks]
+    facts = ModelFacts.of(model)
+    tasks = [make_task(spec, facts) for spec in scenario.tasks]
 
     avoidance = []
     soft = None

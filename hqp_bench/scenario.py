@@ -28,12 +28,18 @@ from typing import Annotated, Any, Literal, Union
 import mujoco
 import numpy as np
 import yaml
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
-from pydantic_core import PydanticCustomError
+from pydantic import BaseModel, Field, PrivateAttr, ValidationError
 
+import hqp_bench.tasks  # noqa: F401  (registers the built-in task types)
 from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3
+from hqp_bench.schema import SpecModel as _Model
+from hqp_bench.schema import show as _show
+from hqp_bench.schema import unknown as _unknown
+from hqp_bench.schema import vector as _vec
+from hqp_bench.tasks.registry import ModelFacts, task_spec_union
 from hqp_bench.transition import PROFILES, STRATEGIES
 
 SCENARIOS_DIR = scenarios_dir()
@@ -97,30 +103,6 @@ def format_key(path: tuple) -> str:
         else:
             out += f"[{_show(p, 30)}]"
     return out
-
-
-def _show(value: Any, limit: int = 40) -> str:
-    """A short YAML-like rendering of an offending value for a message."""
-    if value is None:
-        s = "null"
-    elif isinstance(value, bool):
-        s = "true" if value else "false"
-    elif isinstance(value, str):
-        s = repr(value)
-    elif isinstance(value, float):
-        s = "nan" if math.isnan(value) else (".inf" if value == math.inf else
-                                               "-.inf" if value == -math.inf else f"{value:g}")
-    elif isinstance(value, int):
-        s = str(value)
-        if len(s) > 20:
-            s = f"{s[:8]}...({len(s)} digits)"
-    elif isinstance(value, dict):
-        s = "a mapping"
-    elif isinstance(value, list):
-        s = "[" + ", ".join(_show(v, limit) for v in value[:8]) + (", ...]" if len(value) > 8 else "]")
-    else:
-        s = repr(value)
-    return s if len(s) <= limit else s[: limit - 3] + "..."
 
 
 # ============================================================================ YAML with lines
@@ -229,118 +211,8 @@ def _parse_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
 
 # ============================================================================ schema
 
-
-def _vec(n: int):
-    def check(v: list[float]) -> list[float]:
-        if len(v) != n:
-            raise PydanticCustomError("vector_length", "must have exactly {n} values (got {m})",
-                                      {"n": n, "m": len(v)})
-        return v
-    return AfterValidator(check)
-
-
-def _gain(v: Any) -> float | list[float]:
-    """A gain: a number or a list of numbers, finite and >= 0 (its length is checked later)."""
-    items = v if isinstance(v, list) else [v]
-    if isinstance(v, list) and not v:
-        raise PydanticCustomError("gain", "must be a number or a non-empty list of numbers")
-    for i, x in enumerate(items):
-        where = f"[{i}] " if isinstance(v, list) else ""
-        if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise PydanticCustomError("gain", "{w}must be a number (got {got})",
-                                      {"w": where, "got": _show(x)})
-        try:
-            xf = float(x)
-        except OverflowError:
-            xf = math.inf
-        if not math.isfinite(xf):
-            raise PydanticCustomError("gain", "{w}must be a finite number (got {got})",
-                                      {"w": where, "got": _show(x)})
-        if xf < 0:
-            raise PydanticCustomError("gain", "{w}must be >= 0 (got {got})",
-                                      {"w": where, "got": _show(x)})
-    return [float(x) for x in v] if isinstance(v, list) else float(v)
-
-
-Gain = Annotated[Any, AfterValidator(_gain)]
-NonNeg = Annotated[float, Field(ge=0)]
-Positive = Annotated[float, Field(gt=0)]
-Vec3 = Annotated[list[float], _vec(3)]
-Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
-                              validate_default=False)
-
-
-# ---------------------------------------------------------------- trajectories
-class HoldSpec(_Model):
-    """Stay at the start pose / configuration."""
-
-    type: Literal["hold"]
-
-
-class QuinticSpec(_Model):
-    """Minimum-jerk straight line from the start to ``offset`` over [start, start + duration]."""
-
-    type: Literal["quintic", "line"]
-    offset: list[float] | None = None  # m (frame tasks) or rad (joint tasks)
-    offset_deg: list[float] | None = None  # degrees, joint-space tasks only
-    start: NonNeg = 0.0
-    duration: Positive
-
-
-class EllipseSpec(_Model):
-    """offset(θ) = a (cos θ - 1) u + b sin θ v, θ ramping up to 2π/period over ``ramp`` s."""
-
-    type: Literal["ellipse"]
-    a: NonNeg
-    b: NonNeg
-    u: list[float] = [1.0, 0.0, 0.0]
-    v: list[float] = [0.0, 1.0, 0.0]
-    period: Positive
-    start: NonNeg = 0.0
-    ramp: NonNeg = 1.0
-
-
-TrajectorySpec = Annotated[Union[HoldSpec, QuinticSpec, EllipseSpec], Field(discriminator="type")]
-
-
-# ---------------------------------------------------------------- tasks
-class _TaskSpec(_Model):
-    name: Name
-    kp: Gain = 400.0  # hqp_bench.tasks default
-    kd: Gain | None = None  # None: 2 sqrt(kp) (critically damped)
-    trajectory: TrajectorySpec = HoldSpec(type="hold")
-
-
-class FrameTaskSpec(_TaskSpec):
-    """6-D (or 3-D, ``position_only``) world-frame pose of a site."""
-
-    type: Literal["frame"]
-    site: str = "ee"
-    position_only: bool = False
-
-
-class PostureTaskSpec(_TaskSpec):
-    """All joints (7-D on the Panda)."""
-
-    type: Literal["posture"]
-    target: list[float] | None = None  # rad; default: the configuration at start
-    target_deg: list[float] | None = None
-
-
-class JointsTaskSpec(_TaskSpec):
-    """A subset of joints, by name (``joint1`` .. ``joint7``)."""
-
-    type: Literal["joints"]
-    joints: Annotated[list[str], Field(min_length=1)]
-    target: list[float] | None = None
-    target_deg: list[float] | None = None
-
-
-TaskSpec = Annotated[Union[FrameTaskSpec, PostureTaskSpec, JointsTaskSpec], Field(discriminator="type")]
+#: one item of ``tasks``: the tagged union of every registered task type (hqp_bench.tasks.registry)
+TaskSpec = task_spec_union()
 
 
 # ---------------------------------------------------------------- events
@@ -950,18 +822,6 @@ def _names(m: mujoco.MjModel, obj: mujoco.mjtObj, n: int) -> list[str]:
     return [mujoco.mj_id2name(m, obj, i) or "" for i in range(n)]
 
 
-def _listing(names: typing.Iterable[str], limit: int = 12) -> str:
-    names = [n for n in names if n]
-    s = ", ".join(names[:limit])
-    return s + (", ..." if len(names) > limit else "") if names else "(none)"
-
-
-def _unknown(kind: str, name: Any, known: typing.Sequence[str]) -> str:
-    close = difflib.get_close_matches(str(name), list(known), n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return f"unknown {kind} {_show(name)}{hint} (the model has: {_listing(known)})"
-
-
 def _deg(x: float) -> str:
     return f"{math.degrees(x):.1f}°"
 
@@ -987,6 +847,7 @@ class _Checker:
         self.q_lo = m.jnt_range[:, 0].copy()
         self.q_hi = m.jnt_range[:, 1].copy()
         self.limited = m.jnt_limited.astype(bool)
+        self.facts = ModelFacts.of(m)
         self.tasks()
         self.stack_and_events()
         self.avoidance()
@@ -1032,9 +893,8 @@ class _Checker:
 
     # ------------------------------------------------------------ tasks
     def tasks(self) -> None:
-        sc, m = self.sc, self.m
-        n = m.nv
-        sites = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
+        """Names, then each task type's own model-dependent checks (its spec's ``shape``)."""
+        sc = self.sc
         seen: dict[str, int] = {}
         self.dims: dict[str, int] = {}
         for i, t in enumerate(sc.tasks):
@@ -1045,72 +905,39 @@ class _Checker:
                 raise self.fail("tasks", i, "name",
                                 reason=f"duplicate task name {t.name!r} (also tasks[{seen[t.name]}])")
             seen[t.name] = i
-            if t.type == "frame":
-                if t.site not in sites:
-                    raise self.fail("tasks", i, "site", reason=_unknown("site", t.site, sites))
-                dim, traj_dim, gain_dim = (3 if t.position_only else 6), 3, 6
-            elif t.type == "posture":
-                dim = traj_dim = gain_dim = n
-            else:
-                jseen: dict[str, int] = {}
-                for k, j in enumerate(t.joints):
-                    if j not in sc._joint_index:
-                        raise self.fail("tasks", i, "joints", k, reason=_unknown("joint", j, self.joint_names))
-                    if j in jseen:
-                        raise self.fail("tasks", i, "joints", k,
-                                        reason=f"joint {j!r} is listed twice (also joints[{jseen[j]}])")
-                    jseen[j] = k
-                dim = traj_dim = gain_dim = len(t.joints)
-            self.dims[t.name] = dim
+            try:
+                shape = t.shape(self.facts)
+            except SpecProblem as p:
+                raise self.fail("tasks", i, *p.path, reason=p.reason) from None
+            self.dims[t.name] = shape.dim
             for gname in ("kp", "kd"):
                 g = getattr(t, gname)
-                if isinstance(g, list) and len(g) not in (1, gain_dim):
+                if isinstance(g, list) and len(g) not in (1, shape.gain_dim):
                     raise self.fail("tasks", i, gname,
-                                    reason=f"needs one value or {gain_dim} values (got {len(g)})")
-            self.trajectory(i, t, traj_dim)
-            if t.type in ("posture", "joints"):
-                self.target(i, t, dim)
+                                    reason=f"needs one value or {shape.gain_dim} values (got {len(g)})")
+            self.trajectory(i, t, shape.trajectory_dim)
+            if shape.target_joints is not None:
+                self.target(i, t, shape.target_joints)
 
     def trajectory(self, i: int, t: Any, dim: int) -> None:
         tr = t.trajectory
-        base = ("tasks", i, "trajectory")
-        joint_space = t.type != "frame"
-        unit = "rad" if joint_space else "m"
-        if tr.type in ("quintic", "line"):
-            if tr.offset is not None and tr.offset_deg is not None:
-                raise self.fail(*base, "offset_deg", reason="give offset or offset_deg, not both")
-            if tr.offset_deg is not None and not joint_space:
-                raise self.fail(*base, "offset_deg", reason="offset_deg is for joint-space tasks; "
-                                "a frame task's offset is in metres (use offset)")
-            if tr.offset is None and tr.offset_deg is None:
-                raise self.fail(*base, "offset", reason=f"required key is missing "
-                                f"({dim} values, {unit}{' (or offset_deg)' if joint_space else ''})")
-            key = "offset" if tr.offset is not None else "offset_deg"
-            off = getattr(tr, key)
-            if len(off) != dim:
-                raise self.fail(*base, key, reason=f"needs {dim} value(s) for task {t.name!r} (got {len(off)})")
-        elif tr.type == "ellipse":
-            for key in ("u", "v"):
-                vec = getattr(tr, key)
-                if len(vec) != dim:
-                    raise self.fail(*base, key, reason=f"needs {dim} value(s) for task {t.name!r} (got {len(vec)})")
-                if np.linalg.norm(vec) < 1e-9:
-                    raise self.fail(*base, key, reason="must not be the zero vector")
-            u = np.asarray(tr.u) / np.linalg.norm(tr.u)
-            v = np.asarray(tr.v) / np.linalg.norm(tr.v)
-            if abs(float(u @ v)) > 0.999:
-                raise self.fail(*base, "v", reason="must not be parallel to u (the ellipse's plane)")
+        if t.trajectories is not None and tr.type not in t.trajectories:
+            raise self.fail("tasks", i, "trajectory", "type", reason=f"{t.type} tasks follow "
+                            f"{', '.join(t.trajectories)} trajectories (got {_show(tr.type)})")
+        try:
+            tr.check(dim, angular=t.angular, task=t.name, task_type=t.type)
+        except SpecProblem as p:
+            raise self.fail("tasks", i, "trajectory", *p.path, reason=p.reason) from None
 
-    def target(self, i: int, t: Any, dim: int) -> None:
+    def target(self, i: int, t: Any, idx: tuple[int, ...]) -> None:
         if t.target is not None and t.target_deg is not None:
             raise self.fail("tasks", i, "target_deg", reason="give target or target_deg, not both")
         key = "target" if t.target is not None else "target_deg" if t.target_deg is not None else None
         if key is None:
             return
         vals = getattr(t, key)
-        if len(vals) != dim:
-            raise self.fail("tasks", i, key, reason=f"needs {dim} value(s) (got {len(vals)})")
-        idx = list(range(self.m.nv)) if t.type == "posture" else [self.sc.joint_index(j) for j in t.joints]
+        if len(vals) != len(idx):
+            raise self.fail("tasks", i, key, reason=f"needs {len(idx)} value(s) (got {len(vals)})")
         for k, (j, x) in enumerate(zip(idx, vals)):
             q = math.radians(x) if key == "target_deg" else x
             if self.limited[j] and not self.q_lo[j] <= q <= self.q_hi[j]:

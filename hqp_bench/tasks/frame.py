@@ -9,11 +9,13 @@ so ``ω̇_des = K_p e_R - K_d ω`` drives R towards R_ref along the shortest rot
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task, TaskRows, as_gain
+from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Hold, Trajectory
 
 
@@ -85,3 +87,20 @@ class FrameTask(Task):
             J, jdqd, a, e = J[:3], jdqd[:3], a[:3], e[:3]
         self.error = e
         return TaskRows(J=J, Jdqd=jdqd, lower=a, upper=a)
+
+
+@register_task_type
+class FrameTaskSpec(TaskSpecBase):
+    """6-D (or 3-D, ``position_only``) world-frame pose of a site."""
+
+    type: Literal["frame"]
+    site: str = "ee"
+    position_only: bool = False
+
+    def shape(self, model: ModelFacts) -> TaskShape:
+        model.check_site(self.site)
+        return TaskShape(dim=3 if self.position_only else 6, trajectory_dim=3, gain_dim=6)
+
+    def make(self, model: ModelFacts, trajectory: Trajectory) -> FrameTask:
+        return FrameTask(self.name, site=self.site, kp=self.kp, kd=self.kd, trajectory=trajectory,
+                         position_only=self.position_only)

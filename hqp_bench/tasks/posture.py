@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Annotated, ClassVar, Literal
 
 import numpy as np
+from pydantic import Field
 
 from hqp_bench.robot import RobotModel
+from hqp_bench.schema import unknown
 from hqp_bench.tasks.base import Task, TaskRows, as_gain
+from hqp_bench.tasks.registry import (
+    ModelFacts, SpecProblem, TaskShape, TaskSpecBase, register_task_type,
+)
 from hqp_bench.trajectory import Hold, Trajectory
 
 
@@ -64,3 +70,61 @@ class PostureTask(JointTask):
 
     def __init__(self, name: str, n: int = 7, **kw) -> None:
         super().__init__(name, joints=range(n), **kw)
+
+
+class _JointSpaceSpec(TaskSpecBase):
+    """Joint-space tasks: offsets are angles; subclasses have ``target`` (rad) / ``target_deg``
+    (declared after their own keys, in the order the error messages list the allowed keys)."""
+
+    angular: ClassVar[bool] = True
+
+    def target_rad(self) -> np.ndarray | None:
+        """The target configuration of the task's joints (rad), or None (hold the start)."""
+        if getattr(self, "target", None) is not None:
+            return np.asarray(self.target, float)
+        if getattr(self, "target_deg", None) is not None:
+            return np.radians(self.target_deg)
+        return None
+
+
+@register_task_type
+class PostureTaskSpec(_JointSpaceSpec):
+    """All joints (7-D on the Panda)."""
+
+    type: Literal["posture"]
+    target: list[float] | None = None  # rad; default: the configuration at start
+    target_deg: list[float] | None = None
+
+    def shape(self, model: ModelFacts) -> TaskShape:
+        n = model.n
+        return TaskShape(dim=n, trajectory_dim=n, gain_dim=n, target_joints=tuple(range(n)))
+
+    def make(self, model: ModelFacts, trajectory: Trajectory) -> PostureTask:
+        return PostureTask(self.name, n=model.n, kp=self.kp, kd=self.kd, trajectory=trajectory,
+                           target=self.target_rad())
+
+
+@register_task_type
+class JointsTaskSpec(_JointSpaceSpec):
+    """A subset of joints, by name (``joint1`` .. ``joint7``)."""
+
+    type: Literal["joints"]
+    joints: Annotated[list[str], Field(min_length=1)]
+    target: list[float] | None = None
+    target_deg: list[float] | None = None
+
+    def shape(self, model: ModelFacts) -> TaskShape:
+        seen: dict[str, int] = {}
+        for k, j in enumerate(self.joints):
+            if j not in model.joint_index:
+                raise SpecProblem(("joints", k), unknown("joint", j, model.joint_names))
+            if j in seen:
+                raise SpecProblem(("joints", k), f"joint {j!r} is listed twice (also joints[{seen[j]}])")
+            seen[j] = k
+        d = len(self.joints)
+        return TaskShape(dim=d, trajectory_dim=d, gain_dim=d,
+                         target_joints=tuple(model.joint_index[j] for j in self.joints))
+
+    def make(self, model: ModelFacts, trajectory: Trajectory) -> JointTask:
+        return JointTask(self.name, joints=[model.joint_index[j] for j in self.joints], kp=self.kp,
+                         kd=self.kd, trajectory=trajectory, target=self.target_rad())
