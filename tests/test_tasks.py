@@ -19,6 +19,7 @@ from hqp_bench.scenario import ScenarioError, load_scenario
 from hqp_bench.sim import run
 from hqp_bench.tasks import PostureTask
 from hqp_bench.tasks.frame import rotation_log
+from hqp_bench.tasks.position import PositionTask
 from hqp_bench.tasks.registry import TASK_TYPES
 from hqp_bench.trajectory import Quintic
 
@@ -47,6 +48,22 @@ def _states(n: int = 4):
         yield RNG.uniform(lo, hi), RNG.uniform(-1.0, 1.0, 7), RNG.uniform(-3.0, 3.0, 7)
 
 
+def test_position_rows_match_finite_differences_of_mujoco_kinematics(robot):
+    """J q̈ + J̇q̇ (the task's rows) is the second time derivative of the site position along
+    q(t) = q + t q̇ + ½ t² q̈, and J q̇ its first, both by central differences of mj_kinematics."""
+    task = PositionTask("p", kp=0.0, kd=0.0)
+    h = 1e-4
+    for q, qd, qdd in _states():
+        robot.update(q, qd)
+        rows = task.rows(robot, 0.0)
+        p = [_fk(robot, q + s * qd + 0.5 * s * s * qdd)[0] for s in (-h, 0.0, h)]
+        vel = (p[2] - p[0]) / (2 * h)
+        acc = (p[2] - 2 * p[1] + p[0]) / h**2
+        assert rows.J.shape == (3, 7) and rows.m == 3
+        assert np.allclose(rows.J @ qd, vel, atol=1e-7)
+        assert np.allclose(rows.J @ qdd + rows.Jdqd, acc, atol=1e-4 * (1 + np.abs(acc).max()))
+
+
 def test_posture_task_is_joint_pd_on_every_joint(robot):
     q0 = robot.model.key_qpos[0].copy()
     robot.update(q0, np.zeros(7))
@@ -62,6 +79,30 @@ def test_posture_task_is_joint_pd_on_every_joint(robot):
     assert np.allclose(task.error, target + off - q)
 
 
+POSITION = textwrap.dedent("""\
+    name: reach
+    duration: 0.6
+    tasks:
+      - name: pos
+        type: position
+        kp: 400
+        trajectory: {type: quintic, offset: [0.05, 0.0, -0.03], duration: 0.4}
+      - {name: posture, type: posture, kp: 25}
+    stack: [pos, posture]
+    """)
+
+
+def test_position_task_from_yaml_reaches_its_offset(tmp_path):
+    path = tmp_path / "reach.yaml"
+    path.write_text(POSITION)
+    b = build(load_scenario(path))
+    assert isinstance(b.controller.tasks["pos"], PositionTask)
+    p0 = _fk(b.robot, b.scenario.q0)[0]
+    tr = run(b.plant, b.controller, b.duration)
+    assert tr.n_ticks == 1200 and not tr.status[: tr.n_ticks].any()
+    assert np.linalg.norm(_fk(b.robot, tr.q[tr.n_ticks - 1])[0] - p0 - [0.05, 0.0, -0.03]) < 1e-3
+
+
 def test_unknown_task_type_lists_the_registered_ones(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("name: t\nduration: 1\ntasks:\n  - {name: a, type: pose}\nstack: [a]\n")
@@ -69,7 +110,7 @@ def test_unknown_task_type_lists_the_registered_ones(tmp_path):
         load_scenario(path)
     assert str(e.value).endswith(f"bad.yaml:4: tasks[0].type: unknown type 'pose' "
                                  f"(choose one of {', '.join(TASK_TYPES)})")
-    assert {"frame", "posture", "joints"} <= set(TASK_TYPES)
+    assert {"frame", "posture", "joints", "position"} <= set(TASK_TYPES)
 
 
 def test_every_registered_task_type_is_documented():
