@@ -11,7 +11,7 @@ from hqp_bench.tasks.frame import FrameTask
 from hqp_bench.tasks.posture import JointTask, PostureTask
 
 #: the modules of the built-in task types (each registers itself when imported)
-TASK_MODULES = ("frame", "posture", "position")
+TASK_MODULES = ("frame", "posture", "position", "orientation")
 
 for _name in TASK_MODULES:
     import_module(f"hqp_bench.tasks.{_name}")
