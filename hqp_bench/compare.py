@@ -534,12 +534,11 @@ def _compare_column(ch: str, name: str, a: np.ndarray, b: np.ndarray, t: np.ndar
                     atol: float, rtol: float, note: str) -> ColumnResult:
     na, nb = np.isnan(a), np.isnan(b)
     nan_mis = na != nb
+    both = ~(na | nb)
+    # numpy.isclose: |a - b| <= atol + rtol |b| (b the golden), inf == inf, NaN == NaN
+    exceed = ~np.isclose(a, b, rtol=rtol, atol=atol, equal_nan=True)
     with np.errstate(invalid="ignore", over="ignore"):
         diff = np.abs(a - b)
-        both = ~(na | nb)
-        equal = a == b  # also inf == inf
-        within = equal | (diff <= atol + rtol * np.abs(b))
-    exceed = nan_mis | (both & ~within)
     finite = both & np.isfinite(diff)
     if finite.any():
         d = np.where(finite, diff, -1.0)

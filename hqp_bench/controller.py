@@ -33,7 +33,7 @@ from hqp_bench.tasks.base import TaskRows
 from hqp_bench.tasks.singularity import SingularityAvoidance
 from hqp_bench.transition import (
     ARRIVE, DEPART, STRATEGIES, Activation, CascadeSolver, Entry, Spec, TransitionPlan,
-    blended_spec, plain_spec, split_spec, with_group,
+    blended_spec, plain_spec, smoothstep, split_spec, with_group,
 )
 
 AVOID = "avoidance"  # name of the state-driven avoidance level at the top of every cascade
@@ -126,7 +126,6 @@ class Controller:
         self.on_fault = on_fault
         self._last_good: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # q, q̇, τ
         self._fault_since: float | None = None
-        self.fault_ticks = 0
         self.events: list[Event] = []
         self._queue: deque[TransitionRequest] = deque()
         self._running: _Running | None = None
@@ -305,7 +304,6 @@ class Controller:
             self.events.append(Event(t, "fallback", why))
             if self.on_fault == "stop":
                 raise ControllerFault(f"t={t:.4f} s: {why}")
-        self.fault_ticks += 1
         q_now, qd_now = robot.q, robot.qd
         if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()) and self._last_good:
             q_now, qd_now = self._last_good[0], self._last_good[1]
@@ -403,7 +401,7 @@ class Controller:
         ramp = 1.0
         if self.startup_ramp > 0.0 and t - self._t_start < self.startup_ramp:
             u = (t - self._t_start) / self.startup_ramp
-            ramp = u * u * (3.0 - 2.0 * u)
+            ramp = smoothstep(u)
         group_beta = tuple(r.beta * ramp for _, r in avoid)
         split: dict[str, tuple[int, int, float]] = {}
         # during a transition the plan's order holds old ∪ new (the running stack included)

@@ -54,7 +54,7 @@ from scipy.linalg.lapack import dtrtrs as _trtrs
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
 
-_BIG = 1e20  # stands in for an infinite bound inside the QP backends
+from hqp_bench.qp_backends import BIG_BOUND as _BIG  # an infinite bound, for the QP backends
 
 
 class HQPStatus(IntEnum):

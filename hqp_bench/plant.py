@@ -22,7 +22,7 @@ import numpy as np
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.robot import DEFAULT_MODEL, load_model
 
-# Identified Panda joint friction (Gaz et al., RA-L 2019; NOTES.md §3), one value per joint:
+# Identified Panda joint friction (Gaz et al., RA-L 2019), one value per joint:
 #   τ_f(q̇) = φ1 / (1 + exp(-φ2 (q̇ + φ3))) - φ1 / (1 + exp(-φ2 φ3))
 # τ_f is the torque the motor must supply to overcome friction (τ = M q̈ + h + τ_f).
 FRICTION_PHI1 = np.array([0.546, 0.872, 0.641, 1.279, 0.839, 0.303, 0.565])  # Nm

@@ -13,7 +13,11 @@ from typing import Protocol
 
 import numpy as np
 
-_INF_BOUND = 1e19
+#: bounds of magnitude >= INF_BOUND mean "no bound" to every backend; the HQP clips infinite
+#: bounds to +-BIG_BOUND (> INF_BOUND) before handing them over. One coupled pair, kept here.
+INF_BOUND = 1e19
+BIG_BOUND = 1e20
+_INF_BOUND = INF_BOUND
 
 
 @dataclass
@@ -55,7 +59,7 @@ def backend_names() -> tuple[str, ...]:
 
 @register_backend
 class ProxsuiteBackend:
-    """proxsuite's dense ProxQP, one persistent QP object per key (warm start, see NOTES §4)."""
+    """proxsuite's dense ProxQP, one persistent QP object per key (warm start)."""
 
     name = "proxsuite"
 
@@ -87,7 +91,7 @@ class ProxsuiteBackend:
         if qp is None:
             qp = self._new(nv, nc)
             qp.init(H, g, None, None, Gm, lm, hm)
-            qp.solve()  # the first solve after init must be cold (warm-start crash, NOTES §4)
+            qp.solve()  # the first solve after init must be cold (a warm start of a fresh object crashes)
             if warm:
                 qp.settings.initial_guess = self._px.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
                 self._qps[key] = qp

@@ -114,12 +114,6 @@ class RobotModel:
             self._site_cache[name] = sid
         return sid
 
-    def body_id(self, name: str) -> int:
-        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
-        if bid < 0:
-            raise KeyError(f"body {name!r} is not in the model")
-        return bid
-
     def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and rotation matrix (3, 3) of a site."""
         sid = self.site_id(name)
@@ -136,12 +130,6 @@ class RobotModel:
         """``J̇ q̇`` (6,) of a site, world frame, linear then angular (mj_jacDot)."""
         sid = self.site_id(name)
         return self.point_jdot_qdot(self.data.site_xpos[sid], int(self.model.site_bodyid[sid]))
-
-    def point_jacobian(self, point: np.ndarray, body: int) -> np.ndarray:
-        """(6, n) world-frame Jacobian of a world point rigidly attached to ``body``."""
-        jac = np.zeros((6, self.n))
-        mujoco.mj_jac(self.model, self.data, jac[:3], jac[3:], np.asarray(point, float), body)
-        return jac
 
     def point_jdot_qdot(self, point: np.ndarray, body: int) -> np.ndarray:
         """``J̇ q̇`` (6,) of a world point attached to ``body`` (linear then angular)."""

@@ -98,8 +98,7 @@ class Ellipse(Trajectory):
             return th0 + w * (tau - max(self.ramp, 0.0)), w, 0.0
         # θ̇ = ω s(τ/ramp) with s the minimum-jerk scaling; θ is its integral.
         u = tau / self.ramp
-        s = u**3 * (10 - 15 * u + 6 * u * u)
-        sd = 30 * u * u * (1 - u) ** 2 / self.ramp
+        s, sd, _ = quintic_scaling(tau, 0.0, self.ramp)
         integral = self.ramp * (2.5 * u**4 - 3 * u**5 + u**6)
         return w * integral, w * s, w * sd
 

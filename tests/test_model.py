@@ -1,4 +1,4 @@
-"""Checks of models/panda.xml against the published Panda data (NOTES.md section 3).
+"""Checks of models/panda.xml against the published Panda data (Gaz et al., RA-L 2019).
 
 Kinematics are compared with an independent modified-DH (Craig) implementation written
 here from the DH table; dynamics with the Gaz et al. (RA-L 2019) identified parameters.

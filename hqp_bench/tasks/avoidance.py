@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hqp_bench.transition import smoothstep
+
 if TYPE_CHECKING:
     from hqp_bench.robot import RobotModel
 
@@ -51,8 +53,7 @@ class AvoidanceSource(ABC):
 
 def activation_ramp(u: float) -> float:
     """Smoothstep of the depth ``u`` into an activation buffer (0 at its edge, 1 at the limit)."""
-    u = min(max(u, 0.0), 1.0)
-    return u * u * (3.0 - 2.0 * u)
+    return smoothstep(u)
 
 
 class Hysteresis:
