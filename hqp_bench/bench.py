@@ -6,13 +6,13 @@ run of the benchmark (same machine, same moment).
 
 from __future__ import annotations
 
-import json
 import platform
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from hqp_bench.qp_backends import backend_names
 from hqp_bench.runner import run_scenario
 
 SCENARIOS = ["joint_limit", "singularity", "obstacle", "swap3"]
@@ -184,9 +184,11 @@ def table(result: dict) -> str:
 
 
 def bench_main(args) -> int:
-    result = bench(args.scenario or None, tuple(args.backend or ["proxsuite", "quadprog"]),
+    result = bench(args.scenario or None, tuple(args.backend or backend_names()),
                    args.duration, quiet=args.quiet)
     print(table(result))
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+        from hqp_bench.jsonout import dumps
+
+        Path(args.json).write_text(dumps(result, indent=2))
     return 0

@@ -534,12 +534,11 @@ def _compare_column(ch: str, name: str, a: np.ndarray, b: np.ndarray, t: np.ndar
                     atol: float, rtol: float, note: str) -> ColumnResult:
     na, nb = np.isnan(a), np.isnan(b)
     nan_mis = na != nb
+    both = ~(na | nb)
+    # numpy.isclose: |a - b| <= atol + rtol |b| (b the golden), inf == inf, NaN == NaN
+    exceed = ~np.isclose(a, b, rtol=rtol, atol=atol, equal_nan=True)
     with np.errstate(invalid="ignore", over="ignore"):
         diff = np.abs(a - b)
-        both = ~(na | nb)
-        equal = a == b  # also inf == inf
-        within = equal | (diff <= atol + rtol * np.abs(b))
-    exceed = nan_mis | (both & ~within)
     finite = both & np.isfinite(diff)
     if finite.any():
         d = np.where(finite, diff, -1.0)
@@ -704,7 +703,9 @@ def compare_main(args: Any) -> int:
         print(f"{prog}: {_one_line(exc)}", file=sys.stderr)
         return 2
     if getattr(args, "json", False):
-        print(json.dumps(report.as_dict(), indent=2))
+        from hqp_bench.jsonout import dumps
+
+        print(dumps(report.as_dict(), indent=2))
     else:
         print(report.format())
     return 0 if report.ok else 1

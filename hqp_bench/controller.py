@@ -24,15 +24,16 @@ from typing import Sequence
 import numpy as np
 
 from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.events import Event
 from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task
-from hqp_bench.tasks.avoidance import AvoidanceRow
+from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
 from hqp_bench.tasks.singularity import SingularityAvoidance
 from hqp_bench.transition import (
     ARRIVE, DEPART, STRATEGIES, Activation, CascadeSolver, Entry, Spec, TransitionPlan,
-    blended_spec, plain_spec, split_spec, with_group,
+    blended_spec, plain_spec, smoothstep, split_spec, with_group,
 )
 
 AVOID = "avoidance"  # name of the state-driven avoidance level at the top of every cascade
@@ -40,16 +41,6 @@ AVOID = "avoidance"  # name of the state-driven avoidance level at the top of ev
 
 class ControllerFault(RuntimeError):
     """Raised by a controller with ``on_fault="stop"`` when it would fall back."""
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something that happened at time ``t``: kind in {transition_start, transition_end,
-    task_inserted, task_removed, fallback, recovered, saturation}."""
-
-    t: float
-    kind: str
-    detail: str
 
 
 @dataclass
@@ -102,7 +93,7 @@ class Controller:
                  backend: str = "proxsuite", torque_limits: bool = True,
                  strategy: str = "continuous", fallback_damping: float = 5.0,
                  fallback_decay: float = 0.05, on_fault: str = "continue",
-                 avoidance: Sequence = (), singularity: Sequence[SingularityAvoidance] = (),
+                 avoidance: Sequence[AvoidanceSource] = (), singularity: Sequence[SingularityAvoidance] = (),
                  startup_ramp: float = 0.2) -> None:
         self.robot = robot
         self.tasks: dict[str, Task] = {}
@@ -135,7 +126,6 @@ class Controller:
         self.on_fault = on_fault
         self._last_good: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # q, q̇, τ
         self._fault_since: float | None = None
-        self.fault_ticks = 0
         self.events: list[Event] = []
         self._queue: deque[TransitionRequest] = deque()
         self._running: _Running | None = None
@@ -314,7 +304,6 @@ class Controller:
             self.events.append(Event(t, "fallback", why))
             if self.on_fault == "stop":
                 raise ControllerFault(f"t={t:.4f} s: {why}")
-        self.fault_ticks += 1
         q_now, qd_now = robot.q, robot.qd
         if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()) and self._last_good:
             q_now, qd_now = self._last_good[0], self._last_good[1]
@@ -412,7 +401,7 @@ class Controller:
         ramp = 1.0
         if self.startup_ramp > 0.0 and t - self._t_start < self.startup_ramp:
             u = (t - self._t_start) / self.startup_ramp
-            ramp = u * u * (3.0 - 2.0 * u)
+            ramp = smoothstep(u)
         group_beta = tuple(r.beta * ramp for _, r in avoid)
         split: dict[str, tuple[int, int, float]] = {}
         # during a transition the plan's order holds old ∪ new (the running stack included)
@@ -459,8 +448,9 @@ class Controller:
         errors = {name: self.tasks[name].error_norm for name in self._task_rows}
         dmin = float("nan")
         for src in self.avoidance:
-            if hasattr(src, "min_distance"):
-                dmin = src.min_distance if np.isnan(dmin) else min(dmin, src.min_distance)
+            d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
+            if not np.isnan(d):
+                dmin = d if np.isnan(dmin) else min(dmin, d)
         return ControlOutput(
             tau=tau, qdd=qdd, status=status, n_qp=cs.n_qp, n_backend_qp=cs.n_backend_qp,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,

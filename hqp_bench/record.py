@@ -39,14 +39,12 @@ import struct
 import subprocess
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterator, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
+from hqp_bench.events import Event
 from hqp_bench.trace import Trace
-
-if TYPE_CHECKING:
-    from hqp_bench.controller import Event
 
 __all__ = [
     "write_mcap", "McapRecorder", "recording", "load", "run_metadata", "provenance",
@@ -312,8 +310,10 @@ def _jsonable(x: Any) -> Any:
 def _git_commit() -> str:
     """``git rev-parse HEAD`` of the source checkout (``-dirty`` if tracked files changed);
     "" when not run from a checkout or git is unavailable. Never raises."""
-    root = Path(__file__).resolve().parents[1]
-    if not (root / "pyproject.toml").is_file():  # an installed copy: no checkout of ours
+    from hqp_bench.resources import checkout_root
+
+    root = checkout_root()
+    if root is None:  # an installed copy: no checkout of ours
         return ""
     try:
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
@@ -1091,8 +1091,6 @@ def load(path: str | Path) -> Trace:
         pos_arr[idx] = np.stack([pl.extract(r, k) for k in ("px", "py", "pz")], axis=1)
         if quat_arr is not None:
             quat_arr[idx] = np.stack([pl.extract(r, k) for k in ("qw", "qx", "qy", "qz")], axis=1)
-
-    from hqp_bench.controller import Event
 
     ev_datas, ev_ns = _topic(raw, TOPIC_EVENTS)
     events = []

@@ -28,15 +28,23 @@ from typing import Annotated, Any, Literal, Union
 import mujoco
 import numpy as np
 import yaml
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
-from pydantic_core import PydanticCustomError
+from pydantic import BaseModel, Field, PrivateAttr, ValidationError
 
+import hqp_bench.tasks  # noqa: F401  (registers the built-in task types)
+from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
+from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3
+from hqp_bench.schema import SpecModel as _Model
+from hqp_bench.schema import show as _show
+from hqp_bench.schema import unknown as _unknown
+from hqp_bench.schema import vector as _vec
+from hqp_bench.tasks.registry import ModelFacts, task_spec_union
 from hqp_bench.transition import PROFILES, STRATEGIES
 
-SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS_DIR = scenarios_dir()
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
-BACKENDS = ("proxsuite", "quadprog")
+BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp_backends)
 RESERVED_TASK_NAMES = ("avoidance",)  # the controller's state-driven avoidance level
 MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
 EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
@@ -97,30 +105,6 @@ def format_key(path: tuple) -> str:
     return out
 
 
-def _show(value: Any, limit: int = 40) -> str:
-    """A short YAML-like rendering of an offending value for a message."""
-    if value is None:
-        s = "null"
-    elif isinstance(value, bool):
-        s = "true" if value else "false"
-    elif isinstance(value, str):
-        s = repr(value)
-    elif isinstance(value, float):
-        s = "nan" if math.isnan(value) else (".inf" if value == math.inf else
-                                               "-.inf" if value == -math.inf else f"{value:g}")
-    elif isinstance(value, int):
-        s = str(value)
-        if len(s) > 20:
-            s = f"{s[:8]}...({len(s)} digits)"
-    elif isinstance(value, dict):
-        s = "a mapping"
-    elif isinstance(value, list):
-        s = "[" + ", ".join(_show(v, limit) for v in value[:8]) + (", ...]" if len(value) > 8 else "]")
-    else:
-        s = repr(value)
-    return s if len(s) <= limit else s[: limit - 3] + "..."
-
-
 # ============================================================================ YAML with lines
 
 _MAP_TAG = "tag:yaml.org,2002:map"
@@ -129,7 +113,25 @@ _MAX_NODES = 200_000  # guards against alias bombs
 
 
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader; :func:`_parse_yaml` builds the data itself to record lines."""
+    """PyYAML's safe loader with YAML 1.2 numbers; :func:`_parse_yaml` builds the data itself
+    to record lines.
+
+    PyYAML follows YAML 1.1, where a float needs a dot and a signed exponent, so ``1e7`` and
+    ``2.5e3`` were strings. The YAML 1.2 core schema's exponent forms (``1e7``, ``1E-3``,
+    ``.5e3``, ``2.e+4``) resolve to floats here; everything else stays as PyYAML reads it
+    (why not ruamel.yaml: docs/scenarios.md, "YAML dialect").
+    """
+
+
+_Loader.add_implicit_resolver(  # copies SafeLoader's table for _Loader first; SafeLoader unchanged
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$"),
+    list("-+.0123456789"))
+
+
+def load_yaml_value(text: str) -> Any:
+    """One YAML value (a ``--set`` value) read with the scenario files' dialect."""
+    return yaml.load(text, Loader=_Loader)
 
 
 def _parse_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
@@ -209,118 +211,8 @@ def _parse_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
 
 # ============================================================================ schema
 
-
-def _vec(n: int):
-    def check(v: list[float]) -> list[float]:
-        if len(v) != n:
-            raise PydanticCustomError("vector_length", "must have exactly {n} values (got {m})",
-                                      {"n": n, "m": len(v)})
-        return v
-    return AfterValidator(check)
-
-
-def _gain(v: Any) -> float | list[float]:
-    """A gain: a number or a list of numbers, finite and >= 0 (its length is checked later)."""
-    items = v if isinstance(v, list) else [v]
-    if isinstance(v, list) and not v:
-        raise PydanticCustomError("gain", "must be a number or a non-empty list of numbers")
-    for i, x in enumerate(items):
-        where = f"[{i}] " if isinstance(v, list) else ""
-        if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise PydanticCustomError("gain", "{w}must be a number (got {got})",
-                                      {"w": where, "got": _show(x)})
-        try:
-            xf = float(x)
-        except OverflowError:
-            xf = math.inf
-        if not math.isfinite(xf):
-            raise PydanticCustomError("gain", "{w}must be a finite number (got {got})",
-                                      {"w": where, "got": _show(x)})
-        if xf < 0:
-            raise PydanticCustomError("gain", "{w}must be >= 0 (got {got})",
-                                      {"w": where, "got": _show(x)})
-    return [float(x) for x in v] if isinstance(v, list) else float(v)
-
-
-Gain = Annotated[Any, AfterValidator(_gain)]
-NonNeg = Annotated[float, Field(ge=0)]
-Positive = Annotated[float, Field(gt=0)]
-Vec3 = Annotated[list[float], _vec(3)]
-Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
-                              validate_default=False)
-
-
-# ---------------------------------------------------------------- trajectories
-class HoldSpec(_Model):
-    """Stay at the start pose / configuration."""
-
-    type: Literal["hold"]
-
-
-class QuinticSpec(_Model):
-    """Minimum-jerk straight line from the start to ``offset`` over [start, start + duration]."""
-
-    type: Literal["quintic", "line"]
-    offset: list[float] | None = None  # m (frame tasks) or rad (joint tasks)
-    offset_deg: list[float] | None = None  # degrees, joint-space tasks only
-    start: NonNeg = 0.0
-    duration: Positive
-
-
-class EllipseSpec(_Model):
-    """offset(θ) = a (cos θ - 1) u + b sin θ v, θ ramping up to 2π/period over ``ramp`` s."""
-
-    type: Literal["ellipse"]
-    a: NonNeg
-    b: NonNeg
-    u: list[float] = [1.0, 0.0, 0.0]
-    v: list[float] = [0.0, 1.0, 0.0]
-    period: Positive
-    start: NonNeg = 0.0
-    ramp: NonNeg = 1.0
-
-
-TrajectorySpec = Annotated[Union[HoldSpec, QuinticSpec, EllipseSpec], Field(discriminator="type")]
-
-
-# ---------------------------------------------------------------- tasks
-class _TaskSpec(_Model):
-    name: Name
-    kp: Gain = 400.0  # hqp_bench.tasks default
-    kd: Gain | None = None  # None: 2 sqrt(kp) (critically damped)
-    trajectory: TrajectorySpec = HoldSpec(type="hold")
-
-
-class FrameTaskSpec(_TaskSpec):
-    """6-D (or 3-D, ``position_only``) world-frame pose of a site."""
-
-    type: Literal["frame"]
-    site: str = "ee"
-    position_only: bool = False
-
-
-class PostureTaskSpec(_TaskSpec):
-    """All joints (7-D on the Panda)."""
-
-    type: Literal["posture"]
-    target: list[float] | None = None  # rad; default: the configuration at start
-    target_deg: list[float] | None = None
-
-
-class JointsTaskSpec(_TaskSpec):
-    """A subset of joints, by name (``joint1`` .. ``joint7``)."""
-
-    type: Literal["joints"]
-    joints: Annotated[list[str], Field(min_length=1)]
-    target: list[float] | None = None
-    target_deg: list[float] | None = None
-
-
-TaskSpec = Annotated[Union[FrameTaskSpec, PostureTaskSpec, JointsTaskSpec], Field(discriminator="type")]
+#: one item of ``tasks``: the tagged union of every registered task type (hqp_bench.tasks.registry)
+TaskSpec = task_spec_union()
 
 
 # ---------------------------------------------------------------- events
@@ -436,7 +328,7 @@ class InitialSpec(_Model):
 
 
 class ControllerSpec(_Model):
-    backend: Literal[BACKENDS] = "proxsuite"  # type: ignore[valid-type]
+    backend: Literal[BACKENDS] = DEFAULT_BACKEND  # type: ignore[valid-type]
     torque_limits: bool = True
     strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
     on_fault: Literal["continue", "stop"] = "continue"  # safe fallback, or end the run cleanly
@@ -569,89 +461,74 @@ def _keys(model: type[BaseModel]) -> list[str]:
     return [f.alias or name for name, f in model.model_fields.items()]
 
 
-def _schema_at(data: Any, path: tuple) -> Any:
-    """The annotation that validates the value at ``path`` (best effort; None if unknown)."""
+class _Place(typing.NamedTuple):
+    """Where one pydantic error is, read off its ``loc`` with the schema."""
+
+    path: tuple  # the key path into the raw data (union tags dropped)
+    owner: type[BaseModel] | None  # the model whose key the last element is (extra keys)
+    schema: Any  # the annotation of the value at ``path`` (a union: its tags)
+
+
+def _locate(loc: tuple) -> _Place:
+    """Walk pydantic's ``loc`` tuple alongside the schema that produced it.
+
+    Each element is, by the schema at that point: a discriminated union's tag (pydantic inserts
+    the member's tag before the member's fields; dropped from the path), a model field's key, a
+    list index, or a dict key (followed by pydantic's ``'[key]'`` element when the key itself is
+    invalid; dropped). Nothing is guessed from the data, so a field named like its task type
+    (the ``joints`` field of a ``joints`` task) is no special case.
+    """
     ann: Any = Scenario
-    cur = data
-    for p in path:
+    owner: type[BaseModel] | None = None
+    path: list = []
+    i = 0
+    while i < len(loc):
+        p = loc[i]
         ann = _unwrap(ann)
         members = _union_members(ann)
         if members:
-            tag = cur.get("type") if isinstance(cur, dict) else None
-            ann = next((m for m in members if tag in _tags(m)), None)
-            if ann is None:
-                return None
+            member = next((m for m in members if p in _tags(m)), None)
+            if member is None:
+                break
+            ann = member
+            i += 1
+            continue
         if isinstance(ann, type) and issubclass(ann, BaseModel):
             f = _field_by_key(ann, p)
-            if f is None:
-                return None
-            ann = f.annotation
+            owner, ann = ann, (f.annotation if f is not None else None)
         else:
-            origin = typing.get_origin(ann)
-            args = typing.get_args(ann)
+            origin, args = typing.get_origin(ann), typing.get_args(ann)
             if origin is list and args:
                 ann = args[0]
             elif origin is dict and len(args) == 2:
                 ann = args[1]
+                if i + 1 < len(loc) and loc[i + 1] == "[key]":
+                    i += 1
             else:
-                return None
-        cur = cur[p] if isinstance(cur, (dict, list)) and _has(cur, p) else None
-    return ann
+                break
+        path.append(p)
+        i += 1
+    return _Place(tuple(path + [p for p in loc[i:] if not isinstance(p, str) or p != "[key]"]),
+                  owner, ann)
 
 
-def _has(cur: Any, p: Any) -> bool:
-    if isinstance(cur, dict):
-        return p in cur
-    if isinstance(cur, list):
-        return isinstance(p, int) and not isinstance(p, bool) and 0 <= p < len(cur)
-    return False
-
-
-def _data_path(data: Any, loc: tuple, missing: bool) -> tuple:
-    """Map a pydantic ``loc`` to a path into the raw data, dropping union tags and the like."""
-    out: list = []
-    cur = data
-    tag_skipped = False
-    for i, p in enumerate(loc):
-        last = i == len(loc) - 1
-        if (isinstance(cur, dict) and isinstance(p, str) and cur.get("type") == p and not last
-                and not tag_skipped):
-            # a discriminated-union tag (pydantic puts it before the member's field; it wins over a
-            # field of the same name, e.g. the 'joints' field of a 'joints' task)
-            tag_skipped = True
-            continue
-        if _has(cur, p):
-            out.append(p)
-            cur = cur[p]
-            tag_skipped = False
-        elif last and missing:
-            out.append(p)
-        # else: a tag such as '[key]' or 'function-after[...]': skip
-    return tuple(out)
-
-
-def _reason(err: dict, data: Any, path: tuple) -> str:
+def _reason(err: dict, place: _Place) -> str:
+    """The one-line reason of a pydantic error, from its type, ctx and input."""
     t = err["type"]
     ctx = err.get("ctx") or {}
     got = _show(err.get("input"))
     if t == "missing":
         return "required key is missing"
     if t == "extra_forbidden":
-        model = _unwrap(_schema_at(data, path[:-1]))
-        members = _union_members(model)
-        if members:
-            parent = _get(data, path[:-1])
-            tag = parent.get("type") if isinstance(parent, dict) else None
-            model = next((m for m in members if tag in _tags(m)), None)
-        key = path[-1] if path else "?"
-        if isinstance(model, type) and issubclass(model, BaseModel):
-            allowed = _keys(model)
+        key = place.path[-1] if place.path else "?"
+        if place.owner is not None:
+            allowed = _keys(place.owner)
             close = difflib.get_close_matches(str(key), allowed, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             return f"unknown key {_show(key)}{hint} (allowed: {', '.join(allowed)})"
         return f"unknown key {_show(key)}"
     if t in ("union_tag_invalid", "union_tag_not_found"):
-        members = _union_members(_schema_at(data, path))
+        members = _union_members(place.schema)
         tags = [tag for m in members for tag in _tags(m)]
         what = ", ".join(tags) if tags else str(ctx.get("expected_tags", ""))
         if t == "union_tag_not_found":
@@ -697,6 +574,14 @@ def _reason(err: dict, data: Any, path: tuple) -> str:
     return f"{err['msg']} (got {got})"
 
 
+def _has(cur: Any, p: Any) -> bool:
+    if isinstance(cur, dict):
+        return p in cur
+    if isinstance(cur, list):
+        return isinstance(p, int) and not isinstance(p, bool) and 0 <= p < len(cur)
+    return False
+
+
 def _get(data: Any, path: tuple) -> Any:
     cur = data
     for p in path:
@@ -732,7 +617,7 @@ def _apply_override(data: dict, spec: str) -> tuple:
     key, _, text = spec.partition("=")
     tokens = _parse_key(key.strip())
     try:
-        value = yaml.safe_load(text) if text.strip() else None
+        value = load_yaml_value(text) if text.strip() else None
     except yaml.YAMLError as exc:
         raise ValueError(f"value is not valid YAML: {str(exc).splitlines()[0]}") from None
     except (ValueError, OverflowError, RecursionError) as exc:
@@ -831,13 +716,14 @@ def parse_scenario(text: str, source: str | Path = "<string>", overrides: typing
         errs = exc.errors()
         placed = []
         for k, e in enumerate(errs):
-            path = _data_path(data, tuple(e["loc"]), e["type"] == "missing")
-            if e["type"] in ("union_tag_invalid",) and isinstance(_get(data, path), dict):
+            place = _locate(tuple(e["loc"]))
+            path = place.path
+            if e["type"] == "union_tag_invalid" and isinstance(_get(data, path), dict):
                 path = path + ("type",)
-            placed.append((ctx.line(path) or 0, k, path, e))
+            placed.append((ctx.line(path) or 0, k, path, place, e))
         placed.sort(key=lambda x: (x[0], x[1]))  # the first problem in reading order
-        _, _, path, e = placed[0]
-        raise ctx.error(path, _reason(e, data, path)) from None
+        _, _, path, place, e = placed[0]
+        raise ctx.error(path, _reason(e, place)) from None
     sc._source = source
     sc._overrides = tuple(overrides)
     if overrides:
@@ -876,7 +762,7 @@ def list_scenarios(directory: str | Path = SCENARIOS_DIR) -> list[tuple[str, str
     out = []
     for f in sorted(Path(directory).glob("*.yaml")):
         try:
-            data = yaml.safe_load(f.read_text(encoding="utf-8"))
+            data = yaml.load(f.read_text(encoding="utf-8"), Loader=_Loader)
         except (yaml.YAMLError, OSError, UnicodeDecodeError, ValueError) as exc:
             out.append((f.stem, f"(unreadable: {type(exc).__name__})"))
             continue
@@ -939,18 +825,6 @@ def _names(m: mujoco.MjModel, obj: mujoco.mjtObj, n: int) -> list[str]:
     return [mujoco.mj_id2name(m, obj, i) or "" for i in range(n)]
 
 
-def _listing(names: typing.Iterable[str], limit: int = 12) -> str:
-    names = [n for n in names if n]
-    s = ", ".join(names[:limit])
-    return s + (", ..." if len(names) > limit else "") if names else "(none)"
-
-
-def _unknown(kind: str, name: Any, known: typing.Sequence[str]) -> str:
-    close = difflib.get_close_matches(str(name), list(known), n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return f"unknown {kind} {_show(name)}{hint} (the model has: {_listing(known)})"
-
-
 def _deg(x: float) -> str:
     return f"{math.degrees(x):.1f}°"
 
@@ -976,6 +850,7 @@ class _Checker:
         self.q_lo = m.jnt_range[:, 0].copy()
         self.q_hi = m.jnt_range[:, 1].copy()
         self.limited = m.jnt_limited.astype(bool)
+        self.facts = ModelFacts.of(m)
         self.tasks()
         self.stack_and_events()
         self.avoidance()
@@ -1021,9 +896,8 @@ class _Checker:
 
     # ------------------------------------------------------------ tasks
     def tasks(self) -> None:
-        sc, m = self.sc, self.m
-        n = m.nv
-        sites = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
+        """Names, then each task type's own model-dependent checks (its spec's ``shape``)."""
+        sc = self.sc
         seen: dict[str, int] = {}
         self.dims: dict[str, int] = {}
         for i, t in enumerate(sc.tasks):
@@ -1034,72 +908,39 @@ class _Checker:
                 raise self.fail("tasks", i, "name",
                                 reason=f"duplicate task name {t.name!r} (also tasks[{seen[t.name]}])")
             seen[t.name] = i
-            if t.type == "frame":
-                if t.site not in sites:
-                    raise self.fail("tasks", i, "site", reason=_unknown("site", t.site, sites))
-                dim, traj_dim, gain_dim = (3 if t.position_only else 6), 3, 6
-            elif t.type == "posture":
-                dim = traj_dim = gain_dim = n
-            else:
-                jseen: dict[str, int] = {}
-                for k, j in enumerate(t.joints):
-                    if j not in sc._joint_index:
-                        raise self.fail("tasks", i, "joints", k, reason=_unknown("joint", j, self.joint_names))
-                    if j in jseen:
-                        raise self.fail("tasks", i, "joints", k,
-                                        reason=f"joint {j!r} is listed twice (also joints[{jseen[j]}])")
-                    jseen[j] = k
-                dim = traj_dim = gain_dim = len(t.joints)
-            self.dims[t.name] = dim
+            try:
+                shape = t.shape(self.facts)
+            except SpecProblem as p:
+                raise self.fail("tasks", i, *p.path, reason=p.reason) from None
+            self.dims[t.name] = shape.dim
             for gname in ("kp", "kd"):
                 g = getattr(t, gname)
-                if isinstance(g, list) and len(g) not in (1, gain_dim):
+                if isinstance(g, list) and len(g) not in (1, shape.gain_dim):
                     raise self.fail("tasks", i, gname,
-                                    reason=f"needs one value or {gain_dim} values (got {len(g)})")
-            self.trajectory(i, t, traj_dim)
-            if t.type in ("posture", "joints"):
-                self.target(i, t, dim)
+                                    reason=f"needs one value or {shape.gain_dim} values (got {len(g)})")
+            self.trajectory(i, t, shape.trajectory_dim)
+            if shape.target_joints is not None:
+                self.target(i, t, shape.target_joints)
 
     def trajectory(self, i: int, t: Any, dim: int) -> None:
         tr = t.trajectory
-        base = ("tasks", i, "trajectory")
-        joint_space = t.type != "frame"
-        unit = "rad" if joint_space else "m"
-        if tr.type in ("quintic", "line"):
-            if tr.offset is not None and tr.offset_deg is not None:
-                raise self.fail(*base, "offset_deg", reason="give offset or offset_deg, not both")
-            if tr.offset_deg is not None and not joint_space:
-                raise self.fail(*base, "offset_deg", reason="offset_deg is for joint-space tasks; "
-                                "a frame task's offset is in metres (use offset)")
-            if tr.offset is None and tr.offset_deg is None:
-                raise self.fail(*base, "offset", reason=f"required key is missing "
-                                f"({dim} values, {unit}{' (or offset_deg)' if joint_space else ''})")
-            key = "offset" if tr.offset is not None else "offset_deg"
-            off = getattr(tr, key)
-            if len(off) != dim:
-                raise self.fail(*base, key, reason=f"needs {dim} value(s) for task {t.name!r} (got {len(off)})")
-        elif tr.type == "ellipse":
-            for key in ("u", "v"):
-                vec = getattr(tr, key)
-                if len(vec) != dim:
-                    raise self.fail(*base, key, reason=f"needs {dim} value(s) for task {t.name!r} (got {len(vec)})")
-                if np.linalg.norm(vec) < 1e-9:
-                    raise self.fail(*base, key, reason="must not be the zero vector")
-            u = np.asarray(tr.u) / np.linalg.norm(tr.u)
-            v = np.asarray(tr.v) / np.linalg.norm(tr.v)
-            if abs(float(u @ v)) > 0.999:
-                raise self.fail(*base, "v", reason="must not be parallel to u (the ellipse's plane)")
+        if t.trajectories is not None and tr.type not in t.trajectories:
+            raise self.fail("tasks", i, "trajectory", "type", reason=f"{t.type} tasks follow "
+                            f"{', '.join(t.trajectories)} trajectories (got {_show(tr.type)})")
+        try:
+            tr.check(dim, angular=t.angular, task=t.name, task_type=t.type)
+        except SpecProblem as p:
+            raise self.fail("tasks", i, "trajectory", *p.path, reason=p.reason) from None
 
-    def target(self, i: int, t: Any, dim: int) -> None:
+    def target(self, i: int, t: Any, idx: tuple[int, ...]) -> None:
         if t.target is not None and t.target_deg is not None:
             raise self.fail("tasks", i, "target_deg", reason="give target or target_deg, not both")
         key = "target" if t.target is not None else "target_deg" if t.target_deg is not None else None
         if key is None:
             return
         vals = getattr(t, key)
-        if len(vals) != dim:
-            raise self.fail("tasks", i, key, reason=f"needs {dim} value(s) (got {len(vals)})")
-        idx = list(range(self.m.nv)) if t.type == "posture" else [self.sc.joint_index(j) for j in t.joints]
+        if len(vals) != len(idx):
+            raise self.fail("tasks", i, key, reason=f"needs {len(idx)} value(s) (got {len(vals)})")
         for k, (j, x) in enumerate(zip(idx, vals)):
             q = math.radians(x) if key == "target_deg" else x
             if self.limited[j] and not self.q_lo[j] <= q <= self.q_hi[j]:

@@ -371,6 +371,30 @@ def test_override_creates_missing_sections(tmp_path):
     assert sc.avoidance.joint_limits.buffer_deg == 3.0 and sc.avoidance.joint_limits.enabled
 
 
+@pytest.mark.parametrize("text, value", [
+    ("1e7", 1e7), ("1E-3", 1e-3), ("2.5e3", 2.5e3), ("-2.5e+3", -2.5e3), (".5e1", 5.0),
+    ("2.e2", 200.0), ("1.0e+20", 1e20), ("400", 400), ("4.5", 4.5), ("1e", "1e"), ("e7", "e7"),
+])
+def test_yaml_1_2_exponent_numbers(text, value):
+    """YAML 1.2 numbers (1e7 is a float; PyYAML's YAML 1.1 read it as a string); the rest as
+    before, and PyYAML's own safe loader is left alone."""
+    from hqp_bench.scenario import load_yaml_value
+
+    got = load_yaml_value(text)
+    assert got == value and type(got) is type(value)
+    assert yaml.safe_load("1e7") == "1e7"
+
+
+def test_exponent_numbers_in_files_and_overrides(tmp_path):
+    sc = load_scenario(write(tmp_path, sub("kp: 100}", "kp: 1e2}")), ["tasks.ee.kp=1e3",
+                                                                     "tasks[2].kd=2.5E1"])
+    assert sc.task("ee").kp == 1e3 and sc.task("posture").kp == 100.0
+    assert sc.task("fold").kd == 25.0 and isinstance(sc.task("fold").kd, float)
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, BASE), ["tasks.ee.kp=-1e3"])
+    assert str(e.value).endswith("tasks[0].kp: must be >= 0 (got -1000)")
+
+
 BAD_OVERRIDES = [
     ("tasks.ee.kp=abc", "tasks[0].kp", "must be a number"),
     ("tasks.ee.kp=-1", "tasks[0].kp", "must be >= 0"),
@@ -614,3 +638,28 @@ def test_mutated_scenario_loads_or_raises_scenario_error(data):
                  st.lists(st.sampled_from(FULL.splitlines()), max_size=25).map("\n".join)))
 def test_random_text_loads_or_raises_scenario_error(text):
     _load_or_error(text)
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("avoidance: {joint_limits: {soft_limits_deg: {1: [-5, 5]}}}\n",
+     "case.yaml:8: avoidance.joint_limits.soft_limits_deg[1]: must be a string (got 1)"),
+    ("avoidance: {joint_limits: {soft_limits_deg: {joint1: [-5, x]}}}\n",
+     "case.yaml:8: avoidance.joint_limits.soft_limits_deg.joint1[1]: must be a number (got 'x')"),
+    ("avoidance: {joint_limits: {soft_limits_deg: {joint1: [-5]}}}\n",
+     "case.yaml:8: avoidance.joint_limits.soft_limits_deg.joint1: must have exactly 2 values (got 1)"),
+    ("tasks:\n  - {name: j, type: joints, joints: [joint1, 3]}\n",
+     "case.yaml:5: tasks[0].joints[1]: must be a string (got 3)"),
+    ("obstacles:\n  - {name: b, type: box, pos: [0, 0, 0], size: [1, 1, 1], colour: red}\n",
+     "case.yaml:9: obstacles[0].colour: unknown key 'colour' (allowed: name, rgba, type, pos, size, "
+     "euler_deg)"),
+])
+def test_errors_are_placed_from_pydantic_loc_and_schema(tmp_path, extra, message):
+    """Dict keys (pydantic's '[key]'), a field named like its union tag (the joints field of a
+    joints task), a union member's allowed keys: placed by walking loc with the schema."""
+    text = add(extra) if not extra.startswith("tasks:") else sub(
+        "tasks:\n  - {name: ee, type: frame, kp: 400}\n  - {name: posture, type: posture, kp: 100}\n"
+        "  - {name: fold, type: joints, joints: [joint1, joint4], kp: 100}\nstack: [ee, posture]\n",
+        "stack: [j]\n") + extra
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(write(tmp_path, text))
+    assert str(e.value).endswith(message)
