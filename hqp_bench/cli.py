@@ -127,6 +127,10 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.scaling:
+        from hqp_bench.scaling import scaling_main
+
+        return scaling_main(args)
     from hqp_bench.bench import bench_main
 
     return bench_main(args)
@@ -194,6 +198,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--duration", type=float, help="shorten every run to this many seconds")
     b.add_argument("--json", help="also write the figures to this JSON file")
     b.add_argument("--quiet", action="store_true")
+    b.add_argument("--scaling", action="store_true", help="instead: the scaling benchmark of "
+                   "HierarchicalQP.solve over DoF, levels and inequalities (docs/performance.md)")
+    b.add_argument("--sizes", help="--scaling: comma-separated n (default 7,14,28,56)")
+    b.add_argument("--levels", help="--scaling: comma-separated level counts (default 1,2,3,5,8,12)")
+    b.add_argument("--budget", type=float, help="--scaling: timing seconds per point (default 0.25)")
+    b.add_argument("--plot", help="--scaling: also write the log-log figure to this PNG")
     b.set_defaults(func=_cmd_bench)
     return p
 
