@@ -298,11 +298,11 @@ def _slope(xs, ys) -> float:
     return float(np.polyfit(lx, ly, 1)[0])
 
 
-def _joint_fit(pts: list[dict]) -> tuple[float, float]:
+def _joint_fit(pts: list[dict], stat: str = "tick_mean_s") -> tuple[float, float]:
     """log t = a + p log n + q log L by least squares; returns (p, q)."""
     X = np.column_stack([np.ones(len(pts)), [math.log(p["n"]) for p in pts],
                          [math.log(p["levels"]) for p in pts]])
-    y = np.log([p["tick_mean_s"] for p in pts])
+    y = np.log([p[stat] for p in pts])
     coef, *_ = np.linalg.lstsq(X, y, rcond=None)
     return float(coef[1]), float(coef[2])
 
@@ -329,9 +329,13 @@ def fits(points: list[dict], n_min: int = 14) -> dict:
         per_n = [_slope([p["levels"] for p in pts if p["n"] == n],
                         [p["tick_mean_s"] for p in pts if p["n"] == n])
                  for n in sorted({p["n"] for p in pts})]
-        out.append({"core": core, "backend": backend, "kind": kind, "exponent_n": e_n,
-                    "exponent_n_range": [min(per_L), max(per_L)], "exponent_levels": e_l,
-                    "exponent_levels_range": [min(per_n), max(per_n)], "n_min": n_min})
+        fit = {"core": core, "backend": backend, "kind": kind, "exponent_n": e_n,
+               "exponent_n_range": [min(per_L), max(per_L)], "exponent_levels": e_l,
+               "exponent_levels_range": [min(per_n), max(per_n)], "n_min": n_min}
+        if all("tick_p50_s" in p for p in pts):  # the median is robust to a busy machine
+            fit["exponent_n_p50"] = _joint_fit(big, "tick_p50_s")[0]
+            fit["exponent_levels_p50"] = _joint_fit(pts, "tick_p50_s")[1]
+        out.append(fit)
     return out
 
 
@@ -456,7 +460,9 @@ def table(result: dict) -> str:
                      f"time ~ n^{s['exponent_n']:.2f} (per L {s['exponent_n_range'][0]:.2f}.."
                      f"{s['exponent_n_range'][1]:.2f}) · L^{s['exponent_levels']:.2f} "
                      f"(per n {s['exponent_levels_range'][0]:.2f}.."
-                     f"{s['exponent_levels_range'][1]:.2f})")
+                     f"{s['exponent_levels_range'][1]:.2f})"
+                     + (f"; medians: n^{s['exponent_n_p50']:.2f} · L^{s['exponent_levels_p50']:.2f}"
+                        if "exponent_n_p50" in s else ""))
     lines.append("")
     lines.append("targets (this run):")
     for t, m, v in targets(result):

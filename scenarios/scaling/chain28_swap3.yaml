@@ -2,7 +2,8 @@
 # generated 28-DoF chain (models/chain28.xml), with shorter transitions (2-4 s instead of
 # 5-10 s) so that the run stays short. T1 posture (28-D), T2 EE +10 cm in x (6-D), T3 joints
 # 1 and 4 (2-D). The joint-space gains (kp 25, Panda 100) shrink as the chain's inertia grows,
-# so that the joint tasks' demands stay within the chain's sized torque limits. Run it with and without transitions: hqp-bench run chain28_swap3 [--abrupt].
+# so that the joint tasks' demands stay within the chain's sized torque limits.
+# Run it with and without transitions: hqp-bench run chain28_swap3 [--abrupt].
 name: chain28_swap3
 description: >
   28-DoF chain: T1 posture, T2 EE +10 cm x, T3 joints 1 and 4; [T1<T3<T2 -> T2<T3<T1] 0-2 s,

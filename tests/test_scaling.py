@@ -1,0 +1,201 @@
+"""The scaling benchmark's pieces (issue 18): generated chains, synthetic hierarchies, the CLI.
+
+No test asserts a time: the benchmark's run here is tiny and only its structure is checked.
+"""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+import reference_hqp as R
+from hqp_bench import chain, scaling
+from hqp_bench.cli import main
+from hqp_bench.robot import RobotModel
+from hqp_bench.scenario import load_scenario
+
+# ------------------------------------------------------------------------------ the chains
+
+
+@pytest.mark.parametrize("n", chain.SHIPPED)
+def test_committed_chain_files_are_what_the_generator_writes(n):
+    assert chain.chain_path(n).read_text(encoding="utf-8") == chain.chain_mjcf(n)
+
+
+@pytest.mark.parametrize("n", chain.SHIPPED)
+def test_chain_loads_as_an_arm_with_an_ee_site_and_ready_pose(n):
+    m = mujoco.MjModel.from_xml_path(str(chain.chain_path(n)))
+    assert (m.nq, m.nv, m.nu, m.njnt) == (n, n, n, n)
+    assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee") >= 0
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(n)]
+    assert names == [f"joint{k}" for k in range(1, n + 1)]
+    np.testing.assert_allclose(np.abs(m.actuator_ctrlrange[:, 1]), chain.torque_limits(n))
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "ready")
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, key)
+    mujoco.mj_forward(m, d)
+    q = d.qpos
+    assert np.all(q > m.jnt_range[:, 0]) and np.all(q < m.jnt_range[:, 1])
+    # the ready pose holds itself within the limits and leaves the EE task well conditioned
+    assert np.all(np.abs(d.qfrc_bias) < m.actuator_ctrlrange[:, 1])
+    robot = RobotModel(m)
+    robot.update(q, np.zeros(n))
+    s = np.linalg.svd(robot.site_jacobian("ee"), compute_uv=False)
+    assert s[-1] > 0.05
+    assert robot.site_pose("ee")[0][2] > 0.2  # above the floor
+
+
+def test_torque_limits_cover_the_worst_static_gravity_load():
+    # independent of the formula: MuJoCo's gravity torque with the chain stretched horizontally
+    n = 14
+    m = chain.load_chain(n)
+    d = mujoco.MjData(m)
+    d.qpos[:] = 0.0
+    d.qpos[1] = np.pi / 2  # joint 2 bends the (straight, vertical) chain to the horizontal
+    mujoco.mj_forward(m, d)
+    limits = chain.torque_limits(n)
+    assert np.all(np.abs(d.qfrc_bias[1:]) <= limits[1:] / chain.TORQUE_MARGIN + 1e-6)
+    assert abs(d.qfrc_bias[1]) > 0.4 * limits[1]
+
+
+@pytest.mark.parametrize("n", [7, 28])
+def test_chain_inverse_dynamics_match_mujoco(n):
+    m = mujoco.MjModel.from_xml_path(str(chain.chain_path(n)))
+    robot = RobotModel(m)
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # random poses hit the floor
+    rng = np.random.default_rng(n)
+    d = mujoco.MjData(m)
+    for _ in range(3):
+        q = rng.uniform(m.jnt_range[:, 0], m.jnt_range[:, 1])
+        qd = rng.normal(0.0, 0.5, n)
+        qdd = rng.normal(0.0, 2.0, n)
+        robot.update(q, qd)
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, qd, qdd
+        mujoco.mj_inverse(m, d)
+        np.testing.assert_allclose(robot.inverse_dynamics(qdd), d.qfrc_inverse,
+                                   rtol=1e-9, atol=1e-9)
+
+
+def test_chain_generator_rejects_bad_sizes():
+    for bad in (1, 0, 2.5, True):
+        with pytest.raises(ValueError, match="n must be an integer >= 2"):
+            chain.chain_mjcf(bad)
+
+
+@pytest.mark.parametrize("name", ["chain7_reach", "chain14_swap3", "chain28_swap3"])
+def test_scaling_scenarios_validate(name):
+    sc = load_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / f"{name}.yaml")
+    assert sc.model_path.name == f"chain{name.split('_')[0][5:]}.xml"
+
+
+@pytest.mark.slow
+def test_chain14_reach_runs_smoothly():
+    from hqp_bench.runner import run_scenario
+
+    r = run_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / "chain14_reach.yaml",
+                     record=False, duration=0.5)
+    assert not r.trace.error
+    assert r.metrics.max_dtau < 1.0  # Nm per tick: no jump
+    assert r.trace.ee_pos[r.trace.n_ticks - 1][0] > r.trace.ee_pos[0][0] + 0.005  # moving +x
+
+
+# ------------------------------------------------------------------------------ hierarchies
+
+
+def _triplets(problem: scaling.Problem):
+    return [(lv.A, lv.lower, lv.upper) for lv in problem.levels()]
+
+
+@pytest.mark.parametrize("n,L,ineq", [(7, 3, False), (7, 2, True), (14, 3, True), (7, 12, False)])
+def test_synthetic_hierarchies_agree_with_the_reference_on_every_backend_and_core(n, L, ineq):
+    problem = scaling.synthetic_problem(n, L, ineq, variants=2)[1]
+    hard = problem.hard_level()
+    x_ref, _ = R.solve_lexicographic(_triplets(problem), (hard.A, hard.lower, hard.upper))
+    for core in scaling.available_cores():
+        for backend in scaling.BACKENDS:
+            x = scaling.solve_once(problem, "inequality" if ineq else "equality", core, backend)
+            np.testing.assert_allclose(x, x_ref, atol=1e-6 * (1 + np.abs(x_ref).max()),
+                                       err_msg=f"{core}/{backend}")
+
+
+def test_inequality_variant_is_active_and_hard_rows_are_not():
+    problem = scaling.synthetic_problem(14, 3, True, variants=1)[0]
+    x = scaling.solve_once(problem, "inequality")
+    lim = problem.levels()[0]
+    assert np.sum(lim.A @ x >= lim.upper - 1e-9) >= 1  # some joint-limit rows bind
+    hard = problem.hard_level()
+    tau = hard.A @ x
+    assert np.all(tau > hard.lower) and np.all(tau < hard.upper)
+
+
+@pytest.mark.parametrize("ineq", [False, True])
+def test_transition_tick_at_its_ends_is_the_plain_cascade(ineq):
+    # β = 1 of the swap's blended cascade is the new stack, β = 0 the old one (eq. 17)
+    from hqp_bench.transition import CascadeSolver, TransitionPlan, blended_spec
+
+    problem = scaling.synthetic_problem(7, 5, ineq, variants=1)[0]
+    names = problem.names()
+    new = list(names)
+    top = 1 if ineq else 0
+    new[top + 1], new[top + 2] = new[top + 2], new[top + 1]
+    plan = TransitionPlan.build(names, new)
+    by_name = problem.task_levels()
+    for s, order in ((0.0, names), (1.0, new)):
+        hqp = scaling.make_hqp(7)
+        cs = CascadeSolver(hqp, problem.hard_level(), lambda e: by_name[e.task])
+        x = cs.solve(blended_spec(plan, s)).x
+        plain = scaling.make_hqp(7).solve([by_name[k] for k in order], problem.hard_level()).x
+        np.testing.assert_allclose(x, plain, atol=1e-8)
+    mid = scaling.solve_once(problem, "transition_inequality" if ineq else "transition")
+    assert np.all(np.isfinite(mid))
+
+
+def test_fit_recovers_known_exponents():
+    pts = [{"n": n, "levels": L, "kind": "equality", "core": "c", "backend": "b",
+            "tick_mean_s": 1e-9 * L ** 1.0 * n ** 3.0} for n in (7, 14, 28, 56) for L in (1, 2, 4)]
+    (f,) = scaling.fits(pts)
+    assert f["exponent_n"] == pytest.approx(3.0) and f["exponent_levels"] == pytest.approx(1.0)
+    assert f["exponent_n_range"] == pytest.approx([3.0, 3.0])
+
+
+def test_lapack_floor_runs_the_same_factorisations():
+    problem = scaling.synthetic_problem(14, 3, False, variants=1)[0]
+    assert scaling.lapack_floor(problem, reps=2) > 0.0
+
+
+# ------------------------------------------------------------------------------ the CLI
+
+
+def test_bench_scaling_writes_json_with_the_documented_keys(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    png = tmp_path / "s.png"
+    code = main(["bench", "--scaling", "--sizes", "7,14,28", "--levels", "1,3", "--budget", "0",
+                 "--json", str(out), "--plot", str(png), "--quiet", "--backend", "quadprog"])
+    assert code == 0
+    data = json.loads(out.read_text())
+    pts = data["scaling"]
+    kinds = {p["kind"] for p in pts}
+    assert kinds == {"equality", "inequality", "transition", "transition_inequality"}
+    for p in pts:
+        assert {"n", "levels", "kind", "backend", "core", "tick_mean_s", "tick_p99_s"} <= set(p)
+        assert p["ok"] and p["max_dx_vs_first"] < 1e-6
+    assert len(pts) == len(scaling.available_cores()) * (3 * 2 * 2 + 2)
+    assert {"exponent_n", "exponent_levels"} <= set(data["fit"])
+    assert png.stat().st_size > 1000
+    assert "exponent in L" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--sizes", "7,x"], "--sizes '7,x': give comma-separated integers"),
+    (["--levels", "0"], "--levels '0': every value must be an integer >= 1"),
+    (["--budget", "-1"], "--budget -1.0: must be a number of seconds >= 0"),
+    (["--json", "/nonexistent/dir/s.json"], "--json /nonexistent/dir/s.json: directory"),
+    (["--scenario", "swap3"], "--scaling times synthetic hierarchies"),
+])
+def test_bench_scaling_bad_input_exits_2_with_one_line(args, msg, capsys):
+    assert main(["bench", "--scaling", *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert msg in err and len(err.splitlines()) == 1
