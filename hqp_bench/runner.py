@@ -42,6 +42,15 @@ class RunResult:
         return self.trace.n_ticks * self.trace.dt / self.wall_time if self.wall_time > 0 else float("inf")
 
 
+def _repo_relative(path: Path) -> str:
+    """``path`` relative to the repository when it is inside it (recordings stay portable)."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        return str(Path(path).resolve().relative_to(root))
+    except ValueError:
+        return str(Path(path).resolve())
+
+
 def output_path(scenario: Scenario, abrupt: bool, out: str | Path | None, suffix: str = "") -> Path:
     """``logs/<name>[-abrupt][suffix].mcap``, or inside/at ``out``."""
     stem = scenario.name + ("-abrupt" if abrupt else "") + suffix
@@ -71,6 +80,8 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
         "overrides": list(overrides),
         "command_line": " ".join(argv if argv is not None else sys.argv),
         "obstacles": built.obstacles,
+        # the viewer draws this model (a recording of a generated chain is not the Panda)
+        "model_path": _repo_relative(sc.model_path),
     }
     if built.soft_limits is not None:
         meta["soft_limits"] = {"q_min": built.soft_limits[0].tolist(),

@@ -199,3 +199,15 @@ def test_bench_scaling_bad_input_exits_2_with_one_line(args, msg, capsys):
     assert main(["bench", "--scaling", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert msg in err and len(err.splitlines()) == 1
+
+
+def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
+    from hqp_bench.record import load
+    from hqp_bench.runner import run_scenario
+    from hqp_bench.view import _resolve_model
+
+    r = run_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / "chain7_reach.yaml",
+                     out=tmp_path, duration=0.01)
+    tr = load(r.path)
+    assert tr.meta["model_path"] == "models/chain7.xml"
+    assert _resolve_model(tr, None).resolve() == chain.chain_path(7).resolve()
