@@ -8,7 +8,8 @@ Synthetic but realistic hierarchies, seeded (:func:`synthetic_problem`):
   one-sided rows ``±q̈_i <= bound`` (joint-limit-like; ``max(1, n // 7)`` of them cut the
   equality stack's answer, as when a few joints are near a limit);
 * torque-limit-like hard rows in every solve: ``-τ_max <= M q̈ + h <= τ_max`` (n two-sided rows,
-  2n one-sided; ``M`` an inertia-like SPD matrix; inactive at the answer, as on most ticks);
+  2n one-sided; ``M`` an inertia-like SPD matrix; with margin at every level's point of the
+  cascade, as on most ticks of the controller, so they are checked but do not bind);
 * kinds ``transition`` / ``transition_inequality`` (n = 7, L >= 3): the same hierarchies during a
   swap of task levels 2 and 3 at β = 0.5 (:class:`~hqp_bench.transition.CascadeSolver` on the
   blended spec: the blended cascade and the cascades its entries are offset by).
@@ -141,14 +142,27 @@ def synthetic_problem(n: int, levels: int, inequality: bool, seed: int = SEED,
     lo[cut[side == 1]] = x_eq[cut[side == 1]] + 0.5
     lo, up = np.minimum(lo, up - 0.1), np.maximum(up, lo + 0.1)
     limit = (np.vstack([np.eye(n), -np.eye(n)]), np.concatenate([up, -lo])) if inequality else None
-    # torque limits with margin at the answer (inactive, as on most ticks)
-    tau = M @ x_eq + h
-    tau_max = 2.0 * np.abs(tau) + 20.0
-    out = []
-    for v in range(variants):
-        eps = 0.01 * v  # a small drift per tick, like a moving robot
-        ts = [(A + eps * dA / math.sqrt(n), b + eps * db) for (A, b), (dA, db) in zip(tasks, dirs)]
-        out.append(Problem(n, ts, limit, (M, -tau_max - h, tau_max - h)))
+
+    def perturbed(v: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        eps = 0.002 * v  # a small drift per tick, like a moving robot
+        return [(A + eps * dA / math.sqrt(n), b + eps * db) for (A, b), (dA, db) in zip(tasks, dirs)]
+
+    # torque limits with margin at every level's point of the cascade, with and without the
+    # limit level, first and last variant (inactive all along, as on most ticks of the
+    # controller: the cascade checks them and moves on; they bind in a QP only when a task
+    # demands too much)
+    tau_abs = np.zeros(n)
+    for v in (0, variants - 1):
+        eq_levels = [Level.equality(A, b) for A, b in perturbed(v)]
+        stacks = [eq_levels]
+        if limit is not None:
+            stacks.append([Level(limit[0], np.full(2 * n, -np.inf), limit[1])] + eq_levels)
+        for stack in stacks:
+            solver = HierarchicalQP(n)
+            for k in range(1, len(stack) + 1):
+                tau_abs = np.maximum(tau_abs, np.abs(M @ solver.solve(stack[:k]).x + h))
+    tau_max = 1.5 * tau_abs + 20.0
+    out = [Problem(n, perturbed(v), limit, (M, -tau_max - h, tau_max - h)) for v in range(variants)]
     return out
 
 
