@@ -51,6 +51,7 @@ TRANSITION_BETA = 0.5
 VARIANTS = 8  # perturbed copies of a hierarchy, solved in turn (consecutive ticks)
 BUDGET_S = 0.25  # timing budget per point (s)
 MIN_REPS, MAX_REPS = 16, 400
+POINT_CAP_S = 5.0  # a point whose solves are this slow gets 3 solves, not MIN_REPS
 SEED = 18
 
 
@@ -219,7 +220,7 @@ def measure_point(problems: list[Problem], kind: str, core: str, backend: str,
     """Time one (n, L, kind) point: the variants in turn, within ``budget`` seconds."""
     n = problems[0].n
     solver = _Timed(make_hqp(n, core, backend), kind, problems[0].names())
-    for p in problems[:2]:  # warm-up (first QP objects, caches)
+    for p in problems[:1]:  # warm-up (first QP objects, caches)
         solver(p)
     times, qps, backs = [], [], []
     x0 = None
@@ -227,7 +228,11 @@ def measure_point(problems: list[Problem], kind: str, core: str, backend: str,
     start = time.perf_counter()
     cpu0 = time.process_time()
     i = 0
-    while i < max_reps and (i < min_reps or time.perf_counter() - start < budget):
+    while i < max_reps:
+        el = time.perf_counter() - start
+        # at least min_reps solves, unless one point would take more than POINT_CAP_S (then 3)
+        if not (el < budget or (i < min_reps and el < POINT_CAP_S) or i < 3):
+            break
         dt, nq, nb, x, good = solver(problems[i % len(problems)])
         ok &= good
         if i == 0:
@@ -248,7 +253,7 @@ def measure_point(problems: list[Problem], kind: str, core: str, backend: str,
 
 
 def lapack_floor(problem: Problem, reps: int = 200) -> float:
-    """Seconds for the LAPACK/BLAS work of the same cascade, called directly: for every task
+    """Median seconds for the LAPACK/BLAS work of the same cascade, called directly: for every task
     level that enters with freedom left, the product ``A Z``, its factorisation (pivoted QR
     ``dgeqp3`` + ``dorgqr`` for at most 7 rows and columns, divide-and-conquer SVD ``dgesdd``
     otherwise, as :class:`HierarchicalQP` chooses) and the null-space update ``Z N``. The
@@ -279,14 +284,12 @@ def lapack_floor(problem: Problem, reps: int = 200) -> float:
             Z = Z @ null
 
     cascade()
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        cascade()
-    return (time.perf_counter() - t0) / reps
+    return _median_time(cascade, reps)
 
 
 def mujoco_step_time(n: int, steps: int = 400) -> float:
-    """Seconds per ``mj_step`` of the generated n-DoF chain at its ready pose (torque = gravity)."""
+    """Median seconds per ``mj_step`` of the generated n-DoF chain at its ready pose (torque =
+    gravity, clipped to the limits)."""
     import mujoco
 
     from hqp_bench.chain import load_chain
@@ -298,10 +301,17 @@ def mujoco_step_time(n: int, steps: int = 400) -> float:
     d.ctrl[:] = np.clip(d.qfrc_bias, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
     for _ in range(20):
         mujoco.mj_step(m, d)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        mujoco.mj_step(m, d)
-    return (time.perf_counter() - t0) / steps
+    return _median_time(lambda: mujoco.mj_step(m, d), steps)
+
+
+def _median_time(fn, reps: int) -> float:
+    """Median seconds of ``reps`` calls (robust to a shared machine's preemptions)."""
+    ts = np.empty(reps)
+    for i in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ts[i] = time.perf_counter() - t0
+    return float(np.median(ts))
 
 
 # ------------------------------------------------------------------------------ fits
@@ -434,18 +444,21 @@ def targets(result: dict) -> list[tuple[str, str, str]]:
     p = _find(result, n=28, levels=5, kind="equality", core=head, backend=be)
     if p:
         label = "n = 28, 5 levels <= 0.5 ms" + ("" if head == "compiled" else f" ({head} core)")
-        out.append((label, f"{p['tick_mean_s'] * 1e3:.3f} ms",
+        out.append((label, f"{p['tick_mean_s'] * 1e3:.3f} ms (p50 {p['tick_p50_s'] * 1e3:.3f})",
                     "met" if p["tick_mean_s"] <= 0.5e-3 else "missed"))
     p = _find(result, n=7, levels=12, kind="equality", core=head, backend=be)
     if p:
-        out.append(("n = 7, 12 levels <= 0.1 ms", f"{p['tick_mean_s'] * 1e3:.3f} ms",
+        out.append(("n = 7, 12 levels <= 0.1 ms",
+                    f"{p['tick_mean_s'] * 1e3:.3f} ms (p50 {p['tick_p50_s'] * 1e3:.3f})",
                     "met" if p["tick_mean_s"] <= 0.1e-3 else "missed"))
     a = _find(result, n=7, levels=3, kind="transition", core=head, backend=be)
     b = _find(result, n=7, levels=3, kind="equality", core=head, backend=be)
     if a and b:
         ratio = a["tick_mean_s"] / b["tick_mean_s"]
+        r50 = a["tick_p50_s"] / b["tick_p50_s"]
         out.append(("transition tick (n = 7, 3 levels) <= 1.5x plain",
-                    f"{ratio:.2f}x ({a['tick_mean_s'] * 1e6:.0f} / {b['tick_mean_s'] * 1e6:.0f} µs)",
+                    f"{ratio:.2f}x ({a['tick_mean_s'] * 1e6:.0f} / {b['tick_mean_s'] * 1e6:.0f} µs;"
+                    f" p50 {r50:.2f}x)",
                     "met" if ratio <= 1.5 else "missed"))
     return out
 
@@ -494,6 +507,7 @@ def plot(result: dict, path: str | Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     head, be = result["fit"]["core"], result["fit"]["backend"]
     pts = [p for p in result["scaling"] if p["core"] == head and p["backend"] == be]
@@ -526,6 +540,7 @@ def plot(result: dict, path: str | Path) -> Path:
     ax[0].set(xscale="log", yscale="log", xlabel="n (variables)", ylabel="solve time (ms)",
               title=f"time vs n per L ({head} core, {be})")
     ax[0].set_xticks(ns, [str(n) for n in ns])
+    ax[0].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax[0].legend(fontsize=7, ncol=2)
     LL = np.array(Ls, float)
     for i, n in enumerate(ns):
@@ -545,6 +560,7 @@ def plot(result: dict, path: str | Path) -> Path:
     ax[1].set(xscale="log", yscale="log", xlabel="L (task levels of 6 rows)",
               ylabel="solve time (ms)", title="time vs L per n")
     ax[1].set_xticks(Ls, [str(L) for L in Ls])
+    ax[1].xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax[1].legend(fontsize=7, ncol=2)
     fig.tight_layout()
     path = Path(path)
