@@ -2,7 +2,8 @@
 # generated 14-DoF chain (models/chain14.xml), with shorter transitions (2-4 s instead of
 # 5-10 s) so that the run stays short. T1 posture (14-D), T2 EE +10 cm in x (6-D), T3 joints
 # 1 and 2 (2-D; Panda swap3: joints 1 and 4, which on the 7-DoF chain drives the EE task into a
-# rank loss inside T3's null space in the second swap: a 23 Nm jump with and without transitions). The joint-space gains (kp 50, Panda 100) shrink as the chain's inertia grows,
+# rank loss inside T3's null space in the second swap: a 23 Nm jump with and without transitions).
+# The joint-space gains (kp 50, Panda 100) shrink as the chain's inertia grows,
 # so that the joint tasks' demands stay within the chain's sized torque limits.
 # Run it with and without transitions: hqp-bench run chain14_swap3 [--abrupt].
 name: chain14_swap3
