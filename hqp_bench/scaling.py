@@ -59,12 +59,22 @@ SEED = 18
 
 
 def available_cores() -> tuple[str, ...]:
-    """The cores the installed HierarchicalQP supports: its ``CORES`` tuple if it has one,
-    else ``("reference",)`` (the numpy path, the only one before the compiled core)."""
+    """The cores the installed HierarchicalQP supports: its ``CORES`` tuple if it has one; else,
+    if it takes a ``core`` argument, those of ``reference`` / ``compiled`` it accepts; else
+    ``("reference",)`` (the numpy path, the only one before the compiled core)."""
     cores = getattr(_hqp, "CORES", None) or getattr(HierarchicalQP, "CORES", None)
     if cores:
         return tuple(cores)
-    return ("reference",)
+    if "core" not in inspect.signature(HierarchicalQP).parameters:
+        return ("reference",)
+    found = []
+    for core in ("reference", "compiled"):  # a core argument but no list: the agreed names
+        try:
+            HierarchicalQP(2, core=core)
+        except (ValueError, ImportError, RuntimeError):
+            continue
+        found.append(core)
+    return tuple(found) or ("reference",)
 
 
 def make_hqp(n: int, core: str = "reference", backend: str = "proxsuite") -> HierarchicalQP:

@@ -211,3 +211,22 @@ def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
     tr = load(r.path)
     assert tr.meta["model_path"] == "models/chain7.xml"
     assert _resolve_model(tr, None).resolve() == chain.chain_path(7).resolve()
+
+
+def test_cores_are_found_from_the_solver_itself(monkeypatch):
+    import hqp_bench.hqp as H
+
+    class WithCore(H.HierarchicalQP):
+        def __init__(self, n, core="reference", backend="proxsuite", **kw):
+            if core not in ("reference", "compiled"):
+                raise ValueError(f"unknown core {core!r}")
+            super().__init__(n, backend=backend, **kw)
+            self.core = core
+
+    monkeypatch.delattr(scaling._hqp, "CORES", raising=False)  # as before the compiled core
+    monkeypatch.delattr(H.HierarchicalQP, "CORES", raising=False)
+    monkeypatch.setattr(scaling, "HierarchicalQP", WithCore)
+    assert scaling.available_cores() == ("reference", "compiled")
+    assert scaling.make_hqp(7, "compiled", "quadprog").core == "compiled"
+    monkeypatch.setattr(WithCore, "CORES", ("reference",), raising=False)
+    assert scaling.available_cores() == ("reference",)
