@@ -9,7 +9,8 @@ Synthetic but realistic hierarchies, seeded (:func:`synthetic_problem`):
   equality stack's answer, as when a few joints are near a limit);
 * torque-limit-like hard rows in every solve: ``-τ_max <= M q̈ + h <= τ_max`` (n two-sided rows,
   2n one-sided; ``M`` an inertia-like SPD matrix; with margin at every level's point of the
-  cascade, as on most ticks of the controller, so they are checked but do not bind);
+  cascade, in both orders of the swap, as on most ticks of the controller, so they are checked
+  but do not bind);
 * kinds ``transition`` / ``transition_inequality`` (n = 7, L >= 3): the same hierarchies during a
   swap of task levels 2 and 3 at β = 0.5 (:class:`~hqp_bench.transition.CascadeSolver` on the
   blended spec: the blended cascade and the cascades its entries are offset by).
@@ -159,15 +160,18 @@ def synthetic_problem(n: int, levels: int, inequality: bool, seed: int = SEED,
         return [(A + eps * dA / math.sqrt(n), b + eps * db) for (A, b), (dA, db) in zip(tasks, dirs)]
 
     # torque limits with margin at every level's point of the cascade, with and without the
-    # limit level, first and last variant (inactive all along, as on most ticks of the
+    # limit level, in the old and the swapped order, first and last variant (inactive all along, as on most ticks of the
     # controller: the cascade checks them and moves on; they bind in a QP only when a task
     # demands too much)
     tau_abs = np.zeros(n)
     for v in (0, variants - 1):
         eq_levels = [Level.equality(A, b) for A, b in perturbed(v)]
         stacks = [eq_levels]
+        if levels >= 3:  # the transition tick's new stack (task levels 2 and 3 swapped)
+            stacks.append([eq_levels[0], eq_levels[2], eq_levels[1]] + eq_levels[3:])
         if limit is not None:
-            stacks.append([Level(limit[0], np.full(2 * n, -np.inf), limit[1])] + eq_levels)
+            top = [Level(limit[0], np.full(2 * n, -np.inf), limit[1])]
+            stacks += [top + st for st in stacks]
         for stack in stacks:
             solver = HierarchicalQP(n)
             for k in range(1, len(stack) + 1):
