@@ -160,9 +160,9 @@ def synthetic_problem(n: int, levels: int, inequality: bool, seed: int = SEED,
         return [(A + eps * dA / math.sqrt(n), b + eps * db) for (A, b), (dA, db) in zip(tasks, dirs)]
 
     # torque limits with margin at every level's point of the cascade, with and without the
-    # limit level, in the old and the swapped order, first and last variant (inactive all along, as on most ticks of the
-    # controller: the cascade checks them and moves on; they bind in a QP only when a task
-    # demands too much)
+    # limit level, in the old and the swapped order, first and last variant: inactive all
+    # along, as on most ticks of the controller (the cascade checks them and moves on; they
+    # bind in a QP only when a task demands too much)
     tau_abs = np.zeros(n)
     for v in (0, variants - 1):
         eq_levels = [Level.equality(A, b) for A, b in perturbed(v)]
@@ -185,7 +185,7 @@ def synthetic_problem(n: int, levels: int, inequality: bool, seed: int = SEED,
 
 
 def transition_spec(names: list[str]):
-    """The blended cascade of a swap of task levels 2 and 3 at β = 0.5, and its plan."""
+    """The blended cascade spec of a swap of task levels 2 and 3 at β = 0.5 (eq. 17)."""
     from hqp_bench.transition import TransitionPlan, blended_spec
 
     top = 1 if names[0] == "limits" else 0  # the inequality level stays on top
