@@ -49,11 +49,13 @@ class RunResult:
         return self.trace.n_ticks * self.trace.dt / self.wall_time if self.wall_time > 0 else float("inf")
 
 
-def _repo_relative(path: Path) -> str:
-    """``path`` relative to the repository when it is inside it (recordings stay portable)."""
-    root = Path(__file__).resolve().parents[1]
+def _model_reference(path: Path) -> str:
+    """``models/<file>`` for a shipped model (recordings stay portable between a checkout and
+    an installed copy), else the absolute path."""
+    from hqp_bench.resources import models_dir
+
     try:
-        return str(Path(path).resolve().relative_to(root))
+        return "models/" + str(Path(path).resolve().relative_to(models_dir()))
     except ValueError:
         return str(Path(path).resolve())
 
@@ -98,7 +100,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
         "command_line": " ".join(argv if argv is not None else sys.argv),
         "obstacles": built.obstacles,
         # the viewer draws this model (a recording of a generated chain is not the Panda)
-        "model_path": _repo_relative(sc.model_path),
+        "model_path": _model_reference(sc.model_path),
     }
     if built.soft_limits is not None:
         meta["soft_limits"] = {"q_min": built.soft_limits[0].tolist(),

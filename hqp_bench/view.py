@@ -89,12 +89,13 @@ def _resolve_model(meta: dict, model_path: str | Path | None) -> Path:
             return DEFAULT_MODEL.parent / f"{model}.xml"
         return DEFAULT_MODEL
     p = Path(str(mp))
-    if p.is_absolute() or p.exists():
+    if p.is_absolute():
         return p
-    from hqp_bench.resources import checkout_root
+    from hqp_bench.resources import models_dir
 
-    root = checkout_root()
-    return root / p if root is not None and (root / p).exists() else p
+    if p.parts[:1] == ("models",):  # a shipped model, as the runner records it
+        return models_dir().joinpath(*p.parts[1:])
+    return p
 
 
 class _ArmGeometry:

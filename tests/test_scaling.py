@@ -210,7 +210,7 @@ def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
                      out=tmp_path, duration=0.01)
     tr = load(r.path)
     assert tr.meta["model_path"] == "models/chain7.xml"
-    assert _resolve_model(tr, None).resolve() == chain.chain_path(7).resolve()
+    assert _resolve_model(tr.meta, None).resolve() == chain.chain_path(7).resolve()
 
 
 def test_cores_are_found_from_the_solver_itself(monkeypatch):
