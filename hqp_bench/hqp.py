@@ -52,6 +52,8 @@ from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.core import CORES, Workspace, stack
+from hqp_bench.core import load as load_core
 from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
 
 _BIG = 1e20  # stands in for an infinite bound inside the QP backends
@@ -312,10 +314,19 @@ class HierarchicalQP:
         eps_reg: float = 1e-9,
         polish: bool = True,
         fallback: str | QPBackend | None = "quadprog",
+        core: str = "compiled",
     ) -> None:
         if n <= 0:
             raise ValueError(f"HierarchicalQP: n must be positive, got {n}")
+        if core not in CORES:
+            raise ValueError(f"unknown HQP core {core!r}; choose one of {list(CORES)}")
         self.n = int(n)
+        self.core = core
+        # the compiled kernel and its snapshot buffers (core="compiled"); loading it raises
+        # CoreUnavailable with the cause when numba is missing or the kernel does not build
+        self._kernel = load_core() if core == "compiled" else None
+        self.workspace = Workspace(self.n) if core == "compiled" else None
+        self.n_reference = 0  # cascades the compiled core handed to the reference (unsettled)
         self.warm_start = bool(warm_start)
         self.backend = make_backend(backend) if isinstance(backend, str) else backend
         self.rank_tol = float(rank_tol)
@@ -339,6 +350,10 @@ class HierarchicalQP:
         ``slot`` names the cascade for warm starting: cascades solved every tick under the same
         slot reuse each other's QP objects level by level.
         """
+        if self._kernel is not None:
+            sol = self._solve_compiled(levels, hard)
+            if sol is not None:
+                return sol
         state = self.begin(hard, slot)
         for lvl in levels:
             state = self.push(state, lvl, slot)
@@ -498,6 +513,36 @@ class HierarchicalQP:
             st.c_lo = np.concatenate([c_lo, lo[satisfied]])
             st.c_hi = np.concatenate([c_hi, hi[satisfied]])
         return st
+
+    def run_compiled(self, c, src_k: int = -1, src_j: int = 0, j0: int = 0) -> np.ndarray:
+        """One call of the compiled kernel on the stacked cascade ``c`` (core="compiled");
+        returns its info array (status, level, offset needed, hard-row QPs)."""
+        return self.workspace.run(self._kernel, c, src_k, src_j, j0, self.rank_tol,
+                                  self.feas_tol, self.relax_tol)
+
+    def check_columns(self, levels: list[Level], hard: Level | None) -> None:
+        """The column count the reference checks in begin/push, for the compiled core."""
+        n = self.n
+        if hard is not None and hard.A.shape[1] != n:
+            raise ValueError(f"hard level: A has {hard.A.shape[1]} columns, solver expects {n}")
+        for lvl in levels:
+            if lvl.A.shape[1] != n:
+                raise ValueError(
+                    f"level {lvl.name!r}: A has {lvl.A.shape[1]} columns, solver expects {n}")
+
+    def _solve_compiled(self, levels: list[Level], hard: Level | None) -> HQPSolution | None:
+        """The cascade in one kernel call; None when the kernel does not settle it (the
+        reference then solves it, with the QP backend for the level in question)."""
+        self.check_columns(levels, hard)
+        c = stack(levels, hard, self.n, 0)
+        info = self.run_compiled(c)
+        if info[0] != 0:
+            self.n_reference += 1
+            return None
+        x = c.x.copy()
+        return HQPSolution(x=x, slacks=[lvl.slack(x) for lvl in levels],
+                           n_qp=int(c.nqp.sum()) + int(info[3]), status=HQPStatus.SOLVED,
+                           freedom=c.freedom.tolist())
 
     # ---------------------------------------------------------------- helpers
     def _factor_in(self, A: np.ndarray, Z: np.ndarray,

@@ -31,7 +31,10 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from hqp_bench.hqp import CascadeState, HierarchicalQP, Level
+from hqp_bench.core import stack
+from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
+
+_NEED_REF = 10  # the kernel's "offset solution needed" status (see _cascade_kernel)
 
 # ---------------------------------------------------------------------------- profiles
 
@@ -350,11 +353,87 @@ class CascadeSolver:
     _solutions: dict = field(default_factory=dict)
     n_qp: int = 0
     n_backend_qp: int = 0
+    # the compiled core's trie: entry -> ((slot, depth) of its snapshot, children)
+    _ctrie: dict = field(default_factory=dict)
+    _croot: tuple | None = None
+    _k: int = 0  # kernel slots used this tick
 
-    def solve(self, spec: Spec, slot: str = "main") -> CascadeState:
+    def solve(self, spec: Spec, slot: str = "main") -> "CascadeState | CompiledState":
         done = self._solutions.get(spec)
         if done is not None:
             return done
+        if self.hqp.core == "compiled":
+            state = self._solve_compiled(spec, slot)
+            if state is not None:
+                self._solutions[spec] = state
+                return state
+        return self._solve_reference(spec, slot)
+
+    def _solve_compiled(self, spec: Spec, slot: str) -> "CompiledState | None":
+        """The cascade by the compiled kernel: one call from the longest prefix another cascade
+        of this tick has solved (its snapshot), one more after each offset cascade the kernel
+        turns out to need. None when the kernel cannot settle it (the reference core then
+        solves it, with the QP backend)."""
+        hqp = self.hqp
+        levels = [self.levels(e) for e in spec]
+        if self._k == 0:
+            hqp.check_columns([], self.hard)
+        hqp.check_columns(levels, None)
+        # offsets: one solution row per distinct offset spec
+        ref_specs: list[Spec] = []
+        ref_ids = []
+        for e in spec:
+            if e.offset is None:
+                ref_ids.append(-1)
+            else:
+                try:
+                    ref_ids.append(ref_specs.index(e.offset))
+                except ValueError:
+                    ref_specs.append(e.offset)
+                    ref_ids.append(len(ref_specs) - 1)
+        k = self._k
+        self._k += 1
+        c = stack(levels, self.hard, hqp.n, k, spec, ref_ids, len(ref_specs))
+        node = self._ctrie
+        n = len(spec)
+        i = 0
+        src = self._croot  # (slot, depth) of a solved prefix; None: start from the hard rows
+        while i < n:
+            hit = node.get(spec[i])
+            if hit is None:
+                break
+            src, node = hit
+            i += 1
+        src_k, src_j = src if src is not None else (-1, 0)
+        j0 = i
+        while True:
+            info = hqp.run_compiled(c, src_k, src_j, j0)
+            status, at, need = int(info[0]), int(info[1]), int(info[2])
+            if src_k < 0:
+                self._croot = (k, 0)
+                self.n_qp += int(info[3])
+            reached = at if status == _NEED_REF else (n if status == 0 else -1)
+            if reached < 0:
+                hqp.n_reference += 1
+                return None
+            self.n_qp += int(c.nqp[j0:reached].sum())
+            for d in range(j0, reached):  # the prefixes solved: snapshots d+1 of slot k
+                child: dict = {}
+                node[spec[d]] = ((k, d + 1), child)
+                node = child
+            if status == 0:
+                return CompiledState(c, levels, spec)
+            ref = self.solve(ref_specs[need], slot=_offset_slot(slot, spec[at]))
+            if not ref.ok:
+                st = CompiledState(c, levels, spec)
+                st.status, st.failed_level = ref.status, at
+                st.message = f"offset cascade failed: {ref.message}"
+                return st
+            c.refs[need] = ref.x
+            c.ready[need] = True
+            src_k, src_j, j0 = k, at, at
+
+    def _solve_reference(self, spec: Spec, slot: str) -> CascadeState:
         state = self._root
         if state is None:
             # one tick's levels are never modified while it is solved: share factorisations
@@ -394,6 +473,55 @@ class CascadeSolver:
     def _count(self, before: CascadeState | None, after: CascadeState) -> None:
         self.n_qp += after.n_qp - (before.n_qp if before else 0)
         self.n_backend_qp += after.n_backend - (before.n_backend if before else 0)
+
+
+class CompiledState:
+    """The outcome of one cascade solved by the compiled core (what the controller and the
+    tests read of a :class:`~hqp_bench.hqp.CascadeState`): ``x``, status, level solves,
+    the freedom entering each level and, on demand, each level's slack against the bounds
+    it was solved with (blended, or its own where no freedom was left)."""
+
+    __slots__ = ("x", "status", "failed_level", "message", "n_backend", "_c", "_levels", "_spec")
+
+    def __init__(self, c, levels: list[Level], spec: Spec) -> None:
+        self.x = c.x
+        self.status = HQPStatus.SOLVED
+        self.failed_level: int | None = None
+        self.message = ""
+        self.n_backend = 0
+        self._c, self._levels, self._spec = c, levels, spec
+
+    @property
+    def ok(self) -> bool:
+        return self.status == HQPStatus.SOLVED
+
+    @property
+    def n_qp(self) -> int:
+        return int(self._c.nqp.sum())
+
+    @property
+    def freedom(self) -> list[int]:
+        return self._c.freedom.tolist()
+
+    @property
+    def names(self) -> list[str]:
+        return [lvl.name for lvl in self._levels]
+
+    @property
+    def levels(self) -> list[Level]:
+        """The levels as solved (blended bounds where the kernel blended them)."""
+        c = self._c
+        out = []
+        for i, lvl in enumerate(self._levels):
+            a, b = c.starts[i], c.starts[i + 1]
+            out.append(Level.trusted(lvl.A, c.lo_b[a:b], c.hi_b[a:b], lvl.name))
+        return out
+
+    @property
+    def slacks(self) -> list[np.ndarray]:
+        bad = len(self._levels) if self.failed_level is None else self.failed_level
+        return [lvl.slack(self.x) if i < bad else np.full(lvl.m, np.nan)
+                for i, lvl in enumerate(self.levels)]
 
 
 def _offset_slot(slot: str, entry: Entry) -> str:

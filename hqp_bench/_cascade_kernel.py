@@ -1,0 +1,726 @@
+"""The compiled cascade kernel (numba, nopython): the strict HQP cascade of :mod:`hqp_bench.hqp`
+written over preallocated snapshot buffers, one call per cascade.
+
+This module is imported only through :mod:`hqp_bench.core`, which handles numba's absence or a
+failed build. It implements, level by level, exactly the algorithm of
+:meth:`hqp_bench.hqp.HierarchicalQP.begin` / ``push`` / ``finish`` (the *reference* core):
+
+* hard equality rows pinned (``x = x_p + Z y``, eq. 5), hard inequality rows inherited;
+* an equality level in closed form (minimum-norm least squares of ``A Z y = b - A x_p``),
+  accepted when it satisfies the inherited inequality rows;
+* an inequality-only level already satisfied at the current optimum merely inherited;
+* otherwise the level QP over ``(y, slacks)`` by the exact primal active-set step (KKT-checked),
+  the rows with a non-zero slack or a non-zero multiplier pinned, the satisfied ones inherited;
+* blended bounds (eq. 11/17, ``β l + (1-β) A x_ref``) computed here from the offset cascade's
+  solution, but only for a level that still has freedom (an offset never needed is never asked
+  for);
+* the minimum-norm finish.
+
+The rank of every ``A Z`` is decided by an SVD (``σ > rank_tol max(1, σ_max)``), the test the
+reference applies whenever its pivoted QR cannot prove full rank; both give the same solution
+up to rounding. What the active-set step cannot settle is reported (``UNSETTLED``) and the
+caller solves that cascade with the reference core, whose QP backend (proxsuite, quadprog)
+decides it.
+
+State of a cascade after ``j`` levels is snapshot ``j`` of its slot ``k``: ``x``, ``x_p``,
+``Z[:, :p]``, and the inherited rows ``C[:mc]`` (rows only ever append, so a snapshot of the
+rows is a count). A cascade that shares a prefix with one solved before starts from that one's
+snapshot (copied), a cascade that needs an offset solution stops at that level (status
+``NEED_REF``) and resumes from its own snapshot once the offset is known.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# kernel status codes (SOLVED / INFEASIBLE / NUMERICAL equal HQPStatus values)
+SOLVED = 0
+INFEASIBLE = 2
+NUMERICAL = 3
+NEED_REF = 10
+UNSETTLED = 11
+
+_BIG = 1e20
+
+
+@njit(cache=True)
+def _mm(A, B):
+    """A @ B by loops (any layout, empty dimensions allowed; these matrices are tiny)."""
+    m, kk = A.shape
+    nb = B.shape[1]
+    out = np.zeros((m, nb))
+    for i in range(m):
+        for t in range(kk):
+            a = A[i, t]
+            if a != 0.0:
+                for j in range(nb):
+                    out[i, j] += a * B[t, j]
+    return out
+
+
+@njit(cache=True)
+def _mv(A, v):
+    m, kk = A.shape
+    out = np.zeros(m)
+    for i in range(m):
+        acc = 0.0
+        for t in range(kk):
+            acc += A[i, t] * v[t]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
+def _mtm(E):
+    m, kk = E.shape
+    out = np.zeros((kk, kk))
+    for t in range(m):
+        for i in range(kk):
+            a = E[t, i]
+            if a != 0.0:
+                for j in range(kk):
+                    out[i, j] += a * E[t, j]
+    return out
+
+
+@njit(cache=True)
+def _mtv(E, e):
+    m, kk = E.shape
+    out = np.zeros(kk)
+    for t in range(m):
+        a = e[t]
+        for i in range(kk):
+            out[i] += E[t, i] * a
+    return out
+
+
+@njit(cache=True)
+def _feasible(C, lo, hi, mc, x, feas_tol):
+    if mc == 0:
+        return True
+    worst = -np.inf
+    n = x.shape[0]
+    ok = True
+    for i in range(mc):
+        cx = 0.0
+        for j in range(n):
+            cx += C[i, j] * x[j]
+        d = max(lo[i] - cx, cx - hi[i])
+        if d > worst:
+            worst = d
+        tol = feas_tol * (1.0 + abs(cx))
+        if cx < lo[i] - tol or cx > hi[i] + tol:
+            ok = False
+    if worst <= feas_tol:
+        return True
+    return ok
+
+
+@njit(cache=True)
+def _min_norm_factor(B, rank_tol):
+    """(Vr, sr, Ur_t, null) of B (m x p): y = Vr @ ((Ur_t @ r) / sr), null(B) = null."""
+    m, p = B.shape
+    if m == 0 or p == 0:
+        return (np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+    U, s, Vt = np.linalg.svd(B, full_matrices=True)
+    tol = rank_tol * max(1.0, s[0] if s.shape[0] else 0.0)
+    rank = 0
+    for i in range(s.shape[0]):
+        if s[i] > tol:
+            rank += 1
+    Vr = np.ascontiguousarray(Vt[:rank].T)
+    Urt = np.ascontiguousarray(U[:, :rank].T)
+    null = np.ascontiguousarray(Vt[rank:].T)
+    return (Vr, s[:rank].copy(), Urt, null)
+
+
+@njit(cache=True)
+def _factor_solve(Vr, sr, Urt, r):
+    z = _mv(Urt, r)
+    for i in range(z.shape[0]):
+        z[i] /= sr[i]
+    return _mv(Vr, z)
+
+
+@njit(cache=True)
+def _lu_solve(K, rhs):
+    """Gaussian elimination with partial pivoting (LAPACK dgesv's algorithm); ok is False
+    when a pivot is exactly zero (dgesv's info > 0)."""
+    n = K.shape[0]
+    a = K.copy()
+    b = rhs.copy()
+    for c in range(n):
+        piv = c
+        best = abs(a[c, c])
+        for r in range(c + 1, n):
+            v = abs(a[r, c])
+            if v > best:
+                best = v
+                piv = r
+        if best == 0.0:
+            return b, False
+        if piv != c:
+            for j in range(n):
+                t = a[c, j]
+                a[c, j] = a[piv, j]
+                a[piv, j] = t
+            t = b[c]
+            b[c] = b[piv]
+            b[piv] = t
+        inv = 1.0 / a[c, c]
+        for r in range(c + 1, n):
+            f = a[r, c] * inv
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    a[r, j] -= f * a[c, j]
+                b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, n):
+            acc -= a[c, j] * b[j]
+        b[c] = acc / a[c, c]
+    return b, True
+
+
+@njit(cache=True)
+def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
+    """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi`` by primal active-set steps from ``v``
+    (HierarchicalQP._polish). Returns (settled, v, strong)."""
+    nv = E.shape[1]
+    mg = G.shape[0]
+    EtE = _mtm(E)
+    Ete = _mtv(E, e)
+    tr = 0.0
+    for i in range(nv):
+        tr += EtE[i, i]
+    delta = 1e-12 * max(1.0, tr / max(nv, 1))
+    for i in range(nv):
+        EtE[i, i] += delta
+    gv = _mv(G, v)
+    at_lo = np.zeros(mg, dtype=np.bool_)
+    at_hi = np.zeros(mg, dtype=np.bool_)
+    n_act = 0
+    for i in range(mg):
+        tol = 1e-5 * (1.0 + abs(gv[i]))
+        at_lo[i] = gv[i] - lo_r[i] <= tol
+        at_hi[i] = (hi_r[i] - gv[i] <= tol) and not at_lo[i]
+        if at_lo[i] or at_hi[i]:
+            n_act += 1
+    last = -1
+    if cold and n_act > 1:
+        best = -np.inf
+        for i in range(mg):
+            if at_lo[i] or at_hi[i]:
+                d = max(lo_r[i] - gv[i], gv[i] - hi_r[i])
+                if last < 0 or d > best:
+                    best = d
+                    last = i
+        keep_lo, keep_hi = at_lo[last], at_hi[last]
+        at_lo[:] = False
+        at_hi[:] = False
+        at_lo[last] = keep_lo
+        at_hi[last] = keep_hi
+    scale = 1.0
+    amax = 0.0
+    for i in range(nv):
+        if abs(Ete[i]) > amax:
+            amax = abs(Ete[i])
+    scale += amax
+    strong = np.zeros(mg, dtype=np.bool_)
+    idx = np.empty(mg, dtype=np.int64)
+    for _ in range(max_iter):
+        k = 0
+        for i in range(mg):
+            if at_lo[i] or at_hi[i]:
+                idx[k] = i
+                k += 1
+        K = np.zeros((nv + k, nv + k))
+        rhs = np.zeros(nv + k)
+        K[:nv, :nv] = EtE
+        rhs[:nv] = Ete
+        for a in range(k):
+            i = idx[a]
+            for j in range(nv):
+                K[nv + a, j] = G[i, j]
+                K[j, nv + a] = G[i, j]
+            rhs[nv + a] = lo[i] if at_lo[i] else hi[i]
+        sol, ok = _lu_solve(K, rhs)
+        if ok:
+            big = 0.0
+            fin = True
+            for i in range(sol.shape[0]):
+                if not np.isfinite(sol[i]):
+                    fin = False
+                elif abs(sol[i]) > big:
+                    big = abs(sol[i])
+            ok = fin and big <= 1e12 * scale
+        if not ok:
+            sol = np.linalg.lstsq(K, rhs, 2.220446049250313e-16 * (nv + k))[0]
+        v_new = sol[:nv]
+        if k:
+            worst_res = -2.0
+            worst = -1
+            bad = False
+            for a in range(k):
+                i = idx[a]
+                t = lo[i] if at_lo[i] else hi[i]
+                gx = 0.0
+                for j in range(nv):
+                    gx += G[i, j] * v_new[j]
+                res = abs(gx - t)
+                if res > feas_tol * (1.0 + abs(t)):
+                    bad = True
+                if i == last:
+                    res = -1.0
+                if res > worst_res:
+                    worst_res = res
+                    worst = i
+            if bad:
+                at_lo[worst] = False
+                at_hi[worst] = False
+                continue
+        gn = _mv(G, v_new)
+        vmax = -np.inf
+        vi = -1
+        for i in range(mg):
+            ftol = 1e-9 * (1.0 + abs(gn[i]))
+            d = max(lo_r[i] - ftol - gn[i], gn[i] - hi_r[i] - ftol)
+            if d > vmax or vi < 0:
+                vmax = d
+                vi = i
+        if mg and vmax > 0:
+            if gn[vi] < lo_r[vi]:
+                at_lo[vi] = True
+            else:
+                at_hi[vi] = True
+            last = vi
+            continue
+        if not k:
+            return True, v_new.copy(), strong
+        ltol = 1e-9 * scale
+        wmax = -np.inf
+        wi = -1
+        for a in range(k):
+            i = idx[a]
+            lam = -sol[nv + a]
+            w = -lam if at_lo[i] else lam
+            if w > wmax or wi < 0:
+                wmax = w
+                wi = i
+        if wmax <= ltol:
+            for a in range(k):
+                if abs(sol[nv + a]) > 1e3 * ltol:
+                    strong[idx[a]] = True
+            return True, v_new.copy(), strong
+        at_lo[wi] = False
+        at_hi[wi] = False
+    return False, v, strong
+
+
+@njit(cache=True)
+def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
+              min_norm, feas_tol, relax_tol):
+    """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
+    active-set step. Returns (settled, y, strong rows of the level's Ai, strong inherited
+    row indices into C (−1 padded))."""
+    n = x_p.shape[0]
+    mi = Ai.shape[0]
+    Zp = Z[:, :p]
+    # inherited rows that a free direction reaches
+    CZall = _mm(C[:mc], Zp)
+    reach = np.empty(mc, dtype=np.int64)
+    m_c = 0
+    for i in range(mc):
+        big = 0.0
+        for j in range(p):
+            if abs(CZall[i, j]) > big:
+                big = abs(CZall[i, j])
+        if big > 1e-12:
+            reach[m_c] = i
+            m_c += 1
+    mg = mi + m_c
+    nv = p + mi
+    G = np.zeros((mg, nv))
+    lo_all = np.empty(mg)
+    hi_all = np.empty(mg)
+    slack = np.zeros(mg)
+    if mi:
+        AiZ = _mm(Ai, Zp)
+        ax = _mv(Ai, x_p)
+        for a in range(mi):
+            for j in range(p):
+                G[a, j] = AiZ[a, j]
+            G[a, p + a] = 1.0
+            lo_all[a] = li[a] - ax[a]
+            hi_all[a] = ui[a] - ax[a]
+    for b in range(m_c):
+        i = reach[b]
+        cx = 0.0
+        for j in range(n):
+            cx += C[i, j] * x_p[j]
+        s = relax_tol * (1.0 + abs(cx))
+        slack[mi + b] = s
+        for j in range(p):
+            G[mi + b, j] = CZall[i, j]
+        lo_all[mi + b] = c_lo[i] - cx - s
+        hi_all[mi + b] = c_hi[i] - cx + s
+    for a in range(mg):
+        lo_all[a] = min(max(lo_all[a], -_BIG), _BIG)
+        hi_all[a] = min(max(hi_all[a], -_BIG), _BIG)
+    lo_x = lo_all.copy()
+    hi_x = hi_all.copy()
+    for a in range(mi, mg):
+        lo_x[a] += slack[a]
+        hi_x[a] -= slack[a]
+    if min_norm:
+        E = np.eye(p)
+        e = np.zeros(p)
+    else:
+        me = Ae.shape[0]
+        Be = _mm(Ae, Zp)
+        re = be - _mv(Ae, x_p)
+        E = np.zeros((me + mi, nv))
+        e = np.zeros(me + mi)
+        E[:me, :p] = Be
+        e[:me] = re
+        for a in range(mi):
+            E[me + a, p + a] = 1.0
+    v0 = np.zeros(nv)
+    if has_guess:
+        v0[:p] = y_guess
+    if mi:
+        for a in range(mi):
+            r = 0.0
+            for j in range(p):
+                r += G[a, j] * v0[j]
+            v0[p + a] = min(max(r, lo_all[a]), hi_all[a]) - r
+    settled, v, strong = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol)
+    own = strong[:mi].copy()
+    inh = np.full(m_c, -1, dtype=np.int64)
+    for b in range(m_c):
+        if strong[mi + b]:
+            inh[b] = reach[b]
+    return settled, v[:p].copy(), own, inh
+
+
+@njit(cache=True)
+def _null_update(Z, p, P, rank_tol, x, xp_out):
+    """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'."""
+    B = _mm(P, Z[:, :p])
+    _, _, _, null = _min_norm_factor(B, rank_tol)
+    q = null.shape[1]
+    if q:
+        Znew = _mm(Z[:, :p], null)
+        Z[:, :q] = Znew
+    _orthogonalise(x, Z, q, xp_out)
+    return q
+
+
+@njit(cache=True)
+def _orthogonalise(x, Z, p, out):
+    n = x.shape[0]
+    if p == 0:
+        out[:] = x
+        return
+    c = _mtv(Z[:, :p], x)
+    for i in range(n):
+        acc = x[i]
+        for j in range(p):
+            acc -= Z[i, j] * c[j]
+        out[i] = acc
+
+
+@njit(cache=True)
+def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j_to):
+    n = sx.shape[2]
+    sx[k_to, j_to] = sx[k_from, j_from]
+    sxp[k_to, j_to] = sxp[k_from, j_from]
+    p = sp[k_from, j_from]
+    sp[k_to, j_to] = p
+    for i in range(n):
+        for j in range(p):
+            sZ[k_to, j_to, i, j] = sZ[k_from, j_from, i, j]
+    mc = smc[k_from, j_from]
+    smc[k_to, j_to] = mc
+    if k_from != k_to:
+        sC[k_to, :mc] = sC[k_from, :mc]
+        sclo[k_to, :mc] = sclo[k_from, :mc]
+        schi[k_to, :mc] = schi[k_from, :mc]
+
+
+@njit(cache=True)
+def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas_tol, relax_tol):
+    """Snapshot 0 of slot k from the hard rows. Returns (status, n_qp)."""
+    n = sx.shape[2]
+    sx[k, 0] = 0.0
+    sxp[k, 0] = 0.0
+    Z = sZ[k, 0]
+    Z[:, :] = 0.0
+    for i in range(n):
+        Z[i, i] = 1.0
+    sp[k, 0] = n
+    smc[k, 0] = 0
+    mh = HA.shape[0]
+    n_eq = 0
+    for i in range(mh):
+        if hlo[i] == hhi[i]:
+            n_eq += 1
+    status = SOLVED
+    if n_eq:
+        P = np.empty((n_eq, n))
+        t = np.empty(n_eq)
+        a = 0
+        for i in range(mh):
+            if hlo[i] == hhi[i]:
+                P[a] = HA[i]
+                t[a] = hlo[i]
+                a += 1
+        Vr, sr, Urt, null = _min_norm_factor(P, rank_tol)
+        xn = _factor_solve(Vr, sr, Urt, t)
+        res = _mv(P, xn) - t
+        for a in range(n_eq):
+            if abs(res[a]) > feas_tol * (1.0 + abs(t[a])):
+                status = INFEASIBLE
+        q = null.shape[1]
+        Z[:, :q] = null
+        sp[k, 0] = q
+        _orthogonalise(xn, Z, q, sxp[k, 0])
+        sx[k, 0] = sxp[k, 0]
+        if status != SOLVED:
+            return status, 0
+    mc = 0
+    for i in range(mh):
+        if hlo[i] != hhi[i] and (np.isfinite(hlo[i]) or np.isfinite(hhi[i])):
+            sC[k, mc] = HA[i]
+            sclo[k, mc] = hlo[i]
+            schi[k, mc] = hhi[i]
+            mc += 1
+    smc[k, 0] = mc
+    if mc and not _feasible(sC[k], sclo[k], schi[k], mc, sx[k, 0], feas_tol):
+        p = sp[k, 0]
+        empty = np.zeros((0, n))
+        settled, y, own, inh = _level_qp(sxp[k, 0], Z, p, empty, np.zeros(0), empty,
+                                         np.zeros(0), np.zeros(0), sC[k], sclo[k], schi[k], mc,
+                                         np.zeros(p), False, True, feas_tol, relax_tol)
+        if not settled:
+            return UNSETTLED, 1
+        x = sxp[k, 0] + _mv(Z[:, :p], y)
+        sx[k, 0] = x
+        _orthogonalise(x, Z, p, sxp[k, 0])
+        return SOLVED, 1
+    return SOLVED, 0
+
+
+@njit(cache=True)
+def run_cascade(A, lo, hi, beta, starts, ref_of, refs, ref_ready, HA, hlo, hhi,
+                k, src_k, src_j, j0,
+                sx, sxp, sZ, sp, sC, sclo, schi, smc,
+                lo_b, hi_b, freedom, nqp, x_out, info,
+                rank_tol, feas_tol, relax_tol):
+    """Solve levels j0.. of the cascade in slot k and its minimum-norm finish.
+
+    Start: src_k < 0 — from the hard rows (snapshot 0); src_k >= 0 — from snapshot
+    (src_k, src_j) (another cascade's prefix, or this one's own when resuming), with j0 = src_j.
+    ``A, lo, hi, beta, starts, ref_of`` describe the levels (rows of level i are
+    ``starts[i]:starts[i+1]``, ``ref_of[i]`` the row of ``refs`` its blended bounds are offset
+    by, −1 for none). Writes the blended bounds used into ``lo_b, hi_b``, the freedom entering
+    each level into ``freedom`` and the level solves into ``nqp``; ``info`` = (status, level,
+    ref needed, n_qp of the hard rows).
+    """
+    n = sx.shape[2]
+    L = starts.shape[0] - 1
+    info[0] = SOLVED
+    info[1] = -1
+    info[2] = -1
+    info[3] = 0
+    if src_k < 0:
+        st, q0 = _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc,
+                        rank_tol, feas_tol, relax_tol)
+        info[3] = q0
+        if st != SOLVED:
+            info[0] = st
+            info[1] = -1
+            return
+        j0 = 0
+    elif src_k != k or src_j != j0:
+        _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, src_k, src_j, k, j0)
+    for i in range(j0, L):
+        r0 = starts[i]
+        r1 = starts[i + 1]
+        m = r1 - r0
+        # the state after level i starts as a copy of the state before it
+        _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k, i, k, i + 1)
+        p = sp[k, i]
+        freedom[i] = p
+        nqp[i] = 0
+        x = sx[k, i + 1]
+        xp = sxp[k, i + 1]
+        Z = sZ[k, i + 1]
+        C = sC[k]
+        clo = sclo[k]
+        chi = schi[k]
+        mc = smc[k, i]
+        ref = ref_of[i]
+        if p == 0 or ref < 0:
+            for a in range(r0, r1):
+                lo_b[a] = lo[a]
+                hi_b[a] = hi[a]
+        else:
+            if not ref_ready[ref]:
+                info[0] = NEED_REF
+                info[1] = i
+                info[2] = ref
+                return
+            for a in range(r0, r1):
+                rv = 0.0
+                for j in range(n):
+                    rv += A[a, j] * refs[ref, j]
+                bb = beta[a]
+                lo_b[a] = bb * lo[a] + (1.0 - bb) * rv if np.isfinite(lo[a]) else lo[a]
+                hi_b[a] = bb * hi[a] + (1.0 - bb) * rv if np.isfinite(hi[a]) else hi[a]
+        if p == 0:
+            continue
+        n_eq = 0
+        n_in = 0
+        for a in range(r0, r1):
+            if lo_b[a] == hi_b[a]:
+                n_eq += 1
+            elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
+                n_in += 1
+        if n_eq == 0 and n_in == 0:
+            continue
+        nqp[i] = 1
+        Ae = np.empty((n_eq, n))
+        be = np.empty(n_eq)
+        Ai = np.empty((n_in, n))
+        li = np.empty(n_in)
+        ui = np.empty(n_in)
+        ie = 0
+        ii = 0
+        for a in range(r0, r1):
+            if lo_b[a] == hi_b[a]:
+                Ae[ie] = A[a]
+                be[ie] = lo_b[a]
+                ie += 1
+            elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
+                Ai[ii] = A[a]
+                li[ii] = lo_b[a]
+                ui[ii] = hi_b[a]
+                ii += 1
+        Zp = Z[:, :p]
+        y = np.zeros(p)
+        if n_in == 0:
+            # closed form: minimum-norm least squares in the null space
+            Vr, sr, Urt, null = _min_norm_factor(_mm(Ae, Zp), rank_tol)
+            y = _factor_solve(Vr, sr, Urt, be - _mv(Ae, xp))
+            x_try = xp + _mv(Zp, y)
+            if _feasible(C, clo, chi, mc, x_try, feas_tol):
+                x[:] = x_try
+                q = null.shape[1]
+                if q:
+                    Z[:, :q] = _mm(Zp, null)
+                sp[k, i + 1] = q
+                _orthogonalise(x_try, Z, q, xp)
+                continue
+        elif n_eq == 0:
+            ax = _mv(Ai, x)
+            sat = True
+            for a in range(n_in):
+                tol = feas_tol * (1.0 + abs(ax[a]))
+                if ax[a] < li[a] - tol or ax[a] > ui[a] + tol:
+                    sat = False
+            if sat:
+                for a in range(n_in):
+                    C[mc + a] = Ai[a]
+                    clo[mc + a] = li[a]
+                    chi[mc + a] = ui[a]
+                smc[k, i + 1] = mc + n_in
+                continue
+        settled, yq, own, inh = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc,
+                                          y, n_in == 0, False, feas_tol, relax_tol)
+        if not settled:
+            info[0] = UNSETTLED
+            info[1] = i
+            return
+        xn = xp + _mv(Zp, yq)
+        fin = True
+        for j in range(n):
+            if not np.isfinite(xn[j]):
+                fin = False
+        if not fin:
+            info[0] = NUMERICAL
+            info[1] = i
+            return
+        x[:] = xn
+        # pin equality rows, violated inequality rows and rows with a non-zero multiplier;
+        # inherit the satisfied inequality rows
+        n_pin = n_eq
+        viol = np.zeros(n_in, dtype=np.bool_)
+        if n_in:
+            ax = _mv(Ai, xn)
+            for a in range(n_in):
+                w = min(max(ax[a], li[a]), ui[a]) - ax[a]
+                viol[a] = abs(w) > feas_tol * (1.0 + abs(ax[a]))
+                if viol[a]:
+                    n_pin += 1
+        for a in range(n_in):
+            if own[a]:
+                n_pin += 1
+        for b in range(inh.shape[0]):
+            if inh[b] >= 0:
+                n_pin += 1
+        if n_pin:
+            P = np.empty((n_pin, n))
+            a2 = 0
+            # the order of the reference: the level's pinned rows in row order, then the
+            # strong own rows, then the strong inherited rows
+            ie = 0
+            ii = 0
+            for a in range(r0, r1):
+                if lo_b[a] == hi_b[a]:
+                    P[a2] = A[a]
+                    a2 += 1
+                elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
+                    if viol[ii]:
+                        P[a2] = A[a]
+                        a2 += 1
+                    ii += 1
+            for a in range(n_in):
+                if own[a]:
+                    P[a2] = Ai[a]
+                    a2 += 1
+            for b in range(inh.shape[0]):
+                if inh[b] >= 0:
+                    P[a2] = C[inh[b]]
+                    a2 += 1
+            sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp)
+        else:
+            _orthogonalise(xn, Z, p, xp)
+        add = 0
+        for a in range(n_in):
+            if not viol[a]:
+                C[mc + add] = Ai[a]
+                clo[mc + add] = li[a]
+                chi[mc + add] = ui[a]
+                add += 1
+        smc[k, i + 1] = mc + add
+    # the minimum-norm finish
+    x_out[:] = sx[k, L]
+    p = sp[k, L]
+    if p == 0:
+        return
+    mc = smc[k, L]
+    xp = sxp[k, L]
+    if _feasible(sC[k], sclo[k], schi[k], mc, xp, feas_tol):
+        x_out[:] = xp
+        return
+    empty = np.zeros((0, n))
+    settled, y, own, inh = _level_qp(xp, sZ[k, L], p, empty, np.zeros(0), empty, np.zeros(0),
+                                     np.zeros(0), sC[k], sclo[k], schi[k], mc, np.zeros(p),
+                                     False, True, feas_tol, relax_tol)
+    if not settled:
+        info[0] = UNSETTLED
+        info[1] = L
+        return
+    x_out[:] = xp + _mv(sZ[k, L][:, :p], y)

@@ -1,0 +1,223 @@
+"""The compiled core (``core="compiled"``, numba) against the numpy reference core and the
+independent reference solver: the same answers to 1e-9 on random hierarchies (equality,
+mixed, degenerate and rank-deficient cases, hard rows), the same cascades of a transition, and
+clear failures when the kernel is unavailable."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import reference_hqp as R
+from hqp_bench.hqp import HierarchicalQP, HQPStatus, Level
+from hqp_bench.transition import CascadeSolver, TransitionPlan, blended_spec, plain_spec
+
+EQ_TOL = 1e-9
+
+
+def levels_of(triplets):
+    return [Level(A=A, lower=lo, upper=hi, name=f"L{k}") for k, (A, lo, hi) in enumerate(triplets)]
+
+
+def hard_of(triplet):
+    return None if triplet is None else Level(*triplet, name="hard")
+
+
+def both(problem):
+    comp = HierarchicalQP(problem.n, core="compiled")
+    ref = HierarchicalQP(problem.n, core="reference")
+    lv, hard = levels_of(problem.levels), hard_of(problem.hard)
+    return comp.solve(lv, hard), ref.solve(lv, hard), comp
+
+
+def scale(v) -> float:
+    return max(1.0, float(np.max(np.abs(np.asarray(v)), initial=0.0)))
+
+
+def mismatch(problem, sc, sr, tol=EQ_TOL) -> str | None:
+    if sc.status != sr.status:
+        return f"seed {problem.seed}: status {sc.status!r} vs reference {sr.status!r}"
+    if not sr.ok:
+        return None
+    dx = float(np.max(np.abs(sc.x - sr.x)))
+    if dx > tol * scale(sr.x):
+        return f"seed {problem.seed}: |x_compiled - x_reference| = {dx:.3e}"
+    for k, (a, b) in enumerate(zip(sc.slacks, sr.slacks)):
+        d = float(np.max(np.abs(a - b), initial=0.0))
+        if d > tol * scale(problem.levels[k][0] @ sr.x):
+            return f"seed {problem.seed}: level {k} slack differs by {d:.3e}"
+    if sc.freedom != sr.freedom:
+        return f"seed {problem.seed}: freedom {sc.freedom} vs {sr.freedom}"
+    return None
+
+
+def check_all(problems, conditioned=False):
+    """Compiled vs reference core on every problem: 1e-9 (relative to the solution's size);
+    with ``conditioned``, on the cases the independent reference diagnoses as ill-conditioned
+    (grey slacks, condition numbers up to ~1e8) 1e-9 times the condition number, since two
+    correct factorisations then differ by rounding amplified that much."""
+    bad, settled = [], 0
+    for p in problems:
+        sc, sr, comp = both(p)
+        settled += comp.n_reference == 0
+        tol = EQ_TOL
+        if conditioned:
+            diag = R.reference_solution(p).diag
+            if not diag["well_conditioned"]:
+                tol = EQ_TOL * max(1.0, float(diag.get("cond", 1.0)))
+        msg = mismatch(p, sc, sr, tol)
+        if msg:
+            bad.append(msg + "\n" + p.describe())
+    assert not bad, f"{len(bad)} of {len(problems)} differ; first:\n" + "\n\n".join(bad[:2])
+    return settled
+
+
+def test_mixed_hierarchies_match_the_reference_core():
+    """300 random mixed hierarchies (the property suite's, with hard rows, degenerate and
+    rank-deficient levels): the kernel settles nearly all and agrees to 1e-9."""
+    problems = [R.random_mixed_problem(np.random.default_rng(s), seed=s)
+                for s in range(10_000, 10_300)]
+    settled = check_all(problems, conditioned=True)
+    assert settled >= 0.9 * len(problems), f"the kernel settled only {settled} of 300"
+
+
+def test_equality_stacks_match_the_reference_core_and_the_nullspace_recursion():
+    for consistent in (True, False):
+        problems = []
+        for seed in range(200):
+            rng = np.random.default_rng(seed)
+            Js, xds, n = R.random_equality_stack(rng, consistent=consistent)
+            p = R.Problem(n, [(J, d.copy(), d.copy()) for J, d in zip(Js, xds)], None,
+                          {"equality"}, seed)
+            problems.append(p)
+            sc = HierarchicalQP(n).solve(levels_of(p.levels))
+            x_ns = R.nullspace_recursion(Js, xds)
+            assert np.max(np.abs(sc.x - x_ns)) <= 1e-6 * scale(x_ns), seed
+        assert check_all(problems) == len(problems)  # closed form: never handed over
+
+
+def test_compiled_answers_match_the_independent_reference_solver():
+    bad = []
+    for s in range(20_000, 20_080):
+        p = R.random_mixed_problem(np.random.default_rng(s), seed=s)
+        ref = R.reference_solution(p)
+        if not ref.well_conditioned:
+            continue
+        sol = HierarchicalQP(p.n).solve(levels_of(p.levels), hard_of(p.hard))
+        if not sol.ok or np.max(np.abs(sol.x - ref.x)) > 1e-6 * scale(ref.x):
+            bad.append(s)
+    assert not bad, f"seeds differing from the reference solver: {bad}"
+
+
+@pytest.mark.parametrize("n", [3, 12, 56])
+def test_any_number_of_variables(n):
+    """Nothing assumes 7 variables (the scaling benchmark goes to 56)."""
+    rng = np.random.default_rng(n)
+    lv = [Level(rng.normal(size=(n // 3 + 1, n)), *(2 * [rng.normal(size=n // 3 + 1)])),
+          Level(rng.normal(size=(n // 2, n)), -np.ones(n // 2), np.ones(n // 2)),
+          Level(np.eye(n), np.zeros(n), np.zeros(n))]
+    hard = Level(np.eye(n), -5 * np.ones(n), 5 * np.ones(n))
+    sc = HierarchicalQP(n).solve(lv, hard)
+    sr = HierarchicalQP(n, core="reference").solve(lv, hard)
+    assert sc.ok and sr.ok
+    np.testing.assert_allclose(sc.x, sr.x, atol=EQ_TOL * scale(sr.x))
+
+
+def test_rank_deficient_and_duplicated_rows():
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(3, 7))
+    A = np.vstack([J, J[:2], 2 * J[1:2] - J[0:1]])  # duplicated and dependent rows
+    b = A @ rng.normal(size=7)
+    lv = [Level(A, b, b), Level(rng.normal(size=(2, 7)), -np.ones(2), np.ones(2)),
+          Level(np.eye(7), np.zeros(7), np.zeros(7))]
+    sc = HierarchicalQP(7).solve(lv)
+    sr = HierarchicalQP(7, core="reference").solve(lv)
+    assert sc.ok and sc.freedom == sr.freedom and sr.freedom[:2] == [7, 4]  # rank 3 of 6 rows
+    np.testing.assert_allclose(sc.x, sr.x, atol=EQ_TOL)
+
+
+def test_infeasible_hard_rows_are_never_solved():
+    for s in range(20):
+        rng = np.random.default_rng(s)
+        hard = R.random_infeasible_hard(rng, 7)
+        sol = HierarchicalQP(7).solve([Level(np.eye(7), np.zeros(7), np.zeros(7))],
+                                      hard_of(hard))
+        assert sol.status != HQPStatus.SOLVED
+
+
+def _task(rng, m, kind):
+    A = rng.normal(size=(m, 7))
+    b = rng.normal(0, 5.0, m)
+    if kind == "eq":
+        return Level(A, b, b)
+    return Level(A, b - rng.uniform(0, 2, m), b + rng.uniform(0, 2, m))
+
+
+@pytest.mark.parametrize("old,new", [
+    (["T0", "T1", "T2"], ["T1", "T0", "T2"]),
+    (["T2", "T1", "T0"], ["T0", "T2", "T1"]),
+    (["T0", "T1", "T2"], ["X", "T0", "T1", "T2"]),
+    (["X", "T0", "T1", "T2"], ["T0", "T1", "T2"]),
+    (["T0", "T1", "T2"], ["T0", "X", "T2"]),
+])
+def test_transition_cascades_match_the_reference_core(old, new):
+    """The several cascades of a transition tick (blended, old, new; shared prefixes): the same
+    answer and the same number of level solves as the reference core."""
+    rng = np.random.default_rng(5)
+    levels = {"T0": _task(rng, 4, "eq"), "T1": _task(rng, 3, "eq"), "T2": _task(rng, 3, "ineq"),
+              "X": _task(rng, 3, "ineq")}
+    hard = Level(np.diag(rng.uniform(0.5, 2, 7)), -20 * np.ones(7), 20 * np.ones(7))
+    plan = TransitionPlan.build(old, new)
+    comp, ref = HierarchicalQP(7), HierarchicalQP(7, core="reference")
+    for s in np.linspace(0, 1, 41):
+        out = []
+        for hqp in (comp, ref):
+            cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
+            st = cs.solve(blended_spec(plan, float(s)), "blend")
+            out.append((st, cs.n_qp))
+        (sc, qc), (sr, qr) = out
+        assert sc.ok and sr.ok
+        np.testing.assert_allclose(sc.x, sr.x, atol=EQ_TOL * scale(sr.x), err_msg=f"s={s}")
+        assert qc == qr, f"s={s}: {qc} level solves vs reference {qr}"
+        assert sc.freedom == sr.freedom
+        for a, b in zip(sc.slacks, sr.slacks):
+            np.testing.assert_allclose(a, b, atol=1e-9 * scale(b))
+
+
+def test_wrong_shapes_and_nan_give_the_reference_errors():
+    hqp = HierarchicalQP(3)
+    with pytest.raises(ValueError, match="A has 4 columns, solver expects 3"):
+        hqp.solve([Level(np.ones((2, 4)), np.zeros(2), np.zeros(2), "bad")])
+    with pytest.raises(ValueError, match="not finite"):
+        hqp.solve([Level(np.array([[np.nan, 1.0, 0.0]]), np.zeros(1), np.zeros(1))])
+
+
+def test_unknown_core_lists_the_valid_ones():
+    with pytest.raises(ValueError, match=r"unknown HQP core 'fast'.*compiled.*reference"):
+        HierarchicalQP(3, core="fast")
+
+
+def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
+    """numba made unimportable in a fresh interpreter: the compiled core fails in one line
+    naming the cause, core='reference' solves."""
+    code = (
+        "import sys; sys.modules['numba'] = None\n"
+        "import numpy as np\n"
+        "from hqp_bench.hqp import HierarchicalQP, Level\n"
+        "from hqp_bench.core import CoreUnavailable\n"
+        "try:\n"
+        "    HierarchicalQP(2)\n"
+        "except CoreUnavailable as e:\n"
+        "    print('ERR', e)\n"
+        "s = HierarchicalQP(2, core='reference').solve([Level(np.eye(2), np.ones(2), np.ones(2))])\n"
+        "print('REF', s.ok, s.x.tolist())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    lines = out.stdout.splitlines()
+    assert out.returncode == 0, out.stderr
+    err = [ln for ln in lines if ln.startswith("ERR")]
+    assert len(err) == 1 and "numba" in err[0] and "core='reference'" in err[0], lines
+    assert "\n" not in err[0]
+    assert lines[-1] == "REF True [1.0, 1.0]"
