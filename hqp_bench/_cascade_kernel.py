@@ -118,11 +118,95 @@ def _feasible(C, lo, hi, mc, x, feas_tol):
 
 
 @njit(cache=True)
+def _jacobi(B):
+    """One-sided (Hestenes) Jacobi SVD of B (m x p): (W, V) with B V = W, V orthogonal and the
+    columns of W mutually orthogonal (their norms are the singular values). For the small
+    matrices of a cascade it is several times faster than LAPACK's gesdd and as accurate."""
+    m, p = B.shape
+    W = B.copy()
+    V = np.eye(p)
+    frob2 = 0.0
+    for r in range(m):
+        for j in range(p):
+            frob2 += W[r, j] * W[r, j]
+    floor = 1e-32 * frob2  # columns shorter than 1e-16 ||B|| are numerically zero: left alone
+    for _ in range(40):
+        rotated = False
+        for i in range(p - 1):
+            for j in range(i + 1, p):
+                a = 0.0
+                b = 0.0
+                g = 0.0
+                for r in range(m):
+                    wi = W[r, i]
+                    wj = W[r, j]
+                    a += wi * wi
+                    b += wj * wj
+                    g += wi * wj
+                if a <= floor or b <= floor or abs(g) <= 1e-15 * np.sqrt(a * b):
+                    continue
+                rotated = True
+                zeta = (b - a) / (2.0 * g)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                s = c * t
+                for r in range(m):
+                    wi = W[r, i]
+                    wj = W[r, j]
+                    W[r, i] = c * wi - s * wj
+                    W[r, j] = s * wi + c * wj
+                for r in range(p):
+                    vi = V[r, i]
+                    vj = V[r, j]
+                    V[r, i] = c * vi - s * vj
+                    V[r, j] = s * vi + c * vj
+        if not rotated:
+            break
+    return W, V
+
+
+@njit(cache=True)
 def _min_norm_factor(B, rank_tol):
-    """(Vr, sr, Ur_t, null) of B (m x p): y = Vr @ ((Ur_t @ r) / sr), null(B) = null."""
+    """(Vr, sr, Ur_t, null) of B (m x p): y = Vr @ ((Ur_t @ r) / sr), null(B) = null.
+
+    The rank test is the reference's: ``σ > rank_tol max(1, σ_max)``. Jacobi for up to 16
+    columns, LAPACK's SVD (numpy.linalg.svd) beyond."""
     m, p = B.shape
     if m == 0 or p == 0:
         return (np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+    if p <= 16:
+        W, V = _jacobi(B)
+        sig = np.empty(p)
+        smax = 0.0
+        for j in range(p):
+            acc = 0.0
+            for r in range(m):
+                acc += W[r, j] * W[r, j]
+            sig[j] = np.sqrt(acc)
+            if sig[j] > smax:
+                smax = sig[j]
+        tol = rank_tol * max(1.0, smax)
+        rank = 0
+        for j in range(p):
+            if sig[j] > tol:
+                rank += 1
+        Vr = np.empty((p, rank))
+        sr = np.empty(rank)
+        Urt = np.empty((rank, m))
+        null = np.empty((p, p - rank))
+        a = 0
+        b = 0
+        for j in range(p):
+            if sig[j] > tol:
+                Vr[:, a] = V[:, j]
+                sr[a] = sig[j]
+                for r in range(m):
+                    Urt[a, r] = W[r, j] / sig[j]
+                a += 1
+            else:
+                null[:, b] = V[:, j]
+                b += 1
+        return (Vr, sr, Urt, null)
     U, s, Vt = np.linalg.svd(B, full_matrices=True)
     tol = rank_tol * max(1.0, s[0] if s.shape[0] else 0.0)
     rank = 0
@@ -433,7 +517,7 @@ def _orthogonalise(x, Z, p, out):
 
 @njit(cache=True)
 def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j_to):
-    n = sx.shape[2]
+    n = sZ.shape[2]
     sx[k_to, j_to] = sx[k_from, j_from]
     sxp[k_to, j_to] = sxp[k_from, j_from]
     p = sp[k_from, j_from]
@@ -452,7 +536,7 @@ def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j
 @njit(cache=True)
 def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas_tol, relax_tol):
     """Snapshot 0 of slot k from the hard rows. Returns (status, n_qp)."""
-    n = sx.shape[2]
+    n = sZ.shape[2]
     sx[k, 0] = 0.0
     sxp[k, 0] = 0.0
     Z = sZ[k, 0]
@@ -513,22 +597,61 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
 
 
 @njit(cache=True)
-def run_cascade(A, lo, hi, beta, starts, ref_of, refs, ref_ready, HA, hlo, hhi,
-                k, src_k, src_j, j0,
-                sx, sxp, sZ, sp, sC, sclo, schi, smc,
-                lo_b, hi_b, freedom, nqp, x_out, info,
-                rank_tol, feas_tol, relax_tol):
+def run_cascade(A, bnd, lvl, refs, hard, sX, sZ, sI, sC, ctl, prm, x_out):
     """Solve levels j0.. of the cascade in slot k and its minimum-norm finish.
 
-    Start: src_k < 0 — from the hard rows (snapshot 0); src_k >= 0 — from snapshot
-    (src_k, src_j) (another cascade's prefix, or this one's own when resuming), with j0 = src_j.
-    ``A, lo, hi, beta, starts, ref_of`` describe the levels (rows of level i are
-    ``starts[i]:starts[i+1]``, ``ref_of[i]`` the row of ``refs`` its blended bounds are offset
-    by, −1 for none). Writes the blended bounds used into ``lo_b, hi_b``, the freedom entering
-    each level into ``freedom`` and the level solves into ``nqp``; ``info`` = (status, level,
-    ref needed, n_qp of the hard rows).
+    Arguments are bundled (numba's dispatch costs per argument):
+
+    * ``A`` (M, n) the levels' rows stacked; ``bnd`` (5, M): lower, upper, β, and (written)
+      the blended lower and upper bounds used; ``lvl`` (4, L+1) int: row offsets (level i is
+      rows ``lvl[0, i]:lvl[0, i+1]``), the offset solution each level blends towards (−1:
+      none), and (written) the freedom entering each level and its level solves;
+    * ``refs`` (R, n+1): the offset solutions, last column 1 once known; ``hard`` (mh, n+2):
+      the hard rows ``[A | lower | upper]``;
+    * snapshots: ``sX`` (K, L+1, 2, n) x and x_p, ``sZ`` (K, L+1, n, n), ``sI`` (K, L+1, 2)
+      p and the inherited row count, ``sC`` (K, rows, n+2) the inherited rows ``[C|lo|hi]``;
+    * ``ctl`` int: in k, src_k, src_j, j0 (src_k < 0: start from the hard rows; else from
+      snapshot (src_k, src_j), another cascade's prefix or this one's own when resuming);
+      out status, level, offset needed, level solves of the hard rows;
+      ``prm``: rank_tol, feas_tol, relax_tol; ``x_out`` the answer.
     """
-    n = sx.shape[2]
+    n = A.shape[1]
+    lo = bnd[0]
+    hi = bnd[1]
+    beta = bnd[2]
+    lo_b = bnd[3]
+    hi_b = bnd[4]
+    starts = lvl[0]
+    ref_of = lvl[1]
+    freedom = lvl[2]
+    nqp = lvl[3]
+    HA = hard[:, :n]
+    hlo = hard[:, n]
+    hhi = hard[:, n + 1]
+    sx = sX[:, :, 0, :]
+    sxp = sX[:, :, 1, :]
+    sp = sI[:, :, 0]
+    smc = sI[:, :, 1]
+    sCr = sC[:, :, :n]
+    sclo = sC[:, :, n]
+    schi = sC[:, :, n + 1]
+    k = ctl[0]
+    src_k = ctl[1]
+    src_j = ctl[2]
+    j0 = ctl[3]
+    rank_tol = prm[0]
+    feas_tol = prm[1]
+    relax_tol = prm[2]
+    info = ctl[4:]
+    _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j0,
+         sx, sxp, sZ, sp, sCr, sclo, schi, smc, lo_b, hi_b, freedom, nqp, x_out, info,
+         rank_tol, feas_tol, relax_tol)
+
+
+@njit(cache=True)
+def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j0,
+         sx, sxp, sZ, sp, sC, sclo, schi, smc, lo_b, hi_b, freedom, nqp, x_out, info,
+         rank_tol, feas_tol, relax_tol):
     L = starts.shape[0] - 1
     info[0] = SOLVED
     info[1] = -1
@@ -545,6 +668,7 @@ def run_cascade(A, lo, hi, beta, starts, ref_of, refs, ref_ready, HA, hlo, hhi,
         j0 = 0
     elif src_k != k or src_j != j0:
         _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, src_k, src_j, k, j0)
+    n = A.shape[1]
     for i in range(j0, L):
         r0 = starts[i]
         r1 = starts[i + 1]
@@ -567,7 +691,7 @@ def run_cascade(A, lo, hi, beta, starts, ref_of, refs, ref_ready, HA, hlo, hhi,
                 lo_b[a] = lo[a]
                 hi_b[a] = hi[a]
         else:
-            if not ref_ready[ref]:
+            if refs[ref, n] == 0.0:
                 info[0] = NEED_REF
                 info[1] = i
                 info[2] = ref

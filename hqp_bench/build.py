@@ -121,7 +121,7 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
 
     cs = scenario.controller
     default_strategy = "abrupt" if abrupt else cs.strategy
-    controller = Controller(robot, tasks, list(scenario.stack), backend=cs.backend,
+    controller = Controller(robot, tasks, list(scenario.stack), backend=cs.backend, core=cs.core,
                             torque_limits=cs.torque_limits, strategy=default_strategy,
                             on_fault=cs.on_fault,
                             avoidance=avoidance, singularity=singularity)

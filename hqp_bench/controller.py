@@ -103,7 +103,7 @@ class Controller:
                  strategy: str = "continuous", fallback_damping: float = 5.0,
                  fallback_decay: float = 0.05, on_fault: str = "continue",
                  avoidance: Sequence = (), singularity: Sequence[SingularityAvoidance] = (),
-                 startup_ramp: float = 0.2) -> None:
+                 startup_ramp: float = 0.2, core: str = "compiled") -> None:
         self.robot = robot
         self.tasks: dict[str, Task] = {}
         for task in tasks:
@@ -126,7 +126,7 @@ class Controller:
         if strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {strategy!r}; choose one of {list(STRATEGIES)}")
         self.default_strategy = strategy
-        self.hqp = HierarchicalQP(robot.n, backend=backend)
+        self.hqp = HierarchicalQP(robot.n, backend=backend, core=core)
         self.torque_limits = torque_limits
         self.fallback_damping = fallback_damping
         self.fallback_decay = fallback_decay

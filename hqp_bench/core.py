@@ -82,10 +82,19 @@ def _warm_up(K) -> None:
     A = np.array([[1.0, 0.0], [1.0, 1.0]])
     lo = np.array([0.5, -np.inf])
     hi = np.array([0.5, 0.2])
-    c = Cascade(A, lo, hi, np.ones(2), np.array([0, 1, 2], dtype=np.int64),
-                np.full(2, -1, dtype=np.int64), 0, np.eye(2), np.full(2, -1.0),
-                np.full(2, 1.0), 0)
-    ws.run(K, c, -1, 0, 0, 1e-9, 1e-7, 1e-9)
+    c = Cascade(A, (lo,), (hi,), None, [2], None, 0, hard_rows(np.eye(2), np.full(2, -1.0),
+                np.full(2, 1.0)), 0)
+    ws.run(K, c, -1, 0, 0, np.array([1e-9, 1e-7, 1e-9]))
+
+
+def hard_rows(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The kernel's hard-row block ``[A | lower | upper]``."""
+    m, n = A.shape
+    out = np.empty((m, n + 2))
+    out[:, :n] = A
+    out[:, n] = lower
+    out[:, n + 1] = upper
+    return out
 
 
 class Workspace:
@@ -95,103 +104,100 @@ class Workspace:
     def __init__(self, n: int, cascades: int = 4, levels: int = 8, rows: int = 64) -> None:
         self.n = n
         self.K = self.L = self.R = 0
+        self.ctl = np.zeros(8, dtype=np.int64)
         self._alloc(cascades, levels, rows)
 
     def _alloc(self, K: int, L: int, R: int) -> None:
         n = self.n
-        old = None if self.K == 0 else (self.sx, self.sxp, self.sZ, self.sp, self.sC,
-                                        self.sclo, self.schi, self.smc)
-        sx = np.zeros((K, L + 1, n))
-        sxp = np.zeros((K, L + 1, n))
+        sX = np.zeros((K, L + 1, 2, n))
         sZ = np.zeros((K, L + 1, n, n))
-        sp = np.zeros((K, L + 1), dtype=np.int64)
-        sC = np.zeros((K, R, n))
-        sclo = np.zeros((K, R))
-        schi = np.zeros((K, R))
-        smc = np.zeros((K, L + 1), dtype=np.int64)
-        if old is not None:
+        sI = np.zeros((K, L + 1, 2), dtype=np.int64)
+        sC = np.zeros((K, R, n + 2))
+        if self.K:
             k, l, r = self.K, self.L, self.R
-            sx[:k, :l + 1] = old[0]
-            sxp[:k, :l + 1] = old[1]
-            sZ[:k, :l + 1] = old[2]
-            sp[:k, :l + 1] = old[3]
-            sC[:k, :r] = old[4]
-            sclo[:k, :r] = old[5]
-            schi[:k, :r] = old[6]
-            smc[:k, :l + 1] = old[7]
-        self.sx, self.sxp, self.sZ, self.sp = sx, sxp, sZ, sp
-        self.sC, self.sclo, self.schi, self.smc = sC, sclo, schi, smc
+            sX[:k, :l + 1] = self.sX
+            sZ[:k, :l + 1] = self.sZ
+            sI[:k, :l + 1] = self.sI
+            sC[:k, :r] = self.sC
+        self.sX, self.sZ, self.sI, self.sC = sX, sZ, sI, sC
         self.K, self.L, self.R = K, L, R
-        self.x_out = np.zeros(n)
-        self.info = np.zeros(4, dtype=np.int64)
 
-    def ensure(self, K: int, L: int, R: int) -> None:
-        if K > self.K or L > self.L or R > self.R:
-            self._alloc(max(K, self.K, 2 * self.K if K > self.K else 0),
+    def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int, prm: np.ndarray) -> np.ndarray:
+        """One kernel call for cascade ``c`` (its own buffers kept across resumes); returns
+        the status part of ``ctl``: (status, level, offset needed, hard-row level solves)."""
+        L, R = c.L, c.hard.shape[0] + c.A.shape[0]
+        if c.k >= self.K or L > self.L or R > self.R:
+            self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),
                         max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
+        ctl = self.ctl
+        ctl[0] = c.k
+        ctl[1] = src_k
+        ctl[2] = src_j
+        ctl[3] = j0
+        K.run_cascade(c.A, c.bnd, c.lvl, c.refs_x, c.hard, self.sX, self.sZ, self.sI,
+                      self.sC, ctl, prm, c.x)
+        return ctl[4:]
 
-    def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int,
-            rank_tol: float, feas_tol: float, relax_tol: float) -> np.ndarray:
-        """One kernel call for cascade ``c`` (its own buffers kept across resumes); returns info."""
-        self.ensure(c.k + 1, c.L, c.HA.shape[0] + c.A.shape[0])
-        K.run_cascade(c.A, c.lo, c.hi, c.beta, c.starts, c.ref_of, c.refs, c.ready,
-                      c.HA, c.hlo, c.hhi, c.k, src_k, src_j, j0, self.sx, self.sxp, self.sZ,
-                      self.sp, self.sC, self.sclo, self.schi, self.smc, c.lo_b, c.hi_b,
-                      c.freedom, c.nqp, c.x, self.info, rank_tol, feas_tol, relax_tol)
-        return self.info
+
+_EMPTY_HARD: dict[int, np.ndarray] = {}
 
 
 class Cascade:
     """The stacked rows of one cascade as the kernel reads them (see ``run_cascade``)."""
 
-    __slots__ = ("A", "lo", "hi", "beta", "starts", "ref_of", "refs", "ready", "HA", "hlo",
-                 "hhi", "k", "L", "lo_b", "hi_b", "freedom", "nqp", "x")
+    __slots__ = ("A", "bnd", "lvl", "refs_x", "refs", "ready", "hard", "k", "L", "lo_b",
+                 "hi_b", "freedom", "nqp", "starts", "x")
 
-    def __init__(self, A, lo, hi, beta, starts, ref_of, n_refs, HA, hlo, hhi, k) -> None:
-        n = A.shape[1]
-        self.A, self.lo, self.hi, self.beta = A, lo, hi, beta
-        self.starts, self.ref_of = starts, ref_of
-        self.refs = np.zeros((n_refs, n))
-        self.ready = np.zeros(n_refs, dtype=np.bool_)
-        self.HA, self.hlo, self.hhi = HA, hlo, hhi
-        self.k = k
-        self.L = L = starts.shape[0] - 1
-        M = A.shape[0]
-        self.lo_b = np.empty(M)
-        self.hi_b = np.empty(M)
-        self.freedom = np.zeros(L, dtype=np.int64)
-        self.nqp = np.zeros(L, dtype=np.int64)
-        self.x = np.zeros(n)
+    def __init__(self, A: np.ndarray, lowers, uppers, betas, sizes, ref_ids, n_refs: int,
+                 hard: np.ndarray, k: int) -> None:
+        M, n = A.shape
+        L = len(sizes)
+        bnd = np.empty((5, M))
+        if L:
+            np.concatenate(lowers, out=bnd[0])
+            np.concatenate(uppers, out=bnd[1])
+        beta = bnd[2]
+        beta.fill(1.0)
+        lvl = np.empty((4, L + 1), dtype=np.int64)
+        starts = lvl[0]
+        starts[0] = 0
+        np.cumsum(sizes, out=starts[1:])
+        if betas is not None:
+            for i, b in enumerate(betas):
+                if b != 1.0:
+                    beta[starts[i]:starts[i + 1]] = b
+        if ref_ids is None:
+            lvl[1].fill(-1)
+        else:
+            lvl[1, :L] = ref_ids
+        self.A, self.bnd, self.lvl, self.hard, self.k, self.L = A, bnd, lvl, hard, k, L
+        self.refs_x = np.zeros((n_refs, n + 1))
+        self.refs = self.refs_x[:, :n]
+        self.ready = self.refs_x[:, n]
+        self.lo_b, self.hi_b = bnd[3], bnd[4]
+        self.starts, self.freedom, self.nqp = starts, lvl[2, :L], lvl[3, :L]
+        self.x = np.empty(n)
 
 
-_NO_REFS = np.zeros(0, dtype=np.int64)
-
-
-def stack(levels, hard, n: int, k: int, entries=None, ref_ids=None, n_refs: int = 0) -> Cascade:
-    """The kernel's view of ``levels`` (and the ``hard`` rows): rows stacked, per-row β from
-    ``entries`` (their ``beta``; None: all 1), ``ref_ids[i]`` the offset solution level i is
-    blended towards (−1: none)."""
-    L = len(levels)
-    starts = np.zeros(L + 1, dtype=np.int64)
-    m = 0
-    for i, lvl in enumerate(levels):
-        m += lvl.A.shape[0]
-        starts[i + 1] = m
-    if L:
+def stack(levels, hard: np.ndarray, n: int, k: int, entries=None, ref_ids=None,
+          n_refs: int = 0) -> Cascade:
+    """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`): rows
+    stacked, per-row β from ``entries`` (their ``beta``; None: all 1), ``ref_ids[i]`` the offset
+    solution level i is blended towards (−1: none)."""
+    if levels:
         A = np.concatenate([lvl.A for lvl in levels])
-        lo = np.concatenate([lvl.lower for lvl in levels])
-        hi = np.concatenate([lvl.upper for lvl in levels])
+        lowers = [lvl.lower for lvl in levels]
+        uppers = [lvl.upper for lvl in levels]
+        sizes = [lvl.A.shape[0] for lvl in levels]
     else:
-        A, lo, hi = np.zeros((0, n)), np.zeros(0), np.zeros(0)
-    beta = np.ones(m)
-    if entries is not None:
-        for i, e in enumerate(entries):
-            b = e.beta
-            if b != 1.0:
-                beta[starts[i]:starts[i + 1]] = b
-    ref_of = np.full(L, -1, dtype=np.int64) if ref_ids is None else np.asarray(ref_ids, dtype=np.int64)
-    if hard is None:
-        HA, hlo, hhi = np.zeros((0, n)), np.zeros(0), np.zeros(0)
-    else:
-        HA, hlo, hhi = hard.A, hard.lower, hard.upper
-    return Cascade(A, lo, hi, beta, starts, ref_of, n_refs, HA, hlo, hhi, k)
+        A, lowers, uppers, sizes = np.zeros((0, n)), (), (), []
+    betas = None if entries is None else [e.beta for e in entries]
+    return Cascade(A, lowers, uppers, betas, sizes, ref_ids, n_refs, hard, k)
+
+
+def no_hard_rows(n: int) -> np.ndarray:
+    """The empty hard-row block for ``n`` variables (shared, never written)."""
+    h = _EMPTY_HARD.get(n)
+    if h is None:
+        h = _EMPTY_HARD[n] = np.zeros((0, n + 2))
+    return h

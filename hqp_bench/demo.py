@@ -15,13 +15,14 @@ from hqp_bench.trajectory import Quintic
 
 
 def reach_demo(offset=(0.1, 0.0, 0.0), move_time: float = 1.0, duration: float = 2.0,
-               backend: str = "proxsuite") -> Trace:
+               backend: str = "proxsuite", core: str = "compiled") -> Trace:
     """The flange moves ``offset`` (m, world frame) in ``move_time`` s; posture held below it."""
     robot = RobotModel.from_xml()
     plant = MujocoPlant()
     ee = FrameTask("ee", kp=400.0, trajectory=Quintic(offset, 0.0, move_time))
     posture = PostureTask("posture", kp=100.0)
-    controller = Controller(robot, [ee, posture], ["ee", "posture"], backend=backend)
+    controller = Controller(robot, [ee, posture], ["ee", "posture"], backend=backend,
+                            core=core)
     return run(plant, controller, duration, ee_task="ee")
 
 

@@ -52,7 +52,7 @@ from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from hqp_bench.arrays import all_finite, clip_into
-from hqp_bench.core import CORES, Workspace, stack
+from hqp_bench.core import CORES, Workspace, hard_rows, no_hard_rows, stack
 from hqp_bench.core import load as load_core
 from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
 
@@ -327,6 +327,7 @@ class HierarchicalQP:
         self._kernel = load_core() if core == "compiled" else None
         self.workspace = Workspace(self.n) if core == "compiled" else None
         self.n_reference = 0  # cascades the compiled core handed to the reference (unsettled)
+        self._prm = np.array([rank_tol, feas_tol, 1e-9])  # the kernel's tolerances
         self.warm_start = bool(warm_start)
         self.backend = make_backend(backend) if isinstance(backend, str) else backend
         self.rank_tol = float(rank_tol)
@@ -517,8 +518,15 @@ class HierarchicalQP:
     def run_compiled(self, c, src_k: int = -1, src_j: int = 0, j0: int = 0) -> np.ndarray:
         """One call of the compiled kernel on the stacked cascade ``c`` (core="compiled");
         returns its info array (status, level, offset needed, hard-row QPs)."""
-        return self.workspace.run(self._kernel, c, src_k, src_j, j0, self.rank_tol,
-                                  self.feas_tol, self.relax_tol)
+        prm = self._prm
+        prm[0], prm[1], prm[2] = self.rank_tol, self.feas_tol, self.relax_tol
+        return self.workspace.run(self._kernel, c, src_k, src_j, j0, prm)
+
+    def hard_block(self, hard: Level | None) -> np.ndarray:
+        """The hard rows as the compiled kernel reads them (``[A | lower | upper]``)."""
+        if hard is None:
+            return no_hard_rows(self.n)
+        return hard_rows(hard.A, hard.lower, hard.upper)
 
     def check_columns(self, levels: list[Level], hard: Level | None) -> None:
         """The column count the reference checks in begin/push, for the compiled core."""
@@ -534,7 +542,7 @@ class HierarchicalQP:
         """The cascade in one kernel call; None when the kernel does not settle it (the
         reference then solves it, with the QP backend for the level in question)."""
         self.check_columns(levels, hard)
-        c = stack(levels, hard, self.n, 0)
+        c = stack(levels, self.hard_block(hard), self.n, 0)
         info = self.run_compiled(c)
         if info[0] != 0:
             self.n_reference += 1

@@ -37,6 +37,7 @@ from hqp_bench.transition import PROFILES, STRATEGIES
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
 BACKENDS = ("proxsuite", "quadprog")
+CORES = ("compiled", "reference")  # hqp_bench.core.CORES (not imported: no numba at parse time)
 RESERVED_TASK_NAMES = ("avoidance",)  # the controller's state-driven avoidance level
 MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
 EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
@@ -435,6 +436,7 @@ class InitialSpec(_Model):
 
 class ControllerSpec(_Model):
     backend: Literal[BACKENDS] = "proxsuite"  # type: ignore[valid-type]
+    core: Literal[CORES] = "compiled"  # type: ignore[valid-type]  # the cascade's implementation
     torque_limits: bool = True
     strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
     on_fault: Literal["continue", "stop"] = "continue"  # safe fallback, or end the run cleanly

@@ -357,6 +357,7 @@ class CascadeSolver:
     _ctrie: dict = field(default_factory=dict)
     _croot: tuple | None = None
     _k: int = 0  # kernel slots used this tick
+    _hard_block: np.ndarray | None = None
 
     def solve(self, spec: Spec, slot: str = "main") -> "CascadeState | CompiledState":
         done = self._solutions.get(spec)
@@ -393,7 +394,9 @@ class CascadeSolver:
                     ref_ids.append(len(ref_specs) - 1)
         k = self._k
         self._k += 1
-        c = stack(levels, self.hard, hqp.n, k, spec, ref_ids, len(ref_specs))
+        if self._hard_block is None:
+            self._hard_block = hqp.hard_block(self.hard)
+        c = stack(levels, self._hard_block, hqp.n, k, spec, ref_ids, len(ref_specs))
         node = self._ctrie
         n = len(spec)
         i = 0
@@ -430,7 +433,7 @@ class CascadeSolver:
                 st.message = f"offset cascade failed: {ref.message}"
                 return st
             c.refs[need] = ref.x
-            c.ready[need] = True
+            c.ready[need] = 1.0
             src_k, src_j, j0 = k, at, at
 
     def _solve_reference(self, spec: Spec, slot: str) -> CascadeState:

@@ -47,6 +47,18 @@ def break_solver(ctrl, t0, t1):
         return st
 
     hqp.push = push
+    if hqp.core == "compiled":
+        # the compiled kernel hands the cascade to the reference (as when it cannot settle a
+        # level), whose push then fails
+        run = hqp.run_compiled
+
+        def run_compiled(c, *args):
+            info = run(c, *args)
+            if t0 <= ctrl._t < t1:
+                info[0] = 11  # UNSETTLED
+            return info
+
+        hqp.run_compiled = run_compiled
 
 
 def test_nan_measurement_falls_back_and_recovers():
