@@ -715,6 +715,7 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         if n_eq == 0 and n_in == 0:
             continue
         nqp[i] = 1
+        info[3] += 1
         Ae = np.empty((n_eq, n))
         be = np.empty(n_eq)
         Ai = np.empty((n_in, n))

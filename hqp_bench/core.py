@@ -82,7 +82,7 @@ def _warm_up(K) -> None:
     A = np.array([[1.0, 0.0], [1.0, 1.0]])
     lo = np.array([0.5, -np.inf])
     hi = np.array([0.5, 0.2])
-    c = Cascade(A, (lo,), (hi,), None, [2], None, 0, hard_rows(np.eye(2), np.full(2, -1.0),
+    c = Cascade(A, [lo], [hi], None, [2], None, 0, hard_rows(np.eye(2), np.full(2, -1.0),
                 np.full(2, 1.0)), 0)
     ws.run(K, c, -1, 0, 0, np.array([1e-9, 1e-7, 1e-9]))
 
@@ -145,8 +145,7 @@ _EMPTY_HARD: dict[int, np.ndarray] = {}
 class Cascade:
     """The stacked rows of one cascade as the kernel reads them (see ``run_cascade``)."""
 
-    __slots__ = ("A", "bnd", "lvl", "refs_x", "refs", "ready", "hard", "k", "L", "lo_b",
-                 "hi_b", "freedom", "nqp", "starts", "x")
+    __slots__ = ("A", "bnd", "lvl", "refs_x", "hard", "k", "L", "x")
 
     def __init__(self, A: np.ndarray, lowers, uppers, betas, sizes, ref_ids, n_refs: int,
                  hard: np.ndarray, k: int) -> None:
@@ -154,29 +153,51 @@ class Cascade:
         L = len(sizes)
         bnd = np.empty((5, M))
         if L:
-            np.concatenate(lowers, out=bnd[0])
-            np.concatenate(uppers, out=bnd[1])
+            np.concatenate(lowers + uppers, out=bnd[:2].reshape(2 * M))
         beta = bnd[2]
         beta.fill(1.0)
-        lvl = np.empty((4, L + 1), dtype=np.int64)
-        starts = lvl[0]
-        starts[0] = 0
-        np.cumsum(sizes, out=starts[1:])
-        if betas is not None:
-            for i, b in enumerate(betas):
+        offsets = [0] * (L + 1)
+        m = 0
+        for i, size in enumerate(sizes):
+            if betas is not None:
+                b = betas[i]
                 if b != 1.0:
-                    beta[starts[i]:starts[i + 1]] = b
-        if ref_ids is None:
-            lvl[1].fill(-1)
-        else:
-            lvl[1, :L] = ref_ids
-        self.A, self.bnd, self.lvl, self.hard, self.k, self.L = A, bnd, lvl, hard, k, L
+                    beta[m:m + size] = b
+            m += size
+            offsets[i + 1] = m
+        zeros = [0] * (L + 1)
+        refs = [-1] * (L + 1) if ref_ids is None else [*ref_ids, -1]
+        self.lvl = np.array([offsets, refs, zeros, zeros], dtype=np.int64)
+        self.A, self.bnd, self.hard, self.k, self.L = A, bnd, hard, k, L
         self.refs_x = np.zeros((n_refs, n + 1))
-        self.refs = self.refs_x[:, :n]
-        self.ready = self.refs_x[:, n]
-        self.lo_b, self.hi_b = bnd[3], bnd[4]
-        self.starts, self.freedom, self.nqp = starts, lvl[2, :L], lvl[3, :L]
         self.x = np.empty(n)
+
+    # views, for reading results (not on the per-tick path)
+    @property
+    def starts(self) -> np.ndarray:
+        return self.lvl[0]
+
+    @property
+    def freedom(self) -> np.ndarray:
+        return self.lvl[2, :self.L]
+
+    @property
+    def nqp(self) -> np.ndarray:
+        return self.lvl[3, :self.L]
+
+    @property
+    def lo_b(self) -> np.ndarray:
+        return self.bnd[3]
+
+    @property
+    def hi_b(self) -> np.ndarray:
+        return self.bnd[4]
+
+    def set_ref(self, r: int, x: np.ndarray) -> None:
+        """The solution of offset cascade ``r`` is known: ``x``."""
+        row = self.refs_x[r]
+        row[:-1] = x
+        row[-1] = 1.0
 
 
 def stack(levels, hard: np.ndarray, n: int, k: int, entries=None, ref_ids=None,
@@ -190,7 +211,7 @@ def stack(levels, hard: np.ndarray, n: int, k: int, entries=None, ref_ids=None,
         uppers = [lvl.upper for lvl in levels]
         sizes = [lvl.A.shape[0] for lvl in levels]
     else:
-        A, lowers, uppers, sizes = np.zeros((0, n)), (), (), []
+        A, lowers, uppers, sizes = np.zeros((0, n)), [], [], []
     betas = None if entries is None else [e.beta for e in entries]
     return Cascade(A, lowers, uppers, betas, sizes, ref_ids, n_refs, hard, k)
 

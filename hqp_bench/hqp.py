@@ -549,7 +549,7 @@ class HierarchicalQP:
             return None
         x = c.x.copy()
         return HQPSolution(x=x, slacks=[lvl.slack(x) for lvl in levels],
-                           n_qp=int(c.nqp.sum()) + int(info[3]), status=HQPStatus.SOLVED,
+                           n_qp=int(info[3]), status=HQPStatus.SOLVED,
                            freedom=c.freedom.tolist())
 
     # ---------------------------------------------------------------- helpers

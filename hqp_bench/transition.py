@@ -383,15 +383,17 @@ class CascadeSolver:
         # offsets: one solution row per distinct offset spec
         ref_specs: list[Spec] = []
         ref_ids = []
+        known: dict[Spec, int] = {}
         for e in spec:
-            if e.offset is None:
+            off = e.offset
+            if off is None:
                 ref_ids.append(-1)
             else:
-                try:
-                    ref_ids.append(ref_specs.index(e.offset))
-                except ValueError:
-                    ref_specs.append(e.offset)
-                    ref_ids.append(len(ref_specs) - 1)
+                r = known.get(off)
+                if r is None:
+                    r = known[off] = len(ref_specs)
+                    ref_specs.append(off)
+                ref_ids.append(r)
         k = self._k
         self._k += 1
         if self._hard_block is None:
@@ -414,12 +416,11 @@ class CascadeSolver:
             status, at, need = int(info[0]), int(info[1]), int(info[2])
             if src_k < 0:
                 self._croot = (k, 0)
-                self.n_qp += int(info[3])
             reached = at if status == _NEED_REF else (n if status == 0 else -1)
             if reached < 0:
                 hqp.n_reference += 1
                 return None
-            self.n_qp += int(c.nqp[j0:reached].sum())
+            self.n_qp += int(info[3])
             for d in range(j0, reached):  # the prefixes solved: snapshots d+1 of slot k
                 child: dict = {}
                 node[spec[d]] = ((k, d + 1), child)
@@ -432,8 +433,7 @@ class CascadeSolver:
                 st.status, st.failed_level = ref.status, at
                 st.message = f"offset cascade failed: {ref.message}"
                 return st
-            c.refs[need] = ref.x
-            c.ready[need] = 1.0
+            c.set_ref(need, ref.x)
             src_k, src_j, j0 = k, at, at
 
     def _solve_reference(self, spec: Spec, slot: str) -> CascadeState:
