@@ -191,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scenario", action="append", help="only these scenarios (repeatable)")
     b.add_argument("--backend", action="append", choices=["proxsuite", "quadprog"],
                    help="backends to compare (default: proxsuite and quadprog)")
+    b.add_argument("--core", action="append", choices=["compiled", "reference"],
+                   help="HQP cores to compare (repeatable; default: compiled; the first is the "
+                   "one the others' torques are compared with)")
     b.add_argument("--duration", type=float, help="shorten every run to this many seconds")
     b.add_argument("--json", help="also write the figures to this JSON file")
     b.add_argument("--quiet", action="store_true")

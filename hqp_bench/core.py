@@ -15,6 +15,7 @@ seconds it took (``compile_s``): seconds on the first run after install, ~0.1 s 
 from __future__ import annotations
 
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -73,6 +74,9 @@ def load():
         raise CoreUnavailable(_load_error) from exc
     compile_s = time.perf_counter() - t0
     _kernel = K
+    if compile_s > 2.0:  # a build, not a cache load: say what the wait was
+        print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached for later "
+              f"runs)", file=sys.stderr)
     return K
 
 
