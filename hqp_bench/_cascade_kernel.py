@@ -220,6 +220,32 @@ def _min_norm_factor(B, rank_tol):
 
 
 @njit(cache=True)
+def _lstsq(K, rhs, rcond):
+    """Minimum-norm least squares (numpy.linalg.lstsq's answer: singular values below
+    ``rcond σ_max`` dropped), by the Jacobi SVD; only for a singular KKT system."""
+    W, V = _jacobi(K)
+    m, p = K.shape
+    sig = np.empty(p)
+    smax = 0.0
+    for j in range(p):
+        acc = 0.0
+        for r in range(m):
+            acc += W[r, j] * W[r, j]
+        sig[j] = np.sqrt(acc)
+        smax = max(smax, sig[j])
+    out = np.zeros(p)
+    for j in range(p):
+        if sig[j] > rcond * smax:
+            c = 0.0
+            for r in range(m):
+                c += W[r, j] * rhs[r]
+            c /= sig[j] * sig[j]
+            for i in range(p):
+                out[i] += V[i, j] * c
+    return out
+
+
+@njit(cache=True)
 def _factor_solve(Vr, sr, Urt, r):
     z = _mv(Urt, r)
     for i in range(z.shape[0]):
@@ -340,7 +366,7 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
                     big = abs(sol[i])
             ok = fin and big <= 1e12 * scale
         if not ok:
-            sol = np.linalg.lstsq(K, rhs, 2.220446049250313e-16 * (nv + k))[0]
+            sol = _lstsq(K, rhs, 2.220446049250313e-16 * (nv + k))
         v_new = sol[:nv]
         if k:
             worst_res = -2.0
@@ -597,7 +623,7 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
 
 
 @njit(cache=True)
-def run_cascade(A, bnd, lvl, refs, hard, sX, sZ, sI, sC, ctl, prm, x_out):
+def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out):
     """Solve levels j0.. of the cascade in slot k and its minimum-norm finish.
 
     Arguments are bundled (numba's dispatch costs per argument):
@@ -606,10 +632,12 @@ def run_cascade(A, bnd, lvl, refs, hard, sX, sZ, sI, sC, ctl, prm, x_out):
       the blended lower and upper bounds used; ``lvl`` (4, L+1) int: row offsets (level i is
       rows ``lvl[0, i]:lvl[0, i+1]``), the offset solution each level blends towards (−1:
       none), and (written) the freedom entering each level and its level solves;
-    * ``refs`` (R, n+1): the offset solutions, last column 1 once known; ``hard`` (mh, n+2):
-      the hard rows ``[A | lower | upper]``;
-    * snapshots: ``sX`` (K, L+1, 2, n) x and x_p, ``sZ`` (K, L+1, n, n), ``sI`` (K, L+1, 2)
-      p and the inherited row count, ``sC`` (K, rows, n+2) the inherited rows ``[C|lo|hi]``;
+    * ``refs`` (R, n+1): the offset solutions, last column 1 once known; ``HA`` (mh, n) and
+      ``hb`` (2, mh): the hard rows and their lower and upper bounds;
+    * snapshots: ``sX`` (2, K, L+1, n) x and x_p, ``sZ`` (K, L+1, n, n), ``sI`` (2, K, L+1)
+      p and the inherited row count, ``sC`` (K, rows, n) the inherited rows and ``sCb``
+      (2, K, rows) their bounds (every view the kernel takes is contiguous: one compiled
+      specialisation of each helper);
     * ``ctl`` int: in k, src_k, src_j, j0 (src_k < 0: start from the hard rows; else from
       snapshot (src_k, src_j), another cascade's prefix or this one's own when resuming);
       out status, level, offset needed, level solves of the hard rows;
@@ -625,16 +653,15 @@ def run_cascade(A, bnd, lvl, refs, hard, sX, sZ, sI, sC, ctl, prm, x_out):
     ref_of = lvl[1]
     freedom = lvl[2]
     nqp = lvl[3]
-    HA = hard[:, :n]
-    hlo = hard[:, n]
-    hhi = hard[:, n + 1]
-    sx = sX[:, :, 0, :]
-    sxp = sX[:, :, 1, :]
-    sp = sI[:, :, 0]
-    smc = sI[:, :, 1]
-    sCr = sC[:, :, :n]
-    sclo = sC[:, :, n]
-    schi = sC[:, :, n + 1]
+    hlo = hb[0]
+    hhi = hb[1]
+    sx = sX[0]
+    sxp = sX[1]
+    sp = sI[0]
+    smc = sI[1]
+    sCr = sC
+    sclo = sCb[0]
+    schi = sCb[1]
     k = ctl[0]
     src_k = ctl[1]
     src_j = ctl[2]

@@ -91,14 +91,9 @@ def _warm_up(K) -> None:
     ws.run(K, c, -1, 0, 0, np.array([1e-9, 1e-7, 1e-9]))
 
 
-def hard_rows(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """The kernel's hard-row block ``[A | lower | upper]``."""
-    m, n = A.shape
-    out = np.empty((m, n + 2))
-    out[:, :n] = A
-    out[:, n] = lower
-    out[:, n + 1] = upper
-    return out
+def hard_rows(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's hard rows: ``A`` (contiguous) and its bounds as one (2, m) array."""
+    return np.ascontiguousarray(A, dtype=np.float64), np.array([lower, upper], dtype=np.float64)
 
 
 class Workspace:
@@ -113,23 +108,25 @@ class Workspace:
 
     def _alloc(self, K: int, L: int, R: int) -> None:
         n = self.n
-        sX = np.zeros((K, L + 1, 2, n))
+        sX = np.zeros((2, K, L + 1, n))
         sZ = np.zeros((K, L + 1, n, n))
-        sI = np.zeros((K, L + 1, 2), dtype=np.int64)
-        sC = np.zeros((K, R, n + 2))
+        sI = np.zeros((2, K, L + 1), dtype=np.int64)
+        sC = np.zeros((K, R, n))
+        sCb = np.zeros((2, K, R))
         if self.K:
             k, l, r = self.K, self.L, self.R
-            sX[:k, :l + 1] = self.sX
+            sX[:, :k, :l + 1] = self.sX
             sZ[:k, :l + 1] = self.sZ
-            sI[:k, :l + 1] = self.sI
+            sI[:, :k, :l + 1] = self.sI
             sC[:k, :r] = self.sC
-        self.sX, self.sZ, self.sI, self.sC = sX, sZ, sI, sC
+            sCb[:, :k, :r] = self.sCb
+        self.sX, self.sZ, self.sI, self.sC, self.sCb = sX, sZ, sI, sC, sCb
         self.K, self.L, self.R = K, L, R
 
     def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int, prm: np.ndarray) -> np.ndarray:
         """One kernel call for cascade ``c`` (its own buffers kept across resumes); returns
         the status part of ``ctl``: (status, level, offset needed, hard-row level solves)."""
-        L, R = c.L, c.hard.shape[0] + c.A.shape[0]
+        L, R = c.L, c.hard[0].shape[0] + c.A.shape[0]
         if c.k >= self.K or L > self.L or R > self.R:
             self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),
                         max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
@@ -138,12 +135,13 @@ class Workspace:
         ctl[1] = src_k
         ctl[2] = src_j
         ctl[3] = j0
-        K.run_cascade(c.A, c.bnd, c.lvl, c.refs_x, c.hard, self.sX, self.sZ, self.sI,
-                      self.sC, ctl, prm, c.x)
+        HA, hb = c.hard
+        K.run_cascade(c.A, c.bnd, c.lvl, c.refs_x, HA, hb, self.sX, self.sZ, self.sI,
+                      self.sC, self.sCb, ctl, prm, c.x)
         return ctl[4:]
 
 
-_EMPTY_HARD: dict[int, np.ndarray] = {}
+_EMPTY_HARD: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
 class Cascade:
@@ -152,7 +150,7 @@ class Cascade:
     __slots__ = ("A", "bnd", "lvl", "refs_x", "hard", "k", "L", "x")
 
     def __init__(self, A: np.ndarray, lowers, uppers, betas, sizes, ref_ids, n_refs: int,
-                 hard: np.ndarray, k: int) -> None:
+                 hard: tuple[np.ndarray, np.ndarray], k: int) -> None:
         M, n = A.shape
         L = len(sizes)
         bnd = np.empty((5, M))
@@ -204,7 +202,7 @@ class Cascade:
         row[-1] = 1.0
 
 
-def stack(levels, hard: np.ndarray, n: int, k: int, entries=None, ref_ids=None,
+def stack(levels, hard: tuple[np.ndarray, np.ndarray], n: int, k: int, entries=None, ref_ids=None,
           n_refs: int = 0) -> Cascade:
     """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`): rows
     stacked, per-row β from ``entries`` (their ``beta``; None: all 1), ``ref_ids[i]`` the offset
@@ -220,9 +218,9 @@ def stack(levels, hard: np.ndarray, n: int, k: int, entries=None, ref_ids=None,
     return Cascade(A, lowers, uppers, betas, sizes, ref_ids, n_refs, hard, k)
 
 
-def no_hard_rows(n: int) -> np.ndarray:
-    """The empty hard-row block for ``n`` variables (shared, never written)."""
+def no_hard_rows(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The empty hard rows for ``n`` variables (shared, never written)."""
     h = _EMPTY_HARD.get(n)
     if h is None:
-        h = _EMPTY_HARD[n] = np.zeros((0, n + 2))
+        h = _EMPTY_HARD[n] = (np.zeros((0, n)), np.zeros((2, 0)))
     return h

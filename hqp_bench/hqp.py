@@ -522,7 +522,7 @@ class HierarchicalQP:
         prm[0], prm[1], prm[2] = self.rank_tol, self.feas_tol, self.relax_tol
         return self.workspace.run(self._kernel, c, src_k, src_j, j0, prm)
 
-    def hard_block(self, hard: Level | None) -> np.ndarray:
+    def hard_block(self, hard: Level | None) -> tuple[np.ndarray, np.ndarray]:
         """The hard rows as the compiled kernel reads them (``[A | lower | upper]``)."""
         if hard is None:
             return no_hard_rows(self.n)

@@ -357,7 +357,7 @@ class CascadeSolver:
     _ctrie: dict = field(default_factory=dict)
     _croot: tuple | None = None
     _k: int = 0  # kernel slots used this tick
-    _hard_block: np.ndarray | None = None
+    _hard_block: tuple | None = None
 
     def solve(self, spec: Spec, slot: str = "main") -> "CascadeState | CompiledState":
         done = self._solutions.get(spec)
