@@ -103,7 +103,8 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
             base = traces[key.split("@")[0]]
             n = min(base.n_ticks, tr.n_ticks)
             runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
-    return {"runs": runs, "compile_s": compile_s, "machine": machine_facts()}
+    return {"runs": runs, "compile_s": compile_s, "compiled_now": _core.compiled_now,
+            "machine": machine_facts()}
 
 
 def table(result: dict) -> str:
@@ -122,7 +123,8 @@ def table(result: dict) -> str:
         ratio = runs["swap3"]["tick_mean_s"] / runs["swap3-abrupt"]["tick_mean_s"]
         lines.append(f"swap3 continuous/abrupt mean tick time: {ratio:.2f} (paper: 0.37/0.23 = 1.61)")
     if result.get("compile_s") is not None:
-        lines.append(f"compiled HQP core: built or loaded in {result['compile_s']:.2f} s")
+        how = "compiled" if result.get("compiled_now") else "loaded from numba's cache"
+        lines.append(f"compiled HQP core: {how} in {result['compile_s']:.2f} s")
     m = result["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
                  f"{m['numpy']}, mujoco {m['mujoco']}, proxsuite {m['proxsuite']}")

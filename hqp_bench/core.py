@@ -26,6 +26,7 @@ CORES = ("compiled", "reference")
 _kernel = None  # the module hqp_bench._cascade_kernel once loaded
 _load_error: str | None = None
 compile_s: float | None = None  # wall seconds the first load (compile or cache load) took
+compiled_now = False  # True when that load compiled (numba's cache missed)
 
 
 class CoreUnavailable(RuntimeError):
@@ -74,9 +75,11 @@ def load():
         raise CoreUnavailable(_load_error) from exc
     compile_s = time.perf_counter() - t0
     _kernel = K
-    if compile_s > 2.0:  # a build, not a cache load: say what the wait was
-        print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached for later "
-              f"runs)", file=sys.stderr)
+    global compiled_now
+    compiled_now = bool(sum(K.run_cascade.stats.cache_misses.values()))
+    if compiled_now:  # a build, not a cache load: say what the wait was
+        print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
+              f"{K.run_cascade.stats.cache_path} for later runs)", file=sys.stderr)
     return K
 
 

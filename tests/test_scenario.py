@@ -196,6 +196,7 @@ CASES = [
      "events[0].strategy", 9),
     ("unknown-controller-strategy", add("controller: {strategy: blend}\n"), "controller.strategy", 8),
     ("unknown-backend", add("controller: {backend: osqp}\n"), "controller.backend", 8),
+    ("unknown-core", add("controller: {core: fast}\n"), "controller.core", 8),
     # non-finite numbers
     ("nan-gain", sub("kp: 400", "kp: .nan"), "tasks[0].kp", 4),
     ("inf-duration", sub("duration: 2.0", "duration: .inf"), "duration", 2),
