@@ -33,11 +33,11 @@ class CoreUnavailable(RuntimeError):
     """The compiled core cannot be built or loaded (the message names the cause)."""
 
 
-def _cache_dir_ok() -> None:
+def _cache_dir_ok(package_dir: Path | None = None) -> None:
     """Point numba's cache at a writable directory when the package's own is not."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    here = Path(__file__).resolve().parent / "__pycache__"
+    here = (package_dir or Path(__file__).resolve().parent) / "__pycache__"
     try:
         here.mkdir(exist_ok=True)
         probe = here / f".write-test-{os.getpid()}"

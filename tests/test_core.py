@@ -221,3 +221,36 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
     assert len(err) == 1 and "numba" in err[0] and "core='reference'" in err[0], lines
     assert "\n" not in err[0]
     assert lines[-1] == "REF True [1.0, 1.0]"
+
+
+def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path, monkeypatch):
+    from hqp_bench import core
+
+    blocker = tmp_path / "site-packages-file"
+    blocker.write_text("")  # a file where the package directory would be: nothing can be written
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    core._cache_dir_ok(blocker)
+    assert core.os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "cache" / "hqp-bench" / "numba")
+    assert (tmp_path / "cache" / "hqp-bench" / "numba").is_dir()
+    # a writable package directory keeps numba's default (next to the module)
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    core._cache_dir_ok(tmp_path)
+    assert "NUMBA_CACHE_DIR" not in core.os.environ
+
+
+def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
+    from hqp_bench.bench import _variants, bench
+
+    assert [v[2] for v in _variants(("proxsuite", "quadprog"), ("compiled", "reference"))] == [
+        "", "@reference", "@quadprog", "@quadprog+reference"]
+    res = bench(["swap3"], duration=0.05, cores=("compiled", "reference"))
+    runs = res["runs"]
+    assert set(runs) == {"reach", "reach@reference", "swap3", "swap3-abrupt", "swap3@reference",
+                         "swap3-abrupt@reference"}
+    for key, r in runs.items():
+        assert r["tick_mean_s"] > 0 and r["tick_p99_s"] >= r["tick_p50_s"] and r["rtf"] > 0
+        assert r["core"] == ("reference" if "@reference" in key else "compiled")
+    assert isinstance(res["compile_s"], float) and res["compile_s"] >= 0
+    for key in ("reach@reference", "swap3@reference", "swap3-abrupt@reference"):
+        assert runs[key]["max_tau_diff_vs_default"] <= 1e-8  # the same torques, to rounding
