@@ -1,6 +1,9 @@
 """Strict hierarchical quadratic programming (HQP), the cascade of Kim et al. eqs. (5) and (8).
 
-Pure numpy plus a QP backend (proxsuite by default); nothing here knows about robots.
+Pure numpy plus a QP backend (proxsuite by default); nothing here knows about robots. This
+numpy cascade is the *reference* core (``HierarchicalQP(n, core="reference")``); the default
+``core="compiled"`` runs the same algorithm in the numba kernel of
+:mod:`hqp_bench._cascade_kernel` and hands back to this code what that kernel cannot settle.
 
 A hierarchy is a list of :class:`Level` objects, highest priority first. Each level is a set
 of rows ``lower <= A x <= upper`` (``lower == upper`` is an equality, ``±inf`` a one-sided
