@@ -7,6 +7,7 @@ run of the benchmark (same machine, same moment).
 from __future__ import annotations
 
 import platform
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,36 +38,55 @@ def machine_facts() -> dict:
             "proxsuite": getattr(proxsuite, "__version__", "?"), "platform": platform.platform()}
 
 
+def _variants(backends: tuple[str, ...], cores: tuple[str, ...]) -> list[tuple[str, str, str]]:
+    """(backend, core, key suffix) of every variant; the first has no suffix, the others name
+    what differs from it (``@quadprog``, ``@reference``, ``@quadprog+reference``)."""
+    out = []
+    for backend in backends:
+        for core in cores:
+            diff = [v for v, first in ((backend, backends[0]), (core, cores[0])) if v != first]
+            out.append((backend, core, "@" + "+".join(diff) if diff else ""))
+    return out
+
+
 def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("proxsuite",),
-          duration: float | None = None, quiet: bool = True) -> dict:
-    """Run every scenario with and without transitions (per backend); returns the figures."""
+          duration: float | None = None, quiet: bool = True,
+          cores: tuple[str, ...] = ("compiled",)) -> dict:
+    """Run every scenario with and without transitions (per backend and HQP core); returns the
+    figures, with ``compile_s``: the seconds the compiled core took to build or load."""
     runs: dict[str, dict] = {}
     traces = {}
     # the foundation's 2-task reach (EE ≺ posture), no recording
     from hqp_bench.demo import reach_demo
     from hqp_bench.metrics import compute
+    from hqp_bench import core as _core
 
-    for backend in backends:
+    compile_s = None
+    if "compiled" in cores:
+        _core.load()
+        compile_s = _core.compile_s
+    variants = _variants(backends, cores)
+    for backend, core, suffix in variants:
         import time as _time
 
         w0 = _time.perf_counter()
-        tr = reach_demo(backend=backend)
+        tr = reach_demo(backend=backend, core=core)
         wall = _time.perf_counter() - w0
         m = compute(tr)
-        key = "reach" + ("" if backend == backends[0] else f"@{backend}")
+        key = "reach" + suffix
         runs[key] = {"ticks": m.ticks, "tick_mean_s": m.tick_mean_s, "tick_p50_s": m.tick_p50_s,
                      "tick_p99_s": m.tick_p99_s, "tick_max_s": m.tick_max_s,
                      "qp_per_tick_mean": m.qp_per_tick_mean, "qp_per_tick_max": m.qp_per_tick_max,
                      "over_budget_share": m.over_budget_share,
-                     "rtf": m.ticks * tr.dt / wall, "backend": backend}
+                     "rtf": m.ticks * tr.dt / wall, "backend": backend, "core": core}
         traces[key] = tr
     with tempfile.TemporaryDirectory() as tmp:
         for name in scenarios or SCENARIOS:
-            for backend in backends:
+            for backend, core, suffix in variants:
                 for abrupt in (False, True):
-                    key = name + ("-abrupt" if abrupt else "") + (
-                        "" if backend == backends[0] else f"@{backend}")
-                    r = run_scenario(name, overrides=[f"controller.backend={backend}"],
+                    key = name + ("-abrupt" if abrupt else "") + suffix
+                    r = run_scenario(name, overrides=[f"controller.backend={backend}",
+                                                      f"controller.core={core}"],
                                      abrupt=abrupt, out=Path(tmp), quiet=quiet,
                                      duration=duration, label=key)
                     m = r.metrics
@@ -75,7 +95,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                                  "tick_max_s": m.tick_max_s, "qp_per_tick_mean": m.qp_per_tick_mean,
                                  "qp_per_tick_max": m.qp_per_tick_max,
                                  "over_budget_share": m.over_budget_share, "rtf": r.rtf,
-                                 "backend": backend}
+                                 "backend": backend, "core": core}
                     traces[key] = r.trace
     runs_names = scenarios or SCENARIOS
     rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
@@ -90,6 +110,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
             n = min(base.n_ticks, tr.n_ticks)
             runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
     return {"runs": runs, "recording": recording, "realtime": realtime,
+            "compile_s": compile_s, "compiled_now": _core.compiled_now,
             "machine": machine_facts()}
 
 
@@ -177,6 +198,9 @@ def table(result: dict) -> str:
                      f"{rt['deadline_miss_share'] * 100:.2f} % of ticks; controller steps over "
                      f"0.5 ms {rt['over_budget_share'] * 100:.1f} %; woke up late p99 "
                      f"{rt['wake_late_p99_s'] * 1e3:.3f} ms (load {rt['loadavg_1min']:.1f})")
+    if result.get("compile_s") is not None:
+        how = "compiled" if result.get("compiled_now") else "loaded from numba's cache"
+        lines.append(f"compiled HQP core: {how} in {result['compile_s']:.2f} s")
     m = result["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
                  f"{m['numpy']}, mujoco {m['mujoco']}, proxsuite {m['proxsuite']}")
@@ -184,8 +208,14 @@ def table(result: dict) -> str:
 
 
 def bench_main(args) -> int:
-    result = bench(args.scenario or None, tuple(args.backend or backend_names()),
-                   args.duration, quiet=args.quiet)
+    from hqp_bench.core import CoreUnavailable
+
+    try:
+        result = bench(args.scenario or None, tuple(args.backend or backend_names()),
+                       args.duration, quiet=args.quiet, cores=tuple(args.core or ["compiled"]))
+    except CoreUnavailable as exc:
+        print(f"hqp-bench bench: {exc}", file=sys.stderr)
+        return 2
     print(table(result))
     if args.json:
         from hqp_bench.jsonout import dumps

@@ -171,6 +171,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from hqp_bench.core import CORES
     from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
 
     p = argparse.ArgumentParser(prog="hqp-bench", description="Strict HQP inverse-dynamics "
@@ -241,6 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--scenario", action="append", help="only these scenarios (repeatable)")
     b.add_argument("--backend", action="append", choices=backend_names(),
                    help=f"backends to compare (default: {', '.join(backend_names())})")
+    b.add_argument("--core", action="append", choices=list(CORES),
+                   help="HQP cores to compare (repeatable; default: compiled; the first is the "
+                   "one the others' torques are compared with)")
     b.add_argument("--duration", type=float, help="shorten every run to this many seconds")
     b.add_argument("--json", help="also write the figures to this JSON file")
     b.add_argument("--quiet", action="store_true")

@@ -31,6 +31,7 @@ import yaml
 from pydantic import BaseModel, Field, PrivateAttr, ValidationError
 
 import hqp_bench.tasks  # noqa: F401  (registers the built-in task types)
+from hqp_bench.core import CORES  # (imports no numba: the kernel loads on first use)
 from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
@@ -329,6 +330,7 @@ class InitialSpec(_Model):
 
 class ControllerSpec(_Model):
     backend: Literal[BACKENDS] = DEFAULT_BACKEND  # type: ignore[valid-type]
+    core: Literal[CORES] = "compiled"  # type: ignore[valid-type]  # the cascade's implementation
     torque_limits: bool = True
     strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
     on_fault: Literal["continue", "stop"] = "continue"  # safe fallback, or end the run cleanly
