@@ -85,7 +85,8 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     """Plant, controller (events queued) and metadata of a validated scenario."""
     model = scenario.compile_model()
     ps = scenario.plant
-    plant = MujocoPlant(model, q0=scenario.q0, noise_std=ps.noise_std, delay_ticks=ps.delay_ticks,
+    plant = MujocoPlant(model, q0=scenario.q0, noise_std=ps.noise_std, noise_seed=ps.seed,
+                        delay_ticks=ps.delay_ticks,
                         friction=ps.friction, pushes=list(ps.pushes))
     robot = RobotModel(model)
     n = robot.n

@@ -453,6 +453,7 @@ class PlantSpec(_Model):
     """Plant realism options (kept for the plant; see docs/scenarios.md)."""
 
     noise_std: NonNeg = 0.0  # rad, std of the joint-position measurement noise
+    seed: Annotated[int, Field(ge=0)] = 0  # of the noise generator (sweeps: --seeds)
     delay_ticks: Annotated[int, Field(ge=0, le=1000)] = 0
     friction: bool = False  # the identified Gaz et al. joint friction
     pushes: list[PushSpec] = []
