@@ -186,6 +186,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_golden_arguments(g)
     g.set_defaults(func=golden_main)
 
+    from hqp_bench.sweep.main import add_sweep_arguments, sweep_main
+
+    sw = sub.add_parser("sweep", help="a campaign: parameter grid, random draws and seeds of one "
+                        "scenario, in parallel (processes or Ray), resumable (docs/campaigns.md)")
+    add_sweep_arguments(sw)
+    sw.set_defaults(func=sweep_main)
+
     b = sub.add_parser("bench", help="controller time, QPs per tick and real-time factor of "
                        "every shipped scenario, with and without transitions, per QP backend")
     b.add_argument("--scenario", action="append", help="only these scenarios (repeatable)")

@@ -14,6 +14,11 @@ def _nanmin(a: np.ndarray) -> float:
     return float(np.nanmin(a)) if a.size and np.isfinite(a).any() else float("nan")
 
 
+def _nanmax(a: np.ndarray) -> float:
+    a = np.asarray(a, dtype=float)
+    return float(np.nanmax(a)) if a.size and np.isfinite(a).any() else float("nan")
+
+
 @dataclass
 class RunMetrics:
     """The summary table's columns for one run (SI units; angles in degrees where named)."""
@@ -27,6 +32,7 @@ class RunMetrics:
     tracking_rms: dict[str, float]  # task-error RMS while the task is in use
     min_obstacle_distance: float  # m, NaN without obstacles
     min_manipulability: float  # of the EE task, NaN without one
+    max_ee_deviation: float  # m, peak |EE position - EE task target|, NaN without an EE task
     max_joint_excursion_deg: list[float]  # past the soft limits (0 = never), per joint
     max_abs_q_deg: list[float]
     qp_per_tick_mean: float
@@ -82,6 +88,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         tracking_rms=rms,
         min_obstacle_distance=_nanmin(trace.min_obstacle_distance[:N]),
         min_manipulability=_nanmin(trace.manipulability[:N]),
+        max_ee_deviation=_nanmax(np.linalg.norm(trace.ee_pos[:N] - trace.ee_target[:N], axis=1)),
         max_joint_excursion_deg=excursion,
         max_abs_q_deg=np.degrees(np.abs(q).max(axis=0)).tolist() if N else [],
         qp_per_tick_mean=float(trace.n_qp[:N].mean()) if N else 0.0,

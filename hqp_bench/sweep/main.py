@@ -1,0 +1,193 @@
+"""``hqp-bench sweep``: run a campaign, resumably, and write its results and summary.
+
+Exit codes: 0 every variant ran (``ok`` or ``fallback``), 1 some variant failed, 2 bad input
+(nothing ran), 130 interrupted (every finished row kept; rerun the same command to resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import signal
+import sys
+import time
+from pathlib import Path
+
+from hqp_bench.sweep.spec import (ENGINES, RECORD_MODES, Campaign, CampaignError, PlotSpec, expand,
+                                  grid_axis, is_sweep_file, load_sweep_file, random_key, validate)
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="a scenario (file or shipped name), or a sweep file "
+                   "(a YAML with a 'scenario' key; docs/campaigns.md)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="fix a scenario key for every variant; repeatable")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="sweep a key over values (Cartesian product of all --grid); repeatable")
+    p.add_argument("--random", action="append", default=[], metavar="KEY=DIST",
+                   help="draw a key per seed: uniform(a,b), normal(mu,sigma), choice(a,b,c)")
+    p.add_argument("--seeds", type=int, metavar="N",
+                   help="repeat every variant with plant.seed 0..N-1 (noise and draws)")
+    p.add_argument("--random-seed", type=int, metavar="S", help="seed of the --random draws (default 0)")
+    p.add_argument("--workers", type=int, metavar="N", help="parallel runs (default: the cores)")
+    p.add_argument("--engine", choices=ENGINES, help="processes (default) or ray")
+    p.add_argument("--ray-address", metavar="ADDR", help="an existing Ray cluster (with --engine ray)")
+    p.add_argument("--record", choices=RECORD_MODES,
+                   help="MCAP recordings in DIR/runs/: all, none, or failed (default)")
+    p.add_argument("--plot", action="append", metavar="METRIC",
+                   help="metric of the summary figure (default max_dtau); repeatable")
+    p.add_argument("--out", required=True, metavar="DIR", help="results directory (resumable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def campaign_from_args(args: argparse.Namespace) -> Campaign:
+    path = Path(args.scenario)
+    if is_sweep_file(path):
+        camp = load_sweep_file(path)
+    else:
+        from hqp_bench.scenario import resolve_scenario
+
+        scen = resolve_scenario(args.scenario)
+        if not scen.is_file():
+            raise CampaignError(f"{args.scenario}: no such scenario or sweep file")
+        camp = Campaign(scenario=scen)
+    camp.sets += list(args.set)
+    camp.grid += [grid_axis(s) for s in args.grid]
+    camp.random += [random_key(s) for s in args.random]
+    for name in ("seeds", "random_seed", "workers", "engine", "record"):
+        if getattr(args, name) is not None:
+            setattr(camp, name, getattr(args, name))
+    if args.ray_address:
+        camp.ray_address = args.ray_address
+    if args.plot:
+        camp.plot = PlotSpec(list(args.plot))
+    if camp.random_seed < 0:
+        raise CampaignError(f"--random-seed: must be >= 0 (got {camp.random_seed})")
+    camp.check()
+    return camp
+
+
+def _check_plot(camp: Campaign, variants) -> None:
+    from hqp_bench.sweep.results import metric_columns
+
+    allowed = metric_columns() + ["wall_s"]
+    tasks = {t.name for v in variants for t in v.scenario.tasks}
+    for m in camp.plot.metrics:
+        if m in allowed or (m.startswith("tracking_rms.") and m.partition(".")[2] in tasks):
+            continue
+        import difflib
+
+        close = difflib.get_close_matches(m, allowed, n=1)
+        raise CampaignError(f"--plot {m}: unknown metric{'; did you mean ' + repr(close[0]) + '?' if close else ''}"
+                            f" (metrics: {', '.join(allowed)}, tracking_rms.<task>)")
+
+
+def sweep_main(args: argparse.Namespace) -> int:
+    prog = "hqp-bench sweep"
+    try:
+        camp = campaign_from_args(args)
+        variants = expand(camp)
+        validate(camp, variants)
+        _check_plot(camp, variants)
+        if camp.engine == "ray":
+            from hqp_bench.sweep.engines import RAY_MISSING, ray_available
+
+            if not ray_available():
+                raise CampaignError(RAY_MISSING)
+        return run_campaign(camp, variants, Path(args.out), quiet=args.quiet,
+                            command=" ".join(["hqp-bench", "sweep", *map(shlex.quote, sys.argv[2:])])
+                            if sys.argv[1:2] == ["sweep"] else "hqp-bench sweep " + args.scenario)
+    except CampaignError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:  # before anything ran (validation)
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, command: str = "") -> int:
+    """Run the variants not yet complete in ``out``; write the results; the exit code."""
+    from hqp_bench.sweep import engines, results, summary, worker
+
+    prog = "hqp-bench sweep"
+    if out.exists() and not out.is_dir():
+        raise CampaignError(f"--out {out}: is a file, not a directory")
+    old = results.read_journal(out)
+    current = {v.hash for v in variants}
+    foreign = [h for h in old if h not in current]
+    if foreign:
+        raise CampaignError(f"--out {out}: holds {len(foreign)} result(s) of another campaign "
+                            "(a different scenario, grid or seeds); use another directory")
+    rows = {h: r for h, r in old.items() if r.get("status") in results.COMPLETE}
+    todo = []
+    seen: set[str] = set()
+    for v in variants:
+        if v.hash in rows or v.hash in seen:
+            continue  # complete, or the same scenario twice in this campaign: run once
+        seen.add(v.hash)
+        todo.append(v)
+    record_dir = out / "runs"
+    tasks = [worker.make_task(v, str(record_dir / f"{v.hash}.mcap") if camp.record != "none" else None,
+                              camp.record, command) for v in todo]
+    n_skip = len(variants) - len(todo)
+    workers = camp.workers or engines.default_workers()
+    campaign = camp.describe() | {"variants": len(variants), "engine": camp.engine}
+
+    def write_outputs(interrupted: bool, wall: float | None) -> None:
+        columns, out_rows = results.assemble(variants, rows, camp.keys)
+        results.write_tables(out, columns, out_rows, campaign)
+        summary.write_summary(out, campaign, columns, out_rows, [a.key for a in camp.grid], camp.keys,
+                              camp.plot, len(variants), command, wall, interrupted)
+
+    def on_sigterm(signum, frame):  # noqa: ARG001
+        raise KeyboardInterrupt
+
+    old_handler = signal.signal(signal.SIGTERM, on_sigterm)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(variants), initial=n_skip, unit="variant", desc="sweep", disable=quiet,
+               dynamic_ncols=True)
+    if not quiet and n_skip:
+        bar.write(f"{prog}: {n_skip} of {len(variants)} variants already complete in {out}")
+    failed = 0
+    journal = results.Journal(out)
+    t0 = time.perf_counter()
+    interrupted = False
+    try:
+        if camp.engine == "ray":
+            gen = engines.ray_tasks(tasks, camp.workers, camp.ray_address, quiet=quiet)
+        else:
+            gen = engines.processes(tasks, workers)
+        try:
+            for row in gen:
+                if row.get("interrupted"):
+                    continue
+                journal.add(row)
+                rows[row["hash"]] = row
+                failed += row["status"] == "failed"
+                bar.update(1)
+                bar.set_postfix_str(f"failed {failed}")
+        finally:
+            gen.close()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        journal.close()
+        bar.close()
+        signal.signal(signal.SIGTERM, old_handler)
+    wall = time.perf_counter() - t0
+    try:
+        write_outputs(interrupted, wall)
+    except KeyboardInterrupt:
+        interrupted = True
+    n_done = sum(1 for v in variants if v.hash in rows)
+    n_failed = sum(1 for v in variants if rows.get(v.hash, {}).get("status") == "failed")
+    if interrupted:
+        print(f"{prog}: interrupted: {n_done} of {len(variants)} variants done, kept in {out}; "
+              "rerun the same command to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"{prog}: {len(variants)} variants ({len(todo)} run, {n_skip} already complete), "
+          f"{n_failed} failed, {wall:.1f} s -> {out / 'results.csv'}, {out / 'summary.md'}")
+    return EXIT_FAILED if n_failed else EXIT_OK

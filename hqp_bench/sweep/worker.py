@@ -1,0 +1,91 @@
+"""Run one variant in a worker and return its result row (the one code path of both engines).
+
+A task is plain data (:func:`make_task`): the variant's validated scenario YAML, so a worker
+needs hqp-bench installed but not the scenario file. The worker validates it again (the
+scenario hash must match the one the campaign validated), runs it without a progress bar and
+turns the metrics into a row (:func:`hqp_bench.sweep.results.metric_row`).
+
+This module imports nothing heavy at the top: :func:`init_worker` first limits every worker to
+one BLAS/OpenMP thread (environment variables before numpy is loaded, and ``threadpoolctl``
+for whatever is loaded already), so that N workers use N cores, not N x cores.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+import traceback
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+               "BLIS_NUM_THREADS", "NUMEXPR_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+def limit_threads() -> None:
+    """One BLAS / OpenMP thread in this process."""
+    for var in THREAD_VARS:
+        os.environ[var] = "1"
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
+def init_worker() -> None:
+    """Process-pool initializer: one BLAS thread; Ctrl-C is the parent's to handle (it ends the
+    workers), so a worker does not print a traceback of its own."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    limit_threads()
+
+
+def blas_threads() -> list[int]:
+    """The thread counts of the thread pools loaded in this process (tests)."""
+    from threadpoolctl import threadpool_info
+
+    import numpy  # noqa: F401  (loads numpy's BLAS)
+
+    return [int(p["num_threads"]) for p in threadpool_info()]
+
+
+def make_task(variant, record_path: str | None, record_mode: str, command_line: str) -> dict:
+    sc = variant.scenario
+    return {
+        "variant": variant.id, "hash": variant.hash, "text": sc.text, "source": sc.source,
+        "base_dir": os.path.dirname(os.path.abspath(sc.source)),
+        "record_path": record_path, "record_mode": record_mode, "command_line": command_line,
+    }
+
+
+def run_variant(task: dict) -> dict:
+    """Run one task; never raises for a failing run (the row says ``failed`` and why)."""
+    from hqp_bench.runner import run_scenario
+    from hqp_bench.scenario import parse_scenario
+    from hqp_bench.sweep.results import failed_row, metric_row
+    from hqp_bench.sweep.spec import scenario_hash
+
+    t0 = time.perf_counter()
+    argv = [task["command_line"], f"(variant {task['variant']})"]
+    try:
+        sc = parse_scenario(task["text"], task["source"], base_dir=task["base_dir"])
+        if scenario_hash(sc) != task["hash"]:
+            raise RuntimeError("the scenario does not validate to the campaign's scenario on this "
+                               "worker (another hqp-bench version or model file?)")
+        mode, path = task["record_mode"], task["record_path"]
+        res = run_scenario(sc, record=mode == "all", out=path if mode == "all" else None,
+                           quiet=True, argv=argv)
+        if res.trace.interrupted:
+            return {"hash": task["hash"], "interrupted": True}
+        row = metric_row(res.metrics)
+        recording = str(res.path) if res.path is not None else ""
+        if row["status"] == "failed" and mode == "failed" and path:
+            # the run is deterministic: run it again, recorded, for the post-mortem
+            recording = str(run_scenario(sc, record=True, out=path, quiet=True, argv=argv).path)
+    except KeyboardInterrupt:
+        return {"hash": task["hash"], "interrupted": True}
+    except Exception as exc:  # a failed variant is a row, not the end of the campaign
+        tb = traceback.extract_tb(exc.__traceback__)
+        where = f" ({os.path.basename(tb[-1].filename)}:{tb[-1].lineno})" if tb else ""
+        row, recording = failed_row(f"{type(exc).__name__}: {exc}{where}"), ""
+    row["wall_s"] = time.perf_counter() - t0
+    row["hash"] = task["hash"]
+    row["recording"] = recording
+    return row
