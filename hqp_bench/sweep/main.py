@@ -72,7 +72,7 @@ def campaign_from_args(args: argparse.Namespace) -> Campaign:
 def _check_plot(camp: Campaign, variants) -> None:
     from hqp_bench.sweep.results import metric_columns
 
-    allowed = metric_columns() + ["wall_s"]
+    allowed = [c for c in metric_columns() if c not in ("error", "interrupted")] + ["wall_s"]
     tasks = {t.name for v in variants for t in v.scenario.tasks}
     for m in camp.plot.metrics:
         if m in allowed or (m.startswith("tracking_rms.") and m.partition(".")[2] in tasks):
@@ -178,6 +178,8 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
         bar.close()
         signal.signal(signal.SIGTERM, old_handler)
     wall = time.perf_counter() - t0
+    # the journal is the record: a row written just before a Ctrl-C counts too
+    rows.update({h: r for h, r in results.read_journal(out).items() if h in current})
     try:
         write_outputs(interrupted, wall)
     except KeyboardInterrupt:

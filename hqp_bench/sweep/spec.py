@@ -75,12 +75,20 @@ def split_values(text: str) -> list[str]:
     return out
 
 
+_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)$")
+
+
 def parse_value(text: str, where: str) -> Any:
+    """A value given on the command line, read as YAML; ``1e-4`` is a number (YAML 1.1 reads
+    an exponent without a dot as a string)."""
     try:
-        return yaml.safe_load(text) if text.strip() else None
+        value = yaml.safe_load(text) if text.strip() else None
     except (yaml.YAMLError, ValueError, OverflowError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise CampaignError(f"{where}: value {text!r} is not valid YAML: {first}") from None
+    if isinstance(value, str) and _FLOAT.match(value.strip()):
+        value = float(value)
+    return value
 
 
 def _check_key(key: str, where: str) -> str:
@@ -223,7 +231,7 @@ def grid_axis(spec: str) -> Axis:
                             f"position {[i for i, t in enumerate(texts) if not t][0] + 1})"
                             if text.strip() else f"{where}: needs at least one value")
     values = [parse_value(t, where) for t in texts]
-    return Axis(key, values, texts)
+    return Axis(key, values, [yaml_text(v) for v in values])
 
 
 def random_key(spec: str) -> tuple[str, Distribution]:
@@ -259,7 +267,7 @@ class SweepFile(_Strict):
     random: dict[str, str] = {}
     seeds: Annotated[int, Field(ge=1)] | None = None
     random_seed: Annotated[int, Field(ge=0)] = 0
-    plot: str | PlotFileSpec = "max_dtau"
+    plot: str | Annotated[list[str], Field(min_length=1)] | PlotFileSpec = "max_dtau"
     record: Literal[RECORD_MODES] = "failed"  # type: ignore[valid-type]
     workers: Annotated[int, Field(ge=1)] | None = None
     engine: Literal[ENGINES] = "processes"  # type: ignore[valid-type]
@@ -330,8 +338,8 @@ def load_sweep_file(path: Path) -> Campaign:
             camp.random.append((_check_key(k, "random"), parse_distribution(d, "random")))
         except CampaignError as exc:
             raise fail(("random", k), str(exc).partition(": ")[2]) from None
-    if isinstance(sf.plot, str):
-        camp.plot = PlotSpec([sf.plot])
+    if isinstance(sf.plot, (str, list)):
+        camp.plot = PlotSpec([sf.plot] if isinstance(sf.plot, str) else list(sf.plot))
     else:
         metrics = [sf.plot.metric] if isinstance(sf.plot.metric, str) else list(sf.plot.metric)
         camp.plot = PlotSpec(metrics, sf.plot.log_x, sf.plot.reference, sf.plot.reference_label)
@@ -415,7 +423,7 @@ def validate(camp: Campaign, variants: list[Variant]) -> None:
             v.scenario = load_scenario(camp.scenario, v.overrides)
         except ScenarioError as exc:
             where = f"{exc.path}:{exc.line}" if exc.line else exc.path
-            from_override = f" (from {exc.override})" if exc.override else ""
+            from_override = f" (from --set {exc.override})" if exc.override in camp.sets else ""
             raise CampaignError(f"variant {v.id} ({v.label() or 'no swept keys'}): {where}: "
                                 f"{exc.key or 'scenario'}: {exc.reason}{from_override}") from None
         v.hash = scenario_hash(v.scenario)
