@@ -84,14 +84,13 @@ def ray_tasks(tasks: list[dict], workers: int | None, address: str | None,
         raise CampaignError(RAY_MISSING) from None
     started = False
     if not ray.is_initialized():
-        env = {"env_vars": {v: "1" for v in worker.THREAD_VARS}}
-        kw = dict(include_dashboard=False, runtime_env=env, log_to_driver=not quiet,
-                  logging_level=logging.WARNING if quiet else logging.INFO)
+        kw = dict(log_to_driver=not quiet, logging_level=logging.WARNING if quiet else logging.INFO)
         try:
-            if address:
+            if address:  # the cluster's (or the job's) runtime environment stays as it is
                 ray.init(address=address, **kw)
             else:
-                ray.init(num_cpus=workers or default_workers(), **kw)
+                ray.init(num_cpus=workers or default_workers(), include_dashboard=False,
+                         runtime_env={"env_vars": {v: "1" for v in worker.THREAD_VARS}}, **kw)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise CampaignError(f"--engine ray: cannot start or reach Ray"

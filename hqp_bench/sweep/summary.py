@@ -114,6 +114,13 @@ def plot(path: Path, rows: list[dict], grid_keys: list[str], metrics: list[str],
                 bins = (np.arange(vals.min() - 0.5, vals.max() + 1.5) if ints and vals.max() - vals.min() < 60
                         else min(30, max(5, vals.size // 3)))
                 ax.hist(vals, bins=bins, color="C0", edgecolor="k", alpha=0.8)
+            if vals.size and np.all(vals == np.round(vals)):
+                from matplotlib.ticker import MaxNLocator
+
+                if vals.max() - vals.min() < 12:
+                    ax.set_xticks(np.arange(vals.min(), vals.max() + 1))
+                else:
+                    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.set_xlabel(label)
             ax.set_ylabel(f"variants (of {len(rows)})")
         if reference is not None and metric == metrics[0]:
@@ -150,10 +157,11 @@ def write_summary(out: Path, campaign: dict, columns: list[str], rows: list[dict
     metrics = [m for m in plot_spec.metrics]
     counts = {s: sum(r["status"] == s for r in rows) for s in ("ok", "fallback", "failed")}
     fig_name = "figure.png"
-    title = f"{campaign['scenario']}: {', '.join(metrics)}"
+    name = Path(campaign["source"]).stem if campaign["source"] else Path(campaign["scenario"]).stem
+    title = f"{name} ({Path(campaign['scenario']).stem}, {len(rows)} variants): {', '.join(metrics)}"
     kind = plot(out / fig_name, rows, grid_keys, metrics, plot_spec.log_x, plot_spec.reference,
                 plot_spec.reference_label, title) if rows else None
-    lines = [f"# Campaign: {Path(campaign['scenario']).stem}", ""]
+    lines = [f"# Campaign: {name}", ""]
     if campaign.get("description"):
         lines += [" ".join(str(campaign["description"]).split()), ""]
     lines += [f"- command: `{command}`",
