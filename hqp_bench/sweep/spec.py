@@ -161,6 +161,7 @@ class Axis:
 class PlotSpec:
     metrics: list[str] = field(default_factory=lambda: ["max_dtau"])
     log_x: bool = False
+    log_y: bool = False
     reference: float | None = None  # a horizontal line in the first metric's unit
     reference_label: str = ""
 
@@ -253,6 +254,7 @@ class _Strict(BaseModel):
 class PlotFileSpec(_Strict):
     metric: str | Annotated[list[str], Field(min_length=1)] = "max_dtau"
     log_x: bool = False
+    log_y: bool = False
     reference: float | None = None
     reference_label: str = ""
 
@@ -342,7 +344,8 @@ def load_sweep_file(path: Path) -> Campaign:
         camp.plot = PlotSpec([sf.plot] if isinstance(sf.plot, str) else list(sf.plot))
     else:
         metrics = [sf.plot.metric] if isinstance(sf.plot.metric, str) else list(sf.plot.metric)
-        camp.plot = PlotSpec(metrics, sf.plot.log_x, sf.plot.reference, sf.plot.reference_label)
+        camp.plot = PlotSpec(metrics, sf.plot.log_x, sf.plot.log_y, sf.plot.reference,
+                             sf.plot.reference_label)
     return camp
 
 

@@ -49,7 +49,8 @@ def figure_kind(grid_keys: list[str]) -> str:
 
 
 def plot(path: Path, rows: list[dict], grid_keys: list[str], metrics: list[str], log_x: bool = False,
-         reference: float | None = None, reference_label: str = "", title: str = "") -> str:
+         reference: float | None = None, reference_label: str = "", title: str = "",
+         log_y: bool = False) -> str:
     """Draw the figure into ``path`` (PNG); returns its kind."""
     import matplotlib
 
@@ -80,6 +81,8 @@ def plot(path: Path, rows: list[dict], grid_keys: list[str], metrics: list[str],
                 ax.set_xticks(pos, [str(x) for x in xs], rotation=30)
             if log_x and numeric:
                 ax.set_xscale("log")
+            if log_y:
+                ax.set_yscale("log")
             ax.set_xlabel(key)
             ax.set_ylabel(label)
         elif kind == "heatmap":
@@ -160,7 +163,7 @@ def write_summary(out: Path, campaign: dict, columns: list[str], rows: list[dict
     name = Path(campaign["source"]).stem if campaign["source"] else Path(campaign["scenario"]).stem
     title = f"{name} ({Path(campaign['scenario']).stem}, {len(rows)} variants): {', '.join(metrics)}"
     kind = plot(out / fig_name, rows, grid_keys, metrics, plot_spec.log_x, plot_spec.reference,
-                plot_spec.reference_label, title) if rows else None
+                plot_spec.reference_label, title, plot_spec.log_y) if rows else None
     lines = [f"# Campaign: {name}", ""]
     if campaign.get("description"):
         lines += [" ".join(str(campaign["description"]).split()), ""]

@@ -20,6 +20,7 @@ grid:
 plot:
   metric: max_torque_rate
   log_x: true
+  log_y: true
   reference: 1000        # Nm/s, Franka Panda joint torque-rate limit
   reference_label: "Panda torque-rate limit 1000 Nm/s"
 record: none
