@@ -22,7 +22,7 @@ from hqp_bench.runner import run_scenario
 from hqp_bench.scenario import load_scenario, resolve_scenario
 from hqp_bench.sweep import worker
 from hqp_bench.sweep.main import run_campaign
-from hqp_bench.sweep.results import TIMING_COLUMNS, read_journal
+from hqp_bench.sweep.results import is_timing, read_journal
 from hqp_bench.sweep.spec import (Campaign, CampaignError, draws, expand, grid_axis, load_sweep_file,
                                   parse_distribution, random_key, split_values, validate, yaml_text)
 from hqp_bench.sweep.summary import plot
@@ -285,7 +285,7 @@ def test_a_sweep_file_runs_like_the_command_line(tmp_path):
     assert main(["sweep", "joint_limit", "--set", "duration=0.1", "--grid", "tasks.ee.kp=100,200",
                  "--record", "none", "--out", str(tmp_path / "b"), "--quiet"]) == 0
     a, b = _csv(tmp_path / "a" / "results.csv"), _csv(tmp_path / "b" / "results.csv")
-    same = [c for c in a[0] if c not in TIMING_COLUMNS]
+    same = [c for c in a[0] if not is_timing(c)]
     assert [[r[c] for c in same] for r in a] == [[r[c] for c in same] for r in b]
 
 
@@ -308,6 +308,16 @@ def test_ray_engine_gives_the_rows_of_the_process_engine(tmp_path, local_ray):
     assert main([*args, "--workers", "2", "--out", str(tmp_path / "proc")]) == 0
     r, p = _csv(tmp_path / "ray" / "results.csv"), _csv(tmp_path / "proc" / "results.csv")
     assert len(r) == 4 and list(r[0]) == list(p[0])
-    same = [c for c in r[0] if c not in TIMING_COLUMNS]
+    same = [c for c in r[0] if not is_timing(c)]
     assert [[x[c] for c in same] for x in r] == [[x[c] for c in same] for x in p]
     assert all(math.isfinite(float(x["max_dtau"])) for x in r)
+
+
+def test_max_ee_deviation_grows_with_a_push():
+    def dev(pushes):
+        return run_scenario("joint_limit", ["duration=0.4", f"plant.pushes={pushes}"],
+                            record=False).metrics.max_ee_deviation
+
+    calm = dev("[]")
+    pushed = dev("[{t: 0.1, duration: 0.1, body: link7, force: [0, 0, 60]}]")
+    assert 0 <= calm < 1e-3 and pushed > 5 * max(calm, 1e-4)

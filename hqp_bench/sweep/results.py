@@ -31,6 +31,12 @@ COMPLETE = ("ok", "fallback")
 # columns measured with the wall clock: they differ from run to run, also on one engine
 TIMING_COLUMNS = ("tick_mean_s", "tick_p50_s", "tick_p99_s", "tick_max_s", "over_budget_share",
                   "wall_s")
+_TIMING_WORDS = ("budget", "deadline", "realtime", "wall")
+
+
+def is_timing(column: str) -> bool:
+    """A wall-clock column (seconds of computation, budget / deadline counts), not a result."""
+    return column in TIMING_COLUMNS or column.endswith("_s") or any(w in column for w in _TIMING_WORDS)
 TRAILING = ("wall_s", "hash", "recording")
 
 
@@ -41,6 +47,15 @@ def strict(x: Any) -> Any:
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
+
+
+def strict_all(x: Any) -> Any:
+    """:func:`strict` through lists and mappings."""
+    if isinstance(x, dict):
+        return {k: strict_all(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [strict_all(v) for v in x]
+    return strict(x)
 
 
 def _scalar_name(name: str) -> str:
@@ -116,7 +131,7 @@ class Journal:
         self._f = (out / JOURNAL).open("a", encoding="utf-8")
 
     def add(self, row: dict) -> None:
-        self._f.write(json.dumps(row, allow_nan=False) + "\n")
+        self._f.write(json.dumps(strict_all(row), allow_nan=False) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
 
@@ -188,6 +203,6 @@ def write_tables(out: Path, columns: list[str], rows: list[dict], campaign: dict
     for r in rows:
         w.writerow([_cell(r.get(c)) for c in columns])
     _atomic_write(out / "results.csv", buf.getvalue())
-    doc = {"campaign": campaign, "columns": columns,
-           "rows": [{c: strict(r.get(c)) for c in columns} for r in rows]}
+    doc = {"campaign": strict_all(campaign), "columns": columns,
+           "rows": [{c: strict_all(r.get(c)) for c in columns} for r in rows]}
     _atomic_write(out / "results.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
