@@ -321,3 +321,18 @@ def test_max_ee_deviation_grows_with_a_push():
     calm = dev("[]")
     pushed = dev("[{t: 0.1, duration: 0.1, body: link7, force: [0, 0, 60]}]")
     assert 0 <= calm < 1e-3 and pushed > 5 * max(calm, 1e-4)
+
+
+def test_record_all_writes_one_readable_recording_per_variant(tmp_path):
+    from hqp_bench.record import load
+
+    out = tmp_path / "D"
+    assert main(["sweep", "joint_limit", "--set", "duration=0.1", "--grid", "tasks.ee.kp=100,200",
+                 "--record", "all", "--workers", "2", "--out", str(out), "--quiet"]) == 0
+    rows = _csv(out / "results.csv")
+    paths = [Path(r["recording"]) for r in rows]
+    assert [p.name for p in paths] == [f"{r['hash']}.mcap" for r in rows]
+    for r, p in zip(rows, paths):
+        tr = load(p)
+        assert tr.n_ticks == 200
+        assert float(np.abs(np.diff(tr.tau, axis=0)).max()) == pytest.approx(float(r["max_dtau"]), rel=1e-6)
