@@ -277,11 +277,13 @@ def test_sweep_file_errors_name_the_line(tmp_path):
         assert msg in str(exc.value), str(exc.value)
 
 
-def test_a_sweep_file_runs_like_the_command_line(tmp_path):
+def test_a_sweep_file_runs_like_the_command_line(tmp_path, monkeypatch):
     f = tmp_path / "s.yaml"
     f.write_text("scenario: joint_limit\nset: {duration: 0.1}\ngrid:\n  tasks.ee.kp: [100, 200]\n"
                  "plot: [max_dtau, max_ee_deviation]\nrecord: none\n")
-    assert main(["sweep", str(f), "--out", str(tmp_path / "a"), "--quiet", "--workers", "2"]) == 0
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", str(f), "--quiet", "--workers", "2"]) == 0  # --out: logs/sweeps/s
+    (tmp_path / "logs" / "sweeps" / "s").rename(tmp_path / "a")
     assert main(["sweep", "joint_limit", "--set", "duration=0.1", "--grid", "tasks.ee.kp=100,200",
                  "--record", "none", "--out", str(tmp_path / "b"), "--quiet"]) == 0
     a, b = _csv(tmp_path / "a" / "results.csv"), _csv(tmp_path / "b" / "results.csv")

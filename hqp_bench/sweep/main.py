@@ -38,7 +38,8 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
                    help="MCAP recordings in DIR/runs/: all, none, or failed (default)")
     p.add_argument("--plot", action="append", metavar="METRIC",
                    help="metric of the summary figure (default max_dtau); repeatable")
-    p.add_argument("--out", required=True, metavar="DIR", help="results directory (resumable)")
+    p.add_argument("--out", metavar="DIR", help="results directory (resumable; default "
+                   "logs/sweeps/<sweep file or scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -96,7 +97,8 @@ def sweep_main(args: argparse.Namespace) -> int:
 
             if not ray_available():
                 raise CampaignError(RAY_MISSING)
-        return run_campaign(camp, variants, Path(args.out), quiet=args.quiet,
+        out = Path(args.out) if args.out else Path("logs") / "sweeps" / Path(camp.source or camp.scenario).stem
+        return run_campaign(camp, variants, out, quiet=args.quiet,
                             command=" ".join(["hqp-bench", "sweep", *map(shlex.quote, sys.argv[2:])])
                             if sys.argv[1:2] == ["sweep"] else "hqp-bench sweep " + args.scenario)
     except CampaignError as exc:
@@ -190,6 +192,7 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
         print(f"{prog}: interrupted: {n_done} of {len(variants)} variants done, kept in {out}; "
               "rerun the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
-    print(f"{prog}: {len(variants)} variants ({len(todo)} run, {n_skip} already complete), "
+    print(f"{prog}: {len(variants)} variant{'s' if len(variants) != 1 else ''} ({len(todo)} run, "
+          f"{n_skip} already complete), "
           f"{n_failed} failed, {wall:.1f} s -> {out / 'results.csv'}, {out / 'summary.md'}")
     return EXIT_FAILED if n_failed else EXIT_OK
