@@ -8,7 +8,8 @@
 - :mod:`.results` -- the journal that makes a campaign resumable, ``results.csv`` and
   ``results.json``;
 - :mod:`.summary` -- ``summary.md`` and its figure;
-- :mod:`.main` -- the command.
+- :mod:`.main` -- the command;
+- :mod:`.speedup` -- ``--workers 1`` against ``--workers 2``, side by side (prints, asserts nothing).
 
 Full reference: ``docs/campaigns.md``. This module imports nothing heavy on purpose.
 """
