@@ -29,7 +29,6 @@ Figures only: no test asserts a time.
 
 from __future__ import annotations
 
-import inspect
 import json
 import math
 import sys
@@ -39,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench import hqp as _hqp
+from hqp_bench.core import CORES
 from hqp_bench.hqp import HierarchicalQP, Level
 
 SIZES = (7, 14, 28, 56)
@@ -60,31 +59,13 @@ SEED = 18
 
 
 def available_cores() -> tuple[str, ...]:
-    """The cores the installed HierarchicalQP supports: its ``CORES`` tuple if it has one; else,
-    if it takes a ``core`` argument, those of ``reference`` / ``compiled`` it accepts; else
-    ``("reference",)`` (the numpy path, the only one before the compiled core)."""
-    cores = getattr(_hqp, "CORES", None) or getattr(HierarchicalQP, "CORES", None)
-    if cores:
-        return tuple(cores)
-    if "core" not in inspect.signature(HierarchicalQP).parameters:
-        return ("reference",)
-    found = []
-    for core in ("reference", "compiled"):  # a core argument but no list: the agreed names
-        try:
-            HierarchicalQP(2, core=core)
-        except (ValueError, ImportError, RuntimeError):
-            continue
-        found.append(core)
-    return tuple(found) or ("reference",)
+    """Every HQP core (:data:`hqp_bench.core.CORES`): the compiled core and the numpy reference."""
+    return tuple(CORES)
 
 
 def make_hqp(n: int, core: str = "reference", backend: str = "proxsuite") -> HierarchicalQP:
-    """A solver with the given core and backend (``core`` is passed only where supported)."""
-    if "core" in inspect.signature(HierarchicalQP).parameters:
-        return HierarchicalQP(n, core=core, backend=backend)
-    if core != "reference":
-        raise ValueError(f"this HierarchicalQP has no core {core!r} (cores: reference)")
-    return HierarchicalQP(n, backend=backend)
+    """A solver with the given core and backend."""
+    return HierarchicalQP(n, core=core, backend=backend)
 
 
 # ------------------------------------------------------------------------------ problems

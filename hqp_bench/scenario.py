@@ -350,6 +350,7 @@ class PlantSpec(_Model):
     """Plant realism options (kept for the plant; see docs/scenarios.md)."""
 
     noise_std: NonNeg = 0.0  # rad, std of the joint-position measurement noise
+    seed: Annotated[int, Field(ge=0)] = 0  # of the noise generator (sweeps: --seeds)
     delay_ticks: Annotated[int, Field(ge=0, le=1000)] = 0
     friction: bool = False  # the identified Gaz et al. joint friction
     pushes: list[PushSpec] = []
@@ -471,8 +472,9 @@ class _Place(typing.NamedTuple):
     schema: Any  # the annotation of the value at ``path`` (a union: its tags)
 
 
-def _locate(loc: tuple) -> _Place:
-    """Walk pydantic's ``loc`` tuple alongside the schema that produced it.
+def _locate(loc: tuple, root: type[BaseModel] | None = None) -> _Place:
+    """Walk pydantic's ``loc`` tuple alongside the schema that produced it (``root``, by
+    default :class:`Scenario`; a sweep file passes its own).
 
     Each element is, by the schema at that point: a discriminated union's tag (pydantic inserts
     the member's tag before the member's fields; dropped from the path), a model field's key, a
@@ -480,7 +482,7 @@ def _locate(loc: tuple) -> _Place:
     invalid; dropped). Nothing is guessed from the data, so a field named like its task type
     (the ``joints`` field of a ``joints`` task) is no special case.
     """
-    ann: Any = Scenario
+    ann: Any = Scenario if root is None else root
     owner: type[BaseModel] | None = None
     path: list = []
     i = 0
