@@ -1,9 +1,9 @@
 """The building blocks of the scenario schema that extension modules share.
 
 :mod:`hqp_bench.scenario` assembles the whole schema; a task type's spec (in its own module,
-registered in :mod:`hqp_bench.tasks.registry`) builds on the pieces here: :class:`SpecModel`
-(strict, ``extra="forbid"``), the value types (:data:`Gain`, :data:`Name`, ...), the trajectory
-specs, and :class:`SpecProblem`, the model-dependent problem a spec reports relative to itself
+registered in :mod:`hqp_bench.tasks.registry`) and a trajectory kind's spec (registered in
+:mod:`hqp_bench.trajectory`) build on the pieces here: :class:`SpecModel` (strict,
+``extra="forbid"``), the value types (:data:`Gain`, :data:`Name`, ...), and :class:`SpecProblem`, the model-dependent problem a spec reports relative to itself
 (the scenario turns it into ``file:line: key: reason``). No MuJoCo here.
 """
 
@@ -12,13 +12,11 @@ from __future__ import annotations
 import difflib
 import math
 import typing
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any
 
-import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 from pydantic_core import PydanticCustomError
 
-from hqp_bench.trajectory import Ellipse, Hold, Quintic, Trajectory
 
 
 class SpecProblem(Exception):
@@ -111,83 +109,3 @@ class SpecModel(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
                               validate_default=False)
-
-
-# ---------------------------------------------------------------- trajectories
-class HoldSpec(SpecModel):
-    """Stay at the start pose / configuration."""
-
-    type: Literal["hold"]
-
-    def check(self, dim: int, angular: bool, task: str, task_type: str) -> None:
-        """Nothing to check: a hold has no values."""
-
-    def make(self, dim: int) -> Trajectory:
-        return Hold(dim)
-
-
-class QuinticSpec(SpecModel):
-    """Minimum-jerk straight line from the start to ``offset`` over [start, start + duration]."""
-
-    type: Literal["quintic", "line"]
-    offset: list[float] | None = None  # m (position offsets) or rad (joint / orientation tasks)
-    offset_deg: list[float] | None = None  # degrees, angular offsets only
-    start: NonNeg = 0.0
-    duration: Positive
-
-    def check(self, dim: int, angular: bool, task: str, task_type: str) -> None:
-        """Exactly one of offset / offset_deg (degrees only for angular offsets), ``dim`` values."""
-        unit = "rad" if angular else "m"
-        if self.offset is not None and self.offset_deg is not None:
-            raise SpecProblem(("offset_deg",), "give offset or offset_deg, not both")
-        if self.offset_deg is not None and not angular:
-            raise SpecProblem(("offset_deg",), "offset_deg is for angular offsets (joint and "
-                              f"orientation tasks); a {task_type} task's offset is in metres "
-                              "(use offset)")
-        if self.offset is None and self.offset_deg is None:
-            raise SpecProblem(("offset",), f"required key is missing "
-                              f"({dim} values, {unit}{' (or offset_deg)' if angular else ''})")
-        key = "offset" if self.offset is not None else "offset_deg"
-        off = getattr(self, key)
-        if len(off) != dim:
-            raise SpecProblem((key,), f"needs {dim} value(s) for task {task!r} (got {len(off)})")
-
-    def make(self, dim: int) -> Trajectory:
-        off = (np.radians(self.offset_deg) if self.offset_deg is not None
-               else np.asarray(self.offset, float))
-        return Quintic(off, self.start, self.duration)
-
-
-class EllipseSpec(SpecModel):
-    """offset(θ) = a (cos θ - 1) u + b sin θ v, θ ramping up to 2π/period over ``ramp`` s."""
-
-    type: Literal["ellipse"]
-    a: NonNeg
-    b: NonNeg
-    u: list[float] = [1.0, 0.0, 0.0]
-    v: list[float] = [0.0, 1.0, 0.0]
-    period: Positive
-    start: NonNeg = 0.0
-    ramp: NonNeg = 1.0
-
-    def check(self, dim: int, angular: bool, task: str, task_type: str) -> None:
-        """``u`` and ``v``: ``dim`` values each, non-zero, not parallel."""
-        for key in ("u", "v"):
-            vec = getattr(self, key)
-            if len(vec) != dim:
-                raise SpecProblem((key,), f"needs {dim} value(s) for task {task!r} (got {len(vec)})")
-            if np.linalg.norm(vec) < 1e-9:
-                raise SpecProblem((key,), "must not be the zero vector")
-        u = np.asarray(self.u) / np.linalg.norm(self.u)
-        v = np.asarray(self.v) / np.linalg.norm(self.v)
-        if abs(float(u @ v)) > 0.999:
-            raise SpecProblem(("v",), "must not be parallel to u (the ellipse's plane)")
-
-    def make(self, dim: int) -> Trajectory:
-        u = np.asarray(self.u, float)
-        v = np.asarray(self.v, float)
-        return Ellipse(self.a, self.b, u / np.linalg.norm(u), v / np.linalg.norm(v), self.period,
-                       self.start, self.ramp)
-
-
-TrajectorySpec = Annotated[Union[HoldSpec, QuinticSpec, EllipseSpec], Field(discriminator="type")]

@@ -1,16 +1,32 @@
-"""Reference trajectories: position, velocity and acceleration at time t.
+"""Reference trajectories: position, velocity and acceleration at time t; and their registry.
 
 All trajectories are offsets from an origin fixed when the task starts (the measured pose or
 configuration at that instant), so a scenario says "move -20 cm in y" rather than where the
 arm happens to be. Every profile starts and ends at rest with zero acceleration (C² in time),
 so the feed-forward terms of the PD tasks never jump.
+
+A trajectory kind is a :class:`Trajectory` plus its spec, a :class:`TrajectorySpecBase`
+subclass with a ``type: Literal["<name>"]`` field, ``check`` (the task-dependent checks) and
+``make`` (the runtime trajectory), registered with :func:`register_trajectory_kind`. Every
+task's ``trajectory:`` key (the tagged union :func:`trajectory_spec_union`), its validation,
+:mod:`hqp_bench.build` and the docs' list read :data:`TRAJECTORY_KINDS`; an unknown ``type``
+lists the registered ones. ``docs/architecture.md`` shows how to add one.
 """
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass
+from typing import Annotated, Any, Literal, Union
 
 import numpy as np
+from pydantic import Field
+
+from hqp_bench.schema import NonNeg, Positive, SpecModel, SpecProblem
+
+__all__ = ["Trajectory", "Hold", "Quintic", "Ellipse", "quintic_scaling", "TrajectorySpecBase",
+           "HoldSpec", "QuinticSpec", "EllipseSpec", "TRAJECTORY_KINDS",
+           "register_trajectory_kind", "trajectory_kind_names", "trajectory_spec_union"]
 
 
 def quintic_scaling(t: float, t0: float, duration: float) -> tuple[float, float, float]:
@@ -37,6 +53,66 @@ class Trajectory:
         raise NotImplementedError
 
 
+# ---------------------------------------------------------------- the registry
+class TrajectorySpecBase(SpecModel):
+    """The YAML spec of one trajectory kind. Subclasses add ``type: Literal["<name>", ...]`` and
+    their keys, and implement :meth:`check` and :meth:`make`."""
+
+    def check(self, dim: int, angular: bool, task: str, task_type: str) -> None:
+        """The checks that need the task: ``dim`` values per offset, ``angular`` (rad, degrees
+        allowed) or not (m). Raise :class:`SpecProblem` with the path relative to the spec."""
+        raise NotImplementedError
+
+    def make(self, dim: int) -> Trajectory:
+        """The runtime trajectory of dimension ``dim`` (the spec already checked)."""
+        raise NotImplementedError
+
+
+#: the registered trajectory kinds by their YAML ``type`` name (aliases included), in order
+TRAJECTORY_KINDS: dict[str, type[TrajectorySpecBase]] = {}
+_union_built = False  # set once the schema's union is assembled: later kinds could not join it
+
+
+def _tags(spec: type[TrajectorySpecBase]) -> tuple[str, ...]:
+    return typing.get_args(spec.model_fields["type"].annotation)
+
+
+def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectorySpecBase]:
+    """Class decorator: make ``spec`` a trajectory kind of the scenario files.
+
+    Kinds register when their module is imported, before the scenario schema is assembled
+    (importing :mod:`hqp_bench.tasks` assembles it); registering later raises, as the kind could
+    not be validated."""
+    if not (isinstance(spec, type) and issubclass(spec, TrajectorySpecBase)):
+        raise TypeError(f"{spec!r} is not a TrajectorySpecBase subclass")
+    tags = _tags(spec)
+    if not tags:
+        raise TypeError(f"{spec.__name__} needs a field type: Literal['<name>']")
+    if _union_built:
+        raise RuntimeError(f"trajectory kind {tags[0]!r} registered after the scenario schema was "
+                           "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario")
+    for tag in tags:
+        if tag in TRAJECTORY_KINDS and TRAJECTORY_KINDS[tag] is not spec:
+            raise ValueError(f"trajectory kind {tag!r} is registered twice "
+                             f"({TRAJECTORY_KINDS[tag].__name__} and {spec.__name__})")
+        TRAJECTORY_KINDS[tag] = spec
+    return spec
+
+
+def trajectory_kind_names() -> tuple[str, ...]:
+    """Every registered ``type`` name, aliases included."""
+    return tuple(TRAJECTORY_KINDS)
+
+
+def trajectory_spec_union() -> Any:
+    """The tagged union of every registered trajectory spec (the schema of a ``trajectory`` key)."""
+    global _union_built
+    _union_built = True
+    specs = tuple(dict.fromkeys(TRAJECTORY_KINDS.values()))
+    return Annotated[Union[specs], Field(discriminator="type")]  # type: ignore[valid-type]
+
+
+# ---------------------------------------------------------------- the kinds
 @dataclass
 class Hold(Trajectory):
     """Stay at the origin."""
@@ -46,6 +122,19 @@ class Hold(Trajectory):
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         z = np.zeros(self.dim)
         return z, z.copy(), z.copy()
+
+
+@register_trajectory_kind
+class HoldSpec(TrajectorySpecBase):
+    """Stay at the start pose / configuration."""
+
+    type: Literal["hold"]
+
+    def check(self, dim: int, angular: bool, task: str, task_type: str) -> None:
+        """Nothing to check: a hold has no values."""
+
+    def make(self, dim: int) -> Trajectory:
+        return Hold(dim)
 
 
 @dataclass
@@ -63,6 +152,39 @@ class Quintic(Trajectory):
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, sd, sdd = quintic_scaling(t, self.t0, self.duration)
         return self.offset * s, self.offset * sd, self.offset * sdd
+
+
+@register_trajectory_kind
+class QuinticSpec(TrajectorySpecBase):
+    """Minimum-jerk straight line from the start to ``offset`` over [start, start + duration]."""
+
+    type: Literal["quintic", "line"]
+    offset: list[float] | None = None  # m (position offsets) or rad (joint / orientation tasks)
+    offset_deg: list[float] | None = None  # degrees, angular offsets only
+    start: NonNeg = 0.0
+    duration: Positive
+
+    def check(self, dim: int, angular: bool, task: str, task_type: str) -> None:
+        """Exactly one of offset / offset_deg (degrees only for angular offsets), ``dim`` values."""
+        unit = "rad" if angular else "m"
+        if self.offset is not None and self.offset_deg is not None:
+            raise SpecProblem(("offset_deg",), "give offset or offset_deg, not both")
+        if self.offset_deg is not None and not angular:
+            raise SpecProblem(("offset_deg",), "offset_deg is for angular offsets (joint and "
+                              f"orientation tasks); a {task_type} task's offset is in metres "
+                              "(use offset)")
+        if self.offset is None and self.offset_deg is None:
+            raise SpecProblem(("offset",), f"required key is missing "
+                              f"({dim} values, {unit}{' (or offset_deg)' if angular else ''})")
+        key = "offset" if self.offset is not None else "offset_deg"
+        off = getattr(self, key)
+        if len(off) != dim:
+            raise SpecProblem((key,), f"needs {dim} value(s) for task {task!r} (got {len(off)})")
+
+    def make(self, dim: int) -> Trajectory:
+        off = (np.radians(self.offset_deg) if self.offset_deg is not None
+               else np.asarray(self.offset, float))
+        return Quintic(off, self.start, self.duration)
 
 
 @dataclass
@@ -109,3 +231,36 @@ class Ellipse(Trajectory):
         dp = -self.a * s * self.u + self.b * c * self.v  # d p / d θ
         ddp = -self.a * c * self.u - self.b * s * self.v
         return p, dp * thd, ddp * thd * thd + dp * thdd
+
+
+@register_trajectory_kind
+class EllipseSpec(TrajectorySpecBase):
+    """offset(θ) = a (cos θ - 1) u + b sin θ v, θ ramping up to 2π/period over ``ramp`` s."""
+
+    type: Literal["ellipse"]
+    a: NonNeg
+    b: NonNeg
+    u: list[float] = [1.0, 0.0, 0.0]
+    v: list[float] = [0.0, 1.0, 0.0]
+    period: Positive
+    start: NonNeg = 0.0
+    ramp: NonNeg = 1.0
+
+    def check(self, dim: int, angular: bool, task: str, task_type: str) -> None:
+        """``u`` and ``v``: ``dim`` values each, non-zero, not parallel."""
+        for key in ("u", "v"):
+            vec = getattr(self, key)
+            if len(vec) != dim:
+                raise SpecProblem((key,), f"needs {dim} value(s) for task {task!r} (got {len(vec)})")
+            if np.linalg.norm(vec) < 1e-9:
+                raise SpecProblem((key,), "must not be the zero vector")
+        u = np.asarray(self.u) / np.linalg.norm(self.u)
+        v = np.asarray(self.v) / np.linalg.norm(self.v)
+        if abs(float(u @ v)) > 0.999:
+            raise SpecProblem(("v",), "must not be parallel to u (the ellipse's plane)")
+
+    def make(self, dim: int) -> Trajectory:
+        u = np.asarray(self.u, float)
+        v = np.asarray(self.v, float)
+        return Ellipse(self.a, self.b, u / np.linalg.norm(u), v / np.linalg.norm(v), self.period,
+                       self.start, self.ramp)

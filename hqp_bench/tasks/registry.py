@@ -17,7 +17,8 @@ from typing import Annotated, Any, ClassVar, Union
 import mujoco
 from pydantic import Field
 
-from hqp_bench.schema import Gain, HoldSpec, Name, SpecModel, SpecProblem, TrajectorySpec, unknown
+from hqp_bench.schema import Gain, Name, SpecModel, SpecProblem, unknown
+from hqp_bench.trajectory import HoldSpec, trajectory_spec_union
 
 if typing.TYPE_CHECKING:
     from hqp_bench.tasks.base import Task
@@ -25,6 +26,10 @@ if typing.TYPE_CHECKING:
 
 __all__ = ["TASK_TYPES", "TaskSpecBase", "ModelFacts", "TaskShape", "SpecProblem",
            "register_task_type", "task_spec_union", "task_type_names"]
+
+
+#: one task's ``trajectory`` key: the tagged union of every registered trajectory kind
+TrajectorySpec = trajectory_spec_union()
 
 
 @dataclass(frozen=True)
