@@ -13,7 +13,6 @@ passed to the :class:`~hqp_bench.plant.MujocoPlant` (``docs/plant.md``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -24,10 +23,8 @@ from hqp_bench.plant import MujocoPlant
 from hqp_bench.robot import RobotModel
 from hqp_bench.scenario import Scenario
 from hqp_bench.tasks import Task
-from hqp_bench.tasks.joint_limit import JointLimitAvoidance
-from hqp_bench.tasks.obstacle import ObstacleAvoidance
+from hqp_bench.tasks.avoidance import AvoidanceContext, make_avoidance
 from hqp_bench.tasks.registry import ModelFacts, TaskSpecBase
-from hqp_bench.tasks.singularity import SingularityAvoidance
 
 
 @dataclass
@@ -63,35 +60,11 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     facts = ModelFacts.of(model)
     tasks = [make_task(spec, facts) for spec in scenario.tasks]
 
-    avoidance = []
-    soft = None
+    ctx = AvoidanceContext(model, facts, scenario.tasks, scenario.obstacle_names, robot=robot,
+                           abrupt=abrupt)
+    avoidance, singularity = make_avoidance(scenario.avoidance, ctx)
     jl = scenario.avoidance.joint_limits
-    if jl is not None and jl.enabled:
-        q_min, q_max = robot.limits.q_min.copy(), robot.limits.q_max.copy()
-        for name, (lo, hi) in jl.soft_limits_deg.items():
-            j = scenario.joint_index(name)
-            q_min[j], q_max[j] = math.radians(lo), math.radians(hi)
-        soft = (q_min, q_max)
-        avoidance.append(JointLimitAvoidance(
-            q_min, q_max, buffer=math.radians(jl.buffer_deg), kp=jl.kp, kv=jl.kv,
-            default_accel=jl.default_accel, hysteresis=jl.hysteresis, abrupt=abrupt,
-            joint_names=robot.joint_names))
-    ob = scenario.avoidance.obstacles
-    if ob is not None and ob.enabled and scenario.obstacles:
-        avoidance.append(ObstacleAvoidance(
-            robot, scenario.obstacle_names, links=ob.links, d_ref=ob.d_ref, alpha=ob.alpha,
-            kp=ob.kp, kv=ob.kv, hysteresis=ob.hysteresis, abrupt=abrupt))
-    elif scenario.obstacles:
-        # avoidance off: still measure the distances (the "without avoidance" runs)
-        avoidance.append(ObstacleAvoidance(robot, scenario.obstacle_names, enabled=False))
-    singularity = []
-    sg = scenario.avoidance.singularity
-    if sg is not None and sg.enabled:
-        singularity.append(SingularityAvoidance(sg.task, w_low=sg.w_low, w_high=sg.w_high,
-                                                directions=sg.directions, abrupt=abrupt,
-                                                hysteresis=sg.hysteresis,
-                                                filter_time=sg.filter_time,
-                                                rate_limit=sg.rate_limit))
+    soft = jl.soft_limits(ctx) if jl is not None and jl.enabled else None
 
     cs = scenario.controller
     default_strategy = "abrupt" if abrupt else cs.strategy

@@ -40,6 +40,7 @@ from hqp_bench.schema import SpecModel as _Model
 from hqp_bench.schema import show as _show
 from hqp_bench.schema import unknown as _unknown
 from hqp_bench.schema import vector as _vec
+from hqp_bench.tasks.avoidance import AVOIDANCE_KINDS, AvoidanceContext, avoidance_spec_model
 from hqp_bench.tasks.registry import ModelFacts, task_spec_union
 from hqp_bench.transition import PROFILES, STRATEGIES
 
@@ -242,47 +243,8 @@ class EventSpec(_Model):
 
 
 # ---------------------------------------------------------------- avoidance
-class JointLimitsSpec(_Model):
-    """Eq. (19) on every joint; soft limits default to the model's ranges."""
-
-    enabled: bool = True
-    buffer_deg: Positive = 5.0
-    kp: NonNeg = 400.0
-    kv: NonNeg = 20.0
-    default_accel: Positive = 2000.0
-    hysteresis: NonNeg = 0.1
-    soft_limits_deg: dict[str, Annotated[list[float], _vec(2)]] = {}
-
-
-class SingularitySpec(_Model):
-    """Eqs. (20)-(22) on one 6-D frame task."""
-
-    enabled: bool = True
-    task: str | None = None
-    w_low: NonNeg = 0.005
-    w_high: Positive = 0.02
-    directions: Annotated[int, Field(ge=1)] = 1
-    hysteresis: NonNeg = 0.1  # abrupt variant: restored above (1 + hysteresis) x the band middle
-    filter_time: NonNeg = 0.0  # s: first-order low-pass on β (0: none)
-    rate_limit: NonNeg = 0.0  # 1/s: largest |dβ/dt| (0: none)
-
-
-class ObstacleAvoidanceSpec(_Model):
-    """Eqs. (23)-(24) between the arm geoms (``links``) and every scenario obstacle."""
-
-    enabled: bool = True
-    d_ref: Positive = 0.15
-    alpha: Positive = 0.05
-    kp: NonNeg = 400.0
-    kv: NonNeg = 40.0
-    hysteresis: NonNeg = 0.1
-    links: list[str] | None = None  # None: every geom on a moving body
-
-
-class AvoidanceSpec(_Model):
-    joint_limits: JointLimitsSpec | None = None
-    singularity: SingularitySpec | None = None
-    obstacles: ObstacleAvoidanceSpec | None = None
+#: ``avoidance``: one optional key per registered avoidance kind (hqp_bench.tasks.avoidance)
+AvoidanceSpec = avoidance_spec_model(_Model)
 
 
 # ---------------------------------------------------------------- obstacles
@@ -1047,70 +1009,19 @@ class _Checker:
 
     # ------------------------------------------------------------ avoidance
     def avoidance(self) -> None:
+        """Each registered avoidance kind's own checks (its spec's ``check``)."""
         sc = self.sc
-        av = sc.avoidance
-        jl = av.joint_limits
-        self.soft = None
-        if jl is not None:
-            base = ("avoidance", "joint_limits")
-            lo, hi = self.q_lo.copy(), self.q_hi.copy()
-            for name, (a, b) in jl.soft_limits_deg.items():
-                p = base + ("soft_limits_deg", name)
-                if name not in sc._joint_index:
-                    raise self.fail(*p, reason=_unknown("joint", name, self.joint_names))
-                j = sc.joint_index(name)
-                ra, rb = math.radians(a), math.radians(b)
-                if not ra < rb:
-                    raise self.fail(*p, reason=f"the lower limit must be below the upper (got [{a:g}, {b:g}])")
-                if self.limited[j] and (ra < self.q_lo[j] - 1e-9 or rb > self.q_hi[j] + 1e-9):
-                    raise self.fail(*p, reason=f"soft limits can only narrow the model's range "
-                                    f"[{_deg(self.q_lo[j])}, {_deg(self.q_hi[j])}] (got [{a:g}, {b:g}])")
-                lo[j], hi[j] = ra, rb
-            buf = math.radians(jl.buffer_deg)
-            narrow = np.flatnonzero(2 * buf >= hi - lo)
-            if narrow.size:
-                j = int(narrow[0])
-                raise self.fail(*base, "buffer_deg", reason=f"must be less than half of every joint's soft "
-                                f"range ({self.joint_names[j]}: {math.degrees(hi[j] - lo[j]):.1f}°)")
-            if jl.enabled:
-                self.soft = (lo, hi)
-        sg = av.singularity
-        if sg is not None:
-            base = ("avoidance", "singularity")
-            if sg.w_high <= sg.w_low:
-                raise self.fail(*base, "w_high", reason=f"must be > w_low ({sg.w_low:g}) (got {sg.w_high:g})")
-            if sg.task is None:
-                if sg.enabled:
-                    raise self.fail(*base, "task", reason="required key is missing (the 6-D frame task to protect)")
-            else:
-                known = [t.name for t in sc.tasks]
-                if sg.task not in known:
-                    raise self.fail(*base, "task", reason=_unknown("task", sg.task, known).replace("the model has", "tasks"))
-                t = sc.task(sg.task)
-                if t.type != "frame" or t.position_only:
-                    what = "a position_only (3-D) frame task" if t.type == "frame" else f"a {t.type} task"
-                    raise self.fail(*base, "task", reason=f"must be a 6-D frame task (an equality task); "
-                                    f"{sg.task!r} is {what}")
-                if sg.directions >= 6:
-                    raise self.fail(*base, "directions", reason=f"must be < 6 (the task's rows) (got {sg.directions})")
-        ob = av.obstacles
-        if ob is not None and ob.enabled:
-            base = ("avoidance", "obstacles")
-            if not sc.obstacles:
-                raise self.fail(*base, reason="obstacle avoidance is enabled but the scenario has no "
-                                "obstacles (add some or set enabled: false)")
-            if ob.links is not None:
-                m = self.m
-                geoms = _names(m, mujoco.mjtObj.mjOBJ_GEOM, m.ngeom)
-                moving = {geoms[g] for g in _moving_geoms(m)}
-                for k, name in enumerate(ob.links):
-                    if name not in geoms or name in sc.obstacle_names:
-                        arm = [g for g in geoms if g in moving]
-                        raise self.fail(*base, "links", k, reason=_unknown("arm geom", name, arm))
-                    if name not in moving:
-                        raise self.fail(*base, "links", k, reason=f"geom {name!r} is not on a moving body")
-                if not ob.links:
-                    raise self.fail(*base, "links", reason="must not be empty (null: every arm geom)")
+        ctx = AvoidanceContext(self.m, self.facts, sc.tasks, sc.obstacle_names)
+        for key in AVOIDANCE_KINDS:
+            spec = getattr(sc.avoidance, key)
+            if spec is None:
+                continue
+            try:
+                spec.check(ctx)
+            except SpecProblem as p:
+                raise self.fail("avoidance", key, *p.path, reason=p.reason) from None
+        jl = sc.avoidance.joint_limits
+        self.soft = jl.soft_limits(ctx) if jl is not None and jl.enabled else None
 
     def plant(self) -> None:
         m = self.m

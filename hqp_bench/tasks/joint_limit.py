@@ -14,12 +14,17 @@ inserts it with β = 1 as soon as the joint enters the buffer (the paper's "with
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from typing import Annotated, ClassVar
 
 import numpy as np
 
 from hqp_bench.robot import RobotModel
-from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource, Hysteresis, activation_ramp
+from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown, vector
+from hqp_bench.tasks.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
+                                       AvoidanceSource, Hysteresis, activation_ramp,
+                                       register_avoidance_kind)
 
 
 class JointLimitAvoidance(AvoidanceSource):
@@ -75,3 +80,63 @@ class JointLimitAvoidance(AvoidanceSource):
             beta = 1.0 if self.abrupt else activation_ramp(float(u[i]))
             out.append(AvoidanceRow(key, self._eye[i], 0.0, lower, upper, beta))
         return out
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(x):.1f}°"
+
+
+@register_avoidance_kind
+class JointLimitsSpec(AvoidanceKindSpec):
+    """``avoidance.joint_limits``: eq. (19) on every joint; soft limits default to the model's
+    ranges."""
+
+    key: ClassVar[str] = "joint_limits"
+
+    buffer_deg: Positive = 5.0
+    kp: NonNeg = 400.0
+    kv: NonNeg = 20.0
+    default_accel: Positive = 2000.0
+    hysteresis: NonNeg = 0.1
+    soft_limits_deg: dict[str, Annotated[list[float], vector(2)]] = {}
+
+    def soft_limits(self, ctx: AvoidanceContext) -> tuple[np.ndarray, np.ndarray]:
+        """(q_min, q_max), rad: the model's ranges narrowed by ``soft_limits_deg``."""
+        lo, hi = ctx.q_range
+        for name, (a, b) in self.soft_limits_deg.items():
+            j = ctx.facts.joint_index[name]
+            lo[j], hi[j] = math.radians(a), math.radians(b)
+        return lo, hi
+
+    def check(self, ctx: AvoidanceContext) -> None:
+        q_lo, q_hi = ctx.q_range
+        limited = ctx.limited
+        names = ctx.facts.joint_names
+        lo, hi = q_lo.copy(), q_hi.copy()
+        for name, (a, b) in self.soft_limits_deg.items():
+            p = ("soft_limits_deg", name)
+            if name not in ctx.facts.joint_index:
+                raise SpecProblem(p, unknown("joint", name, names))
+            j = ctx.facts.joint_index[name]
+            ra, rb = math.radians(a), math.radians(b)
+            if not ra < rb:
+                raise SpecProblem(p, f"the lower limit must be below the upper (got [{a:g}, {b:g}])")
+            if limited[j] and (ra < q_lo[j] - 1e-9 or rb > q_hi[j] + 1e-9):
+                raise SpecProblem(p, f"soft limits can only narrow the model's range "
+                                  f"[{_deg(q_lo[j])}, {_deg(q_hi[j])}] (got [{a:g}, {b:g}])")
+            lo[j], hi[j] = ra, rb
+        buf = math.radians(self.buffer_deg)
+        narrow = np.flatnonzero(2 * buf >= hi - lo)
+        if narrow.size:
+            j = int(narrow[0])
+            raise SpecProblem(("buffer_deg",), f"must be less than half of every joint's soft "
+                              f"range ({names[j]}: {math.degrees(hi[j] - lo[j]):.1f}°)")
+
+    def make(self, ctx: AvoidanceContext) -> list[JointLimitAvoidance]:
+        if not self.enabled:
+            return []
+        q_min, q_max = self.soft_limits(ctx)
+        return [JointLimitAvoidance(
+            q_min, q_max, buffer=math.radians(self.buffer_deg), kp=self.kp, kv=self.kv,
+            default_accel=self.default_accel, hysteresis=self.hysteresis, abrupt=ctx.abrupt,
+            joint_names=ctx.robot.joint_names)]

@@ -14,12 +14,16 @@ d = d_ref + α_c, rising (smoothstep) to 1 at d = d_ref.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import ClassVar
 
 import mujoco
 import numpy as np
 
 from hqp_bench.robot import RobotModel
-from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource, Hysteresis, activation_ramp
+from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown
+from hqp_bench.tasks.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
+                                       AvoidanceSource, Hysteresis, activation_ramp,
+                                       register_avoidance_kind)
 
 
 def geom_name(model: mujoco.MjModel, g: int) -> str:
@@ -141,3 +145,51 @@ def _moves(m: mujoco.MjModel, body: int) -> bool:
             return True
         body = int(m.body_parentid[body])
     return False
+
+
+@register_avoidance_kind
+class ObstacleAvoidanceSpec(AvoidanceKindSpec):
+    """``avoidance.obstacles``: eqs. (23)-(24) between the arm geoms (``links``) and every
+    scenario obstacle. Without it (or disabled) the distances are still measured."""
+
+    key: ClassVar[str] = "obstacles"
+
+    d_ref: Positive = 0.15
+    alpha: Positive = 0.05
+    kp: NonNeg = 400.0
+    kv: NonNeg = 40.0
+    hysteresis: NonNeg = 0.1
+    links: list[str] | None = None  # None: every geom on a moving body
+
+    def check(self, ctx: AvoidanceContext) -> None:
+        if not self.enabled:
+            return
+        if not ctx.obstacles:
+            raise SpecProblem((), "obstacle avoidance is enabled but the scenario has no "
+                              "obstacles (add some or set enabled: false)")
+        if self.links is not None:
+            m = ctx.model
+            geoms = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+            moving = {geoms[g] for g in range(m.ngeom) if _moves(m, int(m.geom_bodyid[g]))}
+            for k, name in enumerate(self.links):
+                if name not in geoms or name in ctx.obstacles:
+                    arm = [g for g in geoms if g in moving]
+                    raise SpecProblem(("links", k), unknown("arm geom", name, arm))
+                if name not in moving:
+                    raise SpecProblem(("links", k), f"geom {name!r} is not on a moving body")
+            if not self.links:
+                raise SpecProblem(("links",), "must not be empty (null: every arm geom)")
+
+    def make(self, ctx: AvoidanceContext) -> list[ObstacleAvoidance]:
+        if not ctx.obstacles:
+            return []
+        if not self.enabled:
+            return self.make_absent(ctx)
+        return [ObstacleAvoidance(ctx.robot, list(ctx.obstacles), links=self.links, d_ref=self.d_ref,
+                                  alpha=self.alpha, kp=self.kp, kv=self.kv,
+                                  hysteresis=self.hysteresis, abrupt=ctx.abrupt)]
+
+    @classmethod
+    def make_absent(cls, ctx: AvoidanceContext) -> list[ObstacleAvoidance]:
+        """Avoidance off: still measure the distances (the "without avoidance" runs)."""
+        return [ObstacleAvoidance(ctx.robot, list(ctx.obstacles), enabled=False)] if ctx.obstacles else []

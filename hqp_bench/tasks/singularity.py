@@ -20,8 +20,14 @@ of a row of ``Qᵀ J`` flips its bounds with it, so it would not change the cons
 
 from __future__ import annotations
 
+from typing import Annotated, ClassVar
+
 import numpy as np
 import scipy.linalg
+from pydantic import Field
+
+from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown
+from hqp_bench.tasks.avoidance import AvoidanceContext, AvoidanceKindSpec, register_avoidance_kind
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -137,3 +143,45 @@ class SingularityAvoidance:
         """Eq. (21)-(22): rows ``Qᵀ J`` and bounds ``Qᵀ b`` (non-singular rows first)."""
         assert self.Q is not None
         return self.Q.T @ J, self.Q.T @ bound
+
+
+@register_avoidance_kind
+class SingularitySpec(AvoidanceKindSpec):
+    """``avoidance.singularity``: eqs. (20)-(22) on one 6-D frame task."""
+
+    key: ClassVar[str] = "singularity"
+    slot: ClassVar[str] = "split"
+
+    task: str | None = None
+    w_low: NonNeg = 0.005
+    w_high: Positive = 0.02
+    directions: Annotated[int, Field(ge=1)] = 1
+    hysteresis: NonNeg = 0.1  # abrupt variant: restored above (1 + hysteresis) x the band middle
+    filter_time: NonNeg = 0.0  # s: first-order low-pass on β (0: none)
+    rate_limit: NonNeg = 0.0  # 1/s: largest |dβ/dt| (0: none)
+
+    def check(self, ctx: AvoidanceContext) -> None:
+        if self.w_high <= self.w_low:
+            raise SpecProblem(("w_high",), f"must be > w_low ({self.w_low:g}) (got {self.w_high:g})")
+        if self.task is None:
+            if self.enabled:
+                raise SpecProblem(("task",), "required key is missing (the 6-D frame task to protect)")
+            return
+        known = [t.name for t in ctx.tasks]
+        if self.task not in known:
+            raise SpecProblem(("task",), unknown("task", self.task, known).replace("the model has", "tasks"))
+        t = next(t for t in ctx.tasks if t.name == self.task)
+        if t.type != "frame" or t.position_only:
+            what = "a position_only (3-D) frame task" if t.type == "frame" else f"a {t.type} task"
+            raise SpecProblem(("task",), f"must be a 6-D frame task (an equality task); "
+                              f"{self.task!r} is {what}")
+        if self.directions >= 6:
+            raise SpecProblem(("directions",), f"must be < 6 (the task's rows) (got {self.directions})")
+
+    def make(self, ctx: AvoidanceContext) -> list[SingularityAvoidance]:
+        if not self.enabled:
+            return []
+        return [SingularityAvoidance(self.task, w_low=self.w_low, w_high=self.w_high,
+                                     directions=self.directions, abrupt=ctx.abrupt,
+                                     hysteresis=self.hysteresis, filter_time=self.filter_time,
+                                     rate_limit=self.rate_limit)]
