@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from hqp_bench import stack_edits
 from hqp_bench.controller import Controller, TransitionRequest
 from hqp_bench.plant import MujocoPlant
 from hqp_bench.robot import RobotModel
@@ -76,17 +77,9 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     for ev in scenario.events:
         kw = dict(profile=ev.profile, strategy="abrupt" if abrupt else (ev.strategy or cs.strategy),
                   label=ev.label)
-        kind = ev.kind
-        if kind == "stack":
-            req = controller.request(list(ev.stack), ev.t, ev.duration, **kw)
-        elif kind == "insert":
-            req = controller.insert(ev.insert, ev.level or 0, ev.t, ev.duration, **kw)
-        elif kind == "remove":
-            req = controller.remove(ev.remove, ev.t, ev.duration, **kw)
-        elif kind == "replace":
-            req = controller.replace(ev.replace, ev.with_, ev.t, ev.duration, **kw)
-        else:
-            req = controller.swap(ev.swap[0], ev.swap[1], ev.t, ev.duration, **kw)
+        new = (list(ev.stack) if ev.kind == "stack"
+               else stack_edits.apply(ev.kind, controller.planned_stack, ev.edit_args))
+        req = controller.request(new, ev.t, ev.duration, **kw)
         requests.append(req)
 
     ee_task = next((s.name for s in scenario.tasks if s.type == "frame"), None)

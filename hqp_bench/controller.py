@@ -23,6 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
+from hqp_bench import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.events import Event
 from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
@@ -36,7 +37,7 @@ from hqp_bench.transition import (
     blended_spec, plain_spec, smoothstep, split_spec, with_group,
 )
 
-AVOID = "avoidance"  # name of the state-driven avoidance level at the top of every cascade
+AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
 
 
 class ControllerFault(RuntimeError):
@@ -102,7 +103,7 @@ class Controller:
                 raise ValueError(f"two tasks are named {task.name!r}")
             self.tasks[task.name] = task
         if AVOID in self.tasks:
-            raise ValueError(f"the task name {AVOID!r} is reserved for the avoidance level")
+            raise ValueError(stack_edits.reserved_name_problem(AVOID))
         self._check_stack(stack, "initial stack")
         self.avoidance = list(avoidance)
         # Avoidance rows already active on the first tick have no earlier solution to blend
@@ -176,41 +177,19 @@ class Controller:
 
     def insert(self, name: str, level: int, start: float, duration: float, **kw) -> TransitionRequest:
         """Insert task ``name`` at 0-based ``level`` of the planned stack (eq. 11)."""
-        base = list(self.planned_stack)
-        if name in base:
-            raise ValueError(f"task {name!r} is already in the stack {base}")
-        if not 0 <= level <= len(base):
-            raise ValueError(f"level {level} out of range 0..{len(base)} for stack {base}")
-        base.insert(level, name)
-        return self.request(base, start, duration, **kw)
+        return self.request(stack_edits.insert(self.planned_stack, name, level), start, duration, **kw)
 
     def remove(self, name: str, start: float, duration: float, **kw) -> TransitionRequest:
         """Remove task ``name`` (eq. 11 with β falling)."""
-        base = list(self.planned_stack)
-        if name not in base:
-            raise ValueError(f"task {name!r} is not in the stack {base}")
-        base.remove(name)
-        return self.request(base, start, duration, **kw)
+        return self.request(stack_edits.remove(self.planned_stack, name), start, duration, **kw)
 
     def replace(self, old: str, new: str, start: float, duration: float, **kw) -> TransitionRequest:
         """Replace task ``old`` by ``new`` at the same level (eqs. 13-16)."""
-        base = list(self.planned_stack)
-        if old not in base:
-            raise ValueError(f"task {old!r} is not in the stack {base}")
-        if new in base:
-            raise ValueError(f"task {new!r} is already in the stack {base}")
-        base[base.index(old)] = new
-        return self.request(base, start, duration, **kw)
+        return self.request(stack_edits.replace(self.planned_stack, old, new), start, duration, **kw)
 
     def swap(self, a: str, b: str, start: float, duration: float, **kw) -> TransitionRequest:
         """Swap the priorities of tasks ``a`` and ``b`` (eq. 17)."""
-        base = list(self.planned_stack)
-        for name in (a, b):
-            if name not in base:
-                raise ValueError(f"task {name!r} is not in the stack {base}")
-        i, j = base.index(a), base.index(b)
-        base[i], base[j] = base[j], base[i]
-        return self.request(base, start, duration, **kw)
+        return self.request(stack_edits.swap(self.planned_stack, a, b), start, duration, **kw)
 
     @property
     def in_transition(self) -> bool:

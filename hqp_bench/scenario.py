@@ -35,6 +35,7 @@ from hqp_bench.core import CORES  # (imports no numba: the kernel loads on first
 from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench import stack_edits
 from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3
 from hqp_bench.schema import SpecModel as _Model
 from hqp_bench.schema import show as _show
@@ -47,7 +48,6 @@ from hqp_bench.transition import PROFILES, STRATEGIES
 SCENARIOS_DIR = scenarios_dir()
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
 BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp_backends)
-RESERVED_TASK_NAMES = ("avoidance",)  # the controller's state-driven avoidance level
 MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
 EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
 _EPS = 1e-9  # s, tolerance of the event overlap test
@@ -240,6 +240,14 @@ class EventSpec(_Model):
             if getattr(self, k) is not None:
                 return k
         raise ValueError("event without a kind")  # excluded by validation
+
+    @property
+    def edit_args(self) -> tuple:
+        """The arguments of the stack edit (:mod:`hqp_bench.stack_edits`) of an insert, remove,
+        replace or swap event: ``stack_edits.apply(ev.kind, stack, ev.edit_args)``."""
+        return {"insert": lambda: (self.insert, self.level or 0), "remove": lambda: (self.remove,),
+                "replace": lambda: (self.replace, self.with_),
+                "swap": lambda: tuple(self.swap)}[self.kind]()
 
 
 # ---------------------------------------------------------------- avoidance
@@ -865,9 +873,6 @@ class _Checker:
         seen: dict[str, int] = {}
         self.dims: dict[str, int] = {}
         for i, t in enumerate(sc.tasks):
-            if t.name in RESERVED_TASK_NAMES:
-                raise self.fail("tasks", i, "name", reason=f"the task name {t.name!r} is reserved "
-                                "(the controller's avoidance level)")
             if t.name in seen:
                 raise self.fail("tasks", i, "name",
                                 reason=f"duplicate task name {t.name!r} (also tasks[{seen[t.name]}])")
@@ -925,10 +930,6 @@ class _Checker:
     def stack_and_events(self) -> None:
         sc = self.sc
         known = [t.name for t in sc.tasks]
-
-        def unknown(name: str) -> str:
-            return _unknown("task", name, known).replace("the model has", "tasks")
-
         self.check_stack(sc.stack, "stack")
         cur = list(sc.stack)
         prev_t, prev_end, prev_i = -math.inf, -math.inf, -1
@@ -966,45 +967,12 @@ class _Checker:
                 if list(ev.stack) == cur:
                     raise self.fail(*base, "stack", reason=f"changes nothing: {at}")
                 new = list(ev.stack)
-            elif kind == "insert":
-                if ev.insert not in known:
-                    raise self.fail(*base, "insert", reason=unknown(ev.insert))
-                if ev.insert in cur:
-                    raise self.fail(*base, "insert", reason=f"{ev.insert!r} is already in the stack: {at}")
-                level = 0 if ev.level is None else ev.level
-                if level > len(cur):
-                    raise self.fail(*base, "level", reason=f"must be 0..{len(cur)} (got {level}): {at}")
-                new = cur[:level] + [ev.insert] + cur[level:]
-            elif kind == "remove":
-                if ev.remove not in known:
-                    raise self.fail(*base, "remove", reason=unknown(ev.remove))
-                if ev.remove not in cur:
-                    raise self.fail(*base, "remove", reason=f"{ev.remove!r} is not in the stack: {at}")
-                if len(cur) == 1:
-                    raise self.fail(*base, "remove", reason=f"would leave the stack empty: {at}")
-                new = [x for x in cur if x != ev.remove]
-            elif kind == "replace":
-                if ev.replace not in known:
-                    raise self.fail(*base, "replace", reason=unknown(ev.replace))
-                if ev.replace not in cur:
-                    raise self.fail(*base, "replace", reason=f"{ev.replace!r} is not in the stack: {at}")
-                if ev.with_ not in known:
-                    raise self.fail(*base, "with", reason=unknown(ev.with_))
-                if ev.with_ in cur:
-                    raise self.fail(*base, "with", reason=f"{ev.with_!r} is already in the stack: {at}")
-                new = [ev.with_ if x == ev.replace else x for x in cur]
             else:
-                a, b = ev.swap
-                for k, name in enumerate(ev.swap):
-                    if name not in known:
-                        raise self.fail(*base, "swap", k, reason=unknown(name))
-                    if name not in cur:
-                        raise self.fail(*base, "swap", k, reason=f"{name!r} is not in the stack: {at}")
-                if a == b:
-                    raise self.fail(*base, "swap", 1, reason=f"swaps {a!r} with itself")
-                new = list(cur)
-                ia, ib = new.index(a), new.index(b)
-                new[ia], new[ib] = new[ib], new[ia]
+                try:
+                    new = stack_edits.apply(kind, cur, ev.edit_args, known=known)
+                except stack_edits.StackEditError as e:
+                    raise self.fail(*base, *e.key, reason=e.reason + (f": {at}" if e.about_stack
+                                                                      else "")) from None
             cur = new
 
     # ------------------------------------------------------------ avoidance

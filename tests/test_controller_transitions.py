@@ -93,7 +93,7 @@ def test_invalid_requests_leave_the_stack_untouched():
         ctrl.request(["ee", "ghost"], 0.0, 1.0)
     with pytest.raises(ValueError, match="already in the stack"):
         ctrl.insert("ee", 0, 0.0, 1.0)
-    with pytest.raises(ValueError, match="out of range"):
+    with pytest.raises(ValueError, match=r"level: must be 0\.\.3 \(got 9\)"):
         ctrl.insert("wrist", 9, 0.0, 1.0)
     with pytest.raises(ValueError, match="not in the stack"):
         ctrl.remove("wrist", 0.0, 1.0)

@@ -27,6 +27,19 @@ from hqp_bench.tasks.avoidance import (AvoidanceContext, AvoidanceKindSpec, Avoi
                                        register_avoidance_kind)
 
 
+def buffer_problem(q_min: np.ndarray, q_max: np.ndarray, buffer: float,
+                   joint_names: Sequence[str] | None = None) -> str | None:
+    """Why the activation ``buffer`` (rad) does not fit the soft ranges (eq. 19 needs
+    2 buffer < q_max - q_min on every joint, so the two buffers never overlap), or None."""
+    narrow = np.flatnonzero(2 * buffer >= np.asarray(q_max) - np.asarray(q_min))
+    if not narrow.size:
+        return None
+    j = int(narrow[0])
+    name = joint_names[j] if joint_names is not None else f"joint index {j}"
+    return (f"must be less than half of every joint's soft range "
+            f"({name}: {math.degrees(q_max[j] - q_min[j]):.1f}°)")
+
+
 class JointLimitAvoidance(AvoidanceSource):
     """Eq. (19) rows for the joints nearest their (soft) limits."""
 
@@ -40,9 +53,10 @@ class JointLimitAvoidance(AvoidanceSource):
         self.q_max = np.asarray(q_max, dtype=float)
         if self.q_min.shape != self.q_max.shape or np.any(self.q_min >= self.q_max):
             raise ValueError("joint limits: every soft lower limit must be below its upper limit")
-        if buffer <= 0 or np.any(2 * buffer >= self.q_max - self.q_min):
-            raise ValueError(f"joint limits: buffer {buffer} rad must be positive and less than "
-                             "half of every joint's soft range")
+        if buffer <= 0:
+            raise ValueError(f"joint limits: buffer {buffer} rad must be positive")
+        if (why := buffer_problem(self.q_min, self.q_max, buffer, joint_names)) is not None:
+            raise ValueError(f"joint limits: buffer {buffer} rad {why}")
         self.n = self.q_min.size
         self.buffer = float(buffer)
         self.kp, self.kv = float(kp), float(kv)
@@ -125,12 +139,8 @@ class JointLimitsSpec(AvoidanceKindSpec):
                 raise SpecProblem(p, f"soft limits can only narrow the model's range "
                                   f"[{_deg(q_lo[j])}, {_deg(q_hi[j])}] (got [{a:g}, {b:g}])")
             lo[j], hi[j] = ra, rb
-        buf = math.radians(self.buffer_deg)
-        narrow = np.flatnonzero(2 * buf >= hi - lo)
-        if narrow.size:
-            j = int(narrow[0])
-            raise SpecProblem(("buffer_deg",), f"must be less than half of every joint's soft "
-                              f"range ({names[j]}: {math.degrees(hi[j] - lo[j]):.1f}°)")
+        if (why := buffer_problem(lo, hi, math.radians(self.buffer_deg), names)) is not None:
+            raise SpecProblem(("buffer_deg",), why)
 
     def make(self, ctx: AvoidanceContext) -> list[JointLimitAvoidance]:
         if not self.enabled:

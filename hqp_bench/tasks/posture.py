@@ -17,6 +17,16 @@ from hqp_bench.tasks.registry import (
 from hqp_bench.trajectory import Hold, Trajectory
 
 
+def repeated(items: Sequence) -> tuple[int, int] | None:
+    """``(first, k)``: the first item listed twice, at ``k`` and first at ``first``; or None."""
+    seen: dict = {}
+    for k, x in enumerate(items):
+        if x in seen:
+            return seen[x], k
+        seen[x] = k
+    return None
+
+
 class JointTask(Task):
     """PD on selected joints: ``q̈_i = q̈_ref + K_d (q̇_ref - q̇_i) + K_p (q_ref - q_i)``.
 
@@ -29,8 +39,11 @@ class JointTask(Task):
                  target: np.ndarray | None = None) -> None:
         super().__init__(name)
         self.joints = np.asarray(list(joints), dtype=int)
-        if self.joints.size == 0 or len(set(self.joints.tolist())) != self.joints.size:
-            raise ValueError(f"task {name!r}: joints must be distinct and non-empty, got {joints!r}")
+        if self.joints.size == 0:
+            raise ValueError(f"task {name!r}: joints must be non-empty")
+        if (twice := repeated(self.joints.tolist())) is not None:
+            raise ValueError(f"task {name!r}: joints must be distinct: joint index {twice[1]} is "
+                             f"listed twice (also joints[{twice[0]}]), got {joints!r}")
         self.dim = int(self.joints.size)
         self.kp = as_gain(kp, self.dim, f"task {name!r}: kp")
         self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, self.dim, f"task {name!r}: kd")
@@ -114,13 +127,13 @@ class JointsTaskSpec(_JointSpaceSpec):
     target_deg: list[float] | None = None
 
     def shape(self, model: ModelFacts) -> TaskShape:
-        seen: dict[str, int] = {}
         for k, j in enumerate(self.joints):
             if j not in model.joint_index:
                 raise SpecProblem(("joints", k), unknown("joint", j, model.joint_names))
-            if j in seen:
-                raise SpecProblem(("joints", k), f"joint {j!r} is listed twice (also joints[{seen[j]}])")
-            seen[j] = k
+        if (twice := repeated(self.joints)) is not None:
+            first, k = twice
+            raise SpecProblem(("joints", k), f"joint {self.joints[k]!r} is listed twice "
+                              f"(also joints[{first}])")
         d = len(self.joints)
         return TaskShape(dim=d, trajectory_dim=d, gain_dim=d,
                          target_joints=tuple(model.joint_index[j] for j in self.joints))

@@ -15,9 +15,10 @@ from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar, Union
 
 import mujoco
-from pydantic import Field
+from pydantic import AfterValidator, Field
 
 from hqp_bench.schema import Gain, Name, SpecModel, SpecProblem, unknown
+from hqp_bench.stack_edits import reserved_name_problem
 from hqp_bench.trajectory import HoldSpec, trajectory_spec_union
 
 if typing.TYPE_CHECKING:
@@ -27,6 +28,15 @@ if typing.TYPE_CHECKING:
 __all__ = ["TASK_TYPES", "TaskSpecBase", "ModelFacts", "TaskShape", "SpecProblem",
            "register_task_type", "task_spec_union", "task_type_names"]
 
+
+def _not_reserved(name: str) -> str:
+    if (why := reserved_name_problem(name)) is not None:
+        raise ValueError(why)
+    return name
+
+
+#: a task's name: the name pattern, and not the avoidance level's
+TaskName = Annotated[Name, AfterValidator(_not_reserved)]
 
 #: one task's ``trajectory`` key: the tagged union of every registered trajectory kind
 TrajectorySpec = trajectory_spec_union()
@@ -75,7 +85,7 @@ class TaskSpecBase(SpecModel):
     #: allowed trajectory types (None: every registered one)
     trajectories: ClassVar[tuple[str, ...] | None] = None
 
-    name: Name
+    name: TaskName
     kp: Gain = 400.0  # hqp_bench.tasks default
     kd: Gain | None = None  # None: 2 sqrt(kp) (critically damped)
     trajectory: TrajectorySpec = HoldSpec(type="hold")

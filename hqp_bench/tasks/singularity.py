@@ -36,6 +36,11 @@ def manipulability(J: np.ndarray) -> float:
     return float(np.sqrt(d)) if d > 0.0 else 0.0
 
 
+def band_problem(w_low: float, w_high: float) -> str | None:
+    """Why ``(w_low, w_high)`` is no manipulability band (eq. 21 needs w_high > w_low), or None."""
+    return None if w_high > w_low else f"must be > w_low ({w_low:g}) (got {w_high:g})"
+
+
 def _smooth(u: float) -> float:
     u = min(max(u, 0.0), 1.0)
     return u * u * (3.0 - 2.0 * u)
@@ -55,8 +60,10 @@ class SingularityAvoidance:
     def __init__(self, task: str, w_low: float = 0.005, w_high: float = 0.02, directions: int = 1,
                  abrupt: bool = False, hysteresis: float = 0.1, filter_time: float = 0.0,
                  rate_limit: float = 0.0) -> None:
-        if not 0.0 <= w_low < w_high:
-            raise ValueError(f"singularity ({task}): need 0 <= w_low < w_high, got {w_low}, {w_high}")
+        if w_low < 0.0:
+            raise ValueError(f"singularity ({task}): w_low must be >= 0, got {w_low}")
+        if (why := band_problem(w_low, w_high)) is not None:
+            raise ValueError(f"singularity ({task}): w_high {why}")
         if directions < 1:
             raise ValueError(f"singularity ({task}): directions must be >= 1")
         if hysteresis < 0.0 or filter_time < 0.0 or rate_limit < 0.0:
@@ -161,8 +168,8 @@ class SingularitySpec(AvoidanceKindSpec):
     rate_limit: NonNeg = 0.0  # 1/s: largest |dβ/dt| (0: none)
 
     def check(self, ctx: AvoidanceContext) -> None:
-        if self.w_high <= self.w_low:
-            raise SpecProblem(("w_high",), f"must be > w_low ({self.w_low:g}) (got {self.w_high:g})")
+        if (why := band_problem(self.w_low, self.w_high)) is not None:
+            raise SpecProblem(("w_high",), why)
         if self.task is None:
             if self.enabled:
                 raise SpecProblem(("task",), "required key is missing (the 6-D frame task to protect)")
