@@ -40,7 +40,6 @@ FORMAT = "hqp_bench.golden/1"
 #: every channel :func:`compare` knows; ``qd`` is not stored in goldens by default
 CHANNELS = ("q", "qd", "tau", "beta", "task_error")
 GOLDEN_CHANNELS = ("q", "tau", "beta", "task_error")
-JOINT_CHANNELS = ("q", "qd", "tau")  # columns are joints
 TASK_CHANNELS = ("beta", "task_error")  # columns are tasks (by name)
 DEFAULT_DECIMATION = 10  # 2 kHz -> 200 Hz
 

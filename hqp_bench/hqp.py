@@ -338,7 +338,6 @@ class HierarchicalQP:
         self.eps_reg = float(eps_reg)
         self.polish = bool(polish)
         self.relax_tol = 1e-9  # inherited rows are widened by this (relative) in a level's QP
-        self.n_polished = 0  # level QPs whose answer was made exact on their active set
         if isinstance(fallback, str):
             fallback = None if fallback == getattr(self.backend, "name", "") else make_backend(fallback)
         self.fallback = fallback
@@ -769,7 +768,6 @@ class HierarchicalQP:
                         polished = self._polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v)
         if polished is not None:
             v, strong = polished
-            self.n_polished += 1
             # Rows with a non-zero multiplier stay active on the whole optimal set: pin them
             # (as equalities) so lower levels do not see a degenerate sliver of inequalities.
             if strong.any():

@@ -33,7 +33,7 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable, Iterator, NamedTuple
 
-from hqp_bench.trace import Trace, TraceShare
+from hqp_bench.trace import Trace
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 CHILD_NICE = 10  # the child's niceness increment

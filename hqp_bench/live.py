@@ -104,7 +104,6 @@ class LiveStream:
         self._final: tuple[Trace, list] | None = None
         self._started = False
         self._done = 0  # rows logged so far
-        self.batches = 0  # batches logged (a slow sink may merge several into one)
         self._thread = threading.Thread(target=self._work, name="hqp-bench-live", daemon=True)
         self._thread.start()
 
@@ -161,7 +160,6 @@ class LiveStream:
             lg.rows(trace, self._done, stop, events=events, last=last)
             lg.events(events)
             self._done = max(self._done, stop)
-            self.batches += 1
             if last:
                 lg.finish(trace)
         except Exception as exc:  # noqa: BLE001 - the stream never stops the run
@@ -203,8 +201,6 @@ def bench(scenario: str = "swap3", duration: float = 5.0, repeats: int = 3) -> d
 
 
 if __name__ == "__main__":  # python -m hqp_bench.live [SCENARIO [DURATION [REPEATS]]]
-    import sys
-
     args = sys.argv[1:]
     bench(args[0] if args else "swap3", float(args[1]) if len(args) > 1 else 5.0,
           int(args[2]) if len(args) > 2 else 3)

@@ -254,7 +254,6 @@ def _status_layout(tasks: Sequence[str], stack_size: int, n_joints: int,
     lay.header(frame_id)
     lay.strings(list(tasks))
     lay.u32(stack_size)
-    lay.prefix_end = lay.size  # type: ignore[attr-defined]  # end of the layout-defining bytes
     lay.f64_seq(len(tasks), "activation")
     lay.f64_seq(len(tasks), "task_error")
     lay.u32(0, "n_qp")
@@ -536,12 +535,6 @@ class McapRecorder:
         else:
             _wait(fut)
         return stop - start
-
-    def write_events(self, events: Sequence[Event]) -> None:
-        """Write the events of ``events`` (an append-only list) not yet written."""
-        if self.finished:
-            raise RuntimeError(f"recorder for {self.path} is already finished")
-        _wait(self._pool.submit(self._write_events, list(events), math.inf))
 
     def finish(self, trace: Trace | None = None, *, interrupted: bool | None = None,
                error: str | None = None) -> None:

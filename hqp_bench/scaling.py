@@ -46,7 +46,6 @@ SIZES = (7, 14, 28, 56)
 LEVEL_COUNTS = (1, 2, 3, 5, 8, 12)
 ROWS = 6  # rows per task level
 BACKENDS = ("proxsuite", "quadprog")
-KINDS = ("equality", "inequality", "transition", "transition_inequality")
 TRANSITION_N = 7
 TRANSITION_BETA = 0.5
 VARIANTS = 8  # perturbed copies of a hierarchy, solved in turn (consecutive ticks)

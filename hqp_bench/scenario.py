@@ -532,7 +532,7 @@ def _reason(err: dict, place: _Place) -> str:
         return f"keys must be strings (got {got})"
     if t == "too_short":
         n = ctx.get("min_length")
-        return f"must not be empty" if n == 1 else f"needs at least {n} items (got {ctx.get('actual_length')})"
+        return "must not be empty" if n == 1 else f"needs at least {n} items (got {ctx.get('actual_length')})"
     if t == "too_long":
         return f"needs at most {ctx.get('max_length')} items (got {ctx.get('actual_length')})"
     if t == "literal_error":

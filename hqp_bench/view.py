@@ -565,7 +565,6 @@ class RunLogger:
         self.warnings: list[str] = []
         self._styled: set[str] = set()
         self._events_done = 0
-        self._events: list[Any] = []
         self._peak = 0.0  # largest |Δτ| so far (marker height while live)
         self._geom: _ArmGeometry | None = None
         self._qidx: np.ndarray | None = None

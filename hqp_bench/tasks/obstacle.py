@@ -58,7 +58,6 @@ class ObstacleAvoidance(AvoidanceSource):
         self._jac = np.zeros((3, robot.n))
         self._jacdot = np.zeros((3, robot.n))
         self.min_distance = np.inf
-        self.closest = ""
         self._names = {int(g): geom_name(m, int(g)) for g in np.concatenate([self.links, self.obstacles])}
         # Per pair, fixed: the row key and the link's body (not rebuilt every tick).
         self._keys = {(int(g), int(o)): f"obstacle:{self._names[int(g)]}:{self._names[int(o)]}"
