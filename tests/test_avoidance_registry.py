@@ -33,6 +33,19 @@ def test_an_unknown_kind_lists_the_registered_ones():
             "(allowed: joint_limits, singularity, obstacles)") in str(e.value)
 
 
+def test_a_kind_registered_after_the_schema_was_assembled_is_refused():
+    from typing import ClassVar
+
+    from hqp_bench.tasks.avoidance import AvoidanceKindSpec, register_avoidance_kind
+
+    class Late(AvoidanceKindSpec):
+        key: ClassVar[str] = "late"
+
+    with pytest.raises(RuntimeError, match="before hqp_bench.scenario"):
+        register_avoidance_kind(Late)
+    assert "late" not in AVOIDANCE_KINDS
+
+
 PLUGIN = '''
 """A throwaway avoidance kind in its own module: a source that measures a fixed distance."""
 from typing import ClassVar

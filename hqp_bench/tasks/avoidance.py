@@ -134,15 +134,22 @@ class AvoidanceKindSpec(SpecModel):
 
 #: the registered avoidance kinds by their key under ``avoidance:``, in registration order
 AVOIDANCE_KINDS: dict[str, type[AvoidanceKindSpec]] = {}
+_model_built = False  # set once the ``avoidance`` schema is assembled: later kinds could not join it
 
 
 def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKindSpec]:
-    """Class decorator: make ``spec`` the schema of ``avoidance.<spec.key>``."""
+    """Class decorator: make ``spec`` the schema of ``avoidance.<spec.key>``.
+
+    Kinds register when their module is imported, before the scenario schema is assembled
+    (importing :mod:`hqp_bench.scenario` assembles it); registering later raises."""
     if not (isinstance(spec, type) and issubclass(spec, AvoidanceKindSpec)):
         raise TypeError(f"{spec!r} is not an AvoidanceKindSpec subclass")
     key = getattr(spec, "key", None)
     if not isinstance(key, str) or not key:
         raise TypeError(f"{spec.__name__} needs a class variable key: ClassVar[str]")
+    if _model_built:
+        raise RuntimeError(f"avoidance kind {key!r} registered after the scenario schema was "
+                           "assembled: import its module before hqp_bench.scenario")
     if key in AVOIDANCE_KINDS and AVOIDANCE_KINDS[key] is not spec:
         raise ValueError(f"avoidance kind {key!r} is registered twice "
                          f"({AVOIDANCE_KINDS[key].__name__} and {spec.__name__})")
@@ -152,6 +159,8 @@ def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKind
 
 def avoidance_spec_model(base: type[SpecModel] = SpecModel) -> type[SpecModel]:
     """The schema of the ``avoidance`` mapping: one optional key per registered kind."""
+    global _model_built
+    _model_built = True
     fields: dict[str, Any] = {key: (spec | None, None) for key, spec in AVOIDANCE_KINDS.items()}
     return create_model("AvoidanceSpec", __base__=base, **fields)
 
