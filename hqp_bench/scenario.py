@@ -35,18 +35,19 @@ from hqp_bench.core import CORES  # (imports no numba: the kernel loads on first
 from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench import stack_edits
 from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3
 from hqp_bench.schema import SpecModel as _Model
 from hqp_bench.schema import show as _show
 from hqp_bench.schema import unknown as _unknown
 from hqp_bench.schema import vector as _vec
+from hqp_bench.tasks.avoidance import AVOIDANCE_KINDS, AvoidanceContext, avoidance_spec_model
 from hqp_bench.tasks.registry import ModelFacts, task_spec_union
 from hqp_bench.transition import PROFILES, STRATEGIES
 
 SCENARIOS_DIR = scenarios_dir()
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
 BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp_backends)
-RESERVED_TASK_NAMES = ("avoidance",)  # the controller's state-driven avoidance level
 MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
 EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
 _EPS = 1e-9  # s, tolerance of the event overlap test
@@ -240,49 +241,18 @@ class EventSpec(_Model):
                 return k
         raise ValueError("event without a kind")  # excluded by validation
 
+    @property
+    def edit_args(self) -> tuple:
+        """The arguments of the stack edit (:mod:`hqp_bench.stack_edits`) of an insert, remove,
+        replace or swap event: ``stack_edits.apply(ev.kind, stack, ev.edit_args)``."""
+        return {"insert": lambda: (self.insert, self.level or 0), "remove": lambda: (self.remove,),
+                "replace": lambda: (self.replace, self.with_),
+                "swap": lambda: tuple(self.swap)}[self.kind]()
+
 
 # ---------------------------------------------------------------- avoidance
-class JointLimitsSpec(_Model):
-    """Eq. (19) on every joint; soft limits default to the model's ranges."""
-
-    enabled: bool = True
-    buffer_deg: Positive = 5.0
-    kp: NonNeg = 400.0
-    kv: NonNeg = 20.0
-    default_accel: Positive = 2000.0
-    hysteresis: NonNeg = 0.1
-    soft_limits_deg: dict[str, Annotated[list[float], _vec(2)]] = {}
-
-
-class SingularitySpec(_Model):
-    """Eqs. (20)-(22) on one 6-D frame task."""
-
-    enabled: bool = True
-    task: str | None = None
-    w_low: NonNeg = 0.005
-    w_high: Positive = 0.02
-    directions: Annotated[int, Field(ge=1)] = 1
-    hysteresis: NonNeg = 0.1  # abrupt variant: restored above (1 + hysteresis) x the band middle
-    filter_time: NonNeg = 0.0  # s: first-order low-pass on β (0: none)
-    rate_limit: NonNeg = 0.0  # 1/s: largest |dβ/dt| (0: none)
-
-
-class ObstacleAvoidanceSpec(_Model):
-    """Eqs. (23)-(24) between the arm geoms (``links``) and every scenario obstacle."""
-
-    enabled: bool = True
-    d_ref: Positive = 0.15
-    alpha: Positive = 0.05
-    kp: NonNeg = 400.0
-    kv: NonNeg = 40.0
-    hysteresis: NonNeg = 0.1
-    links: list[str] | None = None  # None: every geom on a moving body
-
-
-class AvoidanceSpec(_Model):
-    joint_limits: JointLimitsSpec | None = None
-    singularity: SingularitySpec | None = None
-    obstacles: ObstacleAvoidanceSpec | None = None
+#: ``avoidance``: one optional key per registered avoidance kind (hqp_bench.tasks.avoidance)
+AvoidanceSpec = avoidance_spec_model(_Model)
 
 
 # ---------------------------------------------------------------- obstacles
@@ -564,7 +534,7 @@ def _reason(err: dict, place: _Place) -> str:
         return f"keys must be strings (got {got})"
     if t == "too_short":
         n = ctx.get("min_length")
-        return f"must not be empty" if n == 1 else f"needs at least {n} items (got {ctx.get('actual_length')})"
+        return "must not be empty" if n == 1 else f"needs at least {n} items (got {ctx.get('actual_length')})"
     if t == "too_long":
         return f"needs at most {ctx.get('max_length')} items (got {ctx.get('actual_length')})"
     if t == "literal_error":
@@ -905,9 +875,6 @@ class _Checker:
         seen: dict[str, int] = {}
         self.dims: dict[str, int] = {}
         for i, t in enumerate(sc.tasks):
-            if t.name in RESERVED_TASK_NAMES:
-                raise self.fail("tasks", i, "name", reason=f"the task name {t.name!r} is reserved "
-                                "(the controller's avoidance level)")
             if t.name in seen:
                 raise self.fail("tasks", i, "name",
                                 reason=f"duplicate task name {t.name!r} (also tasks[{seen[t.name]}])")
@@ -965,10 +932,6 @@ class _Checker:
     def stack_and_events(self) -> None:
         sc = self.sc
         known = [t.name for t in sc.tasks]
-
-        def unknown(name: str) -> str:
-            return _unknown("task", name, known).replace("the model has", "tasks")
-
         self.check_stack(sc.stack, "stack")
         cur = list(sc.stack)
         prev_t, prev_end, prev_i = -math.inf, -math.inf, -1
@@ -1006,113 +969,29 @@ class _Checker:
                 if list(ev.stack) == cur:
                     raise self.fail(*base, "stack", reason=f"changes nothing: {at}")
                 new = list(ev.stack)
-            elif kind == "insert":
-                if ev.insert not in known:
-                    raise self.fail(*base, "insert", reason=unknown(ev.insert))
-                if ev.insert in cur:
-                    raise self.fail(*base, "insert", reason=f"{ev.insert!r} is already in the stack: {at}")
-                level = 0 if ev.level is None else ev.level
-                if level > len(cur):
-                    raise self.fail(*base, "level", reason=f"must be 0..{len(cur)} (got {level}): {at}")
-                new = cur[:level] + [ev.insert] + cur[level:]
-            elif kind == "remove":
-                if ev.remove not in known:
-                    raise self.fail(*base, "remove", reason=unknown(ev.remove))
-                if ev.remove not in cur:
-                    raise self.fail(*base, "remove", reason=f"{ev.remove!r} is not in the stack: {at}")
-                if len(cur) == 1:
-                    raise self.fail(*base, "remove", reason=f"would leave the stack empty: {at}")
-                new = [x for x in cur if x != ev.remove]
-            elif kind == "replace":
-                if ev.replace not in known:
-                    raise self.fail(*base, "replace", reason=unknown(ev.replace))
-                if ev.replace not in cur:
-                    raise self.fail(*base, "replace", reason=f"{ev.replace!r} is not in the stack: {at}")
-                if ev.with_ not in known:
-                    raise self.fail(*base, "with", reason=unknown(ev.with_))
-                if ev.with_ in cur:
-                    raise self.fail(*base, "with", reason=f"{ev.with_!r} is already in the stack: {at}")
-                new = [ev.with_ if x == ev.replace else x for x in cur]
             else:
-                a, b = ev.swap
-                for k, name in enumerate(ev.swap):
-                    if name not in known:
-                        raise self.fail(*base, "swap", k, reason=unknown(name))
-                    if name not in cur:
-                        raise self.fail(*base, "swap", k, reason=f"{name!r} is not in the stack: {at}")
-                if a == b:
-                    raise self.fail(*base, "swap", 1, reason=f"swaps {a!r} with itself")
-                new = list(cur)
-                ia, ib = new.index(a), new.index(b)
-                new[ia], new[ib] = new[ib], new[ia]
+                try:
+                    new = stack_edits.apply(kind, cur, ev.edit_args, known=known)
+                except stack_edits.StackEditError as e:
+                    raise self.fail(*base, *e.key, reason=e.reason + (f": {at}" if e.about_stack
+                                                                      else "")) from None
             cur = new
 
     # ------------------------------------------------------------ avoidance
     def avoidance(self) -> None:
+        """Each registered avoidance kind's own checks (its spec's ``check``)."""
         sc = self.sc
-        av = sc.avoidance
-        jl = av.joint_limits
-        self.soft = None
-        if jl is not None:
-            base = ("avoidance", "joint_limits")
-            lo, hi = self.q_lo.copy(), self.q_hi.copy()
-            for name, (a, b) in jl.soft_limits_deg.items():
-                p = base + ("soft_limits_deg", name)
-                if name not in sc._joint_index:
-                    raise self.fail(*p, reason=_unknown("joint", name, self.joint_names))
-                j = sc.joint_index(name)
-                ra, rb = math.radians(a), math.radians(b)
-                if not ra < rb:
-                    raise self.fail(*p, reason=f"the lower limit must be below the upper (got [{a:g}, {b:g}])")
-                if self.limited[j] and (ra < self.q_lo[j] - 1e-9 or rb > self.q_hi[j] + 1e-9):
-                    raise self.fail(*p, reason=f"soft limits can only narrow the model's range "
-                                    f"[{_deg(self.q_lo[j])}, {_deg(self.q_hi[j])}] (got [{a:g}, {b:g}])")
-                lo[j], hi[j] = ra, rb
-            buf = math.radians(jl.buffer_deg)
-            narrow = np.flatnonzero(2 * buf >= hi - lo)
-            if narrow.size:
-                j = int(narrow[0])
-                raise self.fail(*base, "buffer_deg", reason=f"must be less than half of every joint's soft "
-                                f"range ({self.joint_names[j]}: {math.degrees(hi[j] - lo[j]):.1f}°)")
-            if jl.enabled:
-                self.soft = (lo, hi)
-        sg = av.singularity
-        if sg is not None:
-            base = ("avoidance", "singularity")
-            if sg.w_high <= sg.w_low:
-                raise self.fail(*base, "w_high", reason=f"must be > w_low ({sg.w_low:g}) (got {sg.w_high:g})")
-            if sg.task is None:
-                if sg.enabled:
-                    raise self.fail(*base, "task", reason="required key is missing (the 6-D frame task to protect)")
-            else:
-                known = [t.name for t in sc.tasks]
-                if sg.task not in known:
-                    raise self.fail(*base, "task", reason=_unknown("task", sg.task, known).replace("the model has", "tasks"))
-                t = sc.task(sg.task)
-                if t.type != "frame" or t.position_only:
-                    what = "a position_only (3-D) frame task" if t.type == "frame" else f"a {t.type} task"
-                    raise self.fail(*base, "task", reason=f"must be a 6-D frame task (an equality task); "
-                                    f"{sg.task!r} is {what}")
-                if sg.directions >= 6:
-                    raise self.fail(*base, "directions", reason=f"must be < 6 (the task's rows) (got {sg.directions})")
-        ob = av.obstacles
-        if ob is not None and ob.enabled:
-            base = ("avoidance", "obstacles")
-            if not sc.obstacles:
-                raise self.fail(*base, reason="obstacle avoidance is enabled but the scenario has no "
-                                "obstacles (add some or set enabled: false)")
-            if ob.links is not None:
-                m = self.m
-                geoms = _names(m, mujoco.mjtObj.mjOBJ_GEOM, m.ngeom)
-                moving = {geoms[g] for g in _moving_geoms(m)}
-                for k, name in enumerate(ob.links):
-                    if name not in geoms or name in sc.obstacle_names:
-                        arm = [g for g in geoms if g in moving]
-                        raise self.fail(*base, "links", k, reason=_unknown("arm geom", name, arm))
-                    if name not in moving:
-                        raise self.fail(*base, "links", k, reason=f"geom {name!r} is not on a moving body")
-                if not ob.links:
-                    raise self.fail(*base, "links", reason="must not be empty (null: every arm geom)")
+        ctx = AvoidanceContext(self.m, self.facts, sc.tasks, sc.obstacle_names)
+        for key in AVOIDANCE_KINDS:
+            spec = getattr(sc.avoidance, key)
+            if spec is None:
+                continue
+            try:
+                spec.check(ctx)
+            except SpecProblem as p:
+                raise self.fail("avoidance", key, *p.path, reason=p.reason) from None
+        jl = sc.avoidance.joint_limits
+        self.soft = jl.soft_limits(ctx) if jl is not None and jl.enabled else None
 
     def plant(self) -> None:
         m = self.m
