@@ -145,6 +145,27 @@ class Workspace:
 
 
 _EMPTY_HARD: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_LAYOUTS: dict[tuple, np.ndarray] = {}
+
+
+def _layout(sizes: tuple[int, ...], ref_ids: tuple[int, ...] | None) -> np.ndarray:
+    """A fresh ``lvl`` array (see ``run_cascade``) for levels of these row counts blended
+    towards these offsets: copied from a template built once per structure (a stack keeps its
+    structure over many ticks; only β and the rows change)."""
+    key = (sizes, ref_ids)
+    lvl = _LAYOUTS.get(key)
+    if lvl is None:
+        if len(_LAYOUTS) >= 4096:  # bounded: structures seen long ago are rebuilt if needed
+            _LAYOUTS.clear()
+        L = len(sizes)
+        lvl = np.zeros((4, L + 1), dtype=np.int64)
+        if L:
+            np.cumsum(sizes, out=lvl[0, 1:])
+        lvl[1] = -1
+        if ref_ids is not None:
+            lvl[1, :L] = ref_ids
+        _LAYOUTS[key] = lvl
+    return lvl.copy()
 
 
 class Cascade:
@@ -155,24 +176,20 @@ class Cascade:
     def __init__(self, A: np.ndarray, lowers, uppers, betas, sizes, ref_ids, n_refs: int,
                  hard: tuple[np.ndarray, np.ndarray], k: int) -> None:
         M, n = A.shape
+        sizes = tuple(sizes)
         L = len(sizes)
         bnd = np.empty((5, M))
         if L:
             np.concatenate(lowers + uppers, out=bnd[:2].reshape(2 * M))
         beta = bnd[2]
         beta.fill(1.0)
-        offsets = [0] * (L + 1)
-        m = 0
-        for i, size in enumerate(sizes):
-            if betas is not None:
-                b = betas[i]
+        if betas is not None:
+            m = 0
+            for size, b in zip(sizes, betas):
                 if b != 1.0:
                     beta[m:m + size] = b
-            m += size
-            offsets[i + 1] = m
-        zeros = [0] * (L + 1)
-        refs = [-1] * (L + 1) if ref_ids is None else [*ref_ids, -1]
-        self.lvl = np.array([offsets, refs, zeros, zeros], dtype=np.int64)
+                m += size
+        self.lvl = _layout(sizes, None if ref_ids is None else tuple(ref_ids))
         self.A, self.bnd, self.hard, self.k, self.L = A, bnd, hard, k, L
         self.refs_x = np.zeros((n_refs, n + 1))
         self.x = np.empty(n)
@@ -214,9 +231,9 @@ def stack(levels, hard: tuple[np.ndarray, np.ndarray], n: int, k: int, entries=N
         A = np.concatenate([lvl.A for lvl in levels])
         lowers = [lvl.lower for lvl in levels]
         uppers = [lvl.upper for lvl in levels]
-        sizes = [lvl.A.shape[0] for lvl in levels]
+        sizes = tuple([lvl.A.shape[0] for lvl in levels])
     else:
-        A, lowers, uppers, sizes = np.zeros((0, n)), [], [], []
+        A, lowers, uppers, sizes = np.zeros((0, n)), [], [], ()
     betas = None if entries is None else [e.beta for e in entries]
     return Cascade(A, lowers, uppers, betas, sizes, ref_ids, n_refs, hard, k)
 

@@ -61,6 +61,9 @@ class ObstacleAvoidance(AvoidanceSource):
                       for g in self.links for o in self.obstacles}
         self._link_body = {int(g): int(m.geom_bodyid[g]) for g in self.links}
         self._link_list = [int(g) for g in self.links]
+        # the same keys per obstacle, in the order of ``links`` (the per-tick loop indexes them)
+        self._keys_of = {int(o): [self._keys[(g, int(o))] for g in self._link_list]
+                         for o in self.obstacles}
 
     def distance(self, link: int, obstacle: int, distmax: float) -> tuple[float, np.ndarray, np.ndarray]:
         """Distance and witness points (on the link, on the obstacle)."""
@@ -77,25 +80,29 @@ class ObstacleAvoidance(AvoidanceSource):
         reach = self.d_ref + self.alpha
         distmax = reach * (1.0 + self._hyst.margin) + 0.05
         out = []
-        self.min_distance = np.inf
+        dmin = np.inf
         # Cheap pre-filter on bounding spheres before the exact distance.
         xpos, rb = d.geom_xpos, m.geom_rbound
         links = self.links
         link_pos, link_rb = xpos[links], rb[links]
         fromto = self._fromto
+        geom_distance = mujoco.mj_geomDistance  # the loop below runs for every close pair
+        present = self._hyst.update
         for o in self.obstacles.tolist():
             delta = link_pos - xpos[o]
             centre = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - link_rb - rb[o]
+            keys = self._keys_of[o]
             for k in np.flatnonzero(centre < distmax).tolist():
                 g = self._link_list[k]
-                dist = self._distance(g, o, distmax)
-                if dist < self.min_distance:
-                    self.min_distance = dist
+                # distance; the witness points (link, obstacle) are left in ``fromto``
+                dist = geom_distance(m, d, g, o, distmax, fromto)
+                if dist < dmin:
+                    dmin = dist
                 if not self.enabled:
                     continue
-                key = self._keys[(g, o)]
+                key = keys[k]
                 u = (reach - dist) / self.alpha  # depth into the activation band
-                if not self._hyst.update(key, u):
+                if not present(key, u):
                     continue
                 p_link, p_obs = fromto[:3].copy(), fromto[3:].copy()
                 diff = p_link - p_obs
@@ -113,6 +120,7 @@ class ObstacleAvoidance(AvoidanceSource):
                 beta = 1.0 if self.abrupt else activation_ramp(u)
                 out.append(AvoidanceRow(key, J, float(uc @ (self._jacdot @ robot.qd)), lower,
                                         np.inf, beta))
+        self.min_distance = dmin
         if self.min_distance == np.inf and self.obstacles.size and self.links.size:
             self.min_distance = self._far_distance()
         return out
