@@ -32,7 +32,17 @@ snapshot (copied), a cascade that needs an offset solution stops at that level (
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+
+# Declared argument types for the helpers called from several places: one compiled
+# specialisation each (numba would otherwise compile one per layout, 'C' or a strided view,
+# and one per literal constant argument: 24 specialisations of 18 functions, _level_qp three
+# times). 'A' layout accepts every array the kernel passes.
+_V = types.float64[:]
+_M = types.float64[:, :]
+_I = types.int64
+_F = types.float64
+_B = types.boolean
 
 # kernel status codes (SOLVED / INFEASIBLE / NUMERICAL equal HQPStatus values)
 SOLVED = 0
@@ -44,7 +54,7 @@ UNSETTLED = 11
 _BIG = 1e20
 
 
-@njit(cache=True)
+@njit((_M, _M), cache=True)
 def _mm(A, B):
     """A @ B by loops (any layout, empty dimensions allowed; these matrices are tiny)."""
     m, kk = A.shape
@@ -59,7 +69,7 @@ def _mm(A, B):
     return out
 
 
-@njit(cache=True)
+@njit((_M, _V), cache=True)
 def _mv(A, v):
     m, kk = A.shape
     out = np.zeros(m)
@@ -84,7 +94,7 @@ def _mtm(E):
     return out
 
 
-@njit(cache=True)
+@njit((_M, _V), cache=True)
 def _mtv(E, e):
     m, kk = E.shape
     out = np.zeros(kk)
@@ -95,7 +105,7 @@ def _mtv(E, e):
     return out
 
 
-@njit(cache=True)
+@njit((_M, _V, _V, _I, _V, _F), cache=True)
 def _feasible(C, lo, hi, mc, x, feas_tol):
     if mc == 0:
         return True
@@ -428,7 +438,7 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
     return False, v, strong
 
 
-@njit(cache=True)
+@njit((_V, _M, _I, _M, _V, _M, _V, _V, _M, _V, _V, _I, _V, _B, _B, _F, _F), cache=True)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
               min_norm, feas_tol, relax_tol):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
