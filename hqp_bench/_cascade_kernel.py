@@ -54,6 +54,23 @@ UNSETTLED = 11
 _BIG = 1e20
 
 
+@njit((_V, _V), cache=True)
+def _copy(dst, src):
+    """``dst[:] = src`` (same length) as a loop: numba compiles every array-to-array
+    assignment with a shape-mismatch error path whose message formatting cost seconds of
+    build time; the kernel's shapes always match."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit((_M, _M), cache=True)
+def _copy2(dst, src):
+    """``dst[:, :] = src`` (same shape) as a loop (see :func:`_copy`)."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]
+
+
 @njit((_M, _M), cache=True)
 def _mm(A, B):
     """A @ B by loops (any layout, empty dimensions allowed; these matrices are tiny)."""
@@ -208,13 +225,13 @@ def _min_norm_factor(B, rank_tol):
         b = 0
         for j in range(p):
             if sig[j] > tol:
-                Vr[:, a] = V[:, j]
+                _copy(Vr[:, a], V[:, j])
                 sr[a] = sig[j]
                 for r in range(m):
                     Urt[a, r] = W[r, j] / sig[j]
                 a += 1
             else:
-                null[:, b] = V[:, j]
+                _copy(null[:, b], V[:, j])
                 b += 1
         return (Vr, sr, Urt, null)
     U, s, Vt = np.linalg.svd(B, full_matrices=True)
@@ -357,8 +374,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
                 k += 1
         K = np.zeros((nv + k, nv + k))
         rhs = np.zeros(nv + k)
-        K[:nv, :nv] = EtE
-        rhs[:nv] = Ete
+        _copy2(K[:nv, :nv], EtE)
+        _copy(rhs[:nv], Ete)
         for a in range(k):
             i = idx[a]
             for j in range(nv):
@@ -502,13 +519,13 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         re = be - _mv(Ae, x_p)
         E = np.zeros((me + mi, nv))
         e = np.zeros(me + mi)
-        E[:me, :p] = Be
-        e[:me] = re
+        _copy2(E[:me, :p], Be)
+        _copy(e[:me], re)
         for a in range(mi):
             E[me + a, p + a] = 1.0
     v0 = np.zeros(nv)
     if has_guess:
-        v0[:p] = y_guess
+        _copy(v0[:p], y_guess)
     if mi:
         for a in range(mi):
             r = 0.0
@@ -532,7 +549,7 @@ def _null_update(Z, p, P, rank_tol, x, xp_out):
     q = null.shape[1]
     if q:
         Znew = _mm(Z[:, :p], null)
-        Z[:, :q] = Znew
+        _copy2(Z[:, :q], Znew)
     _orthogonalise(x, Z, q, xp_out)
     return q
 
@@ -541,7 +558,7 @@ def _null_update(Z, p, P, rank_tol, x, xp_out):
 def _orthogonalise(x, Z, p, out):
     n = x.shape[0]
     if p == 0:
-        out[:] = x
+        _copy(out[:], x)
         return
     c = _mtv(Z[:, :p], x)
     for i in range(n):
@@ -554,8 +571,8 @@ def _orthogonalise(x, Z, p, out):
 @njit(cache=True)
 def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j_to):
     n = sZ.shape[2]
-    sx[k_to, j_to] = sx[k_from, j_from]
-    sxp[k_to, j_to] = sxp[k_from, j_from]
+    _copy(sx[k_to, j_to], sx[k_from, j_from])
+    _copy(sxp[k_to, j_to], sxp[k_from, j_from])
     p = sp[k_from, j_from]
     sp[k_to, j_to] = p
     for i in range(n):
@@ -564,9 +581,9 @@ def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j
     mc = smc[k_from, j_from]
     smc[k_to, j_to] = mc
     if k_from != k_to:
-        sC[k_to, :mc] = sC[k_from, :mc]
-        sclo[k_to, :mc] = sclo[k_from, :mc]
-        schi[k_to, :mc] = schi[k_from, :mc]
+        _copy2(sC[k_to, :mc], sC[k_from, :mc])
+        _copy(sclo[k_to, :mc], sclo[k_from, :mc])
+        _copy(schi[k_to, :mc], schi[k_from, :mc])
 
 
 @njit(cache=True)
@@ -593,7 +610,7 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
         a = 0
         for i in range(mh):
             if hlo[i] == hhi[i]:
-                P[a] = HA[i]
+                _copy(P[a], HA[i])
                 t[a] = hlo[i]
                 a += 1
         Vr, sr, Urt, null = _min_norm_factor(P, rank_tol)
@@ -603,16 +620,16 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
             if abs(res[a]) > feas_tol * (1.0 + abs(t[a])):
                 status = INFEASIBLE
         q = null.shape[1]
-        Z[:, :q] = null
+        _copy2(Z[:, :q], null)
         sp[k, 0] = q
         _orthogonalise(xn, Z, q, sxp[k, 0])
-        sx[k, 0] = sxp[k, 0]
+        _copy(sx[k, 0], sxp[k, 0])
         if status != SOLVED:
             return status, 0
     mc = 0
     for i in range(mh):
         if hlo[i] != hhi[i] and (np.isfinite(hlo[i]) or np.isfinite(hhi[i])):
-            sC[k, mc] = HA[i]
+            _copy(sC[k, mc], HA[i])
             sclo[k, mc] = hlo[i]
             schi[k, mc] = hhi[i]
             mc += 1
@@ -626,7 +643,7 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
         if not settled:
             return UNSETTLED, 1
         x = sxp[k, 0] + _mv(Z[:, :p], y)
-        sx[k, 0] = x
+        _copy(sx[k, 0], x)
         _orthogonalise(x, Z, p, sxp[k, 0])
         return SOLVED, 1
     return SOLVED, 0
@@ -762,11 +779,11 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         ii = 0
         for a in range(r0, r1):
             if lo_b[a] == hi_b[a]:
-                Ae[ie] = A[a]
+                _copy(Ae[ie], A[a])
                 be[ie] = lo_b[a]
                 ie += 1
             elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
-                Ai[ii] = A[a]
+                _copy(Ai[ii], A[a])
                 li[ii] = lo_b[a]
                 ui[ii] = hi_b[a]
                 ii += 1
@@ -778,10 +795,10 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
             y = _factor_solve(Vr, sr, Urt, be - _mv(Ae, xp))
             x_try = xp + _mv(Zp, y)
             if _feasible(C, clo, chi, mc, x_try, feas_tol):
-                x[:] = x_try
+                _copy(x[:], x_try)
                 q = null.shape[1]
                 if q:
-                    Z[:, :q] = _mm(Zp, null)
+                    _copy2(Z[:, :q], _mm(Zp, null))
                 sp[k, i + 1] = q
                 _orthogonalise(x_try, Z, q, xp)
                 continue
@@ -794,7 +811,7 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
                     sat = False
             if sat:
                 for a in range(n_in):
-                    C[mc + a] = Ai[a]
+                    _copy(C[mc + a], Ai[a])
                     clo[mc + a] = li[a]
                     chi[mc + a] = ui[a]
                 smc[k, i + 1] = mc + n_in
@@ -814,7 +831,7 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
             info[0] = NUMERICAL
             info[1] = i
             return
-        x[:] = xn
+        _copy(x[:], xn)
         # pin equality rows, violated inequality rows and rows with a non-zero multiplier;
         # inherit the satisfied inequality rows
         n_pin = n_eq
@@ -841,20 +858,20 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
             ii = 0
             for a in range(r0, r1):
                 if lo_b[a] == hi_b[a]:
-                    P[a2] = A[a]
+                    _copy(P[a2], A[a])
                     a2 += 1
                 elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
                     if viol[ii]:
-                        P[a2] = A[a]
+                        _copy(P[a2], A[a])
                         a2 += 1
                     ii += 1
             for a in range(n_in):
                 if own[a]:
-                    P[a2] = Ai[a]
+                    _copy(P[a2], Ai[a])
                     a2 += 1
             for b in range(inh.shape[0]):
                 if inh[b] >= 0:
-                    P[a2] = C[inh[b]]
+                    _copy(P[a2], C[inh[b]])
                     a2 += 1
             sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp)
         else:
@@ -862,20 +879,20 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         add = 0
         for a in range(n_in):
             if not viol[a]:
-                C[mc + add] = Ai[a]
+                _copy(C[mc + add], Ai[a])
                 clo[mc + add] = li[a]
                 chi[mc + add] = ui[a]
                 add += 1
         smc[k, i + 1] = mc + add
     # the minimum-norm finish
-    x_out[:] = sx[k, L]
+    _copy(x_out[:], sx[k, L])
     p = sp[k, L]
     if p == 0:
         return
     mc = smc[k, L]
     xp = sxp[k, L]
     if _feasible(sC[k], sclo[k], schi[k], mc, xp, feas_tol):
-        x_out[:] = xp
+        _copy(x_out[:], xp)
         return
     empty = np.zeros((0, n))
     settled, y, own, inh = _level_qp(xp, sZ[k, L], p, empty, np.zeros(0), empty, np.zeros(0),
@@ -885,4 +902,4 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         info[0] = UNSETTLED
         info[1] = L
         return
-    x_out[:] = xp + _mv(sZ[k, L][:, :p], y)
+    _copy(x_out[:], xp + _mv(sZ[k, L][:, :p], y))
