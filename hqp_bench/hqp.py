@@ -55,7 +55,8 @@ from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from hqp_bench.arrays import all_finite, clip_into
-from hqp_bench.core import CORES, Workspace, hard_rows, no_hard_rows, stack
+from hqp_bench import core as compiled_core
+from hqp_bench.core import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
 from hqp_bench.core import load as load_core
 from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
 
@@ -321,8 +322,9 @@ class HierarchicalQP:
     ) -> None:
         if n <= 0:
             raise ValueError(f"HierarchicalQP: n must be positive, got {n}")
-        if core not in CORES:
-            raise ValueError(f"unknown HQP core {core!r}; choose one of {list(CORES)}")
+        cores = compiled_core.CORES  # through the module: hqp.CORES is only a re-export
+        if core not in cores:
+            raise ValueError(f"unknown HQP core {core!r}; choose one of {list(cores)}")
         self.n = int(n)
         self.core = core
         # the compiled kernel and its snapshot buffers (core="compiled"); loading it raises
