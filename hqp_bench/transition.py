@@ -413,14 +413,14 @@ class CascadeSolver:
         j0 = i
         while True:
             info = hqp.run_compiled(c, src_k, src_j, j0)
-            status, at, need = int(info[0]), int(info[1]), int(info[2])
+            status, at, need, nqp = info.tolist()  # one conversion to Python ints
             if src_k < 0:
                 self._croot = (k, 0)
             reached = at if status == _NEED_REF else (n if status == 0 else -1)
             if reached < 0:
                 hqp.n_reference += 1
                 return None
-            self.n_qp += int(info[3])
+            self.n_qp += nqp
             for d in range(j0, reached):  # the prefixes solved: snapshots d+1 of slot k
                 child: dict = {}
                 node[spec[d]] = ((k, d + 1), child)
