@@ -15,6 +15,7 @@ import numpy as np
 
 from hqp_bench.hqp import Level
 from hqp_bench.robot import RobotModel
+from hqp_bench.trajectory import Hold, Trajectory
 
 
 @dataclass
@@ -74,3 +75,20 @@ def as_gain(value: float | np.ndarray, dim: int, what: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"{what} must be finite and non-negative, got {value!r}")
     return arr
+
+
+class SiteTask3(Task):
+    """A 3-row task on a site that PD-tracks a 3-D trajectory offset (the position and the
+    orientation tasks): ``a = a_ref + kd (v_ref - J q̇) + kp e`` (the paper's eq. 6 rows)."""
+
+    dim = 3
+
+    def __init__(self, name: str, site: str = "ee", kp: float | np.ndarray = 400.0,
+                 kd: float | np.ndarray | None = None, trajectory: Trajectory | None = None) -> None:
+        super().__init__(name)
+        self.site = site
+        self.kp = as_gain(kp, 3, f"task {name!r}: kp")
+        self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, 3, f"task {name!r}: kd")
+        self.trajectory = trajectory if trajectory is not None else Hold(3)
+        if self.trajectory.dim != 3:
+            raise ValueError(f"task {name!r}: trajectory must be 3-D, got {self.trajectory.dim}")

@@ -16,10 +16,10 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from hqp_bench.robot import RobotModel
-from hqp_bench.tasks.base import Task, TaskRows, as_gain
+from hqp_bench.tasks.base import SiteTask3, TaskRows
 from hqp_bench.tasks.frame import rotation_log
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
-from hqp_bench.trajectory import Hold, Trajectory
+from hqp_bench.trajectory import Trajectory
 
 
 def rotation_exp(r: np.ndarray) -> np.ndarray:
@@ -31,20 +31,12 @@ def rotation_exp(r: np.ndarray) -> np.ndarray:
     return np.eye(3) + (math.sin(angle) / angle) * K + ((1.0 - math.cos(angle)) / angle**2) * (K @ K)
 
 
-class OrientationTask(Task):
+class OrientationTask(SiteTask3):
     """Track a site's orientation: the start orientation turned by the trajectory's offset."""
-
-    dim = 3
 
     def __init__(self, name: str, site: str = "ee", kp: float | np.ndarray = 400.0,
                  kd: float | np.ndarray | None = None, trajectory: Trajectory | None = None) -> None:
-        super().__init__(name)
-        self.site = site
-        self.kp = as_gain(kp, 3, f"task {name!r}: kp")
-        self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, 3, f"task {name!r}: kd")
-        self.trajectory = trajectory if trajectory is not None else Hold(3)
-        if self.trajectory.dim != 3:
-            raise ValueError(f"task {name!r}: trajectory must be 3-D, got {self.trajectory.dim}")
+        super().__init__(name, site, kp, kd, trajectory)
         self.R0: np.ndarray | None = None
 
     def start(self, robot: RobotModel, t: float) -> None:

@@ -12,25 +12,17 @@ from typing import Literal
 import numpy as np
 
 from hqp_bench.robot import RobotModel
-from hqp_bench.tasks.base import Task, TaskRows, as_gain
+from hqp_bench.tasks.base import SiteTask3, TaskRows
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
-from hqp_bench.trajectory import Hold, Trajectory
+from hqp_bench.trajectory import Trajectory
 
 
-class PositionTask(Task):
+class PositionTask(SiteTask3):
     """Track a site's position: ``origin + trajectory`` (world frame, m)."""
-
-    dim = 3
 
     def __init__(self, name: str, site: str = "ee", kp: float | np.ndarray = 400.0,
                  kd: float | np.ndarray | None = None, trajectory: Trajectory | None = None) -> None:
-        super().__init__(name)
-        self.site = site
-        self.kp = as_gain(kp, 3, f"task {name!r}: kp")
-        self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, 3, f"task {name!r}: kd")
-        self.trajectory = trajectory if trajectory is not None else Hold(3)
-        if self.trajectory.dim != 3:
-            raise ValueError(f"task {name!r}: trajectory must be 3-D, got {self.trajectory.dim}")
+        super().__init__(name, site, kp, kd, trajectory)
         self.origin: np.ndarray | None = None
         self.target_pos = np.zeros(3)
 
