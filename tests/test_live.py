@@ -19,6 +19,7 @@ import pytest
 
 from hqp_bench import live, record, runner, view
 from hqp_bench.cli import main
+from test_view import _blueprint_views as _views  # tests/ is on the path, as for reference_hqp
 
 RERUN = Path(sys.executable).with_name("rerun")
 DURATION = 0.5  # s of swap3 (1,000 ticks)
@@ -39,20 +40,6 @@ def _rows(path: Path) -> tuple[dict[str, int], dict[str, list]]:
         if "Scalars:scalars" in rb.schema.names:
             values[ch.entity_path] += [v[0] for v in rb.column("Scalars:scalars").to_pylist()]
     return dict(counts), dict(values)
-
-
-def _views(path: Path) -> set[tuple[str, str]]:
-    from rerun.chunk import RrdReader
-
-    reader = RrdReader(path)
-    views: dict[str, dict[str, str]] = defaultdict(dict)
-    for ch in reader.stream(store=reader.blueprints()[0]):
-        rb = ch.to_record_batch()
-        for col, key in (("ViewBlueprint:class_identifier", "cls"),
-                         ("ViewBlueprint:display_name", "name")):
-            if col in rb.schema.names:
-                views[ch.entity_path][key] = rb.column(col).to_pylist()[-1][0]
-    return {(v.get("cls", ""), v.get("name", "")) for v in views.values()}
 
 
 @pytest.fixture
