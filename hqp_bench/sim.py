@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import gc
 import time
-from typing import Callable, Sequence
+from typing import Sequence
 
 import mujoco
 import numpy as np
@@ -28,19 +28,15 @@ from hqp_bench.realtime import Pacing, ticks_late
 from hqp_bench.tasks.singularity import manipulability
 from hqp_bench.trace import Trace, TraceListener
 
-TickHook = Callable[[int, float, Trace], None]
-
 
 def run(plant: Plant, controller: Controller, duration: float, ee_task: str | None = None,
-        ee_site: str = "ee", on_tick: TickHook | None = None,
-        progress_every: int = 2000, listeners: Sequence[TraceListener] = (),
+        ee_site: str = "ee", progress_every: int = 2000, listeners: Sequence[TraceListener] = (),
         pacing: Pacing | None = None) -> Trace:
     """Run ``duration`` seconds of closed loop; returns the trace (truncated if interrupted).
 
-    ``on_tick(i, t, trace)`` is called every ``progress_every`` ticks with the ticks ``< i``
-    complete in ``trace``; ``listeners`` get ``start``, the completed rows every
-    ``progress_every`` ticks and ``close`` (see :class:`~hqp_bench.trace.TraceListener`).
-    Both happen between ticks, never inside the control step. ``pacing``: see the module.
+    ``listeners`` get ``start``, the completed rows every ``progress_every`` ticks and ``close``
+    (see :class:`~hqp_bench.trace.TraceListener`), always between ticks, never inside the
+    control step. ``pacing``: see the module.
     """
     n_ticks = int(round(duration / plant.dt))
     robot = controller.robot
@@ -78,8 +74,6 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         for lst in listeners:
             lst.rows(trace, sent, stop)
         sent = stop
-        if on_tick is not None:
-            on_tick(stop, t, trace)
 
     started: list[TraceListener] = []
     try:  # a listener that cannot start (a recording that cannot be opened) ends the run here

@@ -108,12 +108,19 @@ def test_run_freezes_the_collector_only_while_it_runs_and_without_a_diagnostics_
     controller = Controller(robot, [PostureTask("posture", kp=100.0)], ["posture"])
     frozen_during = []
 
-    def on_tick(i, t, trace):
-        frozen_during.append(gc.get_freeze_count())
+    class FreezeProbe:  # a listener: called between ticks while the loop runs
+        def start(self, trace):
+            pass
+
+        def rows(self, trace, start, stop):
+            frozen_during.append(gc.get_freeze_count())
+
+        def close(self, trace, interrupted, error):
+            pass
 
     before = gc.get_freeze_count()
-    trace = run(MujocoPlant(), controller, 0.01, ee_site="no_such_site", on_tick=on_tick,
-                progress_every=5)
+    trace = run(MujocoPlant(), controller, 0.01, ee_site="no_such_site",
+                listeners=[FreezeProbe()], progress_every=5)
     assert trace.error in (None, "") and trace.n_ticks == 20
     assert before == 0 and gc.get_freeze_count() == 0
     assert frozen_during and all(n > 0 for n in frozen_during)
