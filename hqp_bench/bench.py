@@ -100,9 +100,9 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
     runs_names = scenarios or SCENARIOS
     rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
     recording = recording_cost(rec_scenario, backends[0], duration if duration else 8.0,
-                               quiet=quiet)
+                               quiet=quiet, core=cores[0])
     rt_scenario = "obstacle" if "obstacle" in runs_names else runs_names[0]
-    realtime = realtime_run(rt_scenario, backends[0], duration, quiet=quiet)
+    realtime = realtime_run(rt_scenario, backends[0], duration, quiet=quiet, core=cores[0])
     # the same runs with another backend: the largest torque difference (regression tolerance)
     for key, tr in traces.items():
         if "@" in key:
@@ -115,7 +115,8 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
 
 
 def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
-                   duration: float | None = None, pairs: int = 2, quiet: bool = True) -> dict:
+                   duration: float | None = None, pairs: int = 2, quiet: bool = True,
+                   core: str = "compiled") -> dict:
     """Controller step times of one scenario with the MCAP recording on and off, in ``pairs``
     alternating off/on runs (``bench`` uses 8 s of swap3 unless ``--duration`` is given) (so a change in the machine's load hits both alike); the ticks of
     each mode pooled. ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10)."""
@@ -127,7 +128,8 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(pairs):
             for mode in ("record_off", "record_on"):
-                r = run_scenario(scenario, overrides=[f"controller.backend={backend}"],
+                r = run_scenario(scenario, overrides=[f"controller.backend={backend}",
+                                                      f"controller.core={core}"],
                                  out=Path(tmp), record=mode == "record_on", quiet=quiet,
                                  duration=duration, label=f"{scenario}-{mode}-{k}")
                 st = r.trace.solve_time[:r.trace.n_ticks]
@@ -146,7 +148,8 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
 
 
 def realtime_run(scenario: str = "obstacle", backend: str = "proxsuite",
-                 duration: float | None = None, quiet: bool = True) -> dict:
+                 duration: float | None = None, quiet: bool = True,
+                 core: str = "compiled") -> dict:
     """One run paced at wall-clock 2 kHz (``hqp-bench run SCENARIO --realtime``), recording
     on: the share of ticks on which the drives held the previous torque, the share of
     controller steps over 0.5 ms, and how late the controller woke up after its releases."""
@@ -156,7 +159,8 @@ def realtime_run(scenario: str = "obstacle", backend: str = "proxsuite",
 
     pacing = WallClock(0.5e-3)
     with tempfile.TemporaryDirectory() as tmp:
-        r = run_scenario(scenario, overrides=[f"controller.backend={backend}"], out=Path(tmp),
+        r = run_scenario(scenario, overrides=[f"controller.backend={backend}",
+                                              f"controller.core={core}"], out=Path(tmp),
                          quiet=quiet, duration=duration, pacing=pacing,
                          label=f"{scenario}-realtime")
     late = np.asarray(pacing.woke_late) if pacing.woke_late else np.zeros(1)

@@ -32,6 +32,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from hqp_bench.core import CoreUnavailable
+    from hqp_bench.listeners import ListenerStartError
     from hqp_bench.runner import run_scenario, summary_line
     from hqp_bench.scenario import ScenarioError
 
@@ -52,7 +54,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         except ScenarioError as exc:
             print(f"hqp-bench run: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        except FileNotFoundError as exc:
+        except (OSError, ListenerStartError, CoreUnavailable) as exc:
+            # a missing file, an output path that cannot be written, no compiled core
             print(f"hqp-bench run: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except KeyboardInterrupt:

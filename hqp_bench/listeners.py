@@ -77,6 +77,11 @@ def _recv(f) -> tuple | None:
     return pickle.loads(data)
 
 
+class ListenerStartError(RuntimeError):
+    """A listener's child process could not build its listener (e.g. a recording path that
+    cannot be written); raised before the loop's first tick."""
+
+
 class ProcessListener:
     """A :class:`~hqp_bench.trace.TraceListener` whose work runs in a child process.
 
@@ -129,7 +134,7 @@ class ProcessListener:
             if reply[0] != "ok":
                 self._end_child()
         if reply[0] != "ok":
-            raise RuntimeError(f"{self.name} could not start: {reply[1]}")
+            raise ListenerStartError(f"{self.name} could not start: {reply[1]}")
 
     def rows(self, trace: Trace, start: int, stop: int) -> None:
         if self._proc is None or self._closed:

@@ -29,7 +29,6 @@ Figures only: no test asserts a time.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -40,11 +39,13 @@ import numpy as np
 
 from hqp_bench.core import CORES
 from hqp_bench.hqp import HierarchicalQP, Level
+from hqp_bench.jsonout import dumps
+from hqp_bench.qp_backends import backend_names
 
 SIZES = (7, 14, 28, 56)
 LEVEL_COUNTS = (1, 2, 3, 5, 8, 12)
 ROWS = 6  # rows per task level
-BACKENDS = ("proxsuite", "quadprog")
+BACKENDS = tuple(backend_names())  # every registered QP backend
 TRANSITION_N = 7
 TRANSITION_BETA = 0.5
 VARIANTS = 8  # perturbed copies of a hierarchy, solved in turn (consecutive ticks)
@@ -602,12 +603,13 @@ def scaling_main(args) -> int:
                   f"{p['backend']:10s} {p['tick_mean_s'] * 1e6:9.1f} µs", file=sys.stderr)
 
     t0 = time.perf_counter()
-    result = scaling_bench(sizes, levels, backends, budget=budget, progress=progress)
+    result = scaling_bench(sizes, levels, backends, budget=budget, progress=progress,
+                           cores=tuple(args.core) if getattr(args, "core", None) else None)
     result["wall_s"] = time.perf_counter() - t0
     print(table(result))
     print(f"wall time {result['wall_s']:.0f} s")
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+        Path(args.json).write_text(dumps(result, indent=2))
     if args.plot:
         if len(result["fit"]["series"]) and len(sizes) > 1 and len(levels) > 1:
             print(f"plot: {plot(result, args.plot)}")

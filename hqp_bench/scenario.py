@@ -420,7 +420,9 @@ def _union_members(ann: Any) -> list[type[BaseModel]]:
 
 
 def _tags(model: type[BaseModel]) -> tuple[str, ...]:
-    return typing.get_args(model.model_fields["type"].annotation)
+    """The ``type`` tags of a discriminated union's member (none for an untagged one)."""
+    f = model.model_fields.get("type")
+    return typing.get_args(f.annotation) if f is not None else ()
 
 
 def _field_by_key(model: type[BaseModel], key: Any):
@@ -461,8 +463,11 @@ def _locate(loc: tuple, root: type[BaseModel] | None = None) -> _Place:
         ann = _unwrap(ann)
         members = _union_members(ann)
         if members:
-            member = next((m for m in members if p in _tags(m)), None)
+            # a tagged union names the member's tag; an untagged (smart) one its class name
+            member = next((m for m in members if p in _tags(m) or p == m.__name__), None)
             if member is None:
+                if isinstance(p, str) and not any(_tags(m) for m in members):
+                    i += 1  # an untagged union's non-model member ('str', 'list[str]')
                 break
             ann = member
             i += 1

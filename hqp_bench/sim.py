@@ -69,7 +69,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
 
     sent = 0  # rows handed to the listeners
 
-    def hand_off(stop: int, t: float) -> None:
+    def hand_off(stop: int) -> None:
         nonlocal sent
         for lst in listeners:
             lst.rows(trace, sent, stop)
@@ -102,7 +102,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                              bool(saturated.any()) if saturated is not None else False)
                 diagnostics(i, out)
                 if (i + 1) % progress_every == 0:
-                    hand_off(i + 1, state.t)
+                    hand_off(i + 1)
         else:
             _paced(plant, controller, trace, n_ticks, pacing, diagnostics, hand_off,
                    progress_every, applied, saturated)
@@ -186,7 +186,7 @@ def _paced(plant: Plant, controller: Controller, trace: Trace, n_ticks: int, pac
             held = np.array(out.tau, dtype=float)
         j = cur + late + 1
         if j >= next_hand_off:
-            hand_off(min(j, n_ticks), trace.t[min(j, n_ticks) - 1])
+            hand_off(min(j, n_ticks))
             next_hand_off = (j // batch + 1) * batch
 
 

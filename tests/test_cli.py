@@ -95,3 +95,13 @@ def test_sigint_mid_run_leaves_a_readable_recording(tmp_path):
     assert 2000 <= tr.n_ticks < 60000
     assert tr.interrupted
     assert any(e.kind == "transition_start" for e in tr.events)
+
+
+def test_run_with_an_output_path_that_cannot_be_written_is_bad_input(tmp_path, capsys):
+    """A recording path that is a directory, or below a file: one line, exit 2, no traceback."""
+    (tmp_path / "dir.mcap").mkdir()
+    (tmp_path / "file").write_text("")
+    for out in (tmp_path / "dir.mcap", tmp_path / "file" / "x.mcap"):
+        assert main(["run", "swap3", "--set", "duration=0.05", "--quiet", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.startswith("hqp-bench run: "), err

@@ -219,3 +219,10 @@ def test_every_core_is_timed_and_builds_the_core_it_names():
     assert scaling.available_cores() == tuple(CORES)
     for core in CORES:
         assert scaling.make_hqp(7, core, "quadprog").core == core
+
+
+def test_bench_scaling_times_only_the_cores_asked_for(tmp_path):
+    out = tmp_path / "s.json"
+    assert main(["bench", "--scaling", "--core", "reference", "--sizes", "7", "--levels", "1",
+                 "--budget", "0", "--json", str(out), "--quiet", "--backend", "quadprog"]) == 0
+    assert {p["core"] for p in json.loads(out.read_text())["scaling"]} == {"reference"}

@@ -338,3 +338,25 @@ def test_record_all_writes_one_readable_recording_per_variant(tmp_path):
         tr = load(p)
         assert tr.n_ticks == 200
         assert float(np.abs(np.diff(tr.tau, axis=0)).max()) == pytest.approx(float(r["max_dtau"]), rel=1e-6)
+
+
+def test_a_bad_plot_value_in_a_sweep_file_names_the_key(tmp_path, capsys):
+    """`plot:` is an untagged union (a metric, a list, or a mapping): its errors point at the
+    member the value was meant for, in one line, exit 2."""
+    for text, what in [("plot: {metric: max_dtau, log_x: maybe}\n",
+                        ":3: plot.log_x: must be true or false (got 'maybe')"),
+                       ("plot: 5\n", ":3: plot: must be a string (got 5)")]:
+        f = tmp_path / "s.yaml"
+        f.write_text("scenario: swap3\ngrid: {duration: [0.1]}\n" + text)
+        assert main(["sweep", str(f), "--out", str(tmp_path / "D"), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.endswith(what), err
+
+
+def test_an_output_folder_that_cannot_be_written_is_bad_input(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["sweep", "swap3", *SHORT, "--grid", "tasks.T1.kp=100",
+                 "--out", str(blocker / "D"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot be written" in err, err

@@ -122,6 +122,10 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
     if foreign:
         raise CampaignError(f"--out {out}: holds {len(foreign)} result(s) of another campaign "
                             "(a different scenario, grid or seeds); use another directory")
+    try:  # the output folder and its journal before anything runs
+        journal = results.Journal(out)
+    except OSError as exc:
+        raise CampaignError(f"--out {out}: cannot be written ({exc.strerror or exc})") from None
     rows = {h: r for h, r in old.items() if r.get("status") in results.COMPLETE}
     todo = []
     seen: set[str] = set()
@@ -154,7 +158,6 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
     if not quiet and n_skip:
         bar.write(f"{prog}: {n_skip} of {len(variants)} variants already complete in {out}")
     failed = 0
-    journal = results.Journal(out)
     t0 = time.perf_counter()
     interrupted = False
     try:

@@ -312,7 +312,8 @@ def load_sweep_file(path: Path) -> Campaign:
     try:
         sf = SweepFile.model_validate(data)
     except ValidationError as exc:
-        e = exc.errors()[0]
+        # the most specific error (an untagged union reports one per member)
+        e = max(exc.errors(), key=lambda err: len(err["loc"]))
         place = _locate(tuple(e["loc"]), SweepFile)
         raise fail(place.path, _reason(e, place)) from None
     scen = Path(sf.scenario)
