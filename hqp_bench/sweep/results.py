@@ -20,10 +20,11 @@ import csv
 import dataclasses
 import io
 import json
-import math
 import os
 from pathlib import Path
 from typing import Any, Iterable
+
+from hqp_bench.jsonout import dumps, strict
 
 JOURNAL = "rows.jsonl"
 STATUSES = ("ok", "fallback", "failed")
@@ -38,24 +39,6 @@ def is_timing(column: str) -> bool:
     """A wall-clock column (seconds of computation, budget / deadline counts), not a result."""
     return column in TIMING_COLUMNS or column.endswith("_s") or any(w in column for w in _TIMING_WORDS)
 TRAILING = ("wall_s", "hash", "recording")
-
-
-def strict(x: Any) -> Any:
-    """A JSON-safe value: NaN/inf -> None, numpy scalars -> Python."""
-    if hasattr(x, "item") and not isinstance(x, (list, dict, str)):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
-def strict_all(x: Any) -> Any:
-    """:func:`strict` through lists and mappings."""
-    if isinstance(x, dict):
-        return {k: strict_all(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [strict_all(v) for v in x]
-    return strict(x)
 
 
 def _scalar_name(name: str) -> str:
@@ -131,7 +114,7 @@ class Journal:
         self._f = (out / JOURNAL).open("a", encoding="utf-8")
 
     def add(self, row: dict) -> None:
-        self._f.write(json.dumps(strict_all(row), allow_nan=False) + "\n")
+        self._f.write(dumps(row) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
 
@@ -203,6 +186,6 @@ def write_tables(out: Path, columns: list[str], rows: list[dict], campaign: dict
     for r in rows:
         w.writerow([_cell(r.get(c)) for c in columns])
     _atomic_write(out / "results.csv", buf.getvalue())
-    doc = {"campaign": strict_all(campaign), "columns": columns,
-           "rows": [{c: strict_all(r.get(c)) for c in columns} for r in rows]}
-    _atomic_write(out / "results.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    doc = {"campaign": campaign, "columns": columns,
+           "rows": [{c: r.get(c) for c in columns} for r in rows]}
+    _atomic_write(out / "results.json", dumps(doc, indent=1) + "\n")
