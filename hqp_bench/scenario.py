@@ -36,7 +36,7 @@ from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
 from hqp_bench import stack_edits
-from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3
+from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3, type_tags
 from hqp_bench.schema import SpecModel as _Model
 from hqp_bench.schema import show as _show
 from hqp_bench.schema import unknown as _unknown
@@ -419,12 +419,6 @@ def _union_members(ann: Any) -> list[type[BaseModel]]:
     return []
 
 
-def _tags(model: type[BaseModel]) -> tuple[str, ...]:
-    """The ``type`` tags of a discriminated union's member (none for an untagged one)."""
-    f = model.model_fields.get("type")
-    return typing.get_args(f.annotation) if f is not None else ()
-
-
 def _field_by_key(model: type[BaseModel], key: Any):
     for name, f in model.model_fields.items():
         if (f.alias or name) == key:
@@ -464,9 +458,9 @@ def _locate(loc: tuple, root: type[BaseModel] | None = None) -> _Place:
         members = _union_members(ann)
         if members:
             # a tagged union names the member's tag; an untagged (smart) one its class name
-            member = next((m for m in members if p in _tags(m) or p == m.__name__), None)
+            member = next((m for m in members if p in type_tags(m) or p == m.__name__), None)
             if member is None:
-                if isinstance(p, str) and not any(_tags(m) for m in members):
+                if isinstance(p, str) and not any(type_tags(m) for m in members):
                     i += 1  # an untagged union's non-model member ('str', 'list[str]')
                 break
             ann = member
@@ -508,7 +502,7 @@ def _reason(err: dict, place: _Place) -> str:
         return f"unknown key {_show(key)}"
     if t in ("union_tag_invalid", "union_tag_not_found"):
         members = _union_members(place.schema)
-        tags = [tag for m in members for tag in _tags(m)]
+        tags = [tag for m in members for tag in type_tags(m)]
         what = ", ".join(tags) if tags else str(ctx.get("expected_tags", ""))
         if t == "union_tag_not_found":
             return f"needs a 'type' key (one of {what})" if what else "needs a 'type' key"

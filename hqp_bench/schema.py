@@ -12,7 +12,7 @@ from __future__ import annotations
 import difflib
 import math
 import typing
-from typing import Annotated, Any
+from typing import Annotated, Any, Union
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 from pydantic_core import PydanticCustomError
@@ -109,3 +109,32 @@ class SpecModel(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
                               validate_default=False)
+
+
+# ------------------------------------------------------- registries of tagged specs
+def type_tags(model: type[BaseModel]) -> tuple[str, ...]:
+    """The ``type`` literal(s) of a spec model: its tags in a discriminated union (none for a
+    model without a ``type`` field)."""
+    f = model.model_fields.get("type")
+    return typing.get_args(f.annotation) if f is not None else ()
+
+
+def register_tagged(registry: dict[str, type[BaseModel]], spec: type[BaseModel],
+                    what: str) -> type[BaseModel]:
+    """Enter ``spec`` under each of its ``type`` tags in ``registry`` (the task types, the
+    trajectory kinds); a tag already taken by another spec is an error."""
+    tags = type_tags(spec)
+    if not tags:
+        raise TypeError(f"{spec.__name__} needs a field type: Literal['<name>']")
+    for tag in tags:
+        if tag in registry and registry[tag] is not spec:
+            raise ValueError(f"{what} {tag!r} is registered twice "
+                             f"({registry[tag].__name__} and {spec.__name__})")
+        registry[tag] = spec
+    return spec
+
+
+def tagged_union(registry: dict[str, type[BaseModel]]) -> Any:
+    """The discriminated union (on ``type``) of every spec in ``registry``."""
+    specs = tuple(dict.fromkeys(registry.values()))
+    return Annotated[Union[specs], Field(discriminator="type")]  # type: ignore[valid-type]

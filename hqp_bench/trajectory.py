@@ -15,14 +15,13 @@ lists the registered ones. ``docs/architecture.md`` shows how to add one.
 
 from __future__ import annotations
 
-import typing
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal, Union
+from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field
 
-from hqp_bench.schema import NonNeg, Positive, SpecModel, SpecProblem
+from hqp_bench.schema import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
+                              tagged_union, type_tags)
 
 __all__ = ["Trajectory", "Hold", "Quintic", "Ellipse", "quintic_scaling", "TrajectorySpecBase",
            "HoldSpec", "QuinticSpec", "EllipseSpec", "TRAJECTORY_KINDS",
@@ -73,10 +72,6 @@ TRAJECTORY_KINDS: dict[str, type[TrajectorySpecBase]] = {}
 _union_built = False  # set once the schema's union is assembled: later kinds could not join it
 
 
-def _tags(spec: type[TrajectorySpecBase]) -> tuple[str, ...]:
-    return typing.get_args(spec.model_fields["type"].annotation)
-
-
 def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectorySpecBase]:
     """Class decorator: make ``spec`` a trajectory kind of the scenario files.
 
@@ -85,18 +80,11 @@ def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectoryS
     not be validated."""
     if not (isinstance(spec, type) and issubclass(spec, TrajectorySpecBase)):
         raise TypeError(f"{spec!r} is not a TrajectorySpecBase subclass")
-    tags = _tags(spec)
-    if not tags:
-        raise TypeError(f"{spec.__name__} needs a field type: Literal['<name>']")
-    if _union_built:
+    tags = type_tags(spec)
+    if _union_built and tags:
         raise RuntimeError(f"trajectory kind {tags[0]!r} registered after the scenario schema was "
                            "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario")
-    for tag in tags:
-        if tag in TRAJECTORY_KINDS and TRAJECTORY_KINDS[tag] is not spec:
-            raise ValueError(f"trajectory kind {tag!r} is registered twice "
-                             f"({TRAJECTORY_KINDS[tag].__name__} and {spec.__name__})")
-        TRAJECTORY_KINDS[tag] = spec
-    return spec
+    return register_tagged(TRAJECTORY_KINDS, spec, "trajectory kind")
 
 
 def trajectory_kind_names() -> tuple[str, ...]:
@@ -108,8 +96,7 @@ def trajectory_spec_union() -> Any:
     """The tagged union of every registered trajectory spec (the schema of a ``trajectory`` key)."""
     global _union_built
     _union_built = True
-    specs = tuple(dict.fromkeys(TRAJECTORY_KINDS.values()))
-    return Annotated[Union[specs], Field(discriminator="type")]  # type: ignore[valid-type]
+    return tagged_union(TRAJECTORY_KINDS)
 
 
 # ---------------------------------------------------------------- the kinds

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import typing
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar, Union
+from typing import Annotated, Any, ClassVar
 
 import mujoco
-from pydantic import AfterValidator, Field
+from pydantic import AfterValidator
 
-from hqp_bench.schema import Gain, Name, SpecModel, SpecProblem, unknown
+from hqp_bench.schema import (Gain, Name, SpecModel, SpecProblem, register_tagged, tagged_union,
+                              unknown)
 from hqp_bench.stack_edits import reserved_name_problem
 from hqp_bench.trajectory import HoldSpec, trajectory_spec_union
 
@@ -103,24 +104,12 @@ class TaskSpecBase(SpecModel):
 TASK_TYPES: dict[str, type[TaskSpecBase]] = {}
 
 
-def _tags(spec: type[TaskSpecBase]) -> tuple[str, ...]:
-    return typing.get_args(spec.model_fields["type"].annotation)
-
-
 def register_task_type(spec: type[TaskSpecBase]) -> type[TaskSpecBase]:
     """Class decorator: make ``spec`` (a :class:`TaskSpecBase` with a ``type`` literal) a task
     type of the scenario files."""
     if not (isinstance(spec, type) and issubclass(spec, TaskSpecBase)):
         raise TypeError(f"{spec!r} is not a TaskSpecBase subclass")
-    tags = _tags(spec)
-    if not tags:
-        raise TypeError(f"{spec.__name__} needs a field type: Literal['<name>']")
-    for tag in tags:
-        if tag in TASK_TYPES and TASK_TYPES[tag] is not spec:
-            raise ValueError(f"task type {tag!r} is registered twice "
-                             f"({TASK_TYPES[tag].__name__} and {spec.__name__})")
-        TASK_TYPES[tag] = spec
-    return spec
+    return register_tagged(TASK_TYPES, spec, "task type")
 
 
 def task_type_names() -> tuple[str, ...]:
@@ -129,5 +118,4 @@ def task_type_names() -> tuple[str, ...]:
 
 def task_spec_union() -> Any:
     """The tagged union of every registered task spec (the schema of one ``tasks`` item)."""
-    specs = tuple(dict.fromkeys(TASK_TYPES.values()))
-    return Annotated[Union[specs], Field(discriminator="type")]  # type: ignore[valid-type]
+    return tagged_union(TASK_TYPES)
