@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -399,16 +399,9 @@ class CascadeSolver:
         if self._hard_block is None:
             self._hard_block = hqp.hard_block(self.hard)
         c = stack(levels, self._hard_block, hqp.n, k, spec, ref_ids, len(ref_specs))
-        node = self._ctrie
+        # (slot, depth) of the longest solved prefix; None: start from the hard rows
+        src, node, i = _longest_prefix(self._ctrie, spec, self._croot)
         n = len(spec)
-        i = 0
-        src = self._croot  # (slot, depth) of a solved prefix; None: start from the hard rows
-        while i < n:
-            hit = node.get(spec[i])
-            if hit is None:
-                break
-            src, node = hit
-            i += 1
         src_k, src_j = src if src is not None else (-1, 0)
         j0 = i
         while True:
@@ -443,15 +436,8 @@ class CascadeSolver:
             state = self._root = self.hqp.begin(self.hard, slot, share_factorisations=True)
             self._count(None, state)
         # Longest prefix already solved this tick.
-        node = self._trie
+        state, node, i = _longest_prefix(self._trie, spec, state)
         n = len(spec)
-        i = 0
-        while i < n:
-            hit = node.get(spec[i])
-            if hit is None:
-                break
-            state, node = hit
-            i += 1
         for i in range(i, n):
             entry = spec[i]
             lvl = self.levels(entry)
@@ -537,3 +523,16 @@ __all__ = [
     "CascadeSolver",
     "KEEP", "ARRIVE", "DEPART",
 ]
+
+
+def _longest_prefix(trie: dict, spec: tuple, root: Any) -> tuple[Any, dict, int]:
+    """Walk a trie of solved prefixes (entry -> (value, child trie)) along ``spec``: the value
+    stored for the longest solved prefix (``root`` if none), its child trie and its length."""
+    value, node, i = root, trie, 0
+    while i < len(spec):
+        hit = node.get(spec[i])
+        if hit is None:
+            break
+        value, node = hit
+        i += 1
+    return value, node, i
