@@ -903,3 +903,129 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         info[1] = L
         return
     _copy(x_out[:], xp + _mv(sZ[k, L][:, :p], y))
+
+
+@njit(cache=True)
+def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
+                prm, out):
+    """Every cascade a tick needs, in one call (a :class:`~hqp_bench.program.TickProgram`).
+
+    The rows of the tick are written once, per task, into ``rows[:Rb]`` (bounds in
+    ``fb[0:2, :Rb]``); ``rows[Rb:Rb+mh]`` are the hard rows. Each cascade ``c`` stacks its
+    levels' rows from there (``rmap[i] = (source row, β index into prm)``) into its own rows
+    ``meta[c, 0]:meta[c, 0] + meta[c, 1]`` and is then solved by :func:`_run` exactly as
+    :func:`run_cascade` solves it: from the longest prefix (``pref[c, c2]``, entries in common)
+    of a cascade already solved or started this call, stopping where a blended level needs its
+    offset cascade (``refmap[meta[c, 4] + r]``), which is then solved first (a stack, not
+    recursion), and resuming from its own snapshot. The cascades of ``roots`` are solved (and
+    those they turn out to need: a blended level with no freedom left needs none).
+
+    ``meta[c]`` = (first row, rows, first lv column, levels, first refx row, offsets, first
+    rmap row); ``lv`` (4, ·): per level row offsets (relative to the cascade), offset index,
+    and (written) freedom and level solves; ``refx`` rows: the offsets' solutions, last column
+    1 once known; ``xs[c]`` the solution of cascade c. ``prm`` = rank_tol, feas_tol,
+    relax_tol, then the β values the rows index. ``out`` = status, cascade, level, level
+    solves (the sum over the calls of :func:`_run`), calls, then one flag per cascade (solved).
+    """
+    C = meta.shape[0]
+    n = rows.shape[1]
+    mh = meta[0, 7]
+    hr0 = meta[0, 8]
+    HA = rows[hr0:hr0 + mh]
+    hlo = fb[0][hr0:hr0 + mh]
+    hhi = fb[1][hr0:hr0 + mh]
+    rank_tol = prm[0]
+    feas_tol = prm[1]
+    relax_tol = prm[2]
+    reached = np.full(C, -1, dtype=np.int64)
+    pending = np.full(C, -1, dtype=np.int64)
+    done = np.zeros(C, dtype=np.bool_)
+    stk = np.empty(C + 1, dtype=np.int64)
+    info = np.zeros(4, dtype=np.int64)
+    out[0] = SOLVED
+    out[1] = -1
+    out[2] = -1
+    out[3] = 0
+    out[4] = 0
+    for c in range(C):
+        out[5 + c] = 0
+    lo = fb[0]
+    hi = fb[1]
+    bt = fb[2]
+    for ri in range(roots.shape[0]):
+        sp = 0
+        stk[sp] = roots[ri]
+        sp += 1
+        while sp > 0:
+            c = stk[sp - 1]
+            if done[c]:
+                sp -= 1
+                continue
+            r0 = meta[c, 0]
+            m = meta[c, 1]
+            l0 = meta[c, 2]
+            L = meta[c, 3]
+            f0 = meta[c, 4]
+            nr = meta[c, 5]
+            g0 = meta[c, 6]
+            if reached[c] < 0:
+                # first visit: stack the cascade's rows and pick the longest solved prefix
+                for i in range(m):
+                    src = rmap[g0 + i, 0]
+                    _copy(rows[r0 + i], rows[src])
+                    lo[r0 + i] = lo[src]
+                    hi[r0 + i] = hi[src]
+                    bt[r0 + i] = prm[rmap[g0 + i, 1]]
+                for r in range(nr):
+                    refx[f0 + r, n] = 0.0
+                best = -1
+                blen = -1
+                for c2 in range(C):
+                    if reached[c2] >= 0:
+                        ln = min(pref[c, c2], reached[c2])
+                        if ln > blen:
+                            blen = ln
+                            best = c2
+                if best < 0:
+                    src_k, src_j, j0 = -1, 0, 0
+                else:
+                    src_k, src_j, j0 = best, blen, blen
+            else:
+                if pending[c] >= 0:
+                    r = pending[c]
+                    oc = refmap[f0 + r]
+                    for j in range(n):
+                        refx[f0 + r, j] = xs[oc, j]
+                    refx[f0 + r, n] = 1.0
+                    pending[c] = -1
+                src_k, src_j, j0 = c, reached[c], reached[c]
+            _run(rows[r0:r0 + m], lo[r0:r0 + m], hi[r0:r0 + m], bt[r0:r0 + m],
+                 lv[0][l0:l0 + L + 1], lv[1][l0:l0 + L + 1], refx[f0:f0 + nr], HA, hlo, hhi,
+                 c, src_k, src_j, j0, sX[0], sX[1], sZ, sI[0], sC, sCb[0], sCb[1], sI[1],
+                 fb[3][r0:r0 + m], fb[4][r0:r0 + m], lv[2][l0:l0 + L + 1],
+                 lv[3][l0:l0 + L + 1], xs[c], info, rank_tol, feas_tol, relax_tol)
+            out[3] += info[3]
+            out[4] += 1
+            st = info[0]
+            if st == NEED_REF:
+                reached[c] = info[1]
+                r = info[2]
+                pending[c] = r
+                oc = refmap[f0 + r]
+                if not done[oc]:
+                    if sp > C:  # a cycle of offsets cannot come from a spec; refuse it
+                        out[0] = NUMERICAL
+                        out[1] = c
+                        return
+                    stk[sp] = oc
+                    sp += 1
+            elif st == SOLVED:
+                reached[c] = L
+                done[c] = True
+                out[5 + c] = 1
+                sp -= 1
+            else:
+                out[0] = st
+                out[1] = c
+                out[2] = info[1]
+                return

@@ -26,7 +26,9 @@ import numpy as np
 from hqp_bench import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.events import Event
-from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
+from hqp_bench.hqp import HierarchicalQP, HQPStatus, Level
+from hqp_bench.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, TickProgram, block_key,
+                               group_probes, split_probe)
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task
 from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource
@@ -137,7 +139,10 @@ class Controller:
         self._avoid_present: set[str] = set()
         self._t = 0.0
         self._last_end = -np.inf
-        self.last_state: CascadeState | None = None
+        # the compiled core solves a tick's cascades in one call (hqp_bench.program); False:
+        # tick by tick through CascadeSolver (the path every other core and fault takes)
+        self.use_programs = core == "compiled"
+        self._programs: dict[tuple, TickProgram] = {}
 
     # ------------------------------------------------------------------ requests
     def _check_stack(self, stack: Sequence[str], what: str) -> None:
@@ -353,6 +358,119 @@ class Controller:
         body = inner if not group_beta else split_spec(blended_spec(plan, s, wrap(old), wrap(new)), split)
         return "blend", with_group(AVOID, group_beta, inner, body), None, None
 
+    def _solve_cascades(self, s: float, group_beta: tuple[float, ...],
+                        split: dict[str, tuple[int, int, float]]):
+        """The tick's cascades by :class:`CascadeSolver` (any core, any backend; the path of
+        a tick the compiled program does not take). Returns (q̈, state, n_qp, n_backend_qp)."""
+        mode, spec, old_spec, new_spec = self._specs(s, group_beta, split)
+        cs = CascadeSolver(self.hqp, self._hard(), self._level)
+        if mode == "interpolate":
+            old = cs.solve(old_spec, "old")
+            new = cs.solve(new_spec, "new")
+            state = old if not old.ok else new
+            qdd = (1.0 - s) * old.x + s * new.x
+        else:
+            state = cs.solve(spec, "main" if mode == "plain" else "blend")
+            qdd = state.x
+        return qdd, state, cs.n_qp, cs.n_backend_qp
+
+    def _program_key(self, s: float, group_beta: tuple[float, ...],
+                     split: dict[str, tuple[int, int, float]]) -> tuple:
+        """What the structure of the tick's cascades depends on (not the β values)."""
+        run = self._running
+        where = (self.stack,) if run is None else (run.plan.old, run.plan.new, run.request.strategy)
+        return (where, s <= 0.0, len(group_beta), all(b >= 1.0 for b in group_beta),
+                tuple((name, kept, sing, beta <= 0.0) for name, (kept, sing, beta) in split.items()))
+
+    def _program(self, key: tuple, s: float, group_beta: tuple[float, ...],
+                 split: dict[str, tuple[int, int, float]]) -> TickProgram:
+        """The tick program of this structure: the specs of :meth:`_specs` made once with
+        probe β values (:mod:`hqp_bench.program`)."""
+        G = len(group_beta)
+        g_probe = (1.0,) * G if all(b >= 1.0 for b in group_beta) else group_probes(G)
+        s_probe = 0.0 if s <= 0.0 else S_PROBE
+        split_probe_ = {name: (kept, sing, 0.0 if beta <= 0.0 else split_probe(j))
+                        for j, (name, (kept, sing, beta)) in enumerate(split.items())}
+        mode, spec, old_spec, new_spec = self._specs(s_probe, g_probe, split_probe_)
+        roots = [old_spec, new_spec] if mode == "interpolate" else [spec]
+        blocks: dict[tuple[str, str], int] = {}
+
+        def visit(sp) -> None:
+            for e in sp:
+                key_ = block_key(e, AVOID)
+                if key_ not in blocks:
+                    blocks[key_] = G if key_ == AVOID_KEY else self._task_rows_of(e.task).m
+                if e.offset is not None:
+                    visit(e.offset)
+
+        for root in roots:
+            visit(root)
+        hqp = self.hqp
+        prog = TickProgram(roots, blocks, {name: kept for name, (kept, _, _) in split.items()},
+                           self.robot.n, self.robot.n if self.torque_limits else 0, AVOID, G,
+                           len(split))
+        prog.prm[:3] = (hqp.rank_tol, hqp.feas_tol, hqp.relax_tol)
+        prog.interpolate = mode == "interpolate"
+        if len(self._programs) >= 64:  # bounded: structures seen long ago are rebuilt if met again
+            self._programs.clear()
+        self._programs[key] = prog
+        return prog
+
+    def _solve_program(self, t: float, s: float, group_beta: tuple[float, ...],
+                       split: dict[str, tuple[int, int, float]],
+                       avoid: list) -> tuple[np.ndarray, int, int] | None:
+        """The tick's cascades in one call of the compiled core (:class:`TickProgram`):
+        (q̈, n_qp, 0), or None when that call does not settle them (bad rows, a level the
+        kernel hands to the QP backend): the tick is then solved by :meth:`_solve_cascades`."""
+        key = self._program_key(s, group_beta, split)
+        prog = self._programs.get(key)
+        if prog is None:
+            prog = self._program(key, s, group_beta, split)
+        robot = self.robot
+        for (kind, name), (a, m) in prog.blocks.items():
+            A, lo, hi = prog.rows[a:a + m], prog.fb[0, a:a + m], prog.fb[1, a:a + m]
+            if kind == "task":
+                rows = self._task_rows_of(name)
+                A[:] = rows.J
+                np.subtract(rows.lower, rows.Jdqd, out=lo)
+                np.subtract(rows.upper, rows.Jdqd, out=hi)
+            elif kind == "rot":
+                rows = self._task_rows_of(name)
+                if rows.lower is not rows.upper:
+                    return None  # the slow path names the fault
+                J, b = self.singularity[name].split(rows.J, rows.lower - rows.Jdqd)
+                A[:] = J
+                lo[:] = b
+                hi[:] = b
+            else:
+                for i, (_, r) in enumerate(avoid):
+                    A[i] = r.J
+                    lo[i] = r.lower - r.Jdqd
+                    hi[i] = r.upper - r.Jdqd
+        if prog.mh:
+            A, lo, hi = prog.hard_views()
+            tau_max = robot.limits.tau_max
+            A[:] = robot.M
+            np.subtract(-tau_max, robot.h, out=lo)
+            np.subtract(tau_max, robot.h, out=hi)
+        if not prog.rows_finite():
+            return None
+        prm = prog.prm
+        prm[S] = s
+        prm[ONE_MINUS_S] = 1.0 - s
+        if group_beta:
+            prm[prog.group_slot:prog.group_slot + len(group_beta)] = group_beta
+        for j, (_, _, beta) in enumerate(split.values()):
+            prm[prog.split_slot + j] = beta
+        if prog.run(self.hqp._kernel, self.hqp.workspace) != 0:
+            self.hqp.n_reference += 1
+            return None
+        if prog.interpolate:
+            qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
+        else:
+            qdd = prog.x(0).copy()
+        return qdd, prog.n_qp, 0
+
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> ControlOutput:
         """One control tick at time t from the measured joint state."""
         t0 = time.perf_counter()
@@ -390,35 +508,30 @@ class Controller:
                 beta = sa.update(self._task_rows_of(name).J, t)
                 if sa.active:
                     split[name] = (sa.n_kept, sa.directions, beta)
-        mode, spec, old_spec, new_spec = self._specs(s, group_beta, split)
-        cs = CascadeSolver(self.hqp, self._hard(), self._level)
+        solved = self._solve_program(t, s, group_beta, split, avoid) if self.use_programs else None
         run = self._running
-        if mode == "interpolate":
-            old = cs.solve(old_spec, "old")
-            new = cs.solve(new_spec, "new")
-            state = old if not old.ok else new
-            qdd = (1.0 - s) * old.x + s * new.x
+        if solved is not None:
+            qdd, n_qp, n_backend_qp = solved
+            ok, status, message = True, HQPStatus.SOLVED, ""
         else:
-            state = cs.solve(spec, "main" if mode == "plain" else "blend")
-            qdd = state.x
+            qdd, state, n_qp, n_backend_qp = self._solve_cascades(s, group_beta, split)
+            ok, status, message = state.ok, state.status, state.message
         betas = run.plan.betas(s) if run is not None else {name: 1.0 for name in self.stack}
         for src in self.avoidance:
             bs = [r.beta * ramp for o, r in avoid if o is src]
             betas[src.name] = max(bs) if bs else 0.0
         for name, sa in self.singularity.items():
             betas[f"{name}:singular"] = sa.beta
-        self.last_state = state
-        if not state.ok or not all_finite(qdd):
-            why = state.message if not state.ok else "non-finite solution"
-            out = self._fault(t, t0, why, status=state.status if not state.ok else HQPStatus.NUMERICAL)
-            out.n_qp, out.n_backend_qp, out.betas = cs.n_qp, cs.n_backend_qp, betas
+        if not ok or not all_finite(qdd):
+            why = message if not ok else "non-finite solution"
+            out = self._fault(t, t0, why, status=status if not ok else HQPStatus.NUMERICAL)
+            out.n_qp, out.n_backend_qp, out.betas = n_qp, n_backend_qp, betas
             return out
         tau = robot.inverse_dynamics(qdd)
         if self.torque_limits:
             # The hard rows hold to the solver tolerance (~1e-7 relative); clip that rounding
             # so the drive does not report it as saturation.
             clip_into(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
-        status = HQPStatus.SOLVED
         fallback = False
         if self._fault_since is not None:
             self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))
@@ -431,9 +544,9 @@ class Controller:
             if not np.isnan(d):
                 dmin = d if np.isnan(dmin) else min(dmin, d)
         return ControlOutput(
-            tau=tau, qdd=qdd, status=status, n_qp=cs.n_qp, n_backend_qp=cs.n_backend_qp,
+            tau=tau, qdd=qdd, status=status, n_qp=n_qp, n_backend_qp=n_backend_qp,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,
-            in_transition=run is not None, fallback=fallback, message=state.message,
+            in_transition=run is not None, fallback=fallback, message=message,
             min_obstacle_distance=dmin, avoidance_rows=tuple(r.key for _, r in avoid),
         )
 

@@ -126,6 +126,11 @@ class Workspace:
         self.sX, self.sZ, self.sI, self.sC, self.sCb = sX, sZ, sI, sC, sCb
         self.K, self.L, self.R = K, L, R
 
+    def ensure(self, cascades: int, levels: int, rows: int) -> None:
+        """Room for this many cascades, levels per cascade and inherited rows per cascade."""
+        if cascades > self.K or levels > self.L or rows > self.R:
+            self._alloc(max(cascades, self.K), max(levels, self.L), max(rows, self.R))
+
     def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int, prm: np.ndarray) -> np.ndarray:
         """One kernel call for cascade ``c`` (its own buffers kept across resumes); returns
         the status part of ``ctl``: (status, level, offset needed, hard-row level solves)."""

@@ -1,0 +1,201 @@
+"""A tick's cascades as index tables for the compiled core: built once per stack structure.
+
+The cascades a tick solves (the plain stack; during a transition the blended cascade of eqs.
+11-17 and the offset cascades its blended levels are pulled towards; the avoidance level and
+the singular split on top) change their *structure* only when a transition starts or ends,
+when avoidance rows appear or disappear, or when a singular split starts or stops. Between
+those moments only numbers change: the rows of the tasks and the activations β.
+
+A :class:`TickProgram` holds that structure as the tables the kernel's ``run_program`` reads:
+which rows of the tick's row buffer every level of every cascade takes, which β each row is
+blended with, which cascade each blended level is offset by, and how long a prefix any two
+cascades have in common (solved once). Each tick the controller writes the tasks' rows into
+the program's buffer, writes the β values into ``prm`` and makes **one** kernel call, which
+solves every cascade the tick needs from measured rows to q̈.
+
+The tables are made from the cascade specs of :mod:`hqp_bench.transition` themselves, built
+once with *probe* β values (distinct numbers in (0, 1) standing for s, 1 - s and each
+avoidance and singular activation; 0 and 1 kept exact, since they decide the structure): a
+probe in a spec names the β slot it stands for. The program therefore solves exactly the
+cascades :class:`~hqp_bench.transition.CascadeSolver` would solve, level for level.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+import numpy as np
+
+from hqp_bench.transition import Entry, Spec
+
+# β slots of ``prm`` (after the kernel's three tolerances)
+ONE, ZERO, S, ONE_MINUS_S = 3, 4, 5, 6
+FIRST_FREE = 7
+S_PROBE = 0.1234567890123  # stands for s in (0, 1); 1 - S_PROBE stands for 1 - s
+_GROUP_PROBE = 0.3  # + 1e-6 (i + 1): avoidance row i
+_SPLIT_PROBE = 0.6  # + 1e-6 (j + 1): singular split j
+
+AVOID_KEY = ("avoid", "")
+
+
+def group_probes(n: int) -> tuple[float, ...]:
+    """The probe β of n avoidance rows."""
+    return tuple(_GROUP_PROBE + 1e-6 * (i + 1) for i in range(n))
+
+
+def split_probe(j: int) -> float:
+    """The probe β of the j-th singular split."""
+    return _SPLIT_PROBE + 1e-6 * (j + 1)
+
+
+def block_key(entry: Entry, avoid: str) -> tuple[str, str]:
+    """Which block of rows a level reads: a task's rows, its rotated (split) rows, or the
+    avoidance rows."""
+    if entry.task == avoid:
+        return AVOID_KEY
+    return ("rot" if entry.rows else "task", entry.task)
+
+
+def _common_prefix(a: Spec, b: Spec) -> int:
+    i = 0
+    for x, y in zip(a, b):
+        if x != y:
+            break
+        i += 1
+    return i
+
+
+class TickProgram:
+    """The kernel tables and buffers of one tick structure (see the module docstring).
+
+    ``roots``: the probe specs whose solutions the tick wants (one, or the old and the new
+    stack of the ``interpolate`` strategy); ``block_rows[key]``: the row count of each block
+    (a task's, a task's rotated rows, the avoidance rows); ``n_kept[task]``: rows kept by a
+    split task's ``ns`` entries; ``mh``: hard rows; ``n_group``/``n_split``: β slots of the
+    avoidance rows and the singular splits.
+    """
+
+    def __init__(self, roots: Iterable[Spec], block_rows: dict[tuple[str, str], int],
+                 n_kept: dict[str, int], n: int, mh: int, avoid: str, n_group: int,
+                 n_split: int) -> None:
+        self.n = n
+        slots = {1.0: ONE, 0.0: ZERO, S_PROBE: S, 1.0 - S_PROBE: ONE_MINUS_S}
+        for i, b in enumerate(group_probes(n_group)):
+            slots[b] = FIRST_FREE + i
+        for j in range(n_split):
+            slots[split_probe(j)] = FIRST_FREE + n_group + j
+        self.group_slot = FIRST_FREE
+        self.split_slot = FIRST_FREE + n_group
+        # blocks: the tick's rows, written by the controller; then the hard rows
+        self.blocks: dict[tuple[str, str], tuple[int, int]] = {}
+        r = 0
+        for key, m in block_rows.items():
+            self.blocks[key] = (r, m)
+            r += m
+        self.hard_start, self.mh = r, mh
+        r += mh
+        # the cascades, numbered as they are first met (an offset after the spec using it)
+        ids: dict[Spec, int] = {}
+        specs: list[Spec] = []
+
+        def number(spec: Spec) -> int:
+            c = ids.get(spec)
+            if c is None:
+                c = ids[spec] = len(specs)
+                specs.append(spec)
+                for e in spec:
+                    if e.offset is not None:
+                        number(e.offset)
+            return c
+
+        self.roots = np.array([number(s) for s in roots], dtype=np.int64)
+        C = len(specs)
+        meta = np.zeros((C, 9), dtype=np.int64)
+        lv_cols, rmap, refmap = [], [], []
+        n_lv = n_ref = 0
+        max_levels = max_rows = 0
+        for c, spec in enumerate(specs):
+            starts, ref_of, known = [0], [], {}
+            g0 = len(rmap)
+            for e in spec:
+                b0, bm = self.blocks[block_key(e, avoid)]
+                m = n_kept[e.task] if e.rows == "ns" else bm
+                if e.offset is None:
+                    betas = (ONE,) * m
+                    ref_of.append(-1)
+                else:
+                    beta = e.beta if isinstance(e.beta, tuple) else (e.beta,) * m
+                    if len(beta) != m:
+                        raise ValueError(f"{e.task}: {len(beta)} β for {m} rows")
+                    betas = tuple(slots[b] for b in beta)
+                    k = known.get(e.offset)
+                    if k is None:
+                        k = known[e.offset] = len(known)
+                        refmap.append(ids[e.offset])
+                    ref_of.append(k)
+                rmap.extend((b0 + i, betas[i]) for i in range(m))
+                starts.append(starts[-1] + m)
+            L, M = len(spec), starts[-1]
+            ref_of.append(-1)
+            meta[c] = (r, M, n_lv, L, n_ref, len(known), g0, mh, self.hard_start)
+            lv_cols.append((starts, ref_of))
+            r += M
+            n_lv += L + 1
+            n_ref += len(known)
+            max_levels, max_rows = max(max_levels, L), max(max_rows, M)
+        self.lv = np.zeros((4, n_lv), dtype=np.int64)
+        for c, (starts, ref_of) in enumerate(lv_cols):
+            a = meta[c, 2]
+            self.lv[0, a:a + len(starts)] = starts
+            self.lv[1, a:a + len(ref_of)] = ref_of
+        self.meta = meta
+        self.rmap = np.array(rmap, dtype=np.int64).reshape(-1, 2)
+        self.refmap = np.array(refmap, dtype=np.int64)
+        self.pref = np.array([[_common_prefix(a, b) for b in specs] for a in specs],
+                             dtype=np.int64).reshape(C, C)
+        self.rows = np.zeros((r, n))
+        self.fb = np.zeros((5, r))
+        self.refx = np.zeros((n_ref, n + 1))
+        self.xs = np.zeros((C, n))
+        self.prm = np.zeros(FIRST_FREE + n_group + n_split)
+        self.prm[ONE] = 1.0
+        self.out = np.zeros(5 + C, dtype=np.int64)
+        self.specs = specs
+        self.n_cascades, self.max_levels = C, max_levels
+        self.max_rows = max_rows + mh  # inherited rows of a cascade: at most its own + hard
+
+    def hard_views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The hard rows' A, lower and upper, to be written each tick."""
+        a, b = self.hard_start, self.hard_start + self.mh
+        return self.rows[a:b], self.fb[0, a:b], self.fb[1, a:b]
+
+    def block_views(self, key: tuple[str, str]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """A block's rows, lower and upper bounds (``lower <= A q̈ <= upper``), or None."""
+        hit = self.blocks.get(key)
+        if hit is None:
+            return None
+        a, m = hit
+        return self.rows[a:a + m], self.fb[0, a:a + m], self.fb[1, a:a + m]
+
+    def rows_finite(self) -> bool:
+        """The written rows are finite and their bounds not NaN with lower <= upper."""
+        end = self.hard_start + self.mh
+        lo, hi = self.fb[0, :end], self.fb[1, :end]
+        return bool(np.isfinite(self.rows[:end].sum()) and not np.isnan(lo).any()
+                    and not np.isnan(hi).any() and (lo <= hi).all())
+
+    def run(self, kernel, workspace) -> int:
+        """One kernel call: every cascade of the tick. Returns the kernel's status."""
+        workspace.ensure(self.n_cascades, self.max_levels, self.max_rows)
+        w = workspace
+        kernel.run_program(self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
+                           self.meta, self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI,
+                           w.sC, w.sCb, self.prm, self.out)
+        return int(self.out[0])
+
+    @property
+    def n_qp(self) -> int:
+        return int(self.out[3])
+
+    def x(self, root: int = 0) -> np.ndarray:
+        return self.xs[self.roots[root]]
