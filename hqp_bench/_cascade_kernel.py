@@ -50,6 +50,7 @@ INFEASIBLE = 2
 NUMERICAL = 3
 NEED_REF = 10
 UNSETTLED = 11
+BAD_ROWS = 12  # run_program: a written row is not finite, a bound NaN or lower > upper
 
 _BIG = 1e20
 
@@ -952,6 +953,16 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     lo = fb[0]
     hi = fb[1]
     bt = fb[2]
+    for i in range(hr0 + mh):  # the tick's rows as written (the Python layer checks nothing)
+        if not (lo[i] <= hi[i]):  # also False when either is NaN
+            out[0] = BAD_ROWS
+            out[2] = i
+            return
+        for j in range(n):
+            if not np.isfinite(rows[i, j]):
+                out[0] = BAD_ROWS
+                out[2] = i
+                return
     for ri in range(roots.shape[0]):
         sp = 0
         stk[sp] = roots[ri]

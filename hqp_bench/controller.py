@@ -39,6 +39,7 @@ from hqp_bench.transition import (
     blended_spec, plain_spec, smoothstep, split_spec, with_group,
 )
 
+BAD_ROWS = 12  # the kernel's status for rows it was given that are not finite (_cascade_kernel)
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
 
 
@@ -143,6 +144,7 @@ class Controller:
         # tick by tick through CascadeSolver (the path every other core and fault takes)
         self.use_programs = core == "compiled"
         self._programs: dict[tuple, TickProgram] = {}
+        self._written: list[str] = []
 
     # ------------------------------------------------------------------ requests
     def _check_stack(self, stack: Sequence[str], what: str) -> None:
@@ -430,10 +432,14 @@ class Controller:
         for (kind, name), (a, m) in prog.blocks.items():
             A, lo, hi = prog.rows[a:a + m], prog.fb[0, a:a + m], prog.fb[1, a:a + m]
             if kind == "task":
-                rows = self._task_rows_of(name)
-                A[:] = rows.J
-                np.subtract(rows.lower, rows.Jdqd, out=lo)
-                np.subtract(rows.upper, rows.Jdqd, out=hi)
+                rows = self._task_rows.get(name)
+                if rows is None:  # not needed before in this tick: straight into the buffer
+                    self.tasks[name].write_rows(robot, t, A, lo, hi)
+                    self._written.append(name)
+                else:
+                    A[:] = rows.J
+                    np.subtract(rows.lower, rows.Jdqd, out=lo)
+                    np.subtract(rows.upper, rows.Jdqd, out=hi)
             elif kind == "rot":
                 rows = self._task_rows_of(name)
                 if rows.lower is not rows.upper:
@@ -453,8 +459,6 @@ class Controller:
             A[:] = robot.M
             np.subtract(-tau_max, robot.h, out=lo)
             np.subtract(tau_max, robot.h, out=hi)
-        if not prog.rows_finite():
-            return None
         prm = prog.prm
         prm[S] = s
         prm[ONE_MINUS_S] = 1.0 - s
@@ -462,8 +466,10 @@ class Controller:
             prm[prog.group_slot:prog.group_slot + len(group_beta)] = group_beta
         for j, (_, _, beta) in enumerate(split.values()):
             prm[prog.split_slot + j] = beta
-        if prog.run(self.hqp._kernel, self.hqp.workspace) != 0:
-            self.hqp.n_reference += 1
+        status = prog.run(self.hqp._kernel, self.hqp.workspace)
+        if status != 0:
+            if status != BAD_ROWS:  # the kernel hands the tick to the QP backend
+                self.hqp.n_reference += 1
             return None
         if prog.interpolate:
             qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
@@ -493,6 +499,7 @@ class Controller:
         self._t = t
         self._rows = {}
         self._task_rows = {}
+        self._written: list[str] = []  # tasks whose rows went straight into a tick program
         s = self._advance_transitions(t)
         avoid = self._avoidance_rows(t)
         ramp = 1.0
@@ -538,6 +545,8 @@ class Controller:
             self._fault_since = None
         self._last_good = (q.copy(), qd.copy(), tau.copy())
         errors = {name: self.tasks[name].error_norm for name in self._task_rows}
+        for name in self._written:
+            errors[name] = self.tasks[name].error_norm
         dmin = float("nan")
         for src in self.avoidance:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance

@@ -24,6 +24,7 @@ import numpy as np
 CORES = ("compiled", "reference")
 
 _kernel = None  # the module hqp_bench._cascade_kernel once loaded
+_rows = None  # the module hqp_bench._rows_kernel once loaded
 _load_error: str | None = None
 compile_s: float | None = None  # wall seconds the first load (compile or cache load) took
 compiled_now = False  # True when that load compiled (numba's cache missed)
@@ -57,7 +58,7 @@ def load():
     Raises :class:`CoreUnavailable` with a one-line cause when numba is missing or the
     kernel does not build; ``core="reference"`` does not need it.
     """
-    global _kernel, _load_error, compile_s
+    global _kernel, _rows, _load_error, compile_s
     if _kernel is not None:
         return _kernel
     if _load_error is not None:
@@ -66,21 +67,63 @@ def load():
     try:
         _cache_dir_ok()
         from hqp_bench import _cascade_kernel as K
+        from hqp_bench import _rows_kernel as RK
 
         _warm_up(K)
+        _warm_up_program(K)
+        _warm_up_rows(RK)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
         cause = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         _load_error = (f"compiled HQP core unavailable ({type(exc).__name__}: {cause}); "
                        f"use core='reference' (controller.core: reference)")
         raise CoreUnavailable(_load_error) from exc
     compile_s = time.perf_counter() - t0
-    _kernel = K
+    _kernel, _rows = K, RK
     global compiled_now
-    compiled_now = bool(sum(K.run_cascade.stats.cache_misses.values()))
+    compiled_now = bool(sum(K.run_cascade.stats.cache_misses.values())
+                        + sum(K.run_program.stats.cache_misses.values())
+                        + sum(RK.frame_bounds.stats.cache_misses.values()))
     if compiled_now:  # a build, not a cache load: say what the wait was
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
               f"{K.run_cascade.stats.cache_path} for later runs)", file=sys.stderr)
     return K
+
+
+def _warm_up_program(K) -> None:
+    """Run ``run_program`` once on a one-cascade program (see :mod:`hqp_bench.program`)."""
+    from hqp_bench.program import TickProgram
+    from hqp_bench.transition import Entry
+
+    prog = TickProgram([(Entry("a"),)], {("task", "a"): 2}, {}, 2, 2, "avoidance", 0, 0)
+    A, lo, hi = prog.block_views(("task", "a"))
+    A[:] = [[1.0, 0.0], [1.0, 1.0]]
+    lo[:] = [0.5, -np.inf]
+    hi[:] = [0.5, 0.2]
+    A, lo, hi = prog.hard_views()
+    A[:] = np.eye(2)
+    lo[:] = -1.0
+    hi[:] = 1.0
+    prog.prm[:3] = (1e-9, 1e-7, 1e-9)
+    prog.run(K, Workspace(2))
+
+
+def rows_kernel():
+    """The compiled row assembly (:mod:`hqp_bench._rows_kernel`), loaded with the core."""
+    if _rows is None:
+        load()
+    return _rows
+
+
+def _warm_up_rows(RK) -> None:
+    """Compile (or load) the row assembly functions on tiny inputs."""
+    n = 2
+    A, jd, qd = np.zeros((6, n)), np.zeros((6, n)), np.zeros(n)
+    lo, hi, e = np.zeros(6), np.zeros(6), np.zeros(6)
+    RK.frame_bounds(A, jd, qd, np.zeros(3), np.eye(3), np.eye(3), np.zeros((3, 3)),
+                    np.zeros((2, 6)), lo, hi, e)
+    z = np.zeros(1)
+    RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z, np.zeros((2, 1)),
+                    lo[:1], hi[:1], e[:1])
 
 
 def _warm_up(K) -> None:

@@ -177,13 +177,6 @@ class TickProgram:
         a, m = hit
         return self.rows[a:a + m], self.fb[0, a:a + m], self.fb[1, a:a + m]
 
-    def rows_finite(self) -> bool:
-        """The written rows are finite and their bounds not NaN with lower <= upper."""
-        end = self.hard_start + self.mh
-        lo, hi = self.fb[0, :end], self.fb[1, :end]
-        return bool(np.isfinite(self.rows[:end].sum()) and not np.isnan(lo).any()
-                    and not np.isnan(hi).any() and (lo <= hi).all())
-
     def run(self, kernel, workspace) -> int:
         """One kernel call: every cascade of the tick. Returns the kernel's status."""
         workspace.ensure(self.n_cascades, self.max_levels, self.max_rows)

@@ -60,6 +60,19 @@ class Task(ABC):
     def rows(self, robot: RobotModel, t: float) -> TaskRows:
         """Acceleration-level rows at the robot model's current state and time t."""
 
+    def write_rows(self, robot: RobotModel, t: float, A: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> None:
+        """The rows as an HQP level, ``lower <= A q̈ <= upper`` (``J̇q̇`` moved to the bounds,
+        eq. 8), written into views of the compiled core's row buffer (``A`` (m, n)).
+
+        The default takes them from :meth:`rows`; a task type may assemble them with the
+        compiled core instead (``hqp_bench._rows_kernel``), tested against :meth:`rows`.
+        """
+        rows = self.rows(robot, t)
+        A[:] = rows.J
+        np.subtract(rows.lower, rows.Jdqd, out=lower)
+        np.subtract(rows.upper, rows.Jdqd, out=upper)
+
     @property
     def error_norm(self) -> float:
         e = self.error

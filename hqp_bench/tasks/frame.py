@@ -11,8 +11,10 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import mujoco
 import numpy as np
 
+from hqp_bench.core import rows_kernel
 from hqp_bench.robot import RobotModel
 from hqp_bench.tasks.base import Task, TaskRows, as_gain
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
@@ -60,6 +62,11 @@ class FrameTask(Task):
         self.origin: np.ndarray | None = None
         self.R_ref: np.ndarray | None = None
         self.target_pos = np.zeros(3)
+        # for the compiled row assembly: (kp, kd), J̇, the reference, the error
+        self._gains = np.array([self.kp, self.kd])
+        self._jd = np.zeros((6, 0))
+        self._ref = np.zeros((3, 3))
+        self._e = np.zeros(6)
 
     def start(self, robot: RobotModel, t: float) -> None:
         self.origin, self.R_ref = robot.site_pose(self.site)
@@ -87,6 +94,32 @@ class FrameTask(Task):
             J, jdqd, a, e = J[:3], jdqd[:3], a[:3], e[:3]
         self.error = e
         return TaskRows(J=J, Jdqd=jdqd, lower=a, upper=a)
+
+    def write_rows(self, robot: RobotModel, t: float, A: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> None:
+        """:meth:`rows`, assembled by the compiled core into the row buffer."""
+        if self.origin is None:
+            self.start(robot, t)
+        m, d = robot.model, robot.data
+        sid = robot.site_id(self.site)
+        jd = self._jd
+        if jd.shape[1] != robot.n:
+            jd = self._jd = np.zeros((6, robot.n))
+        if self.position_only:
+            mujoco.mj_jacSite(m, d, A, None, sid)
+        else:
+            mujoco.mj_jacSite(m, d, A[:3], A[3:], sid)
+        p = d.site_xpos[sid]
+        mujoco.mj_jacDot(m, d, jd[:3], jd[3:], p, int(m.site_bodyid[sid]))
+        off, v_ref, a_ref = self.trajectory.sample(t)
+        ref = self._ref
+        np.add(self.origin, off, out=ref[0])
+        ref[1] = v_ref
+        ref[2] = a_ref
+        self.target_pos = ref[0].copy()
+        rows_kernel().frame_bounds(A, jd, robot.qd, p, d.site_xmat[sid].reshape(3, 3),
+                                   self.R_ref, ref, self._gains, lower, upper, self._e)
+        self.error = self._e[:3] if self.position_only else self._e
 
 
 @register_task_type

@@ -8,6 +8,7 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from hqp_bench.core import rows_kernel
 from hqp_bench.robot import RobotModel
 from hqp_bench.schema import unknown
 from hqp_bench.tasks.base import Task, TaskRows, as_gain
@@ -53,6 +54,8 @@ class JointTask(Task):
                              f"task has {self.dim}")
         self.origin: np.ndarray | None = None if target is None else np.asarray(target, float)
         self._J: np.ndarray | None = None
+        self._gains = np.array([self.kp, self.kd])  # (kp, kd) for the compiled row assembly
+        self._e = np.zeros(self.dim)
 
     def start(self, robot: RobotModel, t: float) -> None:
         if self.joints.max() >= robot.n or self.joints.min() < 0:
@@ -76,6 +79,17 @@ class JointTask(Task):
         a = acc + self.kd * (vel - qd) + self.kp * e
         self.error = e
         return TaskRows(J=self._J, Jdqd=np.zeros(self.dim), lower=a, upper=a)
+
+    def write_rows(self, robot: RobotModel, t: float, A: np.ndarray, lower: np.ndarray,
+                   upper: np.ndarray) -> None:
+        """:meth:`rows`, assembled by the compiled core into the row buffer."""
+        if self._J is None:
+            self.start(robot, t)
+        off, vel, acc = self.trajectory.sample(t)
+        A[:] = self._J
+        rows_kernel().joint_bounds(robot.q, robot.qd, self.joints, self.origin, off, vel, acc,
+                                   self._gains, lower, upper, self._e)
+        self.error = self._e
 
 
 class PostureTask(JointTask):

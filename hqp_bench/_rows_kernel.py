@@ -1,0 +1,94 @@
+"""The compiled row assembly of the task types where it pays (numba, nopython).
+
+Each function writes one task's bounds on ``A q̈`` (``J̇q̇`` moved over) into the tick's row
+buffer of a :class:`~hqp_bench.program.TickProgram`, from the same inputs and by the same
+formula as the task's numpy ``rows`` (the reference the tests compare them with): the paper's
+eqs. 6-7, ``a = a_ref + K_d (v_ref - v) + K_p e``, the rows ``J q̈ = a - J̇q̇``.
+
+Imported only through :func:`hqp_bench.core.load` (which reports numba's absence or a failed
+build in one line); the tasks call it through ``hqp_bench.core.rows_kernel()``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def rotation_log(R, out):
+    """Rotation vector (axis × angle) of a 3x3 rotation matrix into ``out`` (3,), robust near
+    0 and π (:func:`hqp_bench.tasks.frame.rotation_log`, written for the kernel)."""
+    cos = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5, -1.0), 1.0)
+    angle = math.acos(cos)
+    s0 = R[2, 1] - R[1, 2]
+    s1 = R[0, 2] - R[2, 0]
+    s2 = R[1, 0] - R[0, 1]
+    if angle < 1e-6:
+        out[0] = 0.5 * s0
+        out[1] = 0.5 * s1
+        out[2] = 0.5 * s2
+        return
+    if math.pi - angle < 1e-4:
+        i = 0
+        best = R[0, 0]
+        for k in range(1, 3):
+            if R[k, k] > best:
+                best = R[k, k]
+                i = k
+        bii = 0.5 * (R[i, i] + 1.0)
+        d = math.sqrt(max(bii, 1e-12))
+        ax = np.empty(3)
+        for r in range(3):
+            ax[r] = 0.5 * (R[r, i] + (1.0 if r == i else 0.0)) / d
+        if ax[0] * s0 + ax[1] * s1 + ax[2] * s2 < 0.0:
+            for r in range(3):
+                ax[r] = -ax[r]
+        for r in range(3):
+            out[r] = ax[r] * angle
+        return
+    f = angle / (2.0 * math.sin(angle))
+    out[0] = s0 * f
+    out[1] = s1 * f
+    out[2] = s2 * f
+
+
+@njit(cache=True)
+def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
+    """The bounds of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
+    rows): ``A`` holds J (world frame, linear then angular), ``jd`` the (6, n) J̇, ``p`` and
+    ``R`` the site's pose, ``ref`` = (p_ref, v_ref, a_ref), ``gains`` = (kp, kd) (2, 6);
+    ``e`` (6,) receives the pose error ``[p_ref - p; log(R_ref Rᵀ)]``."""
+    m, n = A.shape
+    for i in range(3):
+        e[i] = ref[0, i] - p[i]
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = R_ref[i, 0] * R[j, 0] + R_ref[i, 1] * R[j, 1] + R_ref[i, 2] * R[j, 2]
+    rotation_log(M, e[3:])
+    for i in range(m):
+        v = 0.0
+        jq = 0.0
+        for j in range(n):
+            v += A[i, j] * qd[j]
+            jq += jd[i, j] * qd[j]
+        a = gains[0, i] * e[i] - gains[1, i] * v
+        if i < 3:
+            a += ref[2, i] + gains[1, i] * ref[1, i]
+        lo[i] = a - jq
+        hi[i] = a - jq
+
+
+@njit(cache=True)
+def joint_bounds(q, qd, joints, origin, off, vel, acc, gains, lo, hi, e):
+    """The bounds of a :class:`~hqp_bench.tasks.posture.JointTask` (J selects ``joints``,
+    J̇ = 0): ``a = acc + kd (vel - q̇_j) + kp (origin + off - q_j)``; ``gains`` = (kp, kd)."""
+    for i in range(joints.shape[0]):
+        j = joints[i]
+        e[i] = origin[i] + off[i] - q[j]
+        a = acc[i] + gains[1, i] * (vel[i] - qd[j]) + gains[0, i] * e[i]
+        lo[i] = a
+        hi[i] = a
