@@ -136,7 +136,7 @@ class Controller:
         self._started = False
         self._rows: dict[str, Level] = {}
         self._task_rows: dict[str, TaskRows] = {}
-        self._avoid_level: Level | None = None
+        self._avoid: list[tuple[object, AvoidanceRow]] = []  # this tick's avoidance rows
         self._avoid_present: set[str] = set()
         self._t = 0.0
         self._last_end = -np.inf
@@ -258,7 +258,7 @@ class Controller:
         if lvl is not None:
             return lvl
         if entry.task == AVOID:
-            lvl = self._avoid_level
+            lvl = self._avoid_level()
         elif entry.rows:
             rows = self._task_rows_of(entry.task)
             sa = self.singularity[entry.task]
@@ -330,15 +330,20 @@ class Controller:
         for key in sorted(self._avoid_present - present):
             self.events.append(Event(t, "task_removed", key))
         self._avoid_present = present
-        if rows:
-            A = np.array([r.J for _, r in rows])
-            jd = np.array([r.Jdqd for _, r in rows])
-            lo = np.array([r.lower for _, r in rows]) - jd
-            hi = np.array([r.upper for _, r in rows]) - jd
-            self._avoid_level = Level(A, lo, hi, AVOID)
-        else:
-            self._avoid_level = None
+        self._avoid = rows
         return rows
+
+    def _avoid_level(self) -> Level | None:
+        """The avoidance level of this tick's rows (the checked path; a tick program writes
+        the rows straight into its buffer)."""
+        rows = self._avoid
+        if not rows:
+            return None
+        A = np.array([r.J for _, r in rows])
+        jd = np.array([r.Jdqd for _, r in rows])
+        lo = np.array([r.lower for _, r in rows]) - jd
+        hi = np.array([r.upper for _, r in rows]) - jd
+        return Level(A, lo, hi, AVOID)
 
     def _specs(self, s: float, group_beta: tuple[float, ...],
                split: dict[str, tuple[int, int, float]]) -> tuple[str, Spec, Spec | None, Spec | None]:
@@ -429,8 +434,7 @@ class Controller:
         if prog is None:
             prog = self._program(key, s, group_beta, split)
         robot = self.robot
-        for (kind, name), (a, m) in prog.blocks.items():
-            A, lo, hi = prog.rows[a:a + m], prog.fb[0, a:a + m], prog.fb[1, a:a + m]
+        for kind, name, A, lo, hi in prog.views:
             if kind == "task":
                 rows = self._task_rows.get(name)
                 if rows is None:  # not needed before in this tick: straight into the buffer
@@ -454,7 +458,7 @@ class Controller:
                     lo[i] = r.lower - r.Jdqd
                     hi[i] = r.upper - r.Jdqd
         if prog.mh:
-            A, lo, hi = prog.hard_views()
+            A, lo, hi = prog.hard
             tau_max = robot.limits.tau_max
             A[:] = robot.M
             np.subtract(-tau_max, robot.h, out=lo)

@@ -161,6 +161,9 @@ class TickProgram:
         self.prm[ONE] = 1.0
         self.out = np.zeros(5 + C, dtype=np.int64)
         self.specs = specs
+        # the views the controller writes each tick: (kind, task, A, lower, upper) per block
+        self.views = [(kind, name) + self.block_views((kind, name)) for kind, name in self.blocks]
+        self.hard = self.hard_views()
         self.n_cascades, self.max_levels = C, max_levels
         self.max_rows = max_rows + mh  # inherited rows of a cascade: at most its own + hard
 

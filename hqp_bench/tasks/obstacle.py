@@ -64,9 +64,9 @@ class ObstacleAvoidance(AvoidanceSource):
                       for g in self.links for o in self.obstacles}
         self._link_body = {int(g): int(m.geom_bodyid[g]) for g in self.links}
         self._link_list = [int(g) for g in self.links]
-        # the same keys per obstacle, in the order of ``links`` (the per-tick loop indexes them)
-        self._keys_of = {int(o): [self._keys[(g, int(o))] for g in self._link_list]
-                         for o in self.obstacles}
+        # every (link, obstacle, key) in (obstacle, link) order: the pair index of rows()
+        self._pairs = [(g, int(o), self._keys[(g, int(o))]) for o in self.obstacles
+                       for g in self._link_list]
 
     def distance(self, link: int, obstacle: int, distmax: float) -> tuple[float, np.ndarray, np.ndarray]:
         """Distance and witness points (on the link, on the obstacle)."""
@@ -82,47 +82,70 @@ class ObstacleAvoidance(AvoidanceSource):
         m, d = robot.model, robot.data
         reach = self.d_ref + self.alpha
         distmax = reach * (1.0 + self._hyst.margin) + 0.05
-        out = []
-        dmin = np.inf
-        # Cheap pre-filter on bounding spheres before the exact distance.
+        # beyond this distance a pair is no row (absent, or removed by the hysteresis)
+        row_reach = reach + self._hyst.margin * self.alpha
+        # Lower bounds of every pair's distance from the bounding spheres; the exact distances
+        # are taken closest bound first, until the next bound is beyond both the smallest
+        # distance so far and the rows' reach: the pairs left can change neither.
         xpos, rb = d.geom_xpos, m.geom_rbound
         links = self.links
-        link_pos, link_rb = xpos[links], rb[links]
+        obstacles = self.obstacles
+        delta = xpos[links][None, :, :] - xpos[obstacles][:, None, :]
+        bound = (np.sqrt(np.einsum("oij,oij->oi", delta, delta)) - rb[links][None, :]
+                 - rb[obstacles][:, None])  # (obstacle, link)
+        order = np.argsort(bound.ravel(), kind="stable").tolist()
+        flat = bound.ravel().tolist()
+        pairs = self._pairs
         fromto = self._fromto
         geom_distance = mujoco.mj_geomDistance  # the loop below runs for every close pair
-        present = self._hyst.update
-        for o in self.obstacles.tolist():
-            delta = link_pos - xpos[o]
-            centre = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - link_rb - rb[o]
-            keys = self._keys_of[o]
-            for k in np.flatnonzero(centre < distmax).tolist():
-                g = self._link_list[k]
-                # distance; the witness points (link, obstacle) are left in ``fromto``
-                dist = geom_distance(m, d, g, o, distmax, fromto)
-                if dist < dmin:
-                    dmin = dist
-                if not self.enabled:
-                    continue
-                key = keys[k]
-                u = (reach - dist) / self.alpha  # depth into the activation band
-                if not present(key, u):
-                    continue
-                p_link, p_obs = fromto[:3].copy(), fromto[3:].copy()
-                diff = p_link - p_obs
-                norm = float(np.linalg.norm(diff))
-                if norm < 1e-9:  # touching or penetrating: push along the centre line
-                    diff = xpos[g] - xpos[o]
-                    norm = float(np.linalg.norm(diff)) or 1.0
-                uc = diff / norm
-                body = self._link_body[g]
-                mujoco.mj_jac(m, d, self._jac, None, p_link, body)
-                mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
-                J = uc @ self._jac
-                dd = float(J @ robot.qd)
-                lower = self.kp * (reach - dist) - self.kv * dd
-                beta = 1.0 if self.abrupt else activation_ramp(u)
-                out.append(AvoidanceRow(key, J, float(uc @ (self._jacdot @ robot.qd)), lower,
-                                        np.inf, beta))
+        hyst = self._hyst.present
+        margin = -self._hyst.margin
+        enabled, alpha = self.enabled, self.alpha
+        dmin = np.inf
+        found = []  # (pair index, distance, witness points) of the pairs that are rows
+        checked = 0
+        for idx in order:
+            lb = flat[idx]
+            if lb >= distmax or (lb > dmin and lb > row_reach):
+                break
+            checked += 1
+            g, o, key = pairs[idx]
+            dist = geom_distance(m, d, g, o, distmax, fromto)
+            if dist < dmin:
+                dmin = dist
+            if not enabled:
+                continue
+            u = (reach - dist) / alpha  # depth into the activation band (Hysteresis.update)
+            if u > 0.0:
+                hyst.add(key)
+            elif u < margin:
+                hyst.discard(key)
+                continue
+            if key in hyst:
+                found.append((idx, dist, fromto.copy()))
+        if enabled and hyst:
+            for idx in order[checked:]:  # beyond row_reach: no longer rows
+                hyst.discard(pairs[idx][2])
+        out = []
+        for idx, dist, ft in sorted(found, key=lambda f: f[0]):  # rows in (obstacle, link) order
+            g, o, key = pairs[idx]
+            p_link, p_obs = ft[:3], ft[3:]
+            diff = p_link - p_obs
+            norm = float(np.linalg.norm(diff))
+            if norm < 1e-9:  # touching or penetrating: push along the centre line
+                diff = xpos[g] - xpos[o]
+                norm = float(np.linalg.norm(diff)) or 1.0
+            uc = diff / norm
+            body = self._link_body[g]
+            mujoco.mj_jac(m, d, self._jac, None, p_link, body)
+            mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
+            J = uc @ self._jac
+            dd = float(J @ robot.qd)
+            lower = self.kp * (reach - dist) - self.kv * dd
+            u = (reach - dist) / self.alpha
+            beta = 1.0 if self.abrupt else activation_ramp(u)
+            out.append(AvoidanceRow(key, J, float(uc @ (self._jacdot @ robot.qd)),
+                                    lower, np.inf, beta))
         self.min_distance = dmin
         if self.min_distance == np.inf and self.obstacles.size and self.links.size:
             self.min_distance = self._far_distance()
