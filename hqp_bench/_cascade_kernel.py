@@ -194,14 +194,127 @@ def _jacobi(B):
 
 
 @njit(cache=True)
+def _qr_factor(B, rank_tol):
+    """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
+    pivoting, as the reference's ``_factorise``: of Bᵀ when m <= p (wide), of B otherwise
+    (tall). Full rank is accepted when ``|R_kk| > 1e3 rank_tol max(1, |R_11|)`` (the
+    Faddeev-Kublanovskaya bound then implies the SVD's rank test); returns (ok, Vr, sr, Urt,
+    null) in :func:`_min_norm_factor`'s form (``sr`` = 1)."""
+    m, p = B.shape
+    wide = m <= p
+    r = p if wide else m
+    k = m if wide else p
+    M = np.empty((r, k))
+    for i in range(r):
+        for j in range(k):
+            M[i, j] = B[j, i] if wide else B[i, j]
+    perm = np.arange(k)
+    V = np.zeros((r, k))
+    for j in range(k):
+        best = j
+        bn = -1.0
+        for c in range(j, k):
+            acc = 0.0
+            for i in range(j, r):
+                acc += M[i, c] * M[i, c]
+            if acc > bn:
+                bn = acc
+                best = c
+        if best != j:
+            for i in range(r):
+                tmp = M[i, j]
+                M[i, j] = M[i, best]
+                M[i, best] = tmp
+            tp = perm[j]
+            perm[j] = perm[best]
+            perm[best] = tp
+        nx = np.sqrt(bn)
+        if nx == 0.0:
+            return (False, np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+        alpha = -nx if M[j, j] >= 0.0 else nx
+        vv = 0.0
+        for i in range(j, r):
+            V[i, j] = M[i, j]
+        V[j, j] -= alpha
+        for i in range(j, r):
+            vv += V[i, j] * V[i, j]
+        for c in range(j, k):
+            dot = 0.0
+            for i in range(j, r):
+                dot += V[i, j] * M[i, c]
+            f = 2.0 * dot / vv
+            for i in range(j, r):
+                M[i, c] -= f * V[i, j]
+        for i in range(j + 1, r):
+            M[i, j] = 0.0
+        M[j, j] = alpha
+    d0 = abs(M[0, 0])
+    if not abs(M[k - 1, k - 1]) > 1e3 * rank_tol * max(1.0, d0):
+        return (False, np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+    # Q (r x r) = H_0 H_1 ... H_{k-1}
+    Q = np.eye(r)
+    for j in range(k - 1, -1, -1):
+        vv = 0.0
+        for i in range(j, r):
+            vv += V[i, j] * V[i, j]
+        for c in range(r):
+            dot = 0.0
+            for i in range(j, r):
+                dot += V[i, j] * Q[i, c]
+            f = 2.0 * dot / vv
+            for i in range(j, r):
+                Q[i, c] -= f * V[i, j]
+    # X = R⁻¹ (k x k, upper triangular) by back substitution
+    X = np.zeros((k, k))
+    for c in range(k):
+        for i in range(c, -1, -1):
+            acc = 1.0 if i == c else 0.0
+            for t in range(i + 1, c + 1):
+                acc -= M[i, t] * X[t, c]
+            X[i, c] = acc / M[i, i]
+    sr = np.ones(k)
+    if wide:
+        # Bᵀ[:, perm] = Q R: B[perm] = Rᵀ Q₁ᵀ, y = Q₁ R⁻ᵀ r[perm]; null(B) = Q₂
+        Vr = np.empty((p, k))
+        for i in range(p):
+            for j in range(k):
+                Vr[i, j] = Q[i, j]
+        Urt = np.zeros((k, m))
+        for i in range(k):
+            for j in range(k):
+                Urt[i, perm[j]] = X[j, i]
+        null = np.empty((p, p - k))
+        for i in range(p):
+            for j in range(p - k):
+                null[i, j] = Q[i, k + j]
+        return (True, Vr, sr, Urt, null)
+    # B[:, perm] = Q₁ R: y[perm] = R⁻¹ Q₁ᵀ r
+    Vr = np.zeros((p, k))
+    for i in range(k):
+        for j in range(k):
+            Vr[perm[i], j] = X[i, j]
+    Urt = np.empty((k, m))
+    for i in range(k):
+        for j in range(m):
+            Urt[i, j] = Q[j, i]
+    return (True, Vr, sr, Urt, np.zeros((p, 0)))
+
+
+@njit(cache=True)
 def _min_norm_factor(B, rank_tol):
     """(Vr, sr, Ur_t, null) of B (m x p): y = Vr @ ((Ur_t @ r) / sr), null(B) = null.
 
-    The rank test is the reference's: ``σ > rank_tol max(1, σ_max)``. Jacobi for up to 16
-    columns, LAPACK's SVD (numpy.linalg.svd) beyond."""
+    As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
+    when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
+    ``σ > rank_tol max(1, σ_max)``: Jacobi for up to 16 columns, LAPACK's SVD
+    (numpy.linalg.svd) beyond."""
     m, p = B.shape
     if m == 0 or p == 0:
         return (np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+    if max(m, p) <= 7:
+        ok, Vr, sr, Urt, null = _qr_factor(B, rank_tol)
+        if ok:
+            return (Vr, sr, Urt, null)
     if p <= 16:
         W, V = _jacobi(B)
         sig = np.empty(p)

@@ -6,6 +6,7 @@ import pytest
 from hqp_bench.controller import Controller, ControllerFault
 from hqp_bench.hqp import HQPStatus
 from hqp_bench.plant import MujocoPlant
+from hqp_bench.program import TickProgram
 from hqp_bench.robot import RobotModel
 from hqp_bench.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
@@ -35,7 +36,7 @@ def make(plant, on_fault="continue"):
     return Controller(robot, [ee, post], ["ee", "posture"], on_fault=on_fault)
 
 
-def break_solver(ctrl, t0, t1):
+def break_solver(ctrl, t0, t1, monkeypatch):
     """Every cascade fails while the controller's clock is in [t0, t1)."""
     hqp = ctrl.hqp
     orig = hqp.push
@@ -59,6 +60,14 @@ def break_solver(ctrl, t0, t1):
             return info
 
         hqp.run_compiled = run_compiled
+        # a tick's cascades in one kernel call (a tick program) hand the tick over likewise
+        run_program = TickProgram.run
+
+        def run_tick(prog, kernel, workspace):
+            status = run_program(prog, kernel, workspace)
+            return 11 if t0 <= ctrl._t < t1 else status  # UNSETTLED
+
+        monkeypatch.setattr(TickProgram, "run", run_tick)
 
 
 def test_nan_measurement_falls_back_and_recovers():
@@ -75,10 +84,10 @@ def test_nan_measurement_falls_back_and_recovers():
     assert err < 1e-3  # tracking recovers
 
 
-def test_failed_solver_for_50_ticks_decays_to_gravity_and_recovers():
+def test_failed_solver_for_50_ticks_decays_to_gravity_and_recovers(monkeypatch):
     plant = MujocoPlant()
     ctrl = make(plant)
-    break_solver(ctrl, 0.49975, 0.52475)
+    break_solver(ctrl, 0.49975, 0.52475, monkeypatch)
     tr = run(plant, ctrl, 2.0, ee_task="ee")
     assert np.all(np.isfinite(tr.tau))
     assert tr.fallback.sum() == 50
@@ -89,10 +98,10 @@ def test_failed_solver_for_50_ticks_decays_to_gravity_and_recovers():
     assert [e.kind for e in tr.events].count("fallback") == 1
 
 
-def test_stop_on_fault_ends_the_run_cleanly():
+def test_stop_on_fault_ends_the_run_cleanly(monkeypatch):
     plant = MujocoPlant()
     ctrl = make(plant, on_fault="stop")
-    break_solver(ctrl, 0.25, 1.0)
+    break_solver(ctrl, 0.25, 1.0, monkeypatch)
     tr = run(plant, ctrl, 1.0, ee_task="ee")
     assert "ControllerFault" in tr.error and "injected failure" in tr.error
     assert tr.n_ticks == 500 and np.all(np.isfinite(tr.tau))
@@ -130,7 +139,15 @@ def test_exception_in_a_task_keeps_a_readable_recording(tmp_path, monkeypatch):
             raise RuntimeError("task exploded")
         return orig(self, robot, t)
 
+    orig_write = FT.write_rows
+
+    def write_rows(self, robot, t, *views):  # the compiled core's way to the same rows
+        if t >= 1.2:
+            raise RuntimeError("task exploded")
+        return orig_write(self, robot, t, *views)
+
     monkeypatch.setattr(FT, "rows", rows)
+    monkeypatch.setattr(FT, "write_rows", write_rows)
     res = run_scenario("joint_limit", out=tmp_path, duration=2.0)
     assert "task exploded" in res.trace.error
     assert 2390 <= res.trace.n_ticks <= 2410
