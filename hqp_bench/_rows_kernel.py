@@ -92,3 +92,77 @@ def joint_bounds(q, qd, joints, origin, off, vel, acc, gains, lo, hi, e):
         a = acc[i] + gains[1, i] * (vel[i] - qd[j]) + gains[0, i] * e[i]
         lo[i] = a
         hi[i] = a
+
+
+@njit(cache=True)
+def _dot3(ax, ay, az, bx, by, bz):
+    return ax * bx + ay * by + az * bz
+
+
+@njit(cache=True)
+def _segment_distance(p1, q1, p2, q2):
+    """Distance between segments p1-q1 and p2-q2 (each a 3-tuple; Ericson, Real-Time
+    Collision Detection, 5.1.9), degenerate (point) segments included."""
+    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
+    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
+    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    a = _dot3(d1x, d1y, d1z, d1x, d1y, d1z)
+    e = _dot3(d2x, d2y, d2z, d2x, d2y, d2z)
+    f = _dot3(d2x, d2y, d2z, rx, ry, rz)
+    eps = 1e-18
+    if a <= eps and e <= eps:
+        s = 0.0
+        t = 0.0
+    elif a <= eps:
+        s = 0.0
+        t = min(max(f / e, 0.0), 1.0)
+    else:
+        c = _dot3(d1x, d1y, d1z, rx, ry, rz)
+        if e <= eps:
+            t = 0.0
+            s = min(max(-c / a, 0.0), 1.0)
+        else:
+            b = _dot3(d1x, d1y, d1z, d2x, d2y, d2z)
+            den = a * e - b * b
+            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > eps else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t = 0.0
+                s = min(max(-c / a, 0.0), 1.0)
+            elif t > 1.0:
+                t = 1.0
+                s = min(max((b - c) / a, 0.0), 1.0)
+    wx = rx + s * d1x - t * d2x
+    wy = ry + s * d1y - t * d2y
+    wz = rz + s * d1z - t * d2z
+    return np.sqrt(wx * wx + wy * wy + wz * wz)
+
+
+@njit(cache=True)
+def _axis_ends(xpos, xmat, g, h):
+    """The end points of geom g's local z axis over ±h, as two 3-tuples."""
+    ax, ay, az = xmat[g, 2] * h, xmat[g, 5] * h, xmat[g, 8] * h
+    x, y, z = xpos[g, 0], xpos[g, 1], xpos[g, 2]
+    return (x - ax, y - ay, z - az), (x + ax, y + ay, z + az)
+
+
+@njit(cache=True)
+def pair_distance_bounds(links, obstacles, gtype, gsize, xpos, xmat, rbound, out):
+    """A lower bound of the distance of every (obstacle, link) geom pair into ``out`` (2-D):
+    exact (the segment distance minus both radii) for spheres and capsules (MuJoCo types 2
+    and 3, a capsule's axis along its local z with half-length ``size[1]``), the distance of the
+    bounding spheres for any other geom. The obstacle rows take MuJoCo's exact distance only
+    where this bound says a pair can matter."""
+    for oi in range(obstacles.shape[0]):
+        o = obstacles[oi]
+        for li in range(links.shape[0]):
+            g = links[li]
+            if (gtype[g] == 2 or gtype[g] == 3) and (gtype[o] == 2 or gtype[o] == 3):
+                pg, qg = _axis_ends(xpos, xmat, g, gsize[g, 1] if gtype[g] == 3 else 0.0)
+                po, qo = _axis_ends(xpos, xmat, o, gsize[o, 1] if gtype[o] == 3 else 0.0)
+                out[oi, li] = _segment_distance(pg, qg, po, qo) - gsize[g, 0] - gsize[o, 0]
+            else:
+                dx = xpos[g, 0] - xpos[o, 0]
+                dy = xpos[g, 1] - xpos[o, 1]
+                dz = xpos[g, 2] - xpos[o, 2]
+                out[oi, li] = np.sqrt(dx * dx + dy * dy + dz * dz) - rbound[g] - rbound[o]

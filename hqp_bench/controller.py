@@ -25,6 +25,7 @@ import numpy as np
 
 from hqp_bench import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.core import rows_kernel
 from hqp_bench.events import Event
 from hqp_bench.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, TickProgram, block_key,
@@ -143,6 +144,9 @@ class Controller:
         # the compiled core solves a tick's cascades in one call (hqp_bench.program); False:
         # tick by tick through CascadeSolver (the path every other core and fault takes)
         self.use_programs = core == "compiled"
+        if self.use_programs:
+            for src in self.avoidance:
+                src.use_compiled(rows_kernel())
         self._programs: dict[tuple, TickProgram] = {}
         self._written: list[str] = []
 

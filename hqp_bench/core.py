@@ -121,6 +121,9 @@ def _warm_up_rows(RK) -> None:
     lo, hi, e = np.zeros(6), np.zeros(6), np.zeros(6)
     RK.frame_bounds(A, jd, qd, np.zeros(3), np.eye(3), np.eye(3), np.zeros((3, 3)),
                     np.zeros((2, 6)), lo, hi, e)
+    g = np.zeros(1, dtype=np.int64)
+    RK.pair_distance_bounds(g, g, np.full(1, 3, dtype=np.int32), np.ones((1, 3)), np.zeros((1, 3)),
+                            np.eye(3).reshape(1, 9), np.ones(1), np.zeros((1, 1)))
     z = np.zeros(1)
     RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z, np.zeros((2, 1)),
                     lo[:1], hi[:1], e[:1])

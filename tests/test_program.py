@@ -212,3 +212,29 @@ def test_compiled_row_assembly_is_the_numpy_rows(make):
         q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
         robot.update(q, rng.normal(0, 1.0, robot.n))
         _compare_rows(task, robot, float(rng.uniform(0, 2.0)))
+
+
+def test_compiled_pair_bounds_never_exceed_mujoco_s_distance():
+    """The obstacle rows take MuJoCo's exact distance only where the compiled bound says a pair
+    can matter: the bound is never above ``mj_geomDistance`` and, for capsules and spheres,
+    equal to it (to 1e-9 m)."""
+    import mujoco
+
+    from hqp_bench.tasks.obstacle import ObstacleAvoidance
+
+    sc = load_scenario(scenarios_dir() / "obstacle.yaml")
+    b = build(sc)
+    robot = b.robot
+    src = next(s for s in b.controller.avoidance if isinstance(s, ObstacleAvoidance))
+    assert src.kernel is not None  # the compiled core's controller hands it over
+    m, d = robot.model, robot.data
+    rng = np.random.default_rng(6)
+    fromto = np.zeros(6)
+    for _ in range(40):
+        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), np.zeros(robot.n))
+        bound = src._bounds(m, d)
+        for oi, o in enumerate(src.obstacles):
+            for li, g in enumerate(src.links):
+                exact = mujoco.mj_geomDistance(m, d, int(g), int(o), 10.0, fromto)
+                assert bound[oi, li] <= exact
+                assert exact - bound[oi, li] < 1e-6 + 1e-9

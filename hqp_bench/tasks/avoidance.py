@@ -62,6 +62,10 @@ class AvoidanceSource(ABC):
     def rows(self, robot: "RobotModel", t: float) -> list[AvoidanceRow]:
         """The present rows (with β) at time ``t``."""
 
+    def use_compiled(self, kernel) -> None:
+        """The controller runs the compiled core: ``kernel`` is its row assembly module
+        (``hqp_bench._rows_kernel``), for a source that has a compiled part."""
+
 
 def activation_ramp(u: float) -> float:
     """Smoothstep of the depth ``u`` into an activation buffer (0 at its edge, 1 at the limit)."""

@@ -64,6 +64,9 @@ class ObstacleAvoidance(AvoidanceSource):
                       for g in self.links for o in self.obstacles}
         self._link_body = {int(g): int(m.geom_bodyid[g]) for g in self.links}
         self._link_list = [int(g) for g in self.links]
+        self._bound = np.zeros((self.obstacles.size, self.links.size))
+        # the compiled pair bounds (hqp_bench._rows_kernel) when the compiled core is in use
+        self.kernel = None  # set by use_compiled()
         # every (link, obstacle, key) in (obstacle, link) order: the pair index of rows()
         self._pairs = [(g, int(o), self._keys[(g, int(o))]) for o in self.obstacles
                        for g in self._link_list]
@@ -84,15 +87,11 @@ class ObstacleAvoidance(AvoidanceSource):
         distmax = reach * (1.0 + self._hyst.margin) + 0.05
         # beyond this distance a pair is no row (absent, or removed by the hysteresis)
         row_reach = reach + self._hyst.margin * self.alpha
-        # Lower bounds of every pair's distance from the bounding spheres; the exact distances
-        # are taken closest bound first, until the next bound is beyond both the smallest
-        # distance so far and the rows' reach: the pairs left can change neither.
-        xpos, rb = d.geom_xpos, m.geom_rbound
-        links = self.links
-        obstacles = self.obstacles
-        delta = xpos[links][None, :, :] - xpos[obstacles][:, None, :]
-        bound = (np.sqrt(np.einsum("oij,oij->oi", delta, delta)) - rb[links][None, :]
-                 - rb[obstacles][:, None])  # (obstacle, link)
+        # A lower bound of every pair's distance; the exact distances are taken closest bound
+        # first, until the next bound is beyond both the smallest distance so far and the
+        # rows' reach: the pairs left can change neither.
+        bound = self._bounds(m, d)  # (obstacle, link)
+        xpos = d.geom_xpos
         order = np.argsort(bound.ravel(), kind="stable").tolist()
         flat = bound.ravel().tolist()
         pairs = self._pairs
@@ -149,6 +148,25 @@ class ObstacleAvoidance(AvoidanceSource):
         self.min_distance = dmin
         if self.min_distance == np.inf and self.obstacles.size and self.links.size:
             self.min_distance = self._far_distance()
+        return out
+
+    def use_compiled(self, kernel) -> None:
+        self.kernel = kernel
+
+    def _bounds(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+        """Lower bounds of the pairs' distances, (obstacle, link): the capsule and sphere
+        distances from the compiled core when it is loaded (exact up to rounding; 1e-6 m taken
+        off), else those of the bounding spheres."""
+        out = self._bound
+        if self.kernel is not None:
+            self.kernel.pair_distance_bounds(self.links, self.obstacles, m.geom_type, m.geom_size,
+                                             d.geom_xpos, d.geom_xmat, m.geom_rbound, out)
+            out -= 1e-6
+            return out
+        xpos, rb = d.geom_xpos, m.geom_rbound
+        delta = xpos[self.links][None, :, :] - xpos[self.obstacles][:, None, :]
+        np.subtract(np.sqrt(np.einsum("oij,oij->oi", delta, delta)) - rb[self.links][None, :],
+                    rb[self.obstacles][:, None], out=out)
         return out
 
     def _far_distance(self, candidates: int = 3) -> float:
