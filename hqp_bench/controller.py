@@ -66,6 +66,11 @@ class _Running:
     plan: TransitionPlan
     activation: Activation
 
+    @property
+    def key(self) -> tuple:
+        """What the running transition's cascades are built from (a tick program's key)."""
+        return self.plan.old, self.plan.new, self.request.strategy
+
 
 @dataclass
 class ControlOutput:
@@ -325,6 +330,8 @@ class Controller:
                              inequalities=bool(tau_max.min() > 0.0))
 
     def _avoidance_rows(self, t: float) -> list[tuple[object, AvoidanceRow]]:
+        if not self.avoidance:
+            return self._avoid
         rows = []
         for src in self.avoidance:
             rows.extend((src, r) for r in src.rows(self.robot, t))
@@ -389,7 +396,9 @@ class Controller:
                      split: dict[str, tuple[int, int, float]]) -> tuple:
         """What the structure of the tick's cascades depends on (not the β values)."""
         run = self._running
-        where = (self.stack,) if run is None else (run.plan.old, run.plan.new, run.request.strategy)
+        where = self.stack if run is None else run.key
+        if not group_beta and not split:
+            return where, s <= 0.0
         return (where, s <= 0.0, len(group_beta), all(b >= 1.0 for b in group_beta),
                 tuple((name, kept, sing, beta <= 0.0) for name, (kept, sing, beta) in split.items()))
 
@@ -552,9 +561,10 @@ class Controller:
             self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))
             self._fault_since = None
         self._last_good = (q.copy(), qd.copy(), tau.copy())
-        errors = {name: self.tasks[name].error_norm for name in self._task_rows}
+        tasks = self.tasks
+        errors = {name: tasks[name].error_norm for name in self._task_rows}
         for name in self._written:
-            errors[name] = self.tasks[name].error_norm
+            errors[name] = tasks[name].error_norm
         dmin = float("nan")
         for src in self.avoidance:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
