@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench.qp_backends import backend_names
+from hqp_bench.qp.backends import backend_names
 from hqp_bench.runner import run_scenario
 
 SCENARIOS = ["joint_limit", "singularity", "obstacle", "swap3"]
@@ -59,7 +59,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
     # the foundation's 2-task reach (EE ≺ posture), no recording
     from hqp_bench.demo import reach_demo
     from hqp_bench.metrics import compute
-    from hqp_bench import core as _core
+    from hqp_bench.qp import core as _core
 
     compile_s = None
     if "compiled" in cores:
@@ -212,7 +212,7 @@ def table(result: dict) -> str:
 
 
 def bench_main(args) -> int:
-    from hqp_bench.core import CoreUnavailable
+    from hqp_bench.qp.core import CoreUnavailable
 
     try:
         result = bench(args.scenario or None, tuple(args.backend or backend_names()),

@@ -32,7 +32,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from hqp_bench.core import CoreUnavailable
+    from hqp_bench.qp.core import CoreUnavailable
     from hqp_bench.listeners import ListenerStartError
     from hqp_bench.runner import run_scenario, summary_line
     from hqp_bench.scenario import ScenarioError
@@ -174,8 +174,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hqp_bench.core import CORES
-    from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
+    from hqp_bench.qp.core import CORES
+    from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 
     p = argparse.ArgumentParser(prog="hqp-bench", description="Strict HQP inverse-dynamics "
                                 "control with continuous task transitions (Kim et al. 2019).")

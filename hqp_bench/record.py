@@ -103,7 +103,7 @@ CONTROLLER_STATUS_MSG = (
     "uint32 n_qp\n"
     "# Wall-clock time of the controller step [s].\n"
     "float64 solve_time\n"
-    "# 0 solved, 1 max_iter, 2 infeasible, 3 numerical (hqp_bench.hqp.HQPStatus).\n"
+    "# 0 solved, 1 max_iter, 2 infeasible, 3 numerical (hqp_bench.qp.hqp.HQPStatus).\n"
     "uint8 status\n"
     "# The controller fell back to its safe torque this tick.\n"
     "bool fallback\n"

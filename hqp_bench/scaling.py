@@ -16,7 +16,7 @@ Synthetic but realistic hierarchies, seeded (:func:`synthetic_problem`):
   blended spec: the blended cascade and the cascades its entries are offset by).
 
 Every point is timed for every QP backend and every core the installed
-:class:`~hqp_bench.hqp.HierarchicalQP` offers (:func:`available_cores`), on ``VARIANTS``
+:class:`~hqp_bench.qp.hqp.HierarchicalQP` offers (:func:`available_cores`), on ``VARIANTS``
 perturbed copies (consecutive "ticks") solved in turn; each solve is one ``perf_counter`` pair
 around ``HierarchicalQP.solve`` (or ``CascadeSolver.solve``). Reported per point: mean, p99, QP
 (level) solves and backend calls per solve, and the largest answer difference to the first
@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench.core import CORES
-from hqp_bench.hqp import HierarchicalQP, Level
+from hqp_bench.qp.core import CORES
+from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.jsonout import dumps
-from hqp_bench.qp_backends import backend_names
+from hqp_bench.qp.backends import backend_names
 
 SIZES = (7, 14, 28, 56)
 LEVEL_COUNTS = (1, 2, 3, 5, 8, 12)
@@ -59,7 +59,7 @@ SEED = 18
 
 
 def available_cores() -> tuple[str, ...]:
-    """Every HQP core (:data:`hqp_bench.core.CORES`): the compiled core and the numpy reference."""
+    """Every HQP core (:data:`hqp_bench.qp.core.CORES`): the compiled core and the numpy reference."""
     return tuple(CORES)
 
 

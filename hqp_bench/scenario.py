@@ -31,8 +31,8 @@ import yaml
 from pydantic import BaseModel, Field, PrivateAttr, ValidationError
 
 import hqp_bench.tasks  # noqa: F401  (registers the built-in task types)
-from hqp_bench.core import CORES  # (imports no numba: the kernel loads on first use)
-from hqp_bench.qp_backends import DEFAULT_BACKEND, backend_names
+from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
+from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.robot import DEFAULT_MODEL
 from hqp_bench import stack_edits
@@ -47,7 +47,7 @@ from hqp_bench.transition import PROFILES, STRATEGIES
 
 SCENARIOS_DIR = scenarios_dir()
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
-BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp_backends)
+BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp.backends)
 MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
 EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
 _EPS = 1e-9  # s, tolerance of the event overlap test

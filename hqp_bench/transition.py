@@ -31,8 +31,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from hqp_bench.core import stack
-from hqp_bench.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
+from hqp_bench.qp.core import stack
+from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 
 _NEED_REF = 10  # the kernel's "offset solution needed" status (see _cascade_kernel)
 
@@ -466,7 +466,7 @@ class CascadeSolver:
 
 class CompiledState:
     """The outcome of one cascade solved by the compiled core (what the controller and the
-    tests read of a :class:`~hqp_bench.hqp.CascadeState`): ``x``, status, level solves,
+    tests read of a :class:`~hqp_bench.qp.hqp.CascadeState`): ``x``, status, level solves,
     the freedom entering each level and, on demand, each level's slack against the bounds
     it was solved with (blended, or its own where no freedom was left)."""
 

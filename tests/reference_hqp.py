@@ -1,6 +1,6 @@
 """Independent, slow but exact reference for strict lexicographic (hierarchical) least squares.
 
-Nothing here is shared with ``hqp_bench.hqp``: it is written from the definition.
+Nothing here is shared with ``hqp_bench.qp.hqp``: it is written from the definition.
 
 Problem
 -------

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.controller import Controller
-from hqp_bench.hqp import HierarchicalQP, Level
+from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.plant import MujocoPlant
 from hqp_bench.robot import DEFAULT_MODEL, RobotModel
 from hqp_bench.sim import run

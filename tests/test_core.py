@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import reference_hqp as R
-from hqp_bench.hqp import HierarchicalQP, HQPStatus, Level
+from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition import CascadeSolver, TransitionPlan, blended_spec, plain_spec
 
 EQ_TOL = 1e-9
@@ -206,8 +206,8 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
     code = (
         "import sys; sys.modules['numba'] = None\n"
         "import numpy as np\n"
-        "from hqp_bench.hqp import HierarchicalQP, Level\n"
-        "from hqp_bench.core import CoreUnavailable\n"
+        "from hqp_bench.qp.hqp import HierarchicalQP, Level\n"
+        "from hqp_bench.qp.core import CoreUnavailable\n"
         "try:\n"
         "    HierarchicalQP(2)\n"
         "except CoreUnavailable as e:\n"
@@ -224,7 +224,7 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
 
 
 def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path, monkeypatch):
-    from hqp_bench import core
+    from hqp_bench.qp import core
 
     blocker = tmp_path / "site-packages-file"
     blocker.write_text("")  # a file where the package directory would be: nothing can be written

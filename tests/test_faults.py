@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.controller import Controller, ControllerFault
-from hqp_bench.hqp import HQPStatus
+from hqp_bench.qp.hqp import HQPStatus
 from hqp_bench.plant import MujocoPlant
 from hqp_bench.robot import RobotModel
 from hqp_bench.sim import run

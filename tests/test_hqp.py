@@ -1,4 +1,4 @@
-"""Tests of ``hqp_bench.hqp`` against the independent reference in ``reference_hqp.py``.
+"""Tests of ``hqp_bench.qp.hqp`` against the independent reference in ``reference_hqp.py``.
 
 Every failing case is reported with its seed and the full level data (copy-pasteable), so a
 failure is a reproducer. Tolerances: 1e-6 (times max(1, |value|)) on well-conditioned cases;
@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import reference_hqp as R
-from hqp_bench.hqp import HierarchicalQP, HQPStatus, Level
+from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 
 TOL = 1e-6
 N_EQUALITY = 300

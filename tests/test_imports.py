@@ -6,7 +6,7 @@ import sys
 
 from hqp_bench.cli import main
 
-HEAVY = ("hqp_bench.controller", "hqp_bench.hqp", "hqp_bench.qp_backends", "hqp_bench.transition",
+HEAVY = ("hqp_bench.controller", "hqp_bench.qp.hqp", "hqp_bench.qp.backends", "hqp_bench.transition",
          "hqp_bench.robot", "hqp_bench.tasks", "proxsuite", "quadprog", "scipy", "mujoco")
 
 
@@ -31,4 +31,4 @@ def test_loading_a_recording_pulls_in_no_controller_qp_or_simulator(tmp_path):
 def test_the_probe_sees_heavy_imports():
     """The check above can fail: importing the controller shows up in the probe."""
     mods = _modules_after("import hqp_bench.controller")
-    assert "hqp_bench.controller" in mods and "hqp_bench.hqp" in mods
+    assert "hqp_bench.controller" in mods and "hqp_bench.qp.hqp" in mods

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from hqp_bench.hqp import HierarchicalQP, Level
+from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.transition import (
     ARRIVE, DEPART, KEEP, PROFILES, Activation, CascadeSolver, Entry, TransitionPlan, blended_spec,

@@ -9,7 +9,7 @@ import pytest
 from scipy.optimize import LinearConstraint, minimize
 
 from hqp_bench.metrics import compute
-from hqp_bench.qp_backends import BACKENDS, INF_BOUND, backend_names, make_backend
+from hqp_bench.qp.backends import BACKENDS, INF_BOUND, backend_names, make_backend
 from hqp_bench.trace import Trace
 from hqp_bench.trajectory import Ellipse, Hold, Quintic, quintic_scaling
 

@@ -2,7 +2,7 @@
 
 A task of dimension m produces ``TaskRows(J, J̇q̇, lower, upper)`` meaning
 ``lower <= J q̈ + J̇ q̇ <= upper`` (the constraint lines of eq. 8). The controller turns them
-into an HQP :class:`~hqp_bench.hqp.Level` on q̈ by moving ``J̇ q̇`` to the bounds.
+into an HQP :class:`~hqp_bench.qp.hqp.Level` on q̈ by moving ``J̇ q̇`` to the bounds.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hqp_bench.hqp import Level
+from hqp_bench.qp.hqp import Level
 from hqp_bench.robot import RobotModel
 from hqp_bench.trajectory import Hold, Trajectory
 

@@ -1,9 +1,9 @@
-"""The compiled cascade kernel (numba, nopython): the strict HQP cascade of :mod:`hqp_bench.hqp`
+"""The compiled cascade kernel (numba, nopython): the strict HQP cascade of :mod:`hqp_bench.qp.hqp`
 written over preallocated snapshot buffers, one call per cascade.
 
-This module is imported only through :mod:`hqp_bench.core`, which handles numba's absence or a
+This module is imported only through :mod:`hqp_bench.qp.core`, which handles numba's absence or a
 failed build. It implements, level by level, exactly the algorithm of
-:meth:`hqp_bench.hqp.HierarchicalQP.begin` / ``push`` / ``finish`` (the *reference* core):
+:meth:`hqp_bench.qp.hqp.HierarchicalQP.begin` / ``push`` / ``finish`` (the *reference* core):
 
 * hard equality rows pinned (``x = x_p + Z y``, eq. 5), hard inequality rows inherited;
 * an equality level in closed form (minimum-norm least squares of ``A Z y = b - A x_p``),

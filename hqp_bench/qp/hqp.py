@@ -3,7 +3,7 @@
 Pure numpy plus a QP backend (proxsuite by default); nothing here knows about robots. This
 numpy cascade is the *reference* core (``HierarchicalQP(n, core="reference")``); the default
 ``core="compiled"`` runs the same algorithm in the numba kernel of
-:mod:`hqp_bench._cascade_kernel` and hands back to this code what that kernel cannot settle.
+:mod:`hqp_bench.qp._cascade_kernel` and hands back to this code what that kernel cannot settle.
 
 A hierarchy is a list of :class:`Level` objects, highest priority first. Each level is a set
 of rows ``lower <= A x <= upper`` (``lower == upper`` is an equality, ``±inf`` a one-sided
@@ -55,12 +55,12 @@ from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from hqp_bench.arrays import all_finite, clip_into
-from hqp_bench import core as compiled_core
-from hqp_bench.core import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
-from hqp_bench.core import load as load_core
-from hqp_bench.qp_backends import QPBackend, QPResult, make_backend
+from hqp_bench.qp import core as compiled_core
+from hqp_bench.qp.core import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
+from hqp_bench.qp.core import load as load_core
+from hqp_bench.qp.backends import QPBackend, QPResult, make_backend
 
-from hqp_bench.qp_backends import BIG_BOUND as _BIG  # an infinite bound, for the QP backends
+from hqp_bench.qp.backends import BIG_BOUND as _BIG  # an infinite bound, for the QP backends
 
 
 class HQPStatus(IntEnum):

@@ -2,9 +2,9 @@
 
 ``HierarchicalQP(n, core="compiled")`` (the default) and :class:`~hqp_bench.transition.
 CascadeSolver` call :func:`CompiledCore.run` once per cascade (and once more per offset
-cascade it turns out to need); the kernel itself is in :mod:`hqp_bench._cascade_kernel`
+cascade it turns out to need); the kernel itself is in :mod:`hqp_bench.qp._cascade_kernel`
 (numba, ``@njit(cache=True)``). ``core="reference"`` is the numpy cascade of
-:mod:`hqp_bench.hqp`, which is also what a cascade the kernel cannot settle falls back to.
+:mod:`hqp_bench.qp.hqp`, which is also what a cascade the kernel cannot settle falls back to.
 
 Compilation: numba compiles the kernel on first use and caches the machine code next to the
 module (``__pycache__``); when that directory is not writable (an installed package), the cache
@@ -23,7 +23,7 @@ import numpy as np
 
 CORES = ("compiled", "reference")
 
-_kernel = None  # the module hqp_bench._cascade_kernel once loaded
+_kernel = None  # the module hqp_bench.qp._cascade_kernel once loaded
 _load_error: str | None = None
 compile_s: float | None = None  # wall seconds the first load (compile or cache load) took
 compiled_now = False  # True when that load compiled (numba's cache missed)
@@ -65,7 +65,7 @@ def load():
     t0 = time.perf_counter()
     try:
         _cache_dir_ok()
-        from hqp_bench import _cascade_kernel as K
+        from hqp_bench.qp import _cascade_kernel as K
 
         _warm_up(K)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line

@@ -1,4 +1,4 @@
-"""QP backends behind :class:`hqp_bench.hqp.HierarchicalQP`.
+"""QP backends behind :class:`hqp_bench.qp.hqp.HierarchicalQP`.
 
 Every backend solves ``min ½ vᵀ H v + gᵀ v  s.t.  lo <= G v <= hi`` (H positive definite,
 bounds of magnitude >= 1e19 meaning "none") and keeps whatever per-problem state it needs
