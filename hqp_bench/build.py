@@ -8,7 +8,7 @@ experiment: every event uses the ``abrupt`` strategy and every avoidance source 
 variant (rows inserted with β = 1 as soon as they are present).
 
 The plant options of the scenario (``scenario.plant``: noise, delay, friction, pushes) are
-passed to the :class:`~hqp_bench.plant.MujocoPlant` (``docs/plant.md``).
+passed to the :class:`~hqp_bench.model.plant.MujocoPlant` (``docs/plant.md``).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import numpy as np
 
 from hqp_bench import stack_edits
 from hqp_bench.controller import Controller, TransitionRequest
-from hqp_bench.plant import MujocoPlant
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.plant import MujocoPlant
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario import Scenario
 from hqp_bench.tasks import Task
 from hqp_bench.tasks.avoidance import AvoidanceContext, make_avoidance

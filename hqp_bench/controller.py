@@ -27,7 +27,7 @@ from hqp_bench import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.events import Event
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.tasks.base import Task
 from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows

@@ -6,8 +6,8 @@ import numpy as np
 
 from hqp_bench.controller import Controller
 from hqp_bench.metrics import compute
-from hqp_bench.plant import MujocoPlant
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.plant import MujocoPlant
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.trace import Trace

@@ -21,7 +21,7 @@ perturbed copies (consecutive "ticks") solved in turn; each solve is one ``perf_
 around ``HierarchicalQP.solve`` (or ``CascadeSolver.solve``). Reported per point: mean, p99, QP
 (level) solves and backend calls per solve, and the largest answer difference to the first
 core/backend. The physical floor is measured in the same run: ``mj_step`` of the generated
-n-DoF chain (:mod:`hqp_bench.chain`) and the LAPACK calls of the same factorisations
+n-DoF chain (:mod:`hqp_bench.model.chain`) and the LAPACK calls of the same factorisations
 (:func:`lapack_floor`). Exponents of time in n and in L are fitted by log-log least squares.
 
 Figures only: no test asserts a time.
@@ -287,7 +287,7 @@ def mujoco_step_time(n: int, steps: int = 400) -> float:
     gravity, clipped to the limits)."""
     import mujoco
 
-    from hqp_bench.chain import load_chain
+    from hqp_bench.model.chain import load_chain
 
     m = load_chain(n)
     d = mujoco.MjData(m)

@@ -34,7 +34,7 @@ import hqp_bench.tasks  # noqa: F401  (registers the built-in task types)
 from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
 from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
-from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench import stack_edits
 from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3, type_tags
 from hqp_bench.schema import SpecModel as _Model

@@ -78,7 +78,7 @@ def entity_label(label: str) -> str:
 
 # --------------------------------------------------------------------------- model geometry
 def _resolve_model(meta: dict, model_path: str | Path | None) -> Path:
-    from hqp_bench.robot import DEFAULT_MODEL
+    from hqp_bench.model.robot import DEFAULT_MODEL
 
     if model_path is not None:
         return Path(model_path)
@@ -104,7 +104,7 @@ class _ArmGeometry:
     def __init__(self, path: Path) -> None:
         import mujoco
 
-        from hqp_bench.robot import load_model
+        from hqp_bench.model.robot import load_model
 
         self.model = m = load_model(path)
         self.data = mujoco.MjData(m)

@@ -6,8 +6,8 @@ import pytest
 
 from hqp_bench.controller import Controller
 from hqp_bench.qp.hqp import HierarchicalQP, Level
-from hqp_bench.plant import MujocoPlant
-from hqp_bench.robot import DEFAULT_MODEL, RobotModel
+from hqp_bench.model.plant import MujocoPlant
+from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel
 from hqp_bench.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.tasks.joint_limit import JointLimitAvoidance

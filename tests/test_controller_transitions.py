@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from hqp_bench.controller import Controller
-from hqp_bench.plant import MujocoPlant
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.plant import MujocoPlant
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.sim import run
 from hqp_bench.tasks import FrameTask, JointTask, PostureTask
 from hqp_bench.trajectory import Quintic

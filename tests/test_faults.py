@@ -5,8 +5,8 @@ import pytest
 
 from hqp_bench.controller import Controller, ControllerFault
 from hqp_bench.qp.hqp import HQPStatus
-from hqp_bench.plant import MujocoPlant
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.plant import MujocoPlant
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.trajectory import Quintic

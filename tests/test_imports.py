@@ -7,7 +7,7 @@ import sys
 from hqp_bench.cli import main
 
 HEAVY = ("hqp_bench.controller", "hqp_bench.qp.hqp", "hqp_bench.qp.backends", "hqp_bench.transition",
-         "hqp_bench.robot", "hqp_bench.tasks", "proxsuite", "quadprog", "scipy", "mujoco")
+         "hqp_bench.model.robot", "hqp_bench.tasks", "proxsuite", "quadprog", "scipy", "mujoco")
 
 
 def _modules_after(code: str) -> set[str]:

@@ -36,8 +36,8 @@ def reach() -> Trace:
 def transition() -> Trace:
     """0.3 s: posture inserted under the EE task at 0.05 s (0.1 s), removed at 0.2 s (0.05 s)."""
     from hqp_bench.controller import Controller
-    from hqp_bench.plant import MujocoPlant
-    from hqp_bench.robot import RobotModel
+    from hqp_bench.model.plant import MujocoPlant
+    from hqp_bench.model.robot import RobotModel
     from hqp_bench.sim import run
     from hqp_bench.tasks import FrameTask, PostureTask
     from hqp_bench.trajectory import Quintic

@@ -4,8 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from hqp_bench.plant import MujocoPlant
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.plant import MujocoPlant
+from hqp_bench.model.robot import RobotModel
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 import reference_hqp as R
-from hqp_bench import chain, scaling
+from hqp_bench import scaling
+from hqp_bench.model import chain
 from hqp_bench.cli import main
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario import load_scenario
 
 # ------------------------------------------------------------------------------ the chains

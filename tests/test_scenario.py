@@ -297,7 +297,7 @@ def test_model_that_does_not_load(tmp_path):
 def test_model_path_is_relative_to_the_scenario_file(tmp_path):
     import shutil
 
-    from hqp_bench.robot import DEFAULT_MODEL
+    from hqp_bench.model.robot import DEFAULT_MODEL
 
     (tmp_path / "models").mkdir()
     shutil.copy(DEFAULT_MODEL, tmp_path / "models" / "arm.xml")

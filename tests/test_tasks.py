@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.build import build
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario import ScenarioError, load_scenario
 from hqp_bench.sim import run
 from hqp_bench.tasks import PostureTask

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.qp.hqp import HierarchicalQP, Level
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.transition import (
     ARRIVE, DEPART, KEEP, PROFILES, Activation, CascadeSolver, Entry, TransitionPlan, blended_spec,
     plain_spec, smoothstep, tanh_sigmoid,

@@ -12,7 +12,7 @@ import pytest
 
 from hqp_bench import record, view
 from hqp_bench.controller import Event
-from hqp_bench.robot import DEFAULT_MODEL
+from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench.trace import Trace
 
 

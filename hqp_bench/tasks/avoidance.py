@@ -30,7 +30,7 @@ from hqp_bench.schema import SpecModel
 from hqp_bench.transition import smoothstep
 
 if TYPE_CHECKING:
-    from hqp_bench.robot import RobotModel
+    from hqp_bench.model.robot import RobotModel
     from hqp_bench.tasks.registry import ModelFacts, TaskSpecBase
 
 

@@ -20,7 +20,7 @@ from typing import Annotated, ClassVar
 
 import numpy as np
 
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown, vector
 from hqp_bench.tasks.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,

@@ -19,7 +19,7 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown
 from hqp_bench.tasks.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,

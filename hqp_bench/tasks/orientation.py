@@ -15,7 +15,7 @@ from typing import ClassVar, Literal
 
 import numpy as np
 
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.tasks.base import SiteTask3, TaskRows
 from hqp_bench.tasks.frame import rotation_log
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type

@@ -11,7 +11,7 @@ from typing import Literal
 
 import numpy as np
 
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.tasks.base import SiteTask3, TaskRows
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Trajectory

@@ -8,7 +8,7 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from hqp_bench.robot import RobotModel
+from hqp_bench.model.robot import RobotModel
 from hqp_bench.schema import unknown
 from hqp_bench.tasks.base import Task, TaskRows, as_gain
 from hqp_bench.tasks.registry import (

@@ -1,5 +1,5 @@
 # Scaling benchmark (issue 18): the foundation's 2-task reach on the generated 14-DoF chain
-# (models/chain14.xml, hqp_bench/chain.py). Only the model and the scenario differ from the
+# (models/chain14.xml, hqp_bench/model/chain.py). Only the model and the scenario differ from the
 # Panda runs; the 2 kHz loop, the controller and the tasks are the same code.
 name: chain14_reach
 description: >

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from hqp_bench.arrays import all_finite, clip_into
-from hqp_bench.robot import DEFAULT_MODEL, load_model
+from hqp_bench.model.robot import DEFAULT_MODEL, load_model
 
 # Identified Panda joint friction (Gaz et al., RA-L 2019), one value per joint:
 #   τ_f(q̇) = φ1 / (1 + exp(-φ2 (q̇ + φ3))) - φ1 / (1 + exp(-φ2 φ3))
