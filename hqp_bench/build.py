@@ -24,7 +24,7 @@ from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario import Scenario
 from hqp_bench.tasks import Task
-from hqp_bench.tasks.avoidance import AvoidanceContext, make_avoidance
+from hqp_bench.limits.avoidance import AvoidanceContext, make_avoidance
 from hqp_bench.tasks.registry import ModelFacts, TaskSpecBase
 
 

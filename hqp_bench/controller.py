@@ -29,9 +29,9 @@ from hqp_bench.events import Event
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.tasks.base import Task
-from hqp_bench.tasks.avoidance import AvoidanceRow, AvoidanceSource
+from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
-from hqp_bench.tasks.singularity import SingularityAvoidance
+from hqp_bench.limits.singularity import SingularityAvoidance
 from hqp_bench.transition import (
     ARRIVE, DEPART, STRATEGIES, Activation, CascadeSolver, Entry, Spec, TransitionPlan,
     blended_spec, plain_spec, smoothstep, split_spec, with_group,

@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, Field, PrivateAttr, ValidationError
 
+import hqp_bench.limits  # noqa: F401  (registers the built-in avoidance kinds)
 import hqp_bench.tasks  # noqa: F401  (registers the built-in task types)
 from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
 from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
@@ -41,7 +42,7 @@ from hqp_bench.schema import SpecModel as _Model
 from hqp_bench.schema import show as _show
 from hqp_bench.schema import unknown as _unknown
 from hqp_bench.schema import vector as _vec
-from hqp_bench.tasks.avoidance import AVOIDANCE_KINDS, AvoidanceContext, avoidance_spec_model
+from hqp_bench.limits.avoidance import AVOIDANCE_KINDS, AvoidanceContext, avoidance_spec_model
 from hqp_bench.tasks.registry import ModelFacts, task_spec_union
 from hqp_bench.transition import PROFILES, STRATEGIES
 
@@ -251,7 +252,7 @@ class EventSpec(_Model):
 
 
 # ---------------------------------------------------------------- avoidance
-#: ``avoidance``: one optional key per registered avoidance kind (hqp_bench.tasks.avoidance)
+#: ``avoidance``: one optional key per registered avoidance kind (hqp_bench.limits.avoidance)
 AvoidanceSpec = avoidance_spec_model(_Model)
 
 

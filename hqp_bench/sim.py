@@ -25,7 +25,7 @@ import numpy as np
 from hqp_bench.controller import Controller
 from hqp_bench.model.plant import MujocoPlant, Plant
 from hqp_bench.realtime import Pacing, ticks_late
-from hqp_bench.tasks.singularity import manipulability
+from hqp_bench.limits.singularity import manipulability
 from hqp_bench.trace import Trace, TraceListener
 
 

@@ -10,9 +10,9 @@ from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel
 from hqp_bench.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
-from hqp_bench.tasks.joint_limit import JointLimitAvoidance
-from hqp_bench.tasks.obstacle import ObstacleAvoidance
-from hqp_bench.tasks.singularity import SingularityAvoidance, manipulability
+from hqp_bench.limits.joint_limit import JointLimitAvoidance
+from hqp_bench.limits.obstacle import ObstacleAvoidance
+from hqp_bench.limits.singularity import SingularityAvoidance, manipulability
 from hqp_bench.trajectory import Ellipse, Quintic
 
 Q_STRETCHED = np.array([0.0, 0.3, 0.0, -1.2, 0.0, 1.5, 0.785])

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from hqp_bench.scenario import AvoidanceSpec, ScenarioError, load_scenario
-from hqp_bench.tasks.avoidance import AVOIDANCE_KINDS
+from hqp_bench.limits.avoidance import AVOIDANCE_KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,7 +36,7 @@ def test_an_unknown_kind_lists_the_registered_ones():
 def test_a_kind_registered_after_the_schema_was_assembled_is_refused():
     from typing import ClassVar
 
-    from hqp_bench.tasks.avoidance import AvoidanceKindSpec, register_avoidance_kind
+    from hqp_bench.limits.avoidance import AvoidanceKindSpec, register_avoidance_kind
 
     class Late(AvoidanceKindSpec):
         key: ClassVar[str] = "late"
@@ -50,7 +50,7 @@ PLUGIN = '''
 """A throwaway avoidance kind in its own module: a source that measures a fixed distance."""
 from typing import ClassVar
 from hqp_bench.schema import Positive, SpecProblem
-from hqp_bench.tasks.avoidance import (AvoidanceKindSpec, AvoidanceSource,
+from hqp_bench.limits.avoidance import (AvoidanceKindSpec, AvoidanceSource,
                                        register_avoidance_kind)
 
 

@@ -18,8 +18,8 @@ from hqp_bench.scenario import (
     SCENARIOS_DIR, Scenario, ScenarioError, format_key, list_scenarios, load_scenario,
     parse_scenario,
 )
-from hqp_bench.tasks.joint_limit import JointLimitAvoidance
-from hqp_bench.tasks.obstacle import ObstacleAvoidance
+from hqp_bench.limits.joint_limit import JointLimitAvoidance
+from hqp_bench.limits.obstacle import ObstacleAvoidance
 from hqp_bench.transition import PROFILES, STRATEGIES
 
 SHIPPED = sorted(SCENARIOS_DIR.glob("*.yaml"))

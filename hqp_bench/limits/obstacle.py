@@ -21,7 +21,7 @@ import numpy as np
 
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown
-from hqp_bench.tasks.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
+from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,
                                        register_avoidance_kind)
 

@@ -27,7 +27,7 @@ import scipy.linalg
 from pydantic import Field
 
 from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown
-from hqp_bench.tasks.avoidance import AvoidanceContext, AvoidanceKindSpec, register_avoidance_kind
+from hqp_bench.limits.avoidance import AvoidanceContext, AvoidanceKindSpec, register_avoidance_kind
 
 
 def manipulability(J: np.ndarray) -> float:
