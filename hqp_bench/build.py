@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from hqp_bench import stack_edits
-from hqp_bench.controller import Controller, TransitionRequest
+from hqp_bench.control import stack_edits
+from hqp_bench.control.controller import Controller, TransitionRequest
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario import Scenario

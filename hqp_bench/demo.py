@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hqp_bench.controller import Controller
+from hqp_bench.control.controller import Controller
 from hqp_bench.metrics import compute
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel

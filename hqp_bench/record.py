@@ -43,7 +43,7 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from hqp_bench.events import Event
+from hqp_bench.control.events import Event
 from hqp_bench.trace import Trace
 
 __all__ = [

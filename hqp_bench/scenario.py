@@ -36,7 +36,7 @@ from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on fi
 from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.model.robot import DEFAULT_MODEL
-from hqp_bench import stack_edits
+from hqp_bench.control import stack_edits
 from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3, type_tags
 from hqp_bench.schema import SpecModel as _Model
 from hqp_bench.schema import show as _show
@@ -244,7 +244,7 @@ class EventSpec(_Model):
 
     @property
     def edit_args(self) -> tuple:
-        """The arguments of the stack edit (:mod:`hqp_bench.stack_edits`) of an insert, remove,
+        """The arguments of the stack edit (:mod:`hqp_bench.control.stack_edits`) of an insert, remove,
         replace or swap event: ``stack_edits.apply(ev.kind, stack, ev.edit_args)``."""
         return {"insert": lambda: (self.insert, self.level or 0), "remove": lambda: (self.remove,),
                 "replace": lambda: (self.replace, self.with_),

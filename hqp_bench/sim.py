@@ -22,7 +22,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
-from hqp_bench.controller import Controller
+from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import MujocoPlant, Plant
 from hqp_bench.realtime import Pacing, ticks_late
 from hqp_bench.limits.singularity import manipulability

@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from hqp_bench.events import Event
+from hqp_bench.control.events import Event
 
 if TYPE_CHECKING:  # a type hint only: reading a trace needs no controller
-    from hqp_bench.controller import ControlOutput
+    from hqp_bench.control.controller import ControlOutput
 
 # The per-tick arrays: name -> (trailing shape: "" scalar, "n" joints, "T" tasks or a number;
 # dtype; initial value). Row i is tick i.

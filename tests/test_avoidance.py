@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hqp_bench.controller import Controller
+from hqp_bench.control.controller import Controller
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hqp_bench.controller import Controller
+from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.sim import run

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hqp_bench.controller import Controller, ControllerFault
+from hqp_bench.control.controller import Controller, ControllerFault
 from hqp_bench.qp.hqp import HQPStatus
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel

@@ -6,7 +6,7 @@ import sys
 
 from hqp_bench.cli import main
 
-HEAVY = ("hqp_bench.controller", "hqp_bench.qp.hqp", "hqp_bench.qp.backends", "hqp_bench.transition",
+HEAVY = ("hqp_bench.control.controller", "hqp_bench.qp.hqp", "hqp_bench.qp.backends", "hqp_bench.transition",
          "hqp_bench.model.robot", "hqp_bench.tasks", "proxsuite", "quadprog", "scipy", "mujoco")
 
 
@@ -22,7 +22,7 @@ def test_loading_a_recording_pulls_in_no_controller_qp_or_simulator(tmp_path):
     assert main(["run", "swap3", "--out", str(path), "--quiet", "--set", "duration=0.05"]) == 0
     mods = _modules_after(f"from hqp_bench.record import load\ntr = load({str(path)!r})\n"
                           "assert tr.n_ticks == 100 and tr.events is not None")
-    assert "hqp_bench.record" in mods and "hqp_bench.events" in mods
+    assert "hqp_bench.record" in mods and "hqp_bench.control.events" in mods
     heavy = sorted(m for m in mods if m.split(".")[0] in {h.split(".")[0] for h in HEAVY[6:]}
                    or any(m == h or m.startswith(h + ".") for h in HEAVY[:6]))
     assert heavy == [], heavy
@@ -30,5 +30,5 @@ def test_loading_a_recording_pulls_in_no_controller_qp_or_simulator(tmp_path):
 
 def test_the_probe_sees_heavy_imports():
     """The check above can fail: importing the controller shows up in the probe."""
-    mods = _modules_after("import hqp_bench.controller")
-    assert "hqp_bench.controller" in mods and "hqp_bench.qp.hqp" in mods
+    mods = _modules_after("import hqp_bench.control.controller")
+    assert "hqp_bench.control.controller" in mods and "hqp_bench.qp.hqp" in mods

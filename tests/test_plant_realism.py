@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.build import build
-from hqp_bench.controller import Controller
+from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import (
     FRICTION_PHI1, FRICTION_PHI2, FRICTION_PHI3, MujocoPlant, Push, panda_friction,
 )

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from hqp_bench import record
-from hqp_bench.controller import Event
+from hqp_bench.control.controller import Event
 from hqp_bench.trace import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +35,7 @@ def reach() -> Trace:
 @pytest.fixture(scope="module")
 def transition() -> Trace:
     """0.3 s: posture inserted under the EE task at 0.05 s (0.1 s), removed at 0.2 s (0.05 s)."""
-    from hqp_bench.controller import Controller
+    from hqp_bench.control.controller import Controller
     from hqp_bench.model.plant import MujocoPlant
     from hqp_bench.model.robot import RobotModel
     from hqp_bench.sim import run

@@ -6,8 +6,8 @@ import itertools
 
 import pytest
 
-from hqp_bench import stack_edits
-from hqp_bench.stack_edits import StackEditError
+from hqp_bench.control import stack_edits
+from hqp_bench.control.stack_edits import StackEditError
 
 STACK = ("a", "b", "c")
 KNOWN = ("a", "b", "c", "d")

@@ -19,7 +19,7 @@ from pydantic import AfterValidator
 
 from hqp_bench.schema import (Gain, Name, SpecModel, SpecProblem, register_tagged, tagged_union,
                               unknown)
-from hqp_bench.stack_edits import reserved_name_problem
+from hqp_bench.control.stack_edits import reserved_name_problem
 from hqp_bench.trajectory import HoldSpec, trajectory_spec_union
 
 if typing.TYPE_CHECKING:

@@ -23,9 +23,9 @@ from typing import Sequence
 
 import numpy as np
 
-from hqp_bench import stack_edits
+from hqp_bench.control import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
-from hqp_bench.events import Event
+from hqp_bench.control.events import Event
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.tasks.base import Task
