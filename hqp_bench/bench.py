@@ -222,7 +222,7 @@ def bench_main(args) -> int:
         return 2
     print(table(result))
     if args.json:
-        from hqp_bench.jsonout import dumps
+        from hqp_bench.io.jsonout import dumps
 
         Path(args.json).write_text(dumps(result, indent=2))
     return 0

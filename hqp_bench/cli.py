@@ -126,7 +126,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from hqp_bench import metrics
-    from hqp_bench.record import load
+    from hqp_bench.io.record import load
     from hqp_bench.report import metrics_table
 
     rows = {}
@@ -138,7 +138,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
             return EXIT_BAD_INPUT
         rows[Path(p).stem] = metrics.compute(tr)
     if args.json:
-        from hqp_bench.jsonout import dumps
+        from hqp_bench.io.jsonout import dumps
 
         print(dumps({k: v.as_dict() for k, v in rows.items()}, indent=2))
     else:
@@ -228,8 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", default="logs")
     ex.add_argument("--quiet", action="store_true")
     ex.set_defaults(func=_cmd_experiments)
-    from hqp_bench.compare import add_compare_arguments, compare_main
-    from hqp_bench.golden import add_golden_arguments, golden_main
+    from hqp_bench.io.compare import add_compare_arguments, compare_main
+    from hqp_bench.io.golden import add_golden_arguments, golden_main
 
     c = sub.add_parser("compare", help="compare a run with a golden trace "
                        "(exit 0 within tolerance, 1 regression, 2 bad input)")

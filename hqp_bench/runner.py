@@ -21,7 +21,7 @@ from hqp_bench import metrics as metrics_mod
 from hqp_bench.build import build
 from hqp_bench.listeners import ProcessListener
 from hqp_bench.realtime import Pacing, WallClock
-from hqp_bench.record import McapRecorder, provenance
+from hqp_bench.io.record import McapRecorder, provenance
 from hqp_bench.scenario import Scenario, load_scenario, resolve_scenario
 from hqp_bench.sim import run
 from hqp_bench.trace import Trace, TraceListener

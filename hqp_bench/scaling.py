@@ -39,7 +39,7 @@ import numpy as np
 
 from hqp_bench.qp.core import CORES
 from hqp_bench.qp.hqp import HierarchicalQP, Level
-from hqp_bench.jsonout import dumps
+from hqp_bench.io.jsonout import dumps
 from hqp_bench.qp.backends import backend_names
 
 SIZES = (7, 14, 28, 56)

@@ -910,7 +910,7 @@ def view_main(paths: list[str], save: str | None, model_path: str | None = None)
     (a repeated stem gets ``-2``, ``-3``...). Returns 0 on success, 2 on bad input (a missing
     or unreadable file, no files, a --save path not ending in .rrd; one line on stderr), 1 if
     Rerun itself fails (e.g. no viewer can be spawned)."""
-    from hqp_bench.record import load
+    from hqp_bench.io.record import load
 
     if not paths:
         print("hqp-bench view: no MCAP files given", file=sys.stderr)

@@ -11,7 +11,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_record import _small_trace, _tiled
-from hqp_bench import record
+from hqp_bench.io import record
 
 def read_raw_library(path):
     from mcap.reader import make_reader

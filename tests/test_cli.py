@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.cli import main
-from hqp_bench.record import load
+from hqp_bench.io.record import load
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -119,7 +119,7 @@ def test_on_fault_comes_from_the_scenario():
 
 def test_exception_in_a_task_keeps_a_readable_recording(tmp_path, monkeypatch):
     """A task that raises mid-run: the run stops, the error names it, the MCAP stays readable."""
-    from hqp_bench.record import load
+    from hqp_bench.io.record import load
     from hqp_bench.runner import run_scenario
     from hqp_bench.tasks.frame import FrameTask as FT
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hqp_bench.jsonout import dumps, strict
+from hqp_bench.io.jsonout import dumps, strict
 
 
 def _no_constant(name):

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench.record import load
+from hqp_bench.io.record import load
 from hqp_bench.runner import run_scenario
 from hqp_bench.trace import Trace
 
@@ -45,7 +45,7 @@ def _shared_copy(tr: Trace) -> Trace:
 
 def test_recorder_process_writes_the_same_file_as_in_process(tmp_path):
     from hqp_bench.listeners import ProcessListener
-    from hqp_bench.record import McapRecorder, provenance
+    from hqp_bench.io.record import McapRecorder, provenance
 
     run = run_scenario("swap3", record=False, duration=2.3)
     tr = _shared_copy(run.trace)

@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench import live, record, runner, view
+from hqp_bench import live, runner, view
+
+from hqp_bench.io import record
 from hqp_bench.cli import main
 from test_view import _blueprint_views as _views  # tests/ is on the path, as for reference_hqp
 

@@ -1,4 +1,4 @@
-"""MCAP recording: round trip, ROS 2 decoding, interruption, bad inputs (hqp_bench.record)."""
+"""MCAP recording: round trip, ROS 2 decoding, interruption, bad inputs (hqp_bench.io.record)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench import record
+from hqp_bench.io import record
 from hqp_bench.control.controller import Event
 from hqp_bench.trace import Trace
 
@@ -315,7 +315,7 @@ def test_keyboard_interrupt_marks_run_interrupted(reach, tmp_path):
 _WRITER_SCRIPT = textwrap.dedent("""
     import os, signal, sys, threading, time
     import numpy as np
-    from hqp_bench.record import recording
+    from hqp_bench.io.record import recording
     from hqp_bench.trace import Trace
 
     if sys.argv[2] == "TERM":  # what the runner does: turn SIGTERM into an exception

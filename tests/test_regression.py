@@ -20,15 +20,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench.compare import (
+from hqp_bench.io.compare import (
     CHANNELS, DEFAULT_ATOL, Golden, add_compare_arguments, compare, compare_main,
     golden_from_trace, load_golden, save_golden,
 )
-from hqp_bench.golden import (
+from hqp_bench.io.golden import (
     GOLDEN_CASES, GOLDEN_DIR, add_golden_arguments, case_by_name, check_case, golden_main,
     run_case,
 )
-from hqp_bench.record import write_mcap
+from hqp_bench.io.record import write_mcap
 from hqp_bench.runner import run_scenario
 from hqp_bench.scenario import list_scenarios
 

@@ -326,7 +326,7 @@ def test_max_ee_deviation_grows_with_a_push():
 
 
 def test_record_all_writes_one_readable_recording_per_variant(tmp_path):
-    from hqp_bench.record import load
+    from hqp_bench.io.record import load
 
     out = tmp_path / "D"
     assert main(["sweep", "joint_limit", "--set", "duration=0.1", "--grid", "tasks.ee.kp=100,200",

@@ -10,7 +10,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hqp_bench import record, view
+from hqp_bench import view
+
+from hqp_bench.io import record
 from hqp_bench.control.controller import Event
 from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench.trace import Trace

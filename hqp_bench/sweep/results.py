@@ -24,7 +24,7 @@ import os
 from pathlib import Path
 from typing import Any, Iterable
 
-from hqp_bench.jsonout import dumps, strict
+from hqp_bench.io.jsonout import dumps, strict
 
 JOURNAL = "rows.jsonl"
 STATUSES = ("ok", "fallback", "failed")

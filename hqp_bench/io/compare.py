@@ -232,7 +232,7 @@ def load_any(source: Any) -> Any:
             head = f.read(8)
         if p.suffix == ".npz" or head[:4] == b"PK\x03\x04":
             return load_golden(p)
-        from hqp_bench.record import load
+        from hqp_bench.io.record import load
 
         tr = load(p)
         tr.meta.setdefault("path", str(p))
@@ -702,7 +702,7 @@ def compare_main(args: Any) -> int:
         print(f"{prog}: {_one_line(exc)}", file=sys.stderr)
         return 2
     if getattr(args, "json", False):
-        from hqp_bench.jsonout import dumps
+        from hqp_bench.io.jsonout import dumps
 
         print(dumps(report.as_dict(), indent=2))
     else:

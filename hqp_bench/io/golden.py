@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from hqp_bench.compare import DEFAULT_DECIMATION, Report, compare, load_golden, save_golden
+from hqp_bench.io.compare import DEFAULT_DECIMATION, Report, compare, load_golden, save_golden
 from hqp_bench.resources import checkout_root
 
 __all__ = ["GoldenCase", "GOLDEN_CASES", "GOLDEN_DIR", "case_by_name", "run_case", "make_golden",
@@ -102,7 +102,7 @@ def run_case(case: GoldenCase):
 
 
 def case_meta(case: GoldenCase, argv: Sequence[str] | None = None) -> dict[str, Any]:
-    from hqp_bench.record import provenance
+    from hqp_bench.io.record import provenance
 
     prov = provenance()
     return {
@@ -179,7 +179,7 @@ def goldens_from_runs(runs: Sequence[str | Path], out: str | Path | None = None,
                       decimation: int = DEFAULT_DECIMATION,
                       argv: Sequence[str] | None = None) -> list[Path]:
     """A golden ``<out>/<stem>.npz`` of each MCAP recording (your own scenarios' goldens)."""
-    from hqp_bench.record import load
+    from hqp_bench.io.record import load
 
     paths = []
     for run in runs:
