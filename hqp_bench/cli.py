@@ -78,7 +78,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _live_options(args: argparse.Namespace) -> dict | None:
     """LiveStream keyword arguments of ``run --view/--connect/--rrd`` ({} for none); None
     after printing a one-line error for a bad value."""
-    from hqp_bench.live import grpc_url
+    from hqp_bench.viz.live import grpc_url
 
     live: dict = {}
     if args.view:
@@ -147,7 +147,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from hqp_bench.view import view_main
+    from hqp_bench.viz.view import view_main
 
     return view_main(args.runs, args.save)
 

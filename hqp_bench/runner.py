@@ -85,7 +85,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     step times). ``listeners`` get the trace's rows as the loop runs, after the recorder.
     ``recorder_process=False`` records in this process instead (waiting for each batch).
     ``live``: stream the run to Rerun while it goes, keyword arguments of
-    :class:`hqp_bench.live.LiveStream` (``spawn``, ``connect``, ``rrd``, ...)."""
+    :class:`hqp_bench.viz.live.LiveStream` (``spawn``, ``connect``, ``rrd``, ...)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
         resolve_scenario(scenario), overrides)
     built = build(sc, abrupt=abrupt)
@@ -129,7 +129,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     # (opened before the clock starts: spawning a viewer is not the run's time)
     stream, live_error = None, ""
     if live:
-        from hqp_bench.live import LiveStream, live_signals
+        from hqp_bench.viz.live import LiveStream, live_signals
 
         try:
             stream = LiveStream(label, built.robot.joint_names, built.controller.diagnostic_names,

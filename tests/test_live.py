@@ -1,4 +1,4 @@
-"""Live streaming of a run to Rerun (hqp_bench.live; `hqp-bench run --view/--connect/--rrd`):
+"""Live streaming of a run to Rerun (hqp_bench.viz.live; `hqp-bench run --view/--connect/--rrd`):
 the stream into a file, the same blueprint as `hqp-bench view`, a viewer that goes away."""
 
 from __future__ import annotations
@@ -17,7 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench import live, runner, view
+from hqp_bench import runner
+
+from hqp_bench.viz import live
+
+from hqp_bench.viz import view
 
 from hqp_bench.io import record
 from hqp_bench.cli import main

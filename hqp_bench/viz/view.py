@@ -5,7 +5,7 @@ continuity, with a blueprint and a 3D arm.
 per-tick series in bulk with ``rr.send_columns`` on the ``sim_time`` timeline (a duration, s);
 :func:`view_main` is the ``hqp-bench view`` command (MCAP files in, viewer or ``.rrd`` out).
 :class:`RunLogger` logs one run (whole, or batch by batch for the live stream of
-:mod:`hqp_bench.live`); :func:`blueprint` is the one layout of both.
+:mod:`hqp_bench.viz.live`); :func:`blueprint` is the one layout of both.
 
 Entity paths, per run ``runs/<label>/``::
 
@@ -544,7 +544,7 @@ class RunLogger:
     (:meth:`finish`).
 
     ``hqp-bench view`` logs a finished run in one batch with every plot row
-    (``plot_every=1``) and the arm at :data:`VIEW_HZ`; the live stream (:mod:`hqp_bench.live`)
+    (``plot_every=1``) and the arm at :data:`VIEW_HZ`; the live stream (:mod:`hqp_bench.viz.live`)
     logs each batch of a running trace with every ``plot_every``-th row (the continuity series
     and Δτ keep each block's largest value, so no torque step is lost) and every
     ``arm_every``-th arm pose. Rows must come in order, each batch after the previous one.

@@ -3,8 +3,8 @@
 :class:`LiveStream` is a listener of the run loop's trace batches (the same hand-off that
 feeds the MCAP recorder, every ``runner.BATCH_TICKS`` ticks, between two control steps). The
 loop only hands over "rows < stop are complete" (a lock and a notify); a background thread
-logs those rows into Rerun with :class:`hqp_bench.view.RunLogger`, the code ``hqp-bench view``
-uses, under the same :func:`hqp_bench.view.blueprint`. The stream is thinned: every
+logs those rows into Rerun with :class:`hqp_bench.viz.view.RunLogger`, the code ``hqp-bench view``
+uses, under the same :func:`hqp_bench.viz.view.blueprint`. The stream is thinned: every
 :data:`PLOT_EVERY`-th tick for the plots (the torque-continuity series and Δτ keep each
 block's largest step, so no step is lost) and every :data:`ARM_EVERY`-th tick for the 3-D arm.
 The full-rate record stays the MCAP file.
@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from hqp_bench.trace import Trace
-from hqp_bench.view import SIGNALS, RunInfo, RunLogger, blueprint
+from hqp_bench.viz.view import SIGNALS, RunInfo, RunLogger, blueprint
 
 __all__ = ["LiveStream", "grpc_url", "live_signals", "PLOT_EVERY", "ARM_EVERY", "DEFAULT_PORT"]
 
@@ -200,7 +200,7 @@ def bench(scenario: str = "swap3", duration: float = 5.0, repeats: int = 3) -> d
     return med
 
 
-if __name__ == "__main__":  # python -m hqp_bench.live [SCENARIO [DURATION [REPEATS]]]
+if __name__ == "__main__":  # python -m hqp_bench.viz.live [SCENARIO [DURATION [REPEATS]]]
     args = sys.argv[1:]
     bench(args[0] if args else "swap3", float(args[1]) if len(args) > 1 else 5.0,
           int(args[2]) if len(args) > 2 else 3)
