@@ -23,7 +23,7 @@ def _sigterm_as_interrupt() -> None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from hqp_bench.demo import reach_demo, summarise
+    from hqp_bench.runs.demo import reach_demo, summarise
 
     trace = reach_demo(backend=args.backend)
     print("2-task reach: EE +10 cm in x (T1) ≺ posture (T2), 2 s at 2 kHz")
@@ -33,8 +33,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from hqp_bench.qp.core import CoreUnavailable
-    from hqp_bench.listeners import ListenerStartError
-    from hqp_bench.runner import run_scenario, summary_line
+    from hqp_bench.runs.listeners import ListenerStartError
+    from hqp_bench.runs.runner import run_scenario, summary_line
     from hqp_bench.scenario import ScenarioError
 
     _sigterm_as_interrupt()
@@ -125,9 +125,9 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from hqp_bench import metrics
+    from hqp_bench.runs import metrics
     from hqp_bench.io.record import load
-    from hqp_bench.report import metrics_table
+    from hqp_bench.runs.report import metrics_table
 
     rows = {}
     for p in args.runs:
@@ -153,7 +153,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_experiments(args: argparse.Namespace) -> int:
-    from hqp_bench.report import run_experiments
+    from hqp_bench.runs.report import run_experiments
 
     _sigterm_as_interrupt()
     try:
@@ -165,10 +165,10 @@ def _cmd_experiments(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.scaling:
-        from hqp_bench.scaling import scaling_main
+        from hqp_bench.runs.scaling import scaling_main
 
         return scaling_main(args)
-    from hqp_bench.bench import bench_main
+    from hqp_bench.runs.bench import bench_main
 
     return bench_main(args)
 
@@ -240,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_golden_arguments(g)
     g.set_defaults(func=golden_main)
 
-    from hqp_bench.sweep.main import add_sweep_arguments, sweep_main
+    from hqp_bench.runs.sweep.main import add_sweep_arguments, sweep_main
 
     sw = sub.add_parser("sweep", help="a campaign: parameter grid, random draws and seeds of one "
                         "scenario, in parallel (processes or Ray), resumable (docs/campaigns.md)")

@@ -8,7 +8,7 @@ from hqp_bench.control.controller import Controller
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel
-from hqp_bench.sim import run
+from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.limits.joint_limit import JointLimitAvoidance
 from hqp_bench.limits.obstacle import ObstacleAvoidance

@@ -6,7 +6,7 @@ import pytest
 from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.sim import run
+from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, JointTask, PostureTask
 from hqp_bench.trajectory import Quintic
 

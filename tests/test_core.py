@@ -240,7 +240,7 @@ def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path,
 
 
 def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
-    from hqp_bench.bench import _variants, bench
+    from hqp_bench.runs.bench import _variants, bench
 
     assert [v[2] for v in _variants(("proxsuite", "quadprog"), ("compiled", "reference"))] == [
         "", "@reference", "@quadprog", "@quadprog+reference"]

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from hqp_bench.report import direction_reversals as reversals
+from hqp_bench.runs.report import direction_reversals as reversals
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.runner import run_scenario
+from hqp_bench.runs.runner import run_scenario
 
 TAU_MAX = RobotModel.from_xml().limits.tau_max
 

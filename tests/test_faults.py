@@ -7,7 +7,7 @@ from hqp_bench.control.controller import Controller, ControllerFault
 from hqp_bench.qp.hqp import HQPStatus
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.sim import run
+from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.trajectory import Quintic
 
@@ -120,7 +120,7 @@ def test_on_fault_comes_from_the_scenario():
 def test_exception_in_a_task_keeps_a_readable_recording(tmp_path, monkeypatch):
     """A task that raises mid-run: the run stops, the error names it, the MCAP stays readable."""
     from hqp_bench.io.record import load
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
     from hqp_bench.tasks.frame import FrameTask as FT
 
     orig = FT.rows

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from hqp_bench.io.record import load
-from hqp_bench.runner import run_scenario
-from hqp_bench.trace import Trace
+from hqp_bench.runs.runner import run_scenario
+from hqp_bench.runs.trace import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,7 +44,7 @@ def _shared_copy(tr: Trace) -> Trace:
 
 
 def test_recorder_process_writes_the_same_file_as_in_process(tmp_path):
-    from hqp_bench.listeners import ProcessListener
+    from hqp_bench.runs.listeners import ProcessListener
     from hqp_bench.io.record import McapRecorder, provenance
 
     run = run_scenario("swap3", record=False, duration=2.3)
@@ -113,7 +113,7 @@ def test_a_recorder_that_cannot_start_fails_before_the_loop(tmp_path):
 
 _KILLED_RUN = """
 import sys
-from hqp_bench.runner import run_scenario
+from hqp_bench.runs.runner import run_scenario
 run_scenario("swap3", out=sys.argv[1], duration=30.0)
 """
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench import runner
+from hqp_bench.runs import runner
 
 from hqp_bench.viz import live
 

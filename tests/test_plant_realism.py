@@ -15,7 +15,7 @@ from hqp_bench.model.plant import (
 )
 from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel, load_model
 from hqp_bench.scenario import parse_scenario
-from hqp_bench.sim import run
+from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.trajectory import Quintic
 

@@ -10,9 +10,9 @@ import pytest
 
 from hqp_bench.build import build
 from hqp_bench.cli import main
-from hqp_bench.realtime import InjectedTimes, WallClock, ticks_late
+from hqp_bench.runs.realtime import InjectedTimes, WallClock, ticks_late
 from hqp_bench.io.record import load
-from hqp_bench.runner import run_scenario
+from hqp_bench.runs.runner import run_scenario
 from hqp_bench.scenario import ScenarioError, load_scenario, resolve_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,7 +17,7 @@ import pytest
 
 from hqp_bench.io import record
 from hqp_bench.control.controller import Event
-from hqp_bench.trace import Trace
+from hqp_bench.runs.trace import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
 ARRAYS = ["q", "qd", "tau", "tau_applied", "solve_time", "beta", "task_error", "ee_pos", "ee_quat",
@@ -27,7 +27,7 @@ EXACT = ["n_qp", "status", "saturated", "fallback", "stack_id"]
 
 @pytest.fixture(scope="module")
 def reach() -> Trace:
-    from hqp_bench.demo import reach_demo
+    from hqp_bench.runs.demo import reach_demo
 
     return reach_demo(duration=0.5)
 
@@ -38,7 +38,7 @@ def transition() -> Trace:
     from hqp_bench.control.controller import Controller
     from hqp_bench.model.plant import MujocoPlant
     from hqp_bench.model.robot import RobotModel
-    from hqp_bench.sim import run
+    from hqp_bench.runs.sim import run
     from hqp_bench.tasks import FrameTask, PostureTask
     from hqp_bench.trajectory import Quintic
 
@@ -316,7 +316,7 @@ _WRITER_SCRIPT = textwrap.dedent("""
     import os, signal, sys, threading, time
     import numpy as np
     from hqp_bench.io.record import recording
-    from hqp_bench.trace import Trace
+    from hqp_bench.runs.trace import Trace
 
     if sys.argv[2] == "TERM":  # what the runner does: turn SIGTERM into an exception
         def _term(signum, frame):
@@ -517,7 +517,7 @@ def test_ee_target_orientation_is_the_pose_it_started_at(scenario, tmp_path):
     """The EE target frame holds the orientation the EE had when its task started: the first
     /hqp/ee_target orientation equals the first /hqp/ee_pose orientation (up to sign), and
     stays constant (FrameTask holds R_ref), as decoded by mcap-ros2 from the file."""
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
 
     res = run_scenario(scenario, out=tmp_path / "r.mcap", duration=0.05)
     msgs = _decoded(res.path)

@@ -29,7 +29,7 @@ from hqp_bench.io.golden import (
     run_case,
 )
 from hqp_bench.io.record import write_mcap
-from hqp_bench.runner import run_scenario
+from hqp_bench.runs.runner import run_scenario
 from hqp_bench.scenario import list_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -105,7 +105,7 @@ def test_deterministic_in_one_process():
 _CHILD = textwrap.dedent("""
     import sys
     import numpy as np
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
     tr = run_scenario("obstacle", record=False, duration=1.4).trace
     np.save(sys.argv[1], np.stack([tr.q, tr.tau]))
 """)

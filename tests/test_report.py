@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from hqp_bench.report import EXPERIMENTS, run_experiments
+from hqp_bench.runs.report import EXPERIMENTS, run_experiments
 
 
 def test_experiments_write_summary_figures_and_recordings(tmp_path):

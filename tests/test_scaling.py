@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import reference_hqp as R
-from hqp_bench import scaling
+from hqp_bench.runs import scaling
 from hqp_bench.model import chain
 from hqp_bench.cli import main
 from hqp_bench.model.robot import RobotModel
@@ -94,7 +94,7 @@ def test_scaling_scenarios_validate(name):
 
 @pytest.mark.slow
 def test_chain14_reach_runs_smoothly():
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
 
     r = run_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / "chain14_reach.yaml",
                      record=False, duration=0.5)
@@ -204,7 +204,7 @@ def test_bench_scaling_bad_input_exits_2_with_one_line(args, msg, capsys):
 
 def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
     from hqp_bench.io.record import load
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
     from hqp_bench.viz.view import _resolve_model
 
     r = run_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / "chain7_reach.yaml",

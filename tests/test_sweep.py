@@ -18,14 +18,14 @@ import numpy as np
 import pytest
 
 from hqp_bench.cli import main
-from hqp_bench.runner import run_scenario
+from hqp_bench.runs.runner import run_scenario
 from hqp_bench.scenario import load_scenario, resolve_scenario
-from hqp_bench.sweep import worker
-from hqp_bench.sweep.main import run_campaign
-from hqp_bench.sweep.results import is_timing, read_journal
-from hqp_bench.sweep.spec import (Campaign, CampaignError, draws, expand, grid_axis, load_sweep_file,
+from hqp_bench.runs.sweep import worker
+from hqp_bench.runs.sweep.main import run_campaign
+from hqp_bench.runs.sweep.results import is_timing, read_journal
+from hqp_bench.runs.sweep.spec import (Campaign, CampaignError, draws, expand, grid_axis, load_sweep_file,
                                   parse_distribution, random_key, split_values, validate, yaml_text)
-from hqp_bench.sweep.summary import plot
+from hqp_bench.runs.sweep.summary import plot
 
 SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
 SHORT = ["--set", "duration=0.2"]

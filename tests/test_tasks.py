@@ -17,7 +17,7 @@ import pytest
 from hqp_bench.build import build
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario import ScenarioError, load_scenario
-from hqp_bench.sim import run
+from hqp_bench.runs.sim import run
 from hqp_bench.tasks import PostureTask
 from hqp_bench.tasks.frame import rotation_log
 from hqp_bench.tasks.orientation import OrientationTask, rotation_exp

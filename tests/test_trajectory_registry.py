@@ -98,7 +98,7 @@ import ramp_kind  # registers "ramp" before the schema is assembled
 import numpy as np
 from hqp_bench.build import build
 from hqp_bench.scenario import ScenarioError, parse_scenario
-from hqp_bench.sim import run
+from hqp_bench.runs.sim import run
 text = sys.argv[2]
 sc = parse_scenario(text.replace("TRAJ", "{type: ramp, velocity: [0, 0.05, 0]}"), "r.yaml")
 b = build(sc)

@@ -15,12 +15,12 @@ from hqp_bench.viz import view
 from hqp_bench.io import record
 from hqp_bench.control.controller import Event
 from hqp_bench.model.robot import DEFAULT_MODEL
-from hqp_bench.trace import Trace
+from hqp_bench.runs.trace import Trace
 
 
 @pytest.fixture(scope="module")
 def reach() -> Trace:
-    from hqp_bench.demo import reach_demo
+    from hqp_bench.runs.demo import reach_demo
 
     tr = reach_demo(duration=0.5)
     tr.events = [Event(0.1, "transition_start", "ee -> ee < posture"),

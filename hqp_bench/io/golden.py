@@ -94,8 +94,8 @@ def _scenario_sha256(case: GoldenCase) -> str:
 
 
 def run_case(case: GoldenCase):
-    """Run one case headlessly (no recording); returns its :class:`~hqp_bench.trace.Trace`."""
-    from hqp_bench.runner import run_scenario
+    """Run one case headlessly (no recording); returns its :class:`~hqp_bench.runs.trace.Trace`."""
+    from hqp_bench.runs.runner import run_scenario
 
     return run_scenario(case.scenario, overrides=list(case.overrides), abrupt=case.abrupt,
                         record=False, duration=case.duration).trace

@@ -24,7 +24,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Sequence
 
-from hqp_bench.trace import Trace
+from hqp_bench.runs.trace import Trace
 from hqp_bench.viz.view import SIGNALS, RunInfo, RunLogger, blueprint
 
 __all__ = ["LiveStream", "grpc_url", "live_signals", "PLOT_EVERY", "ARM_EVERY", "DEFAULT_PORT"]
@@ -175,7 +175,7 @@ def bench(scenario: str = "swap3", duration: float = 5.0, repeats: int = 3) -> d
 
     import numpy as np
 
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
 
     figures: dict[str, list[tuple[float, float, float]]] = {"off": [], "rrd": []}
     with tempfile.TemporaryDirectory() as tmp:

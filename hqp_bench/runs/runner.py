@@ -2,7 +2,7 @@
 
 ``run_scenario`` is what ``hqp-bench run`` and ``make run`` call. The recording is written in
 batches while the loop runs, by an MCAP recorder in a child process that reads the rows from
-the trace's shared memory (:class:`~hqp_bench.listeners.ProcessListener`: the loop's hand-off
+the trace's shared memory (:class:`~hqp_bench.runs.listeners.ProcessListener`: the loop's hand-off
 is a few indices, and the encoding never competes with the controller for the GIL). It is
 always finished — also on Ctrl-C, SIGTERM or an exception — so the file is readable up to the
 last batch. Other listeners (a live viewer) plug in the same way (``listeners=``).
@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench import metrics as metrics_mod
+from hqp_bench.runs import metrics as metrics_mod
 from hqp_bench.build import build
-from hqp_bench.listeners import ProcessListener
-from hqp_bench.realtime import Pacing, WallClock
+from hqp_bench.runs.listeners import ProcessListener
+from hqp_bench.runs.realtime import Pacing, WallClock
 from hqp_bench.io.record import McapRecorder, provenance
 from hqp_bench.scenario import Scenario, load_scenario, resolve_scenario
-from hqp_bench.sim import run
-from hqp_bench.trace import Trace, TraceListener
+from hqp_bench.runs.sim import run
+from hqp_bench.runs.trace import Trace, TraceListener
 
 LOGS = Path("logs")
 BATCH_TICKS = 2000  # one recorder batch per simulated second
@@ -81,7 +81,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     """Build and run one scenario; returns the trace, its metrics and the recording's path.
 
     ``realtime`` (default: the scenario's ``controller.realtime``) paces the loop at wall-clock
-    2 kHz with deadlines (:mod:`hqp_bench.realtime`); ``pacing`` overrides it (e.g. injected
+    2 kHz with deadlines (:mod:`hqp_bench.runs.realtime`); ``pacing`` overrides it (e.g. injected
     step times). ``listeners`` get the trace's rows as the loop runs, after the recorder.
     ``recorder_process=False`` records in this process instead (waiting for each batch).
     ``live``: stream the run to Rerun while it goes, keyword arguments of

@@ -7,7 +7,7 @@ While a run goes on, the loop hands the rows it has completed to its *listeners*
 (:class:`TraceListener`: the MCAP recorder, a progress bar, a live viewer) in batches, between
 two ticks. A trace can live in shared memory (``Trace(..., shared=True)``) so that a listener
 in another process reads the rows where the loop wrote them (:meth:`Trace.share` /
-:meth:`Trace.attach`; see :mod:`hqp_bench.listeners`): the hand-off is then a few indices.
+:meth:`Trace.attach`; see :mod:`hqp_bench.runs.listeners`): the hand-off is then a few indices.
 """
 
 from __future__ import annotations
@@ -262,7 +262,7 @@ class TraceListener(Protocol):
 
     A listener never writes into the trace. A listener that needs the rows in another process
     sets ``needs_shared_trace = True`` (the loop then allocates the trace with
-    ``shared=True``); :class:`hqp_bench.listeners.ProcessListener` is that adapter.
+    ``shared=True``); :class:`hqp_bench.runs.listeners.ProcessListener` is that adapter.
     """
 
     def start(self, trace: Trace) -> None: ...

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from hqp_bench.qp.backends import backend_names
-from hqp_bench.runner import run_scenario
+from hqp_bench.runs.runner import run_scenario
 
 SCENARIOS = ["joint_limit", "singularity", "obstacle", "swap3"]
 
@@ -57,8 +57,8 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
     runs: dict[str, dict] = {}
     traces = {}
     # the foundation's 2-task reach (EE ≺ posture), no recording
-    from hqp_bench.demo import reach_demo
-    from hqp_bench.metrics import compute
+    from hqp_bench.runs.demo import reach_demo
+    from hqp_bench.runs.metrics import compute
     from hqp_bench.qp import core as _core
 
     compile_s = None
@@ -155,7 +155,7 @@ def realtime_run(scenario: str = "obstacle", backend: str = "proxsuite",
     controller steps over 0.5 ms, and how late the controller woke up after its releases."""
     import os
 
-    from hqp_bench.realtime import WallClock
+    from hqp_bench.runs.realtime import WallClock
 
     pacing = WallClock(0.5e-3)
     with tempfile.TemporaryDirectory() as tmp:

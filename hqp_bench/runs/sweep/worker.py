@@ -3,7 +3,7 @@
 A task is plain data (:func:`make_task`): the variant's validated scenario YAML, so a worker
 needs hqp-bench installed but not the scenario file. The worker validates it again (the
 scenario hash must match the one the campaign validated), runs it without a progress bar and
-turns the metrics into a row (:func:`hqp_bench.sweep.results.metric_row`).
+turns the metrics into a row (:func:`hqp_bench.runs.sweep.results.metric_row`).
 
 This module imports nothing heavy at the top: :func:`init_worker` first limits every worker to
 one BLAS/OpenMP thread (environment variables before numpy is loaded, and ``threadpoolctl``
@@ -57,10 +57,10 @@ def make_task(variant, record_path: str | None, record_mode: str, command_line: 
 
 def run_variant(task: dict) -> dict:
     """Run one task; never raises for a failing run (the row says ``failed`` and why)."""
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
     from hqp_bench.scenario import parse_scenario
-    from hqp_bench.sweep.results import failed_row, metric_row
-    from hqp_bench.sweep.spec import scenario_hash
+    from hqp_bench.runs.sweep.results import failed_row, metric_row
+    from hqp_bench.runs.sweep.spec import scenario_hash
 
     t0 = time.perf_counter()
     argv = [task["command_line"], f"(variant {task['variant']})"]

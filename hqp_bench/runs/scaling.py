@@ -369,7 +369,7 @@ def scaling_bench(sizes=SIZES, level_counts=LEVEL_COUNTS, backends=BACKENDS, cor
                   budget: float = BUDGET_S, min_reps: int = MIN_REPS, max_reps: int = MAX_REPS,
                   progress=None) -> dict:
     """Every point for every core and backend, the floors and the fits (the JSON's content)."""
-    from hqp_bench.bench import machine_facts
+    from hqp_bench.runs.bench import machine_facts
 
     cores = tuple(cores or available_cores())
     points = []

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench.metrics import RunMetrics
+from hqp_bench.runs.metrics import RunMetrics
 
 # (label, scenario, abrupt, overrides): the runs of `make run`
 EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
@@ -165,7 +165,7 @@ def _figures(results: dict, out: Path) -> list[Path]:
 def run_experiments(out: Path = Path("logs"), quiet: bool = False,
                     experiments=EXPERIMENTS) -> int:
     """Run every experiment, record it, write ``summary.md`` and the figures into ``out``."""
-    from hqp_bench.runner import run_scenario, summary_line
+    from hqp_bench.runs.runner import run_scenario, summary_line
 
     out.mkdir(parents=True, exist_ok=True)
     results = {}

@@ -1,7 +1,7 @@
 """Trace listeners that run in a child process, reading the rows from shared memory.
 
-The loop (``sim.run``) fills a :class:`~hqp_bench.trace.Trace` and hands completed rows to its
-:class:`~hqp_bench.trace.TraceListener` s between ticks. A listener that does real work (MCAP
+The loop (``sim.run``) fills a :class:`~hqp_bench.runs.trace.Trace` and hands completed rows to its
+:class:`~hqp_bench.runs.trace.TraceListener` s between ticks. A listener that does real work (MCAP
 encoding, a live Rerun stream) would compete with the loop for the GIL if it ran in a thread,
 and show up as jitter in the controller's step times. :class:`ProcessListener` runs such a
 listener in a child process instead:
@@ -33,7 +33,7 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable, Iterator, NamedTuple
 
-from hqp_bench.trace import Trace
+from hqp_bench.runs.trace import Trace
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 CHILD_NICE = 10  # the child's niceness increment
@@ -83,7 +83,7 @@ class ListenerStartError(RuntimeError):
 
 
 class ProcessListener:
-    """A :class:`~hqp_bench.trace.TraceListener` whose work runs in a child process.
+    """A :class:`~hqp_bench.runs.trace.TraceListener` whose work runs in a child process.
 
     ``factory(*args, **kwargs)`` (a module-level callable, e.g. a class) is called in the child
     to build the real listener; :meth:`start` waits until it is built, so its errors (a path
@@ -115,12 +115,12 @@ class ProcessListener:
         share = trace.share()
         to_r, to_w = os.pipe()
         from_r, from_w = os.pipe()
-        root = str(Path(__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])  # the folder that holds hqp_bench/
         env = dict(os.environ)
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "hqp_bench.listeners", str(to_r), str(from_w)],
+                [sys.executable, "-m", "hqp_bench.runs.listeners", str(to_r), str(from_w)],
                 pass_fds=(to_r, from_w, share.fd), stdin=subprocess.DEVNULL,
                 start_new_session=True, env=env)
         finally:

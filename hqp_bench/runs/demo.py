@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from hqp_bench.control.controller import Controller
-from hqp_bench.metrics import compute
+from hqp_bench.runs.metrics import compute
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.sim import run
+from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
-from hqp_bench.trace import Trace
+from hqp_bench.runs.trace import Trace
 from hqp_bench.trajectory import Quintic
 
 

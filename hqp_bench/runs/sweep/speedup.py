@@ -1,7 +1,7 @@
 """The process engine's speed-up: one 8-variant campaign with ``--workers 1`` and then with
 ``--workers 2``, side by side, each into a fresh directory (nothing is resumed).
 
-    python -m hqp_bench.sweep.speedup [--duration S] [--engine processes|ray]
+    python -m hqp_bench.runs.sweep.speedup [--duration S] [--engine processes|ray]
 
 prints both wall-clock times, their ratio, the cores the workers actually got (their CPU time
 over the wall time) and the load average around them (the figures in ``docs/campaigns.md``
@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 
 from hqp_bench.scenario import resolve_scenario
-from hqp_bench.sweep.main import run_campaign
-from hqp_bench.sweep.spec import Campaign, expand, grid_axis, validate
+from hqp_bench.runs.sweep.main import run_campaign
+from hqp_bench.runs.sweep.spec import Campaign, expand, grid_axis, validate
 
 
 def _children_cpu() -> float:

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from hqp_bench.sweep.spec import (ENGINES, RECORD_MODES, Campaign, CampaignError, PlotSpec, expand,
+from hqp_bench.runs.sweep.spec import (ENGINES, RECORD_MODES, Campaign, CampaignError, PlotSpec, expand,
                                   grid_axis, is_sweep_file, load_sweep_file, random_key, validate)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -71,7 +71,7 @@ def campaign_from_args(args: argparse.Namespace) -> Campaign:
 
 
 def _check_plot(camp: Campaign, variants) -> None:
-    from hqp_bench.sweep.results import metric_columns
+    from hqp_bench.runs.sweep.results import metric_columns
 
     allowed = [c for c in metric_columns() if c not in ("error", "interrupted")] + ["wall_s"]
     tasks = {t.name for v in variants for t in v.scenario.tasks}
@@ -93,7 +93,7 @@ def sweep_main(args: argparse.Namespace) -> int:
         validate(camp, variants)
         _check_plot(camp, variants)
         if camp.engine == "ray":
-            from hqp_bench.sweep.engines import RAY_MISSING, ray_available
+            from hqp_bench.runs.sweep.engines import RAY_MISSING, ray_available
 
             if not ray_available():
                 raise CampaignError(RAY_MISSING)
@@ -111,7 +111,7 @@ def sweep_main(args: argparse.Namespace) -> int:
 
 def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, command: str = "") -> int:
     """Run the variants not yet complete in ``out``; write the results; the exit code."""
-    from hqp_bench.sweep import engines, results, summary, worker
+    from hqp_bench.runs.sweep import engines, results, summary, worker
 
     prog = "hqp-bench sweep"
     if out.exists() and not out.is_dir():

@@ -1,6 +1,6 @@
 """Where the variants run: a local process pool (``processes``) or Ray tasks (``ray``).
 
-Both call :func:`hqp_bench.sweep.worker.run_variant` on the same plain-data tasks, so both
+Both call :func:`hqp_bench.runs.sweep.worker.run_variant` on the same plain-data tasks, so both
 give the same rows (apart from the wall-clock columns). Each engine is a generator of rows in
 completion order; closing it (the end, Ctrl-C, an error) stops what still runs.
 """
@@ -13,9 +13,9 @@ import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Iterator
 
-from hqp_bench.sweep import worker
-from hqp_bench.sweep.results import failed_row
-from hqp_bench.sweep.spec import CampaignError
+from hqp_bench.runs.sweep import worker
+from hqp_bench.runs.sweep.results import failed_row
+from hqp_bench.runs.sweep.spec import CampaignError
 
 RAY_MISSING = ("--engine ray needs Ray, an optional extra: pip install 'hqp-bench[ray]' "
                "(docs/campaigns.md)")

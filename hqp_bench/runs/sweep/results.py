@@ -1,7 +1,7 @@
 """Result rows, the journal that makes a campaign resumable, and ``results.csv`` / ``.json``.
 
 A row holds every scalar metric of ``hqp-bench report --json``
-(:class:`~hqp_bench.metrics.RunMetrics`): scalars as they are, per-joint lists as their
+(:class:`~hqp_bench.runs.metrics.RunMetrics`): scalars as they are, per-joint lists as their
 largest value (``max_torque_rate_per_joint`` -> ``max_torque_rate``, ``peak_torque_per_joint``
 -> ``peak_torque``, ``max_abs_q_deg`` -> the worst joint), mappings flattened with a dot
 (``tracking_rms.T1``). Values are strict JSON: NaN and infinities become ``null`` (an empty
@@ -47,7 +47,7 @@ def _scalar_name(name: str) -> str:
 
 def metric_columns() -> list[str]:
     """The metric columns every row has, in RunMetrics order (mappings come on top, per task)."""
-    from hqp_bench.metrics import RunMetrics
+    from hqp_bench.runs.metrics import RunMetrics
 
     out: list[str] = []
     for f in dataclasses.fields(RunMetrics):

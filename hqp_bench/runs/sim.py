@@ -1,0 +1,193 @@
+"""The 2 kHz loop: plant.read -> controller.step -> plant.write -> plant.step.
+
+Per-tick data go into a preallocated :class:`~hqp_bench.runs.trace.Trace`; nothing in the loop does
+I/O. Every ``batch_ticks`` ticks the completed rows are handed to the run's listeners
+(:class:`~hqp_bench.runs.trace.TraceListener`: recorder, progress bar, live viewer), between two
+ticks. A Ctrl-C (KeyboardInterrupt) or an exception ends the loop early: the trace keeps every
+tick recorded so far and says why it stopped, and the listeners are closed with it.
+
+By default the simulation is unpaced and every torque drives the tick it was computed for (the
+deterministic simulation the goldens check). With a :class:`~hqp_bench.runs.realtime.Pacing`
+(``pacing=WallClock(dt)`` for ``--realtime``, or injected step times in tests) steps are
+released on the wall clock and a step that misses its 0.5 ms deadline makes the drives hold
+the previous torque (docs/plant.md, :mod:`hqp_bench.runs.realtime`).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from hqp_bench.control.controller import Controller
+from hqp_bench.model.plant import MujocoPlant, Plant
+from hqp_bench.runs.realtime import Pacing, ticks_late
+from hqp_bench.limits.singularity import manipulability
+from hqp_bench.runs.trace import Trace, TraceListener
+
+
+def run(plant: Plant, controller: Controller, duration: float, ee_task: str | None = None,
+        ee_site: str = "ee", progress_every: int = 2000, listeners: Sequence[TraceListener] = (),
+        pacing: Pacing | None = None) -> Trace:
+    """Run ``duration`` seconds of closed loop; returns the trace (truncated if interrupted).
+
+    ``listeners`` get ``start``, the completed rows every ``progress_every`` ticks and ``close``
+    (see :class:`~hqp_bench.runs.trace.TraceListener`), always between ticks, never inside the
+    control step. ``pacing``: see the module.
+    """
+    n_ticks = int(round(duration / plant.dt))
+    robot = controller.robot
+    shared = any(getattr(lst, "needs_shared_trace", False) for lst in listeners)
+    trace = Trace(joint_names=list(robot.joint_names), task_names=controller.diagnostic_names,
+                  capacity=n_ticks, dt=plant.dt, shared=shared)
+    trace.events = controller.events  # the same append-only list while the loop runs
+    ee = controller.tasks.get(ee_task) if ee_task else None
+    saturated = getattr(plant, "saturated", None)
+    applied = getattr(plant, "applied", None)
+    try:
+        sid: int | None = robot.site_id(ee_site)
+    except KeyError:
+        sid = None  # a model without that site: no end-effector diagnostics (NaN in the trace)
+    site_xpos, site_xmat = robot.data.site_xpos, robot.data.site_xmat
+
+    def diagnostics(i: int, out) -> None:
+        """The rest of row i: obstacle distance and the kinematic diagnostics from the
+        controller's model (at the state the step of tick i measured)."""
+        trace.min_obstacle_distance[i] = out.min_obstacle_distance
+        if sid is not None:
+            trace.ee_pos[i] = site_xpos[sid]
+            mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat[sid])
+        if ee is not None and hasattr(ee, "target_pos"):
+            trace.ee_target[i] = ee.target_pos
+            R_ref = getattr(ee, "R_ref", None)  # the held target orientation (FrameTask)
+            if R_ref is not None:
+                mujoco.mju_mat2Quat(trace.ee_target_quat[i], R_ref.ravel())
+            trace.manipulability[i] = manipulability(robot.site_jacobian(ee_site))
+
+    sent = 0  # rows handed to the listeners
+
+    def hand_off(stop: int) -> None:
+        nonlocal sent
+        for lst in listeners:
+            lst.rows(trace, sent, stop)
+        sent = stop
+
+    started: list[TraceListener] = []
+    try:  # a listener that cannot start (a recording that cannot be opened) ends the run here
+        for lst in listeners:
+            lst.start(trace)
+            started.append(lst)
+    except BaseException:
+        _close(started, trace, 0)
+        raise
+    i = 0
+    t_wall = time.perf_counter()
+    # Everything allocated so far (model, buffers, modules) is moved out of the collector's
+    # reach: its full collections stay short and do not show up as slow ticks.
+    frozen = gc.get_freeze_count() == 0  # nested runs: the outer one froze already
+    if frozen:
+        gc.freeze()
+    try:
+        if pacing is None:
+            for i in range(n_ticks):
+                state = plant.read()
+                out = controller.step(state.t, state.q, state.qd)
+                plant.write(out.tau)
+                plant.step()
+                trace.record(i, state.t, state.q, state.qd, out,
+                             applied if applied is not None else out.tau,
+                             bool(saturated.any()) if saturated is not None else False)
+                diagnostics(i, out)
+                if (i + 1) % progress_every == 0:
+                    hand_off(i + 1)
+        else:
+            _paced(plant, controller, trace, n_ticks, pacing, diagnostics, hand_off,
+                   progress_every, applied, saturated)
+    except KeyboardInterrupt:
+        trace.interrupted = True
+        trace.error = f"interrupted at tick {i if pacing is None else trace.n_ticks}"
+    except Exception as exc:  # keep what was recorded; the caller reports the error
+        i = i if pacing is None else trace.n_ticks
+        trace.error = f"{type(exc).__name__} at t={i * plant.dt:.4f} s: {exc}"
+    finally:
+        if frozen:
+            gc.unfreeze()
+        trace.events = list(controller.events)
+        try:
+            _close(started, trace, sent)
+        finally:
+            trace.wall_time = time.perf_counter() - t_wall
+    return trace.truncated()
+
+
+def _close(listeners: list[TraceListener], trace: Trace, sent: int) -> None:
+    """Hand the last rows to every started listener and close it, even if one fails or a
+    signal arrives meanwhile (the first such exception is raised after all are closed)."""
+    pending: BaseException | None = None
+    for lst in listeners:
+        try:
+            if trace.n_ticks > sent:
+                lst.rows(trace, sent, trace.n_ticks)
+        except BaseException as exc:  # noqa: BLE001
+            pending = pending or exc
+        try:
+            lst.close(trace, trace.interrupted, trace.error)
+        except BaseException as exc:  # noqa: BLE001
+            pending = pending or exc
+    if pending is not None:
+        raise pending
+
+
+def _paced(plant: Plant, controller: Controller, trace: Trace, n_ticks: int, pacing: Pacing,
+           diagnostics, hand_off, batch: int, applied, saturated) -> None:
+    """The loop with deadlines. A step released at tick j whose torque is late by m ticks
+    (:func:`~hqp_bench.runs.realtime.ticks_late`) leaves ticks j..j+m-1 on the held torque and
+    drives tick j+m; the next step is released at tick j+m+1, or later if the controller
+    wakes up later (ticks without a step hold too). ``deadline_missed`` marks the ticks on
+    which the drives held the previous torque."""
+    held = np.zeros(plant.n)  # what the drives hold before the first torque arrives
+    j = 0  # the next tick to simulate
+    next_hand_off = batch
+
+    def tick(i: int, command: np.ndarray, missed: bool, out=None, state=None) -> None:
+        if state is None:
+            state = plant.read()
+        plant.write(command)
+        plant.step()
+        tau_applied = applied if applied is not None else command
+        sat = bool(saturated.any()) if saturated is not None else False
+        if out is not None:
+            trace.record(i, state.t, state.q, state.qd, out, tau_applied, sat)
+            trace.tau[i] = command
+            diagnostics(i, out)
+        else:
+            trace.record_without_step(i, state.t, state.q, state.qd, command, tau_applied, sat)
+        trace.deadline_missed[i] = missed
+
+    while j < n_ticks:
+        cur = pacing.release(j)
+        for i in range(j, min(cur, n_ticks)):  # slept through: no step, the drives hold
+            tick(i, held, True)
+        if cur >= n_ticks:
+            break
+        state = plant.read()
+        out = controller.step(state.t, state.q, state.qd)
+        late = ticks_late(pacing.step_time(cur, out.solve_time), plant.dt)
+        stop = min(cur + late + 1, n_ticks)
+        for i in range(cur, stop):
+            if i == cur + late:
+                tick(i, out.tau, False, out if i == cur else None, state if i == cur else None)
+            else:
+                tick(i, held, True, out if i == cur else None, state if i == cur else None)
+        if cur + late < n_ticks:
+            held = np.array(out.tau, dtype=float)
+        j = cur + late + 1
+        if j >= next_hand_off:
+            hand_off(min(j, n_ticks))
+            next_hand_off = (j // batch + 1) * batch
+
+
+__all__ = ["run", "manipulability", "MujocoPlant"]
