@@ -7,7 +7,7 @@ import pytest
 
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.transition import (
+from hqp_bench.transition.solver import (
     ARRIVE, DEPART, KEEP, PROFILES, Activation, CascadeSolver, Entry, TransitionPlan, blended_spec,
     plain_spec, smoothstep, tanh_sigmoid,
 )

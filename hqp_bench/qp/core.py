@@ -1,6 +1,6 @@
 """The compiled real-time core of the cascade: loading it, its workspace, and one cascade solve.
 
-``HierarchicalQP(n, core="compiled")`` (the default) and :class:`~hqp_bench.transition.
+``HierarchicalQP(n, core="compiled")`` (the default) and :class:`~hqp_bench.transition.solver.
 CascadeSolver` call :func:`CompiledCore.run` once per cascade (and once more per offset
 cascade it turns out to need); the kernel itself is in :mod:`hqp_bench.qp._cascade_kernel`
 (numba, ``@njit(cache=True)``). ``core="reference"`` is the numpy cascade of

@@ -12,7 +12,7 @@ Synthetic but realistic hierarchies, seeded (:func:`synthetic_problem`):
   cascade, in both orders of the swap, as on most ticks of the controller, so they are checked
   but do not bind);
 * kinds ``transition`` / ``transition_inequality`` (n = 7, L >= 3): the same hierarchies during a
-  swap of task levels 2 and 3 at β = 0.5 (:class:`~hqp_bench.transition.CascadeSolver` on the
+  swap of task levels 2 and 3 at β = 0.5 (:class:`~hqp_bench.transition.solver.CascadeSolver` on the
   blended spec: the blended cascade and the cascades its entries are offset by).
 
 Every point is timed for every QP backend and every core the installed
@@ -167,7 +167,7 @@ def synthetic_problem(n: int, levels: int, inequality: bool, seed: int = SEED,
 
 def transition_spec(names: list[str]):
     """The blended cascade spec of a swap of task levels 2 and 3 at β = 0.5 (eq. 17)."""
-    from hqp_bench.transition import TransitionPlan, blended_spec
+    from hqp_bench.transition.solver import TransitionPlan, blended_spec
 
     top = 1 if names[0] == "limits" else 0  # the inequality level stays on top
     new = list(names)
@@ -187,7 +187,7 @@ class _Timed:
     def __call__(self, problem: Problem) -> tuple[float, int, int, np.ndarray, bool]:
         hard = problem.hard_level()
         if self.transition:
-            from hqp_bench.transition import CascadeSolver
+            from hqp_bench.transition.solver import CascadeSolver
 
             by_name = problem.task_levels()
             levels = by_name.__getitem__
