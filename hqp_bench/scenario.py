@@ -44,7 +44,8 @@ from hqp_bench.schema import unknown as _unknown
 from hqp_bench.schema import vector as _vec
 from hqp_bench.limits.avoidance import AVOIDANCE_KINDS, AvoidanceContext, avoidance_spec_model
 from hqp_bench.tasks.registry import ModelFacts, task_spec_union
-from hqp_bench.transition.solver import PROFILES, STRATEGIES
+from hqp_bench.transition.plans import STRATEGIES
+from hqp_bench.transition.profiles import PROFILES
 
 SCENARIOS_DIR = scenarios_dir()
 BUILTIN_MODELS = {"panda": DEFAULT_MODEL}

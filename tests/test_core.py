@@ -13,7 +13,9 @@ import pytest
 
 import reference_hqp as R
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
-from hqp_bench.transition.solver import CascadeSolver, TransitionPlan, blended_spec, plain_spec
+from hqp_bench.transition.plans import TransitionPlan
+from hqp_bench.transition.solver import CascadeSolver
+from hqp_bench.transition.specs import blended_spec, plain_spec
 
 EQ_TOL = 1e-9
 

@@ -6,7 +6,7 @@ import sys
 
 from hqp_bench.cli import main
 
-HEAVY = ("hqp_bench.control.controller", "hqp_bench.qp.hqp", "hqp_bench.qp.backends", "hqp_bench.transition.solver",
+HEAVY = ("hqp_bench.control.controller", "hqp_bench.qp.hqp", "hqp_bench.qp.backends", "hqp_bench.transition",
          "hqp_bench.model.robot", "hqp_bench.tasks", "proxsuite", "quadprog", "scipy", "mujoco")
 
 

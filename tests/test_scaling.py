@@ -135,7 +135,9 @@ def test_inequality_variant_is_active_and_hard_rows_are_not():
 @pytest.mark.parametrize("ineq", [False, True])
 def test_transition_tick_at_its_ends_is_the_plain_cascade(ineq):
     # β = 1 of the swap's blended cascade is the new stack, β = 0 the old one (eq. 17)
-    from hqp_bench.transition.solver import CascadeSolver, TransitionPlan, blended_spec
+    from hqp_bench.transition.plans import TransitionPlan
+    from hqp_bench.transition.solver import CascadeSolver
+    from hqp_bench.transition.specs import blended_spec
 
     problem = scaling.synthetic_problem(7, 5, ineq, variants=1)[0]
     names = problem.names()

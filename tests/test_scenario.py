@@ -20,7 +20,8 @@ from hqp_bench.scenario import (
 )
 from hqp_bench.limits.joint_limit import JointLimitAvoidance
 from hqp_bench.limits.obstacle import ObstacleAvoidance
-from hqp_bench.transition.solver import PROFILES, STRATEGIES
+from hqp_bench.transition.plans import STRATEGIES
+from hqp_bench.transition.profiles import PROFILES
 
 SHIPPED = sorted(SCENARIOS_DIR.glob("*.yaml"))
 

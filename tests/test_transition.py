@@ -7,10 +7,10 @@ import pytest
 
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.transition.solver import (
-    ARRIVE, DEPART, KEEP, PROFILES, Activation, CascadeSolver, Entry, TransitionPlan, blended_spec,
-    plain_spec, smoothstep, tanh_sigmoid,
-)
+from hqp_bench.transition.plans import ARRIVE, DEPART, KEEP, TransitionPlan
+from hqp_bench.transition.profiles import PROFILES, Activation, smoothstep, tanh_sigmoid
+from hqp_bench.transition.solver import CascadeSolver
+from hqp_bench.transition.specs import Entry, blended_spec, plain_spec
 
 N = 7
 TOL = 1e-6

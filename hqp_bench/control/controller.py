@@ -4,7 +4,7 @@ Each tick (:meth:`Controller.step`): update the robot model from the measured st
 acceleration-level rows of the tasks the tick needs, solve the cascade(s) with the torque
 limits as hard rows (``-τ_max <= M q̈ + h <= τ_max``, eq. 8 with τ eliminated), and return
 ``τ = M q̈ + h`` with diagnostics. Stack changes are *requests*: each becomes a
-:class:`~hqp_bench.transition.solver.TransitionPlan` blended over its duration with one of three
+:class:`~hqp_bench.transition.plans.TransitionPlan` blended over its duration with one of three
 strategies (``continuous``: the paper's eqs. 11-17; ``abrupt``: the new stack at once;
 ``interpolate``: ``(1-β) q̈_old + β q̈_new``, ref. [7] of the paper).
 
@@ -32,10 +32,10 @@ from hqp_bench.tasks.base import Task
 from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
 from hqp_bench.limits.singularity import SingularityAvoidance
-from hqp_bench.transition.solver import (
-    ARRIVE, DEPART, STRATEGIES, Activation, CascadeSolver, Entry, Spec, TransitionPlan,
-    blended_spec, plain_spec, smoothstep, split_spec, with_group,
-)
+from hqp_bench.transition.plans import ARRIVE, DEPART, STRATEGIES, TransitionPlan
+from hqp_bench.transition.profiles import Activation, smoothstep
+from hqp_bench.transition.solver import CascadeSolver
+from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
 
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
 

@@ -27,7 +27,7 @@ import numpy as np
 from pydantic import create_model
 
 from hqp_bench.schema import SpecModel
-from hqp_bench.transition.solver import smoothstep
+from hqp_bench.transition.profiles import smoothstep
 
 if TYPE_CHECKING:
     from hqp_bench.model.robot import RobotModel

@@ -167,7 +167,8 @@ def synthetic_problem(n: int, levels: int, inequality: bool, seed: int = SEED,
 
 def transition_spec(names: list[str]):
     """The blended cascade spec of a swap of task levels 2 and 3 at β = 0.5 (eq. 17)."""
-    from hqp_bench.transition.solver import TransitionPlan, blended_spec
+    from hqp_bench.transition.plans import TransitionPlan
+    from hqp_bench.transition.specs import blended_spec
 
     top = 1 if names[0] == "limits" else 0  # the inequality level stays on top
     new = list(names)

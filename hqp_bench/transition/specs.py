@@ -1,0 +1,173 @@
+"""Cascade specs: a cascade is a tuple of :class:`Entry` (task, β, the cascade whose solution
+the blended rows are offset by); the plain, blended (eqs. 11, 13-17), split (eqs. 20-22) and
+grouped specs, and the blending of one level (eq. 11).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from hqp_bench.qp.hqp import Level
+from hqp_bench.transition.plans import ARRIVE, KEEP, TransitionPlan
+
+
+class Entry:
+    """One level of a cascade spec (an immutable value, hashable, compared by value).
+
+    ``beta`` is a float (all rows) or a tuple (one per row); ``offset`` is the spec whose
+    solution the blended rows are pulled towards (``None``: the task with its own bounds).
+    ``rows`` optionally selects a subset of the task's rows (e.g. a singular split).
+    """
+
+    __slots__ = ("task", "beta", "offset", "rows", "_hash")
+
+    def __init__(self, task: str, beta: float | tuple[float, ...] = 1.0,
+                 offset: "tuple[Entry, ...] | None" = None, rows: str = "") -> None:
+        # A few specs are built and looked up many times per tick: the hash is computed once
+        # (nested tuples would otherwise rehash their whole tree on every lookup).
+        s = object.__setattr__
+        s(self, "task", task)
+        s(self, "beta", beta)
+        s(self, "offset", offset)
+        s(self, "rows", rows)
+        s(self, "_hash", hash((task, beta, offset, rows)))
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"Entry is immutable (tried to set {name!r})")
+
+    def __reduce__(self):  # copy, deepcopy and pickle rebuild it through __init__
+        return Entry, (self.task, self.beta, self.offset, self.rows)
+
+    def __hash__(self) -> int:
+        return self._hash
+
+    def __eq__(self, other: object) -> bool:
+        if self is other:
+            return True
+        if not isinstance(other, Entry):
+            return NotImplemented
+        return (self._hash == other._hash and self.task == other.task
+                and self.rows == other.rows and self.beta == other.beta
+                and self.offset == other.offset)
+
+    def __repr__(self) -> str:
+        return (f"Entry(task={self.task!r}, beta={self.beta!r}, offset={self.offset!r}, "
+                f"rows={self.rows!r})")
+
+    @property
+    def plain(self) -> bool:
+        return self.offset is None
+
+
+Spec = tuple[Entry, ...]
+
+
+def plain_spec(names: Sequence[str]) -> Spec:
+    """The cascade of the tasks ``names`` with their own bounds (top first)."""
+    return _plain_spec(tuple(names))
+
+
+@lru_cache(maxsize=1024)
+def _plain_spec(names: tuple[str, ...]) -> Spec:
+    # The same names give the same tuple object every tick: memo lookups hit by identity.
+    return tuple(Entry(n) for n in names)
+
+
+@lru_cache(maxsize=1024)
+def _plain_entry(name: str) -> Entry:
+    return Entry(name)
+
+
+def blended_spec(plan: TransitionPlan, s: float, old: Spec | None = None,
+                 new: Spec | None = None) -> Spec:
+    """The blended cascade of a plan at profile value s (eqs. 11, 13-17).
+
+    ``old``/``new`` are the cascades whose solutions the arriving/departing tasks are offset by
+    (default: the plain old and new stacks).
+    """
+    old = plain_spec(plan.old) if old is None else old
+    new = plain_spec(plan.new) if new is None else new
+    betas = plan.betas(s)
+    out = []
+    for name in plan.order:
+        k = plan.kind[name]
+        b = betas[name]
+        if k == KEEP or b >= 1.0:
+            out.append(_plain_entry(name))
+        else:
+            out.append(Entry(name, b, old if k == ARRIVE else new))
+    return tuple(out)
+
+
+def split_spec(spec: Spec, split: Mapping[str, tuple[int, int, float]]) -> Spec:
+    """Apply the singular split (eqs. 20-22) to the plain entries of ``spec`` (recursively).
+
+    ``split[task] = (n_kept, n_singular, β_s)``: the task's level becomes its rotated rows
+    ``Qᵀ J`` with the singular ones blended out towards the stack without them (eq. 11, β_s
+    falling); at β_s = 0 only the kept rows remain.
+    """
+    if not split:
+        return spec
+
+    def visit(e: Entry) -> Entry:
+        return e if e.offset is None else Entry(e.task, e.beta, split_spec(e.offset, split), e.rows)
+
+    ns = tuple(Entry(e.task, rows="ns") if (e.plain and e.rows == "" and e.task in split)
+               else visit(e) for e in spec)
+    out = []
+    for e in spec:
+        if e.plain and e.rows == "" and e.task in split:
+            kept, sing, beta = split[e.task]
+            if beta <= 0.0:
+                out.append(Entry(e.task, rows="ns"))
+            else:
+                out.append(Entry(e.task, (1.0,) * kept + (beta,) * sing, ns, "split"))
+        else:
+            out.append(visit(e))
+    return tuple(out)
+
+
+def with_group(group: str, beta: tuple[float, ...], reference: Spec, body: Spec) -> Spec:
+    """Put the avoidance level ``group`` on top of ``body`` (eq. 11, per-row β).
+
+    Rows with β < 1 are offset by the solution of ``reference`` (the same stack without the
+    group level); a fully active group needs no offset.
+    """
+    if not beta:
+        return body
+    if all(b >= 1.0 for b in beta):
+        return (Entry(group),) + body
+    return (Entry(group, beta, reference),) + body
+
+
+def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Level:
+    """Eq. (11): ``β l + (1-β) J x_ref <= J x <= β u + (1-β) J x_ref`` (per-row β allowed).
+
+    An infinite bound stays infinite for every β, also β = 0: a one-sided row blends only its
+    finite side, so at β = 0 it reads ``J x >= J x_ref`` (satisfied by the reference solution)
+    rather than an equality. Both endpoints stay exact (the reference solution is feasible and
+    optimal either way), and a one-sided row that enters or leaves at β = 0 while other blended
+    rows are active does not pin anything.
+    """
+    ref = level.A @ x_ref
+    lower, upper = level.lower, level.upper
+    if lower is upper:
+        # An equality level stays one: a single blended target (β may be per row).
+        if type(beta) is not float:
+            beta = np.asarray(beta, dtype=float)
+        return Level.trusted_equality(level.A, beta * lower + (1.0 - beta) * ref, level.name)
+    beta = np.asarray(beta, dtype=float)
+    fin_lo, fin_hi = np.isfinite(lower), np.isfinite(upper)
+    if fin_lo.all() and fin_hi.all():
+        lo = beta * lower + (1.0 - beta) * ref
+        hi = beta * upper + (1.0 - beta) * ref
+    else:
+        lo = np.where(fin_lo, beta * np.where(fin_lo, lower, 0.0) + (1.0 - beta) * ref, lower)
+        hi = np.where(fin_hi, beta * np.where(fin_hi, upper, 0.0) + (1.0 - beta) * ref, upper)
+    return Level.trusted(level.A, lo, hi, level.name)
+
+
+__all__ = ["Entry", "Spec", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level"]
