@@ -9,7 +9,7 @@ A trajectory kind is a :class:`Trajectory` plus its spec, a :class:`TrajectorySp
 subclass with a ``type: Literal["<name>"]`` field, ``check`` (the task-dependent checks) and
 ``make`` (the runtime trajectory), registered with :func:`register_trajectory_kind`. Every
 task's ``trajectory:`` key (the tagged union :func:`trajectory_spec_union`), its validation,
-:mod:`hqp_bench.build` and the docs' list read :data:`TRAJECTORY_KINDS`; an unknown ``type``
+:mod:`hqp_bench.scenario.build` and the docs' list read :data:`TRAJECTORY_KINDS`; an unknown ``type``
 lists the registered ones. ``docs/architecture.md`` shows how to add one.
 """
 
@@ -20,7 +20,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hqp_bench.schema import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
+from hqp_bench.scenario.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
                               tagged_union, type_tags)
 
 __all__ = ["Trajectory", "Hold", "Quintic", "Ellipse", "quintic_scaling", "TrajectorySpecBase",
@@ -83,7 +83,7 @@ def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectoryS
     tags = type_tags(spec)
     if _union_built and tags:
         raise RuntimeError(f"trajectory kind {tags[0]!r} registered after the scenario schema was "
-                           "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario")
+                           "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario.checks")
     return register_tagged(TRAJECTORY_KINDS, spec, "trajectory kind")
 
 

@@ -1,7 +1,7 @@
 """The stack edits: insert, remove, replace and swap a task in a stack (highest priority first).
 
 One implementation, used by the controller (``Controller.insert`` ...), by scenario validation
-(which simulates the stack through the events) and by :mod:`hqp_bench.build` (which turns each
+(which simulates the stack through the events) and by :mod:`hqp_bench.scenario.build` (which turns each
 event into a controller request). An edit that does not apply raises :class:`StackEditError`,
 naming the edit's argument at fault (``key``, as in the scenario's event: ``insert``, ``level``,
 ``with``, ``("swap", 1)``, ...) and a one-line reason; each caller adds where (the scenario:
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Collection, Sequence
 
-from hqp_bench.schema import unknown
+from hqp_bench.scenario.spec_base import unknown
 
 __all__ = ["StackEditError", "EDITS", "apply", "insert", "remove", "replace", "swap",
            "AVOIDANCE_LEVEL", "reserved_name_problem"]

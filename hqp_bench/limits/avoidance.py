@@ -11,7 +11,7 @@ Avoidance kinds are a registry, like task types: a kind is one module with its s
 spec (an :class:`AvoidanceKindSpec` with the YAML key under ``avoidance:``, ``check`` for the
 model-dependent checks and ``make`` for the sources), registered with
 :func:`register_avoidance_kind`. The scenario's ``avoidance`` schema
-(:func:`avoidance_spec_model`), its checks and :mod:`hqp_bench.build` read
+(:func:`avoidance_spec_model`), its checks and :mod:`hqp_bench.scenario.build` read
 :data:`AVOIDANCE_KINDS`.
 """
 
@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from pydantic import create_model
 
-from hqp_bench.schema import SpecModel
+from hqp_bench.scenario.spec_base import SpecModel
 from hqp_bench.transition.profiles import smoothstep
 
 if TYPE_CHECKING:
@@ -119,7 +119,7 @@ class AvoidanceKindSpec(SpecModel):
     enabled: bool = True
 
     def check(self, ctx: AvoidanceContext) -> None:
-        """Model-dependent checks; raise :class:`~hqp_bench.schema.SpecProblem` (path relative
+        """Model-dependent checks; raise :class:`~hqp_bench.scenario.spec_base.SpecProblem` (path relative
         to ``avoidance.<key>``)."""
 
     def make(self, ctx: AvoidanceContext) -> list[Any]:
@@ -141,7 +141,7 @@ def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKind
     """Class decorator: make ``spec`` the schema of ``avoidance.<spec.key>``.
 
     Kinds register when their module is imported, before the scenario schema is assembled
-    (importing :mod:`hqp_bench.scenario` assembles it); registering later raises."""
+    (importing :mod:`hqp_bench.scenario.checks` assembles it); registering later raises."""
     if not (isinstance(spec, type) and issubclass(spec, AvoidanceKindSpec)):
         raise TypeError(f"{spec!r} is not an AvoidanceKindSpec subclass")
     key = getattr(spec, "key", None)
@@ -149,7 +149,7 @@ def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKind
         raise TypeError(f"{spec.__name__} needs a class variable key: ClassVar[str]")
     if _model_built:
         raise RuntimeError(f"avoidance kind {key!r} registered after the scenario schema was "
-                           "assembled: import its module before hqp_bench.scenario")
+                           "assembled: import its module before hqp_bench.scenario.checks")
     if key in AVOIDANCE_KINDS and AVOIDANCE_KINDS[key] is not spec:
         raise ValueError(f"avoidance kind {key!r} is registered twice "
                          f"({AVOIDANCE_KINDS[key].__name__} and {spec.__name__})")

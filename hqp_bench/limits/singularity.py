@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg
 from pydantic import Field
 
-from hqp_bench.schema import NonNeg, Positive, SpecProblem, unknown
+from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
 from hqp_bench.limits.avoidance import AvoidanceContext, AvoidanceKindSpec, register_avoidance_kind
 
 

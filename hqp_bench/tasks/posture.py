@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.schema import unknown
+from hqp_bench.scenario.spec_base import unknown
 from hqp_bench.tasks.base import Task, TaskRows, as_gain
 from hqp_bench.tasks.registry import (
     ModelFacts, SpecProblem, TaskShape, TaskSpecBase, register_task_type,

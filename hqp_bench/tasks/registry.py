@@ -3,7 +3,7 @@
 A task type is one module holding its :class:`~hqp_bench.tasks.base.Task` and its spec, a
 subclass of :class:`TaskSpecBase` with a ``type: Literal["<name>"]`` field, registered with
 :func:`register_task_type`. The scenario schema (the tagged union of every registered spec), its
-model-dependent checks, :mod:`hqp_bench.build` and the docs' list of types all read
+model-dependent checks, :mod:`hqp_bench.scenario.build` and the docs' list of types all read
 :data:`TASK_TYPES`; an unknown ``type`` lists the registered ones. ``docs/architecture.md`` walks
 through adding one.
 """
@@ -17,7 +17,7 @@ from typing import Annotated, Any, ClassVar
 import mujoco
 from pydantic import AfterValidator
 
-from hqp_bench.schema import (Gain, Name, SpecModel, SpecProblem, register_tagged, tagged_union,
+from hqp_bench.scenario.spec_base import (Gain, Name, SpecModel, SpecProblem, register_tagged, tagged_union,
                               unknown)
 from hqp_bench.control.stack_edits import reserved_name_problem
 from hqp_bench.trajectory import HoldSpec, trajectory_spec_union

@@ -48,7 +48,7 @@ def grpc_url(addr: str) -> str:
 
 
 def live_signals(built: Any) -> list[str]:
-    """The diagnostics a built scenario (:class:`hqp_bench.build.Built`) will have data for:
+    """The diagnostics a built scenario (:class:`hqp_bench.scenario.build.Built`) will have data for:
     what the live blueprint shows (the finished-run view decides from the data itself)."""
     out = ["controller_time"]
     if built.ee_task is not None:

@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from hqp_bench.scenario import (Scenario, ScenarioError, _locate, _parse_yaml, _reason,
+from hqp_bench.scenario.checks import (Scenario, ScenarioError, _locate, _parse_yaml, _reason,
                                 format_key, load_scenario, resolve_scenario)
 
 ENGINES = ("processes", "ray")

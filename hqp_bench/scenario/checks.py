@@ -10,7 +10,7 @@ start). Every problem is one :class:`ScenarioError` naming the file, the key pat
 
     scenarios/x.yaml:12: tasks[1].kp: must be >= 0 (got -3)
 
-:mod:`hqp_bench.build` turns a validated :class:`Scenario` into a plant and a controller.
+:mod:`hqp_bench.scenario.build` turns a validated :class:`Scenario` into a plant and a controller.
 Full reference: ``docs/scenarios.md``.
 """
 
@@ -37,11 +37,11 @@ from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench.control import stack_edits
-from hqp_bench.schema import Name, NonNeg, Positive, SpecProblem, Vec3, type_tags
-from hqp_bench.schema import SpecModel as _Model
-from hqp_bench.schema import show as _show
-from hqp_bench.schema import unknown as _unknown
-from hqp_bench.schema import vector as _vec
+from hqp_bench.scenario.spec_base import Name, NonNeg, Positive, SpecProblem, Vec3, type_tags
+from hqp_bench.scenario.spec_base import SpecModel as _Model
+from hqp_bench.scenario.spec_base import show as _show
+from hqp_bench.scenario.spec_base import unknown as _unknown
+from hqp_bench.scenario.spec_base import vector as _vec
 from hqp_bench.limits.avoidance import AVOIDANCE_KINDS, AvoidanceContext, avoidance_spec_model
 from hqp_bench.tasks.registry import ModelFacts, task_spec_union
 from hqp_bench.transition.plans import STRATEGIES
