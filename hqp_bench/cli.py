@@ -35,7 +35,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from hqp_bench.qp.core import CoreUnavailable
     from hqp_bench.runs.listeners import ListenerStartError
     from hqp_bench.runs.runner import run_scenario, summary_line
-    from hqp_bench.scenario.checks import ScenarioError
+    from hqp_bench.scenario.errors import ScenarioError
 
     _sigterm_as_interrupt()
     if args.out and len(args.scenarios) > 1 and str(args.out).endswith(".mcap"):
@@ -102,7 +102,8 @@ def _live_options(args: argparse.Namespace) -> dict | None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from hqp_bench.scenario.checks import ScenarioError, load_scenario, resolve_scenario
+    from hqp_bench.scenario.errors import ScenarioError
+    from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 
     code = EXIT_OK
     for name in args.scenarios:
@@ -117,7 +118,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from hqp_bench.scenario.checks import list_scenarios
+    from hqp_bench.scenario.loading import list_scenarios
 
     for name, desc in list_scenarios():
         print(f"{name:14s} {' '.join(str(desc).split())}")

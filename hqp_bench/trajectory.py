@@ -83,7 +83,7 @@ def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectoryS
     tags = type_tags(spec)
     if _union_built and tags:
         raise RuntimeError(f"trajectory kind {tags[0]!r} registered after the scenario schema was "
-                           "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario.checks")
+                           "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario")
     return register_tagged(TRAJECTORY_KINDS, spec, "trajectory kind")
 
 

@@ -11,7 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from hqp_bench.scenario.checks import AvoidanceSpec, ScenarioError, load_scenario
+from hqp_bench.scenario.errors import ScenarioError
+
+from hqp_bench.scenario.loading import load_scenario
+
+from hqp_bench.scenario.schema import AvoidanceSpec
 from hqp_bench.limits.avoidance import AVOIDANCE_KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,7 +45,7 @@ def test_a_kind_registered_after_the_schema_was_assembled_is_refused():
     class Late(AvoidanceKindSpec):
         key: ClassVar[str] = "late"
 
-    with pytest.raises(RuntimeError, match="before hqp_bench.scenario.checks"):
+    with pytest.raises(RuntimeError, match="before hqp_bench.scenario"):
         register_avoidance_kind(Late)
     assert "late" not in AVOIDANCE_KINDS
 
@@ -82,7 +86,8 @@ import sys
 sys.path.insert(0, sys.argv[1])
 import fence_kind  # registers avoidance.fence before the schema is assembled
 from hqp_bench.scenario.build import build
-from hqp_bench.scenario.checks import ScenarioError, load_scenario
+from hqp_bench.scenario.errors import ScenarioError
+from hqp_bench.scenario.loading import load_scenario
 path = sys.argv[2]
 b = build(load_scenario(path, ["avoidance.fence.distance=0.5", "duration=0.01"]))
 fences = [s for s in b.controller.avoidance if s.name == "fence"]

@@ -109,7 +109,8 @@ def test_controller_rejects_wrong_state_shapes():
 
 def test_on_fault_comes_from_the_scenario():
     from hqp_bench.scenario.build import build
-    from hqp_bench.scenario.checks import ScenarioError, load_scenario, resolve_scenario
+    from hqp_bench.scenario.errors import ScenarioError
+    from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario("joint_limit"), ["controller.on_fault=stop"])
     assert build(sc).controller.on_fault == "stop"

@@ -14,7 +14,7 @@ from hqp_bench.model.plant import (
     FRICTION_PHI1, FRICTION_PHI2, FRICTION_PHI3, MujocoPlant, Push, panda_friction,
 )
 from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel, load_model
-from hqp_bench.scenario.checks import parse_scenario
+from hqp_bench.scenario.loading import parse_scenario
 from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.trajectory import Quintic

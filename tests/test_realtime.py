@@ -13,7 +13,8 @@ from hqp_bench.cli import main
 from hqp_bench.runs.realtime import InjectedTimes, WallClock, ticks_late
 from hqp_bench.io.record import load
 from hqp_bench.runs.runner import run_scenario
-from hqp_bench.scenario.checks import ScenarioError, load_scenario, resolve_scenario
+from hqp_bench.scenario.errors import ScenarioError
+from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.5e-3

@@ -30,7 +30,7 @@ from hqp_bench.io.golden import (
 )
 from hqp_bench.io.record import write_mcap
 from hqp_bench.runs.runner import run_scenario
-from hqp_bench.scenario.checks import list_scenarios
+from hqp_bench.scenario.loading import list_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 

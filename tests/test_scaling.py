@@ -16,7 +16,7 @@ from hqp_bench.runs import scaling
 from hqp_bench.model import chain
 from hqp_bench.cli import main
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.scenario.checks import load_scenario
+from hqp_bench.scenario.loading import load_scenario
 
 # ------------------------------------------------------------------------------ the chains
 

@@ -14,10 +14,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hqp_bench.scenario.build import build
-from hqp_bench.scenario.checks import (
-    SCENARIOS_DIR, Scenario, ScenarioError, format_key, list_scenarios, load_scenario,
-    parse_scenario,
-)
+from hqp_bench.scenario.errors import ScenarioError, format_key
+from hqp_bench.scenario.loading import SCENARIOS_DIR, list_scenarios, load_scenario, parse_scenario
+from hqp_bench.scenario.schema import Scenario
 from hqp_bench.limits.joint_limit import JointLimitAvoidance
 from hqp_bench.limits.obstacle import ObstacleAvoidance
 from hqp_bench.transition.plans import STRATEGIES
@@ -329,7 +328,7 @@ def test_touching_events_do_not_overlap(tmp_path):
 
 
 def test_literals_follow_the_runtime():
-    from hqp_bench.scenario.checks import ControllerSpec, EventSpec
+    from hqp_bench.scenario.schema import ControllerSpec, EventSpec
     import typing
 
     assert set(typing.get_args(EventSpec.model_fields["profile"].annotation)) == set(PROFILES)
@@ -380,7 +379,7 @@ def test_override_creates_missing_sections(tmp_path):
 def test_yaml_1_2_exponent_numbers(text, value):
     """YAML 1.2 numbers (1e7 is a float; PyYAML's YAML 1.1 read it as a string); the rest as
     before, and PyYAML's own safe loader is left alone."""
-    from hqp_bench.scenario.checks import load_yaml_value
+    from hqp_bench.scenario.yaml_lines import load_yaml_value
 
     got = load_yaml_value(text)
     assert got == value and type(got) is type(value)

@@ -19,7 +19,7 @@ import pytest
 
 from hqp_bench.cli import main
 from hqp_bench.runs.runner import run_scenario
-from hqp_bench.scenario.checks import load_scenario, resolve_scenario
+from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 from hqp_bench.runs.sweep import worker
 from hqp_bench.runs.sweep.main import run_campaign
 from hqp_bench.runs.sweep.results import is_timing, read_journal

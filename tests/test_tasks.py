@@ -16,7 +16,8 @@ import pytest
 
 from hqp_bench.scenario.build import build
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.scenario.checks import ScenarioError, load_scenario
+from hqp_bench.scenario.errors import ScenarioError
+from hqp_bench.scenario.loading import load_scenario
 from hqp_bench.runs.sim import run
 from hqp_bench.tasks import PostureTask
 from hqp_bench.tasks.frame import rotation_log

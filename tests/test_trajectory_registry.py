@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from hqp_bench.scenario.checks import ScenarioError, parse_scenario
+from hqp_bench.scenario.errors import ScenarioError
+
+from hqp_bench.scenario.loading import parse_scenario
 from hqp_bench.trajectory import (TRAJECTORY_KINDS, HoldSpec, TrajectorySpecBase,
                                   register_trajectory_kind)
 
@@ -97,7 +99,8 @@ sys.path.insert(0, sys.argv[1])
 import ramp_kind  # registers "ramp" before the schema is assembled
 import numpy as np
 from hqp_bench.scenario.build import build
-from hqp_bench.scenario.checks import ScenarioError, parse_scenario
+from hqp_bench.scenario.errors import ScenarioError
+from hqp_bench.scenario.loading import parse_scenario
 from hqp_bench.runs.sim import run
 text = sys.argv[2]
 sc = parse_scenario(text.replace("TRAJ", "{type: ramp, velocity: [0, 0.05, 0]}"), "r.yaml")

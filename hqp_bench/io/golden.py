@@ -85,7 +85,7 @@ def case_by_name(name: str) -> GoldenCase:
 
 
 def _scenario_sha256(case: GoldenCase) -> str:
-    from hqp_bench.scenario.checks import resolve_scenario
+    from hqp_bench.scenario.loading import resolve_scenario
 
     try:
         return hashlib.sha256(resolve_scenario(case.scenario).read_bytes()).hexdigest()

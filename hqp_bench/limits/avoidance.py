@@ -141,7 +141,7 @@ def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKind
     """Class decorator: make ``spec`` the schema of ``avoidance.<spec.key>``.
 
     Kinds register when their module is imported, before the scenario schema is assembled
-    (importing :mod:`hqp_bench.scenario.checks` assembles it); registering later raises."""
+    (importing :mod:`hqp_bench.scenario.schema` assembles it); registering later raises."""
     if not (isinstance(spec, type) and issubclass(spec, AvoidanceKindSpec)):
         raise TypeError(f"{spec!r} is not an AvoidanceKindSpec subclass")
     key = getattr(spec, "key", None)
@@ -149,7 +149,7 @@ def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKind
         raise TypeError(f"{spec.__name__} needs a class variable key: ClassVar[str]")
     if _model_built:
         raise RuntimeError(f"avoidance kind {key!r} registered after the scenario schema was "
-                           "assembled: import its module before hqp_bench.scenario.checks")
+                           "assembled: import its module before hqp_bench.scenario")
     if key in AVOIDANCE_KINDS and AVOIDANCE_KINDS[key] is not spec:
         raise ValueError(f"avoidance kind {key!r} is registered twice "
                          f"({AVOIDANCE_KINDS[key].__name__} and {spec.__name__})")

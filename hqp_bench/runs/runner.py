@@ -22,7 +22,8 @@ from hqp_bench.scenario.build import build
 from hqp_bench.runs.listeners import ProcessListener
 from hqp_bench.runs.realtime import Pacing, WallClock
 from hqp_bench.io.record import McapRecorder, provenance
-from hqp_bench.scenario.checks import Scenario, load_scenario, resolve_scenario
+from hqp_bench.scenario.loading import load_scenario, resolve_scenario
+from hqp_bench.scenario.schema import Scenario
 from hqp_bench.runs.sim import run
 from hqp_bench.runs.trace import Trace, TraceListener
 

@@ -1,4 +1,4 @@
-"""Turn a validated :class:`~hqp_bench.scenario.checks.Scenario` into a plant and a controller.
+"""Turn a validated :class:`~hqp_bench.scenario.schema.Scenario` into a plant and a controller.
 
 ``build(scenario)`` compiles the model with the scenario's obstacles, creates the plant at the
 initial configuration, the controller's model, the tasks, the avoidance sources, the controller
@@ -22,7 +22,7 @@ from hqp_bench.control import stack_edits
 from hqp_bench.control.controller import Controller, TransitionRequest
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.scenario.checks import Scenario
+from hqp_bench.scenario.schema import Scenario
 from hqp_bench.tasks import Task
 from hqp_bench.limits.avoidance import AvoidanceContext, make_avoidance
 from hqp_bench.tasks.registry import ModelFacts, TaskSpecBase

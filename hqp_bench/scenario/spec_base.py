@@ -1,6 +1,6 @@
 """The building blocks of the scenario schema that extension modules share.
 
-:mod:`hqp_bench.scenario.checks` assembles the whole schema; a task type's spec (in its own module,
+:mod:`hqp_bench.scenario.schema` assembles the whole schema; a task type's spec (in its own module,
 registered in :mod:`hqp_bench.tasks.registry`) and a trajectory kind's spec (registered in
 :mod:`hqp_bench.trajectory`) build on the pieces here: :class:`SpecModel` (strict,
 ``extra="forbid"``), the value types (:data:`Gain`, :data:`Name`, ...), and :class:`SpecProblem`, the model-dependent problem a spec reports relative to itself

@@ -48,7 +48,7 @@ def campaign_from_args(args: argparse.Namespace) -> Campaign:
     if is_sweep_file(path):
         camp = load_sweep_file(path)
     else:
-        from hqp_bench.scenario.checks import resolve_scenario
+        from hqp_bench.scenario.loading import resolve_scenario
 
         scen = resolve_scenario(args.scenario)
         if not scen.is_file():

@@ -27,8 +27,15 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from hqp_bench.scenario.checks import (Scenario, ScenarioError, _locate, _parse_yaml, _reason,
-                                format_key, load_scenario, resolve_scenario)
+from hqp_bench.scenario.errors import ScenarioError, format_key
+
+from hqp_bench.scenario.loading import load_scenario, resolve_scenario
+
+from hqp_bench.scenario.placement import _locate, _reason
+
+from hqp_bench.scenario.schema import Scenario
+
+from hqp_bench.scenario.yaml_lines import _parse_yaml
 
 ENGINES = ("processes", "ray")
 RECORD_MODES = ("all", "none", "failed")

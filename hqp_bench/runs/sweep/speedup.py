@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hqp_bench.scenario.checks import resolve_scenario
+from hqp_bench.scenario.loading import resolve_scenario
 from hqp_bench.runs.sweep.main import run_campaign
 from hqp_bench.runs.sweep.spec import Campaign, expand, grid_axis, validate
 

@@ -58,7 +58,7 @@ def make_task(variant, record_path: str | None, record_mode: str, command_line: 
 def run_variant(task: dict) -> dict:
     """Run one task; never raises for a failing run (the row says ``failed`` and why)."""
     from hqp_bench.runs.runner import run_scenario
-    from hqp_bench.scenario.checks import parse_scenario
+    from hqp_bench.scenario.loading import parse_scenario
     from hqp_bench.runs.sweep.results import failed_row, metric_row
     from hqp_bench.runs.sweep.spec import scenario_hash
 
