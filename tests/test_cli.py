@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench.cli import main
+from hqp_bench.cli.app import main
 from hqp_bench.io.record import load
 
 ROOT = Path(__file__).resolve().parents[1]

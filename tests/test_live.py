@@ -24,7 +24,7 @@ from hqp_bench.viz import live
 from hqp_bench.viz import view
 
 from hqp_bench.io import record
-from hqp_bench.cli import main
+from hqp_bench.cli.app import main
 from test_view import _blueprint_views as _views  # tests/ is on the path, as for reference_hqp
 
 RERUN = Path(sys.executable).with_name("rerun")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.scenario.build import build
-from hqp_bench.cli import main
+from hqp_bench.cli.app import main
 from hqp_bench.runs.realtime import InjectedTimes, WallClock, ticks_late
 from hqp_bench.io.record import load
 from hqp_bench.runs.runner import run_scenario

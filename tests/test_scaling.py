@@ -14,7 +14,7 @@ import pytest
 import reference_hqp as R
 from hqp_bench.runs import scaling
 from hqp_bench.model import chain
-from hqp_bench.cli import main
+from hqp_bench.cli.app import main
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario.loading import load_scenario
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench.cli import main
+from hqp_bench.cli.app import main
 from hqp_bench.runs.runner import run_scenario
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 from hqp_bench.runs.sweep import worker

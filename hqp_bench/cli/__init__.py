@@ -1,0 +1,7 @@
+"""The ``hqp-bench`` command line: one module per command (its arguments and what it does),
+:mod:`.app` for the parser and the dispatch (the console script ``hqp-bench`` is
+``hqp_bench.cli.app:main``), :mod:`.exits` for the exit codes.
+
+Exit codes: 0 ok, 1 a run (or comparison) failed, 2 bad input (scenario, file, option),
+130 interrupted (Ctrl-C / SIGTERM). ``python -m hqp_bench.cli`` runs the command too.
+"""

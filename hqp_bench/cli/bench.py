@@ -1,0 +1,40 @@
+"""``hqp-bench bench``: controller time, QPs per tick and real-time factor per scenario and QP
+backend, or (``--scaling``) the scaling benchmark of the HQP solve."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    from hqp_bench.qp.backends import backend_names
+    from hqp_bench.qp.core import CORES
+
+    b = sub.add_parser("bench", help="controller time, QPs per tick and real-time factor of "
+                       "every shipped scenario, with and without transitions, per QP backend")
+    b.add_argument("--scenario", action="append", help="only these scenarios (repeatable)")
+    b.add_argument("--backend", action="append", choices=backend_names(),
+                   help=f"backends to compare (default: {', '.join(backend_names())})")
+    b.add_argument("--core", action="append", choices=list(CORES),
+                   help="HQP cores to compare (repeatable; default: compiled; the first is the "
+                   "one the others' torques are compared with)")
+    b.add_argument("--duration", type=float, help="shorten every run to this many seconds")
+    b.add_argument("--json", help="also write the figures to this JSON file")
+    b.add_argument("--quiet", action="store_true")
+    b.add_argument("--scaling", action="store_true", help="instead: the scaling benchmark of "
+                   "HierarchicalQP.solve over DoF, levels and inequalities (docs/performance.md)")
+    b.add_argument("--sizes", help="--scaling: comma-separated n (default 7,14,28,56)")
+    b.add_argument("--levels", help="--scaling: comma-separated level counts (default 1,2,3,5,8,12)")
+    b.add_argument("--budget", type=float, help="--scaling: timing seconds per point (default 0.25)")
+    b.add_argument("--plot", help="--scaling: also write the log-log figure to this PNG")
+    b.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    if args.scaling:
+        from hqp_bench.runs.scaling import scaling_main
+
+        return scaling_main(args)
+    from hqp_bench.runs.bench import bench_main
+
+    return bench_main(args)

@@ -1,0 +1,29 @@
+"""``hqp-bench experiments``: the paper's experiments with and without transitions, summary
+and figures (what ``make run`` does)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from hqp_bench.cli.exits import EXIT_INTERRUPTED, sigterm_as_interrupt
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    ex = sub.add_parser("experiments", help="the paper's experiments with and without "
+                        "transitions, summary and figures (what `make run` does)")
+    ex.add_argument("--out", default="logs")
+    ex.add_argument("--quiet", action="store_true")
+    ex.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    from hqp_bench.runs.report import run_experiments
+
+    sigterm_as_interrupt()
+    try:
+        return run_experiments(out=Path(args.out), quiet=args.quiet)
+    except KeyboardInterrupt:
+        print("hqp-bench experiments: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
