@@ -11,8 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from hqp_bench.scenario import AvoidanceSpec, ScenarioError, load_scenario
-from hqp_bench.tasks.avoidance import AVOIDANCE_KINDS
+from hqp_bench.scenario.errors import ScenarioError
+
+from hqp_bench.scenario.loading import load_scenario
+
+from hqp_bench.scenario.schema import AvoidanceSpec
+from hqp_bench.limits.avoidance import AVOIDANCE_KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,7 +40,7 @@ def test_an_unknown_kind_lists_the_registered_ones():
 def test_a_kind_registered_after_the_schema_was_assembled_is_refused():
     from typing import ClassVar
 
-    from hqp_bench.tasks.avoidance import AvoidanceKindSpec, register_avoidance_kind
+    from hqp_bench.limits.avoidance import AvoidanceKindSpec, register_avoidance_kind
 
     class Late(AvoidanceKindSpec):
         key: ClassVar[str] = "late"
@@ -49,8 +53,8 @@ def test_a_kind_registered_after_the_schema_was_assembled_is_refused():
 PLUGIN = '''
 """A throwaway avoidance kind in its own module: a source that measures a fixed distance."""
 from typing import ClassVar
-from hqp_bench.schema import Positive, SpecProblem
-from hqp_bench.tasks.avoidance import (AvoidanceKindSpec, AvoidanceSource,
+from hqp_bench.scenario.spec_base import Positive, SpecProblem
+from hqp_bench.limits.avoidance import (AvoidanceKindSpec, AvoidanceSource,
                                        register_avoidance_kind)
 
 
@@ -81,8 +85,9 @@ DRIVER = '''
 import sys
 sys.path.insert(0, sys.argv[1])
 import fence_kind  # registers avoidance.fence before the schema is assembled
-from hqp_bench.build import build
-from hqp_bench.scenario import ScenarioError, load_scenario
+from hqp_bench.scenario.build import build
+from hqp_bench.scenario.errors import ScenarioError
+from hqp_bench.scenario.loading import load_scenario
 path = sys.argv[2]
 b = build(load_scenario(path, ["avoidance.fence.distance=0.5", "duration=0.01"]))
 fences = [s for s in b.controller.avoidance if s.name == "fence"]

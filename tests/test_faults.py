@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from hqp_bench.controller import Controller, ControllerFault
-from hqp_bench.hqp import HQPStatus
-from hqp_bench.plant import MujocoPlant
-from hqp_bench.program import TickProgram
-from hqp_bench.robot import RobotModel
-from hqp_bench.sim import run
+from hqp_bench.control.controller import Controller, ControllerFault
+from hqp_bench.model.plant import MujocoPlant
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.qp.hqp import HQPStatus
+from hqp_bench.runs.sim import run
+from hqp_bench.transition.program import TickProgram
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.trajectory import Quintic
 
@@ -117,8 +117,9 @@ def test_controller_rejects_wrong_state_shapes():
 
 
 def test_on_fault_comes_from_the_scenario():
-    from hqp_bench.build import build
-    from hqp_bench.scenario import ScenarioError, load_scenario, resolve_scenario
+    from hqp_bench.scenario.build import build
+    from hqp_bench.scenario.errors import ScenarioError
+    from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 
     sc = load_scenario(resolve_scenario("joint_limit"), ["controller.on_fault=stop"])
     assert build(sc).controller.on_fault == "stop"
@@ -128,8 +129,8 @@ def test_on_fault_comes_from_the_scenario():
 
 def test_exception_in_a_task_keeps_a_readable_recording(tmp_path, monkeypatch):
     """A task that raises mid-run: the run stops, the error names it, the MCAP stays readable."""
-    from hqp_bench.record import load
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.io.record import load
+    from hqp_bench.runs.runner import run_scenario
     from hqp_bench.tasks.frame import FrameTask as FT
 
     orig = FT.rows

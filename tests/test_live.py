@@ -1,4 +1,4 @@
-"""Live streaming of a run to Rerun (hqp_bench.live; `hqp-bench run --view/--connect/--rrd`):
+"""Live streaming of a run to Rerun (hqp_bench.viz.live; `hqp-bench run --view/--connect/--rrd`):
 the stream into a file, the same blueprint as `hqp-bench view`, a viewer that goes away."""
 
 from __future__ import annotations
@@ -17,8 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench import live, record, runner, view
-from hqp_bench.cli import main
+from hqp_bench.runs import runner
+
+from hqp_bench.viz import live
+
+from hqp_bench.viz import view
+
+from hqp_bench.io import record
+from hqp_bench.cli.app import main
 from test_view import _blueprint_views as _views  # tests/ is on the path, as for reference_hqp
 
 RERUN = Path(sys.executable).with_name("rerun")

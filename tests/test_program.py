@@ -1,6 +1,6 @@
-"""The compiled tick (``hqp_bench.program``): every cascade of a tick in one kernel call.
+"""The compiled tick (``hqp_bench.transition.program``): every cascade of a tick in one kernel call.
 
-Checked against :class:`~hqp_bench.transition.CascadeSolver` (the path every other core takes)
+Checked against :class:`~hqp_bench.transition.solver.CascadeSolver` (the path every other core takes)
 on random transition cascades, against the controller's own checked path on the shipped
 scenarios (the same torques and level-solve counts, tick by tick), and the compiled row
 assembly against the tasks' numpy ``rows``.
@@ -11,18 +11,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hqp_bench import core
-from hqp_bench.build import build
-from hqp_bench.core import Workspace
-from hqp_bench.hqp import HierarchicalQP, Level
-from hqp_bench.program import ONE_MINUS_S, S, S_PROBE, TickProgram
+from hqp_bench.qp import core
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.qp.core import Workspace
+from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
-from hqp_bench.robot import RobotModel
 from hqp_bench.scenario import load_scenario
+from hqp_bench.scenario.build import build
 from hqp_bench.tasks import FrameTask, JointTask, PostureTask
 from hqp_bench.tasks.frame import rotation_log
 from hqp_bench.trajectory import Ellipse, Quintic
-from hqp_bench.transition import CascadeSolver, TransitionPlan, blended_spec, plain_spec
+from hqp_bench.transition.plans import TransitionPlan
+from hqp_bench.transition.program import ONE_MINUS_S, S, S_PROBE, TickProgram
+from hqp_bench.transition.solver import CascadeSolver
+from hqp_bench.transition.specs import blended_spec, plain_spec
 
 N = 7
 
@@ -220,7 +222,7 @@ def test_compiled_pair_bounds_never_exceed_mujoco_s_distance():
     equal to it (to 1e-9 m)."""
     import mujoco
 
-    from hqp_bench.tasks.obstacle import ObstacleAvoidance
+    from hqp_bench.limits.obstacle import ObstacleAvoidance
 
     sc = load_scenario(scenarios_dir() / "obstacle.yaml")
     b = build(sc)

@@ -20,17 +20,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench.compare import (
+from hqp_bench.io.compare import (
     CHANNELS, DEFAULT_ATOL, Golden, add_compare_arguments, compare, compare_main,
     golden_from_trace, load_golden, save_golden,
 )
-from hqp_bench.golden import (
+from hqp_bench.io.golden import (
     GOLDEN_CASES, GOLDEN_DIR, add_golden_arguments, case_by_name, check_case, golden_main,
     run_case,
 )
-from hqp_bench.record import write_mcap
-from hqp_bench.runner import run_scenario
-from hqp_bench.scenario import list_scenarios
+from hqp_bench.io.record import write_mcap
+from hqp_bench.runs.runner import run_scenario
+from hqp_bench.scenario.loading import list_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,7 +105,7 @@ def test_deterministic_in_one_process():
 _CHILD = textwrap.dedent("""
     import sys
     import numpy as np
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
     tr = run_scenario("obstacle", record=False, duration=1.4).trace
     np.save(sys.argv[1], np.stack([tr.q, tr.tau]))
 """)

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 import reference_hqp as R
-from hqp_bench import chain, scaling
-from hqp_bench.cli import main
-from hqp_bench.robot import RobotModel
-from hqp_bench.scenario import load_scenario
+from hqp_bench.runs import scaling
+from hqp_bench.model import chain
+from hqp_bench.cli.app import main
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.scenario.loading import load_scenario
 
 # ------------------------------------------------------------------------------ the chains
 
@@ -93,7 +94,7 @@ def test_scaling_scenarios_validate(name):
 
 @pytest.mark.slow
 def test_chain14_reach_runs_smoothly():
-    from hqp_bench.runner import run_scenario
+    from hqp_bench.runs.runner import run_scenario
 
     r = run_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / "chain14_reach.yaml",
                      record=False, duration=0.5)
@@ -134,7 +135,9 @@ def test_inequality_variant_is_active_and_hard_rows_are_not():
 @pytest.mark.parametrize("ineq", [False, True])
 def test_transition_tick_at_its_ends_is_the_plain_cascade(ineq):
     # β = 1 of the swap's blended cascade is the new stack, β = 0 the old one (eq. 17)
-    from hqp_bench.transition import CascadeSolver, TransitionPlan, blended_spec
+    from hqp_bench.transition.plans import TransitionPlan
+    from hqp_bench.transition.solver import CascadeSolver
+    from hqp_bench.transition.specs import blended_spec
 
     problem = scaling.synthetic_problem(7, 5, ineq, variants=1)[0]
     names = problem.names()
@@ -202,9 +205,9 @@ def test_bench_scaling_bad_input_exits_2_with_one_line(args, msg, capsys):
 
 
 def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
-    from hqp_bench.record import load
-    from hqp_bench.runner import run_scenario
-    from hqp_bench.view import _resolve_model
+    from hqp_bench.io.record import load
+    from hqp_bench.runs.runner import run_scenario
+    from hqp_bench.viz.view import _resolve_model
 
     r = run_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / "chain7_reach.yaml",
                      out=tmp_path, duration=0.01)
@@ -214,7 +217,7 @@ def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
 
 
 def test_every_core_is_timed_and_builds_the_core_it_names():
-    from hqp_bench.core import CORES
+    from hqp_bench.qp.core import CORES
 
     assert scaling.available_cores() == tuple(CORES)
     for core in CORES:

@@ -13,14 +13,14 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hqp_bench.build import build
-from hqp_bench.scenario import (
-    SCENARIOS_DIR, Scenario, ScenarioError, format_key, list_scenarios, load_scenario,
-    parse_scenario,
-)
-from hqp_bench.tasks.joint_limit import JointLimitAvoidance
-from hqp_bench.tasks.obstacle import ObstacleAvoidance
-from hqp_bench.transition import PROFILES, STRATEGIES
+from hqp_bench.scenario.build import build
+from hqp_bench.scenario.errors import ScenarioError, format_key
+from hqp_bench.scenario.loading import SCENARIOS_DIR, list_scenarios, load_scenario, parse_scenario
+from hqp_bench.scenario.schema import Scenario
+from hqp_bench.limits.joint_limit import JointLimitAvoidance
+from hqp_bench.limits.obstacle import ObstacleAvoidance
+from hqp_bench.transition.plans import STRATEGIES
+from hqp_bench.transition.profiles import PROFILES
 
 SHIPPED = sorted(SCENARIOS_DIR.glob("*.yaml"))
 
@@ -297,7 +297,7 @@ def test_model_that_does_not_load(tmp_path):
 def test_model_path_is_relative_to_the_scenario_file(tmp_path):
     import shutil
 
-    from hqp_bench.robot import DEFAULT_MODEL
+    from hqp_bench.model.robot import DEFAULT_MODEL
 
     (tmp_path / "models").mkdir()
     shutil.copy(DEFAULT_MODEL, tmp_path / "models" / "arm.xml")
@@ -328,7 +328,7 @@ def test_touching_events_do_not_overlap(tmp_path):
 
 
 def test_literals_follow_the_runtime():
-    from hqp_bench.scenario import ControllerSpec, EventSpec
+    from hqp_bench.scenario.schema import ControllerSpec, EventSpec
     import typing
 
     assert set(typing.get_args(EventSpec.model_fields["profile"].annotation)) == set(PROFILES)
@@ -379,7 +379,7 @@ def test_override_creates_missing_sections(tmp_path):
 def test_yaml_1_2_exponent_numbers(text, value):
     """YAML 1.2 numbers (1e7 is a float; PyYAML's YAML 1.1 read it as a string); the rest as
     before, and PyYAML's own safe loader is left alone."""
-    from hqp_bench.scenario import load_yaml_value
+    from hqp_bench.scenario.yaml_lines import load_yaml_value
 
     got = load_yaml_value(text)
     assert got == value and type(got) is type(value)

@@ -5,12 +5,12 @@ import itertools
 import numpy as np
 import pytest
 
-from hqp_bench.hqp import HierarchicalQP, Level
-from hqp_bench.robot import RobotModel
-from hqp_bench.transition import (
-    ARRIVE, DEPART, KEEP, PROFILES, Activation, CascadeSolver, Entry, TransitionPlan, blended_spec,
-    plain_spec, smoothstep, tanh_sigmoid,
-)
+from hqp_bench.qp.hqp import HierarchicalQP, Level
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.transition.plans import ARRIVE, DEPART, KEEP, TransitionPlan
+from hqp_bench.transition.profiles import PROFILES, Activation, smoothstep, tanh_sigmoid
+from hqp_bench.transition.solver import CascadeSolver
+from hqp_bench.transition.specs import Entry, blended_spec, plain_spec
 
 N = 7
 TOL = 1e-6

@@ -1,4 +1,4 @@
-"""Rerun conversion (hqp_bench.view): entity paths, row counts, 3D geometry, CLI entry."""
+"""Rerun conversion (hqp_bench.viz.view): entity paths, row counts, 3D geometry, CLI entry."""
 
 from __future__ import annotations
 
@@ -10,15 +10,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from hqp_bench import record, view
-from hqp_bench.controller import Event
-from hqp_bench.robot import DEFAULT_MODEL
-from hqp_bench.trace import Trace
+from hqp_bench.viz import view
+
+from hqp_bench.io import record
+from hqp_bench.control.controller import Event
+from hqp_bench.model.robot import DEFAULT_MODEL
+from hqp_bench.runs.trace import Trace
 
 
 @pytest.fixture(scope="module")
 def reach() -> Trace:
-    from hqp_bench.demo import reach_demo
+    from hqp_bench.runs.demo import reach_demo
 
     tr = reach_demo(duration=0.5)
     tr.events = [Event(0.1, "transition_start", "ee -> ee < posture"),

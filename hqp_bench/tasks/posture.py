@@ -8,9 +8,9 @@ from typing import Annotated, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
-from hqp_bench.core import rows_kernel
-from hqp_bench.robot import RobotModel
-from hqp_bench.schema import unknown
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.qp.core import rows_kernel
+from hqp_bench.scenario.spec_base import unknown
 from hqp_bench.tasks.base import Task, TaskRows, as_gain
 from hqp_bench.tasks.registry import (
     ModelFacts, SpecProblem, TaskShape, TaskSpecBase, register_task_type,

@@ -1,0 +1,582 @@
+"""The HQP inverse-dynamics controller: owns the stack of tasks and its transitions.
+
+Each tick (:meth:`Controller.step`): update the robot model from the measured state, build the
+acceleration-level rows of the tasks the tick needs, solve the cascade(s) with the torque
+limits as hard rows (``-τ_max <= M q̈ + h <= τ_max``, eq. 8 with τ eliminated), and return
+``τ = M q̈ + h`` with diagnostics. Stack changes are *requests*: each becomes a
+:class:`~hqp_bench.transition.plans.TransitionPlan` blended over its duration with one of three
+strategies (``continuous``: the paper's eqs. 11-17; ``abrupt``: the new stack at once;
+``interpolate``: ``(1-β) q̈_old + β q̈_new``, ref. [7] of the paper).
+
+Requests are queued: one that arrives while another transition runs starts when that one has
+ended (at its own start time or later), from the stack the previous one produced. Queued
+requests are validated against that stack when they are made, so an invalid request raises at
+once and leaves the running stack untouched.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from hqp_bench.control import stack_edits
+from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.control.events import Event
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.qp.core import rows_kernel
+from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
+from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, TickProgram,
+                                          block_key, group_probes, split_probe)
+from hqp_bench.tasks.base import Task
+from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
+from hqp_bench.tasks.base import TaskRows
+from hqp_bench.limits.singularity import SingularityAvoidance
+from hqp_bench.transition.plans import ARRIVE, DEPART, STRATEGIES, TransitionPlan
+from hqp_bench.transition.profiles import Activation, smoothstep
+from hqp_bench.transition.solver import CascadeSolver
+from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
+
+BAD_ROWS = 12  # the kernel's status for rows it was given that are not finite (_cascade_kernel)
+AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
+
+
+class ControllerFault(RuntimeError):
+    """Raised by a controller with ``on_fault="stop"`` when it would fall back."""
+
+
+@dataclass
+class TransitionRequest:
+    """A stack change: reach ``new_stack`` between ``start`` and ``start + duration``."""
+
+    new_stack: tuple[str, ...]
+    start: float
+    duration: float
+    profile: str = "smoothstep"
+    strategy: str = "continuous"
+    label: str = ""
+
+
+@dataclass
+class _Running:
+    request: TransitionRequest
+    plan: TransitionPlan
+    activation: Activation
+
+    @property
+    def key(self) -> tuple:
+        """What the running transition's cascades are built from (a tick program's key)."""
+        return self.plan.old, self.plan.new, self.request.strategy
+
+
+@dataclass
+class ControlOutput:
+    """One tick's command and diagnostics."""
+
+    tau: np.ndarray
+    qdd: np.ndarray
+    status: HQPStatus
+    n_qp: int
+    n_backend_qp: int
+    solve_time: float  # seconds of wall clock spent in step()
+    stack: tuple[str, ...]  # structural order, highest priority first
+    betas: dict[str, float]  # activation of every task in use this tick
+    errors: dict[str, float]  # task-error norm of every task in use this tick
+    in_transition: bool
+    fallback: bool = False
+    message: str = ""
+    min_obstacle_distance: float = float("nan")
+    avoidance_rows: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.status == HQPStatus.SOLVED
+
+
+class Controller:
+    """Strict HQP inverse-dynamics controller over an ordered stack of tasks (eq. 8)."""
+
+    def __init__(self, robot: RobotModel, tasks: Sequence[Task], stack: Sequence[str],
+                 backend: str = "proxsuite", torque_limits: bool = True,
+                 strategy: str = "continuous", fallback_damping: float = 5.0,
+                 fallback_decay: float = 0.05, on_fault: str = "continue",
+                 avoidance: Sequence[AvoidanceSource] = (), singularity: Sequence[SingularityAvoidance] = (),
+                 startup_ramp: float = 0.2, core: str = "compiled") -> None:
+        self.robot = robot
+        self.tasks: dict[str, Task] = {}
+        for task in tasks:
+            if task.name in self.tasks:
+                raise ValueError(f"two tasks are named {task.name!r}")
+            self.tasks[task.name] = task
+        if AVOID in self.tasks:
+            raise ValueError(stack_edits.reserved_name_problem(AVOID))
+        self._check_stack(stack, "initial stack")
+        self.avoidance = list(avoidance)
+        # Avoidance rows already active on the first tick have no earlier solution to blend
+        # from: their activation is faded in over this many seconds after the start.
+        self.startup_ramp = float(startup_ramp)
+        self._t_start: float | None = None
+        self.singularity = {sa.task: sa for sa in singularity}
+        for name in self.singularity:
+            if name not in self.tasks:
+                raise ValueError(f"singularity avoidance names unknown task {name!r}")
+        self.stack: tuple[str, ...] = tuple(stack)
+        if strategy not in STRATEGIES:
+            raise ValueError(f"unknown strategy {strategy!r}; choose one of {list(STRATEGIES)}")
+        self.default_strategy = strategy
+        self.hqp = HierarchicalQP(robot.n, backend=backend, core=core)
+        self.torque_limits = torque_limits
+        self.fallback_damping = fallback_damping
+        self.fallback_decay = fallback_decay
+        if on_fault not in ("continue", "stop"):
+            raise ValueError(f"on_fault must be 'continue' or 'stop', got {on_fault!r}")
+        self.on_fault = on_fault
+        self._last_good: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # q, q̇, τ
+        self._fault_since: float | None = None
+        self.events: list[Event] = []
+        self._queue: deque[TransitionRequest] = deque()
+        self._running: _Running | None = None
+        self._started = False
+        self._rows: dict[str, Level] = {}
+        self._task_rows: dict[str, TaskRows] = {}
+        self._avoid: list[tuple[object, AvoidanceRow]] = []  # this tick's avoidance rows
+        self._avoid_present: set[str] = set()
+        self._t = 0.0
+        self._last_end = -np.inf
+        # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
+        # tick by tick through CascadeSolver (the path every other core and fault takes)
+        self.use_programs = core == "compiled"
+        if self.use_programs:
+            for src in self.avoidance:
+                src.use_compiled(rows_kernel())
+        self._programs: dict[tuple, TickProgram] = {}
+        self._written: list[str] = []
+
+    # ------------------------------------------------------------------ requests
+    def _check_stack(self, stack: Sequence[str], what: str) -> None:
+        if len(stack) == 0:
+            raise ValueError(f"{what} is empty")
+        unknown = [n for n in stack if n not in self.tasks]
+        if unknown:
+            raise ValueError(f"{what}: unknown task(s) {unknown}; known: {sorted(self.tasks)}")
+        if len(set(stack)) != len(stack):
+            raise ValueError(f"{what}: a task appears twice in {list(stack)}")
+
+    @property
+    def planned_stack(self) -> tuple[str, ...]:
+        """The stack once every running and queued transition has ended."""
+        if self._queue:
+            return self._queue[-1].new_stack
+        if self._running is not None:
+            return self._running.request.new_stack
+        return self.stack
+
+    def request(self, new_stack: Sequence[str], start: float, duration: float,
+                profile: str = "smoothstep", strategy: str | None = None,
+                label: str = "") -> TransitionRequest:
+        """Queue a change to ``new_stack`` (any reorder, insertion and removal at once)."""
+        strategy = strategy or self.default_strategy
+        if strategy not in STRATEGIES:
+            raise ValueError(f"unknown strategy {strategy!r}; choose one of {list(STRATEGIES)}")
+        self._check_stack(new_stack, "requested stack")
+        Activation(start, duration, profile)  # validates profile and numbers
+        base = self.planned_stack
+        if tuple(new_stack) == base:
+            raise ValueError(f"requested stack {list(new_stack)} is the stack already planned")
+        req = TransitionRequest(tuple(new_stack), float(start), float(duration), profile,
+                                strategy, label or _describe(base, tuple(new_stack)))
+        self._queue.append(req)
+        return req
+
+    def insert(self, name: str, level: int, start: float, duration: float, **kw) -> TransitionRequest:
+        """Insert task ``name`` at 0-based ``level`` of the planned stack (eq. 11)."""
+        return self.request(stack_edits.insert(self.planned_stack, name, level), start, duration, **kw)
+
+    def remove(self, name: str, start: float, duration: float, **kw) -> TransitionRequest:
+        """Remove task ``name`` (eq. 11 with β falling)."""
+        return self.request(stack_edits.remove(self.planned_stack, name), start, duration, **kw)
+
+    def replace(self, old: str, new: str, start: float, duration: float, **kw) -> TransitionRequest:
+        """Replace task ``old`` by ``new`` at the same level (eqs. 13-16)."""
+        return self.request(stack_edits.replace(self.planned_stack, old, new), start, duration, **kw)
+
+    def swap(self, a: str, b: str, start: float, duration: float, **kw) -> TransitionRequest:
+        """Swap the priorities of tasks ``a`` and ``b`` (eq. 17)."""
+        return self.request(stack_edits.swap(self.planned_stack, a, b), start, duration, **kw)
+
+    @property
+    def in_transition(self) -> bool:
+        return self._running is not None
+
+    # ------------------------------------------------------------------ the tick
+    def _advance_transitions(self, t: float) -> float:
+        """Start/finish transitions at time t; returns the running profile value s."""
+        while True:
+            if self._running is None:
+                if not self._queue or self._queue[0].start > t:
+                    return 0.0
+                req = self._queue.popleft()
+                self._check_stack(req.new_stack, "requested stack")
+                plan = TransitionPlan.build(self.stack, req.new_stack)
+                # A request delayed by the one before it starts on the tick that one ended.
+                start = t if req.start < self._last_end else req.start
+                act = Activation(start, req.duration, req.profile)
+                self._running = _Running(req, plan, act)
+                self.events.append(Event(t, "transition_start",
+                                         f"{req.label} [{req.strategy}, {req.duration:g} s]"))
+                for name in plan.order:
+                    if plan.kind[name] == ARRIVE and name not in plan.old:
+                        self.events.append(Event(t, "task_inserted", name))
+                if req.strategy == "abrupt":
+                    act = Activation(act.start, 0.0, req.profile)
+                    self._running.activation = act
+            run = self._running
+            s = run.activation(t)
+            if s < 1.0:
+                return s
+            # β reached its end value: restructure now (the blended problem equals the new one).
+            for name in run.plan.order:
+                if run.plan.kind[name] == DEPART and name not in run.plan.new:
+                    self.events.append(Event(t, "task_removed", name))
+            self.stack = run.request.new_stack
+            self._last_end = t
+            self.events.append(Event(t, "transition_end", run.request.label))
+            self._running = None
+
+    @property
+    def diagnostic_names(self) -> list[str]:
+        """Names of the β / error columns a trace keeps: tasks, then avoidance sources."""
+        names = list(self.tasks)
+        names += [src.name for src in self.avoidance]
+        names += [f"{t}:singular" for t in self.singularity]
+        return names
+
+    def _task_rows_of(self, name: str) -> TaskRows:
+        rows = self._task_rows.get(name)
+        if rows is None:
+            rows = self.tasks[name].rows(self.robot, self._t)
+            self._task_rows[name] = rows
+        return rows
+
+    def _level(self, entry: Entry) -> Level:
+        key = entry.task if not entry.rows else f"{entry.task}|{entry.rows}"
+        lvl = self._rows.get(key)
+        if lvl is not None:
+            return lvl
+        if entry.task == AVOID:
+            lvl = self._avoid_level()
+        elif entry.rows:
+            rows = self._task_rows_of(entry.task)
+            sa = self.singularity[entry.task]
+            if np.any(rows.lower != rows.upper):
+                raise ValueError(f"singularity avoidance needs an equality task; {entry.task!r} "
+                                 "has inequality rows")
+            J, b = sa.split(rows.J, rows.lower - rows.Jdqd)
+            if entry.rows == "ns":
+                J, b = J[: sa.n_kept], b[: sa.n_kept]
+            lvl = Level.equality(J, b, key)
+        else:
+            lvl = self._task_rows_of(entry.task).level(entry.task)
+        self._rows[key] = lvl
+        return lvl
+
+    def _fault(self, t: float, t0: float, why: str,
+               status: HQPStatus = HQPStatus.NUMERICAL) -> ControlOutput:
+        """The safe fallback: the last good torque decaying into gravity compensation.
+
+        ``τ = a τ_good + (1 - a) (g(q) - D q̇)``, ``a = exp(-(t - t_fault) / fallback_decay)``,
+        with ``g`` and the state taken from the measurement when it is finite, else from the
+        last good one; clipped to the torque limits; never non-finite. Logged as a ``fallback``
+        event when the fault starts and ``recovered`` when a tick solves again. With
+        ``on_fault="stop"`` a :class:`ControllerFault` is raised instead (the run ends cleanly).
+        """
+        robot = self.robot
+        if self._fault_since is None:
+            self._fault_since = t
+            self.events.append(Event(t, "fallback", why))
+            if self.on_fault == "stop":
+                raise ControllerFault(f"t={t:.4f} s: {why}")
+        q_now, qd_now = robot.q, robot.qd
+        if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()) and self._last_good:
+            q_now, qd_now = self._last_good[0], self._last_good[1]
+        if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()):
+            q_now, qd_now = np.zeros(robot.n), np.zeros(robot.n)
+        robot.update(q_now, np.zeros(robot.n))  # gravity only
+        gravity = robot.h.copy()
+        robot.update(q_now, qd_now)
+        safe = gravity - self.fallback_damping * qd_now
+        a = float(np.exp(-(t - self._fault_since) / self.fallback_decay)) if self.fallback_decay > 0 else 0.0
+        tau = safe if self._last_good is None else a * self._last_good[2] + (1.0 - a) * safe
+        tau = np.clip(np.nan_to_num(tau, nan=0.0, posinf=0.0, neginf=0.0),
+                      -robot.limits.tau_max, robot.limits.tau_max)
+        qdd = np.linalg.solve(robot.M, tau - robot.h)
+        return ControlOutput(
+            tau=tau, qdd=qdd, status=status, n_qp=0, n_backend_qp=0,
+            solve_time=time.perf_counter() - t0, stack=self.stack, betas={}, errors={},
+            in_transition=self._running is not None, fallback=True, message=why)
+
+    def _hard(self) -> Level | None:
+        """Torque limits as hard rows on q̈: ``-τ_max - h <= M q̈ <= τ_max - h``."""
+        if not self.torque_limits:
+            return None
+        r = self.robot
+        tau_max = r.limits.tau_max
+        # the rows are proper inequalities iff every τ_max > 0 (checked each tick: the limits
+        # may be changed in place)
+        return Level.trusted(r.M, -tau_max - r.h, tau_max - r.h, "torque_limits",
+                             inequalities=bool(tau_max.min() > 0.0))
+
+    def _avoidance_rows(self, t: float) -> list[tuple[object, AvoidanceRow]]:
+        if not self.avoidance:
+            return self._avoid
+        rows = []
+        for src in self.avoidance:
+            rows.extend((src, r) for r in src.rows(self.robot, t))
+        present = {r.key for _, r in rows}
+        for key in sorted(present - self._avoid_present):
+            self.events.append(Event(t, "task_inserted", key))
+        for key in sorted(self._avoid_present - present):
+            self.events.append(Event(t, "task_removed", key))
+        self._avoid_present = present
+        self._avoid = rows
+        return rows
+
+    def _avoid_level(self) -> Level | None:
+        """The avoidance level of this tick's rows (the checked path; a tick program writes
+        the rows straight into its buffer)."""
+        rows = self._avoid
+        if not rows:
+            return None
+        A = np.array([r.J for _, r in rows])
+        jd = np.array([r.Jdqd for _, r in rows])
+        lo = np.array([r.lower for _, r in rows]) - jd
+        hi = np.array([r.upper for _, r in rows]) - jd
+        return Level(A, lo, hi, AVOID)
+
+    def _specs(self, s: float, group_beta: tuple[float, ...],
+               split: dict[str, tuple[int, int, float]]) -> tuple[str, Spec, Spec | None, Spec | None]:
+        """The cascade(s) of this tick: (mode, main spec, old spec, new spec)."""
+        def wrap(spec: Spec) -> Spec:
+            spec = split_spec(spec, split)
+            return with_group(AVOID, group_beta, spec, spec)
+
+        run = self._running
+        if run is None:
+            return "plain", wrap(plain_spec(self.stack)), None, None
+        plan = run.plan
+        old, new = plain_spec(plan.old), plain_spec(plan.new)
+        if run.request.strategy == "interpolate":
+            return "interpolate", wrap(new), wrap(old), wrap(new)
+        # continuous: the group level is offset by the blended cascade without it, while the
+        # blended tasks are offset by the old/new stacks *with* it (exact endpoints, see docs).
+        inner = split_spec(blended_spec(plan, s, split_spec(old, split), split_spec(new, split)), split)
+        body = inner if not group_beta else split_spec(blended_spec(plan, s, wrap(old), wrap(new)), split)
+        return "blend", with_group(AVOID, group_beta, inner, body), None, None
+
+    def _solve_cascades(self, s: float, group_beta: tuple[float, ...],
+                        split: dict[str, tuple[int, int, float]]):
+        """The tick's cascades by :class:`CascadeSolver` (any core, any backend; the path of
+        a tick the compiled program does not take). Returns (q̈, state, n_qp, n_backend_qp)."""
+        mode, spec, old_spec, new_spec = self._specs(s, group_beta, split)
+        cs = CascadeSolver(self.hqp, self._hard(), self._level)
+        if mode == "interpolate":
+            old = cs.solve(old_spec, "old")
+            new = cs.solve(new_spec, "new")
+            state = old if not old.ok else new
+            qdd = (1.0 - s) * old.x + s * new.x
+        else:
+            state = cs.solve(spec, "main" if mode == "plain" else "blend")
+            qdd = state.x
+        return qdd, state, cs.n_qp, cs.n_backend_qp
+
+    def _program_key(self, s: float, group_beta: tuple[float, ...],
+                     split: dict[str, tuple[int, int, float]]) -> tuple:
+        """What the structure of the tick's cascades depends on (not the β values)."""
+        run = self._running
+        where = self.stack if run is None else run.key
+        if not group_beta and not split:
+            return where, s <= 0.0
+        return (where, s <= 0.0, len(group_beta), all(b >= 1.0 for b in group_beta),
+                tuple((name, kept, sing, beta <= 0.0) for name, (kept, sing, beta) in split.items()))
+
+    def _program(self, key: tuple, s: float, group_beta: tuple[float, ...],
+                 split: dict[str, tuple[int, int, float]]) -> TickProgram:
+        """The tick program of this structure: the specs of :meth:`_specs` made once with
+        probe β values (:mod:`hqp_bench.transition.program`)."""
+        G = len(group_beta)
+        g_probe = (1.0,) * G if all(b >= 1.0 for b in group_beta) else group_probes(G)
+        s_probe = 0.0 if s <= 0.0 else S_PROBE
+        split_probe_ = {name: (kept, sing, 0.0 if beta <= 0.0 else split_probe(j))
+                        for j, (name, (kept, sing, beta)) in enumerate(split.items())}
+        mode, spec, old_spec, new_spec = self._specs(s_probe, g_probe, split_probe_)
+        roots = [old_spec, new_spec] if mode == "interpolate" else [spec]
+        blocks: dict[tuple[str, str], int] = {}
+
+        def visit(sp) -> None:
+            for e in sp:
+                key_ = block_key(e, AVOID)
+                if key_ not in blocks:
+                    blocks[key_] = G if key_ == AVOID_KEY else self._task_rows_of(e.task).m
+                if e.offset is not None:
+                    visit(e.offset)
+
+        for root in roots:
+            visit(root)
+        hqp = self.hqp
+        prog = TickProgram(roots, blocks, {name: kept for name, (kept, _, _) in split.items()},
+                           self.robot.n, self.robot.n if self.torque_limits else 0, AVOID, G,
+                           len(split))
+        prog.prm[:3] = (hqp.rank_tol, hqp.feas_tol, hqp.relax_tol)
+        prog.interpolate = mode == "interpolate"
+        if len(self._programs) >= 64:  # bounded: structures seen long ago are rebuilt if met again
+            self._programs.clear()
+        self._programs[key] = prog
+        return prog
+
+    def _solve_program(self, t: float, s: float, group_beta: tuple[float, ...],
+                       split: dict[str, tuple[int, int, float]],
+                       avoid: list) -> tuple[np.ndarray, int, int] | None:
+        """The tick's cascades in one call of the compiled core (:class:`TickProgram`):
+        (q̈, n_qp, 0), or None when that call does not settle them (bad rows, a level the
+        kernel hands to the QP backend): the tick is then solved by :meth:`_solve_cascades`."""
+        key = self._program_key(s, group_beta, split)
+        prog = self._programs.get(key)
+        if prog is None:
+            prog = self._program(key, s, group_beta, split)
+        robot = self.robot
+        for kind, name, A, lo, hi in prog.views:
+            if kind == "task":
+                rows = self._task_rows.get(name)
+                if rows is None:  # not needed before in this tick: straight into the buffer
+                    self.tasks[name].write_rows(robot, t, A, lo, hi)
+                    self._written.append(name)
+                else:
+                    A[:] = rows.J
+                    np.subtract(rows.lower, rows.Jdqd, out=lo)
+                    np.subtract(rows.upper, rows.Jdqd, out=hi)
+            elif kind == "rot":
+                rows = self._task_rows_of(name)
+                if rows.lower is not rows.upper:
+                    return None  # the slow path names the fault
+                J, b = self.singularity[name].split(rows.J, rows.lower - rows.Jdqd)
+                A[:] = J
+                lo[:] = b
+                hi[:] = b
+            else:
+                for i, (_, r) in enumerate(avoid):
+                    A[i] = r.J
+                    lo[i] = r.lower - r.Jdqd
+                    hi[i] = r.upper - r.Jdqd
+        if prog.mh:
+            A, lo, hi = prog.hard
+            tau_max = robot.limits.tau_max
+            A[:] = robot.M
+            np.subtract(-tau_max, robot.h, out=lo)
+            np.subtract(tau_max, robot.h, out=hi)
+        prm = prog.prm
+        prm[S] = s
+        prm[ONE_MINUS_S] = 1.0 - s
+        if group_beta:
+            prm[prog.group_slot:prog.group_slot + len(group_beta)] = group_beta
+        for j, (_, _, beta) in enumerate(split.values()):
+            prm[prog.split_slot + j] = beta
+        status = prog.run(self.hqp._kernel, self.hqp.workspace)
+        if status != 0:
+            if status != BAD_ROWS:  # the kernel hands the tick to the QP backend
+                self.hqp.n_reference += 1
+            return None
+        if prog.interpolate:
+            qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
+        else:
+            qdd = prog.x(0).copy()
+        return qdd, prog.n_qp, 0
+
+    def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> ControlOutput:
+        """One control tick at time t from the measured joint state."""
+        t0 = time.perf_counter()
+        robot = self.robot
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        if q.shape != (robot.n,) or qd.shape != (robot.n,):
+            raise ValueError(f"measured state must be {robot.n} positions and velocities, got "
+                             f"shapes {q.shape} and {qd.shape}")
+        if not all_finite(q, qd):
+            bad = [robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
+            return self._fault(t, t0, f"non-finite measured state ({', '.join(bad)})")
+        robot.update(q, qd)
+        if not self._started:
+            for task in self.tasks.values():
+                if task.name in self.stack:
+                    task.start(robot, t)
+            self._started = True
+            self._t_start = t
+        self._t = t
+        self._rows = {}
+        self._task_rows = {}
+        self._written: list[str] = []  # tasks whose rows went straight into a tick program
+        s = self._advance_transitions(t)
+        avoid = self._avoidance_rows(t)
+        ramp = 1.0
+        if self.startup_ramp > 0.0 and t - self._t_start < self.startup_ramp:
+            u = (t - self._t_start) / self.startup_ramp
+            ramp = smoothstep(u)
+        group_beta = tuple(r.beta * ramp for _, r in avoid)
+        split: dict[str, tuple[int, int, float]] = {}
+        # during a transition the plan's order holds old ∪ new (the running stack included)
+        in_use = self._running.plan.order if self._running else self.stack
+        for name, sa in self.singularity.items():
+            if name in in_use:
+                beta = sa.update(self._task_rows_of(name).J, t)
+                if sa.active:
+                    split[name] = (sa.n_kept, sa.directions, beta)
+        solved = self._solve_program(t, s, group_beta, split, avoid) if self.use_programs else None
+        run = self._running
+        if solved is not None:
+            qdd, n_qp, n_backend_qp = solved
+            ok, status, message = True, HQPStatus.SOLVED, ""
+        else:
+            qdd, state, n_qp, n_backend_qp = self._solve_cascades(s, group_beta, split)
+            ok, status, message = state.ok, state.status, state.message
+        betas = run.plan.betas(s) if run is not None else {name: 1.0 for name in self.stack}
+        for src in self.avoidance:
+            bs = [r.beta * ramp for o, r in avoid if o is src]
+            betas[src.name] = max(bs) if bs else 0.0
+        for name, sa in self.singularity.items():
+            betas[f"{name}:singular"] = sa.beta
+        if not ok or not all_finite(qdd):
+            why = message if not ok else "non-finite solution"
+            out = self._fault(t, t0, why, status=status if not ok else HQPStatus.NUMERICAL)
+            out.n_qp, out.n_backend_qp, out.betas = n_qp, n_backend_qp, betas
+            return out
+        tau = robot.inverse_dynamics(qdd)
+        if self.torque_limits:
+            # The hard rows hold to the solver tolerance (~1e-7 relative); clip that rounding
+            # so the drive does not report it as saturation.
+            clip_into(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
+        fallback = False
+        if self._fault_since is not None:
+            self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))
+            self._fault_since = None
+        self._last_good = (q.copy(), qd.copy(), tau.copy())
+        tasks = self.tasks
+        errors = {name: tasks[name].error_norm for name in self._task_rows}
+        for name in self._written:
+            errors[name] = tasks[name].error_norm
+        dmin = float("nan")
+        for src in self.avoidance:
+            d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
+            if not np.isnan(d):
+                dmin = d if np.isnan(dmin) else min(dmin, d)
+        return ControlOutput(
+            tau=tau, qdd=qdd, status=status, n_qp=n_qp, n_backend_qp=n_backend_qp,
+            solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,
+            in_transition=run is not None, fallback=fallback, message=message,
+            min_obstacle_distance=dmin, avoidance_rows=tuple(r.key for _, r in avoid),
+        )
+
+
+def _describe(old: tuple[str, ...], new: tuple[str, ...]) -> str:
+    return f"{' < '.join(old)} -> {' < '.join(new)}"

@@ -1,0 +1,152 @@
+"""Joint-limit avoidance (paper eq. 19), both limits of every joint.
+
+Per joint i one bilateral row on q̈_i (J = e_iᵀ):
+
+    lower = kp((q_min + α) - q) - kv q̇   inside the lower buffer (q < q_min + α), else -a_default
+    upper = kp((q_max - α) - q) - kv q̇   inside the upper buffer (q > q_max - α), else +a_default
+
+of which only the side of the nearer limit is kept (the other is unbounded, see ``rows``).
+
+Its activation rises from 0 at the buffer edge to 1 at the soft limit (smoothstep of the depth,
+Fig. 5a); the controller blends the row in with eq. 11 (``continuous``) or, with ``abrupt``,
+inserts it with β = 1 as soon as the joint enters the buffer (the paper's "without transition").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Annotated, ClassVar
+
+import numpy as np
+
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown, vector
+from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
+                                       AvoidanceSource, Hysteresis, activation_ramp,
+                                       register_avoidance_kind)
+
+
+def buffer_problem(q_min: np.ndarray, q_max: np.ndarray, buffer: float,
+                   joint_names: Sequence[str] | None = None) -> str | None:
+    """Why the activation ``buffer`` (rad) does not fit the soft ranges (eq. 19 needs
+    2 buffer < q_max - q_min on every joint, so the two buffers never overlap), or None."""
+    narrow = np.flatnonzero(2 * buffer >= np.asarray(q_max) - np.asarray(q_min))
+    if not narrow.size:
+        return None
+    j = int(narrow[0])
+    name = joint_names[j] if joint_names is not None else f"joint index {j}"
+    return (f"must be less than half of every joint's soft range "
+            f"({name}: {math.degrees(q_max[j] - q_min[j]):.1f}°)")
+
+
+class JointLimitAvoidance(AvoidanceSource):
+    """Eq. (19) rows for the joints nearest their (soft) limits."""
+
+    name = "joint_limits"
+
+    def __init__(self, q_min: Sequence[float], q_max: Sequence[float], buffer: float = np.radians(5),
+                 kp: float = 400.0, kv: float = 20.0, default_accel: float = 2000.0,
+                 hysteresis: float = 0.1, abrupt: bool = False,
+                 joint_names: Sequence[str] | None = None) -> None:
+        self.q_min = np.asarray(q_min, dtype=float)
+        self.q_max = np.asarray(q_max, dtype=float)
+        if self.q_min.shape != self.q_max.shape or np.any(self.q_min >= self.q_max):
+            raise ValueError("joint limits: every soft lower limit must be below its upper limit")
+        if buffer <= 0:
+            raise ValueError(f"joint limits: buffer {buffer} rad must be positive")
+        if (why := buffer_problem(self.q_min, self.q_max, buffer, joint_names)) is not None:
+            raise ValueError(f"joint limits: buffer {buffer} rad {why}")
+        self.n = self.q_min.size
+        self.buffer = float(buffer)
+        self.kp, self.kv = float(kp), float(kv)
+        self.default_accel = float(default_accel)
+        self.abrupt = abrupt
+        self.joint_names = list(joint_names) if joint_names else [f"joint{i + 1}" for i in range(self.n)]
+        self._hyst = Hysteresis(hysteresis)
+        self._eye = np.eye(self.n)
+
+    def depth(self, q: np.ndarray) -> np.ndarray:
+        """How far each joint is into its nearer buffer, in buffers (0 edge, 1 soft limit)."""
+        lo = (self.q_min + self.buffer - q) / self.buffer
+        hi = (q - (self.q_max - self.buffer)) / self.buffer
+        return np.maximum(lo, hi)
+
+    def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
+        q, qd = robot.q, robot.qd
+        u = self.depth(q)
+        out = []
+        for i in range(self.n):
+            key = f"joint_limit:{self.joint_names[i]}"
+            if not self._hyst.update(key, float(u[i])):
+                continue
+            # The side away from the limit is unbounded (the paper's default ±a bound there would
+            # make the blended row an equality at β = 0, eq. 11); ``default_accel`` bounds the
+            # limit side while the joint sits in the hysteresis band outside the buffer.
+            lower, upper = -np.inf, np.inf
+            near_low = q[i] - self.q_min[i] < self.q_max[i] - q[i]
+            if near_low:
+                lower = (self.kp * ((self.q_min[i] + self.buffer) - q[i]) - self.kv * qd[i]
+                         if q[i] < self.q_min[i] + self.buffer else -self.default_accel)
+            else:
+                upper = (self.kp * ((self.q_max[i] - self.buffer) - q[i]) - self.kv * qd[i]
+                         if q[i] > self.q_max[i] - self.buffer else self.default_accel)
+            beta = 1.0 if self.abrupt else activation_ramp(float(u[i]))
+            out.append(AvoidanceRow(key, self._eye[i], 0.0, lower, upper, beta))
+        return out
+
+
+def _deg(x: float) -> str:
+    return f"{math.degrees(x):.1f}°"
+
+
+@register_avoidance_kind
+class JointLimitsSpec(AvoidanceKindSpec):
+    """``avoidance.joint_limits``: eq. (19) on every joint; soft limits default to the model's
+    ranges."""
+
+    key: ClassVar[str] = "joint_limits"
+
+    buffer_deg: Positive = 5.0
+    kp: NonNeg = 400.0
+    kv: NonNeg = 20.0
+    default_accel: Positive = 2000.0
+    hysteresis: NonNeg = 0.1
+    soft_limits_deg: dict[str, Annotated[list[float], vector(2)]] = {}
+
+    def soft_limits(self, ctx: AvoidanceContext) -> tuple[np.ndarray, np.ndarray]:
+        """(q_min, q_max), rad: the model's ranges narrowed by ``soft_limits_deg``."""
+        lo, hi = ctx.q_range
+        for name, (a, b) in self.soft_limits_deg.items():
+            j = ctx.facts.joint_index[name]
+            lo[j], hi[j] = math.radians(a), math.radians(b)
+        return lo, hi
+
+    def check(self, ctx: AvoidanceContext) -> None:
+        q_lo, q_hi = ctx.q_range
+        limited = ctx.limited
+        names = ctx.facts.joint_names
+        lo, hi = q_lo.copy(), q_hi.copy()
+        for name, (a, b) in self.soft_limits_deg.items():
+            p = ("soft_limits_deg", name)
+            if name not in ctx.facts.joint_index:
+                raise SpecProblem(p, unknown("joint", name, names))
+            j = ctx.facts.joint_index[name]
+            ra, rb = math.radians(a), math.radians(b)
+            if not ra < rb:
+                raise SpecProblem(p, f"the lower limit must be below the upper (got [{a:g}, {b:g}])")
+            if limited[j] and (ra < q_lo[j] - 1e-9 or rb > q_hi[j] + 1e-9):
+                raise SpecProblem(p, f"soft limits can only narrow the model's range "
+                                  f"[{_deg(q_lo[j])}, {_deg(q_hi[j])}] (got [{a:g}, {b:g}])")
+            lo[j], hi[j] = ra, rb
+        if (why := buffer_problem(lo, hi, math.radians(self.buffer_deg), names)) is not None:
+            raise SpecProblem(("buffer_deg",), why)
+
+    def make(self, ctx: AvoidanceContext) -> list[JointLimitAvoidance]:
+        if not self.enabled:
+            return []
+        q_min, q_max = self.soft_limits(ctx)
+        return [JointLimitAvoidance(
+            q_min, q_max, buffer=math.radians(self.buffer_deg), kp=self.kp, kv=self.kv,
+            default_accel=self.default_accel, hysteresis=self.hysteresis, abrupt=ctx.abrupt,
+            joint_names=ctx.robot.joint_names)]

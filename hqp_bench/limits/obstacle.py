@@ -1,0 +1,243 @@
+"""Obstacle avoidance (paper eqs. 23-24): one row per close (link geom, obstacle) pair.
+
+For a pair at distance d (``mj_geomDistance``; witness points p_link, p_obs), with
+``u_c = (p_link - p_obs)/|...|`` and J_i the translational Jacobian of the link's witness point
+(a point fixed in the link), the row is
+
+    u_cᵀ (J_i q̈ + J̇_i q̇)  >=  kp((d_ref + α_c) - d) - kv ḋ,      ḋ = u_cᵀ J_i q̇
+
+i.e. a lower bound on the distance acceleration d̈ ≈ u_cᵀ (J_i q̈ + J̇_i q̇) (the rotation of
+u_c and the sliding of the witness points are second order and neglected). Activation: 0 at
+d = d_ref + α_c, rising (smoothstep) to 1 at d = d_ref.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import ClassVar
+
+import mujoco
+import numpy as np
+
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
+from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
+                                       AvoidanceSource, Hysteresis, activation_ramp,
+                                       register_avoidance_kind)
+
+
+def geom_name(model: mujoco.MjModel, g: int) -> str:
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+
+
+class ObstacleAvoidance(AvoidanceSource):
+    """Eq. (23)-(24) rows for every (arm geom, obstacle geom) pair closer than d_ref + α_c."""
+
+    name = "obstacles"
+
+    def __init__(self, robot: RobotModel, obstacles: Sequence[str], links: Sequence[str] | None = None,
+                 d_ref: float = 0.15, alpha: float = 0.05, kp: float = 400.0, kv: float = 40.0,
+                 hysteresis: float = 0.1, abrupt: bool = False, enabled: bool = True) -> None:
+        m = robot.model
+        self.enabled = enabled  # False: only measure distances (the "without avoidance" runs)
+        self.robot = robot
+        ids = [_geom_id(m, name, "obstacle") for name in obstacles]
+        self.obstacles = np.array(ids, dtype=int)
+        if links is None:  # every geom on a moving body (a body with a joint in its chain)
+            arm = [g for g in range(m.ngeom) if _moves(m, int(m.geom_bodyid[g]))]
+        else:
+            arm = [_geom_id(m, name, "link") for name in links]
+        self.links = np.array(sorted(set(arm) - set(ids)), dtype=int)
+        if d_ref <= 0 or alpha <= 0:
+            raise ValueError("obstacles: d_ref and alpha must be positive")
+        self.d_ref, self.alpha = float(d_ref), float(alpha)
+        self.kp, self.kv = float(kp), float(kv)
+        self.abrupt = abrupt
+        self._hyst = Hysteresis(hysteresis)
+        self._fromto = np.zeros(6)
+        self._jac = np.zeros((3, robot.n))
+        self._jacdot = np.zeros((3, robot.n))
+        self.min_distance = np.inf
+        self._names = {int(g): geom_name(m, int(g)) for g in np.concatenate([self.links, self.obstacles])}
+        # Per pair, fixed: the row key and the link's body (not rebuilt every tick).
+        self._keys = {(int(g), int(o)): f"obstacle:{self._names[int(g)]}:{self._names[int(o)]}"
+                      for g in self.links for o in self.obstacles}
+        self._link_body = {int(g): int(m.geom_bodyid[g]) for g in self.links}
+        self._link_list = [int(g) for g in self.links]
+        self._bound = np.zeros((self.obstacles.size, self.links.size))
+        # the compiled pair bounds (hqp_bench.qp._rows_kernel) when the compiled core is in use
+        self.kernel = None  # set by use_compiled()
+        # every (link, obstacle, key) in (obstacle, link) order: the pair index of rows()
+        self._pairs = [(g, int(o), self._keys[(g, int(o))]) for o in self.obstacles
+                       for g in self._link_list]
+
+    def distance(self, link: int, obstacle: int, distmax: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """Distance and witness points (on the link, on the obstacle)."""
+        d = self._distance(int(link), int(obstacle), distmax)
+        return d, self._fromto[:3].copy(), self._fromto[3:].copy()
+
+    def _distance(self, link: int, obstacle: int, distmax: float) -> float:
+        """Distance only; the witness points are left in ``self._fromto`` (link, obstacle)."""
+        return mujoco.mj_geomDistance(self.robot.model, self.robot.data, link, obstacle,
+                                      distmax, self._fromto)
+
+    def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
+        m, d = robot.model, robot.data
+        reach = self.d_ref + self.alpha
+        distmax = reach * (1.0 + self._hyst.margin) + 0.05
+        # beyond this distance a pair is no row (absent, or removed by the hysteresis)
+        row_reach = reach + self._hyst.margin * self.alpha
+        # A lower bound of every pair's distance; the exact distances are taken closest bound
+        # first, until the next bound is beyond both the smallest distance so far and the
+        # rows' reach: the pairs left can change neither.
+        bound = self._bounds(m, d)  # (obstacle, link)
+        xpos = d.geom_xpos
+        order = np.argsort(bound.ravel(), kind="stable").tolist()
+        flat = bound.ravel().tolist()
+        pairs = self._pairs
+        fromto = self._fromto
+        geom_distance = mujoco.mj_geomDistance  # the loop below runs for every close pair
+        hyst = self._hyst.present
+        margin = -self._hyst.margin
+        enabled, alpha = self.enabled, self.alpha
+        dmin = np.inf
+        found = []  # (pair index, distance, witness points) of the pairs that are rows
+        checked = 0
+        for idx in order:
+            lb = flat[idx]
+            if lb >= distmax or (lb > dmin and lb > row_reach):
+                break
+            checked += 1
+            g, o, key = pairs[idx]
+            dist = geom_distance(m, d, g, o, distmax, fromto)
+            if dist < dmin:
+                dmin = dist
+            if not enabled:
+                continue
+            u = (reach - dist) / alpha  # depth into the activation band (Hysteresis.update)
+            if u > 0.0:
+                hyst.add(key)
+            elif u < margin:
+                hyst.discard(key)
+                continue
+            if key in hyst:
+                found.append((idx, dist, fromto.copy()))
+        if enabled and hyst:
+            for idx in order[checked:]:  # beyond row_reach: no longer rows
+                hyst.discard(pairs[idx][2])
+        out = []
+        for idx, dist, ft in sorted(found, key=lambda f: f[0]):  # rows in (obstacle, link) order
+            g, o, key = pairs[idx]
+            p_link, p_obs = ft[:3], ft[3:]
+            diff = p_link - p_obs
+            norm = float(np.linalg.norm(diff))
+            if norm < 1e-9:  # touching or penetrating: push along the centre line
+                diff = xpos[g] - xpos[o]
+                norm = float(np.linalg.norm(diff)) or 1.0
+            uc = diff / norm
+            body = self._link_body[g]
+            mujoco.mj_jac(m, d, self._jac, None, p_link, body)
+            mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
+            J = uc @ self._jac
+            dd = float(J @ robot.qd)
+            lower = self.kp * (reach - dist) - self.kv * dd
+            u = (reach - dist) / self.alpha
+            beta = 1.0 if self.abrupt else activation_ramp(u)
+            out.append(AvoidanceRow(key, J, float(uc @ (self._jacdot @ robot.qd)),
+                                    lower, np.inf, beta))
+        self.min_distance = dmin
+        if self.min_distance == np.inf and self.obstacles.size and self.links.size:
+            self.min_distance = self._far_distance()
+        return out
+
+    def use_compiled(self, kernel) -> None:
+        self.kernel = kernel
+
+    def _bounds(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+        """Lower bounds of the pairs' distances, (obstacle, link): the capsule and sphere
+        distances from the compiled core when it is loaded (exact up to rounding; 1e-6 m taken
+        off), else those of the bounding spheres."""
+        out = self._bound
+        if self.kernel is not None:
+            self.kernel.pair_distance_bounds(self.links, self.obstacles, m.geom_type, m.geom_size,
+                                             d.geom_xpos, d.geom_xmat, m.geom_rbound, out)
+            out -= 1e-6
+            return out
+        xpos, rb = d.geom_xpos, m.geom_rbound
+        delta = xpos[self.links][None, :, :] - xpos[self.obstacles][:, None, :]
+        np.subtract(np.sqrt(np.einsum("oij,oij->oi", delta, delta)) - rb[self.links][None, :],
+                    rb[self.obstacles][:, None], out=out)
+        return out
+
+    def _far_distance(self, candidates: int = 3) -> float:
+        """Minimum distance when every pair is beyond the pre-filter (diagnostics only): the
+        exact distance of the few pairs whose bounding spheres are closest."""
+        d, rb = self.robot.data.geom_xpos, self.robot.model.geom_rbound
+        pairs = [(float(np.linalg.norm(d[g] - d[o]) - rb[g] - rb[o]), int(g), int(o))
+                 for o in self.obstacles for g in self.links]
+        pairs.sort()
+        return min(self.distance(g, o, 10.0)[0] for _, g, o in pairs[:candidates])
+
+
+def _geom_id(m: mujoco.MjModel, name: str, what: str) -> int:
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+    if g < 0:
+        raise KeyError(f"{what} geom {name!r} is not in the model")
+    return g
+
+
+def _moves(m: mujoco.MjModel, body: int) -> bool:
+    """True if the body is moved by some joint (it or an ancestor has degrees of freedom)."""
+    while body > 0:
+        if m.body_jntnum[body] > 0:
+            return True
+        body = int(m.body_parentid[body])
+    return False
+
+
+@register_avoidance_kind
+class ObstacleAvoidanceSpec(AvoidanceKindSpec):
+    """``avoidance.obstacles``: eqs. (23)-(24) between the arm geoms (``links``) and every
+    scenario obstacle. Without it (or disabled) the distances are still measured."""
+
+    key: ClassVar[str] = "obstacles"
+
+    d_ref: Positive = 0.15
+    alpha: Positive = 0.05
+    kp: NonNeg = 400.0
+    kv: NonNeg = 40.0
+    hysteresis: NonNeg = 0.1
+    links: list[str] | None = None  # None: every geom on a moving body
+
+    def check(self, ctx: AvoidanceContext) -> None:
+        if not self.enabled:
+            return
+        if not ctx.obstacles:
+            raise SpecProblem((), "obstacle avoidance is enabled but the scenario has no "
+                              "obstacles (add some or set enabled: false)")
+        if self.links is not None:
+            m = ctx.model
+            geoms = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or "" for g in range(m.ngeom)]
+            moving = {geoms[g] for g in range(m.ngeom) if _moves(m, int(m.geom_bodyid[g]))}
+            for k, name in enumerate(self.links):
+                if name not in geoms or name in ctx.obstacles:
+                    arm = [g for g in geoms if g in moving]
+                    raise SpecProblem(("links", k), unknown("arm geom", name, arm))
+                if name not in moving:
+                    raise SpecProblem(("links", k), f"geom {name!r} is not on a moving body")
+            if not self.links:
+                raise SpecProblem(("links",), "must not be empty (null: every arm geom)")
+
+    def make(self, ctx: AvoidanceContext) -> list[ObstacleAvoidance]:
+        if not ctx.obstacles:
+            return []
+        if not self.enabled:
+            return self.make_absent(ctx)
+        return [ObstacleAvoidance(ctx.robot, list(ctx.obstacles), links=self.links, d_ref=self.d_ref,
+                                  alpha=self.alpha, kp=self.kp, kv=self.kv,
+                                  hysteresis=self.hysteresis, abrupt=ctx.abrupt)]
+
+    @classmethod
+    def make_absent(cls, ctx: AvoidanceContext) -> list[ObstacleAvoidance]:
+        """Avoidance off: still measure the distances (the "without avoidance" runs)."""
+        return [ObstacleAvoidance(ctx.robot, list(ctx.obstacles), enabled=False)] if ctx.obstacles else []

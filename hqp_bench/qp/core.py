@@ -1,0 +1,297 @@
+"""The compiled real-time core of the cascade: loading it, its workspace, and one cascade solve.
+
+``HierarchicalQP(n, core="compiled")`` (the default) and :class:`~hqp_bench.transition.solver.
+CascadeSolver` call :func:`CompiledCore.run` once per cascade (and once more per offset
+cascade it turns out to need); the kernel itself is in :mod:`hqp_bench.qp._cascade_kernel`
+(numba, ``@njit(cache=True)``). ``core="reference"`` is the numpy cascade of
+:mod:`hqp_bench.qp.hqp`, which is also what a cascade the kernel cannot settle falls back to.
+
+Compilation: numba compiles the kernel on first use and caches the machine code next to the
+module (``__pycache__``); when that directory is not writable (an installed package), the cache
+goes to ``$NUMBA_CACHE_DIR`` or, unset, ``~/.cache/hqp-bench/numba``. :func:`load` reports the
+seconds it took (``compile_s``): seconds on the first run after install, ~0.1 s from the cache.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+CORES = ("compiled", "reference")
+
+_kernel = None  # the module hqp_bench.qp._cascade_kernel once loaded
+_rows = None  # the module hqp_bench.qp._rows_kernel once loaded
+_load_error: str | None = None
+compile_s: float | None = None  # wall seconds the first load (compile or cache load) took
+compiled_now = False  # True when that load compiled (numba's cache missed)
+
+
+class CoreUnavailable(RuntimeError):
+    """The compiled core cannot be built or loaded (the message names the cause)."""
+
+
+def _cache_dir_ok(package_dir: Path | None = None) -> None:
+    """Point numba's cache at a writable directory when the package's own is not."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    here = (package_dir or Path(__file__).resolve().parent) / "__pycache__"
+    try:
+        here.mkdir(exist_ok=True)
+        probe = here / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return
+    except OSError:
+        pass
+    fallback = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "hqp-bench" / "numba"
+    fallback.mkdir(parents=True, exist_ok=True)
+    os.environ["NUMBA_CACHE_DIR"] = str(fallback)
+
+
+def load():
+    """The compiled kernel module, compiled (or loaded from numba's cache) on first call.
+
+    Raises :class:`CoreUnavailable` with a one-line cause when numba is missing or the
+    kernel does not build; ``core="reference"`` does not need it.
+    """
+    global _kernel, _rows, _load_error, compile_s
+    if _kernel is not None:
+        return _kernel
+    if _load_error is not None:
+        raise CoreUnavailable(_load_error)
+    t0 = time.perf_counter()
+    try:
+        _cache_dir_ok()
+        from hqp_bench.qp import _cascade_kernel as K
+        from hqp_bench.qp import _rows_kernel as RK
+
+        _warm_up(K)
+        _warm_up_program(K)
+        _warm_up_rows(RK)
+    except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
+        cause = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        _load_error = (f"compiled HQP core unavailable ({type(exc).__name__}: {cause}); "
+                       f"use core='reference' (controller.core: reference)")
+        raise CoreUnavailable(_load_error) from exc
+    compile_s = time.perf_counter() - t0
+    _kernel, _rows = K, RK
+    global compiled_now
+    compiled_now = bool(sum(K.run_cascade.stats.cache_misses.values())
+                        + sum(K.run_program.stats.cache_misses.values())
+                        + sum(RK.frame_bounds.stats.cache_misses.values()))
+    if compiled_now:  # a build, not a cache load: say what the wait was
+        print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
+              f"{K.run_cascade.stats.cache_path} for later runs)", file=sys.stderr)
+    return K
+
+
+def _warm_up_program(K) -> None:
+    """Run ``run_program`` once on a one-cascade program (see :mod:`hqp_bench.transition.program`)."""
+    from hqp_bench.transition.program import TickProgram
+    from hqp_bench.transition.specs import Entry
+
+    prog = TickProgram([(Entry("a"),)], {("task", "a"): 2}, {}, 2, 2, "avoidance", 0, 0)
+    A, lo, hi = prog.block_views(("task", "a"))
+    A[:] = [[1.0, 0.0], [1.0, 1.0]]
+    lo[:] = [0.5, -np.inf]
+    hi[:] = [0.5, 0.2]
+    A, lo, hi = prog.hard_views()
+    A[:] = np.eye(2)
+    lo[:] = -1.0
+    hi[:] = 1.0
+    prog.prm[:3] = (1e-9, 1e-7, 1e-9)
+    prog.run(K, Workspace(2))
+
+
+def rows_kernel():
+    """The compiled row assembly (:mod:`hqp_bench.qp._rows_kernel`), loaded with the core."""
+    if _rows is None:
+        load()
+    return _rows
+
+
+def _warm_up_rows(RK) -> None:
+    """Compile (or load) the row assembly functions on tiny inputs."""
+    n = 2
+    A, jd, qd = np.zeros((6, n)), np.zeros((6, n)), np.zeros(n)
+    lo, hi, e = np.zeros(6), np.zeros(6), np.zeros(6)
+    RK.frame_bounds(A, jd, qd, np.zeros(3), np.eye(3), np.eye(3), np.zeros((3, 3)),
+                    np.zeros((2, 6)), lo, hi, e)
+    g = np.zeros(1, dtype=np.int64)
+    RK.pair_distance_bounds(g, g, np.full(1, 3, dtype=np.int32), np.ones((1, 3)), np.zeros((1, 3)),
+                            np.eye(3).reshape(1, 9), np.ones(1), np.zeros((1, 1)))
+    z = np.zeros(1)
+    RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z, np.zeros((2, 1)),
+                    lo[:1], hi[:1], e[:1])
+
+
+def _warm_up(K) -> None:
+    """Run the kernel once on a tiny problem: compiles every specialisation the solver uses."""
+    ws = Workspace(2)
+    A = np.array([[1.0, 0.0], [1.0, 1.0]])
+    lo = np.array([0.5, -np.inf])
+    hi = np.array([0.5, 0.2])
+    c = Cascade(A, [lo], [hi], None, [2], None, 0, hard_rows(np.eye(2), np.full(2, -1.0),
+                np.full(2, 1.0)), 0)
+    ws.run(K, c, -1, 0, 0, np.array([1e-9, 1e-7, 1e-9]))
+
+
+def hard_rows(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's hard rows: ``A`` (contiguous) and its bounds as one (2, m) array."""
+    return np.ascontiguousarray(A, dtype=np.float64), np.array([lower, upper], dtype=np.float64)
+
+
+class Workspace:
+    """Preallocated snapshot buffers of the cascades of one tick (grown, keeping their
+    contents, when a tick needs more cascades, levels or inherited rows than seen before)."""
+
+    def __init__(self, n: int, cascades: int = 4, levels: int = 8, rows: int = 64) -> None:
+        self.n = n
+        self.K = self.L = self.R = 0
+        self.ctl = np.zeros(8, dtype=np.int64)
+        self._alloc(cascades, levels, rows)
+
+    def _alloc(self, K: int, L: int, R: int) -> None:
+        n = self.n
+        sX = np.zeros((2, K, L + 1, n))
+        sZ = np.zeros((K, L + 1, n, n))
+        sI = np.zeros((2, K, L + 1), dtype=np.int64)
+        sC = np.zeros((K, R, n))
+        sCb = np.zeros((2, K, R))
+        if self.K:
+            k, l, r = self.K, self.L, self.R
+            sX[:, :k, :l + 1] = self.sX
+            sZ[:k, :l + 1] = self.sZ
+            sI[:, :k, :l + 1] = self.sI
+            sC[:k, :r] = self.sC
+            sCb[:, :k, :r] = self.sCb
+        self.sX, self.sZ, self.sI, self.sC, self.sCb = sX, sZ, sI, sC, sCb
+        self.K, self.L, self.R = K, L, R
+
+    def ensure(self, cascades: int, levels: int, rows: int) -> None:
+        """Room for this many cascades, levels per cascade and inherited rows per cascade."""
+        if cascades > self.K or levels > self.L or rows > self.R:
+            self._alloc(max(cascades, self.K), max(levels, self.L), max(rows, self.R))
+
+    def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int, prm: np.ndarray) -> np.ndarray:
+        """One kernel call for cascade ``c`` (its own buffers kept across resumes); returns
+        the status part of ``ctl``: (status, level, offset needed, hard-row level solves)."""
+        L, R = c.L, c.hard[0].shape[0] + c.A.shape[0]
+        if c.k >= self.K or L > self.L or R > self.R:
+            self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),
+                        max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
+        ctl = self.ctl
+        ctl[0] = c.k
+        ctl[1] = src_k
+        ctl[2] = src_j
+        ctl[3] = j0
+        HA, hb = c.hard
+        K.run_cascade(c.A, c.bnd, c.lvl, c.refs_x, HA, hb, self.sX, self.sZ, self.sI,
+                      self.sC, self.sCb, ctl, prm, c.x)
+        return ctl[4:]
+
+
+_EMPTY_HARD: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_LAYOUTS: dict[tuple, np.ndarray] = {}
+
+
+def _layout(sizes: tuple[int, ...], ref_ids: tuple[int, ...] | None) -> np.ndarray:
+    """A fresh ``lvl`` array (see ``run_cascade``) for levels of these row counts blended
+    towards these offsets: copied from a template built once per structure (a stack keeps its
+    structure over many ticks; only β and the rows change)."""
+    key = (sizes, ref_ids)
+    lvl = _LAYOUTS.get(key)
+    if lvl is None:
+        if len(_LAYOUTS) >= 4096:  # bounded: structures seen long ago are rebuilt if needed
+            _LAYOUTS.clear()
+        L = len(sizes)
+        lvl = np.zeros((4, L + 1), dtype=np.int64)
+        if L:
+            np.cumsum(sizes, out=lvl[0, 1:])
+        lvl[1] = -1
+        if ref_ids is not None:
+            lvl[1, :L] = ref_ids
+        _LAYOUTS[key] = lvl
+    return lvl.copy()
+
+
+class Cascade:
+    """The stacked rows of one cascade as the kernel reads them (see ``run_cascade``)."""
+
+    __slots__ = ("A", "bnd", "lvl", "refs_x", "hard", "k", "L", "x")
+
+    def __init__(self, A: np.ndarray, lowers, uppers, betas, sizes, ref_ids, n_refs: int,
+                 hard: tuple[np.ndarray, np.ndarray], k: int) -> None:
+        M, n = A.shape
+        sizes = tuple(sizes)
+        L = len(sizes)
+        bnd = np.empty((5, M))
+        if L:
+            np.concatenate(lowers + uppers, out=bnd[:2].reshape(2 * M))
+        beta = bnd[2]
+        beta.fill(1.0)
+        if betas is not None:
+            m = 0
+            for size, b in zip(sizes, betas):
+                if b != 1.0:
+                    beta[m:m + size] = b
+                m += size
+        self.lvl = _layout(sizes, None if ref_ids is None else tuple(ref_ids))
+        self.A, self.bnd, self.hard, self.k, self.L = A, bnd, hard, k, L
+        self.refs_x = np.zeros((n_refs, n + 1))
+        self.x = np.empty(n)
+
+    # views, for reading results (not on the per-tick path)
+    @property
+    def starts(self) -> np.ndarray:
+        return self.lvl[0]
+
+    @property
+    def freedom(self) -> np.ndarray:
+        return self.lvl[2, :self.L]
+
+    @property
+    def nqp(self) -> np.ndarray:
+        return self.lvl[3, :self.L]
+
+    @property
+    def lo_b(self) -> np.ndarray:
+        return self.bnd[3]
+
+    @property
+    def hi_b(self) -> np.ndarray:
+        return self.bnd[4]
+
+    def set_ref(self, r: int, x: np.ndarray) -> None:
+        """The solution of offset cascade ``r`` is known: ``x``."""
+        row = self.refs_x[r]
+        row[:-1] = x
+        row[-1] = 1.0
+
+
+def stack(levels, hard: tuple[np.ndarray, np.ndarray], n: int, k: int, entries=None, ref_ids=None,
+          n_refs: int = 0) -> Cascade:
+    """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`): rows
+    stacked, per-row β from ``entries`` (their ``beta``; None: all 1), ``ref_ids[i]`` the offset
+    solution level i is blended towards (−1: none)."""
+    if levels:
+        A = np.concatenate([lvl.A for lvl in levels])
+        lowers = [lvl.lower for lvl in levels]
+        uppers = [lvl.upper for lvl in levels]
+        sizes = tuple([lvl.A.shape[0] for lvl in levels])
+    else:
+        A, lowers, uppers, sizes = np.zeros((0, n)), [], [], ()
+    betas = None if entries is None else [e.beta for e in entries]
+    return Cascade(A, lowers, uppers, betas, sizes, ref_ids, n_refs, hard, k)
+
+
+def no_hard_rows(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The empty hard rows for ``n`` variables (shared, never written)."""
+    h = _EMPTY_HARD.get(n)
+    if h is None:
+        h = _EMPTY_HARD[n] = (np.zeros((0, n)), np.zeros((2, 0)))
+    return h

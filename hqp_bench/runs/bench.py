@@ -1,0 +1,228 @@
+"""``hqp-bench bench``: controller time per tick, QPs per tick and real-time factor, per run.
+
+Figures only, never assertions: machines are shared and noisy. Ratios are measured within one
+run of the benchmark (same machine, same moment).
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from hqp_bench.qp.backends import backend_names
+from hqp_bench.runs.runner import run_scenario
+
+SCENARIOS = ["joint_limit", "singularity", "obstacle", "swap3"]
+
+
+def machine_facts() -> dict:
+    import mujoco
+    import proxsuite
+
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "mujoco": mujoco.__version__,
+            "proxsuite": getattr(proxsuite, "__version__", "?"), "platform": platform.platform()}
+
+
+def _variants(backends: tuple[str, ...], cores: tuple[str, ...]) -> list[tuple[str, str, str]]:
+    """(backend, core, key suffix) of every variant; the first has no suffix, the others name
+    what differs from it (``@quadprog``, ``@reference``, ``@quadprog+reference``)."""
+    out = []
+    for backend in backends:
+        for core in cores:
+            diff = [v for v, first in ((backend, backends[0]), (core, cores[0])) if v != first]
+            out.append((backend, core, "@" + "+".join(diff) if diff else ""))
+    return out
+
+
+def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("proxsuite",),
+          duration: float | None = None, quiet: bool = True,
+          cores: tuple[str, ...] = ("compiled",)) -> dict:
+    """Run every scenario with and without transitions (per backend and HQP core); returns the
+    figures, with ``compile_s``: the seconds the compiled core took to build or load."""
+    runs: dict[str, dict] = {}
+    traces = {}
+    # the foundation's 2-task reach (EE ≺ posture), no recording
+    from hqp_bench.runs.demo import reach_demo
+    from hqp_bench.runs.metrics import compute
+    from hqp_bench.qp import core as _core
+
+    compile_s = None
+    if "compiled" in cores:
+        _core.load()
+        compile_s = _core.compile_s
+    variants = _variants(backends, cores)
+    for backend, core, suffix in variants:
+        import time as _time
+
+        w0 = _time.perf_counter()
+        tr = reach_demo(backend=backend, core=core)
+        wall = _time.perf_counter() - w0
+        m = compute(tr)
+        key = "reach" + suffix
+        runs[key] = {"ticks": m.ticks, "tick_mean_s": m.tick_mean_s, "tick_p50_s": m.tick_p50_s,
+                     "tick_p99_s": m.tick_p99_s, "tick_max_s": m.tick_max_s,
+                     "qp_per_tick_mean": m.qp_per_tick_mean, "qp_per_tick_max": m.qp_per_tick_max,
+                     "over_budget_share": m.over_budget_share,
+                     "rtf": m.ticks * tr.dt / wall, "backend": backend, "core": core}
+        traces[key] = tr
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in scenarios or SCENARIOS:
+            for backend, core, suffix in variants:
+                for abrupt in (False, True):
+                    key = name + ("-abrupt" if abrupt else "") + suffix
+                    r = run_scenario(name, overrides=[f"controller.backend={backend}",
+                                                      f"controller.core={core}"],
+                                     abrupt=abrupt, out=Path(tmp), quiet=quiet,
+                                     duration=duration, label=key)
+                    m = r.metrics
+                    runs[key] = {"ticks": m.ticks, "tick_mean_s": m.tick_mean_s,
+                                 "tick_p50_s": m.tick_p50_s, "tick_p99_s": m.tick_p99_s,
+                                 "tick_max_s": m.tick_max_s, "qp_per_tick_mean": m.qp_per_tick_mean,
+                                 "qp_per_tick_max": m.qp_per_tick_max,
+                                 "over_budget_share": m.over_budget_share, "rtf": r.rtf,
+                                 "backend": backend, "core": core}
+                    traces[key] = r.trace
+    runs_names = scenarios or SCENARIOS
+    rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
+    recording = recording_cost(rec_scenario, backends[0], duration if duration else 8.0,
+                               quiet=quiet, core=cores[0])
+    rt_scenario = "obstacle" if "obstacle" in runs_names else runs_names[0]
+    realtime = realtime_run(rt_scenario, backends[0], duration, quiet=quiet, core=cores[0])
+    # the same runs with another backend: the largest torque difference (regression tolerance)
+    for key, tr in traces.items():
+        if "@" in key:
+            base = traces[key.split("@")[0]]
+            n = min(base.n_ticks, tr.n_ticks)
+            runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
+    return {"runs": runs, "recording": recording, "realtime": realtime,
+            "compile_s": compile_s, "compiled_now": _core.compiled_now,
+            "machine": machine_facts()}
+
+
+def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
+                   duration: float | None = None, pairs: int = 2, quiet: bool = True,
+                   core: str = "compiled") -> dict:
+    """Controller step times of one scenario with the MCAP recording on and off, in ``pairs``
+    alternating off/on runs (``bench`` uses 8 s of swap3 unless ``--duration`` is given) (so a change in the machine's load hits both alike); the ticks of
+    each mode pooled. ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10)."""
+    import os
+
+    load_before = os.getloadavg()
+    times: dict[str, list[np.ndarray]] = {"record_off": [], "record_on": []}
+    rtf: dict[str, list[float]] = {"record_off": [], "record_on": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(pairs):
+            for mode in ("record_off", "record_on"):
+                r = run_scenario(scenario, overrides=[f"controller.backend={backend}",
+                                                      f"controller.core={core}"],
+                                 out=Path(tmp), record=mode == "record_on", quiet=quiet,
+                                 duration=duration, label=f"{scenario}-{mode}-{k}")
+                st = r.trace.solve_time[:r.trace.n_ticks]
+                times[mode].append(st[np.isfinite(st)])
+                rtf[mode].append(r.rtf)
+    out: dict = {"scenario": scenario, "pairs": pairs,
+                 "loadavg_1min": [load_before[0], os.getloadavg()[0]]}
+    for mode, parts in times.items():
+        st = np.concatenate(parts)  # percentiles as metrics.compute takes them
+        out[mode] = {"ticks": int(len(st)), "tick_mean_s": float(st.mean()),
+                     "tick_p99_s": float(np.percentile(st, 99)), "tick_max_s": float(st.max()),
+                     "rtf": float(np.mean(rtf[mode]))}
+    out["p99_gap"] = out["record_on"]["tick_p99_s"] / out["record_off"]["tick_p99_s"] - 1.0
+    out["mean_gap"] = out["record_on"]["tick_mean_s"] / out["record_off"]["tick_mean_s"] - 1.0
+    return out
+
+
+def realtime_run(scenario: str = "obstacle", backend: str = "proxsuite",
+                 duration: float | None = None, quiet: bool = True,
+                 core: str = "compiled") -> dict:
+    """One run paced at wall-clock 2 kHz (``hqp-bench run SCENARIO --realtime``), recording
+    on: the share of ticks on which the drives held the previous torque, the share of
+    controller steps over 0.5 ms, and how late the controller woke up after its releases."""
+    import os
+
+    from hqp_bench.runs.realtime import WallClock
+
+    pacing = WallClock(0.5e-3)
+    with tempfile.TemporaryDirectory() as tmp:
+        r = run_scenario(scenario, overrides=[f"controller.backend={backend}",
+                                              f"controller.core={core}"], out=Path(tmp),
+                         quiet=quiet, duration=duration, pacing=pacing,
+                         label=f"{scenario}-realtime")
+    late = np.asarray(pacing.woke_late) if pacing.woke_late else np.zeros(1)
+    m = r.metrics
+    return {"scenario": scenario, "ticks": m.ticks, "deadline_miss_share": m.deadline_miss_share,
+            "over_budget_share": m.over_budget_share, "tick_mean_s": m.tick_mean_s,
+            "tick_p99_s": m.tick_p99_s, "steps": int(np.isfinite(r.trace.solve_time).sum()),
+            "wake_late_p50_s": float(np.percentile(late, 50)),
+            "wake_late_p99_s": float(np.percentile(late, 99)),
+            "wake_late_max_s": float(late.max()), "loadavg_1min": os.getloadavg()[0]}
+
+
+def table(result: dict) -> str:
+    head = ("run", "ticks", "mean ms", "p50 ms", "p99 ms", "max ms", "QP/tick", "QP max",
+            ">0.5 ms", "RTF", "Δτ vs default")
+    lines = [" | ".join(head), "-" * 100]
+    for key, r in result["runs"].items():
+        lines.append(" | ".join([
+            key, str(r["ticks"]), f"{r['tick_mean_s'] * 1e3:.3f}", f"{r['tick_p50_s'] * 1e3:.3f}",
+            f"{r['tick_p99_s'] * 1e3:.3f}", f"{r['tick_max_s'] * 1e3:.3f}",
+            f"{r['qp_per_tick_mean']:.2f}", str(r["qp_per_tick_max"]),
+            f"{r['over_budget_share'] * 100:.1f} %", f"{r['rtf']:.2f}",
+            f"{r['max_tau_diff_vs_default']:.2e}" if "max_tau_diff_vs_default" in r else ""]))
+    runs = result["runs"]
+    if "swap3" in runs and "swap3-abrupt" in runs:
+        ratio = runs["swap3"]["tick_mean_s"] / runs["swap3-abrupt"]["tick_mean_s"]
+        lines.append(f"swap3 continuous/abrupt mean tick time: {ratio:.2f} (paper: 0.37/0.23 = 1.61)")
+    rec = result.get("recording")
+    if rec:
+        on, off = rec["record_on"], rec["record_off"]
+        lines.append(f"recording cost ({rec['scenario']}, {rec['pairs']} alternating pairs): "
+                     f"p99 {off['tick_p99_s'] * 1e3:.3f} ms off / {on['tick_p99_s'] * 1e3:.3f} ms "
+                     f"on ({rec['p99_gap'] * 100:+.1f} %), mean {off['tick_mean_s'] * 1e3:.3f} / "
+                     f"{on['tick_mean_s'] * 1e3:.3f} ms ({rec['mean_gap'] * 100:+.1f} %), RTF "
+                     f"{off['rtf']:.2f} / {on['rtf']:.2f}")
+    rt = result.get("realtime")
+    if rt:
+        lines.append(f"realtime {rt['scenario']} (paced at 2 kHz): deadline missed on "
+                     f"{rt['deadline_miss_share'] * 100:.2f} % of ticks; controller steps over "
+                     f"0.5 ms {rt['over_budget_share'] * 100:.1f} %; woke up late p99 "
+                     f"{rt['wake_late_p99_s'] * 1e3:.3f} ms (load {rt['loadavg_1min']:.1f})")
+    if result.get("compile_s") is not None:
+        how = "compiled" if result.get("compiled_now") else "loaded from numba's cache"
+        lines.append(f"compiled HQP core: {how} in {result['compile_s']:.2f} s")
+    m = result["machine"]
+    lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
+                 f"{m['numpy']}, mujoco {m['mujoco']}, proxsuite {m['proxsuite']}")
+    return "\n".join(lines)
+
+
+def bench_main(args) -> int:
+    from hqp_bench.qp.core import CoreUnavailable
+
+    try:
+        result = bench(args.scenario or None, tuple(args.backend or backend_names()),
+                       args.duration, quiet=args.quiet, cores=tuple(args.core or ["compiled"]))
+    except CoreUnavailable as exc:
+        print(f"hqp-bench bench: {exc}", file=sys.stderr)
+        return 2
+    print(table(result))
+    if args.json:
+        from hqp_bench.io.jsonout import dumps
+
+        Path(args.json).write_text(dumps(result, indent=2))
+    return 0

@@ -1,0 +1,221 @@
+"""Run scenarios headlessly: build, simulate, record to MCAP, summarise.
+
+``run_scenario`` is what ``hqp-bench run`` and ``make run`` call. The recording is written in
+batches while the loop runs, by an MCAP recorder in a child process that reads the rows from
+the trace's shared memory (:class:`~hqp_bench.runs.listeners.ProcessListener`: the loop's hand-off
+is a few indices, and the encoding never competes with the controller for the GIL). It is
+always finished — also on Ctrl-C, SIGTERM or an exception — so the file is readable up to the
+last batch. Other listeners (a live viewer) plug in the same way (``listeners=``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hqp_bench.runs import metrics as metrics_mod
+from hqp_bench.scenario.build import build
+from hqp_bench.runs.listeners import ProcessListener
+from hqp_bench.runs.realtime import Pacing, WallClock
+from hqp_bench.io.record import McapRecorder, provenance
+from hqp_bench.scenario.loading import load_scenario, resolve_scenario
+from hqp_bench.scenario.schema import Scenario
+from hqp_bench.runs.sim import run
+from hqp_bench.runs.trace import Trace, TraceListener
+
+LOGS = Path("logs")
+BATCH_TICKS = 2000  # one recorder batch per simulated second
+
+
+@dataclass
+class RunResult:
+    label: str
+    scenario: Scenario
+    trace: Trace
+    metrics: metrics_mod.RunMetrics
+    path: Path | None
+    wall_time: float
+    abrupt: bool
+    live_error: str = ""  # what went wrong with the live stream (the run is not affected)
+
+    @property
+    def rtf(self) -> float:
+        """Real-time factor: simulated seconds per wall-clock second of the loop, recording
+        included (from the first tick until the recording is finished; the set-up before the
+        first tick, building the model and starting the recorder's process, is not)."""
+        return self.trace.n_ticks * self.trace.dt / self.wall_time if self.wall_time > 0 else float("inf")
+
+
+def _model_reference(path: Path) -> str:
+    """``models/<file>`` for a shipped model (recordings stay portable between a checkout and
+    an installed copy), else the absolute path."""
+    from hqp_bench.resources import models_dir
+
+    try:
+        return "models/" + str(Path(path).resolve().relative_to(models_dir()))
+    except ValueError:
+        return str(Path(path).resolve())
+
+
+def output_path(scenario: Scenario, abrupt: bool, out: str | Path | None, suffix: str = "") -> Path:
+    """``logs/<name>[-abrupt][suffix].mcap``, or inside/at ``out``."""
+    stem = scenario.name + ("-abrupt" if abrupt else "") + suffix
+    if out is None:
+        return LOGS / f"{stem}.mcap"
+    out = Path(out)
+    if out.suffix == ".mcap":
+        return out
+    return out / f"{stem}.mcap"
+
+
+def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple = (),
+                 abrupt: bool = False, out: str | Path | None = None, quiet: bool = True,
+                 record: bool = True, label: str | None = None, suffix: str = "",
+                 duration: float | None = None, argv: list[str] | None = None,
+                 realtime: bool | None = None, pacing: Pacing | None = None,
+                 listeners: list[TraceListener] | tuple = (),
+                 recorder_process: bool = True, live: dict | None = None) -> RunResult:
+    """Build and run one scenario; returns the trace, its metrics and the recording's path.
+
+    ``realtime`` (default: the scenario's ``controller.realtime``) paces the loop at wall-clock
+    2 kHz with deadlines (:mod:`hqp_bench.runs.realtime`); ``pacing`` overrides it (e.g. injected
+    step times). ``listeners`` get the trace's rows as the loop runs, after the recorder.
+    ``recorder_process=False`` records in this process instead (waiting for each batch).
+    ``live``: stream the run to Rerun while it goes, keyword arguments of
+    :class:`hqp_bench.viz.live.LiveStream` (``spawn``, ``connect``, ``rrd``, ...)."""
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(
+        resolve_scenario(scenario), overrides)
+    built = build(sc, abrupt=abrupt)
+    T = sc.duration if duration is None else duration
+    label = label or (sc.name + ("-abrupt" if abrupt else "") + suffix)
+    meta = {
+        "scenario": sc.text,
+        "scenario_name": sc.name,
+        "label": label,
+        "abrupt": abrupt,
+        "overrides": list(overrides),
+        "command_line": " ".join(argv if argv is not None else sys.argv),
+        "obstacles": built.obstacles,
+        # the viewer draws this model (a recording of a generated chain is not the Panda)
+        "model_path": _model_reference(sc.model_path),
+    }
+    if built.soft_limits is not None:
+        meta["soft_limits"] = {"q_min": built.soft_limits[0].tolist(),
+                               "q_max": built.soft_limits[1].tolist()}
+    path = output_path(sc, abrupt, out, suffix) if record else None
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(T, 3), unit="s sim", desc=label, leave=True,
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s {postfix}")
+    if pacing is None and (realtime if realtime is not None else sc.controller.realtime):
+        pacing = WallClock(built.plant.dt)
+    meta["realtime"] = pacing is not None
+    run_listeners: list[TraceListener] = []
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if recorder_process:
+            run_listeners.append(ProcessListener(McapRecorder, path, meta=meta,
+                                                 provenance=provenance()))
+        else:
+            run_listeners.append(McapRecorder(path, meta=meta))
+    run_listeners.extend(listeners)
+    if bar is not None:
+        run_listeners.append(_ProgressBar(bar))
+    # (opened before the clock starts: spawning a viewer is not the run's time)
+    stream, live_error = None, ""
+    if live:
+        from hqp_bench.viz.live import LiveStream, live_signals
+
+        try:
+            stream = LiveStream(label, built.robot.joint_names, built.controller.diagnostic_names,
+                                live_signals(built), meta=meta, **live)
+        except Exception as exc:  # noqa: BLE001 - no viewer: the run still goes (and records)
+            first = (str(exc).strip().splitlines() or [""])[0]
+            live_error = f"no live stream: {type(exc).__name__}: {first}"
+    if stream is not None:
+        run_listeners.append(_LiveFeed(stream))
+    trace: Trace | None = None
+    try:
+        trace = run(built.plant, built.controller, T, ee_task=built.ee_task,
+                    listeners=run_listeners, progress_every=BATCH_TICKS, pacing=pacing)
+    finally:
+        if stream is not None:  # after the MCAP is complete; waits at most its flush timeout
+            live_error = stream.close(trace)
+        if bar is not None:
+            bar.close()
+    trace.meta.update(meta)
+    wall = trace.wall_time
+    m = metrics_mod.compute(trace, built.soft_limits)
+    return RunResult(label, sc, trace, m, path, wall, abrupt, live_error)
+
+
+class _LiveFeed:
+    """The live Rerun stream as a listener of the loop: each batch of rows is handed to the
+    stream's thread (constant time). The stream is closed by the runner once the recording is
+    complete and the loop's clock has stopped, since flushing may wait for the viewer."""
+
+    def __init__(self, stream) -> None:
+        self.stream = stream
+
+    def start(self, trace: Trace) -> None:
+        pass
+
+    def rows(self, trace: Trace, start: int, stop: int) -> None:
+        self.stream.on_batch(trace, stop, trace.events)
+
+    def close(self, trace: Trace, interrupted: bool, error: str) -> None:
+        pass
+
+
+class _ProgressBar:
+    """A tqdm bar as a listener of the loop: simulated seconds done and the RTF so far."""
+
+    def __init__(self, bar) -> None:
+        self.bar, self.t_wall = bar, time.perf_counter()
+
+    def start(self, trace: Trace) -> None:
+        self.t_wall = time.perf_counter()
+
+    def rows(self, trace: Trace, start: int, stop: int) -> None:
+        t = stop * trace.dt
+        el = time.perf_counter() - self.t_wall
+        self.bar.n = round(t, 3)
+        self.bar.set_postfix_str(f"RTF {t / el:.2f}" if el > 0 else "")
+        self.bar.refresh()
+
+    def close(self, trace: Trace, interrupted: bool, error: str) -> None:
+        self.rows(trace, 0, trace.n_ticks)
+
+
+def summary_line(r: RunResult) -> str:
+    m = r.metrics
+    parts = [
+        f"{r.label}: {m.ticks} ticks ({m.duration:.2f} s)",
+        f"max Δτ/tick {m.max_dtau:.4f} Nm",
+        f"peak |τ| {max(m.peak_torque_per_joint):.1f} Nm",
+        f"QP/tick {m.qp_per_tick_mean:.2f} (max {m.qp_per_tick_max})",
+        f"controller {m.tick_mean_s * 1e3:.3f} ms mean / {m.tick_p99_s * 1e3:.3f} ms p99",
+        f"RTF {r.rtf:.2f}",
+    ]
+    if r.trace.meta.get("realtime"):
+        parts.append(f"realtime: deadline missed on {m.deadline_miss_share * 100:.2f} % of ticks "
+                     f"(controller steps over 0.5 ms: {m.over_budget_share * 100:.2f} %)")
+    if np.isfinite(m.min_obstacle_distance):
+        parts.append(f"min obstacle distance {m.min_obstacle_distance * 100:.1f} cm")
+    if np.isfinite(m.min_manipulability):
+        parts.append(f"min manipulability {m.min_manipulability:.4f}")
+    if any(m.max_joint_excursion_deg):
+        parts.append(f"max excursion past soft limits {max(m.max_joint_excursion_deg):.2f}°")
+    if m.solver_failures:
+        parts.append(f"fallback ticks {m.solver_failures}")
+    if m.error:
+        parts.append(f"ERROR: {m.error}")
+    if r.path is not None:
+        parts.append(f"-> {r.path}")
+    return "\n  ".join(parts)

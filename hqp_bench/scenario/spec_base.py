@@ -1,0 +1,140 @@
+"""The building blocks of the scenario schema that extension modules share.
+
+:mod:`hqp_bench.scenario.schema` assembles the whole schema; a task type's spec (in its own module,
+registered in :mod:`hqp_bench.tasks.registry`) and a trajectory kind's spec (registered in
+:mod:`hqp_bench.trajectory`) build on the pieces here: :class:`SpecModel` (strict,
+``extra="forbid"``), the value types (:data:`Gain`, :data:`Name`, ...), and :class:`SpecProblem`, the model-dependent problem a spec reports relative to itself
+(the scenario turns it into ``file:line: key: reason``). No MuJoCo here.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import typing
+from typing import Annotated, Any, Union
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic_core import PydanticCustomError
+
+
+
+class SpecProblem(Exception):
+    """A problem of one spec: ``path`` relative to the spec (``("site",)``), one-line ``reason``."""
+
+    def __init__(self, path: tuple, reason: str) -> None:
+        self.path = tuple(path)
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+
+def show(value: Any, limit: int = 40) -> str:
+    """A short YAML-like rendering of an offending value for a message."""
+    if value is None:
+        s = "null"
+    elif isinstance(value, bool):
+        s = "true" if value else "false"
+    elif isinstance(value, str):
+        s = repr(value)
+    elif isinstance(value, float):
+        s = "nan" if math.isnan(value) else (".inf" if value == math.inf else
+                                               "-.inf" if value == -math.inf else f"{value:g}")
+    elif isinstance(value, int):
+        s = str(value)
+        if len(s) > 20:
+            s = f"{s[:8]}...({len(s)} digits)"
+    elif isinstance(value, dict):
+        s = "a mapping"
+    elif isinstance(value, list):
+        s = "[" + ", ".join(show(v, limit) for v in value[:8]) + (", ...]" if len(value) > 8 else "]")
+    else:
+        s = repr(value)
+    return s if len(s) <= limit else s[: limit - 3] + "..."
+
+
+def listing(names: typing.Iterable[str], limit: int = 12) -> str:
+    names = [n for n in names if n]
+    s = ", ".join(names[:limit])
+    return s + (", ..." if len(names) > limit else "") if names else "(none)"
+
+
+def unknown(kind: str, name: Any, known: typing.Sequence[str]) -> str:
+    close = difflib.get_close_matches(str(name), list(known), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"unknown {kind} {show(name)}{hint} (the model has: {listing(known)})"
+
+
+def vector(n: int):
+    """A validator: the list has exactly ``n`` values."""
+    def check(v: list[float]) -> list[float]:
+        if len(v) != n:
+            raise PydanticCustomError("vector_length", "must have exactly {n} values (got {m})",
+                                      {"n": n, "m": len(v)})
+        return v
+    return AfterValidator(check)
+
+
+def _gain(v: Any) -> float | list[float]:
+    """A gain: a number or a list of numbers, finite and >= 0 (its length is checked later)."""
+    items = v if isinstance(v, list) else [v]
+    if isinstance(v, list) and not v:
+        raise PydanticCustomError("gain", "must be a number or a non-empty list of numbers")
+    for i, x in enumerate(items):
+        where = f"[{i}] " if isinstance(v, list) else ""
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise PydanticCustomError("gain", "{w}must be a number (got {got})",
+                                      {"w": where, "got": show(x)})
+        try:
+            xf = float(x)
+        except OverflowError:
+            xf = math.inf
+        if not math.isfinite(xf):
+            raise PydanticCustomError("gain", "{w}must be a finite number (got {got})",
+                                      {"w": where, "got": show(x)})
+        if xf < 0:
+            raise PydanticCustomError("gain", "{w}must be >= 0 (got {got})",
+                                      {"w": where, "got": show(x)})
+    return [float(x) for x in v] if isinstance(v, list) else float(v)
+
+
+Gain = Annotated[Any, AfterValidator(_gain)]
+NonNeg = Annotated[float, Field(ge=0)]
+Positive = Annotated[float, Field(gt=0)]
+Vec3 = Annotated[list[float], vector(3)]
+Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]
+
+
+class SpecModel(BaseModel):
+    """Every spec: unknown keys are errors, types are strict, numbers finite."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False,
+                              validate_default=False)
+
+
+# ------------------------------------------------------- registries of tagged specs
+def type_tags(model: type[BaseModel]) -> tuple[str, ...]:
+    """The ``type`` literal(s) of a spec model: its tags in a discriminated union (none for a
+    model without a ``type`` field)."""
+    f = model.model_fields.get("type")
+    return typing.get_args(f.annotation) if f is not None else ()
+
+
+def register_tagged(registry: dict[str, type[BaseModel]], spec: type[BaseModel],
+                    what: str) -> type[BaseModel]:
+    """Enter ``spec`` under each of its ``type`` tags in ``registry`` (the task types, the
+    trajectory kinds); a tag already taken by another spec is an error."""
+    tags = type_tags(spec)
+    if not tags:
+        raise TypeError(f"{spec.__name__} needs a field type: Literal['<name>']")
+    for tag in tags:
+        if tag in registry and registry[tag] is not spec:
+            raise ValueError(f"{what} {tag!r} is registered twice "
+                             f"({registry[tag].__name__} and {spec.__name__})")
+        registry[tag] = spec
+    return spec
+
+
+def tagged_union(registry: dict[str, type[BaseModel]]) -> Any:
+    """The discriminated union (on ``type``) of every spec in ``registry``."""
+    specs = tuple(dict.fromkeys(registry.values()))
+    return Annotated[Union[specs], Field(discriminator="type")]  # type: ignore[valid-type]
