@@ -144,6 +144,7 @@ class Controller:
         self._task_rows: dict[str, TaskRows] = {}
         self._avoid: list[tuple[object, AvoidanceRow]] = []  # this tick's avoidance rows
         self._avoid_present: set[str] = set()
+        self._avoid_keys: tuple[str, ...] = ()  # the keys of the last tick's rows, in order
         self._t = 0.0
         self._last_end = -np.inf
         # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
@@ -335,12 +336,15 @@ class Controller:
         rows = []
         for src in self.avoidance:
             rows.extend((src, r) for r in src.rows(self.robot, t))
-        present = {r.key for _, r in rows}
-        for key in sorted(present - self._avoid_present):
-            self.events.append(Event(t, "task_inserted", key))
-        for key in sorted(self._avoid_present - present):
-            self.events.append(Event(t, "task_removed", key))
-        self._avoid_present = present
+        keys = tuple([r.key for _, r in rows])
+        if keys != self._avoid_keys:  # rows appeared or went: say which
+            present = set(keys)
+            for key in sorted(present - self._avoid_present):
+                self.events.append(Event(t, "task_inserted", key))
+            for key in sorted(self._avoid_present - present):
+                self.events.append(Event(t, "task_removed", key))
+            self._avoid_present = present
+            self._avoid_keys = keys
         self._avoid = rows
         return rows
 
@@ -523,7 +527,7 @@ class Controller:
         if self.startup_ramp > 0.0 and t - self._t_start < self.startup_ramp:
             u = (t - self._t_start) / self.startup_ramp
             ramp = smoothstep(u)
-        group_beta = tuple(r.beta * ramp for _, r in avoid)
+        group_beta = tuple([r.beta * ramp for _, r in avoid]) if avoid else ()
         split: dict[str, tuple[int, int, float]] = {}
         # during a transition the plan's order holds old ∪ new (the running stack included)
         in_use = self._running.plan.order if self._running else self.stack
@@ -574,7 +578,7 @@ class Controller:
             tau=tau, qdd=qdd, status=status, n_qp=n_qp, n_backend_qp=n_backend_qp,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,
             in_transition=run is not None, fallback=fallback, message=message,
-            min_obstacle_distance=dmin, avoidance_rows=tuple(r.key for _, r in avoid),
+            min_obstacle_distance=dmin, avoidance_rows=self._avoid_keys if avoid else (),
         )
 
 

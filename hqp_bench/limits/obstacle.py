@@ -13,6 +13,7 @@ d = d_ref + α_c, rising (smoothstep) to 1 at d = d_ref.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import ClassVar
 
@@ -130,20 +131,21 @@ class ObstacleAvoidance(AvoidanceSource):
             g, o, key = pairs[idx]
             p_link, p_obs = ft[:3], ft[3:]
             diff = p_link - p_obs
-            norm = float(np.linalg.norm(diff))
+            norm = math.sqrt(diff @ diff)
             if norm < 1e-9:  # touching or penetrating: push along the centre line
                 diff = xpos[g] - xpos[o]
-                norm = float(np.linalg.norm(diff)) or 1.0
+                norm = math.sqrt(diff @ diff) or 1.0
             uc = diff / norm
             body = self._link_body[g]
             mujoco.mj_jac(m, d, self._jac, None, p_link, body)
             mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
             J = uc @ self._jac
             dd = float(J @ robot.qd)
+            jdqd = float(uc @ (self._jacdot @ robot.qd))
             lower = self.kp * (reach - dist) - self.kv * dd
             u = (reach - dist) / self.alpha
             beta = 1.0 if self.abrupt else activation_ramp(u)
-            out.append(AvoidanceRow(key, J, float(uc @ (self._jacdot @ robot.qd)),
+            out.append(AvoidanceRow(key, J, jdqd,
                                     lower, np.inf, beta))
         self.min_distance = dmin
         if self.min_distance == np.inf and self.obstacles.size and self.links.size:

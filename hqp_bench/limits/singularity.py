@@ -22,8 +22,11 @@ from __future__ import annotations
 
 from typing import Annotated, ClassVar
 
+import math
+
 import numpy as np
 import scipy.linalg
+from scipy.linalg.lapack import dpotrf as _potrf
 from pydantic import Field
 
 from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
@@ -31,9 +34,11 @@ from hqp_bench.limits.avoidance import AvoidanceContext, AvoidanceKindSpec, regi
 
 
 def manipulability(J: np.ndarray) -> float:
-    """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's criterion)."""
-    d = float(np.linalg.det(J @ J.T))
-    return float(np.sqrt(d)) if d > 0.0 else 0.0
+    """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's criterion), as the product of the
+    diagonal of the Cholesky factor of ``J Jᵀ``; 0 where ``J Jᵀ`` is not positive definite
+    (J has lost rank)."""
+    c, info = _potrf(J @ J.T, lower=0, clean=0, overwrite_a=1)
+    return math.prod(c.diagonal().tolist()) if info == 0 else 0.0
 
 
 def band_problem(w_low: float, w_high: float) -> str | None:
