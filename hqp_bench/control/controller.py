@@ -155,6 +155,7 @@ class Controller:
                 src.use_compiled(rows_kernel())
         self._programs: dict[tuple, TickProgram] = {}
         self._written: list[str] = []
+        self._scratch: dict[str, TaskRows] = {}  # per task: rows written by write_rows
 
     # ------------------------------------------------------------------ requests
     def _check_stack(self, stack: Sequence[str], what: str) -> None:
@@ -258,7 +259,19 @@ class Controller:
     def _task_rows_of(self, name: str) -> TaskRows:
         rows = self._task_rows.get(name)
         if rows is None:
-            rows = self.tasks[name].rows(self.robot, self._t)
+            task = self.tasks[name]
+            if self.use_programs:  # the compiled row assembly, as the tick program takes it
+                rows = self._scratch.get(name)
+                if rows is None:
+                    m, n = task.dim, self.robot.n
+                    rows = self._scratch[name] = TaskRows(np.zeros((m, n)), np.zeros(m),
+                                                          np.zeros(m), np.zeros(m))
+                task.write_rows(self.robot, self._t, rows.J, rows.lower, rows.upper)
+                # an equality task's two bounds are one array (as TaskRows.level expects)
+                rows = TaskRows(rows.J, rows.Jdqd, rows.lower,
+                                rows.lower if np.array_equal(rows.lower, rows.upper) else rows.upper)
+            else:
+                rows = task.rows(self.robot, self._t)
             self._task_rows[name] = rows
         return rows
 

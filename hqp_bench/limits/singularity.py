@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg.lapack import dgeqrf as _geqrf
+from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dpotrf as _potrf
 from pydantic import Field
 
@@ -39,6 +41,23 @@ def manipulability(J: np.ndarray) -> float:
     (J has lost rank)."""
     c, info = _potrf(J @ J.T, lower=0, clean=0, overwrite_a=1)
     return math.prod(c.diagonal().tolist()) if info == 0 else 0.0
+
+
+def _complete_q(A: np.ndarray) -> np.ndarray:
+    """The complete orthogonal factor Q (m, m) of ``A = Q R`` (LAPACK geqrf and orgqr, the
+    routines of ``numpy.linalg.qr(A, mode="complete")``, without its wrapper)."""
+    m, n = A.shape
+    qr, tau, _, info = _geqrf(A)
+    if info == 0:
+        if n >= m:
+            Q, _, info = _orgqr(qr[:, :m], tau)
+        else:
+            a = np.zeros((m, m), order="F")
+            a[:, :n] = qr
+            Q, _, info = _orgqr(a, tau)
+        if info == 0:
+            return Q
+    return np.linalg.qr(A, mode="complete")[0]
 
 
 def band_problem(w_low: float, w_high: float) -> str | None:
@@ -138,10 +157,9 @@ class SingularityAvoidance:
         if self.perm is None:
             _, _, perm = scipy.linalg.qr(J, mode="economic", pivoting=True, check_finite=False)
             self.perm = perm
-        Q, _ = np.linalg.qr(J[:, self.perm], mode="complete")
+        Q = _complete_q(J[:, self.perm])
         if self.Q is not None:
-            flip = np.einsum("ij,ij->j", Q, self.Q) < 0.0
-            Q[:, flip] *= -1.0
+            Q *= np.where(np.einsum("ij,ij->j", Q, self.Q) < 0.0, -1.0, 1.0)
         self.Q = Q
         self.beta = beta
         return beta
