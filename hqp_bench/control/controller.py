@@ -398,7 +398,7 @@ class Controller:
         """The tick's cascades by :class:`CascadeSolver` (any core, any backend; the path of
         a tick the compiled program does not take). Returns (q̈, state, n_qp, n_backend_qp)."""
         mode, spec, old_spec, new_spec = self._specs(s, group_beta, split)
-        cs = CascadeSolver(self.hqp, self._hard(), self._level)
+        cs = CascadeSolver(self.hqp, self._hard(), self._level, compiled=not self.use_programs)
         if mode == "interpolate":
             old = cs.solve(old_spec, "old")
             new = cs.solve(new_spec, "new")
@@ -557,7 +557,7 @@ class Controller:
         else:
             qdd, state, n_qp, n_backend_qp = self._solve_cascades(s, group_beta, split)
             ok, status, message = state.ok, state.status, state.message
-        betas = run.plan.betas(s) if run is not None else {name: 1.0 for name in self.stack}
+        betas = run.plan.betas(s) if run is not None else dict.fromkeys(self.stack, 1.0)
         for src in self.avoidance:
             bs = [r.beta * ramp for o, r in avoid if o is src]
             betas[src.name] = max(bs) if bs else 0.0

@@ -69,7 +69,6 @@ def load():
         from hqp_bench.qp import _cascade_kernel as K
         from hqp_bench.qp import _rows_kernel as RK
 
-        _warm_up(K)
         _warm_up_program(K)
         _warm_up_rows(RK)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
@@ -80,13 +79,30 @@ def load():
     compile_s = time.perf_counter() - t0
     _kernel, _rows = K, RK
     global compiled_now
-    compiled_now = bool(sum(K.run_cascade.stats.cache_misses.values())
-                        + sum(K.run_program.stats.cache_misses.values())
+    compiled_now = bool(sum(K.run_program.stats.cache_misses.values())
                         + sum(RK.frame_bounds.stats.cache_misses.values()))
     if compiled_now:  # a build, not a cache load: say what the wait was
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
-              f"{K.run_cascade.stats.cache_path} for later runs)", file=sys.stderr)
+              f"{K.run_program.stats.cache_path} for later runs)", file=sys.stderr)
     return K
+
+
+_cascade_entry_ready = False
+
+
+def _ensure_cascade_entry(K) -> None:
+    """Compile (or load) ``run_cascade``, the one-cascade entry that
+    :meth:`~hqp_bench.qp.hqp.HierarchicalQP.solve` and ``CascadeSolver`` use, on their first
+    call (the controller's ticks use ``run_program`` only, so a run does not wait for it)."""
+    global _cascade_entry_ready
+    if _cascade_entry_ready:
+        return
+    _cascade_entry_ready = True
+    t0 = time.perf_counter()
+    _warm_up(K)
+    if sum(K.run_cascade.stats.cache_misses.values()):
+        print(f"hqp-bench: compiled the HQP core's one-cascade entry in "
+              f"{time.perf_counter() - t0:.1f} s (numba; cached for later runs)", file=sys.stderr)
 
 
 def _warm_up_program(K) -> None:
@@ -180,6 +196,7 @@ class Workspace:
     def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int, prm: np.ndarray) -> np.ndarray:
         """One kernel call for cascade ``c`` (its own buffers kept across resumes); returns
         the status part of ``ctl``: (status, level, offset needed, hard-row level solves)."""
+        _ensure_cascade_entry(K)
         L, R = c.L, c.hard[0].shape[0] + c.A.shape[0]
         if c.k >= self.K or L > self.L or R > self.R:
             self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),

@@ -48,12 +48,15 @@ class CascadeSolver:
     _croot: tuple | None = None
     _k: int = 0  # kernel slots used this tick
     _hard_block: tuple | None = None
+    # False: the reference core even when ``hqp`` is compiled (the controller's path for a tick
+    # its compiled tick program did not settle: the same kernel would not settle it either)
+    compiled: bool = True
 
     def solve(self, spec: Spec, slot: str = "main") -> "CascadeState | CompiledState":
         done = self._solutions.get(spec)
         if done is not None:
             return done
-        if self.hqp.core == "compiled":
+        if self.compiled and self.hqp.core == "compiled":
             state = self._solve_compiled(spec, slot)
             if state is not None:
                 self._solutions[spec] = state
