@@ -107,12 +107,8 @@ class Hold(Trajectory):
     dim: int
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        z = self.__dict__.get("_zero")
-        if z is None or z.size != self.dim:
-            z = np.zeros(self.dim)
-            z.flags.writeable = False  # one read-only zero, handed out every tick
-            self.__dict__["_zero"] = z
-        return z, z, z
+        z = np.zeros(self.dim)
+        return z, z.copy(), z.copy()
 
 
 @register_trajectory_kind
