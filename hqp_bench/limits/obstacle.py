@@ -71,6 +71,7 @@ class ObstacleAvoidance(AvoidanceSource):
         # every (link, obstacle, key) in (obstacle, link) order: the pair index of rows()
         self._pairs = [(g, int(o), self._keys[(g, int(o))]) for o in self.obstacles
                        for g in self._link_list]
+        self._pair_index = {key: i for i, (_, _, key) in enumerate(self._pairs)}
 
     def distance(self, link: int, obstacle: int, distmax: float) -> tuple[float, np.ndarray, np.ndarray]:
         """Distance and witness points (on the link, on the obstacle)."""
@@ -123,9 +124,10 @@ class ObstacleAvoidance(AvoidanceSource):
                 continue
             if key in hyst:
                 found.append((idx, dist, fromto.copy()))
-        if enabled and hyst:
-            for idx in order[checked:]:  # beyond row_reach: no longer rows
-                hyst.discard(pairs[idx][2])
+        if enabled and hyst and checked < len(order):
+            seen = set(order[:checked])
+            for key in [k for k in hyst if self._pair_index[k] not in seen]:
+                hyst.discard(key)  # a pair not looked at is beyond row_reach: no longer a row
         out = []
         for idx, dist, ft in sorted(found, key=lambda f: f[0]):  # rows in (obstacle, link) order
             g, o, key = pairs[idx]
