@@ -22,7 +22,7 @@ from hqp_bench.tasks import FrameTask, JointTask, PostureTask
 from hqp_bench.tasks.frame import rotation_log
 from hqp_bench.trajectory import Ellipse, Quintic
 from hqp_bench.transition.plans import TransitionPlan
-from hqp_bench.transition.program import ONE_MINUS_S, S, S_PROBE, TickProgram
+from hqp_bench.transition.program import ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE, TickProgram
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import blended_spec, plain_spec
 
@@ -68,16 +68,16 @@ def test_one_call_solves_what_the_cascade_solver_solves(old, new):
     plan = TransitionPlan.build(old, new)
     K, ws = core.load(), Workspace(N)
     interior = _program([blended_spec(plan, S_PROBE)], levels, hard)
-    start = _program([blended_spec(plan, 0.0)], levels, hard)
-    hqp = HierarchicalQP(N)
-    for s in np.linspace(0.0, 1.0, 33)[:-1]:
-        prog = start if s == 0.0 else interior
+    start = _program([blended_spec(plan, S_TINY_PROBE)], levels, hard)  # 1 - s rounds to 1
+    hqp = HierarchicalQP(N, core="reference")  # the numpy cascade, not the kernel itself
+    for s in [0.0, 1e-300, 1e-25, 1e-17] + list(np.linspace(0.0, 1.0, 33)[1:-1]):
+        prog = start if 1.0 - s >= 1.0 else interior
         prog.prm[S], prog.prm[ONE_MINUS_S] = s, 1.0 - s
         assert prog.run(K, ws) == 0
         cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
         st = cs.solve(blended_spec(plan, float(s)), "blend")
         assert st.ok
-        np.testing.assert_allclose(prog.x(), st.x, rtol=0, atol=1e-12 * max(1, abs(st.x).max()),
+        np.testing.assert_allclose(prog.x(), st.x, rtol=0, atol=1e-9 * max(1, abs(st.x).max()),
                                    err_msg=f"s={s}")
         assert prog.n_qp == cs.n_qp, f"s={s}: {prog.n_qp} level solves vs {cs.n_qp}"
 
@@ -91,36 +91,41 @@ def test_several_roots_share_their_prefix():
     old, new = plain_spec(["A", "B", "C"]), plain_spec(["A", "C", "B"])
     prog = _program([old, new], levels, hard)
     assert prog.run(core.load(), Workspace(N)) == 0
-    hqp = HierarchicalQP(N)
+    hqp = HierarchicalQP(N, core="reference")
     cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
     for root, spec in enumerate((old, new)):
-        np.testing.assert_allclose(prog.x(root), cs.solve(spec).x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(prog.x(root), cs.solve(spec).x, rtol=0, atol=1e-9)
     assert prog.pref[0, 1] == 1
     assert prog.n_qp == cs.n_qp
 
 
 def test_rows_that_are_not_finite_are_refused_before_solving():
-    """A NaN in a row, a NaN bound or lower > upper: BAD_ROWS, nothing solved (the controller
-    then takes the checked path, which names the task)."""
+    """A NaN in a row, a NaN bound, lower > upper or an unreachable bound: BAD_ROWS, nothing
+    solved (the controller then takes the checked path, which names the task)."""
     rng = np.random.default_rng(4)
     levels = {"A": _level(rng, 3, "eq")}
     hard = Level(np.eye(N), -50 * np.ones(N), 50 * np.ones(N))
     K, ws = core.load(), Workspace(N)
-    for spoil in ("row", "bound", "order"):
+    for spoil in ("row", "bound", "order", "+inf", "-inf"):
         prog = _program([plain_spec(["A"])], levels, hard)
         _, _, A, lo, hi = prog.views[0]
         if spoil == "row":
             A[1, 2] = np.nan
         elif spoil == "bound":
             lo[0] = np.nan
-        else:
+        elif spoil == "order":
             lo[2], hi[2] = 1.0, 0.0
+        elif spoil == "+inf":  # unreachable: (inf, inf)
+            lo[1] = hi[1] = np.inf
+        else:  # (-inf, -inf)
+            lo[1] = hi[1] = -np.inf
         assert prog.run(K, ws) == 12, spoil  # BAD_ROWS
         assert prog.out[4] == 0  # no cascade was run
 
 
 # ---------------------------------------------------------------- the shipped scenarios
 CASES = [  # scenario, simulated seconds (past the first avoidance rows / split / transition)
+    ("singularity", 4.3, False, {"swap": ("ee", "posture", 3.95, 2.0)}),  # in the split
     ("swap3", 0.6, False, {}),
     ("swap3", 0.4, False, {"strategy": "interpolate"}),
     ("swap3", 0.3, True, {}),
@@ -133,11 +138,14 @@ CASES = [  # scenario, simulated seconds (past the first avoidance rows / split 
 
 
 @pytest.mark.parametrize("name,seconds,abrupt,controller", CASES,
-                         ids=[f"{c[0]}{'-abrupt' if c[2] else ''}{'-' + c[3]['strategy'] if c[3] else ''}"
-                              for c in CASES])
+                         ids=[f"{c[0]}{'-abrupt' if c[2] else ''}"
+                              f"{''.join('-' + k for k in c[3])}" for c in CASES])
 def test_the_tick_program_gives_the_checked_path_s_torques(name, seconds, abrupt, controller):
     """Tick by tick, the same torques (to rounding) and level solves with the one-call tick
-    program as through CascadeSolver, over transitions, avoidance rows and singular splits."""
+    program as through CascadeSolver, over transitions, avoidance rows and singular splits
+    (also a transition that starts during a split, off the tick grid)."""
+    controller = dict(controller)
+    swap = controller.pop("swap", None)
     overrides = [f"controller.{k}={v}" for k, v in controller.items()]
     sc = load_scenario(scenarios_dir() / f"{name}.yaml", overrides)
     runs = []
@@ -145,21 +153,33 @@ def test_the_tick_program_gives_the_checked_path_s_torques(name, seconds, abrupt
         b = build(sc, abrupt=abrupt)
         plant, ctl = b.plant, b.controller
         ctl.use_programs = programs
-        taus, nqp, events = [], [], []
+        if swap:  # the plant's clock passes 3.95 s by ~1e-13 s: 1 - s rounds to 1 on that tick
+            ctl.swap(*swap)
+        taus, nqp, missed = [], [], []
         for k in range(int(round(seconds / plant.dt))):
             st = plant.read()
-            out = ctl.step(k * plant.dt, st.q, st.qd)
+            before = ctl.n_program_misses
+            out = ctl.step(st.t, st.q, st.qd)  # the plant's clock, as the loop (sim.run) uses
             assert out.ok, out.message
             taus.append(out.tau)
             nqp.append(out.n_qp)
+            missed.append(ctl.n_program_misses > before)
             plant.write(out.tau)
             plant.step()
-        runs.append((np.array(taus), nqp, [(e.kind, e.detail) for e in ctl.events], ctl))
-    (ta, qa, ea, fast), (tb, qb, eb, _) = runs
+        runs.append((np.array(taus), nqp, [(e.kind, e.detail) for e in ctl.events], ctl, missed))
+    (ta, qa, ea, fast, missed), (tb, qb, eb, _, _) = runs
     assert fast._programs, "the tick program was not used"
-    assert fast.hqp.n_reference == 0
-    np.testing.assert_allclose(ta, tb, rtol=0, atol=1e-9)
-    assert qa == qb
+    # every tick the program did not settle was a level handed to the QP backend (none a
+    # refused row); the shipped scenarios have none (the swap inside the split has a few)
+    assert fast.n_program_misses == fast.hqp.n_reference
+    if not swap:
+        assert fast.n_program_misses == 0
+    # (ticks handed to the QP backend are solved by its iterations, to ~1e-9 relative, along
+    # two different paths: there the two runs may part by that much)
+    np.testing.assert_allclose(ta, tb, rtol=0, atol=1e-6 if any(missed) else 1e-9)
+    # level solves: the same on every tick the program settled (a handed-over tick counts the
+    # reference core's solves on one path, the kernel's and the reference's on the other)
+    assert [a for a, m in zip(qa, missed) if not m] == [b for b, m in zip(qb, missed) if not m]
     assert ea == eb
 
 
@@ -240,3 +260,90 @@ def test_compiled_pair_bounds_never_exceed_mujoco_s_distance():
                 exact = mujoco.mj_geomDistance(m, d, int(g), int(o), 10.0, fromto)
                 assert bound[oi, li] <= exact
                 assert exact - bound[oi, li] < 1e-6 + 1e-9
+
+
+def test_pair_bounds_of_other_geoms_are_those_of_their_bounding_spheres():
+    """A box obstacle (no exact bound): the bounding-sphere branch, still a lower bound."""
+    import mujoco
+
+    from hqp_bench.limits.obstacle import ObstacleAvoidance
+    from hqp_bench.scenario import parse_scenario
+
+    text = (scenarios_dir() / "obstacle.yaml").read_text().replace(
+        "obstacles:\n", "obstacles:\n  - {name: crate, type: box, pos: [-0.5, -0.5, 0.2], "
+        "size: [0.05, 0.08, 0.1]}\n", 1)
+    b = build(parse_scenario(text, "box.yaml"))
+    src = next(s for s in b.controller.avoidance if isinstance(s, ObstacleAvoidance))
+    robot = b.robot
+    m, d = robot.model, robot.data
+    box = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "crate")
+    oi = src.obstacles.tolist().index(box)
+    rng = np.random.default_rng(9)
+    fromto = np.zeros(6)
+    for _ in range(20):
+        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), np.zeros(robot.n))
+        bound = src._bounds(m, d)
+        for li, g in enumerate(src.links):
+            exact = mujoco.mj_geomDistance(m, d, int(g), box, 10.0, fromto)
+            sphere = (np.linalg.norm(d.geom_xpos[g] - d.geom_xpos[box]) - m.geom_rbound[g]
+                      - m.geom_rbound[box])
+            assert bound[oi, li] <= exact
+            assert abs(bound[oi, li] - (sphere - 1e-6)) < 1e-12
+
+
+def test_a_nan_row_takes_the_checked_path_and_its_outcome():
+    """A task whose rows turn NaN: with the tick program the tick ends exactly as without it
+    (the checked path's named error)."""
+    outcomes = []
+    for programs in (True, False):
+        robot = RobotModel.from_xml()
+        from hqp_bench.control.controller import Controller
+
+        post = PostureTask("posture", kp=100.0)
+        ctl = Controller(robot, [FrameTask("ee"), post], ["ee", "posture"])
+        ctl.use_programs = programs
+        q = np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8])
+        ctl.step(0.0, q, np.zeros(7))
+        post.origin[2] = np.nan  # the posture reference is broken from now on
+        try:
+            out = ctl.step(0.0005, q, np.zeros(7))
+            outcomes.append(("out", out.status, out.fallback, out.message))
+        except ValueError as exc:
+            outcomes.append(("raised", str(exc)))
+    assert outcomes[0] == outcomes[1]
+    assert "posture" in str(outcomes[0])
+
+
+def test_a_task_must_say_how_many_rows_it_gives():
+    from hqp_bench.control.controller import Controller
+    from hqp_bench.tasks.base import Task, TaskRows
+
+    class NoDim(Task):
+        def rows(self, robot, t):
+            return TaskRows(np.eye(2, robot.n), np.zeros(2), np.zeros(2), np.zeros(2))
+
+    class WrongDim(NoDim):
+        dim = 3
+
+    robot = RobotModel.from_xml()
+    with pytest.raises(ValueError, match="task 'a': dim must be its number of rows"):
+        Controller(robot, [NoDim("a")], ["a"])
+    ctl = Controller(robot, [WrongDim("w")], ["w"])
+    q = np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8])
+    with pytest.raises(ValueError, match="task 'w': rows\\(\\) gave a 2x7 J; its dim is 3"):
+        ctl.step(0.0, q, np.zeros(7))
+
+
+def test_gains_changed_after_construction_reach_the_compiled_rows():
+    robot = RobotModel.from_xml()
+    robot.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.full(robot.n, 0.2))
+    for task in (FrameTask("ee", trajectory=Quintic([0.1, 0, 0], 0.0, 1.0)),
+                 JointTask("j", joints=[1, 3], trajectory=Quintic([0.2, 0.1], 0.0, 1.0))):
+        task.start(robot, 0.0)
+        task.kp = 123.0  # assigned
+        task.kd[0] = 7.0  # written in place
+        _compare_rows(task, robot, 0.4)
+        with pytest.raises(ValueError, match="kp"):
+            task.kp = -1.0
+    with pytest.raises(ValueError, match="target must be 2 joint positions"):
+        JointTask("j", joints=[1, 3]).set_target(np.zeros(1))

@@ -27,10 +27,10 @@ from hqp_bench.control import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.control.events import Event
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import rows_kernel
+from hqp_bench.qp.core import BAD_ROWS, SOLVED, rows_kernel
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
-from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, TickProgram,
-                                          block_key, group_probes, split_probe)
+from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE,
+                                          TickProgram, block_key, group_probes, split_probe)
 from hqp_bench.tasks.base import Task
 from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
@@ -40,7 +40,6 @@ from hqp_bench.transition.profiles import Activation, smoothstep
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
 
-BAD_ROWS = 12  # the kernel's status for rows it was given that are not finite (_cascade_kernel)
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
 
 
@@ -110,6 +109,10 @@ class Controller:
         for task in tasks:
             if task.name in self.tasks:
                 raise ValueError(f"two tasks are named {task.name!r}")
+            dim = getattr(task, "dim", None)
+            if not isinstance(dim, (int, np.integer)) or isinstance(dim, bool) or dim < 1:
+                raise ValueError(f"task {task.name!r}: dim must be its number of rows, an int "
+                                 f">= 1 (got {dim!r})")
             self.tasks[task.name] = task
         if AVOID in self.tasks:
             raise ValueError(stack_edits.reserved_name_problem(AVOID))
@@ -154,6 +157,7 @@ class Controller:
             for src in self.avoidance:
                 src.use_compiled(rows_kernel())
         self._programs: dict[tuple, TickProgram] = {}
+        self.n_program_misses = 0  # ticks the tick program handed to the checked path
         self._written: list[str] = []
         self._scratch: dict[str, TaskRows] = {}  # per task: rows written by write_rows
 
@@ -367,10 +371,9 @@ class Controller:
         rows = self._avoid
         if not rows:
             return None
-        A = np.array([r.J for _, r in rows])
-        jd = np.array([r.Jdqd for _, r in rows])
-        lo = np.array([r.lower for _, r in rows]) - jd
-        hi = np.array([r.upper for _, r in rows]) - jd
+        m = len(rows)
+        A, lo, hi = np.empty((m, self.robot.n)), np.empty(m), np.empty(m)
+        _write_avoidance_rows(rows, A, lo, hi)
         return Level(A, lo, hi, AVOID)
 
     def _specs(self, s: float, group_beta: tuple[float, ...],
@@ -414,9 +417,11 @@ class Controller:
         """What the structure of the tick's cascades depends on (not the β values)."""
         run = self._running
         where = self.stack if run is None else run.key
+        # at the very start of a transition 1 - s rounds to 1: the departing tasks are plain
+        start = 1.0 - s >= 1.0
         if not group_beta and not split:
-            return where, s <= 0.0
-        return (where, s <= 0.0, len(group_beta), all(b >= 1.0 for b in group_beta),
+            return where, start
+        return (where, start, len(group_beta), all(b >= 1.0 for b in group_beta),
                 tuple((name, kept, sing, beta <= 0.0) for name, (kept, sing, beta) in split.items()))
 
     def _program(self, key: tuple, s: float, group_beta: tuple[float, ...],
@@ -425,7 +430,7 @@ class Controller:
         probe β values (:mod:`hqp_bench.transition.program`)."""
         G = len(group_beta)
         g_probe = (1.0,) * G if all(b >= 1.0 for b in group_beta) else group_probes(G)
-        s_probe = 0.0 if s <= 0.0 else S_PROBE
+        s_probe = S_TINY_PROBE if 1.0 - s >= 1.0 else S_PROBE
         split_probe_ = {name: (kept, sing, 0.0 if beta <= 0.0 else split_probe(j))
                         for j, (name, (kept, sing, beta)) in enumerate(split.items())}
         mode, spec, old_spec, new_spec = self._specs(s_probe, g_probe, split_probe_)
@@ -445,9 +450,8 @@ class Controller:
         hqp = self.hqp
         prog = TickProgram(roots, blocks, {name: kept for name, (kept, _, _) in split.items()},
                            self.robot.n, self.robot.n if self.torque_limits else 0, AVOID, G,
-                           len(split))
+                           len(split), interpolate=mode == "interpolate")
         prog.prm[:3] = (hqp.rank_tol, hqp.feas_tol, hqp.relax_tol)
-        prog.interpolate = mode == "interpolate"
         if len(self._programs) >= 64:  # bounded: structures seen long ago are rebuilt if met again
             self._programs.clear()
         self._programs[key] = prog
@@ -483,10 +487,7 @@ class Controller:
                 lo[:] = b
                 hi[:] = b
             else:
-                for i, (_, r) in enumerate(avoid):
-                    A[i] = r.J
-                    lo[i] = r.lower - r.Jdqd
-                    hi[i] = r.upper - r.Jdqd
+                _write_avoidance_rows(avoid, A, lo, hi)
         if prog.mh:
             A, lo, hi = prog.hard
             tau_max = robot.limits.tau_max
@@ -501,7 +502,7 @@ class Controller:
         for j, (_, _, beta) in enumerate(split.values()):
             prm[prog.split_slot + j] = beta
         status = prog.run(self.hqp._kernel, self.hqp.workspace)
-        if status != 0:
+        if status != SOLVED:
             if status != BAD_ROWS:  # the kernel hands the tick to the QP backend
                 self.hqp.n_reference += 1
             return None
@@ -550,6 +551,8 @@ class Controller:
                 if sa.active:
                     split[name] = (sa.n_kept, sa.directions, beta)
         solved = self._solve_program(t, s, group_beta, split, avoid) if self.use_programs else None
+        if solved is None and self.use_programs:
+            self.n_program_misses += 1
         run = self._running
         if solved is not None:
             qdd, n_qp, n_backend_qp = solved
@@ -593,6 +596,14 @@ class Controller:
             in_transition=run is not None, fallback=fallback, message=message,
             min_obstacle_distance=dmin, avoidance_rows=self._avoid_keys if avoid else (),
         )
+
+
+def _write_avoidance_rows(rows: list, A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    """The avoidance level's rows (eqs. 19-24, J̇q̇ moved to the bounds) into A, lower, upper."""
+    for i, (_, r) in enumerate(rows):
+        A[i] = r.J
+        lower[i] = r.lower - r.Jdqd
+        upper[i] = r.upper - r.Jdqd
 
 
 def _describe(old: tuple[str, ...], new: tuple[str, ...]) -> str:

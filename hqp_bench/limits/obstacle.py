@@ -27,6 +27,9 @@ from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, Avo
                                        register_avoidance_kind)
 
 
+_SPHERE, _CAPSULE = int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+
+
 def geom_name(model: mujoco.MjModel, g: int) -> str:
     return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
 
@@ -163,7 +166,8 @@ class ObstacleAvoidance(AvoidanceSource):
         off), else those of the bounding spheres."""
         out = self._bound
         if self.kernel is not None:
-            self.kernel.pair_distance_bounds(self.links, self.obstacles, m.geom_type, m.geom_size,
+            self.kernel.pair_distance_bounds(self.links, self.obstacles, m.geom_type, _SPHERE,
+                                             _CAPSULE, m.geom_size,
                                              d.geom_xpos, d.geom_xmat, m.geom_rbound, out)
             out -= 1e-6
             return out

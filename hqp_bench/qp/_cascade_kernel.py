@@ -44,13 +44,9 @@ _I = types.int64
 _F = types.float64
 _B = types.boolean
 
-# kernel status codes (SOLVED / INFEASIBLE / NUMERICAL equal HQPStatus values)
-SOLVED = 0
-INFEASIBLE = 2
-NUMERICAL = 3
-NEED_REF = 10
-UNSETTLED = 11
-BAD_ROWS = 12  # run_program: a written row is not finite, a bound NaN or lower > upper
+# The status codes live in hqp_bench.qp.core; numba freezes them into the compiled code, and its
+# cache is keyed on this file: touch it if they ever change.
+from hqp_bench.qp.core import BAD_ROWS, INFEASIBLE, NEED_REF, NUMERICAL, SOLVED, UNSETTLED  # noqa: E402
 
 _BIG = 1e20
 
@@ -1022,7 +1018,7 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
 @njit(cache=True)
 def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
                 prm, out):
-    """Every cascade a tick needs, in one call (a :class:`~hqp_bench.program.TickProgram`).
+    """Every cascade a tick needs, in one call (a :class:`~hqp_bench.transition.program.TickProgram`).
 
     The rows of the tick are written once, per task, into ``rows[:Rb]`` (bounds in
     ``fb[0:2, :Rb]``); ``rows[Rb:Rb+mh]`` are the hard rows. Each cascade ``c`` stacks its
@@ -1067,7 +1063,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     hi = fb[1]
     bt = fb[2]
     for i in range(hr0 + mh):  # the tick's rows as written (the Python layer checks nothing)
-        if not (lo[i] <= hi[i]):  # also False when either is NaN
+        # lower > upper, a NaN bound, or an unreachable one (lower = +inf, upper = -inf)
+        if not (lo[i] <= hi[i]) or lo[i] == np.inf or hi[i] == -np.inf:
             out[0] = BAD_ROWS
             out[2] = i
             return

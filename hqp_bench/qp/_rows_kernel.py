@@ -147,19 +147,21 @@ def _axis_ends(xpos, xmat, g, h):
 
 
 @njit(cache=True)
-def pair_distance_bounds(links, obstacles, gtype, gsize, xpos, xmat, rbound, out):
+def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound, out):
     """A lower bound of the distance of every (obstacle, link) geom pair into ``out`` (2-D):
-    exact (the segment distance minus both radii) for spheres and capsules (MuJoCo types 2
-    and 3, a capsule's axis along its local z with half-length ``size[1]``), the distance of the
-    bounding spheres for any other geom. The obstacle rows take MuJoCo's exact distance only
-    where this bound says a pair can matter."""
+    exact (the segment distance minus both radii) for spheres and capsules (geom types
+    ``sphere`` and ``capsule``; a capsule's axis along its local z, ``xmat`` row-major, with
+    half-length ``size[1]``), the distance of the bounding spheres for any other geom. The
+    obstacle rows (eqs. 23-24) take MuJoCo's exact distance only where this bound says a pair
+    can matter."""
     for oi in range(obstacles.shape[0]):
         o = obstacles[oi]
         for li in range(links.shape[0]):
             g = links[li]
-            if (gtype[g] == 2 or gtype[g] == 3) and (gtype[o] == 2 or gtype[o] == 3):
-                pg, qg = _axis_ends(xpos, xmat, g, gsize[g, 1] if gtype[g] == 3 else 0.0)
-                po, qo = _axis_ends(xpos, xmat, o, gsize[o, 1] if gtype[o] == 3 else 0.0)
+            tg, to = gtype[g], gtype[o]
+            if (tg == sphere or tg == capsule) and (to == sphere or to == capsule):
+                pg, qg = _axis_ends(xpos, xmat, g, gsize[g, 1] if tg == capsule else 0.0)
+                po, qo = _axis_ends(xpos, xmat, o, gsize[o, 1] if to == capsule else 0.0)
                 out[oi, li] = _segment_distance(pg, qg, po, qo) - gsize[g, 0] - gsize[o, 0]
             else:
                 dx = xpos[g, 0] - xpos[o, 0]

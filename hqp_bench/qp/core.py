@@ -23,6 +23,15 @@ import numpy as np
 
 CORES = ("compiled", "reference")
 
+# The compiled kernel's status codes (SOLVED / INFEASIBLE / NUMERICAL equal HQPStatus values);
+# the kernel module reads them from here as compile-time constants.
+SOLVED = 0
+INFEASIBLE = 2
+NUMERICAL = 3
+NEED_REF = 10  # a blended level needs its offset cascade's solution first
+UNSETTLED = 11  # a level the kernel's active-set step cannot settle: the QP backend decides
+BAD_ROWS = 12  # run_program: a written row not finite, a bound NaN, unreachable or lower > upper
+
 _kernel = None  # the module hqp_bench.qp._cascade_kernel once loaded
 _rows = None  # the module hqp_bench.qp._rows_kernel once loaded
 _load_error: str | None = None
@@ -72,9 +81,7 @@ def load():
         _warm_up_program(K)
         _warm_up_rows(RK)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
-        cause = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-        _load_error = (f"compiled HQP core unavailable ({type(exc).__name__}: {cause}); "
-                       f"use core='reference' (controller.core: reference)")
+        _load_error = _unavailable(exc)
         raise CoreUnavailable(_load_error) from exc
     compile_s = time.perf_counter() - t0
     _kernel, _rows = K, RK
@@ -87,6 +94,13 @@ def load():
     return K
 
 
+def _unavailable(exc: Exception) -> str:
+    """The one line that says why the compiled core cannot be used."""
+    cause = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    return (f"compiled HQP core unavailable ({type(exc).__name__}: {cause}); "
+            f"use core='reference' (controller.core: reference)")
+
+
 _cascade_entry_ready = False
 
 
@@ -97,30 +111,36 @@ def _ensure_cascade_entry(K) -> None:
     global _cascade_entry_ready
     if _cascade_entry_ready:
         return
-    _cascade_entry_ready = True
+    _cascade_entry_ready = True  # (the warm-up below calls Workspace.run itself)
     t0 = time.perf_counter()
-    _warm_up(K)
+    try:
+        _warm_up(K)
+    except Exception as exc:  # noqa: BLE001 - a build failure is reported in one line
+        _cascade_entry_ready = False
+        raise CoreUnavailable(_unavailable(exc)) from exc
     if sum(K.run_cascade.stats.cache_misses.values()):
         print(f"hqp-bench: compiled the HQP core's one-cascade entry in "
               f"{time.perf_counter() - t0:.1f} s (numba; cached for later runs)", file=sys.stderr)
 
 
 def _warm_up_program(K) -> None:
-    """Run ``run_program`` once on a one-cascade program (see :mod:`hqp_bench.transition.program`)."""
-    from hqp_bench.transition.program import TickProgram
-    from hqp_bench.transition.specs import Entry
-
-    prog = TickProgram([(Entry("a"),)], {("task", "a"): 2}, {}, 2, 2, "avoidance", 0, 0)
-    A, lo, hi = prog.block_views(("task", "a"))
-    A[:] = [[1.0, 0.0], [1.0, 1.0]]
-    lo[:] = [0.5, -np.inf]
-    hi[:] = [0.5, 0.2]
-    A, lo, hi = prog.hard_views()
-    A[:] = np.eye(2)
-    lo[:] = -1.0
-    hi[:] = 1.0
-    prog.prm[:3] = (1e-9, 1e-7, 1e-9)
-    prog.run(K, Workspace(2))
+    """Run ``run_program`` once on the tables of a one-cascade, one-level tick (the layout a
+    :class:`~hqp_bench.transition.program.TickProgram` builds): rows 0-1 the level's block,
+    2-3 the hard rows, 4-5 the cascade's own; compiles the specialisation the ticks use."""
+    i8 = np.int64
+    rows = np.array([[1.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
+    fb = np.zeros((5, 6))
+    fb[0, :4] = [0.5, -np.inf, -1.0, -1.0]
+    fb[1, :4] = [0.5, 0.2, 1.0, 1.0]
+    lv = np.array([[0, 2], [-1, -1], [0, 0], [0, 0]], dtype=i8)
+    rmap = np.array([[0, 3], [1, 3]], dtype=i8)  # β slot 3 holds 1
+    meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2]], dtype=i8)
+    ws = Workspace(2)
+    ws.ensure(1, 1, 4)
+    K.run_program(rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
+                  np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
+                  ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
+                  np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(6, dtype=i8))
 
 
 def rows_kernel():
@@ -138,8 +158,8 @@ def _warm_up_rows(RK) -> None:
     RK.frame_bounds(A, jd, qd, np.zeros(3), np.eye(3), np.eye(3), np.zeros((3, 3)),
                     np.zeros((2, 6)), lo, hi, e)
     g = np.zeros(1, dtype=np.int64)
-    RK.pair_distance_bounds(g, g, np.full(1, 3, dtype=np.int32), np.ones((1, 3)), np.zeros((1, 3)),
-                            np.eye(3).reshape(1, 9), np.ones(1), np.zeros((1, 1)))
+    RK.pair_distance_bounds(g, g, np.full(1, 3, dtype=np.int32), 2, 3, np.ones((1, 3)),
+                            np.zeros((1, 3)), np.eye(3).reshape(1, 9), np.ones(1), np.zeros((1, 1)))
     z = np.zeros(1)
     RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z, np.zeros((2, 1)),
                     lo[:1], hi[:1], e[:1])

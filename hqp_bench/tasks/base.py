@@ -44,7 +44,12 @@ class TaskRows:
 
 
 class Task(ABC):
-    """A named task. ``start`` fixes its reference origin; ``rows`` is called once per tick."""
+    """A named task. ``start`` fixes its reference origin; ``rows`` is called once per tick.
+
+    ``dim`` is the number of rows the task gives (the controller sizes its row buffers by it);
+    ``error`` is the task-space error of the last ``rows`` / ``write_rows`` call (the compiled
+    row assembly writes it into one buffer, overwritten by the next call).
+    """
 
     name: str
     dim: int
@@ -69,6 +74,9 @@ class Task(ABC):
         compiled core instead (``hqp_bench.qp._rows_kernel``), tested against :meth:`rows`.
         """
         rows = self.rows(robot, t)
+        if rows.J.shape != A.shape:
+            raise ValueError(f"task {self.name!r}: rows() gave a {rows.J.shape[0]}x"
+                             f"{rows.J.shape[1]} J; its dim is {self.dim} rows of {A.shape[1]}")
         A[:] = rows.J
         np.subtract(rows.lower, rows.Jdqd, out=lower)
         np.subtract(rows.upper, rows.Jdqd, out=upper)
@@ -88,6 +96,32 @@ def as_gain(value: float | np.ndarray, dim: int, what: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"{what} must be finite and non-negative, got {value!r}")
     return arr
+
+
+class GainRow:
+    """``task.kp`` / ``task.kd`` of a task that keeps its gains as one (2, dim) array
+    ``task._gains`` = (kp, kd), which the compiled row assembly reads whole: a view of row
+    ``row``; assigning writes into it (validated like the constructor's gains)."""
+
+    def __init__(self, row: int) -> None:
+        self.row = row
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, task: "Task | None", owner: type | None = None):
+        return self if task is None else task._gains[self.row]
+
+    def __set__(self, task: "Task", value: float | np.ndarray) -> None:
+        gains = task._gains[self.row]
+        gains[:] = as_gain(value, gains.size, f"task {task.name!r}: {self.name}")
+
+
+def pd_gains(kp: float | np.ndarray, kd: float | np.ndarray | None, dim: int,
+             name: str) -> np.ndarray:
+    """(kp, kd) as one (2, dim) array; kd defaults to critical damping ``2 sqrt(kp)``."""
+    kp_ = as_gain(kp, dim, f"task {name!r}: kp")
+    return np.array([kp_, as_gain(2.0 * np.sqrt(kp_) if kd is None else kd, dim, f"task {name!r}: kd")])
 
 
 class SiteTask3(Task):

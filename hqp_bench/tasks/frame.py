@@ -16,7 +16,7 @@ import numpy as np
 
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import rows_kernel
-from hqp_bench.tasks.base import Task, TaskRows, as_gain
+from hqp_bench.tasks.base import GainRow, Task, TaskRows, pd_gains
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Hold, Trajectory
 
@@ -47,6 +47,9 @@ class FrameTask(Task):
     ``v = J q̇``; the rows are ``J q̈ + J̇ q̇ = a_des`` (an equality task).
     """
 
+    kp = GainRow(0)
+    kd = GainRow(1)
+
     def __init__(self, name: str, site: str = "ee", kp: float | np.ndarray = 400.0,
                  kd: float | np.ndarray | None = None, trajectory: Trajectory | None = None,
                  position_only: bool = False) -> None:
@@ -54,16 +57,14 @@ class FrameTask(Task):
         self.site = site
         self.dim = 3 if position_only else 6
         self.position_only = position_only
-        self.kp = as_gain(kp, 6, f"task {name!r}: kp")
-        self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, 6, f"task {name!r}: kd")
+        self._gains = pd_gains(kp, kd, 6, name)  # (kp, kd): task.kp, task.kd are its rows
         self.trajectory = trajectory if trajectory is not None else Hold(3)
         if self.trajectory.dim != 3:
             raise ValueError(f"task {name!r}: trajectory must be 3-D, got {self.trajectory.dim}")
         self.origin: np.ndarray | None = None
         self.R_ref: np.ndarray | None = None
         self.target_pos = np.zeros(3)
-        # for the compiled row assembly: (kp, kd), J̇, the reference, the error
-        self._gains = np.array([self.kp, self.kd])
+        # for the compiled row assembly: J̇, the reference, the error
         self._jd = np.zeros((6, 0))
         self._ref = np.zeros((3, 3))
         self._e = np.zeros(6)

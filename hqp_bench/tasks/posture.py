@@ -11,7 +11,7 @@ from pydantic import Field
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import rows_kernel
 from hqp_bench.scenario.spec_base import unknown
-from hqp_bench.tasks.base import Task, TaskRows, as_gain
+from hqp_bench.tasks.base import GainRow, Task, TaskRows, pd_gains
 from hqp_bench.tasks.registry import (
     ModelFacts, SpecProblem, TaskShape, TaskSpecBase, register_task_type,
 )
@@ -35,6 +35,9 @@ class JointTask(Task):
     trajectory's offset (a ``Hold`` keeps the start configuration).
     """
 
+    kp = GainRow(0)
+    kd = GainRow(1)
+
     def __init__(self, name: str, joints: Sequence[int], kp: float | np.ndarray = 400.0,
                  kd: float | np.ndarray | None = None, trajectory: Trajectory | None = None,
                  target: np.ndarray | None = None) -> None:
@@ -46,15 +49,15 @@ class JointTask(Task):
             raise ValueError(f"task {name!r}: joints must be distinct: joint index {twice[1]} is "
                              f"listed twice (also joints[{twice[0]}]), got {joints!r}")
         self.dim = int(self.joints.size)
-        self.kp = as_gain(kp, self.dim, f"task {name!r}: kp")
-        self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, self.dim, f"task {name!r}: kd")
+        self._gains = pd_gains(kp, kd, self.dim, name)  # (kp, kd): task.kp, task.kd are its rows
         self.trajectory = trajectory if trajectory is not None else Hold(self.dim)
         if self.trajectory.dim != self.dim:
             raise ValueError(f"task {name!r}: trajectory has dimension {self.trajectory.dim}, "
                              f"task has {self.dim}")
-        self.origin: np.ndarray | None = None if target is None else np.asarray(target, float)
+        self.origin: np.ndarray | None = None
+        if target is not None:
+            self.set_target(target)
         self._J: np.ndarray | None = None
-        self._gains = np.array([self.kp, self.kd])  # (kp, kd) for the compiled row assembly
         self._e = np.zeros(self.dim)
 
     def start(self, robot: RobotModel, t: float) -> None:
@@ -67,7 +70,11 @@ class JointTask(Task):
 
     def set_target(self, q_target: np.ndarray) -> None:
         """Move the reference origin (the trajectory offset is added on top)."""
-        self.origin = np.asarray(q_target, dtype=float).copy()
+        q_target = np.asarray(q_target, dtype=float)
+        if q_target.shape != (self.dim,):
+            raise ValueError(f"task {self.name!r}: target must be {self.dim} joint positions, "
+                             f"got shape {q_target.shape}")
+        self.origin = q_target.copy()
 
     def rows(self, robot: RobotModel, t: float) -> TaskRows:
         if self._J is None:

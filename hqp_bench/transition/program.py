@@ -32,6 +32,9 @@ from hqp_bench.transition.specs import Entry, Spec
 ONE, ZERO, S, ONE_MINUS_S = 3, 4, 5, 6
 FIRST_FREE = 7
 S_PROBE = 0.1234567890123  # stands for s in (0, 1); 1 - S_PROBE stands for 1 - s
+# stands for an s so small (0 included) that 1 - s rounds to 1: the departing tasks are then
+# plain entries (blended_spec), the arriving ones still blended with β = s
+S_TINY_PROBE = 1e-300
 _GROUP_PROBE = 0.3  # + 1e-6 (i + 1): avoidance row i
 _SPLIT_PROBE = 0.6  # + 1e-6 (j + 1): singular split j
 
@@ -72,14 +75,16 @@ class TickProgram:
     stack of the ``interpolate`` strategy); ``block_rows[key]``: the row count of each block
     (a task's, a task's rotated rows, the avoidance rows); ``n_kept[task]``: rows kept by a
     split task's ``ns`` entries; ``mh``: hard rows; ``n_group``/``n_split``: β slots of the
-    avoidance rows and the singular splits.
+    avoidance rows and the singular splits; ``interpolate``: the two roots are the old and the
+    new stack of the ``interpolate`` strategy.
     """
 
     def __init__(self, roots: Iterable[Spec], block_rows: dict[tuple[str, str], int],
                  n_kept: dict[str, int], n: int, mh: int, avoid: str, n_group: int,
-                 n_split: int) -> None:
+                 n_split: int, interpolate: bool = False) -> None:
         self.n = n
-        slots = {1.0: ONE, 0.0: ZERO, S_PROBE: S, 1.0 - S_PROBE: ONE_MINUS_S}
+        self.interpolate = interpolate  # the roots are the old and the new stack: q̈ blends them
+        slots = {1.0: ONE, 0.0: ZERO, S_PROBE: S, 1.0 - S_PROBE: ONE_MINUS_S, S_TINY_PROBE: S}
         for i, b in enumerate(group_probes(n_group)):
             slots[b] = FIRST_FREE + i
         for j in range(n_split):

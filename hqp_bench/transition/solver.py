@@ -10,11 +10,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hqp_bench.qp.core import stack
+from hqp_bench.qp.core import NEED_REF, SOLVED, stack
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.specs import Entry, Spec, blend_level
 
-_NEED_REF = 10  # the kernel's "offset solution needed" status (see _cascade_kernel)
 
 
 LevelSource = Callable[[Entry], Level]
@@ -102,7 +101,7 @@ class CascadeSolver:
             status, at, need, nqp = info.tolist()  # one conversion to Python ints
             if src_k < 0:
                 self._croot = (k, 0)
-            reached = at if status == _NEED_REF else (n if status == 0 else -1)
+            reached = at if status == NEED_REF else (n if status == SOLVED else -1)
             if reached < 0:
                 hqp.n_reference += 1
                 return None
