@@ -492,7 +492,8 @@ class Controller:
             A, lo, hi = prog.hard
             tau_max = robot.limits.tau_max
             A[:] = robot.M
-            np.subtract(-tau_max, robot.h, out=lo)
+            np.negative(tau_max, out=lo)
+            lo -= robot.h
             np.subtract(tau_max, robot.h, out=hi)
         prm = prog.prm
         prm[S] = s
@@ -516,8 +517,10 @@ class Controller:
         """One control tick at time t from the measured joint state."""
         t0 = time.perf_counter()
         robot = self.robot
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
+        if type(q) is not np.ndarray or q.dtype != np.float64:
+            q = np.asarray(q, dtype=float)
+        if type(qd) is not np.ndarray or qd.dtype != np.float64:
+            qd = np.asarray(qd, dtype=float)
         if q.shape != (robot.n,) or qd.shape != (robot.n,):
             raise ValueError(f"measured state must be {robot.n} positions and velocities, got "
                              f"shapes {q.shape} and {qd.shape}")

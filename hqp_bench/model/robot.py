@@ -56,6 +56,11 @@ class RobotModel:
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self.model = model
         self.data = mujoco.MjData(model)
+        # views of the data's state and force arrays, made once (each attribute access of
+        # MjData builds a new view)
+        d = self.data
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._bias, self._passive = d.qfrc_bias, d.qfrc_passive
         self.n = model.nv
         self.joint_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)
                             for j in range(model.njnt)]
@@ -78,17 +83,16 @@ class RobotModel:
     # -------------------------------------------------------------- state update
     def update(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Set the measured state and recompute kinematics, ``M`` and ``h``."""
-        d = self.data
-        d.qpos[:] = q
-        d.qvel[:] = qd
-        d.qacc[:] = 0.0
-        m = self.model
+        d, m = self.data, self.model
+        qpos, qvel = self._qpos, self._qvel
+        qpos[:] = q
+        qvel[:] = qd
         mujoco.mj_fwdPosition(m, d)
-        mujoco.mj_fwdVelocity(m, d)
+        mujoco.mj_fwdVelocity(m, d)  # qfrc_bias by the RNE without accelerations
         mujoco.mj_fullM(m, d, self._M)
-        np.subtract(d.qfrc_bias, d.qfrc_passive, out=self._h)
-        self.q = d.qpos.copy()
-        self.qd = d.qvel.copy()
+        np.subtract(self._bias, self._passive, out=self._h)
+        self.q = qpos.copy()
+        self.qd = qvel.copy()
 
     @property
     def M(self) -> np.ndarray:
