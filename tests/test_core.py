@@ -230,6 +230,9 @@ def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path,
 
     blocker = tmp_path / "site-packages-file"
     blocker.write_text("")  # a file where the package directory would be: nothing can be written
+    # a private copy of the environment: _cache_dir_ok writes NUMBA_CACHE_DIR into it, which must
+    # not outlive the test (later subprocesses would build the kernel again in a stray cache)
+    monkeypatch.setattr(core.os, "environ", dict(core.os.environ))
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     core._cache_dir_ok(blocker)
