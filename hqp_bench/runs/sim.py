@@ -52,6 +52,11 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     except KeyError:
         sid = None  # a model without that site: no end-effector diagnostics (NaN in the trace)
     site_xpos, site_xmat = robot.data.site_xpos, robot.data.site_xmat
+    tracks_target = ee is not None and hasattr(ee, "target_pos")
+    ee_sid = robot.site_id(ee_site) if tracks_target else -1
+    jac = np.zeros((6, robot.n))  # the EE site's Jacobian, for the manipulability column
+    jac_p, jac_r = jac[:3], jac[3:]
+    held = [None, np.zeros(4)]  # the target orientation last converted, and its quaternion
 
     def diagnostics(i: int, out) -> None:
         """The rest of row i: obstacle distance and the kinematic diagnostics from the
@@ -60,12 +65,16 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         if sid is not None:
             trace.ee_pos[i] = site_xpos[sid]
             mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat[sid])
-        if ee is not None and hasattr(ee, "target_pos"):
+        if tracks_target:
             trace.ee_target[i] = ee.target_pos
             R_ref = getattr(ee, "R_ref", None)  # the held target orientation (FrameTask)
             if R_ref is not None:
-                mujoco.mju_mat2Quat(trace.ee_target_quat[i], R_ref.ravel())
-            trace.manipulability[i] = manipulability(robot.site_jacobian(ee_site))
+                if R_ref is not held[0]:  # a task holds one array until it starts again
+                    mujoco.mju_mat2Quat(held[1], R_ref.ravel())
+                    held[0] = R_ref
+                trace.ee_target_quat[i] = held[1]
+            mujoco.mj_jacSite(robot.model, robot.data, jac_p, jac_r, ee_sid)
+            trace.manipulability[i] = manipulability(jac)
 
     sent = 0  # rows handed to the listeners
 
