@@ -236,25 +236,35 @@ def test_compiled_row_assembly_is_the_numpy_rows(make):
         _compare_rows(task, robot, float(rng.uniform(0, 2.0)))
 
 
+def _pair_bounds_at_random_states(built, seed: int, count: int):
+    """The obstacle source of a built scenario, its model and data, and its pair bounds at
+    ``count`` random configurations (a generator, the robot model updated at each)."""
+    from hqp_bench.limits.obstacle import ObstacleAvoidance
+
+    robot = built.robot
+    src = next(s for s in built.controller.avoidance if isinstance(s, ObstacleAvoidance))
+    m, d = robot.model, robot.data
+    rng = np.random.default_rng(seed)
+
+    def states():
+        for _ in range(count):
+            robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), np.zeros(robot.n))
+            yield src._bounds(m, d)
+
+    return src, m, d, states()
+
+
 def test_compiled_pair_bounds_never_exceed_mujoco_s_distance():
     """The obstacle rows take MuJoCo's exact distance only where the compiled bound says a pair
     can matter: the bound is never above ``mj_geomDistance`` and, for capsules and spheres,
     equal to it (to 1e-9 m)."""
     import mujoco
 
-    from hqp_bench.limits.obstacle import ObstacleAvoidance
-
-    sc = load_scenario(scenarios_dir() / "obstacle.yaml")
-    b = build(sc)
-    robot = b.robot
-    src = next(s for s in b.controller.avoidance if isinstance(s, ObstacleAvoidance))
+    src, m, d, states = _pair_bounds_at_random_states(
+        build(load_scenario(scenarios_dir() / "obstacle.yaml")), seed=6, count=40)
     assert src.kernel is not None  # the compiled core's controller hands it over
-    m, d = robot.model, robot.data
-    rng = np.random.default_rng(6)
     fromto = np.zeros(6)
-    for _ in range(40):
-        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), np.zeros(robot.n))
-        bound = src._bounds(m, d)
+    for bound in states:
         for oi, o in enumerate(src.obstacles):
             for li, g in enumerate(src.links):
                 exact = mujoco.mj_geomDistance(m, d, int(g), int(o), 10.0, fromto)
@@ -266,23 +276,17 @@ def test_pair_bounds_of_other_geoms_are_those_of_their_bounding_spheres():
     """A box obstacle (no exact bound): the bounding-sphere branch, still a lower bound."""
     import mujoco
 
-    from hqp_bench.limits.obstacle import ObstacleAvoidance
     from hqp_bench.scenario import parse_scenario
 
     text = (scenarios_dir() / "obstacle.yaml").read_text().replace(
         "obstacles:\n", "obstacles:\n  - {name: crate, type: box, pos: [-0.5, -0.5, 0.2], "
         "size: [0.05, 0.08, 0.1]}\n", 1)
-    b = build(parse_scenario(text, "box.yaml"))
-    src = next(s for s in b.controller.avoidance if isinstance(s, ObstacleAvoidance))
-    robot = b.robot
-    m, d = robot.model, robot.data
+    src, m, d, states = _pair_bounds_at_random_states(build(parse_scenario(text, "box.yaml")),
+                                                      seed=9, count=20)
     box = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "crate")
     oi = src.obstacles.tolist().index(box)
-    rng = np.random.default_rng(9)
     fromto = np.zeros(6)
-    for _ in range(20):
-        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), np.zeros(robot.n))
-        bound = src._bounds(m, d)
+    for bound in states:
         for li, g in enumerate(src.links):
             exact = mujoco.mj_geomDistance(m, d, int(g), box, 10.0, fromto)
             sphere = (np.linalg.norm(d.geom_xpos[g] - d.geom_xpos[box]) - m.geom_rbound[g]
