@@ -40,6 +40,22 @@ def test_validate_ok_and_bad(tmp_path, capsys):
     assert "bad.yaml" in err and "stack" in err and "ghost" in err
 
 
+def test_validate_checks_a_sweep_file_variant_by_variant(tmp_path, capsys):
+    """A sweep file is recognised and every variant validated, as ``sweep`` would."""
+    sweep = ROOT / "scenarios" / "sweeps" / "transition_duration.yaml"
+    assert main(["validate", str(sweep)]) == 0
+    out = capsys.readouterr().out
+    assert "ok (a sweep of swap3.yaml" in out and "variants" in out
+    bad = tmp_path / "bad_sweep.yaml"
+    bad.write_text(f"scenario: {ROOT / 'scenarios' / 'swap3.yaml'}\n"
+                   "grid:\n  tasks.T2.kp: [100, -5]\n")
+    assert main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "variant" in err and "kp" in err and "-5" in err
+    assert main(["validate", str(sweep), "--set", "duration=1"]) == 2
+    assert "--set applies to scenario files" in capsys.readouterr().err
+
+
 def test_run_writes_a_recording_and_report_reads_it(tmp_path, capsys):
     out = tmp_path / "runs"
     code = main(["run", "joint_limit", "--out", str(out), "--quiet", "--set", "duration=0.3"])
