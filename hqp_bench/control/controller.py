@@ -414,25 +414,29 @@ class Controller:
 
     def _program_key(self, s: float, group_beta: tuple[float, ...],
                      split: dict[str, tuple[int, int, float]]) -> tuple:
-        """What the structure of the tick's cascades depends on (not the β values)."""
+        """What the structure of the tick's cascades depends on (not the β values):
+        ``(stack or transition, start, rows, full, splits)`` with ``start`` (1 - s rounds to 1:
+        the departing tasks are plain entries), the avoidance rows' count, whether all of them
+        are fully active, and per split task (name, kept rows, singular rows, removed); the
+        last three are left out when there are neither avoidance rows nor splits."""
         run = self._running
         where = self.stack if run is None else run.key
-        # at the very start of a transition 1 - s rounds to 1: the departing tasks are plain
         start = 1.0 - s >= 1.0
         if not group_beta and not split:
             return where, start
         return (where, start, len(group_beta), all(b >= 1.0 for b in group_beta),
                 tuple((name, kept, sing, beta <= 0.0) for name, (kept, sing, beta) in split.items()))
 
-    def _program(self, key: tuple, s: float, group_beta: tuple[float, ...],
-                 split: dict[str, tuple[int, int, float]]) -> TickProgram:
-        """The tick program of this structure: the specs of :meth:`_specs` made once with
-        probe β values (:mod:`hqp_bench.transition.program`)."""
-        G = len(group_beta)
-        g_probe = (1.0,) * G if all(b >= 1.0 for b in group_beta) else group_probes(G)
-        s_probe = S_TINY_PROBE if 1.0 - s >= 1.0 else S_PROBE
-        split_probe_ = {name: (kept, sing, 0.0 if beta <= 0.0 else split_probe(j))
-                        for j, (name, (kept, sing, beta)) in enumerate(split.items())}
+    def _program(self, key: tuple) -> TickProgram:
+        """The tick program of the structure ``key`` (:meth:`_program_key`): the specs of
+        :meth:`_specs` made once with probe β values standing for the key's classes
+        (:mod:`hqp_bench.transition.program`)."""
+        _, start, *rest = key
+        G, full, splits = rest if rest else (0, True, ())
+        g_probe = (1.0,) * G if full else group_probes(G)
+        s_probe = S_TINY_PROBE if start else S_PROBE
+        split_probe_ = {name: (kept, sing, 0.0 if removed else split_probe(j))
+                        for j, (name, kept, sing, removed) in enumerate(splits)}
         mode, spec, old_spec, new_spec = self._specs(s_probe, g_probe, split_probe_)
         roots = [old_spec, new_spec] if mode == "interpolate" else [spec]
         blocks: dict[tuple[str, str], int] = {}
@@ -448,9 +452,9 @@ class Controller:
         for root in roots:
             visit(root)
         hqp = self.hqp
-        prog = TickProgram(roots, blocks, {name: kept for name, (kept, _, _) in split.items()},
+        prog = TickProgram(roots, blocks, {name: kept for name, kept, _, _ in splits},
                            self.robot.n, self.robot.n if self.torque_limits else 0, AVOID, G,
-                           len(split), interpolate=mode == "interpolate")
+                           len(splits), interpolate=mode == "interpolate")
         prog.prm[:3] = (hqp.rank_tol, hqp.feas_tol, hqp.relax_tol)
         if len(self._programs) >= 64:  # bounded: structures seen long ago are rebuilt if met again
             self._programs.clear()
@@ -458,15 +462,14 @@ class Controller:
         return prog
 
     def _solve_program(self, t: float, s: float, group_beta: tuple[float, ...],
-                       split: dict[str, tuple[int, int, float]],
-                       avoid: list) -> tuple[np.ndarray, int, int] | None:
+                       split: dict[str, tuple[int, int, float]]) -> tuple[np.ndarray, int, int] | None:
         """The tick's cascades in one call of the compiled core (:class:`TickProgram`):
         (q̈, n_qp, 0), or None when that call does not settle them (bad rows, a level the
         kernel hands to the QP backend): the tick is then solved by :meth:`_solve_cascades`."""
         key = self._program_key(s, group_beta, split)
         prog = self._programs.get(key)
         if prog is None:
-            prog = self._program(key, s, group_beta, split)
+            prog = self._program(key)
         robot = self.robot
         for kind, name, A, lo, hi in prog.views:
             if kind == "task":
@@ -487,7 +490,7 @@ class Controller:
                 lo[:] = b
                 hi[:] = b
             else:
-                _write_avoidance_rows(avoid, A, lo, hi)
+                _write_avoidance_rows(self._avoid, A, lo, hi)
         if prog.mh:
             A, lo, hi = prog.hard
             tau_max = robot.limits.tau_max
@@ -553,7 +556,7 @@ class Controller:
                 beta = sa.update(self._task_rows_of(name).J, t)
                 if sa.active:
                     split[name] = (sa.n_kept, sa.directions, beta)
-        solved = self._solve_program(t, s, group_beta, split, avoid) if self.use_programs else None
+        solved = self._solve_program(t, s, group_beta, split) if self.use_programs else None
         if solved is None and self.use_programs:
             self.n_program_misses += 1
         run = self._running
