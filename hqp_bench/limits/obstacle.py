@@ -101,12 +101,9 @@ class ObstacleAvoidance(AvoidanceSource):
         flat = bound.ravel().tolist()
         pairs = self._pairs
         fromto = self._fromto
-        geom_distance = mujoco.mj_geomDistance  # the loop below runs for every close pair
-        hyst = self._hyst.present
-        margin = -self._hyst.margin
-        enabled, alpha = self.enabled, self.alpha
+        hyst = self._hyst
         dmin = np.inf
-        found = []  # (pair index, distance, witness points) of the pairs that are rows
+        found = []  # (pair index, distance, depth, witness points) of the pairs that are rows
         checked = 0
         for idx in order:
             lb = flat[idx]
@@ -114,25 +111,20 @@ class ObstacleAvoidance(AvoidanceSource):
                 break
             checked += 1
             g, o, key = pairs[idx]
-            dist = geom_distance(m, d, g, o, distmax, fromto)
+            dist = mujoco.mj_geomDistance(m, d, g, o, distmax, fromto)
             if dist < dmin:
                 dmin = dist
-            if not enabled:
+            if not self.enabled:
                 continue
-            u = (reach - dist) / alpha  # depth into the activation band (Hysteresis.update)
-            if u > 0.0:
-                hyst.add(key)
-            elif u < margin:
-                hyst.discard(key)
-                continue
-            if key in hyst:
-                found.append((idx, dist, fromto.copy()))
-        if enabled and hyst and checked < len(order):
+            u = (reach - dist) / self.alpha  # depth into the activation band
+            if hyst.update(key, u):
+                found.append((idx, dist, u, fromto.copy()))
+        if self.enabled and hyst.present and checked < len(order):
             seen = set(order[:checked])
-            for key in [k for k in hyst if self._pair_index[k] not in seen]:
-                hyst.discard(key)  # a pair not looked at is beyond row_reach: no longer a row
+            for key in [k for k in hyst.present if self._pair_index[k] not in seen]:
+                hyst.update(key, -math.inf)  # a pair not looked at is beyond row_reach
         out = []
-        for idx, dist, ft in sorted(found, key=lambda f: f[0]):  # rows in (obstacle, link) order
+        for idx, dist, u, ft in sorted(found, key=lambda f: f[0]):  # rows in (obstacle, link) order
             g, o, key = pairs[idx]
             p_link, p_obs = ft[:3], ft[3:]
             diff = p_link - p_obs
@@ -148,10 +140,8 @@ class ObstacleAvoidance(AvoidanceSource):
             dd = float(J @ robot.qd)
             jdqd = float(uc @ (self._jacdot @ robot.qd))
             lower = self.kp * (reach - dist) - self.kv * dd
-            u = (reach - dist) / self.alpha
             beta = 1.0 if self.abrupt else activation_ramp(u)
-            out.append(AvoidanceRow(key, J, jdqd,
-                                    lower, np.inf, beta))
+            out.append(AvoidanceRow(key, J, jdqd, lower, np.inf, beta))
         self.min_distance = dmin
         if self.min_distance == np.inf and self.obstacles.size and self.links.size:
             self.min_distance = self._far_distance()
