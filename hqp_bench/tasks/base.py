@@ -130,12 +130,14 @@ class SiteTask3(Task):
 
     dim = 3
 
+    kp = GainRow(0)
+    kd = GainRow(1)
+
     def __init__(self, name: str, site: str = "ee", kp: float | np.ndarray = 400.0,
                  kd: float | np.ndarray | None = None, trajectory: Trajectory | None = None) -> None:
         super().__init__(name)
         self.site = site
-        self.kp = as_gain(kp, 3, f"task {name!r}: kp")
-        self.kd = as_gain(2.0 * np.sqrt(self.kp) if kd is None else kd, 3, f"task {name!r}: kd")
+        self._gains = pd_gains(kp, kd, 3, name)  # (kp, kd): task.kp, task.kd are its rows
         self.trajectory = trajectory if trajectory is not None else Hold(3)
         if self.trajectory.dim != 3:
             raise ValueError(f"task {name!r}: trajectory must be 3-D, got {self.trajectory.dim}")

@@ -112,12 +112,10 @@ class FrameTask(Task):
             mujoco.mj_jacSite(m, d, A[:3], A[3:], sid)
         p = d.site_xpos[sid]
         mujoco.mj_jacDot(m, d, jd[:3], jd[3:], p, int(m.site_bodyid[sid]))
-        off, v_ref, a_ref = self.trajectory.sample(t)
+        p_ref, v_ref, a_ref = self.reference(t)
         ref = self._ref
-        np.add(self.origin, off, out=ref[0])
-        ref[1] = v_ref
-        ref[2] = a_ref
-        self.target_pos = ref[0].copy()
+        ref[0], ref[1], ref[2] = p_ref, v_ref, a_ref
+        self.target_pos = p_ref
         rows_kernel().frame_bounds(A, jd, robot.qd, p, d.site_xmat[sid].reshape(3, 3),
                                    self.R_ref, ref, self._gains, lower, upper, self._e)
         self.error = self._e[:3] if self.position_only else self._e
