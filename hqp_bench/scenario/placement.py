@@ -107,6 +107,34 @@ def _locate(loc: tuple, root: type[BaseModel] | None = None) -> _Place:
                   owner, ann)
 
 
+# pydantic error type -> reason: ``{got}`` the value given, other names from the error's context
+_REASONS = {
+    "greater_than": "must be > {gt} (got {got})",
+    "greater_than_equal": "must be >= {ge} (got {got})",
+    "less_than": "must be < {lt} (got {got})",
+    "less_than_equal": "must be <= {le} (got {got})",
+    "finite_number": "must be a finite number (got {got})",
+    **dict.fromkeys(("float_type", "float_parsing"), "must be a number (got {got})"),
+    **dict.fromkeys(("int_type", "int_parsing", "int_from_float"), "must be an integer (got {got})"),
+    **dict.fromkeys(("bool_type", "bool_parsing"), "must be true or false (got {got})"),
+    "string_type": "must be a string (got {got})",
+    **dict.fromkeys(("list_type", "tuple_type"), "must be a list (got {got})"),
+    **dict.fromkeys(("dict_type", "model_type", "model_attributes_type", "mapping_type"),
+                    "must be a mapping (got {got})"),
+    "invalid_key": "keys must be strings (got {got})",
+    "too_long": "needs at most {max_length} items (got {actual_length})",
+    "literal_error": "must be one of {expected} (got {got})",
+    "string_pattern_mismatch": "must match {pattern} (got {got})",
+}
+
+
+class _ErrorContext(dict):
+    """An error's context for a reason template; a name it lacks reads as None."""
+
+    def __missing__(self, key: str) -> None:
+        return None
+
+
 def _reason(err: dict, place: _Place) -> str:
     """The one-line reason of a pydantic error, from its type, ctx and input."""
     t = err["type"]
@@ -129,39 +157,12 @@ def _reason(err: dict, place: _Place) -> str:
         if t == "union_tag_not_found":
             return f"needs a 'type' key (one of {what})" if what else "needs a 'type' key"
         return f"unknown type {_show(ctx.get('tag'))} (choose one of {what})"
-    if t == "greater_than":
-        return f"must be > {ctx.get('gt')} (got {got})"
-    if t == "greater_than_equal":
-        return f"must be >= {ctx.get('ge')} (got {got})"
-    if t == "less_than":
-        return f"must be < {ctx.get('lt')} (got {got})"
-    if t == "less_than_equal":
-        return f"must be <= {ctx.get('le')} (got {got})"
-    if t == "finite_number":
-        return f"must be a finite number (got {got})"
-    if t in ("float_type", "float_parsing"):
-        return f"must be a number (got {got})"
-    if t in ("int_type", "int_parsing", "int_from_float"):
-        return f"must be an integer (got {got})"
-    if t in ("bool_type", "bool_parsing"):
-        return f"must be true or false (got {got})"
-    if t in ("string_type",):
-        return f"must be a string (got {got})"
-    if t in ("list_type", "tuple_type"):
-        return f"must be a list (got {got})"
-    if t in ("dict_type", "model_type", "model_attributes_type", "mapping_type"):
-        return f"must be a mapping (got {got})"
-    if t == "invalid_key":
-        return f"keys must be strings (got {got})"
+    template = _REASONS.get(t)
+    if template is not None:
+        return template.format_map(_ErrorContext(ctx, got=got))
     if t == "too_short":
         n = ctx.get("min_length")
         return "must not be empty" if n == 1 else f"needs at least {n} items (got {ctx.get('actual_length')})"
-    if t == "too_long":
-        return f"needs at most {ctx.get('max_length')} items (got {ctx.get('actual_length')})"
-    if t == "literal_error":
-        return f"must be one of {ctx.get('expected')} (got {got})"
-    if t == "string_pattern_mismatch":
-        return f"must match {ctx.get('pattern')} (got {got})"
     if t == "value_error":
         return str(err["msg"]).removeprefix("Value error, ")
     if t in ("vector_length", "gain"):
