@@ -8,10 +8,13 @@ come from this environment's site-packages (its path in a ``.pth`` file, plus th
 own ``.pth`` hooks, but not the hook of this environment's editable install of hqp_bench).
 """
 
+import os
 import subprocess
 import sys
 import sysconfig
 import tarfile
+import tempfile
+import threading
 import venv
 import zipfile
 from pathlib import Path
@@ -21,9 +24,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(cmd, cwd, timeout=300):
+def _run(cmd, cwd, env=None, timeout=300):
     res = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True,
-                         timeout=timeout)
+                         timeout=timeout, env=env)
     assert res.returncode == 0, f"{cmd} exited {res.returncode}\n{res.stdout}\n{res.stderr}"
     return res
 
@@ -34,13 +37,11 @@ def _shipped(folder: str) -> set[str]:
             if p.is_file() and "__pycache__" not in p.parts}
 
 
-@pytest.fixture(scope="module")
-def installed(tmp_path_factory):
+def _install(tmp: Path, env: dict) -> tuple[Path, Path]:
     """(the venv's bin folder, the wheel) after sdist -> wheel -> install --no-deps."""
-    tmp = tmp_path_factory.mktemp("install")
     dist = tmp / "dist"
     code = f"from setuptools import build_meta as b; print(b.build_sdist({str(dist)!r}))"
-    sdist = dist / _run([sys.executable, "-c", code], cwd=ROOT).stdout.strip().splitlines()[-1]
+    sdist = dist / _run([sys.executable, "-c", code], ROOT, env).stdout.strip().splitlines()[-1]
     with tarfile.open(sdist) as tf:
         if hasattr(tarfile, "data_filter"):  # Python >= 3.11.4
             tf.extractall(tmp / "src", filter="data")
@@ -48,13 +49,13 @@ def installed(tmp_path_factory):
             tf.extractall(tmp / "src")
     src = next((tmp / "src").iterdir())
     _run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
-          "--wheel-dir", dist, src], cwd=tmp)
+          "--wheel-dir", dist, src], tmp, env)
     wheel = next(dist.glob("*.whl"))
-    env = tmp / "venv"
-    venv.EnvBuilder(with_pip=False).create(env)
-    py = env / "bin" / "python"
+    venv_dir = tmp / "venv"
+    venv.EnvBuilder(with_pip=False).create(venv_dir)
+    py = venv_dir / "bin" / "python"
     site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
-                     cwd=tmp).stdout.strip())
+                     tmp, env).stdout.strip())
     here = sorted({sysconfig.get_path("purelib"), sysconfig.get_path("platlib")})
     (site / "00_hqp_bench_test_deps.pth").write_text("\n".join(here) + "\n")
     for d in here:  # the dependencies' own .pth hooks (proxsuite's cmeel prefix), but not ours
@@ -62,28 +63,96 @@ def installed(tmp_path_factory):
             if not pth.name.startswith("__editable__"):
                 (site / pth.name).write_text(pth.read_text())
     _run([sys.executable, "-m", "pip", "--python", py, "install", "--quiet", "--no-deps", wheel],
-         cwd=tmp)
-    return env / "bin", wheel
+         tmp, env)
+    return venv_dir / "bin", wheel
+
+
+def _use_from_another_folder(bindir: Path, folder: Path, env: dict) -> dict:
+    """What a user does first with the installed copy, from a folder outside the checkout:
+    where it is, ``list``, a first ``run`` (which builds the compiled core) and ``demo``."""
+    folder.mkdir()
+    where = _run([bindir / "python", "-c", "import hqp_bench, hqp_bench.resources as r; "
+                  "print(hqp_bench.__file__); print(r.scenarios_dir()); print(r.checkout_root())"],
+                 folder, env).stdout.split("\n")
+    listed = _run([bindir / "hqp-bench", "list"], folder, env).stdout
+    _run([bindir / "hqp-bench", "run", "swap3", "--set", "duration=0.2", "--quiet",
+          "--out", folder / "runs"], folder, env)
+    demo = _run([bindir / "hqp-bench", "demo"], folder, env).stdout
+    return {"where": where, "list": listed, "demo": demo, "runs": folder / "runs"}
+
+
+class InstallJob:
+    """The install and its first use, run in a background thread from the start of the session
+    (``conftest.py``): the installed copy's first ``run`` builds its own compiled core (about
+    20 s of one core, as on a user's machine), which then overlaps the rest of the suite instead
+    of adding to it. Only subprocesses run in the thread, with the environment of the moment
+    it starts; the tests below wait for it and check what it found."""
+
+    def __init__(self) -> None:
+        self._tmp = tempfile.TemporaryDirectory(prefix="hqp_bench_install_")
+        self._env = dict(os.environ)
+        self._result: tuple | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="install-job", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        try:
+            tmp = Path(self._tmp.name)
+            bindir, wheel = _install(tmp, self._env)
+            self._result = (bindir, wheel, _use_from_another_folder(bindir, tmp / "elsewhere",
+                                                                      self._env))
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the test that waits
+            self._error = exc
+
+    def result(self) -> tuple:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._result
+
+    def close(self) -> None:
+        self._thread.join()
+        self._tmp.cleanup()
+
+
+_job: InstallJob | None = None
+
+
+def start_install_job() -> None:
+    """Start the background install (called by conftest.py once the session's tests are known)."""
+    global _job
+    if _job is None:
+        _job = InstallJob()
+
+
+def stop_install_job() -> None:
+    global _job
+    if _job is not None:
+        _job.close()
+        _job = None
+
+
+@pytest.fixture(scope="module")
+def installed():
+    """(the venv's bin folder, the wheel, what its first use from another folder gave)."""
+    start_install_job()  # (already running when conftest.py started it)
+    return _job.result()
 
 
 def test_the_wheel_ships_the_whole_models_and_scenarios_trees(installed):
-    _, wheel = installed
+    _, wheel, _ = installed
     names = set(zipfile.ZipFile(wheel).namelist())
     for rel in _shipped("models") | _shipped("scenarios"):
         assert f"hqp_bench/data/{rel}" in names, rel
 
 
-def test_installed_copy_runs_from_another_folder(installed, tmp_path):
-    bindir, _ = installed
-    where = _run([bindir / "python", "-c", "import hqp_bench, hqp_bench.resources as r; "
-                  "print(hqp_bench.__file__); print(r.scenarios_dir()); print(r.checkout_root())"],
-                 cwd=tmp_path).stdout.split("\n")
+def test_installed_copy_runs_from_another_folder(installed):
+    _, _, used = installed
+    where = used["where"]
     assert str(ROOT) not in where[0] and str(ROOT) not in where[1], where  # not the checkout
     assert where[2] == "None"
-    out = _run([bindir / "hqp-bench", "list"], cwd=tmp_path).stdout
-    names = [line.split()[0] for line in out.splitlines() if line.strip()]
+    names = [line.split()[0] for line in used["list"].splitlines() if line.strip()]
     assert sorted(names) == sorted(p.stem for p in (ROOT / "scenarios").glob("*.yaml"))
-    _run([bindir / "hqp-bench", "run", "swap3", "--set", "duration=0.2", "--quiet",
-          "--out", tmp_path / "runs"], cwd=tmp_path)
-    assert (tmp_path / "runs" / "swap3.mcap").is_file()
-    assert "solver failures       0" in _run([bindir / "hqp-bench", "demo"], cwd=tmp_path).stdout
+    assert (used["runs"] / "swap3.mcap").is_file()
+    assert "solver failures       0" in used["demo"]
