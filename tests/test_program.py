@@ -236,6 +236,38 @@ def test_compiled_row_assembly_is_the_numpy_rows(make):
         _compare_rows(task, robot, float(rng.uniform(0, 2.0)))
 
 
+def test_compiled_torque_rows_and_torque_are_the_numpy_ones():
+    """The torque-limit rows (eq. 8) and ``τ = M q̈ + h`` (eq. 6, clipped) of the compiled core
+    against numpy, at random states; a non-finite q̈ or τ is reported, never returned."""
+    rng = np.random.default_rng(5)
+    RK = core.rows_kernel()
+    robot = RobotModel.from_xml()
+    n, tau_max = robot.n, robot.limits.tau_max
+    clipped = 0
+    for _ in range(25):
+        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), rng.normal(0, 1.0, n))
+        M, h = robot.M, robot.h
+        A, lo, hi = np.full((n, n), np.nan), np.full(n, np.nan), np.full(n, np.nan)
+        RK.torque_rows(M, h, tau_max, A, lo, hi)
+        np.testing.assert_array_equal(A, M)
+        np.testing.assert_array_equal(lo, -tau_max - h)
+        np.testing.assert_array_equal(hi, tau_max - h)
+        qdd = rng.normal(0, 50.0, n)  # large enough that some joints saturate
+        clipped += int(np.any(np.abs(M @ qdd + h) > tau_max))
+        for clip in (False, True):
+            tau = np.full(n, np.nan)
+            assert RK.torque(M, h, qdd, tau_max, clip, tau)
+            ref = M @ qdd + h
+            if clip:
+                ref = np.clip(ref, -tau_max, tau_max)
+            np.testing.assert_allclose(tau, ref, rtol=1e-14, atol=1e-12)
+    assert clipped > 5  # the clip was exercised
+    bad = qdd.copy()
+    bad[3] = np.nan
+    assert not RK.torque(M, h, bad, tau_max, True, np.zeros(n))
+    assert not RK.torque(M * 1e308, h, qdd, tau_max, False, np.zeros(n))  # τ overflows
+
+
 def _pair_bounds_at_random_states(built, seed: int, count: int):
     """The obstacle source of a built scenario, its model and data, and its pair bounds at
     ``count`` random configurations (a generator, the robot model updated at each)."""

@@ -493,11 +493,7 @@ class Controller:
                 _write_avoidance_rows(self._avoid, A, lo, hi)
         if prog.mh:
             A, lo, hi = prog.hard
-            tau_max = robot.limits.tau_max
-            A[:] = robot.M
-            np.negative(tau_max, out=lo)
-            lo -= robot.h
-            np.subtract(tau_max, robot.h, out=hi)
+            rows_kernel().torque_rows(robot.M, robot.h, robot.limits.tau_max, A, lo, hi)
         prm = prog.prm
         prm[S] = s
         prm[ONE_MINUS_S] = 1.0 - s
@@ -515,6 +511,24 @@ class Controller:
         else:
             qdd = prog.x(0).copy()
         return qdd, prog.n_qp, 0
+
+    def _torque(self, qdd: np.ndarray) -> np.ndarray | None:
+        """``τ = M q̈ + h`` (eq. 6), or None when q̈ or τ is not finite. With torque limits the
+        hard rows hold to the solver's tolerance (~1e-7 relative): τ is clipped to ``±τ_max``
+        so that the drive does not report that rounding as saturation. By the compiled core
+        when the tick programs are in use, else by numpy."""
+        robot = self.robot
+        tau_max = robot.limits.tau_max
+        if self.use_programs:
+            tau = np.empty(robot.n)
+            finite = rows_kernel().torque(robot.M, robot.h, qdd, tau_max, self.torque_limits, tau)
+            return tau if finite else None
+        if not all_finite(qdd):
+            return None
+        tau = robot.inverse_dynamics(qdd)
+        if self.torque_limits:
+            clip_into(tau, -tau_max, tau_max, out=tau)
+        return tau if all_finite(tau) else None
 
     def step(self, t: float, q: np.ndarray, qd: np.ndarray) -> ControlOutput:
         """One control tick at time t from the measured joint state."""
@@ -572,16 +586,12 @@ class Controller:
             betas[src.name] = max(bs) if bs else 0.0
         for name, sa in self.singularity.items():
             betas[f"{name}:singular"] = sa.beta
-        if not ok or not all_finite(qdd):
+        tau = self._torque(qdd) if ok else None
+        if tau is None:
             why = message if not ok else "non-finite solution"
             out = self._fault(t, t0, why, status=status if not ok else HQPStatus.NUMERICAL)
             out.n_qp, out.n_backend_qp, out.betas = n_qp, n_backend_qp, betas
             return out
-        tau = robot.inverse_dynamics(qdd)
-        if self.torque_limits:
-            # The hard rows hold to the solver tolerance (~1e-7 relative); clip that rounding
-            # so the drive does not report it as saturation.
-            clip_into(tau, -robot.limits.tau_max, robot.limits.tau_max, out=tau)
         fallback = False
         if self._fault_since is not None:
             self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))

@@ -168,3 +168,41 @@ def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, 
                 dy = xpos[g, 1] - xpos[o, 1]
                 dz = xpos[g, 2] - xpos[o, 2]
                 out[oi, li] = np.sqrt(dx * dx + dy * dy + dz * dz) - rbound[g] - rbound[o]
+
+
+@njit(cache=True)
+def torque_rows(M, h, tau_max, A, lo, hi):
+    """The torque limits as hard rows on q̈ (eq. 8 with ``τ = M q̈ + h`` eliminated):
+    ``A = M``, ``lo = -τ_max - h``, ``hi = τ_max - h``."""
+    n = h.shape[0]
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = M[i, j]
+        lo[i] = -tau_max[i] - h[i]
+        hi[i] = tau_max[i] - h[i]
+
+
+@njit(cache=True)
+def torque(M, h, qdd, tau_max, clip, tau):
+    """``τ = M q̈ + h`` (eq. 6) into ``tau``, clipped to ``±τ_max`` when ``clip`` (the hard rows
+    hold to the solver's tolerance, about 1e-7 relative: the clip takes off that rounding).
+    Returns whether every element of ``q̈`` and ``τ`` is finite (False: ``tau`` is not used)."""
+    n = h.shape[0]
+    ok = True
+    for i in range(n):
+        if not np.isfinite(qdd[i]):
+            ok = False
+    if not ok:
+        return False
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += M[i, j] * qdd[j]
+        v = acc + h[i]
+        if clip:
+            v = min(v, tau_max[i])
+            v = max(v, -tau_max[i])
+        tau[i] = v
+        if not np.isfinite(v):
+            ok = False
+    return ok

@@ -163,6 +163,9 @@ def _warm_up_rows(RK) -> None:
     z = np.zeros(1)
     RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z, np.zeros((2, 1)),
                     lo[:1], hi[:1], e[:1])
+    M, h = np.eye(n), np.zeros(n)
+    RK.torque_rows(M, h, h, np.zeros((n, n)), lo[:n], hi[:n])
+    RK.torque(M, h, qd, h, True, e[:n])
 
 
 def _warm_up(K) -> None:
