@@ -281,7 +281,7 @@ def _pair_bounds_at_random_states(built, seed: int, count: int):
     def states():
         for _ in range(count):
             robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), np.zeros(robot.n))
-            yield src._bounds(m, d)
+            yield src._bounds(m, d)[0]
 
     return src, m, d, states()
 
@@ -302,6 +302,45 @@ def test_compiled_pair_bounds_never_exceed_mujoco_s_distance():
                 exact = mujoco.mj_geomDistance(m, d, int(g), int(o), 10.0, fromto)
                 assert bound[oi, li] <= exact
                 assert exact - bound[oi, li] < 1e-6 + 1e-9
+
+
+def test_compiled_pair_order_and_rows_are_the_numpy_ones():
+    """The pairs' order (closest bound first, ties in pair order) and each pair's row
+    (eqs. 23-24) of the compiled core against numpy: argsort (stable) and the numpy ``_row``."""
+    import mujoco
+
+    RK = core.rows_kernel()
+    rng = np.random.default_rng(11)
+    for _ in range(30):  # synthetic spheres, many ties (positions on a coarse grid)
+        nl, no = 5, 3
+        xpos = rng.integers(-2, 3, size=(nl + no, 3)).astype(float)
+        gsize = np.zeros((nl + no, 3))
+        gsize[:, 0] = 0.1
+        out, order = np.zeros((no, nl)), np.zeros(no * nl, dtype=np.int64)
+        RK.pair_distance_bounds(np.arange(nl), np.arange(nl, nl + no), np.full(nl + no, 2),
+                                2, 3, gsize, xpos, np.tile(np.eye(3).ravel(), (nl + no, 1)),
+                                np.full(nl + no, 0.1), 1e-6, out, order)
+        np.testing.assert_array_equal(order, np.argsort(out.ravel(), kind="stable"))
+    built = build(load_scenario(scenarios_dir() / "obstacle.yaml"))
+    src, m, d, states = _pair_bounds_at_random_states(built, seed=12, count=20)
+    robot = built.robot
+    fromto = np.zeros(6)
+    for _ in states:
+        bound, order = src._bounds(m, d)
+        np.testing.assert_array_equal(order, np.argsort(bound.ravel(), kind="stable"))
+        qd = rng.normal(0, 1.0, robot.n)
+        for g, o, _key in src._pairs[:6]:
+            mujoco.mj_geomDistance(m, d, g, o, 10.0, fromto)
+            body = int(m.geom_bodyid[g])
+            mujoco.mj_jac(m, d, src._jac, None, fromto[:3], body)
+            mujoco.mj_jacDot(m, d, src._jacdot, None, fromto[:3], body)
+            for ft in (fromto, np.concatenate([fromto[:3], fromto[:3]])):  # apart, touching
+                J, dd, jq = src._row(ft, d.geom_xpos[g], d.geom_xpos[o], qd)
+                src.kernel, kernel = None, src.kernel
+                J0, dd0, jq0 = src._row(ft, d.geom_xpos[g], d.geom_xpos[o], qd)
+                src.kernel = kernel
+                np.testing.assert_allclose(J, J0, rtol=0, atol=1e-13)
+                assert abs(dd - dd0) < 1e-12 and abs(jq - jq0) < 1e-12
 
 
 def test_pair_bounds_of_other_geoms_are_those_of_their_bounding_spheres():

@@ -69,6 +69,7 @@ class ObstacleAvoidance(AvoidanceSource):
         self._link_body = {int(g): int(m.geom_bodyid[g]) for g in self.links}
         self._link_list = [int(g) for g in self.links]
         self._bound = np.zeros((self.obstacles.size, self.links.size))
+        self._order = np.zeros(self._bound.size, dtype=np.int64)
         # the compiled pair bounds (hqp_bench.qp._rows_kernel) when the compiled core is in use
         self.kernel = None  # set by use_compiled()
         # every (link, obstacle, key) in (obstacle, link) order: the pair index of rows()
@@ -95,9 +96,9 @@ class ObstacleAvoidance(AvoidanceSource):
         # A lower bound of every pair's distance; the exact distances are taken closest bound
         # first, until the next bound is beyond both the smallest distance so far and the
         # rows' reach: the pairs left can change neither.
-        bound = self._bounds(m, d)  # (obstacle, link)
+        bound, order = self._bounds(m, d)  # (obstacle, link), and the pairs closest first
         xpos = d.geom_xpos
-        order = np.argsort(bound.ravel(), kind="stable").tolist()
+        order = order.tolist()
         flat = bound.ravel().tolist()
         pairs = self._pairs
         fromto = self._fromto
@@ -126,19 +127,11 @@ class ObstacleAvoidance(AvoidanceSource):
         out = []
         for idx, dist, u, ft in sorted(found, key=lambda f: f[0]):  # rows in (obstacle, link) order
             g, o, key = pairs[idx]
-            p_link, p_obs = ft[:3], ft[3:]
-            diff = p_link - p_obs
-            norm = math.sqrt(diff @ diff)
-            if norm < 1e-9:  # touching or penetrating: push along the centre line
-                diff = xpos[g] - xpos[o]
-                norm = math.sqrt(diff @ diff) or 1.0
-            uc = diff / norm
+            p_link = ft[:3]
             body = self._link_body[g]
             mujoco.mj_jac(m, d, self._jac, None, p_link, body)
             mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
-            J = uc @ self._jac
-            dd = float(J @ robot.qd)
-            jdqd = float(uc @ (self._jacdot @ robot.qd))
+            J, dd, jdqd = self._row(ft, xpos[g], xpos[o], robot.qd)
             lower = self.kp * (reach - dist) - self.kv * dd
             beta = 1.0 if self.abrupt else activation_ramp(u)
             out.append(AvoidanceRow(key, J, jdqd, lower, np.inf, beta))
@@ -150,22 +143,40 @@ class ObstacleAvoidance(AvoidanceSource):
     def use_compiled(self, kernel) -> None:
         self.kernel = kernel
 
-    def _bounds(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
-        """Lower bounds of the pairs' distances, (obstacle, link): the capsule and sphere
-        distances from the compiled core when it is loaded (exact up to rounding; 1e-6 m taken
-        off), else those of the bounding spheres."""
+    def _row(self, fromto: np.ndarray, x_link: np.ndarray, x_obs: np.ndarray,
+             qd: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """A pair's row from its witness points (``self._jac``, ``self._jacdot`` taken at the
+        link's): ``(J, ḋ, J̇q̇) = (u_cᵀ J_i, u_cᵀ J_i q̇, u_cᵀ J̇_i q̇)`` with ``u_c`` the unit
+        vector obstacle → link, along the centre line for touching or penetrating geoms."""
+        if self.kernel is not None:
+            J = np.empty(qd.shape[0])
+            dd, jdqd = self.kernel.pair_row(fromto, x_link, x_obs, self._jac, self._jacdot, qd, J)
+            return J, dd, jdqd
+        diff = fromto[:3] - fromto[3:]
+        norm = math.sqrt(diff @ diff)
+        if norm < 1e-9:  # touching or penetrating: push along the centre line
+            diff = x_link - x_obs
+            norm = math.sqrt(diff @ diff) or 1.0
+        uc = diff / norm
+        J = uc @ self._jac
+        return J, float(J @ qd), float(uc @ (self._jacdot @ qd))
+
+    def _bounds(self, m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """Lower bounds of the pairs' distances, (obstacle, link), and the flat pair indices
+        sorted by them (stable): the capsule and sphere distances from the compiled core when
+        it is loaded (exact up to rounding; 1e-6 m taken off), else those of the bounding
+        spheres."""
         out = self._bound
         if self.kernel is not None:
             self.kernel.pair_distance_bounds(self.links, self.obstacles, m.geom_type, _SPHERE,
-                                             _CAPSULE, m.geom_size,
-                                             d.geom_xpos, d.geom_xmat, m.geom_rbound, out)
-            out -= 1e-6
-            return out
+                                             _CAPSULE, m.geom_size, d.geom_xpos, d.geom_xmat,
+                                             m.geom_rbound, 1e-6, out, self._order)
+            return out, self._order
         xpos, rb = d.geom_xpos, m.geom_rbound
         delta = xpos[self.links][None, :, :] - xpos[self.obstacles][:, None, :]
         np.subtract(np.sqrt(np.einsum("oij,oij->oi", delta, delta)) - rb[self.links][None, :],
                     rb[self.obstacles][:, None], out=out)
-        return out
+        return out, np.argsort(out.ravel(), kind="stable")
 
     def _far_distance(self, candidates: int = 3) -> float:
         """Minimum distance when every pair is beyond the pre-filter (diagnostics only): the

@@ -147,27 +147,67 @@ def _axis_ends(xpos, xmat, g, h):
 
 
 @njit(cache=True)
-def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound, out):
-    """A lower bound of the distance of every (obstacle, link) geom pair into ``out`` (2-D):
-    exact (the segment distance minus both radii) for spheres and capsules (geom types
-    ``sphere`` and ``capsule``; a capsule's axis along its local z, ``xmat`` row-major, with
-    half-length ``size[1]``), the distance of the bounding spheres for any other geom. The
-    obstacle rows (eqs. 23-24) take MuJoCo's exact distance only where this bound says a pair
-    can matter."""
+def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
+                         margin, out, order):
+    """A lower bound of the distance of every (obstacle, link) geom pair into ``out`` (2-D),
+    less ``margin``: exact (the segment distance minus both radii) for spheres and capsules
+    (geom types ``sphere`` and ``capsule``; a capsule's axis along its local z, ``xmat``
+    row-major, with half-length ``size[1]``), the distance of the bounding spheres for any
+    other geom; and into ``order`` the flat pair indices sorted by their bound, closest first
+    (stable: ties in pair order, as ``np.argsort(kind="stable")``). The obstacle rows
+    (eqs. 23-24) take MuJoCo's exact distance only where this bound says a pair can matter."""
+    nl = links.shape[0]
     for oi in range(obstacles.shape[0]):
         o = obstacles[oi]
-        for li in range(links.shape[0]):
+        for li in range(nl):
             g = links[li]
             tg, to = gtype[g], gtype[o]
             if (tg == sphere or tg == capsule) and (to == sphere or to == capsule):
                 pg, qg = _axis_ends(xpos, xmat, g, gsize[g, 1] if tg == capsule else 0.0)
                 po, qo = _axis_ends(xpos, xmat, o, gsize[o, 1] if to == capsule else 0.0)
-                out[oi, li] = _segment_distance(pg, qg, po, qo) - gsize[g, 0] - gsize[o, 0]
+                b = _segment_distance(pg, qg, po, qo) - gsize[g, 0] - gsize[o, 0]
             else:
                 dx = xpos[g, 0] - xpos[o, 0]
                 dy = xpos[g, 1] - xpos[o, 1]
                 dz = xpos[g, 2] - xpos[o, 2]
-                out[oi, li] = np.sqrt(dx * dx + dy * dy + dz * dz) - rbound[g] - rbound[o]
+                b = np.sqrt(dx * dx + dy * dy + dz * dz) - rbound[g] - rbound[o]
+            out[oi, li] = b - margin
+    # insertion sort of the pair indices by bound (a few dozen pairs)
+    for k in range(order.shape[0]):
+        v = out[k // nl, k % nl]
+        j = k
+        while j > 0 and out[order[j - 1] // nl, order[j - 1] % nl] > v:
+            order[j] = order[j - 1]
+            j -= 1
+        order[j] = k
+
+
+@njit(cache=True)
+def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
+    """One obstacle row (eqs. 23-24) from the pair's witness points ``fromto`` (link, obstacle)
+    and the translational Jacobian ``jac`` and its derivative ``jacdot`` at the link's point:
+    ``J = u_cᵀ J_i`` into ``J``; returns ``(ḋ, u_cᵀ J̇_i q̇)``. ``u_c`` is the unit vector from
+    the obstacle's point to the link's; for touching or penetrating geoms (witness points
+    closer than 1e-9 m) the line between the geoms' centres ``x_obs`` → ``x_link`` instead."""
+    dx, dy, dz = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]
+    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if norm < 1e-9:
+        dx, dy, dz = x_link[0] - x_obs[0], x_link[1] - x_obs[1], x_link[2] - x_obs[2]
+        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if norm == 0.0:
+            norm = 1.0
+    ux, uy, uz = dx / norm, dy / norm, dz / norm
+    dd = 0.0
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for j in range(J.shape[0]):
+        J[j] = ux * jac[0, j] + uy * jac[1, j] + uz * jac[2, j]
+        dd += J[j] * qd[j]
+        ax += jacdot[0, j] * qd[j]
+        ay += jacdot[1, j] * qd[j]
+        az += jacdot[2, j] * qd[j]
+    return dd, ux * ax + uy * ay + uz * az
 
 
 @njit(cache=True)

@@ -159,7 +159,10 @@ def _warm_up_rows(RK) -> None:
                     np.zeros((2, 6)), lo, hi, e)
     g = np.zeros(1, dtype=np.int64)
     RK.pair_distance_bounds(g, g, np.full(1, 3, dtype=np.int32), 2, 3, np.ones((1, 3)),
-                            np.zeros((1, 3)), np.eye(3).reshape(1, 9), np.ones(1), np.zeros((1, 1)))
+                            np.zeros((1, 3)), np.eye(3).reshape(1, 9), np.ones(1), 1e-6,
+                            np.zeros((1, 1)), g.copy())
+    RK.pair_row(np.arange(6.0), np.zeros(3), np.ones(3), np.zeros((3, n)), np.zeros((3, n)), qd,
+                np.zeros(n))
     z = np.zeros(1)
     RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z, np.zeros((2, 1)),
                     lo[:1], hi[:1], e[:1])
