@@ -268,6 +268,29 @@ def test_compiled_torque_rows_and_torque_are_the_numpy_ones():
     assert not RK.torque(M * 1e308, h, qdd, tau_max, False, np.zeros(n))  # τ overflows
 
 
+def test_compiled_manipulability_is_the_lapack_one():
+    """sqrt(det(J Jᵀ)) by the compiled Cholesky against LAPACK's (scipy), for full-rank,
+    nearly singular and rank-deficient J of 3 and 6 rows."""
+    from hqp_bench.limits.singularity import manipulability
+
+    RK = core.rows_kernel()
+    rng = np.random.default_rng(9)
+    for m in (3, 6):
+        for scale in (1.0, 1e-4, 0.0):
+            for _ in range(10):
+                J = rng.normal(size=(m, 7))
+                J[-1] = J[0] + scale * rng.normal(size=7)  # scale 0: rank m - 1
+                w = manipulability(J, RK)
+                w_ref = manipulability(J)
+                assert w >= 0.0
+                # Hadamard's bound: w <= the product of the row norms. Near rank loss the last
+                # pivot cancels: both factorisations are accurate to ε/pivot relative; at exact
+                # rank loss the pivot is rounding (w of order sqrt(ε) x the bound, or 0)
+                scale_w = float(np.prod(np.linalg.norm(J, axis=1)))
+                tol = {1.0: 1e-14, 1e-4: 1e-10, 0.0: 1e-6}[scale] * scale_w
+                assert abs(w - w_ref) <= tol, (m, scale, w, w_ref)
+
+
 def _pair_bounds_at_random_states(built, seed: int, count: int):
     """The obstacle source of a built scenario, its model and data, and its pair bounds at
     ``count`` random configurations (a generator, the robot model updated at each)."""

@@ -153,9 +153,11 @@ class Controller:
         # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
         # tick by tick through CascadeSolver (the path every other core and fault takes)
         self.use_programs = core == "compiled"
+        # the compiled row assembly (hqp_bench.qp._rows_kernel) with the compiled core, else None
+        self.rows_kernel = rows_kernel() if self.use_programs else None
         if self.use_programs:
-            for src in self.avoidance:
-                src.use_compiled(rows_kernel())
+            for src in [*self.avoidance, *self.singularity.values()]:
+                src.use_compiled(self.rows_kernel)
         self._programs: dict[tuple, TickProgram] = {}
         self.n_program_misses = 0  # ticks the tick program handed to the checked path
         self._written: list[str] = []
@@ -493,7 +495,7 @@ class Controller:
                 _write_avoidance_rows(self._avoid, A, lo, hi)
         if prog.mh:
             A, lo, hi = prog.hard
-            rows_kernel().torque_rows(robot.M, robot.h, robot.limits.tau_max, A, lo, hi)
+            self.rows_kernel.torque_rows(robot.M, robot.h, robot.limits.tau_max, A, lo, hi)
         prm = prog.prm
         prm[S] = s
         prm[ONE_MINUS_S] = 1.0 - s
@@ -521,7 +523,7 @@ class Controller:
         tau_max = robot.limits.tau_max
         if self.use_programs:
             tau = np.empty(robot.n)
-            finite = rows_kernel().torque(robot.M, robot.h, qdd, tau_max, self.torque_limits, tau)
+            finite = self.rows_kernel.torque(robot.M, robot.h, qdd, tau_max, self.torque_limits, tau)
             return tau if finite else None
         if not all_finite(qdd):
             return None

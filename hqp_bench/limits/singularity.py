@@ -35,12 +35,22 @@ from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
 from hqp_bench.limits.avoidance import AvoidanceContext, AvoidanceKindSpec, register_avoidance_kind
 
 
-def manipulability(J: np.ndarray) -> float:
+def manipulability(J: np.ndarray, kernel=None) -> float:
     """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's criterion), as the product of the
     diagonal of the Cholesky factor of ``J Jᵀ``; 0 where ``J Jᵀ`` is not positive definite
-    (J has lost rank)."""
+    (J has lost rank). ``kernel``: the compiled core's row assembly
+    (``hqp_bench.qp._rows_kernel``) to compute it with, instead of LAPACK through scipy."""
+    if kernel is not None:
+        m = J.shape[0]
+        G = _SCRATCH.get(m)
+        if G is None:
+            G = _SCRATCH[m] = np.empty((m, m))
+        return kernel.manipulability(J, G)
     c, info = _potrf(J @ J.T, lower=0, clean=0, overwrite_a=1)
     return math.prod(c.diagonal().tolist()) if info == 0 else 0.0
+
+
+_SCRATCH: dict[int, np.ndarray] = {}  # the compiled manipulability's factor, per row count
 
 
 def _complete_q(A: np.ndarray) -> np.ndarray:
@@ -107,6 +117,12 @@ class SingularityAvoidance:
         self.w = np.nan
         self._t: float | None = None
         self._abrupt_removed = False
+        self.kernel = None  # the compiled core's row assembly, set by use_compiled()
+
+    def use_compiled(self, kernel) -> None:
+        """The controller runs the compiled core: ``kernel`` (``hqp_bench.qp._rows_kernel``)
+        computes the manipulability."""
+        self.kernel = kernel
 
     @property
     def active(self) -> bool:
@@ -148,7 +164,7 @@ class SingularityAvoidance:
         if self.directions >= m:
             raise ValueError(f"singularity ({self.task}): {self.directions} singular directions "
                              f"of a {m}-row task leave nothing")
-        self.w = manipulability(J)
+        self.w = manipulability(J, self.kernel)
         self.target = self._target(self.w)
         beta = self._follow(self.target, t)
         if beta >= 1.0:

@@ -246,3 +246,33 @@ def torque(M, h, qdd, tau_max, clip, tau):
         if not np.isfinite(v):
             ok = False
     return ok
+
+
+@njit(cache=True)
+def manipulability(J, G):
+    """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's singularity criterion, eq. 20) as the
+    product of the diagonal of the Cholesky factor of ``J Jᵀ`` (LAPACK dpotrf's unblocked
+    algorithm, as :func:`hqp_bench.limits.singularity.manipulability`); 0 where ``J Jᵀ`` is not
+    positive definite (J has lost rank). ``G`` (m, m) is the caller's scratch for the factor."""
+    m, n = J.shape
+    for i in range(m):
+        for j in range(i, m):
+            acc = 0.0
+            for k in range(n):
+                acc += J[i, k] * J[j, k]
+            G[i, j] = acc
+    w = 1.0
+    for j in range(m):  # upper Cholesky, column by column: J Jᵀ = Uᵀ U
+        for i in range(j):
+            acc = G[i, j]
+            for k in range(i):
+                acc -= G[k, i] * G[k, j]
+            G[i, j] = acc / G[i, i]
+        d = G[j, j]
+        for k in range(j):
+            d -= G[k, j] * G[k, j]
+        if not d > 0.0:
+            return 0.0
+        G[j, j] = np.sqrt(d)
+        w *= G[j, j]
+    return w

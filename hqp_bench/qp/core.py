@@ -169,6 +169,7 @@ def _warm_up_rows(RK) -> None:
     M, h = np.eye(n), np.zeros(n)
     RK.torque_rows(M, h, h, np.zeros((n, n)), lo[:n], hi[:n])
     RK.torque(M, h, qd, h, True, e[:n])
+    RK.manipulability(A, np.zeros((6, 6)))
 
 
 def _warm_up(K) -> None:
