@@ -1,5 +1,5 @@
 """The compiled cascade kernel (numba, nopython): the strict HQP cascade of :mod:`hqp_bench.qp.hqp`
-written over preallocated snapshot buffers, one call per cascade.
+written over preallocated buffers, one call per cascade or one per tick; it allocates nothing.
 
 This module is imported only through :mod:`hqp_bench.qp.core`, which handles numba's absence or a
 failed build. It implements, level by level, exactly the algorithm of
@@ -18,15 +18,31 @@ failed build. It implements, level by level, exactly the algorithm of
 
 The rank of every ``A Z`` is decided by an SVD (``σ > rank_tol max(1, σ_max)``), the test the
 reference applies whenever its pivoted QR cannot prove full rank; both give the same solution
-up to rounding. What the active-set step cannot settle is reported (``UNSETTLED``) and the
-caller solves that cascade with the reference core, whose QP backend (proxsuite, quadprog)
-decides it.
+up to rounding. The SVD is a one-sided Jacobi SVD for any number of columns (LAPACK's, through
+``numpy.linalg.svd``, would allocate its work arrays on every call). What the active-set step
+cannot settle is reported (``UNSETTLED``) and the caller solves that cascade with the reference
+core, whose QP backend (proxsuite, quadprog) decides it.
 
 State of a cascade after ``j`` levels is snapshot ``j`` of its slot ``k``: ``x``, ``x_p``,
 ``Z[:, :p]``, and the inherited rows ``C[:mc]`` (rows only ever append, so a snapshot of the
 rows is a count). A cascade that shares a prefix with one solved before starts from that one's
 snapshot (copied), a cascade that needs an offset solution stops at that level (status
 ``NEED_REF``) and resumes from its own snapshot once the offset is known.
+
+**No allocation.** Every temporary lives in two scratch arenas the Python side owns
+(:class:`hqp_bench.qp.core.Workspace`): ``S`` (float64) and ``SI`` (int64; the kernel's
+flags are 0/1 in it). A function carves its temporaries from the front of the arena it is
+given (:func:`_vec`, :func:`_mat`, :func:`_ivec`: views, 2-D ones reshaped from the 1-D arena,
+none of which touches the heap) and hands the rest, ``S[used:]``, to its callees: a stack
+discipline, so the arenas are free again when a function returns (a level's temporaries live
+only while the level is solved; the state that lasts is in the snapshot buffers). What a
+caller needs filled it passes in (``out`` arguments); what a factorisation produces goes into
+buffers of its largest size with the rank returned. A carve that does not fit raises
+:class:`~hqp_bench.qp.core.ArenaFull` before anything is written out of bounds; the Python
+side grows the arenas and runs the call again (a call is repeatable: it reads only its inputs
+and the snapshots it started from). Buffers that ``np.zeros`` / ``np.eye`` gave before are
+zeroed explicitly, and every sum is formed in the same order as before: the answers are the
+same to the bit.
 """
 
 from __future__ import annotations
@@ -36,19 +52,75 @@ from numba import njit, types
 
 # Declared argument types for the helpers called from several places: one compiled
 # specialisation each (numba would otherwise compile one per layout, 'C' or a strided view,
-# and one per literal constant argument: 24 specialisations of 18 functions, _level_qp three
-# times). 'A' layout accepts every array the kernel passes.
+# and one per literal constant argument). 'A' layout accepts every array the kernel passes;
+# the arenas are 1-D contiguous ('C'), so that the views carved from them reshape.
 _V = types.float64[:]
 _M = types.float64[:, :]
+_IV = types.int64[:]
+_S = types.float64[::1]
+_SI = types.int64[::1]
 _I = types.int64
 _F = types.float64
 _B = types.boolean
 
 # The status codes live in hqp_bench.qp.core; numba freezes them into the compiled code, and its
 # cache is keyed on this file: touch it if they ever change.
-from hqp_bench.qp.core import BAD_ROWS, INFEASIBLE, NEED_REF, NUMERICAL, SOLVED, UNSETTLED  # noqa: E402
+from hqp_bench.qp.core import (  # noqa: E402
+    BAD_ROWS, INFEASIBLE, NEED_REF, NUMERICAL, SOLVED, UNSETTLED, ArenaFull)
 
 _BIG = 1e20
+_POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_iter)
+
+
+# ------------------------------------------------------------------ scratch and small loops
+@njit((_S, _I, _I), cache=True)
+def _vec(S, w, n):
+    """``S[w:w+n]``: n float64 of scratch (raises ArenaFull when the arena ends before)."""
+    if w + n > S.shape[0]:
+        raise ArenaFull("the kernel's float scratch is too small for this call")
+    return S[w:w + n]
+
+
+@njit((_S, _I, _I, _I), cache=True)
+def _mat(S, w, m, n):
+    """An (m, n) C-contiguous matrix of scratch at ``S[w:]`` (see :func:`_vec`)."""
+    return _vec(S, w, m * n).reshape((m, n))
+
+
+@njit((_SI, _I, _I), cache=True)
+def _ivec(SI, w, n):
+    """``SI[w:w+n]``: n int64 of scratch (raises ArenaFull when the arena ends before)."""
+    if w + n > SI.shape[0]:
+        raise ArenaFull("the kernel's int scratch is too small for this call")
+    return SI[w:w + n]
+
+
+@njit((_V,), cache=True)
+def _zero(v):
+    """``v[:] = 0`` (what np.zeros gave)."""
+    for i in range(v.shape[0]):
+        v[i] = 0.0
+
+
+@njit((_M,), cache=True)
+def _zero2(M):
+    for i in range(M.shape[0]):
+        for j in range(M.shape[1]):
+            M[i, j] = 0.0
+
+
+@njit((_IV, _I), cache=True)
+def _ifill(v, value):
+    for i in range(v.shape[0]):
+        v[i] = value
+
+
+@njit((_M,), cache=True)
+def _eye(M):
+    """``M`` (square) set to the identity (what np.eye gave)."""
+    _zero2(M)
+    for i in range(M.shape[0]):
+        M[i, i] = 1.0
 
 
 @njit((_V, _V), cache=True)
@@ -68,55 +140,54 @@ def _copy2(dst, src):
             dst[i, j] = src[i, j]
 
 
-@njit((_M, _M), cache=True)
-def _mm(A, B):
-    """A @ B by loops (any layout, empty dimensions allowed; these matrices are tiny)."""
+@njit((_M, _M, _M), cache=True)
+def _mm(A, B, out):
+    """``out = A @ B`` by loops (out (m, nb), not aliasing A or B; any layout, empty
+    dimensions allowed; these matrices are tiny)."""
     m, kk = A.shape
     nb = B.shape[1]
-    out = np.zeros((m, nb))
+    _zero2(out)
     for i in range(m):
         for t in range(kk):
             a = A[i, t]
             if a != 0.0:
                 for j in range(nb):
                     out[i, j] += a * B[t, j]
-    return out
 
 
-@njit((_M, _V), cache=True)
-def _mv(A, v):
+@njit((_M, _V, _V), cache=True)
+def _mv(A, v, out):
+    """``out = A @ v`` (out (m,), not aliasing v)."""
     m, kk = A.shape
-    out = np.zeros(m)
     for i in range(m):
         acc = 0.0
         for t in range(kk):
             acc += A[i, t] * v[t]
         out[i] = acc
-    return out
 
 
-@njit(cache=True)
-def _mtm(E):
+@njit((_M, _M), cache=True)
+def _mtm(E, out):
+    """``out = Eᵀ E`` (out (k, k))."""
     m, kk = E.shape
-    out = np.zeros((kk, kk))
+    _zero2(out)
     for t in range(m):
         for i in range(kk):
             a = E[t, i]
             if a != 0.0:
                 for j in range(kk):
                     out[i, j] += a * E[t, j]
-    return out
 
 
-@njit((_M, _V), cache=True)
-def _mtv(E, e):
+@njit((_M, _V, _V), cache=True)
+def _mtv(E, e, out):
+    """``out = Eᵀ e`` (out (k,))."""
     m, kk = E.shape
-    out = np.zeros(kk)
+    _zero(out)
     for t in range(m):
         a = e[t]
         for i in range(kk):
             out[i] += E[t, i] * a
-    return out
 
 
 @njit((_M, _V, _V, _I, _V, _F), cache=True)
@@ -141,14 +212,16 @@ def _feasible(C, lo, hi, mc, x, feas_tol):
     return ok
 
 
-@njit(cache=True)
-def _jacobi(B):
-    """One-sided (Hestenes) Jacobi SVD of B (m x p): (W, V) with B V = W, V orthogonal and the
-    columns of W mutually orthogonal (their norms are the singular values). For the small
-    matrices of a cascade it is several times faster than LAPACK's gesdd and as accurate."""
+# ------------------------------------------------------------------ factorisations
+@njit((_M, _M, _M), cache=True)
+def _jacobi(B, W, V):
+    """One-sided (Hestenes) Jacobi SVD of B (m x p) into W (m x p) and V (p x p): B V = W, V
+    orthogonal and the columns of W mutually orthogonal (their norms are the singular values).
+    For the small matrices of a cascade it is several times faster than LAPACK's gesdd and as
+    accurate."""
     m, p = B.shape
-    W = B.copy()
-    V = np.eye(p)
+    _copy2(W, B)
+    _eye(V)
     frob2 = 0.0
     for r in range(m):
         for j in range(p):
@@ -186,26 +259,30 @@ def _jacobi(B):
                     V[r, j] = s * vi + c * vj
         if not rotated:
             break
-    return W, V
 
 
-@njit(cache=True)
-def _qr_factor(B, rank_tol):
+@njit((_M, _F, _S, _SI, _M, _V, _M, _M), cache=True)
+def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
     pivoting, as the reference's ``_factorise``: of Bᵀ when m <= p (wide), of B otherwise
     (tall). Full rank is accepted when ``|R_kk| > 1e3 rank_tol max(1, |R_11|)`` (the
-    Faddeev-Kublanovskaya bound then implies the SVD's rank test); returns (ok, Vr, sr, Urt,
-    null) in :func:`_min_norm_factor`'s form (``sr`` = 1)."""
+    Faddeev-Kublanovskaya bound then implies the SVD's rank test). Returns (ok, k) and, when
+    ok, the factors of rank k = min(m, p) in :func:`_min_norm_factor`'s buffers (``sr`` = 1).
+    Scratch: the factor M, the reflectors V (r x k each, r = max(m, p)), Q (r x r), R⁻¹
+    (k x k); the pivots (k ints)."""
     m, p = B.shape
     wide = m <= p
     r = p if wide else m
     k = m if wide else p
-    M = np.empty((r, k))
+    M = _mat(S, 0, r, k)
     for i in range(r):
         for j in range(k):
             M[i, j] = B[j, i] if wide else B[i, j]
-    perm = np.arange(k)
-    V = np.zeros((r, k))
+    perm = _ivec(SI, 0, k)
+    for j in range(k):
+        perm[j] = j
+    V = _mat(S, r * k, r, k)
+    _zero2(V)
     for j in range(k):
         best = j
         bn = -1.0
@@ -226,7 +303,7 @@ def _qr_factor(B, rank_tol):
             perm[best] = tp
         nx = np.sqrt(bn)
         if nx == 0.0:
-            return (False, np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+            return False, 0
         alpha = -nx if M[j, j] >= 0.0 else nx
         vv = 0.0
         for i in range(j, r):
@@ -246,9 +323,10 @@ def _qr_factor(B, rank_tol):
         M[j, j] = alpha
     d0 = abs(M[0, 0])
     if not abs(M[k - 1, k - 1]) > 1e3 * rank_tol * max(1.0, d0):
-        return (False, np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+        return False, 0
     # Q (r x r) = H_0 H_1 ... H_{k-1}
-    Q = np.eye(r)
+    Q = _mat(S, 2 * r * k, r, r)
+    _eye(Q)
     for j in range(k - 1, -1, -1):
         vv = 0.0
         for i in range(j, r):
@@ -261,108 +339,98 @@ def _qr_factor(B, rank_tol):
             for i in range(j, r):
                 Q[i, c] -= f * V[i, j]
     # X = R⁻¹ (k x k, upper triangular) by back substitution
-    X = np.zeros((k, k))
+    X = _mat(S, 2 * r * k + r * r, k, k)
+    _zero2(X)
     for c in range(k):
         for i in range(c, -1, -1):
             acc = 1.0 if i == c else 0.0
             for t in range(i + 1, c + 1):
                 acc -= M[i, t] * X[t, c]
             X[i, c] = acc / M[i, i]
-    sr = np.ones(k)
+    for i in range(k):
+        fs[i] = 1.0
     if wide:
         # Bᵀ[:, perm] = Q R: B[perm] = Rᵀ Q₁ᵀ, y = Q₁ R⁻ᵀ r[perm]; null(B) = Q₂
-        Vr = np.empty((p, k))
         for i in range(p):
             for j in range(k):
-                Vr[i, j] = Q[i, j]
-        Urt = np.zeros((k, m))
+                FV[i, j] = Q[i, j]
+        Urt = FU[:k, :m]
+        _zero2(Urt)
         for i in range(k):
             for j in range(k):
                 Urt[i, perm[j]] = X[j, i]
-        null = np.empty((p, p - k))
         for i in range(p):
             for j in range(p - k):
-                null[i, j] = Q[i, k + j]
-        return (True, Vr, sr, Urt, null)
+                FN[i, j] = Q[i, k + j]
+        return True, k
     # B[:, perm] = Q₁ R: y[perm] = R⁻¹ Q₁ᵀ r
-    Vr = np.zeros((p, k))
+    Vr = FV[:, :k]
+    _zero2(Vr)
     for i in range(k):
         for j in range(k):
             Vr[perm[i], j] = X[i, j]
-    Urt = np.empty((k, m))
     for i in range(k):
         for j in range(m):
-            Urt[i, j] = Q[j, i]
-    return (True, Vr, sr, Urt, np.zeros((p, 0)))
+            FU[i, j] = Q[j, i]
+    return True, k
 
 
-@njit(cache=True)
-def _min_norm_factor(B, rank_tol):
-    """(Vr, sr, Ur_t, null) of B (m x p): y = Vr @ ((Ur_t @ r) / sr), null(B) = null.
+@njit((_M, _F, _S, _SI, _M, _V, _M, _M), cache=True)
+def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
+    """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
+    ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
+    FU (p, m) given by the caller), y = Vr @ ((Urt @ rhs) / sr) and null(B) = null.
 
     As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
     when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
-    ``σ > rank_tol max(1, σ_max)``: Jacobi for up to 16 columns, LAPACK's SVD
-    (numpy.linalg.svd) beyond."""
+    ``σ > rank_tol max(1, σ_max)``, by the Jacobi SVD (the reference takes LAPACK's; same
+    rank test, same solution up to rounding). Scratch: W (m x p), V (p x p), σ (p)."""
     m, p = B.shape
     if m == 0 or p == 0:
-        return (np.zeros((p, 0)), np.zeros(0), np.zeros((0, m)), np.eye(p))
+        _eye(FN[:, :p])
+        return 0
     if max(m, p) <= 7:
-        ok, Vr, sr, Urt, null = _qr_factor(B, rank_tol)
+        ok, k = _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN)
         if ok:
-            return (Vr, sr, Urt, null)
-    if p <= 16:
-        W, V = _jacobi(B)
-        sig = np.empty(p)
-        smax = 0.0
-        for j in range(p):
-            acc = 0.0
+            return k
+    W = _mat(S, 0, m, p)
+    V = _mat(S, m * p, p, p)
+    sig = _vec(S, m * p + p * p, p)
+    _jacobi(B, W, V)
+    smax = 0.0
+    for j in range(p):
+        acc = 0.0
+        for r in range(m):
+            acc += W[r, j] * W[r, j]
+        sig[j] = np.sqrt(acc)
+        if sig[j] > smax:
+            smax = sig[j]
+    tol = rank_tol * max(1.0, smax)
+    a = 0
+    b = 0
+    for j in range(p):
+        if sig[j] > tol:
+            _copy(FV[:, a], V[:, j])
+            fs[a] = sig[j]
             for r in range(m):
-                acc += W[r, j] * W[r, j]
-            sig[j] = np.sqrt(acc)
-            if sig[j] > smax:
-                smax = sig[j]
-        tol = rank_tol * max(1.0, smax)
-        rank = 0
-        for j in range(p):
-            if sig[j] > tol:
-                rank += 1
-        Vr = np.empty((p, rank))
-        sr = np.empty(rank)
-        Urt = np.empty((rank, m))
-        null = np.empty((p, p - rank))
-        a = 0
-        b = 0
-        for j in range(p):
-            if sig[j] > tol:
-                _copy(Vr[:, a], V[:, j])
-                sr[a] = sig[j]
-                for r in range(m):
-                    Urt[a, r] = W[r, j] / sig[j]
-                a += 1
-            else:
-                _copy(null[:, b], V[:, j])
-                b += 1
-        return (Vr, sr, Urt, null)
-    U, s, Vt = np.linalg.svd(B, full_matrices=True)
-    tol = rank_tol * max(1.0, s[0] if s.shape[0] else 0.0)
-    rank = 0
-    for i in range(s.shape[0]):
-        if s[i] > tol:
-            rank += 1
-    Vr = np.ascontiguousarray(Vt[:rank].T)
-    Urt = np.ascontiguousarray(U[:, :rank].T)
-    null = np.ascontiguousarray(Vt[rank:].T)
-    return (Vr, s[:rank].copy(), Urt, null)
+                FU[a, r] = W[r, j] / sig[j]
+            a += 1
+        else:
+            _copy(FN[:, b], V[:, j])
+            b += 1
+    return a
 
 
-@njit(cache=True)
-def _lstsq(K, rhs, rcond):
-    """Minimum-norm least squares (numpy.linalg.lstsq's answer: singular values below
-    ``rcond σ_max`` dropped), by the Jacobi SVD; only for a singular KKT system."""
-    W, V = _jacobi(K)
+@njit((_M, _V, _F, _S, _V), cache=True)
+def _lstsq(K, rhs, rcond, S, out):
+    """``out`` = the minimum-norm least squares solution of ``K out = rhs``
+    (numpy.linalg.lstsq's answer: singular values below ``rcond σ_max`` dropped), by the
+    Jacobi SVD; only for a singular KKT system. Scratch: W, V (p x p each), σ (p)."""
     m, p = K.shape
-    sig = np.empty(p)
+    W = _mat(S, 0, m, p)
+    V = _mat(S, m * p, p, p)
+    sig = _vec(S, m * p + p * p, p)
+    _jacobi(K, W, V)
     smax = 0.0
     for j in range(p):
         acc = 0.0
@@ -370,7 +438,7 @@ def _lstsq(K, rhs, rcond):
             acc += W[r, j] * W[r, j]
         sig[j] = np.sqrt(acc)
         smax = max(smax, sig[j])
-    out = np.zeros(p)
+    _zero(out)
     for j in range(p):
         if sig[j] > rcond * smax:
             c = 0.0
@@ -379,24 +447,26 @@ def _lstsq(K, rhs, rcond):
             c /= sig[j] * sig[j]
             for i in range(p):
                 out[i] += V[i, j] * c
-    return out
 
 
-@njit(cache=True)
-def _factor_solve(Vr, sr, Urt, r):
-    z = _mv(Urt, r)
+@njit((_M, _V, _M, _V, _S, _V), cache=True)
+def _factor_solve(Vr, sr, Urt, r, S, out):
+    """``out = Vr @ ((Urt @ r) / sr)``. Scratch: the rank's floats."""
+    z = _vec(S, 0, sr.shape[0])
+    _mv(Urt, r, z)
     for i in range(z.shape[0]):
         z[i] /= sr[i]
-    return _mv(Vr, z)
+    _mv(Vr, z, out)
 
 
-@njit(cache=True)
-def _lu_solve(K, rhs):
-    """Gaussian elimination with partial pivoting (LAPACK dgesv's algorithm); ok is False
-    when a pivot is exactly zero (dgesv's info > 0)."""
+@njit((_M, _V, _M, _V), cache=True)
+def _lu_solve(K, rhs, a, b):
+    """Gaussian elimination with partial pivoting (LAPACK dgesv's algorithm) of ``K x = rhs``
+    in the copies ``a`` (n x n) and ``b`` (n,), the solution left in ``b``; False when a pivot
+    is exactly zero (dgesv's info > 0)."""
     n = K.shape[0]
-    a = K.copy()
-    b = rhs.copy()
+    _copy2(a, K)
+    _copy(b, rhs)
     for c in range(n):
         piv = c
         best = abs(a[c, c])
@@ -406,7 +476,7 @@ def _lu_solve(K, rhs):
                 best = v
                 piv = r
         if best == 0.0:
-            return b, False
+            return False
         if piv != c:
             for j in range(n):
                 t = a[c, j]
@@ -427,31 +497,58 @@ def _lu_solve(K, rhs):
         for j in range(c + 1, n):
             acc -= a[c, j] * b[j]
         b[c] = acc / a[c, c]
-    return b, True
+    return True
 
 
-@njit(cache=True)
-def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
+# ------------------------------------------------------------------ the level QP
+@njit((_M, _V, _M, _V, _V, _V, _V, _V, _B, _F, _S, _SI, _V, _IV), cache=True)
+def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong):
     """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi`` by primal active-set steps from ``v``
-    (HierarchicalQP._polish). Returns (settled, v, strong)."""
+    (HierarchicalQP._polish). Returns settled; the solution goes to ``v_out`` (nv,), the
+    strong rows (a multiplier well above zero) to ``strong`` (mg,) as 0/1.
+
+    Scratch: EᵀE (nv x nv), Eᵀe (nv), G v before and after the step (mg each), the KKT
+    matrix and right-hand side (at most nk = nv + mg square), their LU copies, the least
+    squares answer (nk), the SVD's scratch for that; ints: the bounds held at lower and at
+    upper, the active row indices (mg each)."""
     nv = E.shape[1]
     mg = G.shape[0]
-    EtE = _mtm(E)
-    Ete = _mtv(E, e)
+    nk = nv + mg
+    EtE = _mat(S, 0, nv, nv)
+    w = nv * nv
+    Ete = _vec(S, w, nv)
+    w += nv
+    gv = _vec(S, w, mg)
+    w += mg
+    gn = _vec(S, w, mg)
+    w += mg
+    wK = w
+    w += nk * nk
+    wr = w
+    w += nk
+    wa = w
+    w += nk * nk
+    wb = w
+    w += nk
+    wl = w
+    w += nk
+    at_lo = _ivec(SI, 0, mg)
+    at_hi = _ivec(SI, mg, mg)
+    idx = _ivec(SI, 2 * mg, mg)
+    _mtm(E, EtE)
+    _mtv(E, e, Ete)
     tr = 0.0
     for i in range(nv):
         tr += EtE[i, i]
     delta = 1e-12 * max(1.0, tr / max(nv, 1))
     for i in range(nv):
         EtE[i, i] += delta
-    gv = _mv(G, v)
-    at_lo = np.zeros(mg, dtype=np.bool_)
-    at_hi = np.zeros(mg, dtype=np.bool_)
+    _mv(G, v, gv)
     n_act = 0
     for i in range(mg):
         tol = 1e-5 * (1.0 + abs(gv[i]))
-        at_lo[i] = gv[i] - lo_r[i] <= tol
-        at_hi[i] = (hi_r[i] - gv[i] <= tol) and not at_lo[i]
+        at_lo[i] = 1 if gv[i] - lo_r[i] <= tol else 0
+        at_hi[i] = 1 if (hi_r[i] - gv[i] <= tol) and at_lo[i] == 0 else 0
         if at_lo[i] or at_hi[i]:
             n_act += 1
     last = -1
@@ -464,8 +561,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
                     best = d
                     last = i
         keep_lo, keep_hi = at_lo[last], at_hi[last]
-        at_lo[:] = False
-        at_hi[:] = False
+        _ifill(at_lo, 0)
+        _ifill(at_hi, 0)
         at_lo[last] = keep_lo
         at_hi[last] = keep_hi
     scale = 1.0
@@ -474,16 +571,18 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
         if abs(Ete[i]) > amax:
             amax = abs(Ete[i])
     scale += amax
-    strong = np.zeros(mg, dtype=np.bool_)
-    idx = np.empty(mg, dtype=np.int64)
-    for _ in range(max_iter):
+    _ifill(strong, 0)
+    for _ in range(_POLISH_ITER):
         k = 0
         for i in range(mg):
             if at_lo[i] or at_hi[i]:
                 idx[k] = i
                 k += 1
-        K = np.zeros((nv + k, nv + k))
-        rhs = np.zeros(nv + k)
+        nkk = nv + k
+        K = _mat(S, wK, nkk, nkk)
+        rhs = _vec(S, wr, nkk)
+        _zero2(K)
+        _zero(rhs)
         _copy2(K[:nv, :nv], EtE)
         _copy(rhs[:nv], Ete)
         for a in range(k):
@@ -492,7 +591,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
                 K[nv + a, j] = G[i, j]
                 K[j, nv + a] = G[i, j]
             rhs[nv + a] = lo[i] if at_lo[i] else hi[i]
-        sol, ok = _lu_solve(K, rhs)
+        sol = _vec(S, wb, nkk)
+        ok = _lu_solve(K, rhs, _mat(S, wa, nkk, nkk), sol)
         if ok:
             big = 0.0
             fin = True
@@ -503,7 +603,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
                     big = abs(sol[i])
             ok = fin and big <= 1e12 * scale
         if not ok:
-            sol = _lstsq(K, rhs, 2.220446049250313e-16 * (nv + k))
+            sol = _vec(S, wl, nkk)
+            _lstsq(K, rhs, 2.220446049250313e-16 * nkk, S[w:], sol)
         v_new = sol[:nv]
         if k:
             worst_res = -2.0
@@ -524,10 +625,10 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
                     worst_res = res
                     worst = i
             if bad:
-                at_lo[worst] = False
-                at_hi[worst] = False
+                at_lo[worst] = 0
+                at_hi[worst] = 0
                 continue
-        gn = _mv(G, v_new)
+        _mv(G, v_new, gn)
         vmax = -np.inf
         vi = -1
         for i in range(mg):
@@ -538,45 +639,59 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, max_iter=25):
                 vi = i
         if mg and vmax > 0:
             if gn[vi] < lo_r[vi]:
-                at_lo[vi] = True
+                at_lo[vi] = 1
             else:
-                at_hi[vi] = True
+                at_hi[vi] = 1
             last = vi
             continue
         if not k:
-            return True, v_new.copy(), strong
+            _copy(v_out, v_new)
+            return True
         ltol = 1e-9 * scale
         wmax = -np.inf
         wi = -1
         for a in range(k):
             i = idx[a]
             lam = -sol[nv + a]
-            w = -lam if at_lo[i] else lam
-            if w > wmax or wi < 0:
-                wmax = w
+            wv = -lam if at_lo[i] else lam
+            if wv > wmax or wi < 0:
+                wmax = wv
                 wi = i
         if wmax <= ltol:
             for a in range(k):
                 if abs(sol[nv + a]) > 1e3 * ltol:
-                    strong[idx[a]] = True
-            return True, v_new.copy(), strong
-        at_lo[wi] = False
-        at_hi[wi] = False
-    return False, v, strong
+                    strong[idx[a]] = 1
+            _copy(v_out, v_new)
+            return True
+        at_lo[wi] = 0
+        at_hi[wi] = 0
+    _copy(v_out, v)
+    return False
 
 
-@njit((_V, _M, _I, _M, _V, _M, _V, _V, _M, _V, _V, _I, _V, _B, _B, _F, _F), cache=True)
+@njit((_V, _M, _I, _M, _V, _M, _V, _V, _M, _V, _V, _I, _V, _B, _B, _F, _F, _S, _SI, _V, _IV,
+       _IV), cache=True)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
-              min_norm, feas_tol, relax_tol):
+              min_norm, feas_tol, relax_tol, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
-    active-set step. Returns (settled, y, strong rows of the level's Ai, strong inherited
-    row indices into C (−1 padded))."""
+    active-set step. Returns (settled, m_c) and writes y (p,) to ``y_out``, the strong rows of
+    the level's Ai to ``own`` (mi,) as 0/1, the strong inherited row indices into C (−1 for
+    the others) to ``inh[:m_c]`` (``inh`` at least mc long), m_c the inherited rows a free
+    direction reaches.
+
+    Scratch: C Z (mc x p), the constraint matrix G (mg x nv) with its bounds, slacks and
+    relaxed bounds (mg each), Ai Z (mi x p), Ai x_p (mi), the objective E, e (at most
+    (me + mi) x nv), Ae Z, Ae x_p and its residual (me), the start and the answer (nv each),
+    then :func:`_polish`'s; ints: the reached rows (mc) and the strong flags (mg)."""
     n = x_p.shape[0]
     mi = Ai.shape[0]
     Zp = Z[:, :p]
     # inherited rows that a free direction reaches
-    CZall = _mm(C[:mc], Zp)
-    reach = np.empty(mc, dtype=np.int64)
+    CZall = _mat(S, 0, mc, p)
+    w = mc * p
+    _mm(C[:mc], Zp, CZall)
+    reach = _ivec(SI, 0, mc)
+    wi = mc
     m_c = 0
     for i in range(mc):
         big = 0.0
@@ -588,19 +703,28 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
             m_c += 1
     mg = mi + m_c
     nv = p + mi
-    G = np.zeros((mg, nv))
-    lo_all = np.empty(mg)
-    hi_all = np.empty(mg)
-    slack = np.zeros(mg)
+    G = _mat(S, w, mg, nv)
+    w += mg * nv
+    _zero2(G)
+    lo_all = _vec(S, w, mg)
+    w += mg
+    hi_all = _vec(S, w, mg)
+    w += mg
+    slack = _vec(S, w, mg)
+    w += mg
+    _zero(slack)
     if mi:
-        AiZ = _mm(Ai, Zp)
-        ax = _mv(Ai, x_p)
+        AiZ = _mat(S, w, mi, p)
+        ax = _vec(S, w + mi * p, mi)
+        _mm(Ai, Zp, AiZ)
+        _mv(Ai, x_p, ax)
         for a in range(mi):
             for j in range(p):
                 G[a, j] = AiZ[a, j]
             G[a, p + a] = 1.0
             lo_all[a] = li[a] - ax[a]
             hi_all[a] = ui[a] - ax[a]
+        w += mi * p + mi
     for b in range(m_c):
         i = reach[b]
         cx = 0.0
@@ -615,25 +739,45 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     for a in range(mg):
         lo_all[a] = min(max(lo_all[a], -_BIG), _BIG)
         hi_all[a] = min(max(hi_all[a], -_BIG), _BIG)
-    lo_x = lo_all.copy()
-    hi_x = hi_all.copy()
+    lo_x = _vec(S, w, mg)
+    w += mg
+    hi_x = _vec(S, w, mg)
+    w += mg
+    _copy(lo_x, lo_all)
+    _copy(hi_x, hi_all)
     for a in range(mi, mg):
         lo_x[a] += slack[a]
         hi_x[a] -= slack[a]
     if min_norm:
-        E = np.eye(p)
-        e = np.zeros(p)
+        E = _mat(S, w, p, p)
+        w += p * p
+        e = _vec(S, w, p)
+        w += p
+        _eye(E)
+        _zero(e)
     else:
         me = Ae.shape[0]
-        Be = _mm(Ae, Zp)
-        re = be - _mv(Ae, x_p)
-        E = np.zeros((me + mi, nv))
-        e = np.zeros(me + mi)
+        Be = _mat(S, w, me, p)
+        w += me * p
+        re = _vec(S, w, me)
+        w += me
+        _mm(Ae, Zp, Be)
+        _mv(Ae, x_p, re)
+        for a in range(me):
+            re[a] = be[a] - re[a]
+        E = _mat(S, w, me + mi, nv)
+        w += (me + mi) * nv
+        e = _vec(S, w, me + mi)
+        w += me + mi
+        _zero2(E)
+        _zero(e)
         _copy2(E[:me, :p], Be)
         _copy(e[:me], re)
         for a in range(mi):
             E[me + a, p + a] = 1.0
-    v0 = np.zeros(nv)
+    v0 = _vec(S, w, nv)
+    w += nv
+    _zero(v0)
     if has_guess:
         _copy(v0[:p], y_guess)
     if mi:
@@ -642,40 +786,63 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
             for j in range(p):
                 r += G[a, j] * v0[j]
             v0[p + a] = min(max(r, lo_all[a]), hi_all[a]) - r
-    settled, v, strong = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol)
-    own = strong[:mi].copy()
-    inh = np.full(m_c, -1, dtype=np.int64)
+    v = _vec(S, w, nv)
+    w += nv
+    strong = _ivec(SI, wi, mg)
+    wi += mg
+    settled = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol, S[w:], SI[wi:],
+                      v, strong)
+    for a in range(mi):
+        own[a] = strong[a]
     for b in range(m_c):
-        if strong[mi + b]:
-            inh[b] = reach[b]
-    return settled, v[:p].copy(), own, inh
+        inh[b] = reach[b] if strong[mi + b] else -1
+    _copy(y_out, v[:p])
+    return settled, m_c
 
 
-@njit(cache=True)
-def _null_update(Z, p, P, rank_tol, x, xp_out):
-    """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'."""
-    B = _mm(P, Z[:, :p])
-    _, _, _, null = _min_norm_factor(B, rank_tol)
-    q = null.shape[1]
-    if q:
-        Znew = _mm(Z[:, :p], null)
-        _copy2(Z[:, :q], Znew)
-    _orthogonalise(x, Z, q, xp_out)
-    return q
-
-
-@njit(cache=True)
-def _orthogonalise(x, Z, p, out):
+# ------------------------------------------------------------------ null-space updates
+@njit((_V, _M, _I, _V, _S), cache=True)
+def _orthogonalise(x, Z, p, out, S):
+    """``out = x - Z_p Z_pᵀ x`` (the component of x in span(Z[:, :p]) removed); out does not
+    alias x. Scratch: p floats."""
     n = x.shape[0]
     if p == 0:
         _copy(out[:], x)
         return
-    c = _mtv(Z[:, :p], x)
+    c = _vec(S, 0, p)
+    _mtv(Z[:, :p], x, c)
     for i in range(n):
         acc = x[i]
         for j in range(p):
             acc -= Z[i, j] * c[j]
         out[i] = acc
+
+
+@njit((_M, _I, _M, _F, _V, _V, _S, _SI), cache=True)
+def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
+    """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'.
+    Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p)."""
+    n = Z.shape[0]
+    m = P.shape[0]
+    B = _mat(S, 0, m, p)
+    w = m * p
+    FV = _mat(S, w, p, p)
+    w += p * p
+    fs = _vec(S, w, p)
+    w += p
+    FU = _mat(S, w, p, m)
+    w += p * m
+    FN = _mat(S, w, p, p)
+    w += p * p
+    _mm(P, Z[:, :p], B)
+    rank = _min_norm_factor(B, rank_tol, S[w:], SI, FV, fs, FU, FN)
+    q = p - rank
+    if q:
+        Znew = _mat(S, w, n, q)
+        _mm(Z[:, :p], FN[:, :q], Znew)
+        _copy2(Z[:, :q], Znew)
+    _orthogonalise(x, Z, q, xp_out, S[w:])
+    return q
 
 
 @njit(cache=True)
@@ -697,15 +864,39 @@ def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j
 
 
 @njit(cache=True)
-def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas_tol, relax_tol):
-    """Snapshot 0 of slot k from the hard rows. Returns (status, n_qp)."""
+def _finish_qp(xp, Z, p, C, clo, chi, mc, feas_tol, relax_tol, S, SI, x_out):
+    """The minimum-norm point ``x_out = x_p + Z_p y`` of the inherited rows (a level QP with
+    no rows of its own); returns settled. Scratch: y's guess and answer (p each), then
+    :func:`_level_qp`'s; ints: the inherited rows' flags (mc)."""
+    n = xp.shape[0]
+    empty = _mat(S, 0, 0, n)
+    none = _vec(S, 0, 0)
+    guess = _vec(S, 0, p)
+    _zero(guess)
+    y = _vec(S, p, p)
+    own = _ivec(SI, 0, 0)
+    inh = _ivec(SI, 0, mc)
+    settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, C, clo, chi, mc, guess,
+                           False, True, feas_tol, relax_tol, S[2 * p:], SI[mc:], y, own, inh)
+    if settled:
+        _mv(Z[:, :p], y, x_out)
+        for i in range(n):
+            x_out[i] = xp[i] + x_out[i]
+    return settled
+
+
+@njit(cache=True)
+def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas_tol, relax_tol,
+           S, SI):
+    """Snapshot 0 of slot k from the hard rows. Returns (status, n_qp). Scratch: the pinned
+    rows P and targets (n_eq x n, n_eq), their factors, x and P x (n, n_eq), then the
+    finishing QP's."""
     n = sZ.shape[2]
-    sx[k, 0] = 0.0
-    sxp[k, 0] = 0.0
     Z = sZ[k, 0]
-    Z[:, :] = 0.0
     for i in range(n):
-        Z[i, i] = 1.0
+        sx[k, 0, i] = 0.0
+        sxp[k, 0, i] = 0.0
+    _eye(Z)
     sp[k, 0] = n
     smc[k, 0] = 0
     mh = HA.shape[0]
@@ -715,24 +906,38 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
             n_eq += 1
     status = SOLVED
     if n_eq:
-        P = np.empty((n_eq, n))
-        t = np.empty(n_eq)
+        P = _mat(S, 0, n_eq, n)
+        w = n_eq * n
+        t = _vec(S, w, n_eq)
+        w += n_eq
         a = 0
         for i in range(mh):
             if hlo[i] == hhi[i]:
                 _copy(P[a], HA[i])
                 t[a] = hlo[i]
                 a += 1
-        Vr, sr, Urt, null = _min_norm_factor(P, rank_tol)
-        xn = _factor_solve(Vr, sr, Urt, t)
-        res = _mv(P, xn) - t
+        FV = _mat(S, w, n, n)
+        w += n * n
+        fs = _vec(S, w, n)
+        w += n
+        FU = _mat(S, w, n, n_eq)
+        w += n * n_eq
+        FN = _mat(S, w, n, n)
+        w += n * n
+        xn = _vec(S, w, n)
+        w += n
+        res = _vec(S, w, n_eq)
+        w += n_eq
+        r = _min_norm_factor(P, rank_tol, S[w:], SI, FV, fs, FU, FN)
+        _factor_solve(FV[:, :r], fs[:r], FU[:r], t, S[w:], xn)
+        _mv(P, xn, res)
         for a in range(n_eq):
-            if abs(res[a]) > feas_tol * (1.0 + abs(t[a])):
+            if abs(res[a] - t[a]) > feas_tol * (1.0 + abs(t[a])):
                 status = INFEASIBLE
-        q = null.shape[1]
-        _copy2(Z[:, :q], null)
+        q = n - r
+        _copy2(Z[:, :q], FN[:, :q])
         sp[k, 0] = q
-        _orthogonalise(xn, Z, q, sxp[k, 0])
+        _orthogonalise(xn, Z, q, sxp[k, 0], S[w:])
         _copy(sx[k, 0], sxp[k, 0])
         if status != SOLVED:
             return status, 0
@@ -746,21 +951,18 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
     smc[k, 0] = mc
     if mc and not _feasible(sC[k], sclo[k], schi[k], mc, sx[k, 0], feas_tol):
         p = sp[k, 0]
-        empty = np.zeros((0, n))
-        settled, y, own, inh = _level_qp(sxp[k, 0], Z, p, empty, np.zeros(0), empty,
-                                         np.zeros(0), np.zeros(0), sC[k], sclo[k], schi[k], mc,
-                                         np.zeros(p), False, True, feas_tol, relax_tol)
-        if not settled:
+        x = _vec(S, 0, n)
+        if not _finish_qp(sxp[k, 0], Z, p, sC[k], sclo[k], schi[k], mc, feas_tol, relax_tol,
+                          S[n:], SI, x):
             return UNSETTLED, 1
-        x = sxp[k, 0] + _mv(Z[:, :p], y)
         _copy(sx[k, 0], x)
-        _orthogonalise(x, Z, p, sxp[k, 0])
+        _orthogonalise(x, Z, p, sxp[k, 0], S[n:])
         return SOLVED, 1
     return SOLVED, 0
 
 
 @njit(cache=True)
-def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out):
+def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out, S, SI):
     """Solve levels j0.. of the cascade in slot k and its minimum-norm finish.
 
     Arguments are bundled (numba's dispatch costs per argument):
@@ -778,7 +980,9 @@ def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out)
     * ``ctl`` int: in k, src_k, src_j, j0 (src_k < 0: start from the hard rows; else from
       snapshot (src_k, src_j), another cascade's prefix or this one's own when resuming);
       out status, level, offset needed, level solves of the hard rows;
-      ``prm``: rank_tol, feas_tol, relax_tol; ``x_out`` the answer.
+      ``prm``: rank_tol, feas_tol, relax_tol; ``x_out`` the answer;
+    * ``S`` (float64) and ``SI`` (int64): the scratch arenas (see the module docstring;
+      :class:`~hqp_bench.qp.core.ArenaFull` when they are too small, the call then repeatable).
     """
     n = A.shape[1]
     lo = bnd[0]
@@ -809,13 +1013,18 @@ def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out)
     info = ctl[4:]
     _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j0,
          sx, sxp, sZ, sp, sCr, sclo, schi, smc, lo_b, hi_b, freedom, nqp, x_out, info,
-         rank_tol, feas_tol, relax_tol)
+         rank_tol, feas_tol, relax_tol, S, SI)
 
 
 @njit(cache=True)
 def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j0,
          sx, sxp, sZ, sp, sC, sclo, schi, smc, lo_b, hi_b, freedom, nqp, x_out, info,
-         rank_tol, feas_tol, relax_tol):
+         rank_tol, feas_tol, relax_tol, S, SI):
+    """Levels j0.. of cascade k and its finish (see :func:`run_cascade`). Scratch, per level
+    (free again at the next): the level's equality and inequality rows with their bounds,
+    the closed form's A Z, factors, right-hand side and trial x, the level QP's answer, x,
+    A x, the pinned rows, then the callees'; ints: the QP's strong flags and the violated
+    rows."""
     L = starts.shape[0] - 1
     info[0] = SOLVED
     info[1] = -1
@@ -823,7 +1032,7 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
     info[3] = 0
     if src_k < 0:
         st, q0 = _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc,
-                        rank_tol, feas_tol, relax_tol)
+                        rank_tol, feas_tol, relax_tol, S, SI)
         info[3] = q0
         if st != SOLVED:
             info[0] = st
@@ -880,11 +1089,16 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
             continue
         nqp[i] = 1
         info[3] += 1
-        Ae = np.empty((n_eq, n))
-        be = np.empty(n_eq)
-        Ai = np.empty((n_in, n))
-        li = np.empty(n_in)
-        ui = np.empty(n_in)
+        Ae = _mat(S, 0, n_eq, n)
+        w = n_eq * n
+        be = _vec(S, w, n_eq)
+        w += n_eq
+        Ai = _mat(S, w, n_in, n)
+        w += n_in * n
+        li = _vec(S, w, n_in)
+        w += n_in
+        ui = _vec(S, w, n_in)
+        w += n_in
         ie = 0
         ii = 0
         for a in range(r0, r1):
@@ -898,22 +1112,47 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
                 ui[ii] = hi_b[a]
                 ii += 1
         Zp = Z[:, :p]
-        y = np.zeros(p)
+        y = _vec(S, w, p)
+        w += p
+        _zero(y)
         if n_in == 0:
             # closed form: minimum-norm least squares in the null space
-            Vr, sr, Urt, null = _min_norm_factor(_mm(Ae, Zp), rank_tol)
-            y = _factor_solve(Vr, sr, Urt, be - _mv(Ae, xp))
-            x_try = xp + _mv(Zp, y)
+            B = _mat(S, w, n_eq, p)
+            w2 = w + n_eq * p
+            FV = _mat(S, w2, p, p)
+            w2 += p * p
+            fs = _vec(S, w2, p)
+            w2 += p
+            FU = _mat(S, w2, p, n_eq)
+            w2 += p * n_eq
+            FN = _mat(S, w2, p, p)
+            w2 += p * p
+            rb = _vec(S, w2, n_eq)
+            w2 += n_eq
+            x_try = _vec(S, w2, n)
+            w2 += n
+            _mm(Ae, Zp, B)
+            r = _min_norm_factor(B, rank_tol, S[w2:], SI, FV, fs, FU, FN)
+            _mv(Ae, xp, rb)
+            for a in range(n_eq):
+                rb[a] = be[a] - rb[a]
+            _factor_solve(FV[:, :r], fs[:r], FU[:r], rb, S[w2:], y)
+            _mv(Zp, y, x_try)
+            for j in range(n):
+                x_try[j] = xp[j] + x_try[j]
             if _feasible(C, clo, chi, mc, x_try, feas_tol):
                 _copy(x[:], x_try)
-                q = null.shape[1]
+                q = p - r
                 if q:
-                    _copy2(Z[:, :q], _mm(Zp, null))
+                    Znew = _mat(S, w2, n, q)
+                    _mm(Zp, FN[:, :q], Znew)
+                    _copy2(Z[:, :q], Znew)
                 sp[k, i + 1] = q
-                _orthogonalise(x_try, Z, q, xp)
+                _orthogonalise(x_try, Z, q, xp, S[w2:])
                 continue
         elif n_eq == 0:
-            ax = _mv(Ai, x)
+            ax = _vec(S, w, n_in)
+            _mv(Ai, x, ax)
             sat = True
             for a in range(n_in):
                 tol = feas_tol * (1.0 + abs(ax[a]))
@@ -926,13 +1165,25 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
                     chi[mc + a] = ui[a]
                 smc[k, i + 1] = mc + n_in
                 continue
-        settled, yq, own, inh = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc,
-                                          y, n_in == 0, False, feas_tol, relax_tol)
+        yq = _vec(S, w, p)
+        w += p
+        xn = _vec(S, w, n)
+        w += n
+        ax = _vec(S, w, n_in)
+        w += n_in
+        own = _ivec(SI, 0, n_in)
+        inh = _ivec(SI, n_in, mc)
+        viol = _ivec(SI, n_in + mc, n_in)
+        wi = 2 * n_in + mc
+        settled, m_c = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc, y, n_in == 0,
+                                 False, feas_tol, relax_tol, S[w:], SI[wi:], yq, own, inh)
         if not settled:
             info[0] = UNSETTLED
             info[1] = i
             return
-        xn = xp + _mv(Zp, yq)
+        _mv(Zp, yq, xn)
+        for j in range(n):
+            xn[j] = xp[j] + xn[j]
         fin = True
         for j in range(n):
             if not np.isfinite(xn[j]):
@@ -945,22 +1196,22 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         # pin equality rows, violated inequality rows and rows with a non-zero multiplier;
         # inherit the satisfied inequality rows
         n_pin = n_eq
-        viol = np.zeros(n_in, dtype=np.bool_)
+        _ifill(viol, 0)
         if n_in:
-            ax = _mv(Ai, xn)
+            _mv(Ai, xn, ax)
             for a in range(n_in):
-                w = min(max(ax[a], li[a]), ui[a]) - ax[a]
-                viol[a] = abs(w) > feas_tol * (1.0 + abs(ax[a]))
+                d = min(max(ax[a], li[a]), ui[a]) - ax[a]
+                viol[a] = 1 if abs(d) > feas_tol * (1.0 + abs(ax[a])) else 0
                 if viol[a]:
                     n_pin += 1
         for a in range(n_in):
             if own[a]:
                 n_pin += 1
-        for b in range(inh.shape[0]):
+        for b in range(m_c):
             if inh[b] >= 0:
                 n_pin += 1
         if n_pin:
-            P = np.empty((n_pin, n))
+            P = _mat(S, w, n_pin, n)
             a2 = 0
             # the order of the reference: the level's pinned rows in row order, then the
             # strong own rows, then the strong inherited rows
@@ -979,13 +1230,13 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
                 if own[a]:
                     _copy(P[a2], Ai[a])
                     a2 += 1
-            for b in range(inh.shape[0]):
+            for b in range(m_c):
                 if inh[b] >= 0:
                     _copy(P[a2], C[inh[b]])
                     a2 += 1
-            sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp)
+            sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp, S[w + n_pin * n:], SI[wi:])
         else:
-            _orthogonalise(xn, Z, p, xp)
+            _orthogonalise(xn, Z, p, xp, S[w:])
         add = 0
         for a in range(n_in):
             if not viol[a]:
@@ -1004,20 +1255,15 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
     if _feasible(sC[k], sclo[k], schi[k], mc, xp, feas_tol):
         _copy(x_out[:], xp)
         return
-    empty = np.zeros((0, n))
-    settled, y, own, inh = _level_qp(xp, sZ[k, L], p, empty, np.zeros(0), empty, np.zeros(0),
-                                     np.zeros(0), sC[k], sclo[k], schi[k], mc, np.zeros(p),
-                                     False, True, feas_tol, relax_tol)
-    if not settled:
+    if not _finish_qp(xp, sZ[k, L], p, sC[k], sclo[k], schi[k], mc, feas_tol, relax_tol, S, SI,
+                      x_out):
         info[0] = UNSETTLED
         info[1] = L
-        return
-    _copy(x_out[:], xp + _mv(sZ[k, L][:, :p], y))
 
 
 @njit(cache=True)
 def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
-                prm, out):
+                prm, out, S, SI):
     """Every cascade a tick needs, in one call (a :class:`~hqp_bench.transition.program.TickProgram`).
 
     The rows of the tick are written once, per task, into ``rows[:Rb]`` (bounds in
@@ -1036,6 +1282,10 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     1 once known; ``xs[c]`` the solution of cascade c. ``prm`` = rank_tol, feas_tol,
     relax_tol, then the β values the rows index. ``out`` = status, cascade, level, level
     solves (the sum over the calls of :func:`_run`), calls, then one flag per cascade (solved).
+    ``S`` (float64) and ``SI`` (int64) are the scratch arenas (see the module docstring; the
+    first 4 C + 5 ints hold this function's bookkeeping: the level each cascade has reached,
+    the offset it waits for, solved flags, the stack of cascades, _run's status), and a call
+    that raises :class:`~hqp_bench.qp.core.ArenaFull` can be repeated with larger ones.
     """
     C = meta.shape[0]
     n = rows.shape[1]
@@ -1047,11 +1297,16 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     rank_tol = prm[0]
     feas_tol = prm[1]
     relax_tol = prm[2]
-    reached = np.full(C, -1, dtype=np.int64)
-    pending = np.full(C, -1, dtype=np.int64)
-    done = np.zeros(C, dtype=np.bool_)
-    stk = np.empty(C + 1, dtype=np.int64)
-    info = np.zeros(4, dtype=np.int64)
+    reached = _ivec(SI, 0, C)
+    pending = _ivec(SI, C, C)
+    done = _ivec(SI, 2 * C, C)
+    stk = _ivec(SI, 3 * C, C + 1)
+    info = _ivec(SI, 4 * C + 1, 4)
+    SIr = SI[4 * C + 5:]
+    _ifill(reached, -1)
+    _ifill(pending, -1)
+    _ifill(done, 0)
+    _ifill(info, 0)
     out[0] = SOLVED
     out[1] = -1
     out[2] = -1
@@ -1124,7 +1379,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                  lv[0][l0:l0 + L + 1], lv[1][l0:l0 + L + 1], refx[f0:f0 + nr], HA, hlo, hhi,
                  c, src_k, src_j, j0, sX[0], sX[1], sZ, sI[0], sC, sCb[0], sCb[1], sI[1],
                  fb[3][r0:r0 + m], fb[4][r0:r0 + m], lv[2][l0:l0 + L + 1],
-                 lv[3][l0:l0 + L + 1], xs[c], info, rank_tol, feas_tol, relax_tol)
+                 lv[3][l0:l0 + L + 1], xs[c], info, rank_tol, feas_tol, relax_tol, S, SIr)
             out[3] += info[3]
             out[4] += 1
             st = info[0]
@@ -1142,7 +1397,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     sp += 1
             elif st == SOLVED:
                 reached[c] = L
-                done[c] = True
+                done[c] = 1
                 out[5 + c] = 1
                 sp -= 1
             else:

@@ -21,11 +21,19 @@ from numba import njit
 def rotation_log(R, out):
     """Rotation vector (axis × angle) of a 3x3 rotation matrix into ``out`` (3,), robust near
     0 and π (:func:`hqp_bench.tasks.frame.rotation_log`, written for the kernel)."""
-    cos = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5, -1.0), 1.0)
+    _rotation_log9((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
+                    R[2, 0], R[2, 1], R[2, 2]), out)
+
+
+@njit(cache=True)
+def _rotation_log9(R, out):
+    """:func:`rotation_log` of the matrix given row-major as a 9-tuple (no array: nothing is
+    allocated)."""
+    cos = min(max((R[0] + R[4] + R[8] - 1.0) * 0.5, -1.0), 1.0)
     angle = math.acos(cos)
-    s0 = R[2, 1] - R[1, 2]
-    s1 = R[0, 2] - R[2, 0]
-    s2 = R[1, 0] - R[0, 1]
+    s0 = R[7] - R[5]
+    s1 = R[2] - R[6]
+    s2 = R[3] - R[1]
     if angle < 1e-6:
         out[0] = 0.5 * s0
         out[1] = 0.5 * s1
@@ -33,26 +41,31 @@ def rotation_log(R, out):
         return
     if math.pi - angle < 1e-4:
         i = 0
-        best = R[0, 0]
+        best = R[0]
         for k in range(1, 3):
-            if R[k, k] > best:
-                best = R[k, k]
+            if R[4 * k] > best:
+                best = R[4 * k]
                 i = k
-        bii = 0.5 * (R[i, i] + 1.0)
+        bii = 0.5 * (R[4 * i] + 1.0)
         d = math.sqrt(max(bii, 1e-12))
-        ax = np.empty(3)
-        for r in range(3):
-            ax[r] = 0.5 * (R[r, i] + (1.0 if r == i else 0.0)) / d
-        if ax[0] * s0 + ax[1] * s1 + ax[2] * s2 < 0.0:
+        for r in range(3):  # the axis, in out
+            out[r] = 0.5 * (R[3 * r + i] + (1.0 if r == i else 0.0)) / d
+        if out[0] * s0 + out[1] * s1 + out[2] * s2 < 0.0:
             for r in range(3):
-                ax[r] = -ax[r]
+                out[r] = -out[r]
         for r in range(3):
-            out[r] = ax[r] * angle
+            out[r] = out[r] * angle
         return
     f = angle / (2.0 * math.sin(angle))
     out[0] = s0 * f
     out[1] = s1 * f
     out[2] = s2 * f
+
+
+@njit(cache=True)
+def _row_dot(A, B, i, j):
+    """``A[i] · B[j]`` of two 3x3 matrices (entry (i, j) of A Bᵀ)."""
+    return A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
 
 
 @njit(cache=True)
@@ -64,11 +77,11 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
     m, n = A.shape
     for i in range(3):
         e[i] = ref[0, i] - p[i]
-    M = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            M[i, j] = R_ref[i, 0] * R[j, 0] + R_ref[i, 1] * R[j, 1] + R_ref[i, 2] * R[j, 2]
-    rotation_log(M, e[3:])
+    # R_ref Rᵀ, row-major (a tuple: nothing allocated)
+    M = (_row_dot(R_ref, R, 0, 0), _row_dot(R_ref, R, 0, 1), _row_dot(R_ref, R, 0, 2),
+         _row_dot(R_ref, R, 1, 0), _row_dot(R_ref, R, 1, 1), _row_dot(R_ref, R, 1, 2),
+         _row_dot(R_ref, R, 2, 0), _row_dot(R_ref, R, 2, 1), _row_dot(R_ref, R, 2, 2))
+    _rotation_log9(M, e[3:])
     for i in range(m):
         v = 0.0
         jq = 0.0

@@ -32,6 +32,12 @@ NEED_REF = 10  # a blended level needs its offset cascade's solution first
 UNSETTLED = 11  # a level the kernel's active-set step cannot settle: the QP backend decides
 BAD_ROWS = 12  # run_program: a written row not finite, a bound NaN, unreachable or lower > upper
 
+
+class ArenaFull(Exception):
+    """Raised by the kernel when a call needs more scratch than its :class:`Workspace`
+    holds (before anything is written out of bounds); the workspace grows and the call is
+    repeated (:meth:`Workspace.call`). Never seen by a caller of the solver."""
+
 _kernel = None  # the module hqp_bench.qp._cascade_kernel once loaded
 _rows = None  # the module hqp_bench.qp._rows_kernel once loaded
 _load_error: str | None = None
@@ -137,10 +143,10 @@ def _warm_up_program(K) -> None:
     meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2]], dtype=i8)
     ws = Workspace(2)
     ws.ensure(1, 1, 4)
-    K.run_program(rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
-                  np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
-                  ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
-                  np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(6, dtype=i8))
+    ws.call(K.run_program, rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
+            np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
+            ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
+            np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(6, dtype=i8))
 
 
 def rows_kernel():
@@ -181,15 +187,58 @@ def hard_rows(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.n
     return np.ascontiguousarray(A, dtype=np.float64), np.array([lower, upper], dtype=np.float64)
 
 
+def scratch_size(n: int, rows: int, cascades: int) -> tuple[int, int]:
+    """Floats and ints of kernel scratch that a tick of ``n`` variables, at most ``rows`` rows
+    in a cascade (its levels' and the hard ones: a bound on a level's rows and on the rows it
+    inherits) and ``cascades`` cascades needs. The largest user is the level QP's KKT system
+    of at most ``N = n + 3 rows`` unknowns (y, a slack per own row, a multiplier per own and
+    per inherited row), held with its LU copy and, when singular, the SVD of least squares;
+    the kernel checks every carve against the arena's end, so a bound too small costs one
+    repeated call (:meth:`Workspace.call`), never a wrong write."""
+    N = n + 3 * rows
+    return 6 * N * N + 24 * N + 8 * n * n + 256, 8 * N + 4 * cascades + 64
+
+
 class Workspace:
-    """Preallocated snapshot buffers of the cascades of one tick (grown, keeping their
-    contents, when a tick needs more cascades, levels or inherited rows than seen before)."""
+    """Preallocated buffers of the cascades of one tick: the snapshot buffers (grown, keeping
+    their contents, when a tick needs more cascades, levels or inherited rows than seen
+    before) and the kernel's two scratch arenas, which hold every temporary of a kernel call
+    so that a call allocates nothing:
+
+    * ``scratch`` (float64, 1-D): matrices and vectors of the call, carved stack-wise;
+    * ``iscratch`` (int64, 1-D): indices, pivots and 0/1 flags likewise.
+
+    Their size comes from the problem's dimensions (:func:`scratch_size`); a call that needs
+    more raises :class:`ArenaFull` inside the kernel, and :meth:`call` doubles the arenas and
+    repeats it (``grown`` counts those)."""
 
     def __init__(self, n: int, cascades: int = 4, levels: int = 8, rows: int = 64) -> None:
         self.n = n
         self.K = self.L = self.R = 0
         self.ctl = np.zeros(8, dtype=np.int64)
+        self.scratch = np.zeros(0)
+        self.iscratch = np.zeros(0, dtype=np.int64)
+        self.grown = 0
         self._alloc(cascades, levels, rows)
+
+    def _size_scratch(self) -> None:
+        nf, ni = scratch_size(self.n, self.R, self.K)
+        if nf > self.scratch.shape[0]:
+            self.scratch = np.zeros(nf)
+        if ni > self.iscratch.shape[0]:
+            self.iscratch = np.zeros(ni, dtype=np.int64)
+
+    def call(self, entry, *args) -> None:
+        """``entry(*args, scratch, iscratch)`` (``run_program`` or ``run_cascade``), repeated
+        with doubled arenas while the kernel says they are too small."""
+        while True:
+            try:
+                entry(*args, self.scratch, self.iscratch)
+                return
+            except ArenaFull:
+                self.scratch = np.zeros(2 * self.scratch.shape[0])
+                self.iscratch = np.zeros(2 * self.iscratch.shape[0], dtype=np.int64)
+                self.grown += 1
 
     def _alloc(self, K: int, L: int, R: int) -> None:
         n = self.n
@@ -207,6 +256,7 @@ class Workspace:
             sCb[:, :k, :r] = self.sCb
         self.sX, self.sZ, self.sI, self.sC, self.sCb = sX, sZ, sI, sC, sCb
         self.K, self.L, self.R = K, L, R
+        self._size_scratch()
 
     def ensure(self, cascades: int, levels: int, rows: int) -> None:
         """Room for this many cascades, levels per cascade and inherited rows per cascade."""
@@ -227,8 +277,8 @@ class Workspace:
         ctl[2] = src_j
         ctl[3] = j0
         HA, hb = c.hard
-        K.run_cascade(c.A, c.bnd, c.lvl, c.refs_x, HA, hb, self.sX, self.sZ, self.sI,
-                      self.sC, self.sCb, ctl, prm, c.x)
+        self.call(K.run_cascade, c.A, c.bnd, c.lvl, c.refs_x, HA, hb, self.sX, self.sZ,
+                  self.sI, self.sC, self.sCb, ctl, prm, c.x)
         return ctl[4:]
 
 

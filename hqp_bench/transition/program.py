@@ -189,9 +189,9 @@ class TickProgram:
         """One kernel call: every cascade of the tick. Returns the kernel's status."""
         workspace.ensure(self.n_cascades, self.max_levels, self.max_rows)
         w = workspace
-        kernel.run_program(self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
-                           self.meta, self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI,
-                           w.sC, w.sCb, self.prm, self.out)
+        w.call(kernel.run_program, self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
+               self.meta, self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI, w.sC, w.sCb,
+               self.prm, self.out)
         return int(self.out[0])
 
     @property
