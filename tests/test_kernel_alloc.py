@@ -1,0 +1,150 @@
+"""The compiled tick allocates nothing: numba's NRT allocation counters across kernel calls.
+
+Every temporary of a kernel call lives in the :class:`~hqp_bench.qp.core.Workspace`'s scratch
+arenas. The only NRT allocations a call makes are those of numba's argument adapter (one
+memory-info record per numpy array passed in, freed on return): the test measures exactly that
+with a probe function taking the same arguments and doing nothing, and requires each kernel call
+after a program's first to allocate no more than the probe.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numba import njit
+from numba.core.runtime import _nrt_python, rtsys
+
+from hqp_bench.qp import core
+from hqp_bench.qp.core import Workspace
+from hqp_bench.qp.hqp import Level
+from hqp_bench.resources import scenarios_dir
+from hqp_bench.scenario import load_scenario
+from hqp_bench.scenario.build import build
+from hqp_bench.transition.program import AVOID_KEY, TickProgram
+from hqp_bench.transition.specs import plain_spec
+
+
+@njit
+def _probe(*args):
+    """Takes what a kernel entry takes and does nothing: the argument adapter's allocations."""
+    return 0
+
+
+def _allocs() -> int:
+    return rtsys.get_allocation_stats().alloc
+
+
+@pytest.fixture
+def nrt_stats():
+    was = _nrt_python.memsys_stats_enabled()
+    _nrt_python.memsys_enable_stats()
+    yield
+    if not was:
+        _nrt_python.memsys_disable_stats()
+
+
+class _Recorder:
+    """Wraps :meth:`Workspace.call`: per kernel call, the kernel's NRT allocations beyond the
+    argument adapter's, and what the call solved."""
+
+    def __init__(self, monkeypatch):
+        self.calls: list[tuple[int, object, int, int]] = []  # (extra allocs, program, cascades run, arena growths)
+        call = Workspace.call
+        rec = self
+
+        def measured(ws, entry, *args):
+            grown = ws.grown
+            _probe(*args, ws.scratch, ws.iscratch)  # compiled once per argument types
+            a0 = _allocs()
+            _probe(*args, ws.scratch, ws.iscratch)
+            base = _allocs() - a0
+            a0 = _allocs()
+            call(ws, entry, *args)
+            extra = _allocs() - a0 - base * (1 + ws.grown - grown)
+            out = args[16] if len(args) == 17 else None  # run_program's ``out``
+            rec.calls.append((extra, out[4] if out is not None else 1, ws.grown - grown,
+                              args[0].shape[0]))
+
+        monkeypatch.setattr(Workspace, "call", measured)
+
+
+def _run_scenario(name, seconds, overrides=()):
+    sc = load_scenario(scenarios_dir() / f"{name}.yaml", list(overrides))
+    b = build(sc)
+    plant, ctl = b.plant, b.controller
+    avoid_ticks = 0
+    for _ in range(int(round(seconds / plant.dt))):
+        st = plant.read()
+        out = ctl.step(st.t, st.q, st.qd)
+        assert out.ok, out.message
+        for prog in ctl._programs.values():
+            hit = prog.blocks.get(AVOID_KEY)
+            avoid_ticks += bool(hit and hit[1])
+        plant.write(out.tau)
+        plant.step()
+    return ctl, avoid_ticks
+
+
+@pytest.mark.parametrize("name,seconds,overrides", [
+    ("swap3", 0.6, ()),  # a transition: the blended cascade and its offset cascades per tick
+    ("swap3", 0.4, ("controller.strategy=interpolate",)),  # two roots per tick
+    ("obstacle", 1.5, ()),  # the avoidance rows (an inequality level) appear
+])
+def test_scenario_ticks_allocate_nothing_in_the_kernel(nrt_stats, monkeypatch, name, seconds,
+                                                        overrides):
+    core.load()
+    rec = _Recorder(monkeypatch)
+    ctl, avoid_ticks = _run_scenario(name, seconds, overrides)
+    calls = rec.calls[1:]  # the first call of the run may still compile or size the arenas
+    assert len(calls) > 100
+    bad = [i for i, c in enumerate(calls) if c[0] != 0]
+    assert not bad, f"{len(bad)} kernel calls allocated (first: call {bad[0]}: {calls[bad[0]][0]})"
+    assert max(c[1] for c in calls) > 1, "no tick ran several cascades"
+    if name == "obstacle":
+        assert avoid_ticks > 0, "no tick had avoidance rows"
+
+
+def test_an_active_set_level_allocates_nothing(nrt_stats, monkeypatch):
+    """An inequality level violated at the optimum of the levels above it (the active-set
+    step must move it), a duplicate equality level (rank-deficient: the SVD path), and
+    arenas far too small at first: they grow, the answer is the same, nothing allocated."""
+    n = 7
+    rng = np.random.default_rng(5)
+    A0 = rng.normal(size=(3, n))
+    b0 = rng.normal(size=3)
+    A1 = np.vstack([A0[:1], A0[:1]])  # rank 1 after level 0: fully dependent
+    b1 = np.array([b0[0], b0[0]])
+    A2 = rng.normal(size=(4, n))
+    x_eq = np.linalg.lstsq(A0, b0, rcond=None)[0]
+    lo2 = A2 @ x_eq + 1.0  # violated by the equality optimum by 1 in every row
+    hi2 = lo2 + 0.5
+    levels = {"E": Level(A0, b0, b0), "D": Level(A1, b1, b1), "I": Level(A2, lo2, hi2)}
+    hard = Level(np.eye(n), -100 * np.ones(n), 100 * np.ones(n))
+
+    def program():
+        blocks = {("task", k): v.m for k, v in levels.items()}
+        prog = TickProgram([plain_spec(["E", "D", "I"])], blocks, {}, n, hard.m, "avoid", 0, 0)
+        for kind, key, A, lo, hi in prog.views:
+            A[:], lo[:], hi[:] = levels[key].A, levels[key].lower, levels[key].upper
+        A, lo, hi = prog.hard
+        A[:], lo[:], hi[:] = hard.A, hard.lower, hard.upper
+        prog.prm[:3] = (1e-9, 1e-7, 1e-9)
+        return prog
+
+    K = core.load()
+    big = program()
+    assert big.run(K, Workspace(n)) == 0
+    x = big.x()
+    assert np.all(A2 @ x >= lo2 - 1e-7) and np.all(A2 @ x <= hi2 + 1e-7)  # level I satisfied
+    assert np.allclose(A0 @ x, b0, atol=1e-9)  # without giving up level E
+    small = program()
+    ws = Workspace(n)
+    ws.ensure(small.n_cascades, small.max_levels, small.max_rows)
+    ws.scratch, ws.iscratch = np.zeros(8), np.zeros(4, dtype=np.int64)  # far too small
+    rec = _Recorder(monkeypatch)
+    for _ in range(3):
+        assert small.run(K, ws) == 0
+        np.testing.assert_array_equal(small.x(), x)  # the same to the bit
+    assert ws.grown > 0 and rec.calls[0][2] > 0  # the arenas grew on the first call only
+    assert [c[2] for c in rec.calls[1:]] == [0, 0]
+    assert [c[0] for c in rec.calls[1:]] == [0, 0]
