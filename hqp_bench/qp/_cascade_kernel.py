@@ -864,33 +864,12 @@ def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j
 
 
 @njit(cache=True)
-def _finish_qp(xp, Z, p, C, clo, chi, mc, feas_tol, relax_tol, S, SI, x_out):
-    """The minimum-norm point ``x_out = x_p + Z_p y`` of the inherited rows (a level QP with
-    no rows of its own); returns settled. Scratch: y's guess and answer (p each), then
-    :func:`_level_qp`'s; ints: the inherited rows' flags (mc)."""
-    n = xp.shape[0]
-    empty = _mat(S, 0, 0, n)
-    none = _vec(S, 0, 0)
-    guess = _vec(S, 0, p)
-    _zero(guess)
-    y = _vec(S, p, p)
-    own = _ivec(SI, 0, 0)
-    inh = _ivec(SI, 0, mc)
-    settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, C, clo, chi, mc, guess,
-                           False, True, feas_tol, relax_tol, S[2 * p:], SI[mc:], y, own, inh)
-    if settled:
-        _mv(Z[:, :p], y, x_out)
-        for i in range(n):
-            x_out[i] = xp[i] + x_out[i]
-    return settled
-
-
-@njit(cache=True)
 def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas_tol, relax_tol,
            S, SI):
     """Snapshot 0 of slot k from the hard rows. Returns (status, n_qp). Scratch: the pinned
-    rows P and targets (n_eq x n, n_eq), their factors, x and P x (n, n_eq), then the
-    finishing QP's."""
+    rows P and targets (n_eq x n, n_eq), their factors, x and P x (n, n_eq); for the finishing
+    QP y's guess and answer (p each) and x (n), then :func:`_level_qp`'s; ints: the inherited
+    rows' flags (mc)."""
     n = sZ.shape[2]
     Z = sZ[k, 0]
     for i in range(n):
@@ -950,13 +929,28 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
             mc += 1
     smc[k, 0] = mc
     if mc and not _feasible(sC[k], sclo[k], schi[k], mc, sx[k, 0], feas_tol):
+        # the minimum-norm point of the inherited rows (a level QP with no rows of its own)
         p = sp[k, 0]
-        x = _vec(S, 0, n)
-        if not _finish_qp(sxp[k, 0], Z, p, sC[k], sclo[k], schi[k], mc, feas_tol, relax_tol,
-                          S[n:], SI, x):
+        xp = sxp[k, 0]
+        empty = _mat(S, 0, 0, n)
+        none = _vec(S, 0, 0)
+        guess = _vec(S, 0, p)
+        _zero(guess)
+        y = _vec(S, p, p)
+        x = _vec(S, 2 * p, n)
+        w = 2 * p + n
+        own = _ivec(SI, 0, 0)
+        inh = _ivec(SI, 0, mc)
+        settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, sC[k], sclo[k],
+                               schi[k], mc, guess, False, True, feas_tol, relax_tol, S[w:],
+                               SI[mc:], y, own, inh)
+        if not settled:
             return UNSETTLED, 1
+        _mv(Z[:, :p], y, x)
+        for i in range(n):
+            x[i] = xp[i] + x[i]
         _copy(sx[k, 0], x)
-        _orthogonalise(x, Z, p, sxp[k, 0], S[n:])
+        _orthogonalise(x, Z, p, sxp[k, 0], S[w:])
         return SOLVED, 1
     return SOLVED, 0
 
@@ -1255,10 +1249,24 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
     if _feasible(sC[k], sclo[k], schi[k], mc, xp, feas_tol):
         _copy(x_out[:], xp)
         return
-    if not _finish_qp(xp, sZ[k, L], p, sC[k], sclo[k], schi[k], mc, feas_tol, relax_tol, S, SI,
-                      x_out):
+    # the minimum-norm point of the inherited rows (a level QP with no rows of its own)
+    empty = _mat(S, 0, 0, n)
+    none = _vec(S, 0, 0)
+    guess = _vec(S, 0, p)
+    _zero(guess)
+    y = _vec(S, p, p)
+    own = _ivec(SI, 0, 0)
+    inh = _ivec(SI, 0, mc)
+    settled, _ = _level_qp(xp, sZ[k, L], p, empty, none, empty, none, none, sC[k], sclo[k],
+                           schi[k], mc, guess, False, True, feas_tol, relax_tol, S[2 * p:],
+                           SI[mc:], y, own, inh)
+    if not settled:
         info[0] = UNSETTLED
         info[1] = L
+        return
+    _mv(sZ[k, L][:, :p], y, x_out)
+    for j in range(n):
+        x_out[j] = xp[j] + x_out[j]
 
 
 @njit(cache=True)

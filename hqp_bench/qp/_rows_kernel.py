@@ -63,12 +63,6 @@ def _rotation_log9(R, out):
 
 
 @njit(cache=True)
-def _row_dot(A, B, i, j):
-    """``A[i] · B[j]`` of two 3x3 matrices (entry (i, j) of A Bᵀ)."""
-    return A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
-
-
-@njit(cache=True)
 def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
     rows): ``A`` holds J (world frame, linear then angular), ``jd`` the (6, n) J̇, ``p`` and
@@ -78,9 +72,16 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
     for i in range(3):
         e[i] = ref[0, i] - p[i]
     # R_ref Rᵀ, row-major (a tuple: nothing allocated)
-    M = (_row_dot(R_ref, R, 0, 0), _row_dot(R_ref, R, 0, 1), _row_dot(R_ref, R, 0, 2),
-         _row_dot(R_ref, R, 1, 0), _row_dot(R_ref, R, 1, 1), _row_dot(R_ref, R, 1, 2),
-         _row_dot(R_ref, R, 2, 0), _row_dot(R_ref, R, 2, 1), _row_dot(R_ref, R, 2, 2))
+    a, b = R_ref, R
+    M = (a[0, 0] * b[0, 0] + a[0, 1] * b[0, 1] + a[0, 2] * b[0, 2],
+         a[0, 0] * b[1, 0] + a[0, 1] * b[1, 1] + a[0, 2] * b[1, 2],
+         a[0, 0] * b[2, 0] + a[0, 1] * b[2, 1] + a[0, 2] * b[2, 2],
+         a[1, 0] * b[0, 0] + a[1, 1] * b[0, 1] + a[1, 2] * b[0, 2],
+         a[1, 0] * b[1, 0] + a[1, 1] * b[1, 1] + a[1, 2] * b[1, 2],
+         a[1, 0] * b[2, 0] + a[1, 1] * b[2, 1] + a[1, 2] * b[2, 2],
+         a[2, 0] * b[0, 0] + a[2, 1] * b[0, 1] + a[2, 2] * b[0, 2],
+         a[2, 0] * b[1, 0] + a[2, 1] * b[1, 1] + a[2, 2] * b[1, 2],
+         a[2, 0] * b[2, 0] + a[2, 1] * b[2, 1] + a[2, 2] * b[2, 2])
     _rotation_log9(M, e[3:])
     for i in range(m):
         v = 0.0
