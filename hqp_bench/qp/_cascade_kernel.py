@@ -59,6 +59,12 @@ _M = types.float64[:, :]
 _IV = types.int64[:]
 _S = types.float64[::1]
 _SI = types.int64[::1]
+# the same, C-contiguous, for the routines that only ever see whole buffers (carved from the
+# arenas or snapshot slices): their inner loops then index without strides, as the
+# specialisations numba made when they took freshly allocated arrays
+_VC = types.float64[::1]
+_MC = types.float64[:, ::1]
+_IC = types.int64[::1]
 _I = types.int64
 _F = types.float64
 _B = types.boolean
@@ -166,7 +172,7 @@ def _mv(A, v, out):
         out[i] = acc
 
 
-@njit((_M, _M), cache=True)
+@njit((_MC, _MC), cache=True)
 def _mtm(E, out):
     """``out = Eᵀ E`` (out (k, k))."""
     m, kk = E.shape
@@ -213,7 +219,7 @@ def _feasible(C, lo, hi, mc, x, feas_tol):
 
 
 # ------------------------------------------------------------------ factorisations
-@njit((_M, _M, _M), cache=True)
+@njit((_MC, _MC, _MC), cache=True)
 def _jacobi(B, W, V):
     """One-sided (Hestenes) Jacobi SVD of B (m x p) into W (m x p) and V (p x p): B V = W, V
     orthogonal and the columns of W mutually orthogonal (their norms are the singular values).
@@ -261,7 +267,7 @@ def _jacobi(B, W, V):
             break
 
 
-@njit((_M, _F, _S, _SI, _M, _V, _M, _M), cache=True)
+@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True)
 def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
     pivoting, as the reference's ``_factorise``: of Bᵀ when m <= p (wide), of B otherwise
@@ -375,7 +381,7 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return True, k
 
 
-@njit((_M, _F, _S, _SI, _M, _V, _M, _M), cache=True)
+@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True)
 def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
     ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
@@ -421,7 +427,7 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return a
 
 
-@njit((_M, _V, _F, _S, _V), cache=True)
+@njit((_MC, _VC, _F, _S, _VC), cache=True)
 def _lstsq(K, rhs, rcond, S, out):
     """``out`` = the minimum-norm least squares solution of ``K out = rhs``
     (numpy.linalg.lstsq's answer: singular values below ``rcond σ_max`` dropped), by the
@@ -459,7 +465,7 @@ def _factor_solve(Vr, sr, Urt, r, S, out):
     _mv(Vr, z, out)
 
 
-@njit((_M, _V, _M, _V), cache=True)
+@njit((_MC, _VC, _MC, _VC), cache=True)
 def _lu_solve(K, rhs, a, b):
     """Gaussian elimination with partial pivoting (LAPACK dgesv's algorithm) of ``K x = rhs``
     in the copies ``a`` (n x n) and ``b`` (n,), the solution left in ``b``; False when a pivot
@@ -501,7 +507,7 @@ def _lu_solve(K, rhs, a, b):
 
 
 # ------------------------------------------------------------------ the level QP
-@njit((_M, _V, _M, _V, _V, _V, _V, _V, _B, _F, _S, _SI, _V, _IV), cache=True)
+@njit((_MC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _B, _F, _S, _SI, _VC, _IC), cache=True)
 def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong):
     """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi`` by primal active-set steps from ``v``
     (HierarchicalQP._polish). Returns settled; the solution goes to ``v_out`` (nv,), the
@@ -669,8 +675,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     return False
 
 
-@njit((_V, _M, _I, _M, _V, _M, _V, _V, _M, _V, _V, _I, _V, _B, _B, _F, _F, _S, _SI, _V, _IV,
-       _IV), cache=True)
+@njit((_VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC, _B, _B, _F, _F, _S, _SI,
+       _VC, _IC, _IC), cache=True)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
               min_norm, feas_tol, relax_tol, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
