@@ -1,10 +1,10 @@
 """The compiled tick allocates nothing: numba's NRT allocation counters across kernel calls.
 
 Every temporary of a kernel call lives in the :class:`~hqp_bench.qp.core.Workspace`'s scratch
-arenas. The only NRT allocations a call makes are those of numba's argument adapter (one
-memory-info record per numpy array passed in, freed on return): the test measures exactly that
-with a probe function taking the same arguments and doing nothing, and requires each kernel call
-after a program's first to allocate no more than the probe.
+arenas, and the kernel is compiled without numba's runtime (``_nrt=False``), so a call does not
+even wrap its array arguments in reference-counted records (an ordinary ``@njit`` function
+makes one NRT allocation per array argument: the probe below shows the counters see that).
+Each kernel call after a run's first must leave the counters where they were.
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from hqp_bench.transition.specs import plain_spec
 
 @njit
 def _probe(*args):
-    """Takes what a kernel entry takes and does nothing: the argument adapter's allocations."""
+    """An ordinary (runtime-managed) numba function taking what a kernel entry takes: the
+    counters see its argument records, so they are on and would see a kernel allocation."""
     return 0
 
 
@@ -44,11 +45,11 @@ def nrt_stats():
 
 
 class _Recorder:
-    """Wraps :meth:`Workspace.call`: per kernel call, the kernel's NRT allocations beyond the
-    argument adapter's, and what the call solved."""
+    """Wraps :meth:`Workspace.call`: per kernel call, its NRT allocations, how many cascades
+    it ran, how often the arenas grew."""
 
     def __init__(self, monkeypatch):
-        self.calls: list[tuple[int, object, int, int]] = []  # (extra allocs, program, cascades run, arena growths)
+        self.calls: list[tuple[int, int, int, int]] = []  # (allocs, cascades run, growths, rows)
         call = Workspace.call
         rec = self
 
@@ -57,10 +58,10 @@ class _Recorder:
             _probe(*args, ws.scratch, ws.iscratch)  # compiled once per argument types
             a0 = _allocs()
             _probe(*args, ws.scratch, ws.iscratch)
-            base = _allocs() - a0
+            assert _allocs() - a0 >= len(args), "the NRT counters are off"
             a0 = _allocs()
             call(ws, entry, *args)
-            extra = _allocs() - a0 - base * (1 + ws.grown - grown)
+            extra = _allocs() - a0
             out = args[16] if len(args) == 17 else None  # run_program's ``out``
             rec.calls.append((extra, out[4] if out is not None else 1, ws.grown - grown,
                               args[0].shape[0]))

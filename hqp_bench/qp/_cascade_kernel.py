@@ -79,49 +79,43 @@ _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_i
 
 
 # ------------------------------------------------------------------ scratch and small loops
-@njit((_S, _I, _I), cache=True)
-def _vec(S, w, n):
-    """``S[w:w+n]``: n float64 of scratch (raises ArenaFull when the arena ends before)."""
-    if w + n > S.shape[0]:
+@njit((_S, _I), cache=True, _nrt=False)
+def _room(S, end):
+    """Raise ArenaFull unless the float arena holds ``S[:end]``: called before every carve
+    ``S[w:end]`` (a function of the kernel cannot return a view without the runtime's
+    reference counts, so the carve itself is written where it is used)."""
+    if end > S.shape[0]:
         raise ArenaFull("the kernel's float scratch is too small for this call")
-    return S[w:w + n]
 
 
-@njit((_S, _I, _I, _I), cache=True)
-def _mat(S, w, m, n):
-    """An (m, n) C-contiguous matrix of scratch at ``S[w:]`` (see :func:`_vec`)."""
-    return _vec(S, w, m * n).reshape((m, n))
-
-
-@njit((_SI, _I, _I), cache=True)
-def _ivec(SI, w, n):
-    """``SI[w:w+n]``: n int64 of scratch (raises ArenaFull when the arena ends before)."""
-    if w + n > SI.shape[0]:
+@njit((_SI, _I), cache=True, _nrt=False)
+def _iroom(SI, end):
+    """:func:`_room` for the int arena."""
+    if end > SI.shape[0]:
         raise ArenaFull("the kernel's int scratch is too small for this call")
-    return SI[w:w + n]
 
 
-@njit((_V,), cache=True)
+@njit((_V,), cache=True, _nrt=False)
 def _zero(v):
     """``v[:] = 0`` (what np.zeros gave)."""
     for i in range(v.shape[0]):
         v[i] = 0.0
 
 
-@njit((_M,), cache=True)
+@njit((_M,), cache=True, _nrt=False)
 def _zero2(M):
     for i in range(M.shape[0]):
         for j in range(M.shape[1]):
             M[i, j] = 0.0
 
 
-@njit((_IV, _I), cache=True)
+@njit((_IV, _I), cache=True, _nrt=False)
 def _ifill(v, value):
     for i in range(v.shape[0]):
         v[i] = value
 
 
-@njit((_M,), cache=True)
+@njit((_M,), cache=True, _nrt=False)
 def _eye(M):
     """``M`` (square) set to the identity (what np.eye gave)."""
     _zero2(M)
@@ -129,7 +123,7 @@ def _eye(M):
         M[i, i] = 1.0
 
 
-@njit((_V, _V), cache=True)
+@njit((_V, _V), cache=True, _nrt=False)
 def _copy(dst, src):
     """``dst[:] = src`` (same length) as a loop: numba compiles every array-to-array
     assignment with a shape-mismatch error path whose message formatting cost seconds of
@@ -138,7 +132,7 @@ def _copy(dst, src):
         dst[i] = src[i]
 
 
-@njit((_M, _M), cache=True)
+@njit((_M, _M), cache=True, _nrt=False)
 def _copy2(dst, src):
     """``dst[:, :] = src`` (same shape) as a loop (see :func:`_copy`)."""
     for i in range(src.shape[0]):
@@ -146,7 +140,7 @@ def _copy2(dst, src):
             dst[i, j] = src[i, j]
 
 
-@njit((_M, _M, _M), cache=True)
+@njit((_M, _M, _M), cache=True, _nrt=False)
 def _mm(A, B, out):
     """``out = A @ B`` by loops (out (m, nb), not aliasing A or B; any layout, empty
     dimensions allowed; these matrices are tiny)."""
@@ -161,7 +155,7 @@ def _mm(A, B, out):
                     out[i, j] += a * B[t, j]
 
 
-@njit((_M, _V, _V), cache=True)
+@njit((_M, _V, _V), cache=True, _nrt=False)
 def _mv(A, v, out):
     """``out = A @ v`` (out (m,), not aliasing v)."""
     m, kk = A.shape
@@ -172,7 +166,7 @@ def _mv(A, v, out):
         out[i] = acc
 
 
-@njit((_MC, _MC), cache=True)
+@njit((_MC, _MC), cache=True, _nrt=False)
 def _mtm(E, out):
     """``out = Eᵀ E`` (out (k, k))."""
     m, kk = E.shape
@@ -185,7 +179,7 @@ def _mtm(E, out):
                     out[i, j] += a * E[t, j]
 
 
-@njit((_M, _V, _V), cache=True)
+@njit((_M, _V, _V), cache=True, _nrt=False)
 def _mtv(E, e, out):
     """``out = Eᵀ e`` (out (k,))."""
     m, kk = E.shape
@@ -196,7 +190,7 @@ def _mtv(E, e, out):
             out[i] += E[t, i] * a
 
 
-@njit((_M, _V, _V, _I, _V, _F), cache=True)
+@njit((_M, _V, _V, _I, _V, _F), cache=True, _nrt=False)
 def _feasible(C, lo, hi, mc, x, feas_tol):
     if mc == 0:
         return True
@@ -219,7 +213,7 @@ def _feasible(C, lo, hi, mc, x, feas_tol):
 
 
 # ------------------------------------------------------------------ factorisations
-@njit((_MC, _MC, _MC), cache=True)
+@njit((_MC, _MC, _MC), cache=True, _nrt=False)
 def _jacobi(B, W, V):
     """One-sided (Hestenes) Jacobi SVD of B (m x p) into W (m x p) and V (p x p): B V = W, V
     orthogonal and the columns of W mutually orthogonal (their norms are the singular values).
@@ -267,7 +261,7 @@ def _jacobi(B, W, V):
             break
 
 
-@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True)
+@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True, _nrt=False)
 def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
     pivoting, as the reference's ``_factorise``: of Bᵀ when m <= p (wide), of B otherwise
@@ -280,14 +274,17 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     wide = m <= p
     r = p if wide else m
     k = m if wide else p
-    M = _mat(S, 0, r, k)
+    _room(S, r * k)
+    M = S[:r * k].reshape((r, k))
     for i in range(r):
         for j in range(k):
             M[i, j] = B[j, i] if wide else B[i, j]
-    perm = _ivec(SI, 0, k)
+    _iroom(SI, k)
+    perm = SI[:k]
     for j in range(k):
         perm[j] = j
-    V = _mat(S, r * k, r, k)
+    _room(S, r * k + r * k)
+    V = S[r * k:r * k + r * k].reshape((r, k))
     _zero2(V)
     for j in range(k):
         best = j
@@ -331,7 +328,8 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     if not abs(M[k - 1, k - 1]) > 1e3 * rank_tol * max(1.0, d0):
         return False, 0
     # Q (r x r) = H_0 H_1 ... H_{k-1}
-    Q = _mat(S, 2 * r * k, r, r)
+    _room(S, 2 * r * k + r * r)
+    Q = S[2 * r * k:2 * r * k + r * r].reshape((r, r))
     _eye(Q)
     for j in range(k - 1, -1, -1):
         vv = 0.0
@@ -345,7 +343,8 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
             for i in range(j, r):
                 Q[i, c] -= f * V[i, j]
     # X = R⁻¹ (k x k, upper triangular) by back substitution
-    X = _mat(S, 2 * r * k + r * r, k, k)
+    _room(S, 2 * r * k + r * r + k * k)
+    X = S[2 * r * k + r * r:2 * r * k + r * r + k * k].reshape((k, k))
     _zero2(X)
     for c in range(k):
         for i in range(c, -1, -1):
@@ -381,7 +380,7 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return True, k
 
 
-@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True)
+@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True, _nrt=False)
 def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
     ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
@@ -399,9 +398,12 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
         ok, k = _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN)
         if ok:
             return k
-    W = _mat(S, 0, m, p)
-    V = _mat(S, m * p, p, p)
-    sig = _vec(S, m * p + p * p, p)
+    _room(S, m * p)
+    W = S[:m * p].reshape((m, p))
+    _room(S, m * p + p * p)
+    V = S[m * p:m * p + p * p].reshape((p, p))
+    _room(S, m * p + p * p + p)
+    sig = S[m * p + p * p:m * p + p * p + p]
     _jacobi(B, W, V)
     smax = 0.0
     for j in range(p):
@@ -427,15 +429,18 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return a
 
 
-@njit((_MC, _VC, _F, _S, _VC), cache=True)
+@njit((_MC, _VC, _F, _S, _VC), cache=True, _nrt=False)
 def _lstsq(K, rhs, rcond, S, out):
     """``out`` = the minimum-norm least squares solution of ``K out = rhs``
     (numpy.linalg.lstsq's answer: singular values below ``rcond σ_max`` dropped), by the
     Jacobi SVD; only for a singular KKT system. Scratch: W, V (p x p each), σ (p)."""
     m, p = K.shape
-    W = _mat(S, 0, m, p)
-    V = _mat(S, m * p, p, p)
-    sig = _vec(S, m * p + p * p, p)
+    _room(S, m * p)
+    W = S[:m * p].reshape((m, p))
+    _room(S, m * p + p * p)
+    V = S[m * p:m * p + p * p].reshape((p, p))
+    _room(S, m * p + p * p + p)
+    sig = S[m * p + p * p:m * p + p * p + p]
     _jacobi(K, W, V)
     smax = 0.0
     for j in range(p):
@@ -455,17 +460,18 @@ def _lstsq(K, rhs, rcond, S, out):
                 out[i] += V[i, j] * c
 
 
-@njit((_M, _V, _M, _V, _S, _V), cache=True)
+@njit((_M, _V, _M, _V, _S, _V), cache=True, _nrt=False)
 def _factor_solve(Vr, sr, Urt, r, S, out):
     """``out = Vr @ ((Urt @ r) / sr)``. Scratch: the rank's floats."""
-    z = _vec(S, 0, sr.shape[0])
+    _room(S, sr.shape[0])
+    z = S[:sr.shape[0]]
     _mv(Urt, r, z)
     for i in range(z.shape[0]):
         z[i] /= sr[i]
     _mv(Vr, z, out)
 
 
-@njit((_MC, _VC, _MC, _VC), cache=True)
+@njit((_MC, _VC, _MC, _VC), cache=True, _nrt=False)
 def _lu_solve(K, rhs, a, b):
     """Gaussian elimination with partial pivoting (LAPACK dgesv's algorithm) of ``K x = rhs``
     in the copies ``a`` (n x n) and ``b`` (n,), the solution left in ``b``; False when a pivot
@@ -507,7 +513,7 @@ def _lu_solve(K, rhs, a, b):
 
 
 # ------------------------------------------------------------------ the level QP
-@njit((_MC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _B, _F, _S, _SI, _VC, _IC), cache=True)
+@njit((_MC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _B, _F, _S, _SI, _VC, _IC), cache=True, _nrt=False)
 def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong):
     """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi`` by primal active-set steps from ``v``
     (HierarchicalQP._polish). Returns settled; the solution goes to ``v_out`` (nv,), the
@@ -520,13 +526,17 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     nv = E.shape[1]
     mg = G.shape[0]
     nk = nv + mg
-    EtE = _mat(S, 0, nv, nv)
+    _room(S, nv * nv)
+    EtE = S[:nv * nv].reshape((nv, nv))
     w = nv * nv
-    Ete = _vec(S, w, nv)
+    _room(S, w + nv)
+    Ete = S[w:w + nv]
     w += nv
-    gv = _vec(S, w, mg)
+    _room(S, w + mg)
+    gv = S[w:w + mg]
     w += mg
-    gn = _vec(S, w, mg)
+    _room(S, w + mg)
+    gn = S[w:w + mg]
     w += mg
     wK = w
     w += nk * nk
@@ -538,9 +548,12 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     w += nk
     wl = w
     w += nk
-    at_lo = _ivec(SI, 0, mg)
-    at_hi = _ivec(SI, mg, mg)
-    idx = _ivec(SI, 2 * mg, mg)
+    _iroom(SI, mg)
+    at_lo = SI[:mg]
+    _iroom(SI, mg + mg)
+    at_hi = SI[mg:mg + mg]
+    _iroom(SI, 2 * mg + mg)
+    idx = SI[2 * mg:2 * mg + mg]
     _mtm(E, EtE)
     _mtv(E, e, Ete)
     tr = 0.0
@@ -585,8 +598,10 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
                 idx[k] = i
                 k += 1
         nkk = nv + k
-        K = _mat(S, wK, nkk, nkk)
-        rhs = _vec(S, wr, nkk)
+        _room(S, wK + nkk * nkk)
+        K = S[wK:wK + nkk * nkk].reshape((nkk, nkk))
+        _room(S, wr + nkk)
+        rhs = S[wr:wr + nkk]
         _zero2(K)
         _zero(rhs)
         _copy2(K[:nv, :nv], EtE)
@@ -597,8 +612,11 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
                 K[nv + a, j] = G[i, j]
                 K[j, nv + a] = G[i, j]
             rhs[nv + a] = lo[i] if at_lo[i] else hi[i]
-        sol = _vec(S, wb, nkk)
-        ok = _lu_solve(K, rhs, _mat(S, wa, nkk, nkk), sol)
+        _room(S, wb + nkk)
+        sol = S[wb:wb + nkk]
+        _room(S, wa + nkk * nkk)
+        a_lu = S[wa:wa + nkk * nkk].reshape((nkk, nkk))
+        ok = _lu_solve(K, rhs, a_lu, sol)
         if ok:
             big = 0.0
             fin = True
@@ -609,7 +627,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
                     big = abs(sol[i])
             ok = fin and big <= 1e12 * scale
         if not ok:
-            sol = _vec(S, wl, nkk)
+            _room(S, wl + nkk)
+            sol = S[wl:wl + nkk]
             _lstsq(K, rhs, 2.220446049250313e-16 * nkk, S[w:], sol)
         v_new = sol[:nv]
         if k:
@@ -676,7 +695,7 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
 
 
 @njit((_VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC, _B, _B, _F, _F, _S, _SI,
-       _VC, _IC, _IC), cache=True)
+       _VC, _IC, _IC), cache=True, _nrt=False)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
               min_norm, feas_tol, relax_tol, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
@@ -693,10 +712,12 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     mi = Ai.shape[0]
     Zp = Z[:, :p]
     # inherited rows that a free direction reaches
-    CZall = _mat(S, 0, mc, p)
+    _room(S, mc * p)
+    CZall = S[:mc * p].reshape((mc, p))
     w = mc * p
     _mm(C[:mc], Zp, CZall)
-    reach = _ivec(SI, 0, mc)
+    _iroom(SI, mc)
+    reach = SI[:mc]
     wi = mc
     m_c = 0
     for i in range(mc):
@@ -709,19 +730,25 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
             m_c += 1
     mg = mi + m_c
     nv = p + mi
-    G = _mat(S, w, mg, nv)
+    _room(S, w + mg * nv)
+    G = S[w:w + mg * nv].reshape((mg, nv))
     w += mg * nv
     _zero2(G)
-    lo_all = _vec(S, w, mg)
+    _room(S, w + mg)
+    lo_all = S[w:w + mg]
     w += mg
-    hi_all = _vec(S, w, mg)
+    _room(S, w + mg)
+    hi_all = S[w:w + mg]
     w += mg
-    slack = _vec(S, w, mg)
+    _room(S, w + mg)
+    slack = S[w:w + mg]
     w += mg
     _zero(slack)
     if mi:
-        AiZ = _mat(S, w, mi, p)
-        ax = _vec(S, w + mi * p, mi)
+        _room(S, w + mi * p)
+        AiZ = S[w:w + mi * p].reshape((mi, p))
+        _room(S, w + mi * p + mi)
+        ax = S[w + mi * p:w + mi * p + mi]
         _mm(Ai, Zp, AiZ)
         _mv(Ai, x_p, ax)
         for a in range(mi):
@@ -745,9 +772,11 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     for a in range(mg):
         lo_all[a] = min(max(lo_all[a], -_BIG), _BIG)
         hi_all[a] = min(max(hi_all[a], -_BIG), _BIG)
-    lo_x = _vec(S, w, mg)
+    _room(S, w + mg)
+    lo_x = S[w:w + mg]
     w += mg
-    hi_x = _vec(S, w, mg)
+    _room(S, w + mg)
+    hi_x = S[w:w + mg]
     w += mg
     _copy(lo_x, lo_all)
     _copy(hi_x, hi_all)
@@ -755,25 +784,31 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         lo_x[a] += slack[a]
         hi_x[a] -= slack[a]
     if min_norm:
-        E = _mat(S, w, p, p)
+        _room(S, w + p * p)
+        E = S[w:w + p * p].reshape((p, p))
         w += p * p
-        e = _vec(S, w, p)
+        _room(S, w + p)
+        e = S[w:w + p]
         w += p
         _eye(E)
         _zero(e)
     else:
         me = Ae.shape[0]
-        Be = _mat(S, w, me, p)
+        _room(S, w + me * p)
+        Be = S[w:w + me * p].reshape((me, p))
         w += me * p
-        re = _vec(S, w, me)
+        _room(S, w + me)
+        re = S[w:w + me]
         w += me
         _mm(Ae, Zp, Be)
         _mv(Ae, x_p, re)
         for a in range(me):
             re[a] = be[a] - re[a]
-        E = _mat(S, w, me + mi, nv)
+        _room(S, w + (me + mi) * nv)
+        E = S[w:w + (me + mi) * nv].reshape((me + mi, nv))
         w += (me + mi) * nv
-        e = _vec(S, w, me + mi)
+        _room(S, w + me + mi)
+        e = S[w:w + me + mi]
         w += me + mi
         _zero2(E)
         _zero(e)
@@ -781,7 +816,8 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         _copy(e[:me], re)
         for a in range(mi):
             E[me + a, p + a] = 1.0
-    v0 = _vec(S, w, nv)
+    _room(S, w + nv)
+    v0 = S[w:w + nv]
     w += nv
     _zero(v0)
     if has_guess:
@@ -792,9 +828,11 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
             for j in range(p):
                 r += G[a, j] * v0[j]
             v0[p + a] = min(max(r, lo_all[a]), hi_all[a]) - r
-    v = _vec(S, w, nv)
+    _room(S, w + nv)
+    v = S[w:w + nv]
     w += nv
-    strong = _ivec(SI, wi, mg)
+    _iroom(SI, wi + mg)
+    strong = SI[wi:wi + mg]
     wi += mg
     settled = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol, S[w:], SI[wi:],
                       v, strong)
@@ -807,7 +845,7 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
 
 
 # ------------------------------------------------------------------ null-space updates
-@njit((_V, _M, _I, _V, _S), cache=True)
+@njit((_V, _M, _I, _V, _S), cache=True, _nrt=False)
 def _orthogonalise(x, Z, p, out, S):
     """``out = x - Z_p Z_pᵀ x`` (the component of x in span(Z[:, :p]) removed); out does not
     alias x. Scratch: p floats."""
@@ -815,7 +853,8 @@ def _orthogonalise(x, Z, p, out, S):
     if p == 0:
         _copy(out[:], x)
         return
-    c = _vec(S, 0, p)
+    _room(S, p)
+    c = S[:p]
     _mtv(Z[:, :p], x, c)
     for i in range(n):
         acc = x[i]
@@ -824,34 +863,40 @@ def _orthogonalise(x, Z, p, out, S):
         out[i] = acc
 
 
-@njit((_M, _I, _M, _F, _V, _V, _S, _SI), cache=True)
+@njit((_M, _I, _M, _F, _V, _V, _S, _SI), cache=True, _nrt=False)
 def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
     """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'.
     Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p)."""
     n = Z.shape[0]
     m = P.shape[0]
-    B = _mat(S, 0, m, p)
+    _room(S, m * p)
+    B = S[:m * p].reshape((m, p))
     w = m * p
-    FV = _mat(S, w, p, p)
+    _room(S, w + p * p)
+    FV = S[w:w + p * p].reshape((p, p))
     w += p * p
-    fs = _vec(S, w, p)
+    _room(S, w + p)
+    fs = S[w:w + p]
     w += p
-    FU = _mat(S, w, p, m)
+    _room(S, w + p * m)
+    FU = S[w:w + p * m].reshape((p, m))
     w += p * m
-    FN = _mat(S, w, p, p)
+    _room(S, w + p * p)
+    FN = S[w:w + p * p].reshape((p, p))
     w += p * p
     _mm(P, Z[:, :p], B)
     rank = _min_norm_factor(B, rank_tol, S[w:], SI, FV, fs, FU, FN)
     q = p - rank
     if q:
-        Znew = _mat(S, w, n, q)
+        _room(S, w + n * q)
+        Znew = S[w:w + n * q].reshape((n, q))
         _mm(Z[:, :p], FN[:, :q], Znew)
         _copy2(Z[:, :q], Znew)
     _orthogonalise(x, Z, q, xp_out, S[w:])
     return q
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j_to):
     n = sZ.shape[2]
     _copy(sx[k_to, j_to], sx[k_from, j_from])
@@ -869,7 +914,7 @@ def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j
         _copy(schi[k_to, :mc], schi[k_from, :mc])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas_tol, relax_tol,
            S, SI):
     """Snapshot 0 of slot k from the hard rows. Returns (status, n_qp). Scratch: the pinned
@@ -891,9 +936,11 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
             n_eq += 1
     status = SOLVED
     if n_eq:
-        P = _mat(S, 0, n_eq, n)
+        _room(S, n_eq * n)
+        P = S[:n_eq * n].reshape((n_eq, n))
         w = n_eq * n
-        t = _vec(S, w, n_eq)
+        _room(S, w + n_eq)
+        t = S[w:w + n_eq]
         w += n_eq
         a = 0
         for i in range(mh):
@@ -901,17 +948,23 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
                 _copy(P[a], HA[i])
                 t[a] = hlo[i]
                 a += 1
-        FV = _mat(S, w, n, n)
+        _room(S, w + n * n)
+        FV = S[w:w + n * n].reshape((n, n))
         w += n * n
-        fs = _vec(S, w, n)
+        _room(S, w + n)
+        fs = S[w:w + n]
         w += n
-        FU = _mat(S, w, n, n_eq)
+        _room(S, w + n * n_eq)
+        FU = S[w:w + n * n_eq].reshape((n, n_eq))
         w += n * n_eq
-        FN = _mat(S, w, n, n)
+        _room(S, w + n * n)
+        FN = S[w:w + n * n].reshape((n, n))
         w += n * n
-        xn = _vec(S, w, n)
+        _room(S, w + n)
+        xn = S[w:w + n]
         w += n
-        res = _vec(S, w, n_eq)
+        _room(S, w + n_eq)
+        res = S[w:w + n_eq]
         w += n_eq
         r = _min_norm_factor(P, rank_tol, S[w:], SI, FV, fs, FU, FN)
         _factor_solve(FV[:, :r], fs[:r], FU[:r], t, S[w:], xn)
@@ -938,15 +991,22 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
         # the minimum-norm point of the inherited rows (a level QP with no rows of its own)
         p = sp[k, 0]
         xp = sxp[k, 0]
-        empty = _mat(S, 0, 0, n)
-        none = _vec(S, 0, 0)
-        guess = _vec(S, 0, p)
+        _room(S, 0 * n)
+        empty = S[:0 * n].reshape((0, n))
+        _room(S, 0)
+        none = S[:0]
+        _room(S, p)
+        guess = S[:p]
         _zero(guess)
-        y = _vec(S, p, p)
-        x = _vec(S, 2 * p, n)
+        _room(S, p + p)
+        y = S[p:p + p]
+        _room(S, 2 * p + n)
+        x = S[2 * p:2 * p + n]
         w = 2 * p + n
-        own = _ivec(SI, 0, 0)
-        inh = _ivec(SI, 0, mc)
+        _iroom(SI, 0)
+        own = SI[:0]
+        _iroom(SI, mc)
+        inh = SI[:mc]
         settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, sC[k], sclo[k],
                                schi[k], mc, guess, False, True, feas_tol, relax_tol, S[w:],
                                SI[mc:], y, own, inh)
@@ -961,7 +1021,7 @@ def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas
     return SOLVED, 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out, S, SI):
     """Solve levels j0.. of the cascade in slot k and its minimum-norm finish.
 
@@ -1016,7 +1076,7 @@ def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out,
          rank_tol, feas_tol, relax_tol, S, SI)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j0,
          sx, sxp, sZ, sp, sC, sclo, schi, smc, lo_b, hi_b, freedom, nqp, x_out, info,
          rank_tol, feas_tol, relax_tol, S, SI):
@@ -1089,15 +1149,20 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
             continue
         nqp[i] = 1
         info[3] += 1
-        Ae = _mat(S, 0, n_eq, n)
+        _room(S, n_eq * n)
+        Ae = S[:n_eq * n].reshape((n_eq, n))
         w = n_eq * n
-        be = _vec(S, w, n_eq)
+        _room(S, w + n_eq)
+        be = S[w:w + n_eq]
         w += n_eq
-        Ai = _mat(S, w, n_in, n)
+        _room(S, w + n_in * n)
+        Ai = S[w:w + n_in * n].reshape((n_in, n))
         w += n_in * n
-        li = _vec(S, w, n_in)
+        _room(S, w + n_in)
+        li = S[w:w + n_in]
         w += n_in
-        ui = _vec(S, w, n_in)
+        _room(S, w + n_in)
+        ui = S[w:w + n_in]
         w += n_in
         ie = 0
         ii = 0
@@ -1112,24 +1177,32 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
                 ui[ii] = hi_b[a]
                 ii += 1
         Zp = Z[:, :p]
-        y = _vec(S, w, p)
+        _room(S, w + p)
+        y = S[w:w + p]
         w += p
         _zero(y)
         if n_in == 0:
             # closed form: minimum-norm least squares in the null space
-            B = _mat(S, w, n_eq, p)
+            _room(S, w + n_eq * p)
+            B = S[w:w + n_eq * p].reshape((n_eq, p))
             w2 = w + n_eq * p
-            FV = _mat(S, w2, p, p)
+            _room(S, w2 + p * p)
+            FV = S[w2:w2 + p * p].reshape((p, p))
             w2 += p * p
-            fs = _vec(S, w2, p)
+            _room(S, w2 + p)
+            fs = S[w2:w2 + p]
             w2 += p
-            FU = _mat(S, w2, p, n_eq)
+            _room(S, w2 + p * n_eq)
+            FU = S[w2:w2 + p * n_eq].reshape((p, n_eq))
             w2 += p * n_eq
-            FN = _mat(S, w2, p, p)
+            _room(S, w2 + p * p)
+            FN = S[w2:w2 + p * p].reshape((p, p))
             w2 += p * p
-            rb = _vec(S, w2, n_eq)
+            _room(S, w2 + n_eq)
+            rb = S[w2:w2 + n_eq]
             w2 += n_eq
-            x_try = _vec(S, w2, n)
+            _room(S, w2 + n)
+            x_try = S[w2:w2 + n]
             w2 += n
             _mm(Ae, Zp, B)
             r = _min_norm_factor(B, rank_tol, S[w2:], SI, FV, fs, FU, FN)
@@ -1144,14 +1217,16 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
                 _copy(x[:], x_try)
                 q = p - r
                 if q:
-                    Znew = _mat(S, w2, n, q)
+                    _room(S, w2 + n * q)
+                    Znew = S[w2:w2 + n * q].reshape((n, q))
                     _mm(Zp, FN[:, :q], Znew)
                     _copy2(Z[:, :q], Znew)
                 sp[k, i + 1] = q
                 _orthogonalise(x_try, Z, q, xp, S[w2:])
                 continue
         elif n_eq == 0:
-            ax = _vec(S, w, n_in)
+            _room(S, w + n_in)
+            ax = S[w:w + n_in]
             _mv(Ai, x, ax)
             sat = True
             for a in range(n_in):
@@ -1165,15 +1240,21 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
                     chi[mc + a] = ui[a]
                 smc[k, i + 1] = mc + n_in
                 continue
-        yq = _vec(S, w, p)
+        _room(S, w + p)
+        yq = S[w:w + p]
         w += p
-        xn = _vec(S, w, n)
+        _room(S, w + n)
+        xn = S[w:w + n]
         w += n
-        ax = _vec(S, w, n_in)
+        _room(S, w + n_in)
+        ax = S[w:w + n_in]
         w += n_in
-        own = _ivec(SI, 0, n_in)
-        inh = _ivec(SI, n_in, mc)
-        viol = _ivec(SI, n_in + mc, n_in)
+        _iroom(SI, n_in)
+        own = SI[:n_in]
+        _iroom(SI, n_in + mc)
+        inh = SI[n_in:n_in + mc]
+        _iroom(SI, n_in + mc + n_in)
+        viol = SI[n_in + mc:n_in + mc + n_in]
         wi = 2 * n_in + mc
         settled, m_c = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc, y, n_in == 0,
                                  False, feas_tol, relax_tol, S[w:], SI[wi:], yq, own, inh)
@@ -1211,7 +1292,8 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
             if inh[b] >= 0:
                 n_pin += 1
         if n_pin:
-            P = _mat(S, w, n_pin, n)
+            _room(S, w + n_pin * n)
+            P = S[w:w + n_pin * n].reshape((n_pin, n))
             a2 = 0
             # the order of the reference: the level's pinned rows in row order, then the
             # strong own rows, then the strong inherited rows
@@ -1256,13 +1338,19 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         _copy(x_out[:], xp)
         return
     # the minimum-norm point of the inherited rows (a level QP with no rows of its own)
-    empty = _mat(S, 0, 0, n)
-    none = _vec(S, 0, 0)
-    guess = _vec(S, 0, p)
+    _room(S, 0 * n)
+    empty = S[:0 * n].reshape((0, n))
+    _room(S, 0)
+    none = S[:0]
+    _room(S, p)
+    guess = S[:p]
     _zero(guess)
-    y = _vec(S, p, p)
-    own = _ivec(SI, 0, 0)
-    inh = _ivec(SI, 0, mc)
+    _room(S, p + p)
+    y = S[p:p + p]
+    _iroom(SI, 0)
+    own = SI[:0]
+    _iroom(SI, mc)
+    inh = SI[:mc]
     settled, _ = _level_qp(xp, sZ[k, L], p, empty, none, empty, none, none, sC[k], sclo[k],
                            schi[k], mc, guess, False, True, feas_tol, relax_tol, S[2 * p:],
                            SI[mc:], y, own, inh)
@@ -1275,7 +1363,7 @@ def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j
         x_out[j] = xp[j] + x_out[j]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
                 prm, out, S, SI):
     """Every cascade a tick needs, in one call (a :class:`~hqp_bench.transition.program.TickProgram`).
@@ -1311,11 +1399,16 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     rank_tol = prm[0]
     feas_tol = prm[1]
     relax_tol = prm[2]
-    reached = _ivec(SI, 0, C)
-    pending = _ivec(SI, C, C)
-    done = _ivec(SI, 2 * C, C)
-    stk = _ivec(SI, 3 * C, C + 1)
-    info = _ivec(SI, 4 * C + 1, 4)
+    _iroom(SI, C)
+    reached = SI[:C]
+    _iroom(SI, C + C)
+    pending = SI[C:C + C]
+    _iroom(SI, 2 * C + C)
+    done = SI[2 * C:2 * C + C]
+    _iroom(SI, 3 * C + C + 1)
+    stk = SI[3 * C:3 * C + C + 1]
+    _iroom(SI, 4 * C + 1 + 4)
+    info = SI[4 * C + 1:4 * C + 1 + 4]
     SIr = SI[4 * C + 5:]
     _ifill(reached, -1)
     _ifill(pending, -1)
