@@ -32,17 +32,25 @@ snapshot (copied), a cascade that needs an offset solution stops at that level (
 **No allocation.** Every temporary lives in two scratch arenas the Python side owns
 (:class:`hqp_bench.qp.core.Workspace`): ``S`` (float64) and ``SI`` (int64; the kernel's
 flags are 0/1 in it). A function carves its temporaries from the front of the arena it is
-given (:func:`_vec`, :func:`_mat`, :func:`_ivec`: views, 2-D ones reshaped from the 1-D arena,
-none of which touches the heap) and hands the rest, ``S[used:]``, to its callees: a stack
-discipline, so the arenas are free again when a function returns (a level's temporaries live
-only while the level is solved; the state that lasts is in the snapshot buffers). What a
-caller needs filled it passes in (``out`` arguments); what a factorisation produces goes into
-buffers of its largest size with the rank returned. A carve that does not fit raises
-:class:`~hqp_bench.qp.core.ArenaFull` before anything is written out of bounds; the Python
-side grows the arenas and runs the call again (a call is repeatable: it reads only its inputs
-and the snapshots it started from). Buffers that ``np.zeros`` / ``np.eye`` gave before are
-zeroed explicitly, and every sum is formed in the same order as before: the answers are the
-same to the bit.
+given, ``S[w:w + m * n].reshape((m, n))`` after :func:`_room` has checked that ``S`` reaches
+that far, and hands the rest, ``S[used:]``, to its callees: a stack discipline, so the arenas
+are free again when a function returns (a level's temporaries live only while the level is
+solved; the state that lasts is in the snapshot buffers). What a caller needs filled it passes
+in (``out`` arguments); what a factorisation produces goes into buffers of its largest size with
+the rank returned. A carve that would not fit raises :class:`~hqp_bench.qp.core.ArenaFull`
+before anything is written out of bounds; :meth:`~hqp_bench.qp.core.Workspace.call` grows the
+arenas and runs the call again (a call is repeatable: it reads only its inputs and the
+snapshots it started from, and writes its results afresh). Buffers that ``np.zeros`` /
+``np.eye`` gave before are zeroed explicitly and every sum is formed in the same order, so the
+answers are the same to the bit.
+
+With nothing to allocate the kernel needs no reference counting either: every function is
+compiled with ``_nrt=False`` (numba's runtime off for that function; nothing process-wide).
+That makes an allocation a compile error rather than a slow path, removes the per-view
+reference counts (a swap3 transition tick's call 10.4 → 6.3 µs) and the records numba would
+otherwise make for each array argument, so a call's NRT allocation count is exactly zero
+(``tests/test_kernel_alloc.py``). It is also why the carves are written where they are used:
+such a function cannot return a view of an argument.
 """
 
 from __future__ import annotations

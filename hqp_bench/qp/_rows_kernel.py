@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def rotation_log(R, out):
     """Rotation vector (axis × angle) of a 3x3 rotation matrix into ``out`` (3,), robust near
     0 and π (:func:`hqp_bench.tasks.frame.rotation_log`, written for the kernel)."""
@@ -25,7 +25,7 @@ def rotation_log(R, out):
                     R[2, 0], R[2, 1], R[2, 2]), out)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _rotation_log9(R, out):
     """:func:`rotation_log` of the matrix given row-major as a 9-tuple (no array: nothing is
     allocated)."""
@@ -62,7 +62,7 @@ def _rotation_log9(R, out):
     out[2] = s2 * f
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
     rows): ``A`` holds J (world frame, linear then angular), ``jd`` the (6, n) J̇, ``p`` and
@@ -96,7 +96,7 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
         hi[i] = a - jq
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def joint_bounds(q, qd, joints, origin, off, vel, acc, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.posture.JointTask` (J selects ``joints``,
     J̇ = 0): ``a = acc + kd (vel - q̇_j) + kp (origin + off - q_j)``; ``gains`` = (kp, kd)."""
@@ -108,12 +108,12 @@ def joint_bounds(q, qd, joints, origin, off, vel, acc, gains, lo, hi, e):
         hi[i] = a
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _dot3(ax, ay, az, bx, by, bz):
     return ax * bx + ay * by + az * bz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _segment_distance(p1, q1, p2, q2):
     """Distance between segments p1-q1 and p2-q2 (each a 3-tuple; Ericson, Real-Time
     Collision Detection, 5.1.9), degenerate (point) segments included."""
@@ -152,7 +152,7 @@ def _segment_distance(p1, q1, p2, q2):
     return np.sqrt(wx * wx + wy * wy + wz * wz)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _axis_ends(xpos, xmat, g, h):
     """The end points of geom g's local z axis over ±h, as two 3-tuples."""
     ax, ay, az = xmat[g, 2] * h, xmat[g, 5] * h, xmat[g, 8] * h
@@ -160,7 +160,7 @@ def _axis_ends(xpos, xmat, g, h):
     return (x - ax, y - ay, z - az), (x + ax, y + ay, z + az)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound, out):
     """A lower bound of the distance of every (obstacle, link) geom pair into ``out`` (2-D):
     exact (the segment distance minus both radii) for spheres and capsules (geom types
