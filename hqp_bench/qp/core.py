@@ -6,6 +6,10 @@ cascade it turns out to need); the kernel itself is in :mod:`hqp_bench.qp._casca
 (numba, ``@njit(cache=True)``). ``core="reference"`` is the numpy cascade of
 :mod:`hqp_bench.qp.hqp`, which is also what a cascade the kernel cannot settle falls back to.
 
+A kernel call allocates nothing: its temporaries are carved from the two scratch arenas of
+:class:`Workspace` (sized by :func:`scratch_size`, grown and the call repeated when the kernel
+raises :class:`ArenaFull`), and the kernel is compiled without numba's runtime (``_nrt=False``).
+
 Compilation: numba compiles the kernel on first use and caches the machine code next to the
 module (``__pycache__``); when that directory is not writable (an installed package), the cache
 goes to ``$NUMBA_CACHE_DIR`` or, unset, ``~/.cache/hqp-bench/numba``. :func:`load` reports the
