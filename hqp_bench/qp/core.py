@@ -239,9 +239,9 @@ class Workspace:
             try:
                 entry(*args, self.scratch, self.iscratch)
                 return
-            except ArenaFull:
-                self.scratch = np.zeros(2 * self.scratch.shape[0])
-                self.iscratch = np.zeros(2 * self.iscratch.shape[0], dtype=np.int64)
+            except ArenaFull:  # (which arena ran out is not said: both grow)
+                self.scratch = np.zeros(max(2 * self.scratch.shape[0], 1024))
+                self.iscratch = np.zeros(max(2 * self.iscratch.shape[0], 256), dtype=np.int64)
                 self.grown += 1
 
     def _alloc(self, K: int, L: int, R: int) -> None:

@@ -186,7 +186,9 @@ class TickProgram:
         return self.rows[a:a + m], self.fb[0, a:a + m], self.fb[1, a:a + m]
 
     def run(self, kernel, workspace) -> int:
-        """One kernel call: every cascade of the tick. Returns the kernel's status."""
+        """One kernel call: every cascade of the tick, its temporaries in the workspace's
+        scratch arenas (repeated with larger ones if they are too small:
+        :meth:`~hqp_bench.qp.core.Workspace.call`). Returns the kernel's status."""
         workspace.ensure(self.n_cascades, self.max_levels, self.max_rows)
         w = workspace
         w.call(kernel.run_program, self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
