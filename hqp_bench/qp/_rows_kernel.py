@@ -17,15 +17,23 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def rotation_log(R, out):
     """Rotation vector (axis × angle) of a 3x3 rotation matrix into ``out`` (3,), robust near
     0 and π (:func:`hqp_bench.tasks.frame.rotation_log`, written for the kernel)."""
-    cos = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5, -1.0), 1.0)
+    _rotation_log9((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
+                    R[2, 0], R[2, 1], R[2, 2]), out)
+
+
+@njit(cache=True, _nrt=False)
+def _rotation_log9(R, out):
+    """:func:`rotation_log` of the matrix given row-major as a 9-tuple (no array: nothing is
+    allocated)."""
+    cos = min(max((R[0] + R[4] + R[8] - 1.0) * 0.5, -1.0), 1.0)
     angle = math.acos(cos)
-    s0 = R[2, 1] - R[1, 2]
-    s1 = R[0, 2] - R[2, 0]
-    s2 = R[1, 0] - R[0, 1]
+    s0 = R[7] - R[5]
+    s1 = R[2] - R[6]
+    s2 = R[3] - R[1]
     if angle < 1e-6:
         out[0] = 0.5 * s0
         out[1] = 0.5 * s1
@@ -33,21 +41,20 @@ def rotation_log(R, out):
         return
     if math.pi - angle < 1e-4:
         i = 0
-        best = R[0, 0]
+        best = R[0]
         for k in range(1, 3):
-            if R[k, k] > best:
-                best = R[k, k]
+            if R[4 * k] > best:
+                best = R[4 * k]
                 i = k
-        bii = 0.5 * (R[i, i] + 1.0)
+        bii = 0.5 * (R[4 * i] + 1.0)
         d = math.sqrt(max(bii, 1e-12))
-        ax = np.empty(3)
-        for r in range(3):
-            ax[r] = 0.5 * (R[r, i] + (1.0 if r == i else 0.0)) / d
-        if ax[0] * s0 + ax[1] * s1 + ax[2] * s2 < 0.0:
+        for r in range(3):  # the axis, in out
+            out[r] = 0.5 * (R[3 * r + i] + (1.0 if r == i else 0.0)) / d
+        if out[0] * s0 + out[1] * s1 + out[2] * s2 < 0.0:
             for r in range(3):
-                ax[r] = -ax[r]
+                out[r] = -out[r]
         for r in range(3):
-            out[r] = ax[r] * angle
+            out[r] = out[r] * angle
         return
     f = angle / (2.0 * math.sin(angle))
     out[0] = s0 * f
@@ -55,7 +62,7 @@ def rotation_log(R, out):
     out[2] = s2 * f
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
     rows): ``A`` holds J (world frame, linear then angular), ``jd`` the (6, n) J̇, ``p`` and
@@ -64,11 +71,18 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
     m, n = A.shape
     for i in range(3):
         e[i] = ref[0, i] - p[i]
-    M = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            M[i, j] = R_ref[i, 0] * R[j, 0] + R_ref[i, 1] * R[j, 1] + R_ref[i, 2] * R[j, 2]
-    rotation_log(M, e[3:])
+    # R_ref Rᵀ, row-major (a tuple: nothing allocated)
+    a, b = R_ref, R
+    M = (a[0, 0] * b[0, 0] + a[0, 1] * b[0, 1] + a[0, 2] * b[0, 2],
+         a[0, 0] * b[1, 0] + a[0, 1] * b[1, 1] + a[0, 2] * b[1, 2],
+         a[0, 0] * b[2, 0] + a[0, 1] * b[2, 1] + a[0, 2] * b[2, 2],
+         a[1, 0] * b[0, 0] + a[1, 1] * b[0, 1] + a[1, 2] * b[0, 2],
+         a[1, 0] * b[1, 0] + a[1, 1] * b[1, 1] + a[1, 2] * b[1, 2],
+         a[1, 0] * b[2, 0] + a[1, 1] * b[2, 1] + a[1, 2] * b[2, 2],
+         a[2, 0] * b[0, 0] + a[2, 1] * b[0, 1] + a[2, 2] * b[0, 2],
+         a[2, 0] * b[1, 0] + a[2, 1] * b[1, 1] + a[2, 2] * b[1, 2],
+         a[2, 0] * b[2, 0] + a[2, 1] * b[2, 1] + a[2, 2] * b[2, 2])
+    _rotation_log9(M, e[3:])
     for i in range(m):
         v = 0.0
         jq = 0.0
@@ -82,7 +96,7 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
         hi[i] = a - jq
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def joint_bounds(q, qd, joints, origin, off, vel, acc, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.posture.JointTask` (J selects ``joints``,
     J̇ = 0): ``a = acc + kd (vel - q̇_j) + kp (origin + off - q_j)``; ``gains`` = (kp, kd)."""
@@ -94,12 +108,12 @@ def joint_bounds(q, qd, joints, origin, off, vel, acc, gains, lo, hi, e):
         hi[i] = a
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _dot3(ax, ay, az, bx, by, bz):
     return ax * bx + ay * by + az * bz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _segment_distance(p1, q1, p2, q2):
     """Distance between segments p1-q1 and p2-q2 (each a 3-tuple; Ericson, Real-Time
     Collision Detection, 5.1.9), degenerate (point) segments included."""
@@ -138,7 +152,7 @@ def _segment_distance(p1, q1, p2, q2):
     return np.sqrt(wx * wx + wy * wy + wz * wz)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _axis_ends(xpos, xmat, g, h):
     """The end points of geom g's local z axis over ±h, as two 3-tuples."""
     ax, ay, az = xmat[g, 2] * h, xmat[g, 5] * h, xmat[g, 8] * h
@@ -146,7 +160,7 @@ def _axis_ends(xpos, xmat, g, h):
     return (x - ax, y - ay, z - az), (x + ax, y + ay, z + az)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
                          margin, out, order):
     """A lower bound of the distance of every (obstacle, link) geom pair into ``out`` (2-D),
@@ -182,7 +196,7 @@ def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, 
         order[j] = k
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
     """One obstacle row (eqs. 23-24) from the pair's witness points ``fromto`` (link, obstacle)
     and the translational Jacobian ``jac`` and its derivative ``jacdot`` at the link's point:
@@ -210,7 +224,7 @@ def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
     return dd, ux * ax + uy * ay + uz * az
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def torque_rows(M, h, tau_max, A, lo, hi):
     """The torque limits as hard rows on q̈ (eq. 8 with ``τ = M q̈ + h`` eliminated):
     ``A = M``, ``lo = -τ_max - h``, ``hi = τ_max - h``."""
@@ -222,7 +236,7 @@ def torque_rows(M, h, tau_max, A, lo, hi):
         hi[i] = tau_max[i] - h[i]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def torque(M, h, qdd, tau_max, clip, tau):
     """``τ = M q̈ + h`` (eq. 6) into ``tau``, clipped to ``±τ_max`` when ``clip`` (the hard rows
     hold to the solver's tolerance, about 1e-7 relative: the clip takes off that rounding).
@@ -248,7 +262,7 @@ def torque(M, h, qdd, tau_max, clip, tau):
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def manipulability(J, G):
     """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's singularity criterion, eq. 20) as the
     product of the diagonal of the Cholesky factor of ``J Jᵀ`` (LAPACK dpotrf's unblocked

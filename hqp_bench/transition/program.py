@@ -186,12 +186,14 @@ class TickProgram:
         return self.rows[a:a + m], self.fb[0, a:a + m], self.fb[1, a:a + m]
 
     def run(self, kernel, workspace) -> int:
-        """One kernel call: every cascade of the tick. Returns the kernel's status."""
+        """One kernel call: every cascade of the tick, its temporaries in the workspace's
+        scratch arenas (repeated with larger ones if they are too small:
+        :meth:`~hqp_bench.qp.core.Workspace.call`). Returns the kernel's status."""
         workspace.ensure(self.n_cascades, self.max_levels, self.max_rows)
         w = workspace
-        kernel.run_program(self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
-                           self.meta, self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI,
-                           w.sC, w.sCb, self.prm, self.out)
+        w.call(kernel.run_program, self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
+               self.meta, self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI, w.sC, w.sCb,
+               self.prm, self.out)
         return int(self.out[0])
 
     @property
