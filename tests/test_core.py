@@ -259,3 +259,21 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     assert isinstance(res["compile_s"], float) and res["compile_s"] >= 0
     for key in ("reach@reference", "swap3@reference", "swap3-abrupt@reference"):
         assert runs[key]["max_tau_diff_vs_default"] <= 1e-8  # the same torques, to rounding
+
+
+def test_the_kernel_build_options_are_restored_after_the_build():
+    """The loop vectorizer is off only while the kernel builds, also when the build fails."""
+    from numba.core import config
+
+    from hqp_bench.qp import core
+
+    before = config.LOOP_VECTORIZE
+    with core._build_options():
+        assert not config.LOOP_VECTORIZE
+    assert config.LOOP_VECTORIZE == before
+    with pytest.raises(RuntimeError):
+        with core._build_options():
+            raise RuntimeError("a failed build")
+    assert config.LOOP_VECTORIZE == before
+    core.load()
+    assert config.LOOP_VECTORIZE == before

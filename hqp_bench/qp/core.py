@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -85,11 +86,12 @@ def load():
     t0 = time.perf_counter()
     try:
         _cache_dir_ok()
-        from hqp_bench.qp import _cascade_kernel as K
-        from hqp_bench.qp import _rows_kernel as RK
+        with _build_options():
+            from hqp_bench.qp import _cascade_kernel as K
+            from hqp_bench.qp import _rows_kernel as RK
 
-        _warm_up_program(K)
-        _warm_up_rows(RK)
+            _warm_up_program(K)
+            _warm_up_rows(RK)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
         _load_error = _unavailable(exc)
         raise CoreUnavailable(_load_error) from exc
@@ -102,6 +104,26 @@ def load():
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
               f"{K.run_program.stats.cache_path} for later runs)", file=sys.stderr)
     return K
+
+
+@contextmanager
+def _build_options():
+    """LLVM's loop vectorizer off while the kernel is built (numba's ``config.LOOP_VECTORIZE``,
+    restored afterwards; numba leaves the SLP vectorizer off already). The kernel's loops run
+    over rows of a few to a few dozen entries, where the vectorized code is slower: measured
+    (one sitting, replayed kernel calls) 6.3 → 5.9 µs on a swap3 transition tick, 14.0 → 12.8 µs
+    on an obstacle tick, 4.0 → 3.8 µs on a singularity tick, with the same results (LLVM does
+    not reassociate floating-point sums without fast-math); the build takes as long (30.8 against
+    31.4 s, one sitting). Only what numba compiles meanwhile is affected: the kernel, unless another thread compiles numba code in
+    those seconds; a load from the cache compiles nothing."""
+    from numba.core import config
+
+    saved = config.LOOP_VECTORIZE
+    config.LOOP_VECTORIZE = False
+    try:
+        yield
+    finally:
+        config.LOOP_VECTORIZE = saved
 
 
 def _unavailable(exc: Exception) -> str:
@@ -124,7 +146,8 @@ def _ensure_cascade_entry(K) -> None:
     _cascade_entry_ready = True  # (the warm-up below calls Workspace.run itself)
     t0 = time.perf_counter()
     try:
-        _warm_up(K)
+        with _build_options():
+            _warm_up(K)
     except Exception as exc:  # noqa: BLE001 - a build failure is reported in one line
         _cascade_entry_ready = False
         raise CoreUnavailable(_unavailable(exc)) from exc
