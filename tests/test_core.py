@@ -261,19 +261,43 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
         assert runs[key]["max_tau_diff_vs_default"] <= 1e-8  # the same torques, to rounding
 
 
-def test_the_kernel_build_options_are_restored_after_the_build():
-    """The loop vectorizer is off only while the kernel builds, also when the build fails."""
+def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkeypatch):
+    """The loop vectorizer is off while the kernel builds, also when numba re-reads its
+    configuration mid-build (it does whenever a NUMBA_* variable changes, as _cache_dir_ok's
+    NUMBA_CACHE_DIR), and the environment and the configuration are restored after, also when
+    the build fails."""
+    import os
+
+    from numba import njit
     from numba.core import config
 
     from hqp_bench.qp import core
 
+    monkeypatch.setattr(core.os, "environ", dict(core.os.environ))  # a private copy
+    env_before = core.os.environ.get("NUMBA_LOOP_VECTORIZE")
     before = config.LOOP_VECTORIZE
     with core._build_options():
         assert not config.LOOP_VECTORIZE
+        core.os.environ["NUMBA_HQP_TEST_MARKER"] = "1"  # a NUMBA_* change: numba reloads
+
+        @njit(cache=False)
+        def f(x):
+            return x + 1
+
+        assert f(1) == 2  # a compile: numba's config reload ran
+        assert not config.LOOP_VECTORIZE
+        core.os.environ.pop("NUMBA_HQP_TEST_MARKER")
     assert config.LOOP_VECTORIZE == before
+    assert core.os.environ.get("NUMBA_LOOP_VECTORIZE") == env_before
     with pytest.raises(RuntimeError):
         with core._build_options():
             raise RuntimeError("a failed build")
     assert config.LOOP_VECTORIZE == before
-    core.load()
-    assert config.LOOP_VECTORIZE == before
+    assert core.os.environ.get("NUMBA_LOOP_VECTORIZE") == env_before
+
+
+def test_the_kernel_modules_record_the_build_options():
+    """numba's cache is keyed on the kernel files: they carry the options they are built with."""
+    from hqp_bench.qp import _cascade_kernel, _rows_kernel, core
+
+    assert _cascade_kernel.BUILD_OPTIONS == core.BUILD_OPTIONS == _rows_kernel.BUILD_OPTIONS

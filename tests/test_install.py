@@ -24,11 +24,26 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+_cancel = threading.Event()  # set when the session ends without having waited for the install
+_running: set = set()  # its subprocess of the moment (terminated on cancel)
+
+
 def _run(cmd, cwd, env=None, timeout=300):
-    res = subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True,
-                         timeout=timeout, env=env)
-    assert res.returncode == 0, f"{cmd} exited {res.returncode}\n{res.stdout}\n{res.stderr}"
-    return res
+    if _cancel.is_set():
+        raise RuntimeError("the install job was cancelled")
+    proc = subprocess.Popen([str(c) for c in cmd], cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    _running.add(proc)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        raise AssertionError(f"{cmd} took more than {timeout} s\n{out}\n{err}") from None
+    finally:
+        _running.discard(proc)
+    assert proc.returncode == 0, f"{cmd} exited {proc.returncode}\n{out}\n{err}"
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def _shipped(folder: str) -> set[str]:
@@ -106,12 +121,19 @@ class InstallJob:
             self._error = exc
 
     def result(self) -> tuple:
+        self.waited = True
         self._thread.join()
         if self._error is not None:
             raise self._error
         return self._result
 
     def close(self) -> None:
+        """At the session's end: if no test waited for the job (they were deselected, or the
+        session stopped early), its subprocess is terminated rather than waited for."""
+        if not getattr(self, "waited", False):
+            _cancel.set()
+            for proc in list(_running):
+                proc.terminate()
         self._thread.join()
         self._tmp.cleanup()
 

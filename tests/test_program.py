@@ -289,6 +289,8 @@ def test_compiled_manipulability_is_the_lapack_one():
                 scale_w = float(np.prod(np.linalg.norm(J, axis=1)))
                 tol = {1.0: 1e-14, 1e-4: 1e-10, 0.0: 1e-6}[scale] * scale_w
                 assert abs(w - w_ref) <= tol, (m, scale, w, w_ref)
+    J[1, 2] = np.nan  # not finite: NaN as LAPACK's, not 0 ("singular")
+    assert np.isnan(manipulability(J, RK)) and np.isnan(manipulability(J))
 
 
 def _pair_bounds_at_random_states(built, seed: int, count: int):
@@ -344,6 +346,14 @@ def test_compiled_pair_order_and_rows_are_the_numpy_ones():
                                 2, 3, gsize, xpos, np.tile(np.eye(3).ravel(), (nl + no, 1)),
                                 np.full(nl + no, 0.1), 1e-6, out, order)
         np.testing.assert_array_equal(order, np.argsort(out.ravel(), kind="stable"))
+    # a state that is not finite: the NaN bounds come first (looked at exactly, never skipped)
+    xpos[[1, 6]] = np.nan
+    RK.pair_distance_bounds(np.arange(nl), np.arange(nl, nl + no), np.full(nl + no, 2), 2, 3,
+                            gsize, xpos, np.tile(np.eye(3).ravel(), (nl + no, 1)),
+                            np.full(nl + no, 0.1), 1e-6, out, order)
+    key = np.where(np.isnan(out.ravel()), -np.inf, out.ravel())
+    assert np.isnan(out).sum() == no + nl - 1
+    np.testing.assert_array_equal(order, np.argsort(key, kind="stable"))
     built = build(load_scenario(scenarios_dir() / "obstacle.yaml"))
     src, m, d, states = _pair_bounds_at_random_states(built, seed=12, count=20)
     robot = built.robot

@@ -163,7 +163,7 @@ class ObstacleAvoidance(AvoidanceSource):
 
     def _bounds(self, m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Lower bounds of the pairs' distances, (obstacle, link), and the flat pair indices
-        sorted by them (stable): the capsule and sphere distances from the compiled core when
+        sorted by them (stable; a NaN bound first, so that such a pair is looked at): the capsule and sphere distances from the compiled core when
         it is loaded (exact up to rounding; 1e-6 m taken off), else those of the bounding
         spheres."""
         out = self._bound
@@ -176,7 +176,8 @@ class ObstacleAvoidance(AvoidanceSource):
         delta = xpos[self.links][None, :, :] - xpos[self.obstacles][:, None, :]
         np.subtract(np.sqrt(np.einsum("oij,oij->oi", delta, delta)) - rb[self.links][None, :],
                     rb[self.obstacles][:, None], out=out)
-        return out, np.argsort(out.ravel(), kind="stable")
+        flat = out.ravel()
+        return out, np.argsort(np.where(np.isnan(flat), -np.inf, flat), kind="stable")
 
     def _far_distance(self, candidates: int = 3) -> float:
         """Minimum distance when every pair is beyond the pre-filter (diagnostics only): the

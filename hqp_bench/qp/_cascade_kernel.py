@@ -82,6 +82,11 @@ _B = types.boolean
 from hqp_bench.qp.core import (  # noqa: E402
     BAD_ROWS, INFEASIBLE, NEED_REF, NUMERICAL, SOLVED, UNSETTLED, ArenaFull)
 
+# numba keys its cache on this file: the options the kernel is built with
+# (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
+# changing them rebuilds it.
+BUILD_OPTIONS = "loop_vectorize=0"
+
 _BIG = 1e20
 _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_iter)
 

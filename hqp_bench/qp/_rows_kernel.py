@@ -16,6 +16,11 @@ import math
 import numpy as np
 from numba import njit
 
+# numba keys its cache on this file: the options the kernel is built with
+# (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
+# changing them rebuilds it.
+BUILD_OPTIONS = "loop_vectorize=0"
+
 
 @njit(cache=True, _nrt=False)
 def rotation_log(R, out):
@@ -168,7 +173,7 @@ def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, 
     (geom types ``sphere`` and ``capsule``; a capsule's axis along its local z, ``xmat``
     row-major, with half-length ``size[1]``), the distance of the bounding spheres for any
     other geom; and into ``order`` the flat pair indices sorted by their bound, closest first
-    (stable: ties in pair order, as ``np.argsort(kind="stable")``). The obstacle rows
+    (stable: ties in pair order, as ``np.argsort(kind="stable")``; a NaN bound first). The obstacle rows
     (eqs. 23-24) take MuJoCo's exact distance only where this bound says a pair can matter."""
     nl = links.shape[0]
     for oi in range(obstacles.shape[0]):
@@ -186,14 +191,20 @@ def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, 
                 dz = xpos[g, 2] - xpos[o, 2]
                 b = np.sqrt(dx * dx + dy * dy + dz * dz) - rbound[g] - rbound[o]
             out[oi, li] = b - margin
-    # insertion sort of the pair indices by bound (a few dozen pairs)
+    # insertion sort of the pair indices by bound (a few dozen pairs); a NaN bound (a state
+    # that is not finite) sorts first, as -inf: such a pair is looked at exactly, never skipped
     for k in range(order.shape[0]):
-        v = out[k // nl, k % nl]
+        v = _sort_key(out[k // nl, k % nl])
         j = k
-        while j > 0 and out[order[j - 1] // nl, order[j - 1] % nl] > v:
+        while j > 0 and _sort_key(out[order[j - 1] // nl, order[j - 1] % nl]) > v:
             order[j] = order[j - 1]
             j -= 1
         order[j] = k
+
+
+@njit(cache=True, _nrt=False)
+def _sort_key(b):
+    return -np.inf if b != b else b
 
 
 @njit(cache=True, _nrt=False)
@@ -285,6 +296,8 @@ def manipulability(J, G):
         d = G[j, j]
         for k in range(j):
             d -= G[k, j] * G[k, j]
+        if d != d:
+            return np.nan  # J not finite (as LAPACK's: NaN, not "singular")
         if not d > 0.0:
             return 0.0
         G[j, j] = np.sqrt(d)

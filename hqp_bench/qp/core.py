@@ -90,6 +90,11 @@ def load():
             from hqp_bench.qp import _cascade_kernel as K
             from hqp_bench.qp import _rows_kernel as RK
 
+            for module in (K, RK):
+                if module.BUILD_OPTIONS != BUILD_OPTIONS:
+                    raise RuntimeError(f"{module.__name__}.BUILD_OPTIONS is "
+                                       f"{module.BUILD_OPTIONS!r}, hqp_bench.qp.core builds with "
+                                       f"{BUILD_OPTIONS!r}: edit the kernel module to match")
             _warm_up_program(K)
             _warm_up_rows(RK)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
@@ -106,24 +111,40 @@ def load():
     return K
 
 
+# What the kernel is built with (see _build_options). numba's cache is keyed on the kernel
+# files, not on this one: the kernel modules carry this value as their BUILD_OPTIONS, so that
+# changing it here without editing them is refused at load (a stale cache would be loaded).
+BUILD_OPTIONS = "loop_vectorize=0"
+
+
 @contextmanager
 def _build_options():
-    """LLVM's loop vectorizer off while the kernel is built (numba's ``config.LOOP_VECTORIZE``,
-    restored afterwards; numba leaves the SLP vectorizer off already). The kernel's loops run
-    over rows of a few to a few dozen entries, where the vectorized code is slower: measured
-    (one sitting, replayed kernel calls) 6.3 → 5.9 µs on a swap3 transition tick, 14.0 → 12.8 µs
-    on an obstacle tick, 4.0 → 3.8 µs on a singularity tick, with the same results (LLVM does
-    not reassociate floating-point sums without fast-math); the build takes as long (30.8 against
-    31.4 s, one sitting). Only what numba compiles meanwhile is affected: the kernel, unless another thread compiles numba code in
-    those seconds; a load from the cache compiles nothing."""
+    """LLVM's loop vectorizer off while the kernel is built (:data:`BUILD_OPTIONS`; numba
+    leaves the SLP vectorizer off already). The kernel's loops run over rows of a few to a few
+    dozen entries, where the vectorized code is slower: measured (one sitting, replayed kernel
+    calls, kernels built into fresh caches) 6.3 → 5.9 µs on a swap3 transition tick, 14.0 →
+    12.8 µs on an obstacle tick, 4.0 → 3.8 µs on a singularity tick, with the same results (LLVM
+    does not reassociate floating-point sums without fast-math); the build takes as long (30.8
+    against 31.4 s, one sitting).
+
+    Set through the environment (``NUMBA_LOOP_VECTORIZE=0``) and numba's ``reload_config``,
+    because numba re-reads its whole configuration from the environment whenever a ``NUMBA_*``
+    variable changes (``_cache_dir_ok`` may set ``NUMBA_CACHE_DIR``); both are restored after,
+    also on failure. Only what numba compiles meanwhile is affected: the kernel, unless another
+    thread compiles numba code in those seconds; a load from the cache compiles nothing."""
     from numba.core import config
 
-    saved = config.LOOP_VECTORIZE
-    config.LOOP_VECTORIZE = False
+    saved_env = os.environ.get("NUMBA_LOOP_VECTORIZE")
+    os.environ["NUMBA_LOOP_VECTORIZE"] = "0"
+    config.reload_config()
     try:
         yield
     finally:
-        config.LOOP_VECTORIZE = saved
+        if saved_env is None:
+            os.environ.pop("NUMBA_LOOP_VECTORIZE", None)
+        else:
+            os.environ["NUMBA_LOOP_VECTORIZE"] = saved_env
+        config.reload_config()
 
 
 def _unavailable(exc: Exception) -> str:
