@@ -108,6 +108,7 @@ class InstallJob:
         self._env = dict(os.environ)
         self._result: tuple | None = None
         self._error: BaseException | None = None
+        self.waited = False  # a test asked for the result
         self._thread = threading.Thread(target=self._work, name="install-job", daemon=True)
         self._thread.start()
 
@@ -130,7 +131,7 @@ class InstallJob:
     def close(self) -> None:
         """At the session's end: if no test waited for the job (they were deselected, or the
         session stopped early), its subprocess is terminated rather than waited for."""
-        if not getattr(self, "waited", False):
+        if not self.waited:
             _cancel.set()
             for proc in list(_running):
                 proc.terminate()

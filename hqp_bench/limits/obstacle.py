@@ -163,9 +163,9 @@ class ObstacleAvoidance(AvoidanceSource):
 
     def _bounds(self, m: mujoco.MjModel, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Lower bounds of the pairs' distances, (obstacle, link), and the flat pair indices
-        sorted by them (stable; a NaN bound first, so that such a pair is looked at): the capsule and sphere distances from the compiled core when
-        it is loaded (exact up to rounding; 1e-6 m taken off), else those of the bounding
-        spheres."""
+        sorted by them (stable; a NaN bound first, so that such a pair is looked at): the
+        capsule and sphere distances from the compiled core when it is loaded (exact up to
+        rounding; 1e-6 m taken off), else those of the bounding spheres."""
         out = self._bound
         if self.kernel is not None:
             self.kernel.pair_distance_bounds(self.links, self.obstacles, m.geom_type, _SPHERE,

@@ -42,15 +42,9 @@ def manipulability(J: np.ndarray, kernel=None) -> float:
     (``hqp_bench.qp._rows_kernel``) to compute it with, instead of LAPACK through scipy."""
     if kernel is not None:
         m = J.shape[0]
-        G = _SCRATCH.get(m)
-        if G is None:
-            G = _SCRATCH[m] = np.empty((m, m))
-        return kernel.manipulability(J, G)
+        return kernel.manipulability(J, np.empty((m, m)))
     c, info = _potrf(J @ J.T, lower=0, clean=0, overwrite_a=1)
     return math.prod(c.diagonal().tolist()) if info == 0 else 0.0
-
-
-_SCRATCH: dict[int, np.ndarray] = {}  # the compiled manipulability's factor, per row count
 
 
 def _complete_q(A: np.ndarray) -> np.ndarray:

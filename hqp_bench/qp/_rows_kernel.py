@@ -173,8 +173,9 @@ def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, 
     (geom types ``sphere`` and ``capsule``; a capsule's axis along its local z, ``xmat``
     row-major, with half-length ``size[1]``), the distance of the bounding spheres for any
     other geom; and into ``order`` the flat pair indices sorted by their bound, closest first
-    (stable: ties in pair order, as ``np.argsort(kind="stable")``; a NaN bound first). The obstacle rows
-    (eqs. 23-24) take MuJoCo's exact distance only where this bound says a pair can matter."""
+    (stable: ties in pair order, as ``np.argsort(kind="stable")``; a NaN bound first). The
+    obstacle rows (eqs. 23-24) take MuJoCo's exact distance only where this bound says a pair
+    can matter."""
     nl = links.shape[0]
     for oi in range(obstacles.shape[0]):
         o = obstacles[oi]
@@ -215,10 +216,10 @@ def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
     the obstacle's point to the link's; for touching or penetrating geoms (witness points
     closer than 1e-9 m) the line between the geoms' centres ``x_obs`` → ``x_link`` instead."""
     dx, dy, dz = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]
-    norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+    norm = math.sqrt(_dot3(dx, dy, dz, dx, dy, dz))
     if norm < 1e-9:
         dx, dy, dz = x_link[0] - x_obs[0], x_link[1] - x_obs[1], x_link[2] - x_obs[2]
-        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        norm = math.sqrt(_dot3(dx, dy, dz, dx, dy, dz))
         if norm == 0.0:
             norm = 1.0
     ux, uy, uz = dx / norm, dy / norm, dz / norm
@@ -232,7 +233,7 @@ def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
         ax += jacdot[0, j] * qd[j]
         ay += jacdot[1, j] * qd[j]
         az += jacdot[2, j] * qd[j]
-    return dd, ux * ax + uy * ay + uz * az
+    return dd, _dot3(ux, uy, uz, ax, ay, az)
 
 
 @njit(cache=True, _nrt=False)
