@@ -928,481 +928,87 @@ def _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k_from, j_from, k_to, j
 
 
 @njit(cache=True, _nrt=False)
-def _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc, rank_tol, feas_tol, relax_tol,
-           S, SI):
-    """Snapshot 0 of slot k from the hard rows. Returns (status, n_qp). Scratch: the pinned
-    rows P and targets (n_eq x n, n_eq), their factors, x and P x (n, n_eq); for the finishing
-    QP y's guess and answer (p each) and x (n), then :func:`_level_qp`'s; ints: the inherited
-    rows' flags (mc)."""
-    n = sZ.shape[2]
-    Z = sZ[k, 0]
-    for i in range(n):
-        sx[k, 0, i] = 0.0
-        sxp[k, 0, i] = 0.0
-    _eye(Z)
-    sp[k, 0] = n
-    smc[k, 0] = 0
-    mh = HA.shape[0]
-    n_eq = 0
-    for i in range(mh):
-        if hlo[i] == hhi[i]:
-            n_eq += 1
-    status = SOLVED
-    if n_eq:
-        _room(S, n_eq * n)
-        P = S[:n_eq * n].reshape((n_eq, n))
-        w = n_eq * n
-        _room(S, w + n_eq)
-        t = S[w:w + n_eq]
-        w += n_eq
-        a = 0
-        for i in range(mh):
-            if hlo[i] == hhi[i]:
-                _copy(P[a], HA[i])
-                t[a] = hlo[i]
-                a += 1
-        _room(S, w + n * n)
-        FV = S[w:w + n * n].reshape((n, n))
-        w += n * n
-        _room(S, w + n)
-        fs = S[w:w + n]
-        w += n
-        _room(S, w + n * n_eq)
-        FU = S[w:w + n * n_eq].reshape((n, n_eq))
-        w += n * n_eq
-        _room(S, w + n * n)
-        FN = S[w:w + n * n].reshape((n, n))
-        w += n * n
-        _room(S, w + n)
-        xn = S[w:w + n]
-        w += n
-        _room(S, w + n_eq)
-        res = S[w:w + n_eq]
-        w += n_eq
-        r = _min_norm_factor(P, rank_tol, S[w:], SI, FV, fs, FU, FN)
-        _factor_solve(FV[:, :r], fs[:r], FU[:r], t, S[w:], xn)
-        _mv(P, xn, res)
-        for a in range(n_eq):
-            if abs(res[a] - t[a]) > feas_tol * (1.0 + abs(t[a])):
-                status = INFEASIBLE
-        q = n - r
-        _copy2(Z[:, :q], FN[:, :q])
-        sp[k, 0] = q
-        _orthogonalise(xn, Z, q, sxp[k, 0], S[w:])
-        _copy(sx[k, 0], sxp[k, 0])
-        if status != SOLVED:
-            return status, 0
-    mc = 0
-    for i in range(mh):
-        if hlo[i] != hhi[i] and (np.isfinite(hlo[i]) or np.isfinite(hhi[i])):
-            _copy(sC[k, mc], HA[i])
-            sclo[k, mc] = hlo[i]
-            schi[k, mc] = hhi[i]
-            mc += 1
-    smc[k, 0] = mc
-    if mc and not _feasible(sC[k], sclo[k], schi[k], mc, sx[k, 0], feas_tol):
-        # the minimum-norm point of the inherited rows (a level QP with no rows of its own)
-        p = sp[k, 0]
-        xp = sxp[k, 0]
-        _room(S, 0 * n)
-        empty = S[:0 * n].reshape((0, n))
-        _room(S, 0)
-        none = S[:0]
-        _room(S, p)
-        guess = S[:p]
-        _zero(guess)
-        _room(S, p + p)
-        y = S[p:p + p]
-        _room(S, 2 * p + n)
-        x = S[2 * p:2 * p + n]
-        w = 2 * p + n
-        _iroom(SI, 0)
-        own = SI[:0]
-        _iroom(SI, mc)
-        inh = SI[:mc]
-        settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, sC[k], sclo[k],
-                               schi[k], mc, guess, False, True, feas_tol, relax_tol, S[w:],
-                               SI[mc:], y, own, inh)
-        if not settled:
-            return UNSETTLED, 1
-        _mv(Z[:, :p], y, x)
-        for i in range(n):
-            x[i] = xp[i] + x[i]
-        _copy(sx[k, 0], x)
-        _orthogonalise(x, Z, p, sxp[k, 0], S[w:])
-        return SOLVED, 1
-    return SOLVED, 0
+def _blend_bounds(A, lo, hi, beta, ref_x, r0, r1, lo_b, hi_b):
+    """Rows r0:r1 of a level blended towards the offset solution ``ref_x`` (eq. 11/17:
+    ``β l + (1-β) A x_ref`` for each finite bound), into ``lo_b``/``hi_b``."""
+    n = A.shape[1]
+    for a in range(r0, r1):
+        rv = 0.0
+        for j in range(n):
+            rv += A[a, j] * ref_x[j]
+        bb = beta[a]
+        lo_b[a] = bb * lo[a] + (1.0 - bb) * rv if np.isfinite(lo[a]) else lo[a]
+        hi_b[a] = bb * hi[a] + (1.0 - bb) * rv if np.isfinite(hi[a]) else hi[a]
 
 
 @njit(cache=True, _nrt=False)
-def run_cascade(A, bnd, lvl, refs, HA, hb, sX, sZ, sI, sC, sCb, ctl, prm, x_out, S, SI):
-    """Solve levels j0.. of the cascade in slot k and its minimum-norm finish.
-
-    Arguments are bundled (numba's dispatch costs per argument):
-
-    * ``A`` (M, n) the levels' rows stacked; ``bnd`` (5, M): lower, upper, β, and (written)
-      the blended lower and upper bounds used; ``lvl`` (4, L+1) int: row offsets (level i is
-      rows ``lvl[0, i]:lvl[0, i+1]``), the offset solution each level blends towards (−1:
-      none), and (written) the freedom entering each level and its level solves;
-    * ``refs`` (R, n+1): the offset solutions, last column 1 once known; ``HA`` (mh, n) and
-      ``hb`` (2, mh): the hard rows and their lower and upper bounds;
-    * snapshots: ``sX`` (2, K, L+1, n) x and x_p, ``sZ`` (K, L+1, n, n), ``sI`` (2, K, L+1)
-      p and the inherited row count, ``sC`` (K, rows, n) the inherited rows and ``sCb``
-      (2, K, rows) their bounds (every view the kernel takes is contiguous: one compiled
-      specialisation of each helper);
-    * ``ctl`` int: in k, src_k, src_j, j0 (src_k < 0: start from the hard rows; else from
-      snapshot (src_k, src_j), another cascade's prefix or this one's own when resuming);
-      out status, level, offset needed, level solves of the hard rows;
-      ``prm``: rank_tol, feas_tol, relax_tol; ``x_out`` the answer;
-    * ``S`` (float64) and ``SI`` (int64): the scratch arenas (see the module docstring;
-      :class:`~hqp_bench.qp.core.ArenaFull` when they are too small, the call then repeatable).
-    """
-    n = A.shape[1]
-    lo = bnd[0]
-    hi = bnd[1]
-    beta = bnd[2]
-    lo_b = bnd[3]
-    hi_b = bnd[4]
-    starts = lvl[0]
-    ref_of = lvl[1]
-    freedom = lvl[2]
-    nqp = lvl[3]
-    hlo = hb[0]
-    hhi = hb[1]
-    sx = sX[0]
-    sxp = sX[1]
-    sp = sI[0]
-    smc = sI[1]
-    sCr = sC
-    sclo = sCb[0]
-    schi = sCb[1]
-    k = ctl[0]
-    src_k = ctl[1]
-    src_j = ctl[2]
-    j0 = ctl[3]
-    rank_tol = prm[0]
-    feas_tol = prm[1]
-    relax_tol = prm[2]
-    info = ctl[4:]
-    _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j0,
-         sx, sxp, sZ, sp, sCr, sclo, schi, smc, lo_b, hi_b, freedom, nqp, x_out, info,
-         rank_tol, feas_tol, relax_tol, S, SI)
+def _stack_cascade(rows, lo, hi, bt, prm, rmap, g0, r0, m):
+    """A cascade's rows stacked from the tick's rows: row ``r0 + i`` is row ``rmap[g0 + i, 0]``
+    with the β of ``prm[rmap[g0 + i, 1]]`` (a row may be its own source)."""
+    for i in range(m):
+        src = rmap[g0 + i, 0]
+        if src != r0 + i:
+            _copy(rows[r0 + i], rows[src])
+            lo[r0 + i] = lo[src]
+            hi[r0 + i] = hi[src]
+        bt[r0 + i] = prm[rmap[g0 + i, 1]]
 
 
 @njit(cache=True, _nrt=False)
-def _run(A, lo, hi, beta, starts, ref_of, refs, HA, hlo, hhi, k, src_k, src_j, j0,
-         sx, sxp, sZ, sp, sC, sclo, schi, smc, lo_b, hi_b, freedom, nqp, x_out, info,
-         rank_tol, feas_tol, relax_tol, S, SI):
-    """Levels j0.. of cascade k and its finish (see :func:`run_cascade`). Scratch, per level
-    (free again at the next): the level's equality and inequality rows with their bounds,
-    the closed form's A Z, factors, right-hand side and trial x, the level QP's answer, x,
-    A x, the pinned rows, then the callees'; ints: the QP's strong flags and the violated
-    rows."""
-    L = starts.shape[0] - 1
-    info[0] = SOLVED
-    info[1] = -1
-    info[2] = -1
-    info[3] = 0
-    if src_k < 0:
-        st, q0 = _begin(HA, hlo, hhi, k, sx, sxp, sZ, sp, sC, sclo, schi, smc,
-                        rank_tol, feas_tol, relax_tol, S, SI)
-        info[3] = q0
-        if st != SOLVED:
-            info[0] = st
-            info[1] = -1
-            return
-        j0 = 0
-    elif src_k != k or src_j != j0:
-        _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, src_k, src_j, k, j0)
-    n = A.shape[1]
-    for i in range(j0, L):
-        r0 = starts[i]
-        r1 = starts[i + 1]
-        m = r1 - r0
-        # the state after level i starts as a copy of the state before it
-        _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k, i, k, i + 1)
-        p = sp[k, i]
-        freedom[i] = p
-        nqp[i] = 0
-        x = sx[k, i + 1]
-        xp = sxp[k, i + 1]
-        Z = sZ[k, i + 1]
-        C = sC[k]
-        clo = sclo[k]
-        chi = schi[k]
-        mc = smc[k, i]
-        ref = ref_of[i]
-        if p == 0 or ref < 0:
-            for a in range(r0, r1):
-                lo_b[a] = lo[a]
-                hi_b[a] = hi[a]
-        else:
-            if refs[ref, n] == 0.0:
-                info[0] = NEED_REF
-                info[1] = i
-                info[2] = ref
-                return
-            for a in range(r0, r1):
-                rv = 0.0
-                for j in range(n):
-                    rv += A[a, j] * refs[ref, j]
-                bb = beta[a]
-                lo_b[a] = bb * lo[a] + (1.0 - bb) * rv if np.isfinite(lo[a]) else lo[a]
-                hi_b[a] = bb * hi[a] + (1.0 - bb) * rv if np.isfinite(hi[a]) else hi[a]
-        if p == 0:
-            continue
-        n_eq = 0
-        n_in = 0
-        for a in range(r0, r1):
-            if lo_b[a] == hi_b[a]:
-                n_eq += 1
-            elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
-                n_in += 1
-        if n_eq == 0 and n_in == 0:
-            continue
-        nqp[i] = 1
-        info[3] += 1
-        _room(S, n_eq * n)
-        Ae = S[:n_eq * n].reshape((n_eq, n))
-        w = n_eq * n
-        _room(S, w + n_eq)
-        be = S[w:w + n_eq]
-        w += n_eq
-        _room(S, w + n_in * n)
-        Ai = S[w:w + n_in * n].reshape((n_in, n))
-        w += n_in * n
-        _room(S, w + n_in)
-        li = S[w:w + n_in]
-        w += n_in
-        _room(S, w + n_in)
-        ui = S[w:w + n_in]
-        w += n_in
-        ie = 0
-        ii = 0
-        for a in range(r0, r1):
-            if lo_b[a] == hi_b[a]:
-                _copy(Ae[ie], A[a])
-                be[ie] = lo_b[a]
-                ie += 1
-            elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
-                _copy(Ai[ii], A[a])
-                li[ii] = lo_b[a]
-                ui[ii] = hi_b[a]
-                ii += 1
-        Zp = Z[:, :p]
-        _room(S, w + p)
-        y = S[w:w + p]
-        w += p
-        _zero(y)
-        if n_in == 0:
-            # closed form: minimum-norm least squares in the null space
-            _room(S, w + n_eq * p)
-            B = S[w:w + n_eq * p].reshape((n_eq, p))
-            w2 = w + n_eq * p
-            _room(S, w2 + p * p)
-            FV = S[w2:w2 + p * p].reshape((p, p))
-            w2 += p * p
-            _room(S, w2 + p)
-            fs = S[w2:w2 + p]
-            w2 += p
-            _room(S, w2 + p * n_eq)
-            FU = S[w2:w2 + p * n_eq].reshape((p, n_eq))
-            w2 += p * n_eq
-            _room(S, w2 + p * p)
-            FN = S[w2:w2 + p * p].reshape((p, p))
-            w2 += p * p
-            _room(S, w2 + n_eq)
-            rb = S[w2:w2 + n_eq]
-            w2 += n_eq
-            _room(S, w2 + n)
-            x_try = S[w2:w2 + n]
-            w2 += n
-            _mm(Ae, Zp, B)
-            r = _min_norm_factor(B, rank_tol, S[w2:], SI, FV, fs, FU, FN)
-            _mv(Ae, xp, rb)
-            for a in range(n_eq):
-                rb[a] = be[a] - rb[a]
-            _factor_solve(FV[:, :r], fs[:r], FU[:r], rb, S[w2:], y)
-            _mv(Zp, y, x_try)
-            for j in range(n):
-                x_try[j] = xp[j] + x_try[j]
-            if _feasible(C, clo, chi, mc, x_try, feas_tol):
-                _copy(x[:], x_try)
-                q = p - r
-                if q:
-                    _room(S, w2 + n * q)
-                    Znew = S[w2:w2 + n * q].reshape((n, q))
-                    _mm(Zp, FN[:, :q], Znew)
-                    _copy2(Z[:, :q], Znew)
-                sp[k, i + 1] = q
-                _orthogonalise(x_try, Z, q, xp, S[w2:])
-                continue
-        elif n_eq == 0:
-            _room(S, w + n_in)
-            ax = S[w:w + n_in]
-            _mv(Ai, x, ax)
-            sat = True
-            for a in range(n_in):
-                tol = feas_tol * (1.0 + abs(ax[a]))
-                if ax[a] < li[a] - tol or ax[a] > ui[a] + tol:
-                    sat = False
-            if sat:
-                for a in range(n_in):
-                    _copy(C[mc + a], Ai[a])
-                    clo[mc + a] = li[a]
-                    chi[mc + a] = ui[a]
-                smc[k, i + 1] = mc + n_in
-                continue
-        _room(S, w + p)
-        yq = S[w:w + p]
-        w += p
-        _room(S, w + n)
-        xn = S[w:w + n]
-        w += n
-        _room(S, w + n_in)
-        ax = S[w:w + n_in]
-        w += n_in
-        _iroom(SI, n_in)
-        own = SI[:n_in]
-        _iroom(SI, n_in + mc)
-        inh = SI[n_in:n_in + mc]
-        _iroom(SI, n_in + mc + n_in)
-        viol = SI[n_in + mc:n_in + mc + n_in]
-        wi = 2 * n_in + mc
-        settled, m_c = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc, y, n_in == 0,
-                                 False, feas_tol, relax_tol, S[w:], SI[wi:], yq, own, inh)
-        if not settled:
-            info[0] = UNSETTLED
-            info[1] = i
-            return
-        _mv(Zp, yq, xn)
+def _rows_ok(rows, lo, hi, end):
+    """The index of the first of rows[:end] that is not finite or whose bounds are NaN,
+    unreachable (lower = +inf, upper = -inf) or crossed (lower > upper); -1 if none."""
+    n = rows.shape[1]
+    for i in range(end):
+        if not (lo[i] <= hi[i]) or lo[i] == np.inf or hi[i] == -np.inf:
+            return i
         for j in range(n):
-            xn[j] = xp[j] + xn[j]
-        fin = True
-        for j in range(n):
-            if not np.isfinite(xn[j]):
-                fin = False
-        if not fin:
-            info[0] = NUMERICAL
-            info[1] = i
-            return
-        _copy(x[:], xn)
-        # pin equality rows, violated inequality rows and rows with a non-zero multiplier;
-        # inherit the satisfied inequality rows
-        n_pin = n_eq
-        _ifill(viol, 0)
-        if n_in:
-            _mv(Ai, xn, ax)
-            for a in range(n_in):
-                d = min(max(ax[a], li[a]), ui[a]) - ax[a]
-                viol[a] = 1 if abs(d) > feas_tol * (1.0 + abs(ax[a])) else 0
-                if viol[a]:
-                    n_pin += 1
-        for a in range(n_in):
-            if own[a]:
-                n_pin += 1
-        for b in range(m_c):
-            if inh[b] >= 0:
-                n_pin += 1
-        if n_pin:
-            _room(S, w + n_pin * n)
-            P = S[w:w + n_pin * n].reshape((n_pin, n))
-            a2 = 0
-            # the order of the reference: the level's pinned rows in row order, then the
-            # strong own rows, then the strong inherited rows
-            ie = 0
-            ii = 0
-            for a in range(r0, r1):
-                if lo_b[a] == hi_b[a]:
-                    _copy(P[a2], A[a])
-                    a2 += 1
-                elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
-                    if viol[ii]:
-                        _copy(P[a2], A[a])
-                        a2 += 1
-                    ii += 1
-            for a in range(n_in):
-                if own[a]:
-                    _copy(P[a2], Ai[a])
-                    a2 += 1
-            for b in range(m_c):
-                if inh[b] >= 0:
-                    _copy(P[a2], C[inh[b]])
-                    a2 += 1
-            sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp, S[w + n_pin * n:], SI[wi:])
-        else:
-            _orthogonalise(xn, Z, p, xp, S[w:])
-        add = 0
-        for a in range(n_in):
-            if not viol[a]:
-                _copy(C[mc + add], Ai[a])
-                clo[mc + add] = li[a]
-                chi[mc + add] = ui[a]
-                add += 1
-        smc[k, i + 1] = mc + add
-    # the minimum-norm finish
-    _copy(x_out[:], sx[k, L])
-    p = sp[k, L]
-    if p == 0:
-        return
-    mc = smc[k, L]
-    xp = sxp[k, L]
-    if _feasible(sC[k], sclo[k], schi[k], mc, xp, feas_tol):
-        _copy(x_out[:], xp)
-        return
-    # the minimum-norm point of the inherited rows (a level QP with no rows of its own)
-    _room(S, 0 * n)
-    empty = S[:0 * n].reshape((0, n))
-    _room(S, 0)
-    none = S[:0]
-    _room(S, p)
-    guess = S[:p]
-    _zero(guess)
-    _room(S, p + p)
-    y = S[p:p + p]
-    _iroom(SI, 0)
-    own = SI[:0]
-    _iroom(SI, mc)
-    inh = SI[:mc]
-    settled, _ = _level_qp(xp, sZ[k, L], p, empty, none, empty, none, none, sC[k], sclo[k],
-                           schi[k], mc, guess, False, True, feas_tol, relax_tol, S[2 * p:],
-                           SI[mc:], y, own, inh)
-    if not settled:
-        info[0] = UNSETTLED
-        info[1] = L
-        return
-    _mv(sZ[k, L][:, :p], y, x_out)
-    for j in range(n):
-        x_out[j] = xp[j] + x_out[j]
+            if not np.isfinite(rows[i, j]):
+                return i
+    return -1
 
 
 @njit(cache=True, _nrt=False)
 def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
                 prm, out, S, SI):
-    """Every cascade a tick needs, in one call (a :class:`~hqp_bench.transition.program.TickProgram`).
+    """Every cascade a tick needs, in one call: the kernel's one entry (a
+    :class:`~hqp_bench.transition.program.TickProgram`, or the one-cascade program of
+    :meth:`~hqp_bench.qp.core.Workspace.run`).
 
-    The rows of the tick are written once, per task, into ``rows[:Rb]`` (bounds in
-    ``fb[0:2, :Rb]``); ``rows[Rb:Rb+mh]`` are the hard rows. Each cascade ``c`` stacks its
+    **Tables.** The rows of the tick are written once, per task, into ``rows``, bounds in
+    ``fb[0:2]``; ``rows[hr0:hr0 + mh]`` are the hard rows. Each cascade ``c`` stacks its
     levels' rows from there (``rmap[i] = (source row, β index into prm)``) into its own rows
-    ``meta[c, 0]:meta[c, 0] + meta[c, 1]`` and is then solved by :func:`_run` exactly as
-    :func:`run_cascade` solves it: from the longest prefix (``pref[c, c2]``, entries in common)
-    of a cascade already solved or started this call, stopping where a blended level needs its
-    offset cascade (``refmap[meta[c, 4] + r]``), which is then solved first (a stack, not
-    recursion), and resuming from its own snapshot. The cascades of ``roots`` are solved (and
-    those they turn out to need: a blended level with no freedom left needs none).
+    ``meta[c, 0]:meta[c, 0] + meta[c, 1]``. ``meta[c]`` = (first row, rows, first lv column,
+    levels, first refx row, offsets, first rmap row, mh, hr0, snapshot slot, start slot,
+    start level, first level to solve); ``lv`` (4, ·): per level row offsets (relative to the
+    cascade), offset index, and (written) the freedom entering each level and its level
+    solves; ``refx`` rows: the offsets' solutions, last column 1 once known; ``refmap[meta[c,
+    4] + r]`` the cascade of offset r (−1: not in this program, the caller supplies it);
+    ``xs[c]`` the solution of cascade c; ``pref[c, c2]`` the levels c and c2 have in common.
+    ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = rank_tol, feas_tol,
+    relax_tol, then the β values the rows index.
 
-    ``meta[c]`` = (first row, rows, first lv column, levels, first refx row, offsets, first
-    rmap row); ``lv`` (4, ·): per level row offsets (relative to the cascade), offset index,
-    and (written) freedom and level solves; ``refx`` rows: the offsets' solutions, last column
-    1 once known; ``xs[c]`` the solution of cascade c. ``prm`` = rank_tol, feas_tol,
-    relax_tol, then the β values the rows index. ``out`` = status, cascade, level, level
-    solves (the sum over the calls of :func:`_run`), calls, then one flag per cascade (solved).
-    ``S`` (float64) and ``SI`` (int64) are the scratch arenas (see the module docstring; the
-    first 4 C + 5 ints hold this function's bookkeeping: the level each cascade has reached,
-    the offset it waits for, solved flags, the stack of cascades, _run's status), and a call
-    that raises :class:`~hqp_bench.qp.core.ArenaFull` can be repeated with larger ones.
+    **Order.** The cascades of ``roots`` are solved, and those they turn out to need. A
+    cascade starts from the longest prefix (``pref``) of a cascade already solved or started
+    this call (start slot −2), or from the snapshot the table names (start slot ≥ 0: slot and
+    level; −1: the hard rows). It stops where a blended level that still has freedom needs its
+    offset cascade, which is solved first (a stack, not recursion), and resumes from its own
+    snapshot; a blended level with no freedom left needs none. An offset not in the program
+    (refmap −1) ends the call with status ``NEED_REF``.
+
+    **A cascade** (the reference's begin / push / finish, see the module docstring): the hard
+    rows' equality rows pinned and their inequality rows inherited (snapshot 0), each level
+    closed-form or by the level QP, then the minimum-norm finish. The state after level ``i``
+    is snapshot ``i + 1`` of the cascade's slot.
+
+    ``out`` = status, cascade, level, level solves (summed over the cascades), cascade runs,
+    offset needed (NEED_REF), then one flag per cascade (solved). ``S`` (float64) and ``SI``
+    (int64) are the scratch arenas (see the module docstring; the first 4 C + 1 ints hold this
+    function's bookkeeping: the level each cascade has reached, the offset it waits for, solved
+    flags, the stack of cascades), and a call that raises
+    :class:`~hqp_bench.qp.core.ArenaFull` can be repeated with larger ones.
     """
-    C = meta.shape[0]
+    NC = meta.shape[0]
     n = rows.shape[1]
     mh = meta[0, 7]
     hr0 = meta[0, 8]
@@ -1412,80 +1018,77 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     rank_tol = prm[0]
     feas_tol = prm[1]
     relax_tol = prm[2]
-    _iroom(SI, C)
-    reached = SI[:C]
-    _iroom(SI, C + C)
-    pending = SI[C:C + C]
-    _iroom(SI, 2 * C + C)
-    done = SI[2 * C:2 * C + C]
-    _iroom(SI, 3 * C + C + 1)
-    stk = SI[3 * C:3 * C + C + 1]
-    _iroom(SI, 4 * C + 1 + 4)
-    info = SI[4 * C + 1:4 * C + 1 + 4]
-    SIr = SI[4 * C + 5:]
+    sx = sX[0]
+    sxp = sX[1]
+    sp = sI[0]
+    smc = sI[1]
+    sclo = sCb[0]
+    schi = sCb[1]
+    _iroom(SI, NC)
+    reached = SI[:NC]
+    _iroom(SI, NC + NC)
+    pending = SI[NC:NC + NC]
+    _iroom(SI, 2 * NC + NC)
+    done = SI[2 * NC:2 * NC + NC]
+    _iroom(SI, 3 * NC + NC + 1)
+    stk = SI[3 * NC:3 * NC + NC + 1]
+    SI = SI[4 * NC + 1:]
     _ifill(reached, -1)
     _ifill(pending, -1)
     _ifill(done, 0)
-    _ifill(info, 0)
     out[0] = SOLVED
     out[1] = -1
     out[2] = -1
     out[3] = 0
     out[4] = 0
-    for c in range(C):
-        out[5 + c] = 0
-    lo = fb[0]
-    hi = fb[1]
-    bt = fb[2]
-    for i in range(hr0 + mh):  # the tick's rows as written (the Python layer checks nothing)
-        # lower > upper, a NaN bound, or an unreachable one (lower = +inf, upper = -inf)
-        if not (lo[i] <= hi[i]) or lo[i] == np.inf or hi[i] == -np.inf:
-            out[0] = BAD_ROWS
-            out[2] = i
-            return
-        for j in range(n):
-            if not np.isfinite(rows[i, j]):
-                out[0] = BAD_ROWS
-                out[2] = i
-                return
+    out[5] = -1
+    for c in range(NC):
+        out[6 + c] = 0
+    flo = fb[0]
+    fhi = fb[1]
+    fbt = fb[2]
+    bad = _rows_ok(rows, flo, fhi, hr0 + mh)  # the tick's rows as written (nothing checks them)
+    if bad >= 0:
+        out[0] = BAD_ROWS
+        out[2] = bad
+        return
     for ri in range(roots.shape[0]):
-        sp = 0
-        stk[sp] = roots[ri]
-        sp += 1
-        while sp > 0:
-            c = stk[sp - 1]
+        top = 0
+        stk[top] = roots[ri]
+        top += 1
+        while top > 0:
+            c = stk[top - 1]
             if done[c]:
-                sp -= 1
+                top -= 1
                 continue
-            r0 = meta[c, 0]
-            m = meta[c, 1]
+            cr0 = meta[c, 0]
+            cm = meta[c, 1]
             l0 = meta[c, 2]
             L = meta[c, 3]
             f0 = meta[c, 4]
             nr = meta[c, 5]
-            g0 = meta[c, 6]
+            k = meta[c, 9]
             if reached[c] < 0:
-                # first visit: stack the cascade's rows and pick the longest solved prefix
-                for i in range(m):
-                    src = rmap[g0 + i, 0]
-                    _copy(rows[r0 + i], rows[src])
-                    lo[r0 + i] = lo[src]
-                    hi[r0 + i] = hi[src]
-                    bt[r0 + i] = prm[rmap[g0 + i, 1]]
+                # first visit: stack the cascade's rows and pick where it starts
+                _stack_cascade(rows, flo, fhi, fbt, prm, rmap, meta[c, 6], cr0, cm)
                 for r in range(nr):
-                    refx[f0 + r, n] = 0.0
-                best = -1
-                blen = -1
-                for c2 in range(C):
-                    if reached[c2] >= 0:
-                        ln = min(pref[c, c2], reached[c2])
-                        if ln > blen:
-                            blen = ln
-                            best = c2
-                if best < 0:
-                    src_k, src_j, j0 = -1, 0, 0
+                    if refmap[f0 + r] >= 0:
+                        refx[f0 + r, n] = 0.0
+                if meta[c, 10] > -2:
+                    src_k, src_j, j0 = meta[c, 10], meta[c, 11], meta[c, 12]
                 else:
-                    src_k, src_j, j0 = best, blen, blen
+                    best = -1
+                    blen = -1
+                    for c2 in range(NC):
+                        if reached[c2] >= 0:
+                            ln = min(pref[c, c2], reached[c2])
+                            if ln > blen:
+                                blen = ln
+                                best = c2
+                    if best < 0:
+                        src_k, src_j, j0 = -1, 0, 0
+                    else:
+                        src_k, src_j, j0 = meta[best, 9], blen, blen
             else:
                 if pending[c] >= 0:
                     r = pending[c]
@@ -1494,34 +1097,406 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                         refx[f0 + r, j] = xs[oc, j]
                     refx[f0 + r, n] = 1.0
                     pending[c] = -1
-                src_k, src_j, j0 = c, reached[c], reached[c]
-            _run(rows[r0:r0 + m], lo[r0:r0 + m], hi[r0:r0 + m], bt[r0:r0 + m],
-                 lv[0][l0:l0 + L + 1], lv[1][l0:l0 + L + 1], refx[f0:f0 + nr], HA, hlo, hhi,
-                 c, src_k, src_j, j0, sX[0], sX[1], sZ, sI[0], sC, sCb[0], sCb[1], sI[1],
-                 fb[3][r0:r0 + m], fb[4][r0:r0 + m], lv[2][l0:l0 + L + 1],
-                 lv[3][l0:l0 + L + 1], xs[c], info, rank_tol, feas_tol, relax_tol, S, SIr)
-            out[3] += info[3]
+                src_k, src_j, j0 = k, reached[c], reached[c]
+            # the cascade's views
+            A = rows[cr0:cr0 + cm]
+            lo = flo[cr0:cr0 + cm]
+            hi = fhi[cr0:cr0 + cm]
+            lo_b = fb[3][cr0:cr0 + cm]
+            hi_b = fb[4][cr0:cr0 + cm]
+            starts = lv[0][l0:l0 + L + 1]
+            ref_of = lv[1][l0:l0 + L + 1]
+            freedom = lv[2][l0:l0 + L + 1]
+            nqp = lv[3][l0:l0 + L + 1]
+            refs = refx[f0:f0 + nr]
+            beta = fbt[cr0:cr0 + cm]
+            x_out = xs[c]
+            C = sC[k]
+            clo = sclo[k]
+            chi = schi[k]
+            st = SOLVED
+            at = -1
+            need = -1
+            solves = 0
+            if src_k < 0:
+                # snapshot 0 from the hard rows: equality rows pinned, inequality rows inherited
+                j0 = 0
+                Z = sZ[k, 0]
+                for i in range(n):
+                    sx[k, 0, i] = 0.0
+                    sxp[k, 0, i] = 0.0
+                _eye(Z)
+                sp[k, 0] = n
+                smc[k, 0] = 0
+                n_eq = 0
+                for i in range(mh):
+                    if hlo[i] == hhi[i]:
+                        n_eq += 1
+                if n_eq:
+                    _room(S, n_eq * n)
+                    P = S[:n_eq * n].reshape((n_eq, n))
+                    w = n_eq * n
+                    _room(S, w + n_eq)
+                    t = S[w:w + n_eq]
+                    w += n_eq
+                    a = 0
+                    for i in range(mh):
+                        if hlo[i] == hhi[i]:
+                            _copy(P[a], HA[i])
+                            t[a] = hlo[i]
+                            a += 1
+                    _room(S, w + n * n)
+                    FV = S[w:w + n * n].reshape((n, n))
+                    w += n * n
+                    _room(S, w + n)
+                    fs = S[w:w + n]
+                    w += n
+                    _room(S, w + n * n_eq)
+                    FU = S[w:w + n * n_eq].reshape((n, n_eq))
+                    w += n * n_eq
+                    _room(S, w + n * n)
+                    FN = S[w:w + n * n].reshape((n, n))
+                    w += n * n
+                    _room(S, w + n)
+                    xn = S[w:w + n]
+                    w += n
+                    _room(S, w + n_eq)
+                    res = S[w:w + n_eq]
+                    w += n_eq
+                    r = _min_norm_factor(P, rank_tol, S[w:], SI, FV, fs, FU, FN)
+                    _factor_solve(FV[:, :r], fs[:r], FU[:r], t, S[w:], xn)
+                    _mv(P, xn, res)
+                    for a in range(n_eq):
+                        if abs(res[a] - t[a]) > feas_tol * (1.0 + abs(t[a])):
+                            st = INFEASIBLE
+                    q = n - r
+                    _copy2(Z[:, :q], FN[:, :q])
+                    sp[k, 0] = q
+                    _orthogonalise(xn, Z, q, sxp[k, 0], S[w:])
+                    _copy(sx[k, 0], sxp[k, 0])
+                mc = 0
+                if st == SOLVED:
+                    for i in range(mh):
+                        if hlo[i] != hhi[i] and (np.isfinite(hlo[i]) or np.isfinite(hhi[i])):
+                            _copy(C[mc], HA[i])
+                            clo[mc] = hlo[i]
+                            chi[mc] = hhi[i]
+                            mc += 1
+                    smc[k, 0] = mc
+                if st == SOLVED and mc and not _feasible(C, clo, chi, mc, sx[k, 0], feas_tol):
+                    # the minimum-norm point of the inherited rows (a level QP with no rows of
+                    # its own)
+                    solves = 1
+                    p = sp[k, 0]
+                    xp = sxp[k, 0]
+                    _room(S, 0 * n)
+                    empty = S[:0 * n].reshape((0, n))
+                    _room(S, 0)
+                    none = S[:0]
+                    _room(S, p)
+                    guess = S[:p]
+                    _zero(guess)
+                    _room(S, p + p)
+                    y = S[p:p + p]
+                    _room(S, 2 * p + n)
+                    xb = S[2 * p:2 * p + n]
+                    w = 2 * p + n
+                    _iroom(SI, 0)
+                    own = SI[:0]
+                    _iroom(SI, mc)
+                    inh = SI[:mc]
+                    settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, C, clo, chi,
+                                           mc, guess, False, True, feas_tol, relax_tol, S[w:],
+                                           SI[mc:], y, own, inh)
+                    if settled:
+                        _mv(Z[:, :p], y, xb)
+                        for i in range(n):
+                            xb[i] = xp[i] + xb[i]
+                        _copy(sx[k, 0], xb)
+                        _orthogonalise(xb, Z, p, sxp[k, 0], S[w:])
+                    else:
+                        st = UNSETTLED
+                        at = -1
+            elif src_k != k or src_j != j0:
+                _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, src_k, src_j, k, j0)
+            for i in range(j0, L):
+                if st != SOLVED:
+                    break
+                r0 = starts[i]
+                r1 = starts[i + 1]
+                # the state after level i starts as a copy of the state before it
+                _copy_snapshot(sx, sxp, sZ, sp, sC, sclo, schi, smc, k, i, k, i + 1)
+                p = sp[k, i]
+                freedom[i] = p
+                nqp[i] = 0
+                x = sx[k, i + 1]
+                xp = sxp[k, i + 1]
+                Z = sZ[k, i + 1]
+                mc = smc[k, i]
+                ref = ref_of[i]
+                if p == 0 or ref < 0:
+                    for a in range(r0, r1):
+                        lo_b[a] = lo[a]
+                        hi_b[a] = hi[a]
+                elif refs[ref, n] == 0.0:
+                    st = NEED_REF
+                    at = i
+                    need = ref
+                    break
+                else:
+                    _blend_bounds(A, lo, hi, beta, refs[ref], r0, r1, lo_b, hi_b)
+                if p == 0:
+                    continue
+                n_eq = 0
+                n_in = 0
+                for a in range(r0, r1):
+                    if lo_b[a] == hi_b[a]:
+                        n_eq += 1
+                    elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
+                        n_in += 1
+                if n_eq == 0 and n_in == 0:
+                    continue
+                nqp[i] = 1
+                solves += 1
+                _room(S, n_eq * n)
+                Ae = S[:n_eq * n].reshape((n_eq, n))
+                w = n_eq * n
+                _room(S, w + n_eq)
+                be = S[w:w + n_eq]
+                w += n_eq
+                _room(S, w + n_in * n)
+                Ai = S[w:w + n_in * n].reshape((n_in, n))
+                w += n_in * n
+                _room(S, w + n_in)
+                li = S[w:w + n_in]
+                w += n_in
+                _room(S, w + n_in)
+                ui = S[w:w + n_in]
+                w += n_in
+                ie = 0
+                ii = 0
+                for a in range(r0, r1):
+                    if lo_b[a] == hi_b[a]:
+                        _copy(Ae[ie], A[a])
+                        be[ie] = lo_b[a]
+                        ie += 1
+                    elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
+                        _copy(Ai[ii], A[a])
+                        li[ii] = lo_b[a]
+                        ui[ii] = hi_b[a]
+                        ii += 1
+                Zp = Z[:, :p]
+                _room(S, w + p)
+                y = S[w:w + p]
+                w += p
+                _zero(y)
+                if n_in == 0:
+                    # closed form: minimum-norm least squares in the null space
+                    _room(S, w + n_eq * p)
+                    B = S[w:w + n_eq * p].reshape((n_eq, p))
+                    w2 = w + n_eq * p
+                    _room(S, w2 + p * p)
+                    FV = S[w2:w2 + p * p].reshape((p, p))
+                    w2 += p * p
+                    _room(S, w2 + p)
+                    fs = S[w2:w2 + p]
+                    w2 += p
+                    _room(S, w2 + p * n_eq)
+                    FU = S[w2:w2 + p * n_eq].reshape((p, n_eq))
+                    w2 += p * n_eq
+                    _room(S, w2 + p * p)
+                    FN = S[w2:w2 + p * p].reshape((p, p))
+                    w2 += p * p
+                    _room(S, w2 + n_eq)
+                    rb = S[w2:w2 + n_eq]
+                    w2 += n_eq
+                    _room(S, w2 + n)
+                    x_try = S[w2:w2 + n]
+                    w2 += n
+                    _mm(Ae, Zp, B)
+                    r = _min_norm_factor(B, rank_tol, S[w2:], SI, FV, fs, FU, FN)
+                    _mv(Ae, xp, rb)
+                    for a in range(n_eq):
+                        rb[a] = be[a] - rb[a]
+                    _factor_solve(FV[:, :r], fs[:r], FU[:r], rb, S[w2:], y)
+                    _mv(Zp, y, x_try)
+                    for j in range(n):
+                        x_try[j] = xp[j] + x_try[j]
+                    if _feasible(C, clo, chi, mc, x_try, feas_tol):
+                        _copy(x[:], x_try)
+                        q = p - r
+                        if q:
+                            _room(S, w2 + n * q)
+                            Znew = S[w2:w2 + n * q].reshape((n, q))
+                            _mm(Zp, FN[:, :q], Znew)
+                            _copy2(Z[:, :q], Znew)
+                        sp[k, i + 1] = q
+                        _orthogonalise(x_try, Z, q, xp, S[w2:])
+                        continue
+                elif n_eq == 0:
+                    _room(S, w + n_in)
+                    ax = S[w:w + n_in]
+                    _mv(Ai, x, ax)
+                    sat = True
+                    for a in range(n_in):
+                        tol = feas_tol * (1.0 + abs(ax[a]))
+                        if ax[a] < li[a] - tol or ax[a] > ui[a] + tol:
+                            sat = False
+                    if sat:
+                        for a in range(n_in):
+                            _copy(C[mc + a], Ai[a])
+                            clo[mc + a] = li[a]
+                            chi[mc + a] = ui[a]
+                        smc[k, i + 1] = mc + n_in
+                        continue
+                _room(S, w + p)
+                yq = S[w:w + p]
+                w += p
+                _room(S, w + n)
+                xn = S[w:w + n]
+                w += n
+                _room(S, w + n_in)
+                ax = S[w:w + n_in]
+                w += n_in
+                _iroom(SI, n_in)
+                own = SI[:n_in]
+                _iroom(SI, n_in + mc)
+                inh = SI[n_in:n_in + mc]
+                _iroom(SI, n_in + mc + n_in)
+                viol = SI[n_in + mc:n_in + mc + n_in]
+                wi = 2 * n_in + mc
+                settled, m_c = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc, y,
+                                         n_in == 0, False, feas_tol, relax_tol, S[w:], SI[wi:],
+                                         yq, own, inh)
+                if not settled:
+                    st = UNSETTLED
+                    at = i
+                    break
+                _mv(Zp, yq, xn)
+                for j in range(n):
+                    xn[j] = xp[j] + xn[j]
+                fin = True
+                for j in range(n):
+                    if not np.isfinite(xn[j]):
+                        fin = False
+                if not fin:
+                    st = NUMERICAL
+                    at = i
+                    break
+                _copy(x[:], xn)
+                # pin equality rows, violated inequality rows and rows with a non-zero
+                # multiplier; inherit the satisfied inequality rows
+                n_pin = n_eq
+                _ifill(viol, 0)
+                if n_in:
+                    _mv(Ai, xn, ax)
+                    for a in range(n_in):
+                        d = min(max(ax[a], li[a]), ui[a]) - ax[a]
+                        viol[a] = 1 if abs(d) > feas_tol * (1.0 + abs(ax[a])) else 0
+                        if viol[a]:
+                            n_pin += 1
+                for a in range(n_in):
+                    if own[a]:
+                        n_pin += 1
+                for b in range(m_c):
+                    if inh[b] >= 0:
+                        n_pin += 1
+                if n_pin:
+                    _room(S, w + n_pin * n)
+                    P = S[w:w + n_pin * n].reshape((n_pin, n))
+                    a2 = 0
+                    # the order of the reference: the level's pinned rows in row order, then
+                    # the strong own rows, then the strong inherited rows
+                    ii = 0
+                    for a in range(r0, r1):
+                        if lo_b[a] == hi_b[a]:
+                            _copy(P[a2], A[a])
+                            a2 += 1
+                        elif np.isfinite(lo_b[a]) or np.isfinite(hi_b[a]):
+                            if viol[ii]:
+                                _copy(P[a2], A[a])
+                                a2 += 1
+                            ii += 1
+                    for a in range(n_in):
+                        if own[a]:
+                            _copy(P[a2], Ai[a])
+                            a2 += 1
+                    for b in range(m_c):
+                        if inh[b] >= 0:
+                            _copy(P[a2], C[inh[b]])
+                            a2 += 1
+                    sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp,
+                                                S[w + n_pin * n:], SI[wi:])
+                else:
+                    _orthogonalise(xn, Z, p, xp, S[w:])
+                add = 0
+                for a in range(n_in):
+                    if not viol[a]:
+                        _copy(C[mc + add], Ai[a])
+                        clo[mc + add] = li[a]
+                        chi[mc + add] = ui[a]
+                        add += 1
+                smc[k, i + 1] = mc + add
+            if st == SOLVED:
+                # the minimum-norm finish
+                _copy(x_out[:], sx[k, L])
+                p = sp[k, L]
+                mc = smc[k, L]
+                xp = sxp[k, L]
+                if p > 0 and _feasible(C, clo, chi, mc, xp, feas_tol):
+                    _copy(x_out[:], xp)
+                elif p > 0:
+                    # the minimum-norm point of the inherited rows (a level QP with no rows of
+                    # its own)
+                    _room(S, 0 * n)
+                    empty = S[:0 * n].reshape((0, n))
+                    _room(S, 0)
+                    none = S[:0]
+                    _room(S, p)
+                    guess = S[:p]
+                    _zero(guess)
+                    _room(S, p + p)
+                    y = S[p:p + p]
+                    _iroom(SI, 0)
+                    own = SI[:0]
+                    _iroom(SI, mc)
+                    inh = SI[:mc]
+                    settled, _ = _level_qp(xp, sZ[k, L], p, empty, none, empty, none, none, C,
+                                           clo, chi, mc, guess, False, True, feas_tol,
+                                           relax_tol, S[2 * p:], SI[mc:], y, own, inh)
+                    if settled:
+                        _mv(sZ[k, L][:, :p], y, x_out)
+                        for j in range(n):
+                            x_out[j] = xp[j] + x_out[j]
+                    else:
+                        st = UNSETTLED
+                        at = L
+            out[3] += solves
             out[4] += 1
-            st = info[0]
             if st == NEED_REF:
-                reached[c] = info[1]
-                r = info[2]
-                pending[c] = r
-                oc = refmap[f0 + r]
+                reached[c] = at
+                pending[c] = need
+                oc = refmap[f0 + need]
+                if oc < 0:  # an offset the caller supplies: say which, and stop
+                    out[0] = NEED_REF
+                    out[1] = c
+                    out[2] = at
+                    out[5] = need
+                    return
                 if not done[oc]:
-                    if sp > C:  # a cycle of offsets cannot come from a spec; refuse it
+                    if top > NC:  # a cycle of offsets cannot come from a spec; refuse it
                         out[0] = NUMERICAL
                         out[1] = c
                         return
-                    stk[sp] = oc
-                    sp += 1
+                    stk[top] = oc
+                    top += 1
             elif st == SOLVED:
                 reached[c] = L
                 done[c] = 1
-                out[5 + c] = 1
-                sp -= 1
+                out[6 + c] = 1
+                top -= 1
             else:
                 out[0] = st
                 out[1] = c
-                out[2] = info[1]
+                out[2] = at
                 return

@@ -154,29 +154,6 @@ def _unavailable(exc: Exception) -> str:
             f"use core='reference' (controller.core: reference)")
 
 
-_cascade_entry_ready = False
-
-
-def _ensure_cascade_entry(K) -> None:
-    """Compile (or load) ``run_cascade``, the one-cascade entry that
-    :meth:`~hqp_bench.qp.hqp.HierarchicalQP.solve` and ``CascadeSolver`` use, on their first
-    call (the controller's ticks use ``run_program`` only, so a run does not wait for it)."""
-    global _cascade_entry_ready
-    if _cascade_entry_ready:
-        return
-    _cascade_entry_ready = True  # (the warm-up below calls Workspace.run itself)
-    t0 = time.perf_counter()
-    try:
-        with _build_options():
-            _warm_up(K)
-    except Exception as exc:  # noqa: BLE001 - a build failure is reported in one line
-        _cascade_entry_ready = False
-        raise CoreUnavailable(_unavailable(exc)) from exc
-    if sum(K.run_cascade.stats.cache_misses.values()):
-        print(f"hqp-bench: compiled the HQP core's one-cascade entry in "
-              f"{time.perf_counter() - t0:.1f} s (numba; cached for later runs)", file=sys.stderr)
-
-
 def _warm_up_program(K) -> None:
     """Run ``run_program`` once on the tables of a one-cascade, one-level tick (the layout a
     :class:`~hqp_bench.transition.program.TickProgram` builds): rows 0-1 the level's block,
@@ -188,13 +165,13 @@ def _warm_up_program(K) -> None:
     fb[1, :4] = [0.5, 0.2, 1.0, 1.0]
     lv = np.array([[0, 2], [-1, -1], [0, 0], [0, 0]], dtype=i8)
     rmap = np.array([[0, 3], [1, 3]], dtype=i8)  # β slot 3 holds 1
-    meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2]], dtype=i8)
+    meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2, 0, -2, 0, 0]], dtype=i8)
     ws = Workspace(2)
     ws.ensure(1, 1, 4)
     ws.call(K.run_program, rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
             np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
             ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
-            np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(6, dtype=i8))
+            np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8))
 
 
 def rows_kernel():
@@ -224,17 +201,6 @@ def _warm_up_rows(RK) -> None:
     RK.torque_rows(M, h, h, np.zeros((n, n)), lo[:n], hi[:n])
     RK.torque(M, h, qd, h, True, e[:n])
     RK.manipulability(A, np.zeros((6, 6)))
-
-
-def _warm_up(K) -> None:
-    """Run the kernel once on a tiny problem: compiles every specialisation the solver uses."""
-    ws = Workspace(2)
-    A = np.array([[1.0, 0.0], [1.0, 1.0]])
-    lo = np.array([0.5, -np.inf])
-    hi = np.array([0.5, 0.2])
-    c = Cascade(A, [lo], [hi], None, [2], None, 0, hard_rows(np.eye(2), np.full(2, -1.0),
-                np.full(2, 1.0)), 0)
-    ws.run(K, c, -1, 0, 0, np.array([1e-9, 1e-7, 1e-9]))
 
 
 def hard_rows(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -270,7 +236,7 @@ class Workspace:
     def __init__(self, n: int, cascades: int = 4, levels: int = 8, rows: int = 64) -> None:
         self.n = n
         self.K = self.L = self.R = 0
-        self.ctl = np.zeros(8, dtype=np.int64)
+        self.info = np.zeros(4, dtype=np.int64)
         self.scratch = np.zeros(0)
         self.iscratch = np.zeros(0, dtype=np.int64)
         self.grown = 0
@@ -284,7 +250,7 @@ class Workspace:
             self.iscratch = np.zeros(ni, dtype=np.int64)
 
     def call(self, entry, *args) -> None:
-        """``entry(*args, scratch, iscratch)`` (``run_program`` or ``run_cascade``), repeated
+        """``entry(*args, scratch, iscratch)`` (the kernel's ``run_program``), repeated
         with doubled arenas while the kernel says they are too small."""
         while True:
             try:
@@ -319,32 +285,59 @@ class Workspace:
             self._alloc(max(cascades, self.K), max(levels, self.L), max(rows, self.R))
 
     def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int, prm: np.ndarray) -> np.ndarray:
-        """One kernel call for cascade ``c`` (its own buffers kept across resumes); returns
-        the status part of ``ctl``: (status, level, offset needed, hard-row level solves)."""
-        _ensure_cascade_entry(K)
-        L, R = c.L, c.hard[0].shape[0] + c.A.shape[0]
+        """One kernel call for cascade ``c``, a one-cascade program of ``run_program`` started
+        from snapshot (``src_k``, ``src_j``) at level ``j0`` (``src_k`` −1: from the hard rows),
+        its own buffers kept across resumes; returns (status, level, offset needed, level
+        solves)."""
+        L, R = c.L, c.meta[0, 7] + c.meta[0, 1]
         if c.k >= self.K or L > self.L or R > self.R:
             self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),
                         max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
-        ctl = self.ctl
-        ctl[0] = c.k
-        ctl[1] = src_k
-        ctl[2] = src_j
-        ctl[3] = j0
-        HA, hb = c.hard
-        self.call(K.run_cascade, c.A, c.bnd, c.lvl, c.refs_x, HA, hb, self.sX, self.sZ,
-                  self.sI, self.sC, self.sCb, ctl, prm, c.x)
-        return ctl[4:]
+        meta = c.meta
+        meta[0, 10] = src_k
+        meta[0, 11] = src_j
+        meta[0, 12] = j0
+        c.prm[:3] = prm[:3]
+        rmap, pref, refmap, roots = _one_cascade_tables(c.M, c.refs_x.shape[0])
+        self.call(K.run_program, c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, meta, pref, refmap,
+                  roots, self.sX, self.sZ, self.sI, self.sC, self.sCb, c.prm, c.out)
+        info = self.info
+        out = c.out
+        info[0] = out[0]
+        info[1] = out[2]
+        info[2] = out[5]
+        info[3] = out[3]
+        return info
 
 
 _EMPTY_HARD: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 _LAYOUTS: dict[tuple, np.ndarray] = {}
+_ONE_CASCADE: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+
+
+def _one_cascade_tables(M: int, R: int) -> tuple[np.ndarray, ...]:
+    """The tables ``run_program`` reads for one cascade of ``M`` rows and ``R`` offsets, none
+    of them in the program (the caller supplies them): every row its own source with its own
+    β (``prm[3 + i]``). Shared and never written (the kernel only reads them)."""
+    hit = _ONE_CASCADE.get((M, R))
+    if hit is None:
+        if len(_ONE_CASCADE) >= 4096:
+            _ONE_CASCADE.clear()
+        rmap = np.empty((M, 2), dtype=np.int64)
+        rmap[:, 0] = np.arange(M)
+        rmap[:, 1] = 3 + np.arange(M)
+        hit = _ONE_CASCADE[(M, R)] = (rmap, np.zeros((1, 1), dtype=np.int64),
+                                      np.full(R, -1, dtype=np.int64),
+                                      np.zeros(1, dtype=np.int64))
+        for a in hit:
+            a.flags.writeable = False
+    return hit
 
 
 def _layout(sizes: tuple[int, ...], ref_ids: tuple[int, ...] | None) -> np.ndarray:
-    """A fresh ``lvl`` array (see ``run_cascade``) for levels of these row counts blended
-    towards these offsets: copied from a template built once per structure (a stack keeps its
-    structure over many ticks; only β and the rows change)."""
+    """A fresh ``lvl`` array (see ``run_program``'s ``lv``) for levels of these row counts
+    blended towards these offsets: copied from a template built once per structure (a stack
+    keeps its structure over many ticks; only β and the rows change)."""
     key = (sizes, ref_ids)
     lvl = _LAYOUTS.get(key)
     if lvl is None:
@@ -362,30 +355,41 @@ def _layout(sizes: tuple[int, ...], ref_ids: tuple[int, ...] | None) -> np.ndarr
 
 
 class Cascade:
-    """The stacked rows of one cascade as the kernel reads them (see ``run_cascade``)."""
+    """One cascade as the one-cascade program ``run_program`` reads (see
+    :meth:`Workspace.run`): ``rows`` its levels' rows stacked, then the hard rows; ``fb`` their
+    lower and upper bounds, the rows' β and (written) the bounds used; ``prm`` the tolerances
+    and each row's β; ``refs_x`` the offsets' solutions; ``x`` the answer."""
 
-    __slots__ = ("A", "bnd", "lvl", "refs_x", "hard", "k", "L", "x")
+    __slots__ = ("rows", "fb", "lvl", "refs_x", "meta", "prm", "xs", "out", "k", "L", "M", "x")
 
-    def __init__(self, A: np.ndarray, lowers, uppers, betas, sizes, ref_ids, n_refs: int,
-                 hard: tuple[np.ndarray, np.ndarray], k: int) -> None:
-        M, n = A.shape
-        sizes = tuple(sizes)
-        L = len(sizes)
-        bnd = np.empty((5, M))
+    def __init__(self, levels, hard: tuple[np.ndarray, np.ndarray], n: int, betas, ref_ids,
+                 n_refs: int, k: int) -> None:
+        HA, hb = hard
+        sizes = tuple([lvl.A.shape[0] for lvl in levels])
+        M, mh, L = sum(sizes), HA.shape[0], len(sizes)
+        rows = np.empty((M + mh, n))
+        fb = np.empty((5, M + mh))
         if L:
-            np.concatenate(lowers + uppers, out=bnd[:2].reshape(2 * M))
-        beta = bnd[2]
-        beta.fill(1.0)
+            np.concatenate([lvl.A for lvl in levels], out=rows[:M])
+            np.concatenate([lvl.lower for lvl in levels], out=fb[0, :M])
+            np.concatenate([lvl.upper for lvl in levels], out=fb[1, :M])
+        rows[M:] = HA
+        fb[:2, M:] = hb
+        prm = np.empty(3 + M)
+        prm[3:] = 1.0
         if betas is not None:
-            m = 0
+            m = 3
             for size, b in zip(sizes, betas):
                 if b != 1.0:
-                    beta[m:m + size] = b
+                    prm[m:m + size] = b
                 m += size
         self.lvl = _layout(sizes, None if ref_ids is None else tuple(ref_ids))
-        self.A, self.bnd, self.hard, self.k, self.L = A, bnd, hard, k, L
+        self.meta = np.array([[0, M, 0, L, 0, n_refs, 0, mh, M, k, -1, 0, 0]], dtype=np.int64)
+        self.rows, self.fb, self.prm, self.k, self.L, self.M = rows, fb, prm, k, L, M
         self.refs_x = np.zeros((n_refs, n + 1))
-        self.x = np.empty(n)
+        self.xs = np.empty((1, n))
+        self.x = self.xs[0]
+        self.out = np.zeros(7, dtype=np.int64)
 
     # views, for reading results (not on the per-tick path)
     @property
@@ -402,11 +406,11 @@ class Cascade:
 
     @property
     def lo_b(self) -> np.ndarray:
-        return self.bnd[3]
+        return self.fb[3, :self.M]
 
     @property
     def hi_b(self) -> np.ndarray:
-        return self.bnd[4]
+        return self.fb[4, :self.M]
 
     def set_ref(self, r: int, x: np.ndarray) -> None:
         """The solution of offset cascade ``r`` is known: ``x``."""
@@ -417,18 +421,11 @@ class Cascade:
 
 def stack(levels, hard: tuple[np.ndarray, np.ndarray], n: int, k: int, entries=None, ref_ids=None,
           n_refs: int = 0) -> Cascade:
-    """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`): rows
-    stacked, per-row β from ``entries`` (their ``beta``; None: all 1), ``ref_ids[i]`` the offset
-    solution level i is blended towards (−1: none)."""
-    if levels:
-        A = np.concatenate([lvl.A for lvl in levels])
-        lowers = [lvl.lower for lvl in levels]
-        uppers = [lvl.upper for lvl in levels]
-        sizes = tuple([lvl.A.shape[0] for lvl in levels])
-    else:
-        A, lowers, uppers, sizes = np.zeros((0, n)), [], [], ()
+    """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`) in
+    snapshot slot ``k``: rows stacked, per-row β from ``entries`` (their ``beta``; None: all
+    1), ``ref_ids[i]`` the offset solution level i is blended towards (−1: none)."""
     betas = None if entries is None else [e.beta for e in entries]
-    return Cascade(A, lowers, uppers, betas, sizes, ref_ids, n_refs, hard, k)
+    return Cascade(levels, hard, n, betas, ref_ids, n_refs, k)
 
 
 def no_hard_rows(n: int) -> tuple[np.ndarray, np.ndarray]:

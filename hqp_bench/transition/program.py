@@ -115,7 +115,7 @@ class TickProgram:
 
         self.roots = np.array([number(s) for s in roots], dtype=np.int64)
         C = len(specs)
-        meta = np.zeros((C, 9), dtype=np.int64)
+        meta = np.zeros((C, 13), dtype=np.int64)
         lv_cols, rmap, refmap = [], [], []
         n_lv = n_ref = 0
         max_levels = max_rows = 0
@@ -142,7 +142,8 @@ class TickProgram:
                 starts.append(starts[-1] + m)
             L, M = len(spec), starts[-1]
             ref_of.append(-1)
-            meta[c] = (r, M, n_lv, L, n_ref, len(known), g0, mh, self.hard_start)
+            # slot c; start: the longest prefix solved this call (-2)
+            meta[c] = (r, M, n_lv, L, n_ref, len(known), g0, mh, self.hard_start, c, -2, 0, 0)
             lv_cols.append((starts, ref_of))
             r += M
             n_lv += L + 1
@@ -164,7 +165,7 @@ class TickProgram:
         self.xs = np.zeros((C, n))
         self.prm = np.zeros(FIRST_FREE + n_group + n_split)
         self.prm[ONE] = 1.0
-        self.out = np.zeros(5 + C, dtype=np.int64)
+        self.out = np.zeros(6 + C, dtype=np.int64)
         self.specs = specs
         # the views the controller writes each tick: (kind, task, A, lower, upper) per block
         self.views = [(kind, name) + self.block_views((kind, name)) for kind, name in self.blocks]
