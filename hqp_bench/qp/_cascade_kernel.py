@@ -57,6 +57,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 # Declared argument types for the helpers called from several places: one compiled
 # specialisation each (numba would otherwise compile one per layout, 'C' or a strided view,
@@ -92,20 +95,59 @@ _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_i
 
 
 # ------------------------------------------------------------------ scratch and small loops
-@njit((_S, _I), cache=True, _nrt=False)
-def _room(S, end):
-    """Raise ArenaFull unless the float arena holds ``S[:end]``: called before every carve
-    ``S[w:end]`` (a function of the kernel cannot return a view without the runtime's
-    reference counts, so the carve itself is written where it is used)."""
-    if end > S.shape[0]:
-        raise ArenaFull("the kernel's float scratch is too small for this call")
+def _view(context, builder, arena_type, arena, start, shape, view_type):
+    """The code of a carve: a C-contiguous view of ``shape`` at element ``start`` of the arena,
+    after checking that the arena reaches that far (else ArenaFull, raised as numba raises)."""
+    src = make_array(arena_type)(context, builder, arena)
+    size = shape[0]
+    for d in shape[1:]:
+        size = builder.mul(size, d)
+    end = builder.add(start, size)
+    with cgutils.if_unlikely(builder, builder.icmp_signed(">", end,
+                                                          builder.extract_value(src.shape, 0))):
+        context.call_conv.return_user_exc(builder, ArenaFull,
+                                          ("the kernel's scratch is too small for this call",))
+    itemsize = context.get_constant(
+        types.intp, context.get_abi_sizeof(context.get_data_type(arena_type.dtype)))
+    strides = [itemsize]
+    for d in reversed(shape[1:]):
+        strides.insert(0, builder.mul(strides[0], d))
+    view = make_array(view_type)(context, builder)
+    populate_array(view, data=builder.gep(src.data, [start]), shape=shape, strides=strides,
+                   itemsize=itemsize, meminfo=src.meminfo)
+    return view._getvalue()
 
 
-@njit((_SI, _I), cache=True, _nrt=False)
-def _iroom(SI, end):
-    """:func:`_room` for the int arena."""
-    if end > SI.shape[0]:
-        raise ArenaFull("the kernel's int scratch is too small for this call")
+def _intp_args(context, builder, sig, args):
+    return [context.cast(builder, v, t, types.intp) for v, t in zip(args[1:], sig.args[1:])]
+
+
+@intrinsic
+def _mat(typingctx, S, w, m, n):
+    """``S[w:w + m n].reshape((m, n))``, a carve from an arena (float or int), or ArenaFull
+    when the arena is shorter. Written as numba intrinsic so that a carve is a few
+    instructions: numba's own slice and reshape bring their general checks and error paths
+    into every one of the kernel's ~100 carves, which LLVM then optimises in every caller."""
+    view_type = types.Array(S.dtype, 2, "C")
+
+    def codegen(context, builder, sig, args):
+        w_, m_, n_ = _intp_args(context, builder, sig, args)
+        return _view(context, builder, sig.args[0], args[0], w_, [m_, n_], view_type)
+
+    return view_type(S, w, m, n), codegen
+
+
+@intrinsic
+def _vec(typingctx, S, w, k):
+    """``S[w:w + k]``, a carve from an arena (float or int), or ArenaFull when the arena is
+    shorter (see :func:`_mat`)."""
+    view_type = types.Array(S.dtype, 1, "C")
+
+    def codegen(context, builder, sig, args):
+        w_, k_ = _intp_args(context, builder, sig, args)
+        return _view(context, builder, sig.args[0], args[0], w_, [k_], view_type)
+
+    return view_type(S, w, k), codegen
 
 
 @njit((_V,), cache=True, _nrt=False)
@@ -287,17 +329,14 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     wide = m <= p
     r = p if wide else m
     k = m if wide else p
-    _room(S, r * k)
-    M = S[:r * k].reshape((r, k))
+    M = _mat(S, 0, r, k)
     for i in range(r):
         for j in range(k):
             M[i, j] = B[j, i] if wide else B[i, j]
-    _iroom(SI, k)
-    perm = SI[:k]
+    perm = _vec(SI, 0, k)
     for j in range(k):
         perm[j] = j
-    _room(S, r * k + r * k)
-    V = S[r * k:r * k + r * k].reshape((r, k))
+    V = _mat(S, r * k, r, k)
     _zero2(V)
     for j in range(k):
         best = j
@@ -341,8 +380,7 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     if not abs(M[k - 1, k - 1]) > 1e3 * rank_tol * max(1.0, d0):
         return False, 0
     # Q (r x r) = H_0 H_1 ... H_{k-1}
-    _room(S, 2 * r * k + r * r)
-    Q = S[2 * r * k:2 * r * k + r * r].reshape((r, r))
+    Q = _mat(S, 2 * r * k, r, r)
     _eye(Q)
     for j in range(k - 1, -1, -1):
         vv = 0.0
@@ -356,8 +394,7 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
             for i in range(j, r):
                 Q[i, c] -= f * V[i, j]
     # X = R⁻¹ (k x k, upper triangular) by back substitution
-    _room(S, 2 * r * k + r * r + k * k)
-    X = S[2 * r * k + r * r:2 * r * k + r * r + k * k].reshape((k, k))
+    X = _mat(S, 2 * r * k + r * r, k, k)
     _zero2(X)
     for c in range(k):
         for i in range(c, -1, -1):
@@ -411,12 +448,9 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
         ok, k = _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN)
         if ok:
             return k
-    _room(S, m * p)
-    W = S[:m * p].reshape((m, p))
-    _room(S, m * p + p * p)
-    V = S[m * p:m * p + p * p].reshape((p, p))
-    _room(S, m * p + p * p + p)
-    sig = S[m * p + p * p:m * p + p * p + p]
+    W = _mat(S, 0, m, p)
+    V = _mat(S, m * p, p, p)
+    sig = _vec(S, m * p + p * p, p)
     _jacobi(B, W, V)
     smax = 0.0
     for j in range(p):
@@ -448,12 +482,9 @@ def _lstsq(K, rhs, rcond, S, out):
     (numpy.linalg.lstsq's answer: singular values below ``rcond σ_max`` dropped), by the
     Jacobi SVD; only for a singular KKT system. Scratch: W, V (p x p each), σ (p)."""
     m, p = K.shape
-    _room(S, m * p)
-    W = S[:m * p].reshape((m, p))
-    _room(S, m * p + p * p)
-    V = S[m * p:m * p + p * p].reshape((p, p))
-    _room(S, m * p + p * p + p)
-    sig = S[m * p + p * p:m * p + p * p + p]
+    W = _mat(S, 0, m, p)
+    V = _mat(S, m * p, p, p)
+    sig = _vec(S, m * p + p * p, p)
     _jacobi(K, W, V)
     smax = 0.0
     for j in range(p):
@@ -476,8 +507,7 @@ def _lstsq(K, rhs, rcond, S, out):
 @njit((_M, _V, _M, _V, _S, _V), cache=True, _nrt=False)
 def _factor_solve(Vr, sr, Urt, r, S, out):
     """``out = Vr @ ((Urt @ r) / sr)``. Scratch: the rank's floats."""
-    _room(S, sr.shape[0])
-    z = S[:sr.shape[0]]
+    z = _vec(S, 0, sr.shape[0])
     _mv(Urt, r, z)
     for i in range(z.shape[0]):
         z[i] /= sr[i]
@@ -539,17 +569,13 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     nv = E.shape[1]
     mg = G.shape[0]
     nk = nv + mg
-    _room(S, nv * nv)
-    EtE = S[:nv * nv].reshape((nv, nv))
+    EtE = _mat(S, 0, nv, nv)
     w = nv * nv
-    _room(S, w + nv)
-    Ete = S[w:w + nv]
+    Ete = _vec(S, w, nv)
     w += nv
-    _room(S, w + mg)
-    gv = S[w:w + mg]
+    gv = _vec(S, w, mg)
     w += mg
-    _room(S, w + mg)
-    gn = S[w:w + mg]
+    gn = _vec(S, w, mg)
     w += mg
     wK = w
     w += nk * nk
@@ -561,12 +587,9 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     w += nk
     wl = w
     w += nk
-    _iroom(SI, mg)
-    at_lo = SI[:mg]
-    _iroom(SI, mg + mg)
-    at_hi = SI[mg:mg + mg]
-    _iroom(SI, 2 * mg + mg)
-    idx = SI[2 * mg:2 * mg + mg]
+    at_lo = _vec(SI, 0, mg)
+    at_hi = _vec(SI, mg, mg)
+    idx = _vec(SI, 2 * mg, mg)
     _mtm(E, EtE)
     _mtv(E, e, Ete)
     tr = 0.0
@@ -611,10 +634,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
                 idx[k] = i
                 k += 1
         nkk = nv + k
-        _room(S, wK + nkk * nkk)
-        K = S[wK:wK + nkk * nkk].reshape((nkk, nkk))
-        _room(S, wr + nkk)
-        rhs = S[wr:wr + nkk]
+        K = _mat(S, wK, nkk, nkk)
+        rhs = _vec(S, wr, nkk)
         _zero2(K)
         _zero(rhs)
         _copy2(K[:nv, :nv], EtE)
@@ -625,10 +646,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
                 K[nv + a, j] = G[i, j]
                 K[j, nv + a] = G[i, j]
             rhs[nv + a] = lo[i] if at_lo[i] else hi[i]
-        _room(S, wb + nkk)
-        sol = S[wb:wb + nkk]
-        _room(S, wa + nkk * nkk)
-        a_lu = S[wa:wa + nkk * nkk].reshape((nkk, nkk))
+        sol = _vec(S, wb, nkk)
+        a_lu = _mat(S, wa, nkk, nkk)
         ok = _lu_solve(K, rhs, a_lu, sol)
         if ok:
             big = 0.0
@@ -640,8 +659,7 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
                     big = abs(sol[i])
             ok = fin and big <= 1e12 * scale
         if not ok:
-            _room(S, wl + nkk)
-            sol = S[wl:wl + nkk]
+            sol = _vec(S, wl, nkk)
             _lstsq(K, rhs, 2.220446049250313e-16 * nkk, S[w:], sol)
         v_new = sol[:nv]
         if k:
@@ -725,12 +743,10 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     mi = Ai.shape[0]
     Zp = Z[:, :p]
     # inherited rows that a free direction reaches
-    _room(S, mc * p)
-    CZall = S[:mc * p].reshape((mc, p))
+    CZall = _mat(S, 0, mc, p)
     w = mc * p
     _mm(C[:mc], Zp, CZall)
-    _iroom(SI, mc)
-    reach = SI[:mc]
+    reach = _vec(SI, 0, mc)
     wi = mc
     m_c = 0
     for i in range(mc):
@@ -743,25 +759,19 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
             m_c += 1
     mg = mi + m_c
     nv = p + mi
-    _room(S, w + mg * nv)
-    G = S[w:w + mg * nv].reshape((mg, nv))
+    G = _mat(S, w, mg, nv)
     w += mg * nv
     _zero2(G)
-    _room(S, w + mg)
-    lo_all = S[w:w + mg]
+    lo_all = _vec(S, w, mg)
     w += mg
-    _room(S, w + mg)
-    hi_all = S[w:w + mg]
+    hi_all = _vec(S, w, mg)
     w += mg
-    _room(S, w + mg)
-    slack = S[w:w + mg]
+    slack = _vec(S, w, mg)
     w += mg
     _zero(slack)
     if mi:
-        _room(S, w + mi * p)
-        AiZ = S[w:w + mi * p].reshape((mi, p))
-        _room(S, w + mi * p + mi)
-        ax = S[w + mi * p:w + mi * p + mi]
+        AiZ = _mat(S, w, mi, p)
+        ax = _vec(S, w + mi * p, mi)
         _mm(Ai, Zp, AiZ)
         _mv(Ai, x_p, ax)
         for a in range(mi):
@@ -785,11 +795,9 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     for a in range(mg):
         lo_all[a] = min(max(lo_all[a], -_BIG), _BIG)
         hi_all[a] = min(max(hi_all[a], -_BIG), _BIG)
-    _room(S, w + mg)
-    lo_x = S[w:w + mg]
+    lo_x = _vec(S, w, mg)
     w += mg
-    _room(S, w + mg)
-    hi_x = S[w:w + mg]
+    hi_x = _vec(S, w, mg)
     w += mg
     _copy(lo_x, lo_all)
     _copy(hi_x, hi_all)
@@ -797,31 +805,25 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         lo_x[a] += slack[a]
         hi_x[a] -= slack[a]
     if min_norm:
-        _room(S, w + p * p)
-        E = S[w:w + p * p].reshape((p, p))
+        E = _mat(S, w, p, p)
         w += p * p
-        _room(S, w + p)
-        e = S[w:w + p]
+        e = _vec(S, w, p)
         w += p
         _eye(E)
         _zero(e)
     else:
         me = Ae.shape[0]
-        _room(S, w + me * p)
-        Be = S[w:w + me * p].reshape((me, p))
+        Be = _mat(S, w, me, p)
         w += me * p
-        _room(S, w + me)
-        re = S[w:w + me]
+        re = _vec(S, w, me)
         w += me
         _mm(Ae, Zp, Be)
         _mv(Ae, x_p, re)
         for a in range(me):
             re[a] = be[a] - re[a]
-        _room(S, w + (me + mi) * nv)
-        E = S[w:w + (me + mi) * nv].reshape((me + mi, nv))
+        E = _mat(S, w, me + mi, nv)
         w += (me + mi) * nv
-        _room(S, w + me + mi)
-        e = S[w:w + me + mi]
+        e = _vec(S, w, me + mi)
         w += me + mi
         _zero2(E)
         _zero(e)
@@ -829,8 +831,7 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         _copy(e[:me], re)
         for a in range(mi):
             E[me + a, p + a] = 1.0
-    _room(S, w + nv)
-    v0 = S[w:w + nv]
+    v0 = _vec(S, w, nv)
     w += nv
     _zero(v0)
     if has_guess:
@@ -841,11 +842,9 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
             for j in range(p):
                 r += G[a, j] * v0[j]
             v0[p + a] = min(max(r, lo_all[a]), hi_all[a]) - r
-    _room(S, w + nv)
-    v = S[w:w + nv]
+    v = _vec(S, w, nv)
     w += nv
-    _iroom(SI, wi + mg)
-    strong = SI[wi:wi + mg]
+    strong = _vec(SI, wi, mg)
     wi += mg
     settled = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol, S[w:], SI[wi:],
                       v, strong)
@@ -866,8 +865,7 @@ def _orthogonalise(x, Z, p, out, S):
     if p == 0:
         _copy(out[:], x)
         return
-    _room(S, p)
-    c = S[:p]
+    c = _vec(S, 0, p)
     _mtv(Z[:, :p], x, c)
     for i in range(n):
         acc = x[i]
@@ -882,27 +880,21 @@ def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
     Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p)."""
     n = Z.shape[0]
     m = P.shape[0]
-    _room(S, m * p)
-    B = S[:m * p].reshape((m, p))
+    B = _mat(S, 0, m, p)
     w = m * p
-    _room(S, w + p * p)
-    FV = S[w:w + p * p].reshape((p, p))
+    FV = _mat(S, w, p, p)
     w += p * p
-    _room(S, w + p)
-    fs = S[w:w + p]
+    fs = _vec(S, w, p)
     w += p
-    _room(S, w + p * m)
-    FU = S[w:w + p * m].reshape((p, m))
+    FU = _mat(S, w, p, m)
     w += p * m
-    _room(S, w + p * p)
-    FN = S[w:w + p * p].reshape((p, p))
+    FN = _mat(S, w, p, p)
     w += p * p
     _mm(P, Z[:, :p], B)
     rank = _min_norm_factor(B, rank_tol, S[w:], SI, FV, fs, FU, FN)
     q = p - rank
     if q:
-        _room(S, w + n * q)
-        Znew = S[w:w + n * q].reshape((n, q))
+        Znew = _mat(S, w, n, q)
         _mm(Z[:, :p], FN[:, :q], Znew)
         _copy2(Z[:, :q], Znew)
     _orthogonalise(x, Z, q, xp_out, S[w:])
@@ -1024,14 +1016,10 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     smc = sI[1]
     sclo = sCb[0]
     schi = sCb[1]
-    _iroom(SI, NC)
-    reached = SI[:NC]
-    _iroom(SI, NC + NC)
-    pending = SI[NC:NC + NC]
-    _iroom(SI, 2 * NC + NC)
-    done = SI[2 * NC:2 * NC + NC]
-    _iroom(SI, 3 * NC + NC + 1)
-    stk = SI[3 * NC:3 * NC + NC + 1]
+    reached = _vec(SI, 0, NC)
+    pending = _vec(SI, NC, NC)
+    done = _vec(SI, 2 * NC, NC)
+    stk = _vec(SI, 3 * NC, NC + 1)
     SI = SI[4 * NC + 1:]
     _ifill(reached, -1)
     _ifill(pending, -1)
@@ -1133,11 +1121,9 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     if hlo[i] == hhi[i]:
                         n_eq += 1
                 if n_eq:
-                    _room(S, n_eq * n)
-                    P = S[:n_eq * n].reshape((n_eq, n))
+                    P = _mat(S, 0, n_eq, n)
                     w = n_eq * n
-                    _room(S, w + n_eq)
-                    t = S[w:w + n_eq]
+                    t = _vec(S, w, n_eq)
                     w += n_eq
                     a = 0
                     for i in range(mh):
@@ -1145,23 +1131,17 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                             _copy(P[a], HA[i])
                             t[a] = hlo[i]
                             a += 1
-                    _room(S, w + n * n)
-                    FV = S[w:w + n * n].reshape((n, n))
+                    FV = _mat(S, w, n, n)
                     w += n * n
-                    _room(S, w + n)
-                    fs = S[w:w + n]
+                    fs = _vec(S, w, n)
                     w += n
-                    _room(S, w + n * n_eq)
-                    FU = S[w:w + n * n_eq].reshape((n, n_eq))
+                    FU = _mat(S, w, n, n_eq)
                     w += n * n_eq
-                    _room(S, w + n * n)
-                    FN = S[w:w + n * n].reshape((n, n))
+                    FN = _mat(S, w, n, n)
                     w += n * n
-                    _room(S, w + n)
-                    xn = S[w:w + n]
+                    xn = _vec(S, w, n)
                     w += n
-                    _room(S, w + n_eq)
-                    res = S[w:w + n_eq]
+                    res = _vec(S, w, n_eq)
                     w += n_eq
                     r = _min_norm_factor(P, rank_tol, S[w:], SI, FV, fs, FU, FN)
                     _factor_solve(FV[:, :r], fs[:r], FU[:r], t, S[w:], xn)
@@ -1189,22 +1169,15 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     solves = 1
                     p = sp[k, 0]
                     xp = sxp[k, 0]
-                    _room(S, 0 * n)
-                    empty = S[:0 * n].reshape((0, n))
-                    _room(S, 0)
-                    none = S[:0]
-                    _room(S, p)
-                    guess = S[:p]
+                    empty = _mat(S, 0, 0, n)
+                    none = _vec(S, 0, 0)
+                    guess = _vec(S, 0, p)
                     _zero(guess)
-                    _room(S, p + p)
-                    y = S[p:p + p]
-                    _room(S, 2 * p + n)
-                    xb = S[2 * p:2 * p + n]
+                    y = _vec(S, p, p)
+                    xb = _vec(S, 2 * p, n)
                     w = 2 * p + n
-                    _iroom(SI, 0)
-                    own = SI[:0]
-                    _iroom(SI, mc)
-                    inh = SI[:mc]
+                    own = _vec(SI, 0, 0)
+                    inh = _vec(SI, 0, mc)
                     settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, C, clo, chi,
                                            mc, guess, False, True, feas_tol, relax_tol, S[w:],
                                            SI[mc:], y, own, inh)
@@ -1258,20 +1231,15 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     continue
                 nqp[i] = 1
                 solves += 1
-                _room(S, n_eq * n)
-                Ae = S[:n_eq * n].reshape((n_eq, n))
+                Ae = _mat(S, 0, n_eq, n)
                 w = n_eq * n
-                _room(S, w + n_eq)
-                be = S[w:w + n_eq]
+                be = _vec(S, w, n_eq)
                 w += n_eq
-                _room(S, w + n_in * n)
-                Ai = S[w:w + n_in * n].reshape((n_in, n))
+                Ai = _mat(S, w, n_in, n)
                 w += n_in * n
-                _room(S, w + n_in)
-                li = S[w:w + n_in]
+                li = _vec(S, w, n_in)
                 w += n_in
-                _room(S, w + n_in)
-                ui = S[w:w + n_in]
+                ui = _vec(S, w, n_in)
                 w += n_in
                 ie = 0
                 ii = 0
@@ -1286,32 +1254,24 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                         ui[ii] = hi_b[a]
                         ii += 1
                 Zp = Z[:, :p]
-                _room(S, w + p)
-                y = S[w:w + p]
+                y = _vec(S, w, p)
                 w += p
                 _zero(y)
                 if n_in == 0:
                     # closed form: minimum-norm least squares in the null space
-                    _room(S, w + n_eq * p)
-                    B = S[w:w + n_eq * p].reshape((n_eq, p))
+                    B = _mat(S, w, n_eq, p)
                     w2 = w + n_eq * p
-                    _room(S, w2 + p * p)
-                    FV = S[w2:w2 + p * p].reshape((p, p))
+                    FV = _mat(S, w2, p, p)
                     w2 += p * p
-                    _room(S, w2 + p)
-                    fs = S[w2:w2 + p]
+                    fs = _vec(S, w2, p)
                     w2 += p
-                    _room(S, w2 + p * n_eq)
-                    FU = S[w2:w2 + p * n_eq].reshape((p, n_eq))
+                    FU = _mat(S, w2, p, n_eq)
                     w2 += p * n_eq
-                    _room(S, w2 + p * p)
-                    FN = S[w2:w2 + p * p].reshape((p, p))
+                    FN = _mat(S, w2, p, p)
                     w2 += p * p
-                    _room(S, w2 + n_eq)
-                    rb = S[w2:w2 + n_eq]
+                    rb = _vec(S, w2, n_eq)
                     w2 += n_eq
-                    _room(S, w2 + n)
-                    x_try = S[w2:w2 + n]
+                    x_try = _vec(S, w2, n)
                     w2 += n
                     _mm(Ae, Zp, B)
                     r = _min_norm_factor(B, rank_tol, S[w2:], SI, FV, fs, FU, FN)
@@ -1326,16 +1286,14 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                         _copy(x[:], x_try)
                         q = p - r
                         if q:
-                            _room(S, w2 + n * q)
-                            Znew = S[w2:w2 + n * q].reshape((n, q))
+                            Znew = _mat(S, w2, n, q)
                             _mm(Zp, FN[:, :q], Znew)
                             _copy2(Z[:, :q], Znew)
                         sp[k, i + 1] = q
                         _orthogonalise(x_try, Z, q, xp, S[w2:])
                         continue
                 elif n_eq == 0:
-                    _room(S, w + n_in)
-                    ax = S[w:w + n_in]
+                    ax = _vec(S, w, n_in)
                     _mv(Ai, x, ax)
                     sat = True
                     for a in range(n_in):
@@ -1349,21 +1307,15 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                             chi[mc + a] = ui[a]
                         smc[k, i + 1] = mc + n_in
                         continue
-                _room(S, w + p)
-                yq = S[w:w + p]
+                yq = _vec(S, w, p)
                 w += p
-                _room(S, w + n)
-                xn = S[w:w + n]
+                xn = _vec(S, w, n)
                 w += n
-                _room(S, w + n_in)
-                ax = S[w:w + n_in]
+                ax = _vec(S, w, n_in)
                 w += n_in
-                _iroom(SI, n_in)
-                own = SI[:n_in]
-                _iroom(SI, n_in + mc)
-                inh = SI[n_in:n_in + mc]
-                _iroom(SI, n_in + mc + n_in)
-                viol = SI[n_in + mc:n_in + mc + n_in]
+                own = _vec(SI, 0, n_in)
+                inh = _vec(SI, n_in, mc)
+                viol = _vec(SI, n_in + mc, n_in)
                 wi = 2 * n_in + mc
                 settled, m_c = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc, y,
                                          n_in == 0, False, feas_tol, relax_tol, S[w:], SI[wi:],
@@ -1402,8 +1354,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     if inh[b] >= 0:
                         n_pin += 1
                 if n_pin:
-                    _room(S, w + n_pin * n)
-                    P = S[w:w + n_pin * n].reshape((n_pin, n))
+                    P = _mat(S, w, n_pin, n)
                     a2 = 0
                     # the order of the reference: the level's pinned rows in row order, then
                     # the strong own rows, then the strong inherited rows
@@ -1448,19 +1399,13 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 elif p > 0:
                     # the minimum-norm point of the inherited rows (a level QP with no rows of
                     # its own)
-                    _room(S, 0 * n)
-                    empty = S[:0 * n].reshape((0, n))
-                    _room(S, 0)
-                    none = S[:0]
-                    _room(S, p)
-                    guess = S[:p]
+                    empty = _mat(S, 0, 0, n)
+                    none = _vec(S, 0, 0)
+                    guess = _vec(S, 0, p)
                     _zero(guess)
-                    _room(S, p + p)
-                    y = S[p:p + p]
-                    _iroom(SI, 0)
-                    own = SI[:0]
-                    _iroom(SI, mc)
-                    inh = SI[:mc]
+                    y = _vec(S, p, p)
+                    own = _vec(SI, 0, 0)
+                    inh = _vec(SI, 0, mc)
                     settled, _ = _level_qp(xp, sZ[k, L], p, empty, none, empty, none, none, C,
                                            clo, chi, mc, guess, False, True, feas_tol,
                                            relax_tol, S[2 * p:], SI[mc:], y, own, inh)
