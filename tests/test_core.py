@@ -296,6 +296,43 @@ def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkey
     assert core.os.environ.get("NUMBA_LOOP_VECTORIZE") == env_before
 
 
+def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypatch):
+    """While the kernel builds, a kernel function whose name starts with _ (called only by
+    the kernel) compiles at INTERNAL_OPT, an entry at the level numba started with, and the
+    level is restored after each compile and after the build."""
+    from numba import njit
+    from numba.core import config, event
+
+    from hqp_bench.qp import core
+
+    monkeypatch.setattr(core, "KERNEL_MODULES", core.KERNEL_MODULES + (__name__,))
+    seen = {}
+
+    class Spy(event.Listener):
+        def on_start(self, ev):
+            seen[ev.data["dispatcher"].py_func.__name__] = int(config.OPT)
+
+        def on_end(self, ev):
+            pass
+
+    base = int(config.OPT)
+
+    @njit(cache=False)
+    def _internal_probe(x):
+        return x + 1
+
+    @njit(cache=False)
+    def entry_probe(x):
+        return _internal_probe(x) * 2
+
+    with core._build_options():
+        with event.install_listener("numba:compile", Spy()):
+            assert entry_probe(1) == 4
+        assert int(config.OPT) == base
+    assert seen == {"entry_probe": base, "_internal_probe": min(core.INTERNAL_OPT, base)}
+    assert int(config.OPT) == base
+
+
 def test_the_kernel_modules_record_the_build_options():
     """numba's cache is keyed on the kernel files: they carry the options they are built with."""
     from hqp_bench.qp import _cascade_kernel, _rows_kernel, core

@@ -1,5 +1,5 @@
 """The compiled cascade kernel (numba, nopython): the strict HQP cascade of :mod:`hqp_bench.qp.hqp`
-written over preallocated buffers, one call per cascade or one per tick; it allocates nothing.
+written over preallocated buffers, one call (:func:`run_program`) per tick; it allocates nothing.
 
 This module is imported only through :mod:`hqp_bench.qp.core`, which handles numba's absence or a
 failed build. It implements, level by level, exactly the algorithm of
@@ -32,8 +32,9 @@ snapshot (copied), a cascade that needs an offset solution stops at that level (
 **No allocation.** Every temporary lives in two scratch arenas the Python side owns
 (:class:`hqp_bench.qp.core.Workspace`): ``S`` (float64) and ``SI`` (int64; the kernel's
 flags are 0/1 in it). A function carves its temporaries from the front of the arena it is
-given, ``S[w:w + m * n].reshape((m, n))`` after :func:`_room` has checked that ``S`` reaches
-that far, and hands the rest, ``S[used:]``, to its callees: a stack discipline, so the arenas
+given, ``_mat(S, w, m, n)`` (``S[w:w + m n]`` as an (m, n) view, after checking that ``S``
+reaches that far) or ``_vec(S, w, k)``, and hands the rest, ``_rest(S, used)``, to its callees:
+a stack discipline, so the arenas
 are free again when a function returns (a level's temporaries live only while the level is
 solved; the state that lasts is in the snapshot buffers). What a caller needs filled it passes
 in (``out`` arguments); what a factorisation produces goes into buffers of its largest size with
@@ -49,8 +50,17 @@ compiled with ``_nrt=False`` (numba's runtime off for that function; nothing pro
 That makes an allocation a compile error rather than a slow path, removes the per-view
 reference counts (a swap3 transition tick's call 10.4 → 6.3 µs) and the records numba would
 otherwise make for each array argument, so a call's NRT allocation count is exactly zero
-(``tests/test_kernel_alloc.py``). It is also why the carves are written where they are used:
-such a function cannot return a view of an argument.
+(``tests/test_kernel_alloc.py``). Such a function cannot return a view of an argument, which
+is why a carve is a numba intrinsic (inlined where it is used) rather than a function.
+
+**Few layers.** numba links each function's callees into the function's own compiled module
+and optimises and emits the whole again, so every layer of calls pays again for all the code
+below it. The kernel therefore has one entry, :func:`run_program`, that holds the whole cascade
+(the hard rows, the level loop, the finish), calling the level QP, the null-space update and the
+factorisations directly; :class:`~hqp_bench.qp.core.Workspace` runs a single cascade as a
+one-cascade program of it. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the
+functions below an entry lightly on their own, since only the entry's optimisation of them is
+ever run.)
 """
 
 from __future__ import annotations
@@ -88,7 +98,7 @@ from hqp_bench.qp.core import (  # noqa: E402
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
 # changing them rebuilds it.
-BUILD_OPTIONS = "loop_vectorize=0"
+BUILD_OPTIONS = "loop_vectorize=0 internal_opt=1"
 
 _BIG = 1e20
 _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_iter)
@@ -97,14 +107,17 @@ _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_i
 # ------------------------------------------------------------------ scratch and small loops
 def _view(context, builder, arena_type, arena, start, shape, view_type):
     """The code of a carve: a C-contiguous view of ``shape`` at element ``start`` of the arena,
-    after checking that the arena reaches that far (else ArenaFull, raised as numba raises)."""
+    after checking that the arena reaches that far (else ArenaFull, raised as numba raises).
+    The sizes are never negative (the kernel's dimensions; :func:`_rest` checks its start)."""
     src = make_array(arena_type)(context, builder, arena)
     size = shape[0]
     for d in shape[1:]:
         size = builder.mul(size, d)
     end = builder.add(start, size)
-    with cgutils.if_unlikely(builder, builder.icmp_signed(">", end,
-                                                          builder.extract_value(src.shape, 0))):
+    length = builder.extract_value(src.shape, 0)
+    past = builder.or_(builder.icmp_signed(">", end, length),
+                       builder.icmp_signed(">", start, length))
+    with cgutils.if_unlikely(builder, past):
         context.call_conv.return_user_exc(builder, ArenaFull,
                                           ("the kernel's scratch is too small for this call",))
     itemsize = context.get_constant(
@@ -148,6 +161,20 @@ def _vec(typingctx, S, w, k):
         return _view(context, builder, sig.args[0], args[0], w_, [k_], view_type)
 
     return view_type(S, w, k), codegen
+
+
+@intrinsic
+def _rest(typingctx, S, w):
+    """``S[w:]``, what is left of an arena for a callee, or ArenaFull when ``w`` is past its
+    end (see :func:`_mat`)."""
+    view_type = types.Array(S.dtype, 1, "C")
+
+    def codegen(context, builder, sig, args):
+        (w_,) = _intp_args(context, builder, sig, args)
+        n = builder.extract_value(make_array(sig.args[0])(context, builder, args[0]).shape, 0)
+        return _view(context, builder, sig.args[0], args[0], w_, [builder.sub(n, w_)], view_type)
+
+    return view_type(S, w), codegen
 
 
 @njit((_V,), cache=True, _nrt=False)
@@ -660,7 +687,7 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
             ok = fin and big <= 1e12 * scale
         if not ok:
             sol = _vec(S, wl, nkk)
-            _lstsq(K, rhs, 2.220446049250313e-16 * nkk, S[w:], sol)
+            _lstsq(K, rhs, 2.220446049250313e-16 * nkk, _rest(S, w), sol)
         v_new = sol[:nv]
         if k:
             worst_res = -2.0
@@ -846,8 +873,8 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     w += nv
     strong = _vec(SI, wi, mg)
     wi += mg
-    settled = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol, S[w:], SI[wi:],
-                      v, strong)
+    settled = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol, _rest(S, w),
+                      _rest(SI, wi), v, strong)
     for a in range(mi):
         own[a] = strong[a]
     for b in range(m_c):
@@ -891,13 +918,13 @@ def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
     FN = _mat(S, w, p, p)
     w += p * p
     _mm(P, Z[:, :p], B)
-    rank = _min_norm_factor(B, rank_tol, S[w:], SI, FV, fs, FU, FN)
+    rank = _min_norm_factor(B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN)
     q = p - rank
     if q:
         Znew = _mat(S, w, n, q)
         _mm(Z[:, :p], FN[:, :q], Znew)
         _copy2(Z[:, :q], Znew)
-    _orthogonalise(x, Z, q, xp_out, S[w:])
+    _orthogonalise(x, Z, q, xp_out, _rest(S, w))
     return q
 
 
@@ -1020,7 +1047,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     pending = _vec(SI, NC, NC)
     done = _vec(SI, 2 * NC, NC)
     stk = _vec(SI, 3 * NC, NC + 1)
-    SI = SI[4 * NC + 1:]
+    SI = _rest(SI, 4 * NC + 1)
     _ifill(reached, -1)
     _ifill(pending, -1)
     _ifill(done, 0)
@@ -1143,8 +1170,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     w += n
                     res = _vec(S, w, n_eq)
                     w += n_eq
-                    r = _min_norm_factor(P, rank_tol, S[w:], SI, FV, fs, FU, FN)
-                    _factor_solve(FV[:, :r], fs[:r], FU[:r], t, S[w:], xn)
+                    r = _min_norm_factor(P, rank_tol, _rest(S, w), SI, FV, fs, FU, FN)
+                    _factor_solve(FV[:, :r], fs[:r], FU[:r], t, _rest(S, w), xn)
                     _mv(P, xn, res)
                     for a in range(n_eq):
                         if abs(res[a] - t[a]) > feas_tol * (1.0 + abs(t[a])):
@@ -1152,7 +1179,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     q = n - r
                     _copy2(Z[:, :q], FN[:, :q])
                     sp[k, 0] = q
-                    _orthogonalise(xn, Z, q, sxp[k, 0], S[w:])
+                    _orthogonalise(xn, Z, q, sxp[k, 0], _rest(S, w))
                     _copy(sx[k, 0], sxp[k, 0])
                 mc = 0
                 if st == SOLVED:
@@ -1179,14 +1206,14 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     own = _vec(SI, 0, 0)
                     inh = _vec(SI, 0, mc)
                     settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, C, clo, chi,
-                                           mc, guess, False, True, feas_tol, relax_tol, S[w:],
-                                           SI[mc:], y, own, inh)
+                                           mc, guess, False, True, feas_tol, relax_tol, _rest(S, w),
+                                           _rest(SI, mc), y, own, inh)
                     if settled:
                         _mv(Z[:, :p], y, xb)
                         for i in range(n):
                             xb[i] = xp[i] + xb[i]
                         _copy(sx[k, 0], xb)
-                        _orthogonalise(xb, Z, p, sxp[k, 0], S[w:])
+                        _orthogonalise(xb, Z, p, sxp[k, 0], _rest(S, w))
                     else:
                         st = UNSETTLED
                         at = -1
@@ -1274,11 +1301,11 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     x_try = _vec(S, w2, n)
                     w2 += n
                     _mm(Ae, Zp, B)
-                    r = _min_norm_factor(B, rank_tol, S[w2:], SI, FV, fs, FU, FN)
+                    r = _min_norm_factor(B, rank_tol, _rest(S, w2), SI, FV, fs, FU, FN)
                     _mv(Ae, xp, rb)
                     for a in range(n_eq):
                         rb[a] = be[a] - rb[a]
-                    _factor_solve(FV[:, :r], fs[:r], FU[:r], rb, S[w2:], y)
+                    _factor_solve(FV[:, :r], fs[:r], FU[:r], rb, _rest(S, w2), y)
                     _mv(Zp, y, x_try)
                     for j in range(n):
                         x_try[j] = xp[j] + x_try[j]
@@ -1290,7 +1317,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                             _mm(Zp, FN[:, :q], Znew)
                             _copy2(Z[:, :q], Znew)
                         sp[k, i + 1] = q
-                        _orthogonalise(x_try, Z, q, xp, S[w2:])
+                        _orthogonalise(x_try, Z, q, xp, _rest(S, w2))
                         continue
                 elif n_eq == 0:
                     ax = _vec(S, w, n_in)
@@ -1318,8 +1345,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 viol = _vec(SI, n_in + mc, n_in)
                 wi = 2 * n_in + mc
                 settled, m_c = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc, y,
-                                         n_in == 0, False, feas_tol, relax_tol, S[w:], SI[wi:],
-                                         yq, own, inh)
+                                         n_in == 0, False, feas_tol, relax_tol, _rest(S, w),
+                                         _rest(SI, wi), yq, own, inh)
                 if not settled:
                     st = UNSETTLED
                     at = i
@@ -1377,9 +1404,9 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                             _copy(P[a2], C[inh[b]])
                             a2 += 1
                     sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp,
-                                                S[w + n_pin * n:], SI[wi:])
+                                                _rest(S, w + n_pin * n), _rest(SI, wi))
                 else:
-                    _orthogonalise(xn, Z, p, xp, S[w:])
+                    _orthogonalise(xn, Z, p, xp, _rest(S, w))
                 add = 0
                 for a in range(n_in):
                     if not viol[a]:
@@ -1408,7 +1435,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     inh = _vec(SI, 0, mc)
                     settled, _ = _level_qp(xp, sZ[k, L], p, empty, none, empty, none, none, C,
                                            clo, chi, mc, guess, False, True, feas_tol,
-                                           relax_tol, S[2 * p:], SI[mc:], y, own, inh)
+                                           relax_tol, _rest(S, 2 * p), _rest(SI, mc), y, own, inh)
                     if settled:
                         _mv(sZ[k, L][:, :p], y, x_out)
                         for j in range(n):

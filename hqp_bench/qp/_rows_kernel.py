@@ -19,7 +19,7 @@ from numba import njit
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
 # changing them rebuilds it.
-BUILD_OPTIONS = "loop_vectorize=0"
+BUILD_OPTIONS = "loop_vectorize=0 internal_opt=1"
 
 
 @njit(cache=True, _nrt=False)

@@ -114,37 +114,84 @@ def load():
 # What the kernel is built with (see _build_options). numba's cache is keyed on the kernel
 # files, not on this one: the kernel modules carry this value as their BUILD_OPTIONS, so that
 # changing it here without editing them is refused at load (a stale cache would be loaded).
-BUILD_OPTIONS = "loop_vectorize=0"
+BUILD_OPTIONS = "loop_vectorize=0 internal_opt=1"
 
 
 @contextmanager
 def _build_options():
-    """LLVM's loop vectorizer off while the kernel is built (:data:`BUILD_OPTIONS`; numba
-    leaves the SLP vectorizer off already). The kernel's loops run over rows of a few to a few
-    dozen entries, where the vectorized code is slower: measured (one sitting, replayed kernel
-    calls, kernels built into fresh caches) 6.3 → 5.9 µs on a swap3 transition tick, 14.0 →
-    12.8 µs on an obstacle tick, 4.0 → 3.8 µs on a singularity tick, with the same results (LLVM
-    does not reassociate floating-point sums without fast-math); the build takes as long (30.8
-    against 31.4 s, one sitting).
+    """The options the kernel is built with (:data:`BUILD_OPTIONS`), for the build only.
 
-    Set through the environment (``NUMBA_LOOP_VECTORIZE=0``) and numba's ``reload_config``,
-    because numba re-reads its whole configuration from the environment whenever a ``NUMBA_*``
-    variable changes (``_cache_dir_ok`` may set ``NUMBA_CACHE_DIR``); both are restored after,
-    also on failure. Only what numba compiles meanwhile is affected: the kernel, unless another
-    thread compiles numba code in those seconds; a load from the cache compiles nothing."""
-    from numba.core import config
+    * **LLVM's loop vectorizer off** (numba leaves the SLP vectorizer off already). The
+      kernel's loops run over rows of a few to a few dozen entries, where the vectorized code is
+      slower: measured (one sitting, replayed kernel calls, kernels built into fresh caches) 6.3
+      → 5.9 µs on a swap3 transition tick, 14.0 → 12.8 µs on an obstacle tick, 4.0 → 3.8 µs on
+      a singularity tick, with the same results (LLVM does not reassociate floating-point sums
+      without fast-math).
+    * **The kernel's internal functions optimised once**, in the entry that links them
+      (:class:`_OptimiseInEntry`).
+
+    The vectorizer is set through the environment (``NUMBA_LOOP_VECTORIZE=0``) and numba's
+    ``reload_config``, because numba re-reads its whole configuration from the environment
+    whenever a ``NUMBA_*`` variable changes (``_cache_dir_ok`` may set ``NUMBA_CACHE_DIR``);
+    everything is restored after, also on failure. Only what numba compiles meanwhile is
+    affected: the kernel, unless another thread compiles numba code in those seconds; a load
+    from the cache compiles nothing."""
+    from numba.core import config, event
 
     saved_env = os.environ.get("NUMBA_LOOP_VECTORIZE")
     os.environ["NUMBA_LOOP_VECTORIZE"] = "0"
     config.reload_config()
     try:
-        yield
+        with event.install_listener("numba:compile", _OptimiseInEntry.make(config)):
+            yield
     finally:
         if saved_env is None:
             os.environ.pop("NUMBA_LOOP_VECTORIZE", None)
         else:
             os.environ["NUMBA_LOOP_VECTORIZE"] = saved_env
         config.reload_config()
+
+
+KERNEL_MODULES = ("hqp_bench.qp._cascade_kernel", "hqp_bench.qp._rows_kernel")
+INTERNAL_OPT = 1  # the LLVM level of a kernel function only the kernel calls
+
+
+class _OptimiseInEntry:
+    """A numba compile-event listener: while a kernel function that only the kernel calls is
+    compiled (its name starts with ``_``), numba's optimisation level is
+    :data:`INTERNAL_OPT`; while anything else is, the level numba started with.
+
+    numba links such a function's code into the module of every entry that calls it and runs
+    the full optimisation over that whole module, inlining included; the function's own
+    machine code is never run (nothing calls it from Python). Its own full optimisation was
+    therefore repeated work, done again at every layer. Level 1 rather than 0: numba will not
+    cache level-0 code of these functions (a dynamic global that only optimisation removes),
+    and they would be rebuilt at every import. numba reads the level each time it builds a
+    library's pass managers; were that to change, the kernel would simply be built at the
+    level numba started with, as before. The build options are recorded in the kernel files
+    (:data:`BUILD_OPTIONS`)."""
+
+    @staticmethod
+    def make(config):
+        from numba.core import event
+
+        base = config.OPT
+        internal = config._OptLevel(min(INTERNAL_OPT, int(base)))
+
+        class Listener(event.Listener):
+            def __init__(self) -> None:
+                self.saved: list = []
+
+            def on_start(self, ev) -> None:
+                f = ev.data["dispatcher"].py_func
+                self.saved.append(config.OPT)
+                kernel_internal = f.__module__ in KERNEL_MODULES and f.__name__.startswith("_")
+                config.OPT = internal if kernel_internal else base
+
+            def on_end(self, ev) -> None:
+                config.OPT = self.saved.pop()
+
+        return Listener()
 
 
 def _unavailable(exc: Exception) -> str:
