@@ -62,9 +62,8 @@ class _Recorder:
             a0 = _allocs()
             call(ws, entry, *args)
             extra = _allocs() - a0
-            out = args[16] if len(args) == 17 else None  # run_program's ``out``
-            rec.calls.append((extra, out[4] if out is not None else 1, ws.grown - grown,
-                              args[0].shape[0]))
+            out = args[16]  # run_program's ``out``: [4] the cascades it ran
+            rec.calls.append((extra, out[4], ws.grown - grown, args[0].shape[0]))
 
         monkeypatch.setattr(Workspace, "call", measured)
 

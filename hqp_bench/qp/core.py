@@ -128,7 +128,7 @@ def _build_options():
       a singularity tick, with the same results (LLVM does not reassociate floating-point sums
       without fast-math).
     * **The kernel's internal functions optimised once**, in the entry that links them
-      (:class:`_OptimiseInEntry`).
+      (:func:`_optimise_in_entry`).
 
     The vectorizer is set through the environment (``NUMBA_LOOP_VECTORIZE=0``) and numba's
     ``reload_config``, because numba re-reads its whole configuration from the environment
@@ -142,7 +142,7 @@ def _build_options():
     os.environ["NUMBA_LOOP_VECTORIZE"] = "0"
     config.reload_config()
     try:
-        with event.install_listener("numba:compile", _OptimiseInEntry.make(config)):
+        with event.install_listener("numba:compile", _optimise_in_entry(config)):
             yield
     finally:
         if saved_env is None:
@@ -156,7 +156,7 @@ KERNEL_MODULES = ("hqp_bench.qp._cascade_kernel", "hqp_bench.qp._rows_kernel")
 INTERNAL_OPT = 1  # the LLVM level of a kernel function only the kernel calls
 
 
-class _OptimiseInEntry:
+def _optimise_in_entry(config):
     """A numba compile-event listener: while a kernel function that only the kernel calls is
     compiled (its name starts with ``_``), numba's optimisation level is
     :data:`INTERNAL_OPT`; while anything else is, the level numba started with.
@@ -170,28 +170,25 @@ class _OptimiseInEntry:
     library's pass managers; were that to change, the kernel would simply be built at the
     level numba started with, as before. The build options are recorded in the kernel files
     (:data:`BUILD_OPTIONS`)."""
+    from numba.core import event
 
-    @staticmethod
-    def make(config):
-        from numba.core import event
+    base = config.OPT
+    internal = config._OptLevel(min(INTERNAL_OPT, int(base)))
 
-        base = config.OPT
-        internal = config._OptLevel(min(INTERNAL_OPT, int(base)))
+    class Listener(event.Listener):
+        def __init__(self) -> None:
+            self.saved: list = []
 
-        class Listener(event.Listener):
-            def __init__(self) -> None:
-                self.saved: list = []
+        def on_start(self, ev) -> None:
+            f = ev.data["dispatcher"].py_func
+            self.saved.append(config.OPT)
+            kernel_internal = f.__module__ in KERNEL_MODULES and f.__name__.startswith("_")
+            config.OPT = internal if kernel_internal else base
 
-            def on_start(self, ev) -> None:
-                f = ev.data["dispatcher"].py_func
-                self.saved.append(config.OPT)
-                kernel_internal = f.__module__ in KERNEL_MODULES and f.__name__.startswith("_")
-                config.OPT = internal if kernel_internal else base
+        def on_end(self, ev) -> None:
+            config.OPT = self.saved.pop()
 
-            def on_end(self, ev) -> None:
-                config.OPT = self.saved.pop()
-
-        return Listener()
+    return Listener()
 
 
 def _unavailable(exc: Exception) -> str:
@@ -336,7 +333,7 @@ class Workspace:
         from snapshot (``src_k``, ``src_j``) at level ``j0`` (``src_k`` −1: from the hard rows),
         its own buffers kept across resumes; returns (status, level, offset needed, level
         solves)."""
-        L, R = c.L, c.meta[0, 7] + c.meta[0, 1]
+        L, R = c.L, c.rows.shape[0]  # inherited rows: at most its own and the hard ones
         if c.k >= self.K or L > self.L or R > self.R:
             self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),
                         max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
