@@ -8,6 +8,7 @@ come from this environment's site-packages (its path in a ``.pth`` file, plus th
 own ``.pth`` hooks, but not the hook of this environment's editable install of hqp_bench).
 """
 
+import json
 import os
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import sysconfig
 import tarfile
 import tempfile
 import threading
+import time
 import venv
 import zipfile
 from pathlib import Path
@@ -96,18 +98,27 @@ def _use_from_another_folder(bindir: Path, folder: Path, env: dict) -> dict:
     return {"where": where, "list": listed, "demo": demo, "runs": folder / "runs"}
 
 
+# Under xdist (``make test``) the job runs in the controlling process and leaves its result
+# in the folder this variable names (set by conftest.py); the worker that runs the tests below
+# reads it from there.
+SHARED_RESULT_ENV = "HQP_BENCH_INSTALL_RESULT"
+RESULT_FILE = "result.json"
+
+
 class InstallJob:
     """The install and its first use, run in a background thread from the start of the session
     (``conftest.py``): the installed copy's first ``run`` builds its own compiled core (about
     20 s of one core, as on a user's machine), which then overlaps the rest of the suite instead
     of adding to it. Only subprocesses run in the thread, with the environment of the moment
-    it starts; the tests below wait for it and check what it found."""
+    it starts; the tests below wait for it and check what it found (``result_folder``: also
+    written there, as JSON, for a test in another process)."""
 
-    def __init__(self) -> None:
+    def __init__(self, result_folder: str | None = None) -> None:
         self._tmp = tempfile.TemporaryDirectory(prefix="hqp_bench_install_")
         self._env = dict(os.environ)
         self._result: tuple | None = None
         self._error: BaseException | None = None
+        self._result_folder = result_folder
         self.waited = False  # a test asked for the result
         self._thread = threading.Thread(target=self._work, name="install-job", daemon=True)
         self._thread.start()
@@ -120,6 +131,8 @@ class InstallJob:
                                                                       self._env))
         except BaseException as exc:  # noqa: BLE001 - re-raised in the test that waits
             self._error = exc
+        if self._result_folder is not None:
+            _write_result(Path(self._result_folder), self._result, self._error)
 
     def result(self) -> tuple:
         self.waited = True
@@ -139,14 +152,44 @@ class InstallJob:
         self._tmp.cleanup()
 
 
+def _write_result(folder: Path, result: tuple | None, error: BaseException | None) -> None:
+    """The job's result (or its error, as text) as JSON, written whole before it is named."""
+    if error is not None:
+        data = {"error": f"{type(error).__name__}: {error}"}
+    else:
+        bindir, wheel, used = result
+        data = {"bindir": str(bindir), "wheel": str(wheel),
+                "used": {k: (str(v) if isinstance(v, Path) else v) for k, v in used.items()}}
+    part = folder / (RESULT_FILE + ".part")
+    part.write_text(json.dumps(data))
+    part.replace(folder / RESULT_FILE)
+
+
+def _read_result(folder: Path, timeout: float = 900.0) -> tuple:
+    """The result another process's job writes (see :func:`_write_result`), waited for."""
+    path = folder / RESULT_FILE
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the install job wrote no result to {path} in {timeout:.0f} s")
+        time.sleep(0.5)
+    data = json.loads(path.read_text())
+    if "error" in data:
+        raise AssertionError(f"the install job failed: {data['error']}")
+    used = dict(data["used"])
+    used["runs"] = Path(used["runs"])
+    return Path(data["bindir"]), Path(data["wheel"]), used
+
+
 _job: InstallJob | None = None
 
 
-def start_install_job() -> None:
-    """Start the background install (called by conftest.py once the session's tests are known)."""
+def start_install_job(result_folder: str | None = None) -> None:
+    """Start the background install (called by conftest.py once the session's tests are
+    known; ``result_folder``: also leave the result there, for an xdist worker)."""
     global _job
     if _job is None:
-        _job = InstallJob()
+        _job = InstallJob(result_folder)
 
 
 def stop_install_job() -> None:
@@ -159,6 +202,9 @@ def stop_install_job() -> None:
 @pytest.fixture(scope="module")
 def installed():
     """(the venv's bin folder, the wheel, what its first use from another folder gave)."""
+    shared = os.environ.get(SHARED_RESULT_ENV)
+    if shared:  # an xdist worker: the controller runs the job
+        return _read_result(Path(shared))
     start_install_job()  # (already running when conftest.py started it)
     return _job.result()
 

@@ -184,7 +184,7 @@ def test_a_viewer_killed_mid_run(small_batches, reference, tmp_path, monkeypatch
     try:
         import rerun as rr
 
-        for _ in range(100):
+        for _ in range(300):  # up to a minute: a loaded machine starts it slowly
             if proc.poll() is not None:
                 pytest.skip("the headless viewer does not run here (no Vulkan driver?)")
             try:
