@@ -1,11 +1,15 @@
 """Session hooks: the install test's slow part starts as soon as the tests are known.
 
-``make test`` runs the suite on every core (pytest-xdist, ``-n auto``). Then the install job runs
-in the controlling process, which otherwise only waits for the workers, and the worker that runs
-``test_install.py`` reads its result from a file (:mod:`test_install`); without xdist it runs in
-a thread of the session, as before."""
+``make test`` runs the suite on every core (pytest-xdist, ``-n auto``). Then the controlling
+process, which otherwise only waits for the workers, builds the compiled core once before they
+start (else each worker would build it at the same time) and runs the install job, and the
+worker that runs ``test_install.py`` reads its result from a file (:mod:`test_install`). Without
+xdist the job runs in a thread of the session, and the first test that needs the core builds
+it."""
 
 import os
+import shutil
+import signal
 import tempfile
 
 import pytest
@@ -29,19 +33,37 @@ def _install_module(config):
 
 
 def pytest_configure(config) -> None:
-    """The xdist controller names a folder for the install job's result before the workers
-    start (they inherit it through the environment)."""
-    if _distributed(config) and not config.option.collectonly:
-        folder = tempfile.mkdtemp(prefix="hqp_bench_install_result_")
-        os.environ[_install_module(config).SHARED_RESULT_ENV] = folder
-        config._hqp_install_result = folder
+    """xdist worker: SIGINT handled as in a plain Python process. xdist's workers ignore it,
+    and an ignored signal stays ignored in every process they start, so the tests that
+    interrupt a real ``hqp-bench`` process would see it run on to its end.
+
+    xdist controller, before the workers start: the install job starts, leaving its result in
+    a folder the workers learn through the environment (cancelled once they have collected,
+    if none of them will run its tests), and the compiled core is built (or loaded) once."""
+    if _is_worker(config):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        return
+    if not _distributed(config) or config.option.collectonly:
+        return
+    folder = tempfile.mkdtemp(prefix="hqp_bench_install_result_")
+    module = _install_module(config)
+    os.environ[module.SHARED_RESULT_ENV] = folder
+    config._hqp_install_result = folder
+    config._hqp_install_wanted = None  # not known until the workers have collected
+    module.start_install_job(result_folder=folder)
+    from hqp_bench.qp import core
+
+    try:
+        core.load()
+    except core.CoreUnavailable:
+        pass  # the tests that need it say so
 
 
 def pytest_collection_finish(session) -> None:
     """Start the background install of ``test_install.py`` when any of its tests will run
     (its first ``run`` builds the installed copy's compiled core: it overlaps the suite); not
     for ``--collect-only``, which runs nothing, and not in an xdist worker (the controller
-    runs it, below)."""
+    runs it: :func:`pytest_configure`)."""
     if session.config.option.collectonly or _is_worker(session.config):
         return
     for item in getattr(session, "items", ()):
@@ -53,11 +75,14 @@ def pytest_collection_finish(session) -> None:
 
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_node_collection_finished(node, ids) -> None:
-    """xdist controller: a worker has collected (after deselection); when the install tests are
-    among its tests, the install job starts here and writes its result to the shared folder."""
-    folder = getattr(node.config, "_hqp_install_result", None)
-    if folder and any(i.startswith(INSTALL_MODULE + "::") for i in ids):
-        _install_module(node.config).start_install_job(result_folder=folder)
+    """xdist controller: a worker has collected (after deselection). Every worker collects the
+    same tests: when the install tests are not among them, the install job is cancelled."""
+    config = node.config
+    if getattr(config, "_hqp_install_result", None) is None or config._hqp_install_wanted is not None:
+        return
+    config._hqp_install_wanted = any(i.startswith(INSTALL_MODULE + "::") for i in ids)
+    if not config._hqp_install_wanted:
+        _install_module(config).stop_install_job()
 
 
 def pytest_sessionfinish(session) -> None:
@@ -67,8 +92,6 @@ def pytest_sessionfinish(session) -> None:
     folder = getattr(session.config, "_hqp_install_result", None)
     if folder is not None:
         _install_module(session.config).stop_install_job()
-        import shutil
-
         shutil.rmtree(folder, ignore_errors=True)
         return
     for item in getattr(session, "items", ()):
