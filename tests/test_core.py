@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -242,6 +243,39 @@ def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path,
     monkeypatch.delenv("NUMBA_CACHE_DIR")
     core._cache_dir_ok(tmp_path)
     assert "NUMBA_CACHE_DIR" not in core.os.environ
+
+
+ROWS_FROM_CACHE = """
+from hqp_bench.qp import core
+with core._build_options():
+    from hqp_bench.qp import _rows_kernel as RK
+    core._warm_up_rows(RK)
+fs = [f for f in vars(RK).values() if hasattr(f, "stats") and f.py_func.__module__ == RK.__name__]
+print(sum(sum(f.stats.cache_misses.values()) for f in fs), sum(sum(f.stats.cache_hits.values())
+      for f in fs))
+"""
+
+
+def test_the_row_kernel_built_by_the_helper_process_loads_from_the_cache(tmp_path, monkeypatch):
+    """The child process that builds the row kernel while the cascade kernel builds (given a
+    second core) leaves every row function in the cache: a new process then loads them all and
+    compiles none. With one core there is no child."""
+    from hqp_bench.qp import core
+
+    monkeypatch.setattr(core, "usable_cpus", lambda: 1)
+    assert core._start_rows_build() is None
+    monkeypatch.setattr(core, "usable_cpus", lambda: 2)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    helper = core._start_rows_build()
+    assert helper is not None
+    core._finish_rows_build(helper)
+    assert helper.returncode == 0
+    root = Path(core.__file__).resolve().parents[2]
+    res = subprocess.run([sys.executable, "-c", ROWS_FROM_CACHE], cwd=root, capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    misses, hits = map(int, res.stdout.split())
+    assert misses == 0 and hits >= 7, res.stdout
 
 
 def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():

@@ -14,17 +14,22 @@ Compilation: numba compiles the kernel on first use and caches the machine code 
 module (``__pycache__``); when that directory is not writable (an installed package), the cache
 goes to ``$NUMBA_CACHE_DIR`` or, unset, ``~/.cache/hqp-bench/numba``. :func:`load` reports the
 seconds it took (``compile_s``): seconds on the first run after install, ~0.1 s from the cache.
+While it builds, a child process builds the row kernel into the same cache on a second core
+(:func:`_start_rows_build`).
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+
+from hqp_bench.machine import usable_cpus
 
 CORES = ("compiled", "reference")
 
@@ -95,8 +100,13 @@ def load():
                     raise RuntimeError(f"{module.__name__}.BUILD_OPTIONS is "
                                        f"{module.BUILD_OPTIONS!r}, hqp_bench.qp.core builds with "
                                        f"{BUILD_OPTIONS!r}: edit the kernel module to match")
-            _warm_up_program(K)
-            _warm_up_rows(RK)
+            # the cascade kernel's helpers were built (or loaded) by the import above
+            helper = _start_rows_build() if sum(K._qr_factor.stats.cache_misses.values()) else None
+            try:
+                _warm_up_program(K)
+            finally:
+                _finish_rows_build(helper)
+            _warm_up_rows(RK)  # loads what the helper built; builds what it did not
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
         _load_error = _unavailable(exc)
         raise CoreUnavailable(_load_error) from exc
@@ -216,6 +226,50 @@ def _warm_up_program(K) -> None:
             np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
             ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
             np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8))
+
+
+def _start_rows_build() -> subprocess.Popen | None:
+    """When the kernel is being built and a second core is free: a child process that builds
+    the row kernel into the same cache meanwhile (:func:`_build_rows_kernel`), about 3.5 s of
+    the first build that then overlap the cascade kernel's ``run_program``. The child imports
+    this very package (its folder first on the path) with this environment (the cache
+    folder, the build options). None when it cannot start; nothing depends on it."""
+    if usable_cpus() < 2:
+        return None
+    root = str(Path(__file__).resolve().parents[2])
+    code = (f"import sys; sys.path.insert(0, {root!r}); "
+            "from hqp_bench.qp import core; core._build_rows_kernel()")
+    try:
+        return subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ),
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def _finish_rows_build(proc: subprocess.Popen | None, timeout: float = 600.0) -> None:
+    """Wait for the helper of :func:`_start_rows_build`; stopped if the wait fails or ends
+    early. How it ended does not matter: :func:`_warm_up_rows` loads from the cache what it
+    built and builds the rest (and reports any failure itself)."""
+    if proc is None:
+        return
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pass
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _build_rows_kernel() -> None:
+    """The helper's work: the row kernel built, with the kernel's build options, into the cache."""
+    _cache_dir_ok()
+    with _build_options():
+        from hqp_bench.qp import _rows_kernel as RK
+
+        _warm_up_rows(RK)
 
 
 def rows_kernel():

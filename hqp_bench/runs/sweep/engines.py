@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
-import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Iterator
 
+from hqp_bench.machine import usable_cpus
 from hqp_bench.runs.sweep import worker
 from hqp_bench.runs.sweep.results import failed_row
 from hqp_bench.runs.sweep.spec import CampaignError
@@ -22,11 +22,8 @@ RAY_MISSING = ("--engine ray needs Ray, an optional extra: pip install 'hqp-benc
 
 
 def default_workers() -> int:
-    """The cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+    """The CPUs this process may use."""
+    return usable_cpus()
 
 
 def _lost(task: dict, why: str) -> dict:
