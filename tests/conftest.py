@@ -33,15 +33,18 @@ def _install_module(config):
 
 
 def pytest_configure(config) -> None:
-    """xdist worker: SIGINT handled as in a plain Python process. xdist's workers ignore it,
-    and an ignored signal stays ignored in every process they start, so the tests that
-    interrupt a real ``hqp-bench`` process would see it run on to its end.
+    """Any process of the session: SIGINT handled as in a plain Python process if it came in
+    ignored. A suite started in the background by a non-interactive shell (``make test &``)
+    starts with SIGINT ignored, and an ignored signal stays ignored in every process started
+    from it, so the tests that interrupt a real ``hqp-bench`` process would see it run on to
+    its end.
 
     xdist controller, before the workers start: the install job starts, leaving its result in
     a folder the workers learn through the environment (cancelled once they have collected,
     if none of them will run its tests), and the compiled core is built (or loaded) once."""
-    if _is_worker(config):
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+    if _is_worker(config):
         return
     if not _distributed(config) or config.option.collectonly:
         return

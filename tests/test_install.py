@@ -185,8 +185,9 @@ _job: InstallJob | None = None
 
 
 def start_install_job(result_folder: str | None = None) -> None:
-    """Start the background install (called by conftest.py once the session's tests are
-    known; ``result_folder``: also leave the result there, for an xdist worker)."""
+    """Start the background install (called by conftest.py: once the session's tests are
+    known, or under xdist before the workers start; ``result_folder``: also leave the result
+    there, for the worker that runs the tests below)."""
     global _job
     if _job is None:
         _job = InstallJob(result_folder)
