@@ -245,37 +245,69 @@ def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path,
     assert "NUMBA_CACHE_DIR" not in core.os.environ
 
 
-ROWS_FROM_CACHE = """
+HELPER_FROM_CACHE = """
 from hqp_bench.qp import core
 with core._build_options():
-    from hqp_bench.qp import _rows_kernel as RK
-    core._warm_up_rows(RK)
-fs = [f for f in vars(RK).values() if hasattr(f, "stats") and f.py_func.__module__ == RK.__name__]
-print(sum(sum(f.stats.cache_misses.values()) for f in fs), sum(sum(f.stats.cache_hits.values())
-      for f in fs))
+    from hqp_bench.qp import _cascade_kernel as K
+    order = list(K.SIGNATURES)
+    last = max(order.index(f) for f in core.HELPER_BUILDS)
+    names = [f for f in order[:last + 1] if f not in core._NOT_IN_HELPER]
+    core._compile_declared(K, names)
+fs = [getattr(K, f) for f in names]
+print(len(fs), sum(sum(f.stats.cache_misses.values()) for f in fs),
+      sum(sum(f.stats.cache_hits.values()) for f in fs))
 """
 
 
-def test_the_row_kernel_built_by_the_helper_process_loads_from_the_cache(tmp_path, monkeypatch):
-    """The child process that builds the row kernel while the cascade kernel builds (given a
-    second core) leaves every row function in the cache: a new process then loads them all and
-    compiles none. With one core there is no child."""
+def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypatch):
+    """The child process that builds the level QP's chain while the kernel builds (given a
+    second CPU) leaves every function it builds in the cache: a new process then loads them
+    all and compiles none. With one CPU there is no child."""
     from hqp_bench.qp import core
 
     monkeypatch.setattr(core, "usable_cpus", lambda: 1)
-    assert core._start_rows_build() is None
+    assert core._start_helper_build() is None
     monkeypatch.setattr(core, "usable_cpus", lambda: 2)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
-    helper = core._start_rows_build()
+    helper = core._start_helper_build()
     assert helper is not None
-    core._finish_rows_build(helper)
+    core._finish_helper_build(helper)
     assert helper.returncode == 0
     root = Path(core.__file__).resolve().parents[2]
-    res = subprocess.run([sys.executable, "-c", ROWS_FROM_CACHE], cwd=root, capture_output=True,
+    res = subprocess.run([sys.executable, "-c", HELPER_FROM_CACHE], cwd=root, capture_output=True,
                          text=True, timeout=300)
     assert res.returncode == 0, res.stderr
-    misses, hits = map(int, res.stdout.split())
-    assert misses == 0 and hits >= 7, res.stdout
+    built, misses, hits = map(int, res.stdout.split())
+    assert built >= len(core.HELPER_BUILDS) and misses == 0 and hits == built, res.stdout
+
+
+def test_a_declared_helper_compiled_out_of_order_is_refused():
+    """A declared helper that a caller built before it had compiled for the caller's argument
+    types ends with two specialisations: the load refuses that instead of linking either."""
+    from types import SimpleNamespace
+
+    from numba import float64, int64, njit
+
+    from hqp_bench.qp import core
+
+    @njit(cache=False)
+    def _callee(x):
+        return x + 1
+
+    @njit(cache=False)
+    def _caller(x):
+        return _callee(x) * 2
+
+    K = SimpleNamespace(SIGNATURES={"_callee": (float64,), "_caller": (int64,)}, _callee=_callee,
+                        _caller=_caller)
+    core._compile_declared(K, ["_caller"])  # compiles _callee(int64) on the way
+    with pytest.raises(RuntimeError, match="_callee was compiled for 2 signatures"):
+        core._compile_declared(K, ["_callee"])
+    fresh = SimpleNamespace(SIGNATURES=K.SIGNATURES, _callee=njit(cache=False)(_callee.py_func))
+    core._compile_declared(fresh, ["_callee"])  # in order: one specialisation, and no more
+    assert len(fresh._callee.overloads) == 1
+    with pytest.raises(TypeError):
+        fresh._callee(np.zeros(2))  # would need another specialisation
 
 
 def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():

@@ -103,6 +103,19 @@ BUILD_OPTIONS = "loop_vectorize=0 internal_opt=1"
 _BIG = 1e20
 _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_iter)
 
+SIGNATURES: dict[str, tuple] = {}  # each declared helper's argument types, in this file's order
+
+
+def _declared(*argtypes):
+    """A helper with one declared specialisation (``argtypes``), compiled (or loaded from the
+    cache) by :func:`hqp_bench.qp.core.load` in this file's order rather than at import, so
+    that two processes can share a first build; the load checks that each ends with exactly
+    that one specialisation."""
+    def wrap(f):
+        SIGNATURES[f.__name__] = argtypes
+        return njit(cache=True, _nrt=False)(f)
+    return wrap
+
 
 # ------------------------------------------------------------------ scratch and small loops
 def _view(context, builder, arena_type, arena, start, shape, view_type):
@@ -177,27 +190,27 @@ def _rest(typingctx, S, w):
     return view_type(S, w), codegen
 
 
-@njit((_V,), cache=True, _nrt=False)
+@_declared(_V,)
 def _zero(v):
     """``v[:] = 0`` (what np.zeros gave)."""
     for i in range(v.shape[0]):
         v[i] = 0.0
 
 
-@njit((_M,), cache=True, _nrt=False)
+@_declared(_M,)
 def _zero2(M):
     for i in range(M.shape[0]):
         for j in range(M.shape[1]):
             M[i, j] = 0.0
 
 
-@njit((_IV, _I), cache=True, _nrt=False)
+@_declared(_IV, _I)
 def _ifill(v, value):
     for i in range(v.shape[0]):
         v[i] = value
 
 
-@njit((_M,), cache=True, _nrt=False)
+@_declared(_M,)
 def _eye(M):
     """``M`` (square) set to the identity (what np.eye gave)."""
     _zero2(M)
@@ -205,7 +218,7 @@ def _eye(M):
         M[i, i] = 1.0
 
 
-@njit((_V, _V), cache=True, _nrt=False)
+@_declared(_V, _V)
 def _copy(dst, src):
     """``dst[:] = src`` (same length) as a loop: numba compiles every array-to-array
     assignment with a shape-mismatch error path whose message formatting cost seconds of
@@ -214,7 +227,7 @@ def _copy(dst, src):
         dst[i] = src[i]
 
 
-@njit((_M, _M), cache=True, _nrt=False)
+@_declared(_M, _M)
 def _copy2(dst, src):
     """``dst[:, :] = src`` (same shape) as a loop (see :func:`_copy`)."""
     for i in range(src.shape[0]):
@@ -222,7 +235,7 @@ def _copy2(dst, src):
             dst[i, j] = src[i, j]
 
 
-@njit((_M, _M, _M), cache=True, _nrt=False)
+@_declared(_M, _M, _M)
 def _mm(A, B, out):
     """``out = A @ B`` by loops (out (m, nb), not aliasing A or B; any layout, empty
     dimensions allowed; these matrices are tiny)."""
@@ -237,7 +250,7 @@ def _mm(A, B, out):
                     out[i, j] += a * B[t, j]
 
 
-@njit((_M, _V, _V), cache=True, _nrt=False)
+@_declared(_M, _V, _V)
 def _mv(A, v, out):
     """``out = A @ v`` (out (m,), not aliasing v)."""
     m, kk = A.shape
@@ -248,7 +261,7 @@ def _mv(A, v, out):
         out[i] = acc
 
 
-@njit((_MC, _MC), cache=True, _nrt=False)
+@_declared(_MC, _MC)
 def _mtm(E, out):
     """``out = Eᵀ E`` (out (k, k))."""
     m, kk = E.shape
@@ -261,7 +274,7 @@ def _mtm(E, out):
                     out[i, j] += a * E[t, j]
 
 
-@njit((_M, _V, _V), cache=True, _nrt=False)
+@_declared(_M, _V, _V)
 def _mtv(E, e, out):
     """``out = Eᵀ e`` (out (k,))."""
     m, kk = E.shape
@@ -272,7 +285,7 @@ def _mtv(E, e, out):
             out[i] += E[t, i] * a
 
 
-@njit((_M, _V, _V, _I, _V, _F), cache=True, _nrt=False)
+@_declared(_M, _V, _V, _I, _V, _F)
 def _feasible(C, lo, hi, mc, x, feas_tol):
     if mc == 0:
         return True
@@ -295,7 +308,7 @@ def _feasible(C, lo, hi, mc, x, feas_tol):
 
 
 # ------------------------------------------------------------------ factorisations
-@njit((_MC, _MC, _MC), cache=True, _nrt=False)
+@_declared(_MC, _MC, _MC)
 def _jacobi(B, W, V):
     """One-sided (Hestenes) Jacobi SVD of B (m x p) into W (m x p) and V (p x p): B V = W, V
     orthogonal and the columns of W mutually orthogonal (their norms are the singular values).
@@ -343,7 +356,7 @@ def _jacobi(B, W, V):
             break
 
 
-@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True, _nrt=False)
+@_declared(_MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
 def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
     pivoting, as the reference's ``_factorise``: of Bᵀ when m <= p (wide), of B otherwise
@@ -457,7 +470,7 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return True, k
 
 
-@njit((_MC, _F, _S, _SI, _MC, _VC, _MC, _MC), cache=True, _nrt=False)
+@_declared(_MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
 def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
     ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
@@ -503,7 +516,7 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return a
 
 
-@njit((_MC, _VC, _F, _S, _VC), cache=True, _nrt=False)
+@_declared(_MC, _VC, _F, _S, _VC)
 def _lstsq(K, rhs, rcond, S, out):
     """``out`` = the minimum-norm least squares solution of ``K out = rhs``
     (numpy.linalg.lstsq's answer: singular values below ``rcond σ_max`` dropped), by the
@@ -531,7 +544,7 @@ def _lstsq(K, rhs, rcond, S, out):
                 out[i] += V[i, j] * c
 
 
-@njit((_M, _V, _M, _V, _S, _V), cache=True, _nrt=False)
+@_declared(_M, _V, _M, _V, _S, _V)
 def _factor_solve(Vr, sr, Urt, r, S, out):
     """``out = Vr @ ((Urt @ r) / sr)``. Scratch: the rank's floats."""
     z = _vec(S, 0, sr.shape[0])
@@ -541,7 +554,7 @@ def _factor_solve(Vr, sr, Urt, r, S, out):
     _mv(Vr, z, out)
 
 
-@njit((_MC, _VC, _MC, _VC), cache=True, _nrt=False)
+@_declared(_MC, _VC, _MC, _VC)
 def _lu_solve(K, rhs, a, b):
     """Gaussian elimination with partial pivoting (LAPACK dgesv's algorithm) of ``K x = rhs``
     in the copies ``a`` (n x n) and ``b`` (n,), the solution left in ``b``; False when a pivot
@@ -583,7 +596,7 @@ def _lu_solve(K, rhs, a, b):
 
 
 # ------------------------------------------------------------------ the level QP
-@njit((_MC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _B, _F, _S, _SI, _VC, _IC), cache=True, _nrt=False)
+@_declared(_MC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _B, _F, _S, _SI, _VC, _IC)
 def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong):
     """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi`` by primal active-set steps from ``v``
     (HierarchicalQP._polish). Returns settled; the solution goes to ``v_out`` (nv,), the
@@ -752,8 +765,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     return False
 
 
-@njit((_VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC, _B, _B, _F, _F, _S, _SI,
-       _VC, _IC, _IC), cache=True, _nrt=False)
+@_declared(_VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC, _B, _B, _F, _F, _S, _SI,
+       _VC, _IC, _IC)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
               min_norm, feas_tol, relax_tol, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
@@ -884,7 +897,7 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
 
 
 # ------------------------------------------------------------------ null-space updates
-@njit((_V, _M, _I, _V, _S), cache=True, _nrt=False)
+@_declared(_V, _M, _I, _V, _S)
 def _orthogonalise(x, Z, p, out, S):
     """``out = x - Z_p Z_pᵀ x`` (the component of x in span(Z[:, :p]) removed); out does not
     alias x. Scratch: p floats."""
@@ -901,7 +914,7 @@ def _orthogonalise(x, Z, p, out, S):
         out[i] = acc
 
 
-@njit((_M, _I, _M, _F, _V, _V, _S, _SI), cache=True, _nrt=False)
+@_declared(_M, _I, _M, _F, _V, _V, _S, _SI)
 def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
     """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'.
     Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p)."""

@@ -14,8 +14,8 @@ Compilation: numba compiles the kernel on first use and caches the machine code 
 module (``__pycache__``); when that directory is not writable (an installed package), the cache
 goes to ``$NUMBA_CACHE_DIR`` or, unset, ``~/.cache/hqp-bench/numba``. :func:`load` reports the
 seconds it took (``compile_s``): seconds on the first run after install, ~0.1 s from the cache.
-While it builds, a child process builds the row kernel into the same cache on a second core
-(:func:`_start_rows_build`).
+On a first build, a child process builds part of the kernel into the same cache on a second
+core meanwhile (:func:`_start_helper_build`).
 """
 
 from __future__ import annotations
@@ -100,13 +100,18 @@ def load():
                     raise RuntimeError(f"{module.__name__}.BUILD_OPTIONS is "
                                        f"{module.BUILD_OPTIONS!r}, hqp_bench.qp.core builds with "
                                        f"{BUILD_OPTIONS!r}: edit the kernel module to match")
-            # the cascade kernel's helpers were built (or loaded) by the import above
-            helper = _start_rows_build() if sum(K._qr_factor.stats.cache_misses.values()) else None
+            order = list(K.SIGNATURES)
+            _compile_declared(K, order[:1])
+            # a miss there: the kernel files changed (or the cache is new), a build follows
+            building = bool(sum(getattr(K, order[0]).stats.cache_misses.values()))
+            helper = _start_helper_build() if building else None
             try:
-                _warm_up_program(K)
+                _compile_declared(K, [f for f in order[1:] if f not in HELPER_BUILDS])
+                _warm_up_rows(RK)
             finally:
-                _finish_rows_build(helper)
-            _warm_up_rows(RK)  # loads what the helper built; builds what it did not
+                _finish_helper_build(helper)
+            _compile_declared(K, HELPER_BUILDS)  # from the cache the helper filled, or built here
+            _warm_up_program(K)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
         _load_error = _unavailable(exc)
         raise CoreUnavailable(_load_error) from exc
@@ -228,17 +233,38 @@ def _warm_up_program(K) -> None:
             np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8))
 
 
-def _start_rows_build() -> subprocess.Popen | None:
-    """When the kernel is being built and a second core is free: a child process that builds
-    the row kernel into the same cache meanwhile (:func:`_build_rows_kernel`), about 3.5 s of
-    the first build that then overlap the cascade kernel's ``run_program``. The child imports
-    this very package (its folder first on the path) with this environment (the cache
+# The level QP's chain: built by the helper process of a first build (with the small helpers it
+# calls, which both processes build), while this one builds the factorisations, the null-space
+# update and the row kernel; about 6 and 7 s of one core on the 2-core machine.
+HELPER_BUILDS = ("_lstsq", "_lu_solve", "_polish", "_level_qp")
+_NOT_IN_HELPER = ("_qr_factor", "_min_norm_factor")  # the level QP's chain does not call them
+
+
+def _compile_declared(K, names) -> None:
+    """Compile (or load from the cache) the kernel's declared helpers ``names``, each with its
+    declared signature (``_cascade_kernel.SIGNATURES``), in the order given; then no call
+    compiles another specialisation of them. A helper that a function built before it had
+    compiled for its own argument types (the order broken) is refused."""
+    for name in names:
+        dispatcher = getattr(K, name)
+        dispatcher.compile(K.SIGNATURES[name])
+        dispatcher.disable_compile()
+        if len(dispatcher.overloads) != 1:
+            raise RuntimeError(f"{name} was compiled for {len(dispatcher.overloads)} signatures: "
+                               "a kernel function that calls it was built before it (the "
+                               "order of _cascade_kernel.py, core.HELPER_BUILDS)")
+
+
+def _start_helper_build() -> subprocess.Popen | None:
+    """On a first build, given a second CPU: a child process that builds the level QP's chain
+    (:data:`HELPER_BUILDS`) into the same cache meanwhile (:func:`_build_in_helper`). The child
+    imports this very package (its folder first on the path) with this environment (the cache
     folder, the build options). None when it cannot start; nothing depends on it."""
     if usable_cpus() < 2:
         return None
     root = str(Path(__file__).resolve().parents[2])
     code = (f"import sys; sys.path.insert(0, {root!r}); "
-            "from hqp_bench.qp import core; core._build_rows_kernel()")
+            "from hqp_bench.qp import core; core._build_in_helper()")
     try:
         return subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ),
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -247,10 +273,10 @@ def _start_rows_build() -> subprocess.Popen | None:
         return None
 
 
-def _finish_rows_build(proc: subprocess.Popen | None, timeout: float = 600.0) -> None:
-    """Wait for the helper of :func:`_start_rows_build`; stopped if the wait fails or ends
-    early. How it ended does not matter: :func:`_warm_up_rows` loads from the cache what it
-    built and builds the rest (and reports any failure itself)."""
+def _finish_helper_build(proc: subprocess.Popen | None, timeout: float = 600.0) -> None:
+    """Wait for the helper of :func:`_start_helper_build`; stopped if the wait fails or ends
+    early. How it ended does not matter: :func:`load` then loads from the cache what it built
+    and builds the rest (and reports any failure itself)."""
     if proc is None:
         return
     try:
@@ -263,13 +289,17 @@ def _finish_rows_build(proc: subprocess.Popen | None, timeout: float = 600.0) ->
             proc.wait()
 
 
-def _build_rows_kernel() -> None:
-    """The helper's work: the row kernel built, with the kernel's build options, into the cache."""
+def _build_in_helper() -> None:
+    """The helper's work: the declared helpers up to the last of :data:`HELPER_BUILDS`, in the
+    kernel file's order, except the factorisations (this process's), with the kernel's build
+    options, into the cache."""
     _cache_dir_ok()
     with _build_options():
-        from hqp_bench.qp import _rows_kernel as RK
+        from hqp_bench.qp import _cascade_kernel as K
 
-        _warm_up_rows(RK)
+        order = list(K.SIGNATURES)
+        last = max(order.index(f) for f in HELPER_BUILDS)
+        _compile_declared(K, [f for f in order[:last + 1] if f not in _NOT_IN_HELPER])
 
 
 def rows_kernel():
