@@ -26,7 +26,7 @@ def _distributed(config) -> bool:
     return not _is_worker(config) and bool(getattr(config.option, "numprocesses", None))
 
 
-def _install_module(config):
+def _install_module():
     import test_install  # (tests/ is on sys.path: rootdir-relative conftest)
 
     return test_install
@@ -49,10 +49,9 @@ def pytest_configure(config) -> None:
     if not _distributed(config) or config.option.collectonly:
         return
     folder = tempfile.mkdtemp(prefix="hqp_bench_install_result_")
-    module = _install_module(config)
+    module = _install_module()
     os.environ[module.SHARED_RESULT_ENV] = folder
     config._hqp_install_result = folder
-    config._hqp_install_wanted = None  # not known until the workers have collected
     module.start_install_job(result_folder=folder)
     from hqp_bench.qp import core
 
@@ -79,13 +78,12 @@ def pytest_collection_finish(session) -> None:
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_node_collection_finished(node, ids) -> None:
     """xdist controller: a worker has collected (after deselection). Every worker collects the
-    same tests: when the install tests are not among them, the install job is cancelled."""
-    config = node.config
-    if getattr(config, "_hqp_install_result", None) is None or config._hqp_install_wanted is not None:
+    same tests: when the install tests are not among them, the install job is cancelled (once:
+    stopping a stopped job does nothing)."""
+    if getattr(node.config, "_hqp_install_result", None) is None:
         return
-    config._hqp_install_wanted = any(i.startswith(INSTALL_MODULE + "::") for i in ids)
-    if not config._hqp_install_wanted:
-        _install_module(config).stop_install_job()
+    if not any(i.startswith(INSTALL_MODULE + "::") for i in ids):
+        _install_module().stop_install_job()
 
 
 def pytest_sessionfinish(session) -> None:
@@ -94,7 +92,7 @@ def pytest_sessionfinish(session) -> None:
         return
     folder = getattr(session.config, "_hqp_install_result", None)
     if folder is not None:
-        _install_module(session.config).stop_install_job()
+        _install_module().stop_install_job()
         shutil.rmtree(folder, ignore_errors=True)
         return
     for item in getattr(session, "items", ()):
