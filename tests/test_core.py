@@ -249,9 +249,7 @@ HELPER_FROM_CACHE = """
 from hqp_bench.qp import core
 with core._build_options():
     from hqp_bench.qp import _cascade_kernel as K
-    order = list(K.SIGNATURES)
-    last = max(order.index(f) for f in core.HELPER_BUILDS)
-    names = [f for f in order[:last + 1] if f not in core._NOT_IN_HELPER]
+    names = core._helper_names(K)
     core._compile_declared(K, names)
 fs = [getattr(K, f) for f in names]
 print(len(fs), sum(sum(f.stats.cache_misses.values()) for f in fs),
@@ -260,7 +258,7 @@ print(len(fs), sum(sum(f.stats.cache_misses.values()) for f in fs),
 
 
 def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypatch):
-    """The child process that builds the level QP's chain while the kernel builds (given a
+    """The child process that builds the heavy helpers while the kernel builds (given a
     second CPU) leaves every function it builds in the cache: a new process then loads them
     all and compiles none. With one CPU there is no child."""
     from hqp_bench.qp import core
@@ -298,12 +296,13 @@ def test_a_declared_helper_compiled_out_of_order_is_refused():
     def _caller(x):
         return _callee(x) * 2
 
-    K = SimpleNamespace(SIGNATURES={"_callee": (float64,), "_caller": (int64,)}, _callee=_callee,
-                        _caller=_caller)
+    K = SimpleNamespace(SIGNATURES={"_callee": (float64,), "_caller": (int64,)}, CALLED_AT={},
+                        _callee=_callee, _caller=_caller)
     core._compile_declared(K, ["_caller"])  # compiles _callee(int64) on the way
     with pytest.raises(RuntimeError, match="_callee was compiled for 2 signatures"):
         core._compile_declared(K, ["_callee"])
-    fresh = SimpleNamespace(SIGNATURES=K.SIGNATURES, _callee=njit(cache=False)(_callee.py_func))
+    fresh = SimpleNamespace(SIGNATURES=K.SIGNATURES, CALLED_AT={},
+                            _callee=njit(cache=False)(_callee.py_func))
     core._compile_declared(fresh, ["_callee"])  # in order: one specialisation, and no more
     assert len(fresh._callee.overloads) == 1
     with pytest.raises(TypeError):

@@ -104,10 +104,10 @@ def test_scenario_ticks_allocate_nothing_in_the_kernel(nrt_stats, monkeypatch, n
         assert avoid_ticks > 0, "no tick had avoidance rows"
 
 
-def test_an_active_set_level_allocates_nothing(nrt_stats, monkeypatch):
-    """An inequality level violated at the optimum of the levels above it (the active-set
-    step must move it), a duplicate equality level (rank-deficient: the SVD path), and
-    arenas far too small at first: they grow, the answer is the same, nothing allocated."""
+def _three_level_program():
+    """An equality level, a duplicate of its first row (rank-deficient: the SVD path), and an
+    inequality level violated at the optimum of the two (the active-set step must move it),
+    under hard bounds; 7 variables. Returns the program and its levels."""
     n = 7
     rng = np.random.default_rng(5)
     A0 = rng.normal(size=(3, n))
@@ -121,23 +121,29 @@ def test_an_active_set_level_allocates_nothing(nrt_stats, monkeypatch):
     levels = {"E": Level(A0, b0, b0), "D": Level(A1, b1, b1), "I": Level(A2, lo2, hi2)}
     hard = Level(np.eye(n), -100 * np.ones(n), 100 * np.ones(n))
 
-    def program():
-        blocks = {("task", k): v.m for k, v in levels.items()}
-        prog = TickProgram([plain_spec(["E", "D", "I"])], blocks, {}, n, hard.m, "avoid", 0, 0)
-        for kind, key, A, lo, hi in prog.views:
-            A[:], lo[:], hi[:] = levels[key].A, levels[key].lower, levels[key].upper
-        A, lo, hi = prog.hard
-        A[:], lo[:], hi[:] = hard.A, hard.lower, hard.upper
-        prog.prm[:3] = (1e-9, 1e-7, 1e-9)
-        return prog
+    blocks = {("task", k): v.m for k, v in levels.items()}
+    prog = TickProgram([plain_spec(["E", "D", "I"])], blocks, {}, n, hard.m, "avoid", 0, 0)
+    for kind, key, A, lo, hi in prog.views:
+        A[:], lo[:], hi[:] = levels[key].A, levels[key].lower, levels[key].upper
+    A, lo, hi = prog.hard
+    A[:], lo[:], hi[:] = hard.A, hard.lower, hard.upper
+    prog.prm[:3] = (1e-9, 1e-7, 1e-9)
+    return prog, levels
 
+
+def test_an_active_set_level_allocates_nothing(nrt_stats, monkeypatch):
+    """The program of :func:`_three_level_program` (every kind of level), with arenas far too
+    small at first: they grow, the answer is the same, nothing allocated."""
+    n = 7
+    big, levels = _three_level_program()
+    A0, b0 = levels["E"].A, levels["E"].lower
+    A2, lo2, hi2 = levels["I"].A, levels["I"].lower, levels["I"].upper
     K = core.load()
-    big = program()
     assert big.run(K, Workspace(n)) == 0
     x = big.x()
     assert np.all(A2 @ x >= lo2 - 1e-7) and np.all(A2 @ x <= hi2 + 1e-7)  # level I satisfied
     assert np.allclose(A0 @ x, b0, atol=1e-9)  # without giving up level E
-    small = program()
+    small, _ = _three_level_program()
     ws = Workspace(n)
     ws.ensure(small.n_cascades, small.max_levels, small.max_rows)
     ws.scratch, ws.iscratch = np.zeros(8), np.zeros(4, dtype=np.int64)  # far too small
@@ -148,3 +154,40 @@ def test_an_active_set_level_allocates_nothing(nrt_stats, monkeypatch):
     assert ws.grown > 0 and rec.calls[0][2] > 0  # the arenas grew on the first call only
     assert [c[2] for c in rec.calls[1:]] == [0, 0]
     assert [c[0] for c in rec.calls[1:]] == [0, 0]
+
+
+def test_a_call_cut_short_anywhere_by_its_arenas_can_be_repeated(monkeypatch):
+    """Every float-arena size short of a call's need, and every int-arena size: the kernel
+    raises ArenaFull wherever the carve fails, in ``run_program`` or in a helper it calls by
+    address (whose exception crosses that call as numba's own would), and the same call with
+    room gives the same answer to the bit."""
+    K = core.load()
+    prog, _ = _three_level_program()
+    calls = []
+    monkeypatch.setattr(Workspace, "call", lambda ws, entry, *args: calls.append(args))
+    prog.run(K, Workspace(prog.n))
+    (args,) = calls
+
+    def attempt(floats: int, ints: int):
+        """The call with arenas of these sizes: its solution, or None after ArenaFull."""
+        try:
+            K.run_program(*args, np.zeros(floats), np.zeros(ints, dtype=np.int64),
+                          core._helper_at)
+        except core.ArenaFull:
+            return None
+        assert prog.out[0] == 0
+        return prog.x().copy()
+
+    x = attempt(1 << 16, 1 << 12)
+    for kind in ("floats", "ints"):
+        short = 0
+        for size in range(1 << 16):
+            got = attempt(size, 1 << 12) if kind == "floats" else attempt(1 << 16, size)
+            if got is None:
+                short += 1
+                continue
+            np.testing.assert_array_equal(got, x)
+            if all(g is not None for g in (attempt(size + d, 1 << 12) if kind == "floats"
+                                           else attempt(1 << 16, size + d) for d in (1, 7, 100))):
+                break
+        assert short > 10, f"the {kind} arena was never too small"

@@ -58,9 +58,11 @@ and optimises and emits the whole again, so every layer of calls pays again for 
 below it. The kernel therefore has one entry, :func:`run_program`, that holds the whole cascade
 (the hard rows, the level loop, the finish), calling the level QP, the null-space update and the
 factorisations directly; :class:`~hqp_bench.qp.core.Workspace` runs a single cascade as a
-one-cascade program of it. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the
-functions below an entry lightly on their own, since only the entry's optimisation of them is
-ever run.)
+one-cascade program of it. The three heavy helpers it calls (the level QP, the null-space
+update, the minimum-norm factors) it calls by address (:func:`_at`), so that their code is
+built once, in their own libraries, and in another process than :func:`run_program` on a
+first build. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other
+helpers lightly on their own, since only their caller's optimisation of them is ever run.)
 """
 
 from __future__ import annotations
@@ -106,6 +108,9 @@ _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_i
 SIGNATURES: dict[str, tuple] = {}  # each declared helper's argument types, in this file's order
 
 
+CALLED_AT: dict[str, types.Type] = {}  # the helpers run_program calls by address: return types
+
+
 def _declared(*argtypes):
     """A helper with one declared specialisation (``argtypes``), compiled (or loaded from the
     cache) by :func:`hqp_bench.qp.core.load` in this file's order rather than at import, so
@@ -114,6 +119,16 @@ def _declared(*argtypes):
     def wrap(f):
         SIGNATURES[f.__name__] = argtypes
         return njit(cache=True, _nrt=False)(f)
+    return wrap
+
+
+def _called_at(restype, *argtypes):
+    """A declared helper (:func:`_declared`) that :func:`run_program` calls by address
+    (:func:`_at`), with its return type declared too: compiled to exactly
+    ``restype(*argtypes)``, so that a caller's build needs neither its code nor its types."""
+    def wrap(f):
+        CALLED_AT[f.__name__] = restype
+        return _declared(*argtypes)(f)
     return wrap
 
 
@@ -188,6 +203,41 @@ def _rest(typingctx, S, w):
         return _view(context, builder, sig.args[0], args[0], w_, [builder.sub(n, w_)], view_type)
 
     return view_type(S, w), codegen
+
+
+def _at(name):
+    """An intrinsic ``f(at, args)``: a call of the helper ``name`` (declared with
+    :func:`_called_at`) at the address ``at[i]``, ``i`` its place in :data:`CALLED_AT`, with the
+    tuple ``args`` (each cast to the declared type), passing on what it raises.
+
+    numba links a callee's code into its caller's module and optimises and emits it again
+    there; a callee called at an address is built once, in its own library (cached like any
+    other), and its caller's build neither waits for it nor repeats it. The heavy helpers are
+    called this way, so the first build's two processes build them and :func:`run_program` at
+    the same time (:func:`hqp_bench.qp.core.load`). The addresses are this process's
+    (:func:`hqp_bench.qp.core.Workspace.call` passes them); none is frozen into cached code."""
+    slot = list(CALLED_AT).index(name)
+    restype, argtypes = CALLED_AT[name], SIGNATURES[name]
+
+    @intrinsic
+    def call(typingctx, at, args):
+        def codegen(context, builder, sig, llargs):
+            table = context.make_array(sig.args[0])(context, builder, llargs[0])
+            address = builder.load(cgutils.gep(builder, table.data, slot))
+            values = [context.cast(builder, builder.extract_value(llargs[1], i), t, d)
+                      for i, (t, d) in enumerate(zip(sig.args[1], argtypes))]
+            fnty = context.call_conv.get_function_type(restype, argtypes)
+            callee = builder.inttoptr(address, fnty.as_pointer())
+            status, res = context.call_conv.call_function(builder, callee, restype, argtypes,
+                                                          values)
+            with cgutils.if_unlikely(builder, status.is_error):
+                context.call_conv.return_status_propagate(builder, status)
+            return res
+
+        return restype(at, args), codegen
+
+    return call
+
 
 
 @_declared(_V,)
@@ -470,7 +520,7 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return True, k
 
 
-@_declared(_MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
+@_called_at(_I, _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
 def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
     ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
@@ -765,8 +815,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     return False
 
 
-@_declared(_VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC, _B, _B, _F, _F, _S, _SI,
-       _VC, _IC, _IC)
+@_called_at(types.Tuple((_B, _I)), _VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC,
+            _B, _B, _F, _F, _S, _SI, _VC, _IC, _IC)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
               min_norm, feas_tol, relax_tol, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
@@ -914,7 +964,7 @@ def _orthogonalise(x, Z, p, out, S):
         out[i] = acc
 
 
-@_declared(_M, _I, _M, _F, _V, _V, _S, _SI)
+@_called_at(_I, _M, _I, _M, _F, _V, _V, _S, _SI)
 def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
     """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'.
     Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p)."""
@@ -1000,9 +1050,15 @@ def _rows_ok(rows, lo, hi, end):
     return -1
 
 
+# run_program's calls of the heavy helpers, by address (_at)
+_min_norm_factor_at = _at('_min_norm_factor')
+_level_qp_at = _at('_level_qp')
+_null_update_at = _at('_null_update')
+
+
 @njit(cache=True, _nrt=False)
 def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
-                prm, out, S, SI):
+                prm, out, S, SI, fns):
     """Every cascade a tick needs, in one call: the kernel's one entry (a
     :class:`~hqp_bench.transition.program.TickProgram`, or the one-cascade program of
     :meth:`~hqp_bench.qp.core.Workspace.run`).
@@ -1038,7 +1094,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     (int64) are the scratch arenas (see the module docstring; the first 4 C + 1 ints hold this
     function's bookkeeping: the level each cascade has reached, the offset it waits for, solved
     flags, the stack of cascades), and a call that raises
-    :class:`~hqp_bench.qp.core.ArenaFull` can be repeated with larger ones.
+    :class:`~hqp_bench.qp.core.ArenaFull` can be repeated with larger ones. ``fns`` holds the
+    addresses of the helpers of :data:`CALLED_AT`, in its order (:func:`_at`).
     """
     NC = meta.shape[0]
     n = rows.shape[1]
@@ -1183,7 +1240,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     w += n
                     res = _vec(S, w, n_eq)
                     w += n_eq
-                    r = _min_norm_factor(P, rank_tol, _rest(S, w), SI, FV, fs, FU, FN)
+                    r = _min_norm_factor_at(fns, (P, rank_tol, _rest(S, w), SI, FV, fs, FU,
+                                                  FN))
                     _factor_solve(FV[:, :r], fs[:r], FU[:r], t, _rest(S, w), xn)
                     _mv(P, xn, res)
                     for a in range(n_eq):
@@ -1218,9 +1276,10 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     w = 2 * p + n
                     own = _vec(SI, 0, 0)
                     inh = _vec(SI, 0, mc)
-                    settled, _ = _level_qp(xp, Z, p, empty, none, empty, none, none, C, clo, chi,
-                                           mc, guess, False, True, feas_tol, relax_tol, _rest(S, w),
-                                           _rest(SI, mc), y, own, inh)
+                    settled, _ = _level_qp_at(fns, (xp, Z, p, empty, none, empty, none, none, C,
+                                                    clo, chi, mc, guess, False, True, feas_tol,
+                                                    relax_tol, _rest(S, w), _rest(SI, mc), y,
+                                                    own, inh))
                     if settled:
                         _mv(Z[:, :p], y, xb)
                         for i in range(n):
@@ -1314,7 +1373,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     x_try = _vec(S, w2, n)
                     w2 += n
                     _mm(Ae, Zp, B)
-                    r = _min_norm_factor(B, rank_tol, _rest(S, w2), SI, FV, fs, FU, FN)
+                    r = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w2), SI, FV, fs, FU,
+                                                  FN))
                     _mv(Ae, xp, rb)
                     for a in range(n_eq):
                         rb[a] = be[a] - rb[a]
@@ -1357,9 +1417,9 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 inh = _vec(SI, n_in, mc)
                 viol = _vec(SI, n_in + mc, n_in)
                 wi = 2 * n_in + mc
-                settled, m_c = _level_qp(xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc, y,
-                                         n_in == 0, False, feas_tol, relax_tol, _rest(S, w),
-                                         _rest(SI, wi), yq, own, inh)
+                settled, m_c = _level_qp_at(fns, (xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc,
+                                                  y, n_in == 0, False, feas_tol, relax_tol,
+                                                  _rest(S, w), _rest(SI, wi), yq, own, inh))
                 if not settled:
                     st = UNSETTLED
                     at = i
@@ -1416,8 +1476,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                         if inh[b] >= 0:
                             _copy(P[a2], C[inh[b]])
                             a2 += 1
-                    sp[k, i + 1] = _null_update(Z, p, P, rank_tol, xn, xp,
-                                                _rest(S, w + n_pin * n), _rest(SI, wi))
+                    sp[k, i + 1] = _null_update_at(fns, (Z, p, P, rank_tol, xn, xp,
+                                                         _rest(S, w + n_pin * n), _rest(SI, wi)))
                 else:
                     _orthogonalise(xn, Z, p, xp, _rest(S, w))
                 add = 0
@@ -1446,9 +1506,10 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     y = _vec(S, p, p)
                     own = _vec(SI, 0, 0)
                     inh = _vec(SI, 0, mc)
-                    settled, _ = _level_qp(xp, sZ[k, L], p, empty, none, empty, none, none, C,
-                                           clo, chi, mc, guess, False, True, feas_tol,
-                                           relax_tol, _rest(S, 2 * p), _rest(SI, mc), y, own, inh)
+                    settled, _ = _level_qp_at(fns, (xp, sZ[k, L], p, empty, none, empty, none,
+                                                    none, C, clo, chi, mc, guess, False, True,
+                                                    feas_tol, relax_tol, _rest(S, 2 * p),
+                                                    _rest(SI, mc), y, own, inh))
                     if settled:
                         _mv(sZ[k, L][:, :p], y, x_out)
                         for j in range(n):

@@ -92,6 +92,8 @@ def load():
     try:
         _cache_dir_ok()
         with _build_options():
+            from numba import typeof
+
             from hqp_bench.qp import _cascade_kernel as K
             from hqp_bench.qp import _rows_kernel as RK
 
@@ -106,12 +108,19 @@ def load():
             building = bool(sum(getattr(K, order[0]).stats.cache_misses.values()))
             helper = _start_helper_build() if building else None
             try:
+                # run_program calls the heavy helpers by address: it needs neither their code
+                # nor their types, and builds here while the helper process builds them
                 _compile_declared(K, [f for f in order[1:] if f not in HELPER_BUILDS])
+                ws, program = _program_call()
+                K.run_program.compile(tuple(typeof(a) for a in (*program, ws.scratch, ws.iscratch,
+                                                                 _helper_at)))
                 _warm_up_rows(RK)
             finally:
                 _finish_helper_build(helper)
-            _compile_declared(K, HELPER_BUILDS)  # from the cache the helper filled, or built here
-            _warm_up_program(K)
+            # from the cache the helper filled, or built here (one CPU, or the helper failed)
+            _compile_declared(K, [f for f in order if f in HELPER_BUILDS])
+            _set_helper_addresses(K)
+            ws.call(K.run_program, *program)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
         _load_error = _unavailable(exc)
         raise CoreUnavailable(_load_error) from exc
@@ -173,7 +182,8 @@ INTERNAL_OPT = 1  # the LLVM level of a kernel function only the kernel calls
 
 def _optimise_in_entry(config):
     """A numba compile-event listener: while a kernel function that only the kernel calls is
-    compiled (its name starts with ``_``), numba's optimisation level is
+    compiled (its name starts with ``_``) and that is linked into its callers (not called by
+    address, ``_cascade_kernel.CALLED_AT``), numba's optimisation level is
     :data:`INTERNAL_OPT`; while anything else is, the level numba started with.
 
     numba links such a function's code into the module of every entry that calls it and runs
@@ -197,7 +207,8 @@ def _optimise_in_entry(config):
         def on_start(self, ev) -> None:
             f = ev.data["dispatcher"].py_func
             self.saved.append(config.OPT)
-            kernel_internal = f.__module__ in KERNEL_MODULES and f.__name__.startswith("_")
+            kernel_internal = (f.__module__ in KERNEL_MODULES and f.__name__.startswith("_")
+                               and f.__name__ not in f.__globals__.get("CALLED_AT", ()))
             config.OPT = internal if kernel_internal else base
 
         def on_end(self, ev) -> None:
@@ -213,10 +224,12 @@ def _unavailable(exc: Exception) -> str:
             f"use core='reference' (controller.core: reference)")
 
 
-def _warm_up_program(K) -> None:
-    """Run ``run_program`` once on the tables of a one-cascade, one-level tick (the layout a
-    :class:`~hqp_bench.transition.program.TickProgram` builds): rows 0-1 the level's block,
-    2-3 the hard rows, 4-5 the cascade's own; compiles the specialisation the ticks use."""
+def _program_call() -> tuple[Workspace, tuple]:
+    """A workspace and the tables of one ``run_program`` call (:meth:`Workspace.call` adds the
+    arenas and the helper addresses) of a one-cascade, one-level tick, in the layout a
+    :class:`~hqp_bench.transition.program.TickProgram` builds: rows 0-1 the level's block, 2-3
+    the hard rows, 4-5 the cascade's own. Their types are those of every tick's call:
+    :func:`load` compiles that specialisation for them, then runs the call."""
     i8 = np.int64
     rows = np.array([[1.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])
     fb = np.zeros((5, 6))
@@ -227,17 +240,33 @@ def _warm_up_program(K) -> None:
     meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2, 0, -2, 0, 0]], dtype=i8)
     ws = Workspace(2)
     ws.ensure(1, 1, 4)
-    ws.call(K.run_program, rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
-            np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
-            ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
-            np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8))
+    return ws, (rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
+                np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
+                ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
+                np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8))
 
 
-# The level QP's chain: built by the helper process of a first build (with the small helpers it
-# calls, which both processes build), while this one builds the factorisations, the null-space
-# update and the row kernel; about 6 and 7 s of one core on the 2-core machine.
-HELPER_BUILDS = ("_lstsq", "_lu_solve", "_polish", "_level_qp")
-_NOT_IN_HELPER = ("_qr_factor", "_min_norm_factor")  # the level QP's chain does not call them
+# What the helper process of a first build builds (with the small helpers they call, which
+# both processes build): the helpers run_program calls by address (_cascade_kernel.CALLED_AT)
+# and those only they call; meanwhile this process builds run_program and the row kernel.
+HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_solve", "_polish",
+                 "_level_qp", "_null_update")
+
+_helper_at = np.zeros(3, dtype=np.int64)  # this process's addresses of CALLED_AT, in its order
+
+
+def _set_helper_addresses(K) -> None:
+    """Fill :data:`_helper_at`, the table ``run_program`` calls the helpers of
+    ``_cascade_kernel.CALLED_AT`` through, with the addresses of their code in this process
+    (compiled or loaded from the cache)."""
+    if len(K.CALLED_AT) != _helper_at.shape[0]:
+        raise RuntimeError(f"the kernel calls {len(K.CALLED_AT)} helpers by address, "
+                           f"core._helper_at holds {_helper_at.shape[0]}")
+    for i, name in enumerate(K.CALLED_AT):
+        cres = getattr(K, name).overloads[K.SIGNATURES[name]]
+        _helper_at[i] = cres.library.get_pointer_to_function(cres.fndesc.mangled_name)
+        if not _helper_at[i]:
+            raise RuntimeError(f"{name}'s compiled code does not define its own symbol")
 
 
 def _compile_declared(K, names) -> None:
@@ -247,7 +276,8 @@ def _compile_declared(K, names) -> None:
     compiled for its own argument types (the order broken) is refused."""
     for name in names:
         dispatcher = getattr(K, name)
-        dispatcher.compile(K.SIGNATURES[name])
+        args = K.SIGNATURES[name]
+        dispatcher.compile(K.CALLED_AT[name](*args) if name in K.CALLED_AT else args)
         dispatcher.disable_compile()
         if len(dispatcher.overloads) != 1:
             raise RuntimeError(f"{name} was compiled for {len(dispatcher.overloads)} signatures: "
@@ -256,7 +286,7 @@ def _compile_declared(K, names) -> None:
 
 
 def _start_helper_build() -> subprocess.Popen | None:
-    """On a first build, given a second CPU: a child process that builds the level QP's chain
+    """On a first build, given a second CPU: a child process that builds the heavy helpers
     (:data:`HELPER_BUILDS`) into the same cache meanwhile (:func:`_build_in_helper`). The child
     imports this very package (its folder first on the path) with this environment (the cache
     folder, the build options). None when it cannot start; nothing depends on it."""
@@ -291,15 +321,19 @@ def _finish_helper_build(proc: subprocess.Popen | None, timeout: float = 600.0) 
 
 def _build_in_helper() -> None:
     """The helper's work: the declared helpers up to the last of :data:`HELPER_BUILDS`, in the
-    kernel file's order, except the factorisations (this process's), with the kernel's build
-    options, into the cache."""
+    kernel file's order, with the kernel's build options, into the cache."""
     _cache_dir_ok()
     with _build_options():
         from hqp_bench.qp import _cascade_kernel as K
 
-        order = list(K.SIGNATURES)
-        last = max(order.index(f) for f in HELPER_BUILDS)
-        _compile_declared(K, [f for f in order[:last + 1] if f not in _NOT_IN_HELPER])
+        _compile_declared(K, _helper_names(K))
+
+
+def _helper_names(K) -> list[str]:
+    """What the helper process compiles: the declared helpers up to the last of
+    :data:`HELPER_BUILDS`, in the kernel file's order."""
+    order = list(K.SIGNATURES)
+    return order[:max(order.index(f) for f in HELPER_BUILDS) + 1]
 
 
 def rows_kernel():
@@ -378,11 +412,12 @@ class Workspace:
             self.iscratch = np.zeros(ni, dtype=np.int64)
 
     def call(self, entry, *args) -> None:
-        """``entry(*args, scratch, iscratch)`` (the kernel's ``run_program``), repeated
-        with doubled arenas while the kernel says they are too small."""
+        """``entry(*args, scratch, iscratch, addresses)`` (the kernel's ``run_program``;
+        the addresses of the helpers it calls, :func:`_set_helper_addresses`), repeated with
+        doubled arenas while the kernel says they are too small."""
         while True:
             try:
-                entry(*args, self.scratch, self.iscratch)
+                entry(*args, self.scratch, self.iscratch, _helper_at)
                 return
             except ArenaFull:  # (which arena ran out is not said: both grow)
                 self.scratch = np.zeros(max(2 * self.scratch.shape[0], 1024))
