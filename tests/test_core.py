@@ -249,9 +249,11 @@ HELPER_FROM_CACHE = """
 from hqp_bench.qp import core
 with core._build_options():
     from hqp_bench.qp import _cascade_kernel as K
+    from hqp_bench.qp import _rows_kernel as RK
     names = core._helper_names(K)
     core._compile_declared(K, names)
-fs = [getattr(K, f) for f in names]
+    core._warm_up_rows(RK, in_helper=True)
+fs = [getattr(K, f) for f in names] + [getattr(RK, f) for f in core.ROWS_IN_HELPER]
 print(len(fs), sum(sum(f.stats.cache_misses.values()) for f in fs),
       sum(sum(f.stats.cache_hits.values()) for f in fs))
 """
@@ -276,7 +278,8 @@ def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypat
                          text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     built, misses, hits = map(int, res.stdout.split())
-    assert built >= len(core.HELPER_BUILDS) and misses == 0 and hits == built, res.stdout
+    assert built >= len(core.HELPER_BUILDS) + len(core.ROWS_IN_HELPER), res.stdout
+    assert misses == 0 and hits == built, res.stdout
 
 
 def test_a_declared_helper_compiled_out_of_order_is_refused():

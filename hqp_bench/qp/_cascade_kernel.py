@@ -58,10 +58,9 @@ and optimises and emits the whole again, so every layer of calls pays again for 
 below it. The kernel therefore has one entry, :func:`run_program`, that holds the whole cascade
 (the hard rows, the level loop, the finish), calling the level QP, the null-space update and the
 factorisations directly; :class:`~hqp_bench.qp.core.Workspace` runs a single cascade as a
-one-cascade program of it. The three heavy helpers it calls (the level QP, the null-space
-update, the minimum-norm factors) it calls by address (:func:`_at`), so that their code is
-built once, in their own libraries, and in another process than :func:`run_program` on a
-first build. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other
+one-cascade program of it. The three heavy helpers (the level QP, the null-space update, the
+minimum-norm factors) are called by address (:func:`_at`), so that their code is built once,
+in their own libraries, and on a first build in another process than :func:`run_program`. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other
 helpers lightly on their own, since only their caller's optimisation of them is ever run.)
 """
 
@@ -566,6 +565,9 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return a
 
 
+_min_norm_factor_at = _at("_min_norm_factor")  # by address (_at)
+
+
 @_declared(_MC, _VC, _F, _S, _VC)
 def _lstsq(K, rhs, rcond, S, out):
     """``out`` = the minimum-norm least squares solution of ``K out = rhs``
@@ -964,10 +966,11 @@ def _orthogonalise(x, Z, p, out, S):
         out[i] = acc
 
 
-@_called_at(_I, _M, _I, _M, _F, _V, _V, _S, _SI)
-def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
+@_called_at(_I, _M, _I, _M, _F, _V, _V, _S, _SI, _IC)
+def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI, fns):
     """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'.
-    Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p)."""
+    Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p). ``fns``:
+    as :func:`run_program`'s (the factors by address)."""
     n = Z.shape[0]
     m = P.shape[0]
     B = _mat(S, 0, m, p)
@@ -981,7 +984,7 @@ def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI):
     FN = _mat(S, w, p, p)
     w += p * p
     _mm(P, Z[:, :p], B)
-    rank = _min_norm_factor(B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN)
+    rank = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
     q = p - rank
     if q:
         Znew = _mat(S, w, n, q)
@@ -1051,9 +1054,8 @@ def _rows_ok(rows, lo, hi, end):
 
 
 # run_program's calls of the heavy helpers, by address (_at)
-_min_norm_factor_at = _at('_min_norm_factor')
-_level_qp_at = _at('_level_qp')
-_null_update_at = _at('_null_update')
+_level_qp_at = _at("_level_qp")
+_null_update_at = _at("_null_update")
 
 
 @njit(cache=True, _nrt=False)
@@ -1477,7 +1479,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                             _copy(P[a2], C[inh[b]])
                             a2 += 1
                     sp[k, i + 1] = _null_update_at(fns, (Z, p, P, rank_tol, xn, xp,
-                                                         _rest(S, w + n_pin * n), _rest(SI, wi)))
+                                                         _rest(S, w + n_pin * n), _rest(SI, wi),
+                                                         fns))
                 else:
                     _orthogonalise(xn, Z, p, xp, _rest(S, w))
                 add = 0

@@ -114,11 +114,12 @@ def load():
                 ws, program = _program_call()
                 K.run_program.compile(tuple(typeof(a) for a in (*program, ws.scratch, ws.iscratch,
                                                                  _helper_at)))
-                _warm_up_rows(RK)
+                _warm_up_rows(RK, in_helper=False)
             finally:
                 _finish_helper_build(helper)
             # from the cache the helper filled, or built here (one CPU, or the helper failed)
             _compile_declared(K, [f for f in order if f in HELPER_BUILDS])
+            _warm_up_rows(RK, in_helper=True)
             _set_helper_addresses(K)
             ws.call(K.run_program, *program)
     except Exception as exc:  # noqa: BLE001 - any build/load failure is reported, in one line
@@ -247,10 +248,12 @@ def _program_call() -> tuple[Workspace, tuple]:
 
 
 # What the helper process of a first build builds (with the small helpers they call, which
-# both processes build): the helpers run_program calls by address (_cascade_kernel.CALLED_AT)
-# and those only they call; meanwhile this process builds run_program and the row kernel.
+# both processes build): the level QP and the minimum-norm factors, which run_program and the
+# null-space update call by address (_cascade_kernel.CALLED_AT), the functions only they call,
+# and the frame task's rows (ROWS_IN_HELPER); meanwhile this process builds run_program, the
+# null-space update and the other row functions. About 12 and 13 s of one core each.
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_solve", "_polish",
-                 "_level_qp", "_null_update")
+                 "_level_qp")
 
 _helper_at = np.zeros(3, dtype=np.int64)  # this process's addresses of CALLED_AT, in its order
 
@@ -320,13 +323,16 @@ def _finish_helper_build(proc: subprocess.Popen | None, timeout: float = 600.0) 
 
 
 def _build_in_helper() -> None:
-    """The helper's work: the declared helpers up to the last of :data:`HELPER_BUILDS`, in the
-    kernel file's order, with the kernel's build options, into the cache."""
+    """The helper's work, with the kernel's build options, into the cache: the declared helpers
+    up to the last of :data:`HELPER_BUILDS`, in the kernel file's order, and the row functions
+    of :data:`ROWS_IN_HELPER`."""
     _cache_dir_ok()
     with _build_options():
         from hqp_bench.qp import _cascade_kernel as K
+        from hqp_bench.qp import _rows_kernel as RK
 
         _compile_declared(K, _helper_names(K))
+        _warm_up_rows(RK, in_helper=True)
 
 
 def _helper_names(K) -> list[str]:
@@ -343,26 +349,35 @@ def rows_kernel():
     return _rows
 
 
-def _warm_up_rows(RK) -> None:
-    """Compile (or load) the row assembly functions on tiny inputs."""
+ROWS_IN_HELPER = ("frame_bounds",)  # the row kernel's entries the helper process builds
+
+
+def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
+    """Compile (or load) the row assembly functions on tiny inputs: those of
+    :data:`ROWS_IN_HELPER` (``in_helper`` True), the others (False), or all (None)."""
     n = 2
     A, jd, qd = np.zeros((6, n)), np.zeros((6, n)), np.zeros(n)
     lo, hi, e = np.zeros(6), np.zeros(6), np.zeros(6)
-    RK.frame_bounds(A, jd, qd, np.zeros(3), np.eye(3), np.eye(3), np.zeros((3, 3)),
-                    np.zeros((2, 6)), lo, hi, e)
     g = np.zeros(1, dtype=np.int64)
-    RK.pair_distance_bounds(g, g, np.full(1, 3, dtype=np.int32), 2, 3, np.ones((1, 3)),
-                            np.zeros((1, 3)), np.eye(3).reshape(1, 9), np.ones(1), 1e-6,
-                            np.zeros((1, 1)), g.copy())
-    RK.pair_row(np.arange(6.0), np.zeros(3), np.ones(3), np.zeros((3, n)), np.zeros((3, n)), qd,
-                np.zeros(n))
     z = np.zeros(1)
-    RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z, np.zeros((2, 1)),
-                    lo[:1], hi[:1], e[:1])
     M, h = np.eye(n), np.zeros(n)
-    RK.torque_rows(M, h, h, np.zeros((n, n)), lo[:n], hi[:n])
-    RK.torque(M, h, qd, h, True, e[:n])
-    RK.manipulability(A, np.zeros((6, 6)))
+    calls = {
+        "frame_bounds": lambda: RK.frame_bounds(A, jd, qd, np.zeros(3), np.eye(3), np.eye(3),
+                                                np.zeros((3, 3)), np.zeros((2, 6)), lo, hi, e),
+        "pair_distance_bounds": lambda: RK.pair_distance_bounds(
+            g, g, np.full(1, 3, dtype=np.int32), 2, 3, np.ones((1, 3)), np.zeros((1, 3)),
+            np.eye(3).reshape(1, 9), np.ones(1), 1e-6, np.zeros((1, 1)), g.copy()),
+        "pair_row": lambda: RK.pair_row(np.arange(6.0), np.zeros(3), np.ones(3),
+                                        np.zeros((3, n)), np.zeros((3, n)), qd, np.zeros(n)),
+        "joint_bounds": lambda: RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z, z, z, z,
+                                                np.zeros((2, 1)), lo[:1], hi[:1], e[:1]),
+        "torque_rows": lambda: RK.torque_rows(M, h, h, np.zeros((n, n)), lo[:n], hi[:n]),
+        "torque": lambda: RK.torque(M, h, qd, h, True, e[:n]),
+        "manipulability": lambda: RK.manipulability(A, np.zeros((6, 6))),
+    }
+    for name, call in calls.items():
+        if in_helper is None or (name in ROWS_IN_HELPER) == in_helper:
+            call()
 
 
 def hard_rows(A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
