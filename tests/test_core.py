@@ -262,7 +262,9 @@ print(len(fs), sum(sum(f.stats.cache_misses.values()) for f in fs),
 def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypatch):
     """The child process that builds the heavy helpers while the kernel builds (given a
     second CPU) leaves every function it builds in the cache: a new process then loads them
-    all and compiles none. With one CPU there is no child."""
+    all and compiles none. With one CPU there is no child. A load that finds part of the
+    kernel cached builds the rest and reports a build (``compiled_now``), also when only a
+    helper's entry is missing."""
     from hqp_bench.qp import core
 
     monkeypatch.setattr(core, "usable_cpus", lambda: 1)
@@ -280,6 +282,23 @@ def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypat
     built, misses, hits = map(int, res.stdout.split())
     assert built >= len(core.HELPER_BUILDS) + len(core.ROWS_IN_HELPER), res.stdout
     assert misses == 0 and hits == built, res.stdout
+    # then a load builds the rest, and a load after a helper's cache entry went missing (a
+    # build interrupted half-way) rebuilds that helper, and says so
+    def load() -> tuple[bool, bool]:
+        """A new process's load: (compiled_now, whether it printed that it compiled)."""
+        res = subprocess.run([sys.executable, "-c", "from hqp_bench.qp import core; "
+                              "core.load(); print(core.compiled_now)"], cwd=root,
+                             capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr
+        return res.stdout.split()[-1] == "True", "compiled the HQP core" in res.stderr
+
+    assert load() == (True, True)  # run_program and the rest were still to build
+    lost = sorted((tmp_path / "cache").rglob("*._level_qp-*"))
+    assert lost
+    for f in lost:
+        f.unlink()
+    assert load() == (True, True)  # only the level QP is rebuilt
+    assert load() == (False, False)
 
 
 def test_a_declared_helper_compiled_out_of_order_is_refused():

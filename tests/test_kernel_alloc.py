@@ -104,10 +104,12 @@ def test_scenario_ticks_allocate_nothing_in_the_kernel(nrt_stats, monkeypatch, n
         assert avoid_ticks > 0, "no tick had avoidance rows"
 
 
-def _three_level_program():
-    """An equality level, a duplicate of its first row (rank-deficient: the SVD path), and an
-    inequality level violated at the optimum of the two (the active-set step must move it),
-    under hard bounds; 7 variables. Returns the program and its levels."""
+def _three_level_program(order=("E", "D", "I")):
+    """The levels ``order`` of: E an equality level, D a duplicate of its first row
+    (rank-deficient: the SVD path), I an inequality level violated at E's optimum (the
+    active-set step must move it), F another equality level; under hard bounds, 7 variables.
+    E, D, I reach the level QP and the minimum-norm factors; E, I, F the null-space update
+    after an active-set level. Returns the program and its levels."""
     n = 7
     rng = np.random.default_rng(5)
     A0 = rng.normal(size=(3, n))
@@ -118,11 +120,13 @@ def _three_level_program():
     x_eq = np.linalg.lstsq(A0, b0, rcond=None)[0]
     lo2 = A2 @ x_eq + 1.0  # violated by the equality optimum by 1 in every row
     hi2 = lo2 + 0.5
-    levels = {"E": Level(A0, b0, b0), "D": Level(A1, b1, b1), "I": Level(A2, lo2, hi2)}
+    A3, b3 = rng.normal(size=(3, n)), rng.normal(size=3)
+    levels = {"E": Level(A0, b0, b0), "D": Level(A1, b1, b1), "I": Level(A2, lo2, hi2),
+              "F": Level(A3, b3, b3)}
     hard = Level(np.eye(n), -100 * np.ones(n), 100 * np.ones(n))
 
-    blocks = {("task", k): v.m for k, v in levels.items()}
-    prog = TickProgram([plain_spec(["E", "D", "I"])], blocks, {}, n, hard.m, "avoid", 0, 0)
+    blocks = {("task", k): levels[k].m for k in order}
+    prog = TickProgram([plain_spec(list(order))], blocks, {}, n, hard.m, "avoid", 0, 0)
     for kind, key, A, lo, hi in prog.views:
         A[:], lo[:], hi[:] = levels[key].A, levels[key].lower, levels[key].upper
     A, lo, hi = prog.hard
@@ -156,20 +160,31 @@ def test_an_active_set_level_allocates_nothing(nrt_stats, monkeypatch):
     assert [c[0] for c in rec.calls[1:]] == [0, 0]
 
 
-def test_a_call_cut_short_anywhere_by_its_arenas_can_be_repeated(monkeypatch):
+def _one_call(monkeypatch, order):
+    """The program of ``order`` (:func:`_three_level_program`) and the arguments of its kernel
+    call, the arenas and the address table left out."""
+    prog, _ = _three_level_program(order)
+    calls = []
+    with monkeypatch.context() as m:
+        m.setattr(Workspace, "call", lambda ws, entry, *args: calls.append(args))
+        prog.run(core.load(), Workspace(prog.n))
+    (args,) = calls
+    return prog, args
+
+
+@pytest.mark.parametrize("order", [("E", "D", "I"), ("E", "I", "F")])
+def test_a_call_cut_short_anywhere_by_its_arenas_can_be_repeated(monkeypatch, order):
     """Every float-arena size short of a call's need, and every int-arena size: the kernel
     raises ArenaFull wherever the carve fails, in ``run_program`` or in a helper it calls by
     address (whose exception crosses that call as numba's own would), and the same call with
     room gives the same answer to the bit."""
     K = core.load()
-    prog, _ = _three_level_program()
-    calls = []
-    monkeypatch.setattr(Workspace, "call", lambda ws, entry, *args: calls.append(args))
-    prog.run(K, Workspace(prog.n))
-    (args,) = calls
+    prog, args = _one_call(monkeypatch, order)
 
     def attempt(floats: int, ints: int):
         """The call with arenas of these sizes: its solution, or None after ArenaFull."""
+        prog.xs[:] = np.nan  # a call that wrote nothing must not pass for the same answer
+        prog.out[:] = -1
         try:
             K.run_program(*args, np.zeros(floats), np.zeros(ints, dtype=np.int64),
                           core._helper_at)
@@ -191,3 +206,35 @@ def test_a_call_cut_short_anywhere_by_its_arenas_can_be_repeated(monkeypatch):
                                            else attempt(1 << 16, size + d) for d in (1, 7, 100))):
                 break
         assert short > 10, f"the {kind} arena was never too small"
+
+
+def test_an_error_in_each_helper_called_by_address_reaches_the_caller(monkeypatch):
+    """Each helper ``run_program`` calls by address, replaced in the address table by a
+    function of its declared signature that raises: the call raises that error, as it
+    would from a linked helper. An unfilled table (address 0) raises instead of jumping."""
+    K = core.load()
+    programs = [_one_call(monkeypatch, order) for order in (("E", "D", "I"), ("E", "I", "F"))]
+
+    def raised(table):
+        """What each program's call raised with this address table (None: nothing)."""
+        got = []
+        for _, args in programs:
+            try:
+                K.run_program(*args, np.zeros(1 << 16), np.zeros(1 << 12, dtype=np.int64), table)
+                got.append(None)
+            except (ValueError, RuntimeError) as exc:
+                got.append(str(exc))
+        return got
+
+    assert raised(core._helper_at) == [None, None]
+    for slot, name in enumerate(K.CALLED_AT):
+        params = ", ".join(f"a{i}" for i in range(len(K.SIGNATURES[name])))
+        scope = {}
+        exec(f"def stub({params}):\n    raise ValueError('stub of {name}')", scope)
+        stub = njit(_nrt=False)(scope["stub"])
+        stub.compile(K.CALLED_AT[name](*K.SIGNATURES[name]))
+        cres = stub.overloads[K.SIGNATURES[name]]
+        table = core._helper_at.copy()
+        table[slot] = cres.library.get_pointer_to_function(cres.fndesc.mangled_name)
+        assert f"stub of {name}" in raised(table), name
+    assert all("no address" in r for r in raised(np.zeros_like(core._helper_at)))

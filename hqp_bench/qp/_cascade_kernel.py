@@ -56,11 +56,11 @@ is why a carve is a numba intrinsic (inlined where it is used) rather than a fun
 **Few layers.** numba links each function's callees into the function's own compiled module
 and optimises and emits the whole again, so every layer of calls pays again for all the code
 below it. The kernel therefore has one entry, :func:`run_program`, that holds the whole cascade
-(the hard rows, the level loop, the finish), calling the level QP, the null-space update and the
-factorisations directly; :class:`~hqp_bench.qp.core.Workspace` runs a single cascade as a
-one-cascade program of it. The three heavy helpers (the level QP, the null-space update, the
-minimum-norm factors) are called by address (:func:`_at`), so that their code is built once,
-in their own libraries, and on a first build in another process than :func:`run_program`. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other
+(the hard rows, the level loop, the finish); :class:`~hqp_bench.qp.core.Workspace` runs a
+single cascade as a one-cascade program of it. It calls its three heavy helpers (the level QP,
+the null-space update, the minimum-norm factors) by address (:func:`_at`), as the null-space
+update calls the factors, so that their code is built once, in their own libraries; on a first
+build the level QP and the factors are built in another process than :func:`run_program`. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other
 helpers lightly on their own, since only their caller's optimisation of them is ever run.)
 """
 
@@ -69,6 +69,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, types
 from numba.core import cgutils
+from numba.core.errors import TypingError
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
@@ -207,7 +208,9 @@ def _rest(typingctx, S, w):
 def _at(name):
     """An intrinsic ``f(at, args)``: a call of the helper ``name`` (declared with
     :func:`_called_at`) at the address ``at[i]``, ``i`` its place in :data:`CALLED_AT`, with the
-    tuple ``args`` (each cast to the declared type), passing on what it raises.
+    tuple ``args`` (each cast to the declared type; a tuple that does not convert safely is a
+    typing error), passing on what it raises. An address of 0 (the table not filled:
+    :func:`hqp_bench.qp.core.load` fills it) raises instead of calling.
 
     numba links a callee's code into its caller's module and optimises and emits it again
     there; a callee called at an address is built once, in its own library (cached like any
@@ -220,9 +223,19 @@ def _at(name):
 
     @intrinsic
     def call(typingctx, at, args):
+        given = tuple(args)
+        if len(given) != len(argtypes) or any(typingctx.can_convert(t, d) is None
+                                               for t, d in zip(given, argtypes)):
+            raise TypingError(f"{name} takes ({', '.join(map(str, argtypes))}), given "
+                              f"({', '.join(map(str, given))})")
+
         def codegen(context, builder, sig, llargs):
             table = context.make_array(sig.args[0])(context, builder, llargs[0])
             address = builder.load(cgutils.gep(builder, table.data, slot))
+            with cgutils.if_unlikely(builder, cgutils.is_null(builder, address)):
+                context.call_conv.return_user_exc(
+                    builder, RuntimeError, (f"no address for {name}: the kernel is called "
+                                            "through hqp_bench.qp.core, which fills them",))
             values = [context.cast(builder, builder.extract_value(llargs[1], i), t, d)
                       for i, (t, d) in enumerate(zip(sig.args[1], argtypes))]
             fnty = context.call_conv.get_function_type(restype, argtypes)

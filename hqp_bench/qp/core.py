@@ -128,8 +128,11 @@ def load():
     compile_s = time.perf_counter() - t0
     _kernel, _rows = K, RK
     global compiled_now
-    compiled_now = bool(sum(K.run_program.stats.cache_misses.values())
-                        + sum(RK.frame_bounds.stats.cache_misses.values()))
+    # any function built rather than loaded (a cache left half-filled rebuilds only a part)
+    compiled_now = any(sum(f.stats.cache_misses.values())
+                       for module in (K, RK) for f in vars(module).values()
+                       if hasattr(f, "stats") and getattr(f, "py_func", None) is not None
+                       and f.py_func.__module__ == module.__name__)
     if compiled_now:  # a build, not a cache load: say what the wait was
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
               f"{K.run_program.stats.cache_path} for later runs)", file=sys.stderr)
@@ -267,6 +270,9 @@ def _set_helper_addresses(K) -> None:
                            f"core._helper_at holds {_helper_at.shape[0]}")
     for i, name in enumerate(K.CALLED_AT):
         cres = getattr(K, name).overloads[K.SIGNATURES[name]]
+        if cres.signature.return_type != K.CALLED_AT[name]:  # what its callers were built for
+            raise RuntimeError(f"{name} returns {cres.signature.return_type}, declared "
+                               f"{K.CALLED_AT[name]}")
         _helper_at[i] = cres.library.get_pointer_to_function(cres.fndesc.mangled_name)
         if not _helper_at[i]:
             raise RuntimeError(f"{name}'s compiled code does not define its own symbol")
