@@ -245,60 +245,48 @@ def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path,
     assert "NUMBA_CACHE_DIR" not in core.os.environ
 
 
-HELPER_FROM_CACHE = """
+LOAD_AND_COUNT = """
 from hqp_bench.qp import core
-with core._build_options():
-    from hqp_bench.qp import _cascade_kernel as K
-    from hqp_bench.qp import _rows_kernel as RK
-    names = core._helper_names(K)
-    core._compile_declared(K, names)
-    core._warm_up_rows(RK, in_helper=True)
-fs = [getattr(K, f) for f in names] + [getattr(RK, f) for f in core.ROWS_IN_HELPER]
-print(len(fs), sum(sum(f.stats.cache_misses.values()) for f in fs),
-      sum(sum(f.stats.cache_hits.values()) for f in fs))
+core.load()
+K, RK = core._kernel, core._rows
+fs = [getattr(K, f) for f in core.HELPER_BUILDS] + [getattr(RK, f) for f in core.ROWS_IN_HELPER]
+print(core.compiled_now, len(fs), sum(sum(f.stats.cache_misses.values()) for f in fs))
 """
 
 
 def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypatch):
-    """The child process that builds the heavy helpers while the kernel builds (given a
-    second CPU) leaves every function it builds in the cache: a new process then loads them
-    all and compiles none. With one CPU there is no child. A load that finds part of the
-    kernel cached builds the rest and reports a build (``compiled_now``), also when only a
-    helper's entry is missing."""
+    """A first build on two CPUs: everything the child process builds meanwhile is loaded
+    from the cache by the parent, which compiles none of it. With one CPU there is no child.
+    A load that finds part of the kernel cached builds the rest and reports a build
+    (``compiled_now``), also when only a helper's entry is missing (a build interrupted
+    half-way), and a load of a complete cache reports none."""
+    from hqp_bench.machine import usable_cpus
     from hqp_bench.qp import core
 
     monkeypatch.setattr(core, "usable_cpus", lambda: 1)
     assert core._start_helper_build() is None
-    monkeypatch.setattr(core, "usable_cpus", lambda: 2)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
-    helper = core._start_helper_build()
-    assert helper is not None
-    core._finish_helper_build(helper)
-    assert helper.returncode == 0
     root = Path(core.__file__).resolve().parents[2]
-    res = subprocess.run([sys.executable, "-c", HELPER_FROM_CACHE], cwd=root, capture_output=True,
-                         text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
-    built, misses, hits = map(int, res.stdout.split())
-    assert built >= len(core.HELPER_BUILDS) + len(core.ROWS_IN_HELPER), res.stdout
-    assert misses == 0 and hits == built, res.stdout
-    # then a load builds the rest, and a load after a helper's cache entry went missing (a
-    # build interrupted half-way) rebuilds that helper, and says so
-    def load() -> tuple[bool, bool]:
-        """A new process's load: (compiled_now, whether it printed that it compiled)."""
-        res = subprocess.run([sys.executable, "-c", "from hqp_bench.qp import core; "
-                              "core.load(); print(core.compiled_now)"], cwd=root,
+
+    def load() -> tuple[bool, int, int, bool]:
+        """A new process's load: compiled_now, the functions only the helper builds, how
+        many of them this process compiled, whether it printed that it compiled."""
+        res = subprocess.run([sys.executable, "-c", LOAD_AND_COUNT], cwd=root,
                              capture_output=True, text=True, timeout=300)
         assert res.returncode == 0, res.stderr
-        return res.stdout.split()[-1] == "True", "compiled the HQP core" in res.stderr
+        now, count, misses = res.stdout.split()[-3:]
+        return now == "True", int(count), int(misses), "compiled the HQP core" in res.stderr
 
-    assert load() == (True, True)  # run_program and the rest were still to build
+    now, count, misses, said = load()
+    assert now and said and count == len(core.HELPER_BUILDS) + len(core.ROWS_IN_HELPER)
+    if usable_cpus() >= 2:
+        assert misses == 0, "the parent compiled what the helper process was to build"
     lost = sorted((tmp_path / "cache").rglob("*._level_qp-*"))
     assert lost
     for f in lost:
         f.unlink()
-    assert load() == (True, True)  # only the level QP is rebuilt
-    assert load() == (False, False)
+    assert load() == (True, count, 1, True)  # the level QP alone is rebuilt, and said
+    assert load() == (False, count, 0, False)
 
 
 def test_a_declared_helper_compiled_out_of_order_is_refused():
