@@ -60,8 +60,9 @@ below it. The kernel therefore has one entry, :func:`run_program`, that holds th
 single cascade as a one-cascade program of it. It calls its three heavy helpers (the level QP,
 the null-space update, the minimum-norm factors) by address (:func:`_at`), as the null-space
 update calls the factors, so that their code is built once, in their own libraries; on a first
-build the level QP and the factors are built in another process than :func:`run_program`. (:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other
-helpers lightly on their own, since only their caller's optimisation of them is ever run.)
+build the level QP and the factors are built in another process than :func:`run_program`.
+(:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other helpers lightly on
+their own, since only their caller's optimisation of them is ever run.)
 """
 
 from __future__ import annotations
@@ -108,7 +109,7 @@ _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_i
 SIGNATURES: dict[str, tuple] = {}  # each declared helper's argument types, in this file's order
 
 
-CALLED_AT: dict[str, types.Type] = {}  # the helpers run_program calls by address: return types
+CALLED_AT: dict[str, types.Type] = {}  # the helpers called by address (_at): their return types
 
 
 def _declared(*argtypes):
@@ -249,7 +250,6 @@ def _at(name):
         return restype(at, args), codegen
 
     return call
-
 
 
 @_declared(_V,)
