@@ -289,6 +289,22 @@ def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypat
     assert load() == (False, count, 0, False)
 
 
+def _probe_pair():
+    """Two fresh numba functions of this module, not cached: ``_internal_probe(x) = x + 1``
+    (named as a kernel-internal function) and ``entry_probe(x)``, which calls it."""
+    from numba import njit
+
+    @njit(cache=False)
+    def _internal_probe(x):
+        return x + 1
+
+    @njit(cache=False)
+    def entry_probe(x):
+        return _internal_probe(x) * 2
+
+    return _internal_probe, entry_probe
+
+
 def test_a_declared_helper_compiled_out_of_order_is_refused():
     """A declared helper that a caller built before it had compiled for the caller's argument
     types ends with two specialisations: the load refuses that instead of linking either."""
@@ -298,25 +314,18 @@ def test_a_declared_helper_compiled_out_of_order_is_refused():
 
     from hqp_bench.qp import core
 
-    @njit(cache=False)
-    def _callee(x):
-        return x + 1
-
-    @njit(cache=False)
-    def _caller(x):
-        return _callee(x) * 2
-
-    K = SimpleNamespace(SIGNATURES={"_callee": (float64,), "_caller": (int64,)}, CALLED_AT={},
-                        _callee=_callee, _caller=_caller)
-    core._compile_declared(K, ["_caller"])  # compiles _callee(int64) on the way
-    with pytest.raises(RuntimeError, match="_callee was compiled for 2 signatures"):
-        core._compile_declared(K, ["_callee"])
+    callee, caller = _probe_pair()
+    K = SimpleNamespace(SIGNATURES={"_internal_probe": (float64,), "entry_probe": (int64,)},
+                        CALLED_AT={}, _internal_probe=callee, entry_probe=caller)
+    core._compile_declared(K, ["entry_probe"])  # compiles _internal_probe(int64) on the way
+    with pytest.raises(RuntimeError, match="_internal_probe was compiled for 2 signatures"):
+        core._compile_declared(K, ["_internal_probe"])
     fresh = SimpleNamespace(SIGNATURES=K.SIGNATURES, CALLED_AT={},
-                            _callee=njit(cache=False)(_callee.py_func))
-    core._compile_declared(fresh, ["_callee"])  # in order: one specialisation, and no more
-    assert len(fresh._callee.overloads) == 1
+                            _internal_probe=njit(cache=False)(callee.py_func))
+    core._compile_declared(fresh, ["_internal_probe"])  # in order: one specialisation, no more
+    assert len(fresh._internal_probe.overloads) == 1
     with pytest.raises(TypeError):
-        fresh._callee(np.zeros(2))  # would need another specialisation
+        fresh._internal_probe(np.zeros(2))  # would need another specialisation
 
 
 def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
@@ -373,7 +382,8 @@ def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkey
 
 def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypatch):
     """While the kernel builds, a kernel function whose name starts with _ (called only by
-    the kernel) compiles at INTERNAL_OPT, an entry at the level numba started with, and the
+    the kernel) compiles at INTERNAL_OPT; an entry, and a helper called by address (its own
+    code is what runs: its module's CALLED_AT), at the level numba started with; and the
     level is restored after each compile and after the build."""
     from numba import njit
     from numba.core import config, event
@@ -391,20 +401,21 @@ def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypat
             pass
 
     base = int(config.OPT)
+    _internal_probe, entry_probe = _probe_pair()
 
     @njit(cache=False)
-    def _internal_probe(x):
-        return x + 1
+    def _by_address_probe(x):
+        return x - 1
 
-    @njit(cache=False)
-    def entry_probe(x):
-        return _internal_probe(x) * 2
+    monkeypatch.setitem(globals(), "CALLED_AT", {"_by_address_probe": None})
 
     with core._build_options():
         with event.install_listener("numba:compile", Spy()):
             assert entry_probe(1) == 4
+            assert _by_address_probe(1) == 0
         assert int(config.OPT) == base
-    assert seen == {"entry_probe": base, "_internal_probe": min(core.INTERNAL_OPT, base)}
+    assert seen == {"entry_probe": base, "_internal_probe": min(core.INTERNAL_OPT, base),
+                    "_by_address_probe": base}
     assert int(config.OPT) == base
 
 
