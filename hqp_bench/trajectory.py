@@ -51,6 +51,13 @@ class Trajectory:
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        """:meth:`sample` written into ``out`` (3, dim): offset, velocity, acceleration rows.
+
+        The tasks' per-tick path calls this; a kind may override it to write without
+        allocating (the default copies :meth:`sample`'s arrays)."""
+        out[0], out[1], out[2] = self.sample(t)
+
 
 # ---------------------------------------------------------------- the registry
 class TrajectorySpecBase(SpecModel):
@@ -110,6 +117,9 @@ class Hold(Trajectory):
         z = np.zeros(self.dim)
         return z, z.copy(), z.copy()
 
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        out.fill(0.0)
+
 
 @register_trajectory_kind
 class HoldSpec(TrajectorySpecBase):
@@ -135,10 +145,16 @@ class Quintic(Trajectory):
     def __post_init__(self) -> None:
         self.offset = np.asarray(self.offset, dtype=float)
         self.dim = self.offset.size
+        self._scaling = np.zeros((3, 1))
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, sd, sdd = quintic_scaling(t, self.t0, self.duration)
         return self.offset * s, self.offset * sd, self.offset * sdd
+
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        col = self._scaling  # (s, ṡ, s̈) as a column, times the offset row
+        col[0, 0], col[1, 0], col[2, 0] = quintic_scaling(t, self.t0, self.duration)
+        np.multiply(col, self.offset, out=out)
 
 
 @register_trajectory_kind

@@ -9,13 +9,14 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hqp_bench.scenario.errors import ScenarioError
 
 from hqp_bench.scenario.loading import parse_scenario
-from hqp_bench.trajectory import (TRAJECTORY_KINDS, HoldSpec, TrajectorySpecBase,
-                                  register_trajectory_kind)
+from hqp_bench.trajectory import (TRAJECTORY_KINDS, Ellipse, Hold, HoldSpec, Quintic,
+                                  TrajectorySpecBase, register_trajectory_kind)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -134,3 +135,19 @@ def test_a_new_kind_needs_one_module_and_no_edit_elsewhere(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     assert res.stdout.strip().splitlines()[-1] == "ok"
+
+
+@pytest.mark.parametrize("make", [
+    lambda: Hold(3),
+    lambda: Quintic([0.1, -0.2, 0.05], 0.3, 1.2),
+    lambda: Quintic([0.4], 0.0, 0.0),  # a step at t0
+    lambda: Ellipse(0.05, 0.1, [1.0, 0.0, 0.0], [0.0, 0.6, 0.8], 2.0, 0.2, 0.5),
+], ids=["hold", "quintic", "quintic-step", "ellipse"])
+def test_sample_into_writes_what_sample_returns(make):
+    """The tasks' per-tick ``sample_into`` against ``sample``, to the bit, over the whole
+    profile (before, during, after), into a buffer that holds the last call's values."""
+    traj = make()
+    out = np.full((3, traj.dim), np.nan)
+    for t in np.linspace(-0.5, 3.0, 71):
+        traj.sample_into(float(t), out)
+        np.testing.assert_array_equal(out, np.array(traj.sample(float(t))), err_msg=f"t={t}")
