@@ -212,6 +212,11 @@ def _compare_rows(task, robot, t):
     np.testing.assert_allclose(lo, rows.lower - rows.Jdqd, rtol=0, atol=1e-10)
     np.testing.assert_allclose(hi, rows.upper - rows.Jdqd, rtol=0, atol=1e-10)
     np.testing.assert_allclose(task.error, e_ref, rtol=0, atol=1e-11)
+    # the norm the kernel returns is the trace's error column; setting the error anew (as
+    # rows() does) takes the norm of the new one
+    assert task.error_norm == pytest.approx(np.linalg.norm(e_ref), rel=1e-12, abs=1e-14)
+    task.error = np.full(task.error.shape, 2.0)
+    assert task.error_norm == pytest.approx(2.0 * np.sqrt(task.error.size), rel=1e-15)
 
 
 @pytest.mark.parametrize("make", [
@@ -234,6 +239,19 @@ def test_compiled_row_assembly_is_the_numpy_rows(make):
         q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
         robot.update(q, rng.normal(0, 1.0, robot.n))
         _compare_rows(task, robot, float(rng.uniform(0, 2.0)))
+
+
+def test_a_frame_task_given_another_robot_model_writes_that_model_s_rows():
+    """The frame task keeps views of its site in the model's data; given another model's data
+    it takes that one's (mutation: keeping the first model's gives the first model's rows)."""
+    first, other = RobotModel.from_xml(), RobotModel.from_xml()
+    task = FrameTask("ee", kp=300.0, trajectory=Quintic([0.05, 0.0, -0.05], 0.0, 1.0))
+    first.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.zeros(first.n))
+    task.start(first, 0.0)
+    _compare_rows(task, first, 0.2)
+    other.update(np.array([0.4, 0.2, -0.3, -1.5, 0.2, 2.2, 0.1]), np.full(other.n, 0.3))
+    _compare_rows(task, other, 0.4)
+    _compare_rows(task, first, 0.6)
 
 
 def test_compiled_torque_rows_and_torque_are_the_numpy_ones():

@@ -72,7 +72,8 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
     rows): ``A`` holds J (world frame, linear then angular), ``jd`` the (6, n) J̇, ``p`` and
     ``R`` the site's pose, ``ref`` = (p_ref, v_ref, a_ref), ``gains`` = (kp, kd) (2, 6);
-    ``e`` (6,) receives the pose error ``[p_ref - p; log(R_ref Rᵀ)]``."""
+    ``e`` (6,) receives the pose error ``[p_ref - p; log(R_ref Rᵀ)]``. Returns the norm of
+    the task's error (its first ``m`` entries)."""
     m, n = A.shape
     for i in range(3):
         e[i] = ref[0, i] - p[i]
@@ -99,18 +100,31 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
             a += ref[2, i] + gains[1, i] * ref[1, i]
         lo[i] = a - jq
         hi[i] = a - jq
+    return _norm(e, m)
 
 
 @njit(cache=True, _nrt=False)
-def joint_bounds(q, qd, joints, origin, off, vel, acc, gains, lo, hi, e):
+def joint_bounds(q, qd, joints, origin, ref, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.posture.JointTask` (J selects ``joints``,
-    J̇ = 0): ``a = acc + kd (vel - q̇_j) + kp (origin + off - q_j)``; ``gains`` = (kp, kd)."""
-    for i in range(joints.shape[0]):
+    J̇ = 0): ``a = acc + kd (vel - q̇_j) + kp (origin + off - q_j)``; ``ref`` = (off, vel,
+    acc), ``gains`` = (kp, kd). Returns the norm of the error ``e``."""
+    m = joints.shape[0]
+    for i in range(m):
         j = joints[i]
-        e[i] = origin[i] + off[i] - q[j]
-        a = acc[i] + gains[1, i] * (vel[i] - qd[j]) + gains[0, i] * e[i]
+        e[i] = origin[i] + ref[0, i] - q[j]
+        a = ref[2, i] + gains[1, i] * (ref[1, i] - qd[j]) + gains[0, i] * e[i]
         lo[i] = a
         hi[i] = a
+    return _norm(e, m)
+
+
+@njit(cache=True, _nrt=False)
+def _norm(e, m):
+    """The Euclidean norm of ``e[:m]``."""
+    s = 0.0
+    for i in range(m):
+        s += e[i] * e[i]
+    return math.sqrt(s)
 
 
 @njit(cache=True, _nrt=False)

@@ -58,6 +58,21 @@ class Task(ABC):
         self.name = name
         self.error = np.zeros(0)  # task-space error of the last ``rows`` call
 
+    @property
+    def error(self) -> np.ndarray:
+        """The task-space error of the last ``rows`` / ``write_rows`` call."""
+        return self._error
+
+    @error.setter
+    def error(self, e: np.ndarray) -> None:
+        self._error = e
+        self._error_norm: float | None = None  # taken when asked (error_norm)
+
+    def set_error(self, e: np.ndarray, norm: float) -> None:
+        """The error with its norm, as the compiled row assembly gives both."""
+        self._error = e
+        self._error_norm = norm
+
     def start(self, robot: RobotModel, t: float) -> None:
         """Called when the controller starts (or the task is first used) at time t."""
 
@@ -83,8 +98,12 @@ class Task(ABC):
 
     @property
     def error_norm(self) -> float:
-        e = self.error
-        return math.sqrt(float(e @ e)) if e.size else 0.0
+        """``‖error‖``, the trace's task-error column."""
+        norm = self._error_norm
+        if norm is None:
+            e = self._error
+            norm = self._error_norm = math.sqrt(float(e @ e)) if e.size else 0.0
+        return norm
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, dim={self.dim})"

@@ -64,13 +64,25 @@ class FrameTask(Task):
         self.origin: np.ndarray | None = None
         self.R_ref: np.ndarray | None = None
         self.target_pos = np.zeros(3)
-        # for the compiled row assembly: J̇, the reference, the error
+        # for the compiled row assembly: J̇, the reference, the error, and the site's place in
+        # the model's data (set by _bind)
         self._jd = np.zeros((6, 0))
         self._ref = np.zeros((3, 3))
         self._e = np.zeros(6)
+        self._site: tuple | None = None
 
     def start(self, robot: RobotModel, t: float) -> None:
         self.origin, self.R_ref = robot.site_pose(self.site)
+
+    def _bind(self, robot: RobotModel) -> tuple:
+        """The site in the robot's data: (data, site id, body id, position, rotation), the
+        last two views that stay valid (MjData builds new views at every attribute access)."""
+        sid = robot.site_id(self.site)
+        d = robot.data
+        self._site = (d, sid, int(robot.model.site_bodyid[sid]), d.site_xpos[sid],
+                      d.site_xmat[sid].reshape(3, 3))
+        self._jd = np.zeros((6, robot.n))
+        return self._site
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference position, velocity and acceleration (world frame) at time t."""
@@ -101,24 +113,24 @@ class FrameTask(Task):
         """:meth:`rows`, assembled by the compiled core into the row buffer."""
         if self.origin is None:
             self.start(robot, t)
-        m, d = robot.model, robot.data
-        sid = robot.site_id(self.site)
+        site = self._site
+        if site is None or site[0] is not robot.data:
+            site = self._bind(robot)
+        m = robot.model
+        d, sid, body, p, R = site
         jd = self._jd
-        if jd.shape[1] != robot.n:
-            jd = self._jd = np.zeros((6, robot.n))
         if self.position_only:
             mujoco.mj_jacSite(m, d, A, None, sid)
         else:
             mujoco.mj_jacSite(m, d, A[:3], A[3:], sid)
-        p = d.site_xpos[sid]
-        mujoco.mj_jacDot(m, d, jd[:3], jd[3:], p, int(m.site_bodyid[sid]))
-        p_ref, v_ref, a_ref = self.reference(t)
-        ref = self._ref
-        ref[0], ref[1], ref[2] = p_ref, v_ref, a_ref
-        self.target_pos = p_ref
-        rows_kernel().frame_bounds(A, jd, robot.qd, p, d.site_xmat[sid].reshape(3, 3),
-                                   self.R_ref, ref, self._gains, lower, upper, self._e)
-        self.error = self._e[:3] if self.position_only else self._e
+        mujoco.mj_jacDot(m, d, jd[:3], jd[3:], p, body)
+        ref = self._ref  # p_ref, v_ref, a_ref
+        self.trajectory.sample_into(t, ref)
+        ref[0] += self.origin
+        self.target_pos = ref[0].copy()
+        norm = rows_kernel().frame_bounds(A, jd, robot.qd, p, R, self.R_ref, ref, self._gains,
+                                          lower, upper, self._e)
+        self.set_error(self._e[:3] if self.position_only else self._e, norm)
 
 
 @register_task_type

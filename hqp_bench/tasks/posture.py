@@ -59,6 +59,7 @@ class JointTask(Task):
             self.set_target(target)
         self._J: np.ndarray | None = None
         self._e = np.zeros(self.dim)
+        self._ref = np.zeros((3, self.dim))  # the trajectory's offset, velocity, acceleration
 
     def start(self, robot: RobotModel, t: float) -> None:
         if self.joints.max() >= robot.n or self.joints.min() < 0:
@@ -92,11 +93,11 @@ class JointTask(Task):
         """:meth:`rows`, assembled by the compiled core into the row buffer."""
         if self._J is None:
             self.start(robot, t)
-        off, vel, acc = self.trajectory.sample(t)
+        self.trajectory.sample_into(t, self._ref)
         A[:] = self._J
-        rows_kernel().joint_bounds(robot.q, robot.qd, self.joints, self.origin, off, vel, acc,
-                                   self._gains, lower, upper, self._e)
-        self.error = self._e
+        norm = rows_kernel().joint_bounds(robot.q, robot.qd, self.joints, self.origin, self._ref,
+                                          self._gains, lower, upper, self._e)
+        self.set_error(self._e, norm)
 
 
 class PostureTask(JointTask):
