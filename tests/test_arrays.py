@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.arrays import all_finite, any_true, clip_into
 
 
 @pytest.mark.parametrize("arrays, expected", [
@@ -13,6 +13,10 @@ from hqp_bench.arrays import all_finite, clip_into
     ((np.ones(3), np.array([np.inf, 1.0])), False),
     ((np.array([-np.inf, np.inf]),), False),  # the sum is NaN
     ((np.array([1e308, 1e308]), np.array([-1e308])), True),  # finite values whose sum overflows
+    ((np.array([1e200, -3.0]),), True),  # finite values whose squares overflow
+    ((np.array([np.inf, 0.0]), np.zeros(2)), False),  # inf·inf: the square is not finite
+    ((np.array([np.nan, 1e200]),), False),
+    ((np.array([[1.0, np.nan]]),), False),  # not a vector: the sum decides
     ((np.zeros((0,)),), True),
     ((np.ones((2, 3)),), True),
 ])
@@ -33,3 +37,11 @@ def test_clip_into_matches_np_clip():
     y = x.copy()
     clip_into(y, -2.5, 2.5, out=y)  # in place, scalar bounds
     np.testing.assert_array_equal(y, np.clip(x, -2.5, 2.5))
+
+
+def test_any_true_matches_ndarray_any():
+    rng = np.random.default_rng(1)
+    for size in (0, 1, 7, 40):
+        for _ in range(10):
+            mask = rng.random(size) < 0.1
+            assert any_true(mask) is bool(mask.any())

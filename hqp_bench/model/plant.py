@@ -123,6 +123,7 @@ class MujocoPlant:
                  noise_std_qd: float | None = None) -> None:
         self.model = load_model(model) if isinstance(model, (str, Path)) else model
         self.data = mujoco.MjData(self.model)
+        self._ctrl = self.data.ctrl  # kept: MjData builds a new view at every attribute access
         self.n = self.model.nu
         self.dt = float(self.model.opt.timestep)
         self.tau_max = np.abs(self.model.actuator_ctrlrange[:, 1]).copy()
@@ -210,7 +211,7 @@ class MujocoPlant:
             raise ValueError(f"plant: torque must be {self.n} finite values, got {tau!r}")
         clip_into(tau, -self.tau_max, self.tau_max, out=self.applied)
         np.not_equal(self.applied, tau, out=self.saturated)
-        self.data.ctrl[:] = self.applied
+        self._ctrl[:] = self.applied
 
     def step(self) -> None:
         m, d = self.model, self.data

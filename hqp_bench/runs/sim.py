@@ -22,6 +22,7 @@ from typing import Sequence
 import mujoco
 import numpy as np
 
+from hqp_bench.arrays import any_true
 from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import MujocoPlant, Plant
 from hqp_bench.runs.realtime import Pacing, ticks_late
@@ -109,7 +110,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                 plant.step()
                 trace.record(i, state.t, state.q, state.qd, out,
                              applied if applied is not None else out.tau,
-                             bool(saturated.any()) if saturated is not None else False)
+                             any_true(saturated) if saturated is not None else False)
                 diagnostics(i, out)
                 if (i + 1) % progress_every == 0:
                     hand_off(i + 1)
@@ -168,7 +169,7 @@ def _paced(plant: Plant, controller: Controller, trace: Trace, n_ticks: int, pac
         plant.write(command)
         plant.step()
         tau_applied = applied if applied is not None else command
-        sat = bool(saturated.any()) if saturated is not None else False
+        sat = any_true(saturated) if saturated is not None else False
         if out is not None:
             trace.record(i, state.t, state.q, state.qd, out, tau_applied, sat)
             trace.tau[i] = command
