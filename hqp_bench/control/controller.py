@@ -598,7 +598,7 @@ class Controller:
         if self._fault_since is not None:
             self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))
             self._fault_since = None
-        self._last_good = (q.copy(), qd.copy(), tau.copy())
+        self._last_good = (robot.q, robot.qd, tau.copy())  # the model's copies of q, q̇
         tasks = self.tasks
         errors = {name: tasks[name].error_norm for name in self._task_rows}
         for name in self._written:

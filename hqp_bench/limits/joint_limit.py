@@ -65,6 +65,7 @@ class JointLimitAvoidance(AvoidanceSource):
         self.joint_names = list(joint_names) if joint_names else [f"joint{i + 1}" for i in range(self.n)]
         self._hyst = Hysteresis(hysteresis)
         self._eye = np.eye(self.n)
+        self._keys = [f"joint_limit:{name}" for name in self.joint_names]
 
     def depth(self, q: np.ndarray) -> np.ndarray:
         """How far each joint is into its nearer buffer, in buffers (0 edge, 1 soft limit)."""
@@ -74,11 +75,12 @@ class JointLimitAvoidance(AvoidanceSource):
 
     def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
         q, qd = robot.q, robot.qd
-        u = self.depth(q)
+        u = self.depth(q).tolist()
+        if not self._hyst.present and max(u) <= 0.0:
+            return []  # no joint in its buffer, none held by the hysteresis
         out = []
-        for i in range(self.n):
-            key = f"joint_limit:{self.joint_names[i]}"
-            if not self._hyst.update(key, float(u[i])):
+        for i, key in enumerate(self._keys):
+            if not self._hyst.update(key, u[i]):
                 continue
             # The side away from the limit is unbounded (the paper's default ±a bound there would
             # make the blended row an equality at β = 0, eq. 11); ``default_accel`` bounds the
@@ -91,7 +93,7 @@ class JointLimitAvoidance(AvoidanceSource):
             else:
                 upper = (self.kp * ((self.q_max[i] - self.buffer) - q[i]) - self.kv * qd[i]
                          if q[i] > self.q_max[i] - self.buffer else self.default_accel)
-            beta = 1.0 if self.abrupt else activation_ramp(float(u[i]))
+            beta = 1.0 if self.abrupt else activation_ramp(u[i])
             out.append(AvoidanceRow(key, self._eye[i], 0.0, lower, upper, beta))
         return out
 

@@ -72,6 +72,7 @@ class ObstacleAvoidance(AvoidanceSource):
         self._order = np.zeros(self._bound.size, dtype=np.int64)
         # the compiled pair bounds (hqp_bench.qp._rows_kernel) when the compiled core is in use
         self.kernel = None  # set by use_compiled()
+        self._geoms: tuple | None = None  # (data, views of the geoms' data) for the kernel
         # every (link, obstacle, key) in (obstacle, link) order: the pair index of rows()
         self._pairs = [(g, int(o), self._keys[(g, int(o))]) for o in self.obstacles
                        for g in self._link_list]
@@ -168,9 +169,15 @@ class ObstacleAvoidance(AvoidanceSource):
         rounding; 1e-6 m taken off), else those of the bounding spheres."""
         out = self._bound
         if self.kernel is not None:
-            self.kernel.pair_distance_bounds(self.links, self.obstacles, m.geom_type, _SPHERE,
-                                             _CAPSULE, m.geom_size, d.geom_xpos, d.geom_xmat,
-                                             m.geom_rbound, 1e-6, out, self._order)
+            geoms = self._geoms
+            if geoms is None or geoms[0] is not d:
+                # views of the geoms' data, kept: MjModel and MjData build new ones at every
+                # attribute access
+                geoms = self._geoms = (d, m.geom_type, m.geom_size, d.geom_xpos, d.geom_xmat,
+                                       m.geom_rbound)
+            _, types, size, xpos, xmat, rbound = geoms
+            self.kernel.pair_distance_bounds(self.links, self.obstacles, types, _SPHERE, _CAPSULE,
+                                             size, xpos, xmat, rbound, 1e-6, out, self._order)
             return out, self._order
         xpos, rb = d.geom_xpos, m.geom_rbound
         delta = xpos[self.links][None, :, :] - xpos[self.obstacles][:, None, :]
