@@ -273,9 +273,12 @@ class Controller:
                     rows = self._scratch[name] = TaskRows(np.zeros((m, n)), np.zeros(m),
                                                           np.zeros(m), np.zeros(m))
                 task.write_rows(self.robot, self._t, rows.J, rows.lower, rows.upper)
-                # an equality task's two bounds are one array (as TaskRows.level expects)
-                rows = TaskRows(rows.J, rows.Jdqd, rows.lower,
-                                rows.lower if np.array_equal(rows.lower, rows.upper) else rows.upper)
+                # an equality task's two bounds are one array (as TaskRows.level expects);
+                # compared as lists (NaN equal to nothing, as in np.array_equal, which costs
+                # about 10 µs in the loop)
+                lower, upper = rows.lower, rows.upper
+                rows = TaskRows(rows.J, rows.Jdqd, lower,
+                                lower if lower.tolist() == upper.tolist() else upper)
             else:
                 rows = task.rows(self.robot, self._t)
             self._task_rows[name] = rows
