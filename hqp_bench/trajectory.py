@@ -20,6 +20,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from hqp_bench.qp.core import REF_GIVEN, REF_HOLD, REF_QUINTIC
 from hqp_bench.scenario.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
                               tagged_union, type_tags)
 
@@ -37,9 +38,12 @@ def quintic_scaling(t: float, t0: float, duration: float) -> tuple[float, float,
         return 0.0, 0.0, 0.0
     if u >= 1.0:
         return 1.0, 0.0, 0.0
-    s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
-    sd = 30.0 * u * u * (1.0 - u) ** 2 / duration
-    sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u) / duration**2
+    # powers as products, not ``**`` (the C library's pow): the compiled row assembly
+    # (hqp_bench.qp._rows_kernel) computes the same values to the bit
+    w = 1.0 - u
+    s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+    sd = 30.0 * u * u * (w * w) / duration
+    sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u) / (duration * duration)
     return s, sd, sdd
 
 
@@ -54,9 +58,25 @@ class Trajectory:
     def sample_into(self, t: float, out: np.ndarray) -> None:
         """:meth:`sample` written into ``out`` (3, dim): offset, velocity, acceleration rows.
 
-        The tasks' per-tick path calls this; a kind may override it to write without
-        allocating (the default copies :meth:`sample`'s arrays)."""
+        The tasks' per-tick path calls this for a kind without a :meth:`kernel_form`; a kind
+        may override it to write without allocating (the default copies :meth:`sample`'s
+        arrays)."""
         out[0], out[1], out[2] = self.sample(t)
+
+    def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
+        """The trajectory as the compiled row assembly evaluates it itself, ``(kind, p0, p1,
+        vector)`` (kinds: ``hqp_bench.qp.core.REF_*``), or None (see :meth:`kernel_input`)."""
+        return None
+
+    def kernel_input(self, t: float, out: np.ndarray) -> tuple[int, float, float, np.ndarray]:
+        """What a task hands the compiled row assembly: :meth:`kernel_form`, or for a kind
+        without one its samples at t, written into the task's buffer ``out`` (3, dim) by
+        :meth:`sample_into`, and ``REF_GIVEN``."""
+        form = self.kernel_form()
+        if form is None:
+            self.sample_into(t, out)
+            return _GIVEN
+        return form
 
 
 # ---------------------------------------------------------------- the registry
@@ -107,6 +127,8 @@ def trajectory_spec_union() -> Any:
 
 
 # ---------------------------------------------------------------- the kinds
+_NO_VECTOR = np.zeros(0)  # the vector of a kernel form that needs none
+_GIVEN = (REF_GIVEN, 0.0, 0.0, _NO_VECTOR)  # samples in the task's buffer
 @dataclass
 class Hold(Trajectory):
     """Stay at the origin."""
@@ -119,6 +141,9 @@ class Hold(Trajectory):
 
     def sample_into(self, t: float, out: np.ndarray) -> None:
         out.fill(0.0)
+
+    def kernel_form(self) -> tuple[int, float, float, np.ndarray]:
+        return REF_HOLD, 0.0, 0.0, _NO_VECTOR
 
 
 @register_trajectory_kind
@@ -155,6 +180,9 @@ class Quintic(Trajectory):
         col = self._scaling  # (s, ṡ, s̈) as a column, times the offset row
         col[0, 0], col[1, 0], col[2, 0] = quintic_scaling(t, self.t0, self.duration)
         np.multiply(col, self.offset, out=out)
+
+    def kernel_form(self) -> tuple[int, float, float, np.ndarray]:
+        return REF_QUINTIC, float(self.t0), float(self.duration), self.offset
 
 
 @register_trajectory_kind

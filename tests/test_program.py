@@ -20,7 +20,7 @@ from hqp_bench.scenario import load_scenario
 from hqp_bench.scenario.build import build
 from hqp_bench.tasks import FrameTask, JointTask, PostureTask
 from hqp_bench.tasks.frame import rotation_log
-from hqp_bench.trajectory import Ellipse, Quintic
+from hqp_bench.trajectory import Ellipse, Hold, Quintic, quintic_scaling
 from hqp_bench.transition.plans import TransitionPlan
 from hqp_bench.transition.program import ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE, TickProgram
 from hqp_bench.transition.solver import CascadeSolver
@@ -239,6 +239,52 @@ def test_compiled_row_assembly_is_the_numpy_rows(make):
         q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
         robot.update(q, rng.normal(0, 1.0, robot.n))
         _compare_rows(task, robot, float(rng.uniform(0, 2.0)))
+
+
+def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
+    """(mutation: ``(1 - u) ** 2``, the C library's pow, on the Python side differs in about
+    one t in 2,000)"""
+    RK = core.rows_kernel()
+    rng = np.random.default_rng(11)
+    for t0, duration in ((0.5, 2.0), (0.0, 0.37), (1.0, 0.0)):
+        for t in rng.uniform(t0 - 0.5, t0 + duration + 0.5, 20000):
+            assert RK._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
+
+
+@pytest.mark.parametrize("make", [
+    lambda traj: FrameTask("ee", kp=[400, 300, 200, 100, 90, 80], trajectory=traj),
+    lambda traj: FrameTask("ee", kp=250.0, trajectory=traj, position_only=True),
+    lambda traj: JointTask("j", joints=[0, 3, 5], kp=[50, 60, 70],
+                           trajectory=traj),
+], ids=["frame", "frame-position-only", "joints"])
+@pytest.mark.parametrize("traj", [Hold(3), Quintic([0.1, -0.05, 0.02], 0.1, 0.8),
+                                  Quintic([0.2, 0.0, -0.1], 0.5, 0.0)],
+                         ids=["hold", "quintic", "quintic-step"])
+def test_a_trajectory_the_kernel_evaluates_gives_the_rows_of_its_samples(make, traj, monkeypatch):
+    """The kinds with a ``kernel_form`` (evaluated in the compiled row assembly) against the
+    same task handed its samples (``sample_into``, the path of every other kind), to the bit,
+    over the whole profile."""
+    from hqp_bench.trajectory import Trajectory
+
+    robot = RobotModel.from_xml()
+    rng = np.random.default_rng(5)
+    given, own = make(traj), make(traj)
+    robot.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.zeros(robot.n))
+    given.start(robot, 0.0)
+    own.start(robot, 0.0)
+    m = own.dim
+    for t in np.linspace(0.0, 1.2, 97):
+        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), rng.normal(0, 1.0, robot.n))
+        out = []
+        for task, form in ((own, None), (given, Trajectory.kernel_form)):
+            if form is not None:
+                monkeypatch.setattr(type(task.trajectory), "kernel_form", form)
+            A, lo, hi = np.full((m, robot.n), np.nan), np.full(m, np.nan), np.full(m, np.nan)
+            task.write_rows(robot, float(t), A, lo, hi)
+            out.append((A, lo, hi, task.error.copy(), task.error_norm))
+            monkeypatch.undo()
+        for a, b in zip(*out):
+            np.testing.assert_array_equal(a, b, err_msg=f"t={t}")
 
 
 def test_a_frame_task_given_another_robot_model_writes_that_model_s_rows():

@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
+from hqp_bench.qp.core import REF_HOLD, REF_QUINTIC
+
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
 # changing them rebuilds it.
@@ -68,14 +70,54 @@ def _rotation_log9(R, out):
 
 
 @njit(cache=True, _nrt=False)
-def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
+def _quintic_scaling(t, t0, duration):
+    """:func:`hqp_bench.trajectory.quintic_scaling`, operation for operation: the same values
+    to the bit."""
+    if duration <= 0.0:
+        return (1.0, 0.0, 0.0) if t >= t0 else (0.0, 0.0, 0.0)
+    u = (t - t0) / duration
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 1.0, 0.0, 0.0
+    w = 1.0 - u
+    s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+    sd = 30.0 * u * u * (w * w) / duration
+    sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u) / (duration * duration)
+    return s, sd, sdd
+
+
+@njit(cache=True, _nrt=False)
+def _reference(kind, p0, p1, vec, t, ref):
+    """A task's trajectory sample (offset, velocity, acceleration) into ``ref`` (3, dim) for
+    the kinds the kernel evaluates (``Trajectory.kernel_form``: a hold; a quintic line with
+    ``p0`` = t0, ``p1`` = duration, ``vec`` = offset); any other ``kind`` leaves ``ref``, which
+    then holds the task's own samples."""
+    dim = ref.shape[1]
+    if kind == REF_HOLD:
+        for r in range(3):
+            for i in range(dim):
+                ref[r, i] = 0.0
+    elif kind == REF_QUINTIC:
+        s, sd, sdd = _quintic_scaling(t, p0, p1)
+        for i in range(dim):
+            ref[0, i] = vec[i] * s
+            ref[1, i] = vec[i] * sd
+            ref[2, i] = vec[i] * sdd
+
+
+@njit(cache=True, _nrt=False)
+def frame_bounds(A, jd, qd, p, R, R_ref, origin, kind, p0, p1, vec, t, ref, gains, lo, hi, e):
     """The bounds of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
     rows): ``A`` holds J (world frame, linear then angular), ``jd`` the (6, n) J̇, ``p`` and
-    ``R`` the site's pose, ``ref`` = (p_ref, v_ref, a_ref), ``gains`` = (kp, kd) (2, 6);
-    ``e`` (6,) receives the pose error ``[p_ref - p; log(R_ref Rᵀ)]``. Returns the norm of
-    the task's error (its first ``m`` entries)."""
+    ``R`` the site's pose; the trajectory (``kind, p0, p1, vec``: :func:`_reference`) gives
+    the offset from ``origin``, and ``ref`` receives (p_ref, v_ref, a_ref); ``gains`` = (kp,
+    kd) (2, 6); ``e`` (6,) receives the pose error ``[p_ref - p; log(R_ref Rᵀ)]``. Returns
+    the norm of the task's error (its first ``m`` entries)."""
     m, n = A.shape
+    _reference(kind, p0, p1, vec, t, ref)
     for i in range(3):
+        ref[0, i] = origin[i] + ref[0, i]
         e[i] = ref[0, i] - p[i]
     # R_ref Rᵀ, row-major (a tuple: nothing allocated)
     a, b = R_ref, R
@@ -104,13 +146,18 @@ def frame_bounds(A, jd, qd, p, R, R_ref, ref, gains, lo, hi, e):
 
 
 @njit(cache=True, _nrt=False)
-def joint_bounds(q, qd, joints, origin, ref, gains, lo, hi, e):
-    """The bounds of a :class:`~hqp_bench.tasks.posture.JointTask` (J selects ``joints``,
-    J̇ = 0): ``a = acc + kd (vel - q̇_j) + kp (origin + off - q_j)``; ``ref`` = (off, vel,
-    acc), ``gains`` = (kp, kd). Returns the norm of the error ``e``."""
-    m = joints.shape[0]
+def joint_bounds(q, qd, joints, origin, kind, p0, p1, vec, t, ref, gains, A, lo, hi, e):
+    """The rows of a :class:`~hqp_bench.tasks.posture.JointTask`: ``A`` selects ``joints``
+    (J̇ = 0), ``a = acc + kd (vel - q̇_j) + kp (origin + off - q_j)`` with the trajectory's
+    (off, vel, acc) (``kind, p0, p1, vec``: :func:`_reference`) in ``ref``; ``gains`` = (kp,
+    kd). Returns the norm of the error ``e``."""
+    m, n = A.shape
+    _reference(kind, p0, p1, vec, t, ref)
     for i in range(m):
         j = joints[i]
+        for c in range(n):
+            A[i, c] = 0.0
+        A[i, j] = 1.0
         e[i] = origin[i] + ref[0, i] - q[j]
         a = ref[2, i] + gains[1, i] * (ref[1, i] - qd[j]) + gains[0, i] * e[i]
         lo[i] = a

@@ -42,6 +42,12 @@ NEED_REF = 10  # a blended level needs its offset cascade's solution first
 UNSETTLED = 11  # a level the kernel's active-set step cannot settle: the QP backend decides
 BAD_ROWS = 12  # run_program: a written row not finite, a bound NaN, unreachable or lower > upper
 
+# The trajectory kinds the compiled row assembly evaluates itself (``Trajectory.kernel_form``);
+# a task hands any other kind's samples over in its reference buffer (``REF_GIVEN``).
+REF_GIVEN = -1
+REF_HOLD = 0
+REF_QUINTIC = 1
+
 
 class ArenaFull(Exception):
     """Raised by the kernel when a call needs more scratch than its :class:`Workspace`
@@ -365,18 +371,20 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
     A, jd, qd = np.zeros((6, n)), np.zeros((6, n)), np.zeros(n)
     lo, hi, e = np.zeros(6), np.zeros(6), np.zeros(6)
     g = np.zeros(1, dtype=np.int64)
-    z = np.zeros(1)
+    z, z3 = np.zeros(1), np.zeros(3)
     M, h = np.eye(n), np.zeros(n)
     calls = {
-        "frame_bounds": lambda: RK.frame_bounds(A, jd, qd, np.zeros(3), np.eye(3), np.eye(3),
-                                                np.zeros((3, 3)), np.zeros((2, 6)), lo, hi, e),
+        "frame_bounds": lambda: RK.frame_bounds(A, jd, qd, z3, np.eye(3), np.eye(3), z3,
+                                                REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 3)),
+                                                np.zeros((2, 6)), lo, hi, e),
         "pair_distance_bounds": lambda: RK.pair_distance_bounds(
             g, g, np.full(1, 3, dtype=np.int32), 2, 3, np.ones((1, 3)), np.zeros((1, 3)),
             np.eye(3).reshape(1, 9), np.ones(1), 1e-6, np.zeros((1, 1)), g.copy()),
         "pair_row": lambda: RK.pair_row(np.arange(6.0), np.zeros(3), np.ones(3),
                                         np.zeros((3, n)), np.zeros((3, n)), qd, np.zeros(n)),
         "joint_bounds": lambda: RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z,
-                                                np.zeros((3, 1)), np.zeros((2, 1)), lo[:1],
+                                                REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 1)),
+                                                np.zeros((2, 1)), np.zeros((1, n)), lo[:1],
                                                 hi[:1], e[:1]),
         "torque_rows": lambda: RK.torque_rows(M, h, h, np.zeros((n, n)), lo[:n], hi[:n]),
         "torque": lambda: RK.torque(M, h, qd, h, True, e[:n]),

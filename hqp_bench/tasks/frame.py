@@ -124,12 +124,12 @@ class FrameTask(Task):
         else:
             mujoco.mj_jacSite(m, d, A[:3], A[3:], sid)
         mujoco.mj_jacDot(m, d, jd[:3], jd[3:], p, body)
-        ref = self._ref  # p_ref, v_ref, a_ref
-        self.trajectory.sample_into(t, ref)
-        ref[0] += self.origin
+        ref = self._ref  # the trajectory's samples in, (p_ref, v_ref, a_ref) out
+        kind, p0, p1, vec = self.trajectory.kernel_input(t, ref)
+        norm = rows_kernel().frame_bounds(A, jd, robot.qd, p, R, self.R_ref, self.origin, kind,
+                                          p0, p1, vec, float(t), ref, self._gains, lower, upper,
+                                          self._e)
         self.target_pos = ref[0].copy()
-        norm = rows_kernel().frame_bounds(A, jd, robot.qd, p, R, self.R_ref, ref, self._gains,
-                                          lower, upper, self._e)
         self.set_error(self._e[:3] if self.position_only else self._e, norm)
 
 

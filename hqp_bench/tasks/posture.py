@@ -93,10 +93,10 @@ class JointTask(Task):
         """:meth:`rows`, assembled by the compiled core into the row buffer."""
         if self._J is None:
             self.start(robot, t)
-        self.trajectory.sample_into(t, self._ref)
-        A[:] = self._J
-        norm = rows_kernel().joint_bounds(robot.q, robot.qd, self.joints, self.origin, self._ref,
-                                          self._gains, lower, upper, self._e)
+        kind, p0, p1, vec = self.trajectory.kernel_input(t, self._ref)
+        norm = rows_kernel().joint_bounds(robot.q, robot.qd, self.joints, self.origin, kind, p0,
+                                          p1, vec, float(t), self._ref, self._gains, A, lower,
+                                          upper, self._e)
         self.set_error(self._e, norm)
 
 
