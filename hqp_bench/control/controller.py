@@ -16,6 +16,7 @@ once and leaves the running stack untouched.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -609,8 +610,8 @@ class Controller:
         dmin = float("nan")
         for src in self.avoidance:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
-            if not np.isnan(d):
-                dmin = d if np.isnan(dmin) else min(dmin, d)
+            if not math.isnan(d):
+                dmin = d if math.isnan(dmin) else min(dmin, d)
         return ControlOutput(
             tau=tau, qdd=qdd, status=status, n_qp=n_qp, n_backend_qp=n_backend_qp,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,

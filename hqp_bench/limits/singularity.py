@@ -35,14 +35,15 @@ from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
 from hqp_bench.limits.avoidance import AvoidanceContext, AvoidanceKindSpec, register_avoidance_kind
 
 
-def manipulability(J: np.ndarray, kernel=None) -> float:
+def manipulability(J: np.ndarray, kernel=None, work: np.ndarray | None = None) -> float:
     """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's criterion), as the product of the
     diagonal of the Cholesky factor of ``J Jᵀ``; 0 where ``J Jᵀ`` is not positive definite
     (J has lost rank). ``kernel``: the compiled core's row assembly
-    (``hqp_bench.qp._rows_kernel``) to compute it with, instead of LAPACK through scipy."""
+    (``hqp_bench.qp._rows_kernel``) to compute it with, instead of LAPACK through scipy, in
+    ``work`` ((m, m) for an (m, n) J; a new array if None)."""
     if kernel is not None:
         m = J.shape[0]
-        return kernel.manipulability(J, np.empty((m, m)))
+        return kernel.manipulability(J, np.empty((m, m)) if work is None else work)
     c, info = _potrf(J @ J.T, lower=0, clean=0, overwrite_a=1)
     return math.prod(c.diagonal().tolist()) if info == 0 else 0.0
 
@@ -112,6 +113,7 @@ class SingularityAvoidance:
         self._t: float | None = None
         self._abrupt_removed = False
         self.kernel = None  # the compiled core's row assembly, set by use_compiled()
+        self._work = np.empty((0, 0))  # the manipulability's J Jᵀ (update)
 
     def use_compiled(self, kernel) -> None:
         """The controller runs the compiled core: ``kernel`` (``hqp_bench.qp._rows_kernel``)
@@ -158,7 +160,10 @@ class SingularityAvoidance:
         if self.directions >= m:
             raise ValueError(f"singularity ({self.task}): {self.directions} singular directions "
                              f"of a {m}-row task leave nothing")
-        self.w = manipulability(J, self.kernel)
+        work = self._work
+        if work.shape[0] != m:
+            work = self._work = np.empty((m, m))
+        self.w = manipulability(J, self.kernel, work)
         self.target = self._target(self.w)
         beta = self._follow(self.target, t)
         if beta >= 1.0:

@@ -57,6 +57,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     ee_sid = robot.site_id(ee_site) if tracks_target else -1
     jac = np.zeros((6, robot.n))  # the EE site's Jacobian, for the manipulability column
     jac_p, jac_r = jac[:3], jac[3:]
+    jac_work = np.empty((6, 6))  # the manipulability's J Jᵀ
     held = [None, np.zeros(4)]  # the target orientation last converted, and its quaternion
     kernel = controller.rows_kernel  # the compiled core's row assembly when it runs it, else None
 
@@ -76,7 +77,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                     held[0] = R_ref
                 trace.ee_target_quat[i] = held[1]
             mujoco.mj_jacSite(robot.model, robot.data, jac_p, jac_r, ee_sid)
-            trace.manipulability[i] = manipulability(jac, kernel)
+            trace.manipulability[i] = manipulability(jac, kernel, jac_work)
 
     sent = 0  # rows handed to the listeners
 
