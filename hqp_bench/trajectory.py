@@ -38,8 +38,8 @@ def quintic_scaling(t: float, t0: float, duration: float) -> tuple[float, float,
         return 0.0, 0.0, 0.0
     if u >= 1.0:
         return 1.0, 0.0, 0.0
-    # powers as products, not ``**`` (the C library's pow): the compiled row assembly
-    # (hqp_bench.qp._rows_kernel) computes the same values to the bit
+    # powers as products: the compiled row assembly (hqp_bench.qp._rows_kernel) compiles this
+    # function, where ``x ** 2`` would be a product but in Python the C library's pow
     w = 1.0 - u
     s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
     sd = 30.0 * u * u * (w * w) / duration

@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from hqp_bench.qp.core import REF_HOLD, REF_QUINTIC
+from hqp_bench.trajectory import quintic_scaling
 
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
@@ -69,22 +70,8 @@ def _rotation_log9(R, out):
     out[2] = s2 * f
 
 
-@njit(cache=True, _nrt=False)
-def _quintic_scaling(t, t0, duration):
-    """:func:`hqp_bench.trajectory.quintic_scaling`, operation for operation: the same values
-    to the bit."""
-    if duration <= 0.0:
-        return (1.0, 0.0, 0.0) if t >= t0 else (0.0, 0.0, 0.0)
-    u = (t - t0) / duration
-    if u <= 0.0:
-        return 0.0, 0.0, 0.0
-    if u >= 1.0:
-        return 1.0, 0.0, 0.0
-    w = 1.0 - u
-    s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
-    sd = 30.0 * u * u * (w * w) / duration
-    sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u) / (duration * duration)
-    return s, sd, sdd
+# the trajectory module's own function, compiled: the same operations, the same values to the bit
+_quintic_scaling = njit(cache=True, _nrt=False)(quintic_scaling)
 
 
 @njit(cache=True, _nrt=False)
