@@ -8,17 +8,23 @@ import math
 import numpy as np
 
 
+_ONES = np.ones(64)  # the weights of a vector's sum as a dot product (all_finite)
+
+
 def all_finite(*arrays: np.ndarray) -> bool:
     """True if every element of every array is finite.
 
-    One number per array answers the common case: ``x·x`` for a vector (finite only if
-    every element is: an inf or a NaN makes it inf or NaN), the sum for other shapes. Only
-    when that is not finite (a NaN or ±inf, or finite values whose squares or sum overflow)
-    does the element-wise test decide. A dot product costs about half of numpy's reduction.
+    One sum per array answers the common case (a finite sum means finite elements), taken
+    as a dot product with ones for a vector of up to 64 elements: in the 2 kHz loop numpy's
+    reduction costs about twice as much. Only when the sum is not finite — a NaN or ±inf, or
+    finite values that overflow when added — does the element-wise test decide.
     """
     total = 0.0
     for a in arrays:
-        total += a @ a if a.ndim == 1 else np.add.reduce(a, axis=None)
+        if a.ndim == 1 and a.shape[0] <= 64:
+            total += a @ _ONES[:a.shape[0]]
+        else:
+            total += np.add.reduce(a, axis=None)
     if math.isfinite(total):
         return True
     return all(bool(np.isfinite(a).all()) for a in arrays)

@@ -65,7 +65,8 @@ class Trajectory:
 
     def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
         """The trajectory as the compiled row assembly evaluates it itself, ``(kind, p0, p1,
-        vector)`` (kinds: ``hqp_bench.qp.core.REF_*``), or None (see :meth:`kernel_input`)."""
+        vector)`` (kinds: ``hqp_bench.qp.core.REF_*``), or None (see :meth:`kernel_input`).
+        A built-in kind gives None for a subclass that overrides :meth:`sample`."""
         return None
 
     def kernel_input(self, t: float, out: np.ndarray) -> tuple[int, float, float, np.ndarray]:
@@ -129,6 +130,7 @@ def trajectory_spec_union() -> Any:
 # ---------------------------------------------------------------- the kinds
 _NO_VECTOR = np.zeros(0)  # the vector of a kernel form that needs none
 _GIVEN = (REF_GIVEN, 0.0, 0.0, _NO_VECTOR)  # samples in the task's buffer
+_HOLD = (REF_HOLD, 0.0, 0.0, _NO_VECTOR)  # a hold's kernel form
 @dataclass
 class Hold(Trajectory):
     """Stay at the origin."""
@@ -140,10 +142,12 @@ class Hold(Trajectory):
         return z, z.copy(), z.copy()
 
     def sample_into(self, t: float, out: np.ndarray) -> None:
+        if type(self).sample is not Hold.sample:  # a subclass with a sample of its own
+            return Trajectory.sample_into(self, t, out)
         out.fill(0.0)
 
-    def kernel_form(self) -> tuple[int, float, float, np.ndarray]:
-        return REF_HOLD, 0.0, 0.0, _NO_VECTOR
+    def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
+        return _HOLD if type(self).sample is Hold.sample else None
 
 
 @register_trajectory_kind
@@ -177,11 +181,15 @@ class Quintic(Trajectory):
         return self.offset * s, self.offset * sd, self.offset * sdd
 
     def sample_into(self, t: float, out: np.ndarray) -> None:
+        if type(self).sample is not Quintic.sample:  # a subclass with a sample of its own
+            return Trajectory.sample_into(self, t, out)
         col = self._scaling  # (s, ṡ, s̈) as a column, times the offset row
         col[0, 0], col[1, 0], col[2, 0] = quintic_scaling(t, self.t0, self.duration)
         np.multiply(col, self.offset, out=out)
 
-    def kernel_form(self) -> tuple[int, float, float, np.ndarray]:
+    def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
+        if type(self).sample is not Quintic.sample:
+            return None
         return REF_QUINTIC, float(self.t0), float(self.duration), self.offset
 
 

@@ -13,10 +13,14 @@ from hqp_bench.arrays import all_finite, any_true, clip_into
     ((np.ones(3), np.array([np.inf, 1.0])), False),
     ((np.array([-np.inf, np.inf]),), False),  # the sum is NaN
     ((np.array([1e308, 1e308]), np.array([-1e308])), True),  # finite values whose sum overflows
-    ((np.array([1e200, -3.0]),), True),  # finite values whose squares overflow
-    ((np.array([np.inf, 0.0]), np.zeros(2)), False),  # inf·inf: the square is not finite
+    ((np.array([1e200, -3.0]),), True),
+    ((np.array([np.inf, 0.0]), np.zeros(2)), False),
     ((np.array([np.nan, 1e200]),), False),
-    ((np.array([[1.0, np.nan]]),), False),  # not a vector: the sum decides
+    ((np.array([[1.0, np.nan]]),), False),  # not a vector: numpy's sum
+    ((np.r_[np.ones(64), np.nan],), False),  # longer than the dot's weights
+    ((np.arange(5),), True),  # integers
+    ((np.array([1.0, np.nan, 3.0, 4.0])[::2],), True),  # a strided view: 1.0 and 3.0
+    ((np.array([1.0, 2.0, 3.0, np.inf])[::-1],), False),
     ((np.zeros((0,)),), True),
     ((np.ones((2, 3)),), True),
 ])

@@ -107,6 +107,8 @@ def test_joint_limit_rows_match_eq_19():
     assert r.beta == pytest.approx((lambda u: u * u * (3 - 2 * u))(3 / 5))
     with pytest.raises(ValueError, match="buffer"):
         JointLimitAvoidance(q_min, q_max, np.radians(15))
+    with pytest.raises(ValueError, match="3 joint names for 7 joints"):
+        JointLimitAvoidance(q_min, q_max, np.radians(5), joint_names=["a", "b", "c"])
 
 
 # ----------------------------------------------------------------------------- singularity

@@ -287,6 +287,38 @@ def test_a_trajectory_the_kernel_evaluates_gives_the_rows_of_its_samples(make, t
             np.testing.assert_array_equal(a, b, err_msg=f"t={t}")
 
 
+class _HalfSpeedQuintic(Quintic):
+    """A user's kind built on a built-in one, with a sample of its own."""
+
+    def sample(self, t):
+        off, vel, acc = super().sample(0.5 * t)
+        return off, 0.5 * vel, 0.25 * acc
+
+
+class _SwayingHold(Hold):
+    def sample(self, t):
+        off = np.full(self.dim, 0.01 * np.sin(t))
+        return off, np.full(self.dim, 0.01 * np.cos(t)), -off
+
+
+@pytest.mark.parametrize("make", [
+    lambda: FrameTask("ee", kp=300.0, trajectory=_HalfSpeedQuintic([0.1, 0.0, -0.05], 0.0, 1.0)),
+    lambda: JointTask("j", joints=[1, 2], kp=80.0, trajectory=_SwayingHold(2)),
+], ids=["frame-quintic-subclass", "joints-hold-subclass"])
+def test_a_subclass_of_a_built_in_kind_with_its_own_sample_is_sampled(make):
+    """A kind derived from one the kernel evaluates, overriding ``sample``, gives the rows of
+    its own ``sample`` (mutation: inheriting the kernel form gives the parent's)."""
+    robot = RobotModel.from_xml()
+    task = make()
+    robot.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.zeros(robot.n))
+    task.start(robot, 0.0)
+    assert task.trajectory.kernel_form() is None
+    rng = np.random.default_rng(4)
+    for t in (0.1, 0.4, 0.9, 1.5):
+        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), rng.normal(0, 1.0, robot.n))
+        _compare_rows(task, robot, t)
+
+
 def test_a_frame_task_given_another_robot_model_writes_that_model_s_rows():
     """The frame task keeps views of its site in the model's data; given another model's data
     it takes that one's (mutation: keeping the first model's gives the first model's rows)."""

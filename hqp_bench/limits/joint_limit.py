@@ -63,6 +63,9 @@ class JointLimitAvoidance(AvoidanceSource):
         self.default_accel = float(default_accel)
         self.abrupt = abrupt
         self.joint_names = list(joint_names) if joint_names else [f"joint{i + 1}" for i in range(self.n)]
+        if len(self.joint_names) != self.n:
+            raise ValueError(f"joint limits: {len(self.joint_names)} joint names for {self.n} "
+                             "joints")
         self._hyst = Hysteresis(hysteresis)
         self._eye = np.eye(self.n)
         self._keys = [f"joint_limit:{name}" for name in self.joint_names]
@@ -76,7 +79,7 @@ class JointLimitAvoidance(AvoidanceSource):
     def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
         q, qd = robot.q, robot.qd
         u = self.depth(q).tolist()
-        if not self._hyst.present and max(u) <= 0.0:
+        if not self._hyst.present and (not u or max(u) <= 0.0):
             return []  # no joint in its buffer, none held by the hysteresis
         out = []
         for i, key in enumerate(self._keys):

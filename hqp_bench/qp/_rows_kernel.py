@@ -70,7 +70,11 @@ def _rotation_log9(R, out):
     out[2] = s2 * f
 
 
-# the trajectory module's own function, compiled: the same operations, the same values to the bit
+# the trajectory module's own function, compiled: the same operations, the same values to the
+# bit. numba keys this file's cache on this file alone, but builds that function into
+# frame_bounds and joint_bounds: the hash of its source is recorded here (checked at load,
+# hqp_bench.qp.core.check_sources), so that changing it changes this file and rebuilds them.
+QUINTIC_SOURCE_SHA1 = "36a3a91aa2e1e9663941978a187bcec20a7cc062"
 _quintic_scaling = njit(cache=True, _nrt=False)(quintic_scaling)
 
 

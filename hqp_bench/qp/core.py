@@ -108,6 +108,7 @@ def load():
                     raise RuntimeError(f"{module.__name__}.BUILD_OPTIONS is "
                                        f"{module.BUILD_OPTIONS!r}, hqp_bench.qp.core builds with "
                                        f"{BUILD_OPTIONS!r}: edit the kernel module to match")
+            check_sources(RK)
             order = list(K.SIGNATURES)
             _compile_declared(K, order[:1])
             # a miss there: the kernel files changed (or the cache is new), a build follows
@@ -352,6 +353,24 @@ def _helper_names(K) -> list[str]:
     :data:`HELPER_BUILDS`, in the kernel file's order."""
     order = list(K.SIGNATURES)
     return order[:max(order.index(f) for f in HELPER_BUILDS) + 1]
+
+
+def check_sources(RK) -> None:
+    """Raise if a function of another module that the row kernel compiles changed since the
+    kernel file recorded it (numba would load the old machine code from its cache)."""
+    import hashlib
+    import inspect
+
+    from hqp_bench.trajectory import quintic_scaling
+
+    try:
+        source = inspect.getsource(quintic_scaling)
+    except OSError:  # no source to read (a frozen install): nothing can have been edited
+        return
+    sha1 = hashlib.sha1(source.encode()).hexdigest()
+    if sha1 != RK.QUINTIC_SOURCE_SHA1:
+        raise RuntimeError(f"hqp_bench.trajectory.quintic_scaling changed: set QUINTIC_SOURCE_SHA1 "
+                           f"in {RK.__name__} to {sha1!r} so that the kernel is rebuilt with it")
 
 
 def rows_kernel():

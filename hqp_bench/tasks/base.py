@@ -60,7 +60,8 @@ class Task(ABC):
 
     @property
     def error(self) -> np.ndarray:
-        """The task-space error of the last ``rows`` / ``write_rows`` call."""
+        """The task-space error of the last ``rows`` / ``write_rows`` call (assign a new
+        array to change it: :attr:`error_norm` keeps the norm of the one assigned)."""
         return self._error
 
     @error.setter

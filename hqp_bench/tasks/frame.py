@@ -75,11 +75,12 @@ class FrameTask(Task):
         self.origin, self.R_ref = robot.site_pose(self.site)
 
     def _bind(self, robot: RobotModel) -> tuple:
-        """The site in the robot's data: (data, site id, body id, position, rotation), the
-        last two views that stay valid (MjData builds new views at every attribute access)."""
+        """The site in the robot's data: (data, site name, id, body id, position, rotation),
+        the last two views that stay valid (MjData builds new views at every attribute
+        access)."""
         sid = robot.site_id(self.site)
         d = robot.data
-        self._site = (d, sid, int(robot.model.site_bodyid[sid]), d.site_xpos[sid],
+        self._site = (d, self.site, sid, int(robot.model.site_bodyid[sid]), d.site_xpos[sid],
                       d.site_xmat[sid].reshape(3, 3))
         self._jd = np.zeros((6, robot.n))
         return self._site
@@ -114,10 +115,10 @@ class FrameTask(Task):
         if self.origin is None:
             self.start(robot, t)
         site = self._site
-        if site is None or site[0] is not robot.data:
+        if site is None or site[0] is not robot.data or site[1] != self.site:
             site = self._bind(robot)
         m = robot.model
-        d, sid, body, p, R = site
+        d, _, sid, body, p, R = site
         jd = self._jd
         if self.position_only:
             mujoco.mj_jacSite(m, d, A, None, sid)
