@@ -131,6 +131,8 @@ def trajectory_spec_union() -> Any:
 _NO_VECTOR = np.zeros(0)  # the vector of a kernel form that needs none
 _GIVEN = (REF_GIVEN, 0.0, 0.0, _NO_VECTOR)  # samples in the task's buffer
 _HOLD = (REF_HOLD, 0.0, 0.0, _NO_VECTOR)  # a hold's kernel form
+
+
 @dataclass
 class Hold(Trajectory):
     """Stay at the origin."""
@@ -140,11 +142,6 @@ class Hold(Trajectory):
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         z = np.zeros(self.dim)
         return z, z.copy(), z.copy()
-
-    def sample_into(self, t: float, out: np.ndarray) -> None:
-        if type(self).sample is not Hold.sample:  # a subclass with a sample of its own
-            return Trajectory.sample_into(self, t, out)
-        out.fill(0.0)
 
     def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
         return _HOLD if type(self).sample is Hold.sample else None
@@ -174,18 +171,10 @@ class Quintic(Trajectory):
     def __post_init__(self) -> None:
         self.offset = np.asarray(self.offset, dtype=float)
         self.dim = self.offset.size
-        self._scaling = np.zeros((3, 1))
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         s, sd, sdd = quintic_scaling(t, self.t0, self.duration)
         return self.offset * s, self.offset * sd, self.offset * sdd
-
-    def sample_into(self, t: float, out: np.ndarray) -> None:
-        if type(self).sample is not Quintic.sample:  # a subclass with a sample of its own
-            return Trajectory.sample_into(self, t, out)
-        col = self._scaling  # (s, ṡ, s̈) as a column, times the offset row
-        col[0, 0], col[1, 0], col[2, 0] = quintic_scaling(t, self.t0, self.duration)
-        np.multiply(col, self.offset, out=out)
 
     def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
         if type(self).sample is not Quintic.sample:

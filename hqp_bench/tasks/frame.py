@@ -64,12 +64,12 @@ class FrameTask(Task):
         self.origin: np.ndarray | None = None
         self.R_ref: np.ndarray | None = None
         self.target_pos = np.zeros(3)
-        # for the compiled row assembly: J̇, the reference, the error, and the site's place in
-        # the model's data (set by _bind)
-        self._jd = np.zeros((6, 0))
+        # for the compiled row assembly: the reference, the error, and (set by _bind) the
+        # site's place in the model's data and J̇
         self._ref = np.zeros((3, 3))
         self._e = np.zeros(6)
         self._site: tuple | None = None
+        self._jd: np.ndarray | None = None
 
     def start(self, robot: RobotModel, t: float) -> None:
         self.origin, self.R_ref = robot.site_pose(self.site)
