@@ -10,6 +10,7 @@ import pytest
 
 from hqp_bench.cli.app import main
 from hqp_bench.io.record import load
+from hqp_bench.runs.sim import BATCH_TICKS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -100,7 +101,7 @@ def test_sigint_mid_run_leaves_a_readable_recording(tmp_path):
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     deadline = time.time() + 120
-    while time.time() < deadline:  # wait until at least one batch (1 s simulated) is on disk
+    while time.time() < deadline:  # wait until at least one batch is on disk
         if out.exists() and out.stat().st_size > 50_000:
             break
         time.sleep(0.2)
@@ -108,7 +109,7 @@ def test_sigint_mid_run_leaves_a_readable_recording(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err.decode()
     tr = load(out)
-    assert 2000 <= tr.n_ticks < 60000
+    assert BATCH_TICKS <= tr.n_ticks < 60000
     assert tr.interrupted
     assert any(e.kind == "transition_start" for e in tr.events)
 

@@ -13,6 +13,7 @@ import pytest
 
 from hqp_bench.io.record import load
 from hqp_bench.runs.runner import run_scenario
+from hqp_bench.runs.sim import BATCH_TICKS
 from hqp_bench.runs.trace import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,8 +89,10 @@ class _Spy:
 def test_listeners_get_every_row_once_in_order():
     spy = _Spy()
     res = run_scenario("swap3", record=False, duration=2.3, listeners=[spy])
-    assert spy.calls == [("start", 0), ("rows", 0, 2000), ("rows", 2000, 4000),
-                         ("rows", 4000, 4600), ("close", 4600, False, "")]
+    bounds = list(range(0, 4600, BATCH_TICKS)) + [4600]
+    assert len(bounds) > 3  # several batches and a partial last one
+    assert spy.calls == [("start", 0)] + [("rows", a, b) for a, b in zip(bounds, bounds[1:])] \
+        + [("close", 4600, False, "")]
     assert res.trace.n_ticks == 4600
 
 
@@ -114,6 +117,7 @@ def test_a_recorder_that_cannot_start_fails_before_the_loop(tmp_path):
 _KILLED_RUN = """
 import sys
 from hqp_bench.runs.runner import run_scenario
+from hqp_bench.runs.sim import BATCH_TICKS
 run_scenario("swap3", out=sys.argv[1], duration=30.0)
 """
 
@@ -143,7 +147,7 @@ def test_killed_run_leaves_a_finished_recording(tmp_path):
         time.sleep(0.2)
     assert tr is not None and tr.interrupted, tr.error
     assert "ended without closing" in tr.error
-    assert 2000 <= tr.n_ticks < 60000
+    assert BATCH_TICKS <= tr.n_ticks < 60000
 
 
 def test_sigterm_mid_run_leaves_a_readable_recording(tmp_path):
@@ -157,5 +161,5 @@ def test_sigterm_mid_run_leaves_a_readable_recording(tmp_path):
     assert proc.returncode == 130, err.decode()
     tr = load(out)
     assert tr.interrupted and not tr.error.startswith("recording was not finished")
-    assert 2000 <= tr.n_ticks < 60000
+    assert BATCH_TICKS <= tr.n_ticks < 60000
     assert any(e.kind == "transition_start" for e in tr.events)

@@ -252,5 +252,16 @@ def _child(to_fd: int, from_fd: int) -> int:
             return 0
 
 
+def _main() -> None:
+    """The child's entry point. Once its listener is closed (its output finished, the reply
+    sent) the child leaves by ``os._exit``: the parent waits for the exit, and an interpreter's
+    teardown (every imported module's) cost it 35-45 ms at the end of each recorded run.
+    A listener therefore finishes its output in ``close`` (as :class:`McapRecorder` does)."""
+    code = _child(int(sys.argv[1]), int(sys.argv[2]))
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(_child(int(sys.argv[1]), int(sys.argv[2])))
+    _main()

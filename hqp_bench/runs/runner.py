@@ -24,11 +24,10 @@ from hqp_bench.runs.realtime import Pacing, WallClock
 from hqp_bench.io.record import McapRecorder, provenance
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 from hqp_bench.scenario.schema import Scenario
-from hqp_bench.runs.sim import run
+from hqp_bench.runs.sim import BATCH_TICKS, run
 from hqp_bench.runs.trace import Trace, TraceListener
 
 LOGS = Path("logs")
-BATCH_TICKS = 2000  # one recorder batch per simulated second
 
 
 @dataclass

@@ -29,9 +29,16 @@ from hqp_bench.runs.realtime import Pacing, ticks_late
 from hqp_bench.limits.singularity import manipulability
 from hqp_bench.runs.trace import Trace, TraceListener
 
+# Ticks per hand-off to the listeners (0.2 s simulated). The recorder encodes each batch in its
+# process while the loop goes on, but the run's end waits for the last batch: with 2000-tick
+# batches that tail was 60-110 ms (about 30 µs of zstd encoding per tick), 8-11 µs per tick of
+# a 5 s run. A hand-off costs the loop 20-40 µs, under 0.1 µs per tick.
+BATCH_TICKS = 400
+
 
 def run(plant: Plant, controller: Controller, duration: float, ee_task: str | None = None,
-        ee_site: str = "ee", progress_every: int = 2000, listeners: Sequence[TraceListener] = (),
+        ee_site: str = "ee", progress_every: int = BATCH_TICKS,
+        listeners: Sequence[TraceListener] = (),
         pacing: Pacing | None = None) -> Trace:
     """Run ``duration`` seconds of closed loop; returns the trace (truncated if interrupted).
 
