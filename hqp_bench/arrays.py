@@ -8,21 +8,19 @@ import math
 import numpy as np
 
 
-_ONES = np.ones(64)  # the weights of a vector's sum as a dot product (all_finite)
-
-
 def all_finite(*arrays: np.ndarray) -> bool:
     """True if every element of every array is finite.
 
-    One sum per array answers the common case (a finite sum means finite elements), taken
-    as a dot product with ones for a vector of up to 64 elements: in the 2 kHz loop numpy's
-    reduction costs about twice as much. Only when the sum is not finite — a NaN or ±inf, or
-    finite values that overflow when added — does the element-wise test decide.
+    One sum per array answers the common case (a finite sum means finite elements). A vector
+    of up to 64 elements is summed as Python floats (``sum(a.tolist())``): in the 2 kHz loop,
+    where the caches are cold, that costs about half of a dot product with ones and a quarter
+    of numpy's reduction. Only when a sum is not finite — a NaN or ±inf, or finite values that
+    overflow when added — does the element-wise test decide.
     """
     total = 0.0
     for a in arrays:
         if a.ndim == 1 and a.shape[0] <= 64:
-            total += a @ _ONES[:a.shape[0]]
+            total += sum(a.tolist())
         else:
             total += np.add.reduce(a, axis=None)
     if math.isfinite(total):
