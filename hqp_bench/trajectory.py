@@ -15,16 +15,18 @@ lists the registered ones. ``docs/architecture.md`` shows how to add one.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
-from hqp_bench.qp.core import REF_GIVEN, REF_HOLD, REF_QUINTIC
+from hqp_bench.qp.core import REF_ELLIPSE, REF_GIVEN, REF_HOLD, REF_QUINTIC
 from hqp_bench.scenario.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
                               tagged_union, type_tags)
 
-__all__ = ["Trajectory", "Hold", "Quintic", "Ellipse", "quintic_scaling", "TrajectorySpecBase",
+__all__ = ["Trajectory", "Hold", "Quintic", "Ellipse", "quintic_scaling", "ellipse_phase",
+           "TrajectorySpecBase",
            "HoldSpec", "QuinticSpec", "EllipseSpec", "TRAJECTORY_KINDS",
            "register_trajectory_kind", "trajectory_kind_names", "trajectory_spec_union"]
 
@@ -45,6 +47,25 @@ def quintic_scaling(t: float, t0: float, duration: float) -> tuple[float, float,
     sd = 30.0 * u * u * (w * w) / duration
     sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u) / (duration * duration)
     return s, sd, sdd
+
+
+def ellipse_phase(tau: float, ramp: float, period: float, s: float,
+                  sd: float) -> tuple[float, float, float]:
+    """The phase θ, θ̇, θ̈ of an :class:`Ellipse` at ``tau`` seconds after its start: θ̇ rises
+    from rest to ``ω = 2π/period`` along the minimum-jerk profile, ``θ̇ = ω s(τ/ramp)``, over
+    ``ramp`` seconds; ``s``, ``sd`` are ``quintic_scaling(tau, 0, ramp)``'s s and ṡ (so that
+    the compiled row assembly, which compiles this function, needs nothing else)."""
+    w = 2.0 * math.pi / period
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0
+    if ramp <= 0.0 or tau >= ramp:
+        # integral of the ramp: ω·ramp/2, then constant speed
+        th0 = w * ramp / 2.0 if ramp > 0.0 else 0.0
+        return th0 + w * (tau - max(ramp, 0.0)), w, 0.0
+    # θ = ω ∫ s = ω ramp (2.5 u⁴ - 3 u⁵ + u⁶), as products (see quintic_scaling)
+    u = tau / ramp
+    u2 = u * u
+    return w * (ramp * (u2 * u2) * (2.5 - 3.0 * u + u2)), w * s, w * sd
 
 
 class Trajectory:
@@ -215,13 +236,14 @@ class QuinticSpec(TrajectorySpecBase):
         return Quintic(off, self.start, self.duration)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Ellipse(Trajectory):
     """An ellipse through the origin in the plane spanned by unit vectors ``u`` and ``v``.
 
     offset(θ) = a (cos θ - 1) u + b sin θ v, so θ = 0 is the start point. The phase θ(t)
     accelerates smoothly (minimum-jerk) from rest to ``2π/period`` over ``ramp`` seconds, so
-    the reference starts at rest.
+    the reference starts at rest (:func:`ellipse_phase`). Immutable (``u``, ``v`` read-only),
+    so that its kernel form is made once.
     """
 
     a: float
@@ -233,32 +255,36 @@ class Ellipse(Trajectory):
     ramp: float = 1.0
 
     def __post_init__(self) -> None:
-        self.u = np.asarray(self.u, dtype=float)
-        self.v = np.asarray(self.v, dtype=float)
-        self.dim = self.u.size
+        u = np.array(self.u, dtype=float)
+        v = np.array(self.v, dtype=float)
+        u.flags.writeable = v.flags.writeable = False
+        set_ = object.__setattr__
+        set_(self, "u", u)
+        set_(self, "v", v)
+        set_(self, "dim", u.size)
+        # the kernel form's vector: a, b, period, u, v
+        packed = np.concatenate(([self.a, self.b, self.period], u, v)).astype(float)
+        packed.flags.writeable = False
+        set_(self, "_packed", packed)
 
     def _phase(self, t: float) -> tuple[float, float, float]:
-        w = 2.0 * np.pi / self.period
         tau = t - self.t0
-        if tau <= 0.0:
-            return 0.0, 0.0, 0.0
-        if self.ramp <= 0.0 or tau >= self.ramp:
-            # integral of the ramp: ω·ramp/2, then constant speed
-            th0 = w * self.ramp / 2.0 if self.ramp > 0 else 0.0
-            return th0 + w * (tau - max(self.ramp, 0.0)), w, 0.0
-        # θ̇ = ω s(τ/ramp) with s the minimum-jerk scaling; θ is its integral.
-        u = tau / self.ramp
         s, sd, _ = quintic_scaling(tau, 0.0, self.ramp)
-        integral = self.ramp * (2.5 * u**4 - 3 * u**5 + u**6)
-        return w * integral, w * s, w * sd
+        return ellipse_phase(tau, self.ramp, self.period, s, sd)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         th, thd, thdd = self._phase(t)
-        c, s = np.cos(th), np.sin(th)
+        c, s = math.cos(th), math.sin(th)  # the C library's, as in the compiled row assembly
         p = self.a * (c - 1.0) * self.u + self.b * s * self.v
         dp = -self.a * s * self.u + self.b * c * self.v  # d p / d θ
         ddp = -self.a * c * self.u - self.b * s * self.v
         return p, dp * thd, ddp * thd * thd + dp * thdd
+
+    def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
+        cls = type(self)
+        if cls.sample is not Ellipse.sample or cls._phase is not Ellipse._phase:
+            return None
+        return REF_ELLIPSE, float(self.t0), float(self.ramp), self._packed
 
 
 @register_trajectory_kind

@@ -427,12 +427,16 @@ def test_the_kernel_modules_record_the_build_options():
 
 
 def test_the_row_kernel_records_the_source_it_compiles_from_the_trajectory_module(monkeypatch):
-    """``trajectory.quintic_scaling`` is compiled into the row kernel, whose cache numba keys
-    on the kernel file alone: the file records the function's source hash, and a mismatch is
-    refused at load (with the hash to record) rather than served stale from the cache."""
+    """``trajectory.quintic_scaling`` and ``ellipse_phase`` are compiled into the row kernel,
+    whose cache numba keys on the kernel file alone: the file records the functions' source
+    hashes, and a mismatch is refused at load (with the hash to record) rather than served
+    stale from the cache."""
     from hqp_bench.qp import _rows_kernel, core
 
-    core.check_sources(_rows_kernel)  # the recorded hash is the current source's
-    monkeypatch.setattr(_rows_kernel, "QUINTIC_SOURCE_SHA1", "0" * 40)
-    with pytest.raises(RuntimeError, match="quintic_scaling changed: set QUINTIC_SOURCE_SHA1"):
-        core.check_sources(_rows_kernel)
+    core.check_sources(_rows_kernel)  # the recorded hashes are the current sources'
+    assert set(_rows_kernel.COMPILED_SOURCES) == {"quintic_scaling", "ellipse_phase"}
+    for name in _rows_kernel.COMPILED_SOURCES:
+        monkeypatch.setitem(_rows_kernel.COMPILED_SOURCES, name, "0" * 40)
+        with pytest.raises(RuntimeError, match=f"{name} changed: set its hash in "):
+            core.check_sources(_rows_kernel)
+        monkeypatch.undo()

@@ -20,7 +20,7 @@ from hqp_bench.scenario import load_scenario
 from hqp_bench.scenario.build import build
 from hqp_bench.tasks import FrameTask, JointTask, PostureTask
 from hqp_bench.tasks.frame import rotation_log
-from hqp_bench.trajectory import Ellipse, Hold, Quintic, quintic_scaling
+from hqp_bench.trajectory import Ellipse, Hold, Quintic, ellipse_phase, quintic_scaling
 from hqp_bench.transition.plans import TransitionPlan
 from hqp_bench.transition.program import ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE, TickProgram
 from hqp_bench.transition.solver import CascadeSolver
@@ -251,6 +251,17 @@ def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
             assert RK._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
 
 
+def test_the_kernel_s_ellipse_phase_is_the_python_one_to_the_bit():
+    """(mutation: ``u ** 4`` on the Python side)"""
+    RK = core.rows_kernel()
+    rng = np.random.default_rng(12)
+    for ramp, period in ((1.0, 8.0), (0.37, 0.5), (0.0, 2.0)):
+        for tau in rng.uniform(-0.5, ramp + 1.0, 20000):
+            s, sd, _ = quintic_scaling(tau, 0.0, ramp)
+            assert RK._ellipse_phase(tau, ramp, period, s, sd) == \
+                ellipse_phase(tau, ramp, period, s, sd), tau
+
+
 @pytest.mark.parametrize("make", [
     lambda traj: FrameTask("ee", kp=[400, 300, 200, 100, 90, 80], trajectory=traj),
     lambda traj: FrameTask("ee", kp=250.0, trajectory=traj, position_only=True),
@@ -258,8 +269,10 @@ def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
                            trajectory=traj),
 ], ids=["frame", "frame-position-only", "joints"])
 @pytest.mark.parametrize("traj", [Hold(3), Quintic([0.1, -0.05, 0.02], 0.1, 0.8),
-                                  Quintic([0.2, 0.0, -0.1], 0.5, 0.0)],
-                         ids=["hold", "quintic", "quintic-step"])
+                                  Quintic([0.2, 0.0, -0.1], 0.5, 0.0),
+                                  Ellipse(0.05, 0.1, [1, 0, 0], [0, 0.6, 0.8], 0.7, 0.1, 0.5),
+                                  Ellipse(0.2, 0.03, [0, -1, 0], [0.6, 0, 0.8], 0.4, 0.3, 0.0)],
+                         ids=["hold", "quintic", "quintic-step", "ellipse", "ellipse-no-ramp"])
 def test_a_trajectory_the_kernel_evaluates_gives_the_rows_of_its_samples(make, traj, monkeypatch):
     """The kinds with a ``kernel_form`` (evaluated in the compiled row assembly) against the
     same task handed its samples (``sample_into``, the path of every other kind), to the bit,
@@ -295,6 +308,11 @@ class _HalfSpeedQuintic(Quintic):
         return off, 0.5 * vel, 0.25 * acc
 
 
+class _LaggingEllipse(Ellipse):
+    def _phase(self, t):
+        return super()._phase(t - 0.05)
+
+
 class _SwayingHold(Hold):
     def sample(self, t):
         off = np.full(self.dim, 0.01 * np.sin(t))
@@ -304,7 +322,9 @@ class _SwayingHold(Hold):
 @pytest.mark.parametrize("make", [
     lambda: FrameTask("ee", kp=300.0, trajectory=_HalfSpeedQuintic([0.1, 0.0, -0.05], 0.0, 1.0)),
     lambda: JointTask("j", joints=[1, 2], kp=80.0, trajectory=_SwayingHold(2)),
-], ids=["frame-quintic-subclass", "joints-hold-subclass"])
+    lambda: FrameTask("ee", kp=300.0, trajectory=_LaggingEllipse(0.1, 0.05, [1, 0, 0],
+                                                                 [0, 1, 0], 1.0, 0.0, 0.3)),
+], ids=["frame-quintic-subclass", "joints-hold-subclass", "frame-ellipse-phase-subclass"])
 def test_a_subclass_of_a_built_in_kind_with_its_own_sample_is_sampled(make):
     """A kind derived from one the kernel evaluates, overriding ``sample``, gives the rows of
     its own ``sample`` (mutation: inheriting the kernel form gives the parent's)."""

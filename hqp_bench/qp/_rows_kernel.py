@@ -16,8 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
-from hqp_bench.qp.core import REF_HOLD, REF_QUINTIC
-from hqp_bench.trajectory import quintic_scaling
+from hqp_bench.qp.core import REF_ELLIPSE, REF_HOLD, REF_QUINTIC
+from hqp_bench.trajectory import ellipse_phase, quintic_scaling
 
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
@@ -70,20 +70,26 @@ def _rotation_log9(R, out):
     out[2] = s2 * f
 
 
-# the trajectory module's own function, compiled: the same operations, the same values to the
-# bit. numba keys this file's cache on this file alone, but builds that function into
-# frame_bounds and joint_bounds: the hash of its source is recorded here (checked at load,
-# hqp_bench.qp.core.check_sources), so that changing it changes this file and rebuilds them.
-QUINTIC_SOURCE_SHA1 = "36a3a91aa2e1e9663941978a187bcec20a7cc062"
+# the trajectory module's own functions, compiled: the same operations, the same values to the
+# bit. numba keys this file's cache on this file alone, but builds those functions into
+# frame_bounds and joint_bounds: the hashes of their sources are recorded here (checked at
+# load, hqp_bench.qp.core.check_sources), so that changing one changes this file and rebuilds
+# them.
+COMPILED_SOURCES = {
+    "quintic_scaling": "36a3a91aa2e1e9663941978a187bcec20a7cc062",
+    "ellipse_phase": "53251c3e175a80cb9dc6782ea218fb4313469916",
+}
 _quintic_scaling = njit(cache=True, _nrt=False)(quintic_scaling)
+_ellipse_phase = njit(cache=True, _nrt=False)(ellipse_phase)
 
 
 @njit(cache=True, _nrt=False)
 def _reference(kind, p0, p1, vec, t, ref):
     """A task's trajectory sample (offset, velocity, acceleration) into ``ref`` (3, dim) for
     the kinds the kernel evaluates (``Trajectory.kernel_form``: a hold; a quintic line with
-    ``p0`` = t0, ``p1`` = duration, ``vec`` = offset); any other ``kind`` leaves ``ref``, which
-    then holds the task's own samples."""
+    ``p0`` = t0, ``p1`` = duration, ``vec`` = offset; an ellipse with ``p0`` = t0, ``p1`` =
+    ramp, ``vec`` = (a, b, period, u, v)), by the operations of ``hqp_bench.trajectory`` in
+    their order; any other ``kind`` leaves ``ref``, which then holds the task's own samples."""
     dim = ref.shape[1]
     if kind == REF_HOLD:
         for r in range(3):
@@ -95,6 +101,21 @@ def _reference(kind, p0, p1, vec, t, ref):
             ref[0, i] = vec[i] * s
             ref[1, i] = vec[i] * sd
             ref[2, i] = vec[i] * sdd
+    elif kind == REF_ELLIPSE:
+        tau = t - p0
+        s, sd, _ = _quintic_scaling(tau, 0.0, p1)
+        th, thd, thdd = _ellipse_phase(tau, p1, vec[2], s, sd)
+        c, sn = math.cos(th), math.sin(th)
+        a, b = vec[0], vec[1]
+        pu, pv = a * (c - 1.0), b * sn  # offset = pu u + pv v
+        du, dv = -a * sn, b * c  # d offset / d θ
+        eu, ev = -a * c, b * sn  # d² offset / d θ² = eu u - ev v
+        for i in range(dim):
+            u, v = vec[3 + i], vec[3 + dim + i]
+            dp = du * u + dv * v
+            ref[0, i] = pu * u + pv * v
+            ref[1, i] = dp * thd
+            ref[2, i] = (eu * u - ev * v) * thd * thd + dp * thdd
 
 
 @njit(cache=True, _nrt=False)

@@ -47,6 +47,7 @@ BAD_ROWS = 12  # run_program: a written row not finite, a bound NaN, unreachable
 REF_GIVEN = -1
 REF_HOLD = 0
 REF_QUINTIC = 1
+REF_ELLIPSE = 2
 
 
 class ArenaFull(Exception):
@@ -356,21 +357,25 @@ def _helper_names(K) -> list[str]:
 
 
 def check_sources(RK) -> None:
-    """Raise if a function of another module that the row kernel compiles changed since the
-    kernel file recorded it (numba would load the old machine code from its cache)."""
+    """Raise if a function of another module that the row kernel compiles
+    (``RK.COMPILED_SOURCES``: name in :mod:`hqp_bench.trajectory` -> SHA-1 of its source)
+    changed since the kernel file recorded it (numba would load the old machine code from
+    its cache)."""
     import hashlib
     import inspect
 
-    from hqp_bench.trajectory import quintic_scaling
+    from hqp_bench import trajectory
 
-    try:
-        source = inspect.getsource(quintic_scaling)
-    except OSError:  # no source to read (a frozen install): nothing can have been edited
-        return
-    sha1 = hashlib.sha1(source.encode()).hexdigest()
-    if sha1 != RK.QUINTIC_SOURCE_SHA1:
-        raise RuntimeError(f"hqp_bench.trajectory.quintic_scaling changed: set QUINTIC_SOURCE_SHA1 "
-                           f"in {RK.__name__} to {sha1!r} so that the kernel is rebuilt with it")
+    for name, recorded in RK.COMPILED_SOURCES.items():
+        try:
+            source = inspect.getsource(getattr(trajectory, name))
+        except OSError:  # no source to read (a frozen install): nothing can have been edited
+            return
+        sha1 = hashlib.sha1(source.encode()).hexdigest()
+        if sha1 != recorded:
+            raise RuntimeError(f"hqp_bench.trajectory.{name} changed: set its hash in "
+                               f"{RK.__name__}.COMPILED_SOURCES to {sha1!r} so that the kernel "
+                               "is rebuilt with it")
 
 
 def rows_kernel():
