@@ -123,10 +123,14 @@ class MujocoPlant:
                  noise_std_qd: float | None = None) -> None:
         self.model = load_model(model) if isinstance(model, (str, Path)) else model
         self.data = mujoco.MjData(self.model)
-        self._ctrl = self.data.ctrl  # kept: MjData builds a new view at every attribute access
+        # kept: MjData builds a new view at every attribute access
+        self._ctrl, self._qpos, self._qvel = self.data.ctrl, self.data.qpos, self.data.qvel
         self.n = self.model.nu
         self.dt = float(self.model.opt.timestep)
-        self.tau_max = np.abs(self.model.actuator_ctrlrange[:, 1]).copy()
+        # the drives' limits, read-only (their negation is kept for the saturation)
+        self._tau_max = np.abs(self.model.actuator_ctrlrange[:, 1])
+        self._tau_min = -self._tau_max
+        self._tau_max.flags.writeable = self._tau_min.flags.writeable = False
         if q0 is None:
             key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "ready")
             q0 = self.model.key_qpos[key] if key >= 0 else np.zeros(self.model.nq)
@@ -179,11 +183,16 @@ class MujocoPlant:
             self._pushes.append((k0, k1, bid, np.array(p.force)))
         self.push_active = False  # whether a push acted during the last step
 
+    @property
+    def tau_max(self) -> np.ndarray:
+        """The drives' torque limits (Nm, read-only): ``write`` saturates at ``±tau_max``."""
+        return self._tau_max
+
     # ------------------------------------------------------------------ interface
     def read(self) -> JointState:
         d = self.data
         if self.delay_ticks == 0 and self.noise_std == 0.0 and self.noise_std_qd == 0.0:
-            return JointState(t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy())
+            return JointState(t=d.time, q=self._qpos.copy(), qd=self._qvel.copy())
         if self._meas is not None and self._meas[0] == self.tick:
             st = self._meas[1]  # one sample per bus cycle: reading twice gives the same sample
             return JointState(st.t, st.q.copy(), st.qd.copy())
@@ -206,10 +215,11 @@ class MujocoPlant:
         return JointState(t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy())
 
     def write(self, tau: np.ndarray) -> None:
-        tau = np.asarray(tau, dtype=float)
+        if type(tau) is not np.ndarray or tau.dtype != np.float64:
+            tau = np.asarray(tau, dtype=float)
         if tau.shape != (self.n,) or not all_finite(tau):
             raise ValueError(f"plant: torque must be {self.n} finite values, got {tau!r}")
-        clip_into(tau, -self.tau_max, self.tau_max, out=self.applied)
+        clip_into(tau, self._tau_min, self._tau_max, out=self.applied)
         np.not_equal(self.applied, tau, out=self.saturated)
         self._ctrl[:] = self.applied
 
