@@ -63,8 +63,8 @@ def break_solver(ctrl, t0, t1, monkeypatch):
         # a tick's cascades in one kernel call (a tick program) hand the tick over likewise
         run_program = TickProgram.run
 
-        def run_tick(prog, kernel, workspace):
-            status = run_program(prog, kernel, workspace)
+        def run_tick(prog, kernel, workspace, *dynamics):
+            status = run_program(prog, kernel, workspace, *dynamics)
             return 11 if t0 <= ctrl._t < t1 else status  # UNSETTLED
 
         monkeypatch.setattr(TickProgram, "run", run_tick)
@@ -154,3 +154,35 @@ def test_exception_in_a_task_keeps_a_readable_recording(tmp_path, monkeypatch):
     assert 2390 <= res.trace.n_ticks <= 2410
     tr = load(res.path)
     assert tr.n_ticks == res.trace.n_ticks and "task exploded" in tr.error
+
+
+@pytest.mark.parametrize("core", ["compiled", "reference"])
+def test_a_torque_that_is_not_finite_falls_back(core, monkeypatch):
+    """A model whose inertia makes τ = M q̈ + h infinite for 20 ticks (without torque limits,
+    so that M is in no row): the compiled tick (its kernel forms τ, status NON_FINITE) and the
+    reference path alike fall back with "non-finite solution", then recover; the torque
+    applied is always finite."""
+    plant = MujocoPlant()
+    robot = RobotModel.from_xml()
+    ee = FrameTask("ee", kp=400.0, trajectory=Quintic([0.1, 0.0, 0.0], 0.0, 1.0))
+    ctrl = Controller(robot, [ee, PostureTask("posture", kp=100.0)], ["ee", "posture"],
+                      core=core, torque_limits=False)
+    update, step, inside = robot.update, ctrl.step, [False]
+
+    def infinite_inertia(q, qd):
+        update(q, qd)
+        if inside[0]:
+            robot._M *= np.inf
+
+    def step_(t, q, qd):  # the ticks of [0.3, 0.31)
+        inside[0] = 0.29975 <= t < 0.30975
+        return step(t, q, qd)
+
+    monkeypatch.setattr(robot, "update", infinite_inertia)
+    monkeypatch.setattr(ctrl, "step", step_)
+    tr = run(plant, ctrl, 0.6, ee_task="ee")
+    assert not tr.error and np.all(np.isfinite(tr.tau))
+    assert tr.fallback.sum() == 20
+    events = [e for e in tr.events if e.kind in ("fallback", "recovered")]
+    assert [e.kind for e in events] == ["fallback", "recovered"]
+    assert events[0].detail == "non-finite solution"

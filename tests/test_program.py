@@ -352,9 +352,9 @@ def test_a_frame_task_given_another_robot_model_writes_that_model_s_rows():
     _compare_rows(task, first, 0.6)
 
 
-def test_compiled_torque_rows_and_torque_are_the_numpy_ones():
-    """The torque-limit rows (eq. 8) and ``τ = M q̈ + h`` (eq. 6, clipped) of the compiled core
-    against numpy, at random states; a non-finite q̈ or τ is reported, never returned."""
+def test_compiled_torque_is_the_numpy_one():
+    """``τ = M q̈ + h`` (eq. 6, clipped) of the compiled core against numpy, at random states;
+    a non-finite q̈ or τ is reported, never returned."""
     rng = np.random.default_rng(5)
     RK = core.rows_kernel()
     robot = RobotModel.from_xml()
@@ -363,11 +363,6 @@ def test_compiled_torque_rows_and_torque_are_the_numpy_ones():
     for _ in range(25):
         robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), rng.normal(0, 1.0, n))
         M, h = robot.M, robot.h
-        A, lo, hi = np.full((n, n), np.nan), np.full(n, np.nan), np.full(n, np.nan)
-        RK.torque_rows(M, h, tau_max, A, lo, hi)
-        np.testing.assert_array_equal(A, M)
-        np.testing.assert_array_equal(lo, -tau_max - h)
-        np.testing.assert_array_equal(hi, tau_max - h)
         qdd = rng.normal(0, 50.0, n)  # large enough that some joints saturate
         clipped += int(np.any(np.abs(M @ qdd + h) > tau_max))
         for clip in (False, True):
@@ -382,6 +377,57 @@ def test_compiled_torque_rows_and_torque_are_the_numpy_ones():
     bad[3] = np.nan
     assert not RK.torque(M, h, bad, tau_max, True, np.zeros(n))
     assert not RK.torque(M * 1e308, h, qdd, tau_max, False, np.zeros(n))  # τ overflows
+
+
+def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torque():
+    """``TickProgram.run`` with ``M``, ``h``, ``τ_max`` (eq. 6, 8): the kernel writes the hard
+    rows (``M``, ``-τ_max - h``, ``τ_max - h``) and solves what the same program solves with
+    those rows written beforehand, to the bit; ``tq`` holds that q̈ and ``τ = M q̈ + h``,
+    clipped to ``±τ_max`` (unclipped without limits); a non-finite τ is NON_FINITE."""
+    rng = np.random.default_rng(8)
+    robot = RobotModel.from_xml()
+    n, tau_max = robot.n, robot.limits.tau_max
+    K, ws = core.load(), Workspace(n)
+    task = FrameTask("ee", kp=400.0, trajectory=Quintic([0.1, 0.0, -0.1], 0.0, 0.5))
+    post = PostureTask("posture", kp=100.0)
+    robot.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.zeros(n))
+    task.start(robot, 0.0)
+    post.start(robot, 0.0)
+    blocks = {("task", "ee"): 6, ("task", "posture"): n}
+    spec = plain_spec(["ee", "posture"])
+    clipped = 0
+    for _ in range(20):
+        robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), rng.normal(0, 2.0, n))
+        progs = [TickProgram([spec], blocks, {}, n, n, "avoidance", 0, 0) for _ in range(2)]
+        for prog in progs:
+            prog.prm[:3] = (1e-9, 1e-7, 1e-9)
+            for _, name, A, lo, hi in prog.views:
+                (task if name == "ee" else post).write_rows(robot, 0.2, A, lo, hi)
+        given, written = progs
+        A, lo, hi = written.hard
+        A[:], lo[:], hi[:] = robot.M, -tau_max - robot.h, tau_max - robot.h
+        given.hard[0][:] = np.nan  # the kernel writes them
+        assert written.run(K, ws) == 0
+        assert given.run(K, ws, robot.M, robot.h, tau_max) == 0
+        np.testing.assert_array_equal(given.hard[0], robot.M)
+        np.testing.assert_array_equal(given.hard[1], -tau_max - robot.h)
+        np.testing.assert_array_equal(given.hard[2], tau_max - robot.h)
+        np.testing.assert_array_equal(given.tq[0], written.x())
+        ref = robot.M @ written.x() + robot.h
+        clipped += int(np.any(np.abs(ref) > tau_max * (1 + 1e-9)))
+        np.testing.assert_allclose(given.tq[1], np.clip(ref, -tau_max, tau_max), rtol=1e-14,
+                                   atol=1e-11)
+        assert np.all(np.abs(given.tq[1]) <= tau_max)
+    # without limits: no hard rows, τ unclipped
+    free = TickProgram([spec], blocks, {}, n, 0, "avoidance", 0, 0)
+    free.prm[:3] = (1e-9, 1e-7, 1e-9)
+    for _, name, A, lo, hi in free.views:
+        (task if name == "ee" else post).write_rows(robot, 0.2, A, lo, hi)
+    assert free.run(K, ws, robot.M, robot.h, np.zeros(0)) == 0
+    np.testing.assert_allclose(free.tq[1], robot.M @ free.x() + robot.h, rtol=1e-14, atol=1e-11)
+    with np.errstate(over="ignore"):
+        huge = robot.M * 1e308
+    assert free.run(K, ws, huge, robot.h, np.zeros(0)) == core.NON_FINITE
 
 
 def test_compiled_manipulability_is_the_lapack_one():

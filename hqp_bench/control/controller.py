@@ -28,7 +28,7 @@ from hqp_bench.control import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.control.events import Event
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import BAD_ROWS, SOLVED, rows_kernel
+from hqp_bench.qp.core import BAD_ROWS, NON_FINITE, SOLVED, rows_kernel
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE,
                                           TickProgram, block_key, group_probes, split_probe)
@@ -41,6 +41,7 @@ from hqp_bench.transition.profiles import Activation, smoothstep
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
 
+_NO_LIMITS = np.zeros(0)  # run_program without torque limits
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
 
 
@@ -468,10 +469,12 @@ class Controller:
         return prog
 
     def _solve_program(self, t: float, s: float, group_beta: tuple[float, ...],
-                       split: dict[str, tuple[int, int, float]]) -> tuple[np.ndarray, int, int] | None:
-        """The tick's cascades in one call of the compiled core (:class:`TickProgram`):
-        (q̈, n_qp, 0), or None when that call does not settle them (bad rows, a level the
-        kernel hands to the QP backend): the tick is then solved by :meth:`_solve_cascades`."""
+                       split: dict[str, tuple[int, int, float]]
+                       ) -> tuple[np.ndarray, np.ndarray | None, int, int] | None:
+        """The tick's cascades and its torque in one call of the compiled core
+        (:class:`TickProgram`): (q̈, τ or None where q̈ or τ is not finite, n_qp, 0), or None
+        when that call does not settle the cascades (bad rows, a level the kernel hands to
+        the QP backend): the tick is then solved by :meth:`_solve_cascades`."""
         key = self._program_key(s, group_beta, split)
         prog = self._programs.get(key)
         if prog is None:
@@ -497,9 +500,6 @@ class Controller:
                 hi[:] = b
             else:
                 _write_avoidance_rows(self._avoid, A, lo, hi)
-        if prog.mh:
-            A, lo, hi = prog.hard
-            self.rows_kernel.torque_rows(robot.M, robot.h, robot.limits.tau_max, A, lo, hi)
         prm = prog.prm
         prm[S] = s
         prm[ONE_MINUS_S] = 1.0 - s
@@ -507,16 +507,20 @@ class Controller:
             prm[prog.group_slot:prog.group_slot + len(group_beta)] = group_beta
         for j, (_, _, beta) in enumerate(split.values()):
             prm[prog.split_slot + j] = beta
-        status = prog.run(self.hqp._kernel, self.hqp.workspace)
+        # the kernel writes the torque-limit rows and forms τ (eq. 6) itself
+        status = prog.run(self.hqp._kernel, self.hqp.workspace, robot.M, robot.h,
+                          robot.limits.tau_max if self.torque_limits else _NO_LIMITS)
+        if status == NON_FINITE:  # solved, but q̈ or τ is not finite: the tick falls back
+            return prog.tq[0].copy(), None, prog.n_qp, 0
         if status != SOLVED:
             if status != BAD_ROWS:  # the kernel hands the tick to the QP backend
                 self.hqp.n_reference += 1
             return None
-        if prog.interpolate:
+        if prog.interpolate:  # two roots: the kernel leaves the blend and τ to us
             qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
-        else:
-            qdd = prog.x(0).copy()
-        return qdd, prog.n_qp, 0
+            return qdd, self._torque(qdd), prog.n_qp, 0
+        tq = prog.tq
+        return tq[0].copy(), tq[1].copy(), prog.n_qp, 0
 
     def _torque(self, qdd: np.ndarray) -> np.ndarray | None:
         """``τ = M q̈ + h`` (eq. 6), or None when q̈ or τ is not finite. With torque limits the
@@ -581,18 +585,18 @@ class Controller:
             self.n_program_misses += 1
         run = self._running
         if solved is not None:
-            qdd, n_qp, n_backend_qp = solved
+            qdd, tau, n_qp, n_backend_qp = solved
             ok, status, message = True, HQPStatus.SOLVED, ""
         else:
             qdd, state, n_qp, n_backend_qp = self._solve_cascades(s, group_beta, split)
             ok, status, message = state.ok, state.status, state.message
+            tau = self._torque(qdd) if ok else None
         betas = run.plan.betas(s) if run is not None else dict.fromkeys(self.stack, 1.0)
         for src in self.avoidance:
             bs = [r.beta * ramp for o, r in avoid if o is src]
             betas[src.name] = max(bs) if bs else 0.0
         for name, sa in self.singularity.items():
             betas[f"{name}:singular"] = sa.beta
-        tau = self._torque(qdd) if ok else None
         if tau is None:
             why = message if not ok else "non-finite solution"
             out = self._fault(t, t0, why, status=status if not ok else HQPStatus.NUMERICAL)
@@ -602,7 +606,8 @@ class Controller:
         if self._fault_since is not None:
             self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))
             self._fault_since = None
-        self._last_good = (robot.q, robot.qd, tau.copy())  # the model's copies of q, q̇
+        # the model's copies of q, q̇, and this tick's own τ array
+        self._last_good = (robot.q, robot.qd, tau)
         tasks = self.tasks
         errors = {name: tasks[name].error_norm for name in self._task_rows}
         for name in self._written:

@@ -96,7 +96,7 @@ _B = types.boolean
 # The status codes live in hqp_bench.qp.core; numba freezes them into the compiled code, and its
 # cache is keyed on this file: touch it if they ever change.
 from hqp_bench.qp.core import (  # noqa: E402
-    BAD_ROWS, INFEASIBLE, NEED_REF, NUMERICAL, SOLVED, UNSETTLED, ArenaFull)
+    BAD_ROWS, INFEASIBLE, NEED_REF, NON_FINITE, NUMERICAL, SOLVED, UNSETTLED, ArenaFull)
 
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
@@ -1073,7 +1073,7 @@ _null_update_at = _at("_null_update")
 
 @njit(cache=True, _nrt=False)
 def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
-                prm, out, S, SI, fns):
+                prm, out, M, h, tau_max, tq, S, SI, fns):
     """Every cascade a tick needs, in one call: the kernel's one entry (a
     :class:`~hqp_bench.transition.program.TickProgram`, or the one-cascade program of
     :meth:`~hqp_bench.qp.core.Workspace.run`).
@@ -1103,6 +1103,13 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     rows' equality rows pinned and their inequality rows inherited (snapshot 0), each level
     closed-form or by the level QP, then the minimum-norm finish. The state after level ``i``
     is snapshot ``i + 1`` of the cascade's slot.
+
+    **Dynamics** (eq. 6), when ``M`` (n, n) is given (else 0 × 0): with ``τ_max`` (n) the
+    hard rows are the torque limits, written here first (``rows[hr0 + i] = M[i]``, ``-τ_max -
+    h <= · <= τ_max - h``); once a one-root program is solved, ``tq[0]`` = its q̈ and ``tq[1]``
+    = ``M q̈ + h``, clipped to ``±τ_max`` if given (the hard rows hold to the solver's
+    tolerance, about 1e-7 relative: the clip takes off that rounding); status ``NON_FINITE``
+    if either is not finite.
 
     ``out`` = status, cascade, level, level solves (summed over the cascades), cascade runs,
     offset needed (NEED_REF), then one flag per cascade (solved). ``S`` (float64) and ``SI``
@@ -1147,6 +1154,12 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     flo = fb[0]
     fhi = fb[1]
     fbt = fb[2]
+    if tau_max.shape[0] and M.shape[0]:  # the torque limits as the hard rows
+        for i in range(mh):
+            for j in range(n):
+                HA[i, j] = M[i, j]
+            hlo[i] = -tau_max[i] - h[i]
+            hhi[i] = tau_max[i] - h[i]
     bad = _rows_ok(rows, flo, fhi, hr0 + mh)  # the tick's rows as written (nothing checks them)
     if bad >= 0:
         out[0] = BAD_ROWS
@@ -1562,3 +1575,28 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 out[1] = c
                 out[2] = at
                 return
+    if M.shape[0] and roots.shape[0] == 1:
+        _torque(M, h, tau_max, xs[roots[0]], tq, out)
+
+
+@njit(cache=True, _nrt=False)
+def _torque(M, h, tau_max, x, tq, out):
+    """``tq[0] = x``, ``tq[1] = M x + h`` (eq. 6), clipped to ``±τ_max`` if given;
+    ``out[0] = NON_FINITE`` if either is not finite (see :func:`run_program`)."""
+    n = h.shape[0]
+    clip = tau_max.shape[0] > 0
+    ok = True
+    for i in range(n):
+        tq[0, i] = x[i]
+        acc = 0.0
+        for j in range(n):
+            acc += M[i, j] * x[j]
+        v = acc + h[i]
+        if clip:
+            v = min(v, tau_max[i])
+            v = max(v, -tau_max[i])
+        tq[1, i] = v
+        if not (np.isfinite(x[i]) and np.isfinite(v)):
+            ok = False
+    if not ok:
+        out[0] = NON_FINITE

@@ -310,18 +310,6 @@ def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
 
 
 @njit(cache=True, _nrt=False)
-def torque_rows(M, h, tau_max, A, lo, hi):
-    """The torque limits as hard rows on q̈ (eq. 8 with ``τ = M q̈ + h`` eliminated):
-    ``A = M``, ``lo = -τ_max - h``, ``hi = τ_max - h``."""
-    n = h.shape[0]
-    for i in range(n):
-        for j in range(n):
-            A[i, j] = M[i, j]
-        lo[i] = -tau_max[i] - h[i]
-        hi[i] = tau_max[i] - h[i]
-
-
-@njit(cache=True, _nrt=False)
 def torque(M, h, qdd, tau_max, clip, tau):
     """``τ = M q̈ + h`` (eq. 6) into ``tau``, clipped to ``±τ_max`` when ``clip`` (the hard rows
     hold to the solver's tolerance, about 1e-7 relative: the clip takes off that rounding).

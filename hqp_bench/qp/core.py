@@ -41,6 +41,7 @@ NUMERICAL = 3
 NEED_REF = 10  # a blended level needs its offset cascade's solution first
 UNSETTLED = 11  # a level the kernel's active-set step cannot settle: the QP backend decides
 BAD_ROWS = 12  # run_program: a written row not finite, a bound NaN, unreachable or lower > upper
+NON_FINITE = 13  # run_program solved the tick, but its q̈ or τ is not finite
 
 # The trajectory kinds the compiled row assembly evaluates itself (``Trajectory.kernel_form``);
 # a task hands any other kind's samples over in its reference buffer (``REF_GIVEN``).
@@ -255,7 +256,12 @@ def _program_call() -> tuple[Workspace, tuple]:
     return ws, (rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
                 np.ones((1, 1), dtype=i8), np.zeros(0, dtype=i8), np.zeros(1, dtype=i8),
                 ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb,
-                np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8))
+                np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8),
+                np.eye(2), np.zeros(2), np.ones(2), np.zeros((2, 2)))
+
+# run_program's dynamics arguments (M, h, τ_max, q̈/τ out) of a call that has none: the hard
+# rows come as written, no τ is formed
+NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros((2, 0)))
 
 
 # What the helper process of a first build builds (with the small helpers they call, which
@@ -410,7 +416,6 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
                                                 REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 1)),
                                                 np.zeros((2, 1)), np.zeros((1, n)), lo[:1],
                                                 hi[:1], e[:1]),
-        "torque_rows": lambda: RK.torque_rows(M, h, h, np.zeros((n, n)), lo[:n], hi[:n]),
         "torque": lambda: RK.torque(M, h, qd, h, True, e[:n]),
         "manipulability": lambda: RK.manipulability(A, np.zeros((6, 6))),
     }
@@ -517,7 +522,7 @@ class Workspace:
         c.prm[:3] = prm[:3]
         rmap, pref, refmap, roots = _one_cascade_tables(c.M, c.refs_x.shape[0])
         self.call(K.run_program, c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, meta, pref, refmap,
-                  roots, self.sX, self.sZ, self.sI, self.sC, self.sCb, c.prm, c.out)
+                  roots, self.sX, self.sZ, self.sI, self.sC, self.sCb, c.prm, c.out, *NO_DYNAMICS)
         info = self.info
         out = c.out
         info[0] = out[0]

@@ -37,6 +37,7 @@ S_PROBE = 0.1234567890123  # stands for s in (0, 1); 1 - S_PROBE stands for 1 - 
 S_TINY_PROBE = 1e-300
 _GROUP_PROBE = 0.3  # + 1e-6 (i + 1): avoidance row i
 _SPLIT_PROBE = 0.6  # + 1e-6 (j + 1): singular split j
+_NONE, _NONE2 = np.zeros(0), np.zeros((0, 0))  # TickProgram.run without the dynamics
 
 AVOID_KEY = ("avoid", "")
 
@@ -166,6 +167,7 @@ class TickProgram:
         self.prm = np.zeros(FIRST_FREE + n_group + n_split)
         self.prm[ONE] = 1.0
         self.out = np.zeros(6 + C, dtype=np.int64)
+        self.tq = np.zeros((2, n))  # q̈ and τ of a one-root program run with the dynamics
         self.specs = specs
         # the views the controller writes each tick: (kind, task, A, lower, upper) per block
         self.views = [(kind, name) + self.block_views((kind, name)) for kind, name in self.blocks]
@@ -186,15 +188,20 @@ class TickProgram:
         a, m = hit
         return self.rows[a:a + m], self.fb[0, a:a + m], self.fb[1, a:a + m]
 
-    def run(self, kernel, workspace) -> int:
+    def run(self, kernel, workspace, M: np.ndarray = _NONE2, h: np.ndarray = _NONE,
+            tau_max: np.ndarray = _NONE) -> int:
         """One kernel call: every cascade of the tick, its temporaries in the workspace's
         scratch arenas (repeated with larger ones if they are too small:
-        :meth:`~hqp_bench.qp.core.Workspace.call`). Returns the kernel's status."""
+        :meth:`~hqp_bench.qp.core.Workspace.call`). With the dynamics ``M``, ``h`` (eq. 6)
+        and the torque limits ``tau_max`` (or an empty array: none), the kernel writes the
+        hard rows itself and, for a one-root program, the tick's q̈ and τ into :attr:`tq`
+        (without them: the hard rows as written, no τ).
+        Returns the kernel's status."""
         workspace.ensure(self.n_cascades, self.max_levels, self.max_rows)
         w = workspace
         w.call(kernel.run_program, self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
                self.meta, self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI, w.sC, w.sCb,
-               self.prm, self.out)
+               self.prm, self.out, M, h, tau_max, self.tq)
         return int(self.out[0])
 
     @property
