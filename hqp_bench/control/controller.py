@@ -519,8 +519,8 @@ class Controller:
         if prog.interpolate:  # two roots: the kernel leaves the blend and τ to us
             qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
             return qdd, self._torque(qdd), prog.n_qp, 0
-        tq = prog.tq
-        return tq[0].copy(), tq[1].copy(), prog.n_qp, 0
+        tq = prog.tq.copy()  # the tick's own q̈ and τ (one array, two rows)
+        return tq[0], tq[1], prog.n_qp, 0
 
     def _torque(self, qdd: np.ndarray) -> np.ndarray | None:
         """``τ = M q̈ + h`` (eq. 6), or None when q̈ or τ is not finite. With torque limits the
