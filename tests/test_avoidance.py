@@ -111,6 +111,20 @@ def test_joint_limit_rows_match_eq_19():
         JointLimitAvoidance(q_min, q_max, np.radians(5), joint_names=["a", "b", "c"])
 
 
+def test_joint_depth_is_the_array_formula_to_the_bit():
+    """``depth`` (Python floats) against eq. (19)'s activation depth written with numpy,
+    ``max((q_min + b - q) / b, (q - (q_max - b)) / b)``, at random states around the limits."""
+    rng = np.random.default_rng(21)
+    q_min, q_max = np.radians([-166, -101, -166, -176, -166, -1, -166]), \
+        np.radians([166, 101, 166, -4, 166, 215, 166])
+    b = np.radians(7.3)
+    jl = JointLimitAvoidance(q_min, q_max, b)
+    for _ in range(2000):
+        q = rng.uniform(q_min - 2 * b, q_max + 2 * b)
+        ref = np.maximum((q_min + b - q) / b, (q - (q_max - b)) / b)
+        assert jl.depth(q) == ref.tolist()
+
+
 # ----------------------------------------------------------------------------- singularity
 
 

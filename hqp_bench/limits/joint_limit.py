@@ -69,16 +69,21 @@ class JointLimitAvoidance(AvoidanceSource):
         self._hyst = Hysteresis(hysteresis)
         self._eye = np.eye(self.n)
         self._keys = [f"joint_limit:{name}" for name in self.joint_names]
+        # the buffers' inner edges, for depth()
+        self._edges = ((self.q_min + self.buffer).tolist(), (self.q_max - self.buffer).tolist())
 
-    def depth(self, q: np.ndarray) -> np.ndarray:
-        """How far each joint is into its nearer buffer, in buffers (0 edge, 1 soft limit)."""
-        lo = (self.q_min + self.buffer - q) / self.buffer
-        hi = (q - (self.q_max - self.buffer)) / self.buffer
-        return np.maximum(lo, hi)
+    def depth(self, q: np.ndarray) -> list[float]:
+        """How far each joint is into its nearer buffer, in buffers (0 edge, 1 soft limit).
+
+        In Python floats, a list: for the arm's few joints seven numpy operations cost about
+        10 µs a tick in the loop (cold caches), this loop a fraction of it; the same IEEE
+        operations in the same order."""
+        b = self.buffer
+        return [max((lo - x) / b, (x - hi) / b) for x, lo, hi in zip(q.tolist(), *self._edges)]
 
     def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
         q, qd = robot.q, robot.qd
-        u = self.depth(q).tolist()
+        u = self.depth(q)
         if not self._hyst.present and (not u or max(u) <= 0.0):
             return []  # no joint in its buffer, none held by the hysteresis
         out = []
