@@ -125,6 +125,7 @@ class Controller:
         self.startup_ramp = float(startup_ramp)
         self._t_start: float | None = None
         self.singularity = {sa.task: sa for sa in singularity}
+        self._singular_keys = {name: f"{name}:singular" for name in self.singularity}  # β keys
         for name in self.singularity:
             if name not in self.tasks:
                 raise ValueError(f"singularity avoidance names unknown task {name!r}")
@@ -261,7 +262,7 @@ class Controller:
         """Names of the β / error columns a trace keeps: tasks, then avoidance sources."""
         names = list(self.tasks)
         names += [src.name for src in self.avoidance]
-        names += [f"{t}:singular" for t in self.singularity]
+        names += list(self._singular_keys.values())
         return names
 
     def _task_rows_of(self, name: str) -> TaskRows:
@@ -505,8 +506,9 @@ class Controller:
         prm[ONE_MINUS_S] = 1.0 - s
         if group_beta:
             prm[prog.group_slot:prog.group_slot + len(group_beta)] = group_beta
-        for j, (_, _, beta) in enumerate(split.values()):
-            prm[prog.split_slot + j] = beta
+        if split:
+            for j, (_, _, beta) in enumerate(split.values()):
+                prm[prog.split_slot + j] = beta
         # the kernel writes the torque-limit rows and forms τ (eq. 6) itself
         status = prog.run(self.hqp._kernel, self.hqp.workspace, robot.M, robot.h,
                           robot.limits.tau_max if self.torque_limits else _NO_LIMITS)
@@ -596,7 +598,7 @@ class Controller:
             bs = [r.beta * ramp for o, r in avoid if o is src]
             betas[src.name] = max(bs) if bs else 0.0
         for name, sa in self.singularity.items():
-            betas[f"{name}:singular"] = sa.beta
+            betas[self._singular_keys[name]] = sa.beta
         if tau is None:
             why = message if not ok else "non-finite solution"
             out = self._fault(t, t0, why, status=status if not ok else HQPStatus.NUMERICAL)
