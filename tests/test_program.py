@@ -430,6 +430,42 @@ def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torqu
     assert free.run(K, ws, huge, robot.h, np.zeros(0)) == core.NON_FINITE
 
 
+def test_compiled_split_basis_and_rows_are_the_lapack_ones():
+    """The split's basis Q (eq. 21) by the compiled Householder QR of ``J[:, perm]`` against
+    LAPACK's (geqrf, orgqr) with the same sign alignment, for 6- and 3-row J, well conditioned,
+    nearly singular and singular, continued over a path of J; and the split rows Qᵀ J,
+    Qᵀ (lower - J̇q̇) (eq. 22) against numpy."""
+    import scipy.linalg
+
+    from hqp_bench.limits.singularity import _complete_q
+
+    RK = core.rows_kernel()
+    rng = np.random.default_rng(13)
+    for m in (6, 3):
+        for scale in (1.0, 1e-5, 0.0):
+            J = rng.normal(size=(m, 7))
+            J[-1] = J[0] + scale * rng.normal(size=7)  # scale 0: rank m - 1
+            perm = scipy.linalg.qr(J, mode="economic", pivoting=True)[2]
+            prev_k = prev_r = None
+            W = np.empty((m, 8))
+            for _ in range(30):  # a path of J: the signs follow the previous tick's
+                J = J + 0.02 * rng.normal(size=J.shape)
+                Q = np.empty((m, m))
+                RK.complete_q(J, perm, np.zeros((0, 0)) if prev_k is None else prev_k, Q, W)
+                ref = _complete_q(J[:, perm])
+                if prev_r is not None:
+                    ref *= np.where(np.einsum("ij,ij->j", ref, prev_r) < 0.0, -1.0, 1.0)
+                np.testing.assert_allclose(Q, ref, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(Q.T @ Q, np.eye(m), rtol=0, atol=1e-13)
+                prev_k, prev_r = Q, ref
+            lower, jdqd = rng.normal(size=m), rng.normal(size=m)
+            A, lo, hi = np.full((m, 7), np.nan), np.full(m, np.nan), np.full(m, np.nan)
+            RK.split_rows(Q, J, lower, jdqd, A, lo, hi)
+            np.testing.assert_allclose(A, Q.T @ J, rtol=0, atol=1e-13)
+            np.testing.assert_allclose(lo, Q.T @ (lower - jdqd), rtol=0, atol=1e-13)
+            np.testing.assert_array_equal(lo, hi)
+
+
 def test_compiled_manipulability_is_the_lapack_one():
     """sqrt(det(J Jᵀ)) by the compiled Cholesky against LAPACK's (scipy), for full-rank,
     nearly singular and rank-deficient J of 3 and 6 rows."""

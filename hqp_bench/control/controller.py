@@ -495,10 +495,9 @@ class Controller:
                 rows = self._task_rows_of(name)
                 if rows.lower is not rows.upper:
                     return None  # the slow path names the fault
-                J, b = self.singularity[name].split(rows.J, rows.lower - rows.Jdqd)
-                A[:] = J
-                lo[:] = b
-                hi[:] = b
+                # eqs. 21-22, Qᵀ J and Qᵀ b, straight into the buffer
+                self.rows_kernel.split_rows(self.singularity[name].Q, rows.J, rows.lower,
+                                            rows.Jdqd, A, lo, hi)
             else:
                 _write_avoidance_rows(self._avoid, A, lo, hi)
         prm = prog.prm

@@ -48,6 +48,9 @@ def manipulability(J: np.ndarray, kernel=None, work: np.ndarray | None = None) -
     return math.prod(c.diagonal().tolist()) if info == 0 else 0.0
 
 
+_NO_Q = np.zeros((0, 0))  # the compiled QR's previous Q at the start of an episode
+
+
 def _complete_q(A: np.ndarray) -> np.ndarray:
     """The complete orthogonal factor Q (m, m) of ``A = Q R`` (LAPACK geqrf and orgqr, the
     routines of ``numpy.linalg.qr(A, mode="complete")``, without its wrapper)."""
@@ -114,10 +117,11 @@ class SingularityAvoidance:
         self._abrupt_removed = False
         self.kernel = None  # the compiled core's row assembly, set by use_compiled()
         self._work = np.empty((0, 0))  # the manipulability's J Jᵀ (update)
+        self._qr_work = np.empty((0, 0))  # the compiled QR's scratch (update)
 
     def use_compiled(self, kernel) -> None:
         """The controller runs the compiled core: ``kernel`` (``hqp_bench.qp._rows_kernel``)
-        computes the manipulability."""
+        computes the manipulability and the split's basis Q."""
         self.kernel = kernel
 
     @property
@@ -172,9 +176,16 @@ class SingularityAvoidance:
         if self.perm is None:
             _, _, perm = scipy.linalg.qr(J, mode="economic", pivoting=True, check_finite=False)
             self.perm = perm
-        Q = _complete_q(J[:, self.perm])
-        if self.Q is not None:
-            Q *= np.where(np.einsum("ij,ij->j", Q, self.Q) < 0.0, -1.0, 1.0)
+        if self.kernel is not None:  # the same QR and sign alignment, compiled: one call
+            Q = np.empty((m, m))
+            if self._qr_work.shape != (m, J.shape[1] + 1):
+                self._qr_work = np.empty((m, J.shape[1] + 1))
+            self.kernel.complete_q(J, self.perm, _NO_Q if self.Q is None else self.Q, Q,
+                                   self._qr_work)
+        else:
+            Q = _complete_q(J[:, self.perm])
+            if self.Q is not None:
+                Q *= np.where(np.einsum("ij,ij->j", Q, self.Q) < 0.0, -1.0, 1.0)
         self.Q = Q
         self.beta = beta
         return beta
