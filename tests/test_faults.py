@@ -180,7 +180,8 @@ def test_a_torque_that_is_not_finite_falls_back(core, monkeypatch):
 
     monkeypatch.setattr(robot, "update", infinite_inertia)
     monkeypatch.setattr(ctrl, "step", step_)
-    tr = run(plant, ctrl, 0.6, ee_task="ee")
+    with np.errstate(invalid="ignore", over="ignore"):  # numpy's τ of the reference path
+        tr = run(plant, ctrl, 0.6, ee_task="ee")
     assert not tr.error and np.all(np.isfinite(tr.tau))
     assert tr.fallback.sum() == 20
     events = [e for e in tr.events if e.kind in ("fallback", "recovered")]
