@@ -59,7 +59,11 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         sid: int | None = robot.site_id(ee_site)
     except KeyError:
         sid = None  # a model without that site: no end-effector diagnostics (NaN in the trace)
-    site_xpos, site_xmat = robot.data.site_xpos, robot.data.site_xmat
+    # the EE site's rows of the model's data, and the model and data, kept (MjData builds a
+    # new view at every attribute access and index)
+    if sid is not None:
+        site_xpos, site_xmat = robot.data.site_xpos[sid], robot.data.site_xmat[sid]
+    model, data = robot.model, robot.data
     tracks_target = ee is not None and hasattr(ee, "target_pos")
     ee_sid = robot.site_id(ee_site) if tracks_target else -1
     jac = np.zeros((6, robot.n))  # the EE site's Jacobian, for the manipulability column
@@ -73,8 +77,8 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         controller's model (at the state the step of tick i measured)."""
         trace.min_obstacle_distance[i] = out.min_obstacle_distance
         if sid is not None:
-            trace.ee_pos[i] = site_xpos[sid]
-            mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat[sid])
+            trace.ee_pos[i] = site_xpos
+            mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat)
         if tracks_target:
             trace.ee_target[i] = ee.target_pos
             R_ref = getattr(ee, "R_ref", None)  # the held target orientation (FrameTask)
@@ -83,7 +87,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                     mujoco.mju_mat2Quat(held[1], R_ref.ravel())
                     held[0] = R_ref
                 trace.ee_target_quat[i] = held[1]
-            mujoco.mj_jacSite(robot.model, robot.data, jac_p, jac_r, ee_sid)
+            mujoco.mj_jacSite(model, data, jac_p, jac_r, ee_sid)
             trace.manipulability[i] = manipulability(jac, kernel, jac_work)
 
     sent = 0  # rows handed to the listeners
