@@ -73,7 +73,7 @@ class _Running:
         return self.plan.old, self.plan.new, self.request.strategy
 
 
-@dataclass
+@dataclass(slots=True)
 class ControlOutput:
     """One tick's command and diagnostics."""
 
@@ -593,9 +593,13 @@ class Controller:
             ok, status, message = state.ok, state.status, state.message
             tau = self._torque(qdd) if ok else None
         betas = run.plan.betas(s) if run is not None else dict.fromkeys(self.stack, 1.0)
-        for src in self.avoidance:
-            bs = [r.beta * ramp for o, r in avoid if o is src]
-            betas[src.name] = max(bs) if bs else 0.0
+        if self.avoidance:  # a source's β: its largest row's (0 without rows)
+            for src in self.avoidance:
+                betas[src.name] = 0.0
+            for src, r in avoid:
+                b = r.beta * ramp
+                if b > betas[src.name]:
+                    betas[src.name] = b
         for name, sa in self.singularity.items():
             betas[self._singular_keys[name]] = sa.beta
         if tau is None:
@@ -610,10 +614,12 @@ class Controller:
         # the model's copies of q, q̇, and this tick's own τ array
         self._last_good = (robot.q, robot.qd, tau)
         tasks = self.tasks
-        errors = {name: tasks[name].error_norm for name in self._task_rows}
+        errors = {}
+        for name in self._task_rows:
+            errors[name] = tasks[name].error_norm
         for name in self._written:
             errors[name] = tasks[name].error_norm
-        dmin = float("nan")
+        dmin = math.nan
         for src in self.avoidance:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
             if not math.isnan(d):
