@@ -262,10 +262,9 @@ class Ellipse(Trajectory):
         set_(self, "u", u)
         set_(self, "v", v)
         set_(self, "dim", u.size)
-        # the kernel form's vector: a, b, period, u, v
-        packed = np.concatenate(([self.a, self.b, self.period], u, v)).astype(float)
-        packed.flags.writeable = False
-        set_(self, "_packed", packed)
+        # the kernel form's vector: a, b, period, u, v (private and left writable: numba types
+        # a read-only array apart, and would compile the task kernels again at the first tick)
+        set_(self, "_packed", np.concatenate(([self.a, self.b, self.period], u, v)).astype(float))
 
     def _phase(self, t: float) -> tuple[float, float, float]:
         tau = t - self.t0

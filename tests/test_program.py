@@ -251,6 +251,40 @@ def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
             assert RK._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
 
 
+def _specialisations() -> dict[str, set]:
+    """The compiled signatures of every kernel entry (cascade and row kernels)."""
+    out = {}
+    for module in (core.load(), core.rows_kernel()):
+        for name, f in vars(module).items():
+            if hasattr(f, "overloads") and getattr(f, "py_func", None) is not None:
+                out[f"{module.__name__}.{name}"] = set(f.overloads)
+    return out
+
+
+def test_the_runs_need_no_kernel_but_those_built_at_load():
+    """The ticks of the shipped runs (the singularity split, obstacle and joint-limit rows, a
+    transition, the ellipse) call only specialisations ``core.load`` built or loaded: one of
+    another argument type (a read-only array, another integer width) would be compiled inside
+    the loop, at the first tick that meets it (mutation: the ellipse's packed vector made
+    read-only recompiles the frame task's kernel)."""
+    from hqp_bench.runs.sim import run
+
+    before = _specialisations()
+    for name, seconds in (("singularity", 4.3), ("obstacle", 1.5), ("joint_limit", 2.1),
+                          ("swap3", 0.6)):
+        b = build(load_scenario(scenarios_dir() / f"{name}.yaml", []))
+        tr = run(b.plant, b.controller, seconds, ee_task=b.ee_task)
+        assert not tr.error and b.controller.n_program_misses == 0, name
+    robot = RobotModel.from_xml()
+    robot.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.zeros(robot.n))
+    task = JointTask("j", joints=[0, 3, 5], kp=50.0,
+                     trajectory=Ellipse(0.05, 0.1, [1, 0, 0], [0, 0.6, 0.8], 0.7, 0.1, 0.5))
+    task.start(robot, 0.0)
+    task.write_rows(robot, 0.3, np.zeros((3, robot.n)), np.zeros(3), np.zeros(3))
+    after = _specialisations()
+    assert {k: v - before[k] for k, v in after.items() if v - before[k]} == {}
+
+
 def test_the_kernel_s_ellipse_phase_is_the_python_one_to_the_bit():
     """(mutation: ``u ** 4`` on the Python side)"""
     RK = core.rows_kernel()

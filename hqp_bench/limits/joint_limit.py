@@ -49,8 +49,10 @@ class JointLimitAvoidance(AvoidanceSource):
                  kp: float = 400.0, kv: float = 20.0, default_accel: float = 2000.0,
                  hysteresis: float = 0.1, abrupt: bool = False,
                  joint_names: Sequence[str] | None = None) -> None:
-        self.q_min = np.asarray(q_min, dtype=float)
-        self.q_max = np.asarray(q_max, dtype=float)
+        # copies, read-only: depth() works from edges made of them once
+        self.q_min = np.array(q_min, dtype=float)
+        self.q_max = np.array(q_max, dtype=float)
+        self.q_min.flags.writeable = self.q_max.flags.writeable = False
         if self.q_min.shape != self.q_max.shape or np.any(self.q_min >= self.q_max):
             raise ValueError("joint limits: every soft lower limit must be below its upper limit")
         if buffer <= 0:

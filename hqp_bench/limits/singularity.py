@@ -175,7 +175,8 @@ class SingularityAvoidance:
             return 1.0
         if self.perm is None:
             _, _, perm = scipy.linalg.qr(J, mode="economic", pivoting=True, check_finite=False)
-            self.perm = perm
+            # int64 whatever scipy's build returns (int32 with LP64 LAPACK): the compiled QR's type
+            self.perm = perm.astype(np.int64)
         if self.kernel is not None:  # the same QR and sign alignment, compiled: one call
             Q = np.empty((m, m))
             if self._qr_work.shape != (m, J.shape[1] + 1):

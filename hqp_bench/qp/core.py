@@ -418,7 +418,7 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
                                                 hi[:1], e[:1]),
         "torque": lambda: RK.torque(M, h, qd, h, True, e[:n]),
         "manipulability": lambda: RK.manipulability(A, np.zeros((6, 6))),
-        "complete_q": lambda: RK.complete_q(A[:2], np.arange(n, dtype=np.int32),
+        "complete_q": lambda: RK.complete_q(A[:2], np.arange(n, dtype=np.int64),
                                             np.zeros((0, 0)), M.copy(), np.zeros((2, n + 1))),
         "split_rows": lambda: RK.split_rows(M, A[:2], lo[:2], hi[:2], np.zeros((2, n)), lo[2:4],
                                             hi[2:4]),

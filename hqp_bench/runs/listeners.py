@@ -17,7 +17,10 @@ listener in a child process instead:
 
 Any picklable factory that builds a listener in the child works (``ProcessListener(
 McapRecorder, path, meta)``); the child imports only the factory's module, numpy and this
-package's ``trace``/``listeners``.
+package's ``trace``/``listeners``. Such a listener must finish its output in ``close``: once
+``close`` has returned and the parent has its reply, the child leaves by ``os._exit`` (an
+interpreter's teardown cost the parent 35-45 ms at the end of every run), so atexit handlers,
+finalisers and non-daemon threads of the child do not run.
 """
 
 from __future__ import annotations
