@@ -387,30 +387,40 @@ def test_a_frame_task_given_another_robot_model_writes_that_model_s_rows():
 
 
 def test_compiled_torque_is_the_numpy_one():
-    """``τ = M q̈ + h`` (eq. 6, clipped) of the compiled core against numpy, at random states;
-    a non-finite q̈ or τ is reported, never returned."""
+    """``τ = M q̈ + h`` (eq. 6, clipped) of the compiled core (the tick program's ``_torque``,
+    which the controller also calls for a q̈ the program does not form) against numpy, at
+    random states; a non-finite q̈ or τ is reported (status NON_FINITE)."""
     rng = np.random.default_rng(5)
-    RK = core.rows_kernel()
+    K = core.load()
     robot = RobotModel.from_xml()
     n, tau_max = robot.n, robot.limits.tau_max
     clipped = 0
+
+    def torque(M, h, qdd, limits):
+        tq, out = np.full((2, n), np.nan), np.zeros(1, dtype=np.int64)
+        K._torque(M, h, limits, qdd, tq, out)
+        return tq, int(out[0])
+
     for _ in range(25):
         robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), rng.normal(0, 1.0, n))
         M, h = robot.M, robot.h
         qdd = rng.normal(0, 50.0, n)  # large enough that some joints saturate
         clipped += int(np.any(np.abs(M @ qdd + h) > tau_max))
-        for clip in (False, True):
-            tau = np.full(n, np.nan)
-            assert RK.torque(M, h, qdd, tau_max, clip, tau)
+        for limits in (np.zeros(0), tau_max):
+            tq, status = torque(M, h, qdd, limits)
+            assert status == 0
             ref = M @ qdd + h
-            if clip:
+            if limits.size:
                 ref = np.clip(ref, -tau_max, tau_max)
-            np.testing.assert_allclose(tau, ref, rtol=1e-14, atol=1e-12)
+            np.testing.assert_array_equal(tq[0], qdd)
+            np.testing.assert_allclose(tq[1], ref, rtol=1e-14, atol=1e-12)
     assert clipped > 5  # the clip was exercised
     bad = qdd.copy()
     bad[3] = np.nan
-    assert not RK.torque(M, h, bad, tau_max, True, np.zeros(n))
-    assert not RK.torque(M * 1e308, h, qdd, tau_max, False, np.zeros(n))  # τ overflows
+    assert torque(M, h, bad, tau_max)[1] == core.NON_FINITE
+    with np.errstate(over="ignore"):
+        huge = M * 1e308
+    assert torque(huge, h, qdd, np.zeros(0))[1] == core.NON_FINITE  # τ overflows
 
 
 def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torque():

@@ -527,13 +527,14 @@ class Controller:
         """``τ = M q̈ + h`` (eq. 6), or None when q̈ or τ is not finite. With torque limits the
         hard rows hold to the solver's tolerance (~1e-7 relative): τ is clipped to ``±τ_max``
         so that the drive does not report that rounding as saturation. By the compiled core
-        when the tick programs are in use, else by numpy."""
+        (the tick program's own function) when the tick programs are in use, else by numpy."""
         robot = self.robot
         tau_max = robot.limits.tau_max
         if self.use_programs:
-            tau = np.empty(robot.n)
-            finite = self.rows_kernel.torque(robot.M, robot.h, qdd, tau_max, self.torque_limits, tau)
-            return tau if finite else None
+            tq, status = np.empty((2, robot.n)), np.zeros(1, dtype=np.int64)
+            self.hqp._kernel._torque(robot.M, robot.h, tau_max if self.torque_limits else _NO_LIMITS,
+                                     qdd, tq, status)
+            return tq[1] if status[0] != NON_FINITE else None
         if not all_finite(qdd):
             return None
         tau = robot.inverse_dynamics(qdd)

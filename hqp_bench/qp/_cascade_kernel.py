@@ -1582,7 +1582,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
 @njit(cache=True, _nrt=False)
 def _torque(M, h, tau_max, x, tq, out):
     """``tq[0] = x``, ``tq[1] = M x + h`` (eq. 6), clipped to ``±τ_max`` if given;
-    ``out[0] = NON_FINITE`` if either is not finite (see :func:`run_program`)."""
+    ``out[0] = NON_FINITE`` if either is not finite (see :func:`run_program`, which calls it;
+    the controller calls it too, for a q̈ the program does not form)."""
     n = h.shape[0]
     clip = tau_max.shape[0] > 0
     ok = True

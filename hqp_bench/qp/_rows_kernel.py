@@ -310,32 +310,6 @@ def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
 
 
 @njit(cache=True, _nrt=False)
-def torque(M, h, qdd, tau_max, clip, tau):
-    """``τ = M q̈ + h`` (eq. 6) into ``tau``, clipped to ``±τ_max`` when ``clip`` (the hard rows
-    hold to the solver's tolerance, about 1e-7 relative: the clip takes off that rounding).
-    Returns whether every element of ``q̈`` and ``τ`` is finite (False: ``tau`` is not used)."""
-    n = h.shape[0]
-    ok = True
-    for i in range(n):
-        if not np.isfinite(qdd[i]):
-            ok = False
-    if not ok:
-        return False
-    for i in range(n):
-        acc = 0.0
-        for j in range(n):
-            acc += M[i, j] * qdd[j]
-        v = acc + h[i]
-        if clip:
-            v = min(v, tau_max[i])
-            v = max(v, -tau_max[i])
-        tau[i] = v
-        if not np.isfinite(v):
-            ok = False
-    return ok
-
-
-@njit(cache=True, _nrt=False)
 def complete_q(J, perm, Q_prev, Q, W):
     """The complete orthogonal factor Q (m, m) of ``J[:, perm] = Q R`` (m <= n) by Householder
     reflections, LAPACK's (dgeqr2 / dlarfg: ``R[j, j] = -sign(α) ‖x‖``; dorg2r), so Q is

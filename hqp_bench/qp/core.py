@@ -124,6 +124,9 @@ def load():
                 K.run_program.compile(tuple(typeof(a) for a in (*program, ws.scratch, ws.iscratch,
                                                                  _helper_at)))
                 _warm_up_rows(RK, in_helper=False)
+                # the program's τ on its own, for a tick whose q̈ the program does not form
+                K._torque(np.eye(2), np.zeros(2), np.ones(2), np.zeros(2), np.zeros((2, 2)),
+                          np.zeros(1, dtype=np.int64))
             finally:
                 _finish_helper_build(helper)
             # from the cache the helper filled, or built here (one CPU, or the helper failed)
@@ -416,7 +419,6 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
                                                 REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 1)),
                                                 np.zeros((2, 1)), np.zeros((1, n)), lo[:1],
                                                 hi[:1], e[:1]),
-        "torque": lambda: RK.torque(M, h, qd, h, True, e[:n]),
         "manipulability": lambda: RK.manipulability(A, np.zeros((6, 6))),
         "complete_q": lambda: RK.complete_q(A[:2], np.arange(n, dtype=np.int64),
                                             np.zeros((0, 0)), M.copy(), np.zeros((2, n + 1))),
