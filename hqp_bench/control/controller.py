@@ -75,7 +75,8 @@ class _Running:
 
 @dataclass(slots=True)
 class ControlOutput:
-    """One tick's command and diagnostics."""
+    """One tick's command and diagnostics (``Controller.step`` passes the fields by position:
+    a new field goes last)."""
 
     tau: np.ndarray
     qdd: np.ndarray
@@ -625,12 +626,10 @@ class Controller:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
             if not math.isnan(d):
                 dmin = d if math.isnan(dmin) else min(dmin, d)
-        return ControlOutput(
-            tau=tau, qdd=qdd, status=status, n_qp=n_qp, n_backend_qp=n_backend_qp,
-            solve_time=time.perf_counter() - t0, stack=self.stack, betas=betas, errors=errors,
-            in_transition=run is not None, fallback=fallback, message=message,
-            min_obstacle_distance=dmin, avoidance_rows=self._avoid_keys if avoid else (),
-        )
+        # positional, in the order of the fields: 14 keywords cost about 1.2 µs more a tick
+        return ControlOutput(tau, qdd, status, n_qp, n_backend_qp, time.perf_counter() - t0,
+                             self.stack, betas, errors, run is not None, fallback, message, dmin,
+                             self._avoid_keys if avoid else ())
 
 
 def _write_avoidance_rows(rows: list, A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:

@@ -192,7 +192,7 @@ class MujocoPlant:
     def read(self) -> JointState:
         d = self.data
         if self.delay_ticks == 0 and self.noise_std == 0.0 and self.noise_std_qd == 0.0:
-            return JointState(t=d.time, q=self._qpos.copy(), qd=self._qvel.copy())
+            return JointState(d.time, self._qpos.copy(), self._qvel.copy())  # (t, q, q̇)
         if self._meas is not None and self._meas[0] == self.tick:
             st = self._meas[1]  # one sample per bus cycle: reading twice gives the same sample
             return JointState(st.t, st.q.copy(), st.qd.copy())
