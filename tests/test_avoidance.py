@@ -300,6 +300,28 @@ def test_distance_jacobian_matches_finite_differences():
         assert row.J @ qd == pytest.approx((d1 - d0) / (2 * eps), abs=1e-5)
 
 
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_held_pair_that_is_not_looked_at_is_released(compiled):
+    """A pair the hysteresis holds whose distance bound puts it beyond the band is not
+    measured (pruned) yet released; a held pair that is measured and still near stays held,
+    with its row (mutation: skipping the release keeps the far pair's row present)."""
+    from hqp_bench.qp import core
+
+    m = obstacle_model()
+    robot = RobotModel(m)
+    av = ObstacleAvoidance(robot, ["ball", "rod"], d_ref=0.15, alpha=0.1, hysteresis=0.1)
+    if compiled:
+        av.use_compiled(core.rows_kernel())
+    robot.update(np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.785]), np.zeros(7))
+    near = {r.key for r in av.rows(robot, 0.0)}
+    assert 0 < len(near) < 6  # pairs within d_ref + α = 0.25 m (the closest is 0.19 m away)
+    far = max(av._pairs, key=lambda p: av.distance(p[0], p[1], 5.0)[0])[2]  # 0.49 m
+    av._hyst.present.add(far)  # as if it had been near on an earlier tick
+    rows = {r.key for r in av.rows(robot, 0.0005)}
+    assert far not in av._hyst.present and far not in rows
+    assert rows == near and near <= av._hyst.present
+
+
 def obstacle_run(mode, duration=3.0):
     m = obstacle_model()
     robot = RobotModel(m)

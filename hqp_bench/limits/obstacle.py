@@ -30,6 +30,10 @@ from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, Avo
 _SPHERE, _CAPSULE = int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 
 
+def _first(item: tuple) -> int:
+    return item[0]
+
+
 def geom_name(model: mujoco.MjModel, g: int) -> str:
     return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
 
@@ -98,13 +102,12 @@ class ObstacleAvoidance(AvoidanceSource):
         # first, until the next bound is beyond both the smallest distance so far and the
         # rows' reach: the pairs left can change neither.
         bound, order = self._bounds(m, d)  # (obstacle, link), and the pairs closest first
-        xpos = d.geom_xpos
         order = order.tolist()
         flat = bound.ravel().tolist()
         pairs = self._pairs
         fromto = self._fromto
         hyst = self._hyst
-        dmin = np.inf
+        dmin = math.inf
         found = []  # (pair index, distance, depth, witness points) of the pairs that are rows
         checked = 0
         for idx in order:
@@ -121,12 +124,16 @@ class ObstacleAvoidance(AvoidanceSource):
             u = (reach - dist) / self.alpha  # depth into the activation band
             if hyst.update(key, u):
                 found.append((idx, dist, u, fromto.copy()))
-        if self.enabled and hyst.present and checked < len(order):
+        # a pair held by the hysteresis but not looked at (every held pair looked at is in found)
+        if self.enabled and len(hyst.present) > len(found) and checked < len(order):
             seen = set(order[:checked])
             for key in [k for k in hyst.present if self._pair_index[k] not in seen]:
                 hyst.update(key, -math.inf)  # a pair not looked at is beyond row_reach
         out = []
-        for idx, dist, u, ft in sorted(found, key=lambda f: f[0]):  # rows in (obstacle, link) order
+        if len(found) > 1:
+            found.sort(key=_first)  # rows in (obstacle, link) order
+        xpos = d.geom_xpos if found else None
+        for idx, dist, u, ft in found:
             g, o, key = pairs[idx]
             p_link = ft[:3]
             body = self._link_body[g]
@@ -137,7 +144,7 @@ class ObstacleAvoidance(AvoidanceSource):
             beta = 1.0 if self.abrupt else activation_ramp(u)
             out.append(AvoidanceRow(key, J, jdqd, lower, np.inf, beta))
         self.min_distance = dmin
-        if self.min_distance == np.inf and self.obstacles.size and self.links.size:
+        if self.min_distance == math.inf and self.obstacles.size and self.links.size:
             self.min_distance = self._far_distance()
         return out
 
