@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from hqp_bench.tasks.registry import ModelFacts, TaskSpecBase
 
 
-@dataclass
+@dataclass(slots=True)
 class AvoidanceRow:
     """``lower <= J q̈ + Jdqd <= upper`` with activation ``beta``; ``key`` names it uniquely."""
 
