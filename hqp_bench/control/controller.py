@@ -28,7 +28,7 @@ from hqp_bench.control import stack_edits
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.control.events import Event
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import BAD_ROWS, NON_FINITE, SOLVED, rows_kernel
+from hqp_bench.qp.core import BAD_ROWS, NO_LIMITS, NON_FINITE, SOLVED, rows_kernel
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE,
                                           TickProgram, block_key, group_probes, split_probe)
@@ -41,7 +41,6 @@ from hqp_bench.transition.profiles import Activation, smoothstep
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
 
-_NO_LIMITS = np.zeros(0)  # run_program without torque limits
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
 
 
@@ -511,7 +510,7 @@ class Controller:
                 prm[prog.split_slot + j] = beta
         # the kernel writes the torque-limit rows and forms τ (eq. 6) itself
         status = prog.run(self.hqp._kernel, self.hqp.workspace, robot.M, robot.h,
-                          robot.limits.tau_max if self.torque_limits else _NO_LIMITS)
+                          robot.limits.tau_max if self.torque_limits else NO_LIMITS)
         if status == NON_FINITE:  # solved, but q̈ or τ is not finite: the tick falls back
             return prog.tq[0].copy(), None, prog.n_qp, 0
         if status != SOLVED:
@@ -533,7 +532,7 @@ class Controller:
         tau_max = robot.limits.tau_max
         if self.use_programs:
             tq, status = np.empty((2, robot.n)), np.zeros(1, dtype=np.int64)
-            self.hqp._kernel._torque(robot.M, robot.h, tau_max if self.torque_limits else _NO_LIMITS,
+            self.hqp._kernel._torque(robot.M, robot.h, tau_max if self.torque_limits else NO_LIMITS,
                                      qdd, tq, status)
             return tq[1] if status[0] != NON_FINITE else None
         if not all_finite(qdd):

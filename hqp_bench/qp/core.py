@@ -262,9 +262,10 @@ def _program_call() -> tuple[Workspace, tuple]:
                 np.array([1e-9, 1e-7, 1e-9, 1.0, 0.0, 0.0, 0.0]), np.zeros(7, dtype=i8),
                 np.eye(2), np.zeros(2), np.ones(2), np.zeros((2, 2)))
 
-# run_program's dynamics arguments (M, h, τ_max, q̈/τ out) of a call that has none: the hard
-# rows come as written, no τ is formed
-NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros((2, 0)))
+# run_program's τ_max of a call without torque limits, and its dynamics arguments (M, h, τ_max,
+# q̈/τ out) of a call that has none: the hard rows come as written, no τ is formed
+NO_LIMITS = np.zeros(0)
+NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), NO_LIMITS, np.zeros((2, 0)))
 
 
 # What the helper process of a first build builds (with the small helpers they call, which

@@ -26,6 +26,7 @@ from typing import Iterable
 
 import numpy as np
 
+from hqp_bench.qp.core import NO_DYNAMICS
 from hqp_bench.transition.specs import Entry, Spec
 
 # β slots of ``prm`` (after the kernel's three tolerances)
@@ -37,7 +38,6 @@ S_PROBE = 0.1234567890123  # stands for s in (0, 1); 1 - S_PROBE stands for 1 - 
 S_TINY_PROBE = 1e-300
 _GROUP_PROBE = 0.3  # + 1e-6 (i + 1): avoidance row i
 _SPLIT_PROBE = 0.6  # + 1e-6 (j + 1): singular split j
-_NONE, _NONE2 = np.zeros(0), np.zeros((0, 0))  # TickProgram.run without the dynamics
 
 AVOID_KEY = ("avoid", "")
 
@@ -188,8 +188,8 @@ class TickProgram:
         a, m = hit
         return self.rows[a:a + m], self.fb[0, a:a + m], self.fb[1, a:a + m]
 
-    def run(self, kernel, workspace, M: np.ndarray = _NONE2, h: np.ndarray = _NONE,
-            tau_max: np.ndarray = _NONE) -> int:
+    def run(self, kernel, workspace, M: np.ndarray = NO_DYNAMICS[0],
+            h: np.ndarray = NO_DYNAMICS[1], tau_max: np.ndarray = NO_DYNAMICS[2]) -> int:
         """One kernel call: every cascade of the tick, its temporaries in the workspace's
         scratch arenas (repeated with larger ones if they are too small:
         :meth:`~hqp_bench.qp.core.Workspace.call`). With the dynamics ``M``, ``h`` (eq. 6)
