@@ -71,7 +71,7 @@ class JointLimitAvoidance(AvoidanceSource):
         self._hyst = Hysteresis(hysteresis)
         self._eye = np.eye(self.n)
         self._keys = [f"joint_limit:{name}" for name in self.joint_names]
-        # the buffers' inner edges, for depth()
+        # the buffers' inner edges, for depth() and the rows
         self._edges = ((self.q_min + self.buffer).tolist(), (self.q_max - self.buffer).tolist())
 
     def depth(self, q: np.ndarray) -> list[float]:
@@ -89,6 +89,7 @@ class JointLimitAvoidance(AvoidanceSource):
         if not self._hyst.present and (not u or max(u) <= 0.0):
             return []  # no joint in its buffer, none held by the hysteresis
         out = []
+        lo_edge, hi_edge = self._edges
         for i, key in enumerate(self._keys):
             if not self._hyst.update(key, u[i]):
                 continue
@@ -98,11 +99,11 @@ class JointLimitAvoidance(AvoidanceSource):
             lower, upper = -np.inf, np.inf
             near_low = q[i] - self.q_min[i] < self.q_max[i] - q[i]
             if near_low:
-                lower = (self.kp * ((self.q_min[i] + self.buffer) - q[i]) - self.kv * qd[i]
-                         if q[i] < self.q_min[i] + self.buffer else -self.default_accel)
+                lower = (self.kp * (lo_edge[i] - q[i]) - self.kv * qd[i]
+                         if q[i] < lo_edge[i] else -self.default_accel)
             else:
-                upper = (self.kp * ((self.q_max[i] - self.buffer) - q[i]) - self.kv * qd[i]
-                         if q[i] > self.q_max[i] - self.buffer else self.default_accel)
+                upper = (self.kp * (hi_edge[i] - q[i]) - self.kv * qd[i]
+                         if q[i] > hi_edge[i] else self.default_accel)
             beta = 1.0 if self.abrupt else activation_ramp(u[i])
             out.append(AvoidanceRow(key, self._eye[i], 0.0, lower, upper, beta))
         return out
