@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from operator import itemgetter
 from typing import ClassVar
 
 import mujoco
@@ -28,10 +29,6 @@ from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, Avo
 
 
 _SPHERE, _CAPSULE = int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)
-
-
-def _first(item: tuple) -> int:
-    return item[0]
 
 
 def geom_name(model: mujoco.MjModel, g: int) -> str:
@@ -131,7 +128,7 @@ class ObstacleAvoidance(AvoidanceSource):
                 hyst.update(key, -math.inf)  # a pair not looked at is beyond row_reach
         out = []
         if len(found) > 1:
-            found.sort(key=_first)  # rows in (obstacle, link) order
+            found.sort(key=itemgetter(0))  # rows in (obstacle, link) order
         xpos = d.geom_xpos if found else None
         for idx, dist, u, ft in found:
             g, o, key = pairs[idx]
