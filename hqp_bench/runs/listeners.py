@@ -256,10 +256,8 @@ def _child(to_fd: int, from_fd: int) -> int:
 
 
 def _main() -> None:
-    """The child's entry point. Once its listener is closed (its output finished, the reply
-    sent) the child leaves by ``os._exit``: the parent waits for the exit, and an interpreter's
-    teardown (every imported module's) cost it 35-45 ms at the end of each recorded run.
-    A listener therefore finishes its output in ``close`` (as :class:`McapRecorder` does)."""
+    """The child's entry point: it leaves by ``os._exit`` once its listener is closed (see
+    the module docstring)."""
     code = _child(int(sys.argv[1]), int(sys.argv[2]))
     sys.stdout.flush()
     sys.stderr.flush()
