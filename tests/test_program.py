@@ -607,15 +607,45 @@ def test_compiled_pair_order_and_rows_are_the_numpy_ones():
         for g, o, _key in src._pairs[:6]:
             mujoco.mj_geomDistance(m, d, g, o, 10.0, fromto)
             body = int(m.geom_bodyid[g])
-            mujoco.mj_jac(m, d, src._jac, None, fromto[:3], body)
-            mujoco.mj_jacDot(m, d, src._jacdot, None, fromto[:3], body)
             for ft in (fromto, np.concatenate([fromto[:3], fromto[:3]])):  # apart, touching
-                J, dd, jq = src._row(ft, d.geom_xpos[g], d.geom_xpos[o], qd)
+                J, dd, jq = src._row(robot, body, ft, d.geom_xpos[g], d.geom_xpos[o], qd)
+                jac, jacdot = src._jac.copy(), src._jacdot.copy()  # the kernel's mj_jac, mj_jacDot
                 src.kernel, kernel = None, src.kernel
-                J0, dd0, jq0 = src._row(ft, d.geom_xpos[g], d.geom_xpos[o], qd)
+                J0, dd0, jq0 = src._row(robot, body, ft, d.geom_xpos[g], d.geom_xpos[o], qd)
                 src.kernel = kernel
+                np.testing.assert_array_equal(jac, src._jac)
+                np.testing.assert_array_equal(jacdot, src._jacdot)
                 np.testing.assert_allclose(J, J0, rtol=0, atol=1e-13)
                 assert abs(dd - dd0) < 1e-12 and abs(jq - jq0) < 1e-12
+
+
+def test_compiled_exact_distances_are_mujoco_s_through_its_bindings():
+    """The pairs whose exact distance the compiled core takes (``mj_geomDistance`` called from
+    the kernel) are those the Python loop takes, with the same distances and witness points to
+    the bit, over random states and reaches (some cutting the loop short, some taking all)."""
+    built = build(load_scenario(scenarios_dir() / "obstacle.yaml"))
+    src, m, d, states = _pair_bounds_at_random_states(built, seed=13, count=30)
+    rng = np.random.default_rng(14)
+    kernel = src.kernel
+    assert kernel is not None
+    cut = 0
+    for _ in states:
+        bound, order = src._bounds(m, d)
+        for distmax, row_reach in ((0.26, 0.205), (rng.uniform(0.0, 0.6), rng.uniform(0.0, 0.3)),
+                                   (10.0, 10.0)):
+            k = src._exact_distances(m, d, bound, order, distmax, row_reach)
+            dist, ft = src._pair_dist[:k].copy(), src._pair_fromto[:k].copy()
+            src._pair_dist[:] = src._pair_fromto[:] = np.nan
+            src.kernel = None
+            try:
+                k0 = src._exact_distances(m, d, bound, order, distmax, row_reach)
+            finally:
+                src.kernel = kernel
+            assert k == k0
+            np.testing.assert_array_equal(dist, src._pair_dist[:k])
+            np.testing.assert_array_equal(ft, src._pair_fromto[:k])
+            cut += k < order.size
+    assert 0 < cut < 90  # both ways of ending the loop were seen
 
 
 def test_pair_bounds_of_other_geoms_are_those_of_their_bounding_spheres():

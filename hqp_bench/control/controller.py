@@ -159,7 +159,7 @@ class Controller:
         # the compiled row assembly (hqp_bench.qp._rows_kernel) with the compiled core, else None
         self.rows_kernel = rows_kernel() if self.use_programs else None
         if self.use_programs:
-            for src in [*self.avoidance, *self.singularity.values()]:
+            for src in [robot, *self.avoidance, *self.singularity.values()]:
                 src.use_compiled(self.rows_kernel)
         self._programs: dict[tuple, TickProgram] = {}
         self.n_program_misses = 0  # ticks the tick program handed to the checked path

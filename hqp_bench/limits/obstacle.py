@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
+from hqp_bench.qp.core import mujoco_at
 from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
 from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,
@@ -71,6 +72,9 @@ class ObstacleAvoidance(AvoidanceSource):
         self._link_list = [int(g) for g in self.links]
         self._bound = np.zeros((self.obstacles.size, self.links.size))
         self._order = np.zeros(self._bound.size, dtype=np.int64)
+        # per pair taken, in the order taken: its exact distance and witness points
+        self._pair_dist = np.zeros(self._bound.size)
+        self._pair_fromto = np.zeros((self._bound.size, 6))
         # the compiled pair bounds (hqp_bench.qp._rows_kernel) when the compiled core is in use
         self.kernel = None  # set by use_compiled()
         self._geoms: tuple | None = None  # (data, views of the geoms' data) for the kernel
@@ -99,31 +103,28 @@ class ObstacleAvoidance(AvoidanceSource):
         # first, until the next bound is beyond both the smallest distance so far and the
         # rows' reach: the pairs left can change neither.
         bound, order = self._bounds(m, d)  # (obstacle, link), and the pairs closest first
-        order = order.tolist()
-        flat = bound.ravel().tolist()
         pairs = self._pairs
-        fromto = self._fromto
-        hyst = self._hyst
+        fromto = self._pair_fromto
+        # the exact distances of the pairs that can matter, closest bound first, into
+        # self._pair_dist[:checked] and their witness points into fromto[:checked]
+        checked = self._exact_distances(m, d, bound, order, distmax, row_reach)
+        order = order[:checked].tolist()
+        dists = self._pair_dist[:checked].tolist()
         dmin = math.inf
-        found = []  # (pair index, distance, depth, witness points) of the pairs that are rows
-        checked = 0
-        for idx in order:
-            lb = flat[idx]
-            if lb >= distmax or (lb > dmin and lb > row_reach):
-                break
-            checked += 1
-            g, o, key = pairs[idx]
-            dist = mujoco.mj_geomDistance(m, d, g, o, distmax, fromto)
-            if dist < dmin:
+        for dist in dists:
+            if dist < dmin:  # (a NaN distance is no minimum)
                 dmin = dist
-            if not self.enabled:
-                continue
-            u = (reach - dist) / self.alpha  # depth into the activation band
-            if hyst.update(key, u):
-                found.append((idx, dist, u, fromto.copy()))
+        hyst = self._hyst
+        found = []  # (pair index, distance, depth, witness points) of the pairs that are rows
+        if self.enabled:
+            for k in range(checked):
+                dist = dists[k]
+                u = (reach - dist) / self.alpha  # depth into the activation band
+                if hyst.update(pairs[order[k]][2], u):
+                    found.append((order[k], dist, u, fromto[k]))
         # a pair held by the hysteresis but not looked at (every held pair looked at is in found)
-        if self.enabled and len(hyst.present) > len(found) and checked < len(order):
-            seen = set(order[:checked])
+        if self.enabled and len(hyst.present) > len(found) and checked < bound.size:
+            seen = set(order)
             for key in [k for k in hyst.present if self._pair_index[k] not in seen]:
                 hyst.update(key, -math.inf)  # a pair not looked at is beyond row_reach
         out = []
@@ -132,11 +133,7 @@ class ObstacleAvoidance(AvoidanceSource):
         xpos = d.geom_xpos if found else None
         for idx, dist, u, ft in found:
             g, o, key = pairs[idx]
-            p_link = ft[:3]
-            body = self._link_body[g]
-            mujoco.mj_jac(m, d, self._jac, None, p_link, body)
-            mujoco.mj_jacDot(m, d, self._jacdot, None, p_link, body)
-            J, dd, jdqd = self._row(ft, xpos[g], xpos[o], robot.qd)
+            J, dd, jdqd = self._row(robot, self._link_body[g], ft, xpos[g], xpos[o], robot.qd)
             lower = self.kp * (reach - dist) - self.kv * dd
             beta = 1.0 if self.abrupt else activation_ramp(u)
             out.append(AvoidanceRow(key, J, jdqd, lower, np.inf, beta))
@@ -148,15 +145,42 @@ class ObstacleAvoidance(AvoidanceSource):
     def use_compiled(self, kernel) -> None:
         self.kernel = kernel
 
-    def _row(self, fromto: np.ndarray, x_link: np.ndarray, x_obs: np.ndarray,
-             qd: np.ndarray) -> tuple[np.ndarray, float, float]:
-        """A pair's row from its witness points (``self._jac``, ``self._jacdot`` taken at the
-        link's): ``(J, ḋ, J̇q̇) = (u_cᵀ J_i, u_cᵀ J_i q̇, u_cᵀ J̇_i q̇)`` with ``u_c`` the unit
-        vector obstacle → link, along the centre line for touching or penetrating geoms."""
-        if self.kernel is not None:
+    def _exact_distances(self, m: mujoco.MjModel, d: mujoco.MjData, bound: np.ndarray,
+                         order: np.ndarray, distmax: float, row_reach: float) -> int:
+        """MuJoCo's distances (``mj_geomDistance``) and witness points of the pairs in
+        ``order``, into ``self._pair_dist`` and ``self._pair_fromto``, until the next lower
+        bound is at least ``distmax``, or beyond both the smallest distance so far and
+        ``row_reach``: the pairs left can change neither. Returns how many were taken."""
+        if self.kernel is not None:  # the same calls, from the kernel
+            return self.kernel.exact_distances(mujoco_at, self.robot.handles, self.links,
+                                               self.obstacles, bound, order, distmax, row_reach,
+                                               self._pair_dist, self._pair_fromto)
+        flat = bound.ravel()
+        dmin = math.inf
+        for k, idx in enumerate(order.tolist()):
+            lb = flat[idx]
+            if lb >= distmax or (lb > dmin and lb > row_reach):
+                return k
+            g, o, _ = self._pairs[idx]
+            dist = mujoco.mj_geomDistance(m, d, g, o, distmax, self._pair_fromto[k])
+            self._pair_dist[k] = dist
+            dmin = min(dmin, dist)
+        return len(order)
+
+    def _row(self, robot: RobotModel, body: int, fromto: np.ndarray, x_link: np.ndarray,
+             x_obs: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """A pair's row from its witness points, the link's a point fixed in ``body``:
+        ``(J, ḋ, J̇q̇) = (u_cᵀ J_i, u_cᵀ J_i q̇, u_cᵀ J̇_i q̇)`` with ``J_i`` the translational
+        Jacobian of the link's point and ``u_c`` the unit vector obstacle → link, along the
+        centre line for touching or penetrating geoms."""
+        if self.kernel is not None:  # J_i and J̇_i (mj_jac, mj_jacDot) taken by the kernel
             J = np.empty(qd.shape[0])
-            dd, jdqd = self.kernel.pair_row(fromto, x_link, x_obs, self._jac, self._jacdot, qd, J)
+            dd, jdqd = self.kernel.pair_row(mujoco_at, robot.handles, body, fromto, x_link,
+                                            x_obs, self._jac, self._jacdot, qd, J)
             return J, dd, jdqd
+        p_link = fromto[:3]
+        mujoco.mj_jac(robot.model, robot.data, self._jac, None, p_link, body)
+        mujoco.mj_jacDot(robot.model, robot.data, self._jacdot, None, p_link, body)
         diff = fromto[:3] - fromto[3:]
         norm = math.sqrt(diff @ diff)
         if norm < 1e-9:  # touching or penetrating: push along the centre line

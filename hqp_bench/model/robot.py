@@ -16,6 +16,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from hqp_bench.qp.core import mujoco_at
+from hqp_bench.qp.mujoco_c import handles as c_handles
 from hqp_bench.resources import models_dir
 
 MODELS_DIR = models_dir()
@@ -75,6 +77,24 @@ class RobotModel:
         self._site_cache: dict[str, int] = {}
         self.q = np.zeros(self.n)
         self.qd = np.zeros(self.n)
+        # the compiled row assembly when the compiled core is in use (use_compiled), and the
+        # model's and data's C handles for its MuJoCo calls (hqp_bench.qp.mujoco_c)
+        self.kernel = None
+        self._handles: tuple | None = None
+
+    def use_compiled(self, kernel) -> None:
+        """Update through the compiled core's :func:`~hqp_bench.qp._rows_kernel.robot_update`
+        (the same MuJoCo functions, called from the kernel: the same numbers)."""
+        self.kernel = kernel
+
+    @property
+    def handles(self) -> np.ndarray:
+        """``[mjModel*, mjData*, nv]`` of :attr:`model` and :attr:`data` for the compiled core's
+        MuJoCo calls (made again if ``data`` was replaced)."""
+        held = self._handles
+        if held is None or held[0] is not self.data:
+            held = self._handles = (self.data, c_handles(self.model, self.data))
+        return held[1]
 
     @classmethod
     def from_xml(cls, path: str | Path = DEFAULT_MODEL) -> "RobotModel":
@@ -83,14 +103,18 @@ class RobotModel:
     # -------------------------------------------------------------- state update
     def update(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Set the measured state and recompute kinematics, ``M`` and ``h``."""
-        d, m = self.data, self.model
         qpos, qvel = self._qpos, self._qvel
-        qpos[:] = q
-        qvel[:] = qd
-        mujoco.mj_fwdPosition(m, d)
-        mujoco.mj_fwdVelocity(m, d)  # qfrc_bias by the RNE without accelerations
-        mujoco.mj_fullM(m, d, self._M)
-        np.subtract(self._bias, self._passive, out=self._h)
+        if self.kernel is not None:  # the same calls, from the kernel
+            self.kernel.robot_update(mujoco_at, self.handles, q, qd, qpos, qvel, self._M,
+                                     self._h, self._bias, self._passive)
+        else:
+            d, m = self.data, self.model
+            qpos[:] = q
+            qvel[:] = qd
+            mujoco.mj_fwdPosition(m, d)
+            mujoco.mj_fwdVelocity(m, d)  # qfrc_bias by the RNE without accelerations
+            mujoco.mj_fullM(m, d, self._M)
+            np.subtract(self._bias, self._passive, out=self._h)
         self.q = qpos.copy()
         self.qd = qvel.copy()
 

@@ -13,8 +13,12 @@ from __future__ import annotations
 
 import math
 
+import llvmlite.ir as ir
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.extending import intrinsic
 
 from hqp_bench.qp.core import REF_ELLIPSE, REF_HOLD, REF_QUINTIC
 from hqp_bench.trajectory import ellipse_phase, quintic_scaling
@@ -70,6 +74,143 @@ def _rotation_log9(R, out):
     out[2] = s2 * f
 
 
+# MuJoCo's C functions the row assembly calls itself, as mujoco.h declares them: name ->
+# (return type, parameter types). hqp_bench.qp.mujoco_c finds them in the library the bindings
+# load and checks each declaration against the installed header (core.load fills the address
+# table, core.mujoco_at, in this order); the calls below are built from these declarations.
+MUJOCO_CALLS = {
+    "mj_fwdPosition": ("void", ("const mjModel*", "mjData*")),
+    "mj_fwdVelocity": ("void", ("const mjModel*", "mjData*")),
+    "mj_fullM": ("void", ("const mjModel*", "const mjData*", "mjtNum*")),
+    "mj_jacSite": ("void", ("const mjModel*", "const mjData*", "mjtNum*", "mjtNum*", "int")),
+    "mj_jacDot": ("void", ("const mjModel*", "const mjData*", "mjtNum*", "mjtNum*",
+                           "const mjtNum[3]", "int")),
+    "mju_mat2Quat": ("void", ("mjtNum[4]", "const mjtNum[9]")),
+    "mj_jac": ("void", ("const mjModel*", "const mjData*", "mjtNum*", "mjtNum*",
+                        "const mjtNum[3]", "int")),
+    "mj_geomDistance": ("mjtNum", ("const mjModel*", "mjData*", "int", "int", "mjtNum",
+                                   "mjtNum[6]")),
+}
+_C_SCALARS = {"void": (ir.VoidType(), types.void), "int": (ir.IntType(32), types.int32),
+              "mjtNum": (ir.DoubleType(), types.float64)}
+
+
+def _c_type(decl: str):
+    """(LLVM type, numba type) of a C type of :data:`MUJOCO_CALLS`: a pointer (or array) is
+    passed as an address (int64)."""
+    if decl.endswith("*") or decl.endswith("]"):
+        return ir.IntType(8).as_pointer(), types.int64
+    return _C_SCALARS[decl]
+
+
+def _mj(name):
+    """An intrinsic ``f(at, args)``: MuJoCo's ``name`` (declared in :data:`MUJOCO_CALLS`) called
+    at the address ``at[i]``, ``i`` its place there, with the tuple ``args``: an address
+    (:func:`_ptr`, or the model and data of :func:`hqp_bench.qp.mujoco_c.handles`) for each
+    pointer, a value for each ``int`` or ``mjtNum`` (cast to it). An address of 0 (the table
+    not filled: :func:`hqp_bench.qp.core.load` fills it) raises instead of calling."""
+    slot = list(MUJOCO_CALLS).index(name)
+    restype, params = MUJOCO_CALLS[name]
+    ll_ret, nb_ret = _c_type(restype)
+    lowered = [_c_type(p) for p in params]
+
+    @intrinsic
+    def call(typingctx, at, args):
+        given = tuple(args)
+        if len(given) != len(params) or any(typingctx.can_convert(t, nb) is None
+                                              for t, (_, nb) in zip(given, lowered)):
+            raise TypingError(f"{name} takes ({', '.join(params)}), given "
+                              f"({', '.join(map(str, given))})")
+
+        def codegen(context, builder, sig, llargs):
+            table = context.make_array(sig.args[0])(context, builder, llargs[0])
+            address = builder.load(cgutils.gep(builder, table.data, slot))
+            with cgutils.if_unlikely(builder, cgutils.is_null(builder, address)):
+                context.call_conv.return_user_exc(
+                    builder, RuntimeError, (f"no address for {name}: the kernel is called "
+                                            "through hqp_bench.qp.core, which fills them",))
+            values = []
+            for i, (t, (ll, nb)) in enumerate(zip(sig.args[1], lowered)):
+                v = context.cast(builder, builder.extract_value(llargs[1], i), t, nb)
+                values.append(builder.inttoptr(v, ll) if isinstance(ll, ir.PointerType) else v)
+            fnty = ir.FunctionType(ll_ret, [ll for ll, _ in lowered])
+            res = builder.call(builder.inttoptr(address, fnty.as_pointer()), values)
+            return context.get_dummy_value() if nb_ret is types.void else res
+
+        return nb_ret(at, args), codegen
+
+    return call
+
+
+@intrinsic
+def _ptr(typingctx, a):
+    """The address of a C-contiguous float64 array's first element, for a MuJoCo call; any
+    other array is a typing error (MuJoCo would read or write it as contiguous)."""
+    if not (isinstance(a, types.Array) and a.layout == "C" and a.dtype == types.float64):
+        raise TypingError(f"a MuJoCo call takes C-contiguous float64 arrays, given {a}")
+
+    def codegen(context, builder, sig, args):
+        data = context.make_array(sig.args[0])(context, builder, args[0]).data
+        return builder.ptrtoint(data, ir.IntType(64))
+
+    return types.int64(a), codegen
+
+
+_fwd_position = _mj("mj_fwdPosition")
+_fwd_velocity = _mj("mj_fwdVelocity")
+_full_m = _mj("mj_fullM")
+_jac_site = _mj("mj_jacSite")
+_jac_dot = _mj("mj_jacDot")
+_mat2quat = _mj("mju_mat2Quat")
+_jac = _mj("mj_jac")
+_geom_distance = _mj("mj_geomDistance")
+
+
+@njit(cache=True, _nrt=False)
+def _check_columns(a, nv):
+    if a.shape[a.ndim - 1] != nv:
+        raise ValueError("a MuJoCo call's buffer has not the model's nv columns")
+
+
+@njit(cache=True, _nrt=False)
+def robot_update(at, hd, q, qd, qpos, qvel, M, h, bias, passive):
+    """:meth:`~hqp_bench.model.robot.RobotModel.update` in one call: the measured state into
+    the model's data (``qpos``, ``qvel``: its views), ``mj_fwdPosition``, ``mj_fwdVelocity``
+    (the RNE without accelerations: ``qfrc_bias``), ``M`` by ``mj_fullM`` and ``h = bias -
+    passive`` (eq. 6's C q̇ + g plus the model's passive forces). ``hd``:
+    :func:`hqp_bench.qp.mujoco_c.handles` of that model and data."""
+    nv = hd[2]
+    if q.shape[0] != nv or qd.shape[0] != nv or qpos.shape[0] != nv or qvel.shape[0] != nv \
+            or h.shape[0] != nv or M.shape[0] != nv:
+        raise ValueError("robot_update: a vector has not the model's nv entries")
+    _check_columns(M, nv)
+    for i in range(nv):
+        qpos[i] = q[i]
+        qvel[i] = qd[i]
+    _fwd_position(at, (hd[0], hd[1]))
+    _fwd_velocity(at, (hd[0], hd[1]))
+    _full_m(at, (hd[0], hd[1], _ptr(M)))
+    for i in range(nv):
+        h[i] = bias[i] - passive[i]
+
+
+@njit(cache=True, _nrt=False)
+def site_diagnostics(at, hd, sid, i, xmat, quat, jac, G):
+    """The loop's end-effector diagnostics of tick ``i`` (:func:`hqp_bench.runs.sim.run`):
+    the site's orientation as a quaternion into ``quat[i]`` (``mju_mat2Quat`` of ``xmat``, the
+    site's row of ``site_xmat``) and, if ``jac`` (6, nv) has rows, its Jacobian (``mj_jacSite``)
+    and the manipulability of it, returned (:func:`manipulability`, ``G`` its scratch; NaN
+    without rows)."""
+    if quat.shape[1] != 4 or xmat.shape[0] != 9 or not (jac.shape[0] == 0 or jac.shape[0] == 6):
+        raise ValueError("site_diagnostics: quat rows of 4, xmat of 9, jac of 0 or 6 rows")
+    _mat2quat(at, (_ptr(quat[i]), _ptr(xmat)))
+    if jac.shape[0] == 0:
+        return np.nan
+    _check_columns(jac, hd[2])
+    _jac_site(at, (hd[0], hd[1], _ptr(jac[:3]), _ptr(jac[3:]), np.int32(sid)))
+    return manipulability(jac, G)
+
+
 # the trajectory module's own functions, compiled: the same operations, the same values to the
 # bit. numba keys this file's cache on this file alone, but builds those functions into
 # frame_bounds and joint_bounds: the hashes of their sources are recorded here (checked at
@@ -119,14 +260,23 @@ def _reference(kind, p0, p1, vec, t, ref):
 
 
 @njit(cache=True, _nrt=False)
-def frame_bounds(A, jd, qd, p, R, R_ref, origin, kind, p0, p1, vec, t, ref, gains, lo, hi, e):
-    """The bounds of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
-    rows): ``A`` holds J (world frame, linear then angular), ``jd`` the (6, n) J̇, ``p`` and
-    ``R`` the site's pose; the trajectory (``kind, p0, p1, vec``: :func:`_reference`) gives
-    the offset from ``origin``, and ``ref`` receives (p_ref, v_ref, a_ref); ``gains`` = (kp,
-    kd) (2, 6); ``e`` (6,) receives the pose error ``[p_ref - p; log(R_ref Rᵀ)]``. Returns
-    the norm of the task's error (its first ``m`` entries)."""
+def frame_bounds(at, hd, sid, body, A, jd, qd, p, R, R_ref, origin, kind, p0, p1, vec, t, ref,
+                 gains, lo, hi, e):
+    """The rows of a :class:`~hqp_bench.tasks.frame.FrameTask` (6 rows, or its 3 linear
+    rows): ``A`` receives J of site ``sid`` (``mj_jacSite``; world frame, linear then
+    angular) and ``jd`` (6, n) J̇ at its position ``p`` on body ``body`` (``mj_jacDot``),
+    ``hd`` being the model and data (:func:`hqp_bench.qp.mujoco_c.handles`); ``p`` and ``R``
+    the site's pose; the trajectory (``kind, p0, p1, vec``: :func:`_reference`) gives the
+    offset from ``origin``, and ``ref`` receives (p_ref, v_ref, a_ref); ``gains`` = (kp, kd)
+    (2, 6); ``e`` (6,) receives the pose error ``[p_ref - p; log(R_ref Rᵀ)]``. Returns the
+    norm of the task's error (its first ``m`` entries)."""
     m, n = A.shape
+    if not (m == 3 or m == 6) or jd.shape[0] != 6 or p.shape[0] != 3:
+        raise ValueError("frame_bounds: A of 3 or 6 rows, jd of 6, p of 3 entries")
+    _check_columns(A, hd[2])
+    _check_columns(jd, hd[2])
+    _jac_site(at, (hd[0], hd[1], _ptr(A), _ptr(A[3:]) if m == 6 else 0, np.int32(sid)))
+    _jac_dot(at, (hd[0], hd[1], _ptr(jd), _ptr(jd[3:]), _ptr(p), np.int32(body)))
     _reference(kind, p0, p1, vec, t, ref)
     for i in range(3):
         ref[0, i] = origin[i] + ref[0, i]
@@ -282,12 +432,46 @@ def _sort_key(b):
 
 
 @njit(cache=True, _nrt=False)
-def pair_row(fromto, x_link, x_obs, jac, jacdot, qd, J):
-    """One obstacle row (eqs. 23-24) from the pair's witness points ``fromto`` (link, obstacle)
-    and the translational Jacobian ``jac`` and its derivative ``jacdot`` at the link's point:
+def exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, dist, fromto):
+    """MuJoCo's exact distance (``mj_geomDistance``, up to ``distmax``) and witness points
+    (link, obstacle) of the (obstacle, link) pairs in ``order`` (their flat indices, closest
+    lower ``bound`` first: :func:`pair_distance_bounds`), into ``dist[k]`` and ``fromto[k]``,
+    until the next bound is at least ``distmax``, or beyond both the smallest distance so far
+    and ``row_reach`` (the pairs left can change neither the minimum nor the rows). Returns
+    how many pairs were taken."""
+    nl = links.shape[0]
+    if fromto.shape[1] != 6 or dist.shape[0] < order.shape[0] \
+            or fromto.shape[0] < order.shape[0]:
+        raise ValueError("exact_distances: a row of dist and of fromto (6) per pair")
+    dmin = np.inf
+    k = 0
+    for idx in order:
+        lb = bound[idx // nl, idx % nl]
+        if lb >= distmax or (lb > dmin and lb > row_reach):
+            break
+        d = _geom_distance(at, (hd[0], hd[1], np.int32(links[idx % nl]),
+                                np.int32(obstacles[idx // nl]), distmax, _ptr(fromto[k])))
+        dist[k] = d
+        if d < dmin:
+            dmin = d
+        k += 1
+    return k
+
+
+@njit(cache=True, _nrt=False)
+def pair_row(at, hd, body, fromto, x_link, x_obs, jac, jacdot, qd, J):
+    """One obstacle row (eqs. 23-24) from the pair's witness points ``fromto`` (link, obstacle):
+    the translational Jacobian ``jac`` of the link's point (fixed in link body ``body``) and
+    its derivative ``jacdot`` (``mj_jac``, ``mj_jacDot``; ``hd``: the model and data), then
     ``J = u_cᵀ J_i`` into ``J``; returns ``(ḋ, u_cᵀ J̇_i q̇)``. ``u_c`` is the unit vector from
     the obstacle's point to the link's; for touching or penetrating geoms (witness points
     closer than 1e-9 m) the line between the geoms' centres ``x_obs`` → ``x_link`` instead."""
+    if fromto.shape[0] != 6 or jac.shape[0] != 3 or jacdot.shape[0] != 3:
+        raise ValueError("pair_row: fromto of 6 entries, jac and jacdot of 3 rows")
+    _check_columns(jac, hd[2])
+    _check_columns(jacdot, hd[2])
+    _jac(at, (hd[0], hd[1], _ptr(jac), 0, _ptr(fromto), np.int32(body)))
+    _jac_dot(at, (hd[0], hd[1], _ptr(jacdot), 0, _ptr(fromto), np.int32(body)))
     dx, dy, dz = fromto[0] - fromto[3], fromto[1] - fromto[4], fromto[2] - fromto[5]
     norm = math.sqrt(_dot3(dx, dy, dz, dx, dy, dz))
     if norm < 1e-9:

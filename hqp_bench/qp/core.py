@@ -111,6 +111,7 @@ def load():
                                        f"{module.BUILD_OPTIONS!r}, hqp_bench.qp.core builds with "
                                        f"{BUILD_OPTIONS!r}: edit the kernel module to match")
             check_sources(RK)
+            _set_mujoco_addresses(RK)  # before the row functions' warm-up calls MuJoCo
             order = list(K.SIGNATURES)
             _compile_declared(K, order[:1])
             # a miss there: the kernel files changed (or the cache is new), a build follows
@@ -277,6 +278,21 @@ HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_sol
                  "_level_qp")
 
 _helper_at = np.zeros(3, dtype=np.int64)  # this process's addresses of CALLED_AT, in its order
+# this process's addresses of MuJoCo's C functions that the row kernel calls
+# (_rows_kernel.MUJOCO_CALLS, in its order; room for 16), filled in place by load
+# (hqp_bench.qp.mujoco_c.addresses), so that every holder of the array sees them
+mujoco_at = np.zeros(16, dtype=np.int64)
+
+
+def _set_mujoco_addresses(RK) -> None:
+    """Fill :data:`mujoco_at` with the addresses of ``RK.MUJOCO_CALLS`` in this process."""
+    from hqp_bench.qp import mujoco_c
+
+    if len(RK.MUJOCO_CALLS) > mujoco_at.shape[0]:
+        raise RuntimeError(f"the row kernel calls {len(RK.MUJOCO_CALLS)} MuJoCo functions, "
+                           f"core.mujoco_at holds {mujoco_at.shape[0]}")
+    if not mujoco_at[:len(RK.MUJOCO_CALLS)].all():
+        mujoco_at[:len(RK.MUJOCO_CALLS)] = mujoco_c.addresses(RK.MUJOCO_CALLS)
 
 
 def _set_helper_addresses(K) -> None:
@@ -356,6 +372,7 @@ def _build_in_helper() -> None:
         from hqp_bench.qp import _rows_kernel as RK
 
         _compile_declared(K, _helper_names(K))
+        _set_mujoco_addresses(RK)
         _warm_up_rows(RK, in_helper=True)
 
 
@@ -397,25 +414,48 @@ def rows_kernel():
 
 ROWS_IN_HELPER = ("frame_bounds",)  # the row kernel's entries the helper process builds
 
+# the model the row functions that call MuJoCo are built and run on at load: two hinges and
+# a site on the second body (body 2)
+_WARM_UP_MODEL = """<mujoco><worldbody><body><joint axis="0 0 1"/><geom size="0.1"/>
+<body pos="0 0 0.5"><joint axis="0 1 0"/><geom size="0.1"/><site name="s" pos="0.1 0 0"/>
+</body></body></worldbody></mujoco>"""
+
 
 def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
     """Compile (or load) the row assembly functions on tiny inputs: those of
     :data:`ROWS_IN_HELPER` (``in_helper`` True), the others (False), or all (None)."""
-    n = 2
+    import mujoco
+
+    from hqp_bench.qp.mujoco_c import handles
+
+    model = mujoco.MjModel.from_xml_string(_WARM_UP_MODEL)
+    data = mujoco.MjData(model)
+    hd = handles(model, data)
+    n = model.nv
     A, jd, qd = np.zeros((6, n)), np.zeros((6, n)), np.zeros(n)
     lo, hi, e = np.zeros(6), np.zeros(6), np.zeros(6)
     g = np.zeros(1, dtype=np.int64)
     z, z3 = np.zeros(1), np.zeros(3)
     M, h = np.eye(n), np.zeros(n)
     calls = {
-        "frame_bounds": lambda: RK.frame_bounds(A, jd, qd, z3, np.eye(3), np.eye(3), z3,
-                                                REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 3)),
-                                                np.zeros((2, 6)), lo, hi, e),
+        "frame_bounds": lambda: RK.frame_bounds(mujoco_at, hd, 0, 2, A, jd, qd, data.site_xpos[0],
+                                                np.eye(3), np.eye(3), z3, REF_HOLD, 0.0, 0.0, z,
+                                                0.0, np.zeros((3, 3)), np.zeros((2, 6)), lo, hi, e),
+        "robot_update": lambda: RK.robot_update(mujoco_at, hd, qd, qd, data.qpos, data.qvel, M.copy(),
+                                                h.copy(), data.qfrc_bias, data.qfrc_passive),
+        "site_diagnostics": lambda: RK.site_diagnostics(mujoco_at, hd, 0, 0, data.site_xmat[0],
+                                                        np.zeros((1, 4)), A.copy(),
+                                                        np.zeros((6, 6))),
         "pair_distance_bounds": lambda: RK.pair_distance_bounds(
             g, g, np.full(1, 3, dtype=np.int32), 2, 3, np.ones((1, 3)), np.zeros((1, 3)),
             np.eye(3).reshape(1, 9), np.ones(1), 1e-6, np.zeros((1, 1)), g.copy()),
-        "pair_row": lambda: RK.pair_row(np.arange(6.0), np.zeros(3), np.ones(3),
-                                        np.zeros((3, n)), np.zeros((3, n)), qd, np.zeros(n)),
+        "pair_row": lambda: RK.pair_row(mujoco_at, hd, 2, np.arange(6.0), np.zeros(3),
+                                        np.ones(3), np.zeros((3, n)), np.zeros((3, n)), qd,
+                                        np.zeros(n)),
+        "exact_distances": lambda: RK.exact_distances(
+            mujoco_at, hd, np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
+            np.zeros((1, 1)), np.zeros(1, dtype=np.int64), 1.0, 1.0, np.zeros(1),
+            np.zeros((1, 6))),
         "joint_bounds": lambda: RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z,
                                                 REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 1)),
                                                 np.zeros((2, 1)), np.zeros((1, n)), lo[:1],

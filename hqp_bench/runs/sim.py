@@ -25,6 +25,7 @@ import numpy as np
 from hqp_bench.arrays import any_true
 from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import MujocoPlant, Plant
+from hqp_bench.qp.core import mujoco_at
 from hqp_bench.runs.realtime import Pacing, ticks_late
 from hqp_bench.limits.singularity import manipulability
 from hqp_bench.runs.trace import Trace, TraceListener
@@ -71,6 +72,9 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     jac_work = np.empty((6, 6))  # the manipulability's J Jᵀ
     held = [None, np.zeros(4)]  # the target orientation last converted, and its quaternion
     kernel = controller.rows_kernel  # the compiled core's row assembly when it runs it, else None
+    # the compiled core takes the EE quaternion, J and the manipulability in one call, calling
+    # the same MuJoCo functions (the site's J only when the column is filled)
+    site_jac = jac if tracks_target else np.zeros((0, robot.n))
 
     def diagnostics(i: int, out) -> None:
         """The rest of row i: obstacle distance and the kinematic diagnostics from the
@@ -78,7 +82,13 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         trace.min_obstacle_distance[i] = out.min_obstacle_distance
         if sid is not None:
             trace.ee_pos[i] = site_xpos
-            mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat)
+            if kernel is not None:
+                w = kernel.site_diagnostics(mujoco_at, robot.handles, sid, i, site_xmat,
+                                            trace.ee_quat, site_jac, jac_work)
+                if tracks_target:
+                    trace.manipulability[i] = w
+            else:
+                mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat)
         if tracks_target:
             trace.ee_target[i] = ee.target_pos
             R_ref = getattr(ee, "R_ref", None)  # the held target orientation (FrameTask)
@@ -87,8 +97,9 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                     mujoco.mju_mat2Quat(held[1], R_ref.ravel())
                     held[0] = R_ref
                 trace.ee_target_quat[i] = held[1]
-            mujoco.mj_jacSite(model, data, jac_p, jac_r, ee_sid)
-            trace.manipulability[i] = manipulability(jac, kernel, jac_work)
+            if kernel is None:  # (a tracked target has the site: sid is set)
+                mujoco.mj_jacSite(model, data, jac_p, jac_r, ee_sid)
+                trace.manipulability[i] = manipulability(jac, kernel, jac_work)
 
     sent = 0  # rows handed to the listeners
 

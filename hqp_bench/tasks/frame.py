@@ -11,11 +11,10 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-import mujoco
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import rows_kernel
+from hqp_bench.qp.core import mujoco_at, rows_kernel
 from hqp_bench.tasks.base import GainRow, Task, TaskRows, pd_gains
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Hold, Trajectory
@@ -117,19 +116,13 @@ class FrameTask(Task):
         site = self._site
         if site is None or site[0] is not robot.data or site[1] != self.site:
             site = self._bind(robot)
-        m = robot.model
-        d, _, sid, body, p, R = site
-        jd = self._jd
-        if self.position_only:
-            mujoco.mj_jacSite(m, d, A, None, sid)
-        else:
-            mujoco.mj_jacSite(m, d, A[:3], A[3:], sid)
-        mujoco.mj_jacDot(m, d, jd[:3], jd[3:], p, body)
+        _, _, sid, body, p, R = site
         ref = self._ref  # the trajectory's samples in, (p_ref, v_ref, a_ref) out
         kind, p0, p1, vec = self.trajectory.kernel_input(t, ref)
-        norm = rows_kernel().frame_bounds(A, jd, robot.qd, p, R, self.R_ref, self.origin, kind,
-                                          p0, p1, vec, float(t), ref, self._gains, lower, upper,
-                                          self._e)
+        # J and J̇ (mj_jacSite, mj_jacDot) are taken by the kernel itself
+        norm = rows_kernel().frame_bounds(mujoco_at, robot.handles, sid, body, A, self._jd,
+                                          robot.qd, p, R, self.R_ref, self.origin, kind, p0, p1,
+                                          vec, float(t), ref, self._gains, lower, upper, self._e)
         self.target_pos = ref[0].copy()
         self.set_error(self._e[:3] if self.position_only else self._e, norm)
 
