@@ -170,9 +170,10 @@ def test_a_torque_that_is_not_finite_falls_back(core, monkeypatch):
     update, step, inside = robot.update, ctrl.step, [False]
 
     def infinite_inertia(q, qd):
-        update(q, qd)
+        updated = update(q, qd)
         if inside[0]:
             robot._M *= np.inf
+        return updated
 
     def step_(t, q, qd):  # the ticks of [0.3, 0.31)
         inside[0] = 0.29975 <= t < 0.30975

@@ -183,3 +183,22 @@ def test_a_controller_s_robot_model_updates_through_the_compiled_core():
     assert built.controller.robot.kernel is core.rows_kernel()
     reference = build(load_scenario(scenarios_dir() / "swap3.yaml", ["controller.core=reference"]))
     assert reference.controller.robot.kernel is None
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_state_that_is_not_finite_changes_nothing(RK, compiled):
+    robot, q, qd = _robot_at(7)
+    if compiled:
+        robot.use_compiled(RK)
+    assert robot.update(q, qd) is True
+    before = (robot.q.copy(), robot.M.copy(), robot.h.copy(), robot.data.xpos.copy())
+    for bad in (np.nan, np.inf, -np.inf):
+        for which in (0, 1):
+            state = [q.copy(), qd.copy()]
+            state[which][3] = bad
+            assert robot.update(*state) is False
+            np.testing.assert_array_equal(robot.q, before[0])
+            np.testing.assert_array_equal(robot.M, before[1])
+            np.testing.assert_array_equal(robot.h, before[2])
+            np.testing.assert_array_equal(robot.data.xpos, before[3])
+            np.testing.assert_array_equal(robot.data.qpos, q)

@@ -553,10 +553,9 @@ class Controller:
         if q.shape != (robot.n,) or qd.shape != (robot.n,):
             raise ValueError(f"measured state must be {robot.n} positions and velocities, got "
                              f"shapes {q.shape} and {qd.shape}")
-        if not all_finite(q, qd):
+        if not robot.update(q, qd):  # (a state that is not finite changes nothing)
             bad = [robot.joint_names[i] for i in np.flatnonzero(~(np.isfinite(q) & np.isfinite(qd)))]
             return self._fault(t, t0, f"non-finite measured state ({', '.join(bad)})")
-        robot.update(q, qd)
         if not self._started:
             for task in self.tasks.values():
                 if task.name in self.stack:

@@ -16,6 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from hqp_bench.arrays import all_finite
 from hqp_bench.qp.core import mujoco_at
 from hqp_bench.qp.mujoco_c import handles as c_handles
 from hqp_bench.resources import models_dir
@@ -101,13 +102,17 @@ class RobotModel:
         return cls(load_model(path))
 
     # -------------------------------------------------------------- state update
-    def update(self, q: np.ndarray, qd: np.ndarray) -> None:
-        """Set the measured state and recompute kinematics, ``M`` and ``h``."""
+    def update(self, q: np.ndarray, qd: np.ndarray) -> bool:
+        """Set the measured state and recompute kinematics, ``M`` and ``h``. Returns False,
+        having changed nothing, when an entry of ``q`` or ``qd`` is not finite."""
         qpos, qvel = self._qpos, self._qvel
-        if self.kernel is not None:  # the same calls, from the kernel
-            self.kernel.robot_update(mujoco_at, self.handles, q, qd, qpos, qvel, self._M,
-                                     self._h, self._bias, self._passive)
+        if self.kernel is not None:  # the same calls (and the check), from the kernel
+            if not self.kernel.robot_update(mujoco_at, self.handles, q, qd, qpos, qvel, self._M,
+                                            self._h, self._bias, self._passive):
+                return False
         else:
+            if not all_finite(q, qd):
+                return False
             d, m = self.data, self.model
             qpos[:] = q
             qvel[:] = qd
@@ -117,6 +122,7 @@ class RobotModel:
             np.subtract(self._bias, self._passive, out=self._h)
         self.q = qpos.copy()
         self.qd = qvel.copy()
+        return True
 
     @property
     def M(self) -> np.ndarray:

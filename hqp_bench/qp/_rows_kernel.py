@@ -178,12 +178,16 @@ def robot_update(at, hd, q, qd, qpos, qvel, M, h, bias, passive):
     the model's data (``qpos``, ``qvel``: its views), ``mj_fwdPosition``, ``mj_fwdVelocity``
     (the RNE without accelerations: ``qfrc_bias``), ``M`` by ``mj_fullM`` and ``h = bias -
     passive`` (eq. 6's C q̇ + g plus the model's passive forces). ``hd``:
-    :func:`hqp_bench.qp.mujoco_c.handles` of that model and data."""
+    :func:`hqp_bench.qp.mujoco_c.handles` of that model and data. Returns False, having
+    changed nothing, when an entry of ``q`` or ``qd`` is not finite."""
     nv = hd[2]
     if q.shape[0] != nv or qd.shape[0] != nv or qpos.shape[0] != nv or qvel.shape[0] != nv \
             or h.shape[0] != nv or M.shape[0] != nv:
         raise ValueError("robot_update: a vector has not the model's nv entries")
     _check_columns(M, nv)
+    for i in range(nv):
+        if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
+            return False
     for i in range(nv):
         qpos[i] = q[i]
         qvel[i] = qd[i]
@@ -192,6 +196,7 @@ def robot_update(at, hd, q, qd, qpos, qvel, M, h, bias, passive):
     _full_m(at, (hd[0], hd[1], _ptr(M)))
     for i in range(nv):
         h[i] = bias[i] - passive[i]
+    return True
 
 
 @njit(cache=True, _nrt=False)
