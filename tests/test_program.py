@@ -619,29 +619,30 @@ def test_compiled_pair_order_and_rows_are_the_numpy_ones():
                 assert abs(dd - dd0) < 1e-12 and abs(jq - jq0) < 1e-12
 
 
-def test_compiled_exact_distances_are_mujoco_s_through_its_bindings():
-    """The pairs whose exact distance the compiled core takes (``mj_geomDistance`` called from
-    the kernel) are those the Python loop takes, with the same distances and witness points to
-    the bit, over random states and reaches (some cutting the loop short, some taking all)."""
+def test_compiled_close_pairs_are_the_bindings_distances():
+    """The pairs whose exact distance the compiled core takes (``close_pairs``: the bounds, then
+    ``mj_geomDistance`` called from the kernel) are those the Python loop takes after the
+    compiled bounds, with the same distances and witness points to the bit, over random states
+    and reaches (some cutting the loop short, some taking all)."""
     built = build(load_scenario(scenarios_dir() / "obstacle.yaml"))
     src, m, d, states = _pair_bounds_at_random_states(built, seed=13, count=30)
     rng = np.random.default_rng(14)
-    kernel = src.kernel
-    assert kernel is not None
+    RK = src.kernel
+    assert RK is not None
     cut = 0
     for _ in states:
-        bound, order = src._bounds(m, d)
         for distmax, row_reach in ((0.26, 0.205), (rng.uniform(0.0, 0.6), rng.uniform(0.0, 0.3)),
                                    (10.0, 10.0)):
-            k = src._exact_distances(m, d, bound, order, distmax, row_reach)
+            k = RK.close_pairs(core.mujoco_at, built.robot.handles, src.links, src.obstacles,
+                               *src._geom_arrays(m, d), 1e-6, src._bound, src._order, distmax,
+                               row_reach, src._pair_dist, src._pair_fromto)
+            bound, order = src._bound.copy(), src._order.copy()
             dist, ft = src._pair_dist[:k].copy(), src._pair_fromto[:k].copy()
             src._pair_dist[:] = src._pair_fromto[:] = np.nan
-            src.kernel = None
-            try:
-                k0 = src._exact_distances(m, d, bound, order, distmax, row_reach)
-            finally:
-                src.kernel = kernel
-            assert k == k0
+            b0, o0 = src._bounds(m, d)
+            np.testing.assert_array_equal(bound, b0)
+            np.testing.assert_array_equal(order, o0)
+            assert k == src._exact_distances(m, d, b0, o0, distmax, row_reach)
             np.testing.assert_array_equal(dist, src._pair_dist[:k])
             np.testing.assert_array_equal(ft, src._pair_fromto[:k])
             cut += k < order.size

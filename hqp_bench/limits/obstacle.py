@@ -99,15 +99,20 @@ class ObstacleAvoidance(AvoidanceSource):
         distmax = reach * (1.0 + self._hyst.margin) + 0.05
         # beyond this distance a pair is no row (absent, or removed by the hysteresis)
         row_reach = reach + self._hyst.margin * self.alpha
-        # A lower bound of every pair's distance; the exact distances are taken closest bound
-        # first, until the next bound is beyond both the smallest distance so far and the
-        # rows' reach: the pairs left can change neither.
-        bound, order = self._bounds(m, d)  # (obstacle, link), and the pairs closest first
+        # A lower bound of every pair's distance, (obstacle, link), and the pairs closest bound
+        # first; then the exact distances of those that can matter, into
+        # self._pair_dist[:checked], their witness points into self._pair_fromto[:checked]
+        if self.kernel is not None:  # both in one call
+            bound, order = self._bound, self._order
+            checked = self.kernel.close_pairs(mujoco_at, robot.handles, self.links,
+                                              self.obstacles, *self._geom_arrays(m, d),
+                                              1e-6, bound, order, distmax, row_reach,
+                                              self._pair_dist, self._pair_fromto)
+        else:
+            bound, order = self._bounds(m, d)
+            checked = self._exact_distances(m, d, bound, order, distmax, row_reach)
         pairs = self._pairs
         fromto = self._pair_fromto
-        # the exact distances of the pairs that can matter, closest bound first, into
-        # self._pair_dist[:checked] and their witness points into fromto[:checked]
-        checked = self._exact_distances(m, d, bound, order, distmax, row_reach)
         order = order[:checked].tolist()
         dists = self._pair_dist[:checked].tolist()
         dmin = math.inf
@@ -150,11 +155,8 @@ class ObstacleAvoidance(AvoidanceSource):
         """MuJoCo's distances (``mj_geomDistance``) and witness points of the pairs in
         ``order``, into ``self._pair_dist`` and ``self._pair_fromto``, until the next lower
         bound is at least ``distmax``, or beyond both the smallest distance so far and
-        ``row_reach``: the pairs left can change neither. Returns how many were taken."""
-        if self.kernel is not None:  # the same calls, from the kernel
-            return self.kernel.exact_distances(mujoco_at, self.robot.handles, self.links,
-                                               self.obstacles, bound, order, distmax, row_reach,
-                                               self._pair_dist, self._pair_fromto)
+        ``row_reach``: the pairs left can change neither. Returns how many were taken. (The
+        compiled core's ``close_pairs`` does the same from the kernel.)"""
         flat = bound.ravel()
         dmin = math.inf
         for k, idx in enumerate(order.tolist()):
@@ -197,15 +199,8 @@ class ObstacleAvoidance(AvoidanceSource):
         rounding; 1e-6 m taken off), else those of the bounding spheres."""
         out = self._bound
         if self.kernel is not None:
-            geoms = self._geoms
-            if geoms is None or geoms[0] is not d:
-                # views of the geoms' data, kept: MjModel and MjData build new ones at every
-                # attribute access
-                geoms = self._geoms = (d, m.geom_type, m.geom_size, d.geom_xpos, d.geom_xmat,
-                                       m.geom_rbound)
-            _, types, size, xpos, xmat, rbound = geoms
-            self.kernel.pair_distance_bounds(self.links, self.obstacles, types, _SPHERE, _CAPSULE,
-                                             size, xpos, xmat, rbound, 1e-6, out, self._order)
+            self.kernel.pair_distance_bounds(self.links, self.obstacles, *self._geom_arrays(m, d),
+                                             1e-6, out, self._order)
             return out, self._order
         xpos, rb = d.geom_xpos, m.geom_rbound
         delta = xpos[self.links][None, :, :] - xpos[self.obstacles][:, None, :]
@@ -213,6 +208,16 @@ class ObstacleAvoidance(AvoidanceSource):
                     rb[self.obstacles][:, None], out=out)
         flat = out.ravel()
         return out, np.argsort(np.where(np.isnan(flat), -np.inf, flat), kind="stable")
+
+    def _geom_arrays(self, m: mujoco.MjModel, d: mujoco.MjData) -> tuple:
+        """The compiled bounds' view of the geoms: (types, sphere, capsule, sizes, positions,
+        rotations, bounding radii), the views kept (MjModel and MjData build new ones at every
+        attribute access)."""
+        geoms = self._geoms
+        if geoms is None or geoms[0] is not d:
+            geoms = self._geoms = (d, (m.geom_type, _SPHERE, _CAPSULE, m.geom_size, d.geom_xpos,
+                                       d.geom_xmat, m.geom_rbound))
+        return geoms[1]
 
     def _far_distance(self, candidates: int = 3) -> float:
         """Minimum distance when every pair is beyond the pre-filter (diagnostics only): the

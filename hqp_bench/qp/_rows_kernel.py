@@ -437,7 +437,20 @@ def _sort_key(b):
 
 
 @njit(cache=True, _nrt=False)
-def exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, dist, fromto):
+def close_pairs(at, hd, links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
+                margin, bound, order, distmax, row_reach, dist, fromto):
+    """The pairs an obstacle row can come from, in one call: every pair's lower bound and
+    their order (:func:`pair_distance_bounds`, into ``bound`` and ``order``), then the exact
+    distances of those that can matter (:func:`_exact_distances`); returns how many were
+    taken."""
+    pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
+                         margin, bound, order)
+    return _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, dist,
+                            fromto)
+
+
+@njit(cache=True, _nrt=False)
+def _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, dist, fromto):
     """MuJoCo's exact distance (``mj_geomDistance``, up to ``distmax``) and witness points
     (link, obstacle) of the (obstacle, link) pairs in ``order`` (their flat indices, closest
     lower ``bound`` first: :func:`pair_distance_bounds`), into ``dist[k]`` and ``fromto[k]``,
@@ -447,7 +460,7 @@ def exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, 
     nl = links.shape[0]
     if fromto.shape[1] != 6 or dist.shape[0] < order.shape[0] \
             or fromto.shape[0] < order.shape[0]:
-        raise ValueError("exact_distances: a row of dist and of fromto (6) per pair")
+        raise ValueError("close_pairs: a row of dist and of fromto (6) per pair")
     dmin = np.inf
     k = 0
     for idx in order:

@@ -452,10 +452,11 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
         "pair_row": lambda: RK.pair_row(mujoco_at, hd, 2, np.arange(6.0), np.zeros(3),
                                         np.ones(3), np.zeros((3, n)), np.zeros((3, n)), qd,
                                         np.zeros(n)),
-        "exact_distances": lambda: RK.exact_distances(
+        "close_pairs": lambda: RK.close_pairs(
             mujoco_at, hd, np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
-            np.zeros((1, 1)), np.zeros(1, dtype=np.int64), 1.0, 1.0, np.zeros(1),
-            np.zeros((1, 6))),
+            model.geom_type, 2, 3, model.geom_size, data.geom_xpos, data.geom_xmat,
+            model.geom_rbound, 1e-6, np.zeros((1, 1)), np.zeros(1, dtype=np.int64), 1.0, 1.0,
+            np.zeros(1), np.zeros((1, 6))),
         "joint_bounds": lambda: RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z,
                                                 REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 1)),
                                                 np.zeros((2, 1)), np.zeros((1, n)), lo[:1],
