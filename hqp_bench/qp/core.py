@@ -272,8 +272,9 @@ NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), NO_LIMITS, np.zeros((2, 0)))
 # What the helper process of a first build builds (with the small helpers they call, which
 # both processes build): the level QP and the minimum-norm factors, which run_program and the
 # null-space update call by address (_cascade_kernel.CALLED_AT), the functions only they call,
-# and the frame task's rows (ROWS_IN_HELPER); meanwhile this process builds run_program, the
-# null-space update and the other row functions. About 12 and 13 s of one core each.
+# and the frame task's rows and the split's basis (ROWS_IN_HELPER); meanwhile this process
+# builds run_program, the null-space update and the other row functions. About 17-18 s of one
+# core each (measured apart, empty caches).
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_solve", "_polish",
                  "_level_qp")
 
@@ -412,7 +413,9 @@ def rows_kernel():
     return _rows
 
 
-ROWS_IN_HELPER = ("frame_bounds",)  # the row kernel's entries the helper process builds
+# the row kernel's entries the helper process builds (the singularity split's basis: about 1 s
+# of this process's part, which is the longer one without it)
+ROWS_IN_HELPER = ("frame_bounds", "complete_q")
 
 # the model the row functions that call MuJoCo are built and run on at load: two hinges and
 # a site on the second body (body 2)
