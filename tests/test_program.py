@@ -578,21 +578,24 @@ def test_compiled_pair_order_and_rows_are_the_numpy_ones():
 
     RK = core.rows_kernel()
     rng = np.random.default_rng(11)
+    nl, no = 5, 3
+
+    def bounds(xpos, out, order):  # close_pairs taking no exact distance: no geom is real
+        RK.close_pairs(core.mujoco_at, np.zeros(3, dtype=np.int64), np.arange(nl),
+                       np.arange(nl, nl + no), np.full(nl + no, 2, dtype=np.int32), 2, 3, gsize,
+                       xpos, np.tile(np.eye(3).ravel(), (nl + no, 1)), np.full(nl + no, 0.1),
+                       1e-6, out, order, 0.0, 0.0, 0, np.zeros(nl * no), np.zeros((nl * no, 6)))
+
+    gsize = np.zeros((nl + no, 3))
+    gsize[:, 0] = 0.1
     for _ in range(30):  # synthetic spheres, many ties (positions on a coarse grid)
-        nl, no = 5, 3
         xpos = rng.integers(-2, 3, size=(nl + no, 3)).astype(float)
-        gsize = np.zeros((nl + no, 3))
-        gsize[:, 0] = 0.1
         out, order = np.zeros((no, nl)), np.zeros(no * nl, dtype=np.int64)
-        RK.pair_distance_bounds(np.arange(nl), np.arange(nl, nl + no), np.full(nl + no, 2),
-                                2, 3, gsize, xpos, np.tile(np.eye(3).ravel(), (nl + no, 1)),
-                                np.full(nl + no, 0.1), 1e-6, out, order)
+        bounds(xpos, out, order)
         np.testing.assert_array_equal(order, np.argsort(out.ravel(), kind="stable"))
     # a state that is not finite: the NaN bounds come first (looked at exactly, never skipped)
     xpos[[1, 6]] = np.nan
-    RK.pair_distance_bounds(np.arange(nl), np.arange(nl, nl + no), np.full(nl + no, 2), 2, 3,
-                            gsize, xpos, np.tile(np.eye(3).ravel(), (nl + no, 1)),
-                            np.full(nl + no, 0.1), 1e-6, out, order)
+    bounds(xpos, out, order)
     key = np.where(np.isnan(out.ravel()), -np.inf, out.ravel())
     assert np.isnan(out).sum() == no + nl - 1
     np.testing.assert_array_equal(order, np.argsort(key, kind="stable"))
@@ -635,7 +638,7 @@ def test_compiled_close_pairs_are_the_bindings_distances():
                                    (10.0, 10.0)):
             k = RK.close_pairs(core.mujoco_at, built.robot.handles, src.links, src.obstacles,
                                *src._geom_arrays(m, d), 1e-6, src._bound, src._order, distmax,
-                               row_reach, src._pair_dist, src._pair_fromto)
+                               row_reach, src._bound.size, src._pair_dist, src._pair_fromto)
             bound, order = src._bound.copy(), src._order.copy()
             dist, ft = src._pair_dist[:k].copy(), src._pair_fromto[:k].copy()
             src._pair_dist[:] = src._pair_fromto[:] = np.nan

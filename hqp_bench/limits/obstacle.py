@@ -107,7 +107,7 @@ class ObstacleAvoidance(AvoidanceSource):
             checked = self.kernel.close_pairs(mujoco_at, robot.handles, self.links,
                                               self.obstacles, *self._geom_arrays(m, d),
                                               1e-6, bound, order, distmax, row_reach,
-                                              self._pair_dist, self._pair_fromto)
+                                              bound.size, self._pair_dist, self._pair_fromto)
         else:
             bound, order = self._bounds(m, d)
             checked = self._exact_distances(m, d, bound, order, distmax, row_reach)
@@ -199,8 +199,10 @@ class ObstacleAvoidance(AvoidanceSource):
         rounding; 1e-6 m taken off), else those of the bounding spheres."""
         out = self._bound
         if self.kernel is not None:
-            self.kernel.pair_distance_bounds(self.links, self.obstacles, *self._geom_arrays(m, d),
-                                             1e-6, out, self._order)
+            # (close_pairs taking no exact distance)
+            self.kernel.close_pairs(mujoco_at, self.robot.handles, self.links, self.obstacles,
+                                    *self._geom_arrays(m, d), 1e-6, out, self._order, 0.0, 0.0, 0,
+                                    self._pair_dist, self._pair_fromto)
             return out, self._order
         xpos, rb = d.geom_xpos, m.geom_rbound
         delta = xpos[self.links][None, :, :] - xpos[self.obstacles][:, None, :]

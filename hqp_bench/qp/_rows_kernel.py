@@ -394,7 +394,7 @@ def _axis_ends(xpos, xmat, g, h):
 
 
 @njit(cache=True, _nrt=False)
-def pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
+def _pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
                          margin, out, order):
     """A lower bound of the distance of every (obstacle, link) geom pair into ``out`` (2-D),
     less ``margin``: exact (the segment distance minus both radii) for spheres and capsules
@@ -438,25 +438,26 @@ def _sort_key(b):
 
 @njit(cache=True, _nrt=False)
 def close_pairs(at, hd, links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
-                margin, bound, order, distmax, row_reach, dist, fromto):
+                margin, bound, order, distmax, row_reach, take, dist, fromto):
     """The pairs an obstacle row can come from, in one call: every pair's lower bound and
-    their order (:func:`pair_distance_bounds`, into ``bound`` and ``order``), then the exact
-    distances of those that can matter (:func:`_exact_distances`); returns how many were
-    taken."""
-    pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
-                         margin, bound, order)
-    return _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, dist,
-                            fromto)
+    their order (:func:`_pair_distance_bounds`, into ``bound`` and ``order``), then the exact
+    distances of those that can matter, at most ``take`` (:func:`_exact_distances`); returns
+    how many were taken."""
+    _pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
+                          margin, bound, order)
+    return _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, take,
+                            dist, fromto)
 
 
 @njit(cache=True, _nrt=False)
-def _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, dist, fromto):
+def _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, take, dist,
+                     fromto):
     """MuJoCo's exact distance (``mj_geomDistance``, up to ``distmax``) and witness points
     (link, obstacle) of the (obstacle, link) pairs in ``order`` (their flat indices, closest
-    lower ``bound`` first: :func:`pair_distance_bounds`), into ``dist[k]`` and ``fromto[k]``,
+    lower ``bound`` first: :func:`_pair_distance_bounds`), into ``dist[k]`` and ``fromto[k]``,
     until the next bound is at least ``distmax``, or beyond both the smallest distance so far
-    and ``row_reach`` (the pairs left can change neither the minimum nor the rows). Returns
-    how many pairs were taken."""
+    and ``row_reach`` (the pairs left can change neither the minimum nor the rows), or
+    ``take`` pairs were taken. Returns how many were."""
     nl = links.shape[0]
     if fromto.shape[1] != 6 or dist.shape[0] < order.shape[0] \
             or fromto.shape[0] < order.shape[0]:
@@ -464,6 +465,8 @@ def _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach,
     dmin = np.inf
     k = 0
     for idx in order:
+        if k >= take:
+            break
         lb = bound[idx // nl, idx % nl]
         if lb >= distmax or (lb > dmin and lb > row_reach):
             break

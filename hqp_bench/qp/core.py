@@ -413,9 +413,10 @@ def rows_kernel():
     return _rows
 
 
-# the row kernel's entries the helper process builds (the singularity split's basis: about 1 s
-# of this process's part, which is the longer one without it)
-ROWS_IN_HELPER = ("frame_bounds", "complete_q")
+# the row kernel's entries the helper process builds: with them its part and this process's
+# are about as long (measured apart, empty caches: 18-19 s)
+ROWS_IN_HELPER = ("frame_bounds", "complete_q", "joint_bounds", "pair_row", "split_rows",
+                  "manipulability", "site_diagnostics")
 
 # the model the row functions that call MuJoCo are built and run on at load: two hinges and
 # a site on the second body (body 2)
@@ -449,9 +450,6 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
         "site_diagnostics": lambda: RK.site_diagnostics(mujoco_at, hd, 0, 0, data.site_xmat[0],
                                                         np.zeros((1, 4)), A.copy(),
                                                         np.zeros((6, 6))),
-        "pair_distance_bounds": lambda: RK.pair_distance_bounds(
-            g, g, np.full(1, 3, dtype=np.int32), 2, 3, np.ones((1, 3)), np.zeros((1, 3)),
-            np.eye(3).reshape(1, 9), np.ones(1), 1e-6, np.zeros((1, 1)), g.copy()),
         "pair_row": lambda: RK.pair_row(mujoco_at, hd, 2, np.arange(6.0), np.zeros(3),
                                         np.ones(3), np.zeros((3, n)), np.zeros((3, n)), qd,
                                         np.zeros(n)),
@@ -459,7 +457,7 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
             mujoco_at, hd, np.ones(1, dtype=np.int64), np.zeros(1, dtype=np.int64),
             model.geom_type, 2, 3, model.geom_size, data.geom_xpos, data.geom_xmat,
             model.geom_rbound, 1e-6, np.zeros((1, 1)), np.zeros(1, dtype=np.int64), 1.0, 1.0,
-            np.zeros(1), np.zeros((1, 6))),
+            1, np.zeros(1), np.zeros((1, 6))),
         "joint_bounds": lambda: RK.joint_bounds(qd, qd, np.zeros(1, dtype=np.int64), z,
                                                 REF_HOLD, 0.0, 0.0, z, 0.0, np.zeros((3, 1)),
                                                 np.zeros((2, 1)), np.zeros((1, n)), lo[:1],
