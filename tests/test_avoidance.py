@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.control.controller import Controller
+from hqp_bench.qp import core
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel
@@ -119,10 +120,15 @@ def test_joint_depth_is_the_array_formula_to_the_bit():
         np.radians([166, 101, 166, -4, 166, 215, 166])
     b = np.radians(7.3)
     jl = JointLimitAvoidance(q_min, q_max, b)
+    RK = core.rows_kernel()
+    u = np.zeros(7)
     for _ in range(2000):
         q = rng.uniform(q_min - 2 * b, q_max + 2 * b)
         ref = np.maximum((q_min + b - q) / b, (q - (q_max - b)) / b)
         assert jl.depth(q) == ref.tolist()
+        # the compiled core's depths: the same floats, and their largest
+        assert RK.joint_depths(q, *jl._edge_arrays, jl.buffer, u) == max(jl.depth(q))
+        assert u.tolist() == jl.depth(q)
 
 
 # ----------------------------------------------------------------------------- singularity

@@ -71,8 +71,15 @@ class JointLimitAvoidance(AvoidanceSource):
         self._hyst = Hysteresis(hysteresis)
         self._eye = np.eye(self.n)
         self._keys = [f"joint_limit:{name}" for name in self.joint_names]
-        # the buffers' inner edges, for depth() and the rows
-        self._edges = ((self.q_min + self.buffer).tolist(), (self.q_max - self.buffer).tolist())
+        # the buffers' inner edges, for depth() and the rows (the compiled core's as arrays)
+        edges = (self.q_min + self.buffer, self.q_max - self.buffer)
+        self._edges = (edges[0].tolist(), edges[1].tolist())
+        self._edge_arrays = edges
+        self._depths = np.zeros(self.n)
+        self.kernel = None  # the compiled row assembly (use_compiled)
+
+    def use_compiled(self, kernel) -> None:
+        self.kernel = kernel
 
     def depth(self, q: np.ndarray) -> list[float]:
         """How far each joint is into its nearer buffer, in buffers (0 edge, 1 soft limit).
@@ -85,9 +92,15 @@ class JointLimitAvoidance(AvoidanceSource):
 
     def rows(self, robot: RobotModel, t: float) -> list[AvoidanceRow]:
         q, qd = robot.q, robot.qd
-        u = self.depth(q)
-        if not self._hyst.present and (not u or max(u) <= 0.0):
-            return []  # no joint in its buffer, none held by the hysteresis
+        if self.kernel is not None:  # depth(), compiled (the same floats), and its largest
+            deepest = self.kernel.joint_depths(q, *self._edge_arrays, self.buffer, self._depths)
+            if not self._hyst.present and deepest <= 0.0:
+                return []  # no joint in its buffer, none held by the hysteresis
+            u = self._depths.tolist()
+        else:
+            u = self.depth(q)
+            if not self._hyst.present and (not u or max(u) <= 0.0):
+                return []
         out = []
         lo_edge, hi_edge = self._edges
         for i, key in enumerate(self._keys):

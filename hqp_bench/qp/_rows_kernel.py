@@ -515,6 +515,25 @@ def pair_row(at, hd, body, fromto, x_link, x_obs, jac, jacdot, qd, J):
 
 
 @njit(cache=True, _nrt=False)
+def joint_depths(q, lo_edge, hi_edge, buffer, u):
+    """How far each joint is into its nearer buffer, in buffers, into ``u``
+    (:meth:`hqp_bench.limits.joint_limit.JointLimitAvoidance.depth`: the same operations, and
+    Python's ``max``, which keeps the first of equals); returns the largest (-inf for none)."""
+    if lo_edge.shape[0] != q.shape[0] or hi_edge.shape[0] != q.shape[0] \
+            or u.shape[0] != q.shape[0]:
+        raise ValueError("joint_depths: an edge of each side and a depth per joint")
+    largest = -np.inf
+    for i in range(q.shape[0]):
+        below = (lo_edge[i] - q[i]) / buffer
+        above = (q[i] - hi_edge[i]) / buffer
+        d = above if above > below else below
+        u[i] = d
+        if i == 0 or d > largest:
+            largest = d
+    return largest
+
+
+@njit(cache=True, _nrt=False)
 def complete_q(J, perm, Q_prev, Q, W):
     """The complete orthogonal factor Q (m, m) of ``J[:, perm] = Q R`` (m <= n) by Householder
     reflections, LAPACK's (dgeqr2 / dlarfg: ``R[j, j] = -sign(α) ‖x‖``; dorg2r), so Q is

@@ -463,6 +463,7 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
                                                 np.zeros((2, 1)), np.zeros((1, n)), lo[:1],
                                                 hi[:1], e[:1]),
         "manipulability": lambda: RK.manipulability(A, np.zeros((6, 6))),
+        "joint_depths": lambda: RK.joint_depths(qd, qd, qd, 1.0, qd.copy()),
         "complete_q": lambda: RK.complete_q(A[:2], np.arange(n, dtype=np.int64),
                                             np.zeros((0, 0)), M.copy(), np.zeros((2, n + 1))),
         "split_rows": lambda: RK.split_rows(M, A[:2], lo[:2], hi[:2], np.zeros((2, n)), lo[2:4],
