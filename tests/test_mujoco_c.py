@@ -171,16 +171,81 @@ def test_buffers_mujoco_would_misread_are_refused(RK):
     with pytest.raises(TypingError, match="C-contiguous float64"):
         RK.site_diagnostics(core.mujoco_at, robot.handles, sid, 0, d.site_xmat[sid],
                             np.zeros((1, 4)), strided, G)
-    wide = np.zeros((6, robot.n + 1))
+    wide, quat = np.zeros((6, robot.n + 1)), np.zeros((1, 4))
     with pytest.raises(ValueError, match="nv columns"):
-        RK.site_diagnostics(core.mujoco_at, robot.handles, sid, 0, d.site_xmat[sid],
-                            np.zeros((1, 4)), wide, G)
-    assert not wide.any()
+        RK.site_diagnostics(core.mujoco_at, robot.handles, sid, 0, d.site_xmat[sid], quat, wide,
+                            G)
+    assert not wide.any() and not quat.any()
+    rows = np.zeros((3, 4))
+    for i, g in ((1, G), (-1, G), (0, np.zeros((5, 5)))):  # past the rows given; G too small
+        with pytest.raises(ValueError, match="site_diagnostics"):
+            RK.site_diagnostics(core.mujoco_at, robot.handles, sid, i, d.site_xmat[sid],
+                                rows[:1], np.zeros((6, robot.n)), g)
+    assert not rows.any()
+
+
+def test_a_c_call_refuses_a_value_of_another_kind():
+    """A float where MuJoCo takes a pointer, or a 64-bit integer for an ``int``, is a typing
+    error of the kernel function, not a call."""
+    from numba import njit
+    from numba.core.errors import TypingError
+
+    RK = core.rows_kernel()
+
+    @njit
+    def float_for_pointer(at, x):
+        RK._mat2quat(at, (x, x))
+
+    @njit
+    def wide_int(at, hd, a, b):
+        RK._jac_site(at, (hd[0], hd[1], a, b, hd[2]))
+
+    with pytest.raises(TypingError, match="mju_mat2Quat takes"):
+        float_for_pointer(core.mujoco_at, 1.0)
+    with pytest.raises(TypingError, match="mj_jacSite takes"):
+        wide_int(core.mujoco_at, np.zeros(3, dtype=np.int64), 0, 0)
+
+
+def test_a_model_whose_arena_could_run_out_updates_through_the_bindings(RK):
+    """MuJoCo's error inside a kernel call would end the process: a model whose worst-case
+    update uses more than half of its arena (``<size memory="1K"/>``) is kept on the bindings,
+    where running out is a FatalError; with 2K it is compiled."""
+    xml = """<mujoco><size memory="{}"/><worldbody>
+    <body><joint name="a" axis="0 0 1" range="-1 1"/><geom type="capsule" size="0.05 0.1"/>
+    <body pos="0 0 0.5"><joint name="b" axis="0 1 0" range="-1 1"/>
+    <geom type="capsule" size="0.05 0.1"/></body></body></worldbody>
+    <actuator><motor joint="a" ctrlrange="-1 1"/><motor joint="b" ctrlrange="-1 1"/></actuator>
+    </mujoco>"""
+    for memory, compiled in (("1K", False), ("2K", True)):
+        robot = RobotModel(mujoco.MjModel.from_xml_string(xml.format(memory)))
+        robot.use_compiled(RK)
+        assert (robot.kernel is not None) == compiled, memory
+    assert RobotModel.from_xml().arena_ample()
+
+
+def test_a_copied_robot_model_calls_its_own_data(RK):
+    import pickle
+
+    robot, q, qd = _robot_at(8)
+    robot.use_compiled(RK)
+    robot.update(q, qd)
+    copy = pickle.loads(pickle.dumps(robot))
+    assert copy.handles[1] == copy.data._address != robot.data._address
+    copy.update(q + 0.1, qd)
+    np.testing.assert_array_equal(copy.data.qpos, q + 0.1)
+    np.testing.assert_array_equal(robot.data.qpos, q)  # the original's data untouched
 
 
 def test_a_controller_s_robot_model_updates_through_the_compiled_core():
+    """...and through the bindings again under a controller of the reference core."""
+    from hqp_bench.control.controller import Controller
+    from hqp_bench.tasks import PostureTask
+
     built = build(load_scenario(scenarios_dir() / "swap3.yaml"))
-    assert built.controller.robot.kernel is core.rows_kernel()
+    robot = built.controller.robot
+    assert robot.kernel is core.rows_kernel()
+    Controller(robot, [PostureTask("posture", kp=10.0)], ["posture"], core="reference")
+    assert robot.kernel is None
     reference = build(load_scenario(scenarios_dir() / "swap3.yaml", ["controller.core=reference"]))
     assert reference.controller.robot.kernel is None
 

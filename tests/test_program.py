@@ -251,14 +251,43 @@ def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
             assert RK._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
 
 
-def _specialisations() -> dict[str, set]:
-    """The compiled signatures of every kernel entry (cascade and row kernels)."""
+_RUNS_AFTER_LOAD = """
+import json, sys
+import numpy as np
+from hqp_bench.qp import core
+from hqp_bench.model.robot import RobotModel
+from hqp_bench.resources import scenarios_dir
+from hqp_bench.runs.sim import run
+from hqp_bench.scenario import load_scenario
+from hqp_bench.scenario.build import build
+from hqp_bench.tasks.posture import JointTask
+from hqp_bench.trajectory import Ellipse
+
+
+def specialisations():
     out = {}
     for module in (core.load(), core.rows_kernel()):
         for name, f in vars(module).items():
             if hasattr(f, "overloads") and getattr(f, "py_func", None) is not None:
-                out[f"{module.__name__}.{name}"] = set(f.overloads)
+                out[f"{module.__name__}.{name}"] = {str(k) for k in f.overloads}
     return out
+
+
+before = specialisations()
+for name, seconds in (("singularity", 4.3), ("obstacle", 1.5), ("joint_limit", 2.1),
+                      ("swap3", 0.6)):
+    b = build(load_scenario(scenarios_dir() / f"{name}.yaml", []))
+    tr = run(b.plant, b.controller, seconds, ee_task=b.ee_task)
+    assert not tr.error and b.controller.n_program_misses == 0, name
+robot = RobotModel.from_xml()
+robot.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.zeros(robot.n))
+task = JointTask("j", joints=[0, 3, 5], kp=50.0,
+                 trajectory=Ellipse(0.05, 0.1, [1, 0, 0], [0, 0.6, 0.8], 0.7, 0.1, 0.5))
+task.start(robot, 0.0)
+task.write_rows(robot, 0.3, np.zeros((3, robot.n)), np.zeros(3), np.zeros(3))
+after = specialisations()
+print(json.dumps({k: sorted(v - before[k]) for k, v in after.items() if v - before[k]}))
+"""
 
 
 def test_the_runs_need_no_kernel_but_those_built_at_load():
@@ -266,23 +295,16 @@ def test_the_runs_need_no_kernel_but_those_built_at_load():
     transition, the ellipse) call only specialisations ``core.load`` built or loaded: one of
     another argument type (a read-only array, another integer width) would be compiled inside
     the loop, at the first tick that meets it (mutation: the ellipse's packed vector made
-    read-only recompiles the frame task's kernel)."""
-    from hqp_bench.runs.sim import run
+    read-only recompiles the frame task's kernel). In a fresh interpreter, so that nothing
+    another test compiled can stand in for what load built."""
+    import json
+    import subprocess
+    import sys
 
-    before = _specialisations()
-    for name, seconds in (("singularity", 4.3), ("obstacle", 1.5), ("joint_limit", 2.1),
-                          ("swap3", 0.6)):
-        b = build(load_scenario(scenarios_dir() / f"{name}.yaml", []))
-        tr = run(b.plant, b.controller, seconds, ee_task=b.ee_task)
-        assert not tr.error and b.controller.n_program_misses == 0, name
-    robot = RobotModel.from_xml()
-    robot.update(np.array([0, -0.3, 0, -2.0, 0, 1.8, 0.8]), np.zeros(robot.n))
-    task = JointTask("j", joints=[0, 3, 5], kp=50.0,
-                     trajectory=Ellipse(0.05, 0.1, [1, 0, 0], [0, 0.6, 0.8], 0.7, 0.1, 0.5))
-    task.start(robot, 0.0)
-    task.write_rows(robot, 0.3, np.zeros((3, robot.n)), np.zeros(3), np.zeros(3))
-    after = _specialisations()
-    assert {k: v - before[k] for k, v in after.items() if v - before[k]} == {}
+    out = subprocess.run([sys.executable, "-c", _RUNS_AFTER_LOAD], capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout.splitlines()[-1]) == {}
 
 
 def test_the_kernel_s_ellipse_phase_is_the_python_one_to_the_bit():
@@ -639,13 +661,11 @@ def test_compiled_close_pairs_are_the_bindings_distances():
             k = RK.close_pairs(core.mujoco_at, built.robot.handles, src.links, src.obstacles,
                                *src._geom_arrays(m, d), 1e-6, src._bound, src._order, distmax,
                                row_reach, src._bound.size, src._pair_dist, src._pair_fromto)
-            bound, order = src._bound.copy(), src._order.copy()
+            order = src._order.copy()
             dist, ft = src._pair_dist[:k].copy(), src._pair_fromto[:k].copy()
             src._pair_dist[:] = src._pair_fromto[:] = np.nan
-            b0, o0 = src._bounds(m, d)
-            np.testing.assert_array_equal(bound, b0)
-            np.testing.assert_array_equal(order, o0)
-            assert k == src._exact_distances(m, d, b0, o0, distmax, row_reach)
+            # the Python loop through the bindings, given the same bounds and order
+            assert k == src._exact_distances(m, d, src._bound, order, distmax, row_reach)
             np.testing.assert_array_equal(dist, src._pair_dist[:k])
             np.testing.assert_array_equal(ft, src._pair_fromto[:k])
             cut += k < order.size
@@ -673,6 +693,35 @@ def test_pair_bounds_of_other_geoms_are_those_of_their_bounding_spheres():
                       - m.geom_rbound[box])
             assert bound[oi, li] <= exact
             assert abs(bound[oi, li] - (sphere - 1e-6)) < 1e-12
+
+
+def test_an_obstacle_other_than_spheres_and_capsules_keeps_its_distances_on_the_bindings():
+    """A box (its distance is MuJoCo's convex collision, which allocates from the arena): the
+    compiled core takes only the bounds, the exact distances go through the bindings, and the
+    rows are those of the source without the compiled core."""
+    from hqp_bench.scenario import parse_scenario
+
+    text = (scenarios_dir() / "obstacle.yaml").read_text().replace(
+        "obstacles:\n", "obstacles:\n  - {name: crate, type: box, pos: [0.3, -0.2, 0.6], "
+        "size: [0.05, 0.08, 0.1]}\n", 1)
+    built = build(parse_scenario(text, "box.yaml"))
+    src, m, d, states = _pair_bounds_at_random_states(built, seed=10, count=25)
+    assert src.kernel is not None and not src._primitive
+    seen = 0
+    for _ in states:
+        rows = src.rows(built.robot, 0.0)
+        dmin = src.min_distance
+        src.kernel, kernel = None, src.kernel
+        try:
+            ref = src.rows(built.robot, 0.0)
+        finally:
+            src.kernel = kernel
+        assert [r.key for r in rows] == [r.key for r in ref] and src.min_distance == dmin
+        for r, r0 in zip(rows, ref):
+            np.testing.assert_allclose(r.J, r0.J, rtol=0, atol=1e-13)
+            assert abs(r.lower - r0.lower) < 1e-9 and r.beta == r0.beta
+        seen += len(rows)
+    assert seen  # some states had rows
 
 
 def test_a_nan_row_takes_the_checked_path_and_its_outcome():

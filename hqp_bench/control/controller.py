@@ -158,9 +158,10 @@ class Controller:
         self.use_programs = core == "compiled"
         # the compiled row assembly (hqp_bench.qp._rows_kernel) with the compiled core, else None
         self.rows_kernel = rows_kernel() if self.use_programs else None
-        if self.use_programs:
-            for src in [robot, *self.avoidance, *self.singularity.values()]:
-                src.use_compiled(self.rows_kernel)
+        # (None with another core: a model or source used by a compiled controller before
+        # goes back to its own numpy and MuJoCo calls)
+        for src in [robot, *self.avoidance, *self.singularity.values()]:
+            src.use_compiled(self.rows_kernel)
         self._programs: dict[tuple, TickProgram] = {}
         self.n_program_misses = 0  # ticks the tick program handed to the checked path
         self._written: list[str] = []

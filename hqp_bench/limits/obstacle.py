@@ -72,6 +72,12 @@ class ObstacleAvoidance(AvoidanceSource):
         self._link_list = [int(g) for g in self.links]
         self._bound = np.zeros((self.obstacles.size, self.links.size))
         self._order = np.zeros(self._bound.size, dtype=np.int64)
+        # Only spheres and capsules: the compiled core takes the exact distances too. Another
+        # geom's distance (convex collision) allocates from MuJoCo's arena, which can run out,
+        # and a MuJoCo error inside a kernel call would end the process (through the bindings
+        # it is an exception).
+        self._primitive = all(int(m.geom_type[g]) in (_SPHERE, _CAPSULE)
+                              for g in np.concatenate([self.links, self.obstacles]))
         # per pair taken, in the order taken: its exact distance and witness points
         self._pair_dist = np.zeros(self._bound.size)
         self._pair_fromto = np.zeros((self._bound.size, 6))
@@ -102,7 +108,7 @@ class ObstacleAvoidance(AvoidanceSource):
         # A lower bound of every pair's distance, (obstacle, link), and the pairs closest bound
         # first; then the exact distances of those that can matter, into
         # self._pair_dist[:checked], their witness points into self._pair_fromto[:checked]
-        if self.kernel is not None:  # both in one call
+        if self.kernel is not None and self._primitive:  # both in one call
             bound, order = self._bound, self._order
             checked = self.kernel.close_pairs(mujoco_at, robot.handles, self.links,
                                               self.obstacles, *self._geom_arrays(m, d),

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from hqp_bench.arrays import all_finite
-from hqp_bench.qp.core import mujoco_at
+from hqp_bench.qp.core import mujoco_at, rows_kernel
 from hqp_bench.qp.mujoco_c import handles as c_handles
 from hqp_bench.resources import models_dir
 
@@ -85,8 +85,32 @@ class RobotModel:
 
     def use_compiled(self, kernel) -> None:
         """Update through the compiled core's :func:`~hqp_bench.qp._rows_kernel.robot_update`
-        (the same MuJoCo functions, called from the kernel: the same numbers)."""
-        self.kernel = kernel
+        (the same MuJoCo functions, called from the kernel: the same numbers); None: through
+        the bindings.
+
+        A MuJoCo error inside a kernel call cannot become a Python exception: MuJoCo's own
+        handler ends the process. Of the functions the update calls, only the arena (the
+        constraints and the stack of ``<size memory>``) can fail, so a model whose update
+        could run out of it stays on the bindings (where the error is a ``FatalError``): the
+        update's worst case, every limited joint past its lower limit, must use at most half
+        the arena (:meth:`arena_ample`)."""
+        self.kernel = kernel if kernel is not None and self.arena_ample() else None
+
+    def arena_ample(self) -> bool:
+        """Whether the worst case of :meth:`update` (every limited joint past its lower
+        limit, so every limit row present) uses at most half of the data's arena, measured
+        on a data of its own through the bindings; False if it fails."""
+        m = self.model
+        probe = mujoco.MjData(m)
+        lower = m.jnt_range[:, 0] - 1.0
+        probe.qpos[:] = np.where(m.jnt_limited.astype(bool), lower, 0.0)
+        probe.qvel[:] = 1.0
+        try:
+            mujoco.mj_fwdPosition(m, probe)
+            mujoco.mj_fwdVelocity(m, probe)
+        except mujoco.FatalError:
+            return False
+        return 2 * int(probe.maxuse_arena) <= int(m.narena)
 
     @property
     def handles(self) -> np.ndarray:
@@ -96,6 +120,23 @@ class RobotModel:
         if held is None or held[0] is not self.data:
             held = self._handles = (self.data, c_handles(self.model, self.data))
         return held[1]
+
+    def __getstate__(self) -> dict:
+        """A copy or pickle: without the views of the data and the handles (the original's
+        memory), which :meth:`__setstate__` makes anew for the copy's data."""
+        state = dict(self.__dict__)
+        for key in ("_qpos", "_qvel", "_bias", "_passive", "_handles"):
+            state[key] = None
+        state["kernel"] = self.kernel is not None  # (a module: loaded again by the copy)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.kernel = rows_kernel() if state["kernel"] else None
+        d = self.data
+        self.model = d.model  # (the same numbers: an unpickled data carries its own model)
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._bias, self._passive = d.qfrc_bias, d.qfrc_passive
 
     @classmethod
     def from_xml(cls, path: str | Path = DEFAULT_MODEL) -> "RobotModel":
@@ -107,6 +148,11 @@ class RobotModel:
         having changed nothing, when an entry of ``q`` or ``qd`` is not finite."""
         qpos, qvel = self._qpos, self._qvel
         if self.kernel is not None:  # the same calls (and the check), from the kernel
+            # (as it was built for: writable, C-contiguous float64 vectors)
+            if type(q) is not np.ndarray or q.dtype != np.float64 or not q.flags.carray:
+                q = np.array(q, dtype=float)
+            if type(qd) is not np.ndarray or qd.dtype != np.float64 or not qd.flags.carray:
+                qd = np.array(qd, dtype=float)
             if not self.kernel.robot_update(mujoco_at, self.handles, q, qd, qpos, qvel, self._M,
                                             self._h, self._bias, self._passive):
                 return False

@@ -103,6 +103,17 @@ def _c_type(decl: str):
     return _C_SCALARS[decl]
 
 
+def _c_arg_ok(given, decl: str) -> bool:
+    """Whether a kernel value of numba type ``given`` may be passed for a C parameter of type
+    ``decl`` as it is: an address (64-bit integer) for a pointer, an integer of at most 32 bits
+    for an ``int``, a float64 for an ``mjtNum``."""
+    if decl.endswith("*") or decl.endswith("]"):
+        return isinstance(given, types.Integer) and given.bitwidth == 64
+    if decl == "int":
+        return isinstance(given, types.Integer) and given.bitwidth <= 32
+    return given == types.float64
+
+
 def _mj(name):
     """An intrinsic ``f(at, args)``: MuJoCo's ``name`` (declared in :data:`MUJOCO_CALLS`) called
     at the address ``at[i]``, ``i`` its place there, with the tuple ``args``: an address
@@ -117,8 +128,7 @@ def _mj(name):
     @intrinsic
     def call(typingctx, at, args):
         given = tuple(args)
-        if len(given) != len(params) or any(typingctx.can_convert(t, nb) is None
-                                              for t, (_, nb) in zip(given, lowered)):
+        if len(given) != len(params) or not all(_c_arg_ok(t, p) for t, p in zip(given, params)):
             raise TypingError(f"{name} takes ({', '.join(params)}), given "
                               f"({', '.join(map(str, given))})")
 
@@ -206,12 +216,15 @@ def site_diagnostics(at, hd, sid, i, xmat, quat, jac, G):
     site's row of ``site_xmat``) and, if ``jac`` (6, nv) has rows, its Jacobian (``mj_jacSite``)
     and the manipulability of it, returned (:func:`manipulability`, ``G`` its scratch; NaN
     without rows)."""
-    if quat.shape[1] != 4 or xmat.shape[0] != 9 or not (jac.shape[0] == 0 or jac.shape[0] == 6):
-        raise ValueError("site_diagnostics: quat rows of 4, xmat of 9, jac of 0 or 6 rows")
+    if not 0 <= i < quat.shape[0] or quat.shape[1] != 4 or xmat.shape[0] != 9 \
+            or not (jac.shape[0] == 0 or jac.shape[0] == 6) or G.shape[0] < 6 or G.shape[1] < 6:
+        raise ValueError("site_diagnostics: i a row of quat (rows of 4), xmat of 9, jac of 0 "
+                         "or 6 rows, G at least 6 x 6")
+    if jac.shape[0] == 6:
+        _check_columns(jac, hd[2])
     _mat2quat(at, (_ptr(quat[i]), _ptr(xmat)))
     if jac.shape[0] == 0:
         return np.nan
-    _check_columns(jac, hd[2])
     _jac_site(at, (hd[0], hd[1], _ptr(jac[:3]), _ptr(jac[3:]), np.int32(sid)))
     return manipulability(jac, G)
 
