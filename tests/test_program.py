@@ -658,14 +658,16 @@ def test_compiled_close_pairs_are_the_bindings_distances():
     for _ in states:
         for distmax, row_reach in ((0.26, 0.205), (rng.uniform(0.0, 0.6), rng.uniform(0.0, 0.3)),
                                    (10.0, 10.0)):
-            k = RK.close_pairs(core.mujoco_at, built.robot.handles, src.links, src.obstacles,
-                               *src._geom_arrays(m, d), 1e-6, src._bound, src._order, distmax,
-                               row_reach, src._bound.size, src._pair_dist, src._pair_fromto)
+            k, dmin = RK.close_pairs(core.mujoco_at, built.robot.handles, src.links,
+                                     src.obstacles, *src._geom_arrays(m, d), 1e-6, src._bound,
+                                     src._order, distmax, row_reach, src._bound.size,
+                                     src._pair_dist, src._pair_fromto)
             order = src._order.copy()
             dist, ft = src._pair_dist[:k].copy(), src._pair_fromto[:k].copy()
             src._pair_dist[:] = src._pair_fromto[:] = np.nan
             # the Python loop through the bindings, given the same bounds and order
-            assert k == src._exact_distances(m, d, src._bound, order, distmax, row_reach)
+            assert (k, dmin) == src._exact_distances(m, d, src._bound, order, distmax, row_reach)
+            assert dmin == (dist.min() if k else np.inf)
             np.testing.assert_array_equal(dist, src._pair_dist[:k])
             np.testing.assert_array_equal(ft, src._pair_fromto[:k])
             cut += k < order.size

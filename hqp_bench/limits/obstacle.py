@@ -107,24 +107,21 @@ class ObstacleAvoidance(AvoidanceSource):
         row_reach = reach + self._hyst.margin * self.alpha
         # A lower bound of every pair's distance, (obstacle, link), and the pairs closest bound
         # first; then the exact distances of those that can matter, into
-        # self._pair_dist[:checked], their witness points into self._pair_fromto[:checked]
+        # self._pair_dist[:checked], their witness points into self._pair_fromto[:checked], and
+        # the smallest of them
         if self.kernel is not None and self._primitive:  # both in one call
             bound, order = self._bound, self._order
-            checked = self.kernel.close_pairs(mujoco_at, robot.handles, self.links,
-                                              self.obstacles, *self._geom_arrays(m, d),
-                                              1e-6, bound, order, distmax, row_reach,
-                                              bound.size, self._pair_dist, self._pair_fromto)
+            checked, dmin = self.kernel.close_pairs(
+                mujoco_at, robot.handles, self.links, self.obstacles, *self._geom_arrays(m, d),
+                1e-6, bound, order, distmax, row_reach, bound.size, self._pair_dist,
+                self._pair_fromto)
         else:
             bound, order = self._bounds(m, d)
-            checked = self._exact_distances(m, d, bound, order, distmax, row_reach)
+            checked, dmin = self._exact_distances(m, d, bound, order, distmax, row_reach)
         pairs = self._pairs
         fromto = self._pair_fromto
         order = order[:checked].tolist()
         dists = self._pair_dist[:checked].tolist()
-        dmin = math.inf
-        for dist in dists:
-            if dist < dmin:  # (a NaN distance is no minimum)
-                dmin = dist
         hyst = self._hyst
         found = []  # (pair index, distance, depth, witness points) of the pairs that are rows
         if self.enabled:
@@ -157,23 +154,26 @@ class ObstacleAvoidance(AvoidanceSource):
         self.kernel = kernel
 
     def _exact_distances(self, m: mujoco.MjModel, d: mujoco.MjData, bound: np.ndarray,
-                         order: np.ndarray, distmax: float, row_reach: float) -> int:
+                         order: np.ndarray, distmax: float,
+                         row_reach: float) -> tuple[int, float]:
         """MuJoCo's distances (``mj_geomDistance``) and witness points of the pairs in
         ``order``, into ``self._pair_dist`` and ``self._pair_fromto``, until the next lower
         bound is at least ``distmax``, or beyond both the smallest distance so far and
-        ``row_reach``: the pairs left can change neither. Returns how many were taken. (The
+        ``row_reach``: the pairs left can change neither. Returns how many were taken and the
+        smallest of their distances (inf for none; a NaN distance is no minimum). (The
         compiled core's ``close_pairs`` does the same from the kernel.)"""
         flat = bound.ravel()
         dmin = math.inf
         for k, idx in enumerate(order.tolist()):
             lb = flat[idx]
             if lb >= distmax or (lb > dmin and lb > row_reach):
-                return k
+                return k, dmin
             g, o, _ = self._pairs[idx]
             dist = mujoco.mj_geomDistance(m, d, g, o, distmax, self._pair_fromto[k])
             self._pair_dist[k] = dist
-            dmin = min(dmin, dist)
-        return len(order)
+            if dist < dmin:
+                dmin = dist
+        return len(order), dmin
 
     def _row(self, robot: RobotModel, body: int, fromto: np.ndarray, x_link: np.ndarray,
              x_obs: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, float, float]:

@@ -458,7 +458,7 @@ def close_pairs(at, hd, links, obstacles, gtype, sphere, capsule, gsize, xpos, x
     """The pairs an obstacle row can come from, in one call: every pair's lower bound and
     their order (:func:`_pair_distance_bounds`, into ``bound`` and ``order``), then the exact
     distances of those that can matter, at most ``take`` (:func:`_exact_distances`); returns
-    how many were taken."""
+    how many were taken and the smallest distance among them."""
     _pair_distance_bounds(links, obstacles, gtype, sphere, capsule, gsize, xpos, xmat, rbound,
                           margin, bound, order)
     return _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach, take,
@@ -473,7 +473,8 @@ def _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach,
     lower ``bound`` first: :func:`_pair_distance_bounds`), into ``dist[k]`` and ``fromto[k]``,
     until the next bound is at least ``distmax``, or beyond both the smallest distance so far
     and ``row_reach`` (the pairs left can change neither the minimum nor the rows), or
-    ``take`` pairs were taken. Returns how many were."""
+    ``take`` pairs were taken. Returns how many were, and the smallest of their distances
+    (inf for none; a NaN distance is no minimum)."""
     nl = links.shape[0]
     if fromto.shape[1] != 6 or dist.shape[0] < order.shape[0] \
             or fromto.shape[0] < order.shape[0]:
@@ -492,7 +493,7 @@ def _exact_distances(at, hd, links, obstacles, bound, order, distmax, row_reach,
         if d < dmin:
             dmin = d
         k += 1
-    return k
+    return k, dmin
 
 
 @njit(cache=True, _nrt=False)

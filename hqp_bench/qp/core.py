@@ -272,9 +272,9 @@ NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), NO_LIMITS, np.zeros((2, 0)))
 # What the helper process of a first build builds (with the small helpers they call, which
 # both processes build): the level QP and the minimum-norm factors, which run_program and the
 # null-space update call by address (_cascade_kernel.CALLED_AT), the functions only they call,
-# and the frame task's rows and the split's basis (ROWS_IN_HELPER); meanwhile this process
-# builds run_program, the null-space update and the other row functions. About 17-18 s of one
-# core each (measured apart, empty caches).
+# and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, the
+# null-space update and the other row functions. About 18-19 s of one core each (measured
+# apart, empty caches).
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_solve", "_polish",
                  "_level_qp")
 
