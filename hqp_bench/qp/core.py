@@ -273,8 +273,8 @@ NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), NO_LIMITS, np.zeros((2, 0)))
 # both processes build): the level QP and the minimum-norm factors, which run_program and the
 # null-space update call by address (_cascade_kernel.CALLED_AT), the functions only they call,
 # and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, the
-# null-space update and the other row functions. About 18-19 s of one core each (measured
-# apart, empty caches).
+# null-space update and the other row functions. The two parts end within about 0.7 s of each
+# other (empty caches, a quiet host: this process's at 13.3 s, the helper's at 14.0 s).
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_solve", "_polish",
                  "_level_qp")
 
@@ -414,9 +414,10 @@ def rows_kernel():
 
 
 # the row kernel's entries the helper process builds: with them its part and this process's
-# are about as long (measured apart, empty caches: 18-19 s)
-ROWS_IN_HELPER = ("frame_bounds", "complete_q", "joint_bounds", "pair_row", "split_rows",
-                  "manipulability", "site_diagnostics")
+# are about as long (complete_q, 0.7 s of build, moved to this process: a first build of
+# 14.0-14.3 s became 13.6-13.7 s)
+ROWS_IN_HELPER = ("frame_bounds", "joint_bounds", "pair_row", "split_rows", "manipulability",
+                  "site_diagnostics")
 
 # the model the row functions that call MuJoCo are built and run on at load: two hinges and
 # a site on the second body (body 2)
