@@ -329,7 +329,7 @@ def test_a_declared_helper_compiled_out_of_order_is_refused():
 
 
 def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
-    from hqp_bench.runs.bench import _variants, bench
+    from hqp_bench.runs.bench import _variants, bench, table
 
     assert [v[2] for v in _variants(("proxsuite", "quadprog"), ("compiled", "reference"))] == [
         "", "@reference", "@quadprog", "@quadprog+reference"]
@@ -343,6 +343,11 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     assert isinstance(res["compile_s"], float) and res["compile_s"] >= 0
     for key in ("reach@reference", "swap3@reference", "swap3-abrupt@reference"):
         assert runs[key]["max_tau_diff_vs_default"] <= 1e-8  # the same torques, to rounding
+    rec = res["recording"]  # each run's p99, and how far two runs of one mode are apart
+    run_p99 = [rec[m]["run_p99_s"] for m in ("record_off", "record_on")]
+    assert [len(p) for p in run_p99] == [rec["pairs"]] * 2 == [2, 2]
+    assert rec["p99_noise"] == pytest.approx(max(max(p) / min(p) - 1.0 for p in run_p99))
+    assert "two runs of one mode: up to" in table(res)
 
 
 def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkeypatch):

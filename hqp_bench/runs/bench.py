@@ -6,6 +6,7 @@ run of the benchmark (same machine, same moment).
 
 from __future__ import annotations
 
+import math
 import platform
 import sys
 import tempfile
@@ -118,8 +119,12 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
                    duration: float | None = None, pairs: int = 2, quiet: bool = True,
                    core: str = "compiled") -> dict:
     """Controller step times of one scenario with the MCAP recording on and off, in ``pairs``
-    alternating off/on runs (``bench`` uses 8 s of swap3 unless ``--duration`` is given) (so a change in the machine's load hits both alike); the ticks of
-    each mode pooled. ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10)."""
+    alternating off/on runs (``bench`` uses 8 s of swap3 unless ``--duration`` is given), so
+    that a change in the machine's load hits both alike; the ticks of each mode pooled.
+    ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10). ``p99_noise``: how far
+    apart the p99s of two runs of one mode are (largest / smallest - 1, over both modes;
+    each run's in ``run_p99_s``), the measure's own scatter: a gap within it is not the
+    recorder's."""
     import os
 
     load_before = os.getloadavg()
@@ -137,12 +142,16 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
                 rtf[mode].append(r.rtf)
     out: dict = {"scenario": scenario, "pairs": pairs,
                  "loadavg_1min": [load_before[0], os.getloadavg()[0]]}
+    noise = 0.0
     for mode, parts in times.items():
         st = np.concatenate(parts)  # percentiles as metrics.compute takes them
+        run_p99 = [float(np.percentile(part, 99)) for part in parts]
         out[mode] = {"ticks": int(len(st)), "tick_mean_s": float(st.mean()),
                      "tick_p99_s": float(np.percentile(st, 99)), "tick_max_s": float(st.max()),
-                     "rtf": float(np.mean(rtf[mode]))}
+                     "rtf": float(np.mean(rtf[mode])), "run_p99_s": run_p99}
+        noise = max(noise, max(run_p99) / min(run_p99) - 1.0)
     out["p99_gap"] = out["record_on"]["tick_p99_s"] / out["record_off"]["tick_p99_s"] - 1.0
+    out["p99_noise"] = noise if pairs > 1 else math.nan  # (one run a mode: no scatter to see)
     out["mean_gap"] = out["record_on"]["tick_mean_s"] / out["record_off"]["tick_mean_s"] - 1.0
     return out
 
@@ -191,9 +200,13 @@ def table(result: dict) -> str:
     rec = result.get("recording")
     if rec:
         on, off = rec["record_on"], rec["record_off"]
+        spread = rec.get("p99_noise")
+        noise = (f"; two runs of one mode: up to {spread * 100:.1f} % apart"
+                 if spread is not None and math.isfinite(spread) else "")
         lines.append(f"recording cost ({rec['scenario']}, {rec['pairs']} alternating pairs): "
                      f"p99 {off['tick_p99_s'] * 1e3:.3f} ms off / {on['tick_p99_s'] * 1e3:.3f} ms "
-                     f"on ({rec['p99_gap'] * 100:+.1f} %), mean {off['tick_mean_s'] * 1e3:.3f} / "
+                     f"on ({rec['p99_gap'] * 100:+.1f} %{noise}), mean "
+                     f"{off['tick_mean_s'] * 1e3:.3f} / "
                      f"{on['tick_mean_s'] * 1e3:.3f} ms ({rec['mean_gap'] * 100:+.1f} %), RTF "
                      f"{off['rtf']:.2f} / {on['rtf']:.2f}")
     rt = result.get("realtime")
