@@ -340,6 +340,7 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     for key, r in runs.items():
         assert r["tick_mean_s"] > 0 and r["tick_p99_s"] >= r["tick_p50_s"] and r["rtf"] > 0
         assert r["core"] == ("reference" if "@reference" in key else "compiled")
+        assert len(r["host_probe_us"]) == 2 and all(0 < x < 1e5 for x in r["host_probe_us"])
     assert isinstance(res["compile_s"], float) and res["compile_s"] >= 0
     for key in ("reach@reference", "swap3@reference", "swap3-abrupt@reference"):
         assert runs[key]["max_tau_diff_vs_default"] <= 1e-8  # the same torques, to rounding
@@ -347,7 +348,8 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     run_p99 = [rec[m]["run_p99_s"] for m in ("record_off", "record_on")]
     assert [len(p) for p in run_p99] == [rec["pairs"]] * 2 == [2, 2]
     assert rec["p99_noise"] == pytest.approx(max(max(p) / min(p) - 1.0 for p in run_p99))
-    assert "two runs of one mode: up to" in table(res)
+    text = table(res)
+    assert "two runs of one mode: up to" in text and "host probe" in text
 
 
 def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkeypatch):

@@ -39,6 +39,34 @@ def machine_facts() -> dict:
             "proxsuite": getattr(proxsuite, "__version__", "?"), "platform": platform.platform()}
 
 
+_PROBE_MODEL: list = []  # (model, data) of the host probe, built on first use
+
+
+def host_probe_us(blocks: int = 5, steps: int = 200) -> float:
+    """The host's own speed at this moment: wall µs of one ``mj_step`` of the Panda model, the
+    median of ``blocks`` blocks of ``steps`` steps (about 10 ms). A fixed workload, so that a
+    slow run can be told from a slow moment of a shared machine (whose speed can halve for
+    seconds with no steal time reported)."""
+    import time
+
+    import mujoco
+
+    from hqp_bench.model.robot import DEFAULT_MODEL
+
+    if not _PROBE_MODEL:
+        model = mujoco.MjModel.from_xml_path(str(DEFAULT_MODEL))
+        _PROBE_MODEL.extend((model, mujoco.MjData(model)))
+    model, data = _PROBE_MODEL
+    mujoco.mj_resetData(model, data)
+    per_step = []
+    for _ in range(blocks):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mujoco.mj_step(model, data)
+        per_step.append((time.perf_counter() - t0) / steps)
+    return float(np.median(per_step) * 1e6)
+
+
 def _variants(backends: tuple[str, ...], cores: tuple[str, ...]) -> list[tuple[str, str, str]]:
     """(backend, core, key suffix) of every variant; the first has no suffix, the others name
     what differs from it (``@quadprog``, ``@reference``, ``@quadprog+reference``)."""
@@ -70,6 +98,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
     for backend, core, suffix in variants:
         import time as _time
 
+        probe = host_probe_us()
         w0 = _time.perf_counter()
         tr = reach_demo(backend=backend, core=core)
         wall = _time.perf_counter() - w0
@@ -79,13 +108,15 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                      "tick_p99_s": m.tick_p99_s, "tick_max_s": m.tick_max_s,
                      "qp_per_tick_mean": m.qp_per_tick_mean, "qp_per_tick_max": m.qp_per_tick_max,
                      "over_budget_share": m.over_budget_share,
-                     "rtf": m.ticks * tr.dt / wall, "backend": backend, "core": core}
+                     "rtf": m.ticks * tr.dt / wall, "backend": backend, "core": core,
+                     "host_probe_us": [probe, host_probe_us()]}
         traces[key] = tr
     with tempfile.TemporaryDirectory() as tmp:
         for name in scenarios or SCENARIOS:
             for backend, core, suffix in variants:
                 for abrupt in (False, True):
                     key = name + ("-abrupt" if abrupt else "") + suffix
+                    probe = host_probe_us()
                     r = run_scenario(name, overrides=[f"controller.backend={backend}",
                                                       f"controller.core={core}"],
                                      abrupt=abrupt, out=Path(tmp), quiet=quiet,
@@ -96,7 +127,8 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                                  "tick_max_s": m.tick_max_s, "qp_per_tick_mean": m.qp_per_tick_mean,
                                  "qp_per_tick_max": m.qp_per_tick_max,
                                  "over_budget_share": m.over_budget_share, "rtf": r.rtf,
-                                 "backend": backend, "core": core}
+                                 "backend": backend, "core": core,
+                                 "host_probe_us": [probe, host_probe_us()]}
                     traces[key] = r.trace
     runs_names = scenarios or SCENARIOS
     rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
@@ -184,7 +216,7 @@ def realtime_run(scenario: str = "obstacle", backend: str = "proxsuite",
 
 def table(result: dict) -> str:
     head = ("run", "ticks", "mean ms", "p50 ms", "p99 ms", "max ms", "QP/tick", "QP max",
-            ">0.5 ms", "RTF", "Δτ vs default")
+            ">0.5 ms", "RTF", "host µs", "Δτ vs default")
     lines = [" | ".join(head), "-" * 100]
     for key, r in result["runs"].items():
         lines.append(" | ".join([
@@ -192,6 +224,7 @@ def table(result: dict) -> str:
             f"{r['tick_p99_s'] * 1e3:.3f}", f"{r['tick_max_s'] * 1e3:.3f}",
             f"{r['qp_per_tick_mean']:.2f}", str(r["qp_per_tick_max"]),
             f"{r['over_budget_share'] * 100:.1f} %", f"{r['rtf']:.2f}",
+            "/".join(f"{x:.1f}" for x in r["host_probe_us"]) if "host_probe_us" in r else "",
             f"{r['max_tau_diff_vs_default']:.2e}" if "max_tau_diff_vs_default" in r else ""]))
     runs = result["runs"]
     if "swap3" in runs and "swap3-abrupt" in runs:
@@ -218,6 +251,11 @@ def table(result: dict) -> str:
     if result.get("compile_s") is not None:
         how = "compiled" if result.get("compiled_now") else "loaded from numba's cache"
         lines.append(f"compiled HQP core: {how} in {result['compile_s']:.2f} s")
+    probes = [x for r in runs.values() for x in r.get("host_probe_us", ())]
+    if probes:
+        lines.append(f"host probe (µs a Panda mj_step, before/after each run): {min(probes):.1f}-"
+                     f"{max(probes):.1f}; a run's figures slow down with it (a shared host's "
+                     "speed changes by the second)")
     m = result["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
                  f"{m['numpy']}, mujoco {m['mujoco']}, proxsuite {m['proxsuite']}")
