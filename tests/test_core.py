@@ -329,6 +329,10 @@ def test_a_declared_helper_compiled_out_of_order_is_refused():
 
 
 def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
+    import json
+    import math
+
+    from hqp_bench.io.jsonout import dumps
     from hqp_bench.runs.bench import _variants, bench, table
 
     assert [v[2] for v in _variants(("proxsuite", "quadprog"), ("compiled", "reference"))] == [
@@ -348,8 +352,14 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     run_p99 = [rec[m]["run_p99_s"] for m in ("record_off", "record_on")]
     assert [len(p) for p in run_p99] == [rec["pairs"]] * 2 == [2, 2]
     assert rec["p99_noise"] == pytest.approx(max(max(p) / min(p) - 1.0 for p in run_p99))
+    assert len(rec["record_off"]["run_host_probe_us"]) == 2
     text = table(res)
     assert "two runs of one mode: up to" in text and "host probe" in text
+    # as re-read from its --json file (non-finite -> null): the table still prints
+    res["recording"]["p99_noise"] = math.nan
+    reread = json.loads(dumps(res))
+    assert reread["recording"]["p99_noise"] is None
+    assert "two runs of one mode" not in table(reread) and "host probe" in table(reread)
 
 
 def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkeypatch):

@@ -6,10 +6,12 @@ run of the benchmark (same machine, same moment).
 
 from __future__ import annotations
 
+import functools
 import math
 import platform
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +41,15 @@ def machine_facts() -> dict:
             "proxsuite": getattr(proxsuite, "__version__", "?"), "platform": platform.platform()}
 
 
-_PROBE_MODEL: list = []  # (model, data) of the host probe, built on first use
+@functools.cache
+def _probe_model():
+    """The Panda model and data the host probe steps (built once)."""
+    import mujoco
+
+    from hqp_bench.model.robot import DEFAULT_MODEL
+
+    model = mujoco.MjModel.from_xml_path(str(DEFAULT_MODEL))
+    return model, mujoco.MjData(model)
 
 
 def host_probe_us(blocks: int = 5, steps: int = 200) -> float:
@@ -47,16 +57,9 @@ def host_probe_us(blocks: int = 5, steps: int = 200) -> float:
     median of ``blocks`` blocks of ``steps`` steps (about 10 ms). A fixed workload, so that a
     slow run can be told from a slow moment of a shared machine (whose speed can halve for
     seconds with no steal time reported)."""
-    import time
-
     import mujoco
 
-    from hqp_bench.model.robot import DEFAULT_MODEL
-
-    if not _PROBE_MODEL:
-        model = mujoco.MjModel.from_xml_path(str(DEFAULT_MODEL))
-        _PROBE_MODEL.extend((model, mujoco.MjData(model)))
-    model, data = _PROBE_MODEL
+    model, data = _probe_model()
     mujoco.mj_resetData(model, data)
     per_step = []
     for _ in range(blocks):
@@ -65,6 +68,15 @@ def host_probe_us(blocks: int = 5, steps: int = 200) -> float:
             mujoco.mj_step(model, data)
         per_step.append((time.perf_counter() - t0) / steps)
     return float(np.median(per_step) * 1e6)
+
+
+def _run_figures(m, rtf: float, backend: str, core: str, probe: list[float]) -> dict:
+    """One run's entry of ``bench()["runs"]``, from its metrics (``runs.metrics.compute``)."""
+    return {"ticks": m.ticks, "tick_mean_s": m.tick_mean_s, "tick_p50_s": m.tick_p50_s,
+            "tick_p99_s": m.tick_p99_s, "tick_max_s": m.tick_max_s,
+            "qp_per_tick_mean": m.qp_per_tick_mean, "qp_per_tick_max": m.qp_per_tick_max,
+            "over_budget_share": m.over_budget_share, "rtf": rtf, "backend": backend,
+            "core": core, "host_probe_us": probe}
 
 
 def _variants(backends: tuple[str, ...], cores: tuple[str, ...]) -> list[tuple[str, str, str]]:
@@ -96,20 +108,14 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
         compile_s = _core.compile_s
     variants = _variants(backends, cores)
     for backend, core, suffix in variants:
-        import time as _time
-
         probe = host_probe_us()
-        w0 = _time.perf_counter()
+        w0 = time.perf_counter()
         tr = reach_demo(backend=backend, core=core)
-        wall = _time.perf_counter() - w0
+        wall = time.perf_counter() - w0
         m = compute(tr)
         key = "reach" + suffix
-        runs[key] = {"ticks": m.ticks, "tick_mean_s": m.tick_mean_s, "tick_p50_s": m.tick_p50_s,
-                     "tick_p99_s": m.tick_p99_s, "tick_max_s": m.tick_max_s,
-                     "qp_per_tick_mean": m.qp_per_tick_mean, "qp_per_tick_max": m.qp_per_tick_max,
-                     "over_budget_share": m.over_budget_share,
-                     "rtf": m.ticks * tr.dt / wall, "backend": backend, "core": core,
-                     "host_probe_us": [probe, host_probe_us()]}
+        runs[key] = _run_figures(m, m.ticks * tr.dt / wall, backend, core,
+                                 [probe, host_probe_us()])
         traces[key] = tr
     with tempfile.TemporaryDirectory() as tmp:
         for name in scenarios or SCENARIOS:
@@ -121,14 +127,8 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                                                       f"controller.core={core}"],
                                      abrupt=abrupt, out=Path(tmp), quiet=quiet,
                                      duration=duration, label=key)
-                    m = r.metrics
-                    runs[key] = {"ticks": m.ticks, "tick_mean_s": m.tick_mean_s,
-                                 "tick_p50_s": m.tick_p50_s, "tick_p99_s": m.tick_p99_s,
-                                 "tick_max_s": m.tick_max_s, "qp_per_tick_mean": m.qp_per_tick_mean,
-                                 "qp_per_tick_max": m.qp_per_tick_max,
-                                 "over_budget_share": m.over_budget_share, "rtf": r.rtf,
-                                 "backend": backend, "core": core,
-                                 "host_probe_us": [probe, host_probe_us()]}
+                    runs[key] = _run_figures(r.metrics, r.rtf, backend, core,
+                                             [probe, host_probe_us()])
                     traces[key] = r.trace
     runs_names = scenarios or SCENARIOS
     rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
@@ -156,15 +156,17 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
     ``p99_gap``: p99 on / p99 off - 1 (issue 14's target: <= 0.10). ``p99_noise``: how far
     apart the p99s of two runs of one mode are (largest / smallest - 1, over both modes;
     each run's in ``run_p99_s``), the measure's own scatter: a gap within it is not the
-    recorder's."""
+    recorder's. ``run_host_probe_us``: :func:`host_probe_us` before each run."""
     import os
 
     load_before = os.getloadavg()
     times: dict[str, list[np.ndarray]] = {"record_off": [], "record_on": []}
     rtf: dict[str, list[float]] = {"record_off": [], "record_on": []}
+    probes: dict[str, list[float]] = {"record_off": [], "record_on": []}
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(pairs):
             for mode in ("record_off", "record_on"):
+                probes[mode].append(host_probe_us())
                 r = run_scenario(scenario, overrides=[f"controller.backend={backend}",
                                                       f"controller.core={core}"],
                                  out=Path(tmp), record=mode == "record_on", quiet=quiet,
@@ -177,11 +179,14 @@ def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
     noise = 0.0
     for mode, parts in times.items():
         st = np.concatenate(parts)  # percentiles as metrics.compute takes them
-        run_p99 = [float(np.percentile(part, 99)) for part in parts]
+        run_p99 = [float(np.percentile(part, 99)) if len(part) else math.nan for part in parts]
         out[mode] = {"ticks": int(len(st)), "tick_mean_s": float(st.mean()),
                      "tick_p99_s": float(np.percentile(st, 99)), "tick_max_s": float(st.max()),
-                     "rtf": float(np.mean(rtf[mode])), "run_p99_s": run_p99}
-        noise = max(noise, max(run_p99) / min(run_p99) - 1.0)
+                     "rtf": float(np.mean(rtf[mode])), "run_p99_s": run_p99,
+                     "run_host_probe_us": probes[mode]}
+        seen = [p for p in run_p99 if math.isfinite(p)]  # (a run without a step has none)
+        if seen:
+            noise = max(noise, max(seen) / min(seen) - 1.0)
     out["p99_gap"] = out["record_on"]["tick_p99_s"] / out["record_off"]["tick_p99_s"] - 1.0
     out["p99_noise"] = noise if pairs > 1 else math.nan  # (one run a mode: no scatter to see)
     out["mean_gap"] = out["record_on"]["tick_mean_s"] / out["record_off"]["tick_mean_s"] - 1.0
