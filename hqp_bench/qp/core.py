@@ -273,8 +273,8 @@ NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), NO_LIMITS, np.zeros((2, 0)))
 # both processes build): the level QP and the minimum-norm factors, which run_program and the
 # null-space update call by address (_cascade_kernel.CALLED_AT), the functions only they call,
 # and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, the
-# null-space update and the other row functions. The two parts end within about 0.7 s of each
-# other (empty caches, a quiet host: this process's at 13.3 s, the helper's at 14.0 s).
+# null-space update and the other row functions. The two parts end close together (empty
+# caches, a quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER).
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_solve", "_polish",
                  "_level_qp")
 
