@@ -107,28 +107,30 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
         _core.load()
         compile_s = _core.compile_s
     variants = _variants(backends, cores)
+    # the host probe between two runs: the one after a run is the one before the next
+    probe = host_probe_us()
     for backend, core, suffix in variants:
-        probe = host_probe_us()
         w0 = time.perf_counter()
         tr = reach_demo(backend=backend, core=core)
         wall = time.perf_counter() - w0
         m = compute(tr)
         key = "reach" + suffix
-        runs[key] = _run_figures(m, m.ticks * tr.dt / wall, backend, core,
-                                 [probe, host_probe_us()])
+        after = host_probe_us()
+        runs[key] = _run_figures(m, m.ticks * tr.dt / wall, backend, core, [probe, after])
+        probe = after
         traces[key] = tr
     with tempfile.TemporaryDirectory() as tmp:
         for name in scenarios or SCENARIOS:
             for backend, core, suffix in variants:
                 for abrupt in (False, True):
                     key = name + ("-abrupt" if abrupt else "") + suffix
-                    probe = host_probe_us()
                     r = run_scenario(name, overrides=[f"controller.backend={backend}",
                                                       f"controller.core={core}"],
                                      abrupt=abrupt, out=Path(tmp), quiet=quiet,
                                      duration=duration, label=key)
-                    runs[key] = _run_figures(r.metrics, r.rtf, backend, core,
-                                             [probe, host_probe_us()])
+                    after = host_probe_us()
+                    runs[key] = _run_figures(r.metrics, r.rtf, backend, core, [probe, after])
+                    probe = after
                     traces[key] = r.trace
     runs_names = scenarios or SCENARIOS
     rec_scenario = "swap3" if "swap3" in runs_names else runs_names[0]
