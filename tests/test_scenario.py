@@ -478,7 +478,7 @@ def test_swap3_scenario_queues_the_paper_reorderings():
     assert list(b.controller._queue) == b.requests
     fold = b.controller.tasks["T3"]
     assert list(fold.joints) == [0, 3]  # joint1, joint4 -> 0-based
-    assert np.allclose(fold.trajectory.offset, np.radians([15, 20]))
+    assert np.allclose(fold.trajectory.offset, np.radians([20, -30]))  # folds (paper)
 
 
 def test_obstacles_are_compiled_into_the_model():

@@ -49,6 +49,32 @@ class ControllerFault(RuntimeError):
 
 
 @dataclass
+class ReferenceUse:
+    """How far the reference (offset) cascades of the continuous transitions went beyond the
+    torque limits (docs/transitions.md, "Torque limits in the reference cascades").
+
+    A reference cascade of weight ``w = 1 - β`` is solved with the limits widened by ``1 / w``.
+    Where its solution's torque stays within the real limits (excess ≤ 1) it *is* the old or new
+    stack of the paper with the limits as hard rows; where it exceeds them, the blended rows are
+    pulled towards a reference the arm could not execute on its own (its weighted contribution
+    ``(1 - β) τ_ref`` still within the limits). ``excess`` of a tick is the largest
+    ``|τ_ref,i| / τ_max,i`` over its reference cascades.
+    """
+
+    transition_ticks: int = 0  # ticks that solved at least one reference cascade
+    ticks_beyond: int = 0  # of those, ticks with an excess above 1
+    max_excess: float = 0.0
+    t_max_excess: float = float("nan")
+
+    def add(self, t: float, excess: float) -> None:
+        self.transition_ticks += 1
+        if excess > 1.0:
+            self.ticks_beyond += 1
+        if excess > self.max_excess:
+            self.max_excess, self.t_max_excess = excess, t
+
+
+@dataclass
 class TransitionRequest:
     """A stack change: reach ``new_stack`` between ``start`` and ``start + duration``."""
 
@@ -166,6 +192,7 @@ class Controller:
         self.n_program_misses = 0  # ticks the tick program handed to the checked path
         self._written: list[str] = []
         self._scratch: dict[str, TaskRows] = {}  # per task: rows written by write_rows
+        self.reference_use = ReferenceUse()
 
     # ------------------------------------------------------------------ requests
     def _check_stack(self, stack: Sequence[str], what: str) -> None:
@@ -419,7 +446,19 @@ class Controller:
         else:
             state = cs.solve(spec, "main" if mode == "plain" else "blend")
             qdd = state.x
+            refs = [st.x for (_, weight), st in cs.solved() if weight < 1.0 and st.ok]
+            if refs and self.torque_limits:
+                self._note_references(np.array(refs))
         return qdd, state, cs.n_qp, cs.n_backend_qp
+
+    def _note_references(self, xs: np.ndarray) -> None:
+        """Add this tick's reference solutions (rows of ``xs``) to :attr:`reference_use`."""
+        robot = self.robot
+        tau = xs @ robot.M.T
+        tau += robot.h
+        np.abs(tau, out=tau)
+        tau /= robot.limits.tau_max
+        self.reference_use.add(self._t, float(tau.max()))
 
     def _program_key(self, s: float, group_beta: tuple[float, ...],
                      split: dict[str, tuple[int, int, float]]) -> tuple:
@@ -518,6 +557,11 @@ class Controller:
             if status != BAD_ROWS:  # the kernel hands the tick to the QP backend
                 self.hqp.n_reference += 1
             return None
+        refs = prog.reference_cascades
+        if refs.size and self.torque_limits:
+            refs = refs[prog.out[6 + refs] != 0]  # the ones this tick solved
+            if refs.size:
+                self._note_references(prog.xs[refs])
         if prog.interpolate:  # two roots: the kernel leaves the blend and τ to us
             qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
             return qdd, self._torque(qdd), prog.n_qp, 0

@@ -1072,6 +1072,13 @@ _null_update_at = _at("_null_update")
 
 
 @njit(cache=True, _nrt=False)
+def _ref_weight(prm, meta, c):
+    """The reference weight ``w`` of cascade c (1: not a reference; see run_program)."""
+    slot = meta[c, 13]
+    return prm[slot] if slot >= 0 else 1.0
+
+
+@njit(cache=True, _nrt=False)
 def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ, sI, sC, sCb,
                 prm, out, M, h, tau_max, tq, S, SI, fns):
     """Every cascade a tick needs, in one call: the kernel's one entry (a
@@ -1083,13 +1090,22 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     levels' rows from there (``rmap[i] = (source row, β index into prm)``) into its own rows
     ``meta[c, 0]:meta[c, 0] + meta[c, 1]``. ``meta[c]`` = (first row, rows, first lv column,
     levels, first refx row, offsets, first rmap row, mh, hr0, snapshot slot, start slot,
-    start level, first level to solve); ``lv`` (4, ·): per level row offsets (relative to the
+    start level, first level to solve, reference weight slot); ``lv`` (4, ·): per level row offsets (relative to the
     cascade), offset index, and (written) the freedom entering each level and its level
     solves; ``refx`` rows: the offsets' solutions, last column 1 once known; ``refmap[meta[c,
     4] + r]`` the cascade of offset r (−1: not in this program, the caller supplies it);
     ``xs[c]`` the solution of cascade c; ``pref[c, c2]`` the levels c and c2 have in common.
     ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = rank_tol, feas_tol,
     relax_tol, then the β values the rows index.
+
+    **Reference weight.** ``meta[c, 13]`` names the ``prm`` slot of the weight ``w = 1 - β``
+    with which cascade c's solution enters the blended rows that are offset by it (−1: c is
+    not such a reference, or its caller widened its hard rows itself). A reference cascade
+    takes the two-sided hard inequality rows widened about their middle by ``1 / w`` (``w =
+    0``: left out): the offset term ``(1 - β) A x_ref`` is then bounded by the limits
+    themselves, and a reference whose weighted torque stays within them never touches its
+    widened rows (``docs/transitions.md``, "Torque limits in the reference cascades").
+    Cascades of different weights share no snapshot.
 
     **Order.** The cascades of ``roots`` are solved, and those they turn out to need. A
     cascade starts from the longest prefix (``pref``) of a cascade already solved or started
@@ -1193,7 +1209,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     best = -1
                     blen = -1
                     for c2 in range(NC):
-                        if reached[c2] >= 0:
+                        if reached[c2] >= 0 and _ref_weight(prm, meta, c2) == _ref_weight(
+                                prm, meta, c):
                             ln = min(pref[c, c2], reached[c2])
                             if ln > blen:
                                 blen = ln
@@ -1281,9 +1298,22 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     _orthogonalise(xn, Z, q, sxp[k, 0], _rest(S, w))
                     _copy(sx[k, 0], sxp[k, 0])
                 mc = 0
+                # a reference cascade: its two-sided hard rows widened by 1 / w (see above)
+                w_ref = _ref_weight(prm, meta, c)
+                wide = w_ref < 1.0
                 if st == SOLVED:
                     for i in range(mh):
                         if hlo[i] != hhi[i] and (np.isfinite(hlo[i]) or np.isfinite(hhi[i])):
+                            if wide and np.isfinite(hlo[i]) and np.isfinite(hhi[i]):
+                                if w_ref <= 0.0:
+                                    continue
+                                mid = 0.5 * (hlo[i] + hhi[i])
+                                half = 0.5 * (hhi[i] - hlo[i]) / w_ref
+                                _copy(C[mc], HA[i])
+                                clo[mc] = mid - half
+                                chi[mc] = mid + half
+                                mc += 1
+                                continue
                             _copy(C[mc], HA[i])
                             clo[mc] = hlo[i]
                             chi[mc] = hhi[i]

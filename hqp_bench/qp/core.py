@@ -254,7 +254,7 @@ def _program_call() -> tuple[Workspace, tuple]:
     fb[1, :4] = [0.5, 0.2, 1.0, 1.0]
     lv = np.array([[0, 2], [-1, -1], [0, 0], [0, 0]], dtype=i8)
     rmap = np.array([[0, 3], [1, 3]], dtype=i8)  # β slot 3 holds 1
-    meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2, 0, -2, 0, 0]], dtype=i8)
+    meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2, 0, -2, 0, 0, -1]], dtype=i8)
     ws = Workspace(2)
     ws.ensure(1, 1, 4)
     return ws, (rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
@@ -657,7 +657,7 @@ class Cascade:
                     prm[m:m + size] = b
                 m += size
         self.lvl = _layout(sizes, None if ref_ids is None else tuple(ref_ids))
-        self.meta = np.array([[0, M, 0, L, 0, n_refs, 0, mh, M, k, -1, 0, 0]], dtype=np.int64)
+        self.meta = np.array([[0, M, 0, L, 0, n_refs, 0, mh, M, k, -1, 0, 0, -1]], dtype=np.int64)
         self.rows, self.fb, self.prm, self.k, self.L, self.M = rows, fb, prm, k, L, M
         self.refs_x = np.zeros((n_refs, n + 1))
         self.xs = np.empty((1, n))

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hqp_bench.control.controller import ReferenceUse
 from hqp_bench.runs import metrics as metrics_mod
 from hqp_bench.scenario.build import build
 from hqp_bench.runs.listeners import ProcessListener
@@ -40,6 +41,8 @@ class RunResult:
     wall_time: float
     abrupt: bool
     live_error: str = ""  # what went wrong with the live stream (the run is not affected)
+    # how far the transitions' reference cascades went beyond the torque limits
+    reference_use: ReferenceUse | None = None
 
     @property
     def rtf(self) -> float:
@@ -151,7 +154,8 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     trace.meta.update(meta)
     wall = trace.wall_time
     m = metrics_mod.compute(trace, built.soft_limits)
-    return RunResult(label, sc, trace, m, path, wall, abrupt, live_error)
+    return RunResult(label, sc, trace, m, path, wall, abrupt, live_error,
+                     built.controller.reference_use)
 
 
 class _LiveFeed:
@@ -211,6 +215,11 @@ def summary_line(r: RunResult) -> str:
         parts.append(f"min manipulability {m.min_manipulability:.4f}")
     if any(m.max_joint_excursion_deg):
         parts.append(f"max excursion past soft limits {max(m.max_joint_excursion_deg):.2f}°")
+    ru = r.reference_use
+    if ru is not None and ru.ticks_beyond:
+        parts.append(f"references beyond the torque limits on {ru.ticks_beyond} of "
+                     f"{ru.transition_ticks} transition ticks (at most {ru.max_excess:.2f} "
+                     f"τ_max, t = {ru.t_max_excess:.3f} s)")
     if m.solver_failures:
         parts.append(f"fallback ticks {m.solver_failures}")
     if m.error:

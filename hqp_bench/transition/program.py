@@ -60,6 +60,20 @@ def block_key(entry: Entry, avoid: str) -> tuple[str, str]:
     return ("rot" if entry.rows else "task", entry.task)
 
 
+def reference_weight_slot(entry: Entry, parent: int, slots: dict[float, int]) -> int:
+    """The ``prm`` slot of the weight ``w = 1 - β`` of ``entry``'s offset cascade (the kernel
+    widens that cascade's torque-limit rows by ``1 / w``; :func:`~hqp_bench.transition.specs.
+    reference_weight`): the complement of a transition entry's own β slot (s ↔ 1 - s), the
+    ``parent`` cascade's slot for an avoidance or singular-split entry (per-row β)."""
+    if type(entry.beta) is not float:
+        return parent
+    slot = slots[entry.beta]
+    return _COMPLEMENT.get(slot, parent)
+
+
+_COMPLEMENT = {S: ONE_MINUS_S, ONE_MINUS_S: S}
+
+
 def _common_prefix(a: Spec, b: Spec) -> int:
     i = 0
     for x, y in zip(a, b):
@@ -100,27 +114,35 @@ class TickProgram:
             r += m
         self.hard_start, self.mh = r, mh
         r += mh
-        # the cascades, numbered as they are first met (an offset after the spec using it)
-        ids: dict[Spec, int] = {}
-        specs: list[Spec] = []
+        # the cascades, numbered as they are first met (an offset after the spec using it);
+        # a cascade is a spec and the weight slot of its hard rows (reference_weight_slot)
+        ids: dict[tuple[Spec, int], int] = {}
 
-        def number(spec: Spec) -> int:
-            c = ids.get(spec)
+        def ref_slot(e: Entry, parent: int) -> int:
+            # without hard rows there is nothing to widen: every cascade has weight 1
+            return reference_weight_slot(e, parent, slots) if mh else ONE
+
+        specs: list[Spec] = []
+        weights: list[int] = []
+
+        def number(spec: Spec, weight: int) -> int:
+            c = ids.get((spec, weight))
             if c is None:
-                c = ids[spec] = len(specs)
+                c = ids[(spec, weight)] = len(specs)
                 specs.append(spec)
+                weights.append(weight)
                 for e in spec:
                     if e.offset is not None:
-                        number(e.offset)
+                        number(e.offset, ref_slot(e, weight))
             return c
 
-        self.roots = np.array([number(s) for s in roots], dtype=np.int64)
+        self.roots = np.array([number(s, ONE) for s in roots], dtype=np.int64)
         C = len(specs)
-        meta = np.zeros((C, 13), dtype=np.int64)
+        meta = np.zeros((C, 14), dtype=np.int64)
         lv_cols, rmap, refmap = [], [], []
         n_lv = n_ref = 0
         max_levels = max_rows = 0
-        for c, spec in enumerate(specs):
+        for c, (spec, weight) in enumerate(zip(specs, weights)):
             starts, ref_of, known = [0], [], {}
             g0 = len(rmap)
             for e in spec:
@@ -134,17 +156,19 @@ class TickProgram:
                     if len(beta) != m:
                         raise ValueError(f"{e.task}: {len(beta)} β for {m} rows")
                     betas = tuple(slots[b] for b in beta)
-                    k = known.get(e.offset)
+                    ref = (e.offset, ref_slot(e, weight))
+                    k = known.get(ref)
                     if k is None:
-                        k = known[e.offset] = len(known)
-                        refmap.append(ids[e.offset])
+                        k = known[ref] = len(known)
+                        refmap.append(ids[ref])
                     ref_of.append(k)
                 rmap.extend((b0 + i, betas[i]) for i in range(m))
                 starts.append(starts[-1] + m)
             L, M = len(spec), starts[-1]
             ref_of.append(-1)
             # slot c; start: the longest prefix solved this call (-2)
-            meta[c] = (r, M, n_lv, L, n_ref, len(known), g0, mh, self.hard_start, c, -2, 0, 0)
+            meta[c] = (r, M, n_lv, L, n_ref, len(known), g0, mh, self.hard_start, c, -2, 0, 0,
+                       weight)
             lv_cols.append((starts, ref_of))
             r += M
             n_lv += L + 1
@@ -158,6 +182,7 @@ class TickProgram:
         self.meta = meta
         self.rmap = np.array(rmap, dtype=np.int64).reshape(-1, 2)
         self.refmap = np.array(refmap, dtype=np.int64)
+        # (the kernel shares a prefix only between cascades of equal reference weight)
         self.pref = np.array([[_common_prefix(a, b) for b in specs] for a in specs],
                              dtype=np.int64).reshape(C, C)
         self.rows = np.zeros((r, n))
@@ -169,6 +194,9 @@ class TickProgram:
         self.out = np.zeros(6 + C, dtype=np.int64)
         self.tq = np.zeros((2, n))  # q̈ and τ of a one-root program run with the dynamics
         self.specs = specs
+        # the reference cascades (solved with widened torque limits), for ReferenceUse
+        self.reference_cascades = np.array([c for c, w in enumerate(weights) if w != ONE],
+                                           dtype=np.int64)
         # the views the controller writes each tick: (kind, task, A, lower, upper) per block
         self.views = [(kind, name) + self.block_views((kind, name)) for kind, name in self.blocks]
         self.hard = self.hard_views()

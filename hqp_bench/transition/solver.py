@@ -1,6 +1,11 @@
 """The cascade solver: solves cascade specs (:mod:`hqp_bench.transition.specs`) for one tick,
 the offset cascades first, every cascade at most once per tick, and every prefix shared by
 several cascades once; through the compiled core or the numpy reference.
+
+An offset (reference) cascade of a transition entry is solved with the torque limits widened by
+``1 / w``, ``w = 1 - β`` the weight of its solution in the blended rows
+(:func:`~hqp_bench.transition.specs.reference_weight`); cascades of different weights have
+different hard rows and share no prefix.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ import numpy as np
 
 from hqp_bench.qp.core import NEED_REF, SOLVED, stack
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
-from hqp_bench.transition.specs import Entry, Spec, blend_level
+from hqp_bench.transition.specs import Entry, Spec, blend_level, reference_weight, widened_hard
 
 
 
@@ -37,62 +42,91 @@ class CascadeSolver:
     hqp: HierarchicalQP
     hard: Level | None
     levels: LevelSource
+    # per reference weight (1.0: the applied cascade): the trie of solved prefixes
+    # (entry -> (state, children)) and the state before any level
     _trie: dict = field(default_factory=dict)
-    _root: CascadeState | None = None
+    _root: dict = field(default_factory=dict)
     _solutions: dict = field(default_factory=dict)
     n_qp: int = 0
     n_backend_qp: int = 0
-    # the compiled core's trie: entry -> ((slot, depth) of its snapshot, children)
+    # the compiled core's, per weight: entry -> ((slot, depth) of its snapshot, children)
     _ctrie: dict = field(default_factory=dict)
-    _croot: tuple | None = None
+    _croot: dict = field(default_factory=dict)
     _k: int = 0  # kernel slots used this tick
-    _hard_block: tuple | None = None
+    _hard_block: dict = field(default_factory=dict)
     # False: the reference core even when ``hqp`` is compiled (the controller's path for a tick
     # its compiled tick program did not settle: the same kernel would not settle it either)
     compiled: bool = True
 
-    def solve(self, spec: Spec, slot: str = "main") -> "CascadeState | CompiledState":
-        done = self._solutions.get(spec)
+    def solve(self, spec: Spec, slot: str = "main",
+              weight: float = 1.0) -> "CascadeState | CompiledState":
+        """The cascade ``spec``; ``weight`` < 1: as the reference cascade of that weight (its
+        torque limits widened by ``1 / weight``)."""
+        if weight < 1.0 and not self._widens():
+            weight = 1.0  # no two-sided hard rows to widen: a reference is the plain cascade
+        done = self._solutions.get((spec, weight))
         if done is not None:
             return done
         if self.compiled and self.hqp.core == "compiled":
-            state = self._solve_compiled(spec, slot)
+            state = self._solve_compiled(spec, slot, weight)
             if state is not None:
-                self._solutions[spec] = state
+                self._solutions[(spec, weight)] = state
                 return state
-        return self._solve_reference(spec, slot)
+        return self._solve_reference(spec, slot, weight)
 
-    def _solve_compiled(self, spec: Spec, slot: str) -> "CompiledState | None":
+    def solved(self):
+        """((spec, weight), state) of every cascade solved this tick."""
+        return self._solutions.items()
+
+    def _widens(self) -> bool:
+        """Whether the hard rows have two-sided inequality rows (which references widen)."""
+        hard = self.hard
+        if hard is None:
+            return False
+        w = self.__dict__.get("_widens_hard")
+        if w is None:
+            lo, hi = hard.lower, hard.upper
+            w = self.__dict__["_widens_hard"] = bool(
+                (np.isfinite(lo) & np.isfinite(hi) & (lo != hi)).any())
+        return w
+
+    def _hard_of(self, weight: float) -> Level | None:
+        return widened_hard(self.hard, weight)
+
+    def _solve_compiled(self, spec: Spec, slot: str, weight: float) -> "CompiledState | None":
         """The cascade by the compiled kernel: one call from the longest prefix another cascade
-        of this tick has solved (its snapshot), one more after each offset cascade the kernel
-        turns out to need. None when the kernel cannot settle it (the reference core then
-        solves it, with the QP backend)."""
+        of this tick (of the same weight) has solved (its snapshot), one more after each offset
+        cascade the kernel turns out to need. None when the kernel cannot settle it (the
+        reference core then solves it, with the QP backend)."""
         hqp = self.hqp
         levels = [self.levels(e) for e in spec]
         if self._k == 0:
             hqp.check_columns([], self.hard)
         hqp.check_columns(levels, None)
-        # offsets: one solution row per distinct offset spec
-        ref_specs: list[Spec] = []
+        # offsets: one solution row per distinct offset cascade (spec and weight)
+        ref_specs: list[tuple[Spec, float]] = []
         ref_ids = []
-        known: dict[Spec, int] = {}
+        known: dict[tuple[Spec, float], int] = {}
         for e in spec:
             off = e.offset
             if off is None:
                 ref_ids.append(-1)
             else:
-                r = known.get(off)
+                key = (off, reference_weight(e, weight))
+                r = known.get(key)
                 if r is None:
-                    r = known[off] = len(ref_specs)
-                    ref_specs.append(off)
+                    r = known[key] = len(ref_specs)
+                    ref_specs.append(key)
                 ref_ids.append(r)
         k = self._k
         self._k += 1
-        if self._hard_block is None:
-            self._hard_block = hqp.hard_block(self.hard)
-        c = stack(levels, self._hard_block, hqp.n, k, spec, ref_ids, len(ref_specs))
+        block = self._hard_block.get(weight)
+        if block is None:
+            block = self._hard_block[weight] = hqp.hard_block(self._hard_of(weight))
+        c = stack(levels, block, hqp.n, k, spec, ref_ids, len(ref_specs))
         # (slot, depth) of the longest solved prefix; None: start from the hard rows
-        src, node, i = _longest_prefix(self._ctrie, spec, self._croot)
+        trie = self._ctrie.setdefault(weight, {})
+        src, node, i = _longest_prefix(trie, spec, self._croot.get(weight))
         n = len(spec)
         src_k, src_j = src if src is not None else (-1, 0)
         j0 = i
@@ -100,7 +134,7 @@ class CascadeSolver:
             info = hqp.run_compiled(c, src_k, src_j, j0)
             status, at, need, nqp = info.tolist()  # one conversion to Python ints
             if src_k < 0:
-                self._croot = (k, 0)
+                self._croot[weight] = (k, 0)
             reached = at if status == NEED_REF else (n if status == SOLVED else -1)
             if reached < 0:
                 hqp.n_reference += 1
@@ -112,7 +146,8 @@ class CascadeSolver:
                 node = child
             if status == 0:
                 return CompiledState(c, levels, spec)
-            ref = self.solve(ref_specs[need], slot=_offset_slot(slot, spec[at]))
+            ref_spec, ref_weight = ref_specs[need]
+            ref = self.solve(ref_spec, slot=_offset_slot(slot, spec[at]), weight=ref_weight)
             if not ref.ok:
                 st = CompiledState(c, levels, spec)
                 st.status, st.failed_level = ref.status, at
@@ -121,20 +156,22 @@ class CascadeSolver:
             c.set_ref(need, ref.x)
             src_k, src_j, j0 = k, at, at
 
-    def _solve_reference(self, spec: Spec, slot: str) -> CascadeState:
-        state = self._root
+    def _solve_reference(self, spec: Spec, slot: str, weight: float) -> CascadeState:
+        state = self._root.get(weight)
         if state is None:
             # one tick's levels are never modified while it is solved: share factorisations
-            state = self._root = self.hqp.begin(self.hard, slot, share_factorisations=True)
+            state = self._root[weight] = self.hqp.begin(self._hard_of(weight), slot,
+                                                         share_factorisations=True)
             self._count(None, state)
         # Longest prefix already solved this tick.
-        state, node, i = _longest_prefix(self._trie, spec, state)
+        state, node, i = _longest_prefix(self._trie.setdefault(weight, {}), spec, state)
         n = len(spec)
         for i in range(i, n):
             entry = spec[i]
             lvl = self.levels(entry)
             if entry.offset is not None and state.ok and state.Z.shape[1] > 0:
-                ref = self.solve(entry.offset, slot=_offset_slot(slot, entry))
+                ref = self.solve(entry.offset, slot=_offset_slot(slot, entry),
+                                 weight=reference_weight(entry, weight))
                 if not ref.ok:
                     state = state.copy().failed(ref.status, i, f"offset cascade failed: {ref.message}")
                     break
@@ -148,7 +185,7 @@ class CascadeSolver:
         before = state
         state = self.hqp.finish(state, slot)
         self._count(before, state)
-        self._solutions[spec] = state
+        self._solutions[(spec, weight)] = state
         return state
 
     def _count(self, before: CascadeState | None, after: CascadeState) -> None:

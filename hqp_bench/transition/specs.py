@@ -143,6 +143,36 @@ def with_group(group: str, beta: tuple[float, ...], reference: Spec, body: Spec)
     return (Entry(group, beta, reference),) + body
 
 
+def reference_weight(entry: Entry, parent: float) -> float:
+    """The weight ``w = 1 - β`` with which the offset cascade of ``entry`` enters its blended
+    rows (eq. 11: ``(1 - β) J q̈_ref``): a transition entry's own; an avoidance or singular-split
+    entry (per-row β) passes on the weight of the cascade it belongs to (``parent``; 1 for the
+    applied cascade). The reference cascade is solved with its torque limits widened by
+    ``1 / w`` (:func:`widened_hard`; docs/transitions.md, "Torque limits in the reference
+    cascades")."""
+    if type(entry.beta) is not float:
+        return parent
+    return 1.0 - entry.beta
+
+
+def widened_hard(hard: Level | None, weight: float) -> Level | None:
+    """``hard`` for a reference cascade of weight ``w``: every two-sided inequality row widened
+    about its middle by ``1 / w`` (``w = 0``: the row left free); equality and one-sided rows
+    as they are. ``w >= 1`` (the applied cascade) returns ``hard`` itself."""
+    if hard is None or weight >= 1.0:
+        return hard
+    lo, hi = hard.lower, hard.upper
+    two_sided = np.isfinite(lo) & np.isfinite(hi) & (lo != hi)
+    if weight <= 0.0:
+        new_lo = np.where(two_sided, -np.inf, lo)
+        new_hi = np.where(two_sided, np.inf, hi)
+    else:
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) / weight
+        new_lo = np.where(two_sided, mid - half, lo)
+        new_hi = np.where(two_sided, mid + half, hi)
+    return Level.trusted(hard.A, new_lo, new_hi, hard.name)
+
+
 def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Level:
     """Eq. (11): ``β l + (1-β) J x_ref <= J x <= β u + (1-β) J x_ref`` (per-row β allowed).
 
@@ -170,4 +200,5 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
     return Level.trusted(level.A, lo, hi, level.name)
 
 
-__all__ = ["Entry", "Spec", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level"]
+__all__ = ["Entry", "Spec", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level",
+           "reference_weight", "widened_hard"]
