@@ -1,4 +1,4 @@
-# Three-task priority swaps (Kim et al. 2019, Sec. V-C, Fig. 9): any reordering of a 3-task
+# Three-task priority swaps (Kim et al. 2019, Sec. V-B, Fig. 10): any reordering of a 3-task
 # stack, continuously. T1 posture (7-D), T2 end-effector +10 cm in x (6-D), T3 joints 1 and 4
 # fold the elbow (2-D). The first and last changes are not single adjacent swaps.
 name: swap3
@@ -28,10 +28,8 @@ tasks:
     kp: 100                         # not given by the paper
     trajectory:
       type: quintic
-      offset_deg: [15, 20]          # deg (not given by the paper). Folding joint 4 by -30 deg
-                                    # instead drives the EE task into a rank loss inside T3's
-                                    # null space at t ~ 13 s: a jump of the strict HQP itself
-                                    # (also with the abrupt strategy), not of the transition.
+      offset_deg: [20, -30]         # deg: joint 4 more negative folds the elbow (the paper's
+                                    # "fold"; the amounts are not given by the paper)
       start: 0.0                    # s (not given by the paper)
       duration: 2.0                 # s (not given by the paper)
 stack: [T1, T3, T2]                 # paper: T1 < T3 < T2 (highest priority first)
