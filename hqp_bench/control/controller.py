@@ -2,7 +2,8 @@
 
 Each tick (:meth:`Controller.step`): update the robot model from the measured state, build the
 acceleration-level rows of the tasks the tick needs, solve the cascade(s) with the torque
-limits as hard rows (``-τ_max <= M q̈ + h <= τ_max``, eq. 8 with τ eliminated), and return
+limits as hard rows (``-τ_max <= M q̈ + h <= τ_max``, eq. 8 with τ eliminated; a transition's
+reference cascades take them widened by ``1 / (1 - β)``, see :class:`ReferenceUse`), and return
 ``τ = M q̈ + h`` with diagnostics. Stack changes are *requests*: each becomes a
 :class:`~hqp_bench.transition.plans.TransitionPlan` blended over its duration with one of three
 strategies (``continuous``: the paper's eqs. 11-17; ``abrupt``: the new stack at once;
