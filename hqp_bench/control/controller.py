@@ -558,15 +558,14 @@ class Controller:
             if status != BAD_ROWS:  # the kernel hands the tick to the QP backend
                 self.hqp.n_reference += 1
             return None
-        refs = prog.reference_cascades
-        if refs.size and self.torque_limits:
-            refs = refs[prog.out[6 + refs] != 0]  # the ones this tick solved
-            if refs.size:
-                self._note_references(prog.xs[refs])
+        if prog.has_references and self.torque_limits:
+            excess = prog.tq[2, 0]  # the kernel's (0: no reference cascade solved)
+            if excess > 0.0:
+                self.reference_use.add(t, float(excess))
         if prog.interpolate:  # two roots: the kernel leaves the blend and τ to us
             qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
             return qdd, self._torque(qdd), prog.n_qp, 0
-        tq = prog.tq.copy()  # the tick's own q̈ and τ (one array, two rows)
+        tq = prog.tq[:2].copy()  # the tick's own q̈ and τ (one array, two rows)
         return tq[0], tq[1], prog.n_qp, 0
 
     def _torque(self, qdd: np.ndarray) -> np.ndarray | None:

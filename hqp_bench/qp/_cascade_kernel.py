@@ -1125,7 +1125,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     h <= · <= τ_max - h``); once a one-root program is solved, ``tq[0]`` = its q̈ and ``tq[1]``
     = ``M q̈ + h``, clipped to ``±τ_max`` if given (the hard rows hold to the solver's
     tolerance, about 1e-7 relative: the clip takes off that rounding); status ``NON_FINITE``
-    if either is not finite.
+    if either is not finite. With a third row, ``tq[2, 0]`` = the largest ``|τ_i| / τ_max,i``
+    of the reference cascades solved (:func:`_reference_excess`).
 
     ``out`` = status, cascade, level, level solves (summed over the cascades), cascade runs,
     offset needed (NEED_REF), then one flag per cascade (solved). ``S`` (float64) and ``SI``
@@ -1607,6 +1608,29 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 return
     if M.shape[0] and roots.shape[0] == 1:
         _torque(M, h, tau_max, xs[roots[0]], tq, out)
+    if M.shape[0] and tau_max.shape[0] and tq.shape[0] > 2:
+        tq[2, 0] = _reference_excess(M, h, tau_max, xs, meta, prm, out)
+
+
+@njit(cache=True, _nrt=False)
+def _reference_excess(M, h, tau_max, xs, meta, prm, out):
+    """The largest ``|M x + h|_i / τ_max_i`` over the reference cascades (weight below 1)
+    solved this call, 0 if none: above 1, a reference went beyond the real torque limits
+    (:class:`~hqp_bench.control.controller.ReferenceUse`)."""
+    n = h.shape[0]
+    best = 0.0
+    for c in range(meta.shape[0]):
+        if out[6 + c] == 0 or _ref_weight(prm, meta, c) >= 1.0:
+            continue
+        x = xs[c]
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += M[i, j] * x[j]
+            r = abs(acc + h[i]) / tau_max[i]
+            if r > best:
+                best = r
+    return best
 
 
 @njit(cache=True, _nrt=False)

@@ -192,11 +192,12 @@ class TickProgram:
         self.prm = np.zeros(FIRST_FREE + n_group + n_split)
         self.prm[ONE] = 1.0
         self.out = np.zeros(6 + C, dtype=np.int64)
-        self.tq = np.zeros((2, n))  # q̈ and τ of a one-root program run with the dynamics
+        # q̈ and τ of a one-root program run with the dynamics; [2, 0]: the largest
+        # |τ_i| / τ_max,i of the reference cascades solved (0: none; ReferenceUse)
+        self.tq = np.zeros((3, n))
         self.specs = specs
-        # the reference cascades (solved with widened torque limits), for ReferenceUse
-        self.reference_cascades = np.array([c for c, w in enumerate(weights) if w != ONE],
-                                           dtype=np.int64)
+        # whether the program has reference cascades (solved with widened torque limits)
+        self.has_references = any(w != ONE for w in weights)
         # the views the controller writes each tick: (kind, task, A, lower, upper) per block
         self.views = [(kind, name) + self.block_views((kind, name)) for kind, name in self.blocks]
         self.hard = self.hard_views()

@@ -167,7 +167,8 @@ def widened_hard(hard: Level | None, weight: float) -> Level | None:
         new_lo = np.where(two_sided, -np.inf, lo)
         new_hi = np.where(two_sided, np.inf, hi)
     else:
-        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) / weight
+        lo_f, hi_f = np.where(two_sided, lo, 0.0), np.where(two_sided, hi, 0.0)  # finite
+        mid, half = 0.5 * (lo_f + hi_f), 0.5 * (hi_f - lo_f) / weight
         new_lo = np.where(two_sided, mid - half, lo)
         new_hi = np.where(two_sided, mid + half, hi)
     return Level.trusted(hard.A, new_lo, new_hi, hard.name)
