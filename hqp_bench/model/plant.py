@@ -127,6 +127,8 @@ class MujocoPlant:
         self._ctrl, self._qpos, self._qvel = self.data.ctrl, self.data.qpos, self.data.qvel
         self.n = self.model.nu
         self.dt = float(self.model.opt.timestep)
+        if not (math.isfinite(self.dt) and self.dt > 0):  # 0 would divide, < 0 run backwards
+            raise ValueError(f"plant: the model's timestep must be > 0 s, got {self.dt:g}")
         # the drives' limits, read-only (their negation is kept for the saturation)
         self._tau_max = np.abs(self.model.actuator_ctrlrange[:, 1])
         self._tau_min = -self._tau_max

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 
 from hqp_bench.control import stack_edits
+from hqp_bench.io.files import InputFileError, check_input_file
 from hqp_bench.limits.avoidance import AVOIDANCE_KINDS, AvoidanceContext
 from hqp_bench.scenario.errors import ScenarioError, format_key
 from hqp_bench.scenario.mjcf import _compile, _moving_geoms, _names, _resolve_model
@@ -24,6 +25,7 @@ from hqp_bench.scenario.spec_base import unknown as _unknown
 from hqp_bench.tasks.registry import ModelFacts
 
 _EPS = 1e-9  # s, tolerance of the event overlap test
+PLANT_DT = 0.0005  # s: the plant's 2 kHz tick, the only timestep a model may have
 
 
 def _deg(x: float) -> str:
@@ -61,14 +63,25 @@ class _Checker:
         sc = self.sc
         path = _resolve_model(sc.model, self.base_dir)
         sc._model_path = path
-        if not path.is_file():
+        try:  # a FIFO would block MuJoCo's read, /dev/zero never end, a directory is no file
+            check_input_file(path, "model file")
+        except FileNotFoundError:
             raise self.fail("model", reason=f"model file {path} does not exist "
-                            f"(use 'panda' or a path relative to the scenario file)")
+                            f"(use 'panda' or a path relative to the scenario file)") from None
+        except InputFileError as exc:
+            raise self.fail("model", reason=str(exc).replace(f"{path}: the model file",
+                                                             f"model file {path}")) from None
         try:
             m = mujoco.MjSpec.from_file(str(path)).compile()
         except Exception as exc:  # mujoco reports parse and compile errors as ValueError
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise self.fail("model", reason=f"model file {path} does not load: {first}") from None
+        ts = float(m.opt.timestep)
+        if not (math.isfinite(ts) and abs(ts - PLANT_DT) <= 1e-12):
+            raise self.fail("model", reason=f"model file {path} has timestep {ts:g} s; the plant "
+                            f"runs at 2 kHz, so <option timestep=\"{PLANT_DT:g}\"/> "
+                            "(the controller's tick, the recording's dt and the real-time "
+                            "deadline are all 0.5 ms)")
         if m.nq != m.nv or m.nu != m.nv or m.nv == 0:
             raise self.fail("model", reason=f"model file {path} is not a fixed-base arm with one motor "
                             f"per hinge/slide joint (nq={m.nq}, nv={m.nv}, nu={m.nu})")
