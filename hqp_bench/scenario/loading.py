@@ -11,6 +11,7 @@ from pathlib import Path
 import yaml
 from pydantic import ValidationError
 
+from hqp_bench.io.files import InputFileError, read_input_text
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario.checks import _Checker
 from hqp_bench.scenario.errors import ScenarioError
@@ -18,7 +19,7 @@ from hqp_bench.scenario.overrides import _apply_override
 from hqp_bench.scenario.placement import _Context, _get, _locate, _reason
 from hqp_bench.scenario.schema import Scenario
 from hqp_bench.scenario.spec_base import show as _show
-from hqp_bench.scenario.yaml_lines import _Loader, _parse_yaml
+from hqp_bench.scenario.yaml_lines import _Loader, _parse_yaml, _TooDeep
 
 SCENARIOS_DIR = scenarios_dir()
 
@@ -73,13 +74,28 @@ def parse_scenario(text: str, source: str | Path = "<string>", overrides: typing
 def load_scenario(path: str | Path, overrides: typing.Iterable[str] = ()) -> Scenario:
     """Load and validate a scenario file, after applying ``KEY.PATH=VALUE`` overrides."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
+    try:  # a regular file of at most 4 MiB: a FIFO, /dev/zero or a directory is refused
+        text = read_input_text(p, "scenario file")
     except FileNotFoundError:
-        raise ScenarioError(str(path), "", None, "scenario file does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(path), "", None, f"cannot read the scenario file: {exc}") from None
+        raise ScenarioError(str(path), "", None, "scenario file does not exist"
+                            + _shipped_hint(p)) from None
+    except InputFileError as exc:
+        raise ScenarioError(str(path), "", None, str(exc).removeprefix(f"{p}: ")) from None
     return parse_scenario(text, str(path), overrides, base_dir=p.parent)
+
+
+def _shipped_hint(path: Path) -> str:
+    """For a missing file named like a shipped scenario (``swap3.yaml`` given from another
+    folder): the name that runs it from anywhere, as the tail of the error."""
+    try:
+        found = sorted(f for f in Path(SCENARIOS_DIR).rglob("*.y*ml")  # the name is no pattern
+                       if f.name == path.name and "sweeps" not in f.parent.parts)
+    except (OSError, ValueError):
+        return ""
+    if not found:
+        return ""
+    name = found[0].relative_to(SCENARIOS_DIR).with_suffix("").as_posix()
+    return f" (the shipped scenario of that name is `{name}`: give that name, from any folder)"
 
 
 def resolve_scenario(name_or_path: str | Path, directory: str | Path = SCENARIOS_DIR) -> Path:
@@ -97,8 +113,8 @@ def list_scenarios(directory: str | Path = SCENARIOS_DIR) -> list[tuple[str, str
     out = []
     for f in sorted(Path(directory).glob("*.yaml")):
         try:
-            data = yaml.load(f.read_text(encoding="utf-8"), Loader=_Loader)
-        except (yaml.YAMLError, OSError, UnicodeDecodeError, ValueError) as exc:
+            data = yaml.load(read_input_text(f, "scenario file"), Loader=_Loader)
+        except (yaml.YAMLError, OSError, ValueError, _TooDeep) as exc:
             out.append((f.stem, f"(unreadable: {type(exc).__name__})"))
             continue
         if not isinstance(data, dict):

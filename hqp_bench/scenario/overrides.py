@@ -7,9 +7,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
-import yaml
-
-from hqp_bench.scenario.errors import format_key
+from hqp_bench.scenario.errors import ScenarioError, format_key
 from hqp_bench.scenario.spec_base import show as _show
 from hqp_bench.scenario.yaml_lines import load_yaml_value
 
@@ -39,10 +37,8 @@ def _apply_override(data: dict, spec: str) -> tuple:
     tokens = _parse_key(key.strip())
     try:
         value = load_yaml_value(text) if text.strip() else None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"value is not valid YAML: {str(exc).splitlines()[0]}") from None
-    except (ValueError, OverflowError, RecursionError) as exc:
-        raise ValueError(f"value is not valid YAML: {exc}") from None
+    except ScenarioError as exc:  # syntax, alias bombs, recursive aliases, depth
+        raise ValueError(f"value is not valid YAML: {exc.reason}") from None
     cur: Any = data
     path: list = []
     for i, tok in enumerate(tokens):

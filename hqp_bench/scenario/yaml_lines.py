@@ -16,6 +16,14 @@ from hqp_bench.scenario.spec_base import show as _show
 _MAP_TAG = "tag:yaml.org,2002:map"
 _SEQ_TAG = "tag:yaml.org,2002:seq"
 _MAX_NODES = 200_000  # guards against alias bombs
+#: the deepest nesting of mappings and sequences read (the scenarios nest 5 levels; PyYAML's
+#: composer recurses per level, so a 900-level document would end in a RecursionError)
+MAX_DEPTH = 64
+
+
+class _TooDeep(Exception):
+    def __init__(self, mark: yaml.Mark) -> None:
+        self.mark = mark
 
 
 class _Loader(yaml.SafeLoader):
@@ -26,7 +34,21 @@ class _Loader(yaml.SafeLoader):
     ``2.5e3`` were strings. The YAML 1.2 core schema's exponent forms (``1e7``, ``1E-3``,
     ``.5e3``, ``2.e+4``) resolve to floats here; everything else stays as PyYAML reads it
     (why not ruamel.yaml: docs/scenarios.md, "YAML dialect").
+
+    Nesting deeper than :data:`MAX_DEPTH` stops the composer (:class:`_TooDeep`) before its
+    recursion can reach Python's limit.
     """
+
+    _depth = 0
+
+    def compose_node(self, parent, index):  # noqa: D102 - PyYAML's composer, depth-guarded
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise _TooDeep(self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
 _Loader.add_implicit_resolver(  # copies SafeLoader's table for _Loader first; SafeLoader unchanged
@@ -35,9 +57,11 @@ _Loader.add_implicit_resolver(  # copies SafeLoader's table for _Loader first; S
     list("-+.0123456789"))
 
 
-def load_yaml_value(text: str) -> Any:
-    """One YAML value (a ``--set`` value) read with the scenario files' dialect."""
-    return yaml.load(text, Loader=_Loader)
+def load_yaml_value(text: str, source: str = "<value>") -> Any:
+    """One YAML value (a ``--set`` value) read with the scenario files' dialect and the same
+    guards as a file (node count after aliases, recursive aliases, depth); a problem is a
+    :class:`ScenarioError` of ``source``."""
+    return _parse_yaml(text, source)[0]
 
 
 def _parse_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
@@ -102,6 +126,9 @@ def _parse_yaml(text: str, source: str) -> tuple[Any, dict[tuple, int]]:
         return build(node, (), frozenset()), lines
     except ScenarioError:
         raise
+    except _TooDeep as exc:
+        raise ScenarioError(source, "", exc.mark.line + 1, f"YAML nested deeper than {MAX_DEPTH} "
+                            "levels (mappings and lists inside each other)") from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         reason = " ".join(str(p) for p in (exc.context, exc.problem) if p) or "invalid YAML"
