@@ -19,7 +19,7 @@ from hqp_bench.scenario.loading import SCENARIOS_DIR, list_scenarios, load_scena
 from hqp_bench.scenario.schema import Scenario
 from hqp_bench.limits.joint_limit import JointLimitAvoidance
 from hqp_bench.limits.obstacle import ObstacleAvoidance
-from hqp_bench.transition.plans import STRATEGIES
+from hqp_bench.transition.strategies import STRATEGIES
 from hqp_bench.transition.profiles import PROFILES
 
 SHIPPED = sorted(SCENARIOS_DIR.glob("*.yaml"))

@@ -5,9 +5,10 @@ acceleration-level rows of the tasks the tick needs, solve the cascade(s) with t
 limits as hard rows (``-τ_max <= M q̈ + h <= τ_max``, eq. 8 with τ eliminated; a transition's
 reference cascades take them widened by ``1 / (1 - β)``, see :class:`ReferenceUse`), and return
 ``τ = M q̈ + h`` with diagnostics. Stack changes are *requests*: each becomes a
-:class:`~hqp_bench.transition.plans.TransitionPlan` blended over its duration with one of three
-strategies (``continuous``: the paper's eqs. 11-17; ``abrupt``: the new stack at once;
-``interpolate``: ``(1-β) q̈_old + β q̈_new``, ref. [7] of the paper).
+:class:`~hqp_bench.transition.plans.TransitionPlan` carried out over its duration by one of the
+registered strategies (:mod:`hqp_bench.transition.strategies`: ``continuous``, the paper's eqs.
+11-17; ``abrupt``, the new stack at once; ``interpolate``, ``(1-β) q̈_old + β q̈_new``, ref. [7]
+of the paper).
 
 Requests are queued: one that arrives while another transition runs starts when that one has
 ended (at its own start time or later), from the stack the previous one produced. Queued
@@ -37,7 +38,8 @@ from hqp_bench.tasks.base import Task
 from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
 from hqp_bench.limits.singularity import SingularityAvoidance
-from hqp_bench.transition.plans import ARRIVE, DEPART, STRATEGIES, TransitionPlan
+from hqp_bench.transition.plans import ARRIVE, DEPART, TransitionPlan
+from hqp_bench.transition.strategies import Strategy, strategy as strategy_named
 from hqp_bench.transition.profiles import Activation, smoothstep
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
@@ -157,8 +159,7 @@ class Controller:
             if name not in self.tasks:
                 raise ValueError(f"singularity avoidance names unknown task {name!r}")
         self.stack: tuple[str, ...] = tuple(stack)
-        if strategy not in STRATEGIES:
-            raise ValueError(f"unknown strategy {strategy!r}; choose one of {list(STRATEGIES)}")
+        strategy_named(strategy)  # validates the name
         self.default_strategy = strategy
         self.hqp = HierarchicalQP(robot.n, backend=backend, core=core)
         self.torque_limits = torque_limits
@@ -219,8 +220,7 @@ class Controller:
                 label: str = "") -> TransitionRequest:
         """Queue a change to ``new_stack`` (any reorder, insertion and removal at once)."""
         strategy = strategy or self.default_strategy
-        if strategy not in STRATEGIES:
-            raise ValueError(f"unknown strategy {strategy!r}; choose one of {list(STRATEGIES)}")
+        strategy_named(strategy)  # validates the name
         self._check_stack(new_stack, "requested stack")
         Activation(start, duration, profile)  # validates profile and numbers
         base = self.planned_stack
@@ -270,7 +270,7 @@ class Controller:
                 for name in plan.order:
                     if plan.kind[name] == ARRIVE and name not in plan.old:
                         self.events.append(Event(t, "task_inserted", name))
-                if req.strategy == "abrupt":
+                if strategy_named(req.strategy).instant:
                     act = Activation(act.start, 0.0, req.profile)
                     self._running.activation = act
             run = self._running
@@ -414,42 +414,50 @@ class Controller:
         return Level(A, lo, hi, AVOID)
 
     def _specs(self, s: float, group_beta: tuple[float, ...],
-               split: dict[str, tuple[int, int, float]]) -> tuple[str, Spec, Spec | None, Spec | None]:
-        """The cascade(s) of this tick: (mode, main spec, old spec, new spec)."""
+               split: dict[str, tuple[int, int, float]]) -> tuple[tuple[Spec, ...], Strategy | None]:
+        """The cascades of this tick (the roots) and the strategy that combines their
+        solutions (None: no transition, the one root is the plain stack)."""
         def wrap(spec: Spec) -> Spec:
             spec = split_spec(spec, split)
             return with_group(AVOID, group_beta, spec, spec)
 
         run = self._running
         if run is None:
-            return "plain", wrap(plain_spec(self.stack)), None, None
+            return (wrap(plain_spec(self.stack)),), None
         plan = run.plan
         old, new = plain_spec(plan.old), plain_spec(plan.new)
-        if run.request.strategy == "interpolate":
-            return "interpolate", wrap(new), wrap(old), wrap(new)
-        # continuous: the group level is offset by the blended cascade without it, while the
-        # blended tasks are offset by the old/new stacks *with* it (exact endpoints, see docs).
-        inner = split_spec(blended_spec(plan, s, split_spec(old, split), split_spec(new, split)), split)
-        body = inner if not group_beta else split_spec(blended_spec(plan, s, wrap(old), wrap(new)), split)
-        return "blend", with_group(AVOID, group_beta, inner, body), None, None
+
+        def blended() -> Spec:
+            # the group level is offset by the blended cascade without it, while the blended
+            # tasks are offset by the old/new stacks *with* it (exact endpoints, see docs)
+            inner = split_spec(blended_spec(plan, s, split_spec(old, split), split_spec(new, split)),
+                               split)
+            body = inner if not group_beta else split_spec(
+                blended_spec(plan, s, wrap(old), wrap(new)), split)
+            return with_group(AVOID, group_beta, inner, body)
+
+        strat = strategy_named(run.request.strategy)
+        return strat.roots(wrap(old), wrap(new), blended), strat
 
     def _solve_cascades(self, s: float, group_beta: tuple[float, ...],
                         split: dict[str, tuple[int, int, float]]):
         """The tick's cascades by :class:`CascadeSolver` (any core, any backend; the path of
-        a tick the compiled program does not take). Returns (q̈, state, n_qp, n_backend_qp)."""
-        mode, spec, old_spec, new_spec = self._specs(s, group_beta, split)
+        a tick the compiled program does not take). Returns (q̈, state, n_qp, n_backend_qp):
+        ``state`` is the first root that failed, else the last root."""
+        roots, strat = self._specs(s, group_beta, split)
         cs = CascadeSolver(self.hqp, self._hard(), self._level, compiled=not self.use_programs)
-        if mode == "interpolate":
-            old = cs.solve(old_spec, "old")
-            new = cs.solve(new_spec, "new")
-            state = old if not old.ok else new
-            qdd = (1.0 - s) * old.x + s * new.x
+        if strat is None:
+            states = [cs.solve(roots[0], "main")]
+        elif len(roots) == 1:
+            states = [cs.solve(roots[0], "blend")]
         else:
-            state = cs.solve(spec, "main" if mode == "plain" else "blend")
-            qdd = state.x
-            refs = [st.x for (_, weight), st in cs.solved() if weight < 1.0 and st.ok]
-            if refs and self.torque_limits:
-                self._note_references(np.array(refs))
+            states = [cs.solve(root, f"root{i}") for i, root in enumerate(roots)]
+        failed = [st for st in states if not st.ok]
+        state = failed[0] if failed else states[-1]
+        qdd = states[0].x if strat is None else strat.combine(s, [st.x for st in states])
+        refs = [st.x for (_, weight), st in cs.solved() if weight < 1.0 and st.ok]
+        if refs and self.torque_limits:
+            self._note_references(np.array(refs))
         return qdd, state, cs.n_qp, cs.n_backend_qp
 
     def _note_references(self, xs: np.ndarray) -> None:
@@ -486,8 +494,7 @@ class Controller:
         s_probe = S_TINY_PROBE if start else S_PROBE
         split_probe_ = {name: (kept, sing, 0.0 if removed else split_probe(j))
                         for j, (name, kept, sing, removed) in enumerate(splits)}
-        mode, spec, old_spec, new_spec = self._specs(s_probe, g_probe, split_probe_)
-        roots = [old_spec, new_spec] if mode == "interpolate" else [spec]
+        roots, _ = self._specs(s_probe, g_probe, split_probe_)
         blocks: dict[tuple[str, str], int] = {}
 
         def visit(sp) -> None:
@@ -503,7 +510,7 @@ class Controller:
         hqp = self.hqp
         prog = TickProgram(roots, blocks, {name: kept for name, kept, _, _ in splits},
                            self.robot.n, self.robot.n if self.torque_limits else 0, AVOID, G,
-                           len(splits), interpolate=mode == "interpolate")
+                           len(splits))
         prog.prm[:3] = (hqp.rank_tol, hqp.feas_tol, hqp.relax_tol)
         if len(self._programs) >= 64:  # bounded: structures seen long ago are rebuilt if met again
             self._programs.clear()
@@ -562,8 +569,9 @@ class Controller:
             excess = prog.tq[2, 0]  # the kernel's (0: no reference cascade solved)
             if excess > 0.0:
                 self.reference_use.add(t, float(excess))
-        if prog.interpolate:  # two roots: the kernel leaves the blend and τ to us
-            qdd = (1.0 - s) * prog.x(0) + s * prog.x(1)
+        if prog.roots.shape[0] > 1:  # several roots: the kernel leaves their blend and τ to us
+            strat = strategy_named(self._running.request.strategy)
+            qdd = strat.combine(s, [prog.x(i) for i in range(prog.roots.shape[0])])
             return qdd, self._torque(qdd), prog.n_qp, 0
         tq = prog.tq[:2].copy()  # the tick's own q̈ and τ (one array, two rows)
         return tq[0], tq[1], prog.n_qp, 0

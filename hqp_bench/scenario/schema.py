@@ -23,7 +23,7 @@ from hqp_bench.scenario.spec_base import Name, NonNeg, Positive, Vec3
 from hqp_bench.scenario.spec_base import SpecModel as _Model
 from hqp_bench.scenario.spec_base import vector as _vec
 from hqp_bench.tasks.registry import task_spec_union
-from hqp_bench.transition.plans import STRATEGIES
+from hqp_bench.transition.strategies import STRATEGIES
 from hqp_bench.transition.profiles import PROFILES
 
 BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp.backends)

@@ -7,8 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-STRATEGIES = ("continuous", "abrupt", "interpolate")  # how the controller carries a change out
-
 KEEP, ARRIVE, DEPART = "keep", "arrive", "depart"
 
 
@@ -85,4 +83,4 @@ class TransitionPlan:
         return out
 
 
-__all__ = ["STRATEGIES", "KEEP", "ARRIVE", "DEPART", "TransitionPlan"]
+__all__ = ["KEEP", "ARRIVE", "DEPART", "TransitionPlan"]

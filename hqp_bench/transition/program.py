@@ -86,19 +86,18 @@ def _common_prefix(a: Spec, b: Spec) -> int:
 class TickProgram:
     """The kernel tables and buffers of one tick structure (see the module docstring).
 
-    ``roots``: the probe specs whose solutions the tick wants (one, or the old and the new
-    stack of the ``interpolate`` strategy); ``block_rows[key]``: the row count of each block
+    ``roots``: the probe specs whose solutions the tick wants (one, or several that the
+    tick's strategy combines, e.g. the old and the new stack of ``interpolate``);
+    ``block_rows[key]``: the row count of each block
     (a task's, a task's rotated rows, the avoidance rows); ``n_kept[task]``: rows kept by a
     split task's ``ns`` entries; ``mh``: hard rows; ``n_group``/``n_split``: β slots of the
-    avoidance rows and the singular splits; ``interpolate``: the two roots are the old and the
-    new stack of the ``interpolate`` strategy.
+    avoidance rows and the singular splits.
     """
 
     def __init__(self, roots: Iterable[Spec], block_rows: dict[tuple[str, str], int],
                  n_kept: dict[str, int], n: int, mh: int, avoid: str, n_group: int,
-                 n_split: int, interpolate: bool = False) -> None:
+                 n_split: int) -> None:
         self.n = n
-        self.interpolate = interpolate  # the roots are the old and the new stack: q̈ blends them
         slots = {1.0: ONE, 0.0: ZERO, S_PROBE: S, 1.0 - S_PROBE: ONE_MINUS_S, S_TINY_PROBE: S}
         for i, b in enumerate(group_probes(n_group)):
             slots[b] = FIRST_FREE + i
