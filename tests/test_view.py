@@ -114,12 +114,19 @@ def test_two_runs_overlaid_in_one_rrd(reach, tmp_path):
     key = "  —  blue: with transition  ·  orange: without"
     names = {name for _, name in views}
     assert ("3D", "Arm — with transition (blue, solid) · without (orange ghost)") in views
-    assert {("TextLog", "Events — with transition"), ("TextLog", "Events — without")} <= views
+    # one events table for both runs (the entity column names each row's run)
+    assert [v for v in views if v[0] == "TextLog"] == [
+        ("TextLog", "Events (the time is the first column of the text)")]
     for title in ("τ joint1 [N m]", "Δτ joint7 [N m]", "β ee", "task error posture",
-                  "Manipulability (Yoshikawa)", "Controller time per tick [ms]",
-                  "EE position error [m]"):
+                  "Manipulability (Yoshikawa)", "EE position error [m]",
+                  "Controller time per tick [ms]   (grey: the 0.5 ms budget; host stalls "
+                  "above 1 ms leave the plot)"):
         assert title + key in names, title
-    assert any(n.startswith("Largest |Δτ| over the joints, per tick [N m]") for n in names)
+    # each run's largest step in the title: a small one is hidden under a large one
+    peak = float(np.abs(np.diff(reach.tau[:N], axis=0)).max())
+    assert any(n.startswith("Largest |Δτ| over the joints, per tick [N m]")
+               and n.endswith(f"blue: with transition {peak:.3g}  ·  orange: without {peak:.3g}")
+               for n in names), names
     assert any(n.startswith("Torque rate, largest over the joints [N m/s]") for n in names)
     assert not any("obstacle" in n for n in names)  # no obstacle data in these runs
     # 2 continuity + 7 τ + 7 Δτ + 2×2 tasks + in transition + 7 q + 3 diagnostics
@@ -139,7 +146,7 @@ def test_two_runs_overlaid_in_one_rrd(reach, tmp_path):
     inside = (reach.t >= 0.1 - 1e-12) & (reach.t < 0.2 - 1e-12)
     np.testing.assert_array_equal(flag, inside.astype(float))
     t, text = _column(out, "/runs/with_transition/events", "TextLog:text")
-    assert text[0] == ["transition_start: ee -> ee < posture"]
+    assert text[0] == ["   0.100 s  transition_start: ee -> ee < posture"]  # its time first
     assert t[2] == 300_000_000
 
 
@@ -351,7 +358,7 @@ def test_block_peaks_keep_every_largest_step():
 
 def test_views_without_data_are_left_out(reach):
     """Obstacle distance only with obstacle data; manipulability and EE error only with an
-    EE task; task views only for the tasks that have data; one events table per run."""
+    EE task; task views only for the tasks that have data; one events table for all runs."""
     import rerun.blueprint as rrb
 
     no_ee = Trace.__new__(Trace)
@@ -389,4 +396,4 @@ def test_views_without_data_are_left_out(reach):
     both = titles(view.blueprint([info, view.run_info("b", 1, with_obst)]))
     assert "Min. obstacle distance [m]  —  orange: b" in both  # only the run with data
     assert "β posture  —  orange: b" in both
-    assert {"Events — a", "Events — b"} <= set(both)
+    assert "Events (the time is the first column of the text)" in both

@@ -64,6 +64,10 @@ def command(args: argparse.Namespace) -> int:
             print("hqp-bench run: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         print(summary_line(res))
+        if live.get("rrd") and Path(live["rrd"]).is_file():
+            from hqp_bench.viz.viewer import open_command
+
+            print(f"  live stream -> {live['rrd']} (open with: {open_command(live['rrd'])})")
         if res.live_error:
             print(f"hqp-bench run: warning: {res.label}: {res.live_error} (the run and its "
                   f"recording are complete)", file=sys.stderr)
@@ -84,7 +88,15 @@ def _live_options(args: argparse.Namespace) -> dict | None:
 
     live: dict = {}
     if args.view:
-        live["spawn"] = True
+        from hqp_bench.viz.viewer import cannot_spawn
+
+        why = cannot_spawn()
+        if why:  # at once, not after the viewer's own log and a wait
+            print(f"hqp-bench run: --view: cannot open the Rerun viewer: {why}; running without "
+                  f"it (--rrd FILE streams the run into a file to open elsewhere)",
+                  file=sys.stderr)
+        else:
+            live["spawn"] = True
     if args.connect:
         try:
             live["connect"] = grpc_url(args.connect)

@@ -85,9 +85,11 @@ class LiveStream:
         self.rec = rec = rr.RecordingStream("hqp-bench", recording_id=uuid.uuid4())
         sinks: list[Any] = []
         if spawn:
-            exe = Path(sys.executable).with_name("rerun")  # the venv's, also when not on PATH
+            from hqp_bench.viz.viewer import viewer_executable
+
+            # the venv's, also when not on PATH (the caller checked viewer.cannot_spawn first)
             rr.spawn(port=DEFAULT_PORT, connect=False, hide_welcome_screen=True, recording=rec,
-                     executable_path=str(exe) if exe.is_file() else None)
+                     executable_path=viewer_executable())
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"))
         if connect:
             url = grpc_url(connect)

@@ -56,10 +56,16 @@ EYE_POSITION, EYE_TARGET = [1.35, -0.35, 0.95], [0.25, 0.15, 0.42]  # 3-D camera
 MARKED_EVENTS = ("transition_start", "transition_end", "task_inserted", "task_removed")
 RATE_AXIS_MAX = 1.5 * PANDA_TORQUE_RATE_LIMIT  # the rate plot shows the limit and what is under it
 
-# One clearly different colour per run on the viewer's dark background, named in view titles.
+# One clearly different colour per run on the viewer's dark background, named in view titles
+# (twelve: `make run`'s ten runs and two more without a repeat).
 RUN_COLORS: list[tuple[tuple[int, int, int], str]] = [
     ((70, 150, 255), "blue"), ((255, 140, 20), "orange"), ((60, 200, 90), "green"),
-    ((235, 80, 200), "magenta"), ((230, 220, 60), "yellow")]
+    ((235, 80, 200), "magenta"), ((230, 220, 60), "yellow"), ((60, 220, 220), "cyan"),
+    ((240, 70, 70), "red"), ((170, 120, 255), "violet"), ((160, 230, 120), "lime"),
+    ((255, 170, 190), "pink"), ((190, 150, 100), "tan"), ((235, 235, 235), "white")]
+COLOR_KEY_MAX = 4  # view titles name the runs' colours up to this many runs; beyond: the key view
+CONTROLLER_BUDGET_MS = 0.5  # the 2 kHz tick's budget, a line in the controller-time plot
+CONTROLLER_AXIS_MS = 2 * CONTROLLER_BUDGET_MS  # host stalls above this leave the plot
 
 # Per-run diagnostics (entity under the run's path -> view title); a view only with data.
 SIGNALS: dict[str, str] = {
@@ -385,6 +391,14 @@ class RunInfo:
     n_joints: int
     tasks: list[str] = field(default_factory=list)  # task names with data
     signals: list[str] = field(default_factory=list)  # keys of SIGNALS with data
+    scene: str = ""  # the scenario's name: runs of one scenario share a 3-D view
+    ghost: bool | None = None  # drawn as a ghost (default: every run after the first)
+    max_dtau: float = float("nan")  # the run's largest |Δτ| [N m] (a finished run's)
+    q_range: list[tuple[float, float]] = field(default_factory=list)  # per joint, rad
+
+    @property
+    def is_ghost(self) -> bool:
+        return self.index > 0 if self.ghost is None else self.ghost
 
     @property
     def base(self) -> str:
@@ -409,15 +423,53 @@ def run_info(label: str, index: int, trace: Trace) -> RunInfo:
             "ee_error": np.linalg.norm(trace.ee_pos[:N] - trace.ee_target[:N], axis=1),
             "controller_time": trace.solve_time[:N]}
     signals = [k for k in SIGNALS if np.isfinite(data[k]).any()]
-    return RunInfo(label, index, trace.q.shape[1], tasks, signals)
+    q = trace.q[:N]
+    dtau = np.abs(np.diff(trace.tau[:N], axis=0)) if N > 1 else np.zeros((0, 1))
+    with np.errstate(all="ignore"):
+        max_dtau = float(np.nanmax(dtau)) if np.isfinite(dtau).any() else float("nan")
+        q_range = [(float(np.nanmin(q[:, j])), float(np.nanmax(q[:, j])))
+                   if np.isfinite(q[:, j]).any() else (float("nan"), float("nan"))
+                   for j in range(q.shape[1])]
+    scene = str((trace.meta or {}).get("scenario_name", "")) if isinstance(trace.meta, dict) else ""
+    return RunInfo(label, index, trace.q.shape[1], tasks, signals, scene=scene,
+                   max_dtau=max_dtau, q_range=q_range)
 
 
-def _title(base: str, infos: Sequence[RunInfo], n_runs: int) -> str:
+def _q_axis(infos: Sequence[RunInfo], j: int):
+    """The y range of joint j's plot: the runs' own motion with a margin (the model's ±2.9 rad
+    limits would flatten it), or None (Rerun's own) without data (the live stream)."""
+    import rerun.blueprint as rrb
+
+    spans = [i.q_range[j] for i in infos if len(i.q_range) > j and np.isfinite(i.q_range[j]).all()]
+    if not spans:
+        return None
+    lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
+    pad = max(0.15 * (hi - lo), 0.05)
+    return rrb.ScalarAxis(range=(lo - pad, hi + pad))
+
+
+def _title(base: str, infos: Sequence[RunInfo], n_runs: int, peaks: bool = False) -> str:
     """A view title with the colour key of its runs (the plots' legends are hidden: they
-    covered data); with one run shown in all, just its label."""
+    covered data); with one run shown in all, just its label; with more than
+    :data:`COLOR_KEY_MAX` runs, none (a title that long is cut: the "Runs" view has the key).
+    ``peaks``: each run's largest |Δτ| beside its colour (a small one is hidden under a large
+    one in the plot)."""
     if n_runs < 2:
         return f"{base}  —  {infos[0].label}" if infos else base
-    return f"{base}  —  " + "  ·  ".join(f"{i.color_name}: {i.label}" for i in infos)
+    def peak(i: RunInfo) -> str:
+        return f" {i.max_dtau:.3g}" if peaks and np.isfinite(i.max_dtau) else ""
+    if len(infos) > COLOR_KEY_MAX:
+        return (f"{base}  —  {len(infos)} runs (colours{', largest |Δτ|' if peaks else ''}: "
+                f"the Runs view)")
+    return f"{base}  —  " + "  ·  ".join(f"{i.color_name}: {i.label}{peak(i)}" for i in infos)
+
+
+def color_key(infos: Sequence[RunInfo]) -> str:
+    """Markdown of the runs' colours (the "Runs" view of a recording of many runs)."""
+    rows = ["| colour | run | scenario | largest \\|Δτ\\| [N m] |", "|---|---|---|---|"]
+    rows += [f"| {i.color_name} | {i.label} | {i.scene or '–'} | "
+             f"{f'{i.max_dtau:.4g}' if np.isfinite(i.max_dtau) else '–'} |" for i in infos]
+    return "\n".join(rows)
 
 
 def blueprint(infos: Sequence[RunInfo]):
@@ -435,16 +487,18 @@ def blueprint(infos: Sequence[RunInfo]):
     nolegend = rrb.PlotLegend(visible=False)
 
     def ts(name: str, rels: Sequence[str], runs: Sequence[RunInfo] | None = None,
-           **kw: Any) -> Any:
+           peaks: bool = False, **kw: Any) -> Any:
         runs = infos if runs is None else runs
-        return rrb.TimeSeriesView(name=_title(name, runs, len(infos)), origin="/", plot_legend=nolegend,
+        return rrb.TimeSeriesView(name=_title(name, runs, len(infos), peaks), origin="/",
+                                  plot_legend=nolegend,
                                   contents=[f"+ {i.base}/{rel}" for i in runs for rel in rels],
                                   **kw)
 
     continuity = rrb.Vertical(
         ts("Largest |Δτ| over the joints, per tick [N m]   (▶ ◀ transition start, end; "
            "▲ ▼ task inserted, removed)",
-           ["continuity/max_abs_dtau"] + [f"continuity/{k}" for k in MARKED_EVENTS]),
+           ["continuity/max_abs_dtau"] + [f"continuity/{k}" for k in MARKED_EVENTS],
+           peaks=True),
         ts(f"Torque rate, largest over the joints [N m/s]   (grey: Panda limit "
            f"{PANDA_TORQUE_RATE_LIMIT:,.0f} N m/s; steps above the limit leave the plot)",
            ["continuity/torque_rate", "continuity/torque_rate_limit"]
@@ -472,40 +526,79 @@ def blueprint(infos: Sequence[RunInfo]):
                                     ["in_transition"]),
                                  row_shares=[6, 1], name="Tasks"))
     if nj:
-        tabs.append(rrb.Grid(*[ts(f"q{j + 1} [rad]   (grey: hard limits, amber: soft)",
-                                  [f"joints/q{j + 1}/**"]) for j in range(nj)],
+        tabs.append(rrb.Grid(*[ts(f"q{j + 1} [rad]   (grey: hard limits, amber: soft; the "
+                                  f"axis spans the motion)",
+                                  [f"joints/q{j + 1}/**"], axis_y=_q_axis(infos, j))
+                               for j in range(nj)],
                              grid_columns=2, name="Joints"))
-    diag = [ts(title, [key], [i for i in infos if key in i.signals])
-            for key, title in SIGNALS.items() if any(key in i.signals for i in infos)]
+    diag = []
+    for key, title in SIGNALS.items():
+        runs = [i for i in infos if key in i.signals]
+        if not runs:
+            continue
+        if key == "controller_time":  # the budget in sight, host stalls off the plot
+            diag.append(ts(f"{title}   (grey: the {CONTROLLER_BUDGET_MS:g} ms budget; host "
+                           f"stalls above {CONTROLLER_AXIS_MS:g} ms leave the plot)",
+                           [key, f"{key}_budget"], runs,
+                           axis_y=rrb.ScalarAxis(range=(0.0, CONTROLLER_AXIS_MS))))
+        else:
+            diag.append(ts(title, [key], runs))
     if diag:
         tabs.append(rrb.Vertical(*diag, name="Diagnostics"))
-    ghosts = [i.label for i in infos[1:]]
-    space_name = "Arm" if not infos else (
-        f"Arm — {infos[0].label} ({infos[0].color_name}, solid)" + "".join(
-            f" · {i.label} ({i.color_name} ghost)" for i in infos[1:])) if ghosts else \
-        f"Arm — {infos[0].label}"
+    spaces = [_space(rrb, runs, scene) for scene, runs in scenes(infos).items()]
+    space = spaces[0] if len(spaces) == 1 else rrb.Tabs(*spaces, active_tab=0)
+    from rerun.blueprint.encodings import TextLogColumn
+
+    # one events table for every run (one per run squeezed the 3-D view into a strip); with
+    # several runs the entity column names each row's run
+    columns = rrb.TextLogColumns(text_log_columns=[
+        TextLogColumn("entitypath", visible=len(infos) > 1), TextLogColumn("loglevel"),
+        TextLogColumn("body")])
+    events = rrb.TextLogView(name=f"Events — {infos[0].label}" if len(infos) == 1 else
+                             "Events (the time is the first column of the text)", origin="/",
+                             columns=columns, contents=[f"+ {i.base}/events" for i in infos])
+    left_views = [space, events]
+    if len(infos) > COLOR_KEY_MAX:
+        left_views.insert(1, rrb.TextDocumentView(name="Runs", origin="/",
+                                                  contents=[f"+ {KEY_ENTITY}"]))
+    left = rrb.Vertical(*left_views, row_shares=[3, 1, 1][:len(left_views)])
+    return rrb.Blueprint(
+        rrb.Horizontal(left, rrb.Tabs(*tabs, active_tab=0), column_shares=[2, 3]),
+        collapse_panels=True,
+    )
+
+
+KEY_ENTITY = "runs_key"  # the colour key of a recording of many runs (a markdown TextDocument)
+
+
+def scenes(infos: Sequence[RunInfo]) -> dict[str, list[RunInfo]]:
+    """The runs grouped by scenario (one 3-D view each: arms of different scenes are not
+    overlaid), in the order of their first run; runs without a scenario name form one."""
+    out: dict[str, list[RunInfo]] = {}
+    for i in infos:
+        out.setdefault(i.scene, []).append(i)
+    return out
+
+
+def _space(rrb, infos: Sequence[RunInfo], scene: str):
+    """The 3-D view of one scene's runs: the first solid, the others ghosts over it."""
+    if not infos:
+        return rrb.Spatial3DView(name="Arm", origin="/")
+    if len(infos) > 1:
+        name = (f"Arm — {infos[0].label} ({infos[0].color_name}, solid)"
+                + "".join(f" · {i.label} ({i.color_name} ghost)" for i in infos[1:]))
+    else:
+        name = f"Arm — {infos[0].label}"
     # With obstacles: arm, obstacles and the EE path in sight, from the front-right and a
     # little above (Rerun's own framing hides them behind the arm); else Rerun's framing.
     eye = rrb.EyeControls3D(kind="orbital", position=EYE_POSITION, look_target=EYE_TARGET,
                             eye_up=[0.0, 0.0, 1.0]) if any(
         "obstacle_distance" in i.signals for i in infos) else None
-    space = rrb.Spatial3DView(name=space_name, origin="/", eye_controls=eye,
-                              contents=[f"+ {i.base}/{rel}" for i in infos
-                                        for rel in ("arm/**", "obstacles/**", "ee_path",
-                                                    "ee_target_path", "ee_target/**",
-                                                    "ee_frame/**")])
-    from rerun.blueprint.encodings import TextLogColumn
-
-    columns = rrb.TextLogColumns(text_log_columns=[  # the run is in the title, not a column
-        TextLogColumn("entitypath", visible=False), TextLogColumn("loglevel"),
-        TextLogColumn("body")])
-    events = [rrb.TextLogView(name=f"Events — {i.label}", origin="/", columns=columns,
-                              contents=[f"+ {i.base}/events"]) for i in infos]
-    left = rrb.Vertical(space, *events, row_shares=[3] + [1] * len(events))
-    return rrb.Blueprint(
-        rrb.Horizontal(left, rrb.Tabs(*tabs, active_tab=0), column_shares=[2, 3]),
-        collapse_panels=True,
-    )
+    return rrb.Spatial3DView(name=name, origin="/", eye_controls=eye,
+                             contents=[f"+ {i.base}/{rel}" for i in infos
+                                       for rel in ("arm/**", "obstacles/**", "ee_path",
+                                                   "ee_target_path", "ee_target/**",
+                                                   "ee_frame/**")])
 
 
 # --------------------------------------------------------------------------- logging
@@ -523,6 +616,15 @@ def transition_flag(t: np.ndarray, events: Sequence[Any]) -> np.ndarray:
     if start is not None:
         flag[t >= start - 1e-12] = 1.0
     return flag
+
+
+def event_text(ev: Any) -> str:
+    """An events-table row: its time first (Rerun's time column is cut to a few characters),
+    then kind and detail. An abrupt transition says it switched at once (its detail names the
+    duration the scenario gave, which an abrupt switch does not use)."""
+    detail = re.sub(r"\[abrupt, ([^\]]*?) s\]", r"[abrupt: at once, not over the \1 s given]",
+                    str(ev.detail or ""))
+    return f"{float(ev.t):8.3f} s  {ev.kind}" + (f": {detail}" if detail else "")
 
 
 def _block_peaks(idx: np.ndarray, values: np.ndarray, every: int) -> tuple[np.ndarray, np.ndarray]:
@@ -640,7 +742,7 @@ class RunLogger:
                         qp = f"{base}/joints/q{i + 1}"
                         self._limits += [(f"{qp}/hard_min", float(m.jnt_range[j, 0]), "hard limit", grey),
                                          (f"{qp}/hard_max", float(m.jnt_range[j, 1]), "hard limit", grey)]
-                ghost = self.info.index > 0
+                ghost = self.info.is_ghost
                 arm_color = [*self.info.rgb, 90 if ghost else 230]
                 fill = "densewireframe" if ghost else "solid"
                 for b in g.arm_bodies:
@@ -664,6 +766,8 @@ class RunLogger:
                                      (f"{qp}/soft_max", float(soft[1][i]), "soft limit", amber)]
         self._limits.append((f"{base}/continuity/torque_rate_limit", PANDA_TORQUE_RATE_LIMIT,
                              "Panda torque-rate limit [N m/s]", grey))
+        self._limits.append((f"{base}/controller_time_budget", CONTROLLER_BUDGET_MS,
+                             "controller budget [ms]", grey))
         drawn = {e.rsplit("/", 1)[-1] for e in self.entities if e.startswith(f"{base}/obstacles/")}
         for name, arch in _meta_obstacles(meta, [200, 60, 60, 160], skip=drawn):
             rr.log(f"{base}/obstacles/{name}", arch, static=True, recording=rec)
@@ -789,7 +893,7 @@ class RunLogger:
             return
         self._events_done += len(new)
         ev_t = np.array([e.t for e in new], dtype=float)
-        text = [f"{e.kind}: {e.detail}" if e.detail else e.kind for e in new]
+        text = [event_text(e) for e in new]
         level = ["WARN" if e.kind in ("fallback", "saturation") else "INFO" for e in new]
         rr.send_columns(f"{base}/events", indexes=[rr.TimeColumn(TIMELINE, duration=ev_t)],
                         columns=rr.TextLog.columns(text=text, level=level), recording=rec)
@@ -863,16 +967,29 @@ def build_recording(runs: list[tuple[str, Trace]], save: str | Path | None,
         raise ValueError(f"build_recording: run labels are not unique as entity paths: {labels}")
     rec = rr.RecordingStream("hqp-bench", recording_id=uuid.uuid4())
     infos = [run_info(lbl, k, tr) for k, (lbl, tr) in enumerate(runs)]
+    for group in scenes(infos).values():  # the first run of each scene solid, the rest ghosts
+        for k, info in enumerate(group):
+            info.ghost = k > 0
     bp = blueprint(infos)
     if save is not None:
         save = Path(save)
         save.parent.mkdir(parents=True, exist_ok=True)
         rec.save(str(save), default_blueprint=bp)
     elif spawn:
-        rec.spawn(default_blueprint=bp)
+        from hqp_bench.viz.viewer import cannot_spawn, viewer_executable
+
+        why = cannot_spawn()
+        if why:
+            raise RuntimeError(f"cannot open the Rerun viewer: {why}")
+        # the venv's viewer, also when the venv is not activated (rec.spawn looks on PATH only)
+        rr.spawn(connect=True, default_blueprint=bp, recording=rec,
+                 executable_path=viewer_executable())
     level = _marker_level(runs)
     entities: list[str] = []
     warnings: list[str] = []
+    if len(infos) > COLOR_KEY_MAX:
+        rr.log(KEY_ENTITY, rr.TextDocument(color_key(infos), media_type=rr.MediaType.MARKDOWN),
+               static=True, recording=rec)
     for info, (label, tr) in zip(infos, runs):
         if tr.n_ticks == 0:
             warnings.append(f"run {label!r} has no ticks")
@@ -909,7 +1026,8 @@ def view_main(paths: list[str], save: str | None, model_path: str | None = None)
     """``hqp-bench view RUN.mcap [RUN.mcap ...] [--save out.rrd]``: runs labelled by file stem
     (a repeated stem gets ``-2``, ``-3``...). Returns 0 on success, 2 on bad input (a missing
     or unreadable file, no files, a --save path not ending in .rrd; one line on stderr), 1 if
-    Rerun itself fails (e.g. no viewer can be spawned)."""
+    no viewer can open here (no ``rerun`` executable, no display: one line, checked before the
+    files are read) or Rerun itself fails."""
     from hqp_bench.io.record import load
 
     if not paths:
@@ -918,6 +1036,14 @@ def view_main(paths: list[str], save: str | None, model_path: str | None = None)
     if save is not None and Path(save).suffix != ".rrd":
         print(f"hqp-bench view: --save {save}: the output must end in .rrd", file=sys.stderr)
         return 2
+    if save is None:
+        from hqp_bench.viz.viewer import cannot_spawn
+
+        why = cannot_spawn()
+        if why:  # said at once, before the files are read and a viewer is waited for
+            print(f"hqp-bench view: cannot open the Rerun viewer: {why}; write a file instead "
+                  f"with --save out.rrd", file=sys.stderr)
+            return 1
     files = [Path(p) for p in paths]
     runs = []
     for label, p in zip(_unique_labels(files), files):
@@ -938,5 +1064,8 @@ def view_main(paths: list[str], save: str | None, model_path: str | None = None)
     for w in result["warnings"]:
         print(f"hqp-bench view: warning: {w}", file=sys.stderr)
     if save is not None:
-        print(f"wrote {save} ({len(runs)} run(s)); open with: rerun {save}")
+        from hqp_bench.viz.viewer import open_command
+
+        print(f"wrote {save} ({len(runs)} run{'s' if len(runs) != 1 else ''}); open with: "
+              f"{open_command(save)}")
     return 0
