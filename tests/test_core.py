@@ -259,7 +259,9 @@ def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypat
     from the cache by the parent, which compiles none of it. With one CPU there is no child.
     A load that finds part of the kernel cached builds the rest and reports a build
     (``compiled_now``), also when only a helper's entry is missing (a build interrupted
-    half-way), and a load of a complete cache reports none."""
+    half-way), and a load of a complete cache reports none. A build says so on stderr before
+    it starts ("compiling ...") and after it ("compiled ... in N s"); a cache load says
+    neither."""
     from hqp_bench.machine import usable_cpus
     from hqp_bench.qp import core
 
@@ -270,12 +272,16 @@ def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypat
 
     def load() -> tuple[bool, int, int, bool]:
         """A new process's load: compiled_now, the functions only the helper builds, how
-        many of them this process compiled, whether it printed that it compiled."""
+        many of them this process compiled, whether it said it compiles before it did (and
+        that it compiled, after)."""
         res = subprocess.run([sys.executable, "-c", LOAD_AND_COUNT], cwd=root,
                              capture_output=True, text=True, timeout=300)
         assert res.returncode == 0, res.stderr
         now, count, misses = res.stdout.split()[-3:]
-        return now == "True", int(count), int(misses), "compiled the HQP core" in res.stderr
+        before = res.stderr.find("hqp-bench: compiling the HQP core")
+        after = res.stderr.find("hqp-bench: compiled the HQP core in")
+        assert (before >= 0) == (after >= 0), res.stderr  # both lines or neither
+        return now == "True", int(count), int(misses), 0 <= before < after
 
     now, count, misses, said = load()
     assert now and said and count == len(core.HELPER_BUILDS) + len(core.ROWS_IN_HELPER)

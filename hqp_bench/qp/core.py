@@ -113,9 +113,15 @@ def load():
             check_sources(RK)
             _set_mujoco_addresses(RK)  # before the row functions' warm-up calls MuJoCo
             order = list(K.SIGNATURES)
+            # a build is said before its wait, not only after it (the "compiled" line below)
+            announced = _cache_incomplete((K, RK))
+            if announced:
+                _announce_build()
             _compile_declared(K, order[:1])
             # a miss there: the kernel files changed (or the cache is new), a build follows
             building = bool(sum(getattr(K, order[0]).stats.cache_misses.values()))
+            if building and not announced:
+                _announce_build()
             helper = _start_helper_build() if building else None
             try:
                 # run_program calls the heavy helpers by address: it needs neither their code
@@ -142,14 +148,35 @@ def load():
     _kernel, _rows = K, RK
     global compiled_now
     # any function built rather than loaded (a cache left half-filled rebuilds only a part)
-    compiled_now = any(sum(f.stats.cache_misses.values())
-                       for module in (K, RK) for f in vars(module).values()
-                       if hasattr(f, "stats") and getattr(f, "py_func", None) is not None
-                       and f.py_func.__module__ == module.__name__)
+    compiled_now = any(sum(f.stats.cache_misses.values()) for f in _kernel_functions((K, RK)))
     if compiled_now:  # a build, not a cache load: say what the wait was
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
               f"{K.run_program.stats.cache_path} for later runs)", file=sys.stderr)
     return K
+
+
+def _kernel_functions(modules):
+    """The numba functions defined in the kernel ``modules`` (not the ones they import)."""
+    return [f for module in modules for f in vars(module).values()
+            if hasattr(f, "stats") and getattr(f, "py_func", None) is not None
+            and f.py_func.__module__ == module.__name__]
+
+
+def _cache_incomplete(modules) -> bool:
+    """Whether numba's cache lacks, or holds stale, code of a kernel function of ``modules``:
+    then a build follows. Read from the cache's index files before anything is compiled
+    (numba's own index reader, a few ms; False when it cannot tell)."""
+    try:
+        return any(not f._cache._cache_file._load_index() for f in _kernel_functions(modules))
+    except Exception:  # noqa: BLE001 - numba's internals moved: the first miss says it instead
+        return False
+
+
+def _announce_build() -> None:
+    """The line a first build prints before it starts (its end prints the seconds it took)."""
+    print("hqp-bench: compiling the HQP core (numba, once after an install or an update of its "
+          "code; 14-22 s on a 2-core VM, longer on one core or a loaded host) ...",
+          file=sys.stderr, flush=True)
 
 
 # What the kernel is built with (see _build_options). numba's cache is keyed on the kernel
