@@ -44,6 +44,13 @@ def _axis_values(rows: list[dict], key: str) -> tuple[list, bool]:
     return (sorted(vals) if numeric else vals), numeric
 
 
+def cell_text_color(rgba) -> str:
+    """Black on a light heat-map cell (viridis' yellow end), white on a dark one: by the cell
+    colour's relative luminance (sRGB weights)."""
+    r, g, b = rgba[:3]
+    return "k" if 0.2126 * r + 0.7152 * g + 0.0722 * b > 0.45 else "w"
+
+
 def figure_kind(grid_keys: list[str]) -> str:
     return {1: "line", 2: "heatmap"}.get(len(grid_keys), "histogram")
 
@@ -107,7 +114,8 @@ def plot(path: Path, rows: list[dict], grid_keys: list[str], metrics: list[str],
             for i in range(len(ys)):
                 for j in range(len(xs)):
                     if np.isfinite(grid[i, j]):
-                        ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", color="w", fontsize=8)
+                        ax.text(j, i, f"{grid[i, j]:.3g}", ha="center", va="center", fontsize=8,
+                                color=cell_text_color(im.cmap(im.norm(grid[i, j]))))
             fig.colorbar(im, ax=ax, label=label)
         else:
             vals = np.array([_num(r.get(metric)) for r in rows], float)
