@@ -197,11 +197,27 @@ def test_bench_scaling_writes_json_with_the_documented_keys(tmp_path, capsys):
     (["--budget", "-1"], "--budget -1.0: must be a number of seconds >= 0"),
     (["--json", "/nonexistent/dir/s.json"], "--json /nonexistent/dir/s.json: directory"),
     (["--scenario", "swap3"], "--scaling times synthetic hierarchies"),
+    (["--sizes", "7", "--levels", "1,3", "--plot", "x.png"],
+     "--plot x.png: the figure's lines need at least two --sizes and two --levels"),
 ])
 def test_bench_scaling_bad_input_exits_2_with_one_line(args, msg, capsys):
     assert main(["bench", "--scaling", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert msg in err and len(err.splitlines()) == 1
+
+
+def test_bench_scaling_plots_two_sizes_and_says_why_there_is_no_fit(tmp_path, capsys):
+    """Two sizes and two level counts draw the figure; the fit in n needs two sizes >= 14, and
+    the table says so under its heading rather than leaving it empty."""
+    png = tmp_path / "s.png"
+    assert main(["bench", "--scaling", "--core", "reference", "--sizes", "7,14", "--levels",
+                 "1,3", "--budget", "0", "--plot", str(png), "--quiet", "--backend",
+                 "quadprog"]) == 0
+    captured = capsys.readouterr()
+    assert png.stat().st_size > 1000 and f"plot: {png}" in captured.out
+    assert "needs" not in captured.err
+    heading = captured.out.split("fitted exponents", 1)[1].splitlines()
+    assert heading[1].startswith("  none: a fit needs two sizes n >= 14") and "n 7, 14" in heading[1]
 
 
 def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):

@@ -478,6 +478,11 @@ def table(result: dict) -> str:
             f"{fl['mujoco_step_s'][str(p['n'])] * 1e6:.1f}"]))
     lines.append("")
     lines.append("fitted exponents (log-log least squares; n from the points with n >= 14):")
+    if not result["fit"]["series"]:
+        ns = sorted({p["n"] for p in result["scaling"]})
+        Ls = sorted({p["levels"] for p in result["scaling"]})
+        lines.append(f"  none: a fit needs two sizes n >= 14 and two level counts (this run: n "
+                     f"{', '.join(map(str, ns)) or '-'}; L {', '.join(map(str, Ls)) or '-'})")
     for s in result["fit"]["series"]:
         lines.append(f"  {s['core']:10s} {s['backend']:10s} {s['kind']:11s} "
                      f"time ~ n^{s['exponent_n']:.2f} (per L {s['exponent_n_range'][0]:.2f}.."
@@ -488,7 +493,11 @@ def table(result: dict) -> str:
                         if "exponent_n_p50" in s else ""))
     lines.append("")
     lines.append("targets (this run):")
-    for t, m, v in targets(result):
+    met = targets(result)
+    if not met:
+        lines.append("  none measured: their points (the fits; n = 28 with 5 levels; n = 7 with 3 "
+                     "and 12 levels) are not in this run")
+    for t, m, v in met:
         lines.append(f"  {t}: {m} -> {v}")
     m = result["machine"]
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
@@ -593,6 +602,10 @@ def scaling_main(args) -> int:
         for flag, p in (("--json", args.json), ("--plot", args.plot)):
             if p and not Path(p).resolve().parent.is_dir():
                 raise ValueError(f"{flag} {p}: directory {Path(p).resolve().parent} does not exist")
+        if args.plot and (len(set(sizes)) < 2 or len(set(levels)) < 2):  # before the run, not after
+            raise ValueError(f"--plot {args.plot}: the figure's lines need at least two --sizes "
+                             f"and two --levels (given sizes {','.join(map(str, sizes))}, "
+                             f"levels {','.join(map(str, levels))})")
     except ValueError as exc:
         print(f"hqp-bench bench: {exc}", file=sys.stderr)
         return 2
@@ -612,8 +625,5 @@ def scaling_main(args) -> int:
     if args.json:
         Path(args.json).write_text(dumps(result, indent=2))
     if args.plot:
-        if len(result["fit"]["series"]) and len(sizes) > 1 and len(levels) > 1:
-            print(f"plot: {plot(result, args.plot)}")
-        else:
-            print("plot: needs at least two sizes and two level counts", file=sys.stderr)
+        print(f"plot: {plot(result, args.plot)}")
     return 0
