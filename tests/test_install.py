@@ -222,7 +222,10 @@ def test_installed_copy_runs_from_another_folder(installed):
     where = used["where"]
     assert str(ROOT) not in where[0] and str(ROOT) not in where[1], where  # not the checkout
     assert where[2] == "None"
-    names = [line.split()[0] for line in used["list"].splitlines() if line.strip()]
+    first, _, rest = used["list"].partition("\n\n")  # the paper's scenarios, then the sections
+    names = [line.split()[0] for line in first.splitlines() if line.strip()]
     assert sorted(names) == sorted(p.stem for p in (ROOT / "scenarios").glob("*.yaml"))
+    listed = {line.split()[0] for line in rest.splitlines() if line.startswith("  ")}
+    assert listed == {f"{p.parent.name}/{p.stem}" for p in (ROOT / "scenarios").glob("*/*.yaml")}
     assert (used["runs"] / "swap3.mcap").is_file()
     assert "solver failures       0" in used["demo"]

@@ -11,7 +11,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 
     d = sub.add_parser("demo", help="the built-in 2-task reach, headless, with a summary")
-    d.add_argument("--backend", default=DEFAULT_BACKEND, choices=backend_names())
+    d.add_argument("--backend", default=DEFAULT_BACKEND, choices=backend_names(),
+                   help=f"QP backend (default {DEFAULT_BACKEND})")
     d.set_defaults(func=command)
 
 

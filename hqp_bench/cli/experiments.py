@@ -13,8 +13,11 @@ from hqp_bench.cli.exits import EXIT_INTERRUPTED, sigterm_as_interrupt
 def add_parser(sub: argparse._SubParsersAction) -> None:
     ex = sub.add_parser("experiments", help="the paper's experiments with and without "
                         "transitions, summary and figures (what `make run` does)")
-    ex.add_argument("--out", default="logs")
-    ex.add_argument("--quiet", action="store_true")
+    ex.add_argument("--out", default="logs", metavar="DIR",
+                    help="where the recordings, summary.md and the figures go (default logs/)")
+    ex.add_argument("--quiet", action="store_true",
+                    help="no progress (bar on a terminal, else a line every 10 s); the "
+                    "summary of each run is printed still")
     ex.set_defaults(func=command)
 
 

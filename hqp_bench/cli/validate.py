@@ -10,8 +10,10 @@ from hqp_bench.cli.exits import EXIT_BAD_INPUT, EXIT_OK
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     v = sub.add_parser("validate", help="check scenario files without running them")
-    v.add_argument("scenarios", nargs="+")
-    v.add_argument("--set", action="append", metavar="KEY.PATH=VALUE")
+    v.add_argument("scenarios", nargs="+", help="scenario files, names of shipped scenarios, "
+                   "or sweep files")
+    v.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                   help="override a scenario key (validated like the file); repeatable")
     v.set_defaults(func=command)
 
 
@@ -28,8 +30,9 @@ def command(args: argparse.Namespace) -> int:
                 print(_validate_sweep(path, args.set))
                 continue
             sc = load_scenario(path, args.set or [])
-            print(f"{sc.source}: ok ({sc.name}, {sc.duration:g} s, {len(sc.tasks)} tasks, "
-                  f"{len(sc.events)} events)")
+            nt, ne = len(sc.tasks), len(sc.events)
+            print(f"{sc.source}: ok ({sc.name}, {sc.duration:g} s, {nt} task{'s' * (nt != 1)}, "
+                  f"{ne} event{'s' * (ne != 1)})")
         except (ScenarioError, CampaignError, FileNotFoundError) as exc:
             print(str(exc), file=sys.stderr)
             code = EXIT_BAD_INPUT
