@@ -6,7 +6,6 @@ run of the benchmark (same machine, same moment).
 
 from __future__ import annotations
 
-import functools
 import math
 import platform
 import sys
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hqp_bench.machine import host_probe_us
 from hqp_bench.qp.backends import backend_names
 from hqp_bench.runs.runner import run_scenario
 
@@ -39,35 +39,6 @@ def machine_facts() -> dict:
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
             "numpy": np.__version__, "mujoco": mujoco.__version__,
             "proxsuite": getattr(proxsuite, "__version__", "?"), "platform": platform.platform()}
-
-
-@functools.cache
-def _probe_model():
-    """The Panda model and data the host probe steps (built once)."""
-    import mujoco
-
-    from hqp_bench.model.robot import DEFAULT_MODEL
-
-    model = mujoco.MjModel.from_xml_path(str(DEFAULT_MODEL))
-    return model, mujoco.MjData(model)
-
-
-def host_probe_us(blocks: int = 5, steps: int = 200) -> float:
-    """The host's own speed at this moment: wall µs of one ``mj_step`` of the Panda model, the
-    median of ``blocks`` blocks of ``steps`` steps (about 10 ms). A fixed workload, so that a
-    slow run can be told from a slow moment of a shared machine (whose speed can halve for
-    seconds with no steal time reported)."""
-    import mujoco
-
-    model, data = _probe_model()
-    mujoco.mj_resetData(model, data)
-    per_step = []
-    for _ in range(blocks):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            mujoco.mj_step(model, data)
-        per_step.append((time.perf_counter() - t0) / steps)
-    return float(np.median(per_step) * 1e6)
 
 
 def _run_figures(m, rtf: float, backend: str, core: str, probe: list[float]) -> dict:
