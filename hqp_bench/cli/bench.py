@@ -20,7 +20,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "one the others' torques are compared with)")
     b.add_argument("--duration", type=float, help="shorten every run to this many seconds")
     b.add_argument("--json", help="also write the figures to this JSON file")
-    b.add_argument("--quiet", action="store_true")
+    b.add_argument("--quiet", action="store_true",
+                   help="no progress (bar on a terminal, else a line every 10 s; with --scaling: "
+                   "no line per point)")
     b.add_argument("--scaling", action="store_true", help="instead: the scaling benchmark of "
                    "HierarchicalQP.solve over DoF, levels and inequalities (docs/performance.md)")
     b.add_argument("--sizes", help="--scaling: comma-separated n (default 7,14,28,56)")

@@ -216,6 +216,22 @@ def _one(name: str, out: str | None, check: bool, argv: list[str]) -> tuple[str,
     return name, True, text, wall
 
 
+def missing_golden(case: GoldenCase, out: str | Path | None) -> str:
+    """The one line of ``golden --check`` when ``case`` has no golden file: in the source
+    checkout, how to make it; in an installed copy, that the shipped goldens are not installed
+    (they live in the checkout's tests/golden/, and `make` is the checkout's) and what to do."""
+    where = case.path(out)
+    if out is None and checkout_root() is None:
+        return (f"{where}: no golden: the shipped goldens are in the source checkout's "
+                f"tests/golden/, not in the installed package (nor is `make golden`); give "
+                f"--out DIR holding them, or make your own from a run: hqp-bench run "
+                f"{case.scenario}{' --abrupt' if case.abrupt else ''} --out {case.name}.mcap && "
+                f"hqp-bench golden --from {case.name}.mcap --out DIR, then hqp-bench compare "
+                f"RUN.mcap DIR/{case.name}.npz")
+    return (f"{where}: no golden (make one: hqp-bench golden {case.name}"
+            f"{f' --out {out}' if out is not None else ''}, or `make golden` in the checkout)")
+
+
 def golden_main(args: Any) -> int:
     """``hqp-bench golden [CASE ...] [--out DIR] [--check] [--list] [--jobs N]`` and
     ``hqp-bench golden --from RUN.mcap ... [--out DIR] [--decimation N]``.
@@ -251,7 +267,7 @@ def golden_main(args: Any) -> int:
         for n in names:
             c = case_by_name(n)
             if check and not c.path(out).is_file():
-                raise FileNotFoundError(f"{c.path(out)}: no golden (make golden)")
+                raise FileNotFoundError(missing_golden(c, out))
     except (KeyError, FileNotFoundError) as exc:
         print(f"{prog}: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
@@ -281,6 +297,7 @@ def golden_main(args: Any) -> int:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
     verb = "checked" if check else "wrote"
-    print(f"{prog}: {verb} {len(names)} case(s) in {time.perf_counter() - t0:.1f} s wall"
+    print(f"{prog}: {verb} {len(names)} case{'s' * (len(names) != 1)} in "
+          f"{time.perf_counter() - t0:.1f} s wall"
           + ("" if code == 0 else ": REGRESSION"))
     return code

@@ -48,6 +48,9 @@ class RunMetrics:
     events: int
     interrupted: bool = False
     error: str = ""
+    # the host just before the run (meta["host"], machine.host_state; NaN in older recordings)
+    host_probe_us: float = float("nan")  # µs per Panda mj_step: the host's speed then
+    host_loadavg_1min: float = float("nan")
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -79,6 +82,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
     st = trace.solve_time[:N]
     st = st[np.isfinite(st)]
     pct = (lambda p: float(np.percentile(st, p))) if st.size else (lambda p: float("nan"))
+    host = trace.meta.get("host") if isinstance(trace.meta.get("host"), dict) else {}
     return RunMetrics(
         ticks=N,
         duration=N * trace.dt,
@@ -105,4 +109,32 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         events=len(trace.events),
         interrupted=bool(trace.interrupted),
         error=trace.error,
+        host_probe_us=_meta_float(host, "probe_us"),
+        host_loadavg_1min=_meta_float(host, "loadavg_1min"),
     )
+
+
+def _meta_float(d: dict, key: str) -> float:
+    try:
+        return float(d.get(key))
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def host_note(m: RunMetrics) -> str:
+    """`` (host probe 9.8 µs/mj_step, load 1.2)`` beside a run's timings, or "" without."""
+    parts = []
+    if np.isfinite(m.host_probe_us):
+        parts.append(f"host probe {m.host_probe_us:.1f} µs/mj_step")
+    if np.isfinite(m.host_loadavg_1min):
+        parts.append(f"load {m.host_loadavg_1min:.1f}")
+    return f" ({', '.join(parts)})" if parts else ""
+
+
+def distance_cm(d: float) -> str:
+    """A signed distance in cm for a summary: ``18.0 cm``, ``-1.2 cm (penetration)``,
+    ``0.0 cm (contact)`` for a contact that rounds to zero (never ``-0.0``)."""
+    v = d * 100.0
+    if v < 0 and round(v, 1) == 0:
+        return "0.0 cm (contact)"
+    return f"{v:.1f} cm" + (" (penetration)" if v < 0 else "")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench.runs.metrics import RunMetrics
+from hqp_bench.runs.metrics import RunMetrics, distance_cm, host_note
 
 # (label, scenario, abrupt, overrides): the runs of `make run`
 EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
@@ -58,31 +58,82 @@ def _f(x: float, fmt: str) -> str:
     return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
 
 
-def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = None) -> str:
-    """A markdown table, one run per row."""
+def run_flag(m: RunMetrics) -> str:
+    """What makes a run's figures partial: ``truncated`` (the file was cut or not finished),
+    ``interrupted`` (Ctrl-C / SIGTERM), ``failed`` (it stopped on an error); '' for a whole run."""
+    err = m.error or ""
+    if "truncated" in err or "not finished" in err:
+        return "truncated"
+    if m.interrupted:
+        return "interrupted"
+    return "failed" if err else ""
+
+
+def soft_limited_q1(trace) -> bool:
+    """Whether a run soft-limits joint 1 (its recording's ``meta["soft_limits"]``): where the
+    paper's max |q1| (Fig. 7b) means something; elsewhere it is just where the arm started."""
+    try:
+        return bool(np.isfinite(float(trace.meta["soft_limits"]["q_min"][0])))
+    except (KeyError, TypeError, ValueError, IndexError):
+        return False
+
+
+def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = None,
+                  q1_limited: set[str] | None = None) -> str:
+    """A markdown table, one run per row. ``q1_limited``: the runs whose max |q1| is shown
+    (those that soft-limit joint 1, :func:`soft_limited_q1`); None: every run's. The host
+    column is the probe (µs per Panda ``mj_step``) and load average just before each run, to
+    read the controller's timings against."""
     head = ["run", "max Δτ/tick (Nm)", "max dτ/dt (Nm/s)", "peak \\|τ\\| (Nm)", "tracking RMS",
             "min dist (cm)", "min manip.", "max \\|q1\\| (°)", "past soft limit (°)",
-            "QP/tick mean (max)", "ctrl mean / p99 (ms)", "deadline missed", "fallback ticks"]
+            "QP/tick mean (max)", "ctrl mean / p99 (ms)", "host probe (µs) / load",
+            "deadline missed", "fallback ticks"]
     if paper:
         head.append("paper")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, m in rows.items():
+        flag = run_flag(m)  # a table must not pass a partial or failed run off as a whole one
+        shown = f"{label} [{flag}]" if flag else label
         rms = ", ".join(f"{k} {v:.3g}" for k, v in m.tracking_rms.items()
                         if not k.endswith(":singular") and k not in ("joint_limits", "obstacles"))
         cells = [
-            label, _f(m.max_dtau, ".4f"), _f(max(m.max_torque_rate_per_joint, default=0.0), ".1f"),
+            shown, _f(m.max_dtau, ".4f"), _f(max(m.max_torque_rate_per_joint, default=0.0), ".1f"),
             _f(max(m.peak_torque_per_joint, default=0.0), ".1f"), rms or "–",
-            _f(m.min_obstacle_distance * 100, ".1f"), _f(m.min_manipulability, ".4f"),
-            _f(m.max_abs_q_deg[0] if m.max_abs_q_deg else float("nan"), ".2f"),
+            _f(_no_negative_zero(m.min_obstacle_distance * 100, 1), ".1f"),
+            _f(m.min_manipulability, ".4f"),
+            _f(m.max_abs_q_deg[0] if m.max_abs_q_deg and (q1_limited is None or label in q1_limited)
+               else float("nan"), ".2f"),
             _f(max(m.max_joint_excursion_deg, default=0.0), ".2f"),
             f"{m.qp_per_tick_mean:.2f} ({m.qp_per_tick_max})",
             f"{m.tick_mean_s * 1e3:.3f} / {m.tick_p99_s * 1e3:.3f}",
+            f"{_f(m.host_probe_us, '.1f')} / {_f(m.host_loadavg_1min, '.1f')}",
             f"{m.deadline_miss_share * 100:.2f} %", str(m.solver_failures),
         ]
         if paper:
             cells.append(paper.get(label, ""))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def transition_windows(events, t_end: float) -> list[tuple[float, float]]:
+    """(start, end) of every stack transition of ``events`` (transition_start ..
+    transition_end; one without its end runs to ``t_end``). An abrupt switch is a zero-length
+    window at its time."""
+    out, start = [], None
+    for ev in events:
+        if ev.kind == "transition_start" and start is None:
+            start = float(ev.t)
+        elif ev.kind == "transition_end" and start is not None:
+            out.append((start, float(ev.t)))
+            start = None
+    if start is not None:
+        out.append((start, t_end))
+    return out
+
+
+def _no_negative_zero(x: float, digits: int) -> float:
+    """``x``, or 0.0 where it would print as ``-0.0`` at ``digits`` decimals."""
+    return 0.0 if x < 0 and round(x, digits) == 0 else x
 
 
 def _figures(results: dict, out: Path) -> list[Path]:
@@ -93,9 +144,9 @@ def _figures(results: dict, out: Path) -> list[Path]:
 
     paths = []
 
-    def save(fig, name):
+    def save(fig, name, rect=None):
         p = out / name
-        fig.tight_layout()
+        fig.tight_layout(rect=rect)
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
@@ -139,26 +190,43 @@ def _figures(results: dict, out: Path) -> list[Path]:
             if key in results:
                 tr = results[key].trace
                 ax[0].plot(tr.t, tr.min_obstacle_distance * 100, style, label=key)
-        ax[0].axhline(15, color="k", lw=0.8, ls=":")
+        ax[0].axhline(15, color="k", lw=0.8, ls=":", label="d_ref 15 cm")
         ax[0].set_ylabel("min distance (cm)")
         ax[0].legend(fontsize=8)
-        tr = results["obstacle"].trace
-        ax[1].plot(tr.t, tr.column("obstacles"), label="activation (max over pairs)")
+        for key, style in (("obstacle", "-"), ("obstacle-abrupt", "--")):  # noavoid has none
+            if key in results and "obstacles" in results[key].trace.task_names:
+                tr = results[key].trace
+                ax[1].plot(tr.t, tr.column("obstacles"), style, label=f"{key}: activation "
+                           "(max over pairs)")
+        ax[1].set_ylabel("activation β")
         ax[1].set_xlabel("t (s)")
         ax[1].legend(fontsize=8)
         ax[0].set_title("Fig. 9c: obstacle distance and activation")
         save(fig, "fig9c_obstacle.png")
     if "swap3" in results and "swap3-abrupt" in results:
-        fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        # one y scale for both panels (the abrupt steps are read against the continuous run),
+        # the transition windows shaded, the legend outside the data
+        fig, ax = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True, sharey=True)
         for a, key in zip(ax, ("swap3", "swap3-abrupt")):
             tr = results[key].trace
+            for t0, t1 in transition_windows(tr.events, float(tr.t[-1]) if tr.n_ticks else 0.0):
+                if t1 - t0 > 2 * tr.dt:
+                    a.axvspan(t0, t1, color="0.85", lw=0, zorder=0)
+                else:  # an abrupt switch: a line at its tick
+                    a.axvline(t0, color="0.6", lw=1.0, zorder=0)
             for j in range(tr.tau.shape[1]):
                 a.plot(tr.t, tr.tau[:, j], lw=0.9, label=f"τ{j + 1}")
             a.set_ylabel(f"{key} τ (Nm)")
-        ax[0].legend(ncol=7, fontsize=7)
+        handles, labels = ax[0].get_legend_handles_labels()
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(color="0.85", label="transition"))
+        fig.legend(handles, labels + ["transition"], ncol=8, fontsize=7, loc="upper center",
+                   bbox_to_anchor=(0.5, 0.965), frameon=False)
         ax[1].set_xlabel("t (s)")
-        ax[0].set_title("Fig. 10b: command torque during the three-task swaps")
-        save(fig, "fig10b_swap3.png")
+        fig.suptitle("Fig. 10b: command torque during the three-task swaps (grey: "
+                     "transitions; a line: an abrupt switch)", y=0.995, fontsize=10)
+        save(fig, "fig10b_swap3.png", rect=(0, 0, 1, 0.94))
     return paths
 
 
@@ -190,8 +258,13 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
     rows = {k: r.metrics for k, r in results.items()}
     lines = ["# hqp-bench: the paper's experiments", "",
              "Every number below is measured from this run's recordings; the `paper` column "
-             "quotes Kim et al. 2019 for comparison.", "",
-             metrics_table(rows, PAPER), ""]
+             "quotes Kim et al. 2019 for comparison. max \\|q1\\| is shown for the runs that "
+             "soft-limit joint 1 (elsewhere it is where the arm started); the host column is "
+             "the host probe (µs per Panda mj_step, the host's speed) and the 1-minute load "
+             "average just before each run: controller times go up with them on a shared "
+             "host.", "",
+             metrics_table(rows, PAPER, {k for k, r in results.items()
+                                         if soft_limited_q1(r.trace)}), ""]
     # headline comparisons
     def ratio(a, b):
         return rows[b].max_dtau / rows[a].max_dtau if rows[a].max_dtau > 0 else float("inf")
@@ -213,8 +286,9 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
         beta = tr.column("ee:singular")
         peak = max(rows["singularity"].peak_torque_per_joint, default=float("nan"))
         err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
+        rev = direction_reversals(beta)
         line = (f"- singularity: β of the singular row down to {np.nanmin(beta):.2f}, "
-                f"{direction_reversals(beta)} direction reversals (moves < 1e-3 ignored), largest "
+                f"{rev} direction reversal{'s' * (rev != 1)} (moves < 1e-3 ignored), largest "
                 f"EE error {np.nanmax(err) * 1e3:.0f} mm (in the removed direction), peak |τ| "
                 f"{peak:.1f} Nm, min w {rows['singularity'].min_manipulability:.4f}")
         if "singularity-nohandling" in rows:
@@ -229,16 +303,17 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
         tr = results["obstacle"].trace
         err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
         moved = np.degrees(np.abs(tr.q - tr.q[0]).max()) if tr.n_ticks else float("nan")
-        lines.append(f"- obstacle: min distance {rows['obstacle'].min_obstacle_distance * 100:.1f} cm "
+        without = rows.get('obstacle-noavoid', rows['obstacle']).min_obstacle_distance
+        lines.append(f"- obstacle: min distance {distance_cm(rows['obstacle'].min_obstacle_distance)} "
                      f"with avoidance (paper: link 3 > 16 cm, d_ref 15 cm), "
-                     f"{rows.get('obstacle-noavoid', rows['obstacle']).min_obstacle_distance * 100:.1f} cm "
+                     f"{distance_cm(without)} "
                      f"without (paper: a collision); final EE error {err[-1] * 1e3:.2f} mm, largest "
                      f"joint excursion {moved:.1f}° from the start")
     if "swap3" in rows:
         lines.append(f"- swap3: controller {rows['swap3'].tick_mean_s * 1e3:.3f} ms mean "
-                     f"(p99 {rows['swap3'].tick_p99_s * 1e3:.3f}) with transitions vs "
-                     f"{rows['swap3-abrupt'].tick_mean_s * 1e3:.3f} ms abrupt "
-                     "(paper 0.37 vs 0.23 ms)")
+                     f"(p99 {rows['swap3'].tick_p99_s * 1e3:.3f}){host_note(rows['swap3'])} with "
+                     f"transitions vs {rows['swap3-abrupt'].tick_mean_s * 1e3:.3f} ms abrupt"
+                     f"{host_note(rows['swap3-abrupt'])} (paper 0.37 vs 0.23 ms)")
     lines += ["", "## Per joint", "",
               "Largest per-tick torque change (Nm) / largest torque rate (Nm/s) / peak |τ| (Nm):", ""]
     n = len(next(iter(rows.values())).max_dtau_per_joint) if rows else 0

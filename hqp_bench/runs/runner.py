@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from hqp_bench.control.controller import ReferenceUse
+from hqp_bench.machine import host_state
 from hqp_bench.runs import metrics as metrics_mod
 from hqp_bench.scenario.build import build
 from hqp_bench.runs.listeners import ProcessListener
@@ -108,13 +109,18 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     if built.soft_limits is not None:
         meta["soft_limits"] = {"q_min": built.soft_limits[0].tolist(),
                                "q_max": built.soft_limits[1].tolist()}
+    # the host just before the run (~10 ms, before the recorder's process starts): its timings
+    # are read against it (machine.host_state; summary_line, report, summary.md show it)
+    meta["host"] = host_state()
     path = output_path(sc, abrupt, out, suffix) if record else None
     bar = None
-    if not quiet:
-        from tqdm import tqdm
+    if not quiet:  # a bar on a terminal, else a plain line every few seconds (runs.progress)
+        from hqp_bench.runs.progress import Progress
 
-        bar = tqdm(total=round(T, 3), unit="s sim", desc=label, leave=True,
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s {postfix}")
+        bar = Progress(round(T, 3), label, unit="s sim", leave=True,
+                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s{postfix}",
+                       text=lambda n, total, post: f"{n:.1f}/{total:.1f} s simulated"
+                       + (f", {post}" if post else ""))
     if pacing is None and (realtime if realtime is not None else sc.controller.realtime):
         pacing = WallClock(built.plant.dt)
     meta["realtime"] = pacing is not None
@@ -177,7 +183,8 @@ class _LiveFeed:
 
 
 class _ProgressBar:
-    """A tqdm bar as a listener of the loop: simulated seconds done and the RTF so far."""
+    """A :class:`~hqp_bench.runs.progress.Progress` as a listener of the loop: simulated
+    seconds done and the RTF so far."""
 
     def __init__(self, bar) -> None:
         self.bar, self.t_wall = bar, time.perf_counter()
@@ -188,9 +195,7 @@ class _ProgressBar:
     def rows(self, trace: Trace, start: int, stop: int) -> None:
         t = stop * trace.dt
         el = time.perf_counter() - self.t_wall
-        self.bar.n = round(t, 3)
-        self.bar.set_postfix_str(f"RTF {t / el:.2f}" if el > 0 else "")
-        self.bar.refresh()
+        self.bar.update(round(t, 3), f"RTF {t / el:.2f}" if el > 0 else "")
 
     def close(self, trace: Trace, interrupted: bool, error: str) -> None:
         self.rows(trace, 0, trace.n_ticks)
@@ -203,14 +208,15 @@ def summary_line(r: RunResult) -> str:
         f"max Δτ/tick {m.max_dtau:.4f} Nm",
         f"peak |τ| {max(m.peak_torque_per_joint):.1f} Nm",
         f"QP/tick {m.qp_per_tick_mean:.2f} (max {m.qp_per_tick_max})",
-        f"controller {m.tick_mean_s * 1e3:.3f} ms mean / {m.tick_p99_s * 1e3:.3f} ms p99",
+        f"controller {m.tick_mean_s * 1e3:.3f} ms mean / {m.tick_p99_s * 1e3:.3f} ms p99"
+        + metrics_mod.host_note(m),
         f"RTF {r.rtf:.2f}",
     ]
     if r.trace.meta.get("realtime"):
         parts.append(f"realtime: deadline missed on {m.deadline_miss_share * 100:.2f} % of ticks "
                      f"(controller steps over 0.5 ms: {m.over_budget_share * 100:.2f} %)")
     if np.isfinite(m.min_obstacle_distance):
-        parts.append(f"min obstacle distance {m.min_obstacle_distance * 100:.1f} cm")
+        parts.append(f"min obstacle distance {metrics_mod.distance_cm(m.min_obstacle_distance)}")
     if np.isfinite(m.min_manipulability):
         parts.append(f"min manipulability {m.min_manipulability:.4f}")
     if any(m.max_joint_excursion_deg):

@@ -45,6 +45,11 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
 
 def campaign_from_args(args: argparse.Namespace) -> Campaign:
     path = Path(args.scenario)
+    if not path.exists():  # a shipped sweep file by name (hqp-bench list): sweeps/push_robustness
+        from hqp_bench.scenario.loading import resolve_scenario
+
+        if is_sweep_file(resolve_scenario(args.scenario)):
+            path = resolve_scenario(args.scenario)
     if is_sweep_file(path):
         camp = load_sweep_file(path)
     else:
@@ -151,10 +156,13 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
         raise KeyboardInterrupt
 
     old_handler = signal.signal(signal.SIGTERM, on_sigterm)
-    from tqdm import tqdm
+    from hqp_bench.runs.progress import Progress
 
-    bar = tqdm(total=len(variants), initial=n_skip, unit="variant", desc="sweep", disable=quiet,
-               dynamic_ncols=True)
+    # a bar on a terminal, else a plain line every few seconds (none with --quiet)
+    bar = Progress(len(variants), "sweep", unit="variant", initial=n_skip, dynamic_ncols=True,
+                   text=lambda n, total, post: f"{n:g} of {total:g} variants done"
+                   + (f", {post}" if post else ""), every=float("inf") if quiet else 10.0,
+                   tty=False if quiet else None)
     if not quiet and n_skip:
         bar.write(f"{prog}: {n_skip} of {len(variants)} variants already complete in {out}")
     failed = 0
@@ -172,8 +180,7 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
                 journal.add(row)
                 rows[row["hash"]] = row
                 failed += row["status"] == "failed"
-                bar.update(1)
-                bar.set_postfix_str(f"failed {failed}")
+                bar.update(bar.n + 1, f"failed {failed}")
         finally:
             gen.close()
     except KeyboardInterrupt:

@@ -32,7 +32,7 @@ COMPLETE = ("ok", "fallback")
 # columns measured with the wall clock: they differ from run to run, also on one engine
 TIMING_COLUMNS = ("tick_mean_s", "tick_p50_s", "tick_p99_s", "tick_max_s", "over_budget_share",
                   "wall_s")
-_TIMING_WORDS = ("budget", "deadline", "realtime", "wall")
+_TIMING_WORDS = ("budget", "deadline", "realtime", "wall", "host_")  # host_: the host probe
 
 
 def is_timing(column: str) -> bool:
