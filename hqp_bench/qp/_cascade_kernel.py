@@ -93,10 +93,13 @@ _I = types.int64
 _F = types.float64
 _B = types.boolean
 
-# The status codes live in hqp_bench.qp.core; numba freezes them into the compiled code, and its
-# cache is keyed on this file: touch it if they ever change.
+# The status codes and the meta columns live in hqp_bench.qp.core; numba freezes them into the
+# compiled code, and its cache is keyed on this file: touch it if they ever change.
 from hqp_bench.qp.core import (  # noqa: E402
-    BAD_ROWS, INFEASIBLE, NEED_REF, NON_FINITE, NUMERICAL, SOLVED, UNSETTLED, ArenaFull)
+    BAD_ROWS, INFEASIBLE, META_FIRST_LEVEL, META_FIRST_REF, META_FIRST_RMAP, META_FIRST_ROW,
+    META_FIRST_TO_SOLVE, META_HARD_ROWS, META_HARD_START, META_LEVELS, META_REFS, META_ROWS,
+    META_SLOT, META_START_LEVEL, META_START_SLOT, META_WEIGHT_SLOT, NEED_REF, NON_FINITE,
+    NUMERICAL, SOLVED, UNSETTLED, ArenaFull)
 
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
@@ -1074,7 +1077,7 @@ _null_update_at = _at("_null_update")
 @njit(cache=True, _nrt=False)
 def _ref_weight(prm, meta, c):
     """The reference weight ``w`` of cascade c (1: not a reference; see run_program)."""
-    slot = meta[c, 13]
+    slot = meta[c, META_WEIGHT_SLOT]
     return prm[slot] if slot >= 0 else 1.0
 
 
@@ -1088,17 +1091,18 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     **Tables.** The rows of the tick are written once, per task, into ``rows``, bounds in
     ``fb[0:2]``; ``rows[hr0:hr0 + mh]`` are the hard rows. Each cascade ``c`` stacks its
     levels' rows from there (``rmap[i] = (source row, β index into prm)``) into its own rows
-    ``meta[c, 0]:meta[c, 0] + meta[c, 1]``. ``meta[c]`` = (first row, rows, first lv column,
-    levels, first refx row, offsets, first rmap row, mh, hr0, snapshot slot, start slot,
-    start level, first level to solve, reference weight slot); ``lv`` (4, ·): per level row offsets (relative to the
+    ``meta[c, META_FIRST_ROW]`` on (``META_ROWS`` of them). ``meta[c]`` (columns ``META_*`` of
+    :mod:`hqp_bench.qp.core`) = (first row, rows, first lv column, levels, first refx row,
+    offsets, first rmap row, mh, hr0, snapshot slot, start slot, start level, first level to
+    solve, reference weight slot); ``lv`` (4, ·): per level row offsets (relative to the
     cascade), offset index, and (written) the freedom entering each level and its level
-    solves; ``refx`` rows: the offsets' solutions, last column 1 once known; ``refmap[meta[c,
-    4] + r]`` the cascade of offset r (−1: not in this program, the caller supplies it);
+    solves; ``refx`` rows: the offsets' solutions, last column 1 once known;
+    ``refmap[meta[c, META_FIRST_REF] + r]`` the cascade of offset r (−1: not in this program, the caller supplies it);
     ``xs[c]`` the solution of cascade c; ``pref[c, c2]`` the levels c and c2 have in common.
     ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = rank_tol, feas_tol,
     relax_tol, then the β values the rows index.
 
-    **Reference weight.** ``meta[c, 13]`` names the ``prm`` slot of the weight ``w = 1 - β``
+    **Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight ``w = 1 - β``
     with which cascade c's solution enters the blended rows that are offset by it (−1: c is
     not such a reference, or its caller widened its hard rows itself). A reference cascade
     takes the two-sided hard inequality rows widened about their middle by ``1 / w`` (``w =
@@ -1138,8 +1142,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     """
     NC = meta.shape[0]
     n = rows.shape[1]
-    mh = meta[0, 7]
-    hr0 = meta[0, 8]
+    mh = meta[0, META_HARD_ROWS]
+    hr0 = meta[0, META_HARD_START]
     HA = rows[hr0:hr0 + mh]
     hlo = fb[0][hr0:hr0 + mh]
     hhi = fb[1][hr0:hr0 + mh]
@@ -1191,21 +1195,23 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
             if done[c]:
                 top -= 1
                 continue
-            cr0 = meta[c, 0]
-            cm = meta[c, 1]
-            l0 = meta[c, 2]
-            L = meta[c, 3]
-            f0 = meta[c, 4]
-            nr = meta[c, 5]
-            k = meta[c, 9]
+            cr0 = meta[c, META_FIRST_ROW]
+            cm = meta[c, META_ROWS]
+            l0 = meta[c, META_FIRST_LEVEL]
+            L = meta[c, META_LEVELS]
+            f0 = meta[c, META_FIRST_REF]
+            nr = meta[c, META_REFS]
+            k = meta[c, META_SLOT]
             if reached[c] < 0:
                 # first visit: stack the cascade's rows and pick where it starts
-                _stack_cascade(rows, flo, fhi, fbt, prm, rmap, meta[c, 6], cr0, cm)
+                _stack_cascade(rows, flo, fhi, fbt, prm, rmap, meta[c, META_FIRST_RMAP], cr0, cm)
                 for r in range(nr):
                     if refmap[f0 + r] >= 0:
                         refx[f0 + r, n] = 0.0
-                if meta[c, 10] > -2:
-                    src_k, src_j, j0 = meta[c, 10], meta[c, 11], meta[c, 12]
+                if meta[c, META_START_SLOT] > -2:
+                    src_k = meta[c, META_START_SLOT]
+                    src_j = meta[c, META_START_LEVEL]
+                    j0 = meta[c, META_FIRST_TO_SOLVE]
                 else:
                     best = -1
                     blen = -1
@@ -1219,7 +1225,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     if best < 0:
                         src_k, src_j, j0 = -1, 0, 0
                     else:
-                        src_k, src_j, j0 = meta[best, 9], blen, blen
+                        src_k, src_j, j0 = meta[best, META_SLOT], blen, blen
             else:
                 if pending[c] >= 0:
                     r = pending[c]

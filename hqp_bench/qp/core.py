@@ -43,6 +43,34 @@ UNSETTLED = 11  # a level the kernel's active-set step cannot settle: the QP bac
 BAD_ROWS = 12  # run_program: a written row not finite, a bound NaN, unreachable or lower > upper
 NON_FINITE = 13  # run_program solved the tick, but its q̈ or τ is not finite
 
+# The columns of run_program's ``meta`` table, one row per cascade (compile-time constants of
+# the kernel too, like the status codes); :func:`meta_row` fills one row by name.
+META_FIRST_ROW = 0  # its first row in the program's row buffer
+META_ROWS = 1  # its rows, all levels
+META_FIRST_LEVEL = 2  # its first column of ``lv``
+META_LEVELS = 3  # its levels
+META_FIRST_REF = 4  # its first row of ``refx``
+META_REFS = 5  # its offset cascades
+META_FIRST_RMAP = 6  # its first row of ``rmap``
+META_HARD_ROWS = 7  # the hard rows (the same for every cascade of a program)
+META_HARD_START = 8  # the hard rows' first row in the row buffer
+META_SLOT = 9  # its snapshot slot
+META_START_SLOT = 10  # start from this slot's snapshot (-1: the hard rows; -2: the longest
+#                       prefix solved in this call)
+META_START_LEVEL = 11  # ... that snapshot's level
+META_FIRST_TO_SOLVE = 12  # the first level to solve
+META_WEIGHT_SLOT = 13  # the prm slot of its reference weight (-1: not a reference)
+META_COLUMNS = 14
+
+
+def meta_row(first_row: int, rows: int, first_level: int, levels: int, first_ref: int,
+             refs: int, first_rmap: int, hard_rows: int, hard_start: int, slot: int,
+             start_slot: int = -2, start_level: int = 0, first_to_solve: int = 0,
+             weight_slot: int = -1) -> list[int]:
+    """One row of ``meta`` (columns ``META_*``, in their order)."""
+    return [first_row, rows, first_level, levels, first_ref, refs, first_rmap, hard_rows,
+            hard_start, slot, start_slot, start_level, first_to_solve, weight_slot]
+
 # The trajectory kinds the compiled row assembly evaluates itself (``Trajectory.kernel_form``);
 # a task hands any other kind's samples over in its reference buffer (``REF_GIVEN``).
 REF_GIVEN = -1
@@ -281,7 +309,8 @@ def _program_call() -> tuple[Workspace, tuple]:
     fb[1, :4] = [0.5, 0.2, 1.0, 1.0]
     lv = np.array([[0, 2], [-1, -1], [0, 0], [0, 0]], dtype=i8)
     rmap = np.array([[0, 3], [1, 3]], dtype=i8)  # β slot 3 holds 1
-    meta = np.array([[4, 2, 0, 1, 0, 0, 0, 2, 2, 0, -2, 0, 0, -1]], dtype=i8)
+    meta = np.array([meta_row(first_row=4, rows=2, first_level=0, levels=1, first_ref=0, refs=0,
+                              first_rmap=0, hard_rows=2, hard_start=2, slot=0)], dtype=i8)
     ws = Workspace(2)
     ws.ensure(1, 1, 4)
     return ws, (rows, fb, lv, rmap, np.zeros((0, 3)), np.zeros((1, 2)), meta,
@@ -594,9 +623,9 @@ class Workspace:
             self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),
                         max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
         meta = c.meta
-        meta[0, 10] = src_k
-        meta[0, 11] = src_j
-        meta[0, 12] = j0
+        meta[0, META_START_SLOT] = src_k
+        meta[0, META_START_LEVEL] = src_j
+        meta[0, META_FIRST_TO_SOLVE] = j0
         c.prm[:3] = prm[:3]
         rmap, pref, refmap, roots = _one_cascade_tables(c.M, c.refs_x.shape[0])
         self.call(K.run_program, c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, meta, pref, refmap,
@@ -684,7 +713,9 @@ class Cascade:
                     prm[m:m + size] = b
                 m += size
         self.lvl = _layout(sizes, None if ref_ids is None else tuple(ref_ids))
-        self.meta = np.array([[0, M, 0, L, 0, n_refs, 0, mh, M, k, -1, 0, 0, -1]], dtype=np.int64)
+        self.meta = np.array([meta_row(first_row=0, rows=M, first_level=0, levels=L, first_ref=0,
+                                       refs=n_refs, first_rmap=0, hard_rows=mh, hard_start=M,
+                                       slot=k, start_slot=-1)], dtype=np.int64)
         self.rows, self.fb, self.prm, self.k, self.L, self.M = rows, fb, prm, k, L, M
         self.refs_x = np.zeros((n_refs, n + 1))
         self.xs = np.empty((1, n))

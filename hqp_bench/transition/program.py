@@ -26,7 +26,7 @@ from typing import Iterable
 
 import numpy as np
 
-from hqp_bench.qp.core import NO_DYNAMICS
+from hqp_bench.qp.core import META_COLUMNS, META_FIRST_LEVEL, NO_DYNAMICS, meta_row
 from hqp_bench.transition.specs import Entry, Spec
 
 # β slots of ``prm`` (after the kernel's three tolerances)
@@ -137,7 +137,7 @@ class TickProgram:
 
         self.roots = np.array([number(s, ONE) for s in roots], dtype=np.int64)
         C = len(specs)
-        meta = np.zeros((C, 14), dtype=np.int64)
+        meta = np.zeros((C, META_COLUMNS), dtype=np.int64)
         lv_cols, rmap, refmap = [], [], []
         n_lv = n_ref = 0
         max_levels = max_rows = 0
@@ -166,8 +166,9 @@ class TickProgram:
             L, M = len(spec), starts[-1]
             ref_of.append(-1)
             # slot c; start: the longest prefix solved this call (-2)
-            meta[c] = (r, M, n_lv, L, n_ref, len(known), g0, mh, self.hard_start, c, -2, 0, 0,
-                       weight)
+            meta[c] = meta_row(first_row=r, rows=M, first_level=n_lv, levels=L, first_ref=n_ref,
+                               refs=len(known), first_rmap=g0, hard_rows=mh,
+                               hard_start=self.hard_start, slot=c, weight_slot=weight)
             lv_cols.append((starts, ref_of))
             r += M
             n_lv += L + 1
@@ -175,7 +176,7 @@ class TickProgram:
             max_levels, max_rows = max(max_levels, L), max(max_rows, M)
         self.lv = np.zeros((4, n_lv), dtype=np.int64)
         for c, (starts, ref_of) in enumerate(lv_cols):
-            a = meta[c, 2]
+            a = meta[c, META_FIRST_LEVEL]
             self.lv[0, a:a + len(starts)] = starts
             self.lv[1, a:a + len(ref_of)] = ref_of
         self.meta = meta
