@@ -417,8 +417,9 @@ def test_event_rows_start_with_their_time_and_abrupt_ones_say_so():
     from hqp_bench.control.events import Event
     from hqp_bench.viz.view import event_text
 
-    row = event_text(Event(6.0005, "transition_start", "T2 < T1 -> T1 < T2 [abrupt, 10 s]"))
-    assert row.startswith("   6.000 s  transition_start") and "at once" in row
+    row = event_text(Event(6.0005, "transition_start", "T2 < T1 -> T1 < T2 [abrupt, 10 s]"),
+                     "swap3-abrupt")
+    assert row.startswith("   6.000 s  swap3-abrupt  transition_start") and "at once" in row
     assert "[abrupt, 10 s]" not in row
 
 

@@ -114,20 +114,20 @@ def test_two_runs_overlaid_in_one_rrd(reach, tmp_path):
     key = "  —  blue: with transition  ·  orange: without"
     names = {name for _, name in views}
     assert ("3D", "Arm — with transition (blue, solid) · without (orange ghost)") in views
-    # one events table for both runs (the entity column names each row's run)
+    # one events table for both runs (each row's text names its run)
     assert [v for v in views if v[0] == "TextLog"] == [
-        ("TextLog", "Events (the time is the first column of the text)")]
+        ("TextLog", "Events (each row: time, run, event)")]
     for title in ("τ joint1 [N m]", "Δτ joint7 [N m]", "β ee", "task error posture",
-                  "Manipulability (Yoshikawa)", "EE position error [m]",
-                  "Controller time per tick [ms]   (grey: the 0.5 ms budget; host stalls "
-                  "above 1 ms leave the plot)"):
+                  "Manipulability (Yoshikawa)", "EE position error [m]"):
         assert title + key in names, title
+    assert (f"Controller time per tick [ms]{key}   (grey: the 0.5 ms budget; host stalls "
+            f"above 1 ms leave the plot)") in names
     # each run's largest step in the title: a small one is hidden under a large one
     peak = float(np.abs(np.diff(reach.tau[:N], axis=0)).max())
-    assert any(n.startswith("Largest |Δτ| over the joints, per tick [N m]")
-               and n.endswith(f"blue: with transition {peak:.3g}  ·  orange: without {peak:.3g}")
+    assert any(n.startswith(f"Largest |Δτ| per tick [N m]  —  blue: with transition "
+                            f"{peak:.3g}  ·  orange: without {peak:.3g}   (over the joints")
                for n in names), names
-    assert any(n.startswith("Torque rate, largest over the joints [N m/s]") for n in names)
+    assert any(n.startswith("Torque rate [N m/s]" + key) for n in names)
     assert not any("obstacle" in n for n in names)  # no obstacle data in these runs
     # 2 continuity + 7 τ + 7 Δτ + 2×2 tasks + in transition + 7 q + 3 diagnostics
     assert sum(cls == "TimeSeries" for cls, _ in views) == 2 + 7 + 7 + 4 + 1 + 7 + 3
@@ -146,7 +146,7 @@ def test_two_runs_overlaid_in_one_rrd(reach, tmp_path):
     inside = (reach.t >= 0.1 - 1e-12) & (reach.t < 0.2 - 1e-12)
     np.testing.assert_array_equal(flag, inside.astype(float))
     t, text = _column(out, "/runs/with_transition/events", "TextLog:text")
-    assert text[0] == ["   0.100 s  transition_start: ee -> ee < posture"]  # its time first
+    assert text[0] == ["   0.100 s  with transition  transition_start: ee -> ee < posture"]
     assert t[2] == 300_000_000
 
 
@@ -396,4 +396,4 @@ def test_views_without_data_are_left_out(reach):
     both = titles(view.blueprint([info, view.run_info("b", 1, with_obst)]))
     assert "Min. obstacle distance [m]  —  orange: b" in both  # only the run with data
     assert "β posture  —  orange: b" in both
-    assert "Events (the time is the first column of the text)" in both
+    assert "Events (each row: time, run, event)" in both

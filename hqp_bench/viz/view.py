@@ -487,22 +487,25 @@ def blueprint(infos: Sequence[RunInfo]):
     nolegend = rrb.PlotLegend(visible=False)
 
     def ts(name: str, rels: Sequence[str], runs: Sequence[RunInfo] | None = None,
-           peaks: bool = False, **kw: Any) -> Any:
+           peaks: bool = False, note: str = "", **kw: Any) -> Any:
+        """A plot; its title: name, the colour key, then ``note`` (what the cut may lose)."""
         runs = infos if runs is None else runs
-        return rrb.TimeSeriesView(name=_title(name, runs, len(infos), peaks), origin="/",
+        title = _title(name, runs, len(infos), peaks) + (f"   ({note})" if note else "")
+        return rrb.TimeSeriesView(name=title, origin="/",
                                   plot_legend=nolegend,
                                   contents=[f"+ {i.base}/{rel}" for i in runs for rel in rels],
                                   **kw)
 
     continuity = rrb.Vertical(
-        ts("Largest |Δτ| over the joints, per tick [N m]   (▶ ◀ transition start, end; "
-           "▲ ▼ task inserted, removed)",
+        ts("Largest |Δτ| per tick [N m]",
            ["continuity/max_abs_dtau"] + [f"continuity/{k}" for k in MARKED_EVENTS],
-           peaks=True),
-        ts(f"Torque rate, largest over the joints [N m/s]   (grey: Panda limit "
-           f"{PANDA_TORQUE_RATE_LIMIT:,.0f} N m/s; steps above the limit leave the plot)",
+           peaks=True, note="over the joints; ▶ ◀ transition start, end; ▲ ▼ task inserted, "
+           "removed"),
+        ts("Torque rate [N m/s]",
            ["continuity/torque_rate", "continuity/torque_rate_limit"]
            + [f"continuity/rate_{k}" for k in MARKED_EVENTS],
+           note=f"largest over the joints; grey: Panda limit {PANDA_TORQUE_RATE_LIMIT:,.0f} "
+           f"N m/s; steps above it leave the plot",
            axis_y=rrb.ScalarAxis(range=(0.0, RATE_AXIS_MAX))),
         name="Torque continuity",
     )
@@ -526,9 +529,9 @@ def blueprint(infos: Sequence[RunInfo]):
                                     ["in_transition"]),
                                  row_shares=[6, 1], name="Tasks"))
     if nj:
-        tabs.append(rrb.Grid(*[ts(f"q{j + 1} [rad]   (grey: hard limits, amber: soft; the "
-                                  f"axis spans the motion)",
-                                  [f"joints/q{j + 1}/**"], axis_y=_q_axis(infos, j))
+        tabs.append(rrb.Grid(*[ts(f"q{j + 1} [rad]", [f"joints/q{j + 1}/**"],
+                                  note="grey: hard limits, amber: soft; the axis spans the "
+                                  "motion", axis_y=_q_axis(infos, j))
                                for j in range(nj)],
                              grid_columns=2, name="Joints"))
     diag = []
@@ -537,9 +540,9 @@ def blueprint(infos: Sequence[RunInfo]):
         if not runs:
             continue
         if key == "controller_time":  # the budget in sight, host stalls off the plot
-            diag.append(ts(f"{title}   (grey: the {CONTROLLER_BUDGET_MS:g} ms budget; host "
-                           f"stalls above {CONTROLLER_AXIS_MS:g} ms leave the plot)",
-                           [key, f"{key}_budget"], runs,
+            diag.append(ts(title, [key, f"{key}_budget"], runs,
+                           note=f"grey: the {CONTROLLER_BUDGET_MS:g} ms budget; host stalls "
+                           f"above {CONTROLLER_AXIS_MS:g} ms leave the plot",
                            axis_y=rrb.ScalarAxis(range=(0.0, CONTROLLER_AXIS_MS))))
         else:
             diag.append(ts(title, [key], runs))
@@ -549,13 +552,13 @@ def blueprint(infos: Sequence[RunInfo]):
     space = spaces[0] if len(spaces) == 1 else rrb.Tabs(*spaces, active_tab=0)
     from rerun.blueprint.encodings import TextLogColumn
 
-    # one events table for every run (one per run squeezed the 3-D view into a strip); with
-    # several runs the entity column names each row's run
+    # one events table for every run (one per run squeezed the 3-D view into a strip); each
+    # row's text names its run (the entity column would be cut to "/run...")
     columns = rrb.TextLogColumns(text_log_columns=[
-        TextLogColumn("entitypath", visible=len(infos) > 1), TextLogColumn("loglevel"),
+        TextLogColumn("entitypath", visible=False), TextLogColumn("loglevel"),
         TextLogColumn("body")])
     events = rrb.TextLogView(name=f"Events — {infos[0].label}" if len(infos) == 1 else
-                             "Events (the time is the first column of the text)", origin="/",
+                             "Events (each row: time, run, event)", origin="/",
                              columns=columns, contents=[f"+ {i.base}/events" for i in infos])
     left_views = [space, events]
     if len(infos) > COLOR_KEY_MAX:
@@ -618,13 +621,15 @@ def transition_flag(t: np.ndarray, events: Sequence[Any]) -> np.ndarray:
     return flag
 
 
-def event_text(ev: Any) -> str:
+def event_text(ev: Any, label: str = "") -> str:
     """An events-table row: its time first (Rerun's time column is cut to a few characters),
+    the run's label (the one table holds every run's events; the entity column is cut too),
     then kind and detail. An abrupt transition says it switched at once (its detail names the
     duration the scenario gave, which an abrupt switch does not use)."""
     detail = re.sub(r"\[abrupt, ([^\]]*?) s\]", r"[abrupt: at once, not over the \1 s given]",
                     str(ev.detail or ""))
-    return f"{float(ev.t):8.3f} s  {ev.kind}" + (f": {detail}" if detail else "")
+    return (f"{float(ev.t):8.3f} s  " + (f"{label}  " if label else "") + str(ev.kind)
+            + (f": {detail}" if detail else ""))
 
 
 def _block_peaks(idx: np.ndarray, values: np.ndarray, every: int) -> tuple[np.ndarray, np.ndarray]:
@@ -893,7 +898,7 @@ class RunLogger:
             return
         self._events_done += len(new)
         ev_t = np.array([e.t for e in new], dtype=float)
-        text = [event_text(e) for e in new]
+        text = [event_text(e, label) for e in new]
         level = ["WARN" if e.kind in ("fallback", "saturation") else "INFO" for e in new]
         rr.send_columns(f"{base}/events", indexes=[rr.TimeColumn(TIMELINE, duration=ev_t)],
                         columns=rr.TextLog.columns(text=text, level=level), recording=rec)
