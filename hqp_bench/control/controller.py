@@ -20,13 +20,15 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
 from hqp_bench.control import stack_edits
+from hqp_bench.control.fallback import ControllerFault, FallbackPolicy
+from hqp_bench.control.reference_use import ReferenceUse
+from hqp_bench.control.schedule import RunningTransition, TransitionRequest, TransitionSchedule
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.control.events import Event
 from hqp_bench.model.robot import RobotModel
@@ -38,67 +40,12 @@ from hqp_bench.tasks.base import Task
 from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
 from hqp_bench.limits.singularity import SingularityAvoidance
-from hqp_bench.transition.plans import ARRIVE, DEPART, TransitionPlan
 from hqp_bench.transition.strategies import Strategy, strategy as strategy_named
 from hqp_bench.transition.profiles import Activation, smoothstep
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
 
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
-
-
-class ControllerFault(RuntimeError):
-    """Raised by a controller with ``on_fault="stop"`` when it would fall back."""
-
-
-@dataclass
-class ReferenceUse:
-    """How far the reference (offset) cascades of the continuous transitions went beyond the
-    torque limits (docs/transitions.md, "Torque limits in the reference cascades").
-
-    A reference cascade of weight ``w = 1 - β`` is solved with the limits widened by ``1 / w``.
-    Where its solution's torque stays within the real limits (excess ≤ 1) it *is* the old or new
-    stack of the paper with the limits as hard rows; where it exceeds them, the blended rows are
-    pulled towards a reference the arm could not execute on its own (its weighted contribution
-    ``(1 - β) τ_ref`` still within the limits). ``excess`` of a tick is the largest
-    ``|τ_ref,i| / τ_max,i`` over its reference cascades.
-    """
-
-    transition_ticks: int = 0  # ticks that solved at least one reference cascade
-    ticks_beyond: int = 0  # of those, ticks with an excess above 1
-    max_excess: float = 0.0
-    t_max_excess: float = float("nan")
-
-    def add(self, t: float, excess: float) -> None:
-        self.transition_ticks += 1
-        if excess > 1.0:
-            self.ticks_beyond += 1
-        if excess > self.max_excess:
-            self.max_excess, self.t_max_excess = excess, t
-
-
-@dataclass
-class TransitionRequest:
-    """A stack change: reach ``new_stack`` between ``start`` and ``start + duration``."""
-
-    new_stack: tuple[str, ...]
-    start: float
-    duration: float
-    profile: str = "smoothstep"
-    strategy: str = "continuous"
-    label: str = ""
-
-
-@dataclass
-class _Running:
-    request: TransitionRequest
-    plan: TransitionPlan
-    activation: Activation
-
-    @property
-    def key(self) -> tuple:
-        """What the running transition's cascades are built from (a tick program's key)."""
-        return self.plan.old, self.plan.new, self.request.strategy
 
 
 @dataclass(slots=True)
@@ -163,16 +110,9 @@ class Controller:
         self.default_strategy = strategy
         self.hqp = HierarchicalQP(robot.n, backend=backend, core=core)
         self.torque_limits = torque_limits
-        self.fallback_damping = fallback_damping
-        self.fallback_decay = fallback_decay
-        if on_fault not in ("continue", "stop"):
-            raise ValueError(f"on_fault must be 'continue' or 'stop', got {on_fault!r}")
-        self.on_fault = on_fault
-        self._last_good: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # q, q̇, τ
-        self._fault_since: float | None = None
+        self.fallback = FallbackPolicy(fallback_damping, fallback_decay, on_fault)
         self.events: list[Event] = []
-        self._queue: deque[TransitionRequest] = deque()
-        self._running: _Running | None = None
+        self.schedule = TransitionSchedule()
         self._started = False
         self._rows: dict[str, Level] = {}
         self._task_rows: dict[str, TaskRows] = {}
@@ -180,7 +120,6 @@ class Controller:
         self._avoid_present: set[str] = set()
         self._avoid_keys: tuple[str, ...] = ()  # the keys of the last tick's rows, in order
         self._t = 0.0
-        self._last_end = -np.inf
         # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
         # tick by tick through CascadeSolver (the path every other core and fault takes)
         self.use_programs = core == "compiled"
@@ -207,13 +146,23 @@ class Controller:
             raise ValueError(f"{what}: a task appears twice in {list(stack)}")
 
     @property
+    def on_fault(self) -> str:
+        """``continue`` (fall back and go on) or ``stop`` (raise :class:`ControllerFault`)."""
+        return self.fallback.on_fault
+
+    @property
+    def _queue(self):
+        """The queued requests (the schedule's)."""
+        return self.schedule.queue
+
+    @property
+    def _running(self) -> RunningTransition | None:
+        return self.schedule.running
+
+    @property
     def planned_stack(self) -> tuple[str, ...]:
         """The stack once every running and queued transition has ended."""
-        if self._queue:
-            return self._queue[-1].new_stack
-        if self._running is not None:
-            return self._running.request.new_stack
-        return self.stack
+        return self.schedule.planned_stack(self.stack)
 
     def request(self, new_stack: Sequence[str], start: float, duration: float,
                 profile: str = "smoothstep", strategy: str | None = None,
@@ -254,37 +203,8 @@ class Controller:
     # ------------------------------------------------------------------ the tick
     def _advance_transitions(self, t: float) -> float:
         """Start/finish transitions at time t; returns the running profile value s."""
-        while True:
-            if self._running is None:
-                if not self._queue or self._queue[0].start > t:
-                    return 0.0
-                req = self._queue.popleft()
-                self._check_stack(req.new_stack, "requested stack")
-                plan = TransitionPlan.build(self.stack, req.new_stack)
-                # A request delayed by the one before it starts on the tick that one ended.
-                start = t if req.start < self._last_end else req.start
-                act = Activation(start, req.duration, req.profile)
-                self._running = _Running(req, plan, act)
-                self.events.append(Event(t, "transition_start",
-                                         f"{req.label} [{req.strategy}, {req.duration:g} s]"))
-                for name in plan.order:
-                    if plan.kind[name] == ARRIVE and name not in plan.old:
-                        self.events.append(Event(t, "task_inserted", name))
-                if strategy_named(req.strategy).instant:
-                    act = Activation(act.start, 0.0, req.profile)
-                    self._running.activation = act
-            run = self._running
-            s = run.activation(t)
-            if s < 1.0:
-                return s
-            # β reached its end value: restructure now (the blended problem equals the new one).
-            for name in run.plan.order:
-                if run.plan.kind[name] == DEPART and name not in run.plan.new:
-                    self.events.append(Event(t, "task_removed", name))
-            self.stack = run.request.new_stack
-            self._last_end = t
-            self.events.append(Event(t, "transition_end", run.request.label))
-            self._running = None
+        s, self.stack = self.schedule.advance(t, self.stack, self.events, self._check_stack)
+        return s
 
     @property
     def diagnostic_names(self) -> list[str]:
@@ -340,34 +260,9 @@ class Controller:
 
     def _fault(self, t: float, t0: float, why: str,
                status: HQPStatus = HQPStatus.NUMERICAL) -> ControlOutput:
-        """The safe fallback: the last good torque decaying into gravity compensation.
-
-        ``τ = a τ_good + (1 - a) (g(q) - D q̇)``, ``a = exp(-(t - t_fault) / fallback_decay)``,
-        with ``g`` and the state taken from the measurement when it is finite, else from the
-        last good one; clipped to the torque limits; never non-finite. Logged as a ``fallback``
-        event when the fault starts and ``recovered`` when a tick solves again. With
-        ``on_fault="stop"`` a :class:`ControllerFault` is raised instead (the run ends cleanly).
-        """
-        robot = self.robot
-        if self._fault_since is None:
-            self._fault_since = t
-            self.events.append(Event(t, "fallback", why))
-            if self.on_fault == "stop":
-                raise ControllerFault(f"t={t:.4f} s: {why}")
-        q_now, qd_now = robot.q, robot.qd
-        if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()) and self._last_good:
-            q_now, qd_now = self._last_good[0], self._last_good[1]
-        if not (np.isfinite(q_now).all() and np.isfinite(qd_now).all()):
-            q_now, qd_now = np.zeros(robot.n), np.zeros(robot.n)
-        robot.update(q_now, np.zeros(robot.n))  # gravity only
-        gravity = robot.h.copy()
-        robot.update(q_now, qd_now)
-        safe = gravity - self.fallback_damping * qd_now
-        a = float(np.exp(-(t - self._fault_since) / self.fallback_decay)) if self.fallback_decay > 0 else 0.0
-        tau = safe if self._last_good is None else a * self._last_good[2] + (1.0 - a) * safe
-        tau = np.clip(np.nan_to_num(tau, nan=0.0, posinf=0.0, neginf=0.0),
-                      -robot.limits.tau_max, robot.limits.tau_max)
-        qdd = np.linalg.solve(robot.M, tau - robot.h)
+        """The tick's output from the safe fallback (:class:`~hqp_bench.control.fallback.
+        FallbackPolicy`: the last good torque decaying into gravity compensation)."""
+        tau, qdd = self.fallback.command(self.robot, t, why, self.events)
         return ControlOutput(
             tau=tau, qdd=qdd, status=status, n_qp=0, n_backend_qp=0,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas={}, errors={},
@@ -661,11 +556,8 @@ class Controller:
             out.n_qp, out.n_backend_qp, out.betas = n_qp, n_backend_qp, betas
             return out
         fallback = False
-        if self._fault_since is not None:
-            self.events.append(Event(t, "recovered", f"after {t - self._fault_since:.4f} s"))
-            self._fault_since = None
         # the model's copies of q, q̇, and this tick's own τ array
-        self._last_good = (robot.q, robot.qd, tau)
+        self.fallback.good(t, robot.q, robot.qd, tau, self.events)
         tasks = self.tasks
         errors = {}
         for name in self._task_rows:
@@ -693,3 +585,6 @@ def _write_avoidance_rows(rows: list, A: np.ndarray, lower: np.ndarray, upper: n
 
 def _describe(old: tuple[str, ...], new: tuple[str, ...]) -> str:
     return f"{' < '.join(old)} -> {' < '.join(new)}"
+
+
+__all__ = ["Controller", "ControlOutput", "ControllerFault", "ReferenceUse", "TransitionRequest"]
