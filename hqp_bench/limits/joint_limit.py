@@ -21,7 +21,7 @@ from typing import Annotated, ClassVar
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown, vector
+from hqp_bench.scenario.spec_base import DampingGain, NonNeg, Positive, Stiffness, SpecProblem, unknown, vector
 from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,
                                        register_avoidance_kind)
@@ -134,8 +134,8 @@ class JointLimitsSpec(AvoidanceKindSpec):
     key: ClassVar[str] = "joint_limits"
 
     buffer_deg: Positive = 5.0
-    kp: NonNeg = 400.0
-    kv: NonNeg = 20.0
+    kp: Stiffness = 400.0
+    kv: DampingGain = 20.0
     default_accel: Positive = 2000.0
     hysteresis: NonNeg = 0.1
     soft_limits_deg: dict[str, Annotated[list[float], vector(2)]] = {}

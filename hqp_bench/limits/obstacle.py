@@ -23,7 +23,7 @@ import numpy as np
 
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import mujoco_at
-from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
+from hqp_bench.scenario.spec_base import DampingGain, NonNeg, Positive, Stiffness, SpecProblem, unknown
 from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,
                                        register_avoidance_kind)
@@ -262,8 +262,8 @@ class ObstacleAvoidanceSpec(AvoidanceKindSpec):
 
     d_ref: Positive = 0.15
     alpha: Positive = 0.05
-    kp: NonNeg = 400.0
-    kv: NonNeg = 40.0
+    kp: Stiffness = 400.0
+    kv: DampingGain = 40.0
     hysteresis: NonNeg = 0.1
     links: list[str] | None = None  # None: every geom on a moving body
 

@@ -73,7 +73,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         sl = trace.meta["soft_limits"]
         soft_limits = (np.asarray(sl["q_min"], float), np.asarray(sl["q_max"], float))
     q = trace.q[:N]
-    if soft_limits is not None:
+    if soft_limits is not None and N:  # (no tick: no excursion, and no max of nothing)
         lo, hi = soft_limits
         past = np.maximum(lo - q, q - hi)
         excursion = np.degrees(np.maximum(past.max(axis=0), 0.0)).tolist()

@@ -29,8 +29,9 @@ class ScenarioError(Exception):
 
     def __str__(self) -> str:
         parts = [f"{self.path}:{self.line}" if self.line else self.path]
-        if self.override is not None:
-            parts.append(f"--set {self.override}")
+        if self.override is not None:  # (a long one shortened: the line stays readable)
+            o = self.override if len(self.override) <= 100 else self.override[:97] + "..."
+            parts.append(f"--set {_one_line(o)}")
         if self.key:
             parts.append(self.key)
         parts.append(self.reason)

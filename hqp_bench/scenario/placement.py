@@ -157,6 +157,10 @@ def _reason(err: dict, place: _Place) -> str:
         if t == "union_tag_not_found":
             return f"needs a 'type' key (one of {what})" if what else "needs a 'type' key"
         return f"unknown type {_show(ctx.get('tag'))} (choose one of {what})"
+    big = err.get("input")
+    if t in ("float_type", "float_parsing", "finite_number") and isinstance(big, int) \
+            and not isinstance(big, bool) and abs(big) > 1.7e308:  # not "must be a number"
+        return f"is too large for a number (got {_show(big)}; at most 1.8e308)"
     template = _REASONS.get(t)
     if template is not None:
         return template.format_map(_ErrorContext(ctx, got=got))
@@ -165,7 +169,7 @@ def _reason(err: dict, place: _Place) -> str:
         return "must not be empty" if n == 1 else f"needs at least {n} items (got {ctx.get('actual_length')})"
     if t == "value_error":
         return str(err["msg"]).removeprefix("Value error, ")
-    if t in ("vector_length", "gain"):
+    if t in ("vector_length", "gain", "bound"):
         return str(err["msg"])
     return f"{err['msg']} (got {got})"
 
@@ -203,9 +207,18 @@ class _Context:
 
     def error(self, path: tuple, reason: str) -> ScenarioError:
         path = tuple(path)
+        known = path  # the deepest part of the path that is in the file
+        while known and known not in self.lines:
+            known = known[:-1]
         for opath, spec in reversed(self.overrides):
             # the override set this value, or created the key the error is about
             if path[: len(opath)] == opath or (
                     path and opath[: len(path)] == path and path not in self.lines):
+                return ScenarioError(self.source, format_key(path), None, reason, override=spec)
+            # a key the file does not have (a default) in a section the override set or made:
+            # the override's value is what the default clashes with, not the file's line
+            common = next((k for k, (a, b) in enumerate(zip(path, opath)) if a != b),
+                          min(len(path), len(opath)))
+            if path not in self.lines and common >= max(1, len(known)):
                 return ScenarioError(self.source, format_key(path), None, reason, override=spec)
         return ScenarioError(self.source, format_key(path), self.line(path), reason)

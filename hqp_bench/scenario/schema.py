@@ -19,7 +19,7 @@ from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
 from hqp_bench.scenario.mjcf import _compile
-from hqp_bench.scenario.spec_base import Name, NonNeg, Positive, Vec3
+from hqp_bench.scenario.spec_base import Name, NonNeg, Positive, Vec3, bounded
 from hqp_bench.scenario.spec_base import SpecModel as _Model
 from hqp_bench.scenario.spec_base import vector as _vec
 from hqp_bench.tasks.registry import task_spec_union
@@ -28,7 +28,14 @@ from hqp_bench.transition.profiles import PROFILES
 
 BACKENDS = backend_names()  # the registered QP backends (hqp_bench.qp.backends)
 MAX_DURATION = 3600.0  # s; a trace preallocates every tick (7.2 M ticks at 2 kHz)
+MIN_DURATION = 0.0005  # s: one tick of the 2 kHz plant (a run of no tick has nothing to report)
 EVENT_KINDS = ("stack", "insert", "remove", "replace", "swap")
+# bounds of what can run (issue 33): beyond them a run is not slow but meaningless or broken
+MAX_NOISE_STD = 0.1  # rad
+_NOISE_WHY = ("a joint encoder's noise is micro-radians; 0.1 rad (5.7°) std already makes "
+              "the measured state noise, and 1e300 overflows the state")
+MAX_PUSH_FORCE = 1.0e4  # N per axis
+_FORCE_WHY = "10 kN is over 300 times the Panda's 3 kg payload's weight; a larger push overflows the state"
 
 
 #: one item of ``tasks``: the tagged union of every registered task type (hqp_bench.tasks.registry)
@@ -131,13 +138,13 @@ class PushSpec(_Model):
     t: NonNeg
     duration: Positive
     body: str
-    force: Vec3
+    force: Annotated[Vec3, bounded(MAX_PUSH_FORCE, _FORCE_WHY, magnitude=True)]
 
 
 class PlantSpec(_Model):
     """Plant realism options (kept for the plant; see docs/scenarios.md)."""
 
-    noise_std: NonNeg = 0.0  # rad, std of the joint-position measurement noise
+    noise_std: Annotated[float, Field(ge=0), bounded(MAX_NOISE_STD, _NOISE_WHY)] = 0.0  # rad
     seed: Annotated[int, Field(ge=0)] = 0  # of the noise generator (sweeps: --seeds)
     delay_ticks: Annotated[int, Field(ge=0, le=1000)] = 0
     friction: bool = False  # the identified Gaz et al. joint friction
@@ -150,7 +157,7 @@ class Scenario(_Model):
     name: Annotated[str, Field(pattern=r"^[a-z0-9_-]+$")]
     description: str = ""
     model: str = "panda"
-    duration: Annotated[float, Field(gt=0, le=MAX_DURATION)]
+    duration: Annotated[float, Field(ge=MIN_DURATION, le=MAX_DURATION)]  # at least one tick
     initial: InitialSpec = InitialSpec(keyframe="ready")
     controller: ControllerSpec = ControllerSpec()
     plant: PlantSpec = PlantSpec()

@@ -74,6 +74,35 @@ def vector(n: int):
     return AfterValidator(check)
 
 
+#: The stiffest gains that can run (issue 33). A task's kp (1/s²) and kd (1/s) set the
+#: commanded acceleration; at the plant's 0.5 ms tick kp·dt² = 0.25 and kd·dt = 1 are the limits
+#: a sampled loop can still follow (kd = 2 sqrt(kp), critical damping, at kp = 1e6). Stiffer
+#: gains only ask for accelerations the drives' torque limits cut off, and the QP's work grows
+#: with them: kp 1e20 took 468 ms a tick (95 % on the fallback), kp 1e100 3.5 s.
+MAX_KP = 1.0e6
+MAX_KD = 2.0e3
+_KP_WHY = ("kp·dt² = 0.25 at the 0.5 ms tick; a stiffer gain asks for accelerations no drive "
+           "gives and the solver then takes seconds a tick")
+_KD_WHY = "kd·dt = 1 at the 0.5 ms tick (critical damping of kp 1e6); a larger one is unstable"
+
+
+def bounded(limit: float, why: str, magnitude: bool = False):
+    """A validator: the number (or every number of a list) is at most ``limit`` (``magnitude``:
+    within ±``limit``), else the error says why that is the limit."""
+    bound = f"within ±{limit:g}" if magnitude else f"<= {limit:g}"
+
+    def check(v: Any) -> Any:
+        for i, x in enumerate(v if isinstance(v, list) else [v]):
+            if isinstance(x, (int, float)) and not isinstance(x, bool) and \
+                    (abs(x) if magnitude else x) > limit:
+                where = f"[{i}] " if isinstance(v, list) else ""
+                raise PydanticCustomError("bound", "{w}must be {bound} (got {got}): {why}",
+                                          {"w": where, "bound": bound, "got": show(x),
+                                           "why": why})
+        return v
+    return AfterValidator(check)
+
+
 def _gain(v: Any) -> float | list[float]:
     """A gain: a number or a list of numbers, finite and >= 0 (its length is checked later)."""
     items = v if isinstance(v, list) else [v]
@@ -87,7 +116,8 @@ def _gain(v: Any) -> float | list[float]:
         try:
             xf = float(x)
         except OverflowError:
-            xf = math.inf
+            raise PydanticCustomError("gain", "{w}is too large for a number (got {got}; at most "
+                                      "1.8e308)", {"w": where, "got": show(x)}) from None
         if not math.isfinite(xf):
             raise PydanticCustomError("gain", "{w}must be a finite number (got {got})",
                                       {"w": where, "got": show(x)})
@@ -97,8 +127,11 @@ def _gain(v: Any) -> float | list[float]:
     return [float(x) for x in v] if isinstance(v, list) else float(v)
 
 
-Gain = Annotated[Any, AfterValidator(_gain)]
+Gain = Annotated[Any, AfterValidator(_gain), bounded(MAX_KP, _KP_WHY)]  # a stiffness, kp
+Damping = Annotated[Any, AfterValidator(_gain), bounded(MAX_KD, _KD_WHY)]  # kd / kv
 NonNeg = Annotated[float, Field(ge=0)]
+Stiffness = Annotated[float, Field(ge=0), bounded(MAX_KP, _KP_WHY)]  # one kp (avoidance)
+DampingGain = Annotated[float, Field(ge=0), bounded(MAX_KD, _KD_WHY)]  # one kv (avoidance)
 Positive = Annotated[float, Field(gt=0)]
 Vec3 = Annotated[list[float], vector(3)]
 Name = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$")]

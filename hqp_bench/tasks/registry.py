@@ -17,7 +17,7 @@ from typing import Annotated, Any, ClassVar
 import mujoco
 from pydantic import AfterValidator
 
-from hqp_bench.scenario.spec_base import (Gain, Name, SpecModel, SpecProblem, register_tagged, tagged_union,
+from hqp_bench.scenario.spec_base import (Damping, Gain, Name, SpecModel, SpecProblem, register_tagged, tagged_union,
                               unknown)
 from hqp_bench.control.stack_edits import reserved_name_problem
 from hqp_bench.trajectory import HoldSpec, trajectory_spec_union
@@ -88,7 +88,7 @@ class TaskSpecBase(SpecModel):
 
     name: TaskName
     kp: Gain = 400.0  # hqp_bench.tasks default
-    kd: Gain | None = None  # None: 2 sqrt(kp) (critically damped)
+    kd: Damping | None = None  # None: 2 sqrt(kp) (critically damped)
     trajectory: TrajectorySpec = HoldSpec(type="hold")
 
     def shape(self, model: ModelFacts) -> TaskShape:
