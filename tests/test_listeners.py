@@ -108,9 +108,15 @@ def test_a_shared_trace_pickles_as_plain_arrays():
     assert tr.q[0, 0] == 0.0
 
 
-def test_a_recorder_that_cannot_start_fails_before_the_loop(tmp_path):
+def test_a_recorder_that_cannot_start_fails_before_the_loop(tmp_path, monkeypatch):
     (tmp_path / "x.mcap").mkdir()
-    with pytest.raises(RuntimeError, match="could not start: IsADirectoryError"):
+    with pytest.raises(OSError, match="x.mcap: the recording is a folder"):  # checked first
+        run_scenario("swap3", out=tmp_path / "x.mcap", duration=0.01)
+    # a recorder that fails in its process (past the runner's check) still fails before the loop
+    import hqp_bench.runs.runner as runner
+
+    monkeypatch.setattr(runner, "check_output_file", lambda *a, **k: None)
+    with pytest.raises(RuntimeError, match="could not start: OutputPlaceError"):
         run_scenario("swap3", out=tmp_path / "x.mcap", duration=0.01)
 
 
@@ -122,10 +128,18 @@ run_scenario("swap3", out=sys.argv[1], duration=30.0)
 """
 
 
+def _size(p: Path) -> int:
+    try:
+        return p.stat().st_size
+    except FileNotFoundError:  # renamed to its name in the meantime
+        return 0
+
+
 def _wait_for_batch(path: Path, proc: subprocess.Popen) -> None:
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
-        if path.exists() and path.stat().st_size > 50_000:
+        # the recording is written under a temporary name until it is finished (record.py)
+        if any(_size(p) > 50_000 for p in path.parent.glob(f"{path.name}.partial-*")):
             return
         time.sleep(0.2)
     raise AssertionError("no batch was written")
@@ -141,6 +155,9 @@ def test_killed_run_leaves_a_finished_recording(tmp_path):
     deadline = time.time() + 60
     tr = None
     while time.time() < deadline:
+        if not out.exists():  # the recorder renames its temporary file when it has finished
+            time.sleep(0.2)
+            continue
         tr = load(out)
         if "not finished" not in tr.error and "truncated" not in tr.error:
             break

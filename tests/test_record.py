@@ -426,7 +426,7 @@ def test_bad_inputs_give_clear_errors(tmp_path):
     empty.write_bytes(b"")
     with pytest.raises(ValueError, match="not an MCAP"):
         record.load(empty)
-    with pytest.raises(ValueError, match="not a file"):
+    with pytest.raises(ValueError, match="is a directory, not a regular file"):
         record.load(tmp_path)
     other = tmp_path / "other.mcap"
     with open(other, "wb") as f:

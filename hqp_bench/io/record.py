@@ -35,6 +35,7 @@ import datetime as _dt
 import io
 import json
 import math
+import os
 import struct
 import subprocess
 import sys
@@ -103,7 +104,7 @@ CONTROLLER_STATUS_MSG = (
     "uint32 n_qp\n"
     "# Wall-clock time of the controller step [s].\n"
     "float64 solve_time\n"
-    "# 0 solved, 1 max_iter, 2 infeasible, 3 numerical (hqp_bench.qp.hqp.HQPStatus).\n"
+    "# 0 solved, 1 max_iter, 2 infeasible, 3 numerical (hqp_bench.qp.problem.HQPStatus).\n"
     "uint8 status\n"
     "# The controller fell back to its safe torque this tick.\n"
     "bool fallback\n"
@@ -452,13 +453,18 @@ class McapRecorder:
                 "none": CompressionType.NONE}.get(compression)
         if comp is None:
             raise ValueError(f"compression must be zstd, lz4 or none, not {compression!r}")
+        from hqp_bench.io.files import check_output_file, temp_path_for
+
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        check_output_file(self.path, "recording")  # its folder made and writable, not a folder
         self._meta = dict(meta or {})
         # git etc. now, not during the first batch; a recorder in a child process is given the
         # run's own (its command line is the run's, not the child's)
         self._provenance = dict(provenance) if provenance is not None else _provenance()
-        self._file = open(self.path, "wb")
+        # written under a name of this process's own, renamed to `path` by finish(): two runs
+        # with the same --out never write into one file, and `path` is never half a file
+        self.temp_path = temp_path_for(self.path)
+        self._file = open(self.temp_path, "wb")
         try:
             self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
             self._writer.start(profile="ros2", library=f"hqp_bench {_pkg_version()}")
@@ -468,6 +474,7 @@ class McapRecorder:
                         for topic, name in _TOPICS.items()}
         except BaseException:
             self._file.close()
+            self.temp_path.unlink(missing_ok=True)
             raise
         self.background = background
         self._wrote_meta = False
@@ -533,8 +540,19 @@ class McapRecorder:
         if self.background:
             self._pending.append(fut)
         else:
-            _wait(fut)
+            with self._naming_the_file():
+                _wait(fut)
         return stop - start
+
+    @contextlib.contextmanager
+    def _naming_the_file(self) -> Iterator[None]:
+        """An OSError of the writing (a full disk) names the recording, not a bare errno."""
+        try:
+            yield
+        except OSError as exc:
+            if exc.filename is not None:
+                raise
+            raise OSError(exc.errno, exc.strerror or str(exc), str(self.path)) from None
 
     def finish(self, trace: Trace | None = None, *, interrupted: bool | None = None,
                error: str | None = None) -> None:
@@ -545,11 +563,19 @@ class McapRecorder:
             return
         self.finished = True
         try:
-            _wait(self._pool.submit(self._finish, trace, interrupted, error))
+            with self._naming_the_file():
+                _wait(self._pool.submit(self._finish, trace, interrupted, error))
         finally:
             self._pool.shutdown(wait=True)
-            if not self._file.closed:
-                self._file.close()
+            try:
+                if not self._file.closed:
+                    self._file.close()  # (its last flush fails again on a full disk)
+            except OSError:
+                pass
+            finally:
+                # the file takes its name also when finishing failed (a full disk): what was
+                # written is readable as a truncated recording, never left under a temporary name
+                os.replace(self.temp_path, self.path)
         self._check_pending()
 
     # -- internals (all run on the writer thread)
@@ -591,6 +617,8 @@ class McapRecorder:
                     f"a batch failed to be written: {failed[0]!r}"
             self._writer.add_metadata(RUN_METADATA_NAME, run)
             self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
             self._file.close()
 
     def _write_meta(self, joint_names, task_names, dt) -> None:
@@ -797,10 +825,9 @@ _MAGIC = b"\x89MCAP0\r\n"
 
 
 def _check_file(path: Path) -> None:
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such file")
-    if not path.is_file():
-        raise ValueError(f"{path}: not a file")
+    from hqp_bench.io.files import check_input_file
+
+    check_input_file(path, "recording")  # a FIFO would block the read, /dev/zero never end
     with open(path, "rb") as f:
         head = f.read(8)
     if head != _MAGIC:
@@ -828,6 +855,8 @@ class _Raw:
         while pos + 9 <= end:
             op, length = unpack("<BQ", data, pos)
             body = pos + 9
+            if body + length > end:  # the last record of a chunk cut off (a truncated file)
+                break
             if op == 0x05:  # message
                 cid, _seq, log_time = unpack("<HIQ", data, body)
                 lst = by.get(cid)
@@ -844,17 +873,81 @@ class _Raw:
             pos = body + length
 
 
+class _Corrupt(ValueError):
+    """A recording whose bytes are not what was written (a chunk's CRC, a record's length)."""
+
+
+def _chunk_data(compression: str, data: bytes, size: int, crc: int, where: str,
+                partial: bool = False) -> bytes:
+    """A chunk's records, decompressed; checked against the chunk's CRC of them (``crc`` 0:
+    none was written). ``partial``: the chunk was cut off (a truncated file), so decompress
+    what there is (zstd: up to its last complete block) and check nothing."""
+    import zlib
+
+    try:
+        if compression == "zstd":
+            import zstandard
+
+            if partial:
+                out = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+            else:
+                out = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        elif compression == "lz4":
+            if partial:
+                return b""
+            import lz4.frame
+
+            out = lz4.frame.decompress(data)
+        elif compression == "":
+            out = data
+        else:
+            raise _Corrupt(f"{where} has an unknown compression {compression[:20]!r}")
+    except _Corrupt:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors of damaged data
+        if partial:
+            return b""
+        raise _Corrupt(f"{where} does not decompress ({type(exc).__name__}: "
+                       f"{(str(exc).splitlines() or [''])[0]})") from None
+    if not partial:
+        if len(out) != size:
+            raise _Corrupt(f"{where} decompresses to {len(out)} bytes, not the {size} it says")
+        if crc and zlib.crc32(out) != crc:
+            raise _Corrupt(f"{where} fails its CRC check (stored {crc:#010x}, computed "
+                           f"{zlib.crc32(out):#010x}): the file is corrupt")
+    return out
+
+
+def _parse_chunk(body: bytes, where: str, partial: bool = False) -> bytes:
+    """The records of a Chunk record's ``body`` (MCAP: start, end time, uncompressed size and
+    CRC, compression, records), CRC-checked unless ``partial``."""
+    if len(body) < 32:
+        return b""
+    size, crc = struct.unpack_from("<QI", body, 16)
+    (n,) = struct.unpack_from("<I", body, 28)
+    pos = 32 + n
+    if pos + 8 > len(body):
+        return b""
+    compression = body[32:pos].decode("utf-8", "replace")
+    (rec_len,) = struct.unpack_from("<Q", body, pos)
+    data = body[pos + 8:pos + 8 + rec_len]
+    if not partial and len(data) != rec_len:
+        raise _Corrupt(f"{where} is shorter than its length says")
+    return _chunk_data(compression, data, size, crc, where, partial=partial or len(data) < rec_len)
+
+
 def _read_raw(path: Path) -> _Raw:
+    """The messages, channels, schemas and metadata of a recording. Every chunk is checked
+    against its CRC (a damaged chunk is a :class:`_Corrupt` ValueError, never garbage loaded
+    as data). A file without a summary (unfinished: killed, cut off, a full disk) is read front
+    to back, a chunk cut off in the middle up to its last complete record, and
+    ``raw.truncated`` says where it ends."""
+    from mcap.data_stream import ReadDataStream
     from mcap.reader import make_reader
-    from mcap.records import Channel, Chunk, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader, get_chunk_data_stream
+    from mcap.records import Channel, Chunk, Metadata, Schema
 
     raw = _Raw()
-
-    def chunk_bytes(chunk: Chunk) -> bytes:
-        stream, length = get_chunk_data_stream(chunk)
-        return stream.read(length)
-
+    size = path.stat().st_size
     with open(path, "rb") as f:
         summary = None
         try:
@@ -863,34 +956,83 @@ def _read_raw(path: Path) -> _Raw:
         except Exception:  # noqa: BLE001 - no footer/summary: fall back to a linear scan
             summary = None
         if summary is not None and summary.chunk_indexes:
-            from mcap.data_stream import ReadDataStream
-
             raw.schemas.update(summary.schemas)
             raw.channels.update(summary.channels)
             for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-                f.seek(ci.chunk_start_offset + 9)
-                raw.add_chunk_records(chunk_bytes(Chunk.read(ReadDataStream(f))))
-            for m in reader.iter_metadata():
-                raw.metadata[m.name] = dict(m.metadata)
+                where = f"{path}: the chunk at byte {ci.chunk_start_offset}"
+                if ci.chunk_start_offset + ci.chunk_length > size:
+                    raise _Corrupt(f"{where} ends past the end of the file")
+                f.seek(ci.chunk_start_offset)
+                head = f.read(9)
+                if len(head) < 9 or head[0] != 0x06 or \
+                        struct.unpack_from("<Q", head, 1)[0] != ci.chunk_length - 9:
+                    raise _Corrupt(f"{where} is not where the file's index says it is")
+                try:
+                    chunk = Chunk.read(ReadDataStream(f))
+                except Exception as exc:  # noqa: BLE001
+                    raise _Corrupt(f"{where} cannot be read ({type(exc).__name__})") from None
+                raw.add_chunk_records(_chunk_data(chunk.compression, chunk.data,
+                                                  chunk.uncompressed_size, chunk.uncompressed_crc,
+                                                  where))
+            try:
+                for m in reader.iter_metadata():
+                    raw.metadata[m.name] = dict(m.metadata)
+            except Exception as exc:  # noqa: BLE001 - a damaged metadata record or index
+                raise _Corrupt(f"{path}: the metadata cannot be read ({type(exc).__name__}): "
+                               "the file is corrupt") from None
             return raw
         # No summary (an unfinished file): scan front to back, keep what is complete.
-        f.seek(0)
+        if summary is not None:  # (a finished file without chunks: no tick was written)
+            raw.schemas.update(summary.schemas)
+            raw.channels.update(summary.channels)
+        pos = 8
         try:
-            for rec in StreamReader(f, emit_chunks=True).records:
-                if isinstance(rec, Chunk):
-                    raw.add_chunk_records(chunk_bytes(rec))
-                elif isinstance(rec, Schema):
-                    raw.schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    raw.channels[rec.id] = rec
-                elif isinstance(rec, Metadata):
-                    raw.metadata[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Message):
-                    lst = raw.by_channel.setdefault(rec.channel_id, ([], []))
-                    lst[0].append(rec.data)
-                    lst[1].append(rec.log_time)
-        except Exception as exc:  # noqa: BLE001 - truncated tail: keep what was read
-            raw.truncated = f"file is truncated ({type(exc).__name__}); loaded what was complete"
+            f.seek(pos)
+            while True:
+                head = f.read(9)
+                if len(head) < 9:
+                    if head or pos < size:
+                        raw.truncated = f"file is truncated at byte {size} (a record header cut off)"
+                    else:
+                        raw.truncated = "file ends without its summary (not finished)"
+                    break
+                op, length = struct.unpack("<BQ", head)
+                body = f.read(min(length, size - pos - 9))
+                cut = len(body) < length
+                where = f"{path}: the chunk at byte {pos}"
+                if op == 0x06:  # chunk
+                    raw.add_chunk_records(_parse_chunk(body, where, partial=cut))
+                elif cut:
+                    pass
+                elif op == 0x03:
+                    sc = Schema.read(ReadDataStream(io.BytesIO(body)))
+                    raw.schemas[sc.id] = sc
+                elif op == 0x04:
+                    c = Channel.read(ReadDataStream(io.BytesIO(body)))
+                    raw.channels[c.id] = c
+                elif op == 0x0C:
+                    m = Metadata.read(ReadDataStream(io.BytesIO(body)))
+                    raw.metadata[m.name] = dict(m.metadata)
+                elif op == 0x05 and len(body) >= 22:  # a message outside chunks
+                    cid, _seq, log_time = struct.unpack_from("<HIQ", body, 0)
+                    lst = raw.by_channel.setdefault(cid, ([], []))
+                    lst[0].append(body[22:])
+                    lst[1].append(log_time)
+                elif op in (0x0F, 0x02):  # data end, footer: the end of the data
+                    if summary is None:  # there is a footer, but its summary did not read
+                        raw.truncated = ("file has no readable summary (not finished, or damaged "
+                                         "after its data)")
+                    break
+                if cut:
+                    raw.truncated = (f"file is truncated at byte {size} of a record of "
+                                     f"{9 + length} bytes at byte {pos}; loaded what was complete")
+                    break
+                pos += 9 + length
+        except _Corrupt:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a record whose bytes do not parse
+            raise _Corrupt(f"{path}: the record at byte {pos} cannot be read "
+                           f"({type(exc).__name__}): the file is corrupt") from None
     return raw
 
 
@@ -966,9 +1108,13 @@ def load(path: str | Path) -> Trace:
     raw = _read_raw(path)
     datas, ns = _topic(raw, TOPIC_JOINT_STATES)
     if not datas:
-        what = ("has no /joint_states channel" if _schema_name(raw, TOPIC_JOINT_STATES) is None
-                else "has no /joint_states messages")
-        raise ValueError(f"{path}: MCAP file {what}; not an hqp_bench recording")
+        if raw.truncated:  # cut before its first complete tick: say that, not "not ours"
+            raise ValueError(f"{path}: {raw.truncated.split(';')[0]}, before the first complete "
+                             "tick: nothing to load")
+        if _schema_name(raw, TOPIC_JOINT_STATES) is not None:
+            raise ValueError(f"{path}: recording has no ticks (no /joint_states messages)")
+        raise ValueError(f"{path}: MCAP file has no /joint_states channel; not an hqp_bench "
+                         "recording")
     if _schema_name(raw, TOPIC_JOINT_STATES) != "sensor_msgs/msg/JointState":
         raise ValueError(f"{path}: /joint_states is not sensor_msgs/msg/JointState")
     _check_encapsulation(datas[0], path, TOPIC_JOINT_STATES)

@@ -32,7 +32,6 @@ import pickle
 import signal
 import subprocess
 import sys
-import traceback
 from pathlib import Path
 from typing import Any, Callable, Iterator, NamedTuple
 
@@ -78,6 +77,11 @@ def _recv(f) -> tuple | None:
     if len(data) < n:
         return None
     return pickle.loads(data)
+
+
+class ListenerError(RuntimeError):
+    """A listener in its process failed while the run went on (a full disk under the
+    recorder); one line, the child's exception's type and message."""
 
 
 class ListenerStartError(RuntimeError):
@@ -148,7 +152,7 @@ class ProcessListener:
         except BrokenPipeError:
             self._closed = True
             code = self._proc.wait()
-            raise RuntimeError(f"{self.name} ended early (exit code {code})") from None
+            raise ListenerError(f"{self.name} ended early (exit code {code})") from None
 
     def close(self, trace: Trace, interrupted: bool, error: str) -> None:
         if self._proc is None or self._closed:
@@ -164,7 +168,7 @@ class ProcessListener:
                 reply = ("error", "its pipe was closed")
             self._end_child()
         if reply[0] != "ok":
-            raise RuntimeError(f"{self.name} failed: {reply[1]}")
+            raise ListenerError(f"{self.name} failed: {reply[1]}")
 
     def _reply(self) -> tuple:
         """The child's next reply (call with signals held)."""
@@ -228,8 +232,8 @@ def _child(to_fd: int, from_fd: int) -> int:
             trace.error = "the run's process ended without closing the listener"
             try:
                 listener.close(trace, True, trace.error)
-            except BaseException:  # noqa: BLE001
-                traceback.print_exc()
+            except BaseException as exc:  # noqa: BLE001 - no parent to report it: one line
+                print(f"hqp-bench: {type(exc).__name__}: {exc}", file=sys.stderr)
             return 1
         if msg[0] == "rows":
             _, start, stop, stacks, events = msg
@@ -238,9 +242,8 @@ def _child(to_fd: int, from_fd: int) -> int:
             if not failure:
                 try:
                     listener.rows(trace, start, stop)
-                except BaseException as exc:  # noqa: BLE001
+                except BaseException as exc:  # noqa: BLE001 - the parent reports it, once
                     failure = f"{type(exc).__name__}: {exc}"
-                    traceback.print_exc()
         elif msg[0] == "close":
             _, n_ticks, stacks, events, interrupted, error, meta = msg
             take(stacks, events)
@@ -248,9 +251,8 @@ def _child(to_fd: int, from_fd: int) -> int:
             trace.meta.update(meta)
             try:
                 listener.close(trace, interrupted, error)
-            except BaseException as exc:  # noqa: BLE001
+            except BaseException as exc:  # noqa: BLE001 - the parent reports it, in one line
                 failure = failure or f"{type(exc).__name__}: {exc}"
-                traceback.print_exc()
             _send(outbox, ("error", failure) if failure else ("ok",))
             return 0
 
