@@ -101,8 +101,10 @@ def test_sigint_mid_run_leaves_a_readable_recording(tmp_path):
                              "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     deadline = time.time() + 120
-    while time.time() < deadline:  # wait until at least one batch is on disk
-        if out.exists() and out.stat().st_size > 50_000:
+    while time.time() < deadline:  # wait until at least one batch is on disk (under the
+        # recording's temporary name until it is finished)
+        if any(p.stat().st_size > 50_000 for p in tmp_path.glob("int.mcap.partial-*")
+               if p.exists()):
             break
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)

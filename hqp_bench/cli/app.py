@@ -22,8 +22,55 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    """Run one command. Whatever a command leaves unhandled ends here as one line, never a
+    traceback (docs/robustness.md): Ctrl-C, SIGTERM or SIGHUP (also during start-up) exit 130;
+    a file that cannot be written (a full disk, /dev/full) exits 2 naming it; a reader that
+    closed the pipe (``| head``) ends the output quietly, exit 141 (128 + SIGPIPE, as a shell
+    reports a command killed by it)."""
+    import signal
+
+    from hqp_bench.cli.exits import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, INTERRUPT_SIGNALS,
+                                     sigterm_as_interrupt)
+    from hqp_bench.io.files import describe_os_error
+
+    prog = "hqp-bench"
+    old = {sig: signal.getsignal(sig) for sig in INTERRUPT_SIGNALS}
+    try:
+        sigterm_as_interrupt()
+        args = build_parser().parse_args(argv)
+        prog = f"hqp-bench {args.command}"
+        code = args.func(args)
+        sys.stdout.flush()  # here, so that a write error is this command's, not the exit's
+        return code
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader is gone: nothing more to say
+        _drop_stdout()
+        return 128 + 13
+    except OSError as exc:  # one with no file named is the output's (print, the final flush)
+        if exc.filename is None and exc.strerror:
+            _drop_stdout()
+            what = f"cannot write the output: {exc.strerror}"
+        else:
+            what = describe_os_error(exc)
+        print(f"{prog}: {what}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null: what is still buffered for a closed pipe or a full device
+    must not fail again (as a second message) when Python flushes it at exit."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

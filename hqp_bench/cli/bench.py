@@ -4,6 +4,7 @@ backend, or (``--scaling``) the scaling benchmark of the HQP solve."""
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,6 +34,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
+    from hqp_bench.io.files import check_output_file
+
+    # the outputs' places before minutes of benchmark, not after (a one-line OSError, exit 2)
+    for flag in ("json", "plot"):
+        if getattr(args, flag, None):
+            check_output_file(getattr(args, flag), f"--{flag} file")
+    if args.duration is not None and not args.duration >= 0.0005:  # NaN too: one tick at least
+        print(f"hqp-bench bench: --duration {args.duration:g}: must be >= 0.0005 s (one tick)",
+              file=sys.stderr)
+        return 2
     if args.scaling:
         from hqp_bench.runs.scaling import scaling_main
 

@@ -35,7 +35,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def command(args: argparse.Namespace) -> int:
     from hqp_bench.qp.core import CoreUnavailable
-    from hqp_bench.runs.listeners import ListenerStartError
+    from hqp_bench.runs.listeners import ListenerError, ListenerStartError
     from hqp_bench.runs.runner import run_scenario, summary_line
     from hqp_bench.scenario.errors import ScenarioError
 
@@ -55,6 +55,10 @@ def command(args: argparse.Namespace) -> int:
                                realtime=True if args.realtime else None, live=live or None)
         except ScenarioError as exc:
             print(f"hqp-bench run: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except ListenerError as exc:  # the recorder failed mid-run (a full disk): kept so far
+            print(f"hqp-bench run: {exc}; the recording is kept up to its last batch written",
+                  file=sys.stderr)
             return EXIT_BAD_INPUT
         except (OSError, ListenerStartError, CoreUnavailable) as exc:
             # a missing file, an output path that cannot be written, no compiled core

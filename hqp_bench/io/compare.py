@@ -225,9 +225,9 @@ def load_any(source: Any) -> Any:
     """A Trace or Golden from a path (``.npz`` golden, else MCAP), a RunResult, a Trace or a
     Golden. Raises FileNotFoundError / ValueError for unreadable files."""
     if isinstance(source, (str, Path)):
-        p = Path(source)
-        if not p.exists():
-            raise FileNotFoundError(f"{p}: no such file")
+        from hqp_bench.io.files import check_input_file
+
+        p = check_input_file(source, "recording or golden")  # not a FIFO, device or folder
         with open(p, "rb") as f:
             head = f.read(8)
         if p.suffix == ".npz" or head[:4] == b"PK\x03\x04":
@@ -689,9 +689,7 @@ def compare_main(args: Any) -> int:
     stderr."""
     prog = "hqp-bench compare"
     try:
-        chans = getattr(args, "channels", None)
-        if isinstance(chans, str) and not chans.strip():
-            chans = None
+        chans = getattr(args, "channels", None)  # '' or ',' is no channel: an error, not OK
         channels = _parse_channels(chans)
         atol = parse_tolerance(getattr(args, "atol", None), DEFAULT_ATOL)
         rtol = parse_tolerance(getattr(args, "rtol", None), DEFAULT_RTOL)

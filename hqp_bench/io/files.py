@@ -91,27 +91,33 @@ def describe_os_error(exc: OSError) -> str:
     return reason
 
 
-def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
-    """Make the folder ``path`` (and its parents) and check a file can be created in it, before
-    any work is done; an :class:`OutputPlaceError` naming it otherwise."""
-    p = Path(path)
+def _dir_problem(p: Path, what: str) -> str:
+    """Why files cannot be made in the folder ``p`` (made, with its parents, if missing), or ''."""
     for parent in (p, *p.parents):
         if parent.exists() or parent.is_symlink():
             if not parent.is_dir():
-                raise OutputPlaceError(f"{p}: cannot make the {what}: {parent} is a file, "
-                                       "not a folder")
+                return f"{parent} is a file, not a folder"
             break
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise OutputPlaceError(f"{p}: cannot make the {what}: {exc.strerror or exc}") from None
+        return f"cannot make the {what} {p}: {exc.strerror or exc}"
     try:
         fd, probe = tempfile.mkstemp(prefix=".hqp-bench-probe-", dir=p)
     except OSError as exc:
-        raise OutputPlaceError(f"{p}: cannot write into the {what}: "
-                               f"{exc.strerror or exc}") from None
+        return f"cannot write into the {what} {p}: {exc.strerror or exc}"
     os.close(fd)
     os.unlink(probe)
+    return ""
+
+
+def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
+    """Make the folder ``path`` (and its parents) and check a file can be created in it, before
+    any work is done; an :class:`OutputPlaceError` naming it otherwise."""
+    p = Path(path)
+    why = _dir_problem(p, what)
+    if why:
+        raise OutputPlaceError(f"{p}: {why}")
     return p
 
 
@@ -121,9 +127,11 @@ def check_output_file(path: str | Path, what: str = "output file") -> Path:
     p = Path(path)
     if p.is_dir():
         raise OutputPlaceError(f"{p}: the {what} is a folder")
-    if p.exists() and not p.is_file() and str(p) not in ("/dev/stdout", "/dev/stderr"):
+    if p.exists() and not p.is_file():
         raise OutputPlaceError(f"{p}: the {what} exists and is not a regular file")
-    check_output_dir(p.parent if str(p.parent) else Path("."), f"folder of the {what}")
+    why = _dir_problem(p.parent, "folder")
+    if why:
+        raise OutputPlaceError(f"{p}: the {what} cannot be written: {why}")
     return p
 
 

@@ -247,10 +247,15 @@ def golden_main(args: Any) -> int:
     check = bool(getattr(args, "check", False))
     jobs = max(1, int(getattr(args, "jobs", 1) or 1))
     from_runs = getattr(args, "from_runs", None)
+    decimation = getattr(args, "decimation", None)
+    decimation = DEFAULT_DECIMATION if decimation is None else int(decimation)
+    for opt, v in (("--decimation", decimation), ("--jobs", getattr(args, "jobs", 1))):
+        if v is not None and int(v) < 1:  # 0 would keep no tick (or divide by zero), < 0 likewise
+            print(f"{prog}: {opt} must be >= 1 (got {v})", file=sys.stderr)
+            return 2
     if from_runs:
         try:
-            for path in goldens_from_runs(from_runs, out, int(getattr(args, "decimation", None)
-                                                             or DEFAULT_DECIMATION)):
+            for path in goldens_from_runs(from_runs, out, decimation):
                 print(f"{path}  ({path.stat().st_size / 1024:.0f} KiB)")
         except RuntimeError as exc:
             print(f"{prog}: {exc}", file=sys.stderr)

@@ -235,7 +235,9 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
     """Run every experiment, record it, write ``summary.md`` and the figures into ``out``."""
     from hqp_bench.runs.runner import run_scenario, summary_line
 
-    out.mkdir(parents=True, exist_ok=True)
+    from hqp_bench.io.files import check_output_dir, write_text_atomic
+
+    check_output_dir(out)  # before the first run, not after it
     results = {}
     for label, scen, abrupt, overrides in experiments:
         suffix = label.removeprefix(scen).removeprefix("-abrupt") if not abrupt else ""
@@ -243,9 +245,16 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
                            label=label, suffix=suffix)
         results[label] = res
         print(summary_line(res), flush=True)
+        if res.trace.interrupted:  # Ctrl-C / SIGTERM stops the batch, not only this run
+            done = [k for k, r in results.items() if not r.trace.interrupted]
+            print(f"{label}: interrupted; recordings kept in {out} ({len(done)} complete: "
+                  f"{', '.join(done) or 'none'}; {res.path.name if res.path else label} up to the interruption); "
+                  "summary.md and the figures are not written for a partial batch",
+                  file=sys.stderr)
+            raise KeyboardInterrupt
     figs = _figures(results, out)
     text = summary_markdown(results, figs)
-    (out / "summary.md").write_text(text)
+    write_text_atomic(out / "summary.md", text)
     print(f"summary: {out / 'summary.md'}; figures: {', '.join(str(p) for p in figs)}")
     failed = [k for k, r in results.items() if r.trace.error]
     if failed:

@@ -21,6 +21,7 @@ from hqp_bench.control.controller import ReferenceUse
 from hqp_bench.machine import host_state
 from hqp_bench.runs import metrics as metrics_mod
 from hqp_bench.scenario.build import build
+from hqp_bench.io.files import check_output_file
 from hqp_bench.runs.listeners import ProcessListener
 from hqp_bench.runs.realtime import Pacing, WallClock
 from hqp_bench.io.record import McapRecorder, provenance
@@ -126,7 +127,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     meta["realtime"] = pacing is not None
     run_listeners: list[TraceListener] = []
     if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        check_output_file(path, "recording")  # a one-line OSError now, not after the run
         if recorder_process:
             run_listeners.append(ProcessListener(McapRecorder, path, meta=meta,
                                                  provenance=provenance()))
@@ -206,7 +207,7 @@ def summary_line(r: RunResult) -> str:
     parts = [
         f"{r.label}: {m.ticks} ticks ({m.duration:.2f} s)",
         f"max Δτ/tick {m.max_dtau:.4f} Nm",
-        f"peak |τ| {max(m.peak_torque_per_joint):.1f} Nm",
+        f"peak |τ| {max(m.peak_torque_per_joint, default=0.0):.1f} Nm",
         f"QP/tick {m.qp_per_tick_mean:.2f} (max {m.qp_per_tick_max})",
         f"controller {m.tick_mean_s * 1e3:.3f} ms mean / {m.tick_p99_s * 1e3:.3f} ms p99"
         + metrics_mod.host_note(m),
