@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Iterator
 
 from hqp_bench.machine import usable_cpus
@@ -32,34 +33,81 @@ def _lost(task: dict, why: str) -> dict:
     return row
 
 
-def processes(tasks: list[dict], workers: int) -> Iterator[dict]:
-    """A pool of ``workers`` fresh (spawned) processes, one BLAS thread each."""
+#: how many times a variant that was running when its worker died is started again before it is
+#: a failed row (a variant that kills its worker every time must not take the sweep with it)
+WORKER_DEATH_RETRIES = 1
+
+
+def processes(tasks: list[dict], workers: int, run=None) -> Iterator[dict]:
+    """A pool of ``workers`` fresh (spawned) processes, one BLAS thread each, that end with the
+    sweep however it ends (:func:`worker.die_with_parent`).
+
+    A worker that dies (``kill -9``, a crash in C) breaks the whole pool, and every future of it
+    fails. Only the variants that had started then count the death (each task announces its
+    start on a queue); the variants that never started go into a fresh pool as they were. A
+    started variant runs again up to :data:`WORKER_DEATH_RETRIES` times, then is a failed row.
+    ``run`` (default :func:`worker.run_announced`) is what a worker calls on a task; it must
+    call :func:`worker.announce` first.
+    """
+    import os
+
     if not tasks:
         return
     ctx = multiprocessing.get_context("spawn")
-    ex = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx,
-                             initializer=worker.init_worker)
-    futures = {ex.submit(worker.run_variant, t): t for t in tasks}
-    pending = set(futures)
-    clean = False
-    try:
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                try:
-                    yield f.result()
-                except Exception as exc:  # e.g. a worker process died (BrokenProcessPool)
-                    yield _lost(futures[f], f"the worker process failed: {type(exc).__name__}: {exc}")
-        clean = True
-    finally:
-        if clean:
-            ex.shutdown(wait=True)
-        else:  # interrupted: cancel what has not started and end the workers that run
-            ex.shutdown(wait=False, cancel_futures=True)
-            for p in multiprocessing.active_children():
-                p.terminate()
-            for p in multiprocessing.active_children():
-                p.join(timeout=5)
+    deaths: dict[str, int] = {}
+    todo = list(tasks)
+    while todo:
+        started = ctx.SimpleQueue()
+        ex = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx,
+                                 initializer=worker.init_worker,
+                                 initargs=(os.getpid(), started))
+        futures = {ex.submit(run or worker.run_announced, t): t for t in todo}
+        pending = set(futures)
+        clean = False
+        broken: list[dict] = []
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    try:
+                        yield f.result()
+                    except BrokenProcessPool:
+                        broken.append(futures[f])
+                    except Exception as exc:  # e.g. the task or its result does not pickle
+                        yield _lost(futures[f], f"the worker process failed: {type(exc).__name__}: {exc}")
+            clean = True
+        finally:
+            if clean:
+                ex.shutdown(wait=True)
+            else:  # interrupted: cancel what has not started and end the workers that run
+                ex.shutdown(wait=False, cancel_futures=True)
+                _end_children()
+        ran: set[str] = set()
+        while not started.empty():
+            ran.add(started.get())
+        started.close()
+        todo = []
+        for t in broken:
+            if t["hash"] not in ran:
+                todo.append(t)  # never started: not its fault
+                continue
+            deaths[t["hash"]] = deaths.get(t["hash"], 0) + 1
+            if deaths[t["hash"]] > WORKER_DEATH_RETRIES:
+                yield _lost(t, f"the worker process running it died {deaths[t['hash']]} times "
+                            "(killed, or a crash outside Python)")
+            else:
+                todo.append(t)
+        if broken and not ran:  # the pool broke before any task started: it would again
+            for t in todo:
+                yield _lost(t, "the worker processes died before they could start a variant")
+            return
+
+
+def _end_children() -> None:
+    for p in multiprocessing.active_children():
+        p.terminate()
+    for p in multiprocessing.active_children():
+        p.join(timeout=5)
 
 
 def ray_available() -> bool:

@@ -16,7 +16,8 @@ from pathlib import Path
 from hqp_bench.runs.sweep.spec import (ENGINES, RECORD_MODES, Campaign, CampaignError, PlotSpec, expand,
                                   grid_axis, is_sweep_file, load_sweep_file, random_key, validate)
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+from hqp_bench.cli.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,
+                                 INTERRUPT_SIGNALS, held_interrupts, sigterm_as_interrupt)
 
 
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
@@ -57,6 +58,13 @@ def campaign_from_args(args: argparse.Namespace) -> Campaign:
 
         scen = resolve_scenario(args.scenario)
         if not scen.is_file():
+            if scen.exists():  # a FIFO, a device, a folder: say what it is
+                from hqp_bench.io.files import InputFileError, check_input_file
+
+                try:
+                    check_input_file(scen, "scenario or sweep file")
+                except InputFileError as exc:
+                    raise CampaignError(str(exc)) from None
             raise CampaignError(f"{args.scenario}: no such scenario or sweep file")
         camp = Campaign(scenario=scen)
     camp.sets += list(args.set)
@@ -90,12 +98,27 @@ def _check_plot(camp: Campaign, variants) -> None:
                             f" (metrics: {', '.join(allowed)}, tracking_rms.<task>)")
 
 
+def _validation_progress(every_s: float = 2.0):
+    """A progress callback for the validation of many variants: one line on stderr every
+    ``every_s`` seconds once it has taken that long (a small campaign prints nothing)."""
+    t0 = time.monotonic()
+    last = [t0]
+
+    def progress(k: int, n: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= every_s:
+            last[0] = now
+            print(f"hqp-bench sweep: validating variant {k + 1} of {n} ({now - t0:.0f} s)",
+                  file=sys.stderr, flush=True)
+    return progress
+
+
 def sweep_main(args: argparse.Namespace) -> int:
     prog = "hqp-bench sweep"
     try:
         camp = campaign_from_args(args)
         variants = expand(camp)
-        validate(camp, variants)
+        validate(camp, variants, progress=None if args.quiet else _validation_progress())
         _check_plot(camp, variants)
         if camp.engine == "ray":
             from hqp_bench.runs.sweep.engines import RAY_MISSING, ray_available
@@ -152,10 +175,8 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
         summary.write_summary(out, campaign, columns, out_rows, [a.key for a in camp.grid], camp.keys,
                               camp.plot, len(variants), command, wall, interrupted)
 
-    def on_sigterm(signum, frame):  # noqa: ARG001
-        raise KeyboardInterrupt
-
-    old_handler = signal.signal(signal.SIGTERM, on_sigterm)
+    old_handlers = {sig: signal.getsignal(sig) for sig in INTERRUPT_SIGNALS}
+    sigterm_as_interrupt()  # SIGTERM and SIGHUP end the sweep like Ctrl-C
     from hqp_bench.runs.progress import Progress
 
     # a bar on a terminal, else a plain line every few seconds (none with --quiet)
@@ -188,14 +209,17 @@ def run_campaign(camp: Campaign, variants, out: Path, quiet: bool = False, comma
     finally:
         journal.close()
         bar.close()
-        signal.signal(signal.SIGTERM, old_handler)
     wall = time.perf_counter() - t0
     # the journal is the record: a row written just before a Ctrl-C counts too
     rows.update({h: r for h, r in results.read_journal(out).items() if h in current})
-    try:
-        write_outputs(interrupted, wall)
+    try:  # a signal now waits until results.csv, summary.md and the figure are written
+        with held_interrupts():
+            write_outputs(interrupted, wall)
     except KeyboardInterrupt:
         interrupted = True
+    finally:
+        for sig, h in old_handlers.items():
+            signal.signal(sig, h)
     n_done = sum(1 for v in variants if v.hash in rows)
     n_failed = sum(1 for v in variants if rows.get(v.hash, {}).get("status") == "failed")
     if interrupted:

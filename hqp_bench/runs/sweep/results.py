@@ -106,12 +106,45 @@ def read_journal(out: Path) -> dict[str, dict]:
     return rows
 
 
+def drop_torn_tail(path: Path) -> int:
+    """Cut a torn last line (a row half written when the sweep was killed) off ``path``, so that
+    the next row starts on a line of its own instead of being glued to the torn one (and lost
+    with it); returns the bytes cut. The torn row's variant has no row and runs again."""
+    try:
+        f = path.open("r+b")
+    except FileNotFoundError:
+        return 0
+    with f:
+        size = f.seek(0, os.SEEK_END)
+        if size == 0:
+            return 0
+        f.seek(size - 1)
+        if f.read(1) == b"\n":
+            return 0
+        keep, step = 0, 1 << 16  # the end of the last complete line: search back a block at a time
+        pos = size
+        while pos > 0:
+            start = max(0, pos - step)
+            f.seek(start)
+            nl = f.read(pos - start).rfind(b"\n")
+            if nl >= 0:
+                keep = start + nl + 1
+                break
+            pos = start
+        f.truncate(keep)
+        f.flush()
+        os.fsync(f.fileno())
+        return size - keep
+
+
 class Journal:
     """Append-only ``rows.jsonl``: one strict-JSON row per line, on disk when ``add`` returns."""
 
     def __init__(self, out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
-        self._f = (out / JOURNAL).open("a", encoding="utf-8")
+        path = out / JOURNAL
+        drop_torn_tail(path)
+        self._f = path.open("a", encoding="utf-8")
 
     def add(self, row: dict) -> None:
         self._f.write(dumps(row) + "\n")

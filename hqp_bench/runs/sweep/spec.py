@@ -35,9 +35,12 @@ from hqp_bench.scenario.placement import _locate, _reason
 
 from hqp_bench.scenario.schema import Scenario
 
-from hqp_bench.scenario.yaml_lines import _parse_yaml
+from hqp_bench.io.files import read_input_text
+from hqp_bench.scenario.yaml_lines import _parse_yaml, load_yaml_value
 
 ENGINES = ("processes", "ray")
+#: the most variants a campaign may have (a 2-core host validates ~100 a second and runs a few)
+MAX_VARIANTS = 100_000
 RECORD_MODES = ("all", "none", "failed")
 SEED_KEY = "plant.seed"
 
@@ -82,17 +85,21 @@ def split_values(text: str) -> list[str]:
     return out
 
 
+def _short(text: str, limit: int = 40) -> str:
+    return repr(text) if len(text) <= limit else repr(text[:limit - 3]) + "..."
+
+
 _FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)$")
 
 
 def parse_value(text: str, where: str) -> Any:
     """A value given on the command line, read as YAML; ``1e-4`` is a number (YAML 1.1 reads
     an exponent without a dot as a string)."""
-    try:
-        value = yaml.safe_load(text) if text.strip() else None
-    except (yaml.YAMLError, ValueError, OverflowError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise CampaignError(f"{where}: value {text!r} is not valid YAML: {first}") from None
+    try:  # the scenario files' reader and its guards (aliases, recursion, depth)
+        value = load_yaml_value(text, where) if text.strip() else None
+    except ScenarioError as exc:
+        raise CampaignError(f"{where}: value {_short(text)} is not valid YAML: "
+                            f"{exc.reason}") from None
     if isinstance(value, str) and _FLOAT.match(value.strip()):
         value = float(value)
     return value
@@ -286,9 +293,9 @@ def is_sweep_file(path: Path) -> bool:
     """A YAML mapping with a ``scenario`` key and no ``tasks``: a sweep file, not a scenario."""
     if path.suffix not in (".yaml", ".yml") or not path.is_file():
         return False
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, OSError, UnicodeDecodeError, ValueError):
+    try:  # the scenarios' reader and guards (size, depth, aliases); its errors come later
+        data, _ = _parse_yaml(read_input_text(path, "sweep file"), str(path))
+    except (ScenarioError, OSError, ValueError):
         return False
     return isinstance(data, dict) and "scenario" in data and "tasks" not in data
 
@@ -297,9 +304,9 @@ def load_sweep_file(path: Path) -> Campaign:
     """Read and validate a sweep file; every problem is one ``file:line: key: reason``."""
     src = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CampaignError(f"{src}: cannot read the sweep file: {exc}") from None
+        text = read_input_text(path, "sweep file")
+    except (OSError, ValueError) as exc:
+        raise CampaignError(str(exc) if str(exc).startswith(src) else f"{src}: {exc}") from None
     try:
         data, lines = _parse_yaml(text, src)
     except ScenarioError as exc:
@@ -331,6 +338,9 @@ def load_sweep_file(path: Path) -> Campaign:
     if not scen.is_file():
         raise fail(("scenario",), f"no scenario {sf.scenario!r} (a shipped scenario's name or a "
                    "path relative to the sweep file)")
+    if is_sweep_file(scen):
+        raise fail(("scenario",), f"{scen} is itself a sweep file; 'scenario' names a scenario "
+                   "file (one with tasks), and sweep files do not nest")
     camp = Campaign(scenario=scen, description=sf.description, seeds=sf.seeds,
                     random_seed=sf.random_seed, record=sf.record, workers=sf.workers,
                     engine=sf.engine, source=src)
@@ -389,9 +399,15 @@ def draws(camp: Campaign, seed: int) -> dict[str, Any]:
 
 def expand(camp: Campaign) -> list[Variant]:
     """Every variant, in order: grid points (the last --grid key fastest), then seeds."""
+    n = math.prod(len(a.values) for a in camp.grid) * (camp.seeds or 1)
+    if n > MAX_VARIANTS:  # said before a list of them is made (--seeds 100000000)
+        sizes = " x ".join([f"{len(a.values)} ({a.key})" for a in camp.grid]
+                           + ([f"{camp.seeds} (--seeds)"] if camp.seeds else []))
+        raise CampaignError(f"{n} variants ({sizes}) are more than one campaign runs "
+                            f"(at most {MAX_VARIANTS}: each is validated before anything runs, "
+                            "and each is a run of its own); split it into several campaigns")
     points = list(itertools.product(*[list(zip(a.values, a.texts)) for a in camp.grid]))
     seeds: list[int | None] = list(range(camp.seeds)) if camp.seeds is not None else [None]
-    n = len(points) * len(seeds)
     width = max(3, len(str(n - 1)))
     out = []
     for point in points:
@@ -423,10 +439,12 @@ def scenario_hash(sc: Scenario) -> str:
     return h.hexdigest()[:16]
 
 
-def validate(camp: Campaign, variants: list[Variant]) -> None:
+def validate(camp: Campaign, variants: list[Variant], progress=None) -> None:
     """Load every variant as a scenario; the first that does not validate is a CampaignError
-    naming the variant, the key and the reason."""
-    for v in variants:
+    naming the variant, the key and the reason. ``progress(k, n)`` is called before each."""
+    for k, v in enumerate(variants):
+        if progress is not None:
+            progress(k, len(variants))
         try:
             v.scenario = load_scenario(camp.scenario, v.overrides)
         except ScenarioError as exc:

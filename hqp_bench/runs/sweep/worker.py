@@ -30,11 +30,57 @@ def limit_threads() -> None:
     threadpool_limits(1)
 
 
-def init_worker() -> None:
+_started = None  # the pool's queue of started tasks (init_worker)
+
+
+def init_worker(parent_pid: int | None = None, started=None) -> None:
     """Process-pool initializer: one BLAS thread; Ctrl-C is the parent's to handle (it ends the
-    workers), so a worker does not print a traceback of its own."""
+    workers), so a worker does not print a traceback of its own. With ``parent_pid`` the worker
+    ends when the sweep does, however it ends (``kill -9`` included: :func:`die_with_parent`);
+    with ``started`` (a queue) every task announces its hash there before it runs, so that the
+    sweep can tell the variants a dead worker was running from those that never started."""
+    global _started
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
+    _started = started
     limit_threads()
+
+
+def die_with_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+    """End this process when ``parent_pid`` ends: Linux's parent-death signal (SIGKILL, so
+    at once), and everywhere a daemon thread that polls the parent's pid (``os.getppid``
+    changes when the parent is gone) and leaves with ``os._exit``."""
+    import threading
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass  # not Linux: the thread below does it
+    if os.getppid() != parent_pid:  # the parent ended before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def announce(task: dict) -> None:
+    """Put the task's hash on the pool's started queue (if this worker has one)."""
+    if _started is not None:
+        _started.put(task["hash"])
+
+
+def run_announced(task: dict) -> dict:
+    """:func:`run_variant`, announced first (:func:`announce`)."""
+    announce(task)
+    return run_variant(task)
 
 
 def blas_threads() -> list[int]:
