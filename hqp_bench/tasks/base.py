@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hqp_bench.qp.hqp import Level
+from hqp_bench.qp.problem import Level
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.trajectory import Hold, Trajectory
 

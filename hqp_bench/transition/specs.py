@@ -10,7 +10,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from hqp_bench.qp.hqp import Level
+from hqp_bench.qp.problem import Level
 from hqp_bench.transition.plans import ARRIVE, KEEP, TransitionPlan
 
 
