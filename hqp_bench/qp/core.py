@@ -142,7 +142,8 @@ def load():
             _set_mujoco_addresses(RK)  # before the row functions' warm-up calls MuJoCo
             order = list(K.SIGNATURES)
             # a build is said before its wait, not only after it (the "compiled" line below)
-            announced = _cache_incomplete((K, RK))
+            announced = _cache_incomplete([getattr(K, f) for f in (*order, "run_program")]
+                                          + [getattr(RK, f) for f in ROWS_IN_HELPER])
             if announced:
                 _announce_build()
             _compile_declared(K, order[:1])
@@ -190,12 +191,13 @@ def _kernel_functions(modules):
             and f.py_func.__module__ == module.__name__]
 
 
-def _cache_incomplete(modules) -> bool:
-    """Whether numba's cache lacks, or holds stale, code of a kernel function of ``modules``:
-    then a build follows. Read from the cache's index files before anything is compiled
-    (numba's own index reader, a few ms; False when it cannot tell)."""
+def _cache_incomplete(functions) -> bool:
+    """Whether numba's cache lacks, or holds stale, code of one of ``functions`` (kernel
+    functions that :func:`load` compiles; not the ones only some runs use): then a build
+    follows. Read from the cache's index files before anything is compiled (numba's own index
+    reader, a few ms; False when it cannot tell)."""
     try:
-        return any(not f._cache._cache_file._load_index() for f in _kernel_functions(modules))
+        return any(not f._cache._cache_file._load_index() for f in functions)
     except Exception:  # noqa: BLE001 - numba's internals moved: the first miss says it instead
         return False
 
