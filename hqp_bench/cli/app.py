@@ -29,13 +29,12 @@ def main(argv: list[str] | None = None) -> int:
     reports a command killed by it)."""
     import signal
 
-    from hqp_bench.cli.exits import (EXIT_BAD_INPUT, EXIT_INTERRUPTED, INTERRUPT_SIGNALS,
-                                     sigterm_as_interrupt)
-    from hqp_bench.io.files import describe_os_error
-
     prog = "hqp-bench"
-    old = {sig: signal.getsignal(sig) for sig in INTERRUPT_SIGNALS}
-    try:
+    old: dict = {}
+    try:  # (the imports too: a Ctrl-C may come while they run)
+        from hqp_bench.cli.exits import INTERRUPT_SIGNALS, sigterm_as_interrupt
+
+        old = {sig: signal.getsignal(sig) for sig in INTERRUPT_SIGNALS}
         sigterm_as_interrupt()
         args = build_parser().parse_args(argv)
         prog = f"hqp-bench {args.command}"
@@ -44,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
         return code
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return 130  # (exits.EXIT_INTERRUPTED; written out: exits may not have been imported)
     except BrokenPipeError:  # the reader is gone: nothing more to say
         _drop_stdout()
         return 128 + 13
@@ -53,9 +52,11 @@ def main(argv: list[str] | None = None) -> int:
             _drop_stdout()
             what = f"cannot write the output: {exc.strerror}"
         else:
+            from hqp_bench.io.files import describe_os_error
+
             what = describe_os_error(exc)
         print(f"{prog}: {what}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return 2  # exits.EXIT_BAD_INPUT
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
