@@ -704,7 +704,7 @@ def test_a_sweep_file_of_a_sweep_file_says_so(tmp_path):
 def test_a_campaign_too_large_is_refused_at_once(tmp_path):
     t0 = time.perf_counter()
     one_line_error(cli("sweep", "swap3", "--seeds", "100000000", "--out", str(tmp_path)),
-                   "100000000 variants", "at most 100000")
+                   "100000000 variants", "at most 20000")
     assert time.perf_counter() - t0 < 30
 
 

@@ -39,8 +39,10 @@ from hqp_bench.io.files import read_input_text
 from hqp_bench.scenario.yaml_lines import _parse_yaml, load_yaml_value
 
 ENGINES = ("processes", "ray")
-#: the most variants a campaign may have (a 2-core host validates ~100 a second and runs a few)
-MAX_VARIANTS = 100_000
+#: the most variants a campaign may have: every one is validated before anything runs (a 2-core
+#: host validates ~33 a second, so 20,000 take ten minutes, with a progress line every 2 s) and
+#: each is a run of seconds
+MAX_VARIANTS = 20_000
 RECORD_MODES = ("all", "none", "failed")
 SEED_KEY = "plant.seed"
 
