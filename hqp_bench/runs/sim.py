@@ -29,6 +29,7 @@ from hqp_bench.qp.core import mujoco_at
 from hqp_bench.runs.realtime import Pacing, ticks_late
 from hqp_bench.limits.singularity import manipulability
 from hqp_bench.runs.trace import Trace, TraceListener
+from hqp_bench.tasks.base import TracksSiteTarget
 
 # Ticks per hand-off to the listeners (0.2 s simulated). The recorder encodes each batch in its
 # process while the loop goes on, but the run's end waits for the last batch: with 2000-tick
@@ -65,7 +66,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     if sid is not None:
         site_xpos, site_xmat = robot.data.site_xpos[sid], robot.data.site_xmat[sid]
     model, data = robot.model, robot.data
-    tracks_target = ee is not None and hasattr(ee, "target_pos")
+    tracks_target = isinstance(ee, TracksSiteTarget)
     ee_sid = robot.site_id(ee_site) if tracks_target else -1
     jac = np.zeros((6, robot.n))  # the EE site's Jacobian, for the manipulability column
     jac_p, jac_r = jac[:3], jac[3:]
@@ -91,7 +92,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                 mujoco.mju_mat2Quat(trace.ee_quat[i], site_xmat)
         if tracks_target:
             trace.ee_target[i] = ee.target_pos
-            R_ref = getattr(ee, "R_ref", None)  # the held target orientation (FrameTask)
+            R_ref = ee.target_rotation  # the held target orientation (None: position only)
             if R_ref is not None:
                 if R_ref is not held[0]:  # a task holds one array until it starts again
                     mujoco.mju_mat2Quat(held[1], R_ref.ravel())

@@ -24,6 +24,7 @@ from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.scenario.schema import Scenario
 from hqp_bench.tasks import Task
+from hqp_bench.tasks.base import TracksSiteTarget
 from hqp_bench.limits.avoidance import AvoidanceContext, make_avoidance
 from hqp_bench.tasks.registry import ModelFacts, TaskSpecBase
 
@@ -35,7 +36,7 @@ class Built:
     plant: MujocoPlant
     controller: Controller
     duration: float
-    ee_task: str | None  # the first frame task (for the trace's EE diagnostics), or None
+    ee_task: str | None  # the first pose-tracking task (for the trace's EE diagnostics), or None
     model: mujoco.MjModel  # compiled, obstacles included (the plant's model)
     soft_limits: tuple[np.ndarray, np.ndarray] | None  # (q_min, q_max) of joint-limit avoidance
     obstacles: list[str]  # obstacle geom names
@@ -83,7 +84,9 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
         req = controller.request(new, ev.t, ev.duration, **kw)
         requests.append(req)
 
-    ee_task = next((s.name for s in scenario.tasks if s.type == "frame"), None)
+    # the first task that tracks a full pose target (its target is the trace's EE target)
+    ee_task = next((t.name for t in tasks if isinstance(t, TracksSiteTarget) and t.pose_target),
+                   None)
     return Built(plant=plant, controller=controller, duration=scenario.duration, ee_task=ee_task,
                  model=model, soft_limits=soft, obstacles=scenario.obstacle_names,
                  scenario=scenario, robot=robot, requests=requests, abrupt=abrupt)

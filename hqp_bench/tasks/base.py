@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -142,6 +143,22 @@ def pd_gains(kp: float | np.ndarray, kd: float | np.ndarray | None, dim: int,
     """(kp, kd) as one (2, dim) array; kd defaults to critical damping ``2 sqrt(kp)``."""
     kp_ = as_gain(kp, dim, f"task {name!r}: kp")
     return np.array([kp_, as_gain(2.0 * np.sqrt(kp_) if kd is None else kd, dim, f"task {name!r}: kd")])
+
+
+class TracksSiteTarget:
+    """Mixed into a task that tracks a target of a site: the trace records that target
+    (``target_pos``, world frame, updated by the task each tick; ``target_rotation``, the held
+    orientation, or None for a position-only task) as the end-effector target of a run."""
+
+    site: str
+    target_pos: np.ndarray
+    #: the task's target is a full pose (position and orientation): a run's end-effector
+    #: diagnostics follow the first such task of its scenario
+    pose_target: ClassVar[bool] = False
+
+    @property
+    def target_rotation(self) -> np.ndarray | None:
+        return None
 
 
 class SiteTask3(Task):

@@ -15,7 +15,7 @@ import numpy as np
 
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import mujoco_at, rows_kernel
-from hqp_bench.tasks.base import GainRow, Task, TaskRows, pd_gains
+from hqp_bench.tasks.base import GainRow, Task, TaskRows, TracksSiteTarget, pd_gains
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Hold, Trajectory
 
@@ -39,7 +39,7 @@ def rotation_log(R: np.ndarray) -> np.ndarray:
     return skew * (angle / (2.0 * math.sin(angle)))
 
 
-class FrameTask(Task):
+class FrameTask(Task, TracksSiteTarget):
     """Track a site's pose: position follows ``origin + trajectory``, orientation is held.
 
     The desired acceleration is ``a_ref + K_d (v_ref - v) + K_p e`` (6-D, world frame) with
@@ -69,6 +69,13 @@ class FrameTask(Task):
         self._e = np.zeros(6)
         self._site: tuple | None = None
         self._jd: np.ndarray | None = None
+
+    pose_target = True
+
+    @property
+    def target_rotation(self) -> np.ndarray | None:
+        """The held target orientation (world frame), set when the task starts."""
+        return self.R_ref
 
     def start(self, robot: RobotModel, t: float) -> None:
         self.origin, self.R_ref = robot.site_pose(self.site)

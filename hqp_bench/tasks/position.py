@@ -12,12 +12,12 @@ from typing import Literal
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.tasks.base import SiteTask3, TaskRows
+from hqp_bench.tasks.base import SiteTask3, TracksSiteTarget, TaskRows
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Trajectory
 
 
-class PositionTask(SiteTask3):
+class PositionTask(SiteTask3, TracksSiteTarget):
     """Track a site's position: ``origin + trajectory`` (world frame, m)."""
 
     def __init__(self, name: str, site: str = "ee", kp: float | np.ndarray = 400.0,
