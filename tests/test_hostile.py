@@ -370,9 +370,10 @@ def test_outputs_are_checked_before_the_work(tmp_path):
     one_line_error(cli("run", "joint_limit", "--out", str(blocker / "x.mcap")), "file")
     one_line_error(cli("bench", "--json", str(blocker / "b.json"), "--duration", "0.1"),
                    "b.json")
-    one_line_error(cli("bench", "--scaling", "--json", "/proc/hqp-bench-test/s.json"),
-                   "s.json", "--json file cannot be written")
-    one_line_error(cli("bench", "--plot", str(tmp_path)), "the --plot file is a folder")
+    one_line_error(cli("bench", "--json", str(tmp_path / "nope" / "b.json")), "b.json",
+                   "--json file cannot be written", "does not exist")
+    assert not (tmp_path / "nope").exists()  # a check makes no folder for a --json file
+    one_line_error(cli("bench", "--json", str(tmp_path)), "the --json file is a folder")
     assert time.perf_counter() - t0 < 60  # each answered at once (a bench takes minutes)
     assert not list(blocker.parent.glob("*.mcap*"))
 

@@ -36,10 +36,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def command(args: argparse.Namespace) -> int:
     from hqp_bench.io.files import check_output_file
 
-    # the outputs' places before minutes of benchmark, not after (a one-line OSError, exit 2)
-    for flag in ("json", "plot"):
-        if getattr(args, flag, None):
-            check_output_file(getattr(args, flag), f"--{flag} file")
+    # the output's place before minutes of benchmark, not after (a one-line OSError, exit 2);
+    # a folder is not made for it (--scaling checks its --json and --plot itself)
+    if args.json and not args.scaling:
+        check_output_file(args.json, "--json file", make_folder=False)
     if args.duration is not None and not args.duration >= 0.0005:  # NaN too: one tick at least
         print(f"hqp-bench bench: --duration {args.duration:g}: must be >= 0.0005 s (one tick)",
               file=sys.stderr)

@@ -91,13 +91,16 @@ def describe_os_error(exc: OSError) -> str:
     return reason
 
 
-def _dir_problem(p: Path, what: str) -> str:
-    """Why files cannot be made in the folder ``p`` (made, with its parents, if missing), or ''."""
+def _dir_problem(p: Path, what: str, make: bool = True) -> str:
+    """Why files cannot be made in the folder ``p`` (made, with its parents, if missing and
+    ``make``), or ''."""
     for parent in (p, *p.parents):
         if parent.exists() or parent.is_symlink():
             if not parent.is_dir():
                 return f"{parent} is a file, not a folder"
             break
+    if not make and not p.is_dir():
+        return f"the {what} {p} does not exist"
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -121,15 +124,15 @@ def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
     return p
 
 
-def check_output_file(path: str | Path, what: str = "output file") -> Path:
-    """Check that ``path`` can be written (its folder made and writable, the path itself not a
-    folder) before the work that produces it starts."""
+def check_output_file(path: str | Path, what: str = "output file", make_folder: bool = True) -> Path:
+    """Check that ``path`` can be written (its folder made, unless not ``make_folder``, and
+    writable; the path itself not a folder) before the work that produces it starts."""
     p = Path(path)
     if p.is_dir():
         raise OutputPlaceError(f"{p}: the {what} is a folder")
     if p.exists() and not p.is_file():
         raise OutputPlaceError(f"{p}: the {what} exists and is not a regular file")
-    why = _dir_problem(p.parent, "folder")
+    why = _dir_problem(p.parent, "folder", make=make_folder)
     if why:
         raise OutputPlaceError(f"{p}: the {what} cannot be written: {why}")
     return p
