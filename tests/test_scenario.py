@@ -475,7 +475,7 @@ def test_swap3_scenario_queues_the_paper_reorderings():
     b = build(load_scenario(SCENARIOS_DIR / "swap3.yaml"))
     assert [(r.new_stack, r.start, r.duration) for r in b.requests] == [
         (("T2", "T3", "T1"), 0.0, 5.0), (("T3", "T2", "T1"), 6.0, 10.0), (("T1", "T3", "T2"), 18.0, 10.0)]
-    assert list(b.controller._queue) == b.requests
+    assert list(b.controller.schedule.queue) == b.requests
     fold = b.controller.tasks["T3"]
     assert list(fold.joints) == [0, 3]  # joint1, joint4 -> 0-based
     assert np.allclose(fold.trajectory.offset, np.radians([20, -30]))  # folds (paper)
@@ -535,7 +535,7 @@ def test_build_abrupt_switches_every_strategy(tmp_path):
     smooth, abrupt = build(sc), build(sc, abrupt=True)
     assert [r.strategy for r in smooth.requests] == ["continuous", "interpolate", "continuous"]
     assert [r.profile for r in smooth.requests] == ["smoothstep", "tanh", "smoothstep"]
-    assert [r.strategy for r in abrupt.controller._queue] == ["abrupt"] * 3
+    assert [r.strategy for r in abrupt.controller.schedule.queue] == ["abrupt"] * 3
     assert [r.new_stack for r in abrupt.requests] == [r.new_stack for r in smooth.requests] == [
         ("ee", "fold", "posture"), ("fold", "ee", "posture"), ("ee", "posture")]
     assert abrupt.controller.default_strategy == "abrupt"

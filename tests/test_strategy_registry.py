@@ -55,7 +55,7 @@ def registered():
 def _torques(name: str, core: str, ticks: int) -> np.ndarray:
     b = build(load_scenario(resolve_scenario("swap3"), [f"controller.core={core}"]))
     plant, ctrl = b.plant, b.controller
-    for req in list(ctrl._queue):
+    for req in list(ctrl.schedule.queue):
         req.strategy = name  # every queued change carried out by this strategy
     out = []
     for _ in range(ticks):

@@ -28,7 +28,7 @@ import numpy as np
 from hqp_bench.control import stack_edits
 from hqp_bench.control.fallback import ControllerFault, FallbackPolicy
 from hqp_bench.control.reference_use import ReferenceUse
-from hqp_bench.control.schedule import RunningTransition, TransitionRequest, TransitionSchedule
+from hqp_bench.control.schedule import TransitionRequest, TransitionSchedule
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.control.events import Event
 from hqp_bench.model.robot import RobotModel
@@ -151,15 +151,6 @@ class Controller:
         return self.fallback.on_fault
 
     @property
-    def _queue(self):
-        """The queued requests (the schedule's)."""
-        return self.schedule.queue
-
-    @property
-    def _running(self) -> RunningTransition | None:
-        return self.schedule.running
-
-    @property
     def planned_stack(self) -> tuple[str, ...]:
         """The stack once every running and queued transition has ended."""
         return self.schedule.planned_stack(self.stack)
@@ -177,7 +168,7 @@ class Controller:
             raise ValueError(f"requested stack {list(new_stack)} is the stack already planned")
         req = TransitionRequest(tuple(new_stack), float(start), float(duration), profile,
                                 strategy, label or _describe(base, tuple(new_stack)))
-        self._queue.append(req)
+        self.schedule.queue.append(req)
         return req
 
     def insert(self, name: str, level: int, start: float, duration: float, **kw) -> TransitionRequest:
@@ -198,7 +189,7 @@ class Controller:
 
     @property
     def in_transition(self) -> bool:
-        return self._running is not None
+        return self.schedule.running is not None
 
     # ------------------------------------------------------------------ the tick
     def _advance_transitions(self, t: float) -> float:
@@ -266,7 +257,7 @@ class Controller:
         return ControlOutput(
             tau=tau, qdd=qdd, status=status, n_qp=0, n_backend_qp=0,
             solve_time=time.perf_counter() - t0, stack=self.stack, betas={}, errors={},
-            in_transition=self._running is not None, fallback=True, message=why)
+            in_transition=self.schedule.running is not None, fallback=True, message=why)
 
     def _hard(self) -> Level | None:
         """Torque limits as hard rows on q̈: ``-τ_max - h <= M q̈ <= τ_max - h``."""
@@ -316,7 +307,7 @@ class Controller:
             spec = split_spec(spec, split)
             return with_group(AVOID, group_beta, spec, spec)
 
-        run = self._running
+        run = self.schedule.running
         if run is None:
             return (wrap(plain_spec(self.stack)),), None
         plan = run.plan
@@ -371,7 +362,7 @@ class Controller:
         the departing tasks are plain entries), the avoidance rows' count, whether all of them
         are fully active, and per split task (name, kept rows, singular rows, removed); the
         last three are left out when there are neither avoidance rows nor splits."""
-        run = self._running
+        run = self.schedule.running
         where = self.stack if run is None else run.key
         start = 1.0 - s >= 1.0
         if not group_beta and not split:
@@ -465,7 +456,7 @@ class Controller:
             if excess > 0.0:
                 self.reference_use.add(t, float(excess))
         if prog.roots.shape[0] > 1:  # several roots: the kernel leaves their blend and τ to us
-            strat = strategy_named(self._running.request.strategy)
+            strat = strategy_named(self.schedule.running.request.strategy)
             qdd = strat.combine(s, [prog.x(i) for i in range(prog.roots.shape[0])])
             return qdd, self._torque(qdd), prog.n_qp, 0
         tq = prog.tq[:2].copy()  # the tick's own q̈ and τ (one array, two rows)
@@ -523,7 +514,7 @@ class Controller:
         group_beta = tuple([r.beta * ramp for _, r in avoid]) if avoid else ()
         split: dict[str, tuple[int, int, float]] = {}
         # during a transition the plan's order holds old ∪ new (the running stack included)
-        in_use = self._running.plan.order if self._running else self.stack
+        in_use = self.schedule.running.plan.order if self.schedule.running else self.stack
         for name, sa in self.singularity.items():
             if name in in_use:
                 beta = sa.update(self._task_rows_of(name).J, t)
@@ -532,7 +523,7 @@ class Controller:
         solved = self._solve_program(t, s, group_beta, split) if self.use_programs else None
         if solved is None and self.use_programs:
             self.n_program_misses += 1
-        run = self._running
+        run = self.schedule.running
         if solved is not None:
             qdd, tau, n_qp, n_backend_qp = solved
             ok, status, message = True, HQPStatus.SOLVED, ""

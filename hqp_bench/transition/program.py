@@ -64,7 +64,9 @@ def reference_weight_slot(entry: Entry, parent: int, slots: dict[float, int]) ->
     """The ``prm`` slot of the weight ``w = 1 - β`` of ``entry``'s offset cascade (the kernel
     widens that cascade's torque-limit rows by ``1 / w``; :func:`~hqp_bench.transition.specs.
     reference_weight`): the complement of a transition entry's own β slot (s ↔ 1 - s), the
-    ``parent`` cascade's slot for an avoidance or singular-split entry (per-row β)."""
+    ``parent`` cascade's slot for an avoidance or singular-split entry (per-row β). The rule of
+    ``reference_weight`` on slots, not on the probe floats: ``1 - (1 - S_PROBE)`` is not
+    ``S_PROBE`` in floating point."""
     if type(entry.beta) is not float:
         return parent
     slot = slots[entry.beta]

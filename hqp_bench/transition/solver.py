@@ -17,7 +17,8 @@ import numpy as np
 
 from hqp_bench.qp.core import NEED_REF, SOLVED, stack
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
-from hqp_bench.transition.specs import Entry, Spec, blend_level, reference_weight, widened_hard
+from hqp_bench.transition.specs import (Entry, Spec, blend_level, reference_weight, two_sided_rows,
+                                       widened_hard)
 
 
 
@@ -57,12 +58,17 @@ class CascadeSolver:
     # False: the reference core even when ``hqp`` is compiled (the controller's path for a tick
     # its compiled tick program did not settle: the same kernel would not settle it either)
     compiled: bool = True
+    # whether the hard rows have rows a reference widens (else a reference is the plain cascade)
+    _widens: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        self._widens = self.hard is not None and bool(two_sided_rows(self.hard).any())
 
     def solve(self, spec: Spec, slot: str = "main",
               weight: float = 1.0) -> "CascadeState | CompiledState":
         """The cascade ``spec``; ``weight`` < 1: as the reference cascade of that weight (its
         torque limits widened by ``1 / weight``)."""
-        if weight < 1.0 and not self._widens():
+        if weight < 1.0 and not self._widens:
             weight = 1.0  # no two-sided hard rows to widen: a reference is the plain cascade
         done = self._solutions.get((spec, weight))
         if done is not None:
@@ -77,18 +83,6 @@ class CascadeSolver:
     def solved(self):
         """((spec, weight), state) of every cascade solved this tick."""
         return self._solutions.items()
-
-    def _widens(self) -> bool:
-        """Whether the hard rows have two-sided inequality rows (which references widen)."""
-        hard = self.hard
-        if hard is None:
-            return False
-        w = self.__dict__.get("_widens_hard")
-        if w is None:
-            lo, hi = hard.lower, hard.upper
-            w = self.__dict__["_widens_hard"] = bool(
-                (np.isfinite(lo) & np.isfinite(hi) & (lo != hi)).any())
-        return w
 
     def _hard_of(self, weight: float) -> Level | None:
         return widened_hard(self.hard, weight)

@@ -155,6 +155,12 @@ def reference_weight(entry: Entry, parent: float) -> float:
     return 1.0 - entry.beta
 
 
+def two_sided_rows(hard: Level) -> np.ndarray:
+    """The rows of ``hard`` a reference widens: inequality rows with both bounds finite."""
+    lo, hi = hard.lower, hard.upper
+    return np.isfinite(lo) & np.isfinite(hi) & (lo != hi)
+
+
 def widened_hard(hard: Level | None, weight: float) -> Level | None:
     """``hard`` for a reference cascade of weight ``w``: every two-sided inequality row widened
     about its middle by ``1 / w`` (``w = 0``: the row left free); equality and one-sided rows
@@ -162,7 +168,7 @@ def widened_hard(hard: Level | None, weight: float) -> Level | None:
     if hard is None or weight >= 1.0:
         return hard
     lo, hi = hard.lower, hard.upper
-    two_sided = np.isfinite(lo) & np.isfinite(hi) & (lo != hi)
+    two_sided = two_sided_rows(hard)
     if weight <= 0.0:
         new_lo = np.where(two_sided, -np.inf, lo)
         new_hi = np.where(two_sided, np.inf, hi)
@@ -202,4 +208,4 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
 
 
 __all__ = ["Entry", "Spec", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level",
-           "reference_weight", "widened_hard"]
+           "reference_weight", "two_sided_rows", "widened_hard"]
