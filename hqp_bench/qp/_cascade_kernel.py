@@ -1097,13 +1097,14 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     solve, reference weight slot); ``lv`` (4, ·): per level row offsets (relative to the
     cascade), offset index, and (written) the freedom entering each level and its level
     solves; ``refx`` rows: the offsets' solutions, last column 1 once known;
-    ``refmap[meta[c, META_FIRST_REF] + r]`` the cascade of offset r (−1: not in this program, the caller supplies it);
+    ``refmap[meta[c, META_FIRST_REF] + r]`` the cascade of offset r (−1: not in this program,
+    the caller supplies it);
     ``xs[c]`` the solution of cascade c; ``pref[c, c2]`` the levels c and c2 have in common.
     ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = rank_tol, feas_tol,
     relax_tol, then the β values the rows index.
 
-    **Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight ``w = 1 - β``
-    with which cascade c's solution enters the blended rows that are offset by it (−1: c is
+    **Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight
+    ``w = 1 - β`` with which cascade c's solution enters the blended rows offset by it (−1: c is
     not such a reference, or its caller widened its hard rows itself). A reference cascade
     takes the two-sided hard inequality rows widened about their middle by ``1 / w`` (``w =
     0``: left out): the offset term ``(1 - β) A x_ref`` is then bounded by the limits
@@ -1310,20 +1311,19 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 wide = w_ref < 1.0
                 if st == SOLVED:
                     for i in range(mh):
-                        if hlo[i] != hhi[i] and (np.isfinite(hlo[i]) or np.isfinite(hhi[i])):
-                            if wide and np.isfinite(hlo[i]) and np.isfinite(hhi[i]):
+                        lo_i = hlo[i]
+                        hi_i = hhi[i]
+                        if lo_i != hi_i and (np.isfinite(lo_i) or np.isfinite(hi_i)):
+                            if wide and np.isfinite(lo_i) and np.isfinite(hi_i):
                                 if w_ref <= 0.0:
-                                    continue
-                                mid = 0.5 * (hlo[i] + hhi[i])
-                                half = 0.5 * (hhi[i] - hlo[i]) / w_ref
-                                _copy(C[mc], HA[i])
-                                clo[mc] = mid - half
-                                chi[mc] = mid + half
-                                mc += 1
-                                continue
+                                    continue  # weight 0: the row is left out
+                                mid = 0.5 * (lo_i + hi_i)
+                                half = 0.5 * (hi_i - lo_i) / w_ref
+                                lo_i = mid - half
+                                hi_i = mid + half
                             _copy(C[mc], HA[i])
-                            clo[mc] = hlo[i]
-                            chi[mc] = hhi[i]
+                            clo[mc] = lo_i
+                            chi[mc] = hi_i
                             mc += 1
                     smc[k, 0] = mc
                 if st == SOLVED and mc and not _feasible(C, clo, chi, mc, sx[k, 0], feas_tol):
