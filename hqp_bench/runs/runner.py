@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench.control.controller import ReferenceUse
+from hqp_bench.control.reference_use import ReferenceUse
 from hqp_bench.machine import host_state
 from hqp_bench.runs import metrics as metrics_mod
 from hqp_bench.scenario.build import build
