@@ -606,16 +606,22 @@ def test_kill_9_of_one_worker_fails_no_variant_that_had_not_started(tmp_path):
 
     out = tmp_path / "o"
     proc = _popen("sweep", "swap3", "--grid", "tasks.T2.kp=50,60,70,80,90,100", "--set",
-                  "duration=1.5", "--workers", "2", "--record", "none", "--quiet", "--out", str(out))
-    workers: list[int] = []
-
-    def started() -> bool:
-        workers[:] = _pool_workers(proc.pid)
-        return len(workers) >= 2
-
-    _wait_for(started, what="the pool's workers")
-    time.sleep(3.0)  # the first variants are running
-    os.kill(workers[0], 9)
+                  "duration=4", "--workers", "2", "--record", "none", "--quiet", "--out", str(out))
+    _wait_for(lambda: len(_pool_workers(proc.pid)) >= 2, what="the pool's workers")
+    time.sleep(1.0)  # the first variants are running
+    # kill a worker that is alive now (the list is read again: one read earlier may be gone)
+    killed = False
+    while not killed and proc.poll() is None:
+        for pid in _pool_workers(proc.pid):
+            try:
+                os.kill(pid, 9)
+            except ProcessLookupError:
+                continue
+            killed = True
+            break
+    finished = out / "rows.jsonl"
+    done = len(finished.read_text().splitlines()) if finished.exists() else 0
+    assert killed and done < 6, f"the sweep ended ({done} rows) before a worker could be killed"
     _, err = proc.communicate(timeout=300)
     assert "Traceback" not in err, err
     with open(out / "results.csv") as f:
