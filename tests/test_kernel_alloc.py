@@ -15,8 +15,9 @@ from numba import njit
 from numba.core.runtime import _nrt_python, rtsys
 
 from hqp_bench.qp import core
-from hqp_bench.qp.core import Workspace
-from hqp_bench.qp.hqp import Level
+from hqp_bench.qp.core import PRM_HEADER, Workspace
+from hqp_bench.qp.damping import ReferenceDamping
+from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario import load_scenario
 from hqp_bench.scenario.build import build
@@ -131,7 +132,8 @@ def _three_level_program(order=("E", "D", "I")):
         A[:], lo[:], hi[:] = levels[key].A, levels[key].lower, levels[key].upper
     A, lo, hi = prog.hard
     A[:], lo[:], hi[:] = hard.A, hard.lower, hard.upper
-    prog.prm[:3] = (1e-9, 1e-7, 1e-9)
+    # the tolerances and the default damping of the reference cascades
+    HierarchicalQP(n, core="reference").kernel_header(ReferenceDamping(), prog.prm[:PRM_HEADER])
     return prog, levels
 
 

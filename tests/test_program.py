@@ -13,7 +13,8 @@ import pytest
 
 from hqp_bench.qp import core
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import Workspace
+from hqp_bench.qp.core import PRM_HEADER, Workspace
+from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario import load_scenario
@@ -39,7 +40,7 @@ def _level(rng, m, kind):
     return Level(A, lo, hi)
 
 
-def _program(roots, levels, hard, avoid="avoidance"):
+def _program(roots, levels, hard, avoid="avoidance", damping=ReferenceDamping()):
     blocks = {("task", name): lvl.m for name, lvl in levels.items()}
     prog = TickProgram(roots, blocks, {}, N, hard.m, avoid, 0, 0)
     for kind, name, A, lo, hi in prog.views:
@@ -47,7 +48,8 @@ def _program(roots, levels, hard, avoid="avoidance"):
         A[:], lo[:], hi[:] = lvl.A, lvl.lower, lvl.upper
     A, lo, hi = prog.hard
     A[:], lo[:], hi[:] = hard.A, hard.lower, hard.upper
-    prog.prm[:3] = (1e-9, 1e-7, 1e-9)  # HierarchicalQP's rank_tol, feas_tol, relax_tol
+    # HierarchicalQP's rank_tol, feas_tol, relax_tol and the reference cascades' damping
+    HierarchicalQP(N, core="reference").kernel_header(damping, prog.prm[:PRM_HEADER])
     return prog
 
 
@@ -58,23 +60,26 @@ def _program(roots, levels, hard, avoid="avoidance"):
     (["X", "T0", "T1", "T2"], ["T0", "T1", "T2"]),  # removal
     (["T0", "T1", "T2"], ["T0", "X", "T2"]),    # replacement (eqs. 13-16)
 ])
-def test_one_call_solves_what_the_cascade_solver_solves(old, new):
+@pytest.mark.parametrize("damping", [NO_DAMPING, ReferenceDamping(), ReferenceDamping(1.0, 0.5)],
+                         ids=["exact", "damped", "strongly damped"])
+def test_one_call_solves_what_the_cascade_solver_solves(old, new, damping):
     """The blended cascade of a transition and the offset cascades it needs, in one kernel
-    call: the same q̈ and the same number of level solves as CascadeSolver at every s."""
+    call: the same q̈ and the same number of level solves as CascadeSolver at every s, with
+    the reference cascades exact or damped (the kernel's damping against the numpy one)."""
     rng = np.random.default_rng(11)
     levels = {"T0": _level(rng, 4, "eq"), "T1": _level(rng, 3, "eq"),
               "T2": _level(rng, 3, "ineq"), "X": _level(rng, 3, "ineq")}
     hard = Level(np.diag(rng.uniform(0.5, 2, N)), -20 * np.ones(N), 20 * np.ones(N))
     plan = TransitionPlan.build(old, new)
     K, ws = core.load(), Workspace(N)
-    interior = _program([blended_spec(plan, S_PROBE)], levels, hard)
-    start = _program([blended_spec(plan, S_TINY_PROBE)], levels, hard)  # 1 - s rounds to 1
+    interior = _program([blended_spec(plan, S_PROBE)], levels, hard, damping=damping)
+    start = _program([blended_spec(plan, S_TINY_PROBE)], levels, hard, damping=damping)
     hqp = HierarchicalQP(N, core="reference")  # the numpy cascade, not the kernel itself
     for s in [0.0, 1e-300, 1e-25, 1e-17] + list(np.linspace(0.0, 1.0, 33)[1:-1]):
         prog = start if 1.0 - s >= 1.0 else interior
         prog.prm[S], prog.prm[ONE_MINUS_S] = s, 1.0 - s
         assert prog.run(K, ws) == 0
-        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
+        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task], damping=damping)
         st = cs.solve(blended_spec(plan, float(s)), "blend")
         assert st.ok
         np.testing.assert_allclose(prog.x(), st.x, rtol=0, atol=1e-9 * max(1, abs(st.x).max()),
@@ -466,7 +471,7 @@ def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torqu
         robot.update(rng.uniform(robot.limits.q_min, robot.limits.q_max), rng.normal(0, 2.0, n))
         progs = [TickProgram([spec], blocks, {}, n, n, "avoidance", 0, 0) for _ in range(2)]
         for prog in progs:
-            prog.prm[:3] = (1e-9, 1e-7, 1e-9)
+            HierarchicalQP(n, core="reference").kernel_header(out=prog.prm[:PRM_HEADER])
             for _, name, A, lo, hi in prog.views:
                 (task if name == "ee" else post).write_rows(robot, 0.2, A, lo, hi)
         given, written = progs
@@ -486,7 +491,7 @@ def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torqu
         assert np.all(np.abs(given.tq[1]) <= tau_max)
     # without limits: no hard rows, τ unclipped
     free = TickProgram([spec], blocks, {}, n, 0, "avoidance", 0, 0)
-    free.prm[:3] = (1e-9, 1e-7, 1e-9)
+    HierarchicalQP(n, core="reference").kernel_header(out=free.prm[:PRM_HEADER])
     for _, name, A, lo, hi in free.views:
         (task if name == "ee" else post).write_rows(robot, 0.2, A, lo, hi)
     assert free.run(K, ws, robot.M, robot.h, np.zeros(0)) == 0

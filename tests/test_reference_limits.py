@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from hqp_bench.qp import core
-from hqp_bench.qp.core import Workspace
+from hqp_bench.qp.core import PRM_HEADER, Workspace
+from hqp_bench.qp.damping import NO_DAMPING
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.scenario.build import build
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
@@ -109,10 +110,10 @@ def test_references_are_the_stacks_with_widened_limits(old, new) -> None:
         A[:], lo[:], hi[:] = levels[name].A, levels[name].lower, levels[name].upper
     A, lo, hi = prog.hard
     A[:], lo[:], hi[:] = hard.A, hard.lower, hard.upper
-    prog.prm[:3] = (hqp.rank_tol, hqp.feas_tol, hqp.relax_tol)
+    hqp.kernel_header(NO_DAMPING, prog.prm[:PRM_HEADER])  # the widening alone (exact references)
     bound = compared = 0
     for s in (0.1, 0.3, 0.5, 0.7, 0.9):
-        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
+        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task], damping=NO_DAMPING)
         st = cs.solve(blended_spec(plan, s), "blend")
         assert st.ok
         for (spec, weight), ref in cs.solved():

@@ -99,7 +99,8 @@ from hqp_bench.qp.core import (  # noqa: E402
     BAD_ROWS, INFEASIBLE, META_FIRST_LEVEL, META_FIRST_REF, META_FIRST_RMAP, META_FIRST_ROW,
     META_FIRST_TO_SOLVE, META_HARD_ROWS, META_HARD_START, META_LEVELS, META_REFS, META_ROWS,
     META_SLOT, META_START_LEVEL, META_START_SLOT, META_WEIGHT_SLOT, NEED_REF, NON_FINITE,
-    NUMERICAL, SOLVED, UNSETTLED, ArenaFull)
+    NUMERICAL, PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_RANK_TOL, PRM_RELAX_TOL, SOLVED,
+    UNSETTLED, ArenaFull)
 
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
@@ -535,6 +536,60 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     return True, k
 
 
+@njit(cache=True, _nrt=False)
+def _damping_square(sig, smax, damping, band):
+    """``λ²`` of a singular value ``sig`` (``σ_max`` = ``smax``) for ``Λ²`` = ``damping``:
+    ``Λ² (1 - (σ / ε)²)²`` below ``ε = band max(1, σ_max)``, else 0
+    (:func:`hqp_bench.qp.damping.damping_squares`)."""
+    eps = band * max(1.0, smax)
+    if damping <= 0.0 or sig >= eps:
+        return 0.0
+    t = sig / eps
+    u = 1.0 - t * t
+    return damping * u * u
+
+
+@_declared(_MC, _F, _F, _F, _S, _MC, _VC, _MC, _MC)
+def _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN):
+    """The factors of :func:`_min_norm_factor` by the Jacobi SVD, the rank ``σ > rank_tol
+    max(1, σ_max)``; with ``damping`` (``Λ²``) > 0 each kept direction's step damped to ``σ /
+    (σ² + λ²)`` (``fs`` = ``(σ² + λ²) / σ``; :mod:`hqp_bench.qp.damping`). Returns (rank, the
+    largest fraction ``λ² / (σ² + λ²)`` of a step withheld). Scratch: W (m x p), V (p x p),
+    σ (p)."""
+    m, p = B.shape
+    W = _mat(S, 0, m, p)
+    V = _mat(S, m * p, p, p)
+    sig = _vec(S, m * p + p * p, p)
+    _jacobi(B, W, V)
+    smax = 0.0
+    for j in range(p):
+        acc = 0.0
+        for r in range(m):
+            acc += W[r, j] * W[r, j]
+        sig[j] = np.sqrt(acc)
+        if sig[j] > smax:
+            smax = sig[j]
+    tol = rank_tol * max(1.0, smax)
+    a = 0
+    b = 0
+    part = 0.0
+    for j in range(p):
+        if sig[j] > tol:
+            _copy(FV[:, a], V[:, j])
+            lam2 = _damping_square(sig[j], smax, damping, band)
+            fs[a] = sig[j]
+            if lam2 > 0.0:
+                fs[a] = (sig[j] * sig[j] + lam2) / sig[j]
+                part = max(part, lam2 / (sig[j] * sig[j] + lam2))
+            for r in range(m):
+                FU[a, r] = W[r, j] / sig[j]
+            a += 1
+        else:
+            _copy(FN[:, b], V[:, j])
+            b += 1
+    return a, part
+
+
 @_called_at(_I, _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
 def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
@@ -553,32 +608,8 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
         ok, k = _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN)
         if ok:
             return k
-    W = _mat(S, 0, m, p)
-    V = _mat(S, m * p, p, p)
-    sig = _vec(S, m * p + p * p, p)
-    _jacobi(B, W, V)
-    smax = 0.0
-    for j in range(p):
-        acc = 0.0
-        for r in range(m):
-            acc += W[r, j] * W[r, j]
-        sig[j] = np.sqrt(acc)
-        if sig[j] > smax:
-            smax = sig[j]
-    tol = rank_tol * max(1.0, smax)
-    a = 0
-    b = 0
-    for j in range(p):
-        if sig[j] > tol:
-            _copy(FV[:, a], V[:, j])
-            fs[a] = sig[j]
-            for r in range(m):
-                FU[a, r] = W[r, j] / sig[j]
-            a += 1
-        else:
-            _copy(FN[:, b], V[:, j])
-            b += 1
-    return a
+    rank, _ = _svd_factor(B, rank_tol, 0.0, 0.0, S, FV, fs, FU, FN)
+    return rank
 
 
 _min_norm_factor_at = _at("_min_norm_factor")  # by address (_at)
@@ -833,20 +864,23 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     return False
 
 
-@_called_at(types.Tuple((_B, _I)), _VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC,
-            _B, _B, _F, _F, _S, _SI, _VC, _IC, _IC)
+@_called_at(types.Tuple((_B, _I, _F)), _VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I,
+            _VC, _B, _B, _F, _F, _F, _F, _F, _S, _SI, _VC, _IC, _IC)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
-              min_norm, feas_tol, relax_tol, S, SI, y_out, own, inh):
+              min_norm, feas_tol, relax_tol, rank_tol, damping, band, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
-    active-set step. Returns (settled, m_c) and writes y (p,) to ``y_out``, the strong rows of
+    active-set step; ``damping`` (``Λ²``) > 0 adds the damping rows ``λ_i v_iᵀ y`` of the SVD
+    of ``Ae Z`` to the objective (:mod:`hqp_bench.qp.damping`). Returns (settled, m_c, the
+    fraction of a step the damping withholds) and writes y (p,) to ``y_out``, the strong rows of
     the level's Ai to ``own`` (mi,) as 0/1, the strong inherited row indices into C (−1 for
     the others) to ``inh[:m_c]`` (``inh`` at least mc long), m_c the inherited rows a free
     direction reaches.
 
     Scratch: C Z (mc x p), the constraint matrix G (mg x nv) with its bounds, slacks and
     relaxed bounds (mg each), Ai Z (mi x p), Ai x_p (mi), the objective E, e (at most
-    (me + mi) x nv), Ae Z, Ae x_p and its residual (me), the start and the answer (nv each),
-    then :func:`_polish`'s; ints: the reached rows (mc) and the strong flags (mg)."""
+    (me + mi + p) x nv), Ae Z, Ae x_p and its residual (me), the SVD of Ae Z when damped
+    (me x p, p x p, p), the start and the answer (nv each), then :func:`_polish`'s; ints: the
+    reached rows (mc) and the strong flags (mg)."""
     n = x_p.shape[0]
     mi = Ai.shape[0]
     Zp = Z[:, :p]
@@ -912,6 +946,7 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     for a in range(mi, mg):
         lo_x[a] += slack[a]
         hi_x[a] -= slack[a]
+    part = 0.0
     if min_norm:
         E = _mat(S, w, p, p)
         w += p * p
@@ -929,16 +964,52 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         _mv(Ae, x_p, re)
         for a in range(me):
             re[a] = be[a] - re[a]
-        E = _mat(S, w, me + mi, nv)
-        w += (me + mi) * nv
-        e = _vec(S, w, me + mi)
-        w += me + mi
+        nd = 0  # damped directions
+        dm = me if damping > 0.0 else 0  # the SVD's scratch, when damped
+        dp = p if damping > 0.0 else 0
+        W = _mat(S, w, dm, dp)
+        w += dm * dp
+        V = _mat(S, w, dp, dp)
+        w += dp * dp
+        sig = _vec(S, w, dp)
+        w += dp
+        lam = _vec(S, w, dp)
+        w += dp
+        if damping > 0.0 and me > 0:
+            _jacobi(Be, W, V)
+            smax = 0.0
+            for j in range(p):
+                acc = 0.0
+                for r in range(me):
+                    acc += W[r, j] * W[r, j]
+                sig[j] = np.sqrt(acc)
+                smax = max(smax, sig[j])
+            tol = rank_tol * max(1.0, smax)
+            for j in range(p):
+                lam[j] = 0.0
+                if sig[j] > tol:
+                    lam[j] = _damping_square(sig[j], smax, damping, band)
+                    if lam[j] > 0.0:
+                        part = max(part, lam[j] / (sig[j] * sig[j] + lam[j]))
+                        nd += 1
+        E = _mat(S, w, me + mi + nd, nv)
+        w += (me + mi + nd) * nv
+        e = _vec(S, w, me + mi + nd)
+        w += me + mi + nd
         _zero2(E)
         _zero(e)
         _copy2(E[:me, :p], Be)
         _copy(e[:me], re)
         for a in range(mi):
             E[me + a, p + a] = 1.0
+        if nd:
+            d = me + mi
+            for j in range(dp):
+                if lam[j] > 0.0:
+                    rt = np.sqrt(lam[j])
+                    for i in range(p):
+                        E[d, i] = rt * V[i, j]
+                    d += 1
     v0 = _vec(S, w, nv)
     w += nv
     _zero(v0)
@@ -961,7 +1032,7 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     for b in range(m_c):
         inh[b] = reach[b] if strong[mi + b] else -1
     _copy(y_out, v[:p])
-    return settled, m_c
+    return settled, m_c, part
 
 
 # ------------------------------------------------------------------ null-space updates
@@ -1100,8 +1171,9 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     ``refmap[meta[c, META_FIRST_REF] + r]`` the cascade of offset r (−1: not in this program,
     the caller supplies it);
     ``xs[c]`` the solution of cascade c; ``pref[c, c2]`` the levels c and c2 have in common.
-    ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = rank_tol, feas_tol,
-    relax_tol, then the β values the rows index.
+    ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = the header (slots
+    ``PRM_*`` of :mod:`hqp_bench.qp.core`: rank_tol, feas_tol, relax_tol, the damping's λ_max²
+    and band), then the β values the rows index.
 
     **Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight
     ``w = 1 - β`` with which cascade c's solution enters the blended rows offset by it (−1: c is
@@ -1109,8 +1181,10 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     takes the two-sided hard inequality rows widened about their middle by ``1 / w`` (``w =
     0``: left out): the offset term ``(1 - β) A x_ref`` is then bounded by the limits
     themselves, and a reference whose weighted torque stays within them never touches its
-    widened rows (``docs/transitions.md``, "Torque limits in the reference cascades").
-    Cascades of different weights share no snapshot.
+    widened rows (``docs/transitions.md``, "Torque limits in the reference cascades"). Its
+    equality levels are damped near a rank loss with ``Λ² = λ_max² (1 - w)``
+    (:mod:`hqp_bench.qp.damping`: the closed form by :func:`_svd_factor`, the level QP with
+    damping rows). Cascades of different weights share no snapshot.
 
     **Order.** The cascades of ``roots`` are solved, and those they turn out to need. A
     cascade starts from the longest prefix (``pref``) of a cascade already solved or started
@@ -1131,7 +1205,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     = ``M q̈ + h``, clipped to ``±τ_max`` if given (the hard rows hold to the solver's
     tolerance, about 1e-7 relative: the clip takes off that rounding); status ``NON_FINITE``
     if either is not finite. With a third row, ``tq[2, 0]`` = the largest ``|τ_i| / τ_max,i``
-    of the reference cascades solved (:func:`_reference_excess`).
+    of the reference cascades solved (:func:`_reference_excess`) and ``tq[2, 1]`` the largest
+    fraction of a least-squares step their damping withheld.
 
     ``out`` = status, cascade, level, level solves (summed over the cascades), cascade runs,
     offset needed (NEED_REF), then one flag per cascade (solved). ``S`` (float64) and ``SI``
@@ -1148,9 +1223,11 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     HA = rows[hr0:hr0 + mh]
     hlo = fb[0][hr0:hr0 + mh]
     hhi = fb[1][hr0:hr0 + mh]
-    rank_tol = prm[0]
-    feas_tol = prm[1]
-    relax_tol = prm[2]
+    rank_tol = prm[PRM_RANK_TOL]
+    feas_tol = prm[PRM_FEAS_TOL]
+    relax_tol = prm[PRM_RELAX_TOL]
+    band = prm[PRM_BAND]
+    withheld = 0.0  # the largest fraction of a step the damping withheld this call
     sx = sX[0]
     sxp = sX[1]
     sp = sI[0]
@@ -1249,6 +1326,9 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
             refs = refx[f0:f0 + nr]
             beta = fbt[cr0:cr0 + cm]
             x_out = xs[c]
+            # a reference cascade of weight w < 1: damped by Λ² = λ_max² (1 - w) near a rank loss
+            w_c = _ref_weight(prm, meta, c)
+            damping = prm[PRM_DAMPING] * (1.0 - max(w_c, 0.0)) if w_c < 1.0 else 0.0
             C = sC[k]
             clo = sclo[k]
             chi = schi[k]
@@ -1341,10 +1421,10 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     w = 2 * p + n
                     own = _vec(SI, 0, 0)
                     inh = _vec(SI, 0, mc)
-                    settled, _ = _level_qp_at(fns, (xp, Z, p, empty, none, empty, none, none, C,
-                                                    clo, chi, mc, guess, False, True, feas_tol,
-                                                    relax_tol, _rest(S, w), _rest(SI, mc), y,
-                                                    own, inh))
+                    settled, _, _ = _level_qp_at(fns, (xp, Z, p, empty, none, empty, none, none,
+                                                       C, clo, chi, mc, guess, False, True,
+                                                       feas_tol, relax_tol, rank_tol, 0.0, 0.0,
+                                                       _rest(S, w), _rest(SI, mc), y, own, inh))
                     if settled:
                         _mv(Z[:, :p], y, xb)
                         for i in range(n):
@@ -1438,8 +1518,13 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     x_try = _vec(S, w2, n)
                     w2 += n
                     _mm(Ae, Zp, B)
-                    r = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w2), SI, FV, fs, FU,
-                                                  FN))
+                    if damping > 0.0:
+                        r, part = _svd_factor(B, rank_tol, damping, band, _rest(S, w2), FV, fs,
+                                              FU, FN)
+                        withheld = max(withheld, part)
+                    else:
+                        r = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w2), SI, FV, fs, FU,
+                                                      FN))
                     _mv(Ae, xp, rb)
                     for a in range(n_eq):
                         rb[a] = be[a] - rb[a]
@@ -1482,9 +1567,12 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 inh = _vec(SI, n_in, mc)
                 viol = _vec(SI, n_in + mc, n_in)
                 wi = 2 * n_in + mc
-                settled, m_c = _level_qp_at(fns, (xp, Z, p, Ae, be, Ai, li, ui, C, clo, chi, mc,
-                                                  y, n_in == 0, False, feas_tol, relax_tol,
-                                                  _rest(S, w), _rest(SI, wi), yq, own, inh))
+                settled, m_c, part = _level_qp_at(fns, (xp, Z, p, Ae, be, Ai, li, ui, C, clo,
+                                                        chi, mc, y, n_in == 0, False, feas_tol,
+                                                        relax_tol, rank_tol, damping, band,
+                                                        _rest(S, w), _rest(SI, wi), yq, own,
+                                                        inh))
+                withheld = max(withheld, part)
                 if not settled:
                     st = UNSETTLED
                     at = i
@@ -1572,10 +1660,11 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     y = _vec(S, p, p)
                     own = _vec(SI, 0, 0)
                     inh = _vec(SI, 0, mc)
-                    settled, _ = _level_qp_at(fns, (xp, sZ[k, L], p, empty, none, empty, none,
-                                                    none, C, clo, chi, mc, guess, False, True,
-                                                    feas_tol, relax_tol, _rest(S, 2 * p),
-                                                    _rest(SI, mc), y, own, inh))
+                    settled, _, _ = _level_qp_at(fns, (xp, sZ[k, L], p, empty, none, empty,
+                                                       none, none, C, clo, chi, mc, guess, False,
+                                                       True, feas_tol, relax_tol, rank_tol, 0.0,
+                                                       0.0, _rest(S, 2 * p), _rest(SI, mc), y,
+                                                       own, inh))
                     if settled:
                         _mv(sZ[k, L][:, :p], y, x_out)
                         for j in range(n):
@@ -1616,6 +1705,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
         _torque(M, h, tau_max, xs[roots[0]], tq, out)
     if M.shape[0] and tau_max.shape[0] and tq.shape[0] > 2:
         tq[2, 0] = _reference_excess(M, h, tau_max, xs, meta, prm, out)
+    if tq.shape[0] > 2 and tq.shape[1] > 1:
+        tq[2, 1] = withheld
 
 
 @njit(cache=True, _nrt=False)

@@ -29,6 +29,7 @@ class QPResult:
     reason: str = ""  # "", "max_iter", "infeasible", "numerical"
     pins: np.ndarray | None = None  # rows (in x) active on the whole optimal set, set by the HQP
     backend: bool = True  # False when the HQP's own active-set step answered without a backend
+    withheld: float = 0.0  # the HQP's damping of the level (hqp_bench.qp.damping.withheld)
 
 
 class QPBackend(Protocol):

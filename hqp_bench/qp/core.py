@@ -71,6 +71,16 @@ def meta_row(first_row: int, rows: int, first_level: int, levels: int, first_ref
     return [first_row, rows, first_level, levels, first_ref, refs, first_rmap, hard_rows,
             hard_start, slot, start_slot, start_level, first_to_solve, weight_slot]
 
+
+# The first slots of run_program's ``prm`` (compile-time constants of the kernel too); the β
+# values and reference weights the rows and cascades index follow from PRM_HEADER on.
+PRM_RANK_TOL = 0
+PRM_FEAS_TOL = 1
+PRM_RELAX_TOL = 2
+PRM_DAMPING = 3  # λ_max² of the reference cascades' damping (0: exact references)
+PRM_BAND = 4  # the damping's band ε / max(1, σ_max) (hqp_bench.qp.damping)
+PRM_HEADER = 5
+
 # The trajectory kinds the compiled row assembly evaluates itself (``Trajectory.kernel_form``);
 # a task hands any other kind's samples over in its reference buffer (``REF_GIVEN``).
 REF_GIVEN = -1
@@ -333,8 +343,8 @@ NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), NO_LIMITS, np.zeros((2, 0)))
 # and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, the
 # null-space update and the other row functions. The two parts end close together (empty
 # caches, a quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER).
-HELPER_BUILDS = ("_jacobi", "_qr_factor", "_min_norm_factor", "_lstsq", "_lu_solve", "_polish",
-                 "_level_qp")
+HELPER_BUILDS = ("_jacobi", "_qr_factor", "_svd_factor", "_min_norm_factor", "_lstsq",
+                 "_lu_solve", "_polish", "_level_qp")
 
 _helper_at = np.zeros(3, dtype=np.int64)  # this process's addresses of CALLED_AT, in its order
 # this process's addresses of MuJoCo's C functions that the row kernel calls
@@ -628,10 +638,11 @@ class Workspace:
         meta[0, META_START_SLOT] = src_k
         meta[0, META_START_LEVEL] = src_j
         meta[0, META_FIRST_TO_SOLVE] = j0
-        c.prm[:3] = prm[:3]
+        c.prm[:PRM_HEADER] = prm[:PRM_HEADER]
         rmap, pref, refmap, roots = _one_cascade_tables(c.M, c.refs_x.shape[0])
         self.call(K.run_program, c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, meta, pref, refmap,
-                  roots, self.sX, self.sZ, self.sI, self.sC, self.sCb, c.prm, c.out, *NO_DYNAMICS)
+                  roots, self.sX, self.sZ, self.sI, self.sC, self.sCb, c.prm, c.out,
+                  *NO_DYNAMICS[:3], c.tq)
         info = self.info
         out = c.out
         info[0] = out[0]
@@ -649,14 +660,14 @@ _ONE_CASCADE: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 def _one_cascade_tables(M: int, R: int) -> tuple[np.ndarray, ...]:
     """The tables ``run_program`` reads for one cascade of ``M`` rows and ``R`` offsets, none
     of them in the program (the caller supplies them): every row its own source with its own
-    β (``prm[3 + i]``). Shared and never written (the kernel only reads them)."""
+    β (``prm[PRM_HEADER + i]``). Shared and never written (the kernel only reads them)."""
     hit = _ONE_CASCADE.get((M, R))
     if hit is None:
         if len(_ONE_CASCADE) >= 4096:
             _ONE_CASCADE.clear()
         rmap = np.empty((M, 2), dtype=np.int64)
         rmap[:, 0] = np.arange(M)
-        rmap[:, 1] = 3 + np.arange(M)
+        rmap[:, 1] = PRM_HEADER + np.arange(M)
         hit = _ONE_CASCADE[(M, R)] = (rmap, np.zeros((1, 1), dtype=np.int64),
                                       np.full(R, -1, dtype=np.int64),
                                       np.zeros(1, dtype=np.int64))
@@ -688,13 +699,16 @@ def _layout(sizes: tuple[int, ...], ref_ids: tuple[int, ...] | None) -> np.ndarr
 class Cascade:
     """One cascade as the one-cascade program ``run_program`` reads (see
     :meth:`Workspace.run`): ``rows`` its levels' rows stacked, then the hard rows; ``fb`` their
-    lower and upper bounds, the rows' β and (written) the bounds used; ``prm`` the tolerances
-    and each row's β; ``refs_x`` the offsets' solutions; ``x`` the answer."""
+    lower and upper bounds, the rows' β and (written) the bounds used; ``prm`` the header
+    (tolerances, damping), each row's β and the cascade's reference weight (``weight`` < 1: the
+    kernel widens its two-sided hard rows by ``1 / weight`` and damps it, see ``run_program``);
+    ``refs_x`` the offsets' solutions; ``x`` the answer."""
 
-    __slots__ = ("rows", "fb", "lvl", "refs_x", "meta", "prm", "xs", "out", "k", "L", "M", "x")
+    __slots__ = ("rows", "fb", "lvl", "refs_x", "meta", "prm", "xs", "out", "k", "L", "M", "x",
+                 "tq")
 
     def __init__(self, levels, hard: tuple[np.ndarray, np.ndarray], n: int, betas, ref_ids,
-                 n_refs: int, k: int) -> None:
+                 n_refs: int, k: int, weight: float = 1.0) -> None:
         HA, hb = hard
         sizes = tuple([lvl.A.shape[0] for lvl in levels])
         M, mh, L = sum(sizes), HA.shape[0], len(sizes)
@@ -706,23 +720,27 @@ class Cascade:
             np.concatenate([lvl.upper for lvl in levels], out=fb[1, :M])
         rows[M:] = HA
         fb[:2, M:] = hb
-        prm = np.empty(3 + M)
-        prm[3:] = 1.0
+        prm = np.empty(PRM_HEADER + M + 1)
+        prm[PRM_HEADER:] = 1.0
         if betas is not None:
-            m = 3
+            m = PRM_HEADER
             for size, b in zip(sizes, betas):
                 if b != 1.0:
                     prm[m:m + size] = b
                 m += size
+        prm[-1] = weight
         self.lvl = _layout(sizes, None if ref_ids is None else tuple(ref_ids))
         self.meta = np.array([meta_row(first_row=0, rows=M, first_level=0, levels=L, first_ref=0,
                                        refs=n_refs, first_rmap=0, hard_rows=mh, hard_start=M,
-                                       slot=k, start_slot=-1)], dtype=np.int64)
+                                       slot=k, start_slot=-1,
+                                       weight_slot=PRM_HEADER + M if weight < 1.0 else -1)],
+                             dtype=np.int64)
         self.rows, self.fb, self.prm, self.k, self.L, self.M = rows, fb, prm, k, L, M
         self.refs_x = np.zeros((n_refs, n + 1))
         self.xs = np.empty((1, n))
         self.x = self.xs[0]
         self.out = np.zeros(7, dtype=np.int64)
+        self.tq = np.zeros((3, 2))  # [2, 1]: the share of a step its damping withheld (last call)
 
     # views, for reading results (not on the per-tick path)
     @property
@@ -753,12 +771,14 @@ class Cascade:
 
 
 def stack(levels, hard: tuple[np.ndarray, np.ndarray], n: int, k: int, entries=None, ref_ids=None,
-          n_refs: int = 0) -> Cascade:
+          n_refs: int = 0, weight: float = 1.0) -> Cascade:
     """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`) in
     snapshot slot ``k``: rows stacked, per-row β from ``entries`` (their ``beta``; None: all
-    1), ``ref_ids[i]`` the offset solution level i is blended towards (−1: none)."""
+    1), ``ref_ids[i]`` the offset solution level i is blended towards (−1: none); ``weight``
+    < 1: a reference cascade of that weight (its hard rows widened and its levels damped by
+    the kernel)."""
     betas = None if entries is None else [e.beta for e in entries]
-    return Cascade(levels, hard, n, betas, ref_ids, n_refs, k)
+    return Cascade(levels, hard, n, betas, ref_ids, n_refs, k, weight)
 
 
 def no_hard_rows(n: int) -> tuple[np.ndarray, np.ndarray]:

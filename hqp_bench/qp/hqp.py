@@ -56,8 +56,11 @@ from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.qp.problem import HQPSolution, HQPStatus, Level  # noqa: F401 (re-exported)
 from hqp_bench.qp import core as compiled_core
 from hqp_bench.qp.core import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
+from hqp_bench.qp.core import (PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_HEADER, PRM_RANK_TOL,
+                               PRM_RELAX_TOL)
 from hqp_bench.qp.core import load as load_core
 from hqp_bench.qp.backends import QPBackend, QPResult, make_backend
+from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping, damping_squares, withheld
 
 from hqp_bench.qp.backends import BIG_BOUND as _BIG  # an infinite bound, for the QP backends
 
@@ -71,7 +74,9 @@ class CascadeState:
     States are values: :meth:`HierarchicalQP.push` returns a new one, so a shared prefix of
     several cascades is solved once and continued from. ``factors`` is the factorisation cache
     shared by every state grown from one :meth:`HierarchicalQP.begin` with
-    ``share_factorisations=True`` (None: no sharing).
+    ``share_factorisations=True`` (None: no sharing). ``damping`` (``Λ²``) and ``band`` damp
+    its equality levels near a rank loss (:mod:`hqp_bench.qp.damping`; 0: the exact cascade);
+    ``withheld`` is the largest fraction of an exact step that damping withheld so far.
     """
 
     x: np.ndarray
@@ -88,6 +93,9 @@ class CascadeState:
     failed_level: int | None = None
     message: str = ""
     factors: dict | None = None
+    damping: float = 0.0
+    band: float = 0.0
+    withheld: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -131,10 +139,10 @@ class _MinNormFactor:
     minimum-norm least-squares solution of ``B y = r``, ``null`` an orthonormal basis of null(B).
     Kept so that cascades sharing a level and its null space factorise it once per tick."""
 
-    __slots__ = ("kind", "data", "null")
+    __slots__ = ("kind", "data", "null", "withheld")
 
-    def __init__(self, kind: str, data: tuple, null: np.ndarray) -> None:
-        self.kind, self.data, self.null = kind, data, null
+    def __init__(self, kind: str, data: tuple, null: np.ndarray, withheld: float = 0.0) -> None:
+        self.kind, self.data, self.null, self.withheld = kind, data, null, withheld
 
     def solve(self, r: np.ndarray) -> np.ndarray:
         kind = self.kind
@@ -189,7 +197,7 @@ class HierarchicalQP:
         self._kernel = load_core() if core == "compiled" else None
         self.workspace = Workspace(self.n) if core == "compiled" else None
         self.n_reference = 0  # cascades the compiled core handed to the reference (unsettled)
-        self._prm = np.array([rank_tol, feas_tol, 1e-9])  # the kernel's tolerances
+        self._prm = np.zeros(PRM_HEADER)  # the kernel's header (kernel_header)
         self.warm_start = bool(warm_start)
         self.backend = make_backend(backend) if isinstance(backend, str) else backend
         self.rank_tol = float(rank_tol)
@@ -246,17 +254,21 @@ class HierarchicalQP:
         return st
 
     def begin(self, hard: Level | None = None, slot: str = "",
-              share_factorisations: bool = False) -> "CascadeState":
+              share_factorisations: bool = False, damping: float = 0.0,
+              band: float = 0.0) -> "CascadeState":
         """The state before any level: the hard rows eliminated (equalities) or inherited.
 
         With ``share_factorisations`` every state grown from this one shares a factorisation
         cache (see :meth:`_factor_in`); the caller then promises not to modify the arrays of
         the levels it pushes while those states are in use (one tick's cascades do not).
+        ``damping`` > 0 (``Λ²``, with ``band``) damps the equality levels of this cascade near a
+        rank loss (:mod:`hqp_bench.qp.damping`: a transition's reference cascades).
         """
         n = self.n
         state = CascadeState(x=np.zeros(n), x_p=np.zeros(n), Z=self._eye, C=np.zeros((0, n)),
                              c_lo=np.zeros(0), c_hi=np.zeros(0),
-                             factors={} if share_factorisations else None)
+                             factors={} if share_factorisations else None,
+                             damping=float(damping), band=float(band))
         if hard is None:
             return state
         if hard.A.shape[1] != n:
@@ -319,7 +331,9 @@ class HierarchicalQP:
             Ae = A if all_eq else A[is_eq]
             r = (lo if all_eq else lo[is_eq]) - Ae @ x_p
             full = Z is self._eye  # nothing eliminated yet: skip the products with Z = I
-            f, Z_new = self._factor_in(Ae, Z, st.factors if all_eq else None)
+            f, Z_new = self._factor_in(Ae, Z, st.factors if all_eq else None,
+                                       st.damping, st.band)
+            st.withheld = max(st.withheld, f.withheld)
             y = f.solve(r)
             x_try = x_p + (y if full else Z @ y)
             if self._feasible(C, c_lo, c_hi, x_try):
@@ -345,16 +359,19 @@ class HierarchicalQP:
         if all_eq:  # equality rows only (under violated inherited rows): no masks needed
             empty = self._no_rows
             res = self._solve_level_qp((slot, k), x_p, Z, A, lo, empty, self._no_bounds,
-                                       self._no_bounds, C, c_lo, c_hi, y_guess)
+                                       self._no_bounds, C, c_lo, c_hi, y_guess,
+                                       damping=(st.damping, st.band))
         else:
             res = self._solve_level_qp((slot, k), x_p, Z, A[is_eq], lo[is_eq], A[is_in],
-                                       lo[is_in], hi[is_in], C, c_lo, c_hi, y_guess)
+                                       lo[is_in], hi[is_in], C, c_lo, c_hi, y_guess,
+                                       damping=(st.damping, st.band))
         st.n_backend += 1 if (res is None or res[1].backend) else 0
         if res is None or not res[1].ok:
             status = self._status_of(res[1] if res else None)
             return st.failed(status, k, f"level {k} ({lvl.name!r}): QP failed ({status.name})")
         x = res[0]
         st.x = x
+        st.withheld = max(st.withheld, res[1].withheld)
         if all_eq:  # every row is pinned, nothing is inherited
             pin_rows = A
             satisfied = None
@@ -376,11 +393,24 @@ class HierarchicalQP:
             st.c_hi = np.concatenate([c_hi, hi[satisfied]])
         return st
 
-    def run_compiled(self, c, src_k: int = -1, src_j: int = 0, j0: int = 0) -> np.ndarray:
+    def kernel_header(self, damping: ReferenceDamping = NO_DAMPING,
+                      out: np.ndarray | None = None) -> np.ndarray:
+        """The first ``PRM_HEADER`` slots of the kernel's ``prm``: this solver's tolerances and
+        the reference cascades' ``damping`` (into ``out`` if given)."""
+        prm = np.empty(PRM_HEADER) if out is None else out
+        prm[PRM_RANK_TOL] = self.rank_tol
+        prm[PRM_FEAS_TOL] = self.feas_tol
+        prm[PRM_RELAX_TOL] = self.relax_tol
+        prm[PRM_DAMPING] = damping.lambda_max * damping.lambda_max
+        prm[PRM_BAND] = damping.band
+        return prm
+
+    def run_compiled(self, c, src_k: int = -1, src_j: int = 0, j0: int = 0,
+                     damping: ReferenceDamping = NO_DAMPING) -> np.ndarray:
         """One call of the compiled kernel on the stacked cascade ``c`` (core="compiled");
-        returns its info array (status, level, offset needed, hard-row QPs)."""
-        prm = self._prm
-        prm[0], prm[1], prm[2] = self.rank_tol, self.feas_tol, self.relax_tol
+        returns its info array (status, level, offset needed, hard-row QPs). ``damping``: of
+        ``c`` if it is a reference cascade (:func:`~hqp_bench.qp.core.stack`'s ``weight``)."""
+        prm = self.kernel_header(damping, self._prm)
         return self.workspace.run(self._kernel, c, src_k, src_j, j0, prm)
 
     def hard_block(self, hard: Level | None) -> tuple[np.ndarray, np.ndarray]:
@@ -414,8 +444,8 @@ class HierarchicalQP:
                            freedom=c.freedom.tolist())
 
     # ---------------------------------------------------------------- helpers
-    def _factor_in(self, A: np.ndarray, Z: np.ndarray,
-                   cache: dict | None) -> tuple["_MinNormFactor", np.ndarray]:
+    def _factor_in(self, A: np.ndarray, Z: np.ndarray, cache: dict | None, damping: float = 0.0,
+                   band: float = 0.0) -> tuple["_MinNormFactor", np.ndarray]:
         """The factorisation of ``A Z`` and the null-space basis ``Z null(A Z)`` after it.
 
         With a ``cache`` (the states of one :meth:`begin` with ``share_factorisations``) both
@@ -425,6 +455,8 @@ class HierarchicalQP:
         identical null space it leaves lets the levels below share too. The entry holds
         references to both arrays, so their ids cannot be reused while it lives; the arrays
         must not be modified in place meanwhile (the contract of ``share_factorisations``).
+        ``damping`` > 0: the damped factors (:meth:`_factorise`); a cache belongs to one cascade
+        root, whose damping is fixed.
         """
         key = (id(A), id(Z))
         if cache is not None:
@@ -432,7 +464,7 @@ class HierarchicalQP:
             if hit is not None:
                 return hit[2], hit[3]
         full = Z is self._eye
-        f = self._factorise(A if full else A @ Z)
+        f = self._factorise(A if full else A @ Z, damping, band)
         null = f.null
         if null.shape[1] == 0:
             Z_new = self._no_freedom
@@ -442,7 +474,8 @@ class HierarchicalQP:
             cache[key] = (A, Z, f, Z_new)
         return f, Z_new
 
-    def _factorise(self, B: np.ndarray) -> "_MinNormFactor":
+    def _factorise(self, B: np.ndarray, damping: float = 0.0,
+                   band: float = 0.0) -> "_MinNormFactor":
         """A factorisation of ``B`` that gives min-norm least-squares solutions and null(B).
 
         A column-pivoted QR (LAPACK dgeqp3) answers when it proves ``B`` well conditioned: with
@@ -451,11 +484,14 @@ class HierarchicalQP:
         SVD rank test ``σ_min > rank_tol max(1, σ_max)`` passes too. Otherwise, near or at a
         rank loss, the SVD decides the rank. Both give the same solution and null space up to
         rounding.
+
+        ``damping`` > 0 (``Λ²``): always the SVD, each row-space direction's step damped to
+        ``σ / (σ² + λ²)`` (:func:`~hqp_bench.qp.damping.damping_squares`); null(B) as above.
         """
         m, p = B.shape
         if m == 0 or p == 0:
             return _MinNormFactor("empty", (p,), np.eye(p))
-        if max(m, p) <= 7:
+        if max(m, p) <= 7 and damping <= 0.0:
             wide = m <= p
             qr, jpvt, tau, _, info = _geqp3(B.T if wide else B)
             d = np.abs(qr.diagonal())
@@ -477,7 +513,13 @@ class HierarchicalQP:
             U, s, Vt = np.linalg.svd(B, full_matrices=True)
         tol = self.rank_tol * max(1.0, s[0] if s.size else 0.0)
         rank = int(np.count_nonzero(s > tol))
-        return _MinNormFactor("svd", (U[:, :rank].T, s[:rank], Vt[:rank].T), Vt[rank:].T)
+        sr, part = s[:rank], 0.0
+        if damping > 0.0:
+            lam2 = damping_squares(sr, damping, band)
+            if lam2.any():
+                part = withheld(sr, lam2)
+                sr = (sr * sr + lam2) / sr  # y = V (Uᵀ r / sr) = V diag(σ / (σ² + λ²)) Uᵀ r
+        return _MinNormFactor("svd", (U[:, :rank].T, sr, Vt[:rank].T), Vt[rank:].T, part)
 
     def _pin(self, x_ref: np.ndarray, Z: np.ndarray, A: np.ndarray, target: np.ndarray,
              exact: bool) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -511,13 +553,18 @@ class HierarchicalQP:
                         Ae: np.ndarray, be: np.ndarray,
                         Ai: np.ndarray, li: np.ndarray, ui: np.ndarray,
                         C: np.ndarray, c_lo: np.ndarray, c_hi: np.ndarray,
-                        y_guess: np.ndarray | None = None, min_norm: bool = False
+                        y_guess: np.ndarray | None = None, min_norm: bool = False,
+                        damping: tuple[float, float] = (0.0, 0.0)
                         ) -> tuple[np.ndarray, QPResult] | None:
         """One level as a QP in ``v = (y, s)``; returns (x, backend result).
 
-        min ½||Ae Z y - re||² + ½||s||² + ½ eps ||y||²
+        min ½||Ae Z y - re||² + ½ Σ λ_i² (v_iᵀ y)² + ½||s||² + ½ eps ||y||²
         s.t. li - Ai x_p <= Ai Z y + s <= ui - Ai x_p        (the level's inequality rows)
              c_lo - C x_p <= C Z y <= c_hi - C x_p            (inherited inequalities)
+
+        The damping term (``damping = (Λ², band)``; none when ``Λ² = 0``) is that of the closed
+        form (:mod:`hqp_bench.qp.damping`, from the SVD of ``Ae Z``), as extra objective rows
+        ``λ_i v_iᵀ y``; the rows pinned afterwards are the level's own.
         """
         p = Z.shape[1]
         mi = Ai.shape[0]
@@ -565,6 +612,11 @@ class HierarchicalQP:
             e = np.concatenate([re, np.zeros(mi)])
         else:
             E, e = Be, re
+        damp_rows, part = self._damping_rows(Be, *damping) if not min_norm else (None, 0.0)
+        if damp_rows is not None:
+            extra = np.zeros((damp_rows.shape[0], E.shape[1]))
+            extra[:, :p] = damp_rows
+            E, e = np.vstack([E, extra]), np.concatenate([e, np.zeros(damp_rows.shape[0])])
         lo_x = lo_all.copy()  # the exact (unrelaxed) bounds
         hi_x = hi_all.copy()
         if m_c:
@@ -577,6 +629,8 @@ class HierarchicalQP:
             HB = Be.T @ Be
             eps = 1.0 if min_norm else self.eps_reg * max(1.0, float(np.trace(HB)) / max(p, 1))
             H[:p, :p] = HB + eps * np.eye(p)
+            if damp_rows is not None:
+                H[:p, :p] += damp_rows.T @ damp_rows
             H[p:, p:] = np.eye(mi)
             g = np.zeros(p + mi)
             g[:p] = -Be.T @ re
@@ -638,7 +692,24 @@ class HierarchicalQP:
                     rows.append(C[reach][inh])
                 if rows:
                     res = QPResult(res.x, True, "", np.vstack(rows), backend=res.backend)
+        res.withheld = part
         return x_p + Z @ v[:p], res
+
+    def _damping_rows(self, Be: np.ndarray, damping: float,
+                      band: float) -> tuple[np.ndarray | None, float]:
+        """The damping of a level ``Be y ≈ re`` as objective rows ``λ_i v_iᵀ`` (None when no
+        singular value of ``Be`` is damped) and the fraction of the exact step it withholds."""
+        if damping <= 0.0 or Be.shape[0] == 0 or Be.shape[1] == 0:
+            return None, 0.0
+        _, s, Vt, info = _gesdd(Be, compute_uv=1, full_matrices=0)
+        if info != 0:
+            _, s, Vt = np.linalg.svd(Be, full_matrices=False)
+        rank = int(np.count_nonzero(s > self.rank_tol * max(1.0, s[0] if s.size else 0.0)))
+        lam2 = damping_squares(s[:rank], damping, band)
+        damped = lam2 > 0.0
+        if not damped.any():
+            return None, 0.0
+        return np.sqrt(lam2[damped])[:, None] * Vt[:rank][damped], withheld(s[:rank], lam2)
 
     def _polish(self, E: np.ndarray, e: np.ndarray, G: np.ndarray, lo: np.ndarray,
                 hi: np.ndarray, lo_relaxed: np.ndarray, hi_relaxed: np.ndarray,

@@ -26,12 +26,12 @@ from typing import Iterable
 
 import numpy as np
 
-from hqp_bench.qp.core import META_COLUMNS, META_FIRST_LEVEL, NO_DYNAMICS, meta_row
+from hqp_bench.qp.core import META_COLUMNS, META_FIRST_LEVEL, NO_DYNAMICS, PRM_HEADER, meta_row
 from hqp_bench.transition.specs import Entry, Spec
 
-# β slots of ``prm`` (after the kernel's three tolerances)
-ONE, ZERO, S, ONE_MINUS_S = 3, 4, 5, 6
-FIRST_FREE = 7
+# β slots of ``prm`` (after the kernel's header: tolerances and damping)
+ONE, ZERO, S, ONE_MINUS_S = PRM_HEADER, PRM_HEADER + 1, PRM_HEADER + 2, PRM_HEADER + 3
+FIRST_FREE = PRM_HEADER + 4
 S_PROBE = 0.1234567890123  # stands for s in (0, 1); 1 - S_PROBE stands for 1 - s
 # stands for an s so small (0 included) that 1 - s rounds to 1: the departing tasks are then
 # plain entries (blended_spec), the arriving ones still blended with β = s

@@ -5,7 +5,8 @@ several cascades once; through the compiled core or the numpy reference.
 An offset (reference) cascade of a transition entry is solved with the torque limits widened by
 ``1 / w``, ``w = 1 - β`` the weight of its solution in the blended rows
 (:func:`~hqp_bench.transition.specs.reference_weight`); cascades of different weights have
-different hard rows and share no prefix.
+different hard rows and share no prefix. Its equality levels are damped near a rank loss by
+``damping.strength(w)`` (:mod:`hqp_bench.qp.damping`; none at ``w = 1``).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from hqp_bench.qp.core import NEED_REF, SOLVED, stack
+from hqp_bench.qp.damping import ReferenceDamping
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.specs import (Entry, Spec, blend_level, reference_weight, two_sided_rows,
                                        widened_hard)
@@ -54,10 +56,12 @@ class CascadeSolver:
     _ctrie: dict = field(default_factory=dict)
     _croot: dict = field(default_factory=dict)
     _k: int = 0  # kernel slots used this tick
-    _hard_block: dict = field(default_factory=dict)
+    _hard_rows: tuple | None = None  # the hard rows as the kernel reads them
     # False: the reference core even when ``hqp`` is compiled (the controller's path for a tick
     # its compiled tick program did not settle: the same kernel would not settle it either)
     compiled: bool = True
+    # the damping of the reference cascades (the default's; NO_DAMPING: exact references)
+    damping: ReferenceDamping = field(default_factory=ReferenceDamping)
     # whether the hard rows have rows a reference widens (else a reference is the plain cascade)
     _widens: bool = field(init=False)
 
@@ -114,18 +118,20 @@ class CascadeSolver:
                 ref_ids.append(r)
         k = self._k
         self._k += 1
-        block = self._hard_block.get(weight)
-        if block is None:
-            block = self._hard_block[weight] = hqp.hard_block(self._hard_of(weight))
-        c = stack(levels, block, hqp.n, k, spec, ref_ids, len(ref_specs))
+        if self._hard_rows is None:
+            self._hard_rows = hqp.hard_block(self.hard)
+        # a reference: the kernel widens its hard rows and damps its levels (weight < 1)
+        c = stack(levels, self._hard_rows, hqp.n, k, spec, ref_ids, len(ref_specs), weight)
         # (slot, depth) of the longest solved prefix; None: start from the hard rows
         trie = self._ctrie.setdefault(weight, {})
         src, node, i = _longest_prefix(trie, spec, self._croot.get(weight))
         n = len(spec)
         src_k, src_j = src if src is not None else (-1, 0)
         j0 = i
+        withheld = 0.0
         while True:
-            info = hqp.run_compiled(c, src_k, src_j, j0)
+            info = hqp.run_compiled(c, src_k, src_j, j0, self.damping)
+            withheld = max(withheld, c.tq[2, 1])
             status, at, need, nqp = info.tolist()  # one conversion to Python ints
             if src_k < 0:
                 self._croot[weight] = (k, 0)
@@ -139,11 +145,11 @@ class CascadeSolver:
                 node[spec[d]] = ((k, d + 1), child)
                 node = child
             if status == 0:
-                return CompiledState(c, levels, spec)
+                return CompiledState(c, levels, spec, withheld)
             ref_spec, ref_weight = ref_specs[need]
             ref = self.solve(ref_spec, slot=_offset_slot(slot, spec[at]), weight=ref_weight)
             if not ref.ok:
-                st = CompiledState(c, levels, spec)
+                st = CompiledState(c, levels, spec, withheld)
                 st.status, st.failed_level = ref.status, at
                 st.message = f"offset cascade failed: {ref.message}"
                 return st
@@ -154,8 +160,9 @@ class CascadeSolver:
         state = self._root.get(weight)
         if state is None:
             # one tick's levels are never modified while it is solved: share factorisations
-            state = self._root[weight] = self.hqp.begin(self._hard_of(weight), slot,
-                                                         share_factorisations=True)
+            state = self._root[weight] = self.hqp.begin(
+                self._hard_of(weight), slot, share_factorisations=True,
+                damping=self.damping.strength(weight), band=self.damping.band)
             self._count(None, state)
         # Longest prefix already solved this tick.
         state, node, i = _longest_prefix(self._trie.setdefault(weight, {}), spec, state)
@@ -193,14 +200,16 @@ class CompiledState:
     the freedom entering each level and, on demand, each level's slack against the bounds
     it was solved with (blended, or its own where no freedom was left)."""
 
-    __slots__ = ("x", "status", "failed_level", "message", "n_backend", "_c", "_levels", "_spec")
+    __slots__ = ("x", "status", "failed_level", "message", "n_backend", "withheld", "_c",
+                 "_levels", "_spec")
 
-    def __init__(self, c, levels: list[Level], spec: Spec) -> None:
+    def __init__(self, c, levels: list[Level], spec: Spec, withheld: float = 0.0) -> None:
         self.x = c.x
         self.status = HQPStatus.SOLVED
         self.failed_level: int | None = None
         self.message = ""
         self.n_backend = 0
+        self.withheld = withheld  # the largest share of a step its damping withheld
         self._c, self._levels, self._spec = c, levels, spec
 
     @property
