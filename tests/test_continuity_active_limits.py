@@ -312,6 +312,13 @@ class Setup:
         return None
 
 
+#: The family a wider sampling found after the widening (docs/transitions.md, "Damping near a
+#: rank loss"): the new stack puts the 6-D reach into the 5-D null space of the 2-D wrist, whose
+#: projected Jacobian nears a rank loss; its exact reference (weight s ≈ 0.07) grows tick by
+#: tick until it binds its widened torque rows and flips (112 Nm in one tick before the damping).
+RANK_LOSS = Change(("snap", "reach", "posture"), "replace", ("wrist", "reach", "posture"), -0.123,
+                   1.138, "tanh")
+
 SETUPS = {
     # joint 1's soft-limit row (±10°, 5° buffer) comes in as the EE moves 20 cm in -y (fold:
     # earlier, pushing joint 1 there itself)
@@ -322,11 +329,13 @@ SETUPS = {
     "obstacle": Setup("obstacle", "obstacle",
                       (("ee", "posture"), ("ee", "fold", "posture"), ("fold", "ee", "posture")),
                       (FOLD, WRIST), "avoidance"),
-    # the ready pose, a fast EE move and lowered torque limits
+    # the ready pose, a fast EE move and lowered torque limits; explicit: the projected rank
+    # loss a reference cascade meets without damping (RANK_LOSS)
     "torque": Setup("torque", "swap3",
                     (("reach", "posture"), ("reach", "snap", "posture"),
                      ("snap", "reach", "posture")),
-                    (SNAP, WRIST), "torque", tasks=(REACH, POSTURE), torque_scale=TORQUE_SCALE),
+                    (SNAP, WRIST), "torque", tasks=(REACH, POSTURE), torque_scale=TORQUE_SCALE,
+                    explicit=(RANK_LOSS,)),
     # issue 36's fold (T3 [20,-30]) after swap3's first change, T3 moved to the top in 1-1.5 s
     # instead of 10 s (before the fix: 14-28 Nm in one tick)
     "fold": Setup("fold", "swap3", (("T2", "T3", "T1"),), (WRIST,), FOLD_END,
@@ -393,6 +402,8 @@ class Outcome:
     plain_old: float
     plain_new: float
     active: bool | None  # the setup's rows were active during the window (None: not observable)
+    ticks_damped: int = 0  # the continuous run's reference_use: ticks with damped references
+    max_withheld: float = 0.0  # ... and the largest share of a step withheld
 
     @property
     def allowance(self) -> float:
@@ -428,7 +439,9 @@ def run_change(setup: Setup, change: Change, overrides: tuple[str, ...] = ()) ->
     return Outcome(dtau=float(c.dtau[window][k]), t_max=float(c.t[first + k]),
                    plain_old=float(old.dtau[window].max()),
                    plain_new=float(new.dtau[first:last].max()),  # without its switch into `first`
-                   active=None if active is None else bool(active[first:last + 1].any()))
+                   active=None if active is None else bool(active[first:last + 1].any()),
+                   ticks_damped=cont.controller.reference_use.ticks_damped,
+                   max_withheld=cont.controller.reference_use.max_withheld)
 
 
 def check_changes(setup: Setup, kinds: tuple[str, ...], examples_per_kind: int,
@@ -492,6 +505,22 @@ def test_transitions_add_no_torque_jumps(setup_name: str) -> None:
     In at least MIN_ACTIVE_SHARE of the examples the rows are active during W (where observable).
     """
     check_changes(SETUPS[setup_name], EDIT_KINDS, EXAMPLES_PER_KIND)
+
+
+def test_exact_references_jump_at_the_projected_rank_loss() -> None:
+    """The test can fail, and the damping is what passes it: :data:`RANK_LOSS` with exact
+    references (``controller.reference_damping.lambda_max=0``) steps the torque by more than
+    the property's allowance, and by at most that with the default damping, which the
+    controller reports (``reference_use``: ticks damped, share of a step withheld)."""
+    setup = SETUPS["torque"]
+    exact = run_change(setup, RANK_LOSS, ("controller.reference_damping.lambda_max=0",))
+    damped = run_change(setup, RANK_LOSS)
+    print(f"\n{RANK_LOSS}: exact references {exact.dtau:.2f} Nm, damped {damped.dtau:.3f} Nm in "
+          f"one tick (allowance {damped.allowance:.2f} Nm)")
+    assert exact.dtau > exact.allowance
+    assert damped.dtau <= damped.allowance
+    assert exact.ticks_damped == 0 and damped.ticks_damped > 0
+    assert 0.0 < damped.max_withheld <= 1.0
 
 
 def test_transitions_add_no_torque_jumps_reference_core() -> None:

@@ -16,19 +16,30 @@ class ReferenceUse:
     pulled towards a reference the arm could not execute on its own (its weighted contribution
     ``(1 - β) τ_ref`` still within the limits). ``excess`` of a tick is the largest
     ``|τ_ref,i| / τ_max,i`` over its reference cascades.
+
+    Near a rank loss a reference's levels are damped (:mod:`hqp_bench.qp.damping`): ``withheld``
+    of a tick is the largest fraction ``λ² / (σ² + λ²)`` of an exact least-squares step that the
+    damping withheld in one direction of one level (0: every reference exact).
     """
 
     transition_ticks: int = 0  # ticks that solved at least one reference cascade
     ticks_beyond: int = 0  # of those, ticks with an excess above 1
     max_excess: float = 0.0
     t_max_excess: float = float("nan")
+    ticks_damped: int = 0  # ticks on which the damping withheld part of a reference's step
+    max_withheld: float = 0.0
+    t_max_withheld: float = float("nan")
 
-    def add(self, t: float, excess: float) -> None:
+    def add(self, t: float, excess: float, withheld: float = 0.0) -> None:
         self.transition_ticks += 1
         if excess > 1.0:
             self.ticks_beyond += 1
         if excess > self.max_excess:
             self.max_excess, self.t_max_excess = excess, t
+        if withheld > 0.0:
+            self.ticks_damped += 1
+            if withheld > self.max_withheld:
+                self.max_withheld, self.t_max_withheld = withheld, t
 
 
 __all__ = ["ReferenceUse"]

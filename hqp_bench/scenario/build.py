@@ -74,7 +74,8 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     controller = Controller(robot, tasks, list(scenario.stack), backend=cs.backend, core=cs.core,
                             torque_limits=cs.torque_limits, strategy=default_strategy,
                             on_fault=cs.on_fault,
-                            avoidance=avoidance, singularity=singularity)
+                            avoidance=avoidance, singularity=singularity,
+                            reference_damping=cs.reference_damping.damping())
     requests = []
     for ev in scenario.events:
         kw = dict(profile=ev.profile, strategy="abrupt" if abrupt else (ev.strategy or cs.strategy),
