@@ -318,6 +318,12 @@ class Setup:
 #: tick until it binds its widened torque rows and flips (112 Nm in one tick before the damping).
 RANK_LOSS = Change(("snap", "reach", "posture"), "replace", ("wrist", "reach", "posture"), -0.123,
                    1.138, "tanh")
+#: The same rank loss in the blended cascade itself: inserting the wrist on top puts the reach
+#: into its null space from the first transition tick; the blended wrist target, growing with s,
+#: drives the exact reach level into it (41.8 Nm in one tick at s = 0.02 before the blended
+#: cascade was damped, against 26.3 Nm for the insertion applied abruptly).
+BLEND_RANK_LOSS = Change(("reach", "snap", "posture"), "insert",
+                         ("wrist", "reach", "snap", "posture"), -0.146, 1.23, "smoothstep")
 
 SETUPS = {
     # joint 1's soft-limit row (±10°, 5° buffer) comes in as the EE moves 20 cm in -y (fold:
@@ -330,12 +336,12 @@ SETUPS = {
                       (("ee", "posture"), ("ee", "fold", "posture"), ("fold", "ee", "posture")),
                       (FOLD, WRIST), "avoidance"),
     # the ready pose, a fast EE move and lowered torque limits; explicit: the projected rank
-    # loss a reference cascade meets without damping (RANK_LOSS)
+    # losses a reference cascade and the blended cascade meet without damping
     "torque": Setup("torque", "swap3",
                     (("reach", "posture"), ("reach", "snap", "posture"),
                      ("snap", "reach", "posture")),
                     (SNAP, WRIST), "torque", tasks=(REACH, POSTURE), torque_scale=TORQUE_SCALE,
-                    explicit=(RANK_LOSS,)),
+                    explicit=(RANK_LOSS, BLEND_RANK_LOSS)),
     # issue 36's fold (T3 [20,-30]) after swap3's first change, T3 moved to the top in 1-1.5 s
     # instead of 10 s (before the fix: 14-28 Nm in one tick)
     "fold": Setup("fold", "swap3", (("T2", "T3", "T1"),), (WRIST,), FOLD_END,
@@ -507,15 +513,17 @@ def test_transitions_add_no_torque_jumps(setup_name: str) -> None:
     check_changes(SETUPS[setup_name], EDIT_KINDS, EXAMPLES_PER_KIND)
 
 
-def test_exact_references_jump_at_the_projected_rank_loss() -> None:
-    """The test can fail, and the damping is what passes it: :data:`RANK_LOSS` with exact
-    references (``controller.reference_damping.lambda_max=0``) steps the torque by more than
-    the property's allowance, and by at most that with the default damping, which the
-    controller reports (``reference_use``: ticks damped, share of a step withheld)."""
+@pytest.mark.parametrize("change", [RANK_LOSS, BLEND_RANK_LOSS], ids=["reference", "blended"])
+def test_exact_cascades_jump_at_the_projected_rank_loss(change: Change) -> None:
+    """The test can fail, and the damping is what passes it: :data:`RANK_LOSS` (in a reference
+    cascade) and :data:`BLEND_RANK_LOSS` (in the blended one) with exact cascades
+    (``controller.transition_damping.lambda_max=0``) step the torque by more than the
+    property's allowance, and by at most that with the default damping, which the controller
+    reports (``reference_use``: ticks damped, share of a step withheld)."""
     setup = SETUPS["torque"]
-    exact = run_change(setup, RANK_LOSS, ("controller.reference_damping.lambda_max=0",))
-    damped = run_change(setup, RANK_LOSS)
-    print(f"\n{RANK_LOSS}: exact references {exact.dtau:.2f} Nm, damped {damped.dtau:.3f} Nm in "
+    exact = run_change(setup, change, ("controller.transition_damping.lambda_max=0",))
+    damped = run_change(setup, change)
+    print(f"\n{change}: exact cascades {exact.dtau:.2f} Nm, damped {damped.dtau:.3f} Nm in "
           f"one tick (allowance {damped.allowance:.2f} Nm)")
     assert exact.dtau > exact.allowance
     assert damped.dtau <= damped.allowance

@@ -16,7 +16,7 @@ from numba.core.runtime import _nrt_python, rtsys
 
 from hqp_bench.qp import core
 from hqp_bench.qp.core import PRM_HEADER, Workspace
-from hqp_bench.qp.damping import ReferenceDamping
+from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario import load_scenario
@@ -133,7 +133,7 @@ def _three_level_program(order=("E", "D", "I")):
     A, lo, hi = prog.hard
     A[:], lo[:], hi[:] = hard.A, hard.lower, hard.upper
     # the tolerances and the default damping of the reference cascades
-    HierarchicalQP(n, core="reference").kernel_header(ReferenceDamping(), prog.prm[:PRM_HEADER])
+    HierarchicalQP(n, core="reference").kernel_header(TransitionDamping(), prog.prm[:PRM_HEADER])
     return prog, levels
 
 

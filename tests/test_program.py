@@ -14,7 +14,7 @@ import pytest
 from hqp_bench.qp import core
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import PRM_HEADER, Workspace
-from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping
+from hqp_bench.qp.damping import NO_DAMPING, TransitionDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario import load_scenario
@@ -40,7 +40,7 @@ def _level(rng, m, kind):
     return Level(A, lo, hi)
 
 
-def _program(roots, levels, hard, avoid="avoidance", damping=ReferenceDamping()):
+def _program(roots, levels, hard, avoid="avoidance", damping=TransitionDamping()):
     blocks = {("task", name): lvl.m for name, lvl in levels.items()}
     prog = TickProgram(roots, blocks, {}, N, hard.m, avoid, 0, 0)
     for kind, name, A, lo, hi in prog.views:
@@ -60,7 +60,7 @@ def _program(roots, levels, hard, avoid="avoidance", damping=ReferenceDamping())
     (["X", "T0", "T1", "T2"], ["T0", "T1", "T2"]),  # removal
     (["T0", "T1", "T2"], ["T0", "X", "T2"]),    # replacement (eqs. 13-16)
 ])
-@pytest.mark.parametrize("damping", [NO_DAMPING, ReferenceDamping(), ReferenceDamping(1.0, 0.5)],
+@pytest.mark.parametrize("damping", [NO_DAMPING, TransitionDamping(), TransitionDamping(1.0, 0.5)],
                          ids=["exact", "damped", "strongly damped"])
 def test_one_call_solves_what_the_cascade_solver_solves(old, new, damping):
     """The blended cascade of a transition and the offset cascades it needs, in one kernel

@@ -32,8 +32,9 @@ from hqp_bench.control.schedule import TransitionRequest, TransitionSchedule
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.control.events import Event
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import BAD_ROWS, NO_LIMITS, NON_FINITE, PRM_HEADER, SOLVED, rows_kernel
-from hqp_bench.qp.damping import ReferenceDamping
+from hqp_bench.qp.core import (BAD_ROWS, NO_LIMITS, NON_FINITE, PRM_BLEND_DAMPING, PRM_HEADER,
+                               SOLVED, rows_kernel)
+from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE,
                                           TickProgram, block_key, group_probes, split_probe)
@@ -83,7 +84,7 @@ class Controller:
                  fallback_decay: float = 0.05, on_fault: str = "continue",
                  avoidance: Sequence[AvoidanceSource] = (), singularity: Sequence[SingularityAvoidance] = (),
                  startup_ramp: float = 0.2, core: str = "compiled",
-                 reference_damping: ReferenceDamping = ReferenceDamping()) -> None:
+                 transition_damping: TransitionDamping = TransitionDamping()) -> None:
         self.robot = robot
         self.tasks: dict[str, Task] = {}
         for task in tasks:
@@ -112,8 +113,8 @@ class Controller:
         self.default_strategy = strategy
         self.hqp = HierarchicalQP(robot.n, backend=backend, core=core)
         self.torque_limits = torque_limits
-        # damped least squares in the reference cascades near a rank loss (hqp_bench.qp.damping)
-        self.reference_damping = reference_damping
+        # damped least squares in a transition's cascades near a rank loss (hqp_bench.qp.damping)
+        self.transition_damping = transition_damping
         self.fallback = FallbackPolicy(fallback_damping, fallback_decay, on_fault)
         self.events: list[Event] = []
         self.schedule = TransitionSchedule()
@@ -336,7 +337,8 @@ class Controller:
         ``state`` is the first root that failed, else the last root."""
         roots, strat = self._specs(s, group_beta, split)
         cs = CascadeSolver(self.hqp, self._hard(), self._level, compiled=not self.use_programs,
-                           damping=self.reference_damping)
+                           damping=self.transition_damping,
+                           blend_damping=self._blend_damping(s))
         if strat is None:
             states = [cs.solve(roots[0], "main")]
         elif len(roots) == 1:
@@ -346,21 +348,29 @@ class Controller:
         failed = [st for st in states if not st.ok]
         state = failed[0] if failed else states[-1]
         qdd = states[0].x if strat is None else strat.combine(s, [st.x for st in states])
-        refs = [st for (_, weight), st in cs.solved() if weight < 1.0 and st.ok]
+        refs = [st.x for (_, weight), st in cs.solved() if weight < 1.0 and st.ok]
         if refs and self.torque_limits:
-            self._note_references(np.array([st.x for st in refs]),
-                                  max(st.withheld for st in refs))
+            self._note_references(np.array(refs))
+        if strat is not None:
+            self.reference_use.add_damping(self._t, max(st.withheld for _, st in cs.solved()))
         return qdd, state, cs.n_qp, cs.n_backend_qp
 
-    def _note_references(self, xs: np.ndarray, withheld: float) -> None:
-        """Add this tick's reference solutions (rows of ``xs``) and the largest share of a step
-        their damping withheld to :attr:`reference_use`."""
+    def _blend_damping(self, s: float) -> float:
+        """Λ² of the blended cascade at profile value ``s`` during a running transition of a
+        strategy that damps, with torque limits (else 0: the exact cascade)."""
+        run = self.schedule.running
+        if run is None or not self.torque_limits or not strategy_named(run.request.strategy).damped:
+            return 0.0
+        return self.transition_damping.blend_strength(s)
+
+    def _note_references(self, xs: np.ndarray) -> None:
+        """Add this tick's reference solutions (rows of ``xs``) to :attr:`reference_use`."""
         robot = self.robot
         tau = xs @ robot.M.T
         tau += robot.h
         np.abs(tau, out=tau)
         tau /= robot.limits.tau_max
-        self.reference_use.add(self._t, float(tau.max()), withheld)
+        self.reference_use.add(self._t, float(tau.max()))
 
     def _program_key(self, s: float, group_beta: tuple[float, ...],
                      split: dict[str, tuple[int, int, float]]) -> tuple:
@@ -404,7 +414,7 @@ class Controller:
         prog = TickProgram(roots, blocks, {name: kept for name, kept, _, _ in splits},
                            self.robot.n, self.robot.n if self.torque_limits else 0, AVOID, G,
                            len(splits))
-        hqp.kernel_header(self.reference_damping, prog.prm[:PRM_HEADER])
+        hqp.kernel_header(self.transition_damping, prog.prm[:PRM_HEADER])
         if len(self._programs) >= 64:  # bounded: structures seen long ago are rebuilt if met again
             self._programs.clear()
         self._programs[key] = prog
@@ -444,6 +454,7 @@ class Controller:
         prm = prog.prm
         prm[S] = s
         prm[ONE_MINUS_S] = 1.0 - s
+        prm[PRM_BLEND_DAMPING] = self._blend_damping(s)
         if group_beta:
             prm[prog.group_slot:prog.group_slot + len(group_beta)] = group_beta
         if split:
@@ -461,7 +472,9 @@ class Controller:
         if prog.has_references and self.torque_limits:
             excess = prog.tq[2, 0]  # the kernel's (0: no reference cascade solved)
             if excess > 0.0:
-                self.reference_use.add(t, float(excess), float(prog.tq[2, 1]))
+                self.reference_use.add(t, float(excess))
+        if self.schedule.running is not None:
+            self.reference_use.add_damping(t, float(prog.tq[2, 1]))
         if prog.roots.shape[0] > 1:  # several roots: the kernel leaves their blend and τ to us
             strat = strategy_named(self.schedule.running.request.strategy)
             qdd = strat.combine(s, [prog.x(i) for i in range(prog.roots.shape[0])])

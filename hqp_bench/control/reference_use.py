@@ -1,4 +1,5 @@
-"""How far a controller's transition references went beyond the torque limits."""
+"""How far a controller's transition references went beyond the torque limits, and how much
+the damping near a rank loss withheld."""
 
 from __future__ import annotations
 
@@ -17,25 +18,32 @@ class ReferenceUse:
     ``(1 - β) τ_ref`` still within the limits). ``excess`` of a tick is the largest
     ``|τ_ref,i| / τ_max,i`` over its reference cascades.
 
-    Near a rank loss a reference's levels are damped (:mod:`hqp_bench.qp.damping`): ``withheld``
-    of a tick is the largest fraction ``λ² / (σ² + λ²)`` of an exact least-squares step that the
-    damping withheld in one direction of one level (0: every reference exact).
+    Near a rank loss the levels of a transition's cascades, references and the blended one, are
+    damped (:mod:`hqp_bench.qp.damping`): ``withheld`` of a tick is the largest fraction
+    ``λ² / (σ² + λ²)`` of an exact least-squares step that the damping withheld in one direction
+    of one level of one of them (0: every cascade exact).
     """
 
     transition_ticks: int = 0  # ticks that solved at least one reference cascade
     ticks_beyond: int = 0  # of those, ticks with an excess above 1
     max_excess: float = 0.0
     t_max_excess: float = float("nan")
-    ticks_damped: int = 0  # ticks on which the damping withheld part of a reference's step
+    damping_ticks: int = 0  # transition ticks seen by add_damping
+    ticks_damped: int = 0  # of those, ticks on which the damping withheld part of a step
     max_withheld: float = 0.0
     t_max_withheld: float = float("nan")
 
-    def add(self, t: float, excess: float, withheld: float = 0.0) -> None:
+    def add(self, t: float, excess: float) -> None:
+        """A tick whose reference cascades reached ``excess`` (largest |τ_ref,i| / τ_max,i)."""
         self.transition_ticks += 1
         if excess > 1.0:
             self.ticks_beyond += 1
         if excess > self.max_excess:
             self.max_excess, self.t_max_excess = excess, t
+
+    def add_damping(self, t: float, withheld: float) -> None:
+        """A transition tick whose damping withheld ``withheld`` of a step (0: none)."""
+        self.damping_ticks += 1
         if withheld > 0.0:
             self.ticks_damped += 1
             if withheld > self.max_withheld:

@@ -99,8 +99,8 @@ from hqp_bench.qp.core import (  # noqa: E402
     BAD_ROWS, INFEASIBLE, META_FIRST_LEVEL, META_FIRST_REF, META_FIRST_RMAP, META_FIRST_ROW,
     META_FIRST_TO_SOLVE, META_HARD_ROWS, META_HARD_START, META_LEVELS, META_REFS, META_ROWS,
     META_SLOT, META_START_LEVEL, META_START_SLOT, META_WEIGHT_SLOT, NEED_REF, NON_FINITE,
-    NUMERICAL, PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_RANK_TOL, PRM_RELAX_TOL, SOLVED,
-    UNSETTLED, ArenaFull)
+    NUMERICAL, PRM_BAND, PRM_BLEND_DAMPING, PRM_DAMPING, PRM_FEAS_TOL, PRM_RANK_TOL,
+    PRM_RELAX_TOL, SOLVED, UNSETTLED, ArenaFull)
 
 # numba keys its cache on this file: the options the kernel is built with
 # (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
@@ -422,13 +422,15 @@ def _jacobi(B, W, V):
             break
 
 
-@_declared(_MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
-def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
+@_declared(_MC, _F, _F, _S, _SI, _MC, _VC, _MC, _MC)
+def _qr_factor(B, rank_tol, floor, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
     pivoting, as the reference's ``_factorise``: of Bᵀ when m <= p (wide), of B otherwise
     (tall). Full rank is accepted when ``|R_kk| > 1e3 rank_tol max(1, |R_11|)`` (the
-    Faddeev-Kublanovskaya bound then implies the SVD's rank test). Returns (ok, k) and, when
-    ok, the factors of rank k = min(m, p) in :func:`_min_norm_factor`'s buffers (``sr`` = 1).
+    Faddeev-Kublanovskaya bound then implies the SVD's rank test) and, with ``floor`` > 0,
+    when ``1 / ||R⁻¹||_F >= floor``, which proves ``σ_min(B) >= floor`` (``||R⁻¹||_2 <=
+    ||R⁻¹||_F``). Returns (ok, k) and, when ok, the factors of rank k = min(m, p) in
+    :func:`_min_norm_factor`'s buffers (``sr`` = 1).
     Scratch: the factor M, the reflectors V (r x k each, r = max(m, p)), Q (r x r), R⁻¹
     (k x k); the pivots (k ints)."""
     m, p = B.shape
@@ -508,6 +510,13 @@ def _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
             for t in range(i + 1, c + 1):
                 acc -= M[i, t] * X[t, c]
             X[i, c] = acc / M[i, i]
+    if floor > 0.0:
+        fro = 0.0
+        for i in range(k):
+            for c in range(i, k):
+                fro += X[i, c] * X[i, c]
+        if fro * floor * floor > 1.0:
+            return False, k
     for i in range(k):
         fs[i] = 1.0
     if wide:
@@ -547,6 +556,16 @@ def _damping_square(sig, smax, damping, band):
     t = sig / eps
     u = 1.0 - t * t
     return damping * u * u
+
+
+@njit(cache=True, _nrt=False)
+def _frobenius(B):
+    """``||B||_F``."""
+    acc = 0.0
+    for i in range(B.shape[0]):
+        for j in range(B.shape[1]):
+            acc += B[i, j] * B[i, j]
+    return np.sqrt(acc)
 
 
 @_declared(_MC, _F, _F, _F, _S, _MC, _VC, _MC, _MC)
@@ -605,7 +624,7 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
         _eye(FN[:, :p])
         return 0
     if max(m, p) <= 7:
-        ok, k = _qr_factor(B, rank_tol, S, SI, FV, fs, FU, FN)
+        ok, k = _qr_factor(B, rank_tol, 0.0, S, SI, FV, fs, FU, FN)
         if ok:
             return k
     rank, _ = _svd_factor(B, rank_tol, 0.0, 0.0, S, FV, fs, FU, FN)
@@ -1173,7 +1192,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     ``xs[c]`` the solution of cascade c; ``pref[c, c2]`` the levels c and c2 have in common.
     ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = the header (slots
     ``PRM_*`` of :mod:`hqp_bench.qp.core`: rank_tol, feas_tol, relax_tol, the damping's λ_max²
-    and band), then the β values the rows index.
+    and band, the Λ² of the cascades of weight 1), then the β values the rows index.
 
     **Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight
     ``w = 1 - β`` with which cascade c's solution enters the blended rows offset by it (−1: c is
@@ -1184,7 +1203,8 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     widened rows (``docs/transitions.md``, "Torque limits in the reference cascades"). Its
     equality levels are damped near a rank loss with ``Λ² = λ_max² (1 - w)``
     (:mod:`hqp_bench.qp.damping`: the closed form by :func:`_svd_factor`, the level QP with
-    damping rows). Cascades of different weights share no snapshot.
+    damping rows); the other cascades with ``prm[PRM_BLEND_DAMPING]`` (the blended cascade of
+    a transition; 0 outside one). Cascades of different weights share no snapshot.
 
     **Order.** The cascades of ``roots`` are solved, and those they turn out to need. A
     cascade starts from the longest prefix (``pref``) of a cascade already solved or started
@@ -1206,7 +1226,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     tolerance, about 1e-7 relative: the clip takes off that rounding); status ``NON_FINITE``
     if either is not finite. With a third row, ``tq[2, 0]`` = the largest ``|τ_i| / τ_max,i``
     of the reference cascades solved (:func:`_reference_excess`) and ``tq[2, 1]`` the largest
-    fraction of a least-squares step their damping withheld.
+    fraction of a least-squares step the damping withheld (reference and blended cascades).
 
     ``out`` = status, cascade, level, level solves (summed over the cascades), cascade runs,
     offset needed (NEED_REF), then one flag per cascade (solved). ``S`` (float64) and ``SI``
@@ -1326,9 +1346,11 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
             refs = refx[f0:f0 + nr]
             beta = fbt[cr0:cr0 + cm]
             x_out = xs[c]
-            # a reference cascade of weight w < 1: damped by Λ² = λ_max² (1 - w) near a rank loss
+            # damped near a rank loss: a reference cascade of weight w < 1 by Λ² = λ_max² (1 - w),
+            # the others by the header's (the blended cascade of a transition)
             w_c = _ref_weight(prm, meta, c)
-            damping = prm[PRM_DAMPING] * (1.0 - max(w_c, 0.0)) if w_c < 1.0 else 0.0
+            damping = (prm[PRM_DAMPING] * (1.0 - max(w_c, 0.0)) if w_c < 1.0
+                       else prm[PRM_BLEND_DAMPING])
             C = sC[k]
             clo = sclo[k]
             chi = schi[k]
@@ -1519,9 +1541,15 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                     w2 += n
                     _mm(Ae, Zp, B)
                     if damping > 0.0:
-                        r, part = _svd_factor(B, rank_tol, damping, band, _rest(S, w2), FV, fs,
-                                              FU, FN)
-                        withheld = max(withheld, part)
+                        # no direction damped where the QR proves σ_min >= ε (σ_max <= ||B||_F)
+                        ok = False
+                        if max(n_eq, p) <= 7:
+                            ok, r = _qr_factor(B, rank_tol, band * max(1.0, _frobenius(B)),
+                                               _rest(S, w2), SI, FV, fs, FU, FN)
+                        if not ok:
+                            r, part = _svd_factor(B, rank_tol, damping, band, _rest(S, w2), FV,
+                                                  fs, FU, FN)
+                            withheld = max(withheld, part)
                     else:
                         r = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w2), SI, FV, fs, FU,
                                                       FN))

@@ -79,7 +79,8 @@ PRM_FEAS_TOL = 1
 PRM_RELAX_TOL = 2
 PRM_DAMPING = 3  # λ_max² of the reference cascades' damping (0: exact references)
 PRM_BAND = 4  # the damping's band ε / max(1, σ_max) (hqp_bench.qp.damping)
-PRM_HEADER = 5
+PRM_BLEND_DAMPING = 5  # Λ² of the cascades of weight 1 this tick (the blended one's; 0: exact)
+PRM_HEADER = 6
 
 # The trajectory kinds the compiled row assembly evaluates itself (``Trajectory.kernel_form``);
 # a task hands any other kind's samples over in its reference buffer (``REF_GIVEN``).

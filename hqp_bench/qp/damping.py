@@ -1,24 +1,29 @@
-"""Damped least squares for the reference cascades of a transition, fading to the exact cascade.
+"""Damped least squares in a transition's cascades near a rank loss, fading to the exact ones.
 
-A reference (offset) cascade of weight ``w = 1 - β`` enters a blended level as ``(1 - β) J q̈_ref``
-(Kim et al. eq. 11). Where one of its levels ``A Z y = r`` nears a rank loss inside the null
-space of the levels above (a singular value ``σ`` of ``B = A Z`` goes to zero), the exact
-least-squares step ``y = Σ u·r / σ`` grows without bound, and with the torque rows in play it
-ends on a vertex of the (widened) torque box and flips (docs/transitions.md). Such a level is
-solved instead as
+A level ``A Z y = r`` of a cascade solved in the null space ``Z`` of the levels above nears a
+rank loss where a singular value ``σ`` of ``B = A Z`` goes to zero: the exact least-squares step
+``y = Σ u·r / σ`` grows without bound and, with the torque rows in play, ends on a vertex of the
+torque box and flips (docs/transitions.md, "Damping near a rank loss"). During a transition
+such a level is solved instead as
 
     min ||B y - r||² + Σ_i λ_i² (v_iᵀ y)²,        λ_i² = Λ² (1 - (σ_i / ε)²)²  for σ_i < ε,
 
-with ``v_i`` the right singular vectors of ``B``, ``ε = band · max(1, σ_max)`` and
-``Λ² = λ_max² (1 - w)``: each direction's step becomes ``σ / (σ² + λ²)`` times its residual,
-which is bounded by ``1 / (2 λ)`` and continuous in ``B``. Directions with ``σ >= ε`` are not
-damped at all, so a cascade away from a rank loss is the exact one, and at ``w = 1`` (the applied
-cascade, and each reference at the end of the transition where it is applied) every ``λ_i`` is
-zero: the endpoints stay exact. Directions below the rank tolerance are null directions, left to
-the lower levels as in the exact cascade.
+with ``v_i`` the right singular vectors of ``B`` and ``ε = band · max(1, σ_max)``: each
+direction's step becomes ``σ / (σ² + λ²)`` times its residual, which is bounded by
+``1 / (2 λ)`` and continuous in ``B``. Directions with ``σ >= ε`` are not damped at all, so a
+cascade away from a rank loss is the exact one. Directions below the rank tolerance are null
+directions, left to the lower levels as in the exact cascade. Only the level's objective
+changes: the rows pinned for the lower levels are the level's own, so the null space handed
+down is the exact one.
 
-Only the level's objective changes: the rows pinned for the lower levels are the level's own,
-so the null space handed down is the exact one.
+``Λ²`` fades so that both ends of a transition are exact:
+
+* a *reference* (offset) cascade of weight ``w = 1 - β`` (Kim et al. eq. 11): ``Λ² = λ_max²
+  (1 - w)``, none at ``w = 1``, where it is the applied old or new stack;
+* the *blended* cascade at profile value ``s``: ``Λ² = λ_max² · 4 s (1 - s)``, none at ``s = 0``
+  (the old stack) and ``s = 1`` (the new one), at most ``λ_max²`` halfway.
+
+Outside a transition nothing is damped.
 """
 
 from __future__ import annotations
@@ -27,15 +32,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Defaults (controller.reference_damping in a scenario). Measured on the counterexample of
+# Defaults (controller.transition_damping in a scenario). Measured on the counterexamples of
 # issue 36 (docs/transitions.md, "Damping near a rank loss").
 LAMBDA_MAX = 0.1  # λ_max: rad/s² of damping per (m/s² or rad/s²) of task residual
 BAND = 0.05  # ε / max(1, σ_max): singular values below this fraction are damped
 
 
 @dataclass(frozen=True)
-class ReferenceDamping:
-    """The damping of the reference cascades: ``lambda_max`` (λ_max, 0 = exact references) and
+class TransitionDamping:
+    """The damping of a transition's cascades: ``lambda_max`` (λ_max, 0 = exact cascades) and
     ``band`` (ε relative to ``max(1, σ_max)``)."""
 
     lambda_max: float = LAMBDA_MAX
@@ -53,8 +58,14 @@ class ReferenceDamping:
             return 0.0
         return self.lambda_max * self.lambda_max * (1.0 - max(weight, 0.0))
 
+    def blend_strength(self, s: float) -> float:
+        """``Λ² = λ_max² · 4 s (1 - s)`` for the blended cascade at profile value ``s``."""
+        if not 0.0 < s < 1.0:
+            return 0.0
+        return self.lambda_max * self.lambda_max * 4.0 * s * (1.0 - s)
 
-NO_DAMPING = ReferenceDamping(lambda_max=0.0)
+
+NO_DAMPING = TransitionDamping(lambda_max=0.0)
 
 
 def damping_squares(sigma: np.ndarray, strength: float, band: float) -> np.ndarray:

@@ -56,11 +56,11 @@ from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.qp.problem import HQPSolution, HQPStatus, Level  # noqa: F401 (re-exported)
 from hqp_bench.qp import core as compiled_core
 from hqp_bench.qp.core import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
-from hqp_bench.qp.core import (PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_HEADER, PRM_RANK_TOL,
-                               PRM_RELAX_TOL)
+from hqp_bench.qp.core import (PRM_BAND, PRM_BLEND_DAMPING, PRM_DAMPING, PRM_FEAS_TOL,
+                               PRM_HEADER, PRM_RANK_TOL, PRM_RELAX_TOL)
 from hqp_bench.qp.core import load as load_core
 from hqp_bench.qp.backends import QPBackend, QPResult, make_backend
-from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping, damping_squares, withheld
+from hqp_bench.qp.damping import NO_DAMPING, TransitionDamping, damping_squares, withheld
 
 from hqp_bench.qp.backends import BIG_BOUND as _BIG  # an infinite bound, for the QP backends
 
@@ -393,24 +393,28 @@ class HierarchicalQP:
             st.c_hi = np.concatenate([c_hi, hi[satisfied]])
         return st
 
-    def kernel_header(self, damping: ReferenceDamping = NO_DAMPING,
-                      out: np.ndarray | None = None) -> np.ndarray:
-        """The first ``PRM_HEADER`` slots of the kernel's ``prm``: this solver's tolerances and
-        the reference cascades' ``damping`` (into ``out`` if given)."""
+    def kernel_header(self, damping: TransitionDamping = NO_DAMPING,
+                      out: np.ndarray | None = None, blend_damping: float = 0.0) -> np.ndarray:
+        """The first ``PRM_HEADER`` slots of the kernel's ``prm``: this solver's tolerances,
+        the reference cascades' ``damping`` and the ``Λ²`` of the cascades of weight 1
+        (``blend_damping``; into ``out`` if given)."""
         prm = np.empty(PRM_HEADER) if out is None else out
         prm[PRM_RANK_TOL] = self.rank_tol
         prm[PRM_FEAS_TOL] = self.feas_tol
         prm[PRM_RELAX_TOL] = self.relax_tol
         prm[PRM_DAMPING] = damping.lambda_max * damping.lambda_max
         prm[PRM_BAND] = damping.band
+        prm[PRM_BLEND_DAMPING] = blend_damping
         return prm
 
     def run_compiled(self, c, src_k: int = -1, src_j: int = 0, j0: int = 0,
-                     damping: ReferenceDamping = NO_DAMPING) -> np.ndarray:
+                     damping: TransitionDamping = NO_DAMPING,
+                     blend_damping: float = 0.0) -> np.ndarray:
         """One call of the compiled kernel on the stacked cascade ``c`` (core="compiled");
         returns its info array (status, level, offset needed, hard-row QPs). ``damping``: of
-        ``c`` if it is a reference cascade (:func:`~hqp_bench.qp.core.stack`'s ``weight``)."""
-        prm = self.kernel_header(damping, self._prm)
+        ``c`` if it is a reference cascade (:func:`~hqp_bench.qp.core.stack`'s ``weight``),
+        ``blend_damping``: ``Λ²`` if it is not."""
+        prm = self.kernel_header(damping, self._prm, blend_damping)
         return self.workspace.run(self._kernel, c, src_k, src_j, j0, prm)
 
     def hard_block(self, hard: Level | None) -> tuple[np.ndarray, np.ndarray]:

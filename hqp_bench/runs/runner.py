@@ -228,8 +228,8 @@ def summary_line(r: RunResult) -> str:
                      f"{ru.transition_ticks} transition ticks (at most {ru.max_excess:.2f} "
                      f"τ_max, t = {ru.t_max_excess:.3f} s)")
     if ru is not None and ru.ticks_damped:
-        parts.append(f"references damped near a rank loss on {ru.ticks_damped} of "
-                     f"{ru.transition_ticks} transition ticks (at most {ru.max_withheld:.0%} of "
+        parts.append(f"cascades damped near a rank loss on {ru.ticks_damped} of "
+                     f"{ru.damping_ticks} transition ticks (at most {ru.max_withheld:.0%} of "
                      f"a step withheld, t = {ru.t_max_withheld:.3f} s)")
     if m.solver_failures:
         parts.append(f"fallback ticks {m.solver_failures}")

@@ -75,7 +75,7 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
                             torque_limits=cs.torque_limits, strategy=default_strategy,
                             on_fault=cs.on_fault,
                             avoidance=avoidance, singularity=singularity,
-                            reference_damping=cs.reference_damping.damping())
+                            transition_damping=cs.transition_damping.damping())
     requests = []
     for ev in scenario.events:
         kw = dict(profile=ev.profile, strategy="abrupt" if abrupt else (ev.strategy or cs.strategy),

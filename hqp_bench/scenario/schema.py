@@ -18,7 +18,7 @@ from hqp_bench.limits.avoidance import avoidance_spec_model
 from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
-from hqp_bench.qp.damping import BAND, LAMBDA_MAX, ReferenceDamping
+from hqp_bench.qp.damping import BAND, LAMBDA_MAX, TransitionDamping
 from hqp_bench.scenario.mjcf import _compile
 from hqp_bench.scenario.spec_base import Name, NonNeg, Positive, Vec3, bounded
 from hqp_bench.scenario.spec_base import SpecModel as _Model
@@ -124,15 +124,15 @@ class InitialSpec(_Model):
     q_deg: list[float] | None = None
 
 
-class ReferenceDampingSpec(_Model):
-    """Damped least squares in a transition's reference cascades near a rank loss
-    (hqp_bench.qp.damping; docs/transitions.md, "Damping near a rank loss")."""
+class TransitionDampingSpec(_Model):
+    """Damped least squares in a transition's cascades near a rank loss (hqp_bench.qp.damping;
+    docs/transitions.md, "Damping near a rank loss")."""
 
-    lambda_max: Annotated[float, Field(ge=0, le=10)] = LAMBDA_MAX  # 0: exact references
+    lambda_max: Annotated[float, Field(ge=0, le=10)] = LAMBDA_MAX  # 0: exact cascades
     band: Annotated[float, Field(gt=0, lt=1)] = BAND  # σ below band · max(1, σ_max) is damped
 
-    def damping(self) -> ReferenceDamping:
-        return ReferenceDamping(self.lambda_max, self.band)
+    def damping(self) -> TransitionDamping:
+        return TransitionDamping(self.lambda_max, self.band)
 
 
 class ControllerSpec(_Model):
@@ -142,7 +142,7 @@ class ControllerSpec(_Model):
     strategy: Literal[STRATEGIES] = "continuous"  # type: ignore[valid-type]
     on_fault: Literal["continue", "stop"] = "continue"  # safe fallback, or end the run cleanly
     realtime: bool = False  # pace at wall-clock 2 kHz with deadlines (docs/plant.md)
-    reference_damping: ReferenceDampingSpec = ReferenceDampingSpec()
+    transition_damping: TransitionDampingSpec = TransitionDampingSpec()
 
 
 class PushSpec(_Model):

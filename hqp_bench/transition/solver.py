@@ -17,7 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from hqp_bench.qp.core import NEED_REF, SOLVED, stack
-from hqp_bench.qp.damping import ReferenceDamping
+from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.specs import (Entry, Spec, blend_level, reference_weight, two_sided_rows,
                                        widened_hard)
@@ -61,7 +61,9 @@ class CascadeSolver:
     # its compiled tick program did not settle: the same kernel would not settle it either)
     compiled: bool = True
     # the damping of the reference cascades (the default's; NO_DAMPING: exact references)
-    damping: ReferenceDamping = field(default_factory=ReferenceDamping)
+    damping: TransitionDamping = field(default_factory=TransitionDamping)
+    # Λ² of the cascades of weight 1 this tick (the blended cascade of a running transition)
+    blend_damping: float = 0.0
     # whether the hard rows have rows a reference widens (else a reference is the plain cascade)
     _widens: bool = field(init=False)
 
@@ -130,7 +132,7 @@ class CascadeSolver:
         j0 = i
         withheld = 0.0
         while True:
-            info = hqp.run_compiled(c, src_k, src_j, j0, self.damping)
+            info = hqp.run_compiled(c, src_k, src_j, j0, self.damping, self.blend_damping)
             withheld = max(withheld, c.tq[2, 1])
             status, at, need, nqp = info.tolist()  # one conversion to Python ints
             if src_k < 0:
@@ -162,7 +164,8 @@ class CascadeSolver:
             # one tick's levels are never modified while it is solved: share factorisations
             state = self._root[weight] = self.hqp.begin(
                 self._hard_of(weight), slot, share_factorisations=True,
-                damping=self.damping.strength(weight), band=self.damping.band)
+                damping=self.damping.strength(weight) if weight < 1.0 else self.blend_damping,
+                band=self.damping.band)
             self._count(None, state)
         # Longest prefix already solved this tick.
         state, node, i = _longest_prefix(self._trie.setdefault(weight, {}), spec, state)

@@ -20,11 +20,13 @@ class Strategy:
     """A way to carry out a stack change (subclass, set ``name``, register).
 
     ``instant``: the change takes effect on its start tick, whatever its duration (no
-    transition ticks at all: the new stack at once).
+    transition ticks at all: the new stack at once). ``damped``: the roots are damped near a
+    rank loss during the transition (:mod:`hqp_bench.qp.damping`, ``blend_strength``).
     """
 
     name: ClassVar[str]
     instant: ClassVar[bool] = False
+    damped: ClassVar[bool] = False
 
     def roots(self, old: Spec, new: Spec, blended: Callable[[], Spec]) -> tuple[Spec, ...]:
         """The cascades a transition tick solves: ``old`` and ``new`` are the two stacks as

@@ -12,6 +12,7 @@ from hqp_bench.transition.strategies.base import Strategy, register_strategy
 @register_strategy
 class Continuous(Strategy):
     name = "continuous"
+    damped = True
 
     def roots(self, old: Spec, new: Spec, blended: Callable[[], Spec]) -> tuple[Spec, ...]:
         return (blended(),)

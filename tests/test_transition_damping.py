@@ -1,11 +1,11 @@
-"""Damped least squares in the reference cascades near a rank loss (:mod:`hqp_bench.qp.damping`;
+"""Damped least squares in a transition's cascades near a rank loss (:mod:`hqp_bench.qp.damping`;
 docs/transitions.md, "Damping near a rank loss").
 
 Checked against an independent formulation: a damped level is the least-squares problem with the
 damping rows ``λ_i v_iᵀ`` appended (numpy's lstsq, or scipy's bounded least squares when hard
 rows bind), on levels made singular on purpose; the compiled kernel against the numpy core; and
-the properties that make it safe: bounded near σ → 0, continuous, exact at w = 1 and outside
-the band.
+the properties that make it safe: bounded near σ → 0, continuous, exact at w = 1, at s = 0 and
+s = 1, and outside the band.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from scipy.optimize import lsq_linear
 
 from hqp_bench.qp import core
-from hqp_bench.qp.damping import (BAND, LAMBDA_MAX, NO_DAMPING, ReferenceDamping, damping_squares,
+from hqp_bench.qp.damping import (BAND, LAMBDA_MAX, NO_DAMPING, TransitionDamping, damping_squares,
                                   withheld)
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.transition.solver import CascadeSolver
@@ -52,7 +52,7 @@ def _damped_reference(A: np.ndarray, b: np.ndarray, strength: float, band: float
 def test_damping_profile() -> None:
     """λ² is Λ² at σ = 0, falls smoothly to 0 at ε = band · max(1, σ_max), 0 above; Λ² fades
     with the weight and vanishes at w = 1."""
-    d = ReferenceDamping()
+    d = TransitionDamping()
     assert (d.lambda_max, d.band) == (LAMBDA_MAX, BAND)
     assert d.strength(1.0) == 0.0 and d.strength(1.5) == 0.0
     assert d.strength(0.0) == pytest.approx(LAMBDA_MAX**2)
@@ -67,9 +67,61 @@ def test_damping_profile() -> None:
     assert withheld(sigma, lam2) == pytest.approx(1.0)
     assert withheld(sigma[:2], lam2[:2]) == 0.0
     with pytest.raises(ValueError, match="lambda_max"):
-        ReferenceDamping(-1.0)
+        TransitionDamping(-1.0)
     with pytest.raises(ValueError, match="band"):
-        ReferenceDamping(0.1, 0.0)
+        TransitionDamping(0.1, 0.0)
+
+
+def test_blend_profile() -> None:
+    """The blended cascade's Λ² = λ_max² · 4 s (1 - s): none at the ends of a transition (the old
+    and the new stack are exact), λ_max² halfway, symmetric."""
+    d = TransitionDamping()
+    assert d.blend_strength(0.0) == d.blend_strength(1.0) == 0.0
+    assert d.blend_strength(-0.1) == d.blend_strength(1.1) == 0.0
+    assert d.blend_strength(0.5) == pytest.approx(LAMBDA_MAX**2)
+    assert d.blend_strength(0.2) == pytest.approx(d.blend_strength(0.8))
+    assert d.blend_strength(1e-6) == pytest.approx(4e-6 * LAMBDA_MAX**2)
+    assert NO_DAMPING.blend_strength(0.5) == 0.0
+
+
+@pytest.mark.parametrize("core_name", ["reference", "compiled"])
+def test_a_blended_cascade_is_damped_by_its_own_strength(core_name: str) -> None:
+    """A cascade of weight 1 (the blended one) takes ``blend_damping`` as its Λ², whatever the
+    reference damping: the augmented least squares; with 0 the exact solution."""
+    rng = np.random.default_rng(5)
+    A = _near_singular(rng, 5, 1e-3)
+    b = rng.normal(size=5)
+    band = 0.1
+    hqp = HierarchicalQP(N, core=core_name)
+    box = Level(np.eye(N), -1e9 * np.ones(N), 1e9 * np.ones(N))  # never binds
+    xs = {}
+    for strength in (0.0, 0.02):
+        cs = CascadeSolver(hqp, box, lambda e: Level(A, b, b),
+                           damping=TransitionDamping(0.7, band), blend_damping=strength)
+        state = cs.solve((Entry("L0"),), "main")
+        assert state.ok and (state.withheld > 0.0) == (strength > 0.0)
+        xs[strength] = state.x
+    np.testing.assert_allclose(xs[0.02], _damped_reference(A, b, 0.02, band), atol=1e-10)
+    np.testing.assert_allclose(xs[0.0], np.linalg.lstsq(A, b, rcond=None)[0], atol=1e-9)
+
+
+def test_outside_the_band_the_kernel_takes_the_exact_path() -> None:
+    """Away from a rank loss the compiled kernel proves by its QR that no direction is in the
+    band (σ_min >= 1 / ||R⁻¹||_F >= ε) and solves as without damping: bit for bit the same q̈,
+    nothing withheld."""
+    rng = np.random.default_rng(9)
+    levels = [Level(_near_singular(rng, 3, 0.5), *(2 * [rng.normal(size=3)])),
+              Level(_near_singular(rng, 3, 0.6), *(2 * [rng.normal(size=3)]))]
+    by_name = {f"L{i}": lvl for i, lvl in enumerate(levels)}
+    box = Level(np.eye(N), -1e9 * np.ones(N), 1e9 * np.ones(N))
+    hqp = HierarchicalQP(N, core="compiled")
+    xs = []
+    for strength in (0.0, LAMBDA_MAX**2):
+        cs = CascadeSolver(hqp, box, lambda e: by_name[e.task], blend_damping=strength)
+        state = cs.solve(tuple(Entry(n) for n in by_name), "main")
+        assert state.ok and state.withheld == 0.0
+        xs.append(state.x.copy())
+    assert np.array_equal(xs[0], xs[1])
 
 
 @settings(max_examples=100, deadline=None)
@@ -141,7 +193,7 @@ def _solve_one(hqp: HierarchicalQP, levels: list[Level], hard: Level | None, str
     solver_hard = Level(hard.A, mid - half, mid + half)
     by_name = {f"L{i}": lvl for i, lvl in enumerate(levels)}
     cs = CascadeSolver(hqp, solver_hard, lambda e: by_name[e.task],
-                       damping=ReferenceDamping(lam, band))
+                       damping=TransitionDamping(lam, band))
     spec = tuple(Entry(name) for name in by_name)
     state = cs.solve(spec, "ref", weight=0.5)
     assert state.ok
@@ -186,7 +238,7 @@ def test_kernel_and_numpy_withhold_the_same() -> None:
         hqp = HierarchicalQP(N, core=core_name)
         by_name = {f"L{i}": lvl for i, lvl in enumerate(levels)}
         box = Level(np.eye(N), -1e9 * np.ones(N), 1e9 * np.ones(N))  # never binds
-        cs = CascadeSolver(hqp, box, lambda e: by_name[e.task], damping=ReferenceDamping())
+        cs = CascadeSolver(hqp, box, lambda e: by_name[e.task], damping=TransitionDamping())
         state = cs.solve(tuple(Entry(n) for n in by_name), "ref", weight=0.25)
         out[core_name] = (state.x, state.withheld)
     assert core.load() is not None
