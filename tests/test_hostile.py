@@ -516,7 +516,7 @@ def test_sighup_mid_run_is_an_interrupt_with_the_recording_kept(tmp_path):
 def test_held_interrupts_finish_the_block_then_interrupt():
     import signal
 
-    from hqp_bench.cli.exits import held_interrupts
+    from hqp_bench.exits import held_interrupts
 
     done = []
     with pytest.raises(KeyboardInterrupt):

@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     prog = "hqp-bench"
     old: dict = {}
     try:  # (the imports too: a Ctrl-C may come while they run)
-        from hqp_bench.cli.exits import INTERRUPT_SIGNALS, sigterm_as_interrupt
+        from hqp_bench.exits import INTERRUPT_SIGNALS, sigterm_as_interrupt
 
         old = {sig: signal.getsignal(sig) for sig in INTERRUPT_SIGNALS}
         sigterm_as_interrupt()

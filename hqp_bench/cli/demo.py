@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from hqp_bench.cli.exits import EXIT_FAILED, EXIT_OK
+from hqp_bench.exits import EXIT_FAILED, EXIT_OK
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hqp_bench.cli.exits import EXIT_INTERRUPTED, sigterm_as_interrupt
+from hqp_bench.exits import EXIT_INTERRUPTED, sigterm_as_interrupt
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from hqp_bench.cli.exits import EXIT_OK
+from hqp_bench.exits import EXIT_OK
 
 #: the shipped subfolders besides the paper's scenarios: (folder, heading)
 SECTIONS = (("scaling", "generated n-DoF chains (hqp-bench run scaling/NAME; docs/performance.md)"),

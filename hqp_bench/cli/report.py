@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hqp_bench.cli.exits import EXIT_BAD_INPUT, EXIT_OK
+from hqp_bench.exits import EXIT_BAD_INPUT, EXIT_OK
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

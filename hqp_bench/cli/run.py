@@ -7,8 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from hqp_bench.cli.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,
-                                 sigterm_as_interrupt)
+from hqp_bench.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,
+                             sigterm_as_interrupt)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

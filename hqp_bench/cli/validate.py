@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from hqp_bench.cli.exits import EXIT_BAD_INPUT, EXIT_OK
+from hqp_bench.exits import EXIT_BAD_INPUT, EXIT_OK
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

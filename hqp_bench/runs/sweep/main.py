@@ -16,8 +16,8 @@ from pathlib import Path
 from hqp_bench.runs.sweep.spec import (ENGINES, RECORD_MODES, Campaign, CampaignError, PlotSpec, expand,
                                   grid_axis, is_sweep_file, load_sweep_file, random_key, validate)
 
-from hqp_bench.cli.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,
-                                 INTERRUPT_SIGNALS, held_interrupts, sigterm_as_interrupt)
+from hqp_bench.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,
+                             INTERRUPT_SIGNALS, held_interrupts, sigterm_as_interrupt)
 
 
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
