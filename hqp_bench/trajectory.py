@@ -22,8 +22,9 @@ from typing import Any, Literal
 import numpy as np
 
 from hqp_bench.qp.core import REF_ELLIPSE, REF_GIVEN, REF_HOLD, REF_QUINTIC
-from hqp_bench.scenario.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
-                              tagged_union, type_tags)
+from hqp_bench.registry import Registry
+from hqp_bench.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
+                                 tagged_union)
 
 __all__ = ["Trajectory", "Hold", "Quintic", "Ellipse", "quintic_scaling", "ellipse_phase",
            "TrajectorySpecBase",
@@ -117,8 +118,8 @@ class TrajectorySpecBase(SpecModel):
 
 
 #: the registered trajectory kinds by their YAML ``type`` name (aliases included), in order
-TRAJECTORY_KINDS: dict[str, type[TrajectorySpecBase]] = {}
-_union_built = False  # set once the schema's union is assembled: later kinds could not join it
+#: (sealed once the schema's union is assembled: later kinds could not join it)
+TRAJECTORY_KINDS: Registry[type[TrajectorySpecBase]] = Registry("trajectory kind")
 
 
 def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectorySpecBase]:
@@ -129,11 +130,7 @@ def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectoryS
     not be validated."""
     if not (isinstance(spec, type) and issubclass(spec, TrajectorySpecBase)):
         raise TypeError(f"{spec!r} is not a TrajectorySpecBase subclass")
-    tags = type_tags(spec)
-    if _union_built and tags:
-        raise RuntimeError(f"trajectory kind {tags[0]!r} registered after the scenario schema was "
-                           "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario")
-    return register_tagged(TRAJECTORY_KINDS, spec, "trajectory kind")
+    return register_tagged(TRAJECTORY_KINDS, spec)
 
 
 def trajectory_kind_names() -> tuple[str, ...]:
@@ -143,8 +140,8 @@ def trajectory_kind_names() -> tuple[str, ...]:
 
 def trajectory_spec_union() -> Any:
     """The tagged union of every registered trajectory spec (the schema of a ``trajectory`` key)."""
-    global _union_built
-    _union_built = True
+    TRAJECTORY_KINDS.seal("the scenario schema was assembled: import its module before "
+                          "hqp_bench.tasks / hqp_bench.scenario")
     return tagged_union(TRAJECTORY_KINDS)
 
 

@@ -53,7 +53,7 @@ def test_a_kind_registered_after_the_schema_was_assembled_is_refused():
 PLUGIN = '''
 """A throwaway avoidance kind in its own module: a source that measures a fixed distance."""
 from typing import ClassVar
-from hqp_bench.scenario.spec_base import Positive, SpecProblem
+from hqp_bench.spec_base import Positive, SpecProblem
 from hqp_bench.limits.avoidance import (AvoidanceKindSpec, AvoidanceSource,
                                        register_avoidance_kind)
 

@@ -22,8 +22,14 @@ def restored_registry():
     """The registry as it was after the test, in its order."""
     saved = dict(SIGNALS)
     yield
-    SIGNALS.clear()
-    SIGNALS.update(saved)
+    _restore(saved)
+
+
+def _restore(saved: dict[str, Signal]) -> None:
+    for name in list(SIGNALS):
+        unregister_signal(name)
+    for sig in saved.values():
+        register_signal(sig)
 
 
 def _decoded(path) -> dict[str, list]:
@@ -88,8 +94,7 @@ def test_a_recording_made_before_a_signal_existed_loads_with_its_initial_value(
     path = record.write_mcap(tr, tmp_path / "old.mcap")
     fields = [name for _, name in schema.status_fields()]
     assert "manipulability" not in fields and "effort_applied" not in fields
-    SIGNALS.clear()
-    SIGNALS.update(current)
+    _restore(current)
     back = record.load(path)  # read by the file's own ControllerStatus schema
     assert np.isnan(back.manipulability).all() and np.isnan(back.tau_applied).all()
     assert not back.deadline_missed.any()

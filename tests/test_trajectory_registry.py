@@ -65,7 +65,7 @@ PLUGIN = '''
 from typing import Literal
 from dataclasses import dataclass
 import numpy as np
-from hqp_bench.scenario.spec_base import Positive, SpecProblem
+from hqp_bench.spec_base import Positive, SpecProblem
 from hqp_bench.trajectory import Trajectory, TrajectorySpecBase, register_trajectory_kind
 
 

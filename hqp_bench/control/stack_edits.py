@@ -6,27 +6,19 @@ event into a controller request). An edit that does not apply raises :class:`Sta
 naming the edit's argument at fault (``key``, as in the scenario's event: ``insert``, ``level``,
 ``with``, ``("swap", 1)``, ...) and a one-line reason; each caller adds where (the scenario:
 ``file:line: events[i].<key>: reason: at t=... s the stack is [...]``). Pure Python, no imports
-of the controller or the QP code.
+of the controller or the QP code. The reserved task name (``AVOIDANCE_LEVEL``,
+``reserved_name_problem``) is :mod:`hqp_bench.spec_base`'s, below the task types that check it;
+the edits and the controller take it from here.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Collection, Sequence
 
-from hqp_bench.scenario.spec_base import unknown
+from hqp_bench.spec_base import AVOIDANCE_LEVEL, reserved_name_problem, unknown
 
 __all__ = ["StackEditError", "EDITS", "apply", "insert", "remove", "replace", "swap",
            "AVOIDANCE_LEVEL", "reserved_name_problem"]
-
-#: the name of the controller's state-driven avoidance level, at the top of every cascade
-AVOIDANCE_LEVEL = "avoidance"
-
-
-def reserved_name_problem(name: str) -> str | None:
-    """Why ``name`` cannot name a task (it is the avoidance level's), or None."""
-    if name == AVOIDANCE_LEVEL:
-        return f"the task name {name!r} is reserved (the controller's avoidance level)"
-    return None
 
 
 class StackEditError(ValueError):

@@ -26,7 +26,8 @@ import mujoco
 import numpy as np
 from pydantic import create_model
 
-from hqp_bench.scenario.spec_base import SpecModel
+from hqp_bench.registry import Registry
+from hqp_bench.spec_base import SpecModel
 from hqp_bench.transition.profiles import smoothstep
 
 if TYPE_CHECKING:
@@ -123,7 +124,7 @@ class AvoidanceKindSpec(SpecModel):
     enabled: bool = True
 
     def check(self, ctx: AvoidanceContext) -> None:
-        """Model-dependent checks; raise :class:`~hqp_bench.scenario.spec_base.SpecProblem` (path relative
+        """Model-dependent checks; raise :class:`~hqp_bench.spec_base.SpecProblem` (path relative
         to ``avoidance.<key>``)."""
 
     def make(self, ctx: AvoidanceContext) -> list[Any]:
@@ -137,8 +138,8 @@ class AvoidanceKindSpec(SpecModel):
 
 
 #: the registered avoidance kinds by their key under ``avoidance:``, in registration order
-AVOIDANCE_KINDS: dict[str, type[AvoidanceKindSpec]] = {}
-_model_built = False  # set once the ``avoidance`` schema is assembled: later kinds could not join it
+#: (sealed once the ``avoidance`` schema is assembled: later kinds could not join it)
+AVOIDANCE_KINDS: Registry[type[AvoidanceKindSpec]] = Registry("avoidance kind")
 
 
 def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKindSpec]:
@@ -151,20 +152,13 @@ def register_avoidance_kind(spec: type[AvoidanceKindSpec]) -> type[AvoidanceKind
     key = getattr(spec, "key", None)
     if not isinstance(key, str) or not key:
         raise TypeError(f"{spec.__name__} needs a class variable key: ClassVar[str]")
-    if _model_built:
-        raise RuntimeError(f"avoidance kind {key!r} registered after the scenario schema was "
-                           "assembled: import its module before hqp_bench.scenario")
-    if key in AVOIDANCE_KINDS and AVOIDANCE_KINDS[key] is not spec:
-        raise ValueError(f"avoidance kind {key!r} is registered twice "
-                         f"({AVOIDANCE_KINDS[key].__name__} and {spec.__name__})")
-    AVOIDANCE_KINDS[key] = spec
-    return spec
+    return AVOIDANCE_KINDS.register(key, spec)
 
 
 def avoidance_spec_model(base: type[SpecModel] = SpecModel) -> type[SpecModel]:
     """The schema of the ``avoidance`` mapping: one optional key per registered kind."""
-    global _model_built
-    _model_built = True
+    AVOIDANCE_KINDS.seal("the scenario schema was assembled: import its module before "
+                         "hqp_bench.scenario")
     fields: dict[str, Any] = {key: (spec | None, None) for key, spec in AVOIDANCE_KINDS.items()}
     return create_model("AvoidanceSpec", __base__=base, **fields)
 

@@ -21,7 +21,7 @@ from typing import Annotated, ClassVar
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.scenario.spec_base import DampingGain, NonNeg, Positive, Stiffness, SpecProblem, unknown, vector
+from hqp_bench.spec_base import DampingGain, NonNeg, Positive, Stiffness, SpecProblem, unknown, vector
 from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,
                                        register_avoidance_kind)

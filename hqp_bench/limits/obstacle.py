@@ -23,7 +23,7 @@ import numpy as np
 
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import mujoco_at
-from hqp_bench.scenario.spec_base import DampingGain, NonNeg, Positive, Stiffness, SpecProblem, unknown
+from hqp_bench.spec_base import DampingGain, NonNeg, Positive, Stiffness, SpecProblem, unknown
 from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,
                                        register_avoidance_kind)

@@ -31,7 +31,7 @@ from scipy.linalg.lapack import dorgqr as _orgqr
 from scipy.linalg.lapack import dpotrf as _potrf
 from pydantic import Field
 
-from hqp_bench.scenario.spec_base import NonNeg, Positive, SpecProblem, unknown
+from hqp_bench.spec_base import NonNeg, Positive, SpecProblem, unknown
 from hqp_bench.limits.avoidance import AvoidanceContext, AvoidanceKindSpec, register_avoidance_kind
 
 

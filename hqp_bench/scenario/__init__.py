@@ -18,16 +18,15 @@ One module per job:
 * :mod:`.yaml_lines` -- the YAML dialect (YAML 1.2 numbers) and the line of every key;
 * :mod:`.overrides` -- ``--set KEY.PATH=VALUE``;
 * :mod:`.schema` -- the pydantic schema (``Scenario``, ``EventSpec``, ...);
-* :mod:`.spec_base` -- the schema's building blocks, shared with the task types, avoidance
-  kinds and trajectories (strict spec base, value types, ``SpecProblem``, tagged unions);
 * :mod:`.placement` -- where a pydantic error is (key path, line) and its one-line reason;
 * :mod:`.mjcf` -- the scenario's MuJoCo model, compiled with its obstacles;
 * :mod:`.checks` -- the model-dependent checks;
 * :mod:`.build` -- turns a validated ``Scenario`` into a plant and a controller.
 
 The public names (``from hqp_bench.scenario import load_scenario, ScenarioError, ...``) are
-re-exported lazily, so importing a submodule (e.g. :mod:`.spec_base` from a task module) loads
-nothing else. Full reference: ``docs/scenarios.md``.
+re-exported lazily, so importing a submodule loads nothing else. The schema's building blocks,
+shared with the task types, avoidance kinds and trajectories, are below all of them in
+:mod:`hqp_bench.spec_base`. Full reference: ``docs/scenarios.md``.
 """
 
 from importlib import import_module

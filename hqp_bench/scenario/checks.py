@@ -19,9 +19,9 @@ from hqp_bench.scenario.errors import ScenarioError, format_key
 from hqp_bench.scenario.mjcf import _compile, _moving_geoms, _names, _resolve_model
 from hqp_bench.scenario.placement import _Context
 from hqp_bench.scenario.schema import EVENT_KINDS, Scenario
-from hqp_bench.scenario.spec_base import SpecProblem
-from hqp_bench.scenario.spec_base import show as _show
-from hqp_bench.scenario.spec_base import unknown as _unknown
+from hqp_bench.spec_base import SpecProblem
+from hqp_bench.spec_base import show as _show
+from hqp_bench.spec_base import unknown as _unknown
 from hqp_bench.tasks.registry import ModelFacts
 
 _EPS = 1e-9  # s, tolerance of the event overlap test

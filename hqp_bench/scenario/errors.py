@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import re
 
-from hqp_bench.scenario.spec_base import show as _show
+from hqp_bench.spec_base import show as _show
 
 
 class ScenarioError(Exception):

@@ -18,7 +18,7 @@ from hqp_bench.scenario.errors import ScenarioError
 from hqp_bench.scenario.overrides import _apply_override
 from hqp_bench.scenario.placement import _Context, _get, _locate, _reason
 from hqp_bench.scenario.schema import Scenario
-from hqp_bench.scenario.spec_base import show as _show
+from hqp_bench.spec_base import show as _show
 from hqp_bench.scenario.yaml_lines import _Loader, _parse_yaml, _TooDeep
 
 SCENARIOS_DIR = scenarios_dir()

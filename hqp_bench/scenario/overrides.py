@@ -8,7 +8,7 @@ import re
 from typing import Any
 
 from hqp_bench.scenario.errors import ScenarioError, format_key
-from hqp_bench.scenario.spec_base import show as _show
+from hqp_bench.spec_base import show as _show
 from hqp_bench.scenario.yaml_lines import load_yaml_value
 
 

@@ -14,8 +14,8 @@ from pydantic import BaseModel
 
 from hqp_bench.scenario.errors import ScenarioError, format_key
 from hqp_bench.scenario.schema import Scenario
-from hqp_bench.scenario.spec_base import show as _show
-from hqp_bench.scenario.spec_base import type_tags
+from hqp_bench.spec_base import show as _show
+from hqp_bench.spec_base import type_tags
 
 
 def _unwrap(ann: Any) -> Any:

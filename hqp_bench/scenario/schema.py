@@ -20,9 +20,9 @@ from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
 from hqp_bench.qp.damping import BAND, LAMBDA_MAX, ReferenceDamping
 from hqp_bench.scenario.mjcf import _compile
-from hqp_bench.scenario.spec_base import Name, NonNeg, Positive, Vec3, bounded
-from hqp_bench.scenario.spec_base import SpecModel as _Model
-from hqp_bench.scenario.spec_base import vector as _vec
+from hqp_bench.spec_base import Name, NonNeg, Positive, Vec3, bounded
+from hqp_bench.spec_base import SpecModel as _Model
+from hqp_bench.spec_base import vector as _vec
 from hqp_bench.tasks.registry import task_spec_union
 from hqp_bench.transition.strategies import STRATEGIES
 from hqp_bench.transition.profiles import PROFILES

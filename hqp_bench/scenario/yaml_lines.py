@@ -10,7 +10,7 @@ from typing import Any
 import yaml
 
 from hqp_bench.scenario.errors import ScenarioError, format_key
-from hqp_bench.scenario.spec_base import show as _show
+from hqp_bench.spec_base import show as _show
 
 
 _MAP_TAG = "tag:yaml.org,2002:map"

@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from hqp_bench.registry import Registry
+
 __all__ = ["Signal", "Plot", "SIGNALS", "register_signal", "unregister_signal", "signals_in",
            "STAMP", "TOPIC_JOINT_STATES", "TOPIC_STATUS", "TOPIC_EE_POSE", "TOPIC_EE_TARGET",
            "TOPIC_EVENTS"]
@@ -87,7 +89,7 @@ class Signal:
 _ROS_TYPES = {"f8": "float64", "?": "bool", "u1": "uint8", "i4": "int32", "u4": "uint32"}
 
 #: name -> Signal, in recording order (the ControllerStatus fields follow it)
-SIGNALS: dict[str, Signal] = {}
+SIGNALS: Registry[Signal] = Registry("signal")
 
 
 def register_signal(sig: Signal) -> Signal:
@@ -118,13 +120,12 @@ def register_signal(sig: Signal) -> Signal:
         if sig.message_field in taken or sig.message_field in ("header", "stack_size"):
             raise ValueError(f"signal {sig.name!r}: field {sig.message_field!r} of "
                              f"{sig.topic} is taken")
-    SIGNALS[sig.name] = sig
-    return sig
+    return SIGNALS.register(sig.name, sig)
 
 
 def unregister_signal(name: str) -> None:
     """Remove a signal (a test's own); traces made afterwards have no array for it."""
-    del SIGNALS[name]
+    SIGNALS.unregister(name)
 
 
 def signals_in(topic: str) -> list[Signal]:

@@ -10,7 +10,7 @@ from pydantic import Field
 
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import rows_kernel
-from hqp_bench.scenario.spec_base import unknown
+from hqp_bench.spec_base import unknown
 from hqp_bench.tasks.base import GainRow, Task, TaskRows, pd_gains
 from hqp_bench.tasks.registry import (
     ModelFacts, SpecProblem, TaskShape, TaskSpecBase, register_task_type,

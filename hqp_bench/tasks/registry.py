@@ -17,9 +17,9 @@ from typing import Annotated, Any, ClassVar
 import mujoco
 from pydantic import AfterValidator
 
-from hqp_bench.scenario.spec_base import (Damping, Gain, Name, SpecModel, SpecProblem, register_tagged, tagged_union,
-                              unknown)
-from hqp_bench.control.stack_edits import reserved_name_problem
+from hqp_bench.registry import Registry
+from hqp_bench.spec_base import (Damping, Gain, Name, SpecModel, SpecProblem, register_tagged,
+                                 reserved_name_problem, tagged_union, unknown)
 from hqp_bench.trajectory import HoldSpec, trajectory_spec_union
 
 if typing.TYPE_CHECKING:
@@ -101,7 +101,7 @@ class TaskSpecBase(SpecModel):
 
 
 #: the registered task types by their YAML ``type`` name, in registration order
-TASK_TYPES: dict[str, type[TaskSpecBase]] = {}
+TASK_TYPES: Registry[type[TaskSpecBase]] = Registry("task type")
 
 
 def register_task_type(spec: type[TaskSpecBase]) -> type[TaskSpecBase]:
@@ -109,7 +109,7 @@ def register_task_type(spec: type[TaskSpecBase]) -> type[TaskSpecBase]:
     type of the scenario files."""
     if not (isinstance(spec, type) and issubclass(spec, TaskSpecBase)):
         raise TypeError(f"{spec!r} is not a TaskSpecBase subclass")
-    return register_tagged(TASK_TYPES, spec, "task type")
+    return register_tagged(TASK_TYPES, spec)
 
 
 def task_type_names() -> tuple[str, ...]:

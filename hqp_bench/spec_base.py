@@ -1,10 +1,14 @@
 """The building blocks of the scenario schema that extension modules share.
 
 :mod:`hqp_bench.scenario.schema` assembles the whole schema; a task type's spec (in its own module,
-registered in :mod:`hqp_bench.tasks.registry`) and a trajectory kind's spec (registered in
-:mod:`hqp_bench.trajectory`) build on the pieces here: :class:`SpecModel` (strict,
-``extra="forbid"``), the value types (:data:`Gain`, :data:`Name`, ...), and :class:`SpecProblem`, the model-dependent problem a spec reports relative to itself
-(the scenario turns it into ``file:line: key: reason``). No MuJoCo here.
+registered in :mod:`hqp_bench.tasks.registry`), a trajectory kind's spec (registered in
+:mod:`hqp_bench.trajectory`) and an avoidance kind's (:mod:`hqp_bench.limits.avoidance`) build
+on the pieces here: :class:`SpecModel` (strict, ``extra="forbid"``), the value types
+(:data:`Gain`, :data:`Name`, ...), :class:`SpecProblem`, the model-dependent problem a spec
+reports relative to itself (the scenario turns it into ``file:line: key: reason``), the tagged
+unions of a :class:`~hqp_bench.registry.Registry` of specs, and the task name no task may take
+(:data:`AVOIDANCE_LEVEL`). A leaf module below every layer that uses it: no MuJoCo here, and
+nothing of the package but :mod:`hqp_bench.registry`.
 """
 
 from __future__ import annotations
@@ -12,11 +16,24 @@ from __future__ import annotations
 import difflib
 import math
 import typing
+from collections.abc import Mapping
 from typing import Annotated, Any, Union
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 from pydantic_core import PydanticCustomError
 
+from hqp_bench.registry import Registry
+
+#: the name of the controller's state-driven avoidance level, at the top of every cascade: no
+#: task may take it (the task name's check and the stack edits read it here)
+AVOIDANCE_LEVEL = "avoidance"
+
+
+def reserved_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a task (it is the avoidance level's), or None."""
+    if name == AVOIDANCE_LEVEL:
+        return f"the task name {name!r} is reserved (the controller's avoidance level)"
+    return None
 
 
 class SpecProblem(Exception):
@@ -152,22 +169,18 @@ def type_tags(model: type[BaseModel]) -> tuple[str, ...]:
     return typing.get_args(f.annotation) if f is not None else ()
 
 
-def register_tagged(registry: dict[str, type[BaseModel]], spec: type[BaseModel],
-                    what: str) -> type[BaseModel]:
+def register_tagged(registry: Registry[type[BaseModel]], spec: type[BaseModel]) -> type[BaseModel]:
     """Enter ``spec`` under each of its ``type`` tags in ``registry`` (the task types, the
     trajectory kinds); a tag already taken by another spec is an error."""
     tags = type_tags(spec)
     if not tags:
         raise TypeError(f"{spec.__name__} needs a field type: Literal['<name>']")
     for tag in tags:
-        if tag in registry and registry[tag] is not spec:
-            raise ValueError(f"{what} {tag!r} is registered twice "
-                             f"({registry[tag].__name__} and {spec.__name__})")
-        registry[tag] = spec
+        registry.register(tag, spec)
     return spec
 
 
-def tagged_union(registry: dict[str, type[BaseModel]]) -> Any:
+def tagged_union(registry: Mapping[str, type[BaseModel]]) -> Any:
     """The discriminated union (on ``type``) of every spec in ``registry``."""
     specs = tuple(dict.fromkeys(registry.values()))
     return Annotated[Union[specs], Field(discriminator="type")]  # type: ignore[valid-type]
