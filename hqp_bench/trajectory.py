@@ -21,7 +21,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hqp_bench.qp.core import REF_ELLIPSE, REF_GIVEN, REF_HOLD, REF_QUINTIC
+from hqp_bench.kernels.build import REF_ELLIPSE, REF_GIVEN, REF_HOLD, REF_QUINTIC
 from hqp_bench.registry import Registry
 from hqp_bench.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
                                  tagged_union)
@@ -41,7 +41,7 @@ def quintic_scaling(t: float, t0: float, duration: float) -> tuple[float, float,
         return 0.0, 0.0, 0.0
     if u >= 1.0:
         return 1.0, 0.0, 0.0
-    # powers as products: the compiled row assembly (hqp_bench.qp._rows_kernel) compiles this
+    # powers as products: the compiled row assembly (hqp_bench.kernels.rows) compiles this
     # function, where ``x ** 2`` would be a product but in Python the C library's pow
     w = 1.0 - u
     s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
@@ -87,7 +87,7 @@ class Trajectory:
 
     def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
         """The trajectory as the compiled row assembly evaluates it itself, ``(kind, p0, p1,
-        vector)`` (kinds: ``hqp_bench.qp.core.REF_*``), or None (see :meth:`kernel_input`).
+        vector)`` (kinds: ``hqp_bench.kernels.build.REF_*``), or None (see :meth:`kernel_input`).
         A built-in kind gives None for a subclass that overrides :meth:`sample`."""
         return None
 

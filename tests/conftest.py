@@ -53,7 +53,7 @@ def pytest_configure(config) -> None:
     os.environ[module.SHARED_RESULT_ENV] = folder
     config._hqp_install_result = folder
     module.start_install_job(result_folder=folder)
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     try:
         core.load()

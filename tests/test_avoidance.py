@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.control.controller import Controller
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import DEFAULT_MODEL, RobotModel
@@ -311,7 +311,7 @@ def test_a_held_pair_that_is_not_looked_at_is_released(compiled):
     """A pair the hysteresis holds whose distance bound puts it beyond the band is not
     measured (pruned) yet released; a held pair that is measured and still near stays held,
     with its row (mutation: skipping the release keeps the far pair's row present)."""
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     m = obstacle_model()
     robot = RobotModel(m)

@@ -210,7 +210,7 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
         "import sys; sys.modules['numba'] = None\n"
         "import numpy as np\n"
         "from hqp_bench.qp.hqp import HierarchicalQP, Level\n"
-        "from hqp_bench.qp.core import CoreUnavailable\n"
+        "from hqp_bench.kernels.build import CoreUnavailable\n"
         "try:\n"
         "    HierarchicalQP(2)\n"
         "except CoreUnavailable as e:\n"
@@ -227,7 +227,7 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
 
 
 def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path, monkeypatch):
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     blocker = tmp_path / "site-packages-file"
     blocker.write_text("")  # a file where the package directory would be: nothing can be written
@@ -246,7 +246,7 @@ def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path,
 
 
 LOAD_AND_COUNT = """
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 core.load()
 K, RK = core._kernel, core._rows
 fs = [getattr(K, f) for f in core.HELPER_BUILDS] + [getattr(RK, f) for f in core.ROWS_IN_HELPER]
@@ -263,7 +263,7 @@ def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypat
     it starts ("compiling ...") and after it ("compiled ... in N s"); a cache load says
     neither."""
     from hqp_bench.machine import usable_cpus
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     monkeypatch.setattr(core, "usable_cpus", lambda: 1)
     assert core._start_helper_build() is None
@@ -318,7 +318,7 @@ def test_a_declared_helper_compiled_out_of_order_is_refused():
 
     from numba import float64, int64, njit
 
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     callee, caller = _probe_pair()
     K = SimpleNamespace(SIGNATURES={"_internal_probe": (float64,), "entry_probe": (int64,)},
@@ -378,7 +378,7 @@ def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkey
     from numba import njit
     from numba.core import config
 
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     monkeypatch.setattr(core.os, "environ", dict(core.os.environ))  # a private copy
     env_before = core.os.environ.get("NUMBA_LOOP_VECTORIZE")
@@ -411,7 +411,7 @@ def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypat
     from numba import njit
     from numba.core import config, event
 
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     monkeypatch.setattr(core, "KERNEL_MODULES", core.KERNEL_MODULES + (__name__,))
     seen = {}
@@ -444,7 +444,9 @@ def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypat
 
 def test_the_kernel_modules_record_the_build_options():
     """numba's cache is keyed on the kernel files: they carry the options they are built with."""
-    from hqp_bench.qp import _cascade_kernel, _rows_kernel, core
+    from hqp_bench.kernels import build as core
+    from hqp_bench.kernels import cascade as _cascade_kernel
+    from hqp_bench.kernels import rows as _rows_kernel
 
     assert _cascade_kernel.BUILD_OPTIONS == core.BUILD_OPTIONS == _rows_kernel.BUILD_OPTIONS
 
@@ -454,7 +456,8 @@ def test_the_row_kernel_records_the_source_it_compiles_from_the_trajectory_modul
     whose cache numba keys on the kernel file alone: the file records the functions' source
     hashes, and a mismatch is refused at load (with the hash to record) rather than served
     stale from the cache."""
-    from hqp_bench.qp import _rows_kernel, core
+    from hqp_bench.kernels import build as core
+    from hqp_bench.kernels import rows as _rows_kernel
 
     core.check_sources(_rows_kernel)  # the recorded hashes are the current sources'
     assert set(_rows_kernel.COMPILED_SOURCES) == {"quintic_scaling", "ellipse_phase"}

@@ -1,6 +1,6 @@
 """The compiled tick allocates nothing: numba's NRT allocation counters across kernel calls.
 
-Every temporary of a kernel call lives in the :class:`~hqp_bench.qp.core.Workspace`'s scratch
+Every temporary of a kernel call lives in the :class:`~hqp_bench.kernels.build.Workspace`'s scratch
 arenas, and the kernel is compiled without numba's runtime (``_nrt=False``), so a call does not
 even wrap its array arguments in reference-counted records (an ordinary ``@njit`` function
 makes one NRT allocation per array argument: the probe below shows the counters see that).
@@ -14,8 +14,8 @@ import pytest
 from numba import njit
 from numba.core.runtime import _nrt_python, rtsys
 
-from hqp_bench.qp import core
-from hqp_bench.qp.core import PRM_HEADER, Workspace
+from hqp_bench.kernels import build as core
+from hqp_bench.kernels.build import PRM_HEADER, Workspace
 from hqp_bench.qp.damping import ReferenceDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir

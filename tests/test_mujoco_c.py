@@ -1,4 +1,4 @@
-"""MuJoCo's C functions called from the compiled core (hqp_bench.qp.mujoco_c): the declarations
+"""MuJoCo's C functions called from the compiled core (hqp_bench.kernels.mujoco_c): the declarations
 are checked against the installed header, a MuJoCo that differs is refused in one line, and each
 compiled call gives what the same function gives through the bindings, to the bit."""
 
@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp import core, mujoco_c
+from hqp_bench.kernels import build as core
+from hqp_bench.kernels import mujoco_c
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario import load_scenario
 from hqp_bench.scenario.build import build
@@ -65,11 +66,11 @@ def test_without_mujoco_s_c_library_the_core_says_why_and_the_reference_runs():
     """A fresh interpreter whose MuJoCo has no C library to be found: the compiled core fails in
     one line naming it; the reference core still runs a scenario's controller."""
     code = (
-        "from hqp_bench.qp import mujoco_c\n"
+        "from hqp_bench.kernels import mujoco_c\n"
         "def missing():\n"
         "    raise FileNotFoundError('MuJoCo C library is not in /nowhere')\n"
         "mujoco_c.library_path = missing\n"
-        "from hqp_bench.qp.core import CoreUnavailable, load\n"
+        "from hqp_bench.kernels.build import CoreUnavailable, load\n"
         "try:\n"
         "    load()\n"
         "except CoreUnavailable as e:\n"

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import PRM_HEADER, Workspace
+from hqp_bench.kernels.build import PRM_HEADER, Workspace
 from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
@@ -259,7 +259,7 @@ def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
 _RUNS_AFTER_LOAD = """
 import json, sys
 import numpy as np
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.runs.sim import run

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import lsq_linear
 
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 from hqp_bench.qp.damping import (BAND, LAMBDA_MAX, NO_DAMPING, ReferenceDamping, damping_squares,
                                   withheld)
 from hqp_bench.qp.hqp import HierarchicalQP, Level

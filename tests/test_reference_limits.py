@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hqp_bench.qp import core
-from hqp_bench.qp.core import PRM_HEADER, Workspace
+from hqp_bench.kernels import build as core
+from hqp_bench.kernels.build import PRM_HEADER, Workspace
 from hqp_bench.qp.damping import NO_DAMPING
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.scenario.build import build

@@ -233,7 +233,7 @@ def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
 
 
 def test_every_core_is_timed_and_builds_the_core_it_names():
-    from hqp_bench.qp.core import CORES
+    from hqp_bench.kernels.build import CORES
 
     assert scaling.available_cores() == tuple(CORES)
     for core in CORES:

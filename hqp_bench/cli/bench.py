@@ -9,7 +9,7 @@ import sys
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     from hqp_bench.qp.backends import backend_names
-    from hqp_bench.qp.core import CORES
+    from hqp_bench.kernels.build import CORES
 
     b = sub.add_parser("bench", help="controller time, QPs per tick and real-time factor of "
                        "every shipped scenario, with and without transitions, per QP backend")

@@ -34,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
-    from hqp_bench.qp.core import CoreUnavailable
+    from hqp_bench.kernels.build import CoreUnavailable
     from hqp_bench.runs.listeners import ListenerError, ListenerStartError
     from hqp_bench.runs.runner import run_scenario, summary_line
     from hqp_bench.scenario.errors import ScenarioError

@@ -65,7 +65,7 @@ class AvoidanceSource(ABC):
 
     def use_compiled(self, kernel) -> None:
         """The controller runs the compiled core: ``kernel`` is its row assembly module
-        (``hqp_bench.qp._rows_kernel``), for a source that has a compiled part."""
+        (``hqp_bench.kernels.rows``), for a source that has a compiled part."""
 
 
 def activation_ramp(u: float) -> float:

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import mujoco_at
+from hqp_bench.kernels.build import mujoco_at
 from hqp_bench.spec_base import DampingGain, NonNeg, Positive, Stiffness, SpecProblem, unknown
 from hqp_bench.limits.avoidance import (AvoidanceContext, AvoidanceKindSpec, AvoidanceRow,
                                        AvoidanceSource, Hysteresis, activation_ramp,
@@ -81,7 +81,7 @@ class ObstacleAvoidance(AvoidanceSource):
         # per pair taken, in the order taken: its exact distance and witness points
         self._pair_dist = np.zeros(self._bound.size)
         self._pair_fromto = np.zeros((self._bound.size, 6))
-        # the compiled pair bounds (hqp_bench.qp._rows_kernel) when the compiled core is in use
+        # the compiled pair bounds (hqp_bench.kernels.rows) when the compiled core is in use
         self.kernel = None  # set by use_compiled()
         self._geoms: tuple | None = None  # (data, views of the geoms' data) for the kernel
         # every (link, obstacle, key) in (obstacle, link) order: the pair index of rows()

@@ -39,7 +39,7 @@ def manipulability(J: np.ndarray, kernel=None, work: np.ndarray | None = None) -
     """Yoshikawa's index ``sqrt(det(J Jᵀ))`` (the paper's criterion), as the product of the
     diagonal of the Cholesky factor of ``J Jᵀ``; 0 where ``J Jᵀ`` is not positive definite
     (J has lost rank). ``kernel``: the compiled core's row assembly
-    (``hqp_bench.qp._rows_kernel``) to compute it with, instead of LAPACK through scipy, in
+    (``hqp_bench.kernels.rows``) to compute it with, instead of LAPACK through scipy, in
     ``work`` ((m, m) for an (m, n) J; a new array if None)."""
     if kernel is not None:
         m = J.shape[0]
@@ -120,7 +120,7 @@ class SingularityAvoidance:
         self._qr_work = np.empty((0, 0))  # the compiled QR's scratch (update)
 
     def use_compiled(self, kernel) -> None:
-        """The controller runs the compiled core: ``kernel`` (``hqp_bench.qp._rows_kernel``)
+        """The controller runs the compiled core: ``kernel`` (``hqp_bench.kernels.rows``)
         computes the manipulability and the split's basis Q."""
         self.kernel = kernel
 

@@ -17,8 +17,8 @@ import mujoco
 import numpy as np
 
 from hqp_bench.arrays import all_finite
-from hqp_bench.qp.core import mujoco_at, rows_kernel
-from hqp_bench.qp.mujoco_c import handles as c_handles
+from hqp_bench.kernels.build import mujoco_at, rows_kernel
+from hqp_bench.kernels.mujoco_c import handles as c_handles
 from hqp_bench.resources import models_dir
 
 MODELS_DIR = models_dir()
@@ -79,12 +79,12 @@ class RobotModel:
         self.q = np.zeros(self.n)
         self.qd = np.zeros(self.n)
         # the compiled row assembly when the compiled core is in use (use_compiled), and the
-        # model's and data's C handles for its MuJoCo calls (hqp_bench.qp.mujoco_c)
+        # model's and data's C handles for its MuJoCo calls (hqp_bench.kernels.mujoco_c)
         self.kernel = None
         self._handles: tuple | None = None
 
     def use_compiled(self, kernel) -> None:
-        """Update through the compiled core's :func:`~hqp_bench.qp._rows_kernel.robot_update`
+        """Update through the compiled core's :func:`~hqp_bench.kernels.rows.robot_update`
         (the same MuJoCo functions, called from the kernel: the same numbers); None: through
         the bindings.
 

@@ -3,7 +3,7 @@
 Pure numpy plus a QP backend (proxsuite by default); nothing here knows about robots. This
 numpy cascade is the *reference* core (``HierarchicalQP(n, core="reference")``); the default
 ``core="compiled"`` runs the same algorithm in the numba kernel of
-:mod:`hqp_bench.qp._cascade_kernel` and hands back to this code what that kernel cannot settle.
+:mod:`hqp_bench.kernels.cascade` and hands back to this code what that kernel cannot settle.
 
 A hierarchy is a list of :class:`Level` objects, highest priority first. Each level is a set
 of rows ``lower <= A x <= upper`` (``lower == upper`` is an equality, ``±inf`` a one-sided
@@ -54,11 +54,11 @@ from scipy.linalg.lapack import dtrtrs as _trtrs
 
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.qp.problem import HQPSolution, HQPStatus, Level  # noqa: F401 (re-exported)
-from hqp_bench.qp import core as compiled_core
-from hqp_bench.qp.core import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
-from hqp_bench.qp.core import (PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_HEADER, PRM_RANK_TOL,
+from hqp_bench.kernels import build as compiled_core
+from hqp_bench.kernels.build import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
+from hqp_bench.kernels.build import (PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_HEADER, PRM_RANK_TOL,
                                PRM_RELAX_TOL)
-from hqp_bench.qp.core import load as load_core
+from hqp_bench.kernels.build import load as load_core
 from hqp_bench.qp.backends import QPBackend, QPResult, make_backend
 from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping, damping_squares, withheld
 
@@ -409,7 +409,7 @@ class HierarchicalQP:
                      damping: ReferenceDamping = NO_DAMPING) -> np.ndarray:
         """One call of the compiled kernel on the stacked cascade ``c`` (core="compiled");
         returns its info array (status, level, offset needed, hard-row QPs). ``damping``: of
-        ``c`` if it is a reference cascade (:func:`~hqp_bench.qp.core.stack`'s ``weight``)."""
+        ``c`` if it is a reference cascade (:func:`~hqp_bench.kernels.build.stack`'s ``weight``)."""
         prm = self.kernel_header(damping, self._prm)
         return self.workspace.run(self._kernel, c, src_k, src_j, j0, prm)
 

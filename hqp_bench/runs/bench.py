@@ -71,7 +71,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
     # the foundation's 2-task reach (EE ≺ posture), no recording
     from hqp_bench.runs.demo import reach_demo
     from hqp_bench.runs.metrics import compute
-    from hqp_bench.qp import core as _core
+    from hqp_bench.kernels import build as _core
 
     compile_s = None
     if "compiled" in cores:
@@ -241,7 +241,7 @@ def table(result: dict) -> str:
 
 
 def bench_main(args) -> int:
-    from hqp_bench.qp.core import CoreUnavailable
+    from hqp_bench.kernels.build import CoreUnavailable
 
     try:
         result = bench(args.scenario or None, tuple(args.backend or backend_names()),

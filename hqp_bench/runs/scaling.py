@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hqp_bench.qp.core import CORES
+from hqp_bench.kernels.build import CORES
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.io.jsonout import dumps
 from hqp_bench.qp.backends import backend_names
@@ -59,7 +59,7 @@ SEED = 18
 
 
 def available_cores() -> tuple[str, ...]:
-    """Every HQP core (:data:`hqp_bench.qp.core.CORES`): the compiled core and the numpy reference."""
+    """Every HQP core (:data:`hqp_bench.kernels.build.CORES`): the compiled core and the numpy reference."""
     return tuple(CORES)
 
 

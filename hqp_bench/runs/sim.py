@@ -25,7 +25,7 @@ import numpy as np
 from hqp_bench.arrays import any_true
 from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import MujocoPlant, Plant
-from hqp_bench.qp.core import mujoco_at
+from hqp_bench.kernels.build import mujoco_at
 from hqp_bench.runs.realtime import Pacing, ticks_late
 from hqp_bench.limits.singularity import manipulability
 from hqp_bench.signals.trace import Trace, TraceListener

@@ -17,7 +17,7 @@ import hqp_bench.tasks  # noqa: F401  (registers the built-in task types)
 from hqp_bench.limits.avoidance import avoidance_spec_model
 from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
-from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
+from hqp_bench.kernels.build import CORES  # (imports no numba: the kernel loads on first use)
 from hqp_bench.qp.damping import BAND, LAMBDA_MAX, ReferenceDamping
 from hqp_bench.scenario.mjcf import _compile
 from hqp_bench.spec_base import Name, NonNeg, Positive, Vec3, bounded

@@ -88,7 +88,7 @@ class Task(ABC):
         eq. 8), written into views of the compiled core's row buffer (``A`` (m, n)).
 
         The default takes them from :meth:`rows`; a task type may assemble them with the
-        compiled core instead (``hqp_bench.qp._rows_kernel``), tested against :meth:`rows`.
+        compiled core instead (``hqp_bench.kernels.rows``), tested against :meth:`rows`.
         """
         rows = self.rows(robot, t)
         if rows.J.shape != A.shape:

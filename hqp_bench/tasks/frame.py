@@ -14,7 +14,7 @@ from typing import Literal
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import mujoco_at, rows_kernel
+from hqp_bench.kernels.build import mujoco_at, rows_kernel
 from hqp_bench.tasks.base import GainRow, Task, TaskRows, TracksSiteTarget, pd_gains
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Hold, Trajectory

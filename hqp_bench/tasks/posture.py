@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import rows_kernel
+from hqp_bench.kernels.build import rows_kernel
 from hqp_bench.spec_base import unknown
 from hqp_bench.tasks.base import GainRow, Task, TaskRows, pd_gains
 from hqp_bench.tasks.registry import (

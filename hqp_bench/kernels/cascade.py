@@ -1,7 +1,7 @@
 """The compiled cascade kernel (numba, nopython): the strict HQP cascade of :mod:`hqp_bench.qp.hqp`
 written over preallocated buffers, one call (:func:`run_program`) per tick; it allocates nothing.
 
-This module is imported only through :mod:`hqp_bench.qp.core`, which handles numba's absence or a
+This module is imported only through :mod:`hqp_bench.kernels.build`, which handles numba's absence or a
 failed build. It implements, level by level, exactly the algorithm of
 :meth:`hqp_bench.qp.hqp.HierarchicalQP.begin` / ``push`` / ``finish`` (the *reference* core):
 
@@ -30,7 +30,7 @@ snapshot (copied), a cascade that needs an offset solution stops at that level (
 ``NEED_REF``) and resumes from its own snapshot once the offset is known.
 
 **No allocation.** Every temporary lives in two scratch arenas the Python side owns
-(:class:`hqp_bench.qp.core.Workspace`): ``S`` (float64) and ``SI`` (int64; the kernel's
+(:class:`hqp_bench.kernels.build.Workspace`): ``S`` (float64) and ``SI`` (int64; the kernel's
 flags are 0/1 in it). A function carves its temporaries from the front of the arena it is
 given, ``_mat(S, w, m, n)`` (``S[w:w + m n]`` as an (m, n) view, after checking that ``S``
 reaches that far) or ``_vec(S, w, k)``, and hands the rest, ``_rest(S, used)``, to its callees:
@@ -38,8 +38,8 @@ a stack discipline, so the arenas
 are free again when a function returns (a level's temporaries live only while the level is
 solved; the state that lasts is in the snapshot buffers). What a caller needs filled it passes
 in (``out`` arguments); what a factorisation produces goes into buffers of its largest size with
-the rank returned. A carve that would not fit raises :class:`~hqp_bench.qp.core.ArenaFull`
-before anything is written out of bounds; :meth:`~hqp_bench.qp.core.Workspace.call` grows the
+the rank returned. A carve that would not fit raises :class:`~hqp_bench.kernels.build.ArenaFull`
+before anything is written out of bounds; :meth:`~hqp_bench.kernels.build.Workspace.call` grows the
 arenas and runs the call again (a call is repeatable: it reads only its inputs and the
 snapshots it started from, and writes its results afresh). Buffers that ``np.zeros`` /
 ``np.eye`` gave before are zeroed explicitly and every sum is formed in the same order, so the
@@ -56,12 +56,12 @@ is why a carve is a numba intrinsic (inlined where it is used) rather than a fun
 **Few layers.** numba links each function's callees into the function's own compiled module
 and optimises and emits the whole again, so every layer of calls pays again for all the code
 below it. The kernel therefore has one entry, :func:`run_program`, that holds the whole cascade
-(the hard rows, the level loop, the finish); :class:`~hqp_bench.qp.core.Workspace` runs a
+(the hard rows, the level loop, the finish); :class:`~hqp_bench.kernels.build.Workspace` runs a
 single cascade as a one-cascade program of it. It calls its three heavy helpers (the level QP,
 the null-space update, the minimum-norm factors) by address (:func:`_at`), as the null-space
 update calls the factors, so that their code is built once, in their own libraries; on a first
 build the level QP and the factors are built in another process than :func:`run_program`.
-(:func:`hqp_bench.qp.core._build_options` also has LLVM optimise the other helpers lightly on
+(:func:`hqp_bench.kernels.build._build_options` also has LLVM optimise the other helpers lightly on
 their own, since only their caller's optimisation of them is ever run.)
 """
 
@@ -93,9 +93,9 @@ _I = types.int64
 _F = types.float64
 _B = types.boolean
 
-# The status codes and the meta columns live in hqp_bench.qp.core; numba freezes them into the
+# The status codes and the meta columns live in hqp_bench.kernels.build; numba freezes them into the
 # compiled code, and its cache is keyed on this file: touch it if they ever change.
-from hqp_bench.qp.core import (  # noqa: E402
+from hqp_bench.kernels.build import (  # noqa: E402
     BAD_ROWS, INFEASIBLE, META_FIRST_LEVEL, META_FIRST_REF, META_FIRST_RMAP, META_FIRST_ROW,
     META_FIRST_TO_SOLVE, META_HARD_ROWS, META_HARD_START, META_LEVELS, META_REFS, META_ROWS,
     META_SLOT, META_START_LEVEL, META_START_SLOT, META_WEIGHT_SLOT, NEED_REF, NON_FINITE,
@@ -103,7 +103,7 @@ from hqp_bench.qp.core import (  # noqa: E402
     UNSETTLED, ArenaFull)
 
 # numba keys its cache on this file: the options the kernel is built with
-# (hqp_bench.qp.core.BUILD_OPTIONS, checked at load) are recorded here, so that
+# (hqp_bench.kernels.build.BUILD_OPTIONS, checked at load) are recorded here, so that
 # changing them rebuilds it.
 BUILD_OPTIONS = "loop_vectorize=0 internal_opt=1"
 
@@ -118,7 +118,7 @@ CALLED_AT: dict[str, types.Type] = {}  # the helpers called by address (_at): th
 
 def _declared(*argtypes):
     """A helper with one declared specialisation (``argtypes``), compiled (or loaded from the
-    cache) by :func:`hqp_bench.qp.core.load` in this file's order rather than at import, so
+    cache) by :func:`hqp_bench.kernels.build.load` in this file's order rather than at import, so
     that two processes can share a first build; the load checks that each ends with exactly
     that one specialisation."""
     def wrap(f):
@@ -215,14 +215,14 @@ def _at(name):
     :func:`_called_at`) at the address ``at[i]``, ``i`` its place in :data:`CALLED_AT`, with the
     tuple ``args`` (each cast to the declared type; a tuple that does not convert safely is a
     typing error), passing on what it raises. An address of 0 (the table not filled:
-    :func:`hqp_bench.qp.core.load` fills it) raises instead of calling.
+    :func:`hqp_bench.kernels.build.load` fills it) raises instead of calling.
 
     numba links a callee's code into its caller's module and optimises and emits it again
     there; a callee called at an address is built once, in its own library (cached like any
     other), and its caller's build neither waits for it nor repeats it. The heavy helpers are
     called this way, so the first build's two processes build them and :func:`run_program` at
-    the same time (:func:`hqp_bench.qp.core.load`). The addresses are this process's
-    (:func:`hqp_bench.qp.core.Workspace.call` passes them); none is frozen into cached code."""
+    the same time (:func:`hqp_bench.kernels.build.load`). The addresses are this process's
+    (:func:`hqp_bench.kernels.build.Workspace.call` passes them); none is frozen into cached code."""
     slot = list(CALLED_AT).index(name)
     restype, argtypes = CALLED_AT[name], SIGNATURES[name]
 
@@ -240,7 +240,7 @@ def _at(name):
             with cgutils.if_unlikely(builder, cgutils.is_null(builder, address)):
                 context.call_conv.return_user_exc(
                     builder, RuntimeError, (f"no address for {name}: the kernel is called "
-                                            "through hqp_bench.qp.core, which fills them",))
+                                            "through hqp_bench.kernels.build, which fills them",))
             values = [context.cast(builder, builder.extract_value(llargs[1], i), t, d)
                       for i, (t, d) in enumerate(zip(sig.args[1], argtypes))]
             fnty = context.call_conv.get_function_type(restype, argtypes)
@@ -1157,13 +1157,13 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 prm, out, M, h, tau_max, tq, S, SI, fns):
     """Every cascade a tick needs, in one call: the kernel's one entry (a
     :class:`~hqp_bench.transition.program.TickProgram`, or the one-cascade program of
-    :meth:`~hqp_bench.qp.core.Workspace.run`).
+    :meth:`~hqp_bench.kernels.build.Workspace.run`).
 
     **Tables.** The rows of the tick are written once, per task, into ``rows``, bounds in
     ``fb[0:2]``; ``rows[hr0:hr0 + mh]`` are the hard rows. Each cascade ``c`` stacks its
     levels' rows from there (``rmap[i] = (source row, β index into prm)``) into its own rows
     ``meta[c, META_FIRST_ROW]`` on (``META_ROWS`` of them). ``meta[c]`` (columns ``META_*`` of
-    :mod:`hqp_bench.qp.core`) = (first row, rows, first lv column, levels, first refx row,
+    :mod:`hqp_bench.kernels.build`) = (first row, rows, first lv column, levels, first refx row,
     offsets, first rmap row, mh, hr0, snapshot slot, start slot, start level, first level to
     solve, reference weight slot); ``lv`` (4, ·): per level row offsets (relative to the
     cascade), offset index, and (written) the freedom entering each level and its level
@@ -1172,7 +1172,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     the caller supplies it);
     ``xs[c]`` the solution of cascade c; ``pref[c, c2]`` the levels c and c2 have in common.
     ``fb[3:5]`` receive the bounds used (blended where blended). ``prm`` = the header (slots
-    ``PRM_*`` of :mod:`hqp_bench.qp.core`: rank_tol, feas_tol, relax_tol, the damping's λ_max²
+    ``PRM_*`` of :mod:`hqp_bench.kernels.build`: rank_tol, feas_tol, relax_tol, the damping's λ_max²
     and band), then the β values the rows index.
 
     **Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight
@@ -1213,7 +1213,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     (int64) are the scratch arenas (see the module docstring; the first 4 C + 1 ints hold this
     function's bookkeeping: the level each cascade has reached, the offset it waits for, solved
     flags, the stack of cascades), and a call that raises
-    :class:`~hqp_bench.qp.core.ArenaFull` can be repeated with larger ones. ``fns`` holds the
+    :class:`~hqp_bench.kernels.build.ArenaFull` can be repeated with larger ones. ``fns`` holds the
     addresses of the helpers of :data:`CALLED_AT`, in its order (:func:`_at`).
     """
     NC = meta.shape[0]

@@ -2,7 +2,7 @@
 
 ``HierarchicalQP(n, core="compiled")`` (the default) and :class:`~hqp_bench.transition.solver.
 CascadeSolver` call :func:`CompiledCore.run` once per cascade (and once more per offset
-cascade it turns out to need); the kernel itself is in :mod:`hqp_bench.qp._cascade_kernel`
+cascade it turns out to need); the kernel itself is in :mod:`hqp_bench.kernels.cascade`
 (numba, ``@njit(cache=True)``). ``core="reference"`` is the numpy cascade of
 :mod:`hqp_bench.qp.hqp`, which is also what a cascade the kernel cannot settle falls back to.
 
@@ -94,8 +94,8 @@ class ArenaFull(Exception):
     holds (before anything is written out of bounds); the workspace grows and the call is
     repeated (:meth:`Workspace.call`). Never seen by a caller of the solver."""
 
-_kernel = None  # the module hqp_bench.qp._cascade_kernel once loaded
-_rows = None  # the module hqp_bench.qp._rows_kernel once loaded
+_kernel = None  # the module hqp_bench.kernels.cascade once loaded
+_rows = None  # the module hqp_bench.kernels.rows once loaded
 _load_error: str | None = None
 compile_s: float | None = None  # wall seconds the first load (compile or cache load) took
 compiled_now = False  # True when that load compiled (numba's cache missed)
@@ -140,13 +140,13 @@ def load():
         with _build_options():
             from numba import typeof
 
-            from hqp_bench.qp import _cascade_kernel as K
-            from hqp_bench.qp import _rows_kernel as RK
+            from hqp_bench.kernels import cascade as K
+            from hqp_bench.kernels import rows as RK
 
             for module in (K, RK):
                 if module.BUILD_OPTIONS != BUILD_OPTIONS:
                     raise RuntimeError(f"{module.__name__}.BUILD_OPTIONS is "
-                                       f"{module.BUILD_OPTIONS!r}, hqp_bench.qp.core builds with "
+                                       f"{module.BUILD_OPTIONS!r}, hqp_bench.kernels.build builds with "
                                        f"{BUILD_OPTIONS!r}: edit the kernel module to match")
             check_sources(RK)
             _set_mujoco_addresses(RK)  # before the row functions' warm-up calls MuJoCo
@@ -260,14 +260,14 @@ def _build_options():
         config.reload_config()
 
 
-KERNEL_MODULES = ("hqp_bench.qp._cascade_kernel", "hqp_bench.qp._rows_kernel")
+KERNEL_MODULES = ("hqp_bench.kernels.cascade", "hqp_bench.kernels.rows")
 INTERNAL_OPT = 1  # the LLVM level of a kernel function only the kernel calls
 
 
 def _optimise_in_entry(config):
     """A numba compile-event listener: while a kernel function that only the kernel calls is
     compiled (its name starts with ``_``) and that is linked into its callers (not called by
-    address, ``_cascade_kernel.CALLED_AT``), numba's optimisation level is
+    address, ``cascade.CALLED_AT``), numba's optimisation level is
     :data:`INTERNAL_OPT`; while anything else is, the level numba started with.
 
     numba links such a function's code into the module of every entry that calls it and runs
@@ -339,7 +339,7 @@ NO_DYNAMICS = (np.zeros((0, 0)), np.zeros(0), NO_LIMITS, np.zeros((2, 0)))
 
 # What the helper process of a first build builds (with the small helpers they call, which
 # both processes build): the level QP and the minimum-norm factors, which run_program and the
-# null-space update call by address (_cascade_kernel.CALLED_AT), the functions only they call,
+# null-space update call by address (cascade.CALLED_AT), the functions only they call,
 # and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, the
 # null-space update and the other row functions. The two parts end close together (empty
 # caches, a quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER).
@@ -348,14 +348,14 @@ HELPER_BUILDS = ("_jacobi", "_qr_factor", "_svd_factor", "_min_norm_factor", "_l
 
 _helper_at = np.zeros(3, dtype=np.int64)  # this process's addresses of CALLED_AT, in its order
 # this process's addresses of MuJoCo's C functions that the row kernel calls
-# (_rows_kernel.MUJOCO_CALLS, in its order; room for 16), filled in place by load
-# (hqp_bench.qp.mujoco_c.addresses), so that every holder of the array sees them
+# (rows.MUJOCO_CALLS, in its order; room for 16), filled in place by load
+# (hqp_bench.kernels.mujoco_c.addresses), so that every holder of the array sees them
 mujoco_at = np.zeros(16, dtype=np.int64)
 
 
 def _set_mujoco_addresses(RK) -> None:
     """Fill :data:`mujoco_at` with the addresses of ``RK.MUJOCO_CALLS`` in this process."""
-    from hqp_bench.qp import mujoco_c
+    from hqp_bench.kernels import mujoco_c
 
     if len(RK.MUJOCO_CALLS) > mujoco_at.shape[0]:
         raise RuntimeError(f"the row kernel calls {len(RK.MUJOCO_CALLS)} MuJoCo functions, "
@@ -366,7 +366,7 @@ def _set_mujoco_addresses(RK) -> None:
 
 def _set_helper_addresses(K) -> None:
     """Fill :data:`_helper_at`, the table ``run_program`` calls the helpers of
-    ``_cascade_kernel.CALLED_AT`` through, with the addresses of their code in this process
+    ``cascade.CALLED_AT`` through, with the addresses of their code in this process
     (compiled or loaded from the cache)."""
     if len(K.CALLED_AT) != _helper_at.shape[0]:
         raise RuntimeError(f"the kernel calls {len(K.CALLED_AT)} helpers by address, "
@@ -383,7 +383,7 @@ def _set_helper_addresses(K) -> None:
 
 def _compile_declared(K, names) -> None:
     """Compile (or load from the cache) the kernel's declared helpers ``names``, each with its
-    declared signature (``_cascade_kernel.SIGNATURES``), in the order given; then no call
+    declared signature (``cascade.SIGNATURES``), in the order given; then no call
     compiles another specialisation of them. A helper that a function built before it had
     compiled for its own argument types (the order broken) is refused."""
     for name in names:
@@ -394,7 +394,7 @@ def _compile_declared(K, names) -> None:
         if len(dispatcher.overloads) != 1:
             raise RuntimeError(f"{name} was compiled for {len(dispatcher.overloads)} signatures: "
                                "a kernel function that calls it was built before it (the "
-                               "order of _cascade_kernel.py, core.HELPER_BUILDS)")
+                               "order of cascade.py, build.HELPER_BUILDS)")
 
 
 def _start_helper_build() -> subprocess.Popen | None:
@@ -406,7 +406,7 @@ def _start_helper_build() -> subprocess.Popen | None:
         return None
     root = str(Path(__file__).resolve().parents[2])
     code = (f"import sys; sys.path.insert(0, {root!r}); "
-            "from hqp_bench.qp import core; core._build_in_helper()")
+            "from hqp_bench.kernels import build; build._build_in_helper()")
     try:
         return subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ),
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -437,8 +437,8 @@ def _build_in_helper() -> None:
     of :data:`ROWS_IN_HELPER`."""
     _cache_dir_ok()
     with _build_options():
-        from hqp_bench.qp import _cascade_kernel as K
-        from hqp_bench.qp import _rows_kernel as RK
+        from hqp_bench.kernels import cascade as K
+        from hqp_bench.kernels import rows as RK
 
         _compile_declared(K, _helper_names(K))
         _set_mujoco_addresses(RK)
@@ -475,7 +475,7 @@ def check_sources(RK) -> None:
 
 
 def rows_kernel():
-    """The compiled row assembly (:mod:`hqp_bench.qp._rows_kernel`), loaded with the core."""
+    """The compiled row assembly (:mod:`hqp_bench.kernels.rows`), loaded with the core."""
     if _rows is None:
         load()
     return _rows
@@ -499,7 +499,7 @@ def _warm_up_rows(RK, in_helper: bool | None = None) -> None:
     :data:`ROWS_IN_HELPER` (``in_helper`` True), the others (False), or all (None)."""
     import mujoco
 
-    from hqp_bench.qp.mujoco_c import handles
+    from hqp_bench.kernels.mujoco_c import handles
 
     model = mujoco.MjModel.from_xml_string(_WARM_UP_MODEL)
     data = mujoco.MjData(model)
