@@ -229,20 +229,71 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
 def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path, monkeypatch):
     from hqp_bench.kernels import build as core
 
+    name = f"hqp-bench-{core.build_key()}"
     blocker = tmp_path / "site-packages-file"
     blocker.write_text("")  # a file where the package directory would be: nothing can be written
-    # a private copy of the environment: _cache_dir_ok writes NUMBA_CACHE_DIR into it, which must
-    # not outlive the test (later subprocesses would build the kernel again in a stray cache)
-    monkeypatch.setattr(core.os, "environ", dict(core.os.environ))
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    core._cache_dir_ok(blocker)
-    assert core.os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "cache" / "hqp-bench" / "numba")
-    assert (tmp_path / "cache" / "hqp-bench" / "numba").is_dir()
-    # a writable package directory keeps numba's default (next to the module)
-    monkeypatch.delenv("NUMBA_CACHE_DIR")
-    core._cache_dir_ok(tmp_path)
-    assert "NUMBA_CACHE_DIR" not in core.os.environ
+    assert core.cache_dir(blocker) == tmp_path / "cache" / "hqp-bench" / "numba" / name
+    # a writable package directory: its own __pycache__
+    assert core.cache_dir(tmp_path) == tmp_path / "__pycache__" / name
+    # a NUMBA_CACHE_DIR of the user's: under it; one that is the folder already: itself
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    assert core.cache_dir(tmp_path) == tmp_path / "mine" / name
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine" / name))
+    assert core.cache_dir(tmp_path) == tmp_path / "mine" / name
+
+
+def test_one_build_key_over_every_kernel_file_and_the_build_options(tmp_path, monkeypatch):
+    """The kernels' cache folder is named by a hash over the build options and every file of
+    hqp_bench/kernels: an edit of any of them (a shared code, a time law, a helper) or another
+    option is another folder, so numba never serves code built from other sources (it keys a
+    function on its own file only)."""
+    import shutil
+
+    from hqp_bench.kernels import build as core
+
+    copy = tmp_path / "kernels"
+    shutil.copytree(core.KERNELS_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    key = core.build_key(copy)
+    assert key == core.build_key()
+    files = sorted(p.name for p in copy.glob("*.py"))
+    assert {"build.py", "cascade.py", "codes.py", "rows.py", "time_laws.py",
+            "workspace.py"} <= set(files)
+    for name in files:
+        path = copy / name
+        text = path.read_bytes()
+        path.write_bytes(text + b"\n")
+        assert core.build_key(copy) != key, name
+        path.write_bytes(text)
+    assert core.build_key(copy) == key
+    monkeypatch.setitem(core.BUILD_ENV, "NUMBA_LOOP_VECTORIZE", "1")
+    assert core.build_key(copy) != key
+    monkeypatch.undo()
+    monkeypatch.setattr(core, "INTERNAL_OPT", 2)
+    assert core.build_key(copy) != key
+
+
+def test_every_compiled_function_is_a_kernel_file_s_and_cached_under_the_key():
+    """What numba compiles into the kernels is defined in hqp_bench/kernels (so under the
+    build key) and cached in the key's folder; a kernel module imported past load() is
+    refused rather than cached under numba's own key."""
+    from hqp_bench.kernels import build as core
+
+    K, RK = core.load(), core.rows_kernel()
+    folder = core.cache_dir()
+    seen = 0
+    for module in (K, RK):
+        for f in vars(module).values():
+            if hasattr(f, "stats") and getattr(f, "py_func", None) is not None:
+                assert f.py_func.__module__.startswith("hqp_bench.kernels."), f.py_func
+                assert Path(f.stats.cache_path).is_relative_to(folder), f.stats.cache_path
+                seen += 1
+    assert seen > 40
+    code = "import hqp_bench.kernels.rows"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode != 0 and "imported through hqp_bench.kernels.build.load()" in res.stderr
 
 
 LOAD_AND_COUNT = """
@@ -370,7 +421,7 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
 
 def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkeypatch):
     """The loop vectorizer is off while the kernel builds, also when numba re-reads its
-    configuration mid-build (it does whenever a NUMBA_* variable changes, as _cache_dir_ok's
+    configuration mid-build (it does whenever a NUMBA_* variable changes, as the build's own
     NUMBA_CACHE_DIR), and the environment and the configuration are restored after, also when
     the build fails."""
     import os
@@ -440,29 +491,3 @@ def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypat
     assert seen == {"entry_probe": base, "_internal_probe": min(core.INTERNAL_OPT, base),
                     "_by_address_probe": base}
     assert int(config.OPT) == base
-
-
-def test_the_kernel_modules_record_the_build_options():
-    """numba's cache is keyed on the kernel files: they carry the options they are built with."""
-    from hqp_bench.kernels import build as core
-    from hqp_bench.kernels import cascade as _cascade_kernel
-    from hqp_bench.kernels import rows as _rows_kernel
-
-    assert _cascade_kernel.BUILD_OPTIONS == core.BUILD_OPTIONS == _rows_kernel.BUILD_OPTIONS
-
-
-def test_the_row_kernel_records_the_source_it_compiles_from_the_trajectory_module(monkeypatch):
-    """``trajectory.quintic_scaling`` and ``ellipse_phase`` are compiled into the row kernel,
-    whose cache numba keys on the kernel file alone: the file records the functions' source
-    hashes, and a mismatch is refused at load (with the hash to record) rather than served
-    stale from the cache."""
-    from hqp_bench.kernels import build as core
-    from hqp_bench.kernels import rows as _rows_kernel
-
-    core.check_sources(_rows_kernel)  # the recorded hashes are the current sources'
-    assert set(_rows_kernel.COMPILED_SOURCES) == {"quintic_scaling", "ellipse_phase"}
-    for name in _rows_kernel.COMPILED_SOURCES:
-        monkeypatch.setitem(_rows_kernel.COMPILED_SOURCES, name, "0" * 40)
-        with pytest.raises(RuntimeError, match=f"{name} changed: set its hash in "):
-            core.check_sources(_rows_kernel)
-        monkeypatch.undo()

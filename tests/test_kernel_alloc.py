@@ -15,7 +15,9 @@ from numba import njit
 from numba.core.runtime import _nrt_python, rtsys
 
 from hqp_bench.kernels import build as core
-from hqp_bench.kernels.build import PRM_HEADER, Workspace
+from hqp_bench.kernels.codes import PRM_HEADER
+from hqp_bench.kernels import workspace
+from hqp_bench.kernels.workspace import Workspace
 from hqp_bench.qp.damping import ReferenceDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
@@ -189,8 +191,8 @@ def test_a_call_cut_short_anywhere_by_its_arenas_can_be_repeated(monkeypatch, or
         prog.out[:] = -1
         try:
             K.run_program(*args, np.zeros(floats), np.zeros(ints, dtype=np.int64),
-                          core._helper_at)
-        except core.ArenaFull:
+                          workspace.helper_at)
+        except workspace.ArenaFull:
             return None
         assert prog.out[0] == 0
         return prog.x().copy()
@@ -228,7 +230,7 @@ def test_an_error_in_each_helper_called_by_address_reaches_the_caller(monkeypatc
                 got.append(str(exc))
         return got
 
-    assert raised(core._helper_at) == [None, None]
+    assert raised(workspace.helper_at) == [None, None]
     for slot, name in enumerate(K.CALLED_AT):
         params = ", ".join(f"a{i}" for i in range(len(K.SIGNATURES[name])))
         scope = {}
@@ -236,7 +238,7 @@ def test_an_error_in_each_helper_called_by_address_reaches_the_caller(monkeypatc
         stub = njit(_nrt=False)(scope["stub"])
         stub.compile(K.CALLED_AT[name](*K.SIGNATURES[name]))
         cres = stub.overloads[K.SIGNATURES[name]]
-        table = core._helper_at.copy()
+        table = workspace.helper_at.copy()
         table[slot] = cres.library.get_pointer_to_function(cres.fndesc.mangled_name)
         assert f"stub of {name}" in raised(table), name
-    assert all("no address" in r for r in raised(np.zeros_like(core._helper_at)))
+    assert all("no address" in r for r in raised(np.zeros_like(workspace.helper_at)))

@@ -13,7 +13,7 @@ import pytest
 
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.kernels import build as core
-from hqp_bench.kernels import mujoco_c
+from hqp_bench.kernels import codes, mujoco_c
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario import load_scenario
 from hqp_bench.scenario.build import build
@@ -128,7 +128,7 @@ def test_the_compiled_frame_rows_take_the_bindings_jacobians(RK):
         jd = np.zeros((6, robot.n))
         lo, hi, e = np.zeros(rows), np.zeros(rows), np.zeros(6)
         RK.frame_bounds(core.mujoco_at, robot.handles, sid, body, buf[:rows], jd, qd, p, R,
-                        np.eye(3), p.copy(), core.REF_HOLD, 0.0, 0.0, np.zeros(1), 0.0,
+                        np.eye(3), p.copy(), codes.REF_HOLD, 0.0, 0.0, np.zeros(1), 0.0,
                         np.zeros((3, 3)), np.ones((2, 6)), lo, hi, e)
         np.testing.assert_array_equal(buf[:rows], want_J[:rows])
         assert (buf[rows:] == 7.0).all()

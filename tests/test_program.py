@@ -13,7 +13,9 @@ import pytest
 
 from hqp_bench.kernels import build as core
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.kernels.build import PRM_HEADER, Workspace
+from hqp_bench.kernels import codes
+from hqp_bench.kernels.codes import PRM_HEADER
+from hqp_bench.kernels.workspace import Workspace
 from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
@@ -444,10 +446,10 @@ def test_compiled_torque_is_the_numpy_one():
     assert clipped > 5  # the clip was exercised
     bad = qdd.copy()
     bad[3] = np.nan
-    assert torque(M, h, bad, tau_max)[1] == core.NON_FINITE
+    assert torque(M, h, bad, tau_max)[1] == codes.NON_FINITE
     with np.errstate(over="ignore"):
         huge = M * 1e308
-    assert torque(huge, h, qdd, np.zeros(0))[1] == core.NON_FINITE  # τ overflows
+    assert torque(huge, h, qdd, np.zeros(0))[1] == codes.NON_FINITE  # τ overflows
 
 
 def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torque():
@@ -498,7 +500,7 @@ def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torqu
     np.testing.assert_allclose(free.tq[1], robot.M @ free.x() + robot.h, rtol=1e-14, atol=1e-11)
     with np.errstate(over="ignore"):
         huge = robot.M * 1e308
-    assert free.run(K, ws, huge, robot.h, np.zeros(0)) == core.NON_FINITE
+    assert free.run(K, ws, huge, robot.h, np.zeros(0)) == codes.NON_FINITE
 
 
 def test_compiled_split_basis_and_rows_are_the_lapack_ones():

@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from hqp_bench.kernels import build as core
-from hqp_bench.kernels.build import PRM_HEADER, Workspace
+from hqp_bench.kernels import codes
+from hqp_bench.kernels.codes import PRM_HEADER
+from hqp_bench.kernels.workspace import Workspace
 from hqp_bench.qp.damping import NO_DAMPING
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.scenario.build import build
@@ -132,9 +134,9 @@ def test_references_are_the_stacks_with_widened_limits(old, new) -> None:
                 bound += 1  # the real limits bind in this reference: the widening matters
         prog.prm[S], prog.prm[ONE_MINUS_S] = s, 1.0 - s
         status = prog.run(K, ws)
-        if status == core.UNSETTLED:
+        if status == codes.UNSETTLED:
             continue  # the kernel hands such a tick to CascadeSolver (the controller's path)
-        assert status == core.SOLVED
+        assert status == codes.SOLVED
         np.testing.assert_allclose(prog.x(), st.x, atol=1e-9 * max(1.0, np.abs(st.x).max()),
                                    err_msg=f"s={s}")
         assert prog.n_qp == cs.n_qp

@@ -32,7 +32,9 @@ from hqp_bench.control.schedule import TransitionRequest, TransitionSchedule
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.signals.events import Event
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.kernels.build import BAD_ROWS, NO_LIMITS, NON_FINITE, PRM_HEADER, SOLVED, rows_kernel
+from hqp_bench.kernels.build import rows_kernel
+from hqp_bench.kernels.codes import BAD_ROWS, NON_FINITE, PRM_HEADER, SOLVED
+from hqp_bench.kernels.workspace import NO_LIMITS
 from hqp_bench.qp.damping import ReferenceDamping
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE,

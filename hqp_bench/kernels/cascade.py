@@ -93,19 +93,18 @@ _I = types.int64
 _F = types.float64
 _B = types.boolean
 
-# The status codes and the meta columns live in hqp_bench.kernels.build; numba freezes them into the
-# compiled code, and its cache is keyed on this file: touch it if they ever change.
-from hqp_bench.kernels.build import (  # noqa: E402
+# The status codes and the meta columns live in hqp_bench.kernels.codes; numba freezes them
+# into the compiled code (codes.py is a kernel file: a change there rebuilds the kernels).
+from hqp_bench.kernels.build import require_keyed_cache  # noqa: E402
+from hqp_bench.kernels.codes import (  # noqa: E402
     BAD_ROWS, INFEASIBLE, META_FIRST_LEVEL, META_FIRST_REF, META_FIRST_RMAP, META_FIRST_ROW,
     META_FIRST_TO_SOLVE, META_HARD_ROWS, META_HARD_START, META_LEVELS, META_REFS, META_ROWS,
     META_SLOT, META_START_LEVEL, META_START_SLOT, META_WEIGHT_SLOT, NEED_REF, NON_FINITE,
     NUMERICAL, PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_RANK_TOL, PRM_RELAX_TOL, SOLVED,
-    UNSETTLED, ArenaFull)
+    UNSETTLED)
+from hqp_bench.kernels.workspace import ArenaFull  # noqa: E402
 
-# numba keys its cache on this file: the options the kernel is built with
-# (hqp_bench.kernels.build.BUILD_OPTIONS, checked at load) are recorded here, so that
-# changing them rebuilds it.
-BUILD_OPTIONS = "loop_vectorize=0 internal_opt=1"
+require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
 
 _BIG = 1e20
 _POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_iter)

@@ -20,13 +20,11 @@ from numba.core import cgutils
 from numba.core.errors import TypingError
 from numba.extending import intrinsic
 
-from hqp_bench.kernels.build import REF_ELLIPSE, REF_HOLD, REF_QUINTIC
-from hqp_bench.trajectory import ellipse_phase, quintic_scaling
+from hqp_bench.kernels.build import require_keyed_cache
+from hqp_bench.kernels.codes import REF_ELLIPSE, REF_HOLD, REF_QUINTIC
+from hqp_bench.kernels.time_laws import ellipse_phase, quintic_scaling
 
-# numba keys its cache on this file: the options the kernel is built with
-# (hqp_bench.kernels.build.BUILD_OPTIONS, checked at load) are recorded here, so that
-# changing them rebuilds it.
-BUILD_OPTIONS = "loop_vectorize=0 internal_opt=1"
+require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
 
 
 @njit(cache=True, _nrt=False)
@@ -232,15 +230,9 @@ def site_diagnostics(at, hd, sid, i, xmat, quat, jac, G):
     return manipulability(jac, G)
 
 
-# the trajectory module's own functions, compiled: the same operations, the same values to the
-# bit. numba keys this file's cache on this file alone, but builds those functions into
-# frame_bounds and joint_bounds: the hashes of their sources are recorded here (checked at
-# load, hqp_bench.kernels.build.check_sources), so that changing one changes this file and rebuilds
-# them.
-COMPILED_SOURCES = {
-    "quintic_scaling": "438ee157467d96a09123c3c858d95c6244d417d2",
-    "ellipse_phase": "53251c3e175a80cb9dc6782ea218fb4313469916",
-}
+# the trajectories' time laws (the functions hqp_bench.trajectory samples with), compiled:
+# the same operations, the same values to the bit. time_laws.py is a kernel file, under the
+# build key with this one.
 _quintic_scaling = njit(cache=True, _nrt=False)(quintic_scaling)
 _ellipse_phase = njit(cache=True, _nrt=False)(ellipse_phase)
 

@@ -55,10 +55,11 @@ from scipy.linalg.lapack import dtrtrs as _trtrs
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.qp.problem import HQPSolution, HQPStatus, Level  # noqa: F401 (re-exported)
 from hqp_bench.kernels import build as compiled_core
-from hqp_bench.kernels.build import CORES, Workspace, hard_rows, no_hard_rows, stack  # noqa: F401 (CORES re-exported)
-from hqp_bench.kernels.build import (PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_HEADER, PRM_RANK_TOL,
-                               PRM_RELAX_TOL)
+from hqp_bench.kernels.build import CORES  # noqa: F401 (re-exported)
 from hqp_bench.kernels.build import load as load_core
+from hqp_bench.kernels.codes import (PRM_BAND, PRM_DAMPING, PRM_FEAS_TOL, PRM_HEADER, PRM_RANK_TOL,
+                                     PRM_RELAX_TOL)
+from hqp_bench.kernels.workspace import Workspace, hard_rows, no_hard_rows, stack
 from hqp_bench.qp.backends import QPBackend, QPResult, make_backend
 from hqp_bench.qp.damping import NO_DAMPING, ReferenceDamping, damping_squares, withheld
 

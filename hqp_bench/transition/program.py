@@ -26,7 +26,8 @@ from typing import Iterable
 
 import numpy as np
 
-from hqp_bench.kernels.build import META_COLUMNS, META_FIRST_LEVEL, NO_DYNAMICS, PRM_HEADER, meta_row
+from hqp_bench.kernels.codes import META_COLUMNS, META_FIRST_LEVEL, PRM_HEADER, meta_row
+from hqp_bench.kernels.workspace import NO_DYNAMICS
 from hqp_bench.transition.specs import Entry, Spec
 
 # β slots of ``prm`` (after the kernel's header: tolerances and damping)

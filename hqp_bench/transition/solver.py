@@ -16,7 +16,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hqp_bench.kernels.build import NEED_REF, SOLVED, stack
+from hqp_bench.kernels.codes import NEED_REF, SOLVED
+from hqp_bench.kernels.workspace import stack
 from hqp_bench.qp.damping import ReferenceDamping
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.specs import (Entry, Spec, blend_level, reference_weight, two_sided_rows,
