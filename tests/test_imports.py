@@ -1,4 +1,11 @@
-"""Reading a recording imports only what it needs: no controller, QP, proxsuite, scipy or MuJoCo."""
+"""Reading a recording loads no heavy library (proxsuite, quadprog, scipy, MuJoCo, numba); the
+documented import lines work.
+
+That the recording code imports no controller, QP, kernel, model, task or scenario code is the
+layer contract's (``tests/test_layers.py``: ``io`` and ``signals`` are below all of them). What
+it cannot see is which imports a run of the reading path makes (a heavy library imported inside
+a function of the writer is no import of the reader): that is the probe below.
+"""
 
 import json
 import re
@@ -10,11 +17,8 @@ import pytest
 
 from hqp_bench.cli.app import main
 
-#: modules (and everything under them) that reading a recording must not import
-HEAVY = ("hqp_bench.control.controller", "hqp_bench.control.stack_edits", "hqp_bench.qp",
-         "hqp_bench.transition", "hqp_bench.model", "hqp_bench.tasks", "hqp_bench.limits",
-         "hqp_bench.scenario", "hqp_bench.runs.sim")
-HEAVY_LIBRARIES = ("proxsuite", "quadprog", "scipy", "mujoco")
+#: libraries reading a recording must not import
+HEAVY_LIBRARIES = ("proxsuite", "quadprog", "scipy", "mujoco", "numba")
 
 
 def _modules_after(code: str) -> set[str]:
@@ -24,21 +28,20 @@ def _modules_after(code: str) -> set[str]:
     return set(json.loads(res.stdout.splitlines()[-1]))
 
 
-def test_loading_a_recording_pulls_in_no_controller_qp_or_simulator(tmp_path):
+def test_loading_a_recording_pulls_in_no_heavy_library(tmp_path):
     path = tmp_path / "swap3.mcap"
     assert main(["run", "swap3", "--out", str(path), "--quiet", "--set", "duration=0.05"]) == 0
     mods = _modules_after(f"from hqp_bench.record import load\ntr = load({str(path)!r})\n"
                           "assert tr.n_ticks == 100 and tr.events is not None")
     assert {"hqp_bench.record", "hqp_bench.io.record", "hqp_bench.signals.events", "hqp_bench.signals.trace"} <= mods
-    heavy = sorted(m for m in mods if m.split(".")[0] in HEAVY_LIBRARIES
-                   or any(m == h or m.startswith(h + ".") for h in HEAVY))
+    heavy = sorted(m for m in mods if m.split(".")[0] in HEAVY_LIBRARIES)
     assert heavy == [], heavy
 
 
 def test_the_probe_sees_heavy_imports():
     """The check above can fail: importing the controller shows up in the probe."""
     mods = _modules_after("import hqp_bench.control.controller")
-    assert "hqp_bench.control.controller" in mods and "hqp_bench.qp.hqp" in mods
+    assert {"scipy", "mujoco"} <= {m.split(".")[0] for m in mods}
 
 
 def _documented_imports() -> list[str]:
