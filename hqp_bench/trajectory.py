@@ -51,7 +51,7 @@ class Trajectory:
 
     def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
         """The trajectory as the compiled row assembly evaluates it itself, ``(kind, p0, p1,
-        vector)`` (kinds: ``hqp_bench.kernels.build.REF_*``), or None (see :meth:`kernel_input`).
+        vector)`` (kinds: ``hqp_bench.kernels.codes.REF_*``), or None (see :meth:`kernel_input`).
         A built-in kind gives None for a subclass that overrides :meth:`sample`."""
         return None
 

@@ -1,6 +1,6 @@
 """The compiled tick allocates nothing: numba's NRT allocation counters across kernel calls.
 
-Every temporary of a kernel call lives in the :class:`~hqp_bench.kernels.build.Workspace`'s scratch
+Every temporary of a kernel call lives in the :class:`~hqp_bench.kernels.workspace.Workspace`'s scratch
 arenas, and the kernel is compiled without numba's runtime (``_nrt=False``), so a call does not
 even wrap its array arguments in reference-counted records (an ordinary ``@njit`` function
 makes one NRT allocation per array argument: the probe below shows the counters see that).

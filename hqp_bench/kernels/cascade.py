@@ -30,7 +30,7 @@ snapshot (copied), a cascade that needs an offset solution stops at that level (
 ``NEED_REF``) and resumes from its own snapshot once the offset is known.
 
 **No allocation.** Every temporary lives in two scratch arenas the Python side owns
-(:class:`hqp_bench.kernels.build.Workspace`): ``S`` (float64) and ``SI`` (int64; the kernel's
+(:class:`hqp_bench.kernels.workspace.Workspace`): ``S`` (float64) and ``SI`` (int64; the kernel's
 flags are 0/1 in it). A function carves its temporaries from the front of the arena it is
 given, ``_mat(S, w, m, n)`` (``S[w:w + m n]`` as an (m, n) view, after checking that ``S``
 reaches that far) or ``_vec(S, w, k)``, and hands the rest, ``_rest(S, used)``, to its callees:
@@ -38,8 +38,8 @@ a stack discipline, so the arenas
 are free again when a function returns (a level's temporaries live only while the level is
 solved; the state that lasts is in the snapshot buffers). What a caller needs filled it passes
 in (``out`` arguments); what a factorisation produces goes into buffers of its largest size with
-the rank returned. A carve that would not fit raises :class:`~hqp_bench.kernels.build.ArenaFull`
-before anything is written out of bounds; :meth:`~hqp_bench.kernels.build.Workspace.call` grows the
+the rank returned. A carve that would not fit raises :class:`~hqp_bench.kernels.workspace.ArenaFull`
+before anything is written out of bounds; :meth:`~hqp_bench.kernels.workspace.Workspace.call` grows the
 arenas and runs the call again (a call is repeatable: it reads only its inputs and the
 snapshots it started from, and writes its results afresh). Buffers that ``np.zeros`` /
 ``np.eye`` gave before are zeroed explicitly and every sum is formed in the same order, so the
@@ -56,7 +56,7 @@ is why a carve is a numba intrinsic (inlined where it is used) rather than a fun
 **Few layers.** numba links each function's callees into the function's own compiled module
 and optimises and emits the whole again, so every layer of calls pays again for all the code
 below it. The kernel therefore has one entry, :func:`run_program`, that holds the whole cascade
-(the hard rows, the level loop, the finish); :class:`~hqp_bench.kernels.build.Workspace` runs a
+(the hard rows, the level loop, the finish); :class:`~hqp_bench.kernels.workspace.Workspace` runs a
 single cascade as a one-cascade program of it. It calls its three heavy helpers (the level QP,
 the null-space update, the minimum-norm factors) by address (:func:`_at`), as the null-space
 update calls the factors, so that their code is built once, in their own libraries; on a first
@@ -221,7 +221,7 @@ def _at(name):
     other), and its caller's build neither waits for it nor repeats it. The heavy helpers are
     called this way, so the first build's two processes build them and :func:`run_program` at
     the same time (:func:`hqp_bench.kernels.build.load`). The addresses are this process's
-    (:func:`hqp_bench.kernels.build.Workspace.call` passes them); none is frozen into cached code."""
+    (:meth:`hqp_bench.kernels.workspace.Workspace.call` passes them); none is frozen into cached code."""
     slot = list(CALLED_AT).index(name)
     restype, argtypes = CALLED_AT[name], SIGNATURES[name]
 
@@ -1156,7 +1156,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
                 prm, out, M, h, tau_max, tq, S, SI, fns):
     """Every cascade a tick needs, in one call: the kernel's one entry (a
     :class:`~hqp_bench.transition.program.TickProgram`, or the one-cascade program of
-    :meth:`~hqp_bench.kernels.build.Workspace.run`).
+    :meth:`~hqp_bench.kernels.workspace.Workspace.run`).
 
     **Tables.** The rows of the tick are written once, per task, into ``rows``, bounds in
     ``fb[0:2]``; ``rows[hr0:hr0 + mh]`` are the hard rows. Each cascade ``c`` stacks its
@@ -1212,7 +1212,7 @@ def run_program(rows, fb, lv, rmap, refx, xs, meta, pref, refmap, roots, sX, sZ,
     (int64) are the scratch arenas (see the module docstring; the first 4 C + 1 ints hold this
     function's bookkeeping: the level each cascade has reached, the offset it waits for, solved
     flags, the stack of cascades), and a call that raises
-    :class:`~hqp_bench.kernels.build.ArenaFull` can be repeated with larger ones. ``fns`` holds the
+    :class:`~hqp_bench.kernels.workspace.ArenaFull` can be repeated with larger ones. ``fns`` holds the
     addresses of the helpers of :data:`CALLED_AT`, in its order (:func:`_at`).
     """
     NC = meta.shape[0]

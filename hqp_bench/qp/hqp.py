@@ -410,7 +410,7 @@ class HierarchicalQP:
                      damping: ReferenceDamping = NO_DAMPING) -> np.ndarray:
         """One call of the compiled kernel on the stacked cascade ``c`` (core="compiled");
         returns its info array (status, level, offset needed, hard-row QPs). ``damping``: of
-        ``c`` if it is a reference cascade (:func:`~hqp_bench.kernels.build.stack`'s ``weight``)."""
+        ``c`` if it is a reference cascade (:func:`~hqp_bench.kernels.workspace.stack`'s ``weight``)."""
         prm = self.kernel_header(damping, self._prm)
         return self.workspace.run(self._kernel, c, src_k, src_j, j0, prm)
 

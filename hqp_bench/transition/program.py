@@ -224,7 +224,7 @@ class TickProgram:
             h: np.ndarray = NO_DYNAMICS[1], tau_max: np.ndarray = NO_DYNAMICS[2]) -> int:
         """One kernel call: every cascade of the tick, its temporaries in the workspace's
         scratch arenas (repeated with larger ones if they are too small:
-        :meth:`~hqp_bench.kernels.build.Workspace.call`). With the dynamics ``M``, ``h`` (eq. 6)
+        :meth:`~hqp_bench.kernels.workspace.Workspace.call`). With the dynamics ``M``, ``h`` (eq. 6)
         and the torque limits ``tau_max`` (or an empty array: none), the kernel writes the
         hard rows itself and, for a one-root program, the tick's q̈ and τ into :attr:`tq`
         (without them: the hard rows as written, no τ).
