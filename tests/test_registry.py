@@ -49,12 +49,14 @@ def test_a_sealed_registry_refuses_new_entries_and_says_why():
 
 def test_the_package_registries_are_registries():
     from hqp_bench.limits.avoidance import AVOIDANCE_KINDS
+    from hqp_bench.qp.backends import BACKENDS
     from hqp_bench.signals.registry import SIGNALS
     from hqp_bench.tasks.registry import TASK_TYPES
     from hqp_bench.trajectory import TRAJECTORY_KINDS
 
     for reg, what in ((TASK_TYPES, "task type"), (TRAJECTORY_KINDS, "trajectory kind"),
-                      (AVOIDANCE_KINDS, "avoidance kind"), (SIGNALS, "signal")):
+                      (AVOIDANCE_KINDS, "avoidance kind"), (SIGNALS, "signal"),
+                      (BACKENDS, "QP backend")):
         assert isinstance(reg, Registry) and reg.what == what and len(reg) > 0
     # the schema read the spec registries whole: they are sealed, the signals are not
     import hqp_bench.scenario.schema  # noqa: F401

@@ -13,6 +13,8 @@ from typing import Protocol
 
 import numpy as np
 
+from hqp_bench.registry import Registry
+
 #: bounds of magnitude >= INF_BOUND mean "no bound" to every backend; the HQP clips infinite
 #: bounds to +-BIG_BOUND (> INF_BOUND) before handing them over. One coupled pair, kept here.
 INF_BOUND = 1e19
@@ -41,16 +43,13 @@ class QPBackend(Protocol):
 
 #: The registered QP backends by name: the one list that the scenario schema
 #: (``controller.backend``), the CLI's ``--backend`` choices and the docs read.
-BACKENDS: dict[str, type] = {}
+BACKENDS: Registry[type] = Registry("QP backend")
 DEFAULT_BACKEND = "proxsuite"
 
 
 def register_backend(cls: type) -> type:
     """Class decorator: make a backend class selectable by its ``name``."""
-    if cls.name in BACKENDS:
-        raise ValueError(f"QP backend {cls.name!r} is registered twice")
-    BACKENDS[cls.name] = cls
-    return cls
+    return BACKENDS.register(cls.name, cls)
 
 
 def backend_names() -> tuple[str, ...]:
