@@ -195,11 +195,11 @@ def test_a_c_call_refuses_a_value_of_another_kind():
 
     @njit
     def float_for_pointer(at, x):
-        RK._mat2quat(at, (x, x))
+        RK.mujoco_calls._mat2quat(at, (x, x))
 
     @njit
     def wide_int(at, hd, a, b):
-        RK._jac_site(at, (hd[0], hd[1], a, b, hd[2]))
+        RK.mujoco_calls._jac_site(at, (hd[0], hd[1], a, b, hd[2]))
 
     with pytest.raises(TypingError, match="mju_mat2Quat takes"):
         float_for_pointer(core.mujoco_at, 1.0)

@@ -255,7 +255,7 @@ def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
     rng = np.random.default_rng(11)
     for t0, duration in ((0.5, 2.0), (0.0, 0.37), (1.0, 0.0)):
         for t in rng.uniform(t0 - 0.5, t0 + duration + 0.5, 20000):
-            assert RK._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
+            assert RK.task_rows._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
 
 
 _RUNS_AFTER_LOAD = """
@@ -321,7 +321,7 @@ def test_the_kernel_s_ellipse_phase_is_the_python_one_to_the_bit():
     for ramp, period in ((1.0, 8.0), (0.37, 0.5), (0.0, 2.0)):
         for tau in rng.uniform(-0.5, ramp + 1.0, 20000):
             s, sd, _ = quintic_scaling(tau, 0.0, ramp)
-            assert RK._ellipse_phase(tau, ramp, period, s, sd) == \
+            assert RK.task_rows._ellipse_phase(tau, ramp, period, s, sd) == \
                 ellipse_phase(tau, ramp, period, s, sd), tau
 
 

@@ -154,7 +154,7 @@ def load():
     _kernel, _rows = K, RK
     global compiled_now
     # any function built rather than loaded (a cache left half-filled rebuilds only a part)
-    compiled_now = any(sum(f.stats.cache_misses.values()) for f in _kernel_functions((K, RK)))
+    compiled_now = any(sum(f.stats.cache_misses.values()) for f in _kernel_functions((K, *RK.MODULES)))
     if compiled_now:  # a build, not a cache load: say what the wait was
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
               f"{K.run_program.stats.cache_path} for later runs)", file=sys.stderr)
@@ -230,7 +230,9 @@ def _build_options():
         config.reload_config()
 
 
-KERNEL_MODULES = ("hqp_bench.kernels.cascade", "hqp_bench.kernels.rows")
+#: the modules of kernels/ (a function named _... of one is kernel-internal; see below)
+KERNEL_MODULES = tuple(f"hqp_bench.kernels.{p.stem}" for p in sorted(KERNELS_DIR.glob("*.py"))
+                       if p.stem != "__init__")
 INTERNAL_OPT = 1  # the LLVM level of a kernel function only the kernel calls
 
 
@@ -310,7 +312,7 @@ HELPER_BUILDS = ("_jacobi", "_qr_factor", "_svd_factor", "_min_norm_factor", "_l
                  "_lu_solve", "_polish", "_level_qp")
 
 # this process's addresses of MuJoCo's C functions that the row kernel calls
-# (rows.MUJOCO_CALLS, in its order; room for 16), filled in place by load
+# (mujoco_calls.MUJOCO_CALLS, in its order; room for 16), filled in place by load
 # (hqp_bench.kernels.mujoco_c.addresses), so that every holder of the array sees them
 mujoco_at = np.zeros(16, dtype=np.int64)
 

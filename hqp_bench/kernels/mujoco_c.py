@@ -3,7 +3,7 @@
 In the 2 kHz loop a call through MuJoCo's Python bindings costs 1-5 µs, most of it the
 binding's conversion and checks of its arguments, for work of well under a microsecond
 (``mj_jacSite`` on 7 joints). The compiled core therefore calls the few functions a tick needs
-(``rows.MUJOCO_CALLS``) directly, with the raw ``mjModel*`` and ``mjData*`` of the
+(``mujoco_calls.MUJOCO_CALLS``) directly, with the raw ``mjModel*`` and ``mjData*`` of the
 controller's own robot model (:func:`handles`), from inside the kernel calls that use their
 results: the model update, the frame task's Jacobians, the loop's end-effector diagnostics.
 

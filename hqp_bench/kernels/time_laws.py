@@ -21,7 +21,7 @@ def quintic_scaling(t: float, t0: float, duration: float) -> tuple[float, float,
         return 0.0, 0.0, 0.0
     if u >= 1.0:
         return 1.0, 0.0, 0.0
-    # powers as products: the row kernel (hqp_bench.kernels.rows) compiles this function,
+    # powers as products: the row kernel (hqp_bench.kernels.task_rows) compiles this function,
     # where ``x ** 2`` would be a product but in Python the C library's pow
     w = 1.0 - u
     s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
