@@ -21,51 +21,16 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hqp_bench.qp.core import REF_ELLIPSE, REF_GIVEN, REF_HOLD, REF_QUINTIC
-from hqp_bench.scenario.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
-                              tagged_union, type_tags)
+from hqp_bench.kernels.codes import REF_ELLIPSE, REF_GIVEN, REF_HOLD, REF_QUINTIC
+from hqp_bench.kernels.time_laws import ellipse_phase, quintic_scaling
+from hqp_bench.registry import Registry
+from hqp_bench.spec_base import (NonNeg, Positive, SpecModel, SpecProblem, register_tagged,
+                                 tagged_union)
 
 __all__ = ["Trajectory", "Hold", "Quintic", "Ellipse", "quintic_scaling", "ellipse_phase",
            "TrajectorySpecBase",
            "HoldSpec", "QuinticSpec", "EllipseSpec", "TRAJECTORY_KINDS",
            "register_trajectory_kind", "trajectory_kind_names", "trajectory_spec_union"]
-
-
-def quintic_scaling(t: float, t0: float, duration: float) -> tuple[float, float, float]:
-    """Minimum-jerk time scaling s(t) in [0, 1] with ṡ and s̈ (zero velocity/acceleration at ends)."""
-    if duration <= 0.0:
-        return (1.0, 0.0, 0.0) if t >= t0 else (0.0, 0.0, 0.0)
-    u = (t - t0) / duration
-    if u <= 0.0:
-        return 0.0, 0.0, 0.0
-    if u >= 1.0:
-        return 1.0, 0.0, 0.0
-    # powers as products: the compiled row assembly (hqp_bench.qp._rows_kernel) compiles this
-    # function, where ``x ** 2`` would be a product but in Python the C library's pow
-    w = 1.0 - u
-    s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
-    sd = 30.0 * u * u * (w * w) / duration
-    sdd = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u * u) / (duration * duration)
-    return s, sd, sdd
-
-
-def ellipse_phase(tau: float, ramp: float, period: float, s: float,
-                  sd: float) -> tuple[float, float, float]:
-    """The phase θ, θ̇, θ̈ of an :class:`Ellipse` at ``tau`` seconds after its start: θ̇ rises
-    from rest to ``ω = 2π/period`` along the minimum-jerk profile, ``θ̇ = ω s(τ/ramp)``, over
-    ``ramp`` seconds; ``s``, ``sd`` are ``quintic_scaling(tau, 0, ramp)``'s s and ṡ (so that
-    the compiled row assembly, which compiles this function, needs nothing else)."""
-    w = 2.0 * math.pi / period
-    if tau <= 0.0:
-        return 0.0, 0.0, 0.0
-    if ramp <= 0.0 or tau >= ramp:
-        # integral of the ramp: ω·ramp/2, then constant speed
-        th0 = w * ramp / 2.0 if ramp > 0.0 else 0.0
-        return th0 + w * (tau - max(ramp, 0.0)), w, 0.0
-    # θ = ω ∫ s = ω ramp (2.5 u⁴ - 3 u⁵ + u⁶), as products (see quintic_scaling)
-    u = tau / ramp
-    u2 = u * u
-    return w * (ramp * (u2 * u2) * (2.5 - 3.0 * u + u2)), w * s, w * sd
 
 
 class Trajectory:
@@ -86,7 +51,7 @@ class Trajectory:
 
     def kernel_form(self) -> tuple[int, float, float, np.ndarray] | None:
         """The trajectory as the compiled row assembly evaluates it itself, ``(kind, p0, p1,
-        vector)`` (kinds: ``hqp_bench.qp.core.REF_*``), or None (see :meth:`kernel_input`).
+        vector)`` (kinds: ``hqp_bench.kernels.codes.REF_*``), or None (see :meth:`kernel_input`).
         A built-in kind gives None for a subclass that overrides :meth:`sample`."""
         return None
 
@@ -117,8 +82,8 @@ class TrajectorySpecBase(SpecModel):
 
 
 #: the registered trajectory kinds by their YAML ``type`` name (aliases included), in order
-TRAJECTORY_KINDS: dict[str, type[TrajectorySpecBase]] = {}
-_union_built = False  # set once the schema's union is assembled: later kinds could not join it
+#: (sealed once the schema's union is assembled: later kinds could not join it)
+TRAJECTORY_KINDS: Registry[type[TrajectorySpecBase]] = Registry("trajectory kind")
 
 
 def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectorySpecBase]:
@@ -129,11 +94,7 @@ def register_trajectory_kind(spec: type[TrajectorySpecBase]) -> type[TrajectoryS
     not be validated."""
     if not (isinstance(spec, type) and issubclass(spec, TrajectorySpecBase)):
         raise TypeError(f"{spec!r} is not a TrajectorySpecBase subclass")
-    tags = type_tags(spec)
-    if _union_built and tags:
-        raise RuntimeError(f"trajectory kind {tags[0]!r} registered after the scenario schema was "
-                           "assembled: import its module before hqp_bench.tasks / hqp_bench.scenario")
-    return register_tagged(TRAJECTORY_KINDS, spec, "trajectory kind")
+    return register_tagged(TRAJECTORY_KINDS, spec)
 
 
 def trajectory_kind_names() -> tuple[str, ...]:
@@ -143,8 +104,8 @@ def trajectory_kind_names() -> tuple[str, ...]:
 
 def trajectory_spec_union() -> Any:
     """The tagged union of every registered trajectory spec (the schema of a ``trajectory`` key)."""
-    global _union_built
-    _union_built = True
+    TRAJECTORY_KINDS.seal("the scenario schema was assembled: import its module before "
+                          "hqp_bench.tasks / hqp_bench.scenario")
     return tagged_union(TRAJECTORY_KINDS)
 
 

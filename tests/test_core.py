@@ -210,7 +210,7 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
         "import sys; sys.modules['numba'] = None\n"
         "import numpy as np\n"
         "from hqp_bench.qp.hqp import HierarchicalQP, Level\n"
-        "from hqp_bench.qp.core import CoreUnavailable\n"
+        "from hqp_bench.kernels.build import CoreUnavailable\n"
         "try:\n"
         "    HierarchicalQP(2)\n"
         "except CoreUnavailable as e:\n"
@@ -227,26 +227,77 @@ def test_a_kernel_that_cannot_load_says_why_and_the_reference_still_runs():
 
 
 def test_an_unwritable_package_directory_sends_numba_s_cache_elsewhere(tmp_path, monkeypatch):
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
+    name = f"hqp-bench-{core.build_key()}"
     blocker = tmp_path / "site-packages-file"
     blocker.write_text("")  # a file where the package directory would be: nothing can be written
-    # a private copy of the environment: _cache_dir_ok writes NUMBA_CACHE_DIR into it, which must
-    # not outlive the test (later subprocesses would build the kernel again in a stray cache)
-    monkeypatch.setattr(core.os, "environ", dict(core.os.environ))
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    core._cache_dir_ok(blocker)
-    assert core.os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "cache" / "hqp-bench" / "numba")
-    assert (tmp_path / "cache" / "hqp-bench" / "numba").is_dir()
-    # a writable package directory keeps numba's default (next to the module)
-    monkeypatch.delenv("NUMBA_CACHE_DIR")
-    core._cache_dir_ok(tmp_path)
-    assert "NUMBA_CACHE_DIR" not in core.os.environ
+    assert core.cache_dir(blocker) == tmp_path / "cache" / "hqp-bench" / "numba" / name
+    # a writable package directory: its own __pycache__
+    assert core.cache_dir(tmp_path) == tmp_path / "__pycache__" / name
+    # a NUMBA_CACHE_DIR of the user's: under it; one that is the folder already: itself
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine"))
+    assert core.cache_dir(tmp_path) == tmp_path / "mine" / name
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "mine" / name))
+    assert core.cache_dir(tmp_path) == tmp_path / "mine" / name
+
+
+def test_one_build_key_over_every_kernel_file_and_the_build_options(tmp_path, monkeypatch):
+    """The kernels' cache folder is named by a hash over the build options and every file of
+    hqp_bench/kernels: an edit of any of them (a shared code, a time law, a helper) or another
+    option is another folder, so numba never serves code built from other sources (it keys a
+    function on its own file only)."""
+    import shutil
+
+    from hqp_bench.kernels import build as core
+
+    copy = tmp_path / "kernels"
+    shutil.copytree(core.KERNELS_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    key = core.build_key(copy)
+    assert key == core.build_key()
+    files = sorted(p.name for p in copy.glob("*.py"))
+    assert {"build.py", "cascade.py", "codes.py", "rows.py", "time_laws.py",
+            "workspace.py"} <= set(files)
+    for name in files:
+        path = copy / name
+        text = path.read_bytes()
+        path.write_bytes(text + b"\n")
+        assert core.build_key(copy) != key, name
+        path.write_bytes(text)
+    assert core.build_key(copy) == key
+    monkeypatch.setitem(core.BUILD_ENV, "NUMBA_LOOP_VECTORIZE", "1")
+    assert core.build_key(copy) != key
+    monkeypatch.undo()
+    monkeypatch.setattr(core, "INTERNAL_OPT", 2)
+    assert core.build_key(copy) != key
+
+
+def test_every_compiled_function_is_a_kernel_file_s_and_cached_under_the_key():
+    """What numba compiles into the kernels is defined in hqp_bench/kernels (so under the
+    build key) and cached in the key's folder; a kernel module imported past load() is
+    refused rather than cached under numba's own key."""
+    from hqp_bench.kernels import build as core
+
+    K, RK = core.load(), core.rows_kernel()
+    folder = core.cache_dir()
+    seen = 0
+    for module in (K, RK):
+        for f in vars(module).values():
+            if hasattr(f, "stats") and getattr(f, "py_func", None) is not None:
+                assert f.py_func.__module__.startswith("hqp_bench.kernels."), f.py_func
+                assert Path(f.stats.cache_path).is_relative_to(folder), f.stats.cache_path
+                seen += 1
+    assert seen > 40
+    code = "import hqp_bench.kernels.rows"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode != 0 and "imported through hqp_bench.kernels.build.load()" in res.stderr
 
 
 LOAD_AND_COUNT = """
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 core.load()
 K, RK = core._kernel, core._rows
 fs = [getattr(K, f) for f in core.HELPER_BUILDS] + [getattr(RK, f) for f in core.ROWS_IN_HELPER]
@@ -263,7 +314,7 @@ def test_the_helper_process_of_a_first_build_fills_the_cache(tmp_path, monkeypat
     it starts ("compiling ...") and after it ("compiled ... in N s"); a cache load says
     neither."""
     from hqp_bench.machine import usable_cpus
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     monkeypatch.setattr(core, "usable_cpus", lambda: 1)
     assert core._start_helper_build() is None
@@ -318,7 +369,7 @@ def test_a_declared_helper_compiled_out_of_order_is_refused():
 
     from numba import float64, int64, njit
 
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     callee, caller = _probe_pair()
     K = SimpleNamespace(SIGNATURES={"_internal_probe": (float64,), "entry_probe": (int64,)},
@@ -370,7 +421,7 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
 
 def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkeypatch):
     """The loop vectorizer is off while the kernel builds, also when numba re-reads its
-    configuration mid-build (it does whenever a NUMBA_* variable changes, as _cache_dir_ok's
+    configuration mid-build (it does whenever a NUMBA_* variable changes, as the build's own
     NUMBA_CACHE_DIR), and the environment and the configuration are restored after, also when
     the build fails."""
     import os
@@ -378,7 +429,7 @@ def test_the_kernel_build_options_hold_through_the_build_and_are_restored(monkey
     from numba import njit
     from numba.core import config
 
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     monkeypatch.setattr(core.os, "environ", dict(core.os.environ))  # a private copy
     env_before = core.os.environ.get("NUMBA_LOOP_VECTORIZE")
@@ -411,7 +462,7 @@ def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypat
     from numba import njit
     from numba.core import config, event
 
-    from hqp_bench.qp import core
+    from hqp_bench.kernels import build as core
 
     monkeypatch.setattr(core, "KERNEL_MODULES", core.KERNEL_MODULES + (__name__,))
     seen = {}
@@ -440,26 +491,3 @@ def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypat
     assert seen == {"entry_probe": base, "_internal_probe": min(core.INTERNAL_OPT, base),
                     "_by_address_probe": base}
     assert int(config.OPT) == base
-
-
-def test_the_kernel_modules_record_the_build_options():
-    """numba's cache is keyed on the kernel files: they carry the options they are built with."""
-    from hqp_bench.qp import _cascade_kernel, _rows_kernel, core
-
-    assert _cascade_kernel.BUILD_OPTIONS == core.BUILD_OPTIONS == _rows_kernel.BUILD_OPTIONS
-
-
-def test_the_row_kernel_records_the_source_it_compiles_from_the_trajectory_module(monkeypatch):
-    """``trajectory.quintic_scaling`` and ``ellipse_phase`` are compiled into the row kernel,
-    whose cache numba keys on the kernel file alone: the file records the functions' source
-    hashes, and a mismatch is refused at load (with the hash to record) rather than served
-    stale from the cache."""
-    from hqp_bench.qp import _rows_kernel, core
-
-    core.check_sources(_rows_kernel)  # the recorded hashes are the current sources'
-    assert set(_rows_kernel.COMPILED_SOURCES) == {"quintic_scaling", "ellipse_phase"}
-    for name in _rows_kernel.COMPILED_SOURCES:
-        monkeypatch.setitem(_rows_kernel.COMPILED_SOURCES, name, "0" * 40)
-        with pytest.raises(RuntimeError, match=f"{name} changed: set its hash in "):
-            core.check_sources(_rows_kernel)
-        monkeypatch.undo()

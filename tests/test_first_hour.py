@@ -214,7 +214,7 @@ def test_every_option_has_help_text():
 
 
 def test_golden_check_in_an_installed_copy_says_what_to_do(tmp_path, monkeypatch, capsys):
-    from hqp_bench.io import golden
+    from hqp_bench.runs import golden
 
     monkeypatch.setattr(golden, "checkout_root", lambda: None)
     monkeypatch.setattr(golden, "GOLDEN_DIR", tmp_path / "tests" / "golden")
@@ -293,7 +293,7 @@ def test_installed_versions_meet_every_declared_floor():
 
 # ------------------------------------------------------------------ figures (item 6)
 def test_transition_windows():
-    from hqp_bench.control.events import Event
+    from hqp_bench.signals.events import Event
     from hqp_bench.runs.report import transition_windows
 
     ev = [Event(0.0, "transition_start", "a"), Event(5.0, "transition_end", "a"),
@@ -365,17 +365,17 @@ def test_a_view_of_many_runs_keeps_one_scene_per_scenario_and_a_colour_key(tmp_p
     import rerun.blueprint as rrb
 
     from hqp_bench.runs.runner import run_scenario
-    from hqp_bench.viz import view
+    from hqp_bench.viz import blueprint as layout
 
     a = run_scenario("swap3", duration=0.05, record=False).trace
     b = run_scenario("obstacle", duration=0.05, record=False).trace
     runs = [(f"s{k}", a) for k in range(4)] + [(f"o{k}", b) for k in range(3)]
-    infos = [view.run_info(lbl, k, tr) for k, (lbl, tr) in enumerate(runs)]
+    infos = [layout.run_info(lbl, k, tr) for k, (lbl, tr) in enumerate(runs)]
     assert len({i.rgb for i in infos}) == len(infos)  # no colour repeats
     res, out = _view_of(runs, tmp_path)
     infos = res["infos"]
     assert [i.is_ghost for i in infos] == [False, True, True, True, False, True, True]
-    bp = view.blueprint(infos)
+    bp = layout.blueprint(infos)
     found: dict[str, list] = {}
 
     def walk(node):
@@ -393,16 +393,16 @@ def test_a_view_of_many_runs_keeps_one_scene_per_scenario_and_a_colour_key(tmp_p
     assert all(len(t) < 160 for t in titles), max(titles, key=len)
     from rerun.chunk import RrdReader
 
-    key = [ch for ch in RrdReader(out).stream() if ch.entity_path == f"/{view.KEY_ENTITY}"]
+    key = [ch for ch in RrdReader(out).stream() if ch.entity_path == f"/{layout.KEY_ENTITY}"]
     assert key, "the colour key is in the recording"
 
 
 def test_joint_plots_span_the_motion_not_the_model_limits(reach_trace):
-    from hqp_bench.viz import view
+    from hqp_bench.viz import blueprint as layout
 
-    info = view.run_info("r", 0, reach_trace)
+    info = layout.run_info("r", 0, reach_trace)
     lo, hi = info.q_range[0]
-    (span,) = view._q_axis([info], 0).range.as_arrow_array().to_pylist()
+    (span,) = layout._q_axis([info], 0).range.as_arrow_array().to_pylist()
     assert span[0] < lo <= hi < span[1] and span[1] - span[0] < 2.0  # not ±2.9 rad
 
 
@@ -414,8 +414,8 @@ def reach_trace():
 
 
 def test_event_rows_start_with_their_time_and_abrupt_ones_say_so():
-    from hqp_bench.control.events import Event
-    from hqp_bench.viz.view import event_text
+    from hqp_bench.signals.events import Event
+    from hqp_bench.viz.logger import event_text
 
     row = event_text(Event(6.0005, "transition_start", "T2 < T1 -> T1 < T2 [abrupt, 10 s]"),
                      "swap3-abrupt")
@@ -425,7 +425,7 @@ def test_event_rows_start_with_their_time_and_abrupt_ones_say_so():
 
 # ------------------------------------------------------------------ docs (item 8)
 def test_the_golden_table_of_the_docs_is_golden_list():
-    from hqp_bench.io.golden import GOLDEN_CASES
+    from hqp_bench.runs.golden import GOLDEN_CASES
 
     text = (ROOT / "docs" / "regression.md").read_text()
     block = text.split("| case | simulated |", 1)[1].split("\n\n", 1)[0]

@@ -1,4 +1,4 @@
-"""MuJoCo's C functions called from the compiled core (hqp_bench.qp.mujoco_c): the declarations
+"""MuJoCo's C functions called from the compiled core (hqp_bench.kernels.mujoco_c): the declarations
 are checked against the installed header, a MuJoCo that differs is refused in one line, and each
 compiled call gives what the same function gives through the bindings, to the bit."""
 
@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp import core, mujoco_c
+from hqp_bench.kernels import build as core
+from hqp_bench.kernels import codes, mujoco_c
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.scenario import load_scenario
 from hqp_bench.scenario.build import build
@@ -65,11 +66,11 @@ def test_without_mujoco_s_c_library_the_core_says_why_and_the_reference_runs():
     """A fresh interpreter whose MuJoCo has no C library to be found: the compiled core fails in
     one line naming it; the reference core still runs a scenario's controller."""
     code = (
-        "from hqp_bench.qp import mujoco_c\n"
+        "from hqp_bench.kernels import mujoco_c\n"
         "def missing():\n"
         "    raise FileNotFoundError('MuJoCo C library is not in /nowhere')\n"
         "mujoco_c.library_path = missing\n"
-        "from hqp_bench.qp.core import CoreUnavailable, load\n"
+        "from hqp_bench.kernels.build import CoreUnavailable, load\n"
         "try:\n"
         "    load()\n"
         "except CoreUnavailable as e:\n"
@@ -127,7 +128,7 @@ def test_the_compiled_frame_rows_take_the_bindings_jacobians(RK):
         jd = np.zeros((6, robot.n))
         lo, hi, e = np.zeros(rows), np.zeros(rows), np.zeros(6)
         RK.frame_bounds(core.mujoco_at, robot.handles, sid, body, buf[:rows], jd, qd, p, R,
-                        np.eye(3), p.copy(), core.REF_HOLD, 0.0, 0.0, np.zeros(1), 0.0,
+                        np.eye(3), p.copy(), codes.REF_HOLD, 0.0, 0.0, np.zeros(1), 0.0,
                         np.zeros((3, 3)), np.ones((2, 6)), lo, hi, e)
         np.testing.assert_array_equal(buf[:rows], want_J[:rows])
         assert (buf[rows:] == 7.0).all()
@@ -194,11 +195,11 @@ def test_a_c_call_refuses_a_value_of_another_kind():
 
     @njit
     def float_for_pointer(at, x):
-        RK._mat2quat(at, (x, x))
+        RK.mujoco_calls._mat2quat(at, (x, x))
 
     @njit
     def wide_int(at, hd, a, b):
-        RK._jac_site(at, (hd[0], hd[1], a, b, hd[2]))
+        RK.mujoco_calls._jac_site(at, (hd[0], hd[1], a, b, hd[2]))
 
     with pytest.raises(TypingError, match="mju_mat2Quat takes"):
         float_for_pointer(core.mujoco_at, 1.0)

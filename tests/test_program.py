@@ -11,9 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import PRM_HEADER, Workspace
+from hqp_bench.kernels import codes
+from hqp_bench.kernels.codes import PRM_HEADER
+from hqp_bench.kernels.workspace import Workspace
 from hqp_bench.qp.damping import NO_DAMPING, TransitionDamping
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.resources import scenarios_dir
@@ -253,13 +255,13 @@ def test_the_kernel_s_quintic_scaling_is_the_python_one_to_the_bit():
     rng = np.random.default_rng(11)
     for t0, duration in ((0.5, 2.0), (0.0, 0.37), (1.0, 0.0)):
         for t in rng.uniform(t0 - 0.5, t0 + duration + 0.5, 20000):
-            assert RK._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
+            assert RK.task_rows._quintic_scaling(t, t0, duration) == quintic_scaling(t, t0, duration), t
 
 
 _RUNS_AFTER_LOAD = """
 import json, sys
 import numpy as np
-from hqp_bench.qp import core
+from hqp_bench.kernels import build as core
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.resources import scenarios_dir
 from hqp_bench.runs.sim import run
@@ -319,7 +321,7 @@ def test_the_kernel_s_ellipse_phase_is_the_python_one_to_the_bit():
     for ramp, period in ((1.0, 8.0), (0.37, 0.5), (0.0, 2.0)):
         for tau in rng.uniform(-0.5, ramp + 1.0, 20000):
             s, sd, _ = quintic_scaling(tau, 0.0, ramp)
-            assert RK._ellipse_phase(tau, ramp, period, s, sd) == \
+            assert RK.task_rows._ellipse_phase(tau, ramp, period, s, sd) == \
                 ellipse_phase(tau, ramp, period, s, sd), tau
 
 
@@ -444,10 +446,10 @@ def test_compiled_torque_is_the_numpy_one():
     assert clipped > 5  # the clip was exercised
     bad = qdd.copy()
     bad[3] = np.nan
-    assert torque(M, h, bad, tau_max)[1] == core.NON_FINITE
+    assert torque(M, h, bad, tau_max)[1] == codes.NON_FINITE
     with np.errstate(over="ignore"):
         huge = M * 1e308
-    assert torque(huge, h, qdd, np.zeros(0))[1] == core.NON_FINITE  # τ overflows
+    assert torque(huge, h, qdd, np.zeros(0))[1] == codes.NON_FINITE  # τ overflows
 
 
 def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torque():
@@ -498,7 +500,7 @@ def test_a_program_given_the_dynamics_writes_the_torque_rows_and_forms_the_torqu
     np.testing.assert_allclose(free.tq[1], robot.M @ free.x() + robot.h, rtol=1e-14, atol=1e-11)
     with np.errstate(over="ignore"):
         huge = robot.M * 1e308
-    assert free.run(K, ws, huge, robot.h, np.zeros(0)) == core.NON_FINITE
+    assert free.run(K, ws, huge, robot.h, np.zeros(0)) == codes.NON_FINITE
 
 
 def test_compiled_split_basis_and_rows_are_the_lapack_ones():

@@ -7,8 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from hqp_bench.cli.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,
-                                 sigterm_as_interrupt)
+from hqp_bench.exits import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK,
+                             sigterm_as_interrupt)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -34,10 +34,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
-    from hqp_bench.qp.core import CoreUnavailable
+    from hqp_bench.kernels.build import CoreUnavailable
     from hqp_bench.runs.listeners import ListenerError, ListenerStartError
     from hqp_bench.runs.runner import run_scenario, summary_line
     from hqp_bench.scenario.errors import ScenarioError
+    from hqp_bench.viz.live import live_listener
 
     sigterm_as_interrupt()
     if args.out and len(args.scenarios) > 1 and str(args.out).endswith(".mcap"):
@@ -52,7 +53,8 @@ def command(args: argparse.Namespace) -> int:
         try:
             res = run_scenario(name, overrides=args.set or [], abrupt=args.abrupt, out=args.out,
                                quiet=args.quiet, argv=sys.argv,
-                               realtime=True if args.realtime else None, live=live or None)
+                               realtime=True if args.realtime else None,
+                               add_listeners=[live_listener(**live)] if live else ())
         except ScenarioError as exc:
             print(f"hqp-bench run: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT

@@ -20,20 +20,21 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
 from hqp_bench.control import stack_edits
 from hqp_bench.control.fallback import ControllerFault, FallbackPolicy
+from hqp_bench.control.output import ControlOutput
 from hqp_bench.control.reference_use import ReferenceUse
 from hqp_bench.control.schedule import TransitionRequest, TransitionSchedule
 from hqp_bench.arrays import all_finite, clip_into
-from hqp_bench.control.events import Event
+from hqp_bench.signals.events import Event
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.qp.core import (BAD_ROWS, NO_LIMITS, NON_FINITE, PRM_BLEND_DAMPING, PRM_HEADER,
-                               SOLVED, rows_kernel)
+from hqp_bench.kernels.build import rows_kernel
+from hqp_bench.kernels.codes import BAD_ROWS, NON_FINITE, PRM_BLEND_DAMPING, PRM_HEADER, SOLVED
+from hqp_bench.kernels.workspace import NO_LIMITS
 from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE,
@@ -48,31 +49,6 @@ from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
 
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
-
-
-@dataclass(slots=True)
-class ControlOutput:
-    """One tick's command and diagnostics (``Controller.step`` passes the fields by position:
-    a new field goes last)."""
-
-    tau: np.ndarray
-    qdd: np.ndarray
-    status: HQPStatus
-    n_qp: int
-    n_backend_qp: int
-    solve_time: float  # seconds of wall clock spent in step()
-    stack: tuple[str, ...]  # structural order, highest priority first
-    betas: dict[str, float]  # activation of every task in use this tick
-    errors: dict[str, float]  # task-error norm of every task in use this tick
-    in_transition: bool
-    fallback: bool = False
-    message: str = ""
-    min_obstacle_distance: float = float("nan")
-    avoidance_rows: tuple[str, ...] = ()
-
-    @property
-    def ok(self) -> bool:
-        return self.status == HQPStatus.SOLVED
 
 
 class Controller:
@@ -128,7 +104,7 @@ class Controller:
         # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
         # tick by tick through CascadeSolver (the path every other core and fault takes)
         self.use_programs = core == "compiled"
-        # the compiled row assembly (hqp_bench.qp._rows_kernel) with the compiled core, else None
+        # the compiled row assembly (hqp_bench.kernels.rows) with the compiled core, else None
         self.rows_kernel = rows_kernel() if self.use_programs else None
         # (None with another core: a model or source used by a compiled controller before
         # goes back to its own numpy and MuJoCo calls)
@@ -580,10 +556,12 @@ class Controller:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
             if not math.isnan(d):
                 dmin = d if math.isnan(dmin) else min(dmin, d)
-        # positional, in the order of the fields: 14 keywords cost about 1.2 µs more a tick
-        return ControlOutput(tau, qdd, status, n_qp, n_backend_qp, time.perf_counter() - t0,
-                             self.stack, betas, errors, run is not None, fallback, message, dmin,
-                             self._avoid_keys if avoid else ())
+        return ControlOutput(tau=tau, qdd=qdd, status=status, n_qp=n_qp,
+                             n_backend_qp=n_backend_qp, solve_time=time.perf_counter() - t0,
+                             stack=self.stack, betas=betas, errors=errors,
+                             in_transition=run is not None, fallback=fallback, message=message,
+                             min_obstacle_distance=dmin,
+                             avoidance_rows=self._avoid_keys if avoid else ())
 
 
 def _write_avoidance_rows(rows: list, A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:

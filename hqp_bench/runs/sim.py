@@ -1,8 +1,8 @@
 """The 2 kHz loop: plant.read -> controller.step -> plant.write -> plant.step.
 
-Per-tick data go into a preallocated :class:`~hqp_bench.runs.trace.Trace`; nothing in the loop does
+Per-tick data go into a preallocated :class:`~hqp_bench.signals.trace.Trace`; nothing in the loop does
 I/O. Every ``batch_ticks`` ticks the completed rows are handed to the run's listeners
-(:class:`~hqp_bench.runs.trace.TraceListener`: recorder, progress bar, live viewer), between two
+(:class:`~hqp_bench.signals.trace.TraceListener`: recorder, progress bar, live viewer), between two
 ticks. A Ctrl-C (KeyboardInterrupt) or an exception ends the loop early: the trace keeps every
 tick recorded so far and says why it stopped, and the listeners are closed with it.
 
@@ -25,10 +25,10 @@ import numpy as np
 from hqp_bench.arrays import any_true
 from hqp_bench.control.controller import Controller
 from hqp_bench.model.plant import MujocoPlant, Plant
-from hqp_bench.qp.core import mujoco_at
+from hqp_bench.kernels.build import mujoco_at
 from hqp_bench.runs.realtime import Pacing, ticks_late
 from hqp_bench.limits.singularity import manipulability
-from hqp_bench.runs.trace import Trace, TraceListener
+from hqp_bench.signals.trace import Trace, TraceListener
 from hqp_bench.tasks.base import TracksSiteTarget
 
 # Ticks per hand-off to the listeners (0.2 s simulated). The recorder encodes each batch in its
@@ -45,7 +45,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     """Run ``duration`` seconds of closed loop; returns the trace (truncated if interrupted).
 
     ``listeners`` get ``start``, the completed rows every ``progress_every`` ticks and ``close``
-    (see :class:`~hqp_bench.runs.trace.TraceListener`), always between ticks, never inside the
+    (see :class:`~hqp_bench.signals.trace.TraceListener`), always between ticks, never inside the
     control step. ``pacing``: see the module.
     """
     n_ticks = int(round(duration / plant.dt))
@@ -77,10 +77,9 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     # the same MuJoCo functions (the site's J only when the column is filled)
     site_jac = jac if tracks_target else np.zeros((0, robot.n))
 
-    def diagnostics(i: int, out) -> None:
-        """The rest of row i: obstacle distance and the kinematic diagnostics from the
-        controller's model (at the state the step of tick i measured)."""
-        trace.min_obstacle_distance[i] = out.min_obstacle_distance
+    def diagnostics(i: int) -> None:
+        """The rest of row i: the kinematic diagnostics from the controller's model (at the
+        state the step of tick i measured)."""
         if sid is not None:
             trace.ee_pos[i] = site_xpos
             if kernel is not None:
@@ -135,7 +134,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                 trace.record(i, state.t, state.q, state.qd, out,
                              applied if applied is not None else out.tau,
                              any_true(saturated) if saturated is not None else False)
-                diagnostics(i, out)
+                diagnostics(i)
                 if (i + 1) % progress_every == 0:
                     hand_off(i + 1)
         else:
@@ -197,7 +196,7 @@ def _paced(plant: Plant, controller: Controller, trace: Trace, n_ticks: int, pac
         if out is not None:
             trace.record(i, state.t, state.q, state.qd, out, tau_applied, sat)
             trace.tau[i] = command
-            diagnostics(i, out)
+            diagnostics(i)
         else:
             trace.record_without_step(i, state.t, state.q, state.qd, command, tau_applied, sat)
         trace.deadline_missed[i] = missed
