@@ -293,7 +293,7 @@ def test_installed_versions_meet_every_declared_floor():
 
 # ------------------------------------------------------------------ figures (item 6)
 def test_transition_windows():
-    from hqp_bench.control.events import Event
+    from hqp_bench.signals.events import Event
     from hqp_bench.runs.report import transition_windows
 
     ev = [Event(0.0, "transition_start", "a"), Event(5.0, "transition_end", "a"),
@@ -414,7 +414,7 @@ def reach_trace():
 
 
 def test_event_rows_start_with_their_time_and_abrupt_ones_say_so():
-    from hqp_bench.control.events import Event
+    from hqp_bench.signals.events import Event
     from hqp_bench.viz.view import event_text
 
     row = event_text(Event(6.0005, "transition_start", "T2 < T1 -> T1 < T2 [abrupt, 10 s]"),

@@ -259,7 +259,7 @@ def test_a_one_tick_run_reports_without_a_traceback(tmp_path):
 
 def test_metrics_of_a_trace_without_ticks():
     from hqp_bench.runs import metrics
-    from hqp_bench.runs.trace import Trace
+    from hqp_bench.signals.trace import Trace
 
     tr = Trace(joint_names=["a", "b"], task_names=["x"], capacity=4, dt=0.5e-3)
     tr.meta["soft_limits"] = {"q_min": [-1, -1], "q_max": [1, 1]}
@@ -718,7 +718,7 @@ def test_a_campaign_too_large_is_refused_at_once(tmp_path):
 def test_the_report_table_flags_partial_runs():
     from hqp_bench.runs.metrics import compute
     from hqp_bench.runs.report import metrics_table
-    from hqp_bench.runs.trace import Trace
+    from hqp_bench.signals.trace import Trace
 
     rows = {}
     for label, interrupted, error in (("whole", False, ""), ("cut", False, "file is truncated"),

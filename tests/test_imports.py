@@ -29,7 +29,7 @@ def test_loading_a_recording_pulls_in_no_controller_qp_or_simulator(tmp_path):
     assert main(["run", "swap3", "--out", str(path), "--quiet", "--set", "duration=0.05"]) == 0
     mods = _modules_after(f"from hqp_bench.record import load\ntr = load({str(path)!r})\n"
                           "assert tr.n_ticks == 100 and tr.events is not None")
-    assert {"hqp_bench.record", "hqp_bench.io.record", "hqp_bench.control.events"} <= mods
+    assert {"hqp_bench.record", "hqp_bench.io.record", "hqp_bench.signals.events", "hqp_bench.signals.trace"} <= mods
     heavy = sorted(m for m in mods if m.split(".")[0] in HEAVY_LIBRARIES
                    or any(m == h or m.startswith(h + ".") for h in HEAVY))
     assert heavy == [], heavy

@@ -14,7 +14,7 @@ import pytest
 from hqp_bench.io.record import load
 from hqp_bench.runs.runner import run_scenario
 from hqp_bench.runs.sim import BATCH_TICKS
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,7 +17,7 @@ import pytest
 
 from hqp_bench.io import record
 from hqp_bench.control.controller import Event
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 
 ROOT = Path(__file__).resolve().parents[1]
 ARRAYS = ["q", "qd", "tau", "tau_applied", "solve_time", "beta", "task_error", "ee_pos", "ee_quat",
@@ -316,7 +316,7 @@ _WRITER_SCRIPT = textwrap.dedent("""
     import os, signal, sys, threading, time
     import numpy as np
     from hqp_bench.io.record import recording
-    from hqp_bench.runs.trace import Trace
+    from hqp_bench.signals.trace import Trace
 
     if sys.argv[2] == "TERM":  # what the runner does: turn SIGTERM into an exception
         def _term(signum, frame):

@@ -10,7 +10,7 @@ from scipy.optimize import LinearConstraint, minimize
 
 from hqp_bench.runs.metrics import compute
 from hqp_bench.qp.backends import BACKENDS, INF_BOUND, backend_names, make_backend
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 from hqp_bench.trajectory import Ellipse, Hold, Quintic, quintic_scaling
 
 RNG = np.random.default_rng(7)

@@ -15,7 +15,7 @@ from hqp_bench.viz import view
 from hqp_bench.io import record
 from hqp_bench.control.controller import Event
 from hqp_bench.model.robot import DEFAULT_MODEL
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 
 
 @pytest.fixture(scope="module")

@@ -30,7 +30,7 @@ from hqp_bench.control.fallback import ControllerFault, FallbackPolicy
 from hqp_bench.control.reference_use import ReferenceUse
 from hqp_bench.control.schedule import TransitionRequest, TransitionSchedule
 from hqp_bench.arrays import all_finite, clip_into
-from hqp_bench.control.events import Event
+from hqp_bench.signals.events import Event
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.core import BAD_ROWS, NO_LIMITS, NON_FINITE, SOLVED, rows_kernel
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hqp_bench.control.events import Event
+from hqp_bench.signals.events import Event
 from hqp_bench.model.robot import RobotModel
 
 

@@ -11,7 +11,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
-from hqp_bench.control.events import Event
+from hqp_bench.signals.events import Event
 from hqp_bench.transition.plans import ARRIVE, DEPART, TransitionPlan
 from hqp_bench.transition.profiles import Activation
 from hqp_bench.transition.strategies import strategy as strategy_named

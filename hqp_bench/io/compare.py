@@ -6,7 +6,7 @@ columns (NaN where the task is not in use), and a JSON header with the scenario,
 abrupt flag, duration, decimation, versions and the command that made it. :func:`save_golden`
 writes one, :func:`load_golden` reads it back as a :class:`Golden`.
 
-:func:`compare` aligns a run (a :class:`~hqp_bench.runs.trace.Trace`, a ``RunResult``, an MCAP
+:func:`compare` aligns a run (a :class:`~hqp_bench.signals.trace.Trace`, a ``RunResult``, an MCAP
 recording or another golden) with a reference (usually a golden) by *tick index*, and checks
 every channel column by column against ``|a - b| <= atol + rtol * |b|`` (``b`` the reference).
 A task in use on one side and not on the other (NaN on one side only) is an exceedance too.

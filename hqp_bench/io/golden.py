@@ -94,7 +94,7 @@ def _scenario_sha256(case: GoldenCase) -> str:
 
 
 def run_case(case: GoldenCase):
-    """Run one case headlessly (no recording); returns its :class:`~hqp_bench.runs.trace.Trace`."""
+    """Run one case headlessly (no recording); returns its :class:`~hqp_bench.signals.trace.Trace`."""
     from hqp_bench.runs.runner import run_scenario
 
     return run_scenario(case.scenario, overrides=list(case.overrides), abrupt=case.abrupt,

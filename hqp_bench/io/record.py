@@ -20,7 +20,7 @@ arrays directly (fixed layouts, vectorised over a batch of ticks), not through
 ``mcap_ros2``'s per-message encoder, and :func:`load` decodes them the same way.
 
 Writing never happens inside the control step: :class:`McapRecorder` takes rows of a
-:class:`~hqp_bench.runs.trace.Trace` in batches (``write_ticks``, waited for or queued), writes
+:class:`~hqp_bench.signals.trace.Trace` in batches (``write_ticks``, waited for or queued), writes
 them on its own thread (so a signal can never interrupt a half-written record), and is a
 context manager whose exit always finishes the file, so an interrupted run
 (KeyboardInterrupt, an exception, a signal turned into an exception by the caller) still
@@ -44,8 +44,8 @@ from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-from hqp_bench.control.events import Event
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.events import Event
+from hqp_bench.signals.trace import Trace
 
 __all__ = [
     "write_mcap", "McapRecorder", "recording", "load", "run_metadata", "provenance",
@@ -508,7 +508,7 @@ class McapRecorder:
         error = "" if exc_type is None else f"{exc_type.__name__}: {exc}"
         self.finish(interrupted=interrupted or None, error=error or None)
 
-    # -- as a TraceListener of the loop (hqp_bench.runs.trace.TraceListener; in a child process via
+    # -- as a TraceListener of the loop (hqp_bench.signals.trace.TraceListener; in a child process via
     #    hqp_bench.runs.listeners.ProcessListener, see hqp_bench.runs.runner)
     def start(self, trace: Trace) -> None:
         """Nothing to do before the first tick (the file was opened by the constructor)."""

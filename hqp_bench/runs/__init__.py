@@ -1,8 +1,8 @@
-"""Runs: the 2 kHz loop (:mod:`.sim`) and its per-tick record (:mod:`.trace`), its listeners
-and wall-clock pacing (:mod:`.listeners`, :mod:`.realtime`), headless runs of scenarios
+"""Runs: the 2 kHz loop (:mod:`.sim`, filling a :class:`hqp_bench.signals.trace.Trace`), its
+listeners and wall-clock pacing (:mod:`.listeners`, :mod:`.realtime`), headless runs of scenarios
 (:mod:`.runner`), figures of merit and the experiments' report (:mod:`.metrics`,
 :mod:`.report`), the benchmarks (:mod:`.bench`, :mod:`.scaling`), the built-in demo
 (:mod:`.demo`) and campaigns (:mod:`.sweep`).
 
-Imports nothing on purpose: reading a recording passes through here for the ``Trace``.
+Imports nothing on purpose.
 """

@@ -10,7 +10,7 @@ from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 from hqp_bench.trajectory import Quintic
 
 

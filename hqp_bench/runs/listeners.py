@@ -1,7 +1,7 @@
 """Trace listeners that run in a child process, reading the rows from shared memory.
 
-The loop (``sim.run``) fills a :class:`~hqp_bench.runs.trace.Trace` and hands completed rows to its
-:class:`~hqp_bench.runs.trace.TraceListener` s between ticks. A listener that does real work (MCAP
+The loop (``sim.run``) fills a :class:`~hqp_bench.signals.trace.Trace` and hands completed rows to its
+:class:`~hqp_bench.signals.trace.TraceListener` s between ticks. A listener that does real work (MCAP
 encoding, a live Rerun stream) would compete with the loop for the GIL if it ran in a thread,
 and show up as jitter in the controller's step times. :class:`ProcessListener` runs such a
 listener in a child process instead:
@@ -35,7 +35,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Iterator, NamedTuple
 
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 CHILD_NICE = 10  # the child's niceness increment
@@ -90,7 +90,7 @@ class ListenerStartError(RuntimeError):
 
 
 class ProcessListener:
-    """A :class:`~hqp_bench.runs.trace.TraceListener` whose work runs in a child process.
+    """A :class:`~hqp_bench.signals.trace.TraceListener` whose work runs in a child process.
 
     ``factory(*args, **kwargs)`` (a module-level callable, e.g. a class) is called in the child
     to build the real listener; :meth:`start` waits until it is built, so its errors (a path

@@ -1,4 +1,4 @@
-"""Figures of merit of a run, computed from a :class:`~hqp_bench.runs.trace.Trace` alone."""
+"""Figures of merit of a run, computed from a :class:`~hqp_bench.signals.trace.Trace` alone."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 
 
 def _nanmin(a: np.ndarray) -> float:

@@ -28,7 +28,7 @@ from hqp_bench.io.record import McapRecorder, provenance
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 from hqp_bench.scenario.schema import Scenario
 from hqp_bench.runs.sim import BATCH_TICKS, run
-from hqp_bench.runs.trace import Trace, TraceListener
+from hqp_bench.signals.trace import Trace, TraceListener
 
 LOGS = Path("logs")
 

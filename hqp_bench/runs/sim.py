@@ -1,8 +1,8 @@
 """The 2 kHz loop: plant.read -> controller.step -> plant.write -> plant.step.
 
-Per-tick data go into a preallocated :class:`~hqp_bench.runs.trace.Trace`; nothing in the loop does
+Per-tick data go into a preallocated :class:`~hqp_bench.signals.trace.Trace`; nothing in the loop does
 I/O. Every ``batch_ticks`` ticks the completed rows are handed to the run's listeners
-(:class:`~hqp_bench.runs.trace.TraceListener`: recorder, progress bar, live viewer), between two
+(:class:`~hqp_bench.signals.trace.TraceListener`: recorder, progress bar, live viewer), between two
 ticks. A Ctrl-C (KeyboardInterrupt) or an exception ends the loop early: the trace keeps every
 tick recorded so far and says why it stopped, and the listeners are closed with it.
 
@@ -28,7 +28,7 @@ from hqp_bench.model.plant import MujocoPlant, Plant
 from hqp_bench.qp.core import mujoco_at
 from hqp_bench.runs.realtime import Pacing, ticks_late
 from hqp_bench.limits.singularity import manipulability
-from hqp_bench.runs.trace import Trace, TraceListener
+from hqp_bench.signals.trace import Trace, TraceListener
 from hqp_bench.tasks.base import TracksSiteTarget
 
 # Ticks per hand-off to the listeners (0.2 s simulated). The recorder encodes each batch in its
@@ -45,7 +45,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     """Run ``duration`` seconds of closed loop; returns the trace (truncated if interrupted).
 
     ``listeners`` get ``start``, the completed rows every ``progress_every`` ticks and ``close``
-    (see :class:`~hqp_bench.runs.trace.TraceListener`), always between ticks, never inside the
+    (see :class:`~hqp_bench.signals.trace.TraceListener`), always between ticks, never inside the
     control step. ``pacing``: see the module.
     """
     n_ticks = int(round(duration / plant.dt))

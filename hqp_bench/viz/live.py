@@ -24,7 +24,7 @@ import uuid
 from pathlib import Path
 from typing import Any, Sequence
 
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 from hqp_bench.viz.view import SIGNALS, RunInfo, RunLogger, blueprint
 
 __all__ = ["LiveStream", "grpc_url", "live_signals", "PLOT_EVERY", "ARM_EVERY", "DEFAULT_PORT"]

@@ -44,7 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from hqp_bench.runs.trace import Trace
+from hqp_bench.signals.trace import Trace
 
 __all__ = ["build_recording", "view_main", "entity_label", "blueprint", "run_info", "RunInfo",
            "RunLogger", "VIEW_HZ", "PANDA_TORQUE_RATE_LIMIT"]

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from hqp_bench.control.events import Event
+from hqp_bench.signals.events import Event
 
 if TYPE_CHECKING:  # a type hint only: reading a trace needs no controller
     from hqp_bench.control.controller import ControlOutput
