@@ -29,7 +29,7 @@ from hypothesis import HealthCheck, Phase, example, given, seed, settings
 from hypothesis import strategies as st
 
 from hqp_bench.control import stack_edits
-from hqp_bench.control.controller import ControlOutput
+from hqp_bench.control.output import ControlOutput
 from hqp_bench.scenario.build import Built, build
 from hqp_bench.scenario.loading import load_scenario, parse_scenario, resolve_scenario
 

@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
 from hqp_bench.control import stack_edits
 from hqp_bench.control.fallback import ControllerFault, FallbackPolicy
+from hqp_bench.control.output import ControlOutput
 from hqp_bench.control.reference_use import ReferenceUse
 from hqp_bench.control.schedule import TransitionRequest, TransitionSchedule
 from hqp_bench.arrays import all_finite, clip_into
@@ -46,31 +46,6 @@ from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
 
 AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
-
-
-@dataclass(slots=True)
-class ControlOutput:
-    """One tick's command and diagnostics (``Controller.step`` passes the fields by position:
-    a new field goes last)."""
-
-    tau: np.ndarray
-    qdd: np.ndarray
-    status: HQPStatus
-    n_qp: int
-    n_backend_qp: int
-    solve_time: float  # seconds of wall clock spent in step()
-    stack: tuple[str, ...]  # structural order, highest priority first
-    betas: dict[str, float]  # activation of every task in use this tick
-    errors: dict[str, float]  # task-error norm of every task in use this tick
-    in_transition: bool
-    fallback: bool = False
-    message: str = ""
-    min_obstacle_distance: float = float("nan")
-    avoidance_rows: tuple[str, ...] = ()
-
-    @property
-    def ok(self) -> bool:
-        return self.status == HQPStatus.SOLVED
 
 
 class Controller:
@@ -560,10 +535,12 @@ class Controller:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
             if not math.isnan(d):
                 dmin = d if math.isnan(dmin) else min(dmin, d)
-        # positional, in the order of the fields: 14 keywords cost about 1.2 µs more a tick
-        return ControlOutput(tau, qdd, status, n_qp, n_backend_qp, time.perf_counter() - t0,
-                             self.stack, betas, errors, run is not None, fallback, message, dmin,
-                             self._avoid_keys if avoid else ())
+        return ControlOutput(tau=tau, qdd=qdd, status=status, n_qp=n_qp,
+                             n_backend_qp=n_backend_qp, solve_time=time.perf_counter() - t0,
+                             stack=self.stack, betas=betas, errors=errors,
+                             in_transition=run is not None, fallback=fallback, message=message,
+                             min_obstacle_distance=dmin,
+                             avoidance_rows=self._avoid_keys if avoid else ())
 
 
 def _write_avoidance_rows(rows: list, A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:

@@ -77,10 +77,9 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     # the same MuJoCo functions (the site's J only when the column is filled)
     site_jac = jac if tracks_target else np.zeros((0, robot.n))
 
-    def diagnostics(i: int, out) -> None:
-        """The rest of row i: obstacle distance and the kinematic diagnostics from the
-        controller's model (at the state the step of tick i measured)."""
-        trace.min_obstacle_distance[i] = out.min_obstacle_distance
+    def diagnostics(i: int) -> None:
+        """The rest of row i: the kinematic diagnostics from the controller's model (at the
+        state the step of tick i measured)."""
         if sid is not None:
             trace.ee_pos[i] = site_xpos
             if kernel is not None:
@@ -135,7 +134,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                 trace.record(i, state.t, state.q, state.qd, out,
                              applied if applied is not None else out.tau,
                              any_true(saturated) if saturated is not None else False)
-                diagnostics(i, out)
+                diagnostics(i)
                 if (i + 1) % progress_every == 0:
                     hand_off(i + 1)
         else:
@@ -197,7 +196,7 @@ def _paced(plant: Plant, controller: Controller, trace: Trace, n_ticks: int, pac
         if out is not None:
             trace.record(i, state.t, state.q, state.qd, out, tau_applied, sat)
             trace.tau[i] = command
-            diagnostics(i, out)
+            diagnostics(i)
         else:
             trace.record_without_step(i, state.t, state.q, state.qd, command, tau_applied, sat)
         trace.deadline_missed[i] = missed

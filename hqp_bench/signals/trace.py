@@ -1,5 +1,9 @@
 """The record of one run: preallocated per-tick numpy arrays, filled without any I/O.
 
+One array per registered signal (:data:`hqp_bench.signals.registry.SIGNALS`: its name, shape,
+dtype and initial value); :meth:`Trace.record` copies the signals that ``read`` a field of the
+controller's tick output, the run loop writes the others.
+
 Recording (MCAP), viewing (Rerun), metrics and regression comparison all read a
 :class:`Trace`; none of them ever calls the controller.
 
@@ -17,49 +21,24 @@ import os
 import tempfile
 import weakref
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from hqp_bench.signals.events import Event
+from hqp_bench.signals.registry import SIGNALS
 
-if TYPE_CHECKING:  # a type hint only: reading a trace needs no controller
-    from hqp_bench.control.controller import ControlOutput
-
-# The per-tick arrays: name -> (trailing shape: "" scalar, "n" joints, "T" tasks or a number;
-# dtype; initial value). Row i is tick i.
-_FIELDS: dict[str, tuple[str | int, str, Any]] = {
-    "t": ("", "f8", np.nan),
-    "q": ("n", "f8", np.nan),
-    "qd": ("n", "f8", np.nan),
-    "tau": ("n", "f8", np.nan),  # torque commanded to the drives on this tick
-    "tau_applied": ("n", "f8", np.nan),  # after the drive's saturation
-    "saturated": ("", "?", False),  # any joint saturated on this tick
-    "deadline_missed": ("", "?", False),  # the drive held the previous torque (realtime runs)
-    "solve_time": ("", "f8", np.nan),  # seconds of wall clock in Controller.step (NaN: none ran)
-    "n_qp": ("", "i4", 0),
-    "status": ("", "u1", 0),
-    "fallback": ("", "?", False),
-    "beta": ("T", "f8", np.nan),  # (N, tasks), NaN where the task is not in use
-    "task_error": ("T", "f8", np.nan),  # (N, tasks), NaN where not in use
-    "ee_pos": (3, "f8", np.nan),
-    "ee_quat": (4, "f8", np.nan),  # w, x, y, z
-    "ee_target": (3, "f8", np.nan),
-    "ee_target_quat": (4, "f8", np.nan),  # w, x, y, z (the EE task's held R_ref)
-    "manipulability": ("", "f8", np.nan),
-    "min_obstacle_distance": ("", "f8", np.nan),
-    "stack_id": ("", "i4", 0),  # index into `stacks`
-}
 _ALIGN = 64
 
 
 def _layout(N: int, n: int, T: int) -> dict[str, tuple[int, str, tuple[int, ...]]]:
     """Offset, dtype and shape of every per-tick array inside one buffer."""
     out, off = {}, 0
-    for name, (trail, dtype, _) in _FIELDS.items():
+    for name, sig in SIGNALS.items():
+        trail = sig.shape
         shape = (N,) if trail == "" else (N, {"n": n, "T": T}.get(trail, trail))  # type: ignore[arg-type]
-        out[name] = (off, dtype, shape)
-        nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        out[name] = (off, sig.dtype, shape)
+        nbytes = int(np.prod(shape)) * np.dtype(sig.dtype).itemsize
         off += -(-nbytes // _ALIGN) * _ALIGN
     out["_size"] = (max(off, 1), "", ())
     return out
@@ -102,26 +81,8 @@ class Trace:
     capacity: int
     dt: float
     shared: bool = False  # allocate the arrays in memory another process can map
-    t: np.ndarray = field(init=False)
-    q: np.ndarray = field(init=False)
-    qd: np.ndarray = field(init=False)
-    tau: np.ndarray = field(init=False)  # torque commanded to the drives (see _FIELDS)
-    tau_applied: np.ndarray = field(init=False)
-    saturated: np.ndarray = field(init=False)
-    deadline_missed: np.ndarray = field(init=False)
-    solve_time: np.ndarray = field(init=False)
-    n_qp: np.ndarray = field(init=False)
-    status: np.ndarray = field(init=False)
-    fallback: np.ndarray = field(init=False)
-    beta: np.ndarray = field(init=False)
-    task_error: np.ndarray = field(init=False)
-    ee_pos: np.ndarray = field(init=False)
-    ee_quat: np.ndarray = field(init=False)
-    ee_target: np.ndarray = field(init=False)
-    ee_target_quat: np.ndarray = field(init=False)  # w, x, y, z (the EE task's R_ref)
-    manipulability: np.ndarray = field(init=False)
-    min_obstacle_distance: np.ndarray = field(init=False)
-    stack_id: np.ndarray = field(init=False)
+    # one array per registered signal (hqp_bench.signals.registry.SIGNALS), set in
+    # __post_init__: trace.t, trace.q, trace.tau, trace.beta, ...
     stacks: list[tuple[str, ...]] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
@@ -139,6 +100,17 @@ class Trace:
         self._map_arrays(buf, lay, fill=True)
         self._task_index = {name: i for i, name in enumerate(self.task_names)}
         self._stack_index: dict[tuple[str, ...], int] = {}
+        self._bind_reads()
+
+    def _bind_reads(self) -> None:
+        """The arrays Trace.record fills from a tick's output, by the fields the signals
+        ``read`` (looked up once here, not per tick)."""
+        reads = [sig for sig in SIGNALS.values() if sig.read]
+        self._reads = [(getattr(self, sig.name), sig.read) for sig in reads if sig.shape != "T"]
+        self._task_reads = [(getattr(self, sig.name), sig.read) for sig in reads
+                            if sig.shape == "T"]
+        self._held = [getattr(self, sig.name) for sig in SIGNALS.values() if sig.held
+                      and sig.name != "stack_id"]
 
     def _map_arrays(self, buf: Any, lay: dict, fill: bool) -> None:
         for name, (off, dtype, shape) in lay.items():
@@ -147,7 +119,7 @@ class Trace:
             count = int(np.prod(shape))
             arr = np.frombuffer(buf, dtype=dtype, count=count, offset=off).reshape(shape)
             if fill:
-                arr[...] = _FIELDS[name][2]
+                arr[...] = SIGNALS[name].init
             setattr(self, name, arr)
 
     # -- sharing with another process
@@ -174,6 +146,7 @@ class Trace:
                         share.layout, fill=False)
         out._task_index = {name: i for i, name in enumerate(out.task_names)}
         out._stack_index = {}
+        out._bind_reads()
         return out
 
     def __getstate__(self) -> dict:  # pickles as plain arrays; the memory block stays here
@@ -186,28 +159,25 @@ class Trace:
         return state
 
     # -- filling
-    def record(self, i: int, t: float, q: np.ndarray, qd: np.ndarray, out: ControlOutput,
+    def record(self, i: int, t: float, q: np.ndarray, qd: np.ndarray, out: Any,
                tau_applied: np.ndarray, saturated: bool) -> None:
-        """Store tick i (no allocation beyond the diagnostics dicts)."""
+        """Store tick i: the measured state and the drive's values given here, the signals
+        that ``read`` a field of ``out`` (a :class:`~hqp_bench.control.output.ControlOutput`)
+        from it, and the stack's index. No allocation beyond the diagnostics dicts."""
         self.t[i] = t
         self.q[i] = q
         self.qd[i] = qd
-        self.tau[i] = out.tau
         self.tau_applied[i] = tau_applied
         self.saturated[i] = saturated
-        self.solve_time[i] = out.solve_time
-        self.n_qp[i] = out.n_qp
-        self.status[i] = int(out.status)
-        self.fallback[i] = out.fallback
+        for arr, attr in self._reads:
+            arr[i] = getattr(out, attr)
         idx = self._task_index
-        for name, b in out.betas.items():
-            j = idx.get(name)
-            if j is not None:
-                self.beta[i, j] = b
-        for name, e in out.errors.items():
-            j = idx.get(name)
-            if j is not None:
-                self.task_error[i, j] = e
+        for arr, attr in self._task_reads:
+            row = arr[i]
+            for name, v in getattr(out, attr).items():
+                j = idx.get(name)
+                if j is not None:
+                    row[j] = v
         sid = self._stack_index.get(out.stack)
         if sid is None:
             sid = self._stack_index[out.stack] = len(self.stacks)
@@ -219,7 +189,8 @@ class Trace:
                             tau: np.ndarray, tau_applied: np.ndarray, saturated: bool) -> None:
         """Store tick i of a realtime run on which no controller step was released (the
         controller was still busy with an earlier tick's): the measured state and the drive's
-        command; no solve time (NaN), no QPs, task diagnostics NaN, the running step's stack."""
+        command; the ``held`` signals (the running step's stack, status, fallback) keep the
+        previous row's value, the others stay unwritten (no solve time: NaN; no QPs)."""
         self.t[i] = t
         self.q[i] = q
         self.qd[i] = qd
@@ -228,8 +199,8 @@ class Trace:
         self.saturated[i] = saturated
         if i > 0:
             self.stack_id[i] = self.stack_id[i - 1]
-            self.status[i] = self.status[i - 1]
-            self.fallback[i] = self.fallback[i - 1]
+            for arr in self._held:
+                arr[i] = arr[i - 1]
         self.n_ticks = i + 1
 
     def truncated(self) -> "Trace":
