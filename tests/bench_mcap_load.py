@@ -11,11 +11,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_record import _small_trace, _tiled
-from hqp_bench.io import record
+from hqp_bench.io import chunks, loader, record
 
 def read_raw_library(path):
     from mcap.reader import make_reader
-    raw = record._Raw()
+    raw = chunks.Raw()
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -35,19 +35,19 @@ def read_raw_library(path):
 big = _tiled(_small_trace(), 60)
 d = Path(tempfile.mkdtemp())
 path = record.write_mcap(big, d / "big.mcap")
-n_msgs = sum(len(d) for d, _ in record._read_raw(path).by_channel.values())
+n_msgs = sum(len(d) for d, _ in chunks.read_raw(path).by_channel.values())
 print(f"{big.n_ticks} ticks, {n_msgs} messages, {path.stat().st_size/1e6:.1f} MB")
-hand = record._read_raw
+hand = loader.read_raw
 ref = record.load(path)
 times = {"opcode walk": [], "iter_messages": []}
 for rep in range(3):
     for name, fn in (("opcode walk", hand), ("iter_messages", read_raw_library)):
-        record._read_raw = fn
+        loader.read_raw = fn
         t0 = time.perf_counter()
         tr = record.load(path)
         times[name].append(time.perf_counter() - t0)
         assert np.array_equal(tr.q, ref.q) and tr.n_ticks == ref.n_ticks
-record._read_raw = hand
+loader.read_raw = hand
 for k, v in times.items():
     print(f"{k:14s} min {min(v):.3f} s  (all: {', '.join(f'{x:.3f}' for x in v)})")
 print(f"ratio iter_messages / opcode walk: {min(times['iter_messages'])/min(times['opcode walk']):.2f}")

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hqp_bench.io import record
+from hqp_bench.io import record, schema
 from hqp_bench.control.controller import Event
 from hqp_bench.signals.trace import Trace
 
@@ -196,7 +196,7 @@ def test_cdr_bytes_match_mcap_ros2_encoder():
                       solve_time=1e-4, status=2, fallback=True, saturated=False,
                       deadline_missed=True, manipulability=0.3, min_obstacle_distance=0.7,
                       effort_applied=[1.5] * 7))
-    lay = record._status_layout(["ee", "posture", "x"], 2, 7)
+    lay = schema.status_layout(["ee", "posture", "x"], 2, 7)
     values = {"sec": [1], "nanosec": [5], "activation": [[1.0, 0.5, 0.25]],
               "task_error": [[0.1, 0.2, 0.3]], "n_qp": [3], "solve_time": [1e-4],
               "status": [2], "fallback": [1], "saturated": [0], "deadline_missed": [1],
@@ -220,7 +220,7 @@ def test_cdr_bytes_match_mcap_ros2_encoder():
     theirs = enc(dict(header=dict(stamp=dict(sec=7, nanosec=500000), frame_id="world"),
                       name=["a", "bb", "ccc"], position=[1.0, 2.0, 3.0],
                       velocity=[4.0, 5.0, 6.0], effort=[7.0, 8.0, 9.0]))
-    lay = record._joint_state_layout(["a", "bb", "ccc"])
+    lay = schema.joint_state_layout(["a", "bb", "ccc"])
     ours = lay.fill(1, {"sec": [7], "nanosec": [500000], "position": [[1.0, 2.0, 3.0]],
                         "velocity": [[4.0, 5.0, 6.0]], "effort": [[7.0, 8.0, 9.0]]}).tobytes()
     assert ours == theirs
