@@ -8,9 +8,13 @@ from typing import Iterator
 
 import numpy as np
 
-from hqp_bench.io.schema import (TOPIC_EE_POSE, TOPIC_EE_TARGET, TOPIC_JOINT_STATES, TOPIC_STATUS,
-                                 Layout, joint_state_layout, pose_layout, status_layout)
+from hqp_bench.io.schema import (POSE_ORDER, POSE_SLOTS, POSE_TOPICS, STACK_FIELD,
+                                 TOPIC_JOINT_STATES, TOPIC_STATUS, Layout, joint_state_layout,
+                                 pose_layout, status_layout)
+from hqp_bench.signals.registry import signals_in
 from hqp_bench.signals.trace import Trace
+
+IDENTITY = (1.0, 0.0, 0.0, 0.0)  # w, x, y, z: the orientation of a pose without one
 
 __all__ = ["TickEncoder", "stamps"]
 
@@ -35,7 +39,9 @@ class TickEncoder:
         self.status_layouts: dict[tuple, Layout] = {}
 
     def messages(self, tr: Trace, a: int, b: int) -> Iterator[tuple[str, int, int, bytes]]:
-        """Rows ``[a, b)`` of ``tr`` as (topic, stamp ns, sequence, CDR bytes), tick by tick."""
+        """Rows ``[a, b)`` of ``tr`` as (topic, stamp ns, sequence, CDR bytes), tick by tick:
+        every tick's /joint_states and /hqp/status, a pose topic's only on the ticks where its
+        signals (those not ``optional``) are finite."""
         n = b - a
         sl = slice(a, b)
         ns, sec, nsec = stamps(tr.t[sl])
@@ -45,54 +51,57 @@ class TickEncoder:
             self._js_layout = joint_state_layout(tr.joint_names)
         elif key != self._layout_key:
             raise ValueError("joint or task names changed between batches of one recording")
-        nj = len(tr.joint_names)
         stamp = {"sec": sec, "nanosec": nsec}
-
-        js = self._js_layout.fill(n, {**stamp, "position": tr.q[sl], "velocity": tr.qd[sl],
-                                      "effort": tr.tau[sl]}).tobytes()
-        js_size = self._js_layout.size
-
-        status = self._encode_status(tr, a, b, nj, stamp)
-
-        pl = self.pose_layout
-        pos, quat = tr.ee_pos[sl], tr.ee_quat[sl]
-        pose_ok = np.isfinite(pos).all(1) & np.isfinite(quat).all(1)
-        pose = pl.fill(n, {**stamp, "px": pos[:, 0], "py": pos[:, 1], "pz": pos[:, 2],
-                           "qx": quat[:, 1], "qy": quat[:, 2], "qz": quat[:, 3],
-                           "qw": quat[:, 0]}).tobytes()
-        tgt = tr.ee_target[sl]
-        tgt_ok = np.isfinite(tgt).all(1)
-        # The target's orientation (the EE task's held R_ref); the identity where the trace
-        # has none (a hand-made trace, a recording from before the field existed).
-        tq = getattr(tr, "ee_target_quat", None)
-        tq = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)) if tq is None else tq[sl].copy()
-        tq[~np.isfinite(tq).all(1)] = [1.0, 0.0, 0.0, 0.0]
-        target = pl.fill(n, {**stamp, "px": tgt[:, 0], "py": tgt[:, 1], "pz": tgt[:, 2],
-                             "qx": tq[:, 1], "qy": tq[:, 2], "qz": tq[:, 3],
-                             "qw": tq[:, 0]}).tobytes()
-        ps = pl.size
-
+        js_lay = self._js_layout
+        js = js_lay.fill(n, {**stamp, **{sig.message_field: getattr(tr, sig.name)[sl]
+                                         for sig in signals_in(TOPIC_JOINT_STATES)}}).tobytes()
+        status = self._encode_status(tr, a, b, len(tr.joint_names), stamp)
+        poses = [(topic, *self._encode_pose(tr, topic, sl, stamp)) for topic in POSE_TOPICS]
         ns_l = ns.tolist()
-        pose_l, tgt_l = pose_ok.tolist(), tgt_ok.tolist()
+        js_size, ps = js_lay.size, self.pose_layout.size
         for j in range(n):
             t_ns = ns_l[j]
             seq = a + j
             yield TOPIC_JOINT_STATES, t_ns, seq, js[j * js_size:(j + 1) * js_size]
             yield TOPIC_STATUS, t_ns, seq, status[j]
-            if pose_l[j]:
-                yield TOPIC_EE_POSE, t_ns, seq, pose[j * ps:(j + 1) * ps]
-            if tgt_l[j]:
-                yield TOPIC_EE_TARGET, t_ns, seq, target[j * ps:(j + 1) * ps]
+            for topic, blob, ok in poses:
+                if ok[j]:
+                    yield topic, t_ns, seq, blob[j * ps:(j + 1) * ps]
+
+    def _encode_pose(self, tr: Trace, topic: str, sl: slice,
+                     stamp: dict[str, np.ndarray]) -> tuple[bytes, list[bool]]:
+        """A pose topic's messages of rows ``sl`` and which ticks have one. An ``optional``
+        orientation that is not finite (no target orientation held) is the identity."""
+        n = len(stamp["sec"])
+        values = dict(stamp)
+        ok = np.ones(n, bool)
+        for sig in signals_in(topic):
+            arr = getattr(tr, sig.name, None)
+            v = np.full((n, sig.shape), np.nan) if arr is None else arr[sl]
+            finite = np.isfinite(v).all(1)
+            if sig.optional:
+                v = v.copy()
+                v[~finite] = IDENTITY if sig.message_field == "orientation" else 0.0
+            else:
+                ok &= finite
+            values.update(zip(POSE_SLOTS[sig.message_field], v[:, POSE_ORDER[sig.message_field]].T))
+        return self.pose_layout.fill(n, values).tobytes(), ok.tolist()
 
     def _encode_status(self, tr: Trace, a: int, b: int, nj: int,
                        stamp: dict[str, np.ndarray]) -> list[bytes]:
+        """The /hqp/status message of each row: one layout per (stack, tasks in use outside
+        it); a task signal ("T") lists the values of those tasks."""
         n = b - a
         T = len(tr.task_names)
-        beta, err = tr.beta[a:b], tr.task_error[a:b]
+        sigs = [sig for sig in signals_in(TOPIC_STATUS) if sig.message_field != STACK_FIELD]
+        per_task = [getattr(tr, sig.name)[a:b] for sig in sigs if sig.shape == "T"]
         sid = np.asarray(tr.stack_id[a:b], dtype=np.int64)
         index = {name: k for k, name in enumerate(tr.task_names)}
-        # Layout key per tick: (stack id, bitmask of tasks in use outside the stack).
-        in_use = ~(np.isnan(beta) & np.isnan(err)) if T else np.zeros((n, 0), bool)
+        # Layout key per tick: (stack id, bitmask of tasks in use outside the stack); a task
+        # is in use on a tick where any task signal has a value for it.
+        in_use = np.zeros((n, T), bool)
+        for arr in per_task:
+            in_use |= ~np.isnan(arr)
         stack_cols = {s: [index[name] for name in tr.stacks[s] if name in index]
                       for s in np.unique(sid).tolist()}
         extra = in_use.copy()
@@ -125,20 +134,11 @@ class TickEncoder:
                     return np.zeros((len(rows), 0))
                 return np.hstack([sub[:, [c]] if c >= 0 else nan_col for c in cols])
 
-            g = lambda arr: np.asarray(arr[a:b])[rows]  # noqa: E731
-            blob = lay.fill(len(rows), {
-                "sec": stamp["sec"][rows], "nanosec": stamp["nanosec"][rows],
-                "activation": pick(beta), "task_error": pick(err),
-                "n_qp": g(tr.n_qp).astype(np.uint32),
-                "solve_time": g(tr.solve_time),
-                "status": g(tr.status).astype(np.uint8),
-                "fallback": g(tr.fallback).astype(np.uint8),
-                "saturated": g(tr.saturated).astype(np.uint8),
-                "deadline_missed": g(tr.deadline_missed).astype(np.uint8),
-                "manipulability": g(tr.manipulability),
-                "min_obstacle_distance": g(tr.min_obstacle_distance),
-                "effort_applied": g(tr.tau_applied),
-            }).tobytes()
+            values = {"sec": stamp["sec"][rows], "nanosec": stamp["nanosec"][rows]}
+            for sig in sigs:
+                arr = getattr(tr, sig.name)[a:b]
+                values[sig.message_field] = pick(arr) if sig.shape == "T" else arr[rows]
+            blob = lay.fill(len(rows), values).tobytes()
             size = lay.size
             for j, i in enumerate(rows.tolist()):
                 out[i] = blob[j * size:(j + 1) * size]

@@ -9,15 +9,17 @@ loader (:mod:`hqp_bench.io.loader`).
 from __future__ import annotations
 
 import struct
-from typing import Any, Sequence
+import textwrap
+from collections.abc import Mapping
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from hqp_bench.signals.registry import (TOPIC_EE_POSE, TOPIC_EE_TARGET, TOPIC_EVENTS,
-                                        TOPIC_JOINT_STATES, TOPIC_STATUS)
+                                        TOPIC_JOINT_STATES, TOPIC_STATUS, Signal, signals_in)
 
-__all__ = ["SCHEMAS", "CHANNELS", "FRAME_ID", "Layout", "joint_state_layout", "status_layout",
-           "pose_layout", "encode_event", "TOPIC_JOINT_STATES", "TOPIC_STATUS", "TOPIC_EVENTS",
+__all__ = ["SCHEMAS", "schemas", "STATUS_SCHEMA", "CHANNELS", "FRAME_ID", "Layout",
+           "joint_state_layout", "status_layout", "status_fields", "pose_layout", "encode_event", "TOPIC_JOINT_STATES", "TOPIC_STATUS", "TOPIC_EVENTS",
            "TOPIC_EE_POSE", "TOPIC_EE_TARGET"]
 
 FRAME_ID = "world"
@@ -45,39 +47,37 @@ JOINT_STATE_MSG = (
     "float64[] effort\n"
 )
 
-CONTROLLER_STATUS_MSG = (
+STACK_FIELD = "tasks"  # the status field the stack signal is recorded as (with stack_size)
+_STATUS_INTRO = (
     "# Per-tick diagnostics of the hqp_bench hierarchical-QP inverse-dynamics controller.\n"
     "# header.stamp: simulated time since the start of the run.\n"
     "std_msgs/Header header\n"
+)
+_STACK_FIELDS = (
     "# Tasks of this tick: the structural stack (highest priority first), then the tasks in use\n"
     "# outside it during a transition (being inserted or removed), in task-declaration order.\n"
     "string[] tasks\n"
     "# The first stack_size entries of tasks are the structural stack.\n"
     "uint32 stack_size\n"
-    "# Activation beta of each entry of tasks (NaN: not in use this tick).\n"
-    "float64[] activation\n"
-    "# Task-error norm of each entry of tasks (NaN: not in use this tick).\n"
-    "float64[] task_error\n"
-    "# Number of QPs solved this tick.\n"
-    "uint32 n_qp\n"
-    "# Wall-clock time of the controller step [s].\n"
-    "float64 solve_time\n"
-    "# 0 solved, 1 max_iter, 2 infeasible, 3 numerical (hqp_bench.qp.problem.HQPStatus).\n"
-    "uint8 status\n"
-    "# The controller fell back to its safe torque this tick.\n"
-    "bool fallback\n"
-    "# At least one drive saturated this tick.\n"
-    "bool saturated\n"
-    "# Realtime runs: no new torque reached the drives by this tick's deadline, so they held the\n"
-    "# previous one (always false in the default, unpaced simulation).\n"
-    "bool deadline_missed\n"
-    "# Yoshikawa manipulability of the EE Jacobian (NaN without an EE task).\n"
-    "float64 manipulability\n"
-    "# Smallest arm-obstacle distance [m] (NaN when there are no obstacles).\n"
-    "float64 min_obstacle_distance\n"
-    "# Torque after the drives' saturation [N m], joint order of /joint_states.\n"
-    "float64[] effort_applied\n"
 )
+
+
+def _comment(sig: Signal) -> str:
+    text = sig.doc.rstrip(".") + (f" [{sig.unit}]." if sig.unit else ".")
+    return "".join(f"# {line}\n" for line in textwrap.wrap(text, 92))
+
+
+def controller_status_msg() -> str:
+    """The ControllerStatus definition: one field per signal recorded in /hqp/status, in
+    registry order, each under its doc."""
+    out = _STATUS_INTRO
+    for sig in signals_in(TOPIC_STATUS):
+        if sig.message_field == STACK_FIELD:
+            out += _STACK_FIELDS
+        else:
+            out += _comment(sig) + f"{sig.ros_type} {sig.message_field}\n"
+    return out
+
 
 EVENT_MSG = (
     "# A controller event: transition_start, transition_end, task_inserted, task_removed,\n"
@@ -98,17 +98,37 @@ _POSE_DEPS = (
     f"{_SEP}MSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n"
 )
 
-#: schema name -> full ros2msg text (main definition, then its dependencies, ROS 2 style)
-SCHEMAS: dict[str, str] = {
-    "sensor_msgs/msg/JointState": JOINT_STATE_MSG + _HEADER_DEPS,
-    "hqp_bench_msgs/msg/ControllerStatus": CONTROLLER_STATUS_MSG + _HEADER_DEPS,
-    "hqp_bench_msgs/msg/Event": EVENT_MSG + _HEADER_DEPS,
-    "geometry_msgs/msg/PoseStamped": POSE_STAMPED_MSG + _HEADER_DEPS + _POSE_DEPS,
-}
+def schemas() -> dict[str, str]:
+    """Schema name -> full ros2msg text (main definition, then its dependencies, ROS 2 style),
+    of the signals registered now."""
+    return {
+        "sensor_msgs/msg/JointState": JOINT_STATE_MSG + _HEADER_DEPS,
+        STATUS_SCHEMA: controller_status_msg() + _HEADER_DEPS,
+        "hqp_bench_msgs/msg/Event": EVENT_MSG + _HEADER_DEPS,
+        "geometry_msgs/msg/PoseStamped": POSE_STAMPED_MSG + _HEADER_DEPS + _POSE_DEPS,
+    }
+
+
+class _Schemas(Mapping):
+    """:func:`schemas` as a mapping, read when used (a signal registered later is in it)."""
+
+    def __getitem__(self, name: str) -> str:
+        return schemas()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(schemas())
+
+    def __len__(self) -> int:
+        return len(schemas())
+
+
+#: schema name -> full ros2msg text, as of the registry now
+SCHEMAS: Mapping[str, str] = _Schemas()
+STATUS_SCHEMA = "hqp_bench_msgs/msg/ControllerStatus"
 
 CHANNELS = {
     TOPIC_JOINT_STATES: "sensor_msgs/msg/JointState",
-    TOPIC_STATUS: "hqp_bench_msgs/msg/ControllerStatus",
+    TOPIC_STATUS: STATUS_SCHEMA,
     TOPIC_EE_POSE: "geometry_msgs/msg/PoseStamped",
     TOPIC_EE_TARGET: "geometry_msgs/msg/PoseStamped",
     TOPIC_EVENTS: "hqp_bench_msgs/msg/Event",
@@ -197,40 +217,74 @@ class Layout:
 
 
 def joint_state_layout(names: Sequence[str]) -> Layout:
+    """JointState: header, names, then one float64[] per signal recorded in /joint_states
+    (position, velocity, effort: ROS's fields, which the registry's entries name)."""
     lay = Layout()
     lay.header()
     lay.strings(list(names))
-    n = len(names)
-    lay.f64_seq(n, "position")
-    lay.f64_seq(n, "velocity")
-    lay.f64_seq(n, "effort")
+    for sig in signals_in(TOPIC_JOINT_STATES):
+        lay.f64_seq(len(names), sig.message_field)
     return lay
+
+
+def status_fields(text: str | None = None) -> list[tuple[str, str]]:
+    """(ROS type, name) of the ControllerStatus fields after its header: of ``text`` (a
+    recording's own schema, which may be older or newer than this code), else of the
+    registry now."""
+    if text is None:
+        text = controller_status_msg()
+    main = text.split("=" * 80, 1)[0]
+    out = []
+    for line in main.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            kind, name = line.split()[:2]
+            if name != "header":
+                out.append((kind, name))
+    return out
+
+
+_SCALARS = {"bool": "u8", "uint8": "u8", "uint32": "u32", "int32": "i32", "float64": "f64"}
 
 
 def status_layout(tasks: Sequence[str], stack_size: int, n_joints: int,
-                   frame_id: str = FRAME_ID) -> Layout:
+                  frame_id: str = FRAME_ID, fields: Sequence[tuple[str, str]] | None = None,
+                  ) -> Layout:
+    """The ControllerStatus layout of one tick's tasks: ``fields`` (default: the registry's,
+    :func:`status_fields`) in order, each a slot named by its field. A float64[] has one value
+    per task (a "T" signal), per joint ("n") or its signal's length. Raises ValueError for a
+    field it cannot lay out (a sequence of a signal not registered here)."""
+    by_field = {sig.message_field: sig for sig in signals_in(TOPIC_STATUS)}
     lay = Layout()
     lay.header(frame_id)
-    lay.strings(list(tasks))
-    lay.u32(stack_size)
-    lay.f64_seq(len(tasks), "activation")
-    lay.f64_seq(len(tasks), "task_error")
-    lay.u32(0, "n_qp")
-    lay.f64(0.0, "solve_time")
-    lay.u8(0, "status")
-    lay.u8(0, "fallback")
-    lay.u8(0, "saturated")
-    lay.u8(0, "deadline_missed")  # in the padding before the next float64: same size as before
-    lay.f64(0.0, "manipulability")
-    lay.f64(0.0, "min_obstacle_distance")
-    lay.f64_seq(n_joints, "effort_applied")
+    for kind, name in status_fields() if fields is None else fields:
+        if name == STACK_FIELD:
+            lay.strings(list(tasks))
+        elif name == "stack_size":
+            lay.u32(stack_size)
+        elif kind in _SCALARS:
+            getattr(lay, _SCALARS[kind])(0, name)
+        elif kind == "float64[]" and name in by_field:
+            shape = by_field[name].shape
+            lay.f64_seq(len(tasks) if shape == "T" else n_joints if shape == "n" else int(shape),
+                        name)
+        else:
+            raise ValueError(f"ControllerStatus field {kind} {name}: no registered signal "
+                             "records it, so its length is unknown")
     return lay
+
+
+POSE_TOPICS = (TOPIC_EE_POSE, TOPIC_EE_TARGET)  # geometry_msgs/msg/PoseStamped
+# A pose signal's slots in the message, and which of its columns fill them: a position is
+# x, y, z; an orientation is w, x, y, z in the trace and x, y, z, w in ROS.
+POSE_SLOTS = {"position": ("px", "py", "pz"), "orientation": ("qx", "qy", "qz", "qw")}
+POSE_ORDER = {"position": [0, 1, 2], "orientation": [1, 2, 3, 0]}
 
 
 def pose_layout(frame_id: str = FRAME_ID) -> Layout:
     lay = Layout()
     lay.header(frame_id)
-    for name in ("px", "py", "pz", "qx", "qy", "qz", "qw"):
+    for name in (*POSE_SLOTS["position"], *POSE_SLOTS["orientation"]):
         lay.f64(0.0, name)
     return lay
 

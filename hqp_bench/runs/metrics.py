@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from hqp_bench.signals.registry import SIGNALS
 from hqp_bench.signals.trace import Trace
 
 
@@ -51,10 +52,22 @@ class RunMetrics:
     # the host just before the run (meta["host"], machine.host_state; NaN in older recordings)
     host_probe_us: float = float("nan")  # µs per Panda mj_step: the host's speed then
     host_loadavg_1min: float = float("nan")
-    extra: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)  # figures of registered signals named otherwise
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+_FIELD_NAMES = {f.name for f in fields(RunMetrics)}
+
+
+def _nanmean(a: np.ndarray) -> float:
+    a = np.asarray(a, dtype=float)
+    return float(np.nanmean(a)) if a.size and np.isfinite(a).any() else float("nan")
+
+
+#: how a signal's ``summary`` reduces its column (NaN rows left out; all NaN: NaN)
+_REDUCE = {"min": _nanmin, "max": _nanmax, "mean": _nanmean}
 
 
 def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = None,
@@ -83,6 +96,14 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
     st = st[np.isfinite(st)]
     pct = (lambda p: float(np.percentile(st, p))) if st.size else (lambda p: float("nan"))
     host = trace.meta.get("host") if isinstance(trace.meta.get("host"), dict) else {}
+    # the signals' own figures (registry `summary`): a RunMetrics field, else in `extra`
+    summaries: dict = {}
+    extra: dict = {}
+    for sig in SIGNALS.values():
+        if sig.summary is not None:
+            figure, how = sig.summary
+            value = _REDUCE[how](getattr(trace, sig.name)[:N])
+            (summaries if figure in _FIELD_NAMES else extra)[figure] = value
     return RunMetrics(
         ticks=N,
         duration=N * trace.dt,
@@ -91,8 +112,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         max_torque_rate_per_joint=(dtau.max(axis=0) / trace.dt).tolist(),
         peak_torque_per_joint=np.abs(tau).max(axis=0).tolist() if N else [],
         tracking_rms=rms,
-        min_obstacle_distance=_nanmin(trace.min_obstacle_distance[:N]),
-        min_manipulability=_nanmin(trace.manipulability[:N]),
+        **summaries,
         max_ee_deviation=_nanmax(np.linalg.norm(trace.ee_pos[:N] - trace.ee_target[:N], axis=1)),
         max_joint_excursion_deg=excursion,
         max_abs_q_deg=np.degrees(np.abs(q).max(axis=0)).tolist() if N else [],
@@ -111,6 +131,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         error=trace.error,
         host_probe_us=_meta_float(host, "probe_us"),
         host_loadavg_1min=_meta_float(host, "loadavg_1min"),
+        extra=extra,
     )
 
 

@@ -33,6 +33,10 @@ TOPIC_EE_TARGET = "/hqp/ee_target"  # geometry_msgs/msg/PoseStamped
 TOPIC_EVENTS = "/hqp/events"  # one message per controller event (not a per-tick signal)
 
 NAN = float("nan")
+# The topics of standard ROS messages take their message's fields only.
+_FIXED_FIELDS = {TOPIC_JOINT_STATES: ("position", "velocity", "effort"),
+                 TOPIC_EE_POSE: ("position", "orientation"),
+                 TOPIC_EE_TARGET: ("position", "orientation")}
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,18 @@ def register_signal(sig: Signal) -> Signal:
     if sig.shape not in ("", "n", "T") and not (isinstance(sig.shape, int) and sig.shape > 0):
         raise ValueError(f"signal {sig.name!r}: shape must be '', 'n', 'T' or a length >= 1 "
                          f"(got {sig.shape!r})")
+    if sig.plot is not None and sig.shape != "":
+        raise ValueError(f"signal {sig.name!r}: only a scalar signal has a plot")
+    if sig.summary is not None and sig.summary[1] not in ("min", "max", "mean"):
+        raise ValueError(f"signal {sig.name!r}: summary must reduce by min, max or mean "
+                         f"(got {sig.summary[1]!r})")
+    fixed = _FIXED_FIELDS.get(sig.topic)
+    if fixed is not None and sig.message_field not in fixed:
+        raise ValueError(f"signal {sig.name!r}: {sig.topic} has the fields {', '.join(fixed)} "
+                         f"only (a new signal goes to {TOPIC_STATUS})")
+    if sig.topic not in (STAMP, "", TOPIC_STATUS) and fixed is None:
+        raise ValueError(f"signal {sig.name!r}: topic {sig.topic!r} is not recorded (one of "
+                         f"{TOPIC_STATUS}, {', '.join(_FIXED_FIELDS)}, 'stamp' or '')")
     if sig.topic and sig.topic != STAMP:
         taken = {s.message_field for s in signals_in(sig.topic)}
         if sig.message_field in taken or sig.message_field in ("header", "stack_size"):

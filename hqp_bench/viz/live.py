@@ -25,7 +25,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from hqp_bench.signals.trace import Trace
-from hqp_bench.viz.view import SIGNALS, RunInfo, RunLogger, blueprint
+from hqp_bench.signals.registry import SIGNALS
+from hqp_bench.viz.view import EE_ERROR, RunInfo, RunLogger, blueprint, diagnostic_views
 
 __all__ = ["LiveStream", "grpc_url", "live_signals", "PLOT_EVERY", "ARM_EVERY", "DEFAULT_PORT"]
 
@@ -50,11 +51,11 @@ def grpc_url(addr: str) -> str:
 def live_signals(built: Any) -> list[str]:
     """The diagnostics a built scenario (:class:`hqp_bench.scenario.build.Built`) will have data for:
     what the live blueprint shows (the finished-run view decides from the data itself)."""
-    out = ["controller_time"]
+    has = {"": True, "ee_task": built.ee_task is not None, "obstacles": bool(built.obstacles)}
+    out = [sig.plot.entity for sig in SIGNALS.values()
+           if sig.plot is not None and has[sig.plot.needs]]
     if built.ee_task is not None:
-        out += ["manipulability", "ee_error"]
-    if built.obstacles:
-        out.append("obstacle_distance")
+        out.append(EE_ERROR)
     return out
 
 
@@ -81,7 +82,7 @@ class LiveStream:
         self.error = ""
         self.rrd = Path(rrd) if rrd is not None else None
         info = RunInfo(label, 0, len(joint_names), list(task_names),
-                       [k for k in SIGNALS if k in signals])
+                       [k for k in diagnostic_views() if k in signals])
         self.rec = rec = rr.RecordingStream("hqp-bench", recording_id=uuid.uuid4())
         sinks: list[Any] = []
         if spawn:

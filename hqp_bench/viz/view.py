@@ -44,10 +44,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from hqp_bench.signals.registry import SIGNALS
 from hqp_bench.signals.trace import Trace
 
 __all__ = ["build_recording", "view_main", "entity_label", "blueprint", "run_info", "RunInfo",
-           "RunLogger", "VIEW_HZ", "PANDA_TORQUE_RATE_LIMIT"]
+           "RunLogger", "VIEW_HZ", "PANDA_TORQUE_RATE_LIMIT", "diagnostic_views"]
 
 VIEW_HZ = 60.0  # rate of the 3D poses in `hqp-bench view`
 TIMELINE = "sim_time"
@@ -67,13 +68,26 @@ COLOR_KEY_MAX = 4  # view titles name the runs' colours up to this many runs; be
 CONTROLLER_BUDGET_MS = 0.5  # the 2 kHz tick's budget, a line in the controller-time plot
 CONTROLLER_AXIS_MS = 2 * CONTROLLER_BUDGET_MS  # host stalls above this leave the plot
 
-# Per-run diagnostics (entity under the run's path -> view title); a view only with data.
-SIGNALS: dict[str, str] = {
-    "manipulability": "Manipulability (Yoshikawa)",
-    "obstacle_distance": "Min. obstacle distance [m]",
-    "ee_error": "EE position error [m]",
-    "controller_time": "Controller time per tick [ms]",
-}
+EE_ERROR = "ee_error"  # |EE position - EE target|: a diagnostic derived from two signals
+
+
+def diagnostic_views() -> dict[str, str]:
+    """Per-run diagnostics (entity under the run's path -> view title; a view only with data):
+    every registered signal with a ``plot`` (:mod:`hqp_bench.signals.registry`), then the EE
+    position error."""
+    out = {sig.plot.entity: sig.plot.title for sig in SIGNALS.values() if sig.plot is not None}
+    out[EE_ERROR] = "EE position error [m]"
+    return out
+
+
+def diagnostic_values(tr: Trace, rows: Any) -> dict[str, tuple[np.ndarray, str | None]]:
+    """Entity -> (values at ``rows``, Rerun aggregation policy) of every diagnostic view."""
+    out: dict[str, tuple[np.ndarray, str | None]] = {}
+    for sig in SIGNALS.values():
+        if sig.plot is not None:
+            out[sig.plot.entity] = (getattr(tr, sig.name)[rows] * sig.plot.scale, sig.plot.policy)
+    out[EE_ERROR] = (np.linalg.norm(tr.ee_pos[rows] - tr.ee_target[rows], axis=1), None)
+    return out
 
 
 def entity_label(label: str) -> str:
@@ -390,7 +404,7 @@ class RunInfo:
     index: int
     n_joints: int
     tasks: list[str] = field(default_factory=list)  # task names with data
-    signals: list[str] = field(default_factory=list)  # keys of SIGNALS with data
+    signals: list[str] = field(default_factory=list)  # diagnostic_views() keys with data
     scene: str = ""  # the scenario's name: runs of one scenario share a 3-D view
     ghost: bool | None = None  # drawn as a ghost (default: every run after the first)
     max_dtau: float = float("nan")  # the run's largest |Δτ| [N m] (a finished run's)
@@ -418,11 +432,8 @@ def run_info(label: str, index: int, trace: Trace) -> RunInfo:
     N = trace.n_ticks
     tasks = [name for j, name in enumerate(trace.task_names)
              if np.isfinite(trace.beta[:N, j]).any() or np.isfinite(trace.task_error[:N, j]).any()]
-    data = {"manipulability": trace.manipulability[:N],
-            "obstacle_distance": trace.min_obstacle_distance[:N],
-            "ee_error": np.linalg.norm(trace.ee_pos[:N] - trace.ee_target[:N], axis=1),
-            "controller_time": trace.solve_time[:N]}
-    signals = [k for k in SIGNALS if np.isfinite(data[k]).any()]
+    data = diagnostic_values(trace, slice(0, N))
+    signals = [k for k in diagnostic_views() if np.isfinite(data[k][0]).any()]
     q = trace.q[:N]
     dtau = np.abs(np.diff(trace.tau[:N], axis=0)) if N > 1 else np.zeros((0, 1))
     with np.errstate(all="ignore"):
@@ -535,7 +546,7 @@ def blueprint(infos: Sequence[RunInfo]):
                                for j in range(nj)],
                              grid_columns=2, name="Joints"))
     diag = []
-    for key, title in SIGNALS.items():
+    for key, title in diagnostic_views().items():
         runs = [i for i in infos if key in i.signals]
         if not runs:
             continue
@@ -831,15 +842,10 @@ class RunLogger:
                          f"{label} e {task}", col)
         self._series(f"{base}/in_transition", tp, transition_flag(tp, events),
                      f"{label} in transition", col, width=1.0)
-        self._series(f"{base}/manipulability", tp, tr.manipulability[plain],
-                     f"{label} manipulability", col)
-        self._series(f"{base}/obstacle_distance", tp, tr.min_obstacle_distance[plain],
-                     f"{label} min obstacle distance [m]", col)
-        self._series(f"{base}/controller_time", tp, tr.solve_time[plain] * 1e3,
-                     f"{label} controller time [ms]", col, policy="max")
-        self._series(f"{base}/ee_error", tp,
-                     np.linalg.norm(tr.ee_pos[plain] - tr.ee_target[plain], axis=1),
-                     f"{label} EE position error [m]", col)
+        titles = diagnostic_views()
+        for entity, (values, policy) in diagnostic_values(tr, plain).items():
+            self._series(f"{base}/{entity}", tp, values, f"{label} {titles[entity]}", col,
+                         policy=policy)
         ends = np.array([t[a], t[b - 1]])
         for path, value, name, c in self._limits:
             self._series(path, ends, np.array([value, value]), name, c, width=1.0)
