@@ -354,7 +354,7 @@ def test_heat_map_text_is_dark_on_light_cells():
 
 # ------------------------------------------------------------------ the view (item 5)
 def _view_of(runs, tmp_path):
-    from hqp_bench.viz import view
+    from hqp_bench.viz import logger as view
 
     out = tmp_path / "v.rrd"
     res = view.build_recording(runs, save=out)
@@ -365,7 +365,7 @@ def test_a_view_of_many_runs_keeps_one_scene_per_scenario_and_a_colour_key(tmp_p
     import rerun.blueprint as rrb
 
     from hqp_bench.runs.runner import run_scenario
-    from hqp_bench.viz import view
+    from hqp_bench.viz import logger as view
 
     a = run_scenario("swap3", duration=0.05, record=False).trace
     b = run_scenario("obstacle", duration=0.05, record=False).trace
@@ -398,7 +398,7 @@ def test_a_view_of_many_runs_keeps_one_scene_per_scenario_and_a_colour_key(tmp_p
 
 
 def test_joint_plots_span_the_motion_not_the_model_limits(reach_trace):
-    from hqp_bench.viz import view
+    from hqp_bench.viz import logger as view
 
     info = view.run_info("r", 0, reach_trace)
     lo, hi = info.q_range[0]
@@ -415,7 +415,7 @@ def reach_trace():
 
 def test_event_rows_start_with_their_time_and_abrupt_ones_say_so():
     from hqp_bench.signals.events import Event
-    from hqp_bench.viz.view import event_text
+    from hqp_bench.viz.logger import event_text
 
     row = event_text(Event(6.0005, "transition_start", "T2 < T1 -> T1 < T2 [abrupt, 10 s]"),
                      "swap3-abrupt")

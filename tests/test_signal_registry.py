@@ -14,7 +14,7 @@ from hqp_bench.signals import registry
 from hqp_bench.signals.registry import (SIGNALS, STAMP, Plot, Signal, register_signal,
                                         unregister_signal)
 from hqp_bench.signals.trace import Trace
-from hqp_bench.viz import view
+from hqp_bench.viz import logger as view
 
 
 @pytest.fixture

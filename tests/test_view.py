@@ -1,4 +1,4 @@
-"""Rerun conversion (hqp_bench.viz.view): entity paths, row counts, 3D geometry, CLI entry."""
+"""Rerun conversion (hqp_bench.viz.logger): entity paths, row counts, 3D geometry, CLI entry."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hqp_bench.viz import view
+from hqp_bench.viz import logger as view
 
 from hqp_bench.io import record
 from hqp_bench.control.controller import Event
