@@ -354,7 +354,7 @@ def test_heat_map_text_is_dark_on_light_cells():
 
 # ------------------------------------------------------------------ the view (item 5)
 def _view_of(runs, tmp_path):
-    from hqp_bench.viz import logger as view
+    from hqp_bench.viz import view
 
     out = tmp_path / "v.rrd"
     res = view.build_recording(runs, save=out)
@@ -365,17 +365,17 @@ def test_a_view_of_many_runs_keeps_one_scene_per_scenario_and_a_colour_key(tmp_p
     import rerun.blueprint as rrb
 
     from hqp_bench.runs.runner import run_scenario
-    from hqp_bench.viz import logger as view
+    from hqp_bench.viz import blueprint as layout
 
     a = run_scenario("swap3", duration=0.05, record=False).trace
     b = run_scenario("obstacle", duration=0.05, record=False).trace
     runs = [(f"s{k}", a) for k in range(4)] + [(f"o{k}", b) for k in range(3)]
-    infos = [view.run_info(lbl, k, tr) for k, (lbl, tr) in enumerate(runs)]
+    infos = [layout.run_info(lbl, k, tr) for k, (lbl, tr) in enumerate(runs)]
     assert len({i.rgb for i in infos}) == len(infos)  # no colour repeats
     res, out = _view_of(runs, tmp_path)
     infos = res["infos"]
     assert [i.is_ghost for i in infos] == [False, True, True, True, False, True, True]
-    bp = view.blueprint(infos)
+    bp = layout.blueprint(infos)
     found: dict[str, list] = {}
 
     def walk(node):
@@ -393,16 +393,16 @@ def test_a_view_of_many_runs_keeps_one_scene_per_scenario_and_a_colour_key(tmp_p
     assert all(len(t) < 160 for t in titles), max(titles, key=len)
     from rerun.chunk import RrdReader
 
-    key = [ch for ch in RrdReader(out).stream() if ch.entity_path == f"/{view.KEY_ENTITY}"]
+    key = [ch for ch in RrdReader(out).stream() if ch.entity_path == f"/{layout.KEY_ENTITY}"]
     assert key, "the colour key is in the recording"
 
 
 def test_joint_plots_span_the_motion_not_the_model_limits(reach_trace):
-    from hqp_bench.viz import logger as view
+    from hqp_bench.viz import blueprint as layout
 
-    info = view.run_info("r", 0, reach_trace)
+    info = layout.run_info("r", 0, reach_trace)
     lo, hi = info.q_range[0]
-    (span,) = view._q_axis([info], 0).range.as_arrow_array().to_pylist()
+    (span,) = layout._q_axis([info], 0).range.as_arrow_array().to_pylist()
     assert span[0] < lo <= hi < span[1] and span[1] - span[0] < 2.0  # not ±2.9 rad
 
 

@@ -21,7 +21,7 @@ from hqp_bench.runs import runner
 
 from hqp_bench.viz import live
 
-from hqp_bench.viz import logger as view
+from hqp_bench.viz import view
 
 from hqp_bench.io import record
 from hqp_bench.cli.app import main

@@ -223,7 +223,7 @@ def test_bench_scaling_plots_two_sizes_and_says_why_there_is_no_fit(tmp_path, ca
 def test_a_chain_recording_names_its_model_for_the_viewer(tmp_path):
     from hqp_bench.io.record import load
     from hqp_bench.runs.runner import run_scenario
-    from hqp_bench.viz.logger import _resolve_model
+    from hqp_bench.viz.arm import resolve_model as _resolve_model
 
     r = run_scenario(chain.MODELS_DIR.parent / "scenarios" / "scaling" / "chain7_reach.yaml",
                      out=tmp_path, duration=0.01)

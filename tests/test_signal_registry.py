@@ -14,7 +14,7 @@ from hqp_bench.signals import registry
 from hqp_bench.signals.registry import (SIGNALS, STAMP, Plot, Signal, register_signal,
                                         unregister_signal)
 from hqp_bench.signals.trace import Trace
-from hqp_bench.viz import logger as view
+from hqp_bench.viz import blueprint as layout
 
 
 @pytest.fixture
@@ -75,8 +75,8 @@ def test_a_signal_of_one_entry_reaches_trace_mcap_loader_metrics_and_view(tmp_pa
 
     m = metrics.compute(back)
     assert m.extra["max_backend_qp"] == tr.n_backend_qp.max()
-    assert view.diagnostic_views()["backend_qps"] == "QPs solved by the backend"
-    assert "backend_qps" in view.run_info("r", 0, back).signals
+    assert layout.diagnostic_views()["backend_qps"] == "QPs solved by the backend"
+    assert "backend_qps" in layout.run_info("r", 0, back).signals
 
 
 def test_a_recording_made_before_a_signal_existed_loads_with_its_initial_value(

@@ -1,4 +1,4 @@
-"""Rerun conversion (hqp_bench.viz.logger): entity paths, row counts, 3D geometry, CLI entry."""
+"""Rerun conversion (hqp_bench.viz.view and its parts): entity paths, row counts, 3D geometry, CLI entry."""
 
 from __future__ import annotations
 
@@ -10,7 +10,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from hqp_bench.viz import logger as view
+from hqp_bench.viz import view
+from hqp_bench.viz import arm
+from hqp_bench.viz import blueprint as layout
+from hqp_bench.viz import logger
 
 from hqp_bench.io import record
 from hqp_bench.control.controller import Event
@@ -74,7 +77,7 @@ def _blueprint_views(path: Path) -> set[tuple[str, str]]:
 
 
 def _decimated(n: int, dt: float) -> int:
-    step = max(1, int(round(1.0 / (view.VIEW_HZ * dt))))
+    step = max(1, int(round(1.0 / (layout.VIEW_HZ * dt))))
     idx = np.arange(0, n, step)
     return len(idx) + (idx[-1] != n - 1)
 
@@ -152,7 +155,7 @@ def test_two_runs_overlaid_in_one_rrd(reach, tmp_path):
 
 def test_arm_geometry_matches_mujoco(reach):
     """Capsule end points from the logged body poses + body-frame specs = MuJoCo's geoms."""
-    geom = view._ArmGeometry(DEFAULT_MODEL)
+    geom = arm.ArmGeometry(DEFAULT_MODEL)
     m = geom.model
     qidx = geom.qpos_index(reach.joint_names)
     q = reach.q[[0, reach.n_ticks - 1]] + np.array([0.3, -0.2, 0.4, 0.1, -0.5, 0.2, 0.6])
@@ -197,7 +200,7 @@ def test_obstacles_and_soft_limits(reach, tmp_path):
                "obstacles": [{"name": "extra", "type": "sphere", "pos": [0.3, -0.3, 0.4],
                               "size": 0.04}]}
     tr.min_obstacle_distance = np.linspace(0.3, 0.1, reach.n_ticks)
-    geom = view._ArmGeometry(model)
+    geom = arm.ArmGeometry(model)
     names = [mujoco.mj_id2name(geom.model, mujoco.mjtObj.mjOBJ_GEOM, g)
              for g in geom.obstacle_geoms]
     assert sorted(names) == ["ball", "tabletop"]
@@ -344,7 +347,7 @@ def test_block_peaks_keep_every_largest_step():
     rng = np.random.default_rng(1)
     values = rng.normal(size=(95, 3))
     idx = np.arange(7, 102)
-    got_idx, got = view._block_peaks(idx, values, 10)
+    got_idx, got = logger._block_peaks(idx, values, 10)
     ref_idx, ref = [], []
     for b in range(idx[0] // 10, idx[-1] // 10 + 1):
         rows = np.flatnonzero(idx // 10 == b)
@@ -352,7 +355,7 @@ def test_block_peaks_keep_every_largest_step():
         ref.append([values[rows, j][np.argmax(np.abs(values[rows, j]))] for j in range(3)])
     assert got_idx.tolist() == ref_idx
     np.testing.assert_array_equal(got, ref)
-    same_idx, same = view._block_peaks(idx, values, 1)
+    same_idx, same = logger._block_peaks(idx, values, 1)
     assert same_idx is idx and same is values
 
 
@@ -369,12 +372,12 @@ def test_views_without_data_are_left_out(reach):
     no_ee.task_error = reach.task_error.copy()
     no_ee.beta[:, 1] = np.nan
     no_ee.task_error[:, 1] = np.nan
-    info = view.run_info("a", 0, no_ee)
+    info = layout.run_info("a", 0, no_ee)
     assert info.signals == ["controller_time"] and info.tasks == ["ee"]
     with_obst = Trace.__new__(Trace)
     with_obst.__dict__.update(reach.__dict__)
     with_obst.min_obstacle_distance = np.full(reach.n_ticks, 0.2)
-    assert "obstacle_distance" in view.run_info("b", 1, with_obst).signals
+    assert "obstacle_distance" in layout.run_info("b", 1, with_obst).signals
 
     def titles(bp) -> list[str]:
         out = []
@@ -389,11 +392,11 @@ def test_views_without_data_are_left_out(reach):
         walk(bp.root_container)
         return out
 
-    alone = titles(view.blueprint([info]))
+    alone = titles(layout.blueprint([info]))
     assert not any(t.startswith(("Manipulability", "EE position", "Min. obstacle", "β posture"))
                    for t in alone)
     assert "β ee  —  a" in alone and "Events — a" in alone
-    both = titles(view.blueprint([info, view.run_info("b", 1, with_obst)]))
+    both = titles(layout.blueprint([info, layout.run_info("b", 1, with_obst)]))
     assert "Min. obstacle distance [m]  —  orange: b" in both  # only the run with data
     assert "β posture  —  orange: b" in both
     assert "Events (each row: time, run, event)" in both

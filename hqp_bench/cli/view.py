@@ -13,6 +13,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
-    from hqp_bench.viz.logger import view_main
+    from hqp_bench.viz.view import view_main
 
     return view_main(args.runs, args.save)

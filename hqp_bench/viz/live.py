@@ -4,7 +4,7 @@
 feeds the MCAP recorder, every ``runner.BATCH_TICKS`` ticks, between two control steps). The
 loop only hands over "rows < stop are complete" (a lock and a notify); a background thread
 logs those rows into Rerun with :class:`hqp_bench.viz.logger.RunLogger`, the code ``hqp-bench view``
-uses, under the same :func:`hqp_bench.viz.logger.blueprint`. The stream is thinned: every
+uses, under the same :func:`hqp_bench.viz.blueprint.blueprint`. The stream is thinned: every
 :data:`PLOT_EVERY`-th tick for the plots (the torque-continuity series and Δτ keep each
 block's largest step, so no step is lost) and every :data:`ARM_EVERY`-th tick for the 3-D arm.
 The full-rate record stays the MCAP file.
@@ -26,7 +26,8 @@ from typing import Any, Sequence
 
 from hqp_bench.signals.trace import Trace
 from hqp_bench.signals.registry import SIGNALS
-from hqp_bench.viz.logger import EE_ERROR, RunInfo, RunLogger, blueprint, diagnostic_views
+from hqp_bench.viz.blueprint import EE_ERROR, RunInfo, blueprint, diagnostic_views
+from hqp_bench.viz.logger import RunLogger
 
 __all__ = ["LiveStream", "grpc_url", "live_signals", "PLOT_EVERY", "ARM_EVERY", "DEFAULT_PORT"]
 

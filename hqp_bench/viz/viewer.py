@@ -1,6 +1,6 @@
 """Where the Rerun viewer is, whether it can open a window here, and how to start it.
 
-One home for ``hqp-bench view`` and ``run --view`` (:mod:`hqp_bench.viz.logger`,
+One home for ``hqp-bench view`` and ``run --view`` (:mod:`hqp_bench.viz.view`,
 :mod:`hqp_bench.viz.live`): the viewer is the ``rerun`` next to this Python (the venv's,
 also when the venv is not activated and its ``bin/`` is not on ``PATH``), else the one on
 ``PATH``. Before a viewer is spawned, :func:`cannot_spawn` says in one line why it could not
