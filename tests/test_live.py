@@ -65,7 +65,7 @@ def test_stream_into_a_file(small_batches, reference, tmp_path):
     largest step kept, the arm every 40th, the same blueprint as `hqp-bench view` of its MCAP,
     a complete full-rate MCAP, and a trace identical to a run without the stream."""
     rrd, mcap = tmp_path / "live.rrd", tmp_path / "swap3.mcap"
-    res = runner.run_scenario("swap3", out=mcap, duration=DURATION, live={"rrd": rrd})
+    res = runner.run_scenario("swap3", out=mcap, duration=DURATION, add_listeners=[live.live_listener(rrd=rrd)])
     assert res.live_error == ""
     tr = res.trace
     N = tr.n_ticks
@@ -134,8 +134,8 @@ def test_a_viewer_that_closes_the_connection_does_not_stop_the_run(small_batches
     try:
         mcap = tmp_path / "swap3.mcap"
         res = runner.run_scenario("swap3", out=mcap, duration=DURATION,
-                                  live={"connect": f"127.0.0.1:{server.port}",
-                                        "flush_timeout": 0.5})
+                                  add_listeners=[live.live_listener(
+                                      connect=f"127.0.0.1:{server.port}", flush_timeout=0.5)])
     finally:
         server.close()
     assert server.accepted >= 1  # the stream did try
@@ -208,7 +208,8 @@ def test_a_viewer_killed_mid_run(small_batches, reference, tmp_path, monkeypatch
         monkeypatch.setattr(live.LiveStream, "on_batch", kill_after_two)
         mcap = tmp_path / "swap3.mcap"
         res = runner.run_scenario("swap3", out=mcap, duration=DURATION,
-                                  live={"connect": f"127.0.0.1:{port}", "flush_timeout": 0.5})
+                                  add_listeners=[live.live_listener(
+                                      connect=f"127.0.0.1:{port}", flush_timeout=0.5)])
     finally:
         kill()
     assert gone == [True]  # the viewer was really gone from the third batch on

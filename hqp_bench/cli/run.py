@@ -38,6 +38,7 @@ def command(args: argparse.Namespace) -> int:
     from hqp_bench.runs.listeners import ListenerError, ListenerStartError
     from hqp_bench.runs.runner import run_scenario, summary_line
     from hqp_bench.scenario.errors import ScenarioError
+    from hqp_bench.viz.live import live_listener
 
     sigterm_as_interrupt()
     if args.out and len(args.scenarios) > 1 and str(args.out).endswith(".mcap"):
@@ -52,7 +53,8 @@ def command(args: argparse.Namespace) -> int:
         try:
             res = run_scenario(name, overrides=args.set or [], abrupt=args.abrupt, out=args.out,
                                quiet=args.quiet, argv=sys.argv,
-                               realtime=True if args.realtime else None, live=live or None)
+                               realtime=True if args.realtime else None,
+                               add_listeners=[live_listener(**live)] if live else ())
         except ScenarioError as exc:
             print(f"hqp-bench run: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT

@@ -5,7 +5,8 @@ batches while the loop runs, by an MCAP recorder in a child process that reads t
 the trace's shared memory (:class:`~hqp_bench.runs.listeners.ProcessListener`: the loop's hand-off
 is a few indices, and the encoding never competes with the controller for the GIL). It is
 always finished — also on Ctrl-C, SIGTERM or an exception — so the file is readable up to the
-last batch. Other listeners (a live viewer) plug in the same way (``listeners=``).
+last batch. Other listeners plug in the same way (``listeners=``, or ``add_listeners=`` for
+one made from the built scenario: the CLI's live viewer). The runner imports no viewer.
 """
 
 from __future__ import annotations
@@ -14,13 +15,14 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Sequence
 
 import numpy as np
 
 from hqp_bench.control.reference_use import ReferenceUse
 from hqp_bench.machine import host_state
 from hqp_bench.runs import metrics as metrics_mod
-from hqp_bench.scenario.build import build
+from hqp_bench.scenario.build import Built, build
 from hqp_bench.io.files import check_output_file
 from hqp_bench.runs.listeners import ProcessListener
 from hqp_bench.runs.realtime import Pacing, WallClock
@@ -42,7 +44,7 @@ class RunResult:
     path: Path | None
     wall_time: float
     abrupt: bool
-    live_error: str = ""  # what went wrong with the live stream (the run is not affected)
+    live_error: str = ""  # what went wrong with an added listener, the live stream (not the run)
     # how far the transitions' reference cascades went beyond the torque limits
     reference_use: ReferenceUse | None = None
 
@@ -82,15 +84,20 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
                  duration: float | None = None, argv: list[str] | None = None,
                  realtime: bool | None = None, pacing: Pacing | None = None,
                  listeners: list[TraceListener] | tuple = (),
-                 recorder_process: bool = True, live: dict | None = None) -> RunResult:
+                 recorder_process: bool = True,
+                 add_listeners: Sequence[Callable[[Built, dict], TraceListener]] = (),
+                 ) -> RunResult:
     """Build and run one scenario; returns the trace, its metrics and the recording's path.
 
     ``realtime`` (default: the scenario's ``controller.realtime``) paces the loop at wall-clock
     2 kHz with deadlines (:mod:`hqp_bench.runs.realtime`); ``pacing`` overrides it (e.g. injected
     step times). ``listeners`` get the trace's rows as the loop runs, after the recorder.
     ``recorder_process=False`` records in this process instead (waiting for each batch).
-    ``live``: stream the run to Rerun while it goes, keyword arguments of
-    :class:`hqp_bench.viz.live.LiveStream` (``spawn``, ``connect``, ``rrd``, ...)."""
+    ``add_listeners``: factories of listeners that need the built scenario, called with it and
+    the run's meta before the clock starts (the CLI's live stream,
+    :func:`hqp_bench.viz.live.live_listener`); one with an ``after_run(trace) -> str`` method
+    is given the trace once the run's clock has stopped and the recording is complete, and
+    says what went wrong with it ("" for nothing: the run itself is not affected)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
         resolve_scenario(scenario), overrides)
     built = build(sc, abrupt=abrupt)
@@ -136,26 +143,19 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     run_listeners.extend(listeners)
     if bar is not None:
         run_listeners.append(_ProgressBar(bar))
-    # (opened before the clock starts: spawning a viewer is not the run's time)
-    stream, live_error = None, ""
-    if live:
-        from hqp_bench.viz.live import LiveStream, live_signals
-
-        try:
-            stream = LiveStream(label, built.robot.joint_names, built.controller.diagnostic_names,
-                                live_signals(built), meta=meta, **live)
-        except Exception as exc:  # noqa: BLE001 - no viewer: the run still goes (and records)
-            first = (str(exc).strip().splitlines() or [""])[0]
-            live_error = f"no live stream: {type(exc).__name__}: {first}"
-    if stream is not None:
-        run_listeners.append(_LiveFeed(stream))
+    # (made before the clock starts: spawning a viewer is not the run's time)
+    added = [make(built, meta) for make in add_listeners]
+    run_listeners.extend(added)
+    live_error = ""
     trace: Trace | None = None
     try:
         trace = run(built.plant, built.controller, T, ee_task=built.ee_task,
                     listeners=run_listeners, progress_every=BATCH_TICKS, pacing=pacing)
     finally:
-        if stream is not None:  # after the MCAP is complete; waits at most its flush timeout
-            live_error = stream.close(trace)
+        for lst in added:  # after the MCAP is complete (a stream waits at most its timeout)
+            after_run = getattr(lst, "after_run", None)
+            if after_run is not None:
+                live_error = after_run(trace) or live_error
         if bar is not None:
             bar.close()
     trace.meta.update(meta)
@@ -163,24 +163,6 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     m = metrics_mod.compute(trace, built.soft_limits)
     return RunResult(label, sc, trace, m, path, wall, abrupt, live_error,
                      built.controller.reference_use)
-
-
-class _LiveFeed:
-    """The live Rerun stream as a listener of the loop: each batch of rows is handed to the
-    stream's thread (constant time). The stream is closed by the runner once the recording is
-    complete and the loop's clock has stopped, since flushing may wait for the viewer."""
-
-    def __init__(self, stream) -> None:
-        self.stream = stream
-
-    def start(self, trace: Trace) -> None:
-        pass
-
-    def rows(self, trace: Trace, start: int, stop: int) -> None:
-        self.stream.on_batch(trace, stop, trace.events)
-
-    def close(self, trace: Trace, interrupted: bool, error: str) -> None:
-        pass
 
 
 class _ProgressBar:

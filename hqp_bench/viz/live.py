@@ -18,18 +18,18 @@ reports it; the run and its MCAP go on.
 from __future__ import annotations
 
 import re
-import sys
 import threading
 import uuid
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from hqp_bench.signals.trace import Trace
 from hqp_bench.signals.registry import SIGNALS
 from hqp_bench.viz.blueprint import EE_ERROR, RunInfo, blueprint, diagnostic_views
 from hqp_bench.viz.logger import RunLogger
 
-__all__ = ["LiveStream", "grpc_url", "live_signals", "PLOT_EVERY", "ARM_EVERY", "DEFAULT_PORT"]
+__all__ = ["LiveStream", "LiveFeed", "live_listener", "grpc_url", "live_signals", "PLOT_EVERY",
+           "ARM_EVERY", "DEFAULT_PORT"]
 
 PLOT_EVERY = 10  # plots: one row per 10 ticks (200 Hz at 2 kHz), peaks kept
 ARM_EVERY = 40  # 3-D arm: one pose per 40 ticks (50 Hz at 2 kHz)
@@ -170,41 +170,45 @@ class LiveStream:
             self.error = f"live stream stopped: {type(exc).__name__}: {exc}"
 
 
-def bench(scenario: str = "swap3", duration: float = 5.0, repeats: int = 3) -> dict[str, float]:
-    """Controller time with and without streaming to an ``.rrd`` file, runs interleaved
-    (off, rrd, off, rrd, ...) in one process so both see the same machine; prints each run
-    and the medians, returns the medians and their ratios. The MCAP is written in both."""
-    import statistics
-    import tempfile
+class LiveFeed:
+    """A :class:`LiveStream` as a listener of the run loop (``run_scenario(add_listeners=...)``,
+    made by :func:`live_listener`): each batch of rows is handed to the stream's thread
+    (constant time). The stream is closed by :meth:`after_run`, which the runner calls once
+    the recording is complete and the loop's clock has stopped, since flushing may wait for
+    the viewer."""
 
-    import numpy as np
+    def __init__(self, stream: LiveStream | None, error: str = "") -> None:
+        self.stream, self.error = stream, error  # no stream: only `error`, why there is none
 
-    from hqp_bench.runs.runner import run_scenario
+    def start(self, trace: Trace) -> None:
+        pass
 
-    figures: dict[str, list[tuple[float, float, float]]] = {"off": [], "rrd": []}
-    with tempfile.TemporaryDirectory() as tmp:
-        for r in range(repeats):
-            for mode in ("off", "rrd"):
-                stream = {"rrd": Path(tmp) / f"{r}.rrd"} if mode == "rrd" else None
-                res = run_scenario(scenario, duration=duration, out=Path(tmp) / f"{mode}{r}.mcap",
-                                   live=stream)
-                st = res.trace.solve_time * 1e3
-                row = (float(np.mean(st)), float(np.percentile(st, 99)), res.rtf)
-                figures[mode].append(row)
-                print(f"{scenario} {duration:g} s  stream {mode:3s}  controller "
-                      f"{row[0]:.3f} ms mean / {row[1]:.3f} ms p99  RTF {row[2]:.2f}"
-                      + (f"  ({res.live_error})" if res.live_error else ""))
-    med = {f"{k}_{mode}": statistics.median(v[i] for v in figures[mode])
-           for mode in figures for i, k in enumerate(("mean_ms", "p99_ms", "rtf"))}
-    med["p99_ratio"] = med["p99_ms_rrd"] / med["p99_ms_off"]
-    med["mean_ratio"] = med["mean_ms_rrd"] / med["mean_ms_off"]
-    print(f"medians of {repeats}: p99 {med['p99_ms_off']:.3f} ms without, "
-          f"{med['p99_ms_rrd']:.3f} ms with the stream (ratio {med['p99_ratio']:.3f}); "
-          f"mean ratio {med['mean_ratio']:.3f}")
-    return med
+    def rows(self, trace: Trace, start: int, stop: int) -> None:
+        if self.stream is not None:
+            self.stream.on_batch(trace, stop, trace.events)
+
+    def close(self, trace: Trace, interrupted: bool, error: str) -> None:
+        pass
+
+    def after_run(self, trace: Trace | None) -> str:
+        """Close the stream (waits at most its flush timeout); "" or what went wrong."""
+        return self.stream.close(trace) if self.stream is not None else self.error
 
 
-if __name__ == "__main__":  # python -m hqp_bench.viz.live [SCENARIO [DURATION [REPEATS]]]
-    args = sys.argv[1:]
-    bench(args[0] if args else "swap3", float(args[1]) if len(args) > 1 else 5.0,
-          int(args[2]) if len(args) > 2 else 3)
+def live_listener(**options: Any) -> Callable[[Any, dict], LiveFeed]:
+    """A listener factory for ``run_scenario(add_listeners=[...])``: streams the built
+    scenario (:class:`hqp_bench.scenario.build.Built`) to Rerun; ``options`` are the keyword
+    arguments of :class:`LiveStream` (``spawn``, ``connect``, ``rrd``, ...). A stream that
+    cannot open (no viewer) leaves the run alone: its feed only says why."""
+
+    def make(built: Any, meta: dict) -> LiveFeed:
+        try:
+            stream = LiveStream(meta["label"], built.robot.joint_names,
+                                built.controller.diagnostic_names, live_signals(built),
+                                meta=meta, **options)
+        except Exception as exc:  # noqa: BLE001 - no viewer: the run still goes (and records)
+            first = (str(exc).strip().splitlines() or [""])[0]
+            return LiveFeed(None, f"no live stream: {type(exc).__name__}: {first}")
+        return LiveFeed(stream)
+
+    return make
