@@ -214,7 +214,7 @@ def test_every_option_has_help_text():
 
 
 def test_golden_check_in_an_installed_copy_says_what_to_do(tmp_path, monkeypatch, capsys):
-    from hqp_bench.io import golden
+    from hqp_bench.runs import golden
 
     monkeypatch.setattr(golden, "checkout_root", lambda: None)
     monkeypatch.setattr(golden, "GOLDEN_DIR", tmp_path / "tests" / "golden")
@@ -425,7 +425,7 @@ def test_event_rows_start_with_their_time_and_abrupt_ones_say_so():
 
 # ------------------------------------------------------------------ docs (item 8)
 def test_the_golden_table_of_the_docs_is_golden_list():
-    from hqp_bench.io.golden import GOLDEN_CASES
+    from hqp_bench.runs.golden import GOLDEN_CASES
 
     text = (ROOT / "docs" / "regression.md").read_text()
     block = text.split("| case | simulated |", 1)[1].split("\n\n", 1)[0]

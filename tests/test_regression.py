@@ -24,7 +24,7 @@ from hqp_bench.io.compare import (
     CHANNELS, DEFAULT_ATOL, Golden, add_compare_arguments, compare, compare_main,
     golden_from_trace, load_golden, save_golden,
 )
-from hqp_bench.io.golden import (
+from hqp_bench.runs.golden import (
     GOLDEN_CASES, GOLDEN_DIR, add_golden_arguments, case_by_name, check_case, golden_main,
     run_case,
 )

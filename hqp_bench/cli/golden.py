@@ -1,5 +1,5 @@
 """``hqp-bench golden``: regenerate (or ``--check``) the regression goldens
-(:mod:`hqp_bench.io.golden`)."""
+(:mod:`hqp_bench.runs.golden`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import argparse
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from hqp_bench.io.golden import add_golden_arguments, golden_main
+    from hqp_bench.runs.golden import add_golden_arguments, golden_main
 
     g = sub.add_parser("golden", help="regenerate (or --check) the regression goldens in "
                        "tests/golden (deliberately; tests never do)")
