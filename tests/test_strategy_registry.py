@@ -16,7 +16,7 @@ from hqp_bench.transition.strategies import (STRATEGIES, STRATEGY_REGISTRY, Stra
 
 
 def test_the_built_in_strategies_in_their_order() -> None:
-    assert STRATEGIES == ("continuous", "abrupt", "interpolate")
+    assert STRATEGIES == ("continuous", "abrupt", "interpolate", "jarquin", "idv", "weighted")
     assert strategy("abrupt").instant and not strategy("continuous").instant
     with pytest.raises(ValueError, match="unknown strategy 'nope'; choose one of"):
         strategy("nope")

@@ -7,8 +7,9 @@ reference cascades take them widened by ``1 / (1 - β)``, see :class:`ReferenceU
 ``τ = M q̈ + h`` with diagnostics. Stack changes are *requests*: each becomes a
 :class:`~hqp_bench.transition.plans.TransitionPlan` carried out over its duration by one of the
 registered strategies (:mod:`hqp_bench.transition.strategies`: ``continuous``, the paper's eqs.
-11-17; ``abrupt``, the new stack at once; ``interpolate``, ``(1-β) q̈_old + β q̈_new``, ref. [7]
-of the paper).
+11-17; ``abrupt``, the new stack at once; ``interpolate``, ref. [7]; ``jarquin``, [9]; ``idv``,
+[8]; ``weighted``, soft priorities). A strategy that ``solves_itself`` takes its transition
+ticks through its own numpy solve, not the tick program.
 
 Requests are queued: one that arrives while another transition runs starts when that one has
 ended (at its own start time or later), from the stack the previous one produced. Queued
@@ -40,7 +41,8 @@ from hqp_bench.tasks.base import Task
 from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
 from hqp_bench.limits.singularity import SingularityAvoidance
-from hqp_bench.transition.strategies import Strategy, strategy as strategy_named
+from hqp_bench.transition.strategies import (NotApplicable, StackFacts, Strategy, StrategyTick,
+                                             strategy as strategy_named)
 from hqp_bench.transition.profiles import Activation, smoothstep
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
@@ -109,6 +111,8 @@ class Controller:
         self._written: list[str] = []
         self._scratch: dict[str, TaskRows] = {}  # per task: rows written by write_rows
         self.reference_use = ReferenceUse()
+        # PriorityViolation (hqp_bench.control.priority) measured on transition ticks, or None
+        self.priority = None
 
     # ------------------------------------------------------------------ requests
     def _check_stack(self, stack: Sequence[str], what: str) -> None:
@@ -141,6 +145,9 @@ class Controller:
         base = self.planned_stack
         if tuple(new_stack) == base:
             raise ValueError(f"requested stack {list(new_stack)} is the stack already planned")
+        facts = StackFacts(tuple(src.name for src in self.avoidance), tuple(self.singularity))
+        if why := strategy_named(strategy).applicable(base, tuple(new_stack), facts):
+            raise NotApplicable(f"strategy {strategy!r} is not applicable: {why}")
         req = TransitionRequest(tuple(new_stack), float(start), float(duration), profile,
                                 strategy, label or _describe(base, tuple(new_stack)))
         self.schedule.queue.append(req)
@@ -298,13 +305,18 @@ class Controller:
             return with_group(AVOID, group_beta, inner, body)
 
         strat = strategy_named(run.request.strategy)
-        return strat.roots(wrap(old), wrap(new), blended), strat
+        return strat.roots_of(plan, s, wrap(old), wrap(new), blended), strat
 
     def _solve_cascades(self, s: float, group_beta: tuple[float, ...],
                         split: dict[str, tuple[int, int, float]]):
         """The tick's cascades by :class:`CascadeSolver` (any core, any backend; the path of
         a tick the compiled program does not take). Returns (q̈, state, n_qp, n_backend_qp):
         ``state`` is the first root that failed, else the last root."""
+        run = self.schedule.running
+        if run is not None and (own := strategy_named(run.request.strategy)).solves_itself:
+            st = own.solve(StrategyTick(run.plan, s, lambda name: self._level(Entry(name)),
+                                        self._hard(), self.hqp))
+            return st.x, st, st.n_qp, st.n_backend
         roots, strat = self._specs(s, group_beta, split)
         cs = CascadeSolver(self.hqp, self._hard(), self._level, compiled=not self.use_programs)
         if strat is None:
@@ -495,10 +507,12 @@ class Controller:
                 beta = sa.update(self._task_rows_of(name).J, t)
                 if sa.active:
                     split[name] = (sa.n_kept, sa.directions, beta)
-        solved = self._solve_program(t, s, group_beta, split) if self.use_programs else None
-        if solved is None and self.use_programs:
-            self.n_program_misses += 1
         run = self.schedule.running
+        programs = self.use_programs and not (
+            run is not None and strategy_named(run.request.strategy).solves_itself)
+        solved = self._solve_program(t, s, group_beta, split) if programs else None
+        if solved is None and programs:
+            self.n_program_misses += 1
         if solved is not None:
             qdd, tau, n_qp, n_backend_qp = solved
             ok, status, message = True, HQPStatus.SOLVED, ""
@@ -535,12 +549,16 @@ class Controller:
             d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
             if not math.isnan(d):
                 dmin = d if math.isnan(dmin) else min(dmin, d)
-        return ControlOutput(tau=tau, qdd=qdd, status=status, n_qp=n_qp,
-                             n_backend_qp=n_backend_qp, solve_time=time.perf_counter() - t0,
-                             stack=self.stack, betas=betas, errors=errors,
-                             in_transition=run is not None, fallback=fallback, message=message,
-                             min_obstacle_distance=dmin,
-                             avoidance_rows=self._avoid_keys if avoid else ())
+        out = ControlOutput(tau=tau, qdd=qdd, status=status, n_qp=n_qp,
+                            n_backend_qp=n_backend_qp, solve_time=time.perf_counter() - t0,
+                            stack=self.stack, betas=betas, errors=errors,
+                            in_transition=run is not None, fallback=fallback, message=message,
+                            min_obstacle_distance=dmin,
+                            avoidance_rows=self._avoid_keys if avoid else ())
+        if self.priority is not None and run is not None:  # after the clock: a diagnostic
+            self.priority.measure(t, run.plan, qdd, lambda name: self._level(Entry(name)),
+                                  self._hard(), self._avoid_level() if avoid else None, self.hqp)
+        return out
 
 
 def _write_avoidance_rows(rows: list, A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
