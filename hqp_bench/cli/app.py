@@ -9,7 +9,7 @@ from importlib import import_module
 
 #: the command modules (``hqp_bench.cli.<name>``), each with ``add_parser(subparsers)``
 COMMANDS = ("demo", "run", "validate", "list", "report", "view", "experiments", "compare",
-            "golden", "sweep", "bench")
+            "golden", "sweep", "strategies", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,13 +21,15 @@ controller's clock has stopped and changes nothing it commands.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from hqp_bench.qp.hqp import HierarchicalQP
 from hqp_bench.qp.problem import Level
 from hqp_bench.transition.plans import KEEP, TransitionPlan
+
+if TYPE_CHECKING:
+    from hqp_bench.qp.hqp import HierarchicalQP
 
 
 def kept_slack(level: Level, x: np.ndarray) -> Level:
@@ -49,7 +51,7 @@ class PriorityViolation:
 
     def measure(self, t: float, plan: TransitionPlan, qdd: np.ndarray,
                 level: Callable[[str], Level], hard: Level | None, avoid: Level | None,
-                hqp: HierarchicalQP) -> None:
+                hqp: "HierarchicalQP") -> None:
         """Measure the kept tasks of ``plan`` at applied acceleration ``qdd``."""
         kept = [n for n in plan.order if plan.kind[n] == KEEP]
         if not kept:

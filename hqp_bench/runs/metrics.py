@@ -52,6 +52,10 @@ class RunMetrics:
     # the host just before the run (meta["host"], machine.host_state; NaN in older recordings)
     host_probe_us: float = float("nan")  # µs per Panda mj_step: the host's speed then
     host_loadavg_1min: float = float("nan")
+    tick_std_s: float = float("nan")  # standard deviation of the controller step
+    # the largest priority violation of a kept task on a transition tick (docs/transitions.md,
+    # "Priority violation"; m/s² or rad/s²); NaN where it was not measured
+    priority_violation: float = float("nan")
     extra: dict = field(default_factory=dict)  # figures of registered signals named otherwise
 
     def as_dict(self) -> dict:
@@ -131,6 +135,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         error=trace.error,
         host_probe_us=_meta_float(host, "probe_us"),
         host_loadavg_1min=_meta_float(host, "loadavg_1min"),
+        tick_std_s=float(st.std()) if st.size else float("nan"),
         extra=extra,
     )
 

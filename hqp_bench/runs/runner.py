@@ -19,6 +19,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from hqp_bench.control.priority import PriorityViolation
 from hqp_bench.control.reference_use import ReferenceUse
 from hqp_bench.machine import host_state
 from hqp_bench.runs import metrics as metrics_mod
@@ -47,6 +48,8 @@ class RunResult:
     live_error: str = ""  # what went wrong with an added listener, the live stream (not the run)
     # how far the transitions' reference cascades went beyond the torque limits
     reference_use: ReferenceUse | None = None
+    # the priority violation of the kept tasks (measure_priority=True), else None
+    priority: PriorityViolation | None = None
 
     @property
     def rtf(self) -> float:
@@ -86,7 +89,7 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
                  listeners: list[TraceListener] | tuple = (),
                  recorder_process: bool = True,
                  add_listeners: Sequence[Callable[[Built, dict], TraceListener]] = (),
-                 ) -> RunResult:
+                 measure_priority: bool = False) -> RunResult:
     """Build and run one scenario; returns the trace, its metrics and the recording's path.
 
     ``realtime`` (default: the scenario's ``controller.realtime``) paces the loop at wall-clock
@@ -97,10 +100,14 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     the run's meta before the clock starts (the CLI's live stream,
     :func:`hqp_bench.viz.live.live_listener`); one with an ``after_run(trace) -> str`` method
     is given the trace once the run's clock has stopped and the recording is complete, and
-    says what went wrong with it ("" for nothing: the run itself is not affected)."""
+    says what went wrong with it ("" for nothing: the run itself is not affected).
+    ``measure_priority``: measure the priority violation of the kept tasks on every transition
+    tick (:mod:`hqp_bench.control.priority`; after the controller's clock, not in its time)."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(
         resolve_scenario(scenario), overrides)
     built = build(sc, abrupt=abrupt)
+    if measure_priority:
+        built.controller.priority = PriorityViolation()
     T = sc.duration if duration is None else duration
     label = label or (sc.name + ("-abrupt" if abrupt else "") + suffix)
     meta = {
@@ -161,8 +168,11 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     trace.meta.update(meta)
     wall = trace.wall_time
     m = metrics_mod.compute(trace, built.soft_limits)
+    if measure_priority:
+        pv = built.controller.priority  # NaN: no transition tick had a kept task to measure
+        m.priority_violation = pv.max_violation if pv.ticks else float("nan")
     return RunResult(label, sc, trace, m, path, wall, abrupt, live_error,
-                     built.controller.reference_use)
+                     built.controller.reference_use, built.controller.priority)
 
 
 class _ProgressBar:

@@ -117,7 +117,7 @@ def run_variant(task: dict) -> dict:
                                "worker (another hqp-bench version or model file?)")
         mode, path = task["record_mode"], task["record_path"]
         res = run_scenario(sc, record=mode == "all", out=path if mode == "all" else None,
-                           quiet=True, argv=argv)
+                           quiet=True, argv=argv, measure_priority=task.get("measure_priority", False))
         if res.trace.interrupted:
             return {"hash": task["hash"], "interrupted": True}
         row = metric_row(res.metrics)
