@@ -28,10 +28,10 @@ EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
 PAPER = {
     "joint_limit": "max \\|q1\\| 9.1° with transition",
     "joint_limit-abrupt": "max \\|q1\\| 7.2° without (vibration)",
-    "singularity": "T1,s removed continuously as w falls; EE stops tracking only in the "
-                   "singular direction (Fig. 8b; no numbers given)",
+    "singularity": "T1,s removed continuously as w falls; the EE does not track the desired "
+                   "trajectory in the singular direction (Fig. 8b; no numbers given)",
     "singularity-nohandling": "the robot \"may become unstable\" near the singularity (no run shown)",
-    "obstacle": "distance to link 3 always > 16 cm; EE completes its 20 cm move",
+    "obstacle": "distance to link 3 always > 16 cm",
     "obstacle-noavoid": "link 3 collides with the obstacle (Fig. 9a)",
     "swap3": "controller 0.37 ± 0.13 ms (C++, qpOASES, i7 4.2 GHz)",
     "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; real robot powered off",
@@ -231,8 +231,12 @@ def _figures(results: dict, out: Path) -> list[Path]:
 
 
 def run_experiments(out: Path = Path("logs"), quiet: bool = False,
-                    experiments=EXPERIMENTS) -> int:
-    """Run every experiment, record it, write ``summary.md`` and the figures into ``out``."""
+                    experiments=EXPERIMENTS, strategy_scenarios: list[str] | None = None,
+                    strategy_sets: list[str] | tuple = ()) -> int:
+    """Run every experiment, record it, then every transition strategy on every scenario
+    (``strategy_scenarios``, default :func:`~hqp_bench.runs.strategies.default_scenarios`, with
+    the overrides ``strategy_sets``) into ``out/strategies``; write ``summary.md`` and the
+    figures into ``out``."""
     from hqp_bench.runs.runner import run_scenario, summary_line
 
     from hqp_bench.io.files import check_output_dir, write_text_atomic
@@ -253,7 +257,14 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
                   file=sys.stderr)
             raise KeyboardInterrupt
     figs = _figures(results, out)
-    text = summary_markdown(results, figs)
+    from hqp_bench.runs.sweep.engines import default_workers
+    from hqp_bench.runs import strategies as strat_mod
+
+    print("strategies: every transition strategy on every scenario ...", flush=True)
+    pairs = strat_mod.run_strategies(strategy_scenarios or strat_mod.default_scenarios(),
+                                     out / "strategies", default_workers(), record=True,
+                                     sets=strategy_sets)
+    text = summary_markdown(results, figs, pairs)
     write_text_atomic(out / "summary.md", text)
     print(f"summary: {out / 'summary.md'}; figures: {', '.join(str(p) for p in figs)}")
     failed = [k for k, r in results.items() if r.trace.error]
@@ -263,7 +274,7 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
     return 0
 
 
-def summary_markdown(results: dict, figs: list[Path]) -> str:
+def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None) -> str:
     rows = {k: r.metrics for k, r in results.items()}
     lines = ["# hqp-bench: the paper's experiments", "",
              "Every number below is measured from this run's recordings; the `paper` column "
@@ -319,10 +330,12 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
                      f"without (paper: a collision); final EE error {err[-1] * 1e3:.2f} mm, largest "
                      f"joint excursion {moved:.1f}° from the start")
     if "swap3" in rows:
-        lines.append(f"- swap3: controller {rows['swap3'].tick_mean_s * 1e3:.3f} ms mean "
-                     f"(p99 {rows['swap3'].tick_p99_s * 1e3:.3f}){host_note(rows['swap3'])} with "
-                     f"transitions vs {rows['swap3-abrupt'].tick_mean_s * 1e3:.3f} ms abrupt"
-                     f"{host_note(rows['swap3-abrupt'])} (paper 0.37 vs 0.23 ms)")
+        sw, ab = rows['swap3'], rows['swap3-abrupt']
+        lines.append(f"- swap3: controller {sw.tick_mean_s * 1e3:.3f} ± {sw.tick_std_s * 1e3:.3f} ms "
+                     f"(mean ± std; p99 {sw.tick_p99_s * 1e3:.3f}){host_note(sw)} with "
+                     f"transitions vs {ab.tick_mean_s * 1e3:.3f} ± {ab.tick_std_s * 1e3:.3f} ms abrupt"
+                     f"{host_note(ab)} (paper: 0.37 ± 0.13 ms during the scenario vs "
+                     "0.23 ± 0.14 ms for the original HQP with 3 tasks)")
     lines += ["", "## Per joint", "",
               "Largest per-tick torque change (Nm) / largest torque rate (Nm/s) / peak |τ| (Nm):", ""]
     n = len(next(iter(rows.values())).max_dtau_per_joint) if rows else 0
@@ -332,6 +345,23 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
         cells = [f"{d:.4f} / {r:.0f} / {p:.1f}" for d, r, p in zip(
             m.max_dtau_per_joint, m.max_torque_rate_per_joint, m.peak_torque_per_joint)]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if pairs is not None:
+        lines += strategies_section(pairs)
     lines += ["", "## Figures", ""]
     lines += [f"![{p.stem}]({p.name})" for p in figs]
     return "\n".join(lines) + "\n"
+
+
+def strategies_section(pairs: list) -> list[str]:
+    """The summary's section on the transition strategies (``strategies/`` beside it)."""
+    from hqp_bench.runs.strategies import findings, markdown_table
+
+    lines = ["", "## Transition strategies side by side", "",
+             "Every registered strategy on every scenario (`hqp-bench strategies`; "
+             "`strategies/strategies.csv`). `interpolate` is ref. [7], `idv` [8], `jarquin` [9] "
+             "of the paper; priority violation: the largest departure of a kept task from what "
+             "the strict hierarchy gives it (docs/transitions.md).", ""]
+    lines += findings(pairs)
+    lines += ["", markdown_table(pairs), "", "![strategies](strategies/strategies.png)"]
+    lines.append("![strategies_dtau](strategies/strategies_dtau.png)")
+    return lines

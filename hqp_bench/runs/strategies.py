@@ -6,7 +6,8 @@ and every event's ``strategy`` set to the strategy, run with the priority violat
 (:mod:`hqp_bench.control.priority`). A pair the strategy cannot carry out is not run: its row
 says ``not applicable: <reason>`` (the controller's :class:`NotApplicable` at the request, or a
 scenario without a stack change, whose avoidance transitions are eq. 11 in every strategy).
-Writes ``strategies.csv``, ``strategies.md`` and ``strategies.png``.
+Writes ``strategies.csv``, ``strategies.md`` and ``strategies.png`` (with ``record``: each
+run's MCAP in ``runs/`` and ``strategies_dtau.png``, the torque step of every tick).
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from typing import Iterable
 #: the columns of strategies.csv, in order
 COLUMNS = ("scenario", "strategy", "status", "max_dtau", "max_torque_rate", "priority_violation",
            "tracking_rms", "tick_mean_s", "tick_std_s", "tick_p99_s", "qp_per_tick_mean")
+#: shipped scenarios made to tell the strategies apart (not experiments of the paper)
+EXTRA_SCENARIOS = ("swap_deep",)
 NO_CHANGE = ("not applicable: the scenario has no stack change (its avoidance transitions are "
              "eq. 11 whatever the strategy)")
 
@@ -37,14 +40,15 @@ class Pair:
 
 
 def default_scenarios() -> list[str]:
-    """The scenarios of the shipped experiments (``make run``), in their order."""
+    """The scenarios of the shipped experiments (``make run``), in their order, then
+    :data:`EXTRA_SCENARIOS`."""
     from hqp_bench.runs.report import EXPERIMENTS
 
     out: list[str] = []
     for _, scen, _, _ in EXPERIMENTS:
         if scen not in out:
             out.append(scen)
-    return out
+    return out + [s for s in EXTRA_SCENARIOS if s not in out]
 
 
 def pairs_of(scenarios: Iterable[str], strategies: Iterable[str],
@@ -87,8 +91,8 @@ def run_pairs(pairs: list[Pair], workers: int, record_dir: Path | None = None) -
             continue
         v = Variant(i, f"{p.scenario}-{p.strategy}", {"strategy": p.strategy}, None, p.overrides,
                     p.loaded, scenario_hash(p.loaded))
-        task = make_task(v, str(record_dir) if record_dir else None,
-                         "all" if record_dir else "none", f"hqp-bench strategies ({v.id})")
+        path = str(recording_path(record_dir, p)) if record_dir else None
+        task = make_task(v, path, "all" if record_dir else "none", f"hqp-bench strategies ({v.id})")
         task["measure_priority"] = True
         todo[v.hash] = p
         tasks.append(task)
@@ -96,6 +100,11 @@ def run_pairs(pairs: list[Pair], workers: int, record_dir: Path | None = None) -
         if row.get("interrupted"):
             raise KeyboardInterrupt
         todo[row["hash"]].row = row
+
+
+def recording_path(record_dir: Path, p: Pair) -> Path:
+    """``DIR/runs/<scenario>-<strategy>.mcap``."""
+    return Path(record_dir) / f"{p.scenario}-{p.strategy}.mcap"
 
 
 def csv_row(p: Pair) -> dict:
@@ -187,6 +196,70 @@ def figure(pairs: list[Pair], path: Path) -> Path:
     return path
 
 
+def dtau_figure(pairs: list[Pair], record_dir: Path, path: Path) -> Path | None:
+    """The largest per-joint torque change of every tick over time, per strategy, one panel
+    per scenario with a stack change (from the recordings in ``record_dir``); None without."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from hqp_bench.io.record import load
+
+    ran = [p for p in pairs if p.row.get("status") in ("ok", "fallback")
+           and recording_path(record_dir, p).is_file()]
+    scenarios = list(dict.fromkeys(p.scenario for p in ran if p.loaded.events))
+    if not scenarios:
+        return None
+    fig, axes = plt.subplots(len(scenarios), 1, figsize=(8, 2.6 * len(scenarios)), squeeze=False)
+    for ax, scen in zip(axes[:, 0], scenarios):
+        for p in ran:
+            if p.scenario != scen:
+                continue
+            tr = load(recording_path(record_dir, p))
+            d = np.abs(np.diff(tr.tau[:tr.n_ticks], axis=0)).max(axis=1)
+            ax.semilogy(tr.t[1:tr.n_ticks], np.maximum(d, 1e-9), lw=0.7, label=p.strategy)
+        ax.set_title(scen, fontsize=9)
+        ax.set_ylabel("max |Δτ| per tick (Nm)", fontsize=8)
+        ax.legend(fontsize=7, ncol=3)
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _get(pairs: list[Pair], scen: str, strat: str, key: str) -> float:
+    for p in pairs:
+        if p.scenario == scen and p.strategy == strat and p.row.get("status") in ("ok", "fallback"):
+            v = p.row.get(key)
+            return float(v) if v is not None else float("nan")
+    return float("nan")
+
+
+def findings(pairs: list[Pair]) -> list[str]:
+    """The summary's sentences, each computed from the rows: the paper's method against
+    ``interpolate`` ([7]) and against the soft priorities, its largest torque step."""
+    lines = []
+    for scen in dict.fromkeys(p.scenario for p in pairs if p.loaded.events):
+        c, i = _get(pairs, scen, "continuous", "max_dtau"), _get(pairs, scen, "interpolate", "max_dtau")
+        if math.isfinite(c) and math.isfinite(i):
+            lines.append(f"- {scen}: largest torque step per tick {c:.4f} Nm with the paper's method, "
+                         f"{i:.4f} Nm with `interpolate` ([7]), "
+                         f"{_get(pairs, scen, 'abrupt', 'max_dtau'):.4f} Nm abrupt")
+        pv = {n: _get(pairs, scen, n, "priority_violation") for n in ("continuous", "weighted", "jarquin")}
+        if all(math.isfinite(v) for v in pv.values()):
+            lines.append(f"- {scen}: priority violation of the kept tasks {pv['continuous']:.1e} "
+                         f"with the paper's method, {pv['jarquin']:.1e} with `jarquin` ([9], the "
+                         f"swapped pair merged), {pv['weighted']:.1e} with `weighted` (m/s², rad/s²)")
+    worst = max((_get(pairs, p.scenario, "continuous", "max_dtau") for p in pairs), default=float("nan"))
+    if math.isfinite(worst):
+        lines.append(f"- the paper's method: largest torque step per tick {worst:.4f} Nm over these "
+                     f"scenarios ({'within' if worst <= 0.1 else 'above'} the target of 0.1 Nm)")
+    return lines
+
+
 def run_strategies(scenarios: list[str], out: Path, workers: int,
                    strategies: Iterable[str] | None = None, record: bool = False,
                    sets: Iterable[str] = ()) -> list[Pair]:
@@ -200,6 +273,8 @@ def run_strategies(scenarios: list[str], out: Path, workers: int,
     write_text_atomic(out / "strategies.csv", csv_text(pairs))
     write_text_atomic(out / "strategies.md", markdown_table(pairs) + "\n")
     figure(pairs, out / "strategies.png")
+    if record:
+        dtau_figure(pairs, out / "runs", out / "strategies_dtau.png")
     return pairs
 
 
