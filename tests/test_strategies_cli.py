@@ -111,3 +111,48 @@ def test_strategies_out_must_be_a_folder(tmp_path: Path, capsys):
     f.write_text("")
     assert main(["strategies", "swap3", "--out", str(f)]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
+
+
+
+INSERT_ABOVE = """\
+name: insert_above
+model: panda
+duration: 0.6
+initial: {keyframe: ready}
+tasks:
+  - {name: reach, type: position, site: ee, kp: 400,
+     trajectory: {type: quintic, offset: [0.0, 0.05, 0.0], start: 0.0, duration: 0.6}}
+  - {name: wrist, type: joints, joints: [joint7], kp: 25,
+     trajectory: {type: quintic, offset_deg: [20], start: 0.0, duration: 0.6}}
+  - {name: posture, type: posture, kp: 25}
+stack: [reach, posture]
+events:
+  - {t: 0.1, duration: 0.4, insert: wrist, level: 0}
+"""
+
+
+def test_a_task_inserted_above_a_kept_one_is_in_its_reference(tmp_path: Path):
+    """posture is kept while wrist is inserted above everything: the blended cascade holds
+    wrist above posture, so the strict reference for posture must have it (H_k: above it in
+    the old or the new stack). With the old stack's tasks only, posture's reference would get
+    the freedom wrist takes, and the paper's method would seem to violate a priority."""
+    path = tmp_path / "insert_above.yaml"
+    path.write_text(INSERT_ABOVE)
+    res = run_scenario(path, record=False, measure_priority=True)
+    assert set(res.priority.per_task) == {"reach", "posture"}
+    assert res.priority.ticks > 700
+    assert res.metrics.priority_violation < 1e-9
+
+
+def test_replacement_keeps_the_tasks_above_and_below_strict():
+    """replace's ee -> reach (1-3 s, cut at 2 s): wrist above and posture below are kept; the
+    paper's method leaves them strict, the weighted level takes from wrist."""
+    runs = {name: run_scenario("replace", overrides=["duration=2.0",
+                                                     f"controller.strategy={name}"],
+                               record=False, measure_priority=True)
+            for name in ("continuous", "weighted")}
+    cont, weighted = runs["continuous"], runs["weighted"]
+    assert set(cont.priority.per_task) == {"wrist", "posture"}
+    assert cont.priority.ticks > 1900
+    assert cont.metrics.priority_violation < 1e-9
+    assert weighted.priority.per_task["wrist"] > 1e-5

@@ -2,8 +2,10 @@
 from what the strict hierarchy gives it (docs/transitions.md, "Priority violation").
 
 On a transition tick with applied acceleration ``q̈`` (the command), for every task ``k`` the
-plan keeps (kind ``keep``: the same set ``H_k`` of tasks above it in the old and in the new
-stack), with ``y_i = J_i q̈`` and each task's own bounds ``[l_i, u_i]`` (J̇q̇ moved to them):
+plan keeps (kind ``keep``: the same tasks of both stacks above it), with ``H_k`` every task
+above it in the old or the new stack (a task inserted above it, a replacing task, counts: the
+blended cascade holds both above it), ``y_i = J_i q̈`` and each task's own bounds
+``[l_i, u_i]`` (J̇q̇ moved to them):
 
 * its slack as applied: ``w_k = clip(y_k, l_k, u_k) - y_k``;
 * the strict hierarchy's slack given what the tasks above it get: the smallest ``||w_k||``
@@ -58,11 +60,11 @@ class PriorityViolation:
             return
         worst = 0.0
         for k in kept:
-            above = set(plan.old[:plan.old.index(k)])
+            above = set(plan.old[:plan.old.index(k)]) | set(plan.new[:plan.new.index(k)])
             state = hqp.begin(hard, "priority")
             if avoid is not None:
                 state = hqp.push(state, kept_slack(avoid, qdd), "priority")
-            for name in plan.old:
+            for name in plan.order:
                 if name in above:
                     state = hqp.push(state, kept_slack(level(name), qdd), "priority")
             own = level(k)
