@@ -74,6 +74,14 @@ GOLDEN_CASES: tuple[GoldenCase, ...] = (
                "the whole first 3-task reordering (0-5 s) and the start of the second (6 s)"),
     GoldenCase("swap3", True, 6.5,
                "first reordering switched at 0 s, second at 6 s"),
+    GoldenCase("swap_deep", False, 2.5,
+               "shoulder and wrist swapped under the EE hold from 1 s (half-way at 2.5 s)"),
+    GoldenCase("swap_deep", True, 2.5,
+               "shoulder and wrist swapped at 1 s"),
+    GoldenCase("replace", False, 5.2,
+               "ee replaced by reach 1-3 s, wrist removed 4-5 s"),
+    GoldenCase("replace", True, 5.2,
+               "ee replaced by reach at 1 s, wrist removed at 4 s"),
 )
 
 
