@@ -73,6 +73,7 @@ def test_strategies_command_writes_every_cell(tmp_path: Path):
     out = tmp_path / "out"
     code = main(["strategies", str(scen), "joint_limit", "--set", "duration=0.4",
                  "--strategy", "continuous", "--strategy", "jarquin", "--strategy", "idv",
+                 "--strategy", "abrupt",
                  "--workers", "2", "--out", str(out)])
     assert code == 0
     with open(out / "strategies.csv", newline="") as f:
@@ -88,8 +89,11 @@ def test_strategies_command_writes_every_cell(tmp_path: Path):
     assert rows[("joint_limit", "continuous")]["status"] == "ok"
     assert rows[("joint_limit", "idv")]["status"].startswith(
         "not applicable: the scenario has no stack change")
+    # abrupt runs everywhere, as `run --abrupt` (a scenario without a stack change too)
+    assert rows[("joint_limit", "abrupt")]["status"] == "ok"
+    assert rows[("jl_swap", "abrupt")]["status"] == "ok"
     table = (out / "strategies.md").read_text()
-    assert table.count("\n") == 8 and "| jl_swap | jarquin | not applicable" in table
+    assert table.count("\n") == 10 and "| jl_swap | jarquin | not applicable" in table
     assert (out / "strategies.png").stat().st_size > 1000
 
 

@@ -5,7 +5,9 @@ Each (scenario, strategy) pair is one variant of the campaign engine
 and every event's ``strategy`` set to the strategy, run with the priority violation measured
 (:mod:`hqp_bench.control.priority`). A pair the strategy cannot carry out is not run: its row
 says ``not applicable: <reason>`` (the controller's :class:`NotApplicable` at the request, or a
-scenario without a stack change, whose avoidance transitions are eq. 11 in every strategy).
+scenario without a stack change: its avoidance rows are blended in and out by eq. 11 whatever
+the strategy, so only ``continuous`` and ``abrupt`` run there). ``abrupt`` runs as the paper's
+"without transition" everywhere (``hqp-bench run --abrupt``: the avoidance rows switched too).
 Writes ``strategies.csv``, ``strategies.md`` and ``strategies.png`` (with ``record``: each
 run's MCAP in ``runs/`` and ``strategies_dtau.png``, the torque step of every tick).
 """
@@ -24,8 +26,10 @@ COLUMNS = ("scenario", "strategy", "status", "max_dtau", "max_torque_rate", "pri
            "tracking_rms", "tick_mean_s", "tick_std_s", "tick_p99_s", "qp_per_tick_mean")
 #: shipped scenarios made to tell the strategies apart (not experiments of the paper)
 EXTRA_SCENARIOS = ("swap_deep", "replace")
-NO_CHANGE = ("not applicable: the scenario has no stack change (its avoidance transitions are "
-             "eq. 11 whatever the strategy)")
+NO_CHANGE = ("not applicable: the scenario has no stack change (its avoidance rows are blended "
+             "by eq. 11 whatever the strategy; a strategy carries out stack changes)")
+#: the strategy that runs as ``run --abrupt`` does
+ABRUPT = "abrupt"
 
 
 @dataclass
@@ -36,6 +40,7 @@ class Pair:
     strategy: str
     overrides: list[str]
     loaded: object = None  # the validated Scenario
+    abrupt: bool = False  # run as ``run --abrupt`` (the avoidance rows switched too)
     row: dict = field(default_factory=dict)
 
 
@@ -66,9 +71,9 @@ def pairs_of(scenarios: Iterable[str], strategies: Iterable[str],
         for name in strategies:
             overrides = list(sets) + [f"controller.strategy={name}"] + [
                 f"events[{i}].strategy={name}" for i in range(len(base.events))]
-            pair = Pair(base.name, name, overrides)
+            pair = Pair(base.name, name, overrides, abrupt=name == ABRUPT)
             pair.loaded = load_scenario(path, overrides)
-            if not base.events and name != "continuous":
+            if not base.events and name not in ("continuous", ABRUPT):
                 pair.row = {"status": NO_CHANGE}
             else:
                 try:
@@ -94,6 +99,7 @@ def run_pairs(pairs: list[Pair], workers: int, record_dir: Path | None = None) -
         path = str(recording_path(record_dir, p)) if record_dir else None
         task = make_task(v, path, "all" if record_dir else "none", f"hqp-bench strategies ({v.id})")
         task["measure_priority"] = True
+        task["abrupt"] = p.abrupt
         todo[v.hash] = p
         tasks.append(task)
     for row in processes(tasks, workers):

@@ -116,8 +116,10 @@ def run_variant(task: dict) -> dict:
             raise RuntimeError("the scenario does not validate to the campaign's scenario on this "
                                "worker (another hqp-bench version or model file?)")
         mode, path = task["record_mode"], task["record_path"]
+        # (measure_priority, abrupt: set by hqp-bench strategies, not by a sweep)
         res = run_scenario(sc, record=mode == "all", out=path if mode == "all" else None,
-                           quiet=True, argv=argv, measure_priority=task.get("measure_priority", False))
+                           quiet=True, argv=argv, abrupt=task.get("abrupt", False),
+                           measure_priority=task.get("measure_priority", False))
         if res.trace.interrupted:
             return {"hash": task["hash"], "interrupted": True}
         row = metric_row(res.metrics)
