@@ -177,7 +177,7 @@ def figure(pairs: list[Pair], path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(max(7.0, 1.6 * len(scenarios) + 3), 8.5), sharex=True)
     width = 0.8 / max(1, len(strategies))
     panels = (("max_dtau", "max Δτ per tick (Nm)", 1.0), ("priority_violation",
-              "priority violation (m/s², rad/s²)", 1.0), ("tick_mean_s", "controller (ms)", 1e3))
+              "priority violation (m/s², rad/s²)", 1.0), ("tick_mean_s", "controller (ms): mean + std", 1e3))
     for ax, (key, label, scale) in zip(axes, panels):
         for k, name in enumerate(strategies):
             xs, ys, errs = [], [], []
@@ -188,7 +188,9 @@ def figure(pairs: list[Pair], path: Path) -> Path:
                     xs.append(i + (k - (len(strategies) - 1) / 2) * width)
                     ys.append(max(float(v) * scale, 1e-16))
                     errs.append(float(row.get("tick_std_s") or 0.0) * scale if key == "tick_mean_s" else 0.0)
-            ax.bar(xs, ys, width, yerr=errs if key == "tick_mean_s" else None, label=name)
+            # the std only upwards: a host stall makes it larger than the mean
+            ax.bar(xs, ys, width, yerr=[[0.0] * len(errs), errs] if key == "tick_mean_s" else None,
+                   label=name, color=_colour(name))
         ax.set_ylabel(label, fontsize=8)
         if key != "tick_mean_s":
             ax.set_yscale("log")
@@ -200,6 +202,15 @@ def figure(pairs: list[Pair], path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _colour(strategy: str) -> str:
+    """One colour per registered strategy, the same in every panel and figure."""
+    from hqp_bench.transition.strategies import STRATEGIES
+
+    names = list(STRATEGIES)
+    i = names.index(strategy) if strategy in names else len(names)
+    return f"C{i % 10}"
 
 
 def dtau_figure(pairs: list[Pair], record_dir: Path, path: Path) -> Path | None:
@@ -225,7 +236,8 @@ def dtau_figure(pairs: list[Pair], record_dir: Path, path: Path) -> Path | None:
                 continue
             tr = load(recording_path(record_dir, p))
             d = np.abs(np.diff(tr.tau[:tr.n_ticks], axis=0)).max(axis=1)
-            ax.semilogy(tr.t[1:tr.n_ticks], np.maximum(d, 1e-9), lw=0.7, label=p.strategy)
+            ax.semilogy(tr.t[1:tr.n_ticks], np.maximum(d, 1e-9), lw=0.7, label=p.strategy,
+                        color=_colour(p.strategy))
         ax.set_title(scen, fontsize=9)
         ax.set_ylabel("max |Δτ| per tick (Nm)", fontsize=8)
         ax.legend(fontsize=7, ncol=3)
@@ -251,14 +263,24 @@ def findings(pairs: list[Pair]) -> list[str]:
     for scen in dict.fromkeys(p.scenario for p in pairs if p.loaded.events):
         c, i = _get(pairs, scen, "continuous", "max_dtau"), _get(pairs, scen, "interpolate", "max_dtau")
         if math.isfinite(c) and math.isfinite(i):
-            lines.append(f"- {scen}: largest torque step per tick {c:.4f} Nm with the paper's method, "
-                         f"{i:.4f} Nm with `interpolate` ([7]), "
-                         f"{_get(pairs, scen, 'abrupt', 'max_dtau'):.4f} Nm abrupt")
-        pv = {n: _get(pairs, scen, n, "priority_violation") for n in ("continuous", "weighted", "jarquin")}
-        if all(math.isfinite(v) for v in pv.values()):
+            line = (f"- {scen}: largest torque step per tick {c:.4f} Nm with the paper's method, "
+                    f"{i:.4f} Nm with `interpolate` ([7]), "
+                    f"{_get(pairs, scen, 'abrupt', 'max_dtau'):.4f} Nm abrupt")
+            if i > 10 * c:
+                line += ("; `interpolate` blends the old and the new stack solved with the torque "
+                         "limits as hard rows, and passes on the jumps of their own solutions "
+                         "where a limit binds (the paper's method pulls its blended tasks towards "
+                         "references with the limits widened by 1/(1-β): docs/transitions.md, "
+                         "\"Torque limits in the reference cascades\"; figure below)")
+            lines.append(line)
+        pv = {n: _get(pairs, scen, n, "priority_violation")
+              for n in ("continuous", "jarquin", "weighted", "idv", "interpolate")}
+        if math.isfinite(pv["continuous"]) and any(
+                math.isfinite(pv[n]) for n in ("jarquin", "weighted")):
+            others = ", ".join(f"{v:.1e} with `{n}`" for n, v in pv.items()
+                               if n != "continuous" and math.isfinite(v))
             lines.append(f"- {scen}: priority violation of the kept tasks {pv['continuous']:.1e} "
-                         f"with the paper's method, {pv['jarquin']:.1e} with `jarquin` ([9], the "
-                         f"swapped pair merged), {pv['weighted']:.1e} with `weighted` (m/s², rad/s²)")
+                         f"with the paper's method, {others} (m/s², rad/s²)")
     worst = max((_get(pairs, p.scenario, "continuous", "max_dtau") for p in pairs), default=float("nan"))
     if math.isfinite(worst):
         lines.append(f"- the paper's method: largest torque step per tick {worst:.4f} Nm over these "
