@@ -86,7 +86,7 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
     read the controller's timings against."""
     head = ["run", "max Δτ/tick (Nm)", "max dτ/dt (Nm/s)", "peak \\|τ\\| (Nm)", "tracking RMS",
             "min dist (cm)", "min manip.", "max \\|q1\\| (°)", "past soft limit (°)",
-            "QP/tick mean (max)", "ctrl mean / p99 (ms)", "host probe (µs) / load",
+            "QP/tick mean (max)", "ctrl mean ± std / p99 (ms)", "host probe (µs) / load",
             "deadline missed", "fallback ticks"]
     if paper:
         head.append("paper")
@@ -105,7 +105,7 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
                else float("nan"), ".2f"),
             _f(max(m.max_joint_excursion_deg, default=0.0), ".2f"),
             f"{m.qp_per_tick_mean:.2f} ({m.qp_per_tick_max})",
-            f"{m.tick_mean_s * 1e3:.3f} / {m.tick_p99_s * 1e3:.3f}",
+            f"{m.tick_mean_s * 1e3:.3f} ± {_f(m.tick_std_s * 1e3, '.3f')} / {m.tick_p99_s * 1e3:.3f}",
             f"{_f(m.host_probe_us, '.1f')} / {_f(m.host_loadavg_1min, '.1f')}",
             f"{m.deadline_miss_share * 100:.2f} %", str(m.solver_failures),
         ]
@@ -227,16 +227,20 @@ def _figures(results: dict, out: Path) -> list[Path]:
         fig.suptitle("Fig. 10b: command torque during the three-task swaps (grey: "
                      "transitions; a line: an abrupt switch)", y=0.995, fontsize=10)
         save(fig, "fig10b_swap3.png", rect=(0, 0, 1, 0.94))
+    from hqp_bench.runs.paper_figures import activation_figures
+
+    activation_figures(results, plt, save)
     return paths
 
 
 def run_experiments(out: Path = Path("logs"), quiet: bool = False,
                     experiments=EXPERIMENTS, strategy_scenarios: list[str] | None = None,
-                    strategy_sets: list[str] | tuple = ()) -> int:
+                    strategy_sets: list[str] | tuple = (), band_sets: list[str] | tuple = ()) -> int:
     """Run every experiment, record it, then every transition strategy on every scenario
     (``strategy_scenarios``, default :func:`~hqp_bench.runs.strategies.default_scenarios`, with
-    the overrides ``strategy_sets``) into ``out/strategies``; write ``summary.md`` and the
-    figures into ``out``."""
+    the overrides ``strategy_sets``) into ``out/strategies`` and the singularity band campaign
+    (:mod:`~hqp_bench.runs.band_sweep`, with ``band_sets``) into ``out/band``; write
+    ``summary.md`` and the figures into ``out``."""
     from hqp_bench.runs.runner import run_scenario, summary_line
 
     from hqp_bench.io.files import check_output_dir, write_text_atomic
@@ -264,7 +268,13 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
     pairs = strat_mod.run_strategies(strategy_scenarios or strat_mod.default_scenarios(),
                                      out / "strategies", default_workers(), record=True,
                                      sets=strategy_sets)
-    text = summary_markdown(results, figs, pairs)
+    from hqp_bench.runs import band_sweep
+
+    print("singularity band: the activation band moved (a campaign) ...", flush=True)
+    bands = band_sweep.run_band_sweep(out / "band", default_workers(), band_sets)
+    band_fig = band_sweep.band_figure(bands, out / "singularity_band.png")
+    text = summary_markdown(results, figs, pairs,
+                            band_sweep.band_section(bands, band_fig.name if band_fig else None))
     write_text_atomic(out / "summary.md", text)
     print(f"summary: {out / 'summary.md'}; figures: {', '.join(str(p) for p in figs)}")
     failed = [k for k, r in results.items() if r.trace.error]
@@ -274,7 +284,8 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
     return 0
 
 
-def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None) -> str:
+def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None,
+                     band_lines: list[str] | None = None) -> str:
     rows = {k: r.metrics for k, r in results.items()}
     lines = ["# hqp-bench: the paper's experiments", "",
              "Every number below is measured from this run's recordings; the `paper` column "
@@ -309,7 +320,7 @@ def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None)
         rev = direction_reversals(beta)
         line = (f"- singularity: β of the singular row down to {np.nanmin(beta):.2f}, "
                 f"{rev} direction reversal{'s' * (rev != 1)} (moves < 1e-3 ignored), largest "
-                f"EE error {np.nanmax(err) * 1e3:.0f} mm (in the removed direction), peak |τ| "
+                f"EE error {np.nanmax(err) * 1e3:.0f} mm, peak |τ| "
                 f"{peak:.1f} Nm, min w {rows['singularity'].min_manipulability:.4f}")
         if "singularity-nohandling" in rows:
             tn = results["singularity-nohandling"].trace
@@ -317,8 +328,8 @@ def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None)
             line += (f"; without the handling: largest EE error {np.nanmax(en) * 1e3:.0f} mm, "
                      f"{rows['singularity-nohandling'].max_dtau:.0f} Nm per tick, min w "
                      f"{rows['singularity-nohandling'].min_manipulability:.4f}")
-        lines.append(line + " (paper: Fig. 8b, the EE stops tracking in the singular "
-                     "direction only; no numbers)")
+        lines.append(line + " (paper, Fig. 8b: \"the position of the end-effector does not "
+                     "track the desired trajectory for T1 in the singular direction\"; no numbers)")
     if "obstacle" in rows:
         tr = results["obstacle"].trace
         err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
@@ -345,6 +356,8 @@ def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None)
         cells = [f"{d:.4f} / {r:.0f} / {p:.1f}" for d, r, p in zip(
             m.max_dtau_per_joint, m.max_torque_rate_per_joint, m.peak_torque_per_joint)]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if band_lines:
+        lines += band_lines
     if pairs is not None:
         lines += strategies_section(pairs)
     lines += ["", "## Figures", ""]
