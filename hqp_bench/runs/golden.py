@@ -82,6 +82,10 @@ GOLDEN_CASES: tuple[GoldenCase, ...] = (
                "ee replaced by reach 1-3 s, wrist removed 4-5 s"),
     GoldenCase("replace", True, 5.2,
                "ee replaced by reach at 1 s, wrist removed at 4 s"),
+    GoldenCase("swap_limits", False, 4.2,
+               "joint-1 limit row blended in from 1.96 s; wrist swapped above ee 2.5-4 s"),
+    GoldenCase("swap_limits", True, 4.2,
+               "joint-1 limit row switched in at 1.96 s; wrist swapped above ee at 2.5 s"),
 )
 
 

@@ -25,7 +25,7 @@ from typing import Iterable
 COLUMNS = ("scenario", "strategy", "status", "max_dtau", "max_torque_rate", "priority_violation",
            "tracking_rms", "tick_mean_s", "tick_std_s", "tick_p99_s", "qp_per_tick_mean")
 #: shipped scenarios made to tell the strategies apart (not experiments of the paper)
-EXTRA_SCENARIOS = ("swap_deep", "replace")
+EXTRA_SCENARIOS = ("swap_deep", "replace", "swap_limits")
 NO_CHANGE = ("not applicable: the scenario has no stack change (its avoidance rows are blended "
              "by eq. 11 whatever the strategy; a strategy carries out stack changes)")
 #: the strategy that runs as ``run --abrupt`` does
