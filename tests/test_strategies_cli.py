@@ -160,3 +160,33 @@ def test_replacement_keeps_the_tasks_above_and_below_strict():
     assert cont.priority.ticks > 1900
     assert cont.metrics.priority_violation < 1e-9
     assert weighted.priority.per_task["wrist"] > 1e-5
+
+
+def test_the_default_scenarios_are_every_shipped_one():
+    """`hqp-bench strategies` without scenarios (and `make run`) covers every shipped scenario:
+    the paper's experiments first, in make run's order, then the ones made to tell the
+    strategies apart."""
+    from hqp_bench.runs.strategies import default_scenarios
+    from hqp_bench.scenario.loading import list_scenarios
+
+    names = default_scenarios()
+    assert names[:4] == ["joint_limit", "singularity", "obstacle", "swap3"]
+    assert sorted(names) == sorted(name for name, _ in list_scenarios())
+
+
+def test_a_strategy_that_cannot_carry_an_event_is_bad_input(tmp_path: Path, capsys):
+    """`run` and `validate` reject it before the run, naming the file, the key and the reason
+    (exit 2), as any other scenario error."""
+    scen = tmp_path / "jl_swap.yaml"
+    scen.write_text(SWAP_UNDER_LIMITS.replace("swap: [ee, posture]}",
+                                              "swap: [ee, posture], strategy: jarquin}"))
+    assert main(["validate", str(scen)]) == 2
+    err = capsys.readouterr().err
+    line = SWAP_UNDER_LIMITS.splitlines().index("  - {t: 0.1, duration: 0.2, swap: [ee, posture]}") + 1
+    assert f"jl_swap.yaml:{line}: events[0].strategy: strategy 'jarquin' is not applicable" in err
+    assert "[9] cannot handle inequality tasks" in err
+    assert main(["run", "replace", "--set", "controller.strategy=jarquin",
+                 "--out", str(tmp_path / "r.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "controller.strategy: strategy 'jarquin' is not applicable to events[0]: [9] swaps" in err
+    assert not (tmp_path / "r.mcap").exists()

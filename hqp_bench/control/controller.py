@@ -145,7 +145,9 @@ class Controller:
         base = self.planned_stack
         if tuple(new_stack) == base:
             raise ValueError(f"requested stack {list(new_stack)} is the stack already planned")
-        facts = StackFacts(tuple(src.name for src in self.avoidance), tuple(self.singularity))
+        # (a source with enabled False only measures: no rows, as the scenario check counts)
+        facts = StackFacts(tuple(src.name for src in self.avoidance
+                                 if getattr(src, "enabled", True)), tuple(self.singularity))
         if why := strategy_named(strategy).applicable(base, tuple(new_stack), facts):
             raise NotApplicable(f"strategy {strategy!r} is not applicable: {why}")
         req = TransitionRequest(tuple(new_stack), float(start), float(duration), profile,

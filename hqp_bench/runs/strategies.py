@@ -61,6 +61,7 @@ def pairs_of(scenarios: Iterable[str], strategies: Iterable[str],
     """Every pair, validated (``sets``: overrides for every run); a :class:`~hqp_bench.scenario.errors.ScenarioError` for a
     scenario that does not validate. Rows of the pairs that are not applicable are filled."""
     from hqp_bench.scenario.build import build
+    from hqp_bench.scenario.errors import StrategyNotApplicable
     from hqp_bench.scenario.loading import load_scenario, resolve_scenario
     from hqp_bench.transition.strategies import NotApplicable
 
@@ -72,14 +73,19 @@ def pairs_of(scenarios: Iterable[str], strategies: Iterable[str],
             overrides = list(sets) + [f"controller.strategy={name}"] + [
                 f"events[{i}].strategy={name}" for i in range(len(base.events))]
             pair = Pair(base.name, name, overrides, abrupt=name == ABRUPT)
-            pair.loaded = load_scenario(path, overrides)
-            if not base.events and name not in ("continuous", ABRUPT):
-                pair.row = {"status": NO_CHANGE}
+            try:
+                pair.loaded = load_scenario(path, overrides)
+            except StrategyNotApplicable as exc:  # the scenario check's (the usual way)
+                pair.loaded = base
+                pair.row = {"status": f"not applicable: {exc.reason.partition(': ')[2]}"}
             else:
-                try:
-                    build(pair.loaded)
-                except NotApplicable as exc:
-                    pair.row = {"status": f"not applicable: {str(exc).partition(': ')[2]}"}
+                if not base.events and name not in ("continuous", ABRUPT):
+                    pair.row = {"status": NO_CHANGE}
+                else:
+                    try:  # the controller's own check at the request (the same facts)
+                        build(pair.loaded)
+                    except NotApplicable as exc:
+                        pair.row = {"status": f"not applicable: {str(exc).partition(': ')[2]}"}
             out.append(pair)
     return out
 

@@ -15,7 +15,7 @@ import numpy as np
 from hqp_bench.control import stack_edits
 from hqp_bench.io.files import InputFileError, check_input_file
 from hqp_bench.limits.avoidance import AVOIDANCE_KINDS, AvoidanceContext
-from hqp_bench.scenario.errors import ScenarioError, format_key
+from hqp_bench.scenario.errors import ScenarioError, StrategyNotApplicable, format_key
 from hqp_bench.scenario.mjcf import _compile, _moving_geoms, _names, _resolve_model
 from hqp_bench.scenario.placement import _Context
 from hqp_bench.scenario.schema import EVENT_KINDS, Scenario
@@ -212,7 +212,32 @@ class _Checker:
                 except stack_edits.StackEditError as e:
                     raise self.fail(*base, *e.key, reason=e.reason + (f": {at}" if e.about_stack
                                                                       else "")) from None
+            self.strategy_applies(i, ev, strategy, cur, new)
             cur = new
+
+    def strategy_applies(self, i: int, ev: Any, strategy: str, old: list[str],
+                         new: list[str]) -> None:
+        """The event's strategy can carry out ``old -> new`` with this scenario's avoidance
+        (the controller asks the same at the request: :class:`StackFacts`)."""
+        from hqp_bench.transition.strategies import StackFacts, strategy as strategy_named
+
+        sc = self.sc
+        inequality, split = [], []
+        for key, kind in AVOIDANCE_KINDS.items():
+            spec = getattr(sc.avoidance, key)
+            if spec is None or not spec.enabled:
+                continue
+            if kind.slot == "split":
+                split.append(getattr(spec, "task", None) or key)
+            else:
+                inequality.append(key)
+        why = strategy_named(strategy).applicable(tuple(old), tuple(new),
+                                                  StackFacts(tuple(inequality), tuple(split)))
+        if why:
+            key = ("events", i, "strategy") if ev.strategy else ("controller", "strategy")
+            err = self.fail(*key, reason=f"strategy {strategy!r} is not applicable to events[{i}]: "
+                            f"{why}")
+            raise StrategyNotApplicable(err.path, err.key, err.line, err.reason, err.override)
 
     # ------------------------------------------------------------ avoidance
     def avoidance(self) -> None:

@@ -41,6 +41,12 @@ class ScenarioError(Exception):
         return (type(self), (self.path, self.key, self.line, self.reason, self.override))
 
 
+class StrategyNotApplicable(ScenarioError):
+    """A transition the scenario asks of a strategy that cannot carry it out (the strategy's own
+    reason, :meth:`hqp_bench.transition.strategies.Strategy.applicable`); bad input like any
+    other scenario error (exit 2), told apart by ``hqp-bench strategies``."""
+
+
 def _one_line(s: str) -> str:
     return str(s).replace("\r", "\\r").replace("\n", "\\n")
 
@@ -61,4 +67,4 @@ def format_key(path: tuple) -> str:
     return out
 
 
-__all__ = ["ScenarioError", "format_key"]
+__all__ = ["ScenarioError", "StrategyNotApplicable", "format_key"]
