@@ -28,10 +28,10 @@ EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
 PAPER = {
     "joint_limit": "max \\|q1\\| 9.1° with transition",
     "joint_limit-abrupt": "max \\|q1\\| 7.2° without (vibration)",
-    "singularity": "T1,s removed continuously as w falls; EE stops tracking only in the "
-                   "singular direction (Fig. 8b; no numbers given)",
+    "singularity": "T1,s removed continuously as w falls; the EE does not track the desired "
+                   "trajectory in the singular direction (Fig. 8b; no numbers given)",
     "singularity-nohandling": "the robot \"may become unstable\" near the singularity (no run shown)",
-    "obstacle": "distance to link 3 always > 16 cm; EE completes its 20 cm move",
+    "obstacle": "distance to link 3 always > 16 cm",
     "obstacle-noavoid": "link 3 collides with the obstacle (Fig. 9a)",
     "swap3": "controller 0.37 ± 0.13 ms (C++, qpOASES, i7 4.2 GHz)",
     "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; real robot powered off",
@@ -86,7 +86,7 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
     read the controller's timings against."""
     head = ["run", "max Δτ/tick (Nm)", "max dτ/dt (Nm/s)", "peak \\|τ\\| (Nm)", "tracking RMS",
             "min dist (cm)", "min manip.", "max \\|q1\\| (°)", "past soft limit (°)",
-            "QP/tick mean (max)", "ctrl mean / p99 (ms)", "host probe (µs) / load",
+            "QP/tick mean (max)", "ctrl mean ± std / p99 (ms)", "host probe (µs) / load",
             "deadline missed", "fallback ticks"]
     if paper:
         head.append("paper")
@@ -105,7 +105,7 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
                else float("nan"), ".2f"),
             _f(max(m.max_joint_excursion_deg, default=0.0), ".2f"),
             f"{m.qp_per_tick_mean:.2f} ({m.qp_per_tick_max})",
-            f"{m.tick_mean_s * 1e3:.3f} / {m.tick_p99_s * 1e3:.3f}",
+            f"{m.tick_mean_s * 1e3:.3f} ± {_f(m.tick_std_s * 1e3, '.3f')} / {m.tick_p99_s * 1e3:.3f}",
             f"{_f(m.host_probe_us, '.1f')} / {_f(m.host_loadavg_1min, '.1f')}",
             f"{m.deadline_miss_share * 100:.2f} %", str(m.solver_failures),
         ]
@@ -227,12 +227,20 @@ def _figures(results: dict, out: Path) -> list[Path]:
         fig.suptitle("Fig. 10b: command torque during the three-task swaps (grey: "
                      "transitions; a line: an abrupt switch)", y=0.995, fontsize=10)
         save(fig, "fig10b_swap3.png", rect=(0, 0, 1, 0.94))
+    from hqp_bench.runs.paper_figures import activation_figures
+
+    activation_figures(results, plt, save)
     return paths
 
 
 def run_experiments(out: Path = Path("logs"), quiet: bool = False,
-                    experiments=EXPERIMENTS) -> int:
-    """Run every experiment, record it, write ``summary.md`` and the figures into ``out``."""
+                    experiments=EXPERIMENTS, strategy_scenarios: list[str] | None = None,
+                    strategy_sets: list[str] | tuple = (), band_sets: list[str] | tuple = ()) -> int:
+    """Run every experiment, record it, then every transition strategy on every scenario
+    (``strategy_scenarios``, default :func:`~hqp_bench.runs.strategies.default_scenarios`, with
+    the overrides ``strategy_sets``) into ``out/strategies`` and the singularity band campaign
+    (:mod:`~hqp_bench.runs.band_sweep`, with ``band_sets``) into ``out/band``; write
+    ``summary.md`` and the figures into ``out``."""
     from hqp_bench.runs.runner import run_scenario, summary_line
 
     from hqp_bench.io.files import check_output_dir, write_text_atomic
@@ -253,7 +261,20 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
                   file=sys.stderr)
             raise KeyboardInterrupt
     figs = _figures(results, out)
-    text = summary_markdown(results, figs)
+    from hqp_bench.runs.sweep.engines import default_workers
+    from hqp_bench.runs import strategies as strat_mod
+
+    print("strategies: every transition strategy on every scenario ...", flush=True)
+    pairs = strat_mod.run_strategies(strategy_scenarios or strat_mod.default_scenarios(),
+                                     out / "strategies", default_workers(), record=True,
+                                     sets=strategy_sets)
+    from hqp_bench.runs import band_sweep
+
+    print("singularity band: the activation band moved (a campaign) ...", flush=True)
+    bands = band_sweep.run_band_sweep(out / "band", default_workers(), band_sets)
+    band_fig = band_sweep.band_figure(bands, out / "singularity_band.png")
+    text = summary_markdown(results, figs, pairs,
+                            band_sweep.band_section(bands, band_fig.name if band_fig else None))
     write_text_atomic(out / "summary.md", text)
     print(f"summary: {out / 'summary.md'}; figures: {', '.join(str(p) for p in figs)}")
     failed = [k for k, r in results.items() if r.trace.error]
@@ -263,7 +284,8 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
     return 0
 
 
-def summary_markdown(results: dict, figs: list[Path]) -> str:
+def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None,
+                     band_lines: list[str] | None = None) -> str:
     rows = {k: r.metrics for k, r in results.items()}
     lines = ["# hqp-bench: the paper's experiments", "",
              "Every number below is measured from this run's recordings; the `paper` column "
@@ -298,7 +320,7 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
         rev = direction_reversals(beta)
         line = (f"- singularity: β of the singular row down to {np.nanmin(beta):.2f}, "
                 f"{rev} direction reversal{'s' * (rev != 1)} (moves < 1e-3 ignored), largest "
-                f"EE error {np.nanmax(err) * 1e3:.0f} mm (in the removed direction), peak |τ| "
+                f"EE error {np.nanmax(err) * 1e3:.0f} mm, peak |τ| "
                 f"{peak:.1f} Nm, min w {rows['singularity'].min_manipulability:.4f}")
         if "singularity-nohandling" in rows:
             tn = results["singularity-nohandling"].trace
@@ -306,8 +328,8 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
             line += (f"; without the handling: largest EE error {np.nanmax(en) * 1e3:.0f} mm, "
                      f"{rows['singularity-nohandling'].max_dtau:.0f} Nm per tick, min w "
                      f"{rows['singularity-nohandling'].min_manipulability:.4f}")
-        lines.append(line + " (paper: Fig. 8b, the EE stops tracking in the singular "
-                     "direction only; no numbers)")
+        lines.append(line + " (paper, Fig. 8b: \"the position of the end-effector does not "
+                     "track the desired trajectory for T1 in the singular direction\"; no numbers)")
     if "obstacle" in rows:
         tr = results["obstacle"].trace
         err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
@@ -319,10 +341,12 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
                      f"without (paper: a collision); final EE error {err[-1] * 1e3:.2f} mm, largest "
                      f"joint excursion {moved:.1f}° from the start")
     if "swap3" in rows:
-        lines.append(f"- swap3: controller {rows['swap3'].tick_mean_s * 1e3:.3f} ms mean "
-                     f"(p99 {rows['swap3'].tick_p99_s * 1e3:.3f}){host_note(rows['swap3'])} with "
-                     f"transitions vs {rows['swap3-abrupt'].tick_mean_s * 1e3:.3f} ms abrupt"
-                     f"{host_note(rows['swap3-abrupt'])} (paper 0.37 vs 0.23 ms)")
+        sw, ab = rows['swap3'], rows['swap3-abrupt']
+        lines.append(f"- swap3: controller {sw.tick_mean_s * 1e3:.3f} ± {sw.tick_std_s * 1e3:.3f} ms "
+                     f"(mean ± std; p99 {sw.tick_p99_s * 1e3:.3f}){host_note(sw)} with "
+                     f"transitions vs {ab.tick_mean_s * 1e3:.3f} ± {ab.tick_std_s * 1e3:.3f} ms abrupt"
+                     f"{host_note(ab)} (paper: 0.37 ± 0.13 ms during the scenario vs "
+                     "0.23 ± 0.14 ms for the original HQP with 3 tasks)")
     lines += ["", "## Per joint", "",
               "Largest per-tick torque change (Nm) / largest torque rate (Nm/s) / peak |τ| (Nm):", ""]
     n = len(next(iter(rows.values())).max_dtau_per_joint) if rows else 0
@@ -332,6 +356,25 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
         cells = [f"{d:.4f} / {r:.0f} / {p:.1f}" for d, r, p in zip(
             m.max_dtau_per_joint, m.max_torque_rate_per_joint, m.peak_torque_per_joint)]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    if band_lines:
+        lines += band_lines
+    if pairs is not None:
+        lines += strategies_section(pairs)
     lines += ["", "## Figures", ""]
     lines += [f"![{p.stem}]({p.name})" for p in figs]
     return "\n".join(lines) + "\n"
+
+
+def strategies_section(pairs: list) -> list[str]:
+    """The summary's section on the transition strategies (``strategies/`` beside it)."""
+    from hqp_bench.runs.strategies import findings, markdown_table
+
+    lines = ["", "## Transition strategies side by side", "",
+             "Every registered strategy on every scenario (`hqp-bench strategies`; "
+             "`strategies/strategies.csv`). `interpolate` is ref. [7], `idv` [8], `jarquin` [9] "
+             "of the paper; priority violation: the largest departure of a kept task from what "
+             "the strict hierarchy gives it (docs/transitions.md).", ""]
+    lines += findings(pairs)
+    lines += ["", markdown_table(pairs), "", "![strategies](strategies/strategies.png)"]
+    lines.append("![strategies_dtau](strategies/strategies_dtau.png)")
+    return lines
