@@ -7,16 +7,24 @@ from hqp_bench.control.controller import Controller, ControllerFault
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.qp.hqp import HQPStatus
+from hqp_bench.robots.panda import PANDA_LIMITS
 from hqp_bench.runs.sim import run
 from hqp_bench.transition.program import TickProgram
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.trajectory import Quintic
 
 
+# These tests are about the controller's fallback, so the drives' reflexes are off: the
+# recovery from the fallback steps the torque by 1.3 Nm in a tick (2,600 Nm/s), which trips
+# the Panda's torque-rate reflex (test_recovery_step_trips_the_torque_rate_reflex).
+NO_REFLEXES = PANDA_LIMITS.with_changes(reflexes=())
+
+
 class FaultyPlant(MujocoPlant):
     """Reports NaN joint positions during [t0, t1)."""
 
     def __init__(self, t0, t1, **kw):
+        kw.setdefault("drives", NO_REFLEXES)
         super().__init__(**kw)
         self.window = (t0, t1)
 
@@ -84,8 +92,19 @@ def test_nan_measurement_falls_back_and_recovers():
     assert err < 1e-3  # tracking recovers
 
 
+def test_recovery_step_trips_the_torque_rate_reflex():
+    """With the Panda's reflexes the same NaN window powers the arm off when the controller
+    recovers: the fallback holds a decaying torque, the recovered HQP torque differs from it
+    by more than 0.5 Nm (a known limit of the fallback, docs/plant.md)."""
+    plant = FaultyPlant(0.49975, 0.52475, drives=PANDA_LIMITS)
+    tr = run(plant, make(plant), 0.6, ee_task="ee")
+    recovered = next(e.t for e in tr.events if e.kind == "recovered")
+    assert plant.powered_off and plant.drives.reflex.kind == "torque_rate"
+    assert plant.drives.reflex.t == pytest.approx(recovered)
+
+
 def test_failed_solver_for_50_ticks_decays_to_gravity_and_recovers(monkeypatch):
-    plant = MujocoPlant()
+    plant = MujocoPlant(drives=NO_REFLEXES)
     ctrl = make(plant)
     break_solver(ctrl, 0.49975, 0.52475, monkeypatch)
     tr = run(plant, ctrl, 2.0, ee_task="ee")

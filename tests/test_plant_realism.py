@@ -10,6 +10,7 @@ import pytest
 
 from hqp_bench.scenario.build import build
 from hqp_bench.control.controller import Controller
+from hqp_bench.robots.panda import PANDA_LIMITS
 from hqp_bench.model.plant import (
     FRICTION_PHI1, FRICTION_PHI2, FRICTION_PHI3, MujocoPlant, Push, panda_friction,
 )
@@ -54,7 +55,11 @@ def test_defaults_are_the_ideal_plant_and_positional_signature_works():
         p.write(np.array([0, 0, np.nan, 0, 0, 0, 0.0]))
     with pytest.raises(ValueError, match="finite"):
         p.write(np.array([0, 0, np.inf, 0, 0, 0, 0.0]))
-    p.write(np.full(7, 100.0))  # saturation semantics unchanged
+    p.write(np.full(7, 100.0))  # a 100 Nm step in one tick: the torque-rate reflex trips
+    assert p.drives.reflex.kind == "torque_rate" and not p.applied.any()
+    # saturation semantics unchanged (the reflexes off)
+    p = MujocoPlant(m, q0, qd0, drives=PANDA_LIMITS.with_changes(reflexes=()))
+    p.write(np.full(7, 100.0))
     assert p.saturated.all() and np.array_equal(p.applied, [87, 87, 87, 87, 12, 12, 12])
 
 
@@ -242,7 +247,10 @@ def test_push_body_errors_and_forms():
 
 
 def test_controller_is_stable_with_noise_delay_and_friction():
-    plant = MujocoPlant(noise_std=1e-4, delay_ticks=1, friction=True, noise_seed=7)
+    # the reflexes off: the noise makes torque steps of up to 0.62 Nm per tick, over the
+    # Panda's 1,000 Nm/s (test_noise_trips_the_torque_rate_reflex); this is about stability
+    plant = MujocoPlant(noise_std=1e-4, delay_ticks=1, friction=True, noise_seed=7,
+                        drives=PANDA_LIMITS.with_changes(reflexes=()))
     tr = run(plant, make_controller(), 2.0, ee_task="ee")
     assert not tr.error and np.all(np.isfinite(tr.tau))
     final = np.linalg.norm(true_ee(plant) - tr.ee_target[-1])
@@ -289,3 +297,12 @@ def test_build_applies_the_plant_options():
                                  .split("\n", 1)[1]))
     q = plain.plant
     assert q.noise_std == 0.0 and q.delay_ticks == 0 and not q.friction and q.pushes == []
+
+
+def test_noise_trips_the_torque_rate_reflex():
+    """The same loop with the Panda's reflexes: the noise's torque steps power the arm off."""
+    plant = MujocoPlant(noise_std=1e-4, delay_ticks=1, friction=True, noise_seed=7)
+    tr = run(plant, make_controller(), 2.0, ee_task="ee")
+    assert plant.powered_off and plant.drives.reflex.kind == "torque_rate"
+    assert [e.kind for e in tr.events if e.kind in ("reflex", "powered_off")] == [
+        "reflex", "powered_off"]

@@ -89,6 +89,16 @@ def test_golden_case(case):
     assert rep.channel("qd").skipped == "not in the golden"
 
 
+def test_golden_runs_trip_no_reflex():
+    """The continuous cases run with the Panda's reflexes on and trip none (their goldens
+    are unchanged by the drives); the abrupt ones would (a torque step of several Nm in a
+    tick), so they run without reflexes (GoldenCase.reflexes)."""
+    for case in GOLDEN_CASES:
+        kinds = [e.kind for e in _trace(case.name).events]
+        assert "reflex" not in kinds and "powered_off" not in kinds, case.name
+        assert case.reflexes == (not case.abrupt), case.name
+
+
 # --------------------------------------------------------------------------- determinism
 
 

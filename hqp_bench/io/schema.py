@@ -81,7 +81,8 @@ def controller_status_msg() -> str:
 
 EVENT_MSG = (
     "# A controller event: transition_start, transition_end, task_inserted, task_removed,\n"
-    "# fallback, recovered, saturation.\n"
+    "# fallback, recovered, saturation; or a drives' event: reflex (detail: '<kind> <joint>:\n"
+    "# value <v> <unit> > limit <l> <unit>'), powered_off.\n"
     "std_msgs/Header header\n"
     "string kind\n"
     "string detail\n"

@@ -1,8 +1,10 @@
 """The plant: a hardware-like interface (read q, q̇; write τ; advance one tick).
 
 The controller talks to a :class:`Plant` exactly as it would to an EtherCAT drive chain, so it
-could drive a real robot unchanged. :class:`MujocoPlant` is the simulated Panda at 2 kHz: it
-saturates torque at the actuator limits, as a drive would, and reports when it did.
+could drive a real robot unchanged. :class:`MujocoPlant` is the simulated arm at 2 kHz behind
+its drives (:mod:`hqp_bench.model.drives`): they saturate torque at the actuator limits and
+report when they did, and a command that breaks a checked limit (torque rate, velocity) trips
+a reflex: the drives stop applying torque and the arm is braked, as on the real robot.
 
 Optional realism (all off by default; see ``docs/plant.md``): Gaussian measurement noise on
 ``q``/``q̇`` from a seeded generator, a measurement delay of a whole number of ticks, the
@@ -11,6 +13,7 @@ identified Panda joint friction (Gaz et al., RA-L 2019) and timed external pushe
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,31 +23,19 @@ import mujoco
 import numpy as np
 
 from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.model.drives import DriveLimits, Drives, DriveState
 from hqp_bench.model.robot import DEFAULT_MODEL, load_model
-
-# Identified Panda joint friction (Gaz et al., RA-L 2019), one value per joint:
-#   τ_f(q̇) = φ1 / (1 + exp(-φ2 (q̇ + φ3))) - φ1 / (1 + exp(-φ2 φ3))
-# τ_f is the torque the motor must supply to overcome friction (τ = M q̈ + h + τ_f).
-FRICTION_PHI1 = np.array([0.546, 0.872, 0.641, 1.279, 0.839, 0.303, 0.565])  # Nm
-FRICTION_PHI2 = np.array([5.12, 9.07, 10.14, 5.59, 8.35, 17.13, 10.34])  # s/rad
-FRICTION_PHI3 = np.array([0.0395, 0.0259, -0.0461, 0.0362, 0.0262, -0.0210, 0.0036])  # rad/s
+from hqp_bench.robots import RobotDescription, robot_of_model
+from hqp_bench.robots.description import mjcf_model_name
+from hqp_bench.robots.panda import FRICTION_PHI1, FRICTION_PHI2, FRICTION_PHI3, panda_friction
 
 QD_NOISE_RATIO = 10.0  # default velocity-noise std (rad/s) per rad of position-noise std
-
-
-def panda_friction(qd: np.ndarray) -> np.ndarray:
-    """The identified friction torque τ_f(q̇) (Nm) of the 7 Panda joints at velocities ``qd``.
-
-    Zero at rest, increasing in q̇ and of the sign of q̇; for large |q̇| it tends to
-    ``φ1 (1 - 1/(1 + exp(-φ2 φ3)))`` (about ``φ1/2``) for q̇ > 0 and to
-    ``-φ1/(1 + exp(-φ2 φ3))`` for q̇ < 0. The plant applies ``-τ_f`` (friction opposes motion).
-    """
-    qd = np.asarray(qd, dtype=float)
-    if qd.shape[-1:] != (7,):
-        raise ValueError(f"panda_friction: needs 7 joint velocities, got shape {qd.shape}")
-    p1, p2, p3 = FRICTION_PHI1, FRICTION_PHI2, FRICTION_PHI3
-    # 1/(1+exp(-x)) written with tanh: no overflow for large |q̇|
-    return p1 * (0.5 * (1.0 + np.tanh(0.5 * p2 * (qd + p3)))) - p1 / (1.0 + np.exp(-p2 * p3))
+# The closed brakes: MuJoCo's dry joint friction (dof_frictionloss) at the brake torque, with a
+# stiff constraint (time constant 1 ms = 2 ticks, the smallest MuJoCo allows at dt = 0.5 ms;
+# impedance 0.99) so that a braked arm holds against gravity: it creeps < 0.5 mrad/s (the
+# default constraint, 20 ms, let the Panda's elbow creep at 0.09 rad/s).
+BRAKE_SOLREF = (0.001, 1.0)
+BRAKE_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 
 
 @dataclass(frozen=True)
@@ -112,15 +103,20 @@ class MujocoPlant:
     (rad/s, default ``10 * noise_std``) the same on ``q̇``; drawn once per tick from
     ``numpy.random.default_rng(noise_seed)``. ``delay_ticks``: ``read()`` returns the true
     ``q``/``q̇`` of that many ticks ago (the initial state until there are enough ticks), with
-    the current time. ``friction``: apply ``-τ_f(q̇)`` of :func:`panda_friction` (7-joint Panda
-    only). ``pushes``: :class:`Push` (or ``PushSpec``, mapping, tuple) forces on bodies.
+    the current time. ``friction``: apply ``-τ_f(q̇)`` of the robot's identified friction
+    (the Panda's :func:`panda_friction`). ``pushes``: :class:`Push` (or ``PushSpec``, mapping,
+    tuple) forces on bodies. ``robot``: the arm's description (default: the registered one
+    of the model's MJCF name, :func:`~hqp_bench.robots.robot_of_model`). ``drives``: the
+    drives' limits and reflexes (default: the robot's profile; without a robot, torque
+    saturation at the actuator limits only).
     """
 
     def __init__(self, model: mujoco.MjModel | str | Path = DEFAULT_MODEL,
                  q0: np.ndarray | None = None, qd0: np.ndarray | None = None,
                  noise_std: float = 0.0, noise_seed: int = 0, delay_ticks: int = 0,
                  friction: bool = False, pushes: Iterable[Any] = (),
-                 noise_std_qd: float | None = None) -> None:
+                 noise_std_qd: float | None = None, robot: RobotDescription | None = None,
+                 drives: DriveLimits | None = None) -> None:
         self.model = load_model(model) if isinstance(model, (str, Path)) else model
         self.data = mujoco.MjData(self.model)
         # kept: MjData builds a new view at every attribute access
@@ -129,10 +125,23 @@ class MujocoPlant:
         self.dt = float(self.model.opt.timestep)
         if not (math.isfinite(self.dt) and self.dt > 0):  # 0 would divide, < 0 run backwards
             raise ValueError(f"plant: the model's timestep must be > 0 s, got {self.dt:g}")
+        self.robot = robot if robot is not None else robot_of_model(self.model)
         # the drives' limits, read-only (their negation is kept for the saturation)
-        self._tau_max = np.abs(self.model.actuator_ctrlrange[:, 1])
+        if drives is None:
+            drives = (self.robot.limits if self.robot is not None else
+                      DriveLimits(torque=tuple(np.abs(self.model.actuator_ctrlrange[:, 1]))))
+        if drives.n != self.n:
+            raise ValueError(f"plant: the drive limits are for {drives.n} joints, the model "
+                             f"has {self.n} actuators")
+        joints = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_JOINT,
+                                    int(self.model.actuator_trnid[a, 0])) or f"joint{a + 1}"
+                  for a in range(self.n)]
+        self.drives = Drives(drives, joints, self.dt)
+        self.events = self.drives.events  # the drives' reflex and power-off events
+        self._tau_max = np.asarray(drives.torque, dtype=float)
         self._tau_min = -self._tau_max
         self._tau_max.flags.writeable = self._tau_min.flags.writeable = False
+        self._qacc = self.data.qacc
         if q0 is None:
             key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "ready")
             q0 = self.model.key_qpos[key] if key >= 0 else np.zeros(self.model.nq)
@@ -165,9 +174,11 @@ class MujocoPlant:
 
         # ---- joint friction
         self.friction = bool(friction)
-        if self.friction and self.model.nv != 7:
-            raise ValueError(f"plant: friction=True uses the identified 7-joint Panda model; "
-                             f"this model has nv={self.model.nv} joints")
+        self._friction = self.robot.friction if self.robot is not None else None
+        if self.friction and self._friction is None:
+            raise ValueError(f"plant: friction=True needs a robot with identified joint "
+                             f"friction (the Panda); this model ({mjcf_model_name(self.model)!r}, "
+                             f"nv={self.model.nv} joints) has none")
         self.friction_force = np.zeros(self.model.nv)  # generalized force applied, -τ_f(q̇)
 
         # ---- external pushes: (first tick, end tick (exclusive), body id, force)
@@ -184,6 +195,22 @@ class MujocoPlant:
             k1 = math.ceil((p.t + p.duration) / self.dt - 1e-9)
             self._pushes.append((k0, k1, bid, np.array(p.force)))
         self.push_active = False  # whether a push acted during the last step
+
+    def _close_brakes(self) -> None:
+        """The fault reaction: the power stage off (no motor torque) and the brakes closed,
+        as dry joint friction of the brake torque (:data:`BRAKE_SOLREF`). The model is copied
+        first: the caller's model keeps its own friction."""
+        self.model = m = copy.copy(self.model)
+        m.dof_frictionloss[:] = self.drives.brake_torque
+        m.dof_solref[:] = BRAKE_SOLREF
+        m.dof_solimp[:] = BRAKE_SOLIMP
+        self._ctrl[:] = 0.0
+        self.drives.power_off(float(self.data.time))
+
+    @property
+    def powered_off(self) -> bool:
+        """Whether a reflex has switched the drives off (the arm is braked)."""
+        return self.drives.state is DriveState.POWERED_OFF
 
     @property
     def tau_max(self) -> np.ndarray:
@@ -223,12 +250,17 @@ class MujocoPlant:
             raise ValueError(f"plant: torque must be {self.n} finite values, got {tau!r}")
         clip_into(tau, self._tau_min, self._tau_max, out=self.applied)
         np.not_equal(self.applied, tau, out=self.saturated)
+        if not self.drives.command(float(self.data.time), tau, self._qvel, self._qacc):
+            self.applied[:] = 0.0  # refused: no motor torque after a reflex
+            self.saturated[:] = False
         self._ctrl[:] = self.applied
 
     def step(self) -> None:
+        if self.drives.state is DriveState.FAULT:
+            self._close_brakes()
         m, d = self.model, self.data
         if self.friction:
-            self.friction_force[:] = -panda_friction(d.qvel)
+            self.friction_force[:] = -self._friction(d.qvel)
             d.qfrc_applied[:] = self.friction_force
         if self._pushes:
             d.xfrc_applied[:] = 0.0

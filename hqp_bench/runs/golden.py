@@ -37,6 +37,14 @@ class GoldenCase:
     covers: str  # what happens inside the window (why this duration)
     overrides: tuple[str, ...] = ()
     decimation: int = DEFAULT_DECIMATION
+    # the drives' reflexes (docs/plant.md): the abrupt cases pin the controller's trace through
+    # steps that would trip the Panda's torque-rate reflex and end it, so they run without
+    reflexes: bool = True
+
+    @property
+    def run_overrides(self) -> list[str]:
+        """The overrides a run of the case uses: its own, and the reflexes off if so."""
+        return list(self.overrides) + ([] if self.reflexes else ["drives.reflexes=false"])
 
     @property
     def name(self) -> str:
@@ -59,21 +67,21 @@ GOLDEN_CASES: tuple[GoldenCase, ...] = (
     GoldenCase("joint_limit", False, 2.5,
                "EE move from 0.5 s; joint-1 limit row inserted at 1.806 s and blended in"),
     GoldenCase("joint_limit", True, 2.5,
-               "EE move from 0.5 s; joint-1 limit row switched in at 1.806 s"),
+               "EE move from 0.5 s; joint-1 limit row switched in at 1.806 s", reflexes=False),
     GoldenCase("obstacle", False, 2.0,
                "EE move from 0.5 s; the link3_c1-ball row inserted at 1.251 s and blended in"),
     GoldenCase("obstacle", True, 2.0,
-               "the same row switched in abruptly at 1.251 s"),
+               "the same row switched in abruptly at 1.251 s", reflexes=False),
     GoldenCase("singularity", False, 4.5,
                "ellipse from 0.5 s; the singular direction starts being removed at 3.89 s "
                "(β down to 0.24 by 4.5 s)"),
     GoldenCase("singularity", True, 4.5,
                "ellipse from 0.5 s; the singular direction switched (with hysteresis) from "
-               "4.04 s"),
+               "4.04 s", reflexes=False),
     GoldenCase("swap3", False, 6.5,
                "the whole first 3-task reordering (0-5 s) and the start of the second (6 s)"),
     GoldenCase("swap3", True, 6.5,
-               "first reordering switched at 0 s, second at 6 s"),
+               "first reordering switched at 0 s, second at 6 s", reflexes=False),
 )
 
 
@@ -97,7 +105,7 @@ def run_case(case: GoldenCase):
     """Run one case headlessly (no recording); returns its :class:`~hqp_bench.signals.trace.Trace`."""
     from hqp_bench.runs.runner import run_scenario
 
-    return run_scenario(case.scenario, overrides=list(case.overrides), abrupt=case.abrupt,
+    return run_scenario(case.scenario, overrides=case.run_overrides, abrupt=case.abrupt,
                         record=False, duration=case.duration).trace
 
 
@@ -110,6 +118,7 @@ def case_meta(case: GoldenCase, argv: Sequence[str] | None = None) -> dict[str, 
         "scenario": case.scenario,
         "scenario_sha256": _scenario_sha256(case),
         "overrides": list(case.overrides),
+        "reflexes": case.reflexes,
         "abrupt": case.abrupt,
         "duration": case.duration,
         "decimation": case.decimation,

@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from hqp_bench.model.drives import first_reflex, powered_off_at
 from hqp_bench.signals.registry import SIGNALS
 from hqp_bench.signals.trace import Trace
 
@@ -52,6 +53,12 @@ class RunMetrics:
     # the host just before the run (meta["host"], machine.host_state; NaN in older recordings)
     host_probe_us: float = float("nan")  # µs per Panda mj_step: the host's speed then
     host_loadavg_1min: float = float("nan")
+    # the drives (meta["drives"], hqp_bench.model.drives): when a reflex switched them off
+    # (s, None: never), that reflex ({kind, joint, value, limit, unit, t}), and the largest
+    # |dτ/dt| of the command over its limit while they applied it (NaN without a limit)
+    powered_off_at: float | None = None
+    reflex: dict | None = None
+    torque_rate_fraction: float = float("nan")
     extra: dict = field(default_factory=dict)  # figures of registered signals named otherwise
 
     def as_dict(self) -> dict:
@@ -92,6 +99,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         excursion = np.degrees(np.maximum(past.max(axis=0), 0.0)).tolist()
     else:
         excursion = [0.0] * q.shape[1]
+    reflex = first_reflex(trace.events)
     st = trace.solve_time[:N]
     st = st[np.isfinite(st)]
     pct = (lambda p: float(np.percentile(st, p))) if st.size else (lambda p: float("nan"))
@@ -131,8 +139,25 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         error=trace.error,
         host_probe_us=_meta_float(host, "probe_us"),
         host_loadavg_1min=_meta_float(host, "loadavg_1min"),
+        powered_off_at=powered_off_at(trace.events),
+        reflex=reflex.as_dict() if reflex is not None else None,
+        torque_rate_fraction=torque_rate_fraction(trace, dtau, reflex),
         extra=extra,
     )
+
+
+def torque_rate_fraction(trace: Trace, dtau: np.ndarray, reflex=None) -> float:
+    """The largest ``|τ_k - τ_{k-1}| / dt`` of the commanded torque over its per-joint limit
+    (``meta["drives"]["torque_rate"]``), over the ticks the drives checked: from the second
+    tick up to a reflex's tick (included; after it they apply nothing). NaN without a limit."""
+    drives = trace.meta.get("drives")
+    limit = drives.get("torque_rate") if isinstance(drives, dict) else None
+    if not limit or trace.n_ticks < 2 or len(limit) != dtau.shape[1]:
+        return float("nan")
+    rows = dtau
+    if reflex is not None:  # dtau row i is the change into tick i + 1
+        rows = dtau[:max(1, int(round(reflex.t / trace.dt)))]
+    return float((rows / trace.dt / np.asarray(limit, dtype=float)).max())
 
 
 def _meta_float(d: dict, key: str) -> float:

@@ -34,7 +34,8 @@ PAPER = {
     "obstacle": "distance to link 3 always > 16 cm; EE completes its 20 cm move",
     "obstacle-noavoid": "link 3 collides with the obstacle (Fig. 9a)",
     "swap3": "controller 0.37 ± 0.13 ms (C++, qpOASES, i7 4.2 GHz)",
-    "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; real robot powered off",
+    "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; the real robot powered off "
+                    "(\"due to large command torques\")",
 }
 
 
@@ -87,7 +88,7 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
     head = ["run", "max Δτ/tick (Nm)", "max dτ/dt (Nm/s)", "peak \\|τ\\| (Nm)", "tracking RMS",
             "min dist (cm)", "min manip.", "max \\|q1\\| (°)", "past soft limit (°)",
             "QP/tick mean (max)", "ctrl mean / p99 (ms)", "host probe (µs) / load",
-            "deadline missed", "fallback ticks"]
+            "deadline missed", "fallback ticks", "dτ/dt / limit", "drives"]
     if paper:
         head.append("paper")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -108,11 +109,23 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
             f"{m.tick_mean_s * 1e3:.3f} / {m.tick_p99_s * 1e3:.3f}",
             f"{_f(m.host_probe_us, '.1f')} / {_f(m.host_loadavg_1min, '.1f')}",
             f"{m.deadline_miss_share * 100:.2f} %", str(m.solver_failures),
+            _f(m.torque_rate_fraction * 100, ".1f") + (" %" if math.isfinite(
+                m.torque_rate_fraction) else ""),
+            drives_cell(m),
         ]
         if paper:
             cells.append(paper.get(label, ""))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def drives_cell(m: RunMetrics) -> str:
+    """``no reflex``, or ``powered off at 6.0005 s: torque_rate joint4 71954 > 1000 Nm/s``."""
+    rx = m.reflex
+    if rx is None:
+        return "no reflex"
+    return (f"**powered off** at {m.powered_off_at:.4f} s: {rx['kind']} {rx['joint']} "
+            f"{rx['value']:.4g} > {rx['limit']:.4g} {rx['unit']}")
 
 
 def transition_windows(events, t_end: float) -> list[tuple[float, float]]:
@@ -286,6 +299,13 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
                          f"continuous vs {rows[base + '-abrupt'].max_dtau:.4f} Nm abrupt "
                          f"(ratio {ratio(base, base + '-abrupt'):.1f}); real-time factor "
                          f"{results[base].rtf:.2f} / {results[base + '-abrupt'].rtf:.2f}")
+    for base in ("joint_limit", "singularity", "obstacle", "swap3"):
+        if base in rows and f"{base}-abrupt" in rows:
+            a, c = rows[base + "-abrupt"], rows[base]
+            lines.append(f"- {base} drives: continuous {drives_cell(c)} (largest dτ/dt "
+                         f"{_f(c.torque_rate_fraction * 100, '.1f')} % of the limit); abrupt "
+                         f"{drives_cell(a)}" + ("; paper: without the transition the real "
+                                                "robot powered off" if base == "swap3" else ""))
     if "joint_limit" in rows:
         lines.append(f"- joint_limit: max |q1| {rows['joint_limit'].max_abs_q_deg[0]:.2f}° "
                      f"continuous, {rows['joint_limit-abrupt'].max_abs_q_deg[0]:.2f}° abrupt "

@@ -113,6 +113,9 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
         "obstacles": built.obstacles,
         # the viewer draws this model (a recording of a generated chain is not the Panda)
         "model_path": _model_reference(sc.model_path),
+        # the drives' limits and reflexes (report: torque_rate_fraction; the viewer's limit line)
+        "drives": built.plant.drives.limits.as_meta(),
+        "robot": built.plant.robot.name if built.plant.robot is not None else None,
     }
     if built.soft_limits is not None:
         meta["soft_limits"] = {"q_min": built.soft_limits[0].tolist(),
@@ -184,6 +187,19 @@ class _ProgressBar:
         self.rows(trace, 0, trace.n_ticks)
 
 
+def drives_note(m: metrics_mod.RunMetrics) -> str:
+    """The drives' part of a summary: the reflex that powered the arm off, or that none
+    tripped, with the largest torque rate over its limit."""
+    rate = (f"largest dτ/dt {m.torque_rate_fraction * 100:.1f} % of its limit"
+            if np.isfinite(m.torque_rate_fraction) else "no torque-rate limit")
+    rx = m.reflex
+    if rx is None:
+        return f"drives: no reflex ({rate})"
+    return (f"drives: POWERED OFF at t = {m.powered_off_at:.4f} s by the {rx['kind']} reflex "
+            f"of {rx['joint']} ({rx['value']:.4g} > {rx['limit']:.4g} {rx['unit']}; {rate} "
+            "until then)")
+
+
 def summary_line(r: RunResult) -> str:
     m = r.metrics
     parts = [
@@ -209,6 +225,7 @@ def summary_line(r: RunResult) -> str:
         parts.append(f"references beyond the torque limits on {ru.ticks_beyond} of "
                      f"{ru.transition_ticks} transition ticks (at most {ru.max_excess:.2f} "
                      f"τ_max, t = {ru.t_max_excess:.3f} s)")
+    parts.append(drives_note(m))
     if m.solver_failures:
         parts.append(f"fallback ticks {m.solver_failures}")
     if m.error:

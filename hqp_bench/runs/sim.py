@@ -53,7 +53,21 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     shared = any(getattr(lst, "needs_shared_trace", False) for lst in listeners)
     trace = Trace(joint_names=list(robot.joint_names), task_names=controller.diagnostic_names,
                   capacity=n_ticks, dt=plant.dt, shared=shared)
-    trace.events = controller.events  # the same append-only list while the loop runs
+    # the controller's events and the plant's (its drives' reflexes), merged in time order at
+    # every hand-off and at the end (an append-only list: listeners send what is new)
+    sources = [controller.events]
+    if isinstance(getattr(plant, "events", None), list):
+        sources.append(plant.events)
+    merged = [0] * len(sources)
+    trace.events = []
+
+    def sync_events() -> None:
+        new = []
+        for s, src in enumerate(sources):
+            new.extend(src[merged[s]:])
+            merged[s] = len(src)
+        new.sort(key=lambda ev: ev.t)  # stable: the controller's event first at a tie
+        trace.events.extend(new)
     ee = controller.tasks.get(ee_task) if ee_task else None
     saturated = getattr(plant, "saturated", None)
     applied = getattr(plant, "applied", None)
@@ -105,6 +119,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
 
     def hand_off(stop: int) -> None:
         nonlocal sent
+        sync_events()
         for lst in listeners:
             lst.rows(trace, sent, stop)
         sent = stop
@@ -149,7 +164,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     finally:
         if frozen:
             gc.unfreeze()
-        trace.events = list(controller.events)
+        sync_events()
         try:
             _close(started, trace, sent)
         finally:

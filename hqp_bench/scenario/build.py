@@ -58,7 +58,8 @@ def build(scenario: Scenario, abrupt: bool = False) -> Built:
     ps = scenario.plant
     plant = MujocoPlant(model, q0=scenario.q0, noise_std=ps.noise_std, noise_seed=ps.seed,
                         delay_ticks=ps.delay_ticks,
-                        friction=ps.friction, pushes=list(ps.pushes))
+                        friction=ps.friction, pushes=list(ps.pushes),
+                        drives=scenario.drive_limits)
     robot = RobotModel(model)
     facts = ModelFacts.of(model)
     tasks = [make_task(spec, facts) for spec in scenario.tasks]

@@ -15,6 +15,8 @@ import numpy as np
 from hqp_bench.control import stack_edits
 from hqp_bench.io.files import InputFileError, check_input_file
 from hqp_bench.limits.avoidance import AVOIDANCE_KINDS, AvoidanceContext
+from hqp_bench.robots import ROBOTS, robot_of_model
+from hqp_bench.robots.description import mjcf_model_name
 from hqp_bench.scenario.errors import ScenarioError, format_key
 from hqp_bench.scenario.mjcf import _compile, _moving_geoms, _names, _resolve_model
 from hqp_bench.scenario.placement import _Context
@@ -232,6 +234,17 @@ class _Checker:
 
     def plant(self) -> None:
         m = self.m
+        robot = robot_of_model(m)
+        name = mjcf_model_name(m)
+        if self.sc.plant.friction and (robot is None or robot.friction is None):
+            raise self.fail("plant", "friction", reason=f"the model {name!r} has no identified "
+                            "joint friction (robots with one: "
+                            f"{', '.join(r for r, d in ROBOTS.items() if d.friction) or 'none'})")
+        try:
+            self.sc._drive_limits = self.sc.drives.limits(
+                robot, name, m.nv, tuple(float(x) for x in np.abs(m.actuator_ctrlrange[:, 1])))
+        except SpecProblem as p:
+            raise self.fail("drives", *p.path, reason=p.reason) from None
         bodies = _names(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody)
         for i, push in enumerate(self.sc.plant.pushes):
             if push.body not in bodies or push.body == "world":

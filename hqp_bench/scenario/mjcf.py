@@ -11,9 +11,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from hqp_bench.model.robot import DEFAULT_MODEL
+from hqp_bench.robots import ROBOTS
 
-BUILTIN_MODELS = {"panda": DEFAULT_MODEL}
+#: ``model:`` names: the registered robots' model files (hqp_bench.robots)
+BUILTIN_MODELS = {name: robot.model_path for name, robot in ROBOTS.items()}
 
 
 def _resolve_model(model: str, base_dir: Path) -> Path:

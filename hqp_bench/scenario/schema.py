@@ -18,6 +18,7 @@ from hqp_bench.limits.avoidance import avoidance_spec_model
 from hqp_bench.model.robot import DEFAULT_MODEL
 from hqp_bench.qp.backends import DEFAULT_BACKEND, backend_names
 from hqp_bench.qp.core import CORES  # (imports no numba: the kernel loads on first use)
+from hqp_bench.scenario.drives import DrivesSpec
 from hqp_bench.scenario.mjcf import _compile
 from hqp_bench.scenario.spec_base import Name, NonNeg, Positive, Vec3, bounded
 from hqp_bench.scenario.spec_base import SpecModel as _Model
@@ -161,6 +162,7 @@ class Scenario(_Model):
     initial: InitialSpec = InitialSpec(keyframe="ready")
     controller: ControllerSpec = ControllerSpec()
     plant: PlantSpec = PlantSpec()
+    drives: DrivesSpec = DrivesSpec()
     tasks: Annotated[list[TaskSpec], Field(min_length=1)]
     stack: Annotated[list[str], Field(min_length=1)]
     events: list[EventSpec] = []
@@ -172,6 +174,7 @@ class Scenario(_Model):
     _overrides: tuple[str, ...] = PrivateAttr(())
     _model_path: Path = PrivateAttr(DEFAULT_MODEL)
     _q0: np.ndarray = PrivateAttr(None)
+    _drive_limits: object = PrivateAttr(None)
     _joint_index: dict[str, int] = PrivateAttr(default_factory=dict)
 
     # ------------------------------------------------------------ derived facts
@@ -199,6 +202,12 @@ class Scenario(_Model):
         """The initial configuration (rad)."""
         return self._q0.copy()
 
+    @property
+    def drive_limits(self):
+        """The plant's drive limits (:class:`~hqp_bench.model.drives.DriveLimits`): the
+        ``drives`` key applied to the model's limit profile."""
+        return self._drive_limits
+
     def joint_index(self, name: str) -> int:
         """0-based index (into q) of a joint named in the YAML (``joint1`` -> 0)."""
         return self._joint_index[name]
@@ -218,4 +227,4 @@ class Scenario(_Model):
         return _compile(self._model_path, self.obstacles)
 
 
-__all__ = ["Scenario", "EventSpec", "ControllerSpec", "InitialSpec", "PlantSpec", "PushSpec", "AvoidanceSpec", "ObstacleSpec", "SphereSpec", "SegmentSpec", "BoxSpec", "TaskSpec", "EVENT_KINDS", "MAX_DURATION", "BACKENDS"]
+__all__ = ["Scenario", "EventSpec", "ControllerSpec", "InitialSpec", "PlantSpec", "PushSpec", "DrivesSpec", "AvoidanceSpec", "ObstacleSpec", "SphereSpec", "SegmentSpec", "BoxSpec", "TaskSpec", "EVENT_KINDS", "MAX_DURATION", "BACKENDS"]

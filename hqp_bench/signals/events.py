@@ -12,7 +12,8 @@ __all__ = ["Event"]
 @dataclass(frozen=True)
 class Event:
     """Something that happened at time ``t``: kind in {transition_start, transition_end,
-    task_inserted, task_removed, fallback, recovered, saturation}."""
+    task_inserted, task_removed, fallback, recovered, saturation} (the controller's) or
+    {reflex, powered_off} (the plant's drives, :mod:`hqp_bench.model.drives`)."""
 
     t: float
     kind: str

@@ -15,6 +15,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from hqp_bench.robots.panda import PANDA_LIMITS
 from hqp_bench.signals.registry import SIGNALS
 from hqp_bench.signals.trace import Trace
 
@@ -24,9 +25,10 @@ __all__ = ["blueprint", "RunInfo", "run_info", "entity_label", "diagnostic_views
 
 VIEW_HZ = 60.0  # rate of the 3D poses in `hqp-bench view`
 TIMELINE = "sim_time"
-PANDA_TORQUE_RATE_LIMIT = 1000.0  # N m/s per joint: Franka's documented limit on dτ/dt
+# N m/s per joint: Franka's documented limit on dτ/dt (a run's own: meta["drives"], meta.py)
+PANDA_TORQUE_RATE_LIMIT = PANDA_LIMITS.torque_rate[0]
 EYE_POSITION, EYE_TARGET = [1.35, -0.35, 0.95], [0.25, 0.15, 0.42]  # 3-D camera with obstacles
-MARKED_EVENTS = ("transition_start", "transition_end", "task_inserted", "task_removed")
+MARKED_EVENTS = ("transition_start", "transition_end", "task_inserted", "task_removed", "reflex")
 RATE_AXIS_MAX = 1.5 * PANDA_TORQUE_RATE_LIMIT  # the rate plot shows the limit and what is under it
 
 # One clearly different colour per run on the viewer's dark background, named in view titles
@@ -189,8 +191,8 @@ def blueprint(infos: Sequence[RunInfo]):
         ts("Torque rate [N m/s]",
            ["continuity/torque_rate", "continuity/torque_rate_limit"]
            + [f"continuity/rate_{k}" for k in MARKED_EVENTS],
-           note=f"largest over the joints; grey: Panda limit {PANDA_TORQUE_RATE_LIMIT:,.0f} "
-           f"N m/s; steps above it leave the plot",
+           note=f"largest over the joints; grey: the drives' limit (Panda: "
+           f"{PANDA_TORQUE_RATE_LIMIT:,.0f} N m/s); steps above it leave the plot; ✕ a reflex",
            axis_y=rrb.ScalarAxis(range=(0.0, RATE_AXIS_MAX))),
         name="Torque continuity",
     )

@@ -5,8 +5,10 @@ Per-tick series go in bulk with ``rr.send_columns`` on the ``sim_time`` timeline
 Entity paths, per run ``runs/<label>/``::
 
     continuity/max_abs_dtau    max_i |τ_i(k) - τ_i(k-1)| per tick [N m] (the worst step)
-    continuity/torque_rate     the same over dt [N m/s]; .../torque_rate_limit: 1,000 N m/s
-    continuity/<event kind>    ▶ ◀ ▲ ▼ markers at transition starts/ends, task insertions/removals
+    continuity/torque_rate     the same over dt [N m/s]; .../torque_rate_limit: the drives'
+                               limit (meta["drives"]; the Panda's 1,000 N m/s without one)
+    continuity/<event kind>    ▶ ◀ ▲ ▼ markers at transition starts/ends, task insertions/removals,
+                               ✕ at a drive reflex (the arm powered off)
     torque/joint<i>            commanded τ_i [N m]
     torque_change/joint<i>     per-tick Δτ_i [N m]
     activation/<task>          β of each task (only while the task is in use)
@@ -38,7 +40,7 @@ from hqp_bench.viz.arm import ArmGeometry, resolve_model
 from hqp_bench.viz.blueprint import (CONTROLLER_BUDGET_MS, PANDA_TORQUE_RATE_LIMIT, RATE_AXIS_MAX,
                                      TIMELINE, VIEW_HZ, RunInfo, diagnostic_values,
                                      diagnostic_views, entity_label)
-from hqp_bench.viz.meta import meta_obstacles, soft_limits
+from hqp_bench.viz.meta import meta_obstacles, soft_limits, torque_rate_limit
 
 __all__ = ["RunLogger", "transition_flag", "event_text"]
 
@@ -207,8 +209,10 @@ class RunLogger:
                     qp = f"{base}/joints/q{i + 1}"
                     self._limits += [(f"{qp}/soft_min", float(soft[0][i]), "soft limit", amber),
                                      (f"{qp}/soft_max", float(soft[1][i]), "soft limit", amber)]
-        self._limits.append((f"{base}/continuity/torque_rate_limit", PANDA_TORQUE_RATE_LIMIT,
-                             "Panda torque-rate limit [N m/s]", grey))
+        rate_limit = torque_rate_limit(meta)
+        if rate_limit is not None:
+            self._limits.append((f"{base}/continuity/torque_rate_limit", rate_limit,
+                                 "drives' torque-rate limit [N m/s]", grey))
         self._limits.append((f"{base}/controller_time_budget", CONTROLLER_BUDGET_MS,
                              "controller budget [ms]", grey))
         drawn = {e.rsplit("/", 1)[-1] for e in self.entities if e.startswith(f"{base}/obstacles/")}
@@ -332,7 +336,8 @@ class RunLogger:
         self._events_done += len(new)
         ev_t = np.array([e.t for e in new], dtype=float)
         text = [event_text(e, label) for e in new]
-        level = ["WARN" if e.kind in ("fallback", "saturation") else "INFO" for e in new]
+        level = ["ERROR" if e.kind in ("reflex", "powered_off") else
+                 "WARN" if e.kind in ("fallback", "saturation") else "INFO" for e in new]
         rr.send_columns(f"{base}/events", indexes=[rr.TimeColumn(TIMELINE, duration=ev_t)],
                         columns=rr.TextLog.columns(text=text, level=level), recording=rec)
         if f"{base}/events" not in self._styled:
@@ -347,7 +352,8 @@ class RunLogger:
         for kind, marker, what in (("transition_start", "right", "transition start"),
                                    ("transition_end", "left", "transition end"),
                                    ("task_inserted", "up", "task inserted"),
-                                   ("task_removed", "down", "task removed")):
+                                   ("task_removed", "down", "task removed"),
+                                   ("reflex", "cross", "reflex: powered off")):
             ts = np.array([e.t for e in new if e.kind == kind], dtype=float)
             self._points(f"{base}/continuity/{kind}", ts, np.full(len(ts), h_dtau * lift),
                          f"{label} {what}", marker)

@@ -8,9 +8,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from hqp_bench.viz.blueprint import entity_label
+from hqp_bench.viz.blueprint import PANDA_TORQUE_RATE_LIMIT, entity_label
 
-__all__ = ["scenario_of", "meta_obstacles", "soft_limits"]
+__all__ = ["scenario_of", "meta_obstacles", "soft_limits", "torque_rate_limit"]
 
 
 def scenario_of(meta: dict) -> dict:
@@ -168,3 +168,16 @@ def soft_limits(meta: dict, joint_names: Sequence[str]) -> tuple[np.ndarray, np.
     except (AttributeError, TypeError, ValueError):
         pass
     return None
+
+
+def torque_rate_limit(meta: dict) -> float | None:
+    """The line of the torque-rate plot: the run's smallest per-joint limit (meta["drives"]);
+    None for drives without one (the iiwa14's profile); the Panda's for a recording made
+    before the drives were recorded."""
+    drives = meta.get("drives") if isinstance(meta, dict) else None
+    if not isinstance(drives, dict):
+        return PANDA_TORQUE_RATE_LIMIT
+    try:
+        return float(min(drives["torque_rate"]))
+    except (KeyError, TypeError, ValueError):
+        return None

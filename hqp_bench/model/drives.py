@@ -1,0 +1,291 @@
+"""The joint drives behind the plant: limits, a CiA 402-like state machine and safety reflexes.
+
+A real torque-controlled arm does not only saturate torque: its drives stop the robot when a
+command breaks a limit (libfranka: ``controller_torque_discontinuity`` above 1,000 Nm/s, joint
+velocity violations; ``../shared/NOTES.md`` §7). :class:`Drives` does the same for the
+simulated arm, per tick, on the command the controller wrote:
+
+* the torque is clipped at ``±torque`` (the saturation the plant always did);
+* a **reflex** trips when a checked limit is broken: the torque rate ``|τ_k - τ_{k-1}| / dt`` of
+  the command (from the second command on: the drives are enabled by the first one), the
+  measured joint velocity, and, when asked for, the joint acceleration and jerk of the last
+  tick;
+* on a reflex the drives go from ``operation_enabled`` to ``fault``: the command is refused
+  (no motor torque from that tick on) and the event is recorded (:class:`Reflex`, event kind
+  ``reflex``); the fault reaction closes the brakes and switches the power stage off
+  (``powered_off``, event kind ``powered_off``). The plant then brakes the arm
+  (:meth:`~hqp_bench.model.plant.MujocoPlant.step`).
+
+Nothing here knows MuJoCo: the plant hands in the command, the velocity and the acceleration.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import asdict, dataclass, field, replace
+from enum import Enum
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from hqp_bench.signals.events import Event
+
+#: the reflexes a drive can check, with the unit of the quantity each compares with its limit
+REFLEX_UNITS = {"torque_rate": "Nm/s", "velocity": "rad/s", "acceleration": "rad/s^2",
+                "jerk": "rad/s^3"}
+REFLEX_KINDS = tuple(REFLEX_UNITS)
+EVENT_REFLEX = "reflex"  # the event of a tripped reflex (Event.kind)
+EVENT_POWERED_OFF = "powered_off"  # the event of the drives' power stage switching off
+
+
+class DriveState(str, Enum):
+    """CiA 402 states the simulated drives pass through (a subset: no quick stop)."""
+
+    SWITCHED_ON = "switched_on"  # powered, waiting for the first valid command
+    OPERATION_ENABLED = "operation_enabled"  # applying the commanded torque
+    FAULT = "fault"  # a reflex tripped: the command is refused, the fault reaction runs
+    POWERED_OFF = "powered_off"  # power stage off, brakes closed (until a fault reset)
+
+
+#: the allowed transitions, by the method that makes them
+TRANSITIONS: dict[str, tuple[tuple[DriveState, ...], DriveState]] = {
+    "enable": ((DriveState.SWITCHED_ON,), DriveState.OPERATION_ENABLED),
+    "trip": ((DriveState.OPERATION_ENABLED,), DriveState.FAULT),
+    "power_off": ((DriveState.FAULT,), DriveState.POWERED_OFF),
+    "fault_reset": ((DriveState.POWERED_OFF,), DriveState.SWITCHED_ON),
+}
+
+
+class DriveStateError(RuntimeError):
+    """A transition the state machine does not allow from its current state."""
+
+
+class DriveStateMachine:
+    """The drives' state (:class:`DriveState`) and its transitions (:data:`TRANSITIONS`)."""
+
+    def __init__(self) -> None:
+        self.state = DriveState.SWITCHED_ON
+
+    def _go(self, action: str) -> None:
+        sources, target = TRANSITIONS[action]
+        if self.state not in sources:
+            raise DriveStateError(f"drives: cannot {action.replace('_', ' ')} in state "
+                                  f"{self.state.value} (only from "
+                                  f"{', '.join(s.value for s in sources)})")
+        self.state = target
+
+    def enable(self) -> None:
+        self._go("enable")
+
+    def trip(self) -> None:
+        self._go("trip")
+
+    def power_off(self) -> None:
+        self._go("power_off")
+
+    def fault_reset(self) -> None:
+        self._go("fault_reset")
+
+
+@dataclass(frozen=True)
+class Reflex:
+    """A tripped reflex: at time ``t`` (s) joint ``joint``'s ``kind`` (one of
+    :data:`REFLEX_KINDS`) reached ``value`` (absolute, in its unit) over ``limit``."""
+
+    t: float
+    kind: str
+    joint: str
+    value: float
+    limit: float
+
+    @property
+    def unit(self) -> str:
+        return REFLEX_UNITS[self.kind]
+
+    def detail(self) -> str:
+        """The event's detail: ``torque_rate joint4: value 71954 Nm/s > limit 1000 Nm/s``
+        (read back by :meth:`from_event`)."""
+        return (f"{self.kind} {self.joint}: value {self.value!r} {self.unit} > limit "
+                f"{self.limit!r} {self.unit}")  # (repr: the numbers read back exactly)
+
+    def event(self) -> Event:
+        return Event(self.t, EVENT_REFLEX, self.detail())
+
+    @classmethod
+    def from_event(cls, ev: Any) -> "Reflex":
+        """The reflex an event of kind ``reflex`` records (ValueError for another text)."""
+        m = _DETAIL.fullmatch(str(ev.detail))
+        if ev.kind != EVENT_REFLEX or m is None or m["kind"] not in REFLEX_UNITS:
+            raise ValueError(f"not a reflex event: {ev.kind}: {ev.detail!r}")
+        return cls(float(ev.t), m["kind"], m["joint"], float(m["value"]), float(m["limit"]))
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "joint": self.joint, "value": self.value,
+                "limit": self.limit, "unit": self.unit, "t": self.t}
+
+
+_DETAIL = re.compile(r"(?P<kind>\w+) (?P<joint>\S+): value (?P<value>\S+) \S+ > limit "
+                     r"(?P<limit>\S+) \S+")
+
+
+def first_reflex(events: Iterable[Any]) -> Reflex | None:
+    """The first reflex recorded in ``events`` (a trace's or a recording's), or None."""
+    for ev in events:
+        if ev.kind == EVENT_REFLEX:
+            return Reflex.from_event(ev)
+    return None
+
+
+def powered_off_at(events: Iterable[Any]) -> float | None:
+    """When the drives switched off (s), from a run's events; None if they never did."""
+    return next((float(ev.t) for ev in events if ev.kind == EVENT_POWERED_OFF), None)
+
+
+Limits = tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class DriveLimits:
+    """Per-joint drive limits (one value per joint) and the reflexes that check them.
+
+    ``torque`` (Nm) is the saturation; ``torque_rate`` (Nm/s), ``velocity`` (rad/s),
+    ``acceleration`` (rad/s²) and ``jerk`` (rad/s³) are checked by the reflexes named in
+    ``reflexes`` (None: not given, and then not checkable). ``brake_torque`` (Nm) is what the
+    closed brakes hold. ``source``: where the numbers come from."""
+
+    torque: Limits
+    torque_rate: Limits | None = None
+    velocity: Limits | None = None
+    acceleration: Limits | None = None
+    jerk: Limits | None = None
+    brake_torque: Limits | None = None  # None: the torque limit
+    reflexes: tuple[str, ...] = ()
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        n = len(self.torque)
+        for kind in ("torque",) + REFLEX_KINDS + ("brake_torque",):
+            v = getattr(self, kind)
+            if v is None:
+                continue
+            if len(v) != n or not all(math.isfinite(x) and x > 0 for x in v):
+                raise ValueError(f"drive limits: {kind} needs {n} finite values > 0, got {v!r}")
+        for kind in self.reflexes:
+            if kind not in REFLEX_UNITS:
+                raise ValueError(f"drive limits: unknown reflex {kind!r} (choose from "
+                                 f"{', '.join(REFLEX_KINDS)})")
+            if getattr(self, kind) is None:
+                raise ValueError(f"drive limits: the {kind} reflex needs {kind} limits")
+
+    @property
+    def n(self) -> int:
+        return len(self.torque)
+
+    def with_changes(self, reflexes: Sequence[str] | None = None, **limits: Any) -> "DriveLimits":
+        """A copy with some limits (one value: every joint) and/or the reflex list replaced."""
+        kw: dict[str, Any] = {}
+        for kind, v in limits.items():
+            if v is None:
+                continue
+            vals = [float(v)] * self.n if np.ndim(v) == 0 else [float(x) for x in v]
+            kw[kind] = tuple(vals)
+        if reflexes is not None:
+            kw["reflexes"] = tuple(reflexes)
+        return replace(self, **kw)
+
+    def as_meta(self) -> dict:
+        """JSON-ready, for a recording's metadata (``meta["drives"]``)."""
+        d = asdict(self)
+        d["reflexes"] = list(self.reflexes)
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+@dataclass
+class Drives:
+    """The drives of ``limits.n`` joints with joint names ``joints``, at tick ``dt`` (s)."""
+
+    limits: DriveLimits
+    joints: Sequence[str]
+    dt: float
+    machine: DriveStateMachine = field(default_factory=DriveStateMachine)
+    events: list[Event] = field(default_factory=list)
+    reflex: Reflex | None = None
+    powered_off_at: float | None = None
+
+    def __post_init__(self) -> None:
+        lim = self.limits
+        self._prev = np.zeros(lim.n)  # the last command
+        self._acc_prev = np.zeros(lim.n)
+        self._ticks = 0  # commands seen
+        self._diff = np.empty(lim.n)
+        # the per-tick bounds of the checked quantities: (kind, bound, scale to its unit)
+        self._checks = []
+        for kind in lim.reflexes:
+            bound = np.asarray(getattr(lim, kind), dtype=float)
+            if kind in ("torque_rate", "jerk"):  # compared per tick: |Δ| <= limit dt
+                self._checks.append((kind, bound * self.dt, 1.0 / self.dt))
+            else:
+                self._checks.append((kind, bound, 1.0))
+        self.brake_torque = np.asarray(lim.brake_torque or lim.torque, dtype=float)
+
+    @property
+    def state(self) -> DriveState:
+        return self.machine.state
+
+    @property
+    def enabled(self) -> bool:
+        return self.machine.state is DriveState.OPERATION_ENABLED
+
+    def command(self, t: float, tau: np.ndarray, qd: np.ndarray, qacc: np.ndarray) -> bool:
+        """Take the command ``tau`` of the tick at time ``t`` with the measured velocity ``qd``
+        and the acceleration ``qacc`` of the last tick; False when the drives do not apply it
+        (a reflex tripped now or earlier, see the module)."""
+        m = self.machine
+        if m.state is DriveState.SWITCHED_ON:
+            m.enable()  # the first valid command enables the drives: no previous one to compare
+            self._prev[:] = tau
+            self._acc_prev[:] = qacc
+            self._ticks = 1
+            return True
+        if m.state is not DriveState.OPERATION_ENABLED:
+            return False
+        diff = self._diff
+        for kind, bound, scale in self._checks:
+            if kind == "torque_rate":
+                np.subtract(tau, self._prev, out=diff)
+            elif kind == "velocity":
+                diff[:] = qd
+            elif kind == "acceleration":
+                diff[:] = qacc
+            else:  # jerk: the change of the acceleration over the last tick
+                np.subtract(qacc, self._acc_prev, out=diff)
+                if self._ticks < 2:  # no acceleration before the first step
+                    continue
+            np.abs(diff, out=diff)
+            if (diff > bound).any():
+                j = int(np.argmax(diff / bound))
+                self._trip(t, kind, j, float(diff[j] * scale), float(bound[j] * scale))
+                return False
+        self._prev[:] = tau
+        self._acc_prev[:] = qacc
+        self._ticks += 1
+        return True
+
+    def _trip(self, t: float, kind: str, joint: int, value: float, limit: float) -> None:
+        self.machine.trip()
+        self.reflex = Reflex(float(t), kind, str(self.joints[joint]), value, limit)
+        self.events.append(self.reflex.event())
+
+    def power_off(self, t: float) -> None:
+        """The fault reaction's end: power stage off, brakes closed (the plant brakes)."""
+        self.machine.power_off()
+        self.powered_off_at = float(t)
+        self.events.append(Event(float(t), EVENT_POWERED_OFF,
+                                 f"brakes closed after the {self.reflex.kind} reflex"
+                                 if self.reflex else "brakes closed"))
+
+
+__all__ = ["DriveLimits", "DriveState", "DriveStateError", "DriveStateMachine", "Drives",
+           "Reflex", "REFLEX_KINDS", "REFLEX_UNITS", "TRANSITIONS", "EVENT_REFLEX",
+           "EVENT_POWERED_OFF", "first_reflex", "powered_off_at"]
