@@ -93,3 +93,8 @@ def test_swap3_scenario_first_transitions():
     assert a.metrics.max_dtau > 5.0  # the abrupt swap shows the torque jumps
     kinds = [e.kind for e in c.trace.events]
     assert kinds.count("transition_end") == 1 and kinds.count("transition_start") == 2
+    # the paper's claim: without the transition the robot powers off, with it it does not
+    rx, m = a.metrics.reflex, c.metrics
+    assert rx["kind"] == "torque_rate" and rx["limit"] == 1000.0 and rx["value"] > 1000.0
+    assert rx["joint"] == "joint4" and a.metrics.powered_off_at == pytest.approx(6.0005)
+    assert m.reflex is None and m.powered_off_at is None and m.torque_rate_fraction <= 0.5

@@ -284,7 +284,11 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
              "soft-limit joint 1 (elsewhere it is where the arm started); the host column is "
              "the host probe (µs per Panda mj_step, the host's speed) and the 1-minute load "
              "average just before each run: controller times go up with them on a shared "
-             "host.", "",
+             "host. The drives check the robot's published limits (Panda: 1,000 Nm/s torque "
+             "rate, 2.175-2.61 rad/s) and power the arm off on a violation, as the real robot "
+             "does; in a run that powered off, the columns of commanded torque include what the "
+             "controller asked for after the trip (the drives applied nothing, the arm was "
+             "braked), and `dτ/dt / limit` is the largest rate up to the trip.", "",
              metrics_table(rows, PAPER, {k for k, r in results.items()
                                          if soft_limited_q1(r.trace)}), ""]
     # headline comparisons
@@ -307,9 +311,12 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
                          f"{drives_cell(a)}" + ("; paper: without the transition the real "
                                                 "robot powered off" if base == "swap3" else ""))
     if "joint_limit" in rows:
+        ab = rows.get("joint_limit-abrupt")
+        braked = (f" (powered off at {ab.powered_off_at:.3f} s, braked from then on)"
+                  if ab is not None and ab.powered_off_at is not None else "")
         lines.append(f"- joint_limit: max |q1| {rows['joint_limit'].max_abs_q_deg[0]:.2f}° "
-                     f"continuous, {rows['joint_limit-abrupt'].max_abs_q_deg[0]:.2f}° abrupt "
-                     f"(paper 9.1° / 7.2°), soft limit ±10°")
+                     f"continuous, {rows['joint_limit-abrupt'].max_abs_q_deg[0]:.2f}° abrupt"
+                     f"{braked} (paper 9.1° / 7.2°), soft limit ±10°")
     if "singularity" in rows:
         tr = results["singularity"].trace
         beta = tr.column("ee:singular")
