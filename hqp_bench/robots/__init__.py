@@ -5,7 +5,7 @@ Importing this package registers every module of :data:`ROBOT_MODULES`."""
 from importlib import import_module
 
 #: the modules of the built-in arms (each registers its description when imported)
-ROBOT_MODULES = ("panda",)
+ROBOT_MODULES = ("panda", "iiwa14")
 
 for _name in ROBOT_MODULES:
     import_module(f"hqp_bench.robots.{_name}")
