@@ -41,7 +41,9 @@ def _decoded(path) -> dict[str, list]:
 def _short_run() -> Trace:
     from hqp_bench.runs.demo import reach_demo
 
-    return reach_demo(duration=0.05, move_time=0.05)
+    # a 10 cm reach in 50 ms starts with a torque step that trips the Panda's torque-rate
+    # reflex (and brakes the arm): the drives only saturate here
+    return reach_demo(duration=0.05, move_time=0.05, reflexes=False)
 
 
 def test_a_signal_of_one_entry_reaches_trace_mcap_loader_metrics_and_view(tmp_path,

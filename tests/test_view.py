@@ -400,3 +400,31 @@ def test_views_without_data_are_left_out(reach):
     assert "Min. obstacle distance [m]  —  orange: b" in both  # only the run with data
     assert "β posture  —  orange: b" in both
     assert "Events (each row: time, run, event)" in both
+
+
+def test_a_reflex_is_a_cross_marker_an_error_line_and_the_runs_own_limit(reach, tmp_path):
+    """A drives' reflex: a ✕ at its time in both continuity plots, an ERROR line in the events
+    table, and the limit line is the run's own (meta["drives"]), absent for drives without a
+    torque-rate limit (the iiwa14 profile)."""
+    from hqp_bench.model.drives import Reflex
+
+    tr = Trace.__new__(Trace)
+    tr.__dict__.update(reach.__dict__)
+    rx = Reflex(0.25, "torque_rate", "joint4", 2100.0, 1500.0)
+    tr.events = [Event(0.1, "transition_start", "x"), rx.event(),
+                 Event(0.2505, "powered_off", "brakes closed after the torque_rate reflex")]
+    tr.meta = {**reach.meta, "drives": {"torque_rate": [1500.0] * 7}}
+    out = tmp_path / "rx.rrd"
+    view.build_recording([("r", tr)], save=out)
+    for ent in ("/runs/r/continuity/reflex", "/runs/r/continuity/rate_reflex"):
+        t, v = _column(out, ent, "Scalars:scalars")
+        assert t.tolist() == [250_000_000], ent
+    _, lim = _column(out, "/runs/r/continuity/torque_rate_limit", "Scalars:scalars")
+    assert lim == [[1500.0], [1500.0]]
+    _, level = _column(out, "/runs/r/events", "TextLog:level")
+    assert [x[0] if isinstance(x, list) else x for x in level] == ["INFO", "ERROR", "ERROR"]
+    tr.meta = {**reach.meta, "drives": {"torque_rate": None}}
+    out2 = tmp_path / "none.rrd"
+    view.build_recording([("r", tr)], save=out2)
+    temporal, static, _ = _rrd_rows(out2)
+    assert "/runs/r/continuity/torque_rate_limit" not in {**temporal, **static}

@@ -8,6 +8,7 @@ from hqp_bench.control.controller import Controller
 from hqp_bench.runs.metrics import compute
 from hqp_bench.model.plant import MujocoPlant
 from hqp_bench.model.robot import RobotModel
+from hqp_bench.robots.panda import PANDA_LIMITS
 from hqp_bench.runs.sim import run
 from hqp_bench.tasks import FrameTask, PostureTask
 from hqp_bench.signals.trace import Trace
@@ -15,10 +16,13 @@ from hqp_bench.trajectory import Quintic
 
 
 def reach_demo(offset=(0.1, 0.0, 0.0), move_time: float = 1.0, duration: float = 2.0,
-               backend: str = "proxsuite", core: str = "compiled") -> Trace:
-    """The flange moves ``offset`` (m, world frame) in ``move_time`` s; posture held below it."""
+               backend: str = "proxsuite", core: str = "compiled",
+               reflexes: bool = True) -> Trace:
+    """The flange moves ``offset`` (m, world frame) in ``move_time`` s; posture held below it.
+    ``reflexes=False``: the drives only saturate (a reach of 10 cm in 0.2 s or less starts
+    with a torque step that trips the Panda's torque-rate reflex)."""
     robot = RobotModel.from_xml()
-    plant = MujocoPlant()
+    plant = MujocoPlant(drives=None if reflexes else PANDA_LIMITS.with_changes(reflexes=()))
     ee = FrameTask("ee", kp=400.0, trajectory=Quintic(offset, 0.0, move_time))
     posture = PostureTask("posture", kp=100.0)
     controller = Controller(robot, [ee, posture], ["ee", "posture"], backend=backend,
