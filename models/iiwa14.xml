@@ -123,9 +123,12 @@
   </actuator>
 
   <keyframe>
-    <!-- the common home pose (0, 45, 0, -90, 0, 0, 0) deg; `ready` so that scenarios written
-         for the Panda's `ready` keyframe start from it -->
-    <key name="ready" qpos="0 0.785398163 0 -1.570796327 0 0 0"/>
+    <!-- `ready` (the shipped scenarios start from it, as on the Panda): (0, 40, 0, -80, 0, 60, 0)
+         deg, the flange pointing down, manipulability 0.131. Not the common home pose below:
+         there q6 = 0 puts axes 5 and 7 in line, so the null space of a 6-D EE task is exactly
+         the q5 = -q7 counter-rotation; with EE < joints 1, 4 < posture (swap3's second stack)
+         that motion grew to 2.5 rad/s on joint 5 in 9 ms (velocity reflex), measured. -->
+    <key name="ready" qpos="0 0.698131701 0 -1.396263402 0 1.047197551 0"/>
     <key name="home" qpos="0 0.785398163 0 -1.570796327 0 0 0"/>
   </keyframe>
 </mujoco>

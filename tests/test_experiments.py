@@ -98,3 +98,58 @@ def test_swap3_scenario_first_transitions():
     assert rx["kind"] == "torque_rate" and rx["limit"] == 1000.0 and rx["value"] > 1000.0
     assert rx["joint"] == "joint4" and a.metrics.powered_off_at == pytest.approx(6.0005)
     assert m.reflex is None and m.powered_off_at is None and m.torque_rate_fraction <= 0.5
+
+
+# ------------------------------------------------------------------ the second arm (iiwa14)
+# Issue 32: the four experiments on the KUKA LBR iiwa 14-like arm (scenarios/iiwa14/), with
+# the same pass/fail picture as on the Panda and max Δτ <= 0.1 Nm per tick when continuous.
+
+
+@pytest.mark.slow
+def test_iiwa14_swap3_continuous_trips_nothing_abrupt_powers_off():
+    c = go("iiwa14/swap3", 7.0)
+    a = go("iiwa14/swap3", 7.0, abrupt=True)
+    assert c.trace.meta["robot"] == "iiwa14" and c.trace.meta["drives"]["torque_rate"] is None
+    print(f"\niiwa14 swap3 (0-7 s): max Δτ continuous {c.metrics.max_dtau:.4f}, abrupt "
+          f"{a.metrics.max_dtau:.4f} Nm; abrupt reflex {a.metrics.reflex}")
+    assert c.metrics.max_dtau <= 0.1 and c.metrics.reflex is None
+    assert a.metrics.max_dtau > 10.0
+    # no torque-rate limit is published for the iiwa: its abrupt swap at 6 s powers it off
+    # through the velocity reflex a few ticks later
+    rx = a.metrics.reflex
+    assert rx["kind"] == "velocity" and 6.0 < rx["t"] < 6.1 and rx["value"] > rx["limit"]
+
+
+@pytest.mark.slow
+def test_iiwa14_joint_limit_and_obstacle():
+    q1 = lambda r: np.degrees(np.abs(r.trace.q[:, 0]).max())  # noqa: E731
+    jl = go("iiwa14/joint_limit", 3.6)
+    jl_a = go("iiwa14/joint_limit", 3.6, abrupt=True)
+    jl_none = go("iiwa14/joint_limit", 3.6, overrides=["avoidance.joint_limits.enabled=false"])
+    assert q1(jl) <= 10.0 and q1(jl_a) <= 10.0 and q1(jl_none) > 10.0
+    assert jl.metrics.max_dtau <= 0.1 and jl_a.metrics.max_dtau > 10 * jl.metrics.max_dtau
+    ob = go("iiwa14/obstacle", None)
+    tr, m = ob.trace, ob.metrics
+    err = np.linalg.norm(tr.ee_pos - tr.ee_target, axis=1)
+    print(f"\niiwa14: joint_limit max |q1| {q1(jl):.2f}° ({q1(jl_none):.2f}° without), max Δτ "
+          f"{jl.metrics.max_dtau:.4f} Nm; obstacle min distance "
+          f"{m.min_obstacle_distance * 100:.2f} cm, max Δτ {m.max_dtau:.4f} Nm")
+    assert tr.min_obstacle_distance[0] > 0.20 and m.min_obstacle_distance > 0.16
+    assert err[-1] <= 1e-3 and m.max_dtau <= 0.1 and m.reflex is None
+    without = go("iiwa14/obstacle", 3.6, overrides=["avoidance.obstacles.enabled=false"])
+    assert without.metrics.min_obstacle_distance <= 0.005  # the same move collides
+
+
+@pytest.mark.slow
+def test_iiwa14_singularity():
+    r = go("iiwa14/singularity", None)
+    m, tr = r.metrics, r.trace
+    beta = tr.column("ee:singular")
+    peak = np.abs(tr.tau).max(axis=0) / np.array(tr.meta["drives"]["torque"])
+    print(f"\niiwa14 singularity: min β {beta.min():.3f}, max Δτ {m.max_dtau:.4f} Nm, peak "
+          f"|τ|/limit {peak.max():.3f}")
+    assert beta.min() < 0.5 and reversals(beta) <= 4
+    assert m.max_dtau <= 0.1 and peak.max() <= 0.95 and m.reflex is None
+    # without the handling the arm runs into the singularity and powers off
+    none = go("iiwa14/singularity", 6.0, overrides=["avoidance.singularity.enabled=false"])
+    assert none.metrics.reflex is not None

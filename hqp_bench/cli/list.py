@@ -8,7 +8,9 @@ import argparse
 from hqp_bench.cli.exits import EXIT_OK
 
 #: the shipped subfolders besides the paper's scenarios: (folder, heading)
-SECTIONS = (("scaling", "generated n-DoF chains (hqp-bench run scaling/NAME; docs/performance.md)"),
+SECTIONS = (("iiwa14", "the four experiments on the KUKA LBR iiwa 14-like arm (hqp-bench run "
+                       "iiwa14/NAME; experiments --robot iiwa14; docs/plant.md)"),
+            ("scaling", "generated n-DoF chains (hqp-bench run scaling/NAME; docs/performance.md)"),
             ("sweeps", "sweep files (hqp-bench sweep sweeps/NAME; docs/campaigns.md)"))
 
 

@@ -24,6 +24,17 @@ EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
     ("swap3-abrupt", "swap3", True, []),
 ]
 
+
+
+def experiments_on(robot: str = "panda") -> list[tuple[str, str, bool, list[str]]]:
+    """:data:`EXPERIMENTS` on ``robot``: the Panda's are the paper's scenarios; another arm's
+    are its shipped variants ``scenarios/<robot>/<scenario>.yaml`` (same labels, so the summary
+    reads them alike)."""
+    if robot == "panda":
+        return list(EXPERIMENTS)
+    return [(label, f"{robot}/{scen}", abrupt, list(ov)) for label, scen, abrupt, ov in EXPERIMENTS]
+
+
 # The paper's own figures (Kim et al. 2019, Sec. V), quoted for comparison only.
 PAPER = {
     "joint_limit": "max \\|q1\\| 9.1° with transition",
@@ -117,6 +128,14 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
             cells.append(paper.get(label, ""))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def rate_note(m: RunMetrics) -> str:
+    """``largest dτ/dt 0.8 % of the limit``, or the rate itself for drives without a limit."""
+    if math.isfinite(m.torque_rate_fraction):
+        return f"largest dτ/dt {m.torque_rate_fraction * 100:.1f} % of the limit"
+    return (f"largest dτ/dt {max(m.max_torque_rate_per_joint, default=0.0):,.0f} Nm/s; no "
+            "torque-rate limit in the profile")
 
 
 def drives_cell(m: RunMetrics) -> str:
@@ -253,7 +272,8 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
     check_output_dir(out)  # before the first run, not after it
     results = {}
     for label, scen, abrupt, overrides in experiments:
-        suffix = label.removeprefix(scen).removeprefix("-abrupt") if not abrupt else ""
+        base = scen.rsplit("/", 1)[-1]  # (an arm's variant: iiwa14/swap3)
+        suffix = label.removeprefix(base).removeprefix("-abrupt") if not abrupt else ""
         res = run_scenario(scen, overrides=overrides, abrupt=abrupt, out=out, quiet=quiet,
                            label=label, suffix=suffix)
         results[label] = res
@@ -278,14 +298,17 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
 
 def summary_markdown(results: dict, figs: list[Path]) -> str:
     rows = {k: r.metrics for k, r in results.items()}
-    lines = ["# hqp-bench: the paper's experiments", "",
+    robot = next((r.trace.meta.get("robot") for r in results.values()), None)
+    on = f" on the {robot}" if robot not in (None, "panda") else ""
+    lines = [f"# hqp-bench: the paper's experiments{on}", "",
              "Every number below is measured from this run's recordings; the `paper` column "
              "quotes Kim et al. 2019 for comparison. max \\|q1\\| is shown for the runs that "
              "soft-limit joint 1 (elsewhere it is where the arm started); the host column is "
              "the host probe (µs per Panda mj_step, the host's speed) and the 1-minute load "
              "average just before each run: controller times go up with them on a shared "
              "host. The drives check the robot's published limits (Panda: 1,000 Nm/s torque "
-             "rate, 2.175-2.61 rad/s) and power the arm off on a violation, as the real robot "
+             "rate, 2.175-2.61 rad/s; the iiwa14: KUKA's 75-135 °/s, no published torque-rate "
+             "limit, so no torque-rate reflex) and power the arm off on a violation, as the real robot "
              "does; in a run that powered off, the columns of commanded torque include what the "
              "controller asked for after the trip (the drives applied nothing, the arm was "
              "braked), and `dτ/dt / limit` is the largest rate up to the trip.", "",
@@ -306,10 +329,10 @@ def summary_markdown(results: dict, figs: list[Path]) -> str:
     for base in ("joint_limit", "singularity", "obstacle", "swap3"):
         if base in rows and f"{base}-abrupt" in rows:
             a, c = rows[base + "-abrupt"], rows[base]
-            lines.append(f"- {base} drives: continuous {drives_cell(c)} (largest dτ/dt "
-                         f"{_f(c.torque_rate_fraction * 100, '.1f')} % of the limit); abrupt "
-                         f"{drives_cell(a)}" + ("; paper: without the transition the real "
-                                                "robot powered off" if base == "swap3" else ""))
+            lines.append(f"- {base} drives: continuous {drives_cell(c)} ({rate_note(c)}); abrupt "
+                         f"{drives_cell(a)} ({rate_note(a)})"
+                         + ("; paper: without the transition the real robot powered off"
+                            if base == "swap3" else ""))
     if "joint_limit" in rows:
         ab = rows.get("joint_limit-abrupt")
         braked = (f" (powered off at {ab.powered_off_at:.3f} s, braked from then on)"

@@ -88,8 +88,10 @@ def _shipped_hint(path: Path) -> str:
     """For a missing file named like a shipped scenario (``swap3.yaml`` given from another
     folder): the name that runs it from anywhere, as the tail of the error."""
     try:
-        found = sorted(f for f in Path(SCENARIOS_DIR).rglob("*.y*ml")  # the name is no pattern
-                       if f.name == path.name and "sweeps" not in f.parent.parts)
+        # the top-level one first: swap3.yaml is `swap3`, not `iiwa14/swap3`
+        found = sorted((f for f in Path(SCENARIOS_DIR).rglob("*.y*ml")  # the name is no pattern
+                        if f.name == path.name and "sweeps" not in f.parent.parts),
+                       key=lambda f: (len(f.relative_to(SCENARIOS_DIR).parts), f.as_posix()))
     except (OSError, ValueError):
         return ""
     if not found:

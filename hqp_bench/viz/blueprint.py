@@ -191,8 +191,8 @@ def blueprint(infos: Sequence[RunInfo]):
         ts("Torque rate [N m/s]",
            ["continuity/torque_rate", "continuity/torque_rate_limit"]
            + [f"continuity/rate_{k}" for k in MARKED_EVENTS],
-           note=f"largest over the joints; grey: the drives' limit (Panda: "
-           f"{PANDA_TORQUE_RATE_LIMIT:,.0f} N m/s); steps above it leave the plot; ✕ a reflex",
+           note="largest over the joints; grey: the drives' limit; steps above it leave "
+           "the plot; ✕ a reflex",
            axis_y=rrb.ScalarAxis(range=(0.0, RATE_AXIS_MAX))),
         name="Torque continuity",
     )
