@@ -173,3 +173,36 @@ def test_realtime_key_and_flag_are_validated(tmp_path, capsys):
     proc = subprocess.run([sys.executable, "-m", "hqp_bench.cli", "run", "swap3",
                            "--realtime=yes"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2 and "--realtime" in proc.stderr
+
+
+def test_the_summary_names_the_causes_of_the_misses_and_the_longest_hold():
+    """Issue 32: every held tick has one cause, counted by the loop: a step over its tick
+    (controller over budget), a tick slept through (the controller woke up after it began),
+    a late wake-up that left a step too little of its tick. Injected: a 1.3 ms step at tick
+    10 (2 held ticks), a wake-up at tick 25 for the step due at 20 (5 slept through), a step
+    of 0.4 ms released 0.2 ms late at tick 32 (0.6 ms: 1 held tick)."""
+    from hqp_bench.runs.realtime import RealtimeReport, realtime_report
+    from hqp_bench.runs.runner import summary_line
+
+    class LateWake(InjectedTimes):
+        def step_time(self, tick, solve_time):
+            self.wake_late = 0.2e-3 if tick == 32 else 0.0
+            return self.wake_late + (0.4e-3 if tick == 32 else super().step_time(tick, 0.0))
+
+    pacing = LateWake({10: 1.3e-3}, default=0.1e-3, wake={20: 25})
+    res = run_scenario("swap3", record=False, duration=TICKS * DT, pacing=pacing)
+    rt = res.realtime
+    assert isinstance(rt, RealtimeReport)
+    missed = res.trace.deadline_missed
+    assert (rt.causes.over_budget, rt.causes.slept, rt.causes.woke_late) == (2, 5, 1)
+    assert rt.missed == rt.causes.total == int(missed.sum()) == 8
+    assert rt.longest_hold == 5 and not rt.can_pace  # 20 % of the ticks held
+    text = summary_line(res)
+    assert "deadline missed on 20.00 % of ticks (8 of 40); longest hold 5 ticks (2.5 ms)" in text
+    assert "woke up after the tick began 5 ticks, late wake-up 1, controller over budget 2" in text
+    assert "mostly: the controller woke up after its tick had begun" in text
+    assert "WARNING: this host cannot pace 2,000 Hz" in text
+    assert "isolated core" in text
+    # a host that paces: no warning, the same counts from the same rule
+    quiet = realtime_report(InjectedTimes({}, default=0.1e-3), np.zeros(4000, bool), DT)
+    assert quiet.can_pace and quiet.missed == 0 and not any("WARNING" in x for x in quiet.lines())

@@ -16,8 +16,12 @@ returns given durations, so the rule is testable exactly, without timing.
 
 from __future__ import annotations
 
+import math
 import time
+from dataclasses import dataclass
 from typing import Callable, Mapping, Protocol, Sequence
+
+import numpy as np
 
 
 def ticks_late(duration: float, dt: float) -> int:
@@ -71,6 +75,7 @@ class WallClock:
         self.t0: float | None = None  # r_0
         self.wake_late = 0.0  # of the last release
         self.woke_late: list[float] = []  # every release's lateness (s), for diagnostics
+        self.misses = MissCauses()  # the loop counts each held tick's cause here
 
     def release(self, tick: int) -> int:
         if self.t0 is None:
@@ -105,6 +110,7 @@ class InjectedTimes:
         self.times, self.default = times, float(default)
         self.wake = dict(wake or {})
         self.released: list[int] = []  # ticks on which a step was released, in order
+        self.misses = MissCauses()
 
     def release(self, tick: int) -> int:
         cur = max(tick, self.wake.get(tick, tick))
@@ -119,9 +125,130 @@ class InjectedTimes:
         return float(self.times[tick]) if tick < len(self.times) else self.default
 
 
+@dataclass
+class MissCauses:
+    """Why the drives held the previous torque, tick by tick (counted by the paced loop):
+    ``slept``: the controller woke up after the tick had begun, so the tick got no step;
+    ``over_budget``: a step whose controller time alone was over the tick (``dt``);
+    ``woke_late``: a step within the budget that still missed, because the controller woke up
+    late by the rest of the tick."""
+
+    slept: int = 0
+    over_budget: int = 0
+    woke_late: int = 0
+
+    def add(self, slept: int = 0, step_late: int = 0, solve_time: float = 0.0,
+            dt: float = 0.0) -> None:
+        self.slept += slept
+        if step_late:
+            if solve_time > dt:
+                self.over_budget += step_late
+            else:
+                self.woke_late += step_late
+
+    @property
+    def total(self) -> int:
+        return self.slept + self.over_budget + self.woke_late
+
+
+@dataclass(frozen=True)
+class RealtimeReport:
+    """What a paced run's deadlines say about the host (``run``'s summary, docs/plant.md):
+    the share of held ticks and their causes, the wake-up lateness, the longest hold."""
+
+    ticks: int
+    missed: int
+    causes: MissCauses
+    wake_p50: float  # s, the controller's wake-up lateness after its tick's release
+    wake_p99: float
+    wake_max: float
+    longest_hold: int  # ticks in a row on a held torque
+    dt: float
+    loadavg_1min: float = float("nan")
+    cpus: int = 0
+
+    @property
+    def share(self) -> float:
+        return self.missed / self.ticks if self.ticks else 0.0
+
+    @property
+    def can_pace(self) -> bool:
+        """False when this host cannot pace the loop at 1/dt: 1 % of its wake-ups or more come
+        a whole tick late, or 1 % of the ticks or more are held."""
+        return self.wake_p99 < self.dt and self.share < 0.01
+
+    def cause(self) -> str:
+        """The main cause of the misses, in words."""
+        c = self.causes
+        if not self.missed:
+            return "no miss"
+        parts = sorted([(c.slept, "the controller woke up after its tick had begun (the OS ran "
+                                  "something else)"),
+                        (c.woke_late, "a late wake-up left the step too little of its tick"),
+                        (c.over_budget, "the controller step itself took over the tick")],
+                       reverse=True)
+        return parts[0][1]
+
+    def lines(self) -> list[str]:
+        """The summary's lines: the share, the causes, the longest hold; a warning if the host
+        cannot pace the loop."""
+        c, ms = self.causes, 1e3
+        load = (f"; host load {self.loadavg_1min:.1f} on {self.cpus} CPUs"
+                if math.isfinite(self.loadavg_1min) else "")
+        out = [f"realtime: deadline missed on {self.share * 100:.2f} % of ticks ({self.missed} "
+               f"of {self.ticks}); longest hold {self.longest_hold} ticks "
+               f"({self.longest_hold * self.dt * ms:.1f} ms)",
+               f"realtime causes: woke up after the tick began {c.slept} ticks, late wake-up "
+               f"{c.woke_late}, controller over budget {c.over_budget}; wake-up lateness p50 "
+               f"{self.wake_p50 * ms:.3f} / p99 {self.wake_p99 * ms:.3f} / max "
+               f"{self.wake_max * ms:.1f} ms{load}"
+               + (f"; mostly: {self.cause()}" if self.missed else "")]
+        if not self.can_pace:
+            whose = ("the controller's own steps are over budget" if c.over_budget >= c.slept
+                     + c.woke_late else "the held ticks are the host's, not the controller's")
+            out.append(f"WARNING: this host cannot pace {1 / self.dt:,.0f} Hz (wake-up lateness "
+                       f"p99 {self.wake_p99 * ms:.3f} ms against a {self.dt * ms:.1f} ms tick, "
+                       f"{self.share * 100:.2f} % held): {whose}; an isolated core and a "
+                       "real-time priority help (docs/plant.md, 'Real time on a busy host')")
+        return out
+
+
+def realtime_report(pacing: Pacing, deadline_missed: np.ndarray, dt: float,
+                    host: dict | None = None) -> RealtimeReport | None:
+    """The report of a paced run from its pacing and ``deadline_missed`` (None: no
+    :class:`MissCauses` on the pacing)."""
+    causes = getattr(pacing, "misses", None)
+    if not isinstance(causes, MissCauses):
+        return None
+    missed = np.asarray(deadline_missed, dtype=bool)
+    late = np.asarray(getattr(pacing, "woke_late", []) or [0.0], dtype=float)
+    longest = 0
+    if missed.any():  # the longest run of True
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], missed.astype(np.int8), [0]))))
+        longest = int((edges[1::2] - edges[::2]).max())
+    host = host if isinstance(host, dict) else {}
+    try:
+        load = float(host.get("loadavg_1min"))
+    except (TypeError, ValueError):
+        load = float("nan")
+    return RealtimeReport(ticks=len(missed), missed=int(missed.sum()), causes=causes,
+                          wake_p50=float(np.percentile(late, 50)),
+                          wake_p99=float(np.percentile(late, 99)), wake_max=float(late.max()),
+                          longest_hold=longest, dt=float(dt), loadavg_1min=load,
+                          cpus=_int(host.get("usable_cpus")))
+
+
+def _int(v) -> int:
+    try:
+        return int(v)
+    except (TypeError, ValueError):
+        return 0
+
+
 def default_pacing(realtime: bool, dt: float) -> Pacing | None:
     """The pacing of a run: wall clock if ``realtime``, else none (the unpaced simulation)."""
     return WallClock(dt) if realtime else None
 
 
-__all__ = ["ticks_late", "Pacing", "WallClock", "InjectedTimes", "default_pacing"]
+__all__ = ["ticks_late", "Pacing", "WallClock", "InjectedTimes", "default_pacing", "MissCauses",
+           "RealtimeReport", "realtime_report"]

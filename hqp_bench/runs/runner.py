@@ -25,7 +25,7 @@ from hqp_bench.runs import metrics as metrics_mod
 from hqp_bench.scenario.build import Built, build
 from hqp_bench.io.files import check_output_file
 from hqp_bench.runs.listeners import ProcessListener
-from hqp_bench.runs.realtime import Pacing, WallClock
+from hqp_bench.runs.realtime import Pacing, RealtimeReport, WallClock, realtime_report
 from hqp_bench.io.record import McapRecorder, provenance
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 from hqp_bench.scenario.schema import Scenario
@@ -47,6 +47,8 @@ class RunResult:
     live_error: str = ""  # what went wrong with an added listener, the live stream (not the run)
     # how far the transitions' reference cascades went beyond the torque limits
     reference_use: ReferenceUse | None = None
+    # a paced run's deadlines: the misses, their causes, the longest hold (--realtime)
+    realtime: RealtimeReport | None = None
 
     @property
     def rtf(self) -> float:
@@ -164,8 +166,10 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     trace.meta.update(meta)
     wall = trace.wall_time
     m = metrics_mod.compute(trace, built.soft_limits)
+    rt = (realtime_report(pacing, trace.deadline_missed[:trace.n_ticks], trace.dt,
+                          meta.get("host")) if pacing is not None else None)
     return RunResult(label, sc, trace, m, path, wall, abrupt, live_error,
-                     built.controller.reference_use)
+                     built.controller.reference_use, rt)
 
 
 class _ProgressBar:
@@ -211,7 +215,9 @@ def summary_line(r: RunResult) -> str:
         + metrics_mod.host_note(m),
         f"RTF {r.rtf:.2f}",
     ]
-    if r.trace.meta.get("realtime"):
+    if r.realtime is not None:
+        parts.extend(r.realtime.lines())
+    elif r.trace.meta.get("realtime"):
         parts.append(f"realtime: deadline missed on {m.deadline_miss_share * 100:.2f} % of ticks "
                      f"(controller steps over 0.5 ms: {m.over_budget_share * 100:.2f} %)")
     if np.isfinite(m.min_obstacle_distance):

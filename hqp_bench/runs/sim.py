@@ -216,16 +216,23 @@ def _paced(plant: Plant, controller: Controller, trace: Trace, n_ticks: int, pac
             trace.record_without_step(i, state.t, state.q, state.qd, command, tau_applied, sat)
         trace.deadline_missed[i] = missed
 
+    misses = getattr(pacing, "misses", None)  # (realtime.MissCauses: why ticks were held)
     while j < n_ticks:
         cur = pacing.release(j)
         for i in range(j, min(cur, n_ticks)):  # slept through: no step, the drives hold
             tick(i, held, True)
         if cur >= n_ticks:
+            if misses is not None:
+                misses.add(slept=n_ticks - j)
             break
         state = plant.read()
         out = controller.step(state.t, state.q, state.qd)
-        late = ticks_late(pacing.step_time(cur, out.solve_time), plant.dt)
+        step_time = pacing.step_time(cur, out.solve_time)
+        late = ticks_late(step_time, plant.dt)
         stop = min(cur + late + 1, n_ticks)
+        if misses is not None:  # the step's own time: what it took less the wake-up lateness
+            misses.add(slept=cur - j, step_late=stop - cur - (1 if cur + late < n_ticks else 0),
+                       solve_time=step_time - getattr(pacing, "wake_late", 0.0), dt=plant.dt)
         for i in range(cur, stop):
             if i == cur + late:
                 tick(i, out.tau, False, out if i == cur else None, state if i == cur else None)
