@@ -197,6 +197,7 @@ def test_the_summary_names_the_causes_of_the_misses_and_the_longest_hold():
     assert (rt.causes.over_budget, rt.causes.slept, rt.causes.woke_late) == (2, 5, 1)
     assert rt.missed == rt.causes.total == int(missed.sum()) == 8
     assert rt.longest_hold == 5 and not rt.can_pace  # 20 % of the ticks held
+    assert res.metrics.longest_hold_ticks == 5  # (report --json: from the recording's ticks)
     text = summary_line(res)
     assert "deadline missed on 20.00 % of ticks (8 of 40); longest hold 5 ticks (2.5 ms)" in text
     assert "woke up after the tick began 5 ticks, late wake-up 1, controller over budget 2" in text

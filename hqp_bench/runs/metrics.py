@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from hqp_bench.model.drives import first_reflex, powered_off_at
+from hqp_bench.runs.realtime import longest_hold
 from hqp_bench.signals.registry import SIGNALS
 from hqp_bench.signals.trace import Trace
 
@@ -59,6 +60,8 @@ class RunMetrics:
     powered_off_at: float | None = None
     reflex: dict | None = None
     torque_rate_fraction: float = float("nan")
+    # realtime: the most ticks in a row on a held torque (0 unpaced)
+    longest_hold_ticks: int = 0
     extra: dict = field(default_factory=dict)  # figures of registered signals named otherwise
 
     def as_dict(self) -> dict:
@@ -142,6 +145,7 @@ def compute(trace: Trace, soft_limits: tuple[np.ndarray, np.ndarray] | None = No
         powered_off_at=powered_off_at(trace.events),
         reflex=reflex.as_dict() if reflex is not None else None,
         torque_rate_fraction=torque_rate_fraction(trace, dtau, reflex),
+        longest_hold_ticks=longest_hold(trace.deadline_missed[:N]),
         extra=extra,
     )
 

@@ -193,8 +193,9 @@ class RealtimeReport:
         """The summary's lines: the share, the causes, the longest hold; a warning if the host
         cannot pace the loop."""
         c, ms = self.causes, 1e3
-        load = (f"; host load {self.loadavg_1min:.1f} on {self.cpus} CPUs"
-                if math.isfinite(self.loadavg_1min) else "")
+        load = (f"; host load {self.loadavg_1min:.1f}" if math.isfinite(self.loadavg_1min)
+                else "") + (f" on {self.cpus} CPUs" if self.cpus and math.isfinite(
+                    self.loadavg_1min) else "")
         out = [f"realtime: deadline missed on {self.share * 100:.2f} % of ticks ({self.missed} "
                f"of {self.ticks}); longest hold {self.longest_hold} ticks "
                f"({self.longest_hold * self.dt * ms:.1f} ms)",
@@ -213,6 +214,15 @@ class RealtimeReport:
         return out
 
 
+def longest_hold(deadline_missed: np.ndarray) -> int:
+    """The most ticks in a row on a held torque (the longest run of ``deadline_missed``)."""
+    missed = np.asarray(deadline_missed, dtype=bool)
+    if not missed.any():
+        return 0
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], missed.astype(np.int8), [0]))))
+    return int((edges[1::2] - edges[::2]).max())
+
+
 def realtime_report(pacing: Pacing, deadline_missed: np.ndarray, dt: float,
                     host: dict | None = None) -> RealtimeReport | None:
     """The report of a paced run from its pacing and ``deadline_missed`` (None: no
@@ -222,10 +232,7 @@ def realtime_report(pacing: Pacing, deadline_missed: np.ndarray, dt: float,
         return None
     missed = np.asarray(deadline_missed, dtype=bool)
     late = np.asarray(getattr(pacing, "woke_late", []) or [0.0], dtype=float)
-    longest = 0
-    if missed.any():  # the longest run of True
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], missed.astype(np.int8), [0]))))
-        longest = int((edges[1::2] - edges[::2]).max())
+    longest = longest_hold(missed)
     host = host if isinstance(host, dict) else {}
     try:
         load = float(host.get("loadavg_1min"))
@@ -251,4 +258,4 @@ def default_pacing(realtime: bool, dt: float) -> Pacing | None:
 
 
 __all__ = ["ticks_late", "Pacing", "WallClock", "InjectedTimes", "default_pacing", "MissCauses",
-           "RealtimeReport", "realtime_report"]
+           "RealtimeReport", "realtime_report", "longest_hold"]
