@@ -316,8 +316,10 @@ def test_ray_engine_gives_the_rows_of_the_process_engine(tmp_path, local_ray):
 
 
 def test_max_ee_deviation_grows_with_a_push():
-    def dev(pushes):
-        return run_scenario("joint_limit", ["duration=0.4", f"plant.pushes={pushes}"],
+    def dev(pushes):  # (the drives only saturate: this push trips the Panda's torque-rate
+        # reflex, 1,564 Nm/s at its first tick, and the braked arm hardly deviates)
+        return run_scenario("joint_limit", ["duration=0.4", f"plant.pushes={pushes}",
+                                            "drives.reflexes=false"],
                             record=False).metrics.max_ee_deviation
 
     calm = dev("[]")

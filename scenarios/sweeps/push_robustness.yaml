@@ -10,6 +10,10 @@ description: >
 set:
   duration: 3.5          # s, shortened from 5 s: the reach ends at 3.5 s
   plant.noise_std: 1.0e-4   # rad
+  # The drives only saturate: this noise alone trips the Panda's torque-rate reflex (1,197 Nm/s
+  # on joint 2 at 8.5 ms, seed 0; the damping term turns the velocity noise into ~0.6 Nm per
+  # tick) and brakes the arm, and the sweep measures the deviation under a push.
+  drives.reflexes: false
   plant.pushes: [{t: 2.0, duration: 0.1, body: link7, force: [0, 0, 0]}]   # drawn below
 random:
   plant.pushes[0].t: uniform(1.0, 3.0)          # s

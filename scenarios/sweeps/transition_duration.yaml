@@ -15,6 +15,10 @@ set:
   duration: 8.5          # s, shortened from 30 s: the longest change (5 s) ends at 8 s
   events[0].duration: 2.0   # s (paper 5 s): the benign first swap, shortened to save time
   events[1].t: 3.0       # s (paper 6 s): right after T2's and T3's 2 s motions and the first swap
+  # The drives only saturate, so that a change that crosses the limit is measured whole
+  # rather than ended by the Panda's torque-rate reflex (torque_rate_fraction > 1 in
+  # results.csv: that change would power the robot off).
+  drives.reflexes: false
 grid:
   events[1].duration: [0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0]   # s
 plot:
