@@ -243,3 +243,39 @@ def test_drives_key_changes_the_profile_and_cli_exits_2(capsys):
     capsys.readouterr()
     assert main(["validate", "swap3", "--set", "drives.profile=kuka"]) == 2
     assert "drives.profile: unknown limit profile 'kuka'" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the second arm
+
+
+def test_iiwa14_model_matches_its_profile_and_starts_away_from_the_wrist_singularity():
+    from hqp_bench.robots import ROBOTS
+
+    robot = ROBOTS["iiwa14"]
+    m = load_model(robot.model_path)
+    assert m.nv == robot.limits.n == 7
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(m.njnt)]
+    assert names == JOINTS  # the Panda's names: the shipped scenarios resolve on either arm
+    np.testing.assert_array_equal(np.abs(m.actuator_ctrlrange[:, 1]), robot.limits.torque)
+    assert np.degrees(robot.limits.velocity) == pytest.approx([85, 85, 100, 75, 130, 135, 135])
+    assert robot.limits.torque_rate is None and robot.limits.reflexes == ("velocity",)
+    d = mujoco.MjData(m)
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+
+    def w(key: str) -> tuple[float, float]:
+        d.qpos[:] = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, key)]
+        mujoco.mj_forward(m, d)
+        J = np.zeros((6, 7))
+        mujoco.mj_jacSite(m, d, J[:3], J[3:], sid)
+        # manipulability, and how far columns 5 and 7 (axes 5 and 7) are from equal
+        return float(np.sqrt(np.linalg.det(J @ J.T))), float(np.abs(J[:, 4] - J[:, 6]).max())
+
+    assert w("home")[1] < 1e-9  # q6 = 0: axes 5 and 7 in line
+    w_ready, apart = w("ready")
+    assert w_ready > 0.12 and apart > 0.1
+    # a scenario can give the iiwa a torque-rate reflex
+    sc = load_scenario(resolve_scenario("iiwa14/swap3"), [
+        "drives.torque_rate=1000", "drives.reflexes=[torque_rate, velocity]"])
+    assert sc.drive_limits.torque_rate == (1000.0,) * 7
+    with pytest.raises(ScenarioError, match="the iiwa14 profile has no torque_rate limit"):
+        load_scenario(resolve_scenario("iiwa14/swap3"), ["drives.reflexes=[torque_rate]"])

@@ -153,3 +153,16 @@ def test_iiwa14_singularity():
     # without the handling the arm runs into the singularity and powers off
     none = go("iiwa14/singularity", 6.0, overrides=["avoidance.singularity.enabled=false"])
     assert none.metrics.reflex is not None
+
+
+def test_experiments_on_the_iiwa14_are_its_shipped_variants():
+    from hqp_bench.runs.report import EXPERIMENTS, experiments_on
+    from hqp_bench.scenario.loading import load_scenario, resolve_scenario
+
+    runs = experiments_on("iiwa14")
+    assert [r[0] for r in runs] == [r[0] for r in EXPERIMENTS]  # the same labels
+    for label, scen, abrupt, overrides in runs:
+        assert scen.startswith("iiwa14/")
+        sc = load_scenario(resolve_scenario(scen), overrides)
+        assert sc.model_path.name == "iiwa14.xml" and sc.drive_limits.reflexes == ("velocity",)
+    assert experiments_on("panda") == EXPERIMENTS

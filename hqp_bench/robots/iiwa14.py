@@ -1,7 +1,8 @@
 """KUKA LBR iiwa 14 R820-like arm: the published joint ranges, torque and velocity limits
 (``../shared/NOTES.md`` §7; ``models/iiwa14.xml``). KUKA's figures give no torque-rate,
 acceleration or jerk limit and no identified friction, so the profile has none: its drives
-check the velocity reflex only, unless a scenario gives a limit (``drives.torque_rate``)."""
+check the velocity reflex only, unless a scenario gives a limit and asks for its reflex
+(``drives: {torque_rate: 1000, reflexes: [torque_rate, velocity]}``)."""
 
 from __future__ import annotations
 
