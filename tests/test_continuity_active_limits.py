@@ -296,8 +296,13 @@ class Setup:
         data["stack"] = list(stack)
         data.pop("events", None)
         path = resolve_scenario(self.scenario)
+        # the drives only saturate: the setups drive the arm hard, and the test compares the
+        # controller's torque steps (with the Panda's reflexes on, the torque setup's plain
+        # stacks trip them: its snap at the first tick, 1,991-6,225 Nm/s; [reach, posture] by
+        # the velocity reflex at 0.384 s, joint 2; measured)
         sc = parse_scenario(yaml.safe_dump(data, sort_keys=False), str(path),
-                            list(self.overrides + overrides), base_dir=path.parent)
+                            list(self.overrides + overrides) + ["drives.reflexes=false"],
+                            base_dir=path.parent)
         built = build(sc)
         built.robot.limits.tau_max[:] *= self.torque_scale  # in place: the controller reads it
         assert np.all(built.robot.limits.tau_max <= built.plant.tau_max)

@@ -146,7 +146,9 @@ def test_the_tick_program_gives_the_checked_path_s_torques(name, seconds, abrupt
     (also a transition that starts during a split, off the tick grid)."""
     controller = dict(controller)
     swap = controller.pop("swap", None)
-    overrides = [f"controller.{k}={v}" for k, v in controller.items()]
+    # (the drives only saturate: the abrupt cases trip the Panda's torque-rate reflex inside
+    # their window, and the checked path is compared on the controller's closed loop)
+    overrides = [f"controller.{k}={v}" for k, v in controller.items()] + ["drives.reflexes=false"]
     sc = load_scenario(scenarios_dir() / f"{name}.yaml", overrides)
     runs = []
     for programs in (True, False):
