@@ -24,6 +24,17 @@ EXPERIMENTS: list[tuple[str, str, bool, list[str]]] = [
     ("swap3-abrupt", "swap3", True, []),
 ]
 
+
+
+def experiments_on(robot: str = "panda") -> list[tuple[str, str, bool, list[str]]]:
+    """:data:`EXPERIMENTS` on ``robot``: the Panda's are the paper's scenarios; another arm's
+    are its shipped variants ``scenarios/<robot>/<scenario>.yaml`` (same labels, so the summary
+    reads them alike)."""
+    if robot == "panda":
+        return list(EXPERIMENTS)
+    return [(label, f"{robot}/{scen}", abrupt, list(ov)) for label, scen, abrupt, ov in EXPERIMENTS]
+
+
 # The paper's own figures (Kim et al. 2019, Sec. V), quoted for comparison only.
 PAPER = {
     "joint_limit": "max \\|q1\\| 9.1° with transition",
@@ -34,7 +45,8 @@ PAPER = {
     "obstacle": "distance to link 3 always > 16 cm",
     "obstacle-noavoid": "link 3 collides with the obstacle (Fig. 9a)",
     "swap3": "controller 0.37 ± 0.13 ms (C++, qpOASES, i7 4.2 GHz)",
-    "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; real robot powered off",
+    "swap3-abrupt": "plain 3-task HQP 0.23 ± 0.14 ms; the real robot powered off "
+                    "(\"due to large command torques\")",
 }
 
 
@@ -87,7 +99,7 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
     head = ["run", "max Δτ/tick (Nm)", "max dτ/dt (Nm/s)", "peak \\|τ\\| (Nm)", "tracking RMS",
             "min dist (cm)", "min manip.", "max \\|q1\\| (°)", "past soft limit (°)",
             "QP/tick mean (max)", "ctrl mean ± std / p99 (ms)", "host probe (µs) / load",
-            "deadline missed", "fallback ticks"]
+            "deadline missed", "fallback ticks", "dτ/dt / limit", "drives"]
     if paper:
         head.append("paper")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -108,11 +120,31 @@ def metrics_table(rows: dict[str, RunMetrics], paper: dict[str, str] | None = No
             f"{m.tick_mean_s * 1e3:.3f} ± {_f(m.tick_std_s * 1e3, '.3f')} / {m.tick_p99_s * 1e3:.3f}",
             f"{_f(m.host_probe_us, '.1f')} / {_f(m.host_loadavg_1min, '.1f')}",
             f"{m.deadline_miss_share * 100:.2f} %", str(m.solver_failures),
+            _f(m.torque_rate_fraction * 100, ".1f") + (" %" if math.isfinite(
+                m.torque_rate_fraction) else ""),
+            drives_cell(m),
         ]
         if paper:
             cells.append(paper.get(label, ""))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def rate_note(m: RunMetrics) -> str:
+    """``largest dτ/dt 0.8 % of the limit``, or the rate itself for drives without a limit."""
+    if math.isfinite(m.torque_rate_fraction):
+        return f"largest dτ/dt {m.torque_rate_fraction * 100:.1f} % of the limit"
+    return (f"largest dτ/dt {max(m.max_torque_rate_per_joint, default=0.0):,.0f} Nm/s; no "
+            "torque-rate limit in the profile")
+
+
+def drives_cell(m: RunMetrics) -> str:
+    """``no reflex``, or ``powered off at 6.0005 s: torque_rate joint4 71954 > 1000 Nm/s``."""
+    rx = m.reflex
+    if rx is None:
+        return "no reflex"
+    return (f"**powered off** at {m.powered_off_at:.4f} s: {rx['kind']} {rx['joint']} "
+            f"{rx['value']:.4g} > {rx['limit']:.4g} {rx['unit']}")
 
 
 def transition_windows(events, t_end: float) -> list[tuple[float, float]]:
@@ -248,7 +280,8 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
     check_output_dir(out)  # before the first run, not after it
     results = {}
     for label, scen, abrupt, overrides in experiments:
-        suffix = label.removeprefix(scen).removeprefix("-abrupt") if not abrupt else ""
+        base = scen.rsplit("/", 1)[-1]  # (an arm's variant: iiwa14/swap3)
+        suffix = label.removeprefix(base).removeprefix("-abrupt") if not abrupt else ""
         res = run_scenario(scen, overrides=overrides, abrupt=abrupt, out=out, quiet=quiet,
                            label=label, suffix=suffix)
         results[label] = res
@@ -287,13 +320,20 @@ def run_experiments(out: Path = Path("logs"), quiet: bool = False,
 def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None,
                      band_lines: list[str] | None = None) -> str:
     rows = {k: r.metrics for k, r in results.items()}
-    lines = ["# hqp-bench: the paper's experiments", "",
+    robot = next((r.trace.meta.get("robot") for r in results.values()), None)
+    on = f" on the {robot}" if robot not in (None, "panda") else ""
+    lines = [f"# hqp-bench: the paper's experiments{on}", "",
              "Every number below is measured from this run's recordings; the `paper` column "
              "quotes Kim et al. 2019 for comparison. max \\|q1\\| is shown for the runs that "
              "soft-limit joint 1 (elsewhere it is where the arm started); the host column is "
              "the host probe (µs per Panda mj_step, the host's speed) and the 1-minute load "
              "average just before each run: controller times go up with them on a shared "
-             "host.", "",
+             "host. The drives check the robot's published limits (Panda: 1,000 Nm/s torque "
+             "rate, 2.175-2.61 rad/s; the iiwa14: KUKA's 75-135 °/s, no published torque-rate "
+             "limit, so no torque-rate reflex) and power the arm off on a violation, as the real robot "
+             "does; in a run that powered off, the columns of commanded torque include what the "
+             "controller asked for after the trip (the drives applied nothing, the arm was "
+             "braked), and `dτ/dt / limit` is the largest rate up to the trip.", "",
              metrics_table(rows, PAPER, {k for k, r in results.items()
                                          if soft_limited_q1(r.trace)}), ""]
     # headline comparisons
@@ -308,10 +348,20 @@ def summary_markdown(results: dict, figs: list[Path], pairs: list | None = None,
                          f"continuous vs {rows[base + '-abrupt'].max_dtau:.4f} Nm abrupt "
                          f"(ratio {ratio(base, base + '-abrupt'):.1f}); real-time factor "
                          f"{results[base].rtf:.2f} / {results[base + '-abrupt'].rtf:.2f}")
+    for base in ("joint_limit", "singularity", "obstacle", "swap3"):
+        if base in rows and f"{base}-abrupt" in rows:
+            a, c = rows[base + "-abrupt"], rows[base]
+            lines.append(f"- {base} drives: continuous {drives_cell(c)} ({rate_note(c)}); abrupt "
+                         f"{drives_cell(a)} ({rate_note(a)})"
+                         + ("; paper: without the transition the real robot powered off"
+                            if base == "swap3" else ""))
     if "joint_limit" in rows:
+        ab = rows.get("joint_limit-abrupt")
+        braked = (f" (powered off at {ab.powered_off_at:.3f} s, braked from then on)"
+                  if ab is not None and ab.powered_off_at is not None else "")
         lines.append(f"- joint_limit: max |q1| {rows['joint_limit'].max_abs_q_deg[0]:.2f}° "
-                     f"continuous, {rows['joint_limit-abrupt'].max_abs_q_deg[0]:.2f}° abrupt "
-                     f"(paper 9.1° / 7.2°), soft limit ±10°")
+                     f"continuous, {rows['joint_limit-abrupt'].max_abs_q_deg[0]:.2f}° abrupt"
+                     f"{braked} (paper 9.1° / 7.2°), soft limit ±10°")
     if "singularity" in rows:
         tr = results["singularity"].trace
         beta = tr.column("ee:singular")

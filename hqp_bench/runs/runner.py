@@ -26,7 +26,7 @@ from hqp_bench.runs import metrics as metrics_mod
 from hqp_bench.scenario.build import Built, build
 from hqp_bench.io.files import check_output_file
 from hqp_bench.runs.listeners import ProcessListener
-from hqp_bench.runs.realtime import Pacing, WallClock
+from hqp_bench.runs.realtime import Pacing, RealtimeReport, WallClock, realtime_report
 from hqp_bench.io.record import McapRecorder, provenance
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 from hqp_bench.scenario.schema import Scenario
@@ -50,6 +50,8 @@ class RunResult:
     reference_use: ReferenceUse | None = None
     # the priority violation of the kept tasks (measure_priority=True), else None
     priority: PriorityViolation | None = None
+    # a paced run's deadlines: the misses, their causes, the longest hold (--realtime)
+    realtime: RealtimeReport | None = None
 
     @property
     def rtf(self) -> float:
@@ -120,6 +122,9 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
         "obstacles": built.obstacles,
         # the viewer draws this model (a recording of a generated chain is not the Panda)
         "model_path": _model_reference(sc.model_path),
+        # the drives' limits and reflexes (report: torque_rate_fraction; the viewer's limit line)
+        "drives": built.plant.drives.limits.as_meta(),
+        "robot": built.plant.robot.name if built.plant.robot is not None else None,
     }
     if built.soft_limits is not None:
         meta["soft_limits"] = {"q_min": built.soft_limits[0].tolist(),
@@ -171,8 +176,10 @@ def run_scenario(scenario: str | Path | Scenario, overrides: list[str] | tuple =
     if measure_priority:
         pv = built.controller.priority  # NaN: no transition tick had a kept task to measure
         m.priority_violation = pv.max_violation if pv.ticks else float("nan")
+    rt = (realtime_report(pacing, trace.deadline_missed[:trace.n_ticks], trace.dt,
+                          meta.get("host")) if pacing is not None else None)
     return RunResult(label, sc, trace, m, path, wall, abrupt, live_error,
-                     built.controller.reference_use, built.controller.priority)
+                     built.controller.reference_use, built.controller.priority, rt)
 
 
 class _ProgressBar:
@@ -194,6 +201,19 @@ class _ProgressBar:
         self.rows(trace, 0, trace.n_ticks)
 
 
+def drives_note(m: metrics_mod.RunMetrics) -> str:
+    """The drives' part of a summary: the reflex that powered the arm off, or that none
+    tripped, with the largest torque rate over its limit."""
+    rate = (f"largest dτ/dt {m.torque_rate_fraction * 100:.1f} % of its limit"
+            if np.isfinite(m.torque_rate_fraction) else "no torque-rate limit")
+    rx = m.reflex
+    if rx is None:
+        return f"drives: no reflex ({rate})"
+    return (f"drives: POWERED OFF at t = {m.powered_off_at:.4f} s by the {rx['kind']} reflex "
+            f"of {rx['joint']} ({rx['value']:.4g} > {rx['limit']:.4g} {rx['unit']}; {rate} "
+            "until then)")
+
+
 def summary_line(r: RunResult) -> str:
     m = r.metrics
     parts = [
@@ -205,7 +225,9 @@ def summary_line(r: RunResult) -> str:
         + metrics_mod.host_note(m),
         f"RTF {r.rtf:.2f}",
     ]
-    if r.trace.meta.get("realtime"):
+    if r.realtime is not None:
+        parts.extend(r.realtime.lines())
+    elif r.trace.meta.get("realtime"):
         parts.append(f"realtime: deadline missed on {m.deadline_miss_share * 100:.2f} % of ticks "
                      f"(controller steps over 0.5 ms: {m.over_budget_share * 100:.2f} %)")
     if np.isfinite(m.min_obstacle_distance):
@@ -223,6 +245,7 @@ def summary_line(r: RunResult) -> str:
         parts.append(f"cascades damped near a rank loss on {ru.ticks_damped} of "
                      f"{ru.damping_ticks} transition ticks (at most {ru.max_withheld:.0%} of "
                      f"a step withheld, t = {ru.t_max_withheld:.3f} s)")
+    parts.append(drives_note(m))
     if m.solver_failures:
         parts.append(f"fallback ticks {m.solver_failures}")
     if m.error:

@@ -53,7 +53,21 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     shared = any(getattr(lst, "needs_shared_trace", False) for lst in listeners)
     trace = Trace(joint_names=list(robot.joint_names), task_names=controller.diagnostic_names,
                   capacity=n_ticks, dt=plant.dt, shared=shared)
-    trace.events = controller.events  # the same append-only list while the loop runs
+    # the controller's events and the plant's (its drives' reflexes), merged in time order at
+    # every hand-off and at the end (an append-only list: listeners send what is new)
+    sources = [controller.events]
+    if isinstance(getattr(plant, "events", None), list):
+        sources.append(plant.events)
+    merged = [0] * len(sources)
+    trace.events = []
+
+    def sync_events() -> None:
+        new = []
+        for s, src in enumerate(sources):
+            new.extend(src[merged[s]:])
+            merged[s] = len(src)
+        new.sort(key=lambda ev: ev.t)  # stable: the controller's event first at a tie
+        trace.events.extend(new)
     ee = controller.tasks.get(ee_task) if ee_task else None
     saturated = getattr(plant, "saturated", None)
     applied = getattr(plant, "applied", None)
@@ -105,6 +119,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
 
     def hand_off(stop: int) -> None:
         nonlocal sent
+        sync_events()
         for lst in listeners:
             lst.rows(trace, sent, stop)
         sent = stop
@@ -149,7 +164,7 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
     finally:
         if frozen:
             gc.unfreeze()
-        trace.events = list(controller.events)
+        sync_events()
         try:
             _close(started, trace, sent)
         finally:
@@ -201,16 +216,23 @@ def _paced(plant: Plant, controller: Controller, trace: Trace, n_ticks: int, pac
             trace.record_without_step(i, state.t, state.q, state.qd, command, tau_applied, sat)
         trace.deadline_missed[i] = missed
 
+    misses = getattr(pacing, "misses", None)  # (realtime.MissCauses: why ticks were held)
     while j < n_ticks:
         cur = pacing.release(j)
         for i in range(j, min(cur, n_ticks)):  # slept through: no step, the drives hold
             tick(i, held, True)
         if cur >= n_ticks:
+            if misses is not None:
+                misses.add(slept=n_ticks - j)
             break
         state = plant.read()
         out = controller.step(state.t, state.q, state.qd)
-        late = ticks_late(pacing.step_time(cur, out.solve_time), plant.dt)
+        step_time = pacing.step_time(cur, out.solve_time)
+        late = ticks_late(step_time, plant.dt)
         stop = min(cur + late + 1, n_ticks)
+        if misses is not None:  # the step's own time: what it took less the wake-up lateness
+            misses.add(slept=cur - j, step_late=stop - cur - (1 if cur + late < n_ticks else 0),
+                       solve_time=step_time - getattr(pacing, "wake_late", 0.0), dt=plant.dt)
         for i in range(cur, stop):
             if i == cur + late:
                 tick(i, out.tau, False, out if i == cur else None, state if i == cur else None)
