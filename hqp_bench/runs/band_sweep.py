@@ -5,7 +5,8 @@ activation smooth").
 Each band is one variant of the campaign engine (:mod:`hqp_bench.runs.sweep.engines`, in
 parallel), recorded, so that the β of the singular rows can be read back: how often it changes
 direction, the largest torque step, the smallest manipulability. The paper gives no band; the
-authors' code used 0.005-0.02, the shipped scenario 0.01-0.05.
+authors' code used 0.005-0.02, the shipped scenario 0.01-0.05. The drives' reflexes are off
+(``REFLEXES_OFF``): the campaign measures the activation, not whether the arm would trip.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ def run_band_sweep(out: Path, workers: int, sets: list[str] | tuple = (),
     from hqp_bench.runs.sweep.engines import processes
     from hqp_bench.runs.sweep.spec import Variant, scenario_hash
     from hqp_bench.runs.sweep.worker import make_task
+    from hqp_bench.scenario.drives import REFLEXES_OFF
     from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 
     out = Path(out)
@@ -42,7 +44,9 @@ def run_band_sweep(out: Path, workers: int, sets: list[str] | tuple = (),
     path = resolve_scenario(SCENARIO)
     tasks, by_hash = [], {}
     for i, band in enumerate(bands):
-        overrides = list(sets) + [f"avoidance.singularity.w_low={band[0]}",
+        # the reflexes off: the authors' band lets joint 4 pass its velocity limit at 4.077 s
+        # (as without the handling) and the run would end there, before its β reversals
+        overrides = [REFLEXES_OFF] + list(sets) + [f"avoidance.singularity.w_low={band[0]}",
                                   f"avoidance.singularity.w_high={band[1]}"]
         sc = load_scenario(path, overrides)
         v = Variant(i, f"w{band[0]:g}-{band[1]:g}", {"band": band}, None, overrides, sc,

@@ -44,7 +44,9 @@ class GoldenCase:
     @property
     def run_overrides(self) -> list[str]:
         """The overrides a run of the case uses: its own, and the reflexes off if so."""
-        return list(self.overrides) + ([] if self.reflexes else ["drives.reflexes=false"])
+        from hqp_bench.scenario.drives import REFLEXES_OFF
+
+        return list(self.overrides) + ([] if self.reflexes else [REFLEXES_OFF])
 
     @property
     def name(self) -> str:

@@ -2,8 +2,8 @@
 
 Each (scenario, strategy) pair is one variant of the campaign engine
 (:mod:`hqp_bench.runs.sweep.engines`, in parallel): the scenario with ``controller.strategy``
-and every event's ``strategy`` set to the strategy, run with the priority violation measured
-(:mod:`hqp_bench.control.priority`). A pair the strategy cannot carry out is not run: its row
+and every event's ``strategy`` set to the strategy, the drives' reflexes off (``REFLEXES_OFF``),
+run with the priority violation measured (:mod:`hqp_bench.control.priority`). A pair the strategy cannot carry out is not run: its row
 says ``not applicable: <reason>`` (the controller's :class:`NotApplicable` at the request, or a
 scenario without a stack change: its avoidance rows are blended in and out by eq. 11 whatever
 the strategy, so only ``continuous`` and ``abrupt`` run there). ``abrupt`` runs as the paper's
@@ -26,6 +26,10 @@ COLUMNS = ("scenario", "strategy", "status", "max_dtau", "max_torque_rate", "pri
            "tracking_rms", "tick_mean_s", "tick_std_s", "tick_p99_s", "qp_per_tick_mean")
 #: shipped scenarios made to tell the strategies apart (not experiments of the paper)
 EXTRA_SCENARIOS = ("swap_deep", "replace", "swap_limits")
+# Every pair runs with the drives' reflexes off (REFLEXES_OFF), so that a strategy's whole
+# transition is measured: with them on, a strategy that jumps powers the arm off at its first
+# step and the rest of its torque goes unmeasured (swap3's interpolate: 12.2 Nm at the trip
+# instead of its 46.9 Nm); the experiments (``make run``) show the power-off itself.
 NO_CHANGE = ("not applicable: the scenario has no stack change (its avoidance rows are blended "
              "by eq. 11 whatever the strategy; a strategy carries out stack changes)")
 #: the strategy that runs as ``run --abrupt`` does
@@ -61,6 +65,7 @@ def pairs_of(scenarios: Iterable[str], strategies: Iterable[str],
     """Every pair, validated (``sets``: overrides for every run); a :class:`~hqp_bench.scenario.errors.ScenarioError` for a
     scenario that does not validate. Rows of the pairs that are not applicable are filled."""
     from hqp_bench.scenario.build import build
+    from hqp_bench.scenario.drives import REFLEXES_OFF
     from hqp_bench.scenario.errors import StrategyNotApplicable
     from hqp_bench.scenario.loading import load_scenario, resolve_scenario
     from hqp_bench.transition.strategies import NotApplicable
@@ -70,7 +75,7 @@ def pairs_of(scenarios: Iterable[str], strategies: Iterable[str],
         path = resolve_scenario(scen)
         base = load_scenario(path, list(sets))
         for name in strategies:
-            overrides = list(sets) + [f"controller.strategy={name}"] + [
+            overrides = [REFLEXES_OFF] + list(sets) + [f"controller.strategy={name}"] + [
                 f"events[{i}].strategy={name}" for i in range(len(base.events))]
             pair = Pair(base.name, name, overrides, abrupt=name == ABRUPT)
             try:

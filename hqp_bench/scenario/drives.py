@@ -15,6 +15,11 @@ from hqp_bench.spec_base import SpecModel, SpecProblem, show
 from hqp_bench.spec_base import unknown as _unknown
 
 
+#: the override that turns the drives' reflexes off (the drives still saturate): for runs that
+#: measure the controller's whole torque, which a reflex would cut short at its first step
+REFLEXES_OFF = "drives.reflexes=false"
+
+
 def _limit_value(v: Any) -> float | list[float]:
     """A limit: one finite number > 0 (every joint) or a non-empty list of them (per joint)."""
     items = v if isinstance(v, list) else [v]
