@@ -21,20 +21,16 @@ Nothing here knows MuJoCo: the plant hands in the command, the velocity and the 
 
 from __future__ import annotations
 
-import math
 import re
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from hqp_bench.robots.limits import REFLEX_KINDS, REFLEX_UNITS, DriveLimits, Limits  # noqa: F401
 from hqp_bench.signals.events import Event
 
-#: the reflexes a drive can check, with the unit of the quantity each compares with its limit
-REFLEX_UNITS = {"torque_rate": "Nm/s", "velocity": "rad/s", "acceleration": "rad/s^2",
-                "jerk": "rad/s^3"}
-REFLEX_KINDS = tuple(REFLEX_UNITS)
 EVENT_REFLEX = "reflex"  # the event of a tripped reflex (Event.kind)
 EVENT_POWERED_OFF = "powered_off"  # the event of the drives' power stage switching off
 
@@ -140,65 +136,6 @@ def first_reflex(events: Iterable[Any]) -> Reflex | None:
 def powered_off_at(events: Iterable[Any]) -> float | None:
     """When the drives switched off (s), from a run's events; None if they never did."""
     return next((float(ev.t) for ev in events if ev.kind == EVENT_POWERED_OFF), None)
-
-
-Limits = tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class DriveLimits:
-    """Per-joint drive limits (one value per joint) and the reflexes that check them.
-
-    ``torque`` (Nm) is the saturation; ``torque_rate`` (Nm/s), ``velocity`` (rad/s),
-    ``acceleration`` (rad/s²) and ``jerk`` (rad/s³) are checked by the reflexes named in
-    ``reflexes`` (None: not given, and then not checkable). ``brake_torque`` (Nm) is what the
-    closed brakes hold. ``source``: where the numbers come from."""
-
-    torque: Limits
-    torque_rate: Limits | None = None
-    velocity: Limits | None = None
-    acceleration: Limits | None = None
-    jerk: Limits | None = None
-    brake_torque: Limits | None = None  # None: the torque limit
-    reflexes: tuple[str, ...] = ()
-    source: str = ""
-
-    def __post_init__(self) -> None:
-        n = len(self.torque)
-        for kind in ("torque",) + REFLEX_KINDS + ("brake_torque",):
-            v = getattr(self, kind)
-            if v is None:
-                continue
-            if len(v) != n or not all(math.isfinite(x) and x > 0 for x in v):
-                raise ValueError(f"drive limits: {kind} needs {n} finite values > 0, got {v!r}")
-        for kind in self.reflexes:
-            if kind not in REFLEX_UNITS:
-                raise ValueError(f"drive limits: unknown reflex {kind!r} (choose from "
-                                 f"{', '.join(REFLEX_KINDS)})")
-            if getattr(self, kind) is None:
-                raise ValueError(f"drive limits: the {kind} reflex needs {kind} limits")
-
-    @property
-    def n(self) -> int:
-        return len(self.torque)
-
-    def with_changes(self, reflexes: Sequence[str] | None = None, **limits: Any) -> "DriveLimits":
-        """A copy with some limits (one value: every joint) and/or the reflex list replaced."""
-        kw: dict[str, Any] = {}
-        for kind, v in limits.items():
-            if v is None:
-                continue
-            vals = [float(v)] * self.n if np.ndim(v) == 0 else [float(x) for x in v]
-            kw[kind] = tuple(vals)
-        if reflexes is not None:
-            kw["reflexes"] = tuple(reflexes)
-        return replace(self, **kw)
-
-    def as_meta(self) -> dict:
-        """JSON-ready, for a recording's metadata (``meta["drives"]``)."""
-        d = asdict(self)
-        d["reflexes"] = list(self.reflexes)
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
 
 @dataclass

@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from hqp_bench.model.drives import DriveLimits
+from hqp_bench.robots.limits import DriveLimits
 from hqp_bench.resources import models_dir
 
 #: friction model: joint velocities (rad/s) -> the torque the motors supply against friction (Nm)

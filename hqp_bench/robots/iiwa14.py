@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from hqp_bench.model.drives import DriveLimits
+from hqp_bench.robots.limits import DriveLimits
 from hqp_bench.robots.description import RobotDescription, register_robot
 
 _VELOCITY_DEG = (85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0)  # deg/s, published

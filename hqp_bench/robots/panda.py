@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hqp_bench.model.drives import DriveLimits
+from hqp_bench.robots.limits import DriveLimits
 from hqp_bench.robots.description import RobotDescription, register_robot
 
 # Identified Panda joint friction (Gaz et al., RA-L 2019), one value per joint:
