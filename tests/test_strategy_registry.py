@@ -49,7 +49,7 @@ def registered():
         register_strategy(cls)
     yield
     for cls in (_HoldOld, _FirstOfTwo):
-        del STRATEGY_REGISTRY[cls.name]
+        STRATEGY_REGISTRY.unregister(cls.name)
 
 
 def _torques(name: str, core: str, ticks: int) -> np.ndarray:
@@ -79,3 +79,19 @@ def test_a_registered_strategy_drives_the_controller(registered, core: str) -> N
     # and it is not the paper's blend: the strategy made a difference
     paper = _torques("continuous", core, ticks)
     assert np.abs(paper - one).max() > 1e-3
+
+
+def test_a_taken_name_is_refused_naming_both_strategies() -> None:
+    """The registry is the one Registry class: another strategy under a taken name is refused
+    with both classes named; the same class again is a no-op (its module imported twice)."""
+    from hqp_bench.transition.strategies.continuous import Continuous
+
+    class Impostor(Strategy):
+        name = "continuous"
+
+    with pytest.raises(ValueError, match=r"^transition strategy 'continuous' is registered twice "
+                                         r"\(Continuous and Impostor\)$"):
+        register_strategy(Impostor)
+    before = STRATEGY_REGISTRY["continuous"]
+    register_strategy(Continuous)
+    assert STRATEGY_REGISTRY["continuous"] is before

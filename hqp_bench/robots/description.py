@@ -14,6 +14,7 @@ from typing import Callable
 
 import numpy as np
 
+from hqp_bench.registry import Registry
 from hqp_bench.robots.limits import DriveLimits
 from hqp_bench.resources import models_dir
 
@@ -21,7 +22,7 @@ from hqp_bench.resources import models_dir
 FrictionModel = Callable[[np.ndarray], np.ndarray]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class RobotDescription:
     """What the testbench knows about one arm beyond its MJCF file."""
 
@@ -31,19 +32,20 @@ class RobotDescription:
     friction: FrictionModel | None = None  # identified joint friction, None if not published
     about: str = ""  # one line: where the numbers come from
 
+    def __repr__(self) -> str:
+        return f"RobotDescription({self.name!r})"
+
     @property
     def model_path(self) -> Path:
         return models_dir() / self.model_file
 
 
-ROBOTS: dict[str, RobotDescription] = {}
+ROBOTS: Registry[RobotDescription] = Registry("robot")
 
 
 def register_robot(robot: RobotDescription) -> RobotDescription:
-    if robot.name in ROBOTS:
-        raise ValueError(f"robot {robot.name!r} is registered already")
-    ROBOTS[robot.name] = robot
-    return robot
+    """Enter ``robot`` under its name (another description under a taken name: ``ValueError``)."""
+    return ROBOTS.register(robot.name, robot)
 
 
 def robot_named(name: str) -> RobotDescription | None:

@@ -19,6 +19,7 @@ import numpy as np
 
 from hqp_bench.qp.problem import Level
 from hqp_bench.transition.plans import TransitionPlan
+from hqp_bench.registry import Registry
 from hqp_bench.transition.specs import Spec
 
 if TYPE_CHECKING:  # (the schema reads the registry: no solver imported for it)
@@ -62,6 +63,9 @@ class Strategy:
     """
 
     name: ClassVar[str]
+
+    def __repr__(self) -> str:
+        return type(self).__name__
     instant: ClassVar[bool] = False
     damped: ClassVar[bool] = False
     solves_itself: ClassVar[bool] = False
@@ -91,14 +95,16 @@ class Strategy:
         raise NotImplementedError
 
 
-STRATEGY_REGISTRY: dict[str, Strategy] = {}
+STRATEGY_REGISTRY: Registry[Strategy] = Registry("transition strategy")
 
 
 def register_strategy(cls: type[Strategy]) -> type[Strategy]:
-    """Class decorator: register one instance of ``cls`` under ``cls.name``."""
-    if cls.name in STRATEGY_REGISTRY:
-        raise ValueError(f"transition strategy {cls.name!r} is registered twice")
-    STRATEGY_REGISTRY[cls.name] = cls()
+    """Class decorator: register one instance of ``cls`` under ``cls.name`` (a name taken by
+    another strategy is a ``ValueError`` naming both classes)."""
+    taken = STRATEGY_REGISTRY.get(cls.name)
+    if taken is not None and type(taken) is cls:
+        return cls  # the same class again (its module imported twice)
+    STRATEGY_REGISTRY.register(cls.name, cls())
     return cls
 
 
