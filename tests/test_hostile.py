@@ -730,3 +730,31 @@ def test_the_report_table_flags_partial_runs():
     table = metrics_table(rows)
     assert "| whole |" in table and "| cut [truncated] |" in table
     assert "| stopped [interrupted] |" in table and "| broke [failed] |" in table
+
+
+def _import_failing(interrupted: bool):
+    """A stand-in for the parser's imports: an extension module whose initialisation fails,
+    interrupted by Ctrl-C (mujoco and numpy report that as "ImportError: initialization
+    failed" with the KeyboardInterrupt as its context) or for another reason."""
+    def build_parser():
+        try:
+            if interrupted:
+                raise KeyboardInterrupt
+            raise RuntimeError("a broken build")
+        except BaseException:
+            raise ImportError("initialization failed")
+    return build_parser
+
+
+def test_ctrl_c_inside_an_extension_import_is_an_interrupt(monkeypatch, capsys):
+    """The race behind test_ctrl_c_during_start_up_is_no_traceback, made deterministic: an
+    ImportError caused by a KeyboardInterrupt is an interrupt (exit 130, one line); any other
+    ImportError is not swallowed."""
+    from hqp_bench.cli import app
+
+    monkeypatch.setattr(app, "build_parser", _import_failing(True))
+    assert app.main(["validate", "swap3"]) == 130
+    assert capsys.readouterr().err == "hqp-bench: interrupted\n"
+    monkeypatch.setattr(app, "build_parser", _import_failing(False))
+    with pytest.raises(ImportError, match="initialization failed"):
+        app.main(["validate", "swap3"])

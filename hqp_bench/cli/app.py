@@ -44,6 +44,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130  # (exits.EXIT_INTERRUPTED; written out: exits may not have been imported)
+    except ImportError as exc:
+        # a Ctrl-C inside an extension module's initialisation comes out as that module's
+        # "ImportError: initialization failed", the KeyboardInterrupt its context
+        if not _caused_by_interrupt(exc):
+            raise
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # the reader is gone: nothing more to say
         _drop_stdout()
         return 128 + 13
@@ -60,6 +67,18 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
+
+
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is in ``exc``'s chain of causes and contexts."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
 
 
 def _drop_stdout() -> None:
