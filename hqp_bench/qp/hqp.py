@@ -263,7 +263,7 @@ class HierarchicalQP:
         cache (see :meth:`_factor_in`); the caller then promises not to modify the arrays of
         the levels it pushes while those states are in use (one tick's cascades do not).
         ``damping`` > 0 (``Λ²``, with ``band``) damps the equality levels of this cascade near a
-        rank loss (:mod:`hqp_bench.qp.damping`: a transition's reference cascades).
+        rank loss (:mod:`hqp_bench.qp.damping`: a transition's reference and blended cascades).
         """
         n = self.n
         state = CascadeState(x=np.zeros(n), x_p=np.zeros(n), Z=self._eye, C=np.zeros((0, n)),
@@ -511,13 +511,7 @@ class HierarchicalQP:
                     Q, _, info = _orgqr(qr, tau)
                     if info == 0:
                         return _MinNormFactor("tall", (qr, jpvt - 1, Q.T), np.zeros((p, 0)))
-        # LAPACK's divide-and-conquer SVD called directly (what numpy.linalg.svd calls, without
-        # its ~8 µs of wrapper overhead); numpy only if LAPACK reports a problem.
-        U, s, Vt, info = _gesdd(B, compute_uv=1, full_matrices=1)
-        if info != 0:
-            U, s, Vt = np.linalg.svd(B, full_matrices=True)
-        tol = self.rank_tol * max(1.0, s[0] if s.size else 0.0)
-        rank = int(np.count_nonzero(s > tol))
+        U, s, Vt, rank = self._svd(B, full=True)
         sr, part = s[:rank], 0.0
         if damping > 0.0:
             lam2 = damping_squares(sr, damping, band)
@@ -525,6 +519,16 @@ class HierarchicalQP:
                 part = withheld(sr, lam2)
                 sr = (sr * sr + lam2) / sr  # y = V (Uᵀ r / sr) = V diag(σ / (σ² + λ²)) Uᵀ r
         return _MinNormFactor("svd", (U[:, :rank].T, sr, Vt[:rank].T), Vt[rank:].T, part)
+
+    def _svd(self, B: np.ndarray, full: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """``U, σ, Vᵀ`` of ``B`` (``full``: square U and Vᵀ) and its rank ``σ > rank_tol
+        max(1, σ_max)``. LAPACK's divide-and-conquer SVD called directly (what numpy.linalg.svd
+        calls, without its ~8 µs of wrapper overhead); numpy only if LAPACK reports a problem."""
+        U, s, Vt, info = _gesdd(B, compute_uv=1, full_matrices=int(full))
+        if info != 0:
+            U, s, Vt = np.linalg.svd(B, full_matrices=full)
+        tol = self.rank_tol * max(1.0, s[0] if s.size else 0.0)
+        return U, s, Vt, int(np.count_nonzero(s > tol))
 
     def _pin(self, x_ref: np.ndarray, Z: np.ndarray, A: np.ndarray, target: np.ndarray,
              exact: bool) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -706,10 +710,7 @@ class HierarchicalQP:
         singular value of ``Be`` is damped) and the fraction of the exact step it withholds."""
         if damping <= 0.0 or Be.shape[0] == 0 or Be.shape[1] == 0:
             return None, 0.0
-        _, s, Vt, info = _gesdd(Be, compute_uv=1, full_matrices=0)
-        if info != 0:
-            _, s, Vt = np.linalg.svd(Be, full_matrices=False)
-        rank = int(np.count_nonzero(s > self.rank_tol * max(1.0, s[0] if s.size else 0.0)))
+        _, s, Vt, rank = self._svd(Be, full=False)
         lam2 = damping_squares(s[:rank], damping, band)
         damped = lam2 > 0.0
         if not damped.any():

@@ -6,7 +6,8 @@ An offset (reference) cascade of a transition entry is solved with the torque li
 ``1 / w``, ``w = 1 - β`` the weight of its solution in the blended rows
 (:func:`~hqp_bench.transition.specs.reference_weight`); cascades of different weights have
 different hard rows and share no prefix. Its equality levels are damped near a rank loss by
-``damping.strength(w)`` (:mod:`hqp_bench.qp.damping`; none at ``w = 1``).
+``damping.strength(w)`` (:mod:`hqp_bench.qp.damping`; none at ``w = 1``), those of a cascade of
+weight 1 by ``blend_damping`` (the blended cascade's, set by the controller; 0: exact).
 """
 
 from __future__ import annotations
