@@ -154,7 +154,7 @@ def load():
     _kernel, _rows = K, RK
     global compiled_now
     # any function built rather than loaded (a cache left half-filled rebuilds only a part)
-    compiled_now = any(sum(f.stats.cache_misses.values()) for f in _kernel_functions((K, *RK.MODULES)))
+    compiled_now = any(sum(f.stats.cache_misses.values()) for f in _kernel_functions((K, *K.MODULES, *RK.MODULES)))
     if compiled_now:  # a build, not a cache load: say what the wait was
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
               f"{K.run_program.stats.cache_path} for later runs)", file=sys.stderr)
@@ -239,7 +239,7 @@ INTERNAL_OPT = 1  # the LLVM level of a kernel function only the kernel calls
 def _optimise_in_entry(config):
     """A numba compile-event listener: while a kernel function that only the kernel calls is
     compiled (its name starts with ``_``) and that is linked into its callers (not called by
-    address, ``cascade.CALLED_AT``), numba's optimisation level is
+    address, ``arena.CALLED_AT``), numba's optimisation level is
     :data:`INTERNAL_OPT`; while anything else is, the level numba started with.
 
     numba links such a function's code into the module of every entry that calls it and runs
@@ -304,7 +304,7 @@ def _program_call() -> tuple[Workspace, tuple]:
 
 # What the helper process of a first build builds (with the small helpers they call, which
 # both processes build): the level QP and the minimum-norm factors, which run_program and the
-# null-space update call by address (cascade.CALLED_AT), the functions only they call,
+# null-space update call by address (arena.CALLED_AT), the functions only they call,
 # and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, the
 # null-space update and the other row functions. The two parts end close together (empty
 # caches, a quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER).
@@ -330,7 +330,7 @@ def _set_mujoco_addresses(RK) -> None:
 
 def _set_helper_addresses(K) -> None:
     """Fill :data:`~hqp_bench.kernels.workspace.helper_at`, the table ``run_program`` calls
-    the helpers of ``cascade.CALLED_AT`` through, with the addresses of their code in this process
+    the helpers of ``arena.CALLED_AT`` through, with the addresses of their code in this process
     (compiled or loaded from the cache)."""
     if len(K.CALLED_AT) != helper_at.shape[0]:
         raise RuntimeError(f"the kernel calls {len(K.CALLED_AT)} helpers by address, "
@@ -347,7 +347,7 @@ def _set_helper_addresses(K) -> None:
 
 def _compile_declared(K, names) -> None:
     """Compile (or load from the cache) the kernel's declared helpers ``names``, each with its
-    declared signature (``cascade.SIGNATURES``), in the order given; then no call
+    declared signature (``arena.SIGNATURES``), in the order given; then no call
     compiles another specialisation of them. A helper that a function built before it had
     compiled for its own argument types (the order broken) is refused."""
     for name in names:
@@ -358,7 +358,7 @@ def _compile_declared(K, names) -> None:
         if len(dispatcher.overloads) != 1:
             raise RuntimeError(f"{name} was compiled for {len(dispatcher.overloads)} signatures: "
                                "a kernel function that calls it was built before it (the "
-                               "order of cascade.py, build.HELPER_BUILDS)")
+                               "order of arena.SIGNATURES, build.HELPER_BUILDS)")
 
 
 def _start_helper_build() -> subprocess.Popen | None:
@@ -397,7 +397,7 @@ def _finish_helper_build(proc: subprocess.Popen | None, timeout: float = 600.0) 
 
 def _build_in_helper() -> None:
     """The helper's work, with the kernel's build options, into the cache: the declared helpers
-    up to the last of :data:`HELPER_BUILDS`, in the kernel file's order, and the row functions
+    up to the last of :data:`HELPER_BUILDS`, in the order declared, and the row functions
     of :data:`ROWS_IN_HELPER`."""
     with _build_options():
         from hqp_bench.kernels import cascade as K
@@ -410,7 +410,7 @@ def _build_in_helper() -> None:
 
 def _helper_names(K) -> list[str]:
     """What the helper process compiles: the declared helpers up to the last of
-    :data:`HELPER_BUILDS`, in the kernel file's order."""
+    :data:`HELPER_BUILDS`, in the order declared."""
     order = list(K.SIGNATURES)
     return order[:max(order.index(f) for f in HELPER_BUILDS) + 1]
 

@@ -22,7 +22,7 @@ class ArenaFull(Exception):
 
 
 #: this process's addresses of the helpers ``run_program`` calls by address
-#: (``cascade.CALLED_AT``, in its order), filled in place by
+#: (``arena.CALLED_AT``, in its order), filled in place by
 #: :func:`hqp_bench.kernels.build.load`; :meth:`Workspace.call` passes it to every call
 helper_at = np.zeros(3, dtype=np.int64)
 

@@ -1,0 +1,482 @@
+"""Dense linear algebra of the cascade kernel over preallocated buffers: small loops, the
+one-sided Jacobi SVD, the pivoted QR, the (damped) minimum-norm factors, least squares and LU.
+
+Each routine is the numba twin of a numpy/LAPACK call of the reference core
+(:mod:`hqp_bench.qp.hqp`), written so that it allocates nothing (its temporaries are carved from
+the arena it is given: :mod:`.arena`) and forms every sum in the same order, so that both cores
+give the same answers to the bit where they take the same path. The SVD is a one-sided Jacobi
+SVD for any number of columns (LAPACK's, through ``numpy.linalg.svd``, would allocate its work
+arrays on every call).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# CALLED_AT: build's compile listener reads it from the module of a helper called by address
+from hqp_bench.kernels.arena import (CALLED_AT, _F, _I, _IV, _M, _MC, _S, _SI, _V, _VC, _at,  # noqa: F401
+                                     _called_at, _declared, _mat, _vec)
+from hqp_bench.kernels.build import require_keyed_cache
+
+require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
+
+# ------------------------------------------------------------------ small loops
+@_declared(_V,)
+def _zero(v):
+    """``v[:] = 0`` (what np.zeros gave)."""
+    for i in range(v.shape[0]):
+        v[i] = 0.0
+
+
+@_declared(_M,)
+def _zero2(M):
+    for i in range(M.shape[0]):
+        for j in range(M.shape[1]):
+            M[i, j] = 0.0
+
+
+@_declared(_IV, _I)
+def _ifill(v, value):
+    for i in range(v.shape[0]):
+        v[i] = value
+
+
+@_declared(_M,)
+def _eye(M):
+    """``M`` (square) set to the identity (what np.eye gave)."""
+    _zero2(M)
+    for i in range(M.shape[0]):
+        M[i, i] = 1.0
+
+
+@_declared(_V, _V)
+def _copy(dst, src):
+    """``dst[:] = src`` (same length) as a loop: numba compiles every array-to-array
+    assignment with a shape-mismatch error path whose message formatting cost seconds of
+    build time; the kernel's shapes always match."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@_declared(_M, _M)
+def _copy2(dst, src):
+    """``dst[:, :] = src`` (same shape) as a loop (see :func:`_copy`)."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@_declared(_M, _M, _M)
+def _mm(A, B, out):
+    """``out = A @ B`` by loops (out (m, nb), not aliasing A or B; any layout, empty
+    dimensions allowed; these matrices are tiny)."""
+    m, kk = A.shape
+    nb = B.shape[1]
+    _zero2(out)
+    for i in range(m):
+        for t in range(kk):
+            a = A[i, t]
+            if a != 0.0:
+                for j in range(nb):
+                    out[i, j] += a * B[t, j]
+
+
+@_declared(_M, _V, _V)
+def _mv(A, v, out):
+    """``out = A @ v`` (out (m,), not aliasing v)."""
+    m, kk = A.shape
+    for i in range(m):
+        acc = 0.0
+        for t in range(kk):
+            acc += A[i, t] * v[t]
+        out[i] = acc
+
+
+@_declared(_MC, _MC)
+def _mtm(E, out):
+    """``out = Eᵀ E`` (out (k, k))."""
+    m, kk = E.shape
+    _zero2(out)
+    for t in range(m):
+        for i in range(kk):
+            a = E[t, i]
+            if a != 0.0:
+                for j in range(kk):
+                    out[i, j] += a * E[t, j]
+
+
+@_declared(_M, _V, _V)
+def _mtv(E, e, out):
+    """``out = Eᵀ e`` (out (k,))."""
+    m, kk = E.shape
+    _zero(out)
+    for t in range(m):
+        a = e[t]
+        for i in range(kk):
+            out[i] += E[t, i] * a
+
+
+@_declared(_M, _V, _V, _I, _V, _F)
+def _feasible(C, lo, hi, mc, x, feas_tol):
+    if mc == 0:
+        return True
+    worst = -np.inf
+    n = x.shape[0]
+    ok = True
+    for i in range(mc):
+        cx = 0.0
+        for j in range(n):
+            cx += C[i, j] * x[j]
+        d = max(lo[i] - cx, cx - hi[i])
+        if d > worst:
+            worst = d
+        tol = feas_tol * (1.0 + abs(cx))
+        if cx < lo[i] - tol or cx > hi[i] + tol:
+            ok = False
+    if worst <= feas_tol:
+        return True
+    return ok
+
+
+# ------------------------------------------------------------------ factorisations
+@_declared(_MC, _MC, _MC)
+def _jacobi(B, W, V):
+    """One-sided (Hestenes) Jacobi SVD of B (m x p) into W (m x p) and V (p x p): B V = W, V
+    orthogonal and the columns of W mutually orthogonal (their norms are the singular values).
+    For the small matrices of a cascade it is several times faster than LAPACK's gesdd and as
+    accurate."""
+    m, p = B.shape
+    _copy2(W, B)
+    _eye(V)
+    frob2 = 0.0
+    for r in range(m):
+        for j in range(p):
+            frob2 += W[r, j] * W[r, j]
+    floor = 1e-32 * frob2  # columns shorter than 1e-16 ||B|| are numerically zero: left alone
+    for _ in range(40):
+        rotated = False
+        for i in range(p - 1):
+            for j in range(i + 1, p):
+                a = 0.0
+                b = 0.0
+                g = 0.0
+                for r in range(m):
+                    wi = W[r, i]
+                    wj = W[r, j]
+                    a += wi * wi
+                    b += wj * wj
+                    g += wi * wj
+                if a <= floor or b <= floor or abs(g) <= 1e-15 * np.sqrt(a * b):
+                    continue
+                rotated = True
+                zeta = (b - a) / (2.0 * g)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                s = c * t
+                for r in range(m):
+                    wi = W[r, i]
+                    wj = W[r, j]
+                    W[r, i] = c * wi - s * wj
+                    W[r, j] = s * wi + c * wj
+                for r in range(p):
+                    vi = V[r, i]
+                    vj = V[r, j]
+                    V[r, i] = c * vi - s * vj
+                    V[r, j] = s * vi + c * vj
+        if not rotated:
+            break
+
+
+@_declared(_MC, _F, _F, _S, _SI, _MC, _VC, _MC, _MC)
+def _qr_factor(B, rank_tol, floor, S, SI, FV, fs, FU, FN):
+    """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
+    pivoting, as the reference's ``_factorise``: of Bᵀ when m <= p (wide), of B otherwise
+    (tall). Full rank is accepted when ``|R_kk| > 1e3 rank_tol max(1, |R_11|)`` (the
+    Faddeev-Kublanovskaya bound then implies the SVD's rank test) and, with ``floor`` > 0,
+    when ``1 / ||R⁻¹||_F >= floor``, which proves ``σ_min(B) >= floor`` (``||R⁻¹||_2 <=
+    ||R⁻¹||_F``). Returns (ok, k) and, when ok, the factors of rank k = min(m, p) in
+    :func:`_min_norm_factor`'s buffers (``sr`` = 1).
+    Scratch: the factor M, the reflectors V (r x k each, r = max(m, p)), Q (r x r), R⁻¹
+    (k x k); the pivots (k ints)."""
+    m, p = B.shape
+    wide = m <= p
+    r = p if wide else m
+    k = m if wide else p
+    M = _mat(S, 0, r, k)
+    for i in range(r):
+        for j in range(k):
+            M[i, j] = B[j, i] if wide else B[i, j]
+    perm = _vec(SI, 0, k)
+    for j in range(k):
+        perm[j] = j
+    V = _mat(S, r * k, r, k)
+    _zero2(V)
+    for j in range(k):
+        best = j
+        bn = -1.0
+        for c in range(j, k):
+            acc = 0.0
+            for i in range(j, r):
+                acc += M[i, c] * M[i, c]
+            if acc > bn:
+                bn = acc
+                best = c
+        if best != j:
+            for i in range(r):
+                tmp = M[i, j]
+                M[i, j] = M[i, best]
+                M[i, best] = tmp
+            tp = perm[j]
+            perm[j] = perm[best]
+            perm[best] = tp
+        nx = np.sqrt(bn)
+        if nx == 0.0:
+            return False, 0
+        alpha = -nx if M[j, j] >= 0.0 else nx
+        vv = 0.0
+        for i in range(j, r):
+            V[i, j] = M[i, j]
+        V[j, j] -= alpha
+        for i in range(j, r):
+            vv += V[i, j] * V[i, j]
+        for c in range(j, k):
+            dot = 0.0
+            for i in range(j, r):
+                dot += V[i, j] * M[i, c]
+            f = 2.0 * dot / vv
+            for i in range(j, r):
+                M[i, c] -= f * V[i, j]
+        for i in range(j + 1, r):
+            M[i, j] = 0.0
+        M[j, j] = alpha
+    d0 = abs(M[0, 0])
+    if not abs(M[k - 1, k - 1]) > 1e3 * rank_tol * max(1.0, d0):
+        return False, 0
+    # Q (r x r) = H_0 H_1 ... H_{k-1}
+    Q = _mat(S, 2 * r * k, r, r)
+    _eye(Q)
+    for j in range(k - 1, -1, -1):
+        vv = 0.0
+        for i in range(j, r):
+            vv += V[i, j] * V[i, j]
+        for c in range(r):
+            dot = 0.0
+            for i in range(j, r):
+                dot += V[i, j] * Q[i, c]
+            f = 2.0 * dot / vv
+            for i in range(j, r):
+                Q[i, c] -= f * V[i, j]
+    # X = R⁻¹ (k x k, upper triangular) by back substitution
+    X = _mat(S, 2 * r * k + r * r, k, k)
+    _zero2(X)
+    for c in range(k):
+        for i in range(c, -1, -1):
+            acc = 1.0 if i == c else 0.0
+            for t in range(i + 1, c + 1):
+                acc -= M[i, t] * X[t, c]
+            X[i, c] = acc / M[i, i]
+    if floor > 0.0:
+        fro = 0.0
+        for i in range(k):
+            for c in range(i, k):
+                fro += X[i, c] * X[i, c]
+        if fro * floor * floor > 1.0:
+            return False, k
+    for i in range(k):
+        fs[i] = 1.0
+    if wide:
+        # Bᵀ[:, perm] = Q R: B[perm] = Rᵀ Q₁ᵀ, y = Q₁ R⁻ᵀ r[perm]; null(B) = Q₂
+        for i in range(p):
+            for j in range(k):
+                FV[i, j] = Q[i, j]
+        Urt = FU[:k, :m]
+        _zero2(Urt)
+        for i in range(k):
+            for j in range(k):
+                Urt[i, perm[j]] = X[j, i]
+        for i in range(p):
+            for j in range(p - k):
+                FN[i, j] = Q[i, k + j]
+        return True, k
+    # B[:, perm] = Q₁ R: y[perm] = R⁻¹ Q₁ᵀ r
+    Vr = FV[:, :k]
+    _zero2(Vr)
+    for i in range(k):
+        for j in range(k):
+            Vr[perm[i], j] = X[i, j]
+    for i in range(k):
+        for j in range(m):
+            FU[i, j] = Q[j, i]
+    return True, k
+
+
+@njit(cache=True, _nrt=False)
+def _damping_square(sig, smax, damping, band):
+    """``λ²`` of a singular value ``sig`` (``σ_max`` = ``smax``) for ``Λ²`` = ``damping``:
+    ``Λ² (1 - (σ / ε)²)²`` below ``ε = band max(1, σ_max)``, else 0
+    (:func:`hqp_bench.qp.damping.damping_squares`)."""
+    eps = band * max(1.0, smax)
+    if damping <= 0.0 or sig >= eps:
+        return 0.0
+    t = sig / eps
+    u = 1.0 - t * t
+    return damping * u * u
+
+
+@njit(cache=True, _nrt=False)
+def _frobenius(B):
+    """``||B||_F``."""
+    acc = 0.0
+    for i in range(B.shape[0]):
+        for j in range(B.shape[1]):
+            acc += B[i, j] * B[i, j]
+    return np.sqrt(acc)
+
+
+@_declared(_MC, _F, _F, _F, _S, _MC, _VC, _MC, _MC)
+def _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN):
+    """The factors of :func:`_min_norm_factor` by the Jacobi SVD, the rank ``σ > rank_tol
+    max(1, σ_max)``; with ``damping`` (``Λ²``) > 0 each kept direction's step damped to ``σ /
+    (σ² + λ²)`` (``fs`` = ``(σ² + λ²) / σ``; :mod:`hqp_bench.qp.damping`). Returns (rank, the
+    largest fraction ``λ² / (σ² + λ²)`` of a step withheld). Scratch: W (m x p), V (p x p),
+    σ (p)."""
+    m, p = B.shape
+    W = _mat(S, 0, m, p)
+    V = _mat(S, m * p, p, p)
+    sig = _vec(S, m * p + p * p, p)
+    _jacobi(B, W, V)
+    smax = 0.0
+    for j in range(p):
+        acc = 0.0
+        for r in range(m):
+            acc += W[r, j] * W[r, j]
+        sig[j] = np.sqrt(acc)
+        if sig[j] > smax:
+            smax = sig[j]
+    tol = rank_tol * max(1.0, smax)
+    a = 0
+    b = 0
+    part = 0.0
+    for j in range(p):
+        if sig[j] > tol:
+            _copy(FV[:, a], V[:, j])
+            lam2 = _damping_square(sig[j], smax, damping, band)
+            fs[a] = sig[j]
+            if lam2 > 0.0:
+                fs[a] = (sig[j] * sig[j] + lam2) / sig[j]
+                part = max(part, lam2 / (sig[j] * sig[j] + lam2))
+            for r in range(m):
+                FU[a, r] = W[r, j] / sig[j]
+            a += 1
+        else:
+            _copy(FN[:, b], V[:, j])
+            b += 1
+    return a, part
+
+
+@_called_at(_I, _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
+def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
+    """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
+    ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
+    FU (p, m) given by the caller), y = Vr @ ((Urt @ rhs) / sr) and null(B) = null.
+
+    As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
+    when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
+    ``σ > rank_tol max(1, σ_max)``, by the Jacobi SVD (the reference takes LAPACK's; same
+    rank test, same solution up to rounding). Scratch: W (m x p), V (p x p), σ (p)."""
+    m, p = B.shape
+    if m == 0 or p == 0:
+        _eye(FN[:, :p])
+        return 0
+    if max(m, p) <= 7:
+        ok, k = _qr_factor(B, rank_tol, 0.0, S, SI, FV, fs, FU, FN)
+        if ok:
+            return k
+    rank, _ = _svd_factor(B, rank_tol, 0.0, 0.0, S, FV, fs, FU, FN)
+    return rank
+
+
+_min_norm_factor_at = _at("_min_norm_factor")  # by address (_at)
+
+
+@_declared(_MC, _VC, _F, _S, _VC)
+def _lstsq(K, rhs, rcond, S, out):
+    """``out`` = the minimum-norm least squares solution of ``K out = rhs``
+    (numpy.linalg.lstsq's answer: singular values below ``rcond σ_max`` dropped), by the
+    Jacobi SVD; only for a singular KKT system. Scratch: W, V (p x p each), σ (p)."""
+    m, p = K.shape
+    W = _mat(S, 0, m, p)
+    V = _mat(S, m * p, p, p)
+    sig = _vec(S, m * p + p * p, p)
+    _jacobi(K, W, V)
+    smax = 0.0
+    for j in range(p):
+        acc = 0.0
+        for r in range(m):
+            acc += W[r, j] * W[r, j]
+        sig[j] = np.sqrt(acc)
+        smax = max(smax, sig[j])
+    _zero(out)
+    for j in range(p):
+        if sig[j] > rcond * smax:
+            c = 0.0
+            for r in range(m):
+                c += W[r, j] * rhs[r]
+            c /= sig[j] * sig[j]
+            for i in range(p):
+                out[i] += V[i, j] * c
+
+
+@_declared(_M, _V, _M, _V, _S, _V)
+def _factor_solve(Vr, sr, Urt, r, S, out):
+    """``out = Vr @ ((Urt @ r) / sr)``. Scratch: the rank's floats."""
+    z = _vec(S, 0, sr.shape[0])
+    _mv(Urt, r, z)
+    for i in range(z.shape[0]):
+        z[i] /= sr[i]
+    _mv(Vr, z, out)
+
+
+@_declared(_MC, _VC, _MC, _VC)
+def _lu_solve(K, rhs, a, b):
+    """Gaussian elimination with partial pivoting (LAPACK dgesv's algorithm) of ``K x = rhs``
+    in the copies ``a`` (n x n) and ``b`` (n,), the solution left in ``b``; False when a pivot
+    is exactly zero (dgesv's info > 0)."""
+    n = K.shape[0]
+    _copy2(a, K)
+    _copy(b, rhs)
+    for c in range(n):
+        piv = c
+        best = abs(a[c, c])
+        for r in range(c + 1, n):
+            v = abs(a[r, c])
+            if v > best:
+                best = v
+                piv = r
+        if best == 0.0:
+            return False
+        if piv != c:
+            for j in range(n):
+                t = a[c, j]
+                a[c, j] = a[piv, j]
+                a[piv, j] = t
+            t = b[c]
+            b[c] = b[piv]
+            b[piv] = t
+        inv = 1.0 / a[c, c]
+        for r in range(c + 1, n):
+            f = a[r, c] * inv
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    a[r, j] -= f * a[c, j]
+                b[r] -= f * b[c]
+    for c in range(n - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, n):
+            acc -= a[c, j] * b[j]
+        b[c] = acc / a[c, c]
+    return True
+
+
+# ------------------------------------------------------------------ the level QP

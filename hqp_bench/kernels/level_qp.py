@@ -1,0 +1,450 @@
+"""The level QP of the cascade kernel and its null-space updates.
+
+:func:`_level_qp` solves one level that the closed form cannot (inequality rows, or an
+equality level whose closed form breaks an inherited row): ``min ||A Z y - b||`` over ``(y,
+slacks)`` subject to the inherited rows, by the exact primal active-set step of
+:func:`_polish` (KKT-checked), as :meth:`hqp_bench.qp.hqp.HierarchicalQP._solve_level_qp` and
+``_polish`` do; what it cannot settle it reports, and the caller hands that cascade to the
+reference core. :func:`_null_update` narrows the null-space basis by the rows a level pins.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, types
+
+# CALLED_AT: build's compile listener reads it from the module of a helper called by address
+from hqp_bench.kernels.arena import (CALLED_AT, _B, _F, _I, _IC, _M, _MC, _S, _SI, _V, _VC,  # noqa: F401
+                                     _called_at, _declared, _mat, _rest, _vec)
+from hqp_bench.kernels.build import require_keyed_cache
+from hqp_bench.kernels.dense import (_copy, _copy2, _damping_square, _eye, _ifill, _jacobi,
+                                     _lstsq, _lu_solve, _min_norm_factor_at, _mm, _mtm, _mtv,
+                                     _mv, _zero, _zero2)
+
+require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
+
+_BIG = 1e20
+_POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_iter)
+
+@njit(cache=True, _nrt=False)
+def _initial_active(gv, lo_r, hi_r, cold, at_lo, at_hi):
+    """The rows of ``G v`` (``gv``) at their lower or upper bound (within 1e-5 relative) into
+    ``at_lo`` / ``at_hi`` as 0/1; from a ``cold`` start with more than one, only the most
+    violated of them. Returns that row (the one the first step may not drop), or -1."""
+    mg = gv.shape[0]
+    n_act = 0
+    for i in range(mg):
+        tol = 1e-5 * (1.0 + abs(gv[i]))
+        at_lo[i] = 1 if gv[i] - lo_r[i] <= tol else 0
+        at_hi[i] = 1 if (hi_r[i] - gv[i] <= tol) and at_lo[i] == 0 else 0
+        if at_lo[i] or at_hi[i]:
+            n_act += 1
+    last = -1
+    if cold and n_act > 1:
+        best = -np.inf
+        for i in range(mg):
+            if at_lo[i] or at_hi[i]:
+                d = max(lo_r[i] - gv[i], gv[i] - hi_r[i])
+                if last < 0 or d > best:
+                    best = d
+                    last = i
+        keep_lo, keep_hi = at_lo[last], at_hi[last]
+        _ifill(at_lo, 0)
+        _ifill(at_hi, 0)
+        at_lo[last] = keep_lo
+        at_hi[last] = keep_hi
+    return last
+
+
+@njit(cache=True, _nrt=False)
+def _most_violated(gn, lo_r, hi_r):
+    """(by how much, which) of the rows ``gn`` most beyond its bounds (within 1e-9 relative;
+    ``-inf, -1`` when there are none)."""
+    vmax = -np.inf
+    vi = -1
+    for i in range(gn.shape[0]):
+        ftol = 1e-9 * (1.0 + abs(gn[i]))
+        d = max(lo_r[i] - ftol - gn[i], gn[i] - hi_r[i] - ftol)
+        if d > vmax or vi < 0:
+            vmax = d
+            vi = i
+    return vmax, vi
+
+
+@_declared(_MC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _B, _F, _S, _SI, _VC, _IC)
+def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong):
+    """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi`` by primal active-set steps from ``v``
+    (HierarchicalQP._polish). Returns settled; the solution goes to ``v_out`` (nv,), the
+    strong rows (a multiplier well above zero) to ``strong`` (mg,) as 0/1.
+
+    Scratch: EᵀE (nv x nv), Eᵀe (nv), G v before and after the step (mg each), the KKT
+    matrix and right-hand side (at most nk = nv + mg square), their LU copies, the least
+    squares answer (nk), the SVD's scratch for that; ints: the bounds held at lower and at
+    upper, the active row indices (mg each)."""
+    nv = E.shape[1]
+    mg = G.shape[0]
+    nk = nv + mg
+    EtE = _mat(S, 0, nv, nv)
+    w = nv * nv
+    Ete = _vec(S, w, nv)
+    w += nv
+    gv = _vec(S, w, mg)
+    w += mg
+    gn = _vec(S, w, mg)
+    w += mg
+    wK = w
+    w += nk * nk
+    wr = w
+    w += nk
+    wa = w
+    w += nk * nk
+    wb = w
+    w += nk
+    wl = w
+    w += nk
+    at_lo = _vec(SI, 0, mg)
+    at_hi = _vec(SI, mg, mg)
+    idx = _vec(SI, 2 * mg, mg)
+    _mtm(E, EtE)
+    _mtv(E, e, Ete)
+    tr = 0.0
+    for i in range(nv):
+        tr += EtE[i, i]
+    delta = 1e-12 * max(1.0, tr / max(nv, 1))
+    for i in range(nv):
+        EtE[i, i] += delta
+    _mv(G, v, gv)
+    last = _initial_active(gv, lo_r, hi_r, cold, at_lo, at_hi)
+    scale = 1.0
+    amax = 0.0
+    for i in range(nv):
+        if abs(Ete[i]) > amax:
+            amax = abs(Ete[i])
+    scale += amax
+    _ifill(strong, 0)
+    for _ in range(_POLISH_ITER):
+        k = 0
+        for i in range(mg):
+            if at_lo[i] or at_hi[i]:
+                idx[k] = i
+                k += 1
+        nkk = nv + k
+        K = _mat(S, wK, nkk, nkk)
+        rhs = _vec(S, wr, nkk)
+        _zero2(K)
+        _zero(rhs)
+        _copy2(K[:nv, :nv], EtE)
+        _copy(rhs[:nv], Ete)
+        for a in range(k):
+            i = idx[a]
+            for j in range(nv):
+                K[nv + a, j] = G[i, j]
+                K[j, nv + a] = G[i, j]
+            rhs[nv + a] = lo[i] if at_lo[i] else hi[i]
+        sol = _vec(S, wb, nkk)
+        a_lu = _mat(S, wa, nkk, nkk)
+        ok = _lu_solve(K, rhs, a_lu, sol)
+        if ok:
+            big = 0.0
+            fin = True
+            for i in range(sol.shape[0]):
+                if not np.isfinite(sol[i]):
+                    fin = False
+                elif abs(sol[i]) > big:
+                    big = abs(sol[i])
+            ok = fin and big <= 1e12 * scale
+        if not ok:
+            sol = _vec(S, wl, nkk)
+            _lstsq(K, rhs, 2.220446049250313e-16 * nkk, _rest(S, w), sol)
+        v_new = sol[:nv]
+        if k:
+            worst_res = -2.0
+            worst = -1
+            bad = False
+            for a in range(k):
+                i = idx[a]
+                t = lo[i] if at_lo[i] else hi[i]
+                gx = 0.0
+                for j in range(nv):
+                    gx += G[i, j] * v_new[j]
+                res = abs(gx - t)
+                if res > feas_tol * (1.0 + abs(t)):
+                    bad = True
+                if i == last:
+                    res = -1.0
+                if res > worst_res:
+                    worst_res = res
+                    worst = i
+            if bad:
+                at_lo[worst] = 0
+                at_hi[worst] = 0
+                continue
+        _mv(G, v_new, gn)
+        vmax, vi = _most_violated(gn, lo_r, hi_r)
+        if mg and vmax > 0:
+            if gn[vi] < lo_r[vi]:
+                at_lo[vi] = 1
+            else:
+                at_hi[vi] = 1
+            last = vi
+            continue
+        if not k:
+            _copy(v_out, v_new)
+            return True
+        ltol = 1e-9 * scale
+        wmax = -np.inf
+        wi = -1
+        for a in range(k):
+            i = idx[a]
+            lam = -sol[nv + a]
+            wv = -lam if at_lo[i] else lam
+            if wv > wmax or wi < 0:
+                wmax = wv
+                wi = i
+        if wmax <= ltol:
+            for a in range(k):
+                if abs(sol[nv + a]) > 1e3 * ltol:
+                    strong[idx[a]] = 1
+            _copy(v_out, v_new)
+            return True
+        at_lo[wi] = 0
+        at_hi[wi] = 0
+    _copy(v_out, v)
+    return False
+
+
+@njit(cache=True, _nrt=False)
+def _reached_rows(CZ, reach):
+    """The inherited rows (rows of ``CZ`` = ``C Z``) that a free direction reaches (an entry
+    above 1e-12), their indices into ``reach``; returns how many."""
+    m_c = 0
+    for i in range(CZ.shape[0]):
+        big = 0.0
+        for j in range(CZ.shape[1]):
+            if abs(CZ[i, j]) > big:
+                big = abs(CZ[i, j])
+        if big > 1e-12:
+            reach[m_c] = i
+            m_c += 1
+    return m_c
+
+
+@njit(cache=True, _nrt=False)
+def _damping_of(Be, W, V, sig, lam, rank_tol, damping, band):
+    """The damping of ``Be`` = ``Ae Z`` (:mod:`hqp_bench.qp.damping`): its Jacobi SVD (``W`` =
+    U Σ, ``V``), the singular values into ``sig`` and each direction's ``λ²`` into ``lam`` (0:
+    not damped). Returns (the damped directions, the largest fraction of a step withheld)."""
+    me, p = Be.shape
+    _jacobi(Be, W, V)
+    smax = 0.0
+    for j in range(p):
+        acc = 0.0
+        for r in range(me):
+            acc += W[r, j] * W[r, j]
+        sig[j] = np.sqrt(acc)
+        smax = max(smax, sig[j])
+    tol = rank_tol * max(1.0, smax)
+    nd = 0
+    part = 0.0
+    for j in range(p):
+        lam[j] = 0.0
+        if sig[j] > tol:
+            lam[j] = _damping_square(sig[j], smax, damping, band)
+            if lam[j] > 0.0:
+                part = max(part, lam[j] / (sig[j] * sig[j] + lam[j]))
+                nd += 1
+    return nd, part
+
+
+@_called_at(types.Tuple((_B, _I, _F)), _VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I,
+            _VC, _B, _B, _F, _F, _F, _F, _F, _S, _SI, _VC, _IC, _IC)
+def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
+              min_norm, feas_tol, relax_tol, rank_tol, damping, band, S, SI, y_out, own, inh):
+    """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
+    active-set step; ``damping`` (``Λ²``) > 0 adds the damping rows ``λ_i v_iᵀ y`` of the SVD
+    of ``Ae Z`` to the objective (:mod:`hqp_bench.qp.damping`). Returns (settled, m_c, the
+    fraction of a step the damping withholds) and writes y (p,) to ``y_out``, the strong rows of
+    the level's Ai to ``own`` (mi,) as 0/1, the strong inherited row indices into C (−1 for
+    the others) to ``inh[:m_c]`` (``inh`` at least mc long), m_c the inherited rows a free
+    direction reaches.
+
+    Scratch: C Z (mc x p), the constraint matrix G (mg x nv) with its bounds, slacks and
+    relaxed bounds (mg each), Ai Z (mi x p), Ai x_p (mi), the objective E, e (at most
+    (me + mi + p) x nv), Ae Z, Ae x_p and its residual (me), the SVD of Ae Z when damped
+    (me x p, p x p, p), the start and the answer (nv each), then :func:`_polish`'s; ints: the
+    reached rows (mc) and the strong flags (mg)."""
+    n = x_p.shape[0]
+    mi = Ai.shape[0]
+    Zp = Z[:, :p]
+    # inherited rows that a free direction reaches
+    CZall = _mat(S, 0, mc, p)
+    w = mc * p
+    _mm(C[:mc], Zp, CZall)
+    reach = _vec(SI, 0, mc)
+    wi = mc
+    m_c = _reached_rows(CZall, reach)
+    mg = mi + m_c
+    nv = p + mi
+    G = _mat(S, w, mg, nv)
+    w += mg * nv
+    _zero2(G)
+    lo_all = _vec(S, w, mg)
+    w += mg
+    hi_all = _vec(S, w, mg)
+    w += mg
+    slack = _vec(S, w, mg)
+    w += mg
+    _zero(slack)
+    if mi:
+        AiZ = _mat(S, w, mi, p)
+        ax = _vec(S, w + mi * p, mi)
+        _mm(Ai, Zp, AiZ)
+        _mv(Ai, x_p, ax)
+        for a in range(mi):
+            for j in range(p):
+                G[a, j] = AiZ[a, j]
+            G[a, p + a] = 1.0
+            lo_all[a] = li[a] - ax[a]
+            hi_all[a] = ui[a] - ax[a]
+        w += mi * p + mi
+    for b in range(m_c):
+        i = reach[b]
+        cx = 0.0
+        for j in range(n):
+            cx += C[i, j] * x_p[j]
+        s = relax_tol * (1.0 + abs(cx))
+        slack[mi + b] = s
+        for j in range(p):
+            G[mi + b, j] = CZall[i, j]
+        lo_all[mi + b] = c_lo[i] - cx - s
+        hi_all[mi + b] = c_hi[i] - cx + s
+    for a in range(mg):
+        lo_all[a] = min(max(lo_all[a], -_BIG), _BIG)
+        hi_all[a] = min(max(hi_all[a], -_BIG), _BIG)
+    lo_x = _vec(S, w, mg)
+    w += mg
+    hi_x = _vec(S, w, mg)
+    w += mg
+    _copy(lo_x, lo_all)
+    _copy(hi_x, hi_all)
+    for a in range(mi, mg):
+        lo_x[a] += slack[a]
+        hi_x[a] -= slack[a]
+    part = 0.0
+    if min_norm:
+        E = _mat(S, w, p, p)
+        w += p * p
+        e = _vec(S, w, p)
+        w += p
+        _eye(E)
+        _zero(e)
+    else:
+        me = Ae.shape[0]
+        Be = _mat(S, w, me, p)
+        w += me * p
+        re = _vec(S, w, me)
+        w += me
+        _mm(Ae, Zp, Be)
+        _mv(Ae, x_p, re)
+        for a in range(me):
+            re[a] = be[a] - re[a]
+        nd = 0  # damped directions
+        dm = me if damping > 0.0 else 0  # the SVD's scratch, when damped
+        dp = p if damping > 0.0 else 0
+        W = _mat(S, w, dm, dp)
+        w += dm * dp
+        V = _mat(S, w, dp, dp)
+        w += dp * dp
+        sig = _vec(S, w, dp)
+        w += dp
+        lam = _vec(S, w, dp)
+        w += dp
+        if damping > 0.0 and me > 0:
+            nd, part = _damping_of(Be, W, V, sig, lam, rank_tol, damping, band)
+        E = _mat(S, w, me + mi + nd, nv)
+        w += (me + mi + nd) * nv
+        e = _vec(S, w, me + mi + nd)
+        w += me + mi + nd
+        _zero2(E)
+        _zero(e)
+        _copy2(E[:me, :p], Be)
+        _copy(e[:me], re)
+        for a in range(mi):
+            E[me + a, p + a] = 1.0
+        if nd:
+            d = me + mi
+            for j in range(dp):
+                if lam[j] > 0.0:
+                    rt = np.sqrt(lam[j])
+                    for i in range(p):
+                        E[d, i] = rt * V[i, j]
+                    d += 1
+    v0 = _vec(S, w, nv)
+    w += nv
+    _zero(v0)
+    if has_guess:
+        _copy(v0[:p], y_guess)
+    if mi:
+        for a in range(mi):
+            r = 0.0
+            for j in range(p):
+                r += G[a, j] * v0[j]
+            v0[p + a] = min(max(r, lo_all[a]), hi_all[a]) - r
+    v = _vec(S, w, nv)
+    w += nv
+    strong = _vec(SI, wi, mg)
+    wi += mg
+    settled = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol, _rest(S, w),
+                      _rest(SI, wi), v, strong)
+    for a in range(mi):
+        own[a] = strong[a]
+    for b in range(m_c):
+        inh[b] = reach[b] if strong[mi + b] else -1
+    _copy(y_out, v[:p])
+    return settled, m_c, part
+
+
+# ------------------------------------------------------------------ null-space updates
+@_declared(_V, _M, _I, _V, _S)
+def _orthogonalise(x, Z, p, out, S):
+    """``out = x - Z_p Z_pᵀ x`` (the component of x in span(Z[:, :p]) removed); out does not
+    alias x. Scratch: p floats."""
+    n = x.shape[0]
+    if p == 0:
+        _copy(out[:], x)
+        return
+    c = _vec(S, 0, p)
+    _mtv(Z[:, :p], x, c)
+    for i in range(n):
+        acc = x[i]
+        for j in range(p):
+            acc -= Z[i, j] * c[j]
+        out[i] = acc
+
+
+@_called_at(_I, _M, _I, _M, _F, _V, _V, _S, _SI, _IC)
+def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI, fns):
+    """Z <- Z null(P Z) (columns 0..p'-1), x_p <- x minus its component in span(Z'); returns p'.
+    Scratch: P Z (m x p), its factors (3 p x p + p x m + p), the new basis (n x p). ``fns``:
+    as :func:`run_program`'s (the factors by address)."""
+    n = Z.shape[0]
+    m = P.shape[0]
+    B = _mat(S, 0, m, p)
+    w = m * p
+    FV = _mat(S, w, p, p)
+    w += p * p
+    fs = _vec(S, w, p)
+    w += p
+    FU = _mat(S, w, p, m)
+    w += p * m
+    FN = _mat(S, w, p, p)
+    w += p * p
+    _mm(P, Z[:, :p], B)
+    rank = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
+    q = p - rank
+    if q:
+        Znew = _mat(S, w, n, q)
+        _mm(Z[:, :p], FN[:, :q], Znew)
+        _copy2(Z[:, :q], Znew)
+    _orthogonalise(x, Z, q, xp_out, _rest(S, w))
+    return q
