@@ -29,8 +29,8 @@ is why a carve is a numba intrinsic (inlined where it is used) rather than a fun
 kernel modules are imported in the order dense, level QP, cascade). **Helpers called by
 address** (:func:`_called_at`, :func:`_at`): numba links each function's callees into the
 function's own compiled module and optimises and emits the whole again, so every layer of
-calls pays again for all the code below it. The three heavy helpers (the level QP, the
-null-space update, the minimum-norm factors) are therefore called at an address, built once in
+calls pays again for all the code below it. The heavy helpers (the level QP, the
+null-space update, the minimum-norm factors, a cascade's level) are therefore called at an address, built once in
 their own libraries; on a first build the level QP and the factors are built in another
 process than :func:`~hqp_bench.kernels.cascade.run_program`.
 """

@@ -309,7 +309,7 @@ def _program_call() -> tuple[Workspace, tuple]:
 # null-space update and the other row functions. The two parts end close together (empty
 # caches, a quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER).
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_svd_factor", "_min_norm_factor", "_lstsq",
-                 "_lu_solve", "_polish", "_level_qp")
+                 "_lu_solve", "_polish", "_level_qp", "_solve_level")
 
 # this process's addresses of MuJoCo's C functions that the row kernel calls
 # (mujoco_calls.MUJOCO_CALLS, in its order; room for 16), filled in place by load

@@ -33,23 +33,58 @@ of the rows is a count). A cascade that shares a prefix with one solved before s
 one's snapshot (copied), a cascade that needs an offset solution stops at that level (status
 ``NEED_REF``) and resumes from its own snapshot once the offset is known.
 
+**Tables** (what :func:`run_program` reads). The rows of the tick are written once, per task,
+into ``rows``, bounds in ``bounds[0:2]``; ``rows[hr0:hr0 + mh]`` are the hard rows. Each
+cascade ``c`` stacks its levels' rows from there (``row_map[i] = (source row, β index into
+prm)``) into its own rows ``meta[c, META_FIRST_ROW]`` on (``META_ROWS`` of them), their β into
+``bounds[2]``; ``bounds[3:5]`` receive the bounds used (blended where blended). ``meta[c]``
+(columns ``META_*`` of :mod:`hqp_bench.kernels.codes`) = (first row, rows, first
+``level_table`` column, levels, first ``offsets`` row, offsets, first ``row_map`` row, mh, hr0,
+snapshot slot, start slot, start level, first level to solve, reference weight slot);
+``level_table`` (4, ·): per level row offsets (relative to the cascade), offset index, and
+(written) the freedom entering each level and its level solves; ``offsets`` rows: the offsets'
+solutions, last column 1 once known; ``offset_of[meta[c, META_FIRST_REF] + r]`` the cascade of
+offset r (−1: not in this program, the caller supplies it); ``xs[c]`` the solution of cascade
+c; ``shared[c, c2]`` the levels c and c2 have in common. ``prm`` = the header (slots ``PRM_*``
+of :mod:`hqp_bench.kernels.codes`: rank_tol, feas_tol, relax_tol, the damping's λ_max² and
+band, the Λ² of the cascades of weight 1), then the β values the rows index.
+
+**Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight ``w =
+1 - β`` with which cascade c's solution enters the blended rows offset by it (−1: c is not such
+a reference, or its caller widened its hard rows itself). A reference cascade takes the
+two-sided hard inequality rows widened about their middle by ``1 / w`` (``w = 0``: left out):
+the offset term ``(1 - β) A x_ref`` is then bounded by the limits themselves, and a reference
+whose weighted torque stays within them never touches its widened rows
+(``docs/transitions.md``, "Torque limits in the reference cascades"). Its equality levels are
+damped near a rank loss with ``Λ² = λ_max² (1 - w)`` (the closed form by :func:`_svd_factor`,
+the level QP with damping rows). Cascades of different weights share no snapshot.
+
+**Dynamics** (eq. 6), when ``M`` (n, n) is given: with ``τ_max`` (n) the hard rows are the
+torque limits (:func:`_begin_call`), and ``M q̈ + h`` is clipped to ``±τ_max`` (the hard rows
+hold to the solver's tolerance, about 1e-7 relative: the clip takes off that rounding); status
+``NON_FINITE`` if q̈ or τ is not finite.
+
 **One entry.** :func:`run_program` is the kernel's entry; :class:`~hqp_bench.kernels.workspace.Workspace`
 runs a single cascade as a one-cascade program of it. The functions it calls are linked into
 it and optimised there (:func:`hqp_bench.kernels.build._build_options` optimises them only lightly
 on their own, since only their caller's optimisation of them is ever run); the heavy helpers
-(the level QP, the null-space update, the minimum-norm factors) it calls by address
-(:func:`~hqp_bench.kernels.arena._at`), built once in their own libraries.
+(a level, :func:`_solve_level`; the level QP, the null-space update, the minimum-norm factors)
+are called by address (:func:`~hqp_bench.kernels.arena._at`), built once in their own libraries,
+on a first build in a second process while this one builds :func:`run_program`. A function
+called the ordinary way is linked into each caller and built again there, with all it calls:
+the steps are therefore at most one call below a function built on its own.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from hqp_bench.kernels import dense, level_qp
 # every declared helper under its name here: build.load compiles them from this module, in the
 # order of SIGNATURES (dense's, then level_qp's)
-from hqp_bench.kernels.arena import CALLED_AT, SIGNATURES, _at, _mat, _rest, _vec  # noqa: F401
+from hqp_bench.kernels.arena import (_F, _I, _IC, _MC, _S, _SI, _VC, CALLED_AT, SIGNATURES,  # noqa: F401
+                                     _at, _called_at, _mat, _rest, _vec)
 from hqp_bench.kernels.build import require_keyed_cache
 # The status codes and the meta columns live in hqp_bench.kernels.codes; numba freezes them
 # into the compiled code (codes.py is a kernel file: a change there rebuilds the kernels).
@@ -490,7 +525,10 @@ def _level_by_qp(A, lo_b, hi_b, r0, r1, Ae, be, Ai, li, ui, y, x, xp, Z, p, C, c
     return SOLVED, q, mc + add, part
 
 
-@njit(cache=True, _nrt=False)
+@_called_at(types.Tuple((_I, _I, _F)), _I, _MC, _VC, _VC, _VC, _VC, _VC,
+            types.Array(types.int64, 2, "A"), _MC, types.float64[:, :, :, ::1],
+            types.float64[:, :, :, ::1], types.int64[:, :, ::1], types.float64[:, :, ::1],
+            types.float64[:, :, ::1], _I, _F, _VC, _S, _SI, _IC)
 def _solve_level(i, A, lo, hi, lo_b, hi_b, beta, levels, refs, sX, sZ, sI, sC, sCb, k, damping,
                  prm, S, SI, fns):
     """Level ``i`` of the cascade in slot ``k``, from snapshot ``i`` to snapshot ``i + 1``: its
@@ -602,56 +640,8 @@ def _finish(sX, sZ, sI, sC, sCb, k, L, x_out, prm, S, SI, fns):
     return UNSETTLED
 
 
-@njit(cache=True, _nrt=False)
-def _solve_cascade(c, src_k, src_j, j0, rows, bounds, level_table, offsets, xs, meta, sX, sZ,
-                   sI, sC, sCb, prm, S, SI, fns):
-    """Cascade ``c`` from snapshot (``src_k``, ``src_j``) at level ``j0`` (``src_k`` −1: from
-    the hard rows) to its finish, or to the level that needs an offset it does not have yet.
-    Returns (status, the level it stopped at, the offset needed, level solves, the fraction of
-    a step the damping withheld)."""
-    mh = meta[0, META_HARD_ROWS]
-    hr0 = meta[0, META_HARD_START]
-    cr0 = meta[c, META_FIRST_ROW]
-    cm = meta[c, META_ROWS]
-    l0 = meta[c, META_FIRST_LEVEL]
-    L = meta[c, META_LEVELS]
-    f0 = meta[c, META_FIRST_REF]
-    k = meta[c, META_SLOT]
-    A = rows[cr0:cr0 + cm]
-    lo = bounds[0][cr0:cr0 + cm]
-    hi = bounds[1][cr0:cr0 + cm]
-    beta = bounds[2][cr0:cr0 + cm]
-    lo_b = bounds[3][cr0:cr0 + cm]
-    hi_b = bounds[4][cr0:cr0 + cm]
-    levels = level_table[:, l0:l0 + L + 1]
-    refs = offsets[f0:f0 + meta[c, META_REFS]]
-    # damped near a rank loss: a reference cascade of weight w < 1 by Λ² = λ_max² (1 - w),
-    # the others by the header's (the blended cascade of a transition)
-    w_c = _ref_weight(prm, meta, c)
-    damping = (prm[PRM_DAMPING] * (1.0 - max(w_c, 0.0)) if w_c < 1.0
-               else prm[PRM_BLEND_DAMPING])
-    st = SOLVED
-    solves = 0
-    withheld = 0.0
-    if src_k < 0:
-        j0 = 0
-        st, solves = _hard_snapshot(rows[hr0:hr0 + mh], bounds[0][hr0:hr0 + mh],
-                                    bounds[1][hr0:hr0 + mh], w_c, sX, sZ, sI, sC, sCb, k, prm, S,
-                                    SI, fns)
-        if st != SOLVED:
-            return st, -1, -1, solves, withheld
-    elif src_k != k or src_j != j0:
-        _copy_snapshot(sX, sZ, sI, sC, sCb, src_k, src_j, k, j0)
-    for i in range(j0, L):
-        st, need, part = _solve_level(i, A, lo, hi, lo_b, hi_b, beta, levels, refs, sX, sZ, sI,
-                                      sC, sCb, k, damping, prm, S, SI, fns)
-        withheld = max(withheld, part)
-        solves += levels[3, i]
-        if st != SOLVED:
-            return st, i, need, solves, withheld
-    if _finish(sX, sZ, sI, sC, sCb, k, L, xs[c], prm, S, SI, fns) != SOLVED:
-        return UNSETTLED, L, -1, solves, withheld
-    return SOLVED, -1, -1, solves, withheld
+# run_program's call of a level, by address (_at): built once, in its own library
+_solve_level_at = _at("_solve_level")
 
 
 # ------------------------------------------------------------------ the entry
@@ -660,61 +650,32 @@ def run_program(rows, bounds, level_table, row_map, offsets, xs, meta, shared, o
                 sX, sZ, sI, sC, sCb, prm, out, M, h, tau_max, torque, S, SI, fns):
     """Every cascade a tick needs, in one call: the kernel's one entry (a
     :class:`~hqp_bench.transition.program.TickProgram`, or the one-cascade program of
-    :meth:`~hqp_bench.kernels.workspace.Workspace.run`).
+    :meth:`~hqp_bench.kernels.workspace.Workspace.run`); its tables are those of the module
+    docstring.
 
-    **Tables.** The rows of the tick are written once, per task, into ``rows``, bounds in
-    ``bounds[0:2]``; ``rows[hr0:hr0 + mh]`` are the hard rows. Each cascade ``c`` stacks its
-    levels' rows from there (``row_map[i] = (source row, β index into prm)``) into its own rows
-    ``meta[c, META_FIRST_ROW]`` on (``META_ROWS`` of them), their β into ``bounds[2]``.
-    ``meta[c]`` (columns ``META_*`` of :mod:`hqp_bench.kernels.codes`) = (first row, rows, first
-    ``level_table`` column, levels, first ``offsets`` row, offsets, first ``row_map`` row, mh,
-    hr0, snapshot slot, start slot, start level, first level to solve, reference weight slot);
-    ``level_table`` (4, ·): per level row offsets (relative to the cascade), offset index, and
-    (written) the freedom entering each level and its level solves; ``offsets`` rows: the
-    offsets' solutions, last column 1 once known; ``offset_of[meta[c, META_FIRST_REF] + r]``
-    the cascade of offset r (−1: not in this program, the caller supplies it); ``xs[c]`` the
-    solution of cascade c; ``shared[c, c2]`` the levels c and c2 have in common.
-    ``bounds[3:5]`` receive the bounds used (blended where blended). ``prm`` = the header
-    (slots ``PRM_*`` of :mod:`hqp_bench.kernels.codes`: rank_tol, feas_tol, relax_tol, the
-    damping's λ_max² and band, the Λ² of the cascades of weight 1), then the β values the rows
-    index.
+    The cascades of ``roots`` are solved, and those they turn out to need (:func:`_start_of`:
+    where each starts). A cascade runs from its hard rows (:func:`_hard_snapshot`) or a
+    snapshot, level by level (:func:`_solve_level`), to its finish (:func:`_finish`); it stops
+    where a blended level that still has freedom needs its offset cascade, which is solved
+    first (a stack, not recursion), and resumes from its own snapshot. An offset not in the
+    program (``offset_of`` −1) ends the call with status ``NEED_REF``.
 
-    **Reference weight.** ``meta[c, META_WEIGHT_SLOT]`` names the ``prm`` slot of the weight
-    ``w = 1 - β`` with which cascade c's solution enters the blended rows offset by it (−1: c is
-    not such a reference, or its caller widened its hard rows itself). A reference cascade
-    takes the two-sided hard inequality rows widened about their middle by ``1 / w`` (``w =
-    0``: left out): the offset term ``(1 - β) A x_ref`` is then bounded by the limits
-    themselves, and a reference whose weighted torque stays within them never touches its
-    widened rows (``docs/transitions.md``, "Torque limits in the reference cascades"). Its
-    equality levels are damped near a rank loss with ``Λ² = λ_max² (1 - w)``
-    (:mod:`hqp_bench.qp.damping`: the closed form by :func:`_svd_factor`, the level QP with
-    damping rows); the other cascades with ``prm[PRM_BLEND_DAMPING]`` (the blended cascade of
-    a transition; 0 outside one). Cascades of different weights share no snapshot.
-
-    **Order.** The cascades of ``roots`` are solved, and those they turn out to need
-    (:func:`_start_of`: where each starts). A cascade stops where a blended level that still
-    has freedom needs its offset cascade, which is solved first (a stack, not recursion), and
-    resumes from its own snapshot; a blended level with no freedom left needs none. An offset
-    not in the program (``offset_of`` −1) ends the call with status ``NEED_REF``.
-
-    **Dynamics** (eq. 6), when ``M`` (n, n) is given (else 0 × 0): with ``τ_max`` (n) the
-    hard rows are the torque limits (:func:`_begin_call`); once a one-root program is solved,
-    ``torque[0]`` = its q̈ and ``torque[1]`` = ``M q̈ + h``, clipped to ``±τ_max`` if given (the
-    hard rows hold to the solver's tolerance, about 1e-7 relative: the clip takes off that
-    rounding); status ``NON_FINITE`` if either is not finite. With a third row, ``torque[2,
-    0]`` = the largest ``|τ_i| / τ_max,i`` of the reference cascades solved
-    (:func:`_reference_excess`) and ``torque[2, 1]`` the largest fraction of a least-squares
-    step the damping withheld (reference and blended cascades).
+    A cascade of reference weight ``w < 1`` (``meta[c, META_WEIGHT_SLOT]``) is damped near a
+    rank loss with ``Λ² = λ_max² (1 - w)``, the others with ``prm[PRM_BLEND_DAMPING]`` (the
+    blended cascade of a transition; 0 outside one; :mod:`hqp_bench.qp.damping`).
 
     ``out`` = status, cascade, level, level solves (summed over the cascades), cascade runs,
-    offset needed (NEED_REF), then one flag per cascade (solved). ``S`` (float64) and ``SI``
-    (int64) are the scratch arenas (:mod:`.arena`; the first 4 C + 1 ints hold this function's
-    bookkeeping: the level each cascade has reached, the offset it waits for, solved flags, the
-    stack of cascades), and a call that raises :class:`~hqp_bench.kernels.workspace.ArenaFull`
-    can be repeated with larger ones. ``fns`` holds the addresses of the helpers of
-    :data:`CALLED_AT`, in its order (:func:`~hqp_bench.kernels.arena._at`).
+    offset needed (NEED_REF), then one flag per cascade (solved). The first 4 C + 1 ints of
+    ``SI`` hold this function's bookkeeping (the level each cascade has reached, the offset it
+    waits for, solved flags, the stack of cascades). With dynamics (``M`` (n, n), else 0 × 0),
+    once a one-root program is solved ``torque[0]`` = its q̈ and ``torque[1]`` = ``M q̈ + h``,
+    clipped to ``±τ_max`` if given (:func:`_torque`); with a third row, ``torque[2, 0]`` = the
+    largest ``|τ_i| / τ_max,i`` of the reference cascades solved (:func:`_reference_excess`)
+    and ``torque[2, 1]`` the largest fraction of a least-squares step the damping withheld.
     """
     NC = meta.shape[0]
+    mh = meta[0, META_HARD_ROWS]
+    hr0 = meta[0, META_HARD_START]
     withheld = 0.0  # the largest fraction of a step the damping withheld this call
     reached = _vec(SI, 0, NC)
     pending = _vec(SI, NC, NC)
@@ -740,16 +701,47 @@ def run_program(rows, bounds, level_table, row_map, offsets, xs, meta, shared, o
                 continue
             src_k, src_j, j0 = _start_of(c, rows, bounds, prm, row_map, meta, offsets, offset_of,
                                          shared, xs, reached, pending)
-            st, at, need, solves, part = _solve_cascade(c, src_k, src_j, j0, rows, bounds,
-                                                        level_table, offsets, xs, meta, sX, sZ,
-                                                        sI, sC, sCb, prm, S, SI, fns)
-            withheld = max(withheld, part)
+            cr0 = meta[c, META_FIRST_ROW]
+            cm = meta[c, META_ROWS]
+            l0 = meta[c, META_FIRST_LEVEL]
+            L = meta[c, META_LEVELS]
+            f0 = meta[c, META_FIRST_REF]
+            k = meta[c, META_SLOT]
+            levels = level_table[:, l0:l0 + L + 1]
+            w_c = _ref_weight(prm, meta, c)
+            damping = (prm[PRM_DAMPING] * (1.0 - max(w_c, 0.0)) if w_c < 1.0
+                       else prm[PRM_BLEND_DAMPING])
+            st = SOLVED
+            at = -1
+            need = -1
+            solves = 0
+            if src_k < 0:
+                j0 = 0
+                st, solves = _hard_snapshot(rows[hr0:hr0 + mh], bounds[0][hr0:hr0 + mh],
+                                            bounds[1][hr0:hr0 + mh], w_c, sX, sZ, sI, sC, sCb, k,
+                                            prm, S, SI, fns)
+            elif src_k != k or src_j != j0:
+                _copy_snapshot(sX, sZ, sI, sC, sCb, src_k, src_j, k, j0)
+            for i in range(j0, L):
+                if st != SOLVED:
+                    break
+                st, need, part = _solve_level_at(fns, (
+                    i, rows[cr0:cr0 + cm], bounds[0][cr0:cr0 + cm], bounds[1][cr0:cr0 + cm],
+                    bounds[3][cr0:cr0 + cm], bounds[4][cr0:cr0 + cm], bounds[2][cr0:cr0 + cm],
+                    levels, offsets[f0:f0 + meta[c, META_REFS]], sX, sZ, sI, sC, sCb, k,
+                    damping, prm, S, SI, fns))
+                withheld = max(withheld, part)
+                solves += levels[3, i]
+                at = i
+            if st == SOLVED:
+                at = L
+                st = _finish(sX, sZ, sI, sC, sCb, k, L, xs[c], prm, S, SI, fns)
             out[3] += solves
             out[4] += 1
             if st == NEED_REF:
                 reached[c] = at
                 pending[c] = need
-                oc = offset_of[meta[c, META_FIRST_REF] + need]
+                oc = offset_of[f0 + need]
                 if oc < 0:  # an offset the caller supplies: say which, and stop
                     out[0] = NEED_REF
                     out[1] = c
@@ -764,7 +756,7 @@ def run_program(rows, bounds, level_table, row_map, offsets, xs, meta, shared, o
                     stk[top] = oc
                     top += 1
             elif st == SOLVED:
-                reached[c] = meta[c, META_LEVELS]
+                reached[c] = L
                 done[c] = 1
                 out[6 + c] = 1
                 top -= 1

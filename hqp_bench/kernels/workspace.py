@@ -24,7 +24,7 @@ class ArenaFull(Exception):
 #: this process's addresses of the helpers ``run_program`` calls by address
 #: (``arena.CALLED_AT``, in its order), filled in place by
 #: :func:`hqp_bench.kernels.build.load`; :meth:`Workspace.call` passes it to every call
-helper_at = np.zeros(3, dtype=np.int64)
+helper_at = np.zeros(4, dtype=np.int64)
 
 # run_program's τ_max of a call without torque limits, and its dynamics arguments (M, h, τ_max,
 # q̈/τ out) of a call that has none: the hard rows come as written, no τ is formed
