@@ -15,6 +15,7 @@ import pytest
 import reference_hqp as R
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.plans import TransitionPlan
+from hqp_bench.transition.program_solver import ProgramSolver
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import blended_spec, plain_spec
 
@@ -167,27 +168,30 @@ def _task(rng, m, kind):
     (["T0", "T1", "T2"], ["T0", "X", "T2"]),
 ])
 def test_transition_cascades_match_the_reference_core(old, new):
-    """The several cascades of a transition tick (blended, old, new; shared prefixes): the same
-    answer and the same number of level solves as the reference core."""
+    """The several cascades of a transition tick (blended, old, new; shared prefixes), solved
+    by the compiled core's tick program: the same answer, level solves, freedom and slacks as
+    the reference core's CascadeSolver."""
     rng = np.random.default_rng(5)
     levels = {"T0": _task(rng, 4, "eq"), "T1": _task(rng, 3, "eq"), "T2": _task(rng, 3, "ineq"),
               "X": _task(rng, 3, "ineq")}
     hard = Level(np.diag(rng.uniform(0.5, 2, 7)), -20 * np.ones(7), 20 * np.ones(7))
     plan = TransitionPlan.build(old, new)
-    comp, ref = HierarchicalQP(7), HierarchicalQP(7, core="reference")
+    comp = ProgramSolver(HierarchicalQP(7), hard, levels.__getitem__)
+    ref = HierarchicalQP(7, core="reference")
+    settled = 0
     for s in np.linspace(0, 1, 41):
-        out = []
-        for hqp in (comp, ref):
-            cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
-            st = cs.solve(blended_spec(plan, float(s)), "blend")
-            out.append((st, cs.n_qp))
-        (sc, qc), (sr, qr) = out
+        tick = comp.solve(lambda b: [blended_spec(plan, b)], float(s))
+        settled += tick.by_program  # (else a level went to the QP backend: the reference's)
+        sc, qc = tick.states[0], tick.n_qp
+        cs = CascadeSolver(ref, hard, lambda e: levels[e.task])
+        sr, qr = cs.solve(blended_spec(plan, float(s)), "blend"), cs.n_qp
         assert sc.ok and sr.ok
         np.testing.assert_allclose(sc.x, sr.x, atol=EQ_TOL * scale(sr.x), err_msg=f"s={s}")
         assert qc == qr, f"s={s}: {qc} level solves vs reference {qr}"
         assert sc.freedom == sr.freedom
         for a, b in zip(sc.slacks, sr.slacks):
             np.testing.assert_allclose(a, b, atol=1e-9 * scale(b))
+    assert settled >= 30  # the compiled core answered most ticks (measured: 35 to 41 of 41)
 
 
 def test_wrong_shapes_and_nan_give_the_reference_errors():
@@ -491,3 +495,48 @@ def test_the_kernel_internal_functions_are_built_at_the_internal_level(monkeypat
     assert seen == {"entry_probe": base, "_internal_probe": min(core.INTERNAL_OPT, base),
                     "_by_address_probe": base}
     assert int(config.OPT) == base
+
+
+def test_the_registered_cores_are_the_schema_s_cores():
+    """HQP_CORES (the Core classes) and kernels.build.CORES (the names the schema and the CLI
+    read without importing a core) name the same cores, the default first."""
+    from hqp_bench.kernels.build import CORES
+    from hqp_bench.qp.cores import HQP_CORES
+
+    assert tuple(HQP_CORES) == CORES == ("compiled", "reference")
+    for name, cls in HQP_CORES.items():
+        assert cls.name == name
+
+
+def test_both_cores_consume_one_problem_and_the_chain_hands_on_what_is_declined():
+    """One HQPProblem solved by each core on its own (the same answer), and a FallbackChain
+    whose first core declines: the next core answers and the hand-over is counted."""
+    from hqp_bench.qp.compiled import CompiledCore
+    from hqp_bench.qp.cores import FallbackChain, SolverSettings
+    from hqp_bench.qp.problem import HQPProblem
+    from hqp_bench.qp.reference import ReferenceCore
+
+    rng = np.random.default_rng(2)
+    A1, A2 = rng.normal(size=(3, 7)), rng.normal(size=(3, 7))
+    b1, b2 = rng.normal(size=3), rng.normal(size=3)
+    hard = Level(np.eye(7), -50 * np.ones(7), 50 * np.ones(7))
+    problem = HQPProblem([Level.equality(A1, b1), Level.equality(A2, b2)], hard)
+    settings = SolverSettings()
+    comp, ref = CompiledCore(7, settings), ReferenceCore(7, settings)
+    sc, sr = comp.solve(problem), ref.solve(problem)
+    assert sc is not None and sc.ok and sr.ok
+    np.testing.assert_allclose(sc.x, sr.x, rtol=0, atol=1e-12)
+    assert sc.freedom == sr.freedom == [7, 4]
+
+    class Declines:
+        name = "declines"
+
+        def solve(self, problem, slot=""):
+            return None
+
+    chain = FallbackChain([Declines(), ref])
+    sol = chain.solve(problem)
+    assert sol.ok and chain.handed_over == 1
+    np.testing.assert_allclose(sol.x, sr.x, rtol=0, atol=0)
+    with pytest.raises(RuntimeError, match="declined"):
+        FallbackChain([Declines()]).solve(problem)

@@ -57,18 +57,8 @@ def break_solver(ctrl, t0, t1, monkeypatch):
 
     hqp.push = push
     if hqp.core == "compiled":
-        # the compiled kernel hands the cascade to the reference (as when it cannot settle a
-        # level), whose push then fails
-        run = hqp.run_compiled
-
-        def run_compiled(c, *args):
-            info = run(c, *args)
-            if t0 <= ctrl._t < t1:
-                info[0] = 11  # UNSETTLED
-            return info
-
-        hqp.run_compiled = run_compiled
-        # a tick's cascades in one kernel call (a tick program) hand the tick over likewise
+        # a tick's cascades in one kernel call (a tick program) hand the tick to the reference
+        # core (as when the kernel cannot settle a level), whose push then fails
         run_program = TickProgram.run
 
         def run_tick(prog, kernel, workspace, *dynamics):

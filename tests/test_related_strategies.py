@@ -9,7 +9,7 @@ import pytest
 
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.transition.plans import TransitionPlan
-from hqp_bench.transition.solver import CascadeSolver
+from hqp_bench.transition.program_solver import ProgramSolver
 from hqp_bench.transition.specs import blended_spec, plain_spec
 from hqp_bench.transition.strategies import (STRATEGIES, NotApplicable, StackFacts, StrategyTick,
                                              strategy)
@@ -36,10 +36,11 @@ def tick_x(name, levels, plan, s, hard):
         st = strat.solve(StrategyTick(plan, s, lambda n: levels[n], hard, hqp))
         assert st.ok, st.message
         return st.x
-    cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
-    roots = strat.roots_of(plan, s, plain_spec(plan.old), plain_spec(plan.new),
-                           lambda: blended_spec(plan, s))
-    states = [cs.solve(r, f"root{i}") for i, r in enumerate(roots)]
+    # the compiled core's tick program, as the controller solves the strategy's roots
+    tick = ProgramSolver(hqp, hard, levels.__getitem__).solve(
+        lambda b: strat.roots_of(plan, b, plain_spec(plan.old), plain_spec(plan.new),
+                                 lambda: blended_spec(plan, b)), s)
+    states = tick.states
     assert all(st.ok for st in states)
     return strat.combine(s, [st.x for st in states])
 

@@ -9,6 +9,7 @@ from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.robot import RobotModel
 from hqp_bench.transition.plans import ARRIVE, DEPART, KEEP, TransitionPlan
 from hqp_bench.transition.profiles import PROFILES, Activation, smoothstep, tanh_sigmoid
+from hqp_bench.transition.program_solver import ProgramSolver
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, blended_spec, plain_spec
 
@@ -106,12 +107,18 @@ def random_task(rng, name, kind=None, m=None):
 
 
 def solver_for(levels, hard=None):
-    hqp = HierarchicalQP(N)
-    return CascadeSolver(hqp, hard, lambda e: levels[e.task])
+    """The reference core's cascade solver."""
+    return CascadeSolver(HierarchicalQP(N, core="reference"), hard, lambda e: levels[e.task])
 
 
-def solve(levels, spec, hard=None):
-    return solver_for(levels, hard).solve(spec)
+def compiled_for(levels, hard=None):
+    """The compiled core's: the controller's tick program."""
+    return ProgramSolver(HierarchicalQP(N), hard, levels.__getitem__)
+
+
+def solve(levels, spec_of, s, hard=None):
+    """The cascade ``spec_of(s)`` by the compiled core (its tick program)."""
+    return compiled_for(levels, hard).solve(lambda b: [spec_of(b)], s).states[0]
 
 
 def transitions_of(names, rng):
@@ -149,10 +156,10 @@ def test_endpoints_reproduce_old_and_new_stacks(n_tasks):
         hard = random_robot_hard(rng) if trial % 2 else None
         for label, old, new in transitions_of(names, rng):
             plan = TransitionPlan.build(old, new)
-            x_old = solve(levels, plain_spec(old), hard)
-            x_new = solve(levels, plain_spec(new), hard)
-            b0 = solve(levels, blended_spec(plan, 0.0), hard)
-            b1 = solve(levels, blended_spec(plan, 1.0), hard)
+            x_old = solve(levels, lambda b: plain_spec(old), 0.0, hard)
+            x_new = solve(levels, lambda b: plain_spec(new), 0.0, hard)
+            b0 = solve(levels, lambda b: blended_spec(plan, b), 0.0, hard)
+            b1 = solve(levels, lambda b: blended_spec(plan, b), 1.0, hard)
             assert x_old.ok and x_new.ok and b0.ok and b1.ok, label
             np.testing.assert_allclose(b0.x, x_old.x, atol=TOL * (1 + np.abs(x_old.x).max()),
                                        err_msg=f"{label}: β at start != old stack")
@@ -163,19 +170,18 @@ def test_endpoints_reproduce_old_and_new_stacks(n_tasks):
 
 
 def sweep(levels, plan, strategy, hard=None, steps=1000):
-    hqp = HierarchicalQP(N)
+    ps = compiled_for(levels, hard)  # the compiled core's tick programs
     xs = []
     for s in np.linspace(0.0, 1.0, steps + 1):
-        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
         if strategy == "continuous":
-            st = cs.solve(blended_spec(plan, float(s)), "blend")
+            st = ps.solve(lambda b: [blended_spec(plan, b)], float(s)).states[0]
             assert st.ok
             xs.append(st.x)
         elif strategy == "interpolate":
-            a, b = cs.solve(plain_spec(plan.old), "old"), cs.solve(plain_spec(plan.new), "new")
+            a, b = ps.solve(lambda _: [plain_spec(plan.old), plain_spec(plan.new)], s).states
             xs.append((1 - s) * a.x + s * b.x)
         else:  # abrupt: the new stack from the first step on
-            st = cs.solve(plain_spec(plan.old if s == 0.0 else plan.new), "main")
+            st = ps.solve(lambda _: [plain_spec(plan.old if s == 0.0 else plan.new)], s).states[0]
             xs.append(st.x)
     return np.array(xs)
 
@@ -220,13 +226,13 @@ def test_tasks_above_a_transition_keep_their_slack():
                "X": random_task(rng, "X", "ineq")}
         levels = {lv.name: lv for lv in top} | mid
         hard = random_robot_hard(rng)
-        ref = solve(levels, plain_spec(["A", "B", "C", "D"]), hard)
+        ref = solve(levels, lambda b: plain_spec(["A", "B", "C", "D"]), 0.0, hard)
         for old, new in ((["A", "B", "C", "D"], ["A", "B", "D", "C"]),
                          (["A", "B", "C", "D"], ["A", "B", "X", "C", "D"]),
                          (["A", "B", "C", "D"], ["A", "B", "D"])):
             plan = TransitionPlan.build(old, new)
             for s in (0.1, 0.37, 0.5, 0.9):
-                st = solve(levels, blended_spec(plan, s), hard)
+                st = solve(levels, lambda b: blended_spec(plan, b), s, hard)
                 assert st.ok
                 for k in (0, 1):
                     np.testing.assert_allclose(np.linalg.norm(st.slacks[k]),
@@ -237,6 +243,8 @@ def count_qps(levels, old, new, s=0.5):
     plan = TransitionPlan.build(old, new)
     cs = solver_for(levels)
     cs.solve(blended_spec(plan, s))
+    tick = compiled_for(levels).solve(lambda b: [blended_spec(plan, b)], s)
+    assert tick.n_qp == cs.n_qp, f"tick program {tick.n_qp} level solves, reference {cs.n_qp}"
     return cs.n_qp
 
 
@@ -301,12 +309,16 @@ def test_blended_entry_without_freedom_skips_its_offset_cascade():
     top = Level(rng.normal(size=(N, N)), *(2 * [rng.normal(size=N)]), "top")
     low = Level(rng.normal(size=(2, N)), *(2 * [rng.normal(size=2)]), "low")
     levels = {"top": top, "low": low}
+    def spec_of(b):
+        return (plain_spec(["top"])[0], Entry("low", b, plain_spec(["low", "top"])))
+
     cs = solver_for(levels)
-    spec = (plain_spec(["top"])[0], Entry("low", 0.3, plain_spec(["low", "top"])))
-    st = cs.solve(spec)
-    assert st.ok and cs.n_qp == 1
-    np.testing.assert_allclose(st.x, np.linalg.solve(top.A, top.lower), atol=1e-10)
-    assert st.freedom == [N, 0]
+    st = cs.solve(spec_of(0.3))
+    tick = compiled_for(levels).solve(lambda b: [spec_of(b)], 0.3)
+    for st, n_qp in ((st, cs.n_qp), (tick.states[0], tick.n_qp)):  # reference, compiled
+        assert st.ok and n_qp == 1
+        np.testing.assert_allclose(st.x, np.linalg.solve(top.A, top.lower), atol=1e-10)
+        assert st.freedom == [N, 0]
 
 
 def test_shared_factorisation_gives_the_answer_of_a_fresh_solver():

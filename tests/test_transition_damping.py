@@ -10,6 +10,8 @@ s = 1, and outside the band.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -19,9 +21,10 @@ from scipy.optimize import lsq_linear
 from hqp_bench.kernels import build as core
 from hqp_bench.qp.damping import (BAND, LAMBDA_MAX, NO_DAMPING, TransitionDamping, damping_squares,
                                   withheld)
-from hqp_bench.qp.hqp import HierarchicalQP, Level
+from hqp_bench.qp.hqp import HierarchicalQP, HQPProblem, Level
+from hqp_bench.transition.program_solver import ProgramSolver
 from hqp_bench.transition.solver import CascadeSolver
-from hqp_bench.transition.specs import Entry
+from hqp_bench.transition.specs import Entry, widened_hard
 
 N = 7
 
@@ -96,9 +99,8 @@ def test_a_blended_cascade_is_damped_by_its_own_strength(core_name: str) -> None
     box = Level(np.eye(N), -1e9 * np.ones(N), 1e9 * np.ones(N))  # never binds
     xs = {}
     for strength in (0.0, 0.02):
-        cs = CascadeSolver(hqp, box, lambda e: Level(A, b, b),
-                           damping=TransitionDamping(0.7, band), blend_damping=strength)
-        state = cs.solve((Entry("L0"),), "main")
+        state = _solve_spec(hqp, box, lambda name: Level(A, b, b), (Entry("L0"),),
+                            TransitionDamping(0.7, band), strength)
         assert state.ok and (state.withheld > 0.0) == (strength > 0.0)
         xs[strength] = state.x
     np.testing.assert_allclose(xs[0.02], _damped_reference(A, b, 0.02, band), atol=1e-10)
@@ -117,8 +119,8 @@ def test_outside_the_band_the_kernel_takes_the_exact_path() -> None:
     hqp = HierarchicalQP(N, core="compiled")
     xs = []
     for strength in (0.0, LAMBDA_MAX**2):
-        cs = CascadeSolver(hqp, box, lambda e: by_name[e.task], blend_damping=strength)
-        state = cs.solve(tuple(Entry(n) for n in by_name), "main")
+        state = _solve_spec(hqp, box, by_name.__getitem__, tuple(Entry(n) for n in by_name),
+                            TransitionDamping(), strength)
         assert state.ok and state.withheld == 0.0
         xs.append(state.x.copy())
     assert np.array_equal(xs[0], xs[1])
@@ -179,23 +181,25 @@ def test_a_damped_level_under_binding_hard_rows(core_name: str) -> None:
     np.testing.assert_allclose(x, expect, atol=1e-7 * max(1.0, np.abs(expect).max()))
 
 
+def _solve_spec(hqp: HierarchicalQP, hard: Level, level: Callable[[str], Level], spec,
+                damping: TransitionDamping, blend_damping: float):
+    """The cascade ``spec`` as the applied (weight 1) cascade of a tick whose blended cascade
+    is damped by ``Λ² = blend_damping``, by the core of ``hqp``: the compiled core's tick
+    program, the reference core's CascadeSolver."""
+    if hqp.core == "compiled":
+        tick = ProgramSolver(hqp, hard, level, damping, blend_damping).solve(lambda b: [spec])
+        assert tick.by_program
+        return tick.states[0]
+    cs = CascadeSolver(hqp, hard, lambda e: level(e.task), damping=damping,
+                       blend_damping=blend_damping)
+    return cs.solve(spec, "main")
+
+
 def _solve_one(hqp: HierarchicalQP, levels: list[Level], hard: Level | None, strength: float,
                band: float) -> np.ndarray:
-    """The cascade ``levels`` as a reference cascade with damping ``Λ² = strength``: through
-    CascadeSolver with a weight whose strength is that (λ_max² (1 - w), w = 0.5), by the
-    core of ``hqp``."""
-    lam = np.sqrt(2.0 * strength)
-    if hard is None:  # a box that never binds (a reference cascade has hard rows to widen)
-        hard = Level(np.eye(N), -1e9 * np.ones(N), 1e9 * np.ones(N))
-    # the hard rows as the solver is to widen them (w = 0.5 doubles them)
-    mid = 0.5 * (hard.lower + hard.upper)
-    half = 0.25 * (hard.upper - hard.lower)
-    solver_hard = Level(hard.A, mid - half, mid + half)
-    by_name = {f"L{i}": lvl for i, lvl in enumerate(levels)}
-    cs = CascadeSolver(hqp, solver_hard, lambda e: by_name[e.task],
-                       damping=TransitionDamping(lam, band))
-    spec = tuple(Entry(name) for name in by_name)
-    state = cs.solve(spec, "ref", weight=0.5)
+    """The cascade ``levels`` damped with ``Λ² = strength`` (one problem, the core of
+    ``hqp``)."""
+    state = hqp.solve_problem(HQPProblem(levels, hard, damping=strength, band=band))
     assert state.ok
     assert state.withheld > 0.0 or strength == 0.0 or _band_free(levels, band)
     return state.x
@@ -238,8 +242,10 @@ def test_kernel_and_numpy_withhold_the_same() -> None:
         hqp = HierarchicalQP(N, core=core_name)
         by_name = {f"L{i}": lvl for i, lvl in enumerate(levels)}
         box = Level(np.eye(N), -1e9 * np.ones(N), 1e9 * np.ones(N))  # never binds
-        cs = CascadeSolver(hqp, box, lambda e: by_name[e.task], damping=TransitionDamping())
-        state = cs.solve(tuple(Entry(n) for n in by_name), "ref", weight=0.25)
+        # (as a reference cascade of weight 0.25: its damping and widened hard rows)
+        strength = TransitionDamping().strength(0.25)
+        state = hqp.solve_problem(HQPProblem(by_name.values(), widened_hard(box, 0.25),
+                                             damping=strength, band=TransitionDamping().band))
         out[core_name] = (state.x, state.withheld)
     assert core.load() is not None
     np.testing.assert_allclose(out["compiled"][0], out["reference"][0], atol=1e-9)

@@ -104,7 +104,8 @@ class Controller:
         self._avoid_keys: tuple[str, ...] = ()  # the keys of the last tick's rows, in order
         self._t = 0.0
         # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
-        # tick by tick through CascadeSolver (the path every other core and fault takes)
+        # tick by tick through CascadeSolver and the reference core (the path every other core
+        # and fault takes)
         self.use_programs = core == "compiled"
         # the compiled row assembly (hqp_bench.kernels.rows) with the compiled core, else None
         self.rows_kernel = rows_kernel() if self.use_programs else None
@@ -317,8 +318,9 @@ class Controller:
 
     def _solve_cascades(self, s: float, group_beta: tuple[float, ...],
                         split: dict[str, tuple[int, int, float]]):
-        """The tick's cascades by :class:`CascadeSolver` (any core, any backend; the path of
-        a tick the compiled program does not take). Returns (q̈, state, n_qp, n_backend_qp):
+        """The tick's cascades by :class:`CascadeSolver` (the reference core, any backend; the
+        path of every core but the compiled one, and of a tick the compiled program does not
+        settle). Returns (q̈, state, n_qp, n_backend_qp):
         ``state`` is the first root that failed, else the last root."""
         run = self.schedule.running
         if run is not None and (own := strategy_named(run.request.strategy)).solves_itself:
@@ -326,8 +328,7 @@ class Controller:
                                         self._hard(), self.hqp))
             return st.x, st, st.n_qp, st.n_backend
         roots, strat = self._specs(s, group_beta, split)
-        cs = CascadeSolver(self.hqp, self._hard(), self._level, compiled=not self.use_programs,
-                           damping=self.transition_damping,
+        cs = CascadeSolver(self.hqp, self._hard(), self._level, damping=self.transition_damping,
                            blend_damping=self._blend_damping(s))
         if strat is None:
             states = [cs.solve(roots[0], "main")]

@@ -1,5 +1,6 @@
 """The problem types of the strict hierarchy (Kim et al. eqs. 5 and 8): a :class:`Level` of rows
-``lower <= A x <= upper``, the status of a solve and its :class:`HQPSolution`.
+``lower <= A x <= upper``, the :class:`HQPProblem` every core solves (levels, hard rows,
+damping), the status of a solve and its :class:`HQPSolution`.
 
 Numpy only: a recording, a scenario schema or a comparison can name a status or build a level
 without importing a solver (:mod:`hqp_bench.qp.hqp` re-exports all of these).
@@ -138,6 +139,34 @@ class Level:
         return np.minimum(np.maximum(ax, self.lower), self.upper) - ax
 
 
+class HQPProblem:
+    """One cascade, the one type every core consumes (:class:`~hqp_bench.qp.cores.Core`; as
+    TSID's ``HQPData`` is the only type its solvers see): the ``levels`` (highest priority
+    first), the ``hard`` rows that hold in every level's QP (None: none), and the damping of
+    its equality levels near a rank loss (``damping`` = ``Λ²``, ``band``; 0: the exact
+    cascade, :mod:`hqp_bench.qp.damping`). A value: its levels are not copied, not changed."""
+
+    __slots__ = ("levels", "hard", "damping", "band")
+
+    def __init__(self, levels, hard: Level | None = None, damping: float = 0.0,
+                 band: float = 0.0) -> None:
+        self.levels: tuple[Level, ...] = tuple(levels)
+        self.hard = hard
+        self.damping = float(damping)
+        self.band = float(band)
+
+    def check_columns(self, n: int) -> None:
+        """Every level (and the hard rows) has ``n`` columns, else the reference's
+        ``ValueError`` naming the level."""
+        hard = self.hard
+        if hard is not None and hard.A.shape[1] != n:
+            raise ValueError(f"hard level: A has {hard.A.shape[1]} columns, solver expects {n}")
+        for lvl in self.levels:
+            if lvl.A.shape[1] != n:
+                raise ValueError(
+                    f"level {lvl.name!r}: A has {lvl.A.shape[1]} columns, solver expects {n}")
+
+
 @dataclass
 class HQPSolution:
     """Result of one cascade."""
@@ -150,10 +179,11 @@ class HQPSolution:
     message: str = ""
     n_backend_qp: int = 0  # how many of the n_qp level solves needed the QP backend
     freedom: list[int] = field(default_factory=list)  # null-space dimension entering each level
+    withheld: float = 0.0  # the largest share of a least-squares step the damping withheld
 
     @property
     def ok(self) -> bool:
         return self.status == HQPStatus.SOLVED
 
 
-__all__ = ["HQPStatus", "HQPSolution", "Level"]
+__all__ = ["HQPStatus", "HQPProblem", "HQPSolution", "Level"]

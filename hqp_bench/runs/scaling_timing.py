@@ -1,0 +1,189 @@
+"""Timing one point of ``hqp-bench bench --scaling`` (:mod:`hqp_bench.runs.scaling`): a solver
+per core and backend, one ``perf_counter`` pair around each solve of the perturbed copies in
+turn, and the physical floor of the same run (``mj_step`` of the generated n-DoF chain, the
+LAPACK calls of the same factorisations).
+
+A plain point times ``HierarchicalQP.solve`` (its fallback chain: the compiled core, the
+reference core for what it does not settle). A transition point times the tick's cascades as
+the controller solves them: with the compiled core its tick program
+(:class:`~hqp_bench.transition.program_solver.ProgramSolver`, one kernel call), with the
+reference core :class:`~hqp_bench.transition.solver.CascadeSolver`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hqp_bench.kernels.build import CORES
+from hqp_bench.qp.hqp import HierarchicalQP
+from hqp_bench.runs.scaling_problems import TRANSITION_BETA, Problem, transition_plan
+
+BUDGET_S = 0.25  # timing budget per point (s)
+MIN_REPS, MAX_REPS = 16, 400
+POINT_CAP_S = 5.0  # a point whose solves are this slow gets 3 solves, not MIN_REPS
+
+
+def available_cores() -> tuple[str, ...]:
+    """Every HQP core (:data:`hqp_bench.kernels.build.CORES`): the compiled core and the numpy reference."""
+    return tuple(CORES)
+
+
+def make_hqp(n: int, core: str = "reference", backend: str = "proxsuite") -> HierarchicalQP:
+    """A solver with the given core and backend."""
+    return HierarchicalQP(n, core=core, backend=backend)
+
+class _Timed:
+    """Solves one kind of point and reports (seconds, level solves, backend calls, x, ok)."""
+
+    def __init__(self, hqp: HierarchicalQP, kind: str, names: list[str]) -> None:
+        self.hqp = hqp
+        self.transition = kind.startswith("transition")
+        self.program = None  # the compiled core's tick programs, kept across the variants
+        if self.transition:
+            from hqp_bench.transition.specs import blended_spec
+
+            plan = transition_plan(names)
+            self.roots_of = lambda b: [blended_spec(plan, b)]
+            self.spec = blended_spec(plan, TRANSITION_BETA)
+            if hqp.compiled is not None:
+                from hqp_bench.transition.program_solver import ProgramSolver
+
+                self.program = ProgramSolver(hqp, None, lambda name: None)
+
+    def __call__(self, problem: Problem) -> tuple[float, int, int, np.ndarray, bool]:
+        hard = problem.hard_level()
+        if self.transition:
+            return self._transition(problem, hard)
+        levels = problem.levels()
+        t0 = time.perf_counter()
+        sol = self.hqp.solve(levels, hard)
+        dt = time.perf_counter() - t0
+        return dt, sol.n_qp, sol.n_backend_qp, sol.x, sol.ok
+
+    def _transition(self, problem: Problem, hard) -> tuple[float, int, int, np.ndarray, bool]:
+        by_name = problem.task_levels()
+        if self.program is not None:
+            ps = self.program
+            ps.hard, ps.levels = hard, by_name.__getitem__  # this variant's rows (same shapes)
+            t0 = time.perf_counter()
+            tick = ps.solve(self.roots_of, TRANSITION_BETA)
+            dt = time.perf_counter() - t0
+            st = tick.states[0]
+            return dt, tick.n_qp, tick.n_backend_qp, st.x, bool(st.ok)
+        from hqp_bench.transition.solver import CascadeSolver
+
+        levels = by_name.__getitem__
+        t0 = time.perf_counter()
+        cs = CascadeSolver(self.hqp, hard, lambda e: levels(e.task))
+        st = cs.solve(self.spec)
+        dt = time.perf_counter() - t0
+        return dt, cs.n_qp, cs.n_backend_qp, st.x, bool(st.ok)
+
+
+def solve_once(problem: Problem, kind: str, core: str = "reference",
+               backend: str = "proxsuite") -> np.ndarray:
+    """The answer of one problem of one kind with a fresh solver (for tests)."""
+    return _Timed(make_hqp(problem.n, core, backend), kind, problem.names())(problem)[3]
+
+
+def measure_point(problems: list[Problem], kind: str, core: str, backend: str,
+                  budget: float = BUDGET_S, min_reps: int = MIN_REPS,
+                  max_reps: int = MAX_REPS) -> dict:
+    """Time one (n, L, kind) point: the variants in turn, within ``budget`` seconds."""
+    n = problems[0].n
+    solver = _Timed(make_hqp(n, core, backend), kind, problems[0].names())
+    for p in problems[:1]:  # warm-up (first QP objects, caches)
+        solver(p)
+    times, qps, backs = [], [], []
+    x0 = None
+    ok = True
+    start = time.perf_counter()
+    cpu0 = time.process_time()
+    i = 0
+    while i < max_reps:
+        el = time.perf_counter() - start
+        # at least min_reps solves, unless one point would take more than POINT_CAP_S (then 3)
+        if not (el < budget or (i < min_reps and el < POINT_CAP_S) or i < 3):
+            break
+        dt, nq, nb, x, good = solver(problems[i % len(problems)])
+        ok &= good
+        if i == 0:
+            x0 = x.copy()
+        times.append(dt)
+        qps.append(nq)
+        backs.append(nb)
+        i += 1
+    cpu = (time.process_time() - cpu0) / i
+    t = np.array(times)
+    return {"tick_mean_s": float(t.mean()), "tick_p99_s": float(np.percentile(t, 99)),
+            "tick_p50_s": float(np.median(t)), "cpu_mean_s": float(cpu), "reps": int(t.size),
+            "qp_per_solve": float(np.mean(qps)), "backend_qp_per_solve": float(np.mean(backs)),
+            "ok": bool(ok), "_x0": x0}
+
+
+# ------------------------------------------------------------------------------ the floor
+
+
+def lapack_floor(problem: Problem, reps: int = 200) -> float:
+    """Median seconds for the LAPACK/BLAS work of the same cascade, called directly: for every task
+    level that enters with freedom left, the product ``A Z``, its factorisation (pivoted QR
+    ``dgeqp3`` + ``dorgqr`` for at most 7 rows and columns, divide-and-conquer SVD ``dgesdd``
+    otherwise, as :class:`HierarchicalQP` chooses) and the null-space update ``Z N``. The
+    inequality level's active-set work has no comparable closed form and is not included."""
+    from scipy.linalg.lapack import dgeqp3, dgesdd, dorgqr
+
+    n = problem.n
+    As = [A for A, _ in problem.tasks]
+
+    def cascade() -> None:
+        Z = np.eye(n)
+        for A in As:
+            p = Z.shape[1]
+            if p == 0:
+                break
+            B = A @ Z
+            m = B.shape[0]
+            if max(m, p) <= 7 and m <= p:
+                qr, jpvt, tau, _, _ = dgeqp3(B.T)
+                a = np.zeros((p, p), order="F")
+                a[:, :m] = qr
+                Q, _, _ = dorgqr(a, tau)
+                null = Q[:, m:]
+            else:
+                u, s, vt, _ = dgesdd(B, compute_uv=1, full_matrices=1)
+                r = int((s > 1e-9 * max(1.0, s[0])).sum())
+                null = vt[r:].T
+            Z = Z @ null
+
+    cascade()
+    return _median_time(cascade, reps)
+
+
+def mujoco_step_time(n: int, steps: int = 400) -> float:
+    """Median seconds per ``mj_step`` of the generated n-DoF chain at its ready pose (torque =
+    gravity, clipped to the limits)."""
+    import mujoco
+
+    from hqp_bench.model.chain import load_chain
+
+    m = load_chain(n)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    d.ctrl[:] = np.clip(d.qfrc_bias, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
+    for _ in range(20):
+        mujoco.mj_step(m, d)
+    return _median_time(lambda: mujoco.mj_step(m, d), steps)
+
+
+def _median_time(fn, reps: int) -> float:
+    """Median seconds of ``reps`` calls (robust to a shared machine's preemptions)."""
+    ts = np.empty(reps)
+    for i in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ts[i] = time.perf_counter() - t0
+    return float(np.median(ts))
+
