@@ -4,7 +4,8 @@ The task types (:data:`hqp_bench.tasks.registry.TASK_TYPES`), the trajectory kin
 (:data:`hqp_bench.trajectory.TRAJECTORY_KINDS`), the avoidance kinds
 (:data:`hqp_bench.limits.avoidance.AVOIDANCE_KINDS`), the recorded signals
 (:data:`hqp_bench.signals.registry.SIGNALS`), the QP backends
-(:data:`hqp_bench.qp.backends.BACKENDS`), the transition strategies
+(:data:`hqp_bench.qp.backends.BACKENDS`), the HQP cores (:data:`hqp_bench.qp.cores.HQP_CORES`),
+the transition strategies
 (:data:`hqp_bench.transition.strategies.STRATEGY_REGISTRY`) and the robots
 (:data:`hqp_bench.robots.ROBOTS`) are each a :class:`Registry`. It reads like the
 dict it replaces (``name in reg``, ``reg[name]``, ``list(reg)`` in registration order); only

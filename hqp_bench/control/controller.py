@@ -104,8 +104,7 @@ class Controller:
         self._avoid_keys: tuple[str, ...] = ()  # the keys of the last tick's rows, in order
         self._t = 0.0
         # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
-        # tick by tick through CascadeSolver and the reference core (the path every other core
-        # and fault takes)
+        # through CascadeSolver and the reference core (the path every other core and fault takes)
         self.use_programs = core == "compiled"
         # the compiled row assembly (hqp_bench.kernels.rows) with the compiled core, else None
         self.rows_kernel = rows_kernel() if self.use_programs else None
