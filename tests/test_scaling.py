@@ -136,6 +136,7 @@ def test_inequality_variant_is_active_and_hard_rows_are_not():
 def test_transition_tick_at_its_ends_is_the_plain_cascade(ineq):
     # β = 1 of the swap's blended cascade is the new stack, β = 0 the old one (eq. 17)
     from hqp_bench.transition.plans import TransitionPlan
+    from hqp_bench.transition.program_solver import ProgramSolver
     from hqp_bench.transition.solver import CascadeSolver
     from hqp_bench.transition.specs import blended_spec
 
@@ -146,14 +147,20 @@ def test_transition_tick_at_its_ends_is_the_plain_cascade(ineq):
     new[top + 1], new[top + 2] = new[top + 2], new[top + 1]
     plan = TransitionPlan.build(names, new)
     by_name = problem.task_levels()
+    compiled = ProgramSolver(scaling.make_hqp(7, "compiled"), problem.hard_level(),
+                             by_name.__getitem__)
     for s, order in ((0.0, names), (1.0, new)):
         hqp = scaling.make_hqp(7)
         cs = CascadeSolver(hqp, problem.hard_level(), lambda e: by_name[e.task])
         x = cs.solve(blended_spec(plan, s)).x
         plain = scaling.make_hqp(7).solve([by_name[k] for k in order], problem.hard_level()).x
         np.testing.assert_allclose(x, plain, atol=1e-8)
-    mid = scaling.solve_once(problem, "transition_inequality" if ineq else "transition")
+        tick = compiled.solve(lambda b: [blended_spec(plan, b)], s)  # the compiled core's
+        np.testing.assert_allclose(tick.states[0].x, plain, atol=1e-8)
+    kind = "transition_inequality" if ineq else "transition"
+    mid = scaling.solve_once(problem, kind)
     assert np.all(np.isfinite(mid))
+    np.testing.assert_allclose(scaling.solve_once(problem, kind, "compiled"), mid, atol=1e-8)
 
 
 def test_fit_recovers_known_exponents():
