@@ -1,6 +1,6 @@
 """Continuous task transitions (Kim et al., Section III, eqs. 11-18). Pure numpy + the HQP.
 
-Four modules:
+Four concerns:
 
 * **Activation profiles** β(t) (:mod:`.profiles`): cubic smoothstep (the authors' choice) and a
   tanh sigmoid (the paper names both), monotone, C¹, exactly 0 before and 1 after the transition.
@@ -11,8 +11,10 @@ Four modules:
   the task moving down in eq. 17), and in which order the blended cascade holds them.
 * **Cascade specs** (:mod:`.specs`): a cascade is a tuple of ``Entry`` (task, β, the cascade
   whose solution the blended rows are offset by), **and their solver** (:mod:`.solver`):
-  ``CascadeSolver`` solves a spec, solving the offset cascades first, every cascade at most
-  once per tick, and every prefix shared by several cascades once.
+  ``CascadeSolver`` solves a spec by the reference core, solving the offset cascades first,
+  every cascade at most once per tick, and every prefix shared by several cascades once; the
+  compiled core solves a tick's specs as a tick program (:mod:`.program`, the controller's;
+  :mod:`.program_solver` for other callers).
 
 The blended rows of a task with bounds ``[l, u]`` on ``J q̈`` (after ``J̇q̇``) are (eq. 11/17)::
 

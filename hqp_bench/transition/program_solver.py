@@ -88,9 +88,11 @@ class SolvedTick:
 
 class ProgramSolver:
     """Solves the cascade specs of a tick by the compiled core of ``hqp`` (see the module
-    docstring); one tick program per structure, kept across ticks. ``levels(task)`` is the
-    task's (unblended) level, ``hard`` the hard rows; ``damping``: the reference cascades',
-    ``blend_damping``: the ``Λ²`` of the cascades of weight 1."""
+    docstring); one tick program per structure (the probe specs), kept across ticks.
+    ``levels(task)`` is the task's (unblended) level, ``hard`` the hard rows (both may be
+    replaced between ticks, with the same shapes: a program keeps its row counts);
+    ``damping``: the reference cascades', ``blend_damping``: the ``Λ²`` of the cascades of
+    weight 1."""
 
     def __init__(self, hqp: HierarchicalQP, hard: Level | None, levels: Callable[[str], Level],
                  damping: TransitionDamping = TransitionDamping(),
