@@ -67,15 +67,12 @@ class CompiledCore:
                            status=HQPStatus.SOLVED, freedom=c.freedom.tolist(),
                            withheld=float(c.tq[2, 1]))
 
-    def run(self, c: Cascade, src_k: int = -1, src_j: int = 0, j0: int = 0,
-            damping: TransitionDamping = NO_DAMPING, blend_damping: float = 0.0,
-            band: float | None = None) -> np.ndarray:
-        """One kernel call on the stacked cascade ``c``; returns its info array (status, level,
-        offset needed, level solves). ``damping``: of ``c`` if it is a reference cascade
-        (:func:`~hqp_bench.kernels.workspace.stack`'s ``weight``), ``blend_damping``: ``Λ²``
-        if it is not."""
-        prm = kernel_header(self.settings, damping, self._prm, blend_damping, band)
-        return self.workspace.run(self.kernel, c, src_k, src_j, j0, prm)
+    def run(self, c: Cascade, blend_damping: float = 0.0, band: float | None = None) -> np.ndarray:
+        """One kernel call on the stacked cascade ``c`` (a cascade of weight 1, from its hard
+        rows; damped by ``Λ² = blend_damping``); returns its info array (status, level, offset
+        needed, level solves)."""
+        prm = kernel_header(self.settings, NO_DAMPING, self._prm, blend_damping, band)
+        return self.workspace.run(self.kernel, c, -1, 0, 0, prm)
 
     def hard_block(self, hard: Level | None) -> tuple[np.ndarray, np.ndarray]:
         """The hard rows as the kernel reads them (``[A | lower | upper]``)."""
