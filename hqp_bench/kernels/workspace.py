@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hqp_bench.kernels.codes import (META_FIRST_TO_SOLVE, META_START_LEVEL, META_START_SLOT,
-                                     PRM_HEADER, meta_row)
+from hqp_bench.kernels.codes import PRM_HEADER, meta_row
 
 
 class ArenaFull(Exception):
@@ -65,7 +64,7 @@ class Workspace:
     def __init__(self, n: int, cascades: int = 4, levels: int = 8, rows: int = 64) -> None:
         self.n = n
         self.K = self.L = self.R = 0
-        self.info = np.zeros(4, dtype=np.int64)
+        self.info = np.zeros(3, dtype=np.int64)
         self.scratch = np.zeros(0)
         self.iscratch = np.zeros(0, dtype=np.int64)
         self.grown = 0
@@ -114,30 +113,23 @@ class Workspace:
         if cascades > self.K or levels > self.L or rows > self.R:
             self._alloc(max(cascades, self.K), max(levels, self.L), max(rows, self.R))
 
-    def run(self, K, c: "Cascade", src_k: int, src_j: int, j0: int, prm: np.ndarray) -> np.ndarray:
-        """One kernel call for cascade ``c``, a one-cascade program of ``run_program`` started
-        from snapshot (``src_k``, ``src_j``) at level ``j0`` (``src_k`` −1: from the hard rows),
-        its own buffers kept across resumes; returns (status, level, offset needed, level
-        solves)."""
+    def run(self, K, c: "Cascade", prm: np.ndarray) -> np.ndarray:
+        """One kernel call for cascade ``c``, a one-cascade program of ``run_program`` from its
+        hard rows, with the header ``prm[:PRM_HEADER]`` (tolerances, damping); returns
+        (status, level, level solves)."""
         L, R = c.L, c.rows.shape[0]  # inherited rows: at most its own and the hard ones
-        if c.k >= self.K or L > self.L or R > self.R:
-            self._alloc(max(c.k + 1, self.K + (c.k >= self.K) * self.K),
-                        max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
-        meta = c.meta
-        meta[0, META_START_SLOT] = src_k
-        meta[0, META_START_LEVEL] = src_j
-        meta[0, META_FIRST_TO_SOLVE] = j0
+        if L > self.L or R > self.R:
+            self._alloc(self.K, max(L, self.L), max(R, self.R, 2 * self.R if R > self.R else 0))
         c.prm[:PRM_HEADER] = prm[:PRM_HEADER]
-        rmap, pref, refmap, roots = _one_cascade_tables(c.M, c.refs_x.shape[0])
-        self.call(K.run_program, c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, meta, pref, refmap,
+        rmap, pref, refmap, roots = _one_cascade_tables(c.M)
+        self.call(K.run_program, c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, c.meta, pref, refmap,
                   roots, self.sX, self.sZ, self.sI, self.sC, self.sCb, c.prm, c.out,
                   *NO_DYNAMICS[:3], c.tq)
         info = self.info
         out = c.out
         info[0] = out[0]
         info[1] = out[2]
-        info[2] = out[5]
-        info[3] = out[3]
+        info[2] = out[3]
         return info
 
 
@@ -146,41 +138,37 @@ _LAYOUTS: dict[tuple, np.ndarray] = {}
 _ONE_CASCADE: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
 
-def _one_cascade_tables(M: int, R: int) -> tuple[np.ndarray, ...]:
-    """The tables ``run_program`` reads for one cascade of ``M`` rows and ``R`` offsets, none
-    of them in the program (the caller supplies them): every row its own source with its own
-    β (``prm[PRM_HEADER + i]``). Shared and never written (the kernel only reads them)."""
-    hit = _ONE_CASCADE.get((M, R))
+def _one_cascade_tables(M: int) -> tuple[np.ndarray, ...]:
+    """The tables ``run_program`` reads for one cascade of ``M`` rows and no offsets: every row
+    its own source with its own β (``prm[PRM_HEADER + i]``, 1). Shared and never written (the
+    kernel only reads them)."""
+    hit = _ONE_CASCADE.get(M)
     if hit is None:
         if len(_ONE_CASCADE) >= 4096:
             _ONE_CASCADE.clear()
         rmap = np.empty((M, 2), dtype=np.int64)
         rmap[:, 0] = np.arange(M)
         rmap[:, 1] = PRM_HEADER + np.arange(M)
-        hit = _ONE_CASCADE[(M, R)] = (rmap, np.zeros((1, 1), dtype=np.int64),
-                                      np.full(R, -1, dtype=np.int64),
-                                      np.zeros(1, dtype=np.int64))
+        hit = _ONE_CASCADE[M] = (rmap, np.zeros((1, 1), dtype=np.int64),
+                                 np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64))
         for a in hit:
             a.flags.writeable = False
     return hit
 
 
-def _layout(sizes: tuple[int, ...], ref_ids: tuple[int, ...] | None) -> np.ndarray:
-    """A fresh ``lvl`` array (see ``run_program``'s ``lv``) for levels of these row counts
-    blended towards these offsets: copied from a template built once per structure (a stack
-    keeps its structure over many ticks; only β and the rows change)."""
-    key = (sizes, ref_ids)
+def _layout(sizes: tuple[int, ...]) -> np.ndarray:
+    """A fresh ``level_table`` (see ``run_program``) for levels of these row counts: copied
+    from a template built once per structure (a stack of row starts, no offsets)."""
+    key = sizes
     lvl = _LAYOUTS.get(key)
     if lvl is None:
-        if len(_LAYOUTS) >= 4096:  # bounded: structures seen long ago are rebuilt if needed
+        if len(_LAYOUTS) >= 4096:
             _LAYOUTS.clear()
         L = len(sizes)
         lvl = np.zeros((4, L + 1), dtype=np.int64)
         if L:
             np.cumsum(sizes, out=lvl[0, 1:])
         lvl[1] = -1
-        if ref_ids is not None:
-            lvl[1, :L] = ref_ids
         _LAYOUTS[key] = lvl
     return lvl.copy()
 
@@ -188,16 +176,12 @@ def _layout(sizes: tuple[int, ...], ref_ids: tuple[int, ...] | None) -> np.ndarr
 class Cascade:
     """One cascade as the one-cascade program ``run_program`` reads (see
     :meth:`Workspace.run`): ``rows`` its levels' rows stacked, then the hard rows; ``fb`` their
-    lower and upper bounds, the rows' β and (written) the bounds used; ``prm`` the header
-    (tolerances, damping), each row's β and the cascade's reference weight (``weight`` < 1: the
-    kernel widens its two-sided hard rows by ``1 / weight`` and damps it, see ``run_program``);
-    ``refs_x`` the offsets' solutions; ``x`` the answer."""
+    lower and upper bounds, the rows' β (all 1) and (written) the bounds used; ``prm`` the
+    header (tolerances, damping) and each row's β; ``x`` the answer."""
 
-    __slots__ = ("rows", "fb", "lvl", "refs_x", "meta", "prm", "xs", "out", "k", "L", "M", "x",
-                 "tq")
+    __slots__ = ("rows", "fb", "lvl", "refs_x", "meta", "prm", "xs", "out", "L", "M", "x", "tq")
 
-    def __init__(self, levels, hard: tuple[np.ndarray, np.ndarray], n: int, betas, ref_ids,
-                 n_refs: int, k: int, weight: float = 1.0) -> None:
+    def __init__(self, levels, hard: tuple[np.ndarray, np.ndarray], n: int) -> None:
         HA, hb = hard
         sizes = tuple([lvl.A.shape[0] for lvl in levels])
         M, mh, L = sum(sizes), HA.shape[0], len(sizes)
@@ -209,23 +193,14 @@ class Cascade:
             np.concatenate([lvl.upper for lvl in levels], out=fb[1, :M])
         rows[M:] = HA
         fb[:2, M:] = hb
-        prm = np.empty(PRM_HEADER + M + 1)
+        prm = np.empty(PRM_HEADER + M)
         prm[PRM_HEADER:] = 1.0
-        if betas is not None:
-            m = PRM_HEADER
-            for size, b in zip(sizes, betas):
-                if b != 1.0:
-                    prm[m:m + size] = b
-                m += size
-        prm[-1] = weight
-        self.lvl = _layout(sizes, None if ref_ids is None else tuple(ref_ids))
+        self.lvl = _layout(sizes)
         self.meta = np.array([meta_row(first_row=0, rows=M, first_level=0, levels=L, first_ref=0,
-                                       refs=n_refs, first_rmap=0, hard_rows=mh, hard_start=M,
-                                       slot=k, start_slot=-1,
-                                       weight_slot=PRM_HEADER + M if weight < 1.0 else -1)],
-                             dtype=np.int64)
-        self.rows, self.fb, self.prm, self.k, self.L, self.M = rows, fb, prm, k, L, M
-        self.refs_x = np.zeros((n_refs, n + 1))
+                                       refs=0, first_rmap=0, hard_rows=mh, hard_start=M, slot=0,
+                                       start_slot=-1)], dtype=np.int64)
+        self.rows, self.fb, self.prm, self.L, self.M = rows, fb, prm, L, M
+        self.refs_x = np.zeros((0, n + 1))
         self.xs = np.empty((1, n))
         self.x = self.xs[0]
         self.out = np.zeros(7, dtype=np.int64)
@@ -252,22 +227,11 @@ class Cascade:
     def hi_b(self) -> np.ndarray:
         return self.fb[4, :self.M]
 
-    def set_ref(self, r: int, x: np.ndarray) -> None:
-        """The solution of offset cascade ``r`` is known: ``x``."""
-        row = self.refs_x[r]
-        row[:-1] = x
-        row[-1] = 1.0
 
-
-def stack(levels, hard: tuple[np.ndarray, np.ndarray], n: int, k: int, entries=None, ref_ids=None,
-          n_refs: int = 0, weight: float = 1.0) -> Cascade:
-    """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`) in
-    snapshot slot ``k``: rows stacked, per-row β from ``entries`` (their ``beta``; None: all
-    1), ``ref_ids[i]`` the offset solution level i is blended towards (−1: none); ``weight``
-    < 1: a reference cascade of that weight (its hard rows widened and its levels damped by
-    the kernel)."""
-    betas = None if entries is None else [e.beta for e in entries]
-    return Cascade(levels, hard, n, betas, ref_ids, n_refs, k, weight)
+def stack(levels, hard: tuple[np.ndarray, np.ndarray], n: int) -> Cascade:
+    """The kernel's view of ``levels`` (and the ``hard`` block of :func:`hard_rows`): rows
+    stacked, a plain cascade (every β 1, no offsets) in snapshot slot 0."""
+    return Cascade(levels, hard, n)
 
 
 def no_hard_rows(n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -58,21 +58,21 @@ class CompiledCore:
         a cascade of weight 1 (``Λ²`` = ``problem.damping``)."""
         problem.check_columns(self.n)
         levels = problem.levels
-        c = stack(levels, self.hard_block(problem.hard), self.n, 0)
+        c = stack(levels, self.hard_block(problem.hard), self.n)
         info = self.run(c, blend_damping=problem.damping, band=problem.band)
         if info[0] != SOLVED:
             return None
         x = c.x.copy()
-        return HQPSolution(x=x, slacks=[lvl.slack(x) for lvl in levels], n_qp=int(info[3]),
+        return HQPSolution(x=x, slacks=[lvl.slack(x) for lvl in levels], n_qp=int(info[2]),
                            status=HQPStatus.SOLVED, freedom=c.freedom.tolist(),
                            withheld=float(c.tq[2, 1]))
 
     def run(self, c: Cascade, blend_damping: float = 0.0, band: float | None = None) -> np.ndarray:
         """One kernel call on the stacked cascade ``c`` (a cascade of weight 1, from its hard
-        rows; damped by ``Λ² = blend_damping``); returns its info array (status, level, offset
-        needed, level solves)."""
+        rows; damped by ``Λ² = blend_damping``); returns its info array (status, level, level
+        solves)."""
         prm = kernel_header(self.settings, NO_DAMPING, self._prm, blend_damping, band)
-        return self.workspace.run(self.kernel, c, -1, 0, 0, prm)
+        return self.workspace.run(self.kernel, c, prm)
 
     def hard_block(self, hard: Level | None) -> tuple[np.ndarray, np.ndarray]:
         """The hard rows as the kernel reads them (``[A | lower | upper]``)."""
