@@ -27,6 +27,7 @@ from hqp_bench.kernels.build import CORES  # noqa: F401 (re-exported)
 from hqp_bench.qp.backends import QPBackend
 from hqp_bench.qp.compiled import CompiledCore, kernel_header
 from hqp_bench.qp.cores import HQP_CORES, FallbackChain, SolverSettings
+from hqp_bench.qp.prepared import PreparedProblem
 from hqp_bench.qp.damping import NO_DAMPING, TransitionDamping
 from hqp_bench.qp.problem import HQPProblem, HQPSolution, HQPStatus, Level  # noqa: F401
 from hqp_bench.qp.reference import CascadeState, ReferenceCore  # noqa: F401 (re-exported)
@@ -82,6 +83,13 @@ class HierarchicalQP:
         """
         return self.chain.solve(HQPProblem(levels, hard), slot)
 
+    def prepare(self, levels: list[Level], hard: Level | None = None) -> PreparedProblem:
+        """The cascade of ``levels`` under ``hard`` built once for repeated solves: write new
+        numbers with ``update`` and call ``solve`` (:class:`~hqp_bench.qp.prepared.
+        PreparedProblem`; the same answers as :meth:`solve`, without rebuilding the kernel's
+        tables on every call)."""
+        return PreparedProblem(self, levels, hard)
+
     def solve_problem(self, problem: HQPProblem, slot: str = "") -> HQPSolution:
         """:meth:`solve` of a whole :class:`~hqp_bench.qp.problem.HQPProblem` (damping too)."""
         return self.chain.solve(problem, slot)
@@ -126,4 +134,4 @@ class HierarchicalQP:
 
 
 __all__ = ["CORES", "CascadeState", "HierarchicalQP", "HQPProblem", "HQPSolution", "HQPStatus",
-           "Level"]
+           "Level", "PreparedProblem"]
