@@ -25,7 +25,8 @@ from hqp_bench.tasks import FrameTask, JointTask, PostureTask
 from hqp_bench.tasks.frame import rotation_log
 from hqp_bench.trajectory import Ellipse, Hold, Quintic, ellipse_phase, quintic_scaling
 from hqp_bench.transition.plans import TransitionPlan
-from hqp_bench.transition.program import ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE, TickProgram
+from hqp_bench.transition.betas import BetaSlots
+from hqp_bench.transition.program import ONE_MINUS_S_SLOT, S_SLOT, TickProgram
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import blended_spec, plain_spec
 
@@ -74,12 +75,12 @@ def test_one_call_solves_what_the_cascade_solver_solves(old, new, damping):
     hard = Level(np.diag(rng.uniform(0.5, 2, N)), -20 * np.ones(N), 20 * np.ones(N))
     plan = TransitionPlan.build(old, new)
     K, ws = core.load(), Workspace(N)
-    interior = _program([blended_spec(plan, S_PROBE)], levels, hard, damping=damping)
-    start = _program([blended_spec(plan, S_TINY_PROBE)], levels, hard, damping=damping)
+    interior = _program([blended_spec(plan, BetaSlots())], levels, hard, damping=damping)
+    start = _program([blended_spec(plan, BetaSlots(start=True))], levels, hard, damping=damping)
     hqp = HierarchicalQP(N, core="reference")  # the numpy cascade, not the kernel itself
     for s in [0.0, 1e-300, 1e-25, 1e-17] + list(np.linspace(0.0, 1.0, 33)[1:-1]):
         prog = start if 1.0 - s >= 1.0 else interior
-        prog.prm[S], prog.prm[ONE_MINUS_S] = s, 1.0 - s
+        prog.prm[S_SLOT], prog.prm[ONE_MINUS_S_SLOT] = s, 1.0 - s
         assert prog.run(K, ws) == 0
         cs = CascadeSolver(hqp, hard, lambda e: levels[e.task], damping=damping)
         st = cs.solve(blended_spec(plan, float(s)), "blend")

@@ -20,7 +20,8 @@ from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.scenario.build import build
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 from hqp_bench.transition.plans import TransitionPlan
-from hqp_bench.transition.program import ONE_MINUS_S, S, S_PROBE, TickProgram
+from hqp_bench.transition.betas import BetaSlots
+from hqp_bench.transition.program import ONE_MINUS_S_SLOT, S_SLOT, TickProgram
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Entry, blended_spec, plain_spec, reference_weight, widened_hard
 from reference_hqp import solve_lexicographic
@@ -106,7 +107,7 @@ def test_references_are_the_stacks_with_widened_limits(old, new) -> None:
     plan = TransitionPlan.build(old, new)
     hqp = HierarchicalQP(N, core="reference")
     K, ws = core.load(), Workspace(N)
-    prog = TickProgram([blended_spec(plan, S_PROBE)], {("task", k): v.m for k, v in levels.items()},
+    prog = TickProgram([blended_spec(plan, BetaSlots())], {("task", k): v.m for k, v in levels.items()},
                        {}, N, hard.m, "avoidance", 0, 0)
     for _, name, A, lo, hi in prog.views:
         A[:], lo[:], hi[:] = levels[name].A, levels[name].lower, levels[name].upper
@@ -132,7 +133,7 @@ def test_references_are_the_stacks_with_widened_limits(old, new) -> None:
                                           (hard.A, hard.lower, hard.upper))[0]
             if np.abs(limited - expect).max() > 1e-3 * max(1.0, np.abs(expect).max()):
                 bound += 1  # the real limits bind in this reference: the widening matters
-        prog.prm[S], prog.prm[ONE_MINUS_S] = s, 1.0 - s
+        prog.prm[S_SLOT], prog.prm[ONE_MINUS_S_SLOT] = s, 1.0 - s
         status = prog.run(K, ws)
         if status == codes.UNSETTLED:
             continue  # the kernel hands such a tick to CascadeSolver (the controller's path)

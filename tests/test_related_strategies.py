@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from hqp_bench.qp.hqp import HierarchicalQP, Level
+from hqp_bench.transition.betas import BetaValues
 from hqp_bench.transition.plans import TransitionPlan
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import blended_spec, plain_spec
@@ -37,7 +38,7 @@ def tick_x(name, levels, plan, s, hard):
         assert st.ok, st.message
         return st.x
     cs = CascadeSolver(hqp, hard, lambda e: levels[e.task])
-    roots = strat.roots_of(plan, s, plain_spec(plan.old), plain_spec(plan.new),
+    roots = strat.roots_of(plan, BetaValues(s), plain_spec(plan.old), plain_spec(plan.new),
                            lambda: blended_spec(plan, s))
     states = [cs.solve(r, f"root{i}") for i, r in enumerate(roots)]
     assert all(st.ok for st in states)

@@ -38,8 +38,9 @@ from hqp_bench.kernels.codes import BAD_ROWS, NON_FINITE, PRM_BLEND_DAMPING, PRM
 from hqp_bench.kernels.workspace import NO_LIMITS
 from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
-from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE,
-                                          TickProgram, block_key, group_probes, split_probe)
+from hqp_bench.transition.betas import BetaSlots, BetaSource, BetaValues, split_beta
+from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S_SLOT, S_SLOT, TickProgram,
+                                          block_key)
 from hqp_bench.tasks.base import Task
 from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
@@ -289,13 +290,19 @@ class Controller:
         _write_avoidance_rows(rows, A, lo, hi)
         return Level(A, lo, hi, AVOID)
 
-    def _specs(self, s: float, group_beta: tuple[float, ...],
-               split: dict[str, tuple[int, int, float]]) -> tuple[tuple[Spec, ...], Strategy | None]:
+    def _specs(self, betas: BetaSource, n_group: int, split: dict[str, tuple[int, int]]
+               ) -> tuple[tuple[Spec, ...], Strategy | None]:
         """The cascades of this tick (the roots) and the strategy that combines their
-        solutions (None: no transition, the one root is the plain stack)."""
+        solutions (None: no transition, the one root is the plain stack). ``n_group``
+        avoidance rows, ``split[task] = (kept, singular)`` rows of the split tasks (the j-th
+        one's β: ``split_beta(j)``); their β and s from ``betas``: the tick's
+        :class:`BetaValues` (the reference path) or a program's :class:`BetaSlots`."""
+        split = {name: (kept, sing, split_beta(j))
+                 for j, (name, (kept, sing)) in enumerate(split.items())}
+
         def wrap(spec: Spec) -> Spec:
-            spec = split_spec(spec, split)
-            return with_group(AVOID, group_beta, spec, spec)
+            spec = split_spec(spec, split, betas)
+            return with_group(AVOID, n_group, betas, spec, spec)
 
         run = self.schedule.running
         if run is None:
@@ -306,14 +313,14 @@ class Controller:
         def blended() -> Spec:
             # the group level is offset by the blended cascade without it, while the blended
             # tasks are offset by the old/new stacks *with* it (exact endpoints, see docs)
-            inner = split_spec(blended_spec(plan, s, split_spec(old, split), split_spec(new, split)),
-                               split)
-            body = inner if not group_beta else split_spec(
-                blended_spec(plan, s, wrap(old), wrap(new)), split)
-            return with_group(AVOID, group_beta, inner, body)
+            inner = split_spec(blended_spec(plan, betas, split_spec(old, split, betas),
+                                            split_spec(new, split, betas)), split, betas)
+            body = inner if not n_group else split_spec(
+                blended_spec(plan, betas, wrap(old), wrap(new)), split, betas)
+            return with_group(AVOID, n_group, betas, inner, body)
 
         strat = strategy_named(run.request.strategy)
-        return strat.roots_of(plan, s, wrap(old), wrap(new), blended), strat
+        return strat.roots_of(plan, betas, wrap(old), wrap(new), blended), strat
 
     def _solve_cascades(self, s: float, group_beta: tuple[float, ...],
                         split: dict[str, tuple[int, int, float]]):
@@ -325,7 +332,9 @@ class Controller:
             st = own.solve(StrategyTick(run.plan, s, lambda name: self._level(Entry(name)),
                                         self._hard(), self.hqp))
             return st.x, st, st.n_qp, st.n_backend
-        roots, strat = self._specs(s, group_beta, split)
+        values = BetaValues(s, group_beta, tuple([beta for _, _, beta in split.values()]))
+        roots, strat = self._specs(values, len(group_beta),
+                                   {name: (kept, sing) for name, (kept, sing, _) in split.items()})
         cs = CascadeSolver(self.hqp, self._hard(), self._level, compiled=not self.use_programs,
                            damping=self.transition_damping,
                            blend_damping=self._blend_damping(s))
@@ -379,15 +388,13 @@ class Controller:
 
     def _program(self, key: tuple) -> TickProgram:
         """The tick program of the structure ``key`` (:meth:`_program_key`): the specs of
-        :meth:`_specs` made once with probe β values standing for the key's classes
-        (:mod:`hqp_bench.transition.program`)."""
+        :meth:`_specs` made once from the key's :class:`BetaSlots` (their entries refer to the
+        program's β slots: :mod:`hqp_bench.transition.program`)."""
         _, start, *rest = key
         G, full, splits = rest if rest else (0, True, ())
-        g_probe = (1.0,) * G if full else group_probes(G)
-        s_probe = S_TINY_PROBE if start else S_PROBE
-        split_probe_ = {name: (kept, sing, 0.0 if removed else split_probe(j))
-                        for j, (name, kept, sing, removed) in enumerate(splits)}
-        roots, _ = self._specs(s_probe, g_probe, split_probe_)
+        slots = BetaSlots(start=start, avoidance_full=full,
+                          split_off=tuple(removed for *_, removed in splits))
+        roots, _ = self._specs(slots, G, {name: (kept, sing) for name, kept, sing, _ in splits})
         blocks: dict[tuple[str, str], int] = {}
 
         def visit(sp) -> None:
@@ -442,8 +449,8 @@ class Controller:
             else:
                 _write_avoidance_rows(self._avoid, A, lo, hi)
         prm = prog.prm
-        prm[S] = s
-        prm[ONE_MINUS_S] = 1.0 - s
+        prm[S_SLOT] = s
+        prm[ONE_MINUS_S_SLOT] = 1.0 - s
         prm[PRM_BLEND_DAMPING] = self._blend_damping(s)
         if group_beta:
             prm[prog.group_slot:prog.group_slot + len(group_beta)] = group_beta

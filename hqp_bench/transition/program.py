@@ -14,10 +14,11 @@ the program's buffer, writes the β values into ``prm`` and makes **one** kernel
 solves every cascade the tick needs from measured rows to q̈.
 
 The tables are made from the cascade specs of :mod:`hqp_bench.transition.specs` themselves, built
-once with *probe* β values (distinct numbers in (0, 1) standing for s, 1 - s and each
-avoidance and singular activation; 0 and 1 kept exact, since they decide the structure): a
-probe in a spec names the β slot it stands for. The program therefore solves exactly the
-cascades :class:`~hqp_bench.transition.solver.CascadeSolver` would solve, level for level.
+once from the structure's :class:`~hqp_bench.transition.betas.BetaSlots`: each blended entry
+holds :class:`~hqp_bench.transition.betas.Beta` references (s, 1 - s, avoidance row i,
+singular split j), and each reference is one β slot of ``prm`` (:meth:`TickProgram.slot`). The
+program therefore solves the cascades :class:`~hqp_bench.transition.solver.CascadeSolver` solves
+for the same structure, level for level.
 """
 
 from __future__ import annotations
@@ -28,29 +29,15 @@ import numpy as np
 
 from hqp_bench.kernels.codes import META_COLUMNS, META_FIRST_LEVEL, PRM_HEADER, meta_row
 from hqp_bench.kernels.workspace import NO_DYNAMICS
+from hqp_bench.transition.betas import ONE_MINUS_S, S, Beta, BetaKind
 from hqp_bench.transition.specs import Entry, Spec
 
-# β slots of ``prm`` (after the kernel's header: tolerances and damping)
-ONE, ZERO, S, ONE_MINUS_S = PRM_HEADER, PRM_HEADER + 1, PRM_HEADER + 2, PRM_HEADER + 3
-FIRST_FREE = PRM_HEADER + 4
-S_PROBE = 0.1234567890123  # stands for s in (0, 1); 1 - S_PROBE stands for 1 - s
-# stands for an s so small (0 included) that 1 - s rounds to 1: the departing tasks are then
-# plain entries (blended_spec), the arriving ones still blended with β = s
-S_TINY_PROBE = 1e-300
-_GROUP_PROBE = 0.3  # + 1e-6 (i + 1): avoidance row i
-_SPLIT_PROBE = 0.6  # + 1e-6 (j + 1): singular split j
+# β slots of ``prm`` (after the kernel's header: tolerances and damping): 1, s, 1 - s, then
+# the avoidance rows' and the singular splits' (TickProgram.group_slot, .split_slot)
+ONE_SLOT, S_SLOT, ONE_MINUS_S_SLOT = PRM_HEADER, PRM_HEADER + 1, PRM_HEADER + 2
+FIRST_FREE = PRM_HEADER + 3
 
 AVOID_KEY = ("avoid", "")
-
-
-def group_probes(n: int) -> tuple[float, ...]:
-    """The probe β of n avoidance rows."""
-    return tuple(_GROUP_PROBE + 1e-6 * (i + 1) for i in range(n))
-
-
-def split_probe(j: int) -> float:
-    """The probe β of the j-th singular split."""
-    return _SPLIT_PROBE + 1e-6 * (j + 1)
 
 
 def block_key(entry: Entry, avoid: str) -> tuple[str, str]:
@@ -61,17 +48,14 @@ def block_key(entry: Entry, avoid: str) -> tuple[str, str]:
     return ("rot" if entry.rows else "task", entry.task)
 
 
-def reference_weight_slot(entry: Entry, parent: int, slots: dict[float, int]) -> int:
-    """The ``prm`` slot of the weight ``w = 1 - β`` of ``entry``'s offset cascade (the kernel
-    widens that cascade's torque-limit rows by ``1 / w``; :func:`~hqp_bench.transition.specs.
-    reference_weight`): the complement of a transition entry's own β slot (s ↔ 1 - s), the
-    ``parent`` cascade's slot for an avoidance or singular-split entry (per-row β). The rule of
-    ``reference_weight`` on slots, not on the probe floats: ``1 - (1 - S_PROBE)`` is not
-    ``S_PROBE`` in floating point."""
-    if type(entry.beta) is not float:
-        return parent
-    slot = slots[entry.beta]
-    return _COMPLEMENT.get(slot, parent)
+def reference_weight_beta(entry: Entry) -> Beta | None:
+    """The β whose slot holds the weight ``w = 1 - β`` of ``entry``'s offset cascade (the
+    kernel widens that cascade's torque-limit rows by ``1 / w``; :func:`~hqp_bench.transition.
+    specs.reference_weight`): the complement of a transition entry's own β (s ↔ 1 - s); None
+    for an avoidance or singular-split entry (per-row β), which passes on the weight of the
+    cascade it belongs to. (The kernel reads ``w = s`` where the reference path computes
+    ``1.0 - (1.0 - s)``.)"""
+    return _COMPLEMENT.get(entry.beta)
 
 
 _COMPLEMENT = {S: ONE_MINUS_S, ONE_MINUS_S: S}
@@ -89,7 +73,8 @@ def _common_prefix(a: Spec, b: Spec) -> int:
 class TickProgram:
     """The kernel tables and buffers of one tick structure (see the module docstring).
 
-    ``roots``: the probe specs whose solutions the tick wants (one, or several that the
+    ``roots``: the specs (built from :class:`~hqp_bench.transition.betas.BetaSlots`) whose
+    solutions the tick wants (one, or several that the
     tick's strategy combines, e.g. the old and the new stack of ``interpolate``);
     ``block_rows[key]``: the row count of each block
     (a task's, a task's rotated rows, the avoidance rows); ``n_kept[task]``: rows kept by a
@@ -101,13 +86,9 @@ class TickProgram:
                  n_kept: dict[str, int], n: int, mh: int, avoid: str, n_group: int,
                  n_split: int) -> None:
         self.n = n
-        slots = {1.0: ONE, 0.0: ZERO, S_PROBE: S, 1.0 - S_PROBE: ONE_MINUS_S, S_TINY_PROBE: S}
-        for i, b in enumerate(group_probes(n_group)):
-            slots[b] = FIRST_FREE + i
-        for j in range(n_split):
-            slots[split_probe(j)] = FIRST_FREE + n_group + j
         self.group_slot = FIRST_FREE
         self.split_slot = FIRST_FREE + n_group
+        self.n_group, self.n_split = n_group, n_split
         # blocks: the tick's rows, written by the controller; then the hard rows
         self.blocks: dict[tuple[str, str], tuple[int, int]] = {}
         r = 0
@@ -122,7 +103,10 @@ class TickProgram:
 
         def ref_slot(e: Entry, parent: int) -> int:
             # without hard rows there is nothing to widen: every cascade has weight 1
-            return reference_weight_slot(e, parent, slots) if mh else ONE
+            if not mh:
+                return ONE_SLOT
+            w = reference_weight_beta(e)
+            return parent if w is None else self.slot(w)
 
         specs: list[Spec] = []
         weights: list[int] = []
@@ -138,7 +122,7 @@ class TickProgram:
                         number(e.offset, ref_slot(e, weight))
             return c
 
-        self.roots = np.array([number(s, ONE) for s in roots], dtype=np.int64)
+        self.roots = np.array([number(s, ONE_SLOT) for s in roots], dtype=np.int64)
         C = len(specs)
         meta = np.zeros((C, META_COLUMNS), dtype=np.int64)
         lv_cols, rmap, refmap = [], [], []
@@ -151,13 +135,13 @@ class TickProgram:
                 b0, bm = self.blocks[block_key(e, avoid)]
                 m = n_kept[e.task] if e.rows == "ns" else bm
                 if e.offset is None:
-                    betas = (ONE,) * m
+                    betas = (ONE_SLOT,) * m
                     ref_of.append(-1)
                 else:
                     beta = e.beta if isinstance(e.beta, tuple) else (e.beta,) * m
                     if len(beta) != m:
                         raise ValueError(f"{e.task}: {len(beta)} β for {m} rows")
-                    betas = tuple(slots[b] for b in beta)
+                    betas = tuple(self.slot(b, e.task) for b in beta)
                     ref = (e.offset, ref_slot(e, weight))
                     k = known.get(ref)
                     if k is None:
@@ -193,19 +177,36 @@ class TickProgram:
         self.refx = np.zeros((n_ref, n + 1))
         self.xs = np.zeros((C, n))
         self.prm = np.zeros(FIRST_FREE + n_group + n_split)
-        self.prm[ONE] = 1.0
+        self.prm[ONE_SLOT] = 1.0
         self.out = np.zeros(6 + C, dtype=np.int64)
         # q̈ and τ of a one-root program run with the dynamics; [2, 0]: the largest
         # |τ_i| / τ_max,i of the reference cascades solved (0: none; ReferenceUse)
         self.tq = np.zeros((3, n))
         self.specs = specs
         # whether the program has reference cascades (solved with widened torque limits)
-        self.has_references = any(w != ONE for w in weights)
+        self.has_references = any(w != ONE_SLOT for w in weights)
         # the views the controller writes each tick: (kind, task, A, lower, upper) per block
         self.views = [(kind, name) + self.block_views((kind, name)) for kind, name in self.blocks]
         self.hard = self.hard_views()
         self.n_cascades, self.max_levels = C, max_levels
         self.max_rows = max_rows + mh  # inherited rows of a cascade: at most its own + hard
+
+    def slot(self, beta: Beta, task: str = "") -> int:
+        """The ``prm`` slot of a β reference (``task``: the entry's, for the message)."""
+        if not isinstance(beta, Beta):
+            raise TypeError(f"{task}: β {beta!r} is a value, not a reference to a β slot (build "
+                            "a tick program's specs from BetaSlots)")
+        kind = beta.kind
+        if kind is BetaKind.ONE:
+            return ONE_SLOT
+        if kind is BetaKind.S:
+            return S_SLOT
+        if kind is BetaKind.ONE_MINUS_S:
+            return ONE_MINUS_S_SLOT
+        i, n = beta.index, self.n_group if kind is BetaKind.AVOIDANCE else self.n_split
+        if not 0 <= i < n:
+            raise ValueError(f"{task}: {beta!r} beyond the program's {n} {kind.value} slots")
+        return (self.group_slot if kind is BetaKind.AVOIDANCE else self.split_slot) + i
 
     def hard_views(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The hard rows' A, lower and upper, to be written each tick."""

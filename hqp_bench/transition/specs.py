@@ -1,6 +1,13 @@
 """Cascade specs: a cascade is a tuple of :class:`Entry` (task, β, the cascade whose solution
 the blended rows are offset by); the plain, blended (eqs. 11, 13-17), split (eqs. 20-22) and
 grouped specs, and the blending of one level (eq. 11).
+
+The builders name each β (:mod:`hqp_bench.transition.betas`) and take it from a source: the
+tick's :class:`~hqp_bench.transition.betas.BetaValues` (the entries hold numbers: the spec
+:class:`~hqp_bench.transition.solver.CascadeSolver` solves; a float ``s`` stands for
+``BetaValues(s)``) or a tick program's :class:`~hqp_bench.transition.betas.BetaSlots` (the
+entries hold the :class:`~hqp_bench.transition.betas.Beta` references that
+:class:`~hqp_bench.transition.program.TickProgram` maps to its β slots).
 """
 
 from __future__ import annotations
@@ -11,20 +18,26 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from hqp_bench.qp.problem import Level
+from hqp_bench.transition.betas import (ONE, ONE_MINUS_S, S, Beta, BetaSource, BetaValues,
+                                        avoidance_beta)
 from hqp_bench.transition.plans import ARRIVE, KEEP, TransitionPlan
+
+BetaOf = float | Beta  # what an entry holds for one β: its value, or the reference to it
 
 
 class Entry:
     """One level of a cascade spec (an immutable value, hashable, compared by value).
 
-    ``beta`` is a float (all rows) or a tuple (one per row); ``offset`` is the spec whose
-    solution the blended rows are pulled towards (``None``: the task with its own bounds).
+    ``beta`` is one β (all rows) or a tuple (one per row), each a float or a
+    :class:`~hqp_bench.transition.betas.Beta` reference (the module docstring); ``offset`` is
+    the spec whose solution the blended rows are pulled towards (``None``: the task with its
+    own bounds, ``beta`` 1.0 in either kind of spec).
     ``rows`` optionally selects a subset of the task's rows (e.g. a singular split).
     """
 
     __slots__ = ("task", "beta", "offset", "rows", "_hash")
 
-    def __init__(self, task: str, beta: float | tuple[float, ...] = 1.0,
+    def __init__(self, task: str, beta: BetaOf | tuple[BetaOf, ...] = 1.0,
                  offset: "tuple[Entry, ...] | None" = None, rows: str = "") -> None:
         # A few specs are built and looked up many times per tick: the hash is computed once
         # (nested tuples would otherwise rehash their whole tree on every lookup).
@@ -81,66 +94,77 @@ def _plain_entry(name: str) -> Entry:
     return Entry(name)
 
 
-def blended_spec(plan: TransitionPlan, s: float, old: Spec | None = None,
+def beta_source(betas: BetaSource | float) -> BetaSource:
+    """``betas`` itself, or ``BetaValues(s)`` for a profile value ``s``."""
+    return BetaValues(betas) if isinstance(betas, (int, float)) else betas
+
+
+def blended_spec(plan: TransitionPlan, betas: BetaSource | float, old: Spec | None = None,
                  new: Spec | None = None) -> Spec:
-    """The blended cascade of a plan at profile value s (eqs. 11, 13-17).
+    """The blended cascade of a plan (eqs. 11, 13-17): an arriving task blended with β = s, a
+    departing one with 1 - s, each plain where its β is full (``betas``: the module docstring).
 
     ``old``/``new`` are the cascades whose solutions the arriving/departing tasks are offset by
     (default: the plain old and new stacks).
     """
+    betas = beta_source(betas)
     old = plain_spec(plan.old) if old is None else old
     new = plain_spec(plan.new) if new is None else new
-    betas = plan.betas(s)
     out = []
     for name in plan.order:
         k = plan.kind[name]
-        b = betas[name]
-        if k == KEEP or b >= 1.0:
+        ref = S if k == ARRIVE else ONE_MINUS_S
+        if k == KEEP or betas.full(ref):
             out.append(_plain_entry(name))
         else:
-            out.append(Entry(name, b, old if k == ARRIVE else new))
+            out.append(Entry(name, betas.beta(ref), old if k == ARRIVE else new))
     return tuple(out)
 
 
-def split_spec(spec: Spec, split: Mapping[str, tuple[int, int, float]]) -> Spec:
+def split_spec(spec: Spec, split: Mapping[str, tuple[int, int, Beta]], betas: BetaSource) -> Spec:
     """Apply the singular split (eqs. 20-22) to the plain entries of ``spec`` (recursively).
 
     ``split[task] = (n_kept, n_singular, β_s)``: the task's level becomes its rotated rows
     ``Qᵀ J`` with the singular ones blended out towards the stack without them (eq. 11, β_s
-    falling); at β_s = 0 only the kept rows remain.
+    falling; ``β_s`` the split's :func:`~hqp_bench.transition.betas.split_beta`, taken from
+    ``betas``); where β_s is off (0) only the kept rows remain.
     """
     if not split:
         return spec
 
     def visit(e: Entry) -> Entry:
-        return e if e.offset is None else Entry(e.task, e.beta, split_spec(e.offset, split), e.rows)
+        return e if e.offset is None else Entry(e.task, e.beta, split_spec(e.offset, split, betas),
+                                                e.rows)
 
     ns = tuple(Entry(e.task, rows="ns") if (e.plain and e.rows == "" and e.task in split)
                else visit(e) for e in spec)
     out = []
     for e in spec:
         if e.plain and e.rows == "" and e.task in split:
-            kept, sing, beta = split[e.task]
-            if beta <= 0.0:
+            kept, sing, ref = split[e.task]
+            if betas.off(ref):
                 out.append(Entry(e.task, rows="ns"))
             else:
-                out.append(Entry(e.task, (1.0,) * kept + (beta,) * sing, ns, "split"))
+                out.append(Entry(e.task, (betas.beta(ONE),) * kept + (betas.beta(ref),) * sing,
+                                 ns, "split"))
         else:
             out.append(visit(e))
     return tuple(out)
 
 
-def with_group(group: str, beta: tuple[float, ...], reference: Spec, body: Spec) -> Spec:
-    """Put the avoidance level ``group`` on top of ``body`` (eq. 11, per-row β).
+def with_group(group: str, rows: int, betas: BetaSource, reference: Spec, body: Spec) -> Spec:
+    """Put the avoidance level ``group`` of ``rows`` rows on top of ``body`` (eq. 11, per-row
+    β: :func:`~hqp_bench.transition.betas.avoidance_beta`, taken from ``betas``).
 
     Rows with β < 1 are offset by the solution of ``reference`` (the same stack without the
     group level); a fully active group needs no offset.
     """
-    if not beta:
+    if not rows:
         return body
-    if all(b >= 1.0 for b in beta):
+    refs = [avoidance_beta(i) for i in range(rows)]
+    if all(betas.full(r) for r in refs):
         return (Entry(group),) + body
-    return (Entry(group, beta, reference),) + body
+    return (Entry(group, tuple(betas.beta(r) for r in refs), reference),) + body
 
 
 def reference_weight(entry: Entry, parent: float) -> float:
@@ -149,10 +173,15 @@ def reference_weight(entry: Entry, parent: float) -> float:
     entry (per-row β) passes on the weight of the cascade it belongs to (``parent``; 1 for the
     applied cascade). The reference cascade is solved with its torque limits widened by
     ``1 / w`` (:func:`widened_hard`; docs/transitions.md, "Torque limits in the reference
-    cascades")."""
-    if type(entry.beta) is not float:
-        return parent
-    return 1.0 - entry.beta
+    cascades"). The entry holds numbers (a spec built from
+    :class:`~hqp_bench.transition.betas.BetaValues`)."""
+    beta = entry.beta
+    if type(beta) is float:
+        return 1.0 - beta
+    if isinstance(beta, Beta):
+        raise TypeError(f"{entry.task}: {beta!r} is a reference, not a value (a tick program's "
+                        "spec; CascadeSolver solves a spec built from the tick's BetaValues)")
+    return parent
 
 
 def two_sided_rows(hard: Level) -> np.ndarray:
@@ -207,5 +236,5 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
     return Level.trusted(level.A, lo, hi, level.name)
 
 
-__all__ = ["Entry", "Spec", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level",
+__all__ = ["BetaOf", "Entry", "Spec", "beta_source", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level",
            "reference_weight", "two_sided_rows", "widened_hard"]

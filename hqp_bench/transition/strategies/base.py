@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Callable, ClassVar, Sequence
 import numpy as np
 
 from hqp_bench.qp.problem import Level
+from hqp_bench.transition.betas import BetaSource
 from hqp_bench.transition.plans import TransitionPlan
 from hqp_bench.registry import Registry
 from hqp_bench.transition.specs import Spec
@@ -80,9 +81,11 @@ class Strategy:
         blended cascade of eqs. 11-17 (the same wrapping) when the strategy wants it."""
         raise NotImplementedError
 
-    def roots_of(self, plan: TransitionPlan, s: float, old: Spec, new: Spec,
+    def roots_of(self, plan: TransitionPlan, betas: BetaSource, old: Spec, new: Spec,
                  blended: Callable[[], Spec]) -> tuple[Spec, ...]:
-        """:meth:`roots`, for a strategy whose cascades depend on the plan and on s."""
+        """:meth:`roots`, for a strategy that builds its cascades from the plan itself, its β
+        taken from ``betas`` (:mod:`hqp_bench.transition.betas`: the tick's values, or a tick
+        program's slots)."""
         return self.roots(old, new, blended)
 
     def combine(self, s: float, xs: Sequence[np.ndarray]) -> np.ndarray:

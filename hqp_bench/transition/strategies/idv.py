@@ -21,8 +21,9 @@ from __future__ import annotations
 
 from typing import Callable
 
+from hqp_bench.transition.betas import ONE_MINUS_S, S, BetaSource
 from hqp_bench.transition.plans import KEEP, TransitionPlan
-from hqp_bench.transition.specs import Entry, Spec
+from hqp_bench.transition.specs import Entry, Spec, beta_source
 from hqp_bench.transition.strategies.base import StackFacts, Strategy, register_strategy
 
 ARRIVING, DEPARTING, KEPT = "arriving", "departing", "kept"
@@ -50,9 +51,11 @@ def fixed_structure(plan: TransitionPlan) -> tuple[tuple[str, str], ...]:
     return tuple(out)
 
 
-def idv_spec(plan: TransitionPlan, s: float) -> Spec:
-    """The fixed structure at profile value s, each moving copy offset by the structure
-    without it (recursively)."""
+def idv_spec(plan: TransitionPlan, betas: BetaSource | float) -> Spec:
+    """The fixed structure, each moving copy offset by the structure without it (recursively);
+    an arriving copy blended with β = s, a departing one with 1 - s, each plain where its β is
+    full (``betas``: :func:`~hqp_bench.transition.specs.blended_spec`)."""
+    betas = beta_source(betas)
     copies = fixed_structure(plan)
     memo: dict[frozenset, Spec] = {}
 
@@ -64,8 +67,11 @@ def idv_spec(plan: TransitionPlan, s: float) -> Spec:
         for i, (task, role) in enumerate(copies):
             if i in removed:
                 continue
-            beta = 1.0 if role == KEPT else (s if role == ARRIVING else 1.0 - s)
-            out.append(Entry(task) if beta >= 1.0 else Entry(task, beta, without(removed | {i})))
+            ref = S if role == ARRIVING else ONE_MINUS_S
+            if role == KEPT or betas.full(ref):
+                out.append(Entry(task))
+            else:
+                out.append(Entry(task, betas.beta(ref), without(removed | {i})))
         spec = memo[removed] = tuple(out)
         return spec
 
@@ -88,6 +94,6 @@ class IntermediateDesiredValues(Strategy):
     def roots(self, old: Spec, new: Spec, blended: Callable[[], Spec]) -> tuple[Spec, ...]:
         raise NotImplementedError("idv builds its cascade from the plan (roots_of)")
 
-    def roots_of(self, plan: TransitionPlan, s: float, old: Spec, new: Spec,
+    def roots_of(self, plan: TransitionPlan, betas: BetaSource, old: Spec, new: Spec,
                  blended: Callable[[], Spec]) -> tuple[Spec, ...]:
-        return (idv_spec(plan, s),)
+        return (idv_spec(plan, betas),)
