@@ -10,7 +10,8 @@ Four modules:
   and which blends out towards the new stack's solution (``depart``, β: 1 → 0, eq. 11 removal /
   the task moving down in eq. 17), and in which order the blended cascade holds them.
 * **Cascade specs** (:mod:`.specs`): a cascade is a tuple of ``Entry`` (task, β, the cascade
-  whose solution the blended rows are offset by), **and their solver** (:mod:`.solver`):
+  whose solution the blended rows are offset by; each β by name, :mod:`.betas`: the tick's
+  value, or a reference to a tick program's slot), **and their solver** (:mod:`.solver`):
   ``CascadeSolver`` solves a spec, solving the offset cascades first, every cascade at most
   once per tick, and every prefix shared by several cascades once.
 
