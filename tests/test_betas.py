@@ -89,6 +89,10 @@ def test_a_value_is_no_slot_and_a_reference_no_value():
         TickProgram([blended_spec(plan, 0.75)], blocks, {}, 3, 0, "avoid", 0, 0)
     entry = blended_spec(plan, BetaSlots())[0]
     assert entry.beta is ONE_MINUS_S
-    with pytest.raises(TypeError, match="is a reference, not a value"):
+    with pytest.raises(TypeError, match="holds references, not values"):
         reference_weight(entry, 1.0)
+    group = with_group("avoid", 2, BetaSlots(), plain_spec(["A"]), plain_spec(["A"]))[0]
+    with pytest.raises(TypeError, match="holds references, not values"):
+        reference_weight(group, 1.0)
+    assert reference_weight(Entry("avoid", (0.5, 1.0), plain_spec(["A"])), 0.25) == 0.25
     assert reference_weight(blended_spec(plan, 0.75)[0], 1.0) == 1.0 - (1.0 - 0.75)

@@ -178,9 +178,9 @@ def reference_weight(entry: Entry, parent: float) -> float:
     beta = entry.beta
     if type(beta) is float:
         return 1.0 - beta
-    if isinstance(beta, Beta):
-        raise TypeError(f"{entry.task}: {beta!r} is a reference, not a value (a tick program's "
-                        "spec; CascadeSolver solves a spec built from the tick's BetaValues)")
+    if isinstance(beta, Beta) or (type(beta) is tuple and any(isinstance(b, Beta) for b in beta)):
+        raise TypeError(f"{entry.task}: β {beta!r} holds references, not values (a tick "
+                        "program's spec; CascadeSolver solves a spec built from BetaValues)")
     return parent
 
 
@@ -236,5 +236,5 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
     return Level.trusted(level.A, lo, hi, level.name)
 
 
-__all__ = ["BetaOf", "Entry", "Spec", "beta_source", "plain_spec", "blended_spec", "split_spec", "with_group", "blend_level",
-           "reference_weight", "two_sided_rows", "widened_hard"]
+__all__ = ["BetaOf", "Entry", "Spec", "beta_source", "plain_spec", "blended_spec", "split_spec",
+           "with_group", "blend_level", "reference_weight", "two_sided_rows", "widened_hard"]
