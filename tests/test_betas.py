@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import pytest
 
-from hqp_bench.transition.betas import (ONE, ONE_MINUS_S, S, Beta, BetaSlots, BetaValues,
+from hqp_bench.transition.betas import (ONE, ONE_MINUS_S, S, ZERO, Beta, BetaSlots, BetaValues,
                                         avoidance_beta, split_beta)
-from hqp_bench.transition.plans import TransitionPlan
+from hqp_bench.transition.plans import DEPART, TransitionPlan
 from hqp_bench.transition.program import (FIRST_FREE, ONE_MINUS_S_SLOT, ONE_SLOT, S_SLOT,
-                                          TickProgram)
+                                          ZERO_SLOT, TickProgram)
 from hqp_bench.transition.specs import (Entry, Spec, blended_spec, plain_spec, reference_weight,
                                         split_spec, with_group)
 from hqp_bench.transition.strategies.idv import idv_spec
@@ -50,6 +50,19 @@ def test_a_programs_transition_specs_are_the_ticks_with_references(old, new, s):
     assert _evaluated(idv_spec(plan, slots), values) == idv_spec(plan, values)
 
 
+@pytest.mark.parametrize("old,new", PLANS)
+def test_the_end_structure_is_the_specs_at_s_1(old, new):
+    """``BetaSlots(end=True)``: the arriving tasks plain, the departing ones blended with the
+    constant ZERO (1 - s at s = 1)."""
+    plan = TransitionPlan.build(old, new)
+    values, slots = BetaValues(1.0), BetaSlots(end=True)
+    for build in (blended_spec, idv_spec):
+        spec = build(plan, slots)
+        assert _evaluated(spec, values) == build(plan, values)
+        blended = {e.beta for e in spec if not e.plain}
+        assert blended == ({ZERO} if DEPART in plan.kind.values() else set())
+
+
 @pytest.mark.parametrize("group", [(), (1.0,), (1.0, 1.0), (0.0, 0.4), (1.0, 0.2, 0.7)])
 @pytest.mark.parametrize("split_b", [(), (0.0,), (0.3,), (0.5, 0.0)])
 def test_grouped_and_split_specs_are_the_ticks_with_references(group, split_b):
@@ -74,7 +87,9 @@ def test_the_reference_names_its_slot():
     """Each β reference is one slot of ``prm``: 1, s, 1 - s, then the avoidance rows', then
     the splits'; one beyond the program's rows or splits is refused."""
     prog = TickProgram([plain_spec(["A"])], {("task", "A"): 2}, {}, 3, 0, "avoid", 2, 1)
-    assert [prog.slot(b) for b in (ONE, S, ONE_MINUS_S)] == [ONE_SLOT, S_SLOT, ONE_MINUS_S_SLOT]
+    assert [prog.slot(b) for b in (ONE, ZERO, S, ONE_MINUS_S)] == [ONE_SLOT, ZERO_SLOT, S_SLOT,
+                                                                   ONE_MINUS_S_SLOT]
+    assert prog.prm[ONE_SLOT] == 1.0 and prog.prm[ZERO_SLOT] == 0.0
     assert [prog.slot(avoidance_beta(i)) for i in range(2)] == [FIRST_FREE, FIRST_FREE + 1]
     assert prog.slot(split_beta(0)) == FIRST_FREE + 2 == prog.prm.size - 1
     for beyond in (avoidance_beta(2), split_beta(1)):

@@ -25,6 +25,7 @@ from functools import lru_cache
 
 class BetaKind(Enum):
     ONE = "1"
+    ZERO = "0"
     S = "s"
     ONE_MINUS_S = "1 - s"
     AVOIDANCE = "avoidance row"
@@ -47,6 +48,7 @@ class Beta:
 
 
 ONE = Beta(BetaKind.ONE)
+ZERO = Beta(BetaKind.ZERO)  # a program's 1 - s at s = 1 (BetaSlots.end)
 S = Beta(BetaKind.S)
 ONE_MINUS_S = Beta(BetaKind.ONE_MINUS_S)
 
@@ -83,7 +85,7 @@ class BetaValues:
             return self.avoidance[ref.index]
         if kind is BetaKind.SPLIT:
             return self.split[ref.index]
-        return 1.0
+        return 0.0 if kind is BetaKind.ZERO else 1.0
 
     def full(self, ref: Beta) -> bool:
         return self.beta(ref) >= 1.0
@@ -98,20 +100,24 @@ class BetaSlots:
 
     What the structure fixes: ``start``, 1 - s rounds to 1 (a transition's first ticks: the
     departing tasks keep their own bounds, the arriving ones are blended with β = s);
+    ``end``, s = 1 (the arriving tasks keep their own bounds, the departing ones are blended
+    with the constant ``ZERO``; the controller's structure key does not tell s = 1 apart and
+    never sets it, a caller that solves the tick at s = 1 as a program does);
     ``avoidance_full``, every avoidance row has β = 1 (the level keeps its own bounds);
-    ``split_off[j]``, split j has β = 0 (only its kept rows). s is never full here: the
-    structure key does not tell s = 1 apart, so a program keeps the arriving tasks blended
-    with β = s."""
+    ``split_off[j]``, split j has β = 0 (only its kept rows)."""
 
     start: bool = False
+    end: bool = False
     avoidance_full: bool = False
     split_off: tuple[bool, ...] = ()
 
     def beta(self, ref: Beta) -> Beta:
-        return ref
+        return ZERO if self.end and ref.kind is BetaKind.ONE_MINUS_S else ref
 
     def full(self, ref: Beta) -> bool:
         kind = ref.kind
+        if kind is BetaKind.S:
+            return self.end
         if kind is BetaKind.ONE_MINUS_S:
             return self.start
         if kind is BetaKind.AVOIDANCE:
@@ -125,4 +131,4 @@ class BetaSlots:
 BetaSource = BetaValues | BetaSlots
 
 __all__ = ["Beta", "BetaKind", "BetaSlots", "BetaSource", "BetaValues", "ONE", "ONE_MINUS_S", "S",
-           "avoidance_beta", "split_beta"]
+           "ZERO", "avoidance_beta", "split_beta"]

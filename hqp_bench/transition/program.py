@@ -32,10 +32,11 @@ from hqp_bench.kernels.workspace import NO_DYNAMICS
 from hqp_bench.transition.betas import ONE_MINUS_S, S, Beta, BetaKind
 from hqp_bench.transition.specs import Entry, Spec
 
-# β slots of ``prm`` (after the kernel's header: tolerances and damping): 1, s, 1 - s, then
-# the avoidance rows' and the singular splits' (TickProgram.group_slot, .split_slot)
-ONE_SLOT, S_SLOT, ONE_MINUS_S_SLOT = PRM_HEADER, PRM_HEADER + 1, PRM_HEADER + 2
-FIRST_FREE = PRM_HEADER + 3
+# β slots of ``prm`` (after the kernel's header: tolerances and damping): 1, 0, s, 1 - s,
+# then the avoidance rows' and the singular splits' (TickProgram.group_slot, .split_slot)
+ONE_SLOT, ZERO_SLOT, S_SLOT, ONE_MINUS_S_SLOT = (PRM_HEADER, PRM_HEADER + 1, PRM_HEADER + 2,
+                                                 PRM_HEADER + 3)
+FIRST_FREE = PRM_HEADER + 4
 
 AVOID_KEY = ("avoid", "")
 
@@ -52,8 +53,8 @@ def reference_weight_beta(entry: Entry) -> Beta | None:
     """The β whose slot holds the weight ``w = 1 - β`` of ``entry``'s offset cascade (the
     kernel widens that cascade's torque-limit rows by ``1 / w``; :func:`~hqp_bench.transition.
     specs.reference_weight`): the complement of a transition entry's own β (s ↔ 1 - s); None
-    for an avoidance or singular-split entry (per-row β), which passes on the weight of the
-    cascade it belongs to. (The kernel reads ``w = s`` where the reference path computes
+    for an avoidance or singular-split entry (per-row β) and for ``ZERO``, which pass on the
+    weight of the cascade they belong to. (The kernel reads ``w = s`` where the reference path computes
     ``1.0 - (1.0 - s)``.)"""
     return _COMPLEMENT.get(entry.beta)
 
@@ -199,6 +200,8 @@ class TickProgram:
         kind = beta.kind
         if kind is BetaKind.ONE:
             return ONE_SLOT
+        if kind is BetaKind.ZERO:
+            return ZERO_SLOT
         if kind is BetaKind.S:
             return S_SLOT
         if kind is BetaKind.ONE_MINUS_S:
