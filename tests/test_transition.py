@@ -7,6 +7,7 @@ import pytest
 
 from hqp_bench.qp.hqp import HierarchicalQP, Level
 from hqp_bench.model.robot import RobotModel
+from hqp_bench.transition.betas import S, BetaValues
 from hqp_bench.transition.plans import ARRIVE, DEPART, KEEP, TransitionPlan
 from hqp_bench.transition.profiles import PROFILES, Activation, smoothstep, tanh_sigmoid
 from hqp_bench.transition.program_solver import ProgramSolver
@@ -309,11 +310,11 @@ def test_blended_entry_without_freedom_skips_its_offset_cascade():
     top = Level(rng.normal(size=(N, N)), *(2 * [rng.normal(size=N)]), "top")
     low = Level(rng.normal(size=(2, N)), *(2 * [rng.normal(size=2)]), "low")
     levels = {"top": top, "low": low}
-    def spec_of(b):
-        return (plain_spec(["top"])[0], Entry("low", b, plain_spec(["low", "top"])))
+    def spec_of(betas):  # "low" arriving: β = s
+        return (plain_spec(["top"])[0], Entry("low", betas.beta(S), plain_spec(["low", "top"])))
 
     cs = solver_for(levels)
-    st = cs.solve(spec_of(0.3))
+    st = cs.solve(spec_of(BetaValues(0.3)))
     tick = compiled_for(levels).solve(lambda b: [spec_of(b)], 0.3)
     for st, n_qp in ((st, cs.n_qp), (tick.states[0], tick.n_qp)):  # reference, compiled
         assert st.ok and n_qp == 1

@@ -5,9 +5,10 @@ call), made once per structure, falling back to
 does not settle. For callers outside the controller: the scaling bench and the tests that
 hold the compiled core's cascades against the reference core's.
 
-The specs come from ``roots_of(s)``, a function of the transition's profile value (the
-controller's ``_specs``): called with the program's probe β to make the program, with ``s``
-itself for the fallback (at s = 1 with 1.0 for both). Entries are plain or transition-blended (β = s or 1 - s); avoidance
+The specs come from ``roots_of(betas)``, a function of the tick's β source
+(:mod:`hqp_bench.transition.betas`; the controller's ``_specs``): called with the structure's
+``BetaSlots`` to make the program (at s = 1 ``BetaSlots(end=True)``), with the tick's
+``BetaValues`` for the fallback. Entries are plain or transition-blended (β = s or 1 - s); avoidance
 rows and singular splits are the controller's.
 """
 
@@ -22,14 +23,14 @@ from hqp_bench.kernels.codes import (BAD_ROWS, META_FIRST_LEVEL, META_FIRST_ROW,
                                      META_ROWS, PRM_BLEND_DAMPING, PRM_HEADER, SOLVED)
 from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
-from hqp_bench.transition.program import (ONE_MINUS_S, S, S_PROBE, S_TINY_PROBE, TickProgram,
-                                          block_key)
+from hqp_bench.transition.betas import BetaSlots, BetaSource, BetaValues
+from hqp_bench.transition.program import ONE_MINUS_S_SLOT, S_SLOT, TickProgram, block_key
 from hqp_bench.transition.solver import CascadeSolver
 from hqp_bench.transition.specs import Spec
 
 __all__ = ["ProgramSolver", "ProgramState", "SolvedTick"]
 
-RootsOf = Callable[[float], Sequence[Spec]]
+RootsOf = Callable[[BetaSource], Sequence[Spec]]
 
 
 class ProgramState:
@@ -88,7 +89,7 @@ class SolvedTick:
 
 class ProgramSolver:
     """Solves the cascade specs of a tick by the compiled core of ``hqp`` (see the module
-    docstring); one tick program per structure (the probe specs), kept across ticks.
+    docstring); one tick program per structure (the BetaSlots specs), kept across ticks.
     ``levels(task)`` is the task's (unblended) level, ``hard`` the hard rows (both may be
     replaced between ticks, with the same shapes: a program keeps its row counts);
     ``damping``: the reference cascades', ``blend_damping``: the ``Λ²`` of the cascades of
@@ -105,13 +106,14 @@ class ProgramSolver:
         self._programs: dict[tuple, TickProgram] = {}
 
     def solve(self, roots_of: RootsOf, s: float = 1.0) -> SolvedTick:
-        """The roots ``roots_of(s)`` at profile value ``s``: in one call of the tick program,
-        or, when it does not settle them, by :class:`CascadeSolver` (the reference core)."""
-        # the probe β of the program's structure: the controller's (1 - s rounds to 1: the
-        # departing tasks are plain entries); at s = 1 the specs themselves (β 0 or 1 only:
-        # the arriving tasks are plain entries, which the controller meets as the new stack)
-        probe = 1.0 if s >= 1.0 else S_TINY_PROBE if 1.0 - s >= 1.0 else S_PROBE
-        roots = tuple(roots_of(probe))
+        """The roots ``roots_of(betas)`` at profile value ``s``: in one call of the tick
+        program, or, when it does not settle them, by :class:`CascadeSolver` (the reference
+        core)."""
+        # the β of the program's structure: the controller's (1 - s rounds to 1: the departing
+        # tasks are plain entries); at s = 1 the end's (the arriving tasks are plain entries,
+        # which the controller meets as the new stack; the departing ones blended with 0)
+        values = BetaValues(s)
+        roots = tuple(roots_of(BetaSlots(start=1.0 - s >= 1.0, end=s >= 1.0)))
         prog = self._programs.get(roots)
         if prog is None:
             prog = self._programs[roots] = self._program(roots)
@@ -123,7 +125,7 @@ class ProgramSolver:
             A, lo, hi = prog.hard
             A[:], lo[:], hi[:] = self.hard.A, self.hard.lower, self.hard.upper
         prm = prog.prm
-        prm[S], prm[ONE_MINUS_S] = s, 1.0 - s
+        prm[S_SLOT], prm[ONE_MINUS_S_SLOT] = s, 1.0 - s
         prm[PRM_BLEND_DAMPING] = self.blend_damping
         status = prog.run(hqp._kernel, hqp.workspace)
         if status == SOLVED:
@@ -133,7 +135,7 @@ class ProgramSolver:
             hqp.n_reference += 1
         cs = CascadeSolver(hqp, self.hard, lambda e: levels(e.task), damping=self.damping,
                            blend_damping=self.blend_damping)
-        states = [cs.solve(root, f"root{i}") for i, root in enumerate(roots_of(s))]
+        states = [cs.solve(root, f"root{i}") for i, root in enumerate(roots_of(values))]
         return SolvedTick(states, cs.n_qp, cs.n_backend_qp, False)
 
     def _program(self, roots: tuple[Spec, ...]) -> TickProgram:
