@@ -80,7 +80,7 @@ def _run_scenario(name, seconds, overrides=()):
         st = plant.read()
         out = ctl.step(st.t, st.q, st.qd)
         assert out.ok, out.message
-        for prog in ctl._programs.values():
+        for prog in ctl.programs.programs.values():
             hit = prog.blocks.get(AVOID_KEY)
             avoid_ticks += bool(hit and hit[1])
         plant.write(out.tau)

@@ -178,7 +178,7 @@ def test_the_tick_program_gives_the_checked_path_s_torques(name, seconds, abrupt
             plant.step()
         runs.append((np.array(taus), nqp, [(e.kind, e.detail) for e in ctl.events], ctl, missed))
     (ta, qa, ea, fast, missed), (tb, qb, eb, _, _) = runs
-    assert fast._programs, "the tick program was not used"
+    assert fast.programs.programs, "the tick program was not used"
     # every tick the program did not settle was a level handed to the QP backend (none a
     # refused row); the shipped scenarios have none (the swap inside the split has a few)
     assert fast.n_program_misses == fast.hqp.n_reference

@@ -19,17 +19,19 @@ once and leaves the running stack untouched.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Sequence
 
 import numpy as np
 
 from hqp_bench.control import stack_edits
+from hqp_bench.control.avoidance_level import AVOID, AvoidanceLevel
 from hqp_bench.control.fallback import ControllerFault, FallbackPolicy
 from hqp_bench.control.output import ControlOutput
+from hqp_bench.control.programs import ProgramCache, structure_key
 from hqp_bench.control.reference_use import ReferenceUse
 from hqp_bench.control.schedule import TransitionRequest, TransitionSchedule
+from hqp_bench.control.tick_specs import tick_specs
 from hqp_bench.arrays import all_finite, clip_into
 from hqp_bench.signals.events import Event
 from hqp_bench.model.robot import RobotModel
@@ -38,20 +40,17 @@ from hqp_bench.kernels.codes import BAD_ROWS, NON_FINITE, PRM_BLEND_DAMPING, PRM
 from hqp_bench.kernels.workspace import NO_LIMITS
 from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import HierarchicalQP, HQPStatus, Level
-from hqp_bench.transition.betas import BetaSlots, BetaSource, BetaValues, split_beta
-from hqp_bench.transition.program import (AVOID_KEY, ONE_MINUS_S_SLOT, S_SLOT, TickProgram,
-                                          block_key)
+from hqp_bench.transition.betas import BetaSource, BetaValues
+from hqp_bench.transition.program import ONE_MINUS_S_SLOT, S_SLOT
 from hqp_bench.tasks.base import Task
-from hqp_bench.limits.avoidance import AvoidanceRow, AvoidanceSource
+from hqp_bench.limits.avoidance import AvoidanceSource
 from hqp_bench.tasks.base import TaskRows
 from hqp_bench.limits.singularity import SingularityAvoidance
 from hqp_bench.transition.strategies import (NotApplicable, StackFacts, Strategy, StrategyTick,
                                              strategy as strategy_named)
 from hqp_bench.transition.profiles import Activation, smoothstep
 from hqp_bench.transition.solver import CascadeSolver
-from hqp_bench.transition.specs import Entry, Spec, blended_spec, plain_spec, split_spec, with_group
-
-AVOID = stack_edits.AVOIDANCE_LEVEL  # the state-driven avoidance level at the top of every cascade
+from hqp_bench.transition.specs import Entry, Spec
 
 
 class Controller:
@@ -78,6 +77,7 @@ class Controller:
             raise ValueError(stack_edits.reserved_name_problem(AVOID))
         self._check_stack(stack, "initial stack")
         self.avoidance = list(avoidance)
+        self.avoid = AvoidanceLevel(self.avoidance)  # this tick's avoidance rows
         # Avoidance rows already active on the first tick have no earlier solution to blend
         # from: their activation is faded in over this many seconds after the start.
         self.startup_ramp = float(startup_ramp)
@@ -100,9 +100,6 @@ class Controller:
         self._started = False
         self._rows: dict[str, Level] = {}
         self._task_rows: dict[str, TaskRows] = {}
-        self._avoid: list[tuple[object, AvoidanceRow]] = []  # this tick's avoidance rows
-        self._avoid_present: set[str] = set()
-        self._avoid_keys: tuple[str, ...] = ()  # the keys of the last tick's rows, in order
         self._t = 0.0
         # the compiled core solves a tick's cascades in one call (hqp_bench.transition.program); False:
         # through CascadeSolver and the reference core (the path every other core and fault takes)
@@ -113,7 +110,10 @@ class Controller:
         # goes back to its own numpy and MuJoCo calls)
         for src in [robot, *self.avoidance, *self.singularity.values()]:
             src.use_compiled(self.rows_kernel)
-        self._programs: dict[tuple, TickProgram] = {}
+        self.programs = ProgramCache(self._tick_specs, lambda name: self._task_rows_of(name).m,
+                                     lambda prm: self.hqp.kernel_header(self.transition_damping,
+                                                                        prm[:PRM_HEADER]),
+                                     robot.n, robot.n if torque_limits else 0)
         self.n_program_misses = 0  # ticks the tick program handed to the checked path
         self._written: list[str] = []
         self._scratch: dict[str, TaskRows] = {}  # per task: rows written by write_rows
@@ -224,7 +224,7 @@ class Controller:
         if lvl is not None:
             return lvl
         if entry.task == AVOID:
-            lvl = self._avoid_level()
+            lvl = self.avoid.level(self.robot.n)
         elif entry.rows:
             rows = self._task_rows_of(entry.task)
             sa = self.singularity[entry.task]
@@ -261,66 +261,11 @@ class Controller:
         return Level.trusted(r.M, -tau_max - r.h, tau_max - r.h, "torque_limits",
                              inequalities=bool(tau_max.min() > 0.0))
 
-    def _avoidance_rows(self, t: float) -> list[tuple[object, AvoidanceRow]]:
-        if not self.avoidance:
-            return self._avoid
-        rows = []
-        for src in self.avoidance:
-            rows.extend((src, r) for r in src.rows(self.robot, t))
-        keys = tuple([r.key for _, r in rows])
-        if keys != self._avoid_keys:  # rows appeared or went: say which
-            present = set(keys)
-            for key in sorted(present - self._avoid_present):
-                self.events.append(Event(t, "task_inserted", key))
-            for key in sorted(self._avoid_present - present):
-                self.events.append(Event(t, "task_removed", key))
-            self._avoid_present = present
-            self._avoid_keys = keys
-        self._avoid = rows
-        return rows
-
-    def _avoid_level(self) -> Level | None:
-        """The avoidance level of this tick's rows (the checked path; a tick program writes
-        the rows straight into its buffer)."""
-        rows = self._avoid
-        if not rows:
-            return None
-        m = len(rows)
-        A, lo, hi = np.empty((m, self.robot.n)), np.empty(m), np.empty(m)
-        _write_avoidance_rows(rows, A, lo, hi)
-        return Level(A, lo, hi, AVOID)
-
-    def _specs(self, betas: BetaSource, n_group: int, split: dict[str, tuple[int, int]]
-               ) -> tuple[tuple[Spec, ...], Strategy | None]:
-        """The cascades of this tick (the roots) and the strategy that combines their
-        solutions (None: no transition, the one root is the plain stack). ``n_group``
-        avoidance rows, ``split[task] = (kept, singular)`` rows of the split tasks (the j-th
-        one's β: ``split_beta(j)``); their β and s from ``betas``: the tick's
-        :class:`BetaValues` (the reference path) or a program's :class:`BetaSlots`."""
-        split = {name: (kept, sing, split_beta(j))
-                 for j, (name, (kept, sing)) in enumerate(split.items())}
-
-        def wrap(spec: Spec) -> Spec:
-            spec = split_spec(spec, split, betas)
-            return with_group(AVOID, n_group, betas, spec, spec)
-
-        run = self.schedule.running
-        if run is None:
-            return (wrap(plain_spec(self.stack)),), None
-        plan = run.plan
-        old, new = plain_spec(plan.old), plain_spec(plan.new)
-
-        def blended() -> Spec:
-            # the group level is offset by the blended cascade without it, while the blended
-            # tasks are offset by the old/new stacks *with* it (exact endpoints, see docs)
-            inner = split_spec(blended_spec(plan, betas, split_spec(old, split, betas),
-                                            split_spec(new, split, betas)), split, betas)
-            body = inner if not n_group else split_spec(
-                blended_spec(plan, betas, wrap(old), wrap(new)), split, betas)
-            return with_group(AVOID, n_group, betas, inner, body)
-
-        strat = strategy_named(run.request.strategy)
-        return strat.roots_of(plan, betas, wrap(old), wrap(new), blended), strat
+    def _tick_specs(self, betas: BetaSource, n_group: int, split: dict[str, tuple[int, int]]
+                    ) -> tuple[tuple[Spec, ...], Strategy | None]:
+        """This tick's roots and their strategy (:func:`~hqp_bench.control.tick_specs.
+        tick_specs` of the stack and the running transition)."""
+        return tick_specs(self.stack, self.schedule.running, betas, n_group, split)
 
     def _solve_cascades(self, s: float, group_beta: tuple[float, ...],
                         split: dict[str, tuple[int, int, float]]):
@@ -334,7 +279,7 @@ class Controller:
                                         self._hard(), self.hqp))
             return st.x, st, st.n_qp, st.n_backend
         values = BetaValues(s, group_beta, tuple([beta for _, _, beta in split.values()]))
-        roots, strat = self._specs(values, len(group_beta),
+        roots, strat = self._tick_specs(values, len(group_beta),
                                    {name: (kept, sing) for name, (kept, sing, _) in split.items()})
         cs = CascadeSolver(self.hqp, self._hard(), self._level, damping=self.transition_damping,
                            blend_damping=self._blend_damping(s))
@@ -371,52 +316,6 @@ class Controller:
         tau /= robot.limits.tau_max
         self.reference_use.add(self._t, float(tau.max()))
 
-    def _program_key(self, s: float, group_beta: tuple[float, ...],
-                     split: dict[str, tuple[int, int, float]]) -> tuple:
-        """What the structure of the tick's cascades depends on (not the β values):
-        ``(stack or transition, start, rows, full, splits)`` with ``start`` (1 - s rounds to 1:
-        the departing tasks are plain entries), the avoidance rows' count, whether all of them
-        are fully active, and per split task (name, kept rows, singular rows, removed); the
-        last three are left out when there are neither avoidance rows nor splits."""
-        run = self.schedule.running
-        where = self.stack if run is None else run.key
-        start = 1.0 - s >= 1.0
-        if not group_beta and not split:
-            return where, start
-        return (where, start, len(group_beta), all(b >= 1.0 for b in group_beta),
-                tuple((name, kept, sing, beta <= 0.0) for name, (kept, sing, beta) in split.items()))
-
-    def _program(self, key: tuple) -> TickProgram:
-        """The tick program of the structure ``key`` (:meth:`_program_key`): the specs of
-        :meth:`_specs` made once from the key's :class:`BetaSlots` (their entries refer to the
-        program's β slots: :mod:`hqp_bench.transition.program`)."""
-        _, start, *rest = key
-        G, full, splits = rest if rest else (0, True, ())
-        slots = BetaSlots(start=start, avoidance_full=full,
-                          split_off=tuple(removed for *_, removed in splits))
-        roots, _ = self._specs(slots, G, {name: (kept, sing) for name, kept, sing, _ in splits})
-        blocks: dict[tuple[str, str], int] = {}
-
-        def visit(sp) -> None:
-            for e in sp:
-                key_ = block_key(e, AVOID)
-                if key_ not in blocks:
-                    blocks[key_] = G if key_ == AVOID_KEY else self._task_rows_of(e.task).m
-                if e.offset is not None:
-                    visit(e.offset)
-
-        for root in roots:
-            visit(root)
-        hqp = self.hqp
-        prog = TickProgram(roots, blocks, {name: kept for name, kept, _, _ in splits},
-                           self.robot.n, self.robot.n if self.torque_limits else 0, AVOID, G,
-                           len(splits))
-        hqp.kernel_header(self.transition_damping, prog.prm[:PRM_HEADER])
-        if len(self._programs) >= 64:  # bounded: structures seen long ago are rebuilt if met again
-            self._programs.clear()
-        self._programs[key] = prog
-        return prog
-
     def _solve_program(self, t: float, s: float, group_beta: tuple[float, ...],
                        split: dict[str, tuple[int, int, float]]
                        ) -> tuple[np.ndarray, np.ndarray | None, int, int] | None:
@@ -424,10 +323,8 @@ class Controller:
         (:class:`TickProgram`): (q̈, τ or None where q̈ or τ is not finite, n_qp, 0), or None
         when that call does not settle the cascades (bad rows, a level the kernel hands to
         the QP backend): the tick is then solved by :meth:`_solve_cascades`."""
-        key = self._program_key(s, group_beta, split)
-        prog = self._programs.get(key)
-        if prog is None:
-            prog = self._program(key)
+        prog = self.programs.get(structure_key(self.stack, self.schedule.running, s, group_beta,
+                                               split))
         robot = self.robot
         for kind, name, A, lo, hi in prog.views:
             if kind == "task":
@@ -447,7 +344,7 @@ class Controller:
                 self.rows_kernel.split_rows(self.singularity[name].Q, rows.J, rows.lower,
                                             rows.Jdqd, A, lo, hi)
             else:
-                _write_avoidance_rows(self._avoid, A, lo, hi)
+                self.avoid.write(A, lo, hi)
         prm = prog.prm
         prm[S_SLOT] = s
         prm[ONE_MINUS_S_SLOT] = 1.0 - s
@@ -523,7 +420,7 @@ class Controller:
         self._task_rows = {}
         self._written: list[str] = []  # tasks whose rows went straight into a tick program
         s = self._advance_transitions(t)
-        avoid = self._avoidance_rows(t)
+        avoid = self.avoid.update(robot, t, self.events)
         ramp = 1.0
         if self.startup_ramp > 0.0 and t - self._t_start < self.startup_ramp:
             u = (t - self._t_start) / self.startup_ramp
@@ -552,12 +449,7 @@ class Controller:
             tau = self._torque(qdd) if ok else None
         betas = run.plan.betas(s) if run is not None else dict.fromkeys(self.stack, 1.0)
         if self.avoidance:  # a source's β: its largest row's (0 without rows)
-            for src in self.avoidance:
-                betas[src.name] = 0.0
-            for src, r in avoid:
-                b = r.beta * ramp
-                if b > betas[src.name]:
-                    betas[src.name] = b
+            self.avoid.source_betas(ramp, betas)
         for name, sa in self.singularity.items():
             betas[self._singular_keys[name]] = sa.beta
         if tau is None:
@@ -574,29 +466,18 @@ class Controller:
             errors[name] = tasks[name].error_norm
         for name in self._written:
             errors[name] = tasks[name].error_norm
-        dmin = math.nan
-        for src in self.avoidance:
-            d = src.min_distance  # AvoidanceSource: NaN when the source measures no distance
-            if not math.isnan(d):
-                dmin = d if math.isnan(dmin) else min(dmin, d)
+        dmin = self.avoid.min_distance()
         out = ControlOutput(tau=tau, qdd=qdd, status=status, n_qp=n_qp,
                             n_backend_qp=n_backend_qp, solve_time=time.perf_counter() - t0,
                             stack=self.stack, betas=betas, errors=errors,
                             in_transition=run is not None, fallback=fallback, message=message,
                             min_obstacle_distance=dmin,
-                            avoidance_rows=self._avoid_keys if avoid else ())
+                            avoidance_rows=self.avoid.keys if avoid else ())
         if self.priority is not None and run is not None:  # after the clock: a diagnostic
             self.priority.measure(t, run.plan, qdd, lambda name: self._level(Entry(name)),
-                                  self._hard(), self._avoid_level() if avoid else None, self.hqp)
+                                  self._hard(), self.avoid.level(robot.n) if avoid else None,
+                                  self.hqp)
         return out
-
-
-def _write_avoidance_rows(rows: list, A: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
-    """The avoidance level's rows (eqs. 19-24, J̇q̇ moved to the bounds) into A, lower, upper."""
-    for i, (_, r) in enumerate(rows):
-        A[i] = r.J
-        lower[i] = r.lower - r.Jdqd
-        upper[i] = r.upper - r.Jdqd
 
 
 def _describe(old: tuple[str, ...], new: tuple[str, ...]) -> str:
