@@ -195,7 +195,13 @@ def test_bench_scaling_writes_json_with_the_documented_keys(tmp_path, capsys):
     assert len(pts) == len(scaling.available_cores()) * (3 * 2 * 2 + 2)
     assert {"exponent_n", "exponent_levels"} <= set(data["fit"])
     assert png.stat().st_size > 1000
-    assert "exponent in L" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "exponent in L" in printed
+    api = data["public_api"]  # the public solver API beside the kernel call it wraps
+    keys = ("solve_fresh_s", "solve_prebuilt_s", "prepared_s", "kernel_call_s")
+    assert all(0.0 < api[k] < 1.0 for k in keys) and api["n"] == 7 and api["levels"] == 3
+    assert api["prepared_vs_kernel"] == pytest.approx(api["prepared_s"] / api["kernel_call_s"])
+    assert "public API (n = 7, 3 levels" in printed
 
 
 @pytest.mark.parametrize("args,msg", [

@@ -48,6 +48,7 @@ class PreparedProblem:
         m = int(self._starts[-1])
         mh = 0 if hard is None else hard.m
         self._m, self._mh = m, mh
+        self._level_views: dict = {}
         self._core = hqp.compiled
         if self._core is not None:
             self._cascade = stack(problem.levels, self._core.hard_block(hard), hqp.n)
@@ -66,32 +67,47 @@ class PreparedProblem:
         self._freedom = None if self._cascade is None else self._cascade.freedom
 
     # ------------------------------------------------------------------ numbers in
-    def _span(self, level: int | str) -> tuple[int, int, str]:
-        """The rows of ``level`` (its index, its name, or ``"hard"``) and its name."""
+    def _views(self, level: int | str) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+        """(name, A, lower, upper) of ``level`` (its index, its name, or ``"hard"``): views of
+        the tables, made once per level."""
+        hit = self._level_views.get(level)
+        if hit is not None:
+            return hit
         if level == HARD:
             if not self._mh:
                 raise ValueError("this problem has no hard rows to update")
-            return self._m, self._m + self._mh, HARD
-        if isinstance(level, str):
-            if level not in self.names:
-                raise ValueError(f"no level named {level!r}; the levels are {list(self.names)}")
-            level = self.names.index(level)
-        if not 0 <= level < len(self.names):
-            raise ValueError(f"level {level} out of range: the problem has {len(self.names)}")
-        return int(self._starts[level]), int(self._starts[level + 1]), self.names[level] or str(level)
+            r0, r1, name = self._m, self._m + self._mh, HARD
+        else:
+            if isinstance(level, str):
+                if level not in self.names:
+                    raise ValueError(f"no level named {level!r}; the levels are "
+                                     f"{list(self.names)}")
+                index = self.names.index(level)
+            elif isinstance(level, (int, np.integer)) and not isinstance(level, bool):
+                index = int(level)
+            else:
+                raise ValueError(f"level {level!r}: give a level's index or name, or 'hard'")
+            if not 0 <= index < len(self.names):
+                raise ValueError(f"level {index} out of range: the problem has "
+                                 f"{len(self.names)}")
+            r0, r1 = int(self._starts[index]), int(self._starts[index + 1])
+            name = self.names[index] or str(index)
+        hit = (name, self._rows[r0:r1], self._lower[r0:r1], self._upper[r0:r1])
+        self._level_views[level] = hit
+        return hit
 
     def _write(self, level: int | str, A, lower, upper) -> None:
-        r0, r1, name = self._span(level)
-        for what, value, shape, out in (("A", A, (r1 - r0, self._hqp.n), self._rows[r0:r1]),
-                                        ("lower", lower, (r1 - r0,), self._lower[r0:r1]),
-                                        ("upper", upper, (r1 - r0,), self._upper[r0:r1])):
+        name, *views = self._views(level)
+        for what, value, out in (("A", A, views[0]), ("lower", lower, views[1]),
+                                 ("upper", upper, views[2])):
             if value is None:
                 continue
-            value = np.asarray(value, dtype=float)
-            if value.shape != shape:
+            if type(value) is not np.ndarray:
+                value = np.asarray(value, dtype=float)
+            if value.shape != out.shape:
                 raise ValueError(f"level {name!r}: {what} has shape {value.shape}, the prepared "
-                                 f"level has {shape}")
-            out[...] = value
+                                 f"level has {out.shape}")
+            np.copyto(out, value)
 
     def update(self, level: int | str, A=None, lower=None, upper=None, target=None) -> None:
         """New numbers for one level (its index, its name, or ``"hard"``): any of its rows

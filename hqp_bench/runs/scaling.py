@@ -48,7 +48,8 @@ from hqp_bench.runs.scaling_problems import (ROWS, SEED, TRANSITION_BETA, VARIAN
 from hqp_bench.runs.scaling_report import fits, headline_core, plot, table, targets  # noqa: F401
 from hqp_bench.runs.scaling_timing import (BUDGET_S, MAX_REPS, MIN_REPS,  # noqa: F401
                                            available_cores, lapack_floor, make_hqp,
-                                           measure_point, mujoco_step_time, solve_once)
+                                           measure_point, mujoco_step_time,
+                                           public_api_times, solve_once)
 
 SIZES = (7, 14, 28, 56)
 LEVEL_COUNTS = (1, 2, 3, 5, 8, 12)
@@ -105,6 +106,7 @@ def scaling_bench(sizes=SIZES, level_counts=LEVEL_COUNTS, backends=BACKENDS, cor
                        exponent_levels=s["exponent_levels"],
                        exponent_levels_range=s["exponent_levels_range"])
     return {"scaling": points, "fit": fit, "floor": floors, "cores": list(cores),
+            "public_api": public_api_times(),
             "backends": list(backends), "machine": machine_facts(),
             "setup": {"rows_per_level": ROWS, "variants": VARIANTS, "budget_s": budget,
                       "min_reps": min_reps, "max_reps": max_reps, "seed": SEED,

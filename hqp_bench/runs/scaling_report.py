@@ -136,6 +136,14 @@ def table(result: dict) -> str:
                      f"{s['exponent_levels_range'][1]:.2f})"
                      + (f"; medians: n^{s['exponent_n_p50']:.2f} · L^{s['exponent_levels_p50']:.2f}"
                         if "exponent_n_p50" in s else ""))
+    api = result.get("public_api") or {}
+    if api:
+        lines.append("")
+        lines.append(f"public API (n = {api['n']}, {api['levels']} levels, torque limits; median µs "
+                     "per call): " + ", ".join(
+                         f"{k[:-2]} {api[k] * 1e6:.1f}" for k in
+                         ("solve_fresh_s", "solve_prebuilt_s", "prepared_s", "kernel_call_s"))
+                     + f"; prepared / kernel call {api['prepared_vs_kernel']:.2f}x")
     lines.append("")
     lines.append("targets (this run):")
     met = targets(result)

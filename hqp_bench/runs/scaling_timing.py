@@ -17,8 +17,9 @@ import time
 import numpy as np
 
 from hqp_bench.kernels.build import CORES
-from hqp_bench.qp.hqp import HierarchicalQP
-from hqp_bench.runs.scaling_problems import TRANSITION_BETA, Problem, transition_plan
+from hqp_bench.qp.hqp import HierarchicalQP, Level
+from hqp_bench.runs.scaling_problems import (TRANSITION_BETA, Problem, synthetic_problem,
+                                            transition_plan)
 
 BUDGET_S = 0.25  # timing budget per point (s)
 MIN_REPS, MAX_REPS = 16, 400
@@ -187,3 +188,51 @@ def _median_time(fn, reps: int) -> float:
         ts[i] = time.perf_counter() - t0
     return float(np.median(ts))
 
+
+
+def public_api_times(n: int = 7, levels: int = 3, reps: int = 400) -> dict:
+    """The public solver API on the scaling suite's ``n``-DoF, ``levels``-level equality
+    hierarchy under its torque-limit rows, median µs per call over its variants: ``solve``
+    with Levels built for the call (``solve_fresh_s``), ``solve`` with prebuilt Levels
+    (``solve_prebuilt_s``), a :meth:`~hqp_bench.qp.hqp.HierarchicalQP.prepare`'d problem
+    updated and solved (``prepared_s``), and the compiled core's kernel call alone on the
+    prepared tables (``kernel_call_s``: what a solve costs inside the controller's loop, its
+    tables written once per structure); ``prepared_vs_kernel`` = ``prepared_s /
+    kernel_call_s``. Empty without the compiled core."""
+    if "compiled" not in available_cores():
+        return {}
+    problems = synthetic_problem(n, levels, False)
+    hqp = HierarchicalQP(n)
+    built = [(p.levels(), p.hard_level()) for p in problems]
+    prepared = hqp.prepare(*built[0])
+    core = hqp.compiled
+    v = [0]
+
+    def fresh():
+        p = problems[v[0] % len(problems)]
+        v[0] += 1
+        return hqp.solve([Level.equality(A, b) for A, b in p.tasks], p.hard_level())
+
+    def prebuilt():
+        lv, hard = built[v[0] % len(built)]
+        v[0] += 1
+        return hqp.solve(lv, hard)
+
+    def prepared_solve():
+        p = problems[v[0] % len(problems)]
+        v[0] += 1
+        for i, (A, b) in enumerate(p.tasks):
+            prepared.update(i, A=A, target=b)
+        return prepared.solve()
+
+    def kernel():
+        return core.run(prepared._cascade)
+
+    out = {}
+    for key, fn in (("solve_fresh_s", fresh), ("solve_prebuilt_s", prebuilt),
+                    ("prepared_s", prepared_solve), ("kernel_call_s", kernel)):
+        fn()
+        out[key] = _median_time(fn, reps)
+    out["prepared_vs_kernel"] = out["prepared_s"] / out["kernel_call_s"]
+    out.update(n=n, levels=levels)
+    return out
