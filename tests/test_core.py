@@ -416,6 +416,11 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     assert len(rec["record_off"]["run_host_probe_us"]) == 2
     text = table(res)
     assert "two runs of one mode: up to" in text and "host probe" in text
+    fl = res["floor"]  # the C floor beside swap3's loop tick, measured in this run
+    assert 0 < fl["floor_tick_s"] < 1e-2 and 0 < fl["mj_step_python_s"] < 1e-2
+    assert fl["loop_tick_p50_s"] == runs["swap3"]["loop_tick_p50_s"] > 0
+    assert fl["loop_vs_floor"] == pytest.approx(fl["loop_tick_p50_s"] / fl["floor_tick_s"])
+    assert "C floor of a Panda tick" in text
     # as re-read from its --json file (non-finite -> null): the table still prints
     res["recording"]["p99_noise"] = math.nan
     reread = json.loads(dumps(res))

@@ -195,13 +195,13 @@ def test_cdr_bytes_match_mcap_ros2_encoder():
                       activation=[1.0, 0.5, 0.25], task_error=[0.1, 0.2, 0.3], n_qp=3,
                       solve_time=1e-4, status=2, fallback=True, saturated=False,
                       deadline_missed=True, manipulability=0.3, min_obstacle_distance=0.7,
-                      effort_applied=[1.5] * 7))
+                      effort_applied=[1.5] * 7, loop_time=2e-4))
     lay = schema.status_layout(["ee", "posture", "x"], 2, 7)
     values = {"sec": [1], "nanosec": [5], "activation": [[1.0, 0.5, 0.25]],
               "task_error": [[0.1, 0.2, 0.3]], "n_qp": [3], "solve_time": [1e-4],
               "status": [2], "fallback": [1], "saturated": [0], "deadline_missed": [1],
               "manipulability": [0.3], "min_obstacle_distance": [0.7],
-              "effort_applied": [[1.5] * 7]}
+              "effort_applied": [[1.5] * 7], "loop_time": [2e-4]}
     ours = lay.fill(1, values).tobytes()
     assert ours == theirs
     # Files written before the deadline_missed field existed have the same layout (the byte
@@ -212,7 +212,7 @@ def test_cdr_bytes_match_mcap_ros2_encoder():
              tasks=["ee", "posture", "x"], stack_size=2, activation=[1.0, 0.5, 0.25],
              task_error=[0.1, 0.2, 0.3], n_qp=3, solve_time=1e-4, status=2, fallback=True,
              saturated=False, manipulability=0.3, min_obstacle_distance=0.7,
-             effort_applied=[1.5] * 7))
+             effort_applied=[1.5] * 7, loop_time=2e-4))
     assert old == lay.fill(1, {**values, "deadline_missed": [0]}).tobytes()
 
     name = "sensor_msgs/msg/JointState"

@@ -40,6 +40,7 @@ CORES = ("compiled", "reference")
 
 _kernel = None  # the module hqp_bench.kernels.cascade once loaded
 _rows = None  # the module hqp_bench.kernels.rows once loaded
+_floor = None  # the module hqp_bench.kernels.floor once built (floor_kernel)
 _load_error: str | None = None
 compile_s: float | None = None  # wall seconds the first load (compile or cache load) took
 compiled_now = False  # True when that load compiled (numba's cache missed)
@@ -413,6 +414,31 @@ def _helper_names(K) -> list[str]:
     :data:`HELPER_BUILDS`, in the order declared."""
     order = list(K.SIGNATURES)
     return order[:max(order.index(f) for f in HELPER_BUILDS) + 1]
+
+
+def floor_kernel():
+    """The floor loop (:mod:`hqp_bench.kernels.floor`), built (or loaded from the cache) on first
+    use with the kernels' build options; only ``bench`` uses it, so :func:`load` does not."""
+    global _floor
+    if _floor is None:
+        load()  # (the address table of MuJoCo's functions)
+        with _build_options():
+            import mujoco
+
+            from hqp_bench.kernels import floor as F
+            from hqp_bench.kernels.mujoco_c import handles
+
+            m = mujoco.MjModel.from_xml_string(_WARM_UP_MODEL)
+            d = mujoco.MjData(m)
+            hd = handles(m, d)
+            n = m.nv
+            # no tick: only the build, for the types of every call
+            F.floor_ticks(mujoco_at, hd, hd, d.qpos, d.qvel, d.qpos, d.qvel, 0, 2, d.site_xpos[0],
+                          np.eye(n), np.eye(n), np.zeros((6, n)), np.zeros((6, n)),
+                          np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6), np.zeros(6),
+                          np.zeros(n), 0)
+        _floor = F
+    return _floor
 
 
 def rows_kernel():

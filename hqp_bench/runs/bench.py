@@ -41,9 +41,18 @@ def machine_facts() -> dict:
             "proxsuite": getattr(proxsuite, "__version__", "?"), "platform": platform.platform()}
 
 
-def _run_figures(m, rtf: float, backend: str, core: str, probe: list[float]) -> dict:
-    """One run's entry of ``bench()["runs"]``, from its metrics (``runs.metrics.compute``)."""
+def _loop_p50(trace) -> float | None:
+    """The median wall time of the run loop's ticks (the ``loop_time`` signal), None if none."""
+    lt = trace.loop_time[:trace.n_ticks]
+    lt = lt[np.isfinite(lt)]
+    return float(np.median(lt)) if lt.size else None
+
+
+def _run_figures(m, rtf: float, backend: str, core: str, probe: list[float], trace) -> dict:
+    """One run's entry of ``bench()["runs"]``, from its metrics (``runs.metrics.compute``)
+    and its trace (the loop's tick: ``loop_tick_p50_s``)."""
     return {"ticks": m.ticks, "tick_mean_s": m.tick_mean_s, "tick_p50_s": m.tick_p50_s,
+            "loop_tick_p50_s": _loop_p50(trace),
             "tick_p99_s": m.tick_p99_s, "tick_max_s": m.tick_max_s,
             "qp_per_tick_mean": m.qp_per_tick_mean, "qp_per_tick_max": m.qp_per_tick_max,
             "over_budget_share": m.over_budget_share, "rtf": rtf, "backend": backend,
@@ -87,7 +96,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
         m = compute(tr)
         key = "reach" + suffix
         after = host_probe_us()
-        runs[key] = _run_figures(m, m.ticks * tr.dt / wall, backend, core, [probe, after])
+        runs[key] = _run_figures(m, m.ticks * tr.dt / wall, backend, core, [probe, after], tr)
         probe = after
         traces[key] = tr
     with tempfile.TemporaryDirectory() as tmp:
@@ -100,7 +109,8 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                                      abrupt=abrupt, out=Path(tmp), quiet=quiet,
                                      duration=duration, label=key)
                     after = host_probe_us()
-                    runs[key] = _run_figures(r.metrics, r.rtf, backend, core, [probe, after])
+                    runs[key] = _run_figures(r.metrics, r.rtf, backend, core, [probe, after],
+                                             r.trace)
                     probe = after
                     traces[key] = r.trace
     runs_names = scenarios or SCENARIOS
@@ -115,9 +125,27 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
             base = traces[key.split("@")[0]]
             n = min(base.n_ticks, tr.n_ticks)
             runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
-    return {"runs": runs, "recording": recording, "realtime": realtime,
+    floor = _floor_figures(runs, cores)
+    return {"runs": runs, "recording": recording, "realtime": realtime, "floor": floor,
             "compile_s": compile_s, "compiled_now": _core.compiled_now,
             "machine": machine_facts()}
+
+
+def _floor_figures(runs: dict, cores: tuple[str, ...]) -> dict | None:
+    """The C floor of a Panda tick (:func:`hqp_bench.runs.floor.floor_tick_s`), measured now,
+    beside swap3's loop tick (recording on) of this bench: ``floor_tick_s``,
+    ``loop_tick_p50_s``, ``loop_vs_floor``. None without the compiled core (the floor is its
+    kernel)."""
+    if "compiled" not in cores:
+        return None
+    from hqp_bench.runs.floor import floor_tick_s
+
+    floor = floor_tick_s()
+    swap3 = runs.get("swap3")
+    loop = swap3.get("loop_tick_p50_s") if swap3 else None
+    floor["loop_tick_p50_s"] = loop
+    floor["loop_vs_floor"] = loop / floor["floor_tick_s"] if loop else None
+    return floor
 
 
 def recording_cost(scenario: str = "swap3", backend: str = "proxsuite",
@@ -226,6 +254,14 @@ def table(result: dict) -> str:
                      f"{rt['deadline_miss_share'] * 100:.2f} % of ticks; controller steps over "
                      f"0.5 ms {rt['over_budget_share'] * 100:.1f} %; woke up late p99 "
                      f"{rt['wake_late_p99_s'] * 1e3:.3f} ms (load {rt['loadavg_1min']:.1f})")
+    fl = result.get("floor")
+    if fl:
+        loop = fl.get("loop_tick_p50_s")
+        lines.append(f"C floor of a Panda tick (mj_step, the model quantities, a Cholesky and a "
+                     f"6x7 least squares in one compiled loop): {fl['floor_tick_s'] * 1e6:.1f} µs"
+                     + (f"; swap3's loop tick p50 {loop * 1e6:.1f} µs = "
+                        f"{fl['loop_vs_floor']:.1f}x the floor" if loop else "")
+                     + f" (mj_step from Python {fl['mj_step_python_s'] * 1e6:.1f} µs)")
     if result.get("compile_s") is not None:
         how = "compiled" if result.get("compiled_now") else "loaded from numba's cache"
         lines.append(f"compiled HQP core: {how} in {result['compile_s']:.2f} s")

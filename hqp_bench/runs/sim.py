@@ -141,6 +141,8 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
         gc.freeze()
     try:
         if pacing is None:
+            loop_time = trace.loop_time
+            t_tick = time.perf_counter()
             for i in range(n_ticks):
                 state = plant.read()
                 out = controller.step(state.t, state.q, state.qd)
@@ -152,6 +154,9 @@ def run(plant: Plant, controller: Controller, duration: float, ee_task: str | No
                 diagnostics(i)
                 if (i + 1) % progress_every == 0:
                     hand_off(i + 1)
+                now = time.perf_counter()
+                loop_time[i] = now - t_tick
+                t_tick = now
         else:
             _paced(plant, controller, trace, n_ticks, pacing, diagnostics, hand_off,
                    progress_every, applied, saturated)

@@ -173,6 +173,9 @@ def _builtin() -> None:
           summary=("min_obstacle_distance", "min")),
         S("tau_applied", "n", "f8", NAN, "N m", "Torque after the drives' saturation, joint "
           "order of /joint_states.", field="effort_applied"),
+        S("loop_time", "", "f8", NAN, "s", "Wall-clock time of this tick of the run loop: the "
+          "plant step, the controller step and the recording's share (NaN: a paced run, whose "
+          "ticks wait for the clock)."),
         S("ee_pos", 3, "f8", NAN, "m", "End-effector position (the controller's model).",
           topic=TOPIC_EE_POSE, field="position"),
         S("ee_quat", 4, "f8", NAN, "", "End-effector orientation, w x y z.",
