@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "io"))
 from test_record import _small_trace, _tiled
 from hqp_bench.io import chunks, loader, record
 

@@ -12,7 +12,7 @@ from hqp_bench.cli.app import main
 from hqp_bench.io.record import load
 from hqp_bench.runs.sim import BATCH_TICKS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _no_constant(name: str):

@@ -19,7 +19,7 @@ from hqp_bench.io import record, schema
 from hqp_bench.control.controller import Event
 from hqp_bench.signals.trace import Trace
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ARRAYS = ["q", "qd", "tau", "tau_applied", "solve_time", "beta", "task_error", "ee_pos", "ee_quat",
           "ee_target", "ee_target_quat", "manipulability", "min_obstacle_distance"]
 EXACT = ["n_qp", "status", "saturated", "fallback", "stack_id"]

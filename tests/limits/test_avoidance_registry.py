@@ -18,7 +18,7 @@ from hqp_bench.scenario.loading import load_scenario
 from hqp_bench.scenario.schema import AvoidanceSpec
 from hqp_bench.limits.avoidance import AVOIDANCE_KINDS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_schema_and_the_docs_have_the_registered_kinds():

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-MODEL_PATH = Path(__file__).resolve().parents[1] / "models" / "panda.xml"
+MODEL_PATH = Path(__file__).resolve().parents[2] / "models" / "panda.xml"
 
 # Modified DH (Craig): (a_{i-1}, d_i, alpha_{i-1}) for joints 1..7, then the flange.
 DH = [

@@ -16,7 +16,7 @@ from hqp_bench.runs.runner import run_scenario
 from hqp_bench.runs.sim import BATCH_TICKS
 from hqp_bench.signals.trace import Trace
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _records(path: Path) -> tuple[list, dict]:

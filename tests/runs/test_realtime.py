@@ -16,7 +16,7 @@ from hqp_bench.runs.runner import run_scenario
 from hqp_bench.scenario.errors import ScenarioError
 from hqp_bench.scenario.loading import load_scenario, resolve_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DT = 0.5e-3
 TICKS = 40
 

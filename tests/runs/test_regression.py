@@ -32,7 +32,7 @@ from hqp_bench.io.record import write_mcap
 from hqp_bench.runs.runner import run_scenario
 from hqp_bench.scenario.loading import list_scenarios
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _no_constant(name: str):

@@ -27,7 +27,7 @@ from hqp_bench.runs.sweep.spec import (Campaign, CampaignError, draws, expand, g
                                   parse_distribution, random_key, split_values, validate, yaml_text)
 from hqp_bench.runs.sweep.summary import plot
 
-SWEEPS = Path(__file__).resolve().parents[1] / "scenarios" / "sweeps"
+SWEEPS = Path(__file__).resolve().parents[2] / "scenarios" / "sweeps"
 SHORT = ["--set", "duration=0.2"]
 
 

@@ -26,7 +26,7 @@ from hqp_bench.tasks.position import PositionTask
 from hqp_bench.tasks.registry import TASK_TYPES
 from hqp_bench.trajectory import Quintic
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RNG = np.random.default_rng(15)
 
 

@@ -16,7 +16,7 @@ from hqp_bench.transition.strategies import (STRATEGIES, NotApplicable, StackFac
 from hqp_bench.transition.strategies import merged
 from hqp_bench.transition.strategies.idv import fixed_structure
 from tests.reference_hqp import solve_lexicographic
-from tests.test_transition import N, random_robot_hard
+from test_transition import N, random_robot_hard
 
 TOL = 1e-6
 

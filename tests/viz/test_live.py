@@ -25,7 +25,7 @@ from hqp_bench.viz import view
 
 from hqp_bench.io import record
 from hqp_bench.cli.app import main
-from test_view import _blueprint_views as _views  # tests/ is on the path, as for reference_hqp
+from test_view import _blueprint_views as _views  # tests/viz/ is on the path, as tests/ is for reference_hqp
 
 RERUN = Path(sys.executable).with_name("rerun")
 DURATION = 0.5  # s of swap3 (1,000 ticks)
