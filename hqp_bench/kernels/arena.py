@@ -21,7 +21,7 @@ compiled with ``_nrt=False`` (numba's runtime off for that function; nothing pro
 That makes an allocation a compile error rather than a slow path, removes the per-view
 reference counts (a swap3 transition tick's call 10.4 → 6.3 µs) and the records numba would
 otherwise make for each array argument, so a call's NRT allocation count is exactly zero
-(``tests/test_kernel_alloc.py``). Such a function cannot return a view of an argument, which
+(``tests/kernels/test_kernel_alloc.py``). Such a function cannot return a view of an argument, which
 is why a carve is a numba intrinsic (inlined where it is used) rather than a function.
 
 **Declared helpers** (:func:`_declared`): one compiled specialisation each, compiled by

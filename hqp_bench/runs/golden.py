@@ -1,7 +1,7 @@
 """The golden cases: every shipped scenario with and without transitions, shortened for CI.
 
 ``hqp-bench golden`` (``make golden``) regenerates ``tests/golden/<case>.npz`` deliberately;
-the tests only ever read them (``tests/test_regression.py``). ``hqp-bench golden --check``
+the tests only ever read them (``tests/runs/test_regression.py``). ``hqp-bench golden --check``
 re-runs the cases and compares them with their goldens (what the tests do, without pytest).
 Each case is cut to the shortest duration that still contains what the scenario is about;
 see :data:`GOLDEN_CASES` and docs/regression.md.

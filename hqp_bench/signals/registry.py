@@ -11,8 +11,8 @@ is built from the entries recorded there, in this order); the viewer plots the e
 
 Adding a signal is one :func:`register_signal` call (here, or in a module of your own imported
 before the run's trace is made) plus its producer: a field of ``ControlOutput`` named by
-``read``, or a write of the run loop. ``tests/test_signal_registry.py`` adds one this way and
-sees it in the trace, the MCAP file and the loaded trace.
+``read``, or a write of the run loop. ``tests/signals/test_signal_registry.py`` adds one this way
+and sees it in the trace, the MCAP file and the loaded trace.
 """
 
 from __future__ import annotations
