@@ -306,11 +306,14 @@ def _program_call() -> tuple[Workspace, tuple]:
 # What the helper process of a first build builds (with the small helpers they call, which
 # both processes build): the level QP and the minimum-norm factors, which run_program and the
 # null-space update call by address (arena.CALLED_AT), the functions only they call,
-# and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, the
-# null-space update and the other row functions. The two parts end close together (empty
-# caches, a quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER).
+# and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, a
+# cascade's level (_solve_level, called by address too), the null-space update and the other
+# row functions. Measured with the level in this process: this part ends at 23.4 s, after the
+# helper's (a loaded 2-core host); with the level in the helper, this part ends at 12.7 s and
+# the helper's at 25.3 s, so it stays here. (Before the level was a function of its own, on a
+# quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER.)
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_svd_factor", "_min_norm_factor", "_lstsq",
-                 "_lu_solve", "_polish", "_level_qp", "_solve_level")
+                 "_lu_solve", "_polish", "_level_qp")
 
 # this process's addresses of MuJoCo's C functions that the row kernel calls
 # (mujoco_calls.MUJOCO_CALLS, in its order; room for 16), filled in place by load
