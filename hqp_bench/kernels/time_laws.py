@@ -1,7 +1,7 @@
 """The time laws of the reference trajectories, in plain Python: the minimum-jerk scaling and
 the ellipse's phase. :mod:`hqp_bench.trajectory` samples its trajectories with them, and the
 row kernel (:mod:`.rows`) compiles the very same functions, so that both give the same values
-to the bit (``tests/test_trajectory*.py``, ``tests/transition/test_program.py``). Written for
+to the bit (``tests/test_trajectory*.py``, ``tests/transition/test_program_rows.py``). Written for
 the kernel: only operations numba compiles as Python computes them (no ``**``).
 """
 
