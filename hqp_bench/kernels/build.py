@@ -304,16 +304,17 @@ def _program_call() -> tuple[Workspace, tuple]:
                 np.eye(2), np.zeros(2), np.ones(2), np.zeros((2, 2)))
 
 # What the helper process of a first build builds (with the small helpers they call, which
-# both processes build): the level QP and the minimum-norm factors, which run_program and the
-# null-space update call by address (arena.CALLED_AT), the functions only they call,
-# and the row functions of ROWS_IN_HELPER; meanwhile this process builds run_program, a
-# cascade's level (_solve_level, called by address too), the null-space update and the other
-# row functions. Measured with the level in this process: this part ends at 23.4 s, after the
-# helper's (a loaded 2-core host); with the level in the helper, this part ends at 12.7 s and
-# the helper's at 25.3 s, so it stays here. (Before the level was a function of its own, on a
-# quiet host: the first build 13.6-13.7 s; see ROWS_IN_HELPER.)
+# both processes build): the level QP, the minimum-norm factors and a cascade's level, which
+# run_program and the null-space update call by address (arena.CALLED_AT), the functions only
+# they call, and the row functions of ROWS_IN_HELPER; meanwhile this process builds
+# run_program, the null-space update and the other row functions. The level must be the
+# helper's: it calls the factors directly, so a build of it here would build them here too (a
+# race with the helper that tests/kernels/test_core.py caught). Measured on a quiet 2-core
+# host, empty caches, whole first build: 19.7 / 19.9 s, against 18.1 / 24.4 s for the kernel
+# before it was split (with every row function in the helper: 23.7 / 26.5 s; its part ended
+# 11 s after this one's).
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_svd_factor", "_min_norm_factor", "_lstsq",
-                 "_lu_solve", "_polish", "_level_qp")
+                 "_lu_solve", "_polish", "_level_qp", "_solve_level")
 
 # this process's addresses of MuJoCo's C functions that the row kernel calls
 # (mujoco_calls.MUJOCO_CALLS, in its order; room for 16), filled in place by load
@@ -451,11 +452,9 @@ def rows_kernel():
     return _rows
 
 
-# the row kernel's entries the helper process builds: with them its part and this process's
-# are about as long (complete_q, 0.7 s of build, moved to this process: a first build of
-# 14.0-14.3 s became 13.6-13.7 s)
-ROWS_IN_HELPER = ("frame_bounds", "joint_bounds", "pair_row", "split_rows", "manipulability",
-                  "site_diagnostics")
+# the row kernel's entries the helper process builds: the pair rows only, the others here
+# (measured, see HELPER_BUILDS: the helper's part then ends about 5 s after this one's, not 11)
+ROWS_IN_HELPER = ("pair_row",)
 
 # the model the row functions that call MuJoCo are built and run on at load: two hinges and
 # a site on the second body (body 2)
