@@ -120,6 +120,20 @@ def bounded(limit: float, why: str, magnitude: bool = False):
     return AfterValidator(check)
 
 
+def number_problem(x: Any) -> str | None:
+    """Why ``x`` is not a finite number (a bool is not one; an integer past float's range is
+    said so, not converted), or None when it is one."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return f"must be a number (got {show(x)})"
+    try:
+        xf = float(x)
+    except OverflowError:
+        return f"is too large for a number (got {show(x)}; at most 1.8e308)"
+    if not math.isfinite(xf):
+        return f"must be a finite number (got {show(x)})"
+    return None
+
+
 def _gain(v: Any) -> float | list[float]:
     """A gain: a number or a list of numbers, finite and >= 0 (its length is checked later)."""
     items = v if isinstance(v, list) else [v]
@@ -127,20 +141,9 @@ def _gain(v: Any) -> float | list[float]:
         raise PydanticCustomError("gain", "must be a number or a non-empty list of numbers")
     for i, x in enumerate(items):
         where = f"[{i}] " if isinstance(v, list) else ""
-        if isinstance(x, bool) or not isinstance(x, (int, float)):
-            raise PydanticCustomError("gain", "{w}must be a number (got {got})",
-                                      {"w": where, "got": show(x)})
-        try:
-            xf = float(x)
-        except OverflowError:
-            raise PydanticCustomError("gain", "{w}is too large for a number (got {got}; at most "
-                                      "1.8e308)", {"w": where, "got": show(x)}) from None
-        if not math.isfinite(xf):
-            raise PydanticCustomError("gain", "{w}must be a finite number (got {got})",
-                                      {"w": where, "got": show(x)})
-        if xf < 0:
-            raise PydanticCustomError("gain", "{w}must be >= 0 (got {got})",
-                                      {"w": where, "got": show(x)})
+        why = number_problem(x) or (f"must be >= 0 (got {show(x)})" if float(x) < 0 else None)
+        if why:
+            raise PydanticCustomError("gain", "{w}{why}", {"w": where, "why": why})
     return [float(x) for x in v] if isinstance(v, list) else float(v)
 
 

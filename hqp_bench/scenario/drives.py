@@ -3,7 +3,6 @@ from it, and which reflexes trip (docs/plant.md, "Drives and reflexes")."""
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any
 
 from pydantic import AfterValidator
@@ -11,7 +10,7 @@ from pydantic_core import PydanticCustomError
 
 from hqp_bench.model.drives import REFLEX_KINDS, REFLEX_UNITS, DriveLimits
 from hqp_bench.robots import ROBOTS, RobotDescription
-from hqp_bench.spec_base import SpecModel, SpecProblem, show
+from hqp_bench.spec_base import SpecModel, SpecProblem, number_problem, show
 from hqp_bench.spec_base import unknown as _unknown
 
 
@@ -27,8 +26,7 @@ def _limit_value(v: Any) -> float | list[float]:
         raise PydanticCustomError("limit", "must be a number or a list of one number per joint")
     for i, x in enumerate(items):
         where = f"[{i}] " if isinstance(v, list) else ""
-        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)) \
-                or x <= 0:
+        if number_problem(x) or x <= 0:
             raise PydanticCustomError("limit", "{w}must be a finite number > 0",
                                       {"w": where})
     return [float(x) for x in v] if isinstance(v, list) else float(v)

@@ -220,6 +220,8 @@ def test_a_continuous_run_trips_nothing_and_reports_null():
     ("drives.torque_rate=[1,2]", "drives.torque_rate: needs one value or 7 values"),
     ("drives.velocity=-1", "drives.velocity: must be a finite number > 0"),
     ("drives.jerk=[1,1,1,1,1,1,true]", "drives.jerk: [6] must be a finite number > 0"),
+    # an integer past float's range: said so, not an OverflowError's traceback
+    ("drives.torque_rate=1" + "0" * 400, "drives.torque_rate: must be a finite number > 0"),
 ])
 def test_drives_key_errors_say_what_and_where(override, message):
     with pytest.raises(ScenarioError, match=message.replace("[", r"\[").replace("?", r"\?")):
