@@ -167,6 +167,20 @@ def _rest(typingctx, S, w):
     return view_type(S, w), codegen
 
 
+def address_at(context, builder, table_type, table, slot: int, name: str):
+    """The code that loads entry ``slot`` of an address table (an int64 array) and raises
+    RuntimeError when it is 0 (the table not filled: :func:`hqp_bench.kernels.build.load`
+    fills it): what a call at an address (:func:`_at`, and MuJoCo's functions in
+    :mod:`.mujoco_calls`) starts with."""
+    arr = context.make_array(table_type)(context, builder, table)
+    address = builder.load(cgutils.gep(builder, arr.data, slot))
+    with cgutils.if_unlikely(builder, cgutils.is_null(builder, address)):
+        context.call_conv.return_user_exc(
+            builder, RuntimeError, (f"no address for {name}: the kernel is called through "
+                                    "hqp_bench.kernels.build, which fills them",))
+    return address
+
+
 def _at(name):
     """An intrinsic ``f(at, args)``: a call of the helper ``name`` (declared with
     :func:`_called_at`) at the address ``at[i]``, ``i`` its place in :data:`CALLED_AT`, with the
@@ -192,12 +206,7 @@ def _at(name):
                               f"({', '.join(map(str, given))})")
 
         def codegen(context, builder, sig, llargs):
-            table = context.make_array(sig.args[0])(context, builder, llargs[0])
-            address = builder.load(cgutils.gep(builder, table.data, slot))
-            with cgutils.if_unlikely(builder, cgutils.is_null(builder, address)):
-                context.call_conv.return_user_exc(
-                    builder, RuntimeError, (f"no address for {name}: the kernel is called "
-                                            "through hqp_bench.kernels.build, which fills them",))
+            address = address_at(context, builder, sig.args[0], llargs[0], slot, name)
             values = [context.cast(builder, builder.extract_value(llargs[1], i), t, d)
                       for i, (t, d) in enumerate(zip(sig.args[1], argtypes))]
             fnty = context.call_conv.get_function_type(restype, argtypes)

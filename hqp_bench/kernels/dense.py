@@ -188,6 +188,23 @@ def _jacobi(B, W, V):
             break
 
 
+@njit(cache=True, _nrt=False)
+def _jacobi_sigma(B, W, V, sig):
+    """:func:`_jacobi` of B, and its singular values (the norms of W's columns) into ``sig``;
+    returns the largest (0 without columns)."""
+    m, p = B.shape
+    _jacobi(B, W, V)
+    smax = 0.0
+    for j in range(p):
+        acc = 0.0
+        for r in range(m):
+            acc += W[r, j] * W[r, j]
+        sig[j] = np.sqrt(acc)
+        if sig[j] > smax:
+            smax = sig[j]
+    return smax
+
+
 @_declared(_MC, _F, _F, _S, _SI, _MC, _VC, _MC, _MC)
 def _qr_factor(B, rank_tol, floor, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of a full-rank B (m x p) by Householder QR with column
@@ -345,15 +362,7 @@ def _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN):
     W = _mat(S, 0, m, p)
     V = _mat(S, m * p, p, p)
     sig = _vec(S, m * p + p * p, p)
-    _jacobi(B, W, V)
-    smax = 0.0
-    for j in range(p):
-        acc = 0.0
-        for r in range(m):
-            acc += W[r, j] * W[r, j]
-        sig[j] = np.sqrt(acc)
-        if sig[j] > smax:
-            smax = sig[j]
+    smax = _jacobi_sigma(B, W, V, sig)
     tol = rank_tol * max(1.0, smax)
     a = 0
     b = 0
@@ -409,14 +418,7 @@ def _lstsq(K, rhs, rcond, S, out):
     W = _mat(S, 0, m, p)
     V = _mat(S, m * p, p, p)
     sig = _vec(S, m * p + p * p, p)
-    _jacobi(K, W, V)
-    smax = 0.0
-    for j in range(p):
-        acc = 0.0
-        for r in range(m):
-            acc += W[r, j] * W[r, j]
-        sig[j] = np.sqrt(acc)
-        smax = max(smax, sig[j])
+    smax = _jacobi_sigma(K, W, V, sig)
     _zero(out)
     for j in range(p):
         if sig[j] > rcond * smax:

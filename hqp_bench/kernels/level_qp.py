@@ -17,9 +17,9 @@ from numba import njit, types
 from hqp_bench.kernels.arena import (CALLED_AT, _B, _F, _I, _IC, _M, _MC, _S, _SI, _V, _VC,  # noqa: F401
                                      _called_at, _declared, _mat, _rest, _vec)
 from hqp_bench.kernels.build import require_keyed_cache
-from hqp_bench.kernels.dense import (_copy, _copy2, _damping_square, _eye, _ifill, _jacobi,
-                                     _lstsq, _lu_solve, _min_norm_factor_at, _mm, _mtm, _mtv,
-                                     _mv, _zero, _zero2)
+from hqp_bench.kernels.dense import (_copy, _copy2, _damping_square, _eye, _ifill,
+                                     _jacobi_sigma, _lstsq, _lu_solve, _min_norm_factor_at, _mm,
+                                     _mtm, _mtv, _mv, _zero, _zero2)
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
 
@@ -234,15 +234,8 @@ def _damping_of(Be, W, V, sig, lam, rank_tol, damping, band):
     """The damping of ``Be`` = ``Ae Z`` (:mod:`hqp_bench.qp.damping`): its Jacobi SVD (``W`` =
     U Σ, ``V``), the singular values into ``sig`` and each direction's ``λ²`` into ``lam`` (0:
     not damped). Returns (the damped directions, the largest fraction of a step withheld)."""
-    me, p = Be.shape
-    _jacobi(Be, W, V)
-    smax = 0.0
-    for j in range(p):
-        acc = 0.0
-        for r in range(me):
-            acc += W[r, j] * W[r, j]
-        sig[j] = np.sqrt(acc)
-        smax = max(smax, sig[j])
+    p = Be.shape[1]
+    smax = _jacobi_sigma(Be, W, V, sig)
     tol = rank_tol * max(1.0, smax)
     nd = 0
     part = 0.0
