@@ -44,8 +44,9 @@ class PreparedProblem:
         self._hqp = hqp
         self.names = tuple(lvl.name for lvl in problem.levels)
         sizes = [lvl.m for lvl in problem.levels]
-        self._starts = np.concatenate([[0], np.cumsum(sizes, dtype=int)]).astype(int)
-        m = int(self._starts[-1])
+        ends = np.cumsum(sizes, dtype=int).tolist()
+        self._spans = list(zip([0] + ends[:-1], ends))  # each level's rows (start, end)
+        m = ends[-1] if ends else 0
         mh = 0 if hard is None else hard.m
         self._m, self._mh = m, mh
         self._level_views: dict = {}
@@ -62,7 +63,6 @@ class PreparedProblem:
                 self._write(i, lvl.A, lvl.lower, lvl.upper)
             if hard is not None:
                 self._write(HARD, hard.A, hard.lower, hard.upper)
-        self._spans = [(int(a), int(b)) for a, b in zip(self._starts[:-1], self._starts[1:])]
         self._ax = np.empty(m)
         self._freedom = None if self._cascade is None else self._cascade.freedom
 
@@ -90,7 +90,7 @@ class PreparedProblem:
             if not 0 <= index < len(self.names):
                 raise ValueError(f"level {index} out of range: the problem has "
                                  f"{len(self.names)}")
-            r0, r1 = int(self._starts[index]), int(self._starts[index + 1])
+            r0, r1 = self._spans[index]
             name = self.names[index] or str(index)
         hit = (name, self._rows[r0:r1], self._lower[r0:r1], self._upper[r0:r1])
         self._level_views[level] = hit
@@ -125,7 +125,7 @@ class PreparedProblem:
         """The levels and hard rows as they are now (validated :class:`Level` copies)."""
         levels = [Level(self._rows[a:b].copy(), self._lower[a:b].copy(),
                         self._upper[a:b].copy(), name)
-                  for a, b, name in zip(self._starts[:-1], self._starts[1:], self.names)]
+                  for (a, b), name in zip(self._spans, self.names)]
         m, mh = self._m, self._mh
         hard = None if not mh else Level(self._rows[m:].copy(), self._lower[m:].copy(),
                                          self._upper[m:].copy(), HARD)
