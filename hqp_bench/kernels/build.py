@@ -314,7 +314,8 @@ def _program_call() -> tuple[Workspace, tuple]:
 # before it was split (with every row function in the helper: 23.7 / 26.5 s; its part ended
 # 11 s after this one's).
 HELPER_BUILDS = ("_jacobi", "_qr_factor", "_svd_factor", "_min_norm_factor", "_lstsq",
-                 "_lu_solve", "_polish", "_level_qp", "_solve_level")
+                 "_lu_solve", "_polish", "_dual_active_set", "_hinge_solve", "_level_qp_hinge",
+                 "_level_qp", "_solve_level")
 
 # this process's addresses of MuJoCo's C functions that the row kernel calls
 # (mujoco_calls.MUJOCO_CALLS, in its order; room for 16), filled in place by load

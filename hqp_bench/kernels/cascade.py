@@ -80,7 +80,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, types
 
-from hqp_bench.kernels import dense, level_qp
+from hqp_bench.kernels import dense, dual_qp, level_qp
 # every declared helper under its name here: build.load compiles them from this module, in the
 # order of SIGNATURES (dense's, then level_qp's)
 from hqp_bench.kernels.arena import (_F, _I, _IC, _MC, _S, _SI, _VC, CALLED_AT, SIGNATURES,  # noqa: F401
@@ -98,12 +98,14 @@ from hqp_bench.kernels.dense import (  # noqa: F401
     _copy, _copy2, _damping_square, _eye, _factor_solve, _feasible, _frobenius, _ifill, _jacobi,
     _lstsq, _lu_solve, _min_norm_factor, _min_norm_factor_at, _mm, _mtm, _mtv, _mv,
     _qr_factor, _svd_factor, _zero, _zero2)
-from hqp_bench.kernels.level_qp import _level_qp, _null_update, _orthogonalise, _polish  # noqa: F401
+from hqp_bench.kernels.dual_qp import _dual_active_set  # noqa: F401
+from hqp_bench.kernels.level_qp import (_hinge_solve, _level_qp, _level_qp_hinge,  # noqa: F401
+                                        _null_update, _orthogonalise, _polish)
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
 
 #: the kernel modules besides this one (build.load reports a build of any of their functions)
-MODULES = (dense, level_qp)
+MODULES = (dense, dual_qp, level_qp)
 
 # run_program's calls of the heavy helpers, by address (_at)
 _level_qp_at = _at("_level_qp")

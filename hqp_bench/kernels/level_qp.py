@@ -1,11 +1,15 @@
 """The level QP of the cascade kernel and its null-space updates.
 
 :func:`_level_qp` solves one level that the closed form cannot (inequality rows, or an
-equality level whose closed form breaks an inherited row): ``min ||A Z y - b||`` over ``(y,
-slacks)`` subject to the inherited rows, by the exact primal active-set step of
-:func:`_polish` (KKT-checked), as :meth:`hqp_bench.qp.hqp.HierarchicalQP._solve_level_qp` and
-``_polish`` do; what it cannot settle it reports, and the caller hands that cascade to the
-reference core. :func:`_null_update` narrows the null-space basis by the rows a level pins.
+equality level whose closed form breaks an inherited row): ``min ||A Z y - b||`` plus the
+squared distances of its inequality rows to their bounds, over ``y`` subject to the inherited
+rows: first by the exact primal active-set step of :func:`_polish` (KKT-checked), as the
+reference core's :meth:`~hqp_bench.qp.level_qp.LevelQP._polish` does; when that does not
+settle (the large hierarchies of ``bench --scaling``), by :func:`_hinge_solve`, the active set
+from the dual active-set method of :mod:`.dual_qp` and then exact KKT-checked steps, where the
+reference core hands the level to a QP backend. What neither settles it reports, and the
+caller hands that cascade to the reference core. :func:`_null_update` narrows the null-space
+basis by the rows a level pins.
 """
 
 from __future__ import annotations
@@ -20,11 +24,13 @@ from hqp_bench.kernels.build import require_keyed_cache
 from hqp_bench.kernels.dense import (_copy, _copy2, _damping_square, _eye, _ifill,
                                      _jacobi_sigma, _lstsq, _lu_solve, _min_norm_factor_at, _mm,
                                      _mtm, _mtv, _mv, _zero, _zero2)
+from hqp_bench.kernels.dual_qp import _dual_active_set
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
 
 _BIG = 1e20
-_POLISH_ITER = 25  # active-set steps of _polish (HierarchicalQP._polish's max_iter)
+_POLISH_ITER = 25  # exact steps of _polish and _hinge_solve (HierarchicalQP._polish's max_iter)
+_SIDE_ROUNDS = 20  # dual active-set solves of _hinge_solve, one per change of the own sides
 
 @njit(cache=True, _nrt=False)
 def _initial_active(gv, lo_r, hi_r, cold, at_lo, at_hi):
@@ -214,6 +220,315 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
 
 
 @njit(cache=True, _nrt=False)
+def _penalised(H0, g0, A, lo_o, hi_o, side, delta, H, g):
+    """The level's quadratic with the own rows of ``side`` (-1: below their lower bound, +1:
+    above their upper one, 0: within) as squared residuals towards that bound: ``H = H0 +
+    Σ a_iᵀ a_i + δ I``, ``g = g0 + Σ a_iᵀ t_i``."""
+    p = H0.shape[0]
+    _copy2(H, H0)
+    _copy(g, g0)
+    for a in range(A.shape[0]):
+        if side[a] == 0:
+            continue
+        t = lo_o[a] if side[a] < 0 else hi_o[a]
+        for i in range(p):
+            ai = A[a, i]
+            if ai == 0.0:
+                continue
+            g[i] += ai * t
+            for j in range(p):
+                H[i, j] += ai * A[a, j]
+    for i in range(p):
+        H[i, i] += delta
+
+
+@njit(cache=True, _nrt=False)
+def _new_sides(ay, lo_o, hi_o, side):
+    """The own rows' sides at the point where they take the values ``ay``: a penalised row
+    that is back within its bound (its slack would change sign) leaves, a row beyond a bound
+    enters (within 1e-9 relative either way). Returns whether any side changed."""
+    changed = False
+    for a in range(ay.shape[0]):
+        ftol = 1e-9 * (1.0 + abs(ay[a]))
+        s = side[a]
+        if s < 0 and ay[a] > lo_o[a] + ftol:
+            s = 0
+        elif s > 0 and ay[a] < hi_o[a] - ftol:
+            s = 0
+        if s == 0:
+            if ay[a] < lo_o[a] - ftol:
+                s = -1
+            elif ay[a] > hi_o[a] + ftol:
+                s = 1
+        if s != side[a]:
+            side[a] = s
+            changed = True
+    return changed
+
+
+@njit(cache=True, _nrt=False)
+def _stationary(H, g, CZ, y, q, act_row, act_sign, u, ltol, r):
+    """Whether ``H y - g`` is the active rows' normals times their multipliers (within
+    ``ltol`` in every component): the KKT condition the dual active set's point must meet to
+    be taken as the level's answer (scratch ``r``, p)."""
+    p = y.shape[0]
+    for i in range(p):
+        t = -g[i]
+        for j in range(p):
+            t += H[i, j] * y[j]
+        r[i] = t
+    for j in range(q):
+        c = u[j] * act_sign[j]
+        row = act_row[j]
+        for i in range(p):
+            r[i] -= c * CZ[row, i]
+    for i in range(p):
+        if abs(r[i]) > ltol:
+            return False
+    return True
+
+
+@njit(cache=True, _nrt=False)
+def _own_strong(ay, lo_o, hi_o, side, ltol, strong_own):
+    """The own rows whose slack (a penalised row's residual towards its bound) is non-zero."""
+    for a in range(ay.shape[0]):
+        if side[a] != 0:
+            t = lo_o[a] if side[a] < 0 else hi_o[a]
+            if abs(t - ay[a]) > 1e3 * ltol:
+                strong_own[a] = 1
+
+
+@_declared(_MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _F, _S, _SI, _VC, _IC, _IC)
+def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol, S, SI, y_out,
+                 strong_own, strong_inh):
+    """The level QP in ``y`` alone:
+
+        min ||E0 y - e0||² + Σ_i dist(a_i y, [lo_o_i, hi_o_i])² + δ ||y||²
+        s.t. lo <= CZ y <= hi                                   (the inherited rows)
+
+    the slack ``s_i`` of an own row ``a_i`` eliminated (at the optimum it is the distance of
+    ``a_i y`` to its interval, so the objective is the same as over ``(y, s)``). The own rows
+    beyond their bounds (their "sides") and the inherited rows at a bound (the working set)
+    are found first by the dual active set (:func:`~hqp_bench.kernels.dual_qp._dual_active_set`)
+    on the quadratic of the sides so far, the sides then updated at its answer, until they
+    stay; its answer is the level's when no own row is penalised and it meets the KKT
+    conditions. Otherwise exact steps go on from there (each a KKT solve of the augmented
+    system: the point, the penalised rows' residuals and the multipliers) that add the most
+    violated inherited row, change the sides or drop a row whose multiplier has the wrong
+    sign, until the KKT conditions hold (usually at once). Returns settled; writes y (p) to
+    ``y_out``, the strong own rows (slack non-zero) to ``strong_own`` (mi) and the strong
+    inherited rows (multiplier non-zero) to ``strong_inh`` (mc), as 0/1.
+
+    Scratch: E0ᵀE0, H (p x p each), E0ᵀe0, g (p each), A y (mi), CZ y (mc), the KKT matrix and
+    its LU copy ((p + mi + mc)² each), its right-hand side, solution and least squares answer
+    (p + mi + mc each), the dual answer (p), multipliers (p + 1) and stationarity residual (p), then the dual's or the least
+    squares' scratch; ints: the sides (mi), the bounds held at lower and upper, the working
+    set's indices (mc each), the dual's active rows and their bounds (p + 1 each), the
+    penalised rows' indices (mi)."""
+    p = E0.shape[1]
+    mi = A.shape[0]
+    mc = CZ.shape[0]
+    nk = p + mi + mc
+    H0 = _mat(S, 0, p, p)
+    w = p * p
+    H = _mat(S, w, p, p)
+    w += p * p
+    g0 = _vec(S, w, p)
+    w += p
+    g = _vec(S, w, p)
+    w += p
+    ay = _vec(S, w, mi)
+    w += mi
+    cy = _vec(S, w, mc)
+    w += mc
+    wK = w
+    w += nk * nk
+    wa = w
+    w += nk * nk
+    wr = w
+    w += nk
+    wb = w
+    w += nk
+    wl = w
+    w += nk
+    yd = _vec(S, w, p)
+    w += p
+    ud = _vec(S, w, p + 1)
+    w += p + 1
+    g0v = _vec(S, w, p)
+    w += p
+    side = _vec(SI, 0, mi)
+    at_lo = _vec(SI, mi, mc)
+    at_hi = _vec(SI, mi + mc, mc)
+    idx = _vec(SI, mi + 2 * mc, mc)
+    act_row = _vec(SI, mi + 3 * mc, p + 1)
+    act_sign = _vec(SI, mi + 3 * mc + p + 1, p + 1)
+    idx_p = _vec(SI, mi + 3 * mc + 2 * (p + 1), mi)
+    wi = 2 * mi + 3 * mc + 2 * (p + 1)
+    _mtm(E0, H0)
+    _mtv(E0, e0, g0)
+    tr = 0.0
+    for i in range(p):
+        tr += H0[i, i]
+    delta = 1e-12 * max(1.0, (tr + mi) / max(p + mi, 1))
+    amax = 0.0
+    for i in range(p):
+        if abs(g0[i]) > amax:
+            amax = abs(g0[i])
+    ltol = 1e-9 * (1.0 + amax)
+    _mv(A, y0, ay)
+    for a in range(mi):
+        side[a] = -1 if ay[a] < lo_o[a] else (1 if ay[a] > hi_o[a] else 0)
+    _ifill(at_lo, 0)
+    _ifill(at_hi, 0)
+    _ifill(strong_own, 0)
+    _ifill(strong_inh, 0)
+    if mc:
+        for _ in range(_SIDE_ROUNDS):
+            _penalised(H0, g0, A, lo_o, hi_o, side, delta, H, g)
+            q = _dual_active_set(H, g, CZ, lo_r, hi_r, lo_x, hi_x, _rest(S, w), _rest(SI, wi),
+                                 yd, act_row, act_sign, ud)
+            if q < 0:
+                break  # the exact steps alone, from no inherited row active
+            _mv(A, yd, ay)
+            if _new_sides(ay, lo_o, hi_o, side):
+                continue
+            for j in range(q):
+                if act_sign[j] > 0:
+                    at_lo[act_row[j]] = 1
+                else:
+                    at_hi[act_row[j]] = 1
+            # its answer, moved to the exact bounds, is the level's when it is still feasible
+            # and the multipliers keep their signs; else the exact steps go on from its rows
+            _mv(CZ, yd, cy)
+            vmax, _vi = _most_violated(cy, lo_r, hi_r)
+            umin = 0.0
+            for j in range(q):
+                umin = min(umin, ud[j])
+            n_pen = 0
+            for a in range(mi):
+                n_pen += side[a] != 0
+            # (with penalised rows its H holds their normal equations, the square of their
+            # condition: the exact steps answer then, from the augmented system)
+            if n_pen == 0 and vmax <= 0.0 and umin >= -ltol and _stationary(H, g, CZ, yd, q, act_row, act_sign,
+                                                             ud, ltol, g0v):
+                for j in range(q):
+                    if ud[j] > 1e3 * ltol:
+                        strong_inh[act_row[j]] = 1
+                _own_strong(ay, lo_o, hi_o, side, ltol, strong_own)
+                _copy(y_out, yd)
+                return True
+            break
+    last = -1  # the inherited row added last: an inconsistency drops another one
+    for i in range(p):
+        H0[i, i] += delta
+    for _ in range(_POLISH_ITER):
+        # the augmented system of the penalised rows (their residuals r_i = a_i y - t_i as
+        # unknowns, so their condition is not squared) and the working set:
+        # [H0 + δI, A_Pᵀ, C_Wᵀ; A_P, -I, 0; C_W, 0, 0] [y; r; mu] = [g0; t_P; t_W]
+        n_pen = 0
+        for a in range(mi):
+            if side[a] != 0:
+                idx_p[n_pen] = a
+                n_pen += 1
+        k = 0
+        for i in range(mc):
+            if at_lo[i] or at_hi[i]:
+                idx[k] = i
+                k += 1
+        o = p + n_pen
+        nkk = o + k
+        K = _mat(S, wK, nkk, nkk)
+        rhs = _vec(S, wr, nkk)
+        _zero2(K)
+        _copy2(K[:p, :p], H0)
+        _copy(rhs[:p], g0)
+        for b in range(n_pen):
+            a = idx_p[b]
+            for j in range(p):
+                K[p + b, j] = A[a, j]
+                K[j, p + b] = A[a, j]
+            K[p + b, p + b] = -1.0
+            rhs[p + b] = lo_o[a] if side[a] < 0 else hi_o[a]
+        for b in range(k):
+            i = idx[b]
+            for j in range(p):
+                K[o + b, j] = CZ[i, j]
+                K[j, o + b] = CZ[i, j]
+            rhs[o + b] = lo_x[i] if at_lo[i] else hi_x[i]
+        sol = _vec(S, wb, nkk)
+        ok = _lu_solve(K, rhs, _mat(S, wa, nkk, nkk), sol)
+        if ok:
+            big = 0.0
+            fin = True
+            for i in range(nkk):
+                if not np.isfinite(sol[i]):
+                    fin = False
+                elif abs(sol[i]) > big:
+                    big = abs(sol[i])
+            ok = fin and big <= 1e12 * (1.0 + amax)
+        if not ok:
+            sol = _vec(S, wl, nkk)
+            _lstsq(K, rhs, 2.220446049250313e-16 * nkk, _rest(S, w), sol)
+        y = sol[:p]
+        if k:
+            worst_res = -2.0
+            worst = -1
+            bad = False
+            for a in range(k):
+                i = idx[a]
+                t = lo_x[i] if at_lo[i] else hi_x[i]
+                gx = 0.0
+                for j in range(p):
+                    gx += CZ[i, j] * y[j]
+                res = abs(gx - t)
+                if res > feas_tol * (1.0 + abs(t)):
+                    bad = True
+                if i == last:
+                    res = -1.0
+                if res > worst_res:
+                    worst_res = res
+                    worst = i
+            if bad:  # dependent, inconsistent working rows: drop the worst but the newest
+                at_lo[worst] = 0
+                at_hi[worst] = 0
+                continue
+        _mv(A, y, ay)
+        if _new_sides(ay, lo_o, hi_o, side):
+            continue
+        _mv(CZ, y, cy)
+        vmax, vi = _most_violated(cy, lo_r, hi_r)
+        if mc and vmax > 0:
+            if cy[vi] < lo_r[vi]:
+                at_lo[vi] = 1
+            else:
+                at_hi[vi] = 1
+            last = vi
+            continue
+        # stationarity: H y - g + CWᵀ mu = 0, so grad = CWᵀ λ with λ = -mu; a row held at its
+        # lower bound needs λ >= 0, at its upper one λ <= 0
+        wmax = -np.inf
+        wv_i = -1
+        for a in range(k):
+            i = idx[a]
+            lam = -sol[o + a]
+            wv = -lam if at_lo[i] else lam
+            if wv > wmax or wv_i < 0:
+                wmax = wv
+                wv_i = i
+        if k == 0 or wmax <= ltol:
+            for a in range(k):
+                if abs(sol[o + a]) > 1e3 * ltol:
+                    strong_inh[idx[a]] = 1
+            _own_strong(ay, lo_o, hi_o, side, ltol, strong_own)
+            _copy(y_out, y)
+            return True
+        at_lo[wv_i] = 0
+        at_hi[wv_i] = 0
+    return False
+
+
+@njit(cache=True, _nrt=False)
 def _reached_rows(CZ, reach):
     """The inherited rows (rows of ``CZ`` = ``C Z``) that a free direction reaches (an entry
     above 1e-12), their indices into ``reach``; returns how many."""
@@ -249,12 +564,138 @@ def _damping_of(Be, W, V, sig, lam, rank_tol, damping, band):
     return nd, part
 
 
+@_declared(_VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I, _VC, _B, _B, _F, _F, _F, _F, _F,
+           _S, _SI, _VC, _IC, _IC)
+def _level_qp_hinge(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
+                    min_norm, feas_tol, relax_tol, rank_tol, damping, band, S, SI, y_out, own,
+                    inh):
+    """One level as a QP in ``y``, the slacks of its inequality rows eliminated, by
+    :func:`_hinge_solve` (what :func:`_level_qp` does when its exact steps do not settle); ``damping`` (``Λ²``) > 0 adds the
+    damping rows ``λ_i v_iᵀ y`` of the SVD of ``Ae Z`` to the objective
+    (:mod:`hqp_bench.qp.damping`). Returns (settled, m_c, the fraction of a step the damping
+    withholds) and writes y (p,) to ``y_out``, the strong rows of the level's Ai to ``own``
+    (mi,) as 0/1, the strong inherited row indices into C (−1 for the others) to ``inh[:m_c]``
+    (``inh`` at least mc long), m_c the inherited rows a free direction reaches.
+
+    Scratch: C Z (mc x p), the reached rows' C Z (m_c x p) with their exact and relaxed bounds
+    (m_c each), Ai Z (mi x p) with its bounds (mi each), the objective E0, e0 (at most (me + p)
+    x p), Ae x_p's residual (me), the SVD of Ae Z when damped (me x p, p x p, p), then
+    :func:`_hinge_solve`'s; ints: the reached rows (mc), the strong flags (mi + m_c)."""
+    n = x_p.shape[0]
+    mi = Ai.shape[0]
+    Zp = Z[:, :p]
+    # inherited rows that a free direction reaches
+    CZall = _mat(S, 0, mc, p)
+    w = mc * p
+    _mm(C[:mc], Zp, CZall)
+    reach = _vec(SI, 0, mc)
+    wi = mc
+    m_c = _reached_rows(CZall, reach)
+    CZ = _mat(S, w, m_c, p)
+    w += m_c * p
+    lo_x = _vec(S, w, m_c)
+    w += m_c
+    hi_x = _vec(S, w, m_c)
+    w += m_c
+    lo_r = _vec(S, w, m_c)
+    w += m_c
+    hi_r = _vec(S, w, m_c)
+    w += m_c
+    for b in range(m_c):
+        i = reach[b]
+        cx = 0.0
+        for j in range(n):
+            cx += C[i, j] * x_p[j]
+        # relaxed by the feasibility tolerance: a higher level's optimum often sits on a
+        # vertex of these rows, and rounding must not make the remaining interval empty
+        s = relax_tol * (1.0 + abs(cx))
+        for j in range(p):
+            CZ[b, j] = CZall[i, j]
+        lo_r[b] = min(max(c_lo[i] - cx - s, -_BIG), _BIG)
+        hi_r[b] = min(max(c_hi[i] - cx + s, -_BIG), _BIG)
+        lo_x[b] = lo_r[b] + s
+        hi_x[b] = hi_r[b] - s
+    AiZ = _mat(S, w, mi, p)
+    w += mi * p
+    lo_o = _vec(S, w, mi)
+    w += mi
+    hi_o = _vec(S, w, mi)
+    w += mi
+    if mi:
+        _mm(Ai, Zp, AiZ)
+        _mv(Ai, x_p, lo_o)
+        for a in range(mi):
+            ax = lo_o[a]
+            lo_o[a] = min(max(li[a] - ax, -_BIG), _BIG)
+            hi_o[a] = min(max(ui[a] - ax, -_BIG), _BIG)
+    part = 0.0
+    if min_norm:
+        E = _mat(S, w, p, p)
+        w += p * p
+        e = _vec(S, w, p)
+        w += p
+        _eye(E)
+        _zero(e)
+    else:
+        me = Ae.shape[0]
+        Be = _mat(S, w, me, p)
+        w += me * p
+        re = _vec(S, w, me)
+        w += me
+        _mm(Ae, Zp, Be)
+        _mv(Ae, x_p, re)
+        for a in range(me):
+            re[a] = be[a] - re[a]
+        nd = 0  # damped directions
+        dm = me if damping > 0.0 else 0  # the SVD's scratch, when damped
+        dp = p if damping > 0.0 else 0
+        W = _mat(S, w, dm, dp)
+        w += dm * dp
+        V = _mat(S, w, dp, dp)
+        w += dp * dp
+        sig = _vec(S, w, dp)
+        w += dp
+        lam = _vec(S, w, dp)
+        w += dp
+        if damping > 0.0 and me > 0:
+            nd, part = _damping_of(Be, W, V, sig, lam, rank_tol, damping, band)
+        E = _mat(S, w, me + nd, p)
+        w += (me + nd) * p
+        e = _vec(S, w, me + nd)
+        w += me + nd
+        _zero2(E)
+        _zero(e)
+        _copy2(E[:me], Be)
+        _copy(e[:me], re)
+        if nd:
+            d = me
+            for j in range(dp):
+                if lam[j] > 0.0:
+                    rt = np.sqrt(lam[j])
+                    for i in range(p):
+                        E[d, i] = rt * V[i, j]
+                    d += 1
+    y0 = _vec(S, w, p)
+    w += p
+    _zero(y0)
+    if has_guess:
+        _copy(y0, y_guess)
+    strong_inh = _vec(SI, wi, m_c)
+    wi += m_c
+    settled = _hinge_solve(E, e, AiZ, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol,
+                           _rest(S, w), _rest(SI, wi), y_out, own, strong_inh)
+    for b in range(m_c):
+        inh[b] = reach[b] if strong_inh[b] else -1
+    return settled, m_c, part
+
+
 @_called_at(types.Tuple((_B, _I, _F)), _VC, _MC, _I, _MC, _VC, _MC, _VC, _VC, _MC, _VC, _VC, _I,
             _VC, _B, _B, _F, _F, _F, _F, _F, _S, _SI, _VC, _IC, _IC)
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
               min_norm, feas_tol, relax_tol, rank_tol, damping, band, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
-    active-set step; ``damping`` (``Λ²``) > 0 adds the damping rows ``λ_i v_iᵀ y`` of the SVD
+    active-set step; when that does not settle, by :func:`_level_qp_hinge` (the dual active
+    set) instead of the reference core; ``damping`` (``Λ²``) > 0 adds the damping rows ``λ_i v_iᵀ y`` of the SVD
     of ``Ae Z`` to the objective (:mod:`hqp_bench.qp.damping`). Returns (settled, m_c, the
     fraction of a step the damping withholds) and writes y (p,) to ``y_out``, the strong rows of
     the level's Ai to ``own`` (mi,) as 0/1, the strong inherited row indices into C (−1 for
@@ -389,6 +830,10 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     wi += mg
     settled = _polish(E, e, G, lo_x, hi_x, lo_all, hi_all, v0, True, feas_tol, _rest(S, w),
                       _rest(SI, wi), v, strong)
+    if not settled:  # the exact steps did not settle: the dual active set's answer instead
+        return _level_qp_hinge(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess,
+                               has_guess, min_norm, feas_tol, relax_tol, rank_tol, damping,
+                               band, S, SI, y_out, own, inh)
     for a in range(mi):
         own[a] = strong[a]
     for b in range(m_c):
