@@ -235,9 +235,10 @@ class PreparedProblem:
     def level(self, level: int | str) -> LevelView:
         """The :class:`LevelView` of ``level`` (its index, its name, or ``"hard"``): writable
         views of the kernel's tables, the same object on every call."""
-        hit = self._views.get(level) if isinstance(level, (str, int)) else None
-        if hit is not None and not isinstance(level, bool):
-            return hit
+        if type(level) is str or type(level) is int:  # (not a bool: True is no level)
+            hit = self._views.get(level)
+            if hit is not None:
+                return hit
         if level == HARD:
             raise ValueError("this problem has no hard rows to update")
         if isinstance(level, str):
@@ -307,4 +308,4 @@ def _write(view: LevelView, what: str, value, out: np.ndarray, shape: tuple) -> 
     if value.shape != shape:
         raise ValueError(f"level {view.name!r}: {what} has shape {value.shape}, the prepared "
                          f"level has {shape}")
-    np.copyto(out, value)
+    out[...] = value  # (target: one row into both bounds)

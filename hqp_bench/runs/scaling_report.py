@@ -142,8 +142,11 @@ def table(result: dict) -> str:
         lines.append(f"public API (n = {api['n']}, {api['levels']} levels, torque limits; median µs "
                      "per call): " + ", ".join(
                          f"{k[:-2]} {api[k] * 1e6:.1f}" for k in
-                         ("solve_fresh_s", "solve_prebuilt_s", "prepared_s", "kernel_call_s"))
-                     + f"; prepared / kernel call {api['prepared_vs_kernel']:.2f}x")
+                         ("solve_fresh_s", "solve_prebuilt_s", "prepared_s",
+                          "prepared_views_s", "kernel_call_s", "kernel_bare_s"))
+                     + f"; prepared / kernel call {api['prepared_vs_kernel']:.2f}x, prepared "
+                     f"views / kernel call {api['views_vs_kernel']:.2f}x (/ bare call "
+                     f"{api['views_vs_bare']:.2f}x)")
     lines.append("")
     lines.append("targets (this run):")
     met = targets(result)

@@ -190,22 +190,49 @@ def _median_time(fn, reps: int) -> float:
 
 
 
+def _interleaved_medians(fns: dict, reps: int, rounds: int = 20) -> dict:
+    """Median seconds per call of each of ``fns`` (name -> callable), ``reps`` calls each,
+    timed one by one in ``rounds`` rounds that take every function in turn: a slow stretch of
+    a shared host falls on all of them alike."""
+    per = max(1, reps // rounds)
+    ts = {k: np.empty(per * rounds) for k in fns}
+    for fn in fns.values():
+        fn()
+    for r in range(rounds):
+        for k, fn in fns.items():
+            t = ts[k]
+            for i in range(r * per, (r + 1) * per):
+                t0 = time.perf_counter()
+                fn()
+                t[i] = time.perf_counter() - t0
+    return {k: float(np.median(t)) for k, t in ts.items()}
+
+
 def public_api_times(n: int = 7, levels: int = 3, reps: int = 400) -> dict:
     """The public solver API on the scaling suite's ``n``-DoF, ``levels``-level equality
-    hierarchy under its torque-limit rows, median µs per call over its variants: ``solve``
-    with Levels built for the call (``solve_fresh_s``), ``solve`` with prebuilt Levels
-    (``solve_prebuilt_s``), a :meth:`~hqp_bench.qp.hqp.HierarchicalQP.prepare`'d problem
-    updated and solved (``prepared_s``), and the compiled core's kernel call alone on the
-    prepared tables (``kernel_call_s``: what a solve costs inside the controller's loop, its
-    tables written once per structure); ``prepared_vs_kernel`` = ``prepared_s /
-    kernel_call_s``. Empty without the compiled core."""
+    hierarchy under its torque-limit rows, median seconds per call over its variants (the
+    variants' rows written each call; the calls interleaved, :func:`_interleaved_medians`):
+    ``solve`` with Levels built for the call (``solve_fresh_s``), ``solve`` with prebuilt Levels
+    (``solve_prebuilt_s``), a :meth:`~hqp_bench.qp.hqp.HierarchicalQP.prepare`'d problem given
+    its numbers by ``update`` and solved (``prepared_s``), the same given them by writes into its
+    level views (``view.A[:] = A``, ``view.bounds[:] = b``) and solved (``prepared_views_s``),
+    and the kernel call alone on the prepared tables: through the compiled core's ``run``
+    (``kernel_call_s``, the header written per call) and with its arguments bound, as the
+    controller's tick program calls it (``kernel_bare_s``). ``prepared_vs_kernel`` =
+    ``prepared_s / kernel_call_s``, ``views_vs_kernel`` = ``prepared_views_s / kernel_call_s``,
+    ``views_vs_bare`` = ``prepared_views_s / kernel_bare_s``. Empty without the compiled
+    core."""
     if "compiled" not in available_cores():
         return {}
     problems = synthetic_problem(n, levels, False)
     hqp = HierarchicalQP(n)
     built = [(p.levels(), p.hard_level()) for p in problems]
     prepared = hqp.prepare(*built[0])
+    views = [prepared.level(i) for i in range(levels)]
     core = hqp.compiled
+    ws = core.workspace
+    bare_args = prepared._args  # run_program's arguments, as PreparedProblem.solve binds them
+    entry = core.kernel.run_program
     v = [0]
 
     def fresh():
@@ -225,14 +252,25 @@ def public_api_times(n: int = 7, levels: int = 3, reps: int = 400) -> dict:
             prepared.update(i, A=A, target=b)
         return prepared.solve()
 
+    def prepared_views():
+        p = problems[v[0] % len(problems)]
+        v[0] += 1
+        for view, (A, b) in zip(views, p.tasks):
+            view.A[:] = A
+            view.bounds[:] = b
+        return prepared.solve()
+
     def kernel():
         return core.run(prepared._cascade)
 
-    out = {}
-    for key, fn in (("solve_fresh_s", fresh), ("solve_prebuilt_s", prebuilt),
-                    ("prepared_s", prepared_solve), ("kernel_call_s", kernel)):
-        fn()
-        out[key] = _median_time(fn, reps)
+    def bare():
+        ws.call(entry, *bare_args)
+
+    out = _interleaved_medians({"solve_fresh_s": fresh, "solve_prebuilt_s": prebuilt,
+                                "prepared_s": prepared_solve, "prepared_views_s": prepared_views,
+                                "kernel_call_s": kernel, "kernel_bare_s": bare}, reps)
     out["prepared_vs_kernel"] = out["prepared_s"] / out["kernel_call_s"]
+    out["views_vs_kernel"] = out["prepared_views_s"] / out["kernel_call_s"]
+    out["views_vs_bare"] = out["prepared_views_s"] / out["kernel_bare_s"]
     out.update(n=n, levels=levels)
     return out
