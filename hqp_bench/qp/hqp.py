@@ -85,9 +85,9 @@ class HierarchicalQP:
 
     def prepare(self, levels: list[Level], hard: Level | None = None) -> PreparedProblem:
         """The cascade of ``levels`` under ``hard`` built once for repeated solves: write new
-        numbers with ``update`` and call ``solve`` (:class:`~hqp_bench.qp.prepared.
-        PreparedProblem`; the same answers as :meth:`solve`, without rebuilding the kernel's
-        tables on every call)."""
+        numbers into the views of ``level(k)`` (or with ``update``) and call ``solve``
+        (:class:`~hqp_bench.qp.prepared.PreparedProblem`; the same answers as :meth:`solve`,
+        without rebuilding the kernel's tables on every call)."""
         return PreparedProblem(self, levels, hard)
 
     def solve_problem(self, problem: HQPProblem, slot: str = "") -> HQPSolution:
