@@ -25,15 +25,14 @@ through the solver's fallback chain; so does every solve of a solver built with
 ``core="reference"``.
 
 A kernel-solved cascade answers a :class:`PreparedSolution`: one copy of the tables taken after
-the call (the answer, the kernel's counts, the rows and bounds), from which ``x`` (read-only),
-the slacks and the freedom are read when first asked for. So a solution stays what it was when
+the call (the answer, the kernel's counts, the rows and bounds), from which the slacks and the
+freedom are worked out when first asked for. So a solution stays what it was when
 the numbers are written again and solved again, and costs nothing for what its reader never
 looks at.
 """
 
 from __future__ import annotations
 
-from functools import cached_property
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
@@ -104,39 +103,39 @@ class _Layout:
 class PreparedSolution(HQPSolution):
     """An :class:`~hqp_bench.qp.problem.HQPSolution` of a kernel-solved prepared cascade
     (status SOLVED), read from its own copy of the tables taken after the kernel call: ``x``
-    (the kernel's answer, read-only), ``n_qp``, ``freedom``, ``withheld`` and the ``slacks``
-    (``lower <= A x + w <= upper``, level by level as :meth:`Level.slack
-    <hqp_bench.qp.problem.Level.slack>`), each worked out when first read."""
+    (the kernel's answer, a copy of its own), ``n_qp``, ``freedom``, ``withheld`` and the
+    ``slacks`` (``lower <= A x + w <= upper``, as :meth:`Level.slack
+    <hqp_bench.qp.problem.Level.slack>`), the slacks worked out when first read."""
 
-    __slots__ = ("_f", "_layout")
+    __slots__ = ("x", "_f", "_layout", "_slacks")
     status = HQPStatus.SOLVED
 
     def __init__(self, f: np.ndarray, layout: _Layout) -> None:
         self._f = f
         self._layout = layout
+        self._slacks = None
+        self.x = f[:layout.n].copy()  # its own: the slacks are of f's, whatever is done to x
 
-    @cached_property
-    def x(self) -> np.ndarray:  # type: ignore[override]
-        """The answer, read-only: the slacks are worked out from it when first read (copy it
-        to change it)."""
-        x = self._f[:self._layout.n]
-        x.flags.writeable = False
-        return x
-
-    @cached_property
+    @property
     def slacks(self) -> list[np.ndarray]:  # type: ignore[override]
-        lay, f = self._layout, self._f
-        x = self.x
-        n, m, mh = lay.n, lay.m, lay.mh
-        rows = f[lay.rows0:lay.fb0].reshape(m + mh, n)
-        lo, hi = f[lay.fb0:lay.fb0 + m], f[lay.fb0 + m + mh:lay.fb0 + 2 * m + mh]
-        out = []
-        for a, b in lay.spans:
-            ax = rows[a:b] @ x
-            out.append(np.minimum(np.maximum(ax, lo[a:b]), hi[a:b]) - ax)
+        out = self._slacks
+        if out is None:
+            lay, f = self._layout, self._f
+            x = f[:lay.n]
+            n, m, mh = lay.n, lay.m, lay.mh
+            fb = lay.fb0 - lay.rows0  # the bounds' start, from the rows' start
+            t = f[lay.rows0:lay.snap]
+            rows = t[:m * n].reshape(m, n)
+            ax = np.empty(m)
+            for a, b in lay.spans:  # level by level: the products of Level.slack, to the bit
+                np.matmul(rows[a:b], x, out=ax[a:b])
+            w = np.maximum(ax, t[fb:fb + m])  # (elementwise: the same stacked or not)
+            np.minimum(w, t[fb + m + mh:fb + 2 * m + mh], out=w)
+            w -= ax
+            out = self._slacks = [w[a:b] for a, b in lay.spans]
         return out
 
-    @cached_property
+    @property
     def freedom(self) -> list[int]:  # type: ignore[override]
         lay = self._layout
         start = lay.lvl0 + 2 * (lay.L + 1)  # the level table's row 2

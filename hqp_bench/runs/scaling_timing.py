@@ -215,7 +215,8 @@ def public_api_times(n: int = 7, levels: int = 3, reps: int = 400) -> dict:
     ``solve`` with Levels built for the call (``solve_fresh_s``), ``solve`` with prebuilt Levels
     (``solve_prebuilt_s``), a :meth:`~hqp_bench.qp.hqp.HierarchicalQP.prepare`'d problem given
     its numbers by ``update`` and solved (``prepared_s``), the same given them by writes into its
-    level views (``view.A[:] = A``, ``view.bounds[:] = b``) and solved (``prepared_views_s``),
+    level views (``view.A[:] = A``, ``view.bounds[:] = b``) and solved (``prepared_views_s``;
+    both read the answer's ``x``),
     and the kernel call alone on the prepared tables: through the compiled core's ``run``
     (``kernel_call_s``, the header written per call) and with its arguments bound, as the
     controller's tick program calls it (``kernel_bare_s``). ``prepared_vs_kernel`` =
@@ -250,7 +251,7 @@ def public_api_times(n: int = 7, levels: int = 3, reps: int = 400) -> dict:
         v[0] += 1
         for i, (A, b) in enumerate(p.tasks):
             prepared.update(i, A=A, target=b)
-        return prepared.solve()
+        return prepared.solve().x  # (a caller reads the answer)
 
     def prepared_views():
         p = problems[v[0] % len(problems)]
@@ -258,7 +259,7 @@ def public_api_times(n: int = 7, levels: int = 3, reps: int = 400) -> dict:
         for view, (A, b) in zip(views, p.tasks):
             view.A[:] = A
             view.bounds[:] = b
-        return prepared.solve()
+        return prepared.solve().x  # (a caller reads the answer)
 
     def kernel():
         return core.run(prepared._cascade)

@@ -77,12 +77,18 @@ def test_prepared_solves_equal_solve_along_a_sequence(core, write):
             assert hqp.n_reference == fresh.n_reference
         for step, (got, want) in enumerate(kept):
             _assert_same(got, want, (seed, step))
-            if isinstance(got, PreparedSolution):  # its slacks are of x as the kernel gave it
-                with pytest.raises(ValueError, match="read-only"):
-                    got.x[0] = 1.0
         # the kernel's answers are the light solutions (what it handed on: the reference's)
         light = sum(isinstance(g, PreparedSolution) for g, _ in kept)
         assert light == (len(seq) - hqp.n_reference if core == "compiled" else 0)
+        # a solution's x is its own: changing it changes neither its slacks nor the next solve
+        got = prepared.solve()
+        x = got.x.copy()
+        got.x[:] = 0.0
+        want = fresh.solve(_levels(seq[-1]), _hard(seq[-1]))
+        _assert_same(prepared.solve(), want, "after x changed")
+        assert np.array_equal(x, want.x)
+        for a, b in zip(got.slacks, want.slacks):
+            assert np.array_equal(a, b)
 
 
 def test_a_cascade_the_kernel_does_not_settle_goes_to_the_reference_core():
@@ -228,3 +234,21 @@ def test_bad_numbers_written_into_the_views_name_the_level(core, bad, match):
     assert hqp.n_reference == 0  # bad input is not a cascade handed on
     array[where] = before
     assert np.array_equal(prepared.solve().x, good.x)
+
+
+def test_a_kernel_call_out_of_scratch_is_repeated_with_larger_arenas():
+    """The workspace's arenas shrunk below what the cascade needs: the kernel raises inside,
+    the arenas grow, the call is repeated, and the answer is the one of solve()."""
+    rng = np.random.default_rng(8)
+    n = 7
+    levels = [Level.equality(rng.normal(size=(4, n)), rng.normal(size=4), "a"),
+              Level(rng.normal(size=(6, n)), -np.ones(6), np.ones(6), "b")]
+    hard = Level(rng.normal(size=(n, n)), -np.full(n, 9.0), np.full(n, 9.0), "hard")
+    hqp = HierarchicalQP(n)
+    prepared = hqp.prepare(levels, hard)
+    ws = hqp.workspace
+    ws.scratch, ws.iscratch = np.zeros(8), np.zeros(8, dtype=np.int64)
+    grown = ws.grown
+    got = prepared.solve()
+    assert ws.grown > grown
+    _assert_same(got, HierarchicalQP(n).solve(levels, hard), "grown")
