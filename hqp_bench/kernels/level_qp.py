@@ -5,7 +5,8 @@ equality level whose closed form breaks an inherited row): ``min ||A Z y - b||``
 squared distances of its inequality rows to their bounds, over ``y`` subject to the inherited
 rows: first by the exact primal active-set step of :func:`_polish` (KKT-checked), as the
 reference core's :meth:`~hqp_bench.qp.level_qp.LevelQP._polish` does; when that does not
-settle (the large hierarchies of ``bench --scaling``), by :func:`_hinge_solve`, the active set
+settle (the large hierarchies of ``bench --scaling``), and at once for a level with no
+inequality rows of its own (only inherited ones), by :func:`_hinge_solve`, the active set
 from the dual active-set method of :mod:`.dual_qp` and then exact KKT-checked steps, where the
 reference core hands the level to a QP backend. What neither settles it reports, and the
 caller hands that cascade to the reference core. :func:`_null_update` narrows the null-space
@@ -694,8 +695,9 @@ def _level_qp_hinge(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, h
 def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_guess,
               min_norm, feas_tol, relax_tol, rank_tol, damping, band, S, SI, y_out, own, inh):
     """One level as a QP in ``v = (y, s)`` (HierarchicalQP._solve_level_qp), by the exact
-    active-set step; when that does not settle, by :func:`_level_qp_hinge` (the dual active
-    set) instead of the reference core; ``damping`` (``Λ²``) > 0 adds the damping rows ``λ_i v_iᵀ y`` of the SVD
+    active-set step; when that does not settle, or at once when the level has no inequality
+    rows (``mi = 0``), by :func:`_level_qp_hinge` (the dual active set) instead of the
+    reference core; ``damping`` (``Λ²``) > 0 adds the damping rows ``λ_i v_iᵀ y`` of the SVD
     of ``Ae Z`` to the objective (:mod:`hqp_bench.qp.damping`). Returns (settled, m_c, the
     fraction of a step the damping withholds) and writes y (p,) to ``y_out``, the strong rows of
     the level's Ai to ``own`` (mi,) as 0/1, the strong inherited row indices into C (−1 for
@@ -709,6 +711,12 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     reached rows (mc) and the strong flags (mg)."""
     n = x_p.shape[0]
     mi = Ai.shape[0]
+    if mi == 0:
+        # no slacks: both methods solve the same strictly convex QP in y, and the dual active
+        # set settles where the primal steps cycle (and costs O(p²) a row, not a KKT solve)
+        return _level_qp_hinge(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess,
+                               has_guess, min_norm, feas_tol, relax_tol, rank_tol, damping,
+                               band, S, SI, y_out, own, inh)
     Zp = Z[:, :p]
     # inherited rows that a free direction reaches
     CZall = _mat(S, 0, mc, p)
