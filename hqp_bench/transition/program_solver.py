@@ -20,21 +20,15 @@ from typing import Callable, Sequence
 import numpy as np
 
 from hqp_bench.kernels.codes import (BAD_ROWS, META_FIRST_LEVEL, META_FIRST_ROW, META_LEVELS,
-                                     META_ROWS, META_WEIGHT_SLOT, PRM_BLEND_DAMPING, PRM_HEADER,
-                                     SOLVED)
+                                     META_ROWS, PRM_BLEND_DAMPING, PRM_HEADER, SOLVED)
 from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, HQPStatus, Level
 from hqp_bench.transition.betas import BetaSlots, BetaSource, BetaValues
-from hqp_bench.transition.program import (ONE_MINUS_S_SLOT, ONE_SLOT, S_SLOT, TickProgram,
-                                          block_key)
+from hqp_bench.transition.program import ONE_MINUS_S_SLOT, S_SLOT, TickProgram, block_key
 from hqp_bench.transition.solver import CascadeSolver
-from hqp_bench.transition.specs import Spec, two_sided_rows
+from hqp_bench.transition.specs import Spec
 
 __all__ = ["ProgramSolver", "ProgramState", "SolvedTick"]
-
-# a tick the program solved but whose references the blended rows take projected (not a status
-# of the kernel's)
-UNSETTLED_HERE = -1
 
 RootsOf = Callable[[BetaSource], Sequence[Spec]]
 
@@ -134,32 +128,15 @@ class ProgramSolver:
         prm[S_SLOT], prm[ONE_MINUS_S_SLOT] = s, 1.0 - s
         prm[PRM_BLEND_DAMPING] = self.blend_damping
         status = prog.run(hqp._kernel, hqp.workspace)
-        if status == SOLVED and self._reference_beyond_limits(prog):
-            status = UNSETTLED_HERE  # the blended rows take it projected: CascadeSolver's
         if status == SOLVED:
             states = [ProgramState(prog, i, levels) for i in range(len(roots))]
             return SolvedTick(states, prog.n_qp, 0, True)
-        if status not in (BAD_ROWS, UNSETTLED_HERE):  # the kernel hands the tick over
+        if status != BAD_ROWS:  # the kernel hands the tick to the reference core
             hqp.n_reference += 1
         cs = CascadeSolver(hqp, self.hard, lambda e: levels(e.task), damping=self.damping,
                            blend_damping=self.blend_damping)
         states = [cs.solve(root, f"root{i}") for i, root in enumerate(roots_of(values))]
         return SolvedTick(states, cs.n_qp, cs.n_backend_qp, False)
-
-    def _reference_beyond_limits(self, prog: TickProgram) -> bool:
-        """Whether a reference cascade the call solved is beyond the real hard rows: the
-        blended rows take it projected onto them (:func:`~hqp_bench.transition.specs.
-        attainable_reference`), which the kernel's run_program does not do yet."""
-        hard = self.hard
-        if hard is None or not prog.has_references:
-            return False
-        two_sided = two_sided_rows(hard)
-        for c in range(prog.n_cascades):
-            if prog.out[6 + c] and prog.meta[c, META_WEIGHT_SLOT] != ONE_SLOT:
-                v = hard.A @ prog.xs[c]
-                if np.any(two_sided & ((v > hard.upper) | (v < hard.lower))):
-                    return True
-        return False
 
     def _program(self, roots: tuple[Spec, ...]) -> TickProgram:
         blocks: dict[tuple[str, str], int] = {}

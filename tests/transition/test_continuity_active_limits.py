@@ -520,23 +520,17 @@ def test_transitions_add_no_torque_jumps(setup_name: str) -> None:
 
 @pytest.mark.parametrize("change", [RANK_LOSS, BLEND_RANK_LOSS], ids=["reference", "blended"])
 def test_exact_cascades_jump_at_the_projected_rank_loss(change: Change) -> None:
-    """The test can fail, and the damping is what passes it: :data:`BLEND_RANK_LOSS` (in the
-    blended cascade) with exact cascades (``controller.transition_damping.lambda_max=0``) steps
-    the torque by more than the property's allowance, :data:`RANK_LOSS` (in a reference
-    cascade) by more than the old stack's, and both by at most the property's allowance with
-    the default damping, which the controller
+    """The test can fail, and the damping is what passes it: :data:`RANK_LOSS` (in a reference
+    cascade) and :data:`BLEND_RANK_LOSS` (in the blended one) with exact cascades
+    (``controller.transition_damping.lambda_max=0``) step the torque by more than the
+    property's allowance, and by at most that with the default damping, which the controller
     reports (``reference_use``: ticks damped, share of a step withheld)."""
     setup = SETUPS["torque"]
     exact = run_change(setup, change, ("controller.transition_damping.lambda_max=0",))
     damped = run_change(setup, change)
     print(f"\n{change}: exact cascades {exact.dtau:.2f} Nm, damped {damped.dtau:.3f} Nm in "
           f"one tick (allowance {damped.allowance:.2f} Nm)")
-    # the reference case against the old stack left alone: with the references projected onto
-    # the limits (transition.specs.attainable_reference) its exact flip is 12.0 Nm (111.8
-    # before), below the abrupt new stack's 41.6 that sets its allowance (docs/transitions.md)
-    bound = (exact.allowance if change is BLEND_RANK_LOSS
-             else max(DTAU_BOUND, JUMP_MARGIN * exact.plain_old))
-    assert exact.dtau > bound
+    assert exact.dtau > exact.allowance
     assert damped.dtau <= damped.allowance
     assert exact.ticks_damped == 0 and damped.ticks_damped > 0
     assert 0.0 < damped.max_withheld <= 1.0
