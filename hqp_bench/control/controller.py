@@ -322,8 +322,7 @@ class Controller:
         """The tick's cascades and its torque in one call of the compiled core
         (:class:`TickProgram`): (q̈, τ or None where q̈ or τ is not finite, n_qp, 0), or None
         when that call does not settle the cascades (bad rows, a level the kernel hands to
-        the QP backend, a reference beyond the real torque limits): the tick is then solved by
-        :meth:`_solve_cascades`."""
+        the QP backend): the tick is then solved by :meth:`_solve_cascades`."""
         prog = self.programs.get(structure_key(self.stack, self.schedule.running, s, group_beta,
                                                split))
         robot = self.robot
@@ -366,11 +365,6 @@ class Controller:
             return None
         if prog.has_references and self.torque_limits:
             excess = prog.tq[2, 0]  # the kernel's (0: no reference cascade solved)
-            if excess > 1.0:
-                # a reference beyond the real limits: its blended rows take it projected onto
-                # them (transition.specs.attainable_reference), which the kernel does not do
-                # yet; CascadeSolver solves the tick (and counts the reference)
-                return None
             if excess > 0.0:
                 self.reference_use.add(t, float(excess))
         if self.schedule.running is not None:

@@ -8,9 +8,7 @@ solves a tick's specs through a tick program instead (:mod:`hqp_bench.transition
 An offset (reference) cascade of a transition entry is solved with the torque limits widened by
 ``1 / w``, ``w = 1 - β`` the weight of its solution in the blended rows
 (:func:`~hqp_bench.transition.specs.reference_weight`); cascades of different weights have
-different hard rows and share no prefix. The blended rows take its solution projected onto the
-real torque limits (:func:`~hqp_bench.transition.specs.attainable_reference`: the nearest
-attainable reference torque; ``x`` itself wherever it is within them). Its equality levels are damped near a rank loss by
+different hard rows and share no prefix. Its equality levels are damped near a rank loss by
 ``damping.strength(w)`` (:mod:`hqp_bench.qp.damping`; none at ``w = 1``), those of a cascade of
 weight 1 by ``blend_damping`` (the blended cascade's, set by the controller; 0: exact).
 """
@@ -23,8 +21,8 @@ from typing import Any, Callable
 
 from hqp_bench.qp.damping import TransitionDamping
 from hqp_bench.qp.hqp import CascadeState, HierarchicalQP, Level
-from hqp_bench.transition.specs import (Entry, Spec, attainable_reference, blend_level,
-                                       reference_weight, two_sided_rows, widened_hard)
+from hqp_bench.transition.specs import (Entry, Spec, blend_level, reference_weight, two_sided_rows,
+                                       widened_hard)
 
 
 
@@ -60,11 +58,6 @@ class CascadeSolver:
     damping: TransitionDamping = field(default_factory=TransitionDamping)
     # Λ² of the cascades of weight 1 this tick (the blended cascade of a running transition)
     blend_damping: float = 0.0
-    # whether the blended rows take a reference's solution projected onto the real limits
-    # (attainable_reference); False: as solved, as the compiled kernel's run_program still does
-    attainable: bool = True
-    # per (spec, weight) of a reference solved this tick: its solution as the blended rows take it
-    _offsets: dict = field(default_factory=dict)
     # whether the hard rows have rows a reference widens (else a reference is the plain cascade)
     _widens: bool = field(init=False)
 
@@ -104,12 +97,12 @@ class CascadeSolver:
             entry = spec[i]
             lvl = self.levels(entry)
             if entry.offset is not None and state.ok and state.Z.shape[1] > 0:
-                w = reference_weight(entry, weight)
-                ref = self.solve(entry.offset, slot=_offset_slot(slot, entry), weight=w)
+                ref = self.solve(entry.offset, slot=_offset_slot(slot, entry),
+                                 weight=reference_weight(entry, weight))
                 if not ref.ok:
                     state = state.copy().failed(ref.status, i, f"offset cascade failed: {ref.message}")
                     break
-                lvl = blend_level(lvl, entry.beta, self._offset_x(entry.offset, w, ref))
+                lvl = blend_level(lvl, entry.beta, ref.x)
             before = state
             state = self.hqp.push(state, lvl, slot)
             self._count(before, state)
@@ -121,17 +114,6 @@ class CascadeSolver:
         self._count(before, state)
         self._solutions[(spec, weight)] = state
         return state
-
-    def _offset_x(self, spec: Spec, weight: float, ref: CascadeState):
-        """The solution of the reference ``spec`` of ``weight`` as the blended rows take it:
-        projected onto the real limits (weight < 1, rows to widen, :attr:`attainable`)."""
-        if weight >= 1.0 or not self._widens or not self.attainable:
-            return ref.x
-        key = (spec, weight)
-        x = self._offsets.get(key)
-        if x is None:
-            x = self._offsets[key] = attainable_reference(ref.x, self.hard)
-        return x
 
     def _count(self, before: CascadeState | None, after: CascadeState) -> None:
         self.n_qp += after.n_qp - (before.n_qp if before else 0)

@@ -209,28 +209,6 @@ def widened_hard(hard: Level | None, weight: float) -> Level | None:
     return Level.trusted(hard.A, new_lo, new_hi, hard.name)
 
 
-def attainable_reference(x: np.ndarray, hard: Level | None) -> np.ndarray:
-    """A reference cascade's solution ``x`` as its blended rows take it: its values ``A x`` on
-    the real ``hard`` rows' two-sided inequality rows clipped into them, ``x`` moved by the
-    least-squares step that gives ``A`` those values (for the torque limits ``A = M``: the
-    reference torque ``M x + h`` projected onto the box ``±τ_max``, the nearest attainable
-    torque). ``x`` itself where it satisfies them: wherever the widened reference stays within
-    the real limits, and so at both ends of a transition (docs/transitions.md, "Torque limits
-    in the reference cascades": the projection is continuous in ``x`` and in the rows)."""
-    if hard is None:
-        return x
-    v = hard.A @ x
-    two_sided = two_sided_rows(hard)
-    clipped = np.where(two_sided, np.clip(v, hard.lower, hard.upper), v)
-    if np.array_equal(clipped, v):
-        return x
-    step = clipped - v
-    A = hard.A
-    if A.shape[0] == A.shape[1]:
-        return x + np.linalg.solve(A, step)
-    return x + np.linalg.lstsq(A, step, rcond=None)[0]
-
-
 def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Level:
     """Eq. (11): ``β l + (1-β) J x_ref <= J x <= β u + (1-β) J x_ref`` (per-row β allowed).
 
@@ -259,5 +237,4 @@ def blend_level(level: Level, beta: float | np.ndarray, x_ref: np.ndarray) -> Le
 
 
 __all__ = ["BetaOf", "Entry", "Spec", "beta_source", "plain_spec", "blended_spec", "split_spec",
-           "with_group", "blend_level", "reference_weight", "two_sided_rows", "widened_hard",
-           "attainable_reference"]
+           "with_group", "blend_level", "reference_weight", "two_sided_rows", "widened_hard"]

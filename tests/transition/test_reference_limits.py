@@ -23,8 +23,7 @@ from hqp_bench.transition.plans import TransitionPlan
 from hqp_bench.transition.betas import BetaSlots
 from hqp_bench.transition.program import ONE_MINUS_S_SLOT, S_SLOT, TickProgram
 from hqp_bench.transition.solver import CascadeSolver
-from hqp_bench.transition.specs import (Entry, attainable_reference, blend_level, blended_spec,
-                                        plain_spec, reference_weight, widened_hard)
+from hqp_bench.transition.specs import Entry, blended_spec, plain_spec, reference_weight, widened_hard
 from reference_hqp import solve_lexicographic
 
 N = 7
@@ -101,9 +100,7 @@ def test_within_the_limits_the_limited_optimum_is_the_unlimited_one() -> None:
 def test_references_are_the_stacks_with_widened_limits(old, new) -> None:
     """With limits that bind, each reference cascade CascadeSolver solves is the independent
     solver's lexicographic optimum of that stack under the rows widened by 1 / w, and the
-    compiled tick program returns the same blended solution and level solves as CascadeSolver
-    blending the references as solved (``attainable=False``: the kernel's run_program does not
-    project them onto the real limits yet)."""
+    compiled tick program returns the same blended solution and level solves."""
     rng = np.random.default_rng(17)
     levels = _levels(rng)
     hard = _hard(rng, 10.0)
@@ -119,8 +116,7 @@ def test_references_are_the_stacks_with_widened_limits(old, new) -> None:
     hqp.kernel_header(NO_DAMPING, prog.prm[:PRM_HEADER])  # the widening alone (exact references)
     bound = compared = 0
     for s in (0.1, 0.3, 0.5, 0.7, 0.9):
-        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task], damping=NO_DAMPING,
-                           attainable=False)
+        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task], damping=NO_DAMPING)
         st = cs.solve(blended_spec(plan, s), "blend")
         assert st.ok
         for (spec, weight), ref in cs.solved():
@@ -148,64 +144,6 @@ def test_references_are_the_stacks_with_widened_limits(old, new) -> None:
         compared += 1
     assert bound > 0  # the case exercises references the real limits would change
     assert compared >= 3
-
-
-def test_attainable_reference_is_the_nearest_torque_within_the_limits() -> None:
-    """``attainable_reference``: ``x`` itself (the same array) where ``M x + h`` is within
-    ``±τ_max``; else the x' whose torque is that torque clipped into the box, which moves no
-    joint's torque by more than the unclipped ones move (the projection is non-expansive, so
-    a continuous reference stays continuous)."""
-    rng = np.random.default_rng(3)
-    limit = 10.0
-    inside = clipped = 0
-    for _ in range(200):
-        hard = _hard(rng, limit)
-        M, h = hard.A, -0.5 * (hard.lower + hard.upper)
-        x = rng.normal(0, rng.uniform(0.02, 1.0), N)
-        tau = M @ x + h
-        y = attainable_reference(x, hard)
-        if np.all(np.abs(tau) <= limit):
-            assert y is x
-            inside += 1
-            continue
-        clipped += 1
-        np.testing.assert_allclose(M @ y + h, np.clip(tau, -limit, limit), atol=1e-9)
-        x2 = x + rng.normal(0, 1e-3, N)
-        tau2 = M @ attainable_reference(x2, hard) + h
-        assert np.all(np.abs(tau2 - (M @ y + h)) <= np.abs(M @ x2 - M @ x) + 1e-9)
-    assert inside >= 10 and clipped >= 10
-    assert attainable_reference(x, None) is x
-
-
-def test_blended_rows_take_the_references_projected_onto_the_limits() -> None:
-    """CascadeSolver blends each reference of weight < 1 in projected onto the real limits
-    (eq. 11 with ``attainable_reference(x_ref)``); with limits that bind it is not the
-    reference as solved."""
-    rng = np.random.default_rng(17)
-    levels = _levels(rng)
-    hard = _hard(rng, 10.0)
-    plan = TransitionPlan.build(["T0", "T1", "T2"], ["T1", "T0", "T2"])
-    hqp = HierarchicalQP(N, core="reference")
-    projected = 0
-    for s in (0.1, 0.3, 0.5, 0.7, 0.9):
-        spec = blended_spec(plan, s)
-        cs = CascadeSolver(hqp, hard, lambda e: levels[e.task], damping=NO_DAMPING)
-        st = cs.solve(spec, "blend")
-        assert st.ok
-        refs = {key: ref for key, ref in cs.solved()}
-        for i, e in enumerate(spec[:len(st.levels)]):
-            if e.offset is None:
-                continue
-            ref = refs.get((e.offset, reference_weight(e, 1.0)))
-            if ref is None:  # reached with no freedom left: its own bounds, no reference
-                continue
-            x_ref = ref.x
-            y = attainable_reference(x_ref, hard)
-            projected += y is not x_ref
-            expect = blend_level(levels[e.task], e.beta, y)
-            np.testing.assert_array_equal(st.levels[i].lower, expect.lower)
-            np.testing.assert_array_equal(st.levels[i].upper, expect.upper)
-    assert projected > 0
 
 
 def test_reference_use_is_the_same_on_both_cores() -> None:
