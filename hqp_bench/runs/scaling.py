@@ -49,7 +49,7 @@ from hqp_bench.runs.scaling_report import fits, headline_core, plot, table, targ
 from hqp_bench.runs.scaling_timing import (BUDGET_S, MAX_REPS, MIN_REPS,  # noqa: F401
                                            available_cores, lapack_floor, make_hqp,
                                            measure_point, mujoco_step_time,
-                                           public_api_times, solve_once)
+                                           naive_cascade_point, public_api_times, solve_once)
 
 SIZES = (7, 14, 28, 56)
 LEVEL_COUNTS = (1, 2, 3, 5, 8, 12)
@@ -105,8 +105,10 @@ def scaling_bench(sizes=SIZES, level_counts=LEVEL_COUNTS, backends=BACKENDS, cor
             fit.update(exponent_n=s["exponent_n"], exponent_n_range=s["exponent_n_range"],
                        exponent_levels=s["exponent_levels"],
                        exponent_levels_range=s["exponent_levels_range"])
+    naive = ([naive_cascade_point(n, 3, budget, min_reps, max_reps) for n in sizes if n >= 28]
+             if 3 in level_counts and "proxsuite" in backends else [])
     return {"scaling": points, "fit": fit, "floor": floors, "cores": list(cores),
-            "public_api": public_api_times(),
+            "public_api": public_api_times(), "naive_cascade": naive,
             "backends": list(backends), "machine": machine_facts(),
             "setup": {"rows_per_level": ROWS, "variants": VARIANTS, "budget_s": budget,
                       "min_reps": min_reps, "max_reps": max_reps, "seed": SEED,

@@ -92,6 +92,38 @@ def targets(result: dict) -> list[tuple[str, str, str]]:
         out.append(("n = 7, 12 levels <= 0.1 ms",
                     f"{p['tick_mean_s'] * 1e3:.3f} ms (p50 {p['tick_p50_s'] * 1e3:.3f})",
                     "met" if p["tick_mean_s"] <= 0.1e-3 else "missed"))
+    # issue 35: inequality hierarchies stay compiled at any size
+    ineq = [q for q in result["scaling"] if q["core"] == head and q["backend"] == be
+            and q["kind"] in ("inequality", "transition_inequality")]
+    if ineq:
+        worst = max(ineq, key=lambda q: q["backend_qp_per_solve"])
+        out.append((f"inequality: backend QPs per solve 0 at every point ({head} core)",
+                    f"at most {worst['backend_qp_per_solve']:.2f} (n = {worst['n']}, "
+                    f"{worst['levels']} levels, {worst['kind']})",
+                    "met" if worst["backend_qp_per_solve"] == 0 else "missed"))
+    for n, limit in ((28, 1e-3), (56, 5e-3)):
+        p = _find(result, n=n, levels=5, kind="inequality", core=head, backend=be)
+        if p:
+            out.append((f"inequality n = {n}, 5 levels <= {limit * 1e3:g} ms",
+                        f"{p['tick_mean_s'] * 1e3:.3f} ms (p50 {p['tick_p50_s'] * 1e3:.3f})",
+                        "met" if p["tick_mean_s"] <= limit else "missed"))
+    fit = next((s for s in f.get("series", []) if s["core"] == head and s["backend"] == be
+                and s["kind"] == "inequality"), None)
+    if fit:
+        r = fit["exponent_n_range"]
+        out.append(("inequality exponent in n <= 3.2 (n >= 14)",
+                    f"{fit['exponent_n']:.2f} (per L {r[0]:.2f}..{r[1]:.2f})",
+                    "met" if fit["exponent_n"] <= 3.2 else "missed"))
+    for nv in result.get("naive_cascade", []):
+        p = _find(result, n=nv["n"], levels=nv["levels"], kind="equality", core=head,
+                  backend="proxsuite")
+        if p:
+            out.append((f"equality n = {nv['n']}, {nv['levels']} levels faster than a naive "
+                        "cascade of warm-started proxsuite QPs",
+                        f"{p['tick_mean_s'] * 1e6:.0f} vs {nv['tick_mean_s'] * 1e6:.0f} µs "
+                        f"({p['tick_mean_s'] / nv['tick_mean_s']:.2f}x; its level residuals "
+                        f"within {nv.get('max_residual_vs_compiled', float('nan')):.1e})",
+                        "met" if p["tick_mean_s"] < nv["tick_mean_s"] else "missed"))
     a = _find(result, n=7, levels=3, kind="transition", core=head, backend=be)
     b = _find(result, n=7, levels=3, kind="equality", core=head, backend=be)
     if a and b:

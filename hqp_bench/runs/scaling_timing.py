@@ -275,3 +275,78 @@ def public_api_times(n: int = 7, levels: int = 3, reps: int = 400) -> dict:
     out["views_vs_bare"] = out["prepared_views_s"] / out["kernel_bare_s"]
     out.update(n=n, levels=levels)
     return out
+
+
+class NaiveCascade:
+    """The baseline of issue 35 for equality hierarchies: a naive cascade of persistent,
+    warm-started proxsuite QPs, one per level. Level k minimises ``||A_k x - b_k||² + ε||x||²``
+    subject to ``A_i x = A_i x_i`` for every level i above (the value it reached) and the hard
+    rows; one dense QP object per level, initialised on the first solve and then updated and
+    solved from its previous answer, at proxsuite's default accuracy (``eps_abs`` 1e-5; at
+    1e-9 the same cascade took 230 ms a solve at n = 56, 3 levels, measured). No null space, no
+    pinning, no minimum-norm step: what a user would write first with a QP solver."""
+
+    EPS = 1e-9  # the Tikhonov term that makes each level's QP strictly convex
+
+    def __init__(self, n: int, levels: int) -> None:
+        import proxsuite
+
+        self._px = proxsuite.proxqp
+        self.n = n
+        self.qps: list = [None] * levels
+
+    def solve(self, problem: Problem) -> np.ndarray:
+        M, lo, hi = problem.hard
+        n = self.n
+        pinned_A, pinned_b = np.zeros((0, n)), np.zeros(0)
+        x = np.zeros(n)
+        for k, (A, b) in enumerate(problem.tasks):
+            H = A.T @ A + self.EPS * np.eye(n)
+            g = -A.T @ b
+            qp = self.qps[k]
+            if qp is None:
+                qp = self._px.dense.QP(n, pinned_A.shape[0], M.shape[0])
+                qp.settings.verbose = False
+                qp.init(H, g, pinned_A, pinned_b, M, lo, hi)
+                qp.solve()
+                qp.settings.initial_guess = (
+                    self._px.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+                self.qps[k] = qp
+            else:
+                qp.update(H, g, pinned_A, pinned_b, M, lo, hi)
+                qp.solve()
+            x = np.array(qp.results.x)
+            pinned_A = np.vstack([pinned_A, A])
+            pinned_b = np.concatenate([pinned_b, A @ x])
+        return x
+
+
+def naive_cascade_point(n: int, levels: int, budget: float = BUDGET_S,
+                        min_reps: int = MIN_REPS, max_reps: int = MAX_REPS) -> dict:
+    """:class:`NaiveCascade` timed on the equality point (n, levels) as :func:`measure_point`
+    times a core (the perturbed copies in turn, one ``perf_counter`` pair a solve), beside
+    the compiled core's answer: ``max_residual_vs_compiled``, the largest difference of a
+    level's residual norm ``||A_k x - b_k||`` (its x is another point: where the hierarchy
+    leaves freedom ε and the solver's tolerance pick it, not a minimum-norm step)."""
+    problems = synthetic_problem(n, levels, False)
+    naive = NaiveCascade(n, levels)
+    times, xs = [], []
+    t_end = time.perf_counter() + budget
+    while len(times) < max_reps and (len(times) < min_reps or time.perf_counter() < t_end):
+        p = problems[len(times) % len(problems)]
+        t0 = time.perf_counter()
+        x = naive.solve(p)
+        times.append(time.perf_counter() - t0)
+        if len(xs) < len(problems):
+            xs.append(x)
+    out = {"n": n, "levels": levels, "tick_mean_s": float(np.mean(times)),
+           "tick_p50_s": float(np.median(times)), "reps": len(times)}
+    if "compiled" in available_cores():
+        hqp = make_hqp(n, "compiled")
+        worst = 0.0
+        for p, x in zip(problems, xs):
+            xc = hqp.solve(p.levels(), p.hard_level()).x
+            for A, b in p.tasks:
+                worst = max(worst, abs(np.linalg.norm(A @ x - b) - np.linalg.norm(A @ xc - b)))
+        out["max_residual_vs_compiled"] = float(worst)
+    return out

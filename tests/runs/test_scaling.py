@@ -176,6 +176,52 @@ def test_lapack_floor_runs_the_same_factorisations():
     assert scaling.lapack_floor(problem, reps=2) > 0.0
 
 
+def test_the_naive_cascade_reaches_the_hierarchy_s_residuals():
+    """The equality baseline of issue 35 (one warm-started proxsuite QP a level, the levels
+    above held at their values): each level's residual that of the exact cascade to
+    proxsuite's default accuracy (a level not held would be off by its whole residual, O(1)),
+    and timed as a point is."""
+    from hqp_bench.runs.scaling_timing import NaiveCascade, naive_cascade_point
+
+    problems = scaling.synthetic_problem(14, 3, False, variants=3)
+    naive = NaiveCascade(14, 3)
+    exact = scaling.make_hqp(14)
+    for p in problems:
+        x, xe = naive.solve(p), exact.solve(p.levels(), p.hard_level()).x
+        M, lo, hi = p.hard
+        assert np.all(M @ x >= lo - 1e-4) and np.all(M @ x <= hi + 1e-4)
+        tol = 1e-5 * (1.0 + np.abs(xe).max())  # eps_abs 1e-5 on a solution of |x| ~ 1e3
+        for A, b in p.tasks:
+            r, re = np.linalg.norm(A @ x - b), np.linalg.norm(A @ xe - b)
+            assert abs(r - re) < tol + 1e-4 * re  # (a lower level's 408 within 0.03)
+    point = naive_cascade_point(14, 3, budget=0.0, min_reps=3, max_reps=3)
+    assert point["reps"] == 3 and 0.0 < point["tick_p50_s"] <= point["tick_mean_s"] * 3
+    if "compiled" in scaling.available_cores():
+        assert point["max_residual_vs_compiled"] < 0.1
+
+
+def test_targets_report_the_inequality_and_baseline_verdicts():
+    """The issue-35 lines of the targets, from a result made up to meet some and miss others."""
+    def pt(n, L, kind, mean, backend_qp=0.0, backend="proxsuite"):
+        return {"n": n, "levels": L, "kind": kind, "core": "compiled", "backend": backend,
+                "tick_mean_s": mean, "tick_p50_s": mean, "backend_qp_per_solve": backend_qp}
+
+    result = {"scaling": [pt(28, 5, "inequality", 0.8e-3), pt(56, 5, "inequality", 6e-3, 0.5),
+                          pt(56, 3, "equality", 1e-3)],
+              "fit": {"core": "compiled", "backend": "proxsuite", "series": [
+                  {"core": "compiled", "backend": "proxsuite", "kind": "inequality",
+                   "exponent_n": 2.5, "exponent_n_range": [2.0, 3.0]}]},
+              "naive_cascade": [{"n": 56, "levels": 3, "tick_mean_s": 2e-3,
+                                 "max_residual_vs_compiled": 1e-5}]}
+    verdicts = {label: verdict for label, _, verdict in scaling.targets(result)}
+    assert verdicts["inequality: backend QPs per solve 0 at every point (compiled core)"] == "missed"
+    assert verdicts["inequality n = 28, 5 levels <= 1 ms"] == "met"
+    assert verdicts["inequality n = 56, 5 levels <= 5 ms"] == "missed"
+    assert verdicts["inequality exponent in n <= 3.2 (n >= 14)"] == "met"
+    assert verdicts["equality n = 56, 3 levels faster than a naive cascade of warm-started "
+                    "proxsuite QPs"] == "met"
+
+
 # ------------------------------------------------------------------------------ the CLI
 
 
@@ -198,9 +244,12 @@ def test_bench_scaling_writes_json_with_the_documented_keys(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "exponent in L" in printed
     api = data["public_api"]  # the public solver API beside the kernel call it wraps
-    keys = ("solve_fresh_s", "solve_prebuilt_s", "prepared_s", "kernel_call_s")
+    keys = ("solve_fresh_s", "solve_prebuilt_s", "prepared_s", "prepared_views_s",
+            "kernel_call_s", "kernel_bare_s")
     assert all(0.0 < api[k] < 1.0 for k in keys) and api["n"] == 7 and api["levels"] == 3
     assert api["prepared_vs_kernel"] == pytest.approx(api["prepared_s"] / api["kernel_call_s"])
+    assert api["views_vs_kernel"] == pytest.approx(api["prepared_views_s"] / api["kernel_call_s"])
+    assert api["views_vs_bare"] == pytest.approx(api["prepared_views_s"] / api["kernel_bare_s"])
     assert "public API (n = 7, 3 levels" in printed
 
 
