@@ -224,16 +224,19 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
 def _penalised(H0, g0, A, lo_o, hi_o, side, delta, H, g):
     """The level's quadratic with the own rows of ``side`` (-1: below their lower bound, +1:
     above their upper one, 0: within) as squared residuals towards that bound: ``H = H0 +
-    Σ a_iᵀ a_i + δ I``, ``g = g0 + Σ a_iᵀ t_i``."""
+    (1 + δ) Σ a_iᵀ a_i + δ I``, ``g = g0 + (1 + δ) Σ a_iᵀ t_i`` (the slack's own proximal term
+    δ s² of the formulation in (y, s), kept so that both give the same optimum even along a
+    direction the objective leaves flat to O(δ))."""
     p = H0.shape[0]
     _copy2(H, H0)
     _copy(g, g0)
+    w = 1.0 + delta
     for a in range(A.shape[0]):
         if side[a] == 0:
             continue
         t = lo_o[a] if side[a] < 0 else hi_o[a]
         for i in range(p):
-            ai = A[a, i]
+            ai = w * A[a, i]
             if ai == 0.0:
                 continue
             g[i] += ai * t
@@ -424,9 +427,9 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
     for i in range(p):
         H0[i, i] += delta
     for _ in range(_POLISH_ITER):
-        # the augmented system of the penalised rows (their residuals r_i = a_i y - t_i as
-        # unknowns, so their condition is not squared) and the working set:
-        # [H0 + δI, A_Pᵀ, C_Wᵀ; A_P, -I, 0; C_W, 0, 0] [y; r; mu] = [g0; t_P; t_W]
+        # the augmented system of the penalised rows (their weighted residuals r_i = (1 + δ)
+        # (a_i y - t_i) as unknowns, so their condition is not squared) and the working set:
+        # [H0 + δI, A_Pᵀ, C_Wᵀ; A_P, -I/(1 + δ), 0; C_W, 0, 0] [y; r; mu] = [g0; t_P; t_W]
         n_pen = 0
         for a in range(mi):
             if side[a] != 0:
@@ -449,7 +452,7 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
             for j in range(p):
                 K[p + b, j] = A[a, j]
                 K[j, p + b] = A[a, j]
-            K[p + b, p + b] = -1.0
+            K[p + b, p + b] = -1.0 / (1.0 + delta)  # r = (1 + δ)(a y - t): see _penalised
             rhs[p + b] = lo_o[a] if side[a] < 0 else hi_o[a]
         for b in range(k):
             i = idx[b]
@@ -713,7 +716,11 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
     mi = Ai.shape[0]
     if mi == 0:
         # no slacks: both methods solve the same strictly convex QP in y, and the dual active
-        # set settles where the primal steps cycle (and costs O(p²) a row, not a KKT solve)
+        # set settles where the primal steps cycle (and costs O(p²) a row, not a KKT solve).
+        # With slacks the primal steps come first: where the level is flat to O(δ) in some
+        # direction, two exact methods end on points far apart within their tolerances (an
+        # n = 7 case of tests/kernels/test_core.py: 177 apart, the same slacks), and the
+        # reference core takes the primal steps
         return _level_qp_hinge(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess,
                                has_guess, min_norm, feas_tol, relax_tol, rank_tol, damping,
                                band, S, SI, y_out, own, inh)
