@@ -158,3 +158,56 @@ def test_large_inequality_hierarchies_stay_in_the_kernel(dual_qp, n, levels):
         cert = R.kkt_residuals([R.as_triplet(level) for level in lv], R.as_triplet(hard), sc.x)
         assert cert["hard_violation"] <= 1e-9 * scale
         assert max(cert["levels"]) <= 1e-6 and cert["min_norm"] <= 1e-6, cert
+
+
+def test_the_level_qp_in_y_matches_the_slack_formulation(dual_qp):
+    """``_hinge_solve`` (the level QP in y, own rows as squared distances to their bounds, the
+    inherited rows' active set from the dual active set) against quadprog on the same level
+    written with slack variables, min ||E0 y - e0||² + ||s||² s.t. lo_o <= A y + s <= hi_o,
+    lo <= C y <= hi: the same y, and the rows it calls strong are the slack's and multipliers'
+    non-zero ones. 300 random levels, own rows violated and not, inherited rows binding."""
+    from hqp_bench.kernels import level_qp
+
+    rng = np.random.default_rng(37)
+    checked = strong_seen = 0
+    for trial in range(300):
+        p = int(rng.integers(2, 12))  # the objective of full rank in y: its optimum unique
+        me, mi, mc = p + int(rng.integers(0, 4)), int(rng.integers(1, 8)), int(rng.integers(0, 12))
+        E0 = rng.standard_normal((me, p))
+        e0 = 3.0 * rng.standard_normal(me)
+        A = rng.standard_normal((mi, p))
+        lo_o, hi_o = -rng.uniform(0.0, 1.0, mi), rng.uniform(0.0, 1.0, mi)
+        lo_o[rng.uniform(size=mi) < 0.3] = -NONE
+        C = rng.standard_normal((mc, p))
+        lo_x, hi_x = -rng.uniform(0.2, 1.0, mc), rng.uniform(0.2, 1.0, mc)
+        hi_x[rng.uniform(size=mc) < 0.3] = NONE
+        relax = 1e-9 * (1.0 + np.abs(lo_x)), 1e-9 * (1.0 + np.abs(hi_x))
+        lo_r = np.where(lo_x > -NONE, lo_x - relax[0], lo_x)
+        hi_r = np.where(hi_x < NONE, hi_x + relax[1], hi_x)
+        y = np.zeros(p)
+        own, inh = np.zeros(mi, dtype=np.int64), np.zeros(mc, dtype=np.int64)
+        S = np.zeros(20 * (p + mi + mc) ** 2 + 1000)
+        SI = np.zeros(10 * (p + mi + mc) + 100, dtype=np.int64)
+        ok = level_qp._hinge_solve(E0, e0, A, lo_o, hi_o, np.ascontiguousarray(C), lo_x, hi_x,
+                                   lo_r, hi_r, np.zeros(p), 1e-7, S, SI, y, own, inh)
+        # the same level with slacks, strictly convex by a tiny term on y (as the kernel's δ)
+        nv = p + mi
+        E = np.zeros((me + mi, nv))
+        E[:me, :p], E[me:, p:] = E0, np.eye(mi)
+        H = E.T @ E + 1e-10 * np.eye(nv)
+        g = E.T @ np.concatenate([e0, np.zeros(mi)])
+        G = np.vstack([np.hstack([A, np.eye(mi)]), np.hstack([C, np.zeros((mc, mi))])])
+        ref = quadprog_answer(H, g, G, np.concatenate([lo_o, lo_x]), np.concatenate([hi_o, hi_x]))
+        assert ref is not None, f"trial {trial}: the level is feasible by construction"
+        assert ok, f"trial {trial}: did not settle"
+        checked += 1
+        scale = 1.0 + np.abs(ref[:p]).max()
+        assert np.abs(y - ref[:p]).max() <= 1e-6 * scale, f"trial {trial}"
+        ay = A @ y
+        dist = np.maximum(lo_o - ay, 0.0) + np.maximum(ay - hi_o, 0.0)
+        assert np.array_equal(own.astype(bool), dist > 1e-6 * (1 + np.abs(E0.T @ e0).max())), \
+            f"trial {trial}: strong own rows {own} for distances {dist}"
+        cy = C @ y
+        assert np.all(cy >= lo_r - 1e-9 * (1 + np.abs(cy))) and np.all(cy <= hi_r + 1e-9 * (1 + np.abs(cy)))
+        strong_seen += int(own.any() or inh.any())
+    assert checked == 300 and strong_seen >= 100
