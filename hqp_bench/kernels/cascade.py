@@ -97,7 +97,7 @@ from hqp_bench.kernels.codes import (
 from hqp_bench.kernels.dense import (  # noqa: F401
     _copy, _copy2, _damping_square, _eye, _factor_solve, _feasible, _frobenius, _ifill, _jacobi,
     _lstsq, _lu_solve, _min_norm_factor, _min_norm_factor_at, _mm, _mtm, _mtv, _mv,
-    _qr_factor, _svd_factor, _zero, _zero2)
+    _null_apply, _qr_factor, _svd_factor, _wide_factor, _zero, _zero2)
 from hqp_bench.kernels.level_qp import _level_qp, _null_update, _orthogonalise, _polish  # noqa: F401
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
@@ -321,14 +321,17 @@ def _hard_snapshot(HA, hlo, hhi, w_ref, sX, sZ, sI, sC, sCb, k, prm, S, SI, fns)
         w += n
         res = _vec(S, w, n_eq)
         w += n_eq
-        r = _min_norm_factor_at(fns, (P, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
+        r, implicit = _min_norm_factor_at(fns, (P, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
         _factor_solve(FV[:, :r], fs[:r], FU[:r], t, _rest(S, w), xn)
         _mv(P, xn, res)
         for a in range(n_eq):
             if abs(res[a] - t[a]) > feas_tol * (1.0 + abs(t[a])):
                 st = INFEASIBLE
         q = n - r
-        _copy2(Z[:, :q], FN[:, :q])
+        if implicit:
+            _null_apply(Z, n, FN, r, _rest(S, w))  # Z is the identity: Q's last q columns
+        else:
+            _copy2(Z[:, :q], FN[:, :q])
         sI[0, k, 0] = q
         _orthogonalise(xn, Z, q, xp0, _rest(S, w))
         _copy(x0, xp0)
@@ -390,15 +393,20 @@ def _closed_form(Ae, be, y, x, xp, Z, p, C, clo, chi, mc, damping, prm, S, SI, f
     x_try = _vec(S, w, n)
     w += n
     _mm(Ae, Zp, B)
+    implicit = False
     if damping > 0.0:
         ok = False
         if max(n_eq, p) <= 7:
             ok, r = _qr_factor(B, rank_tol, band * max(1.0, _frobenius(B)), _rest(S, w), SI, FV,
                                fs, FU, FN)
+        elif n_eq <= p:
+            ok = implicit = True
+            r, withheld = _wide_factor(B, rank_tol, band * max(1.0, _frobenius(B)), damping,
+                                       band, _rest(S, w), SI, FV, fs, FU, FN)
         if not ok:
             r, withheld = _svd_factor(B, rank_tol, damping, band, _rest(S, w), FV, fs, FU, FN)
     else:
-        r = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
+        r, implicit = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
     _mv(Ae, xp, rb)
     for a in range(n_eq):
         rb[a] = be[a] - rb[a]
@@ -410,7 +418,9 @@ def _closed_form(Ae, be, y, x, xp, Z, p, C, clo, chi, mc, damping, prm, S, SI, f
         return False, p, withheld
     _copy(x, x_try)
     q = p - r
-    if q:
+    if implicit:
+        _null_apply(Z, p, FN, r, _rest(S, w))
+    elif q:
         Znew = _mat(S, w, n, q)
         _mm(Zp, FN[:, :q], Znew)
         _copy2(Z[:, :q], Znew)

@@ -12,10 +12,10 @@ arrays on every call).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 # CALLED_AT: build's compile listener reads it from the module of a helper called by address
-from hqp_bench.kernels.arena import (CALLED_AT, _F, _I, _IV, _M, _MC, _S, _SI, _V, _VC, _at,  # noqa: F401
+from hqp_bench.kernels.arena import (CALLED_AT, _B, _F, _I, _IV, _M, _MC, _S, _SI, _V, _VC, _at,  # noqa: F401
                                      _called_at, _declared, _mat, _vec)
 from hqp_bench.kernels.build import require_keyed_cache
 
@@ -384,26 +384,260 @@ def _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN):
     return a, part
 
 
-@_called_at(_I, _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
+@njit(cache=True, _nrt=False)
+def _householder(M, j, V):
+    """The Householder reflector ``H_j = I - 2 v vᵀ / vᵀv`` that zeroes ``M[j + 1:, j]``
+    (LAPACK's sign convention: ``R_jj = -sign(M_jj) ||M[j:, j]||``), its ``v`` into ``V[j:, j]``,
+    applied to the columns j.. of ``M``; returns ``R_jj`` (0: the column is zero)."""
+    r, k = M.shape
+    bn = 0.0
+    for i in range(j, r):
+        bn += M[i, j] * M[i, j]
+    nx = np.sqrt(bn)
+    if nx == 0.0:
+        return 0.0
+    alpha = -nx if M[j, j] >= 0.0 else nx
+    for i in range(j, r):
+        V[i, j] = M[i, j]
+    V[j, j] -= alpha
+    vv = 0.0
+    for i in range(j, r):
+        vv += V[i, j] * V[i, j]
+    for c in range(j + 1, k):
+        dot = 0.0
+        for i in range(j, r):
+            dot += V[i, j] * M[i, c]
+        f = 2.0 * dot / vv
+        for i in range(j, r):
+            M[i, c] -= f * V[i, j]
+    for i in range(j + 1, r):
+        M[i, j] = 0.0
+    M[j, j] = alpha
+    return alpha
+
+
+@njit(cache=True, _nrt=False)
+def _reflect(x, V, j):
+    """``x <- H_j x`` for the reflector in ``V[j:, j]`` (:func:`_householder`)."""
+    r = x.shape[0]
+    vv = 0.0
+    dot = 0.0
+    for i in range(j, r):
+        vv += V[i, j] * V[i, j]
+        dot += V[i, j] * x[i]
+    f = 2.0 * dot / vv
+    for i in range(j, r):
+        x[i] -= f * V[i, j]
+
+
+@njit(cache=True, _nrt=False)
+def _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN):
+    """The factors of a wide ``B`` (m x p, m <= p) with its null space left implicit: returns
+    (rank r, the largest fraction of a step the damping withheld) with ``Vr = FV[:, :r]``,
+    ``sr = fs[:r]``, ``Urt = FU[:r]`` as :func:`_min_norm_factor`'s, and null(B) = columns r..p-1
+    of ``Q = H_0 ... H_{r-1}``, the Householder reflectors stored in ``FN[:, :r]``
+    (:func:`_null_apply` narrows a basis by them). It never forms a p x p matrix: for a
+    6 x 56 level the Jacobi SVD of B and the product with the explicit null space took 0.7 ms.
+
+    With m <= 7 rows, the pivoted QR of Bᵀ first, accepted as :func:`_qr_factor` accepts it
+    (the Faddeev-Kublanovskaya bound holds for R's m <= 7 columns whatever p; with ``floor``
+    > 0 also ``1 / ||R⁻¹||_F >= floor``, no direction damped); otherwise the one-sided Jacobi
+    SVD of Bᵀ (m columns, not p: ``Bᵀ V = W``, so B's right singular vectors are W's normalised
+    columns and its left ones V's), the rank ``σ > rank_tol max(1, σ_max)``, each kept
+    direction damped as :func:`_svd_factor` damps it, and the null space that of the kept right
+    singular vectors (by the QR of those orthonormal columns).
+    Scratch: Bᵀ and W (p x m each), V (m x m), σ (m), R⁻¹ (m x m); the pivots (m ints)."""
+    m, p = B.shape
+    M = _mat(S, 0, p, m)
+    for i in range(p):
+        for j in range(m):
+            M[i, j] = B[j, i]
+    w = p * m
+    if m <= 7:
+        perm = _vec(SI, 0, m)
+        for j in range(m):
+            perm[j] = j
+        full = True
+        for j in range(m):
+            best = j
+            bn = -1.0
+            for c in range(j, m):
+                acc = 0.0
+                for i in range(j, p):
+                    acc += M[i, c] * M[i, c]
+                if acc > bn:
+                    bn = acc
+                    best = c
+            if best != j:
+                for i in range(p):
+                    tmp = M[i, j]
+                    M[i, j] = M[i, best]
+                    M[i, best] = tmp
+                tp = perm[j]
+                perm[j] = perm[best]
+                perm[best] = tp
+            if _householder(M, j, FN) == 0.0:
+                full = False
+                break
+        if full and abs(M[m - 1, m - 1]) > 1e3 * rank_tol * max(1.0, abs(M[0, 0])):
+            X = _mat(S, w, m, m)  # R⁻¹ (upper triangular) by back substitution
+            _zero2(X)
+            for c in range(m):
+                for i in range(c, -1, -1):
+                    acc = 1.0 if i == c else 0.0
+                    for t in range(i + 1, c + 1):
+                        acc -= M[i, t] * X[t, c]
+                    X[i, c] = acc / M[i, i]
+            fro = 0.0
+            for i in range(m):
+                for c in range(i, m):
+                    fro += X[i, c] * X[i, c]
+            if not (floor > 0.0 and fro * floor * floor > 1.0):
+                # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q
+                for j in range(m):
+                    fs[j] = 1.0
+                    col = FV[:, j]
+                    _zero(col)
+                    col[j] = 1.0
+                    for t in range(m - 1, -1, -1):
+                        _reflect(col, FN, t)
+                    for c in range(m):
+                        FU[j, perm[c]] = X[c, j]
+                return m, 0.0
+        for i in range(p):  # Bᵀ again for the SVD
+            for j in range(m):
+                M[i, j] = B[j, i]
+    W = _mat(S, w, p, m)
+    w += p * m
+    V = _mat(S, w, m, m)
+    w += m * m
+    sig = _vec(S, w, m)
+    w += m
+    smax = _jacobi_sigma(M, W, V, sig)
+    tol = rank_tol * max(1.0, smax)
+    a = 0
+    part = 0.0
+    for j in range(m):
+        if sig[j] > tol:
+            for i in range(p):
+                FV[i, a] = W[i, j] / sig[j]
+            lam2 = _damping_square(sig[j], smax, damping, band)
+            fs[a] = sig[j]
+            if lam2 > 0.0:
+                fs[a] = (sig[j] * sig[j] + lam2) / sig[j]
+                part = max(part, lam2 / (sig[j] * sig[j] + lam2))
+            for r in range(m):
+                FU[a, r] = V[r, j]
+            a += 1
+    Q1 = _mat(S, w, p, a)  # the kept right singular vectors: null(B) is their complement
+    for i in range(p):
+        for j in range(a):
+            Q1[i, j] = FV[i, j]
+    for j in range(a):
+        _householder(Q1, j, FN)
+    return a, part
+
+
+@njit(cache=True, _nrt=False)
+def _dot4(a, b, j0, j1):
+    """``sum(a[j0:j1] * b[j0:j1])`` in four interleaved partial sums (independent chains of
+    additions, so the processor need not wait on each one; a fixed order, so the same bits on
+    every machine)."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    t = j0
+    while t + 3 < j1:
+        s0 += a[t] * b[t]
+        s1 += a[t + 1] * b[t + 1]
+        s2 += a[t + 2] * b[t + 2]
+        s3 += a[t + 3] * b[t + 3]
+        t += 4
+    while t < j1:
+        s0 += a[t] * b[t]
+        t += 1
+    return (s0 + s1) + (s2 + s3)
+
+
+@_declared(_M, _I, _MC, _I, _S)
+def _null_apply(Z, p, FN, r, S):
+    """``Z[:, :p - r]`` = ``Z[:, :p]`` times columns r..p-1 of ``Q = H_0 ... H_{r-1}``, the
+    reflectors of :func:`_wide_factor` in ``FN[:, :r]``, in place: ``Q = I - V T Vᵀ``
+    (LAPACK's compact WY form, ``dlarft``), so each row ``z`` of Z becomes ``z - ((z V) T) Vᵀ``,
+    about ``2 n p r`` multiply-adds (against ``n p (p - r)`` for the product with an explicit
+    basis), on a contiguous copy of the row. Scratch: Vᵀ (r x p), T (r x r), ``z V`` and ``z V
+    T`` (r each), the row (p)."""
+    n = Z.shape[0]
+    if r == 0:
+        return
+    Vt = _mat(S, 0, r, p)
+    w = r * p
+    T = _mat(S, w, r, r)
+    w += r * r
+    zv = _vec(S, w, r)
+    w += r
+    y = _vec(S, w, r)
+    w += r
+    row = _vec(S, w, p)
+    for j in range(r):
+        for t in range(p):
+            Vt[j, t] = FN[t, j] if t >= j else 0.0
+    _zero2(T)
+    for j in range(r):  # T[:j, j] = -τ_j T[:j, :j] V[:, :j]ᵀ v_j, T[j, j] = τ_j
+        tau = 2.0 / _dot4(Vt[j], Vt[j], j, p)
+        for a in range(j):
+            zv[a] = _dot4(Vt[a], Vt[j], j, p)
+        for a in range(j):
+            acc = 0.0
+            for b in range(a, j):
+                acc += T[a, b] * zv[b]
+            T[a, j] = -tau * acc
+        T[j, j] = tau
+    for i in range(n):
+        for t in range(p):
+            row[t] = Z[i, t]
+        for j in range(r):  # zv = z V
+            zv[j] = _dot4(row, Vt[j], j, p)
+        for j in range(r):  # y = zv T
+            acc = 0.0
+            for a in range(j + 1):
+                acc += zv[a] * T[a, j]
+            y[j] = acc
+        for j in range(r):  # z -= y Vᵀ
+            c = y[j]
+            vj = Vt[j]
+            for t in range(j, p):
+                row[t] -= c * vj[t]
+        for c in range(p - r):
+            Z[i, c] = row[c + r]
+
+
+@_called_at(types.Tuple((_I, _B)), _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
 def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
-    """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
-    ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
-    FU (p, m) given by the caller), y = Vr @ ((Urt @ rhs) / sr) and null(B) = null.
+    """The minimum-norm factors of B (m x p), returning (its rank r, implicit): with ``Vr =
+    FV[:, :r]``, ``sr = fs[:r]``, ``Urt = FU[:r]`` (FV, FN (p, p), fs (p,), FU (p, m) given by
+    the caller), y = Vr @ ((Urt @ rhs) / sr), and null(B) = ``FN[:, :p - r]``, or, when
+    implicit, the reflectors of :func:`_wide_factor` in ``FN[:, :r]`` (:func:`_null_apply`).
 
     As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
     when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
     ``σ > rank_tol max(1, σ_max)``, by the Jacobi SVD (the reference takes LAPACK's; same
-    rank test, same solution up to rounding). Scratch: W (m x p), V (p x p), σ (p)."""
+    rank test, same solution up to rounding). A wide B of more than 7 columns (a level's rows
+    in a large null space) by :func:`_wide_factor`. Scratch: W (m x p), V (p x p), σ (p)."""
     m, p = B.shape
     if m == 0 or p == 0:
         _eye(FN[:, :p])
-        return 0
+        return 0, False
     if max(m, p) <= 7:
         ok, k = _qr_factor(B, rank_tol, 0.0, S, SI, FV, fs, FU, FN)
         if ok:
-            return k
+            return k, False
+    elif m <= p:
+        rank, _ = _wide_factor(B, rank_tol, 0.0, 0.0, 0.0, S, SI, FV, fs, FU, FN)
+        return rank, True
     rank, _ = _svd_factor(B, rank_tol, 0.0, 0.0, S, FV, fs, FU, FN)
-    return rank
+    return rank, False
 
 
 _min_norm_factor_at = _at("_min_norm_factor")  # by address (_at)

@@ -19,7 +19,7 @@ from hqp_bench.kernels.arena import (CALLED_AT, _B, _F, _I, _IC, _M, _MC, _S, _S
 from hqp_bench.kernels.build import require_keyed_cache
 from hqp_bench.kernels.dense import (_copy, _copy2, _damping_square, _eye, _ifill,
                                      _jacobi_sigma, _lstsq, _lu_solve, _min_norm_factor_at, _mm,
-                                     _mtm, _mtv, _mv, _zero, _zero2)
+                                     _mtm, _mtv, _mv, _null_apply, _zero, _zero2)
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
 
@@ -433,9 +433,11 @@ def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI, fns):
     FN = _mat(S, w, p, p)
     w += p * p
     _mm(P, Z[:, :p], B)
-    rank = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
+    rank, implicit = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
     q = p - rank
-    if q:
+    if implicit:
+        _null_apply(Z, p, FN, rank, _rest(S, w))
+    elif q:
         Znew = _mat(S, w, n, q)
         _mm(Z[:, :p], FN[:, :q], Znew)
         _copy2(Z[:, :q], Znew)
