@@ -499,7 +499,7 @@ def _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN):
                     col = FV[:, j]
                     _zero(col)
                     col[j] = 1.0
-                    for t in range(m - 1, -1, -1):
+                    for t in range(j, -1, -1):  # H_t e_j = e_j for t > j (v_t is 0 above t)
                         _reflect(col, FN, t)
                     for c in range(m):
                         FU[j, perm[c]] = X[c, j]
@@ -566,8 +566,9 @@ def _null_apply(Z, p, FN, r, S):
     reflectors of :func:`_wide_factor` in ``FN[:, :r]``, in place: ``Q = I - V T Vᵀ``
     (LAPACK's compact WY form, ``dlarft``), so each row ``z`` of Z becomes ``z - ((z V) T) Vᵀ``,
     about ``2 n p r`` multiply-adds (against ``n p (p - r)`` for the product with an explicit
-    basis), on a contiguous copy of the row. Scratch: Vᵀ (r x p), T (r x r), ``z V`` and ``z V
-    T`` (r each), the row (p)."""
+    basis). Four rows at a time: four independent sums share each load of V (one row at a
+    time took twice as long at n = 56, each sum waiting on the one before). Scratch: Vᵀ (r x
+    p), T (r x r), ``z V`` and ``z V T`` of four rows (4 r each)."""
     n = Z.shape[0]
     if r == 0:
         return
@@ -575,11 +576,9 @@ def _null_apply(Z, p, FN, r, S):
     w = r * p
     T = _mat(S, w, r, r)
     w += r * r
-    zv = _vec(S, w, r)
-    w += r
-    y = _vec(S, w, r)
-    w += r
-    row = _vec(S, w, p)
+    zv = _vec(S, w, 4 * r)
+    w += 4 * r
+    y = _vec(S, w, 4 * r)
     for j in range(r):
         for t in range(p):
             Vt[j, t] = FN[t, j] if t >= j else 0.0
@@ -594,23 +593,63 @@ def _null_apply(Z, p, FN, r, S):
                 acc += T[a, b] * zv[b]
             T[a, j] = -tau * acc
         T[j, j] = tau
-    for i in range(n):
-        for t in range(p):
-            row[t] = Z[i, t]
+    for i in range(0, n, 4):
+        nb = min(4, n - i)  # rows i..i+nb-1; a short block repeats row i, not written back
+        z0 = Z[i]
+        z1 = Z[i + 1] if nb > 1 else z0
+        z2 = Z[i + 2] if nb > 2 else z0
+        z3 = Z[i + 3] if nb > 3 else z0
         for j in range(r):  # zv = z V
-            zv[j] = _dot4(row, Vt[j], j, p)
-        for j in range(r):  # y = zv T
-            acc = 0.0
-            for a in range(j + 1):
-                acc += zv[a] * T[a, j]
-            y[j] = acc
-        for j in range(r):  # z -= y Vᵀ
-            c = y[j]
             vj = Vt[j]
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
             for t in range(j, p):
-                row[t] -= c * vj[t]
-        for c in range(p - r):
-            Z[i, c] = row[c + r]
+                v = vj[t]
+                a0 += z0[t] * v
+                a1 += z1[t] * v
+                a2 += z2[t] * v
+                a3 += z3[t] * v
+            zv[4 * j] = a0
+            zv[4 * j + 1] = a1
+            zv[4 * j + 2] = a2
+            zv[4 * j + 3] = a3
+        for j in range(r):  # y = zv T
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            c3 = 0.0
+            for a in range(j + 1):
+                tt = T[a, j]
+                c0 += zv[4 * a] * tt
+                c1 += zv[4 * a + 1] * tt
+                c2 += zv[4 * a + 2] * tt
+                c3 += zv[4 * a + 3] * tt
+            y[4 * j] = c0
+            y[4 * j + 1] = c1
+            y[4 * j + 2] = c2
+            y[4 * j + 3] = c3
+        for t in range(p):  # z -= y Vᵀ, kept from column r on, written r columns left
+            s0 = z0[t]
+            s1 = z1[t]
+            s2 = z2[t]
+            s3 = z3[t]
+            for j in range(min(r, t + 1)):
+                v = Vt[j, t]
+                s0 -= y[4 * j] * v
+                s1 -= y[4 * j + 1] * v
+                s2 -= y[4 * j + 2] * v
+                s3 -= y[4 * j + 3] * v
+            if t >= r:
+                c = t - r
+                z0[c] = s0
+                if nb > 1:
+                    z1[c] = s1
+                if nb > 2:
+                    z2[c] = s2
+                if nb > 3:
+                    z3[c] = s3
 
 
 @_called_at(types.Tuple((_I, _B)), _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
