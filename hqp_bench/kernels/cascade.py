@@ -96,7 +96,7 @@ from hqp_bench.kernels.codes import (
     PRM_RELAX_TOL, SOLVED, UNSETTLED)
 from hqp_bench.kernels.dense import (  # noqa: F401
     _copy, _copy2, _damping_square, _eye, _factor_solve, _feasible, _frobenius, _ifill, _jacobi,
-    _lstsq, _lu_solve, _min_norm_factor, _min_norm_factor_at, _mm, _mtm, _mtv, _mv,
+    _lstsq, _lu_solve, _min_norm_factor, _min_norm_factor_at, _mm, _mm_cols, _mtm, _mtv, _mv,
     _null_apply, _qr_factor, _svd_factor, _wide_factor, _zero, _zero2)
 from hqp_bench.kernels.level_qp import _level_qp, _null_update, _orthogonalise, _polish  # noqa: F401
 
@@ -392,7 +392,7 @@ def _closed_form(Ae, be, y, x, xp, Z, p, C, clo, chi, mc, damping, prm, S, SI, f
     w += n_eq
     x_try = _vec(S, w, n)
     w += n
-    _mm(Ae, Zp, B)
+    _mm_cols(Ae, Z, p, B)
     implicit = False
     if damping > 0.0:
         ok = False

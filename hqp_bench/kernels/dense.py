@@ -82,6 +82,62 @@ def _mm(A, B, out):
                     out[i, j] += a * B[t, j]
 
 
+@_declared(_MC, _M, _I, _MC)
+def _mm_cols(A, Z, p, out):
+    """``out = A @ Z[:, :p]`` (out (m, p)), each entry's sum over Z's rows in the order of
+    :func:`_mm` (the same bits), two rows of A by four columns of Z at a time: eight
+    independent sums share each load (a level's ``A Z`` at n = 56 took 6.9 µs by :func:`_mm`,
+    3.7 µs so)."""
+    m, n = A.shape
+    for i in range(0, m, 2):
+        two = i + 1 < m
+        ai = A[i]
+        bi = A[i + 1] if two else ai
+        for j in range(0, p, 4):
+            nj = min(4, p - j)  # a short block repeats column j, not written
+            j1 = j + 1 if nj > 1 else j
+            j2 = j + 2 if nj > 2 else j
+            j3 = j + 3 if nj > 3 else j
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            b0 = 0.0
+            b1 = 0.0
+            b2 = 0.0
+            b3 = 0.0
+            for t in range(n):
+                a = ai[t]
+                b = bi[t]
+                z0 = Z[t, j]
+                z1 = Z[t, j1]
+                z2 = Z[t, j2]
+                z3 = Z[t, j3]
+                a0 += a * z0
+                a1 += a * z1
+                a2 += a * z2
+                a3 += a * z3
+                b0 += b * z0
+                b1 += b * z1
+                b2 += b * z2
+                b3 += b * z3
+            out[i, j] = a0
+            if nj > 1:
+                out[i, j1] = a1
+            if nj > 2:
+                out[i, j2] = a2
+            if nj > 3:
+                out[i, j3] = a3
+            if two:
+                out[i + 1, j] = b0
+                if nj > 1:
+                    out[i + 1, j1] = b1
+                if nj > 2:
+                    out[i + 1, j2] = b2
+                if nj > 3:
+                    out[i + 1, j3] = b3
+
+
 @_declared(_M, _V, _V)
 def _mv(A, v, out):
     """``out = A @ v`` (out (m,), not aliasing v)."""
@@ -385,160 +441,6 @@ def _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN):
 
 
 @njit(cache=True, _nrt=False)
-def _householder(M, j, V):
-    """The Householder reflector ``H_j = I - 2 v vᵀ / vᵀv`` that zeroes ``M[j + 1:, j]``
-    (LAPACK's sign convention: ``R_jj = -sign(M_jj) ||M[j:, j]||``), its ``v`` into ``V[j:, j]``,
-    applied to the columns j.. of ``M``; returns ``R_jj`` (0: the column is zero)."""
-    r, k = M.shape
-    bn = 0.0
-    for i in range(j, r):
-        bn += M[i, j] * M[i, j]
-    nx = np.sqrt(bn)
-    if nx == 0.0:
-        return 0.0
-    alpha = -nx if M[j, j] >= 0.0 else nx
-    for i in range(j, r):
-        V[i, j] = M[i, j]
-    V[j, j] -= alpha
-    vv = 0.0
-    for i in range(j, r):
-        vv += V[i, j] * V[i, j]
-    for c in range(j + 1, k):
-        dot = 0.0
-        for i in range(j, r):
-            dot += V[i, j] * M[i, c]
-        f = 2.0 * dot / vv
-        for i in range(j, r):
-            M[i, c] -= f * V[i, j]
-    for i in range(j + 1, r):
-        M[i, j] = 0.0
-    M[j, j] = alpha
-    return alpha
-
-
-@njit(cache=True, _nrt=False)
-def _reflect(x, V, j):
-    """``x <- H_j x`` for the reflector in ``V[j:, j]`` (:func:`_householder`)."""
-    r = x.shape[0]
-    vv = 0.0
-    dot = 0.0
-    for i in range(j, r):
-        vv += V[i, j] * V[i, j]
-        dot += V[i, j] * x[i]
-    f = 2.0 * dot / vv
-    for i in range(j, r):
-        x[i] -= f * V[i, j]
-
-
-@njit(cache=True, _nrt=False)
-def _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN):
-    """The factors of a wide ``B`` (m x p, m <= p) with its null space left implicit: returns
-    (rank r, the largest fraction of a step the damping withheld) with ``Vr = FV[:, :r]``,
-    ``sr = fs[:r]``, ``Urt = FU[:r]`` as :func:`_min_norm_factor`'s, and null(B) = columns r..p-1
-    of ``Q = H_0 ... H_{r-1}``, the Householder reflectors stored in ``FN[:, :r]``
-    (:func:`_null_apply` narrows a basis by them). It never forms a p x p matrix: for a
-    6 x 56 level the Jacobi SVD of B and the product with the explicit null space took 0.7 ms.
-
-    With m <= 7 rows, the pivoted QR of Bᵀ first, accepted as :func:`_qr_factor` accepts it
-    (the Faddeev-Kublanovskaya bound holds for R's m <= 7 columns whatever p; with ``floor``
-    > 0 also ``1 / ||R⁻¹||_F >= floor``, no direction damped); otherwise the one-sided Jacobi
-    SVD of Bᵀ (m columns, not p: ``Bᵀ V = W``, so B's right singular vectors are W's normalised
-    columns and its left ones V's), the rank ``σ > rank_tol max(1, σ_max)``, each kept
-    direction damped as :func:`_svd_factor` damps it, and the null space that of the kept right
-    singular vectors (by the QR of those orthonormal columns).
-    Scratch: Bᵀ and W (p x m each), V (m x m), σ (m), R⁻¹ (m x m); the pivots (m ints)."""
-    m, p = B.shape
-    M = _mat(S, 0, p, m)
-    for i in range(p):
-        for j in range(m):
-            M[i, j] = B[j, i]
-    w = p * m
-    if m <= 7:
-        perm = _vec(SI, 0, m)
-        for j in range(m):
-            perm[j] = j
-        full = True
-        for j in range(m):
-            best = j
-            bn = -1.0
-            for c in range(j, m):
-                acc = 0.0
-                for i in range(j, p):
-                    acc += M[i, c] * M[i, c]
-                if acc > bn:
-                    bn = acc
-                    best = c
-            if best != j:
-                for i in range(p):
-                    tmp = M[i, j]
-                    M[i, j] = M[i, best]
-                    M[i, best] = tmp
-                tp = perm[j]
-                perm[j] = perm[best]
-                perm[best] = tp
-            if _householder(M, j, FN) == 0.0:
-                full = False
-                break
-        if full and abs(M[m - 1, m - 1]) > 1e3 * rank_tol * max(1.0, abs(M[0, 0])):
-            X = _mat(S, w, m, m)  # R⁻¹ (upper triangular) by back substitution
-            _zero2(X)
-            for c in range(m):
-                for i in range(c, -1, -1):
-                    acc = 1.0 if i == c else 0.0
-                    for t in range(i + 1, c + 1):
-                        acc -= M[i, t] * X[t, c]
-                    X[i, c] = acc / M[i, i]
-            fro = 0.0
-            for i in range(m):
-                for c in range(i, m):
-                    fro += X[i, c] * X[i, c]
-            if not (floor > 0.0 and fro * floor * floor > 1.0):
-                # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q
-                for j in range(m):
-                    fs[j] = 1.0
-                    col = FV[:, j]
-                    _zero(col)
-                    col[j] = 1.0
-                    for t in range(j, -1, -1):  # H_t e_j = e_j for t > j (v_t is 0 above t)
-                        _reflect(col, FN, t)
-                    for c in range(m):
-                        FU[j, perm[c]] = X[c, j]
-                return m, 0.0
-        for i in range(p):  # Bᵀ again for the SVD
-            for j in range(m):
-                M[i, j] = B[j, i]
-    W = _mat(S, w, p, m)
-    w += p * m
-    V = _mat(S, w, m, m)
-    w += m * m
-    sig = _vec(S, w, m)
-    w += m
-    smax = _jacobi_sigma(M, W, V, sig)
-    tol = rank_tol * max(1.0, smax)
-    a = 0
-    part = 0.0
-    for j in range(m):
-        if sig[j] > tol:
-            for i in range(p):
-                FV[i, a] = W[i, j] / sig[j]
-            lam2 = _damping_square(sig[j], smax, damping, band)
-            fs[a] = sig[j]
-            if lam2 > 0.0:
-                fs[a] = (sig[j] * sig[j] + lam2) / sig[j]
-                part = max(part, lam2 / (sig[j] * sig[j] + lam2))
-            for r in range(m):
-                FU[a, r] = V[r, j]
-            a += 1
-    Q1 = _mat(S, w, p, a)  # the kept right singular vectors: null(B) is their complement
-    for i in range(p):
-        for j in range(a):
-            Q1[i, j] = FV[i, j]
-    for j in range(a):
-        _householder(Q1, j, FN)
-    return a, part
-
-
-@njit(cache=True, _nrt=False)
 def _dot4(a, b, j0, j1):
     """``sum(a[j0:j1] * b[j0:j1])`` in four interleaved partial sums (independent chains of
     additions, so the processor need not wait on each one; a fixed order, so the same bits on
@@ -560,28 +462,167 @@ def _dot4(a, b, j0, j1):
     return (s0 + s1) + (s2 + s3)
 
 
+@njit(cache=True, _nrt=False)
+def _householder_row(M, j, Vt):
+    """Step j of the Householder QR of ``Mᵀ`` (p x k), done on the rows of M (k x p, each
+    contiguous): the reflector ``H_j = I - 2 v vᵀ / vᵀv`` that zeroes ``M[j, j + 1:]``
+    (LAPACK's sign: ``R_jj = -sign(M_jj) ||M[j, j:]||``), ``v`` into ``Vt[j]`` (0 before j),
+    applied to the rows j.. of M; returns ``R_jj`` (0: the row is zero, nothing done)."""
+    k, p = M.shape
+    mj = M[j]
+    nx = np.sqrt(_dot4(mj, mj, j, p))
+    if nx == 0.0:
+        return 0.0
+    alpha = -nx if mj[j] >= 0.0 else nx
+    v = Vt[j]
+    for i in range(j):
+        v[i] = 0.0
+    for i in range(j, p):
+        v[i] = mj[i]
+    v[j] -= alpha
+    tau = 2.0 / _dot4(v, v, j, p)
+    for c in range(j + 1, k):
+        mc = M[c]
+        f = tau * _dot4(v, mc, j, p)
+        for i in range(j, p):
+            mc[i] -= f * v[i]
+    for i in range(j + 1, p):
+        mj[i] = 0.0
+    mj[j] = alpha
+    return alpha
+
+
+@njit(cache=True, _nrt=False)
+def _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN):
+    """The factors of a wide ``B`` (m x p, m <= p) with its null space left implicit: returns
+    (rank r, the largest fraction of a step the damping withheld) with ``Vr = FV[:, :r]``,
+    ``sr = fs[:r]``, ``Urt = FU[:r]`` as :func:`_min_norm_factor`'s, and null(B) = columns r..p-1
+    of ``Q = H_0 ... H_{r-1}``, the Householder vectors in the rows ``FN[:r]`` (0 before the
+    diagonal; :func:`_null_apply` narrows a basis by them). It never forms a p x p matrix: for
+    a 6 x 56 level the Jacobi SVD of B and the product with the explicit null space took
+    0.7 ms.
+
+    With m <= 7 rows, the pivoted QR of Bᵀ first (on B's rows: Bᵀ's columns), accepted as
+    :func:`_qr_factor` accepts it (the Faddeev-Kublanovskaya bound holds for R's m <= 7
+    columns whatever p; with ``floor`` > 0 also ``1 / ||R⁻¹||_F >= floor``, no direction
+    damped); otherwise the one-sided Jacobi SVD of Bᵀ (m columns, not p: ``Bᵀ V = W``, so B's
+    right singular vectors are W's normalised columns and its left ones V's), the rank ``σ >
+    rank_tol max(1, σ_max)``, each kept direction damped as :func:`_svd_factor` damps it, and
+    the null space that of the kept right singular vectors (by the QR of those orthonormal
+    vectors). Scratch: B's copy (m x p), Bᵀ and W (p x m each), V (m x m), σ (m), R⁻¹ (m x m),
+    a column (p); the pivots (m ints)."""
+    m, p = B.shape
+    M = _mat(S, 0, m, p)
+    w = m * p
+    if m <= 7:
+        _copy2(M, B)
+        perm = _vec(SI, 0, m)
+        for j in range(m):
+            perm[j] = j
+        full = True
+        for j in range(m):
+            best = j
+            bn = -1.0
+            for c in range(j, m):
+                acc = _dot4(M[c], M[c], j, p)
+                if acc > bn:
+                    bn = acc
+                    best = c
+            if best != j:
+                for i in range(p):
+                    tmp = M[j, i]
+                    M[j, i] = M[best, i]
+                    M[best, i] = tmp
+                tp = perm[j]
+                perm[j] = perm[best]
+                perm[best] = tp
+            if _householder_row(M, j, FN) == 0.0:
+                full = False
+                break
+        # R[i, c] = M[c, i] (i <= c)
+        if full and abs(M[m - 1, m - 1]) > 1e3 * rank_tol * max(1.0, abs(M[0, 0])):
+            X = _mat(S, w, m, m)  # R⁻¹ (upper triangular) by back substitution
+            _zero2(X)
+            for c in range(m):
+                for i in range(c, -1, -1):
+                    acc = 1.0 if i == c else 0.0
+                    for t in range(i + 1, c + 1):
+                        acc -= M[t, i] * X[t, c]
+                    X[i, c] = acc / M[i, i]
+            fro = 0.0
+            for i in range(m):
+                for c in range(i, m):
+                    fro += X[i, c] * X[i, c]
+            if not (floor > 0.0 and fro * floor * floor > 1.0):
+                # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q
+                col = _vec(S, w + m * m, p)
+                for j in range(m):
+                    fs[j] = 1.0
+                    _zero(col)
+                    col[j] = 1.0
+                    for t in range(j, -1, -1):  # H_t e_j = e_j for t > j (v_t is 0 before t)
+                        v = FN[t]
+                        f = 2.0 * _dot4(v, col, t, p) / _dot4(v, v, t, p)
+                        for i in range(t, p):
+                            col[i] -= f * v[i]
+                    for i in range(p):
+                        FV[i, j] = col[i]
+                    for c in range(m):
+                        FU[j, perm[c]] = X[c, j]
+                return m, 0.0
+    Bt = _mat(S, w, p, m)  # the SVD, of Bᵀ
+    w += p * m
+    for i in range(p):
+        for j in range(m):
+            Bt[i, j] = B[j, i]
+    W = _mat(S, w, p, m)
+    w += p * m
+    V = _mat(S, w, m, m)
+    w += m * m
+    sig = _vec(S, w, m)
+    w += m
+    smax = _jacobi_sigma(Bt, W, V, sig)
+    tol = rank_tol * max(1.0, smax)
+    a = 0
+    part = 0.0
+    for j in range(m):
+        if sig[j] > tol:
+            for i in range(p):
+                M[a, i] = W[i, j] / sig[j]  # the kept right singular vectors, as rows
+                FV[i, a] = M[a, i]
+            lam2 = _damping_square(sig[j], smax, damping, band)
+            fs[a] = sig[j]
+            if lam2 > 0.0:
+                fs[a] = (sig[j] * sig[j] + lam2) / sig[j]
+                part = max(part, lam2 / (sig[j] * sig[j] + lam2))
+            for r in range(m):
+                FU[a, r] = V[r, j]
+            a += 1
+    kept = M[:a]  # null(B) is their complement: the last p - a columns of their QR's Q
+    for j in range(a):
+        _householder_row(kept, j, FN)
+    return a, part
+
+
 @_declared(_M, _I, _MC, _I, _S)
 def _null_apply(Z, p, FN, r, S):
     """``Z[:, :p - r]`` = ``Z[:, :p]`` times columns r..p-1 of ``Q = H_0 ... H_{r-1}``, the
-    reflectors of :func:`_wide_factor` in ``FN[:, :r]``, in place: ``Q = I - V T Vᵀ``
+    reflectors of :func:`_wide_factor` (their vectors the rows ``FN[:r]``), in place:
+    ``Q = I - V T Vᵀ``
     (LAPACK's compact WY form, ``dlarft``), so each row ``z`` of Z becomes ``z - ((z V) T) Vᵀ``,
     about ``2 n p r`` multiply-adds (against ``n p (p - r)`` for the product with an explicit
     basis). Four rows at a time: four independent sums share each load of V (one row at a
-    time took twice as long at n = 56, each sum waiting on the one before). Scratch: Vᵀ (r x
-    p), T (r x r), ``z V`` and ``z V T`` of four rows (4 r each)."""
+    time took twice as long at n = 56, each sum waiting on the one before). Scratch: T (r x
+    r), ``z V`` and ``z V T`` of four rows (4 r each)."""
     n = Z.shape[0]
     if r == 0:
         return
-    Vt = _mat(S, 0, r, p)
-    w = r * p
-    T = _mat(S, w, r, r)
-    w += r * r
+    Vt = FN[:r]
+    T = _mat(S, 0, r, r)
+    w = r * r
     zv = _vec(S, w, 4 * r)
     w += 4 * r
     y = _vec(S, w, 4 * r)
-    for j in range(r):
-        for t in range(p):
-            Vt[j, t] = FN[t, j] if t >= j else 0.0
     _zero2(T)
     for j in range(r):  # T[:j, j] = -τ_j T[:j, :j] V[:, :j]ᵀ v_j, T[j, j] = τ_j
         tau = 2.0 / _dot4(Vt[j], Vt[j], j, p)
@@ -657,7 +698,7 @@ def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
     """The minimum-norm factors of B (m x p), returning (its rank r, implicit): with ``Vr =
     FV[:, :r]``, ``sr = fs[:r]``, ``Urt = FU[:r]`` (FV, FN (p, p), fs (p,), FU (p, m) given by
     the caller), y = Vr @ ((Urt @ rhs) / sr), and null(B) = ``FN[:, :p - r]``, or, when
-    implicit, the reflectors of :func:`_wide_factor` in ``FN[:, :r]`` (:func:`_null_apply`).
+    implicit, the reflectors of :func:`_wide_factor` in ``FN[:r]`` (:func:`_null_apply`).
 
     As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
     when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
