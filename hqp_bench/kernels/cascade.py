@@ -97,7 +97,7 @@ from hqp_bench.kernels.codes import (
 from hqp_bench.kernels.dense import (  # noqa: F401
     _copy, _copy2, _damping_square, _eye, _factor_solve, _feasible, _frobenius, _ifill, _jacobi,
     _lstsq, _lu_solve, _min_norm_factor, _min_norm_factor_at, _mm, _mm_cols, _mtm, _mtv, _mv,
-    _null_apply, _qr_factor, _svd_factor, _wide_factor, _zero, _zero2)
+    _mv4, _null_apply, _qr_factor, _svd_factor, _wide_factor, _zero, _zero2)
 from hqp_bench.kernels.level_qp import _level_qp, _null_update, _orthogonalise, _polish  # noqa: F401
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
@@ -411,7 +411,7 @@ def _closed_form(Ae, be, y, x, xp, Z, p, C, clo, chi, mc, damping, prm, S, SI, f
     for a in range(n_eq):
         rb[a] = be[a] - rb[a]
     _factor_solve(FV[:, :r], fs[:r], FU[:r], rb, _rest(S, w), y)
-    _mv(Zp, y, x_try)
+    _mv4(Zp, y, x_try)
     for j in range(n):
         x_try[j] = xp[j] + x_try[j]
     if not _feasible(C, clo, chi, mc, x_try, prm[PRM_FEAS_TOL]):

@@ -175,24 +175,72 @@ def _mtv(E, e, out):
 
 @_declared(_M, _V, _V, _I, _V, _F)
 def _feasible(C, lo, hi, mc, x, feas_tol):
+    """Whether ``x`` satisfies the rows ``C[:mc]`` (``lo <= C x <= hi``): within ``feas_tol``
+    absolutely, or each row within ``feas_tol (1 + |C_i x|)``. Four rows at a time (four
+    independent sums; each row's sum in column order, as one at a time)."""
     if mc == 0:
         return True
     worst = -np.inf
     n = x.shape[0]
     ok = True
-    for i in range(mc):
-        cx = 0.0
+    for i0 in range(0, mc, 4):
+        nb = min(4, mc - i0)  # a short block repeats row i0
+        r0 = C[i0]
+        r1 = C[i0 + 1] if nb > 1 else r0
+        r2 = C[i0 + 2] if nb > 2 else r0
+        r3 = C[i0 + 3] if nb > 3 else r0
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
         for j in range(n):
-            cx += C[i, j] * x[j]
-        d = max(lo[i] - cx, cx - hi[i])
-        if d > worst:
-            worst = d
-        tol = feas_tol * (1.0 + abs(cx))
-        if cx < lo[i] - tol or cx > hi[i] + tol:
-            ok = False
+            xj = x[j]
+            c0 += r0[j] * xj
+            c1 += r1[j] * xj
+            c2 += r2[j] * xj
+            c3 += r3[j] * xj
+        for b in range(nb):
+            cx = c0 if b == 0 else (c1 if b == 1 else (c2 if b == 2 else c3))
+            i = i0 + b
+            d = max(lo[i] - cx, cx - hi[i])
+            if d > worst:
+                worst = d
+            tol = feas_tol * (1.0 + abs(cx))
+            if cx < lo[i] - tol or cx > hi[i] + tol:
+                ok = False
     if worst <= feas_tol:
         return True
     return ok
+
+
+@_declared(_M, _V, _V)
+def _mv4(A, v, out):
+    """``out = A @ v`` as :func:`_mv` (each sum in column order: the same bits), four rows at
+    a time (four independent sums)."""
+    m, kk = A.shape
+    for i in range(0, m, 4):
+        nb = min(4, m - i)  # a short block repeats row i, not written
+        r0 = A[i]
+        r1 = A[i + 1] if nb > 1 else r0
+        r2 = A[i + 2] if nb > 2 else r0
+        r3 = A[i + 3] if nb > 3 else r0
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for t in range(kk):
+            vt = v[t]
+            a0 += r0[t] * vt
+            a1 += r1[t] * vt
+            a2 += r2[t] * vt
+            a3 += r3[t] * vt
+        out[i] = a0
+        if nb > 1:
+            out[i + 1] = a1
+        if nb > 2:
+            out[i + 2] = a2
+        if nb > 3:
+            out[i + 3] = a3
 
 
 # ------------------------------------------------------------------ factorisations
@@ -671,26 +719,25 @@ def _null_apply(Z, p, FN, r, S):
             y[4 * j + 1] = c1
             y[4 * j + 2] = c2
             y[4 * j + 3] = c3
-        for t in range(p):  # z -= y Vᵀ, kept from column r on, written r columns left
+        for t in range(r, p):  # z -= y Vᵀ from column r on (the rest is dropped), r left
             s0 = z0[t]
             s1 = z1[t]
             s2 = z2[t]
             s3 = z3[t]
-            for j in range(min(r, t + 1)):
+            for j in range(r):
                 v = Vt[j, t]
                 s0 -= y[4 * j] * v
                 s1 -= y[4 * j + 1] * v
                 s2 -= y[4 * j + 2] * v
                 s3 -= y[4 * j + 3] * v
-            if t >= r:
-                c = t - r
-                z0[c] = s0
-                if nb > 1:
-                    z1[c] = s1
-                if nb > 2:
-                    z2[c] = s2
-                if nb > 3:
-                    z3[c] = s3
+            c = t - r
+            z0[c] = s0
+            if nb > 1:
+                z1[c] = s1
+            if nb > 2:
+                z2[c] = s2
+            if nb > 3:
+                z3[c] = s3
 
 
 @_called_at(types.Tuple((_I, _B)), _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)

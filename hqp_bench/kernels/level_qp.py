@@ -401,18 +401,62 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
 @_declared(_V, _M, _I, _V, _S)
 def _orthogonalise(x, Z, p, out, S):
     """``out = x - Z_p Z_pᵀ x`` (the component of x in span(Z[:, :p]) removed); out does not
-    alias x. Scratch: p floats."""
+    alias x. Four entries at a time (four independent sums; each sum in the order of one at
+    a time: the same bits). Scratch: p floats."""
     n = x.shape[0]
     if p == 0:
         _copy(out[:], x)
         return
     c = _vec(S, 0, p)
-    _mtv(Z[:, :p], x, c)
-    for i in range(n):
-        acc = x[i]
+    for j in range(0, p, 4):  # c = Z_pᵀ x, each sum over the rows in order
+        nb = min(4, p - j)  # a short block repeats column j, not written
+        j1 = j + 1 if nb > 1 else j
+        j2 = j + 2 if nb > 2 else j
+        j3 = j + 3 if nb > 3 else j
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for t in range(n):
+            xt = x[t]
+            zt = Z[t]
+            a0 += zt[j] * xt
+            a1 += zt[j1] * xt
+            a2 += zt[j2] * xt
+            a3 += zt[j3] * xt
+        c[j] = a0
+        if nb > 1:
+            c[j1] = a1
+        if nb > 2:
+            c[j2] = a2
+        if nb > 3:
+            c[j3] = a3
+    for i in range(0, n, 4):  # out = x - Z_p c, each from x_i down the columns in order
+        nb = min(4, n - i)
+        i1 = i + 1 if nb > 1 else i
+        i2 = i + 2 if nb > 2 else i
+        i3 = i + 3 if nb > 3 else i
+        z0 = Z[i]
+        z1 = Z[i1]
+        z2 = Z[i2]
+        z3 = Z[i3]
+        a0 = x[i]
+        a1 = x[i1]
+        a2 = x[i2]
+        a3 = x[i3]
         for j in range(p):
-            acc -= Z[i, j] * c[j]
-        out[i] = acc
+            cj = c[j]
+            a0 -= z0[j] * cj
+            a1 -= z1[j] * cj
+            a2 -= z2[j] * cj
+            a3 -= z3[j] * cj
+        out[i] = a0
+        if nb > 1:
+            out[i1] = a1
+        if nb > 2:
+            out[i2] = a2
+        if nb > 3:
+            out[i3] = a3
 
 
 @_called_at(_I, _M, _I, _M, _F, _V, _V, _S, _SI, _IC)
