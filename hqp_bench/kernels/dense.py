@@ -528,7 +528,7 @@ def _householder_row(M, j, Vt):
     for i in range(j, p):
         v[i] = mj[i]
     v[j] -= alpha
-    tau = 2.0 / _dot4(v, v, j, p)
+    tau = 1.0 / (nx * nx - alpha * mj[j])  # 2 / vᵀv: vᵀv = 2 (||x||² - α x_j), no cancellation
     for c in range(j + 1, k):
         mc = M[c]
         f = tau * _dot4(v, mc, j, p)
@@ -558,7 +558,7 @@ def _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN):
     rank_tol max(1, σ_max)``, each kept direction damped as :func:`_svd_factor` damps it, and
     the null space that of the kept right singular vectors (by the QR of those orthonormal
     vectors). Scratch: B's copy (m x p), Bᵀ and W (p x m each), V (m x m), σ (m), R⁻¹ (m x m),
-    a column (p); the pivots (m ints)."""
+    Q₁ᵀ (m x p); the pivots (m ints)."""
     m, p = B.shape
     M = _mat(S, 0, m, p)
     w = m * p
@@ -602,19 +602,23 @@ def _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN):
                 for c in range(i, m):
                     fro += X[i, c] * X[i, c]
             if not (floor > 0.0 and fro * floor * floor > 1.0):
-                # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q
-                col = _vec(S, w + m * m, p)
+                # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q, as
+                # rows of Qt, by H_t applied to columns t.. (H_t e_j = e_j for t > j)
+                Qt = _mat(S, w + m * m, m, p)
+                _zero2(Qt)
+                for t in range(m - 1, -1, -1):
+                    v = FN[t]
+                    tau = 2.0 / _dot4(v, v, t, p)
+                    Qt[t, t] = 1.0
+                    for j in range(t, m):
+                        qj = Qt[j]
+                        f = tau * _dot4(v, qj, t, p)
+                        for i in range(t, p):
+                            qj[i] -= f * v[i]
                 for j in range(m):
                     fs[j] = 1.0
-                    _zero(col)
-                    col[j] = 1.0
-                    for t in range(j, -1, -1):  # H_t e_j = e_j for t > j (v_t is 0 before t)
-                        v = FN[t]
-                        f = 2.0 * _dot4(v, col, t, p) / _dot4(v, v, t, p)
-                        for i in range(t, p):
-                            col[i] -= f * v[i]
                     for i in range(p):
-                        FV[i, j] = col[i]
+                        FV[i, j] = Qt[j, i]
                     for c in range(m):
                         FU[j, perm[c]] = X[c, j]
                 return m, 0.0
