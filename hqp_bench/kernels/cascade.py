@@ -56,7 +56,7 @@ two-sided hard inequality rows widened about their middle by ``1 / w`` (``w = 0`
 the offset term ``(1 - β) A x_ref`` is then bounded by the limits themselves, and a reference
 whose weighted torque stays within them never touches its widened rows
 (``docs/transitions.md``, "Torque limits in the reference cascades"). Its equality levels are
-damped near a rank loss with ``Λ² = λ_max² (1 - w)`` (the closed form by :func:`_svd_factor`,
+damped near a rank loss with ``Λ² = λ_max² (1 - w)`` (the closed form by :func:`_min_norm_factor`,
 the level QP with damping rows). Cascades of different weights share no snapshot.
 
 **Dynamics** (eq. 6), when ``M`` (n, n) is given: with ``τ_max`` (n) the hard rows are the
@@ -95,9 +95,9 @@ from hqp_bench.kernels.codes import (
     NUMERICAL, PRM_BAND, PRM_BLEND_DAMPING, PRM_DAMPING, PRM_FEAS_TOL, PRM_RANK_TOL,
     PRM_RELAX_TOL, SOLVED, UNSETTLED)
 from hqp_bench.kernels.dense import (  # noqa: F401
-    _copy, _copy2, _damping_square, _eye, _factor_solve, _feasible, _frobenius, _ifill, _jacobi,
+    _copy, _copy2, _damping_square, _eye, _factor_solve, _feasible, _ifill, _jacobi,
     _lstsq, _lu_solve, _min_norm_factor, _min_norm_factor_at, _mm, _mm_cols, _mtm, _mtv, _mv,
-    _mv4, _null_apply, _qr_factor, _svd_factor, _wide_factor, _zero, _zero2)
+    _mv4, _null_apply, _qr_factor, _svd_factor, _zero, _zero2)
 from hqp_bench.kernels.level_qp import _level_qp, _null_update, _orthogonalise, _polish  # noqa: F401
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
@@ -321,7 +321,8 @@ def _hard_snapshot(HA, hlo, hhi, w_ref, sX, sZ, sI, sC, sCb, k, prm, S, SI, fns)
         w += n
         res = _vec(S, w, n_eq)
         w += n_eq
-        r, implicit = _min_norm_factor_at(fns, (P, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
+        r, implicit, _ = _min_norm_factor_at(fns, (P, rank_tol, 0.0, 0.0, _rest(S, w), SI, FV,
+                                                   fs, FU, FN))
         _factor_solve(FV[:, :r], fs[:r], FU[:r], t, _rest(S, w), xn)
         _mv(P, xn, res)
         for a in range(n_eq):
@@ -393,20 +394,8 @@ def _closed_form(Ae, be, y, x, xp, Z, p, C, clo, chi, mc, damping, prm, S, SI, f
     x_try = _vec(S, w, n)
     w += n
     _mm_cols(Ae, Z, p, B)
-    implicit = False
-    if damping > 0.0:
-        ok = False
-        if max(n_eq, p) <= 7:
-            ok, r = _qr_factor(B, rank_tol, band * max(1.0, _frobenius(B)), _rest(S, w), SI, FV,
-                               fs, FU, FN)
-        elif n_eq <= p:
-            ok = implicit = True
-            r, withheld = _wide_factor(B, rank_tol, band * max(1.0, _frobenius(B)), damping,
-                                       band, _rest(S, w), SI, FV, fs, FU, FN)
-        if not ok:
-            r, withheld = _svd_factor(B, rank_tol, damping, band, _rest(S, w), FV, fs, FU, FN)
-    else:
-        r, implicit = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
+    r, implicit, withheld = _min_norm_factor_at(fns, (B, rank_tol, damping, band, _rest(S, w), SI,
+                                                      FV, fs, FU, FN))
     _mv(Ae, xp, rb)
     for a in range(n_eq):
         rb[a] = be[a] - rb[a]

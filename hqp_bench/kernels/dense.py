@@ -744,31 +744,37 @@ def _null_apply(Z, p, FN, r, S):
                 z3[c] = s3
 
 
-@_called_at(types.Tuple((_I, _B)), _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
-def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
-    """The minimum-norm factors of B (m x p), returning (its rank r, implicit): with ``Vr =
-    FV[:, :r]``, ``sr = fs[:r]``, ``Urt = FU[:r]`` (FV, FN (p, p), fs (p,), FU (p, m) given by
-    the caller), y = Vr @ ((Urt @ rhs) / sr), and null(B) = ``FN[:, :p - r]``, or, when
-    implicit, the reflectors of :func:`_wide_factor` in ``FN[:r]`` (:func:`_null_apply`).
+@_called_at(types.Tuple((_I, _B, _F)), _MC, _F, _F, _F, _S, _SI, _MC, _VC, _MC, _MC)
+def _min_norm_factor(B, rank_tol, damping, band, S, SI, FV, fs, FU, FN):
+    """The minimum-norm factors of B (m x p), returning (its rank r, implicit, the largest
+    fraction of a step the damping withheld): with ``Vr = FV[:, :r]``, ``sr = fs[:r]``, ``Urt =
+    FU[:r]`` (FV, FN (p, p), fs (p,), FU (p, m) given by the caller), y = Vr @ ((Urt @ rhs) /
+    sr), and null(B) = ``FN[:, :p - r]``, or, when implicit, the reflectors of
+    :func:`_wide_factor` in ``FN[:r]`` (:func:`_null_apply`).
 
     As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
     when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
     ``σ > rank_tol max(1, σ_max)``, by the Jacobi SVD (the reference takes LAPACK's; same
     rank test, same solution up to rounding). A wide B of more than 7 columns (a level's rows
-    in a large null space) by :func:`_wide_factor`. Scratch: W (m x p), V (p x p), σ (p)."""
+    in a large null space) by :func:`_wide_factor`. With ``damping`` (``Λ²``) > 0 each kept
+    direction's step is damped near a rank loss (:func:`_svd_factor`), except where the QR
+    proves ``σ_min >= ε = band max(1, ||B||_F)`` (:mod:`hqp_bench.qp.damping`). The damped
+    factors are taken here too, so that the level's code links none of the factorisations:
+    each is built once, in this function's library. Scratch: W (m x p), V (p x p), σ (p)."""
     m, p = B.shape
     if m == 0 or p == 0:
         _eye(FN[:, :p])
-        return 0, False
+        return 0, False, 0.0
+    floor = band * max(1.0, _frobenius(B)) if damping > 0.0 else 0.0
     if max(m, p) <= 7:
-        ok, k = _qr_factor(B, rank_tol, 0.0, S, SI, FV, fs, FU, FN)
+        ok, k = _qr_factor(B, rank_tol, floor, S, SI, FV, fs, FU, FN)
         if ok:
-            return k, False
+            return k, False, 0.0
     elif m <= p:
-        rank, _ = _wide_factor(B, rank_tol, 0.0, 0.0, 0.0, S, SI, FV, fs, FU, FN)
-        return rank, True
-    rank, _ = _svd_factor(B, rank_tol, 0.0, 0.0, S, FV, fs, FU, FN)
-    return rank, False
+        rank, part = _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN)
+        return rank, True, part
+    rank, part = _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN)
+    return rank, False, part
 
 
 _min_norm_factor_at = _at("_min_norm_factor")  # by address (_at)

@@ -477,7 +477,8 @@ def _null_update(Z, p, P, rank_tol, x, xp_out, S, SI, fns):
     FN = _mat(S, w, p, p)
     w += p * p
     _mm(P, Z[:, :p], B)
-    rank, implicit = _min_norm_factor_at(fns, (B, rank_tol, _rest(S, w), SI, FV, fs, FU, FN))
+    rank, implicit, _ = _min_norm_factor_at(fns, (B, rank_tol, 0.0, 0.0, _rest(S, w), SI, FV, fs,
+                                                  FU, FN))
     q = p - rank
     if implicit:
         _null_apply(Z, p, FN, rank, _rest(S, w))
