@@ -16,7 +16,7 @@ from numba import njit, types
 
 # CALLED_AT: build's compile listener reads it from the module of a helper called by address
 from hqp_bench.kernels.arena import (CALLED_AT, _B, _F, _I, _IV, _M, _MC, _S, _SI, _V, _VC, _at,  # noqa: F401
-                                     _called_at, _declared, _mat, _vec)
+                                     _called_at, _declared, _mat, _rest, _vec)
 from hqp_bench.kernels.build import require_keyed_cache
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
@@ -82,7 +82,7 @@ def _mm(A, B, out):
                     out[i, j] += a * B[t, j]
 
 
-@_declared(_MC, _M, _I, _MC)
+@njit(cache=True, _nrt=False)
 def _mm_cols(A, Z, p, out):
     """``out = A @ Z[:, :p]`` (out (m, p)), each entry's sum over Z's rows in the order of
     :func:`_mm` (the same bits), two rows of A by four columns of Z at a time: eight
@@ -213,7 +213,7 @@ def _feasible(C, lo, hi, mc, x, feas_tol):
     return ok
 
 
-@_declared(_M, _V, _V)
+@njit(cache=True, _nrt=False)
 def _mv4(A, v, out):
     """``out = A @ v`` as :func:`_mv` (each sum in column order: the same bits), four rows at
     a time (four independent sums)."""
@@ -541,125 +541,85 @@ def _householder_row(M, j, Vt):
 
 
 @njit(cache=True, _nrt=False)
-def _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN):
-    """The factors of a wide ``B`` (m x p, m <= p) with its null space left implicit: returns
-    (rank r, the largest fraction of a step the damping withheld) with ``Vr = FV[:, :r]``,
-    ``sr = fs[:r]``, ``Urt = FU[:r]`` as :func:`_min_norm_factor`'s, and null(B) = columns r..p-1
-    of ``Q = H_0 ... H_{r-1}``, the Householder vectors in the rows ``FN[:r]`` (0 before the
-    diagonal; :func:`_null_apply` narrows a basis by them). It never forms a p x p matrix: for
-    a 6 x 56 level the Jacobi SVD of B and the product with the explicit null space took
-    0.7 ms.
-
-    With m <= 7 rows, the pivoted QR of Bᵀ first (on B's rows: Bᵀ's columns), accepted as
-    :func:`_qr_factor` accepts it (the Faddeev-Kublanovskaya bound holds for R's m <= 7
-    columns whatever p; with ``floor`` > 0 also ``1 / ||R⁻¹||_F >= floor``, no direction
-    damped); otherwise the one-sided Jacobi SVD of Bᵀ (m columns, not p: ``Bᵀ V = W``, so B's
-    right singular vectors are W's normalised columns and its left ones V's), the rank ``σ >
-    rank_tol max(1, σ_max)``, each kept direction damped as :func:`_svd_factor` damps it, and
-    the null space that of the kept right singular vectors (by the QR of those orthonormal
-    vectors). Scratch: B's copy (m x p), Bᵀ and W (p x m each), V (m x m), σ (m), R⁻¹ (m x m),
-    Q₁ᵀ (m x p); the pivots (m ints)."""
+def _wide_qr(B, rank_tol, floor, S, SI, FV, fs, FU, FN):
+    """The pivoted Householder QR of a wide ``Bᵀ`` (B m x p, m <= 7 <= p), done on B's rows
+    (Bᵀ's columns): True when it proves B of full rank m, as :func:`_qr_factor` proves it (the
+    Faddeev-Kublanovskaya bound holds for R's m <= 7 columns whatever p; with ``floor`` > 0
+    also ``1 / ||R⁻¹||_F >= floor``, no direction damped), the factors then in
+    :func:`_min_norm_factor`'s buffers with the null space implicit: null(B) = columns m..p-1 of
+    ``Q = H_0 ... H_{m-1}``, the Householder vectors the rows ``FN[:m]`` (0 before the diagonal;
+    :func:`_null_apply` narrows a basis by them). No p x p matrix is formed: for a 6 x 56
+    level the Jacobi SVD of B and the product with its explicit null space took 0.7 ms.
+    Scratch: B's copy (m x p), R⁻¹ (m x m), Q₁ᵀ (m x p); the pivots (m ints)."""
     m, p = B.shape
     M = _mat(S, 0, m, p)
     w = m * p
-    if m <= 7:
-        _copy2(M, B)
-        perm = _vec(SI, 0, m)
-        for j in range(m):
-            perm[j] = j
-        full = True
-        for j in range(m):
-            best = j
-            bn = -1.0
-            for c in range(j, m):
-                acc = _dot4(M[c], M[c], j, p)
-                if acc > bn:
-                    bn = acc
-                    best = c
-            if best != j:
-                for i in range(p):
-                    tmp = M[j, i]
-                    M[j, i] = M[best, i]
-                    M[best, i] = tmp
-                tp = perm[j]
-                perm[j] = perm[best]
-                perm[best] = tp
-            if _householder_row(M, j, FN) == 0.0:
-                full = False
-                break
-        # R[i, c] = M[c, i] (i <= c)
-        if full and abs(M[m - 1, m - 1]) > 1e3 * rank_tol * max(1.0, abs(M[0, 0])):
-            X = _mat(S, w, m, m)  # R⁻¹ (upper triangular) by back substitution
-            _zero2(X)
-            for c in range(m):
-                for i in range(c, -1, -1):
-                    acc = 1.0 if i == c else 0.0
-                    for t in range(i + 1, c + 1):
-                        acc -= M[t, i] * X[t, c]
-                    X[i, c] = acc / M[i, i]
-            fro = 0.0
-            for i in range(m):
-                for c in range(i, m):
-                    fro += X[i, c] * X[i, c]
-            if not (floor > 0.0 and fro * floor * floor > 1.0):
-                # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q, as
-                # rows of Qt, by H_t applied to columns t.. (H_t e_j = e_j for t > j)
-                Qt = _mat(S, w + m * m, m, p)
-                _zero2(Qt)
-                for t in range(m - 1, -1, -1):
-                    v = FN[t]
-                    tau = 2.0 / _dot4(v, v, t, p)
-                    Qt[t, t] = 1.0
-                    for j in range(t, m):
-                        qj = Qt[j]
-                        f = tau * _dot4(v, qj, t, p)
-                        for i in range(t, p):
-                            qj[i] -= f * v[i]
-                for j in range(m):
-                    fs[j] = 1.0
-                    for i in range(p):
-                        FV[i, j] = Qt[j, i]
-                    for c in range(m):
-                        FU[j, perm[c]] = X[c, j]
-                return m, 0.0
-    Bt = _mat(S, w, p, m)  # the SVD, of Bᵀ
-    w += p * m
-    for i in range(p):
-        for j in range(m):
-            Bt[i, j] = B[j, i]
-    W = _mat(S, w, p, m)
-    w += p * m
-    V = _mat(S, w, m, m)
-    w += m * m
-    sig = _vec(S, w, m)
-    w += m
-    smax = _jacobi_sigma(Bt, W, V, sig)
-    tol = rank_tol * max(1.0, smax)
-    a = 0
-    part = 0.0
+    _copy2(M, B)
+    perm = _vec(SI, 0, m)
     for j in range(m):
-        if sig[j] > tol:
+        perm[j] = j
+    full = True
+    for j in range(m):
+        best = j
+        bn = -1.0
+        for c in range(j, m):
+            acc = _dot4(M[c], M[c], j, p)
+            if acc > bn:
+                bn = acc
+                best = c
+        if best != j:
             for i in range(p):
-                M[a, i] = W[i, j] / sig[j]  # the kept right singular vectors, as rows
-                FV[i, a] = M[a, i]
-            lam2 = _damping_square(sig[j], smax, damping, band)
-            fs[a] = sig[j]
-            if lam2 > 0.0:
-                fs[a] = (sig[j] * sig[j] + lam2) / sig[j]
-                part = max(part, lam2 / (sig[j] * sig[j] + lam2))
-            for r in range(m):
-                FU[a, r] = V[r, j]
-            a += 1
-    kept = M[:a]  # null(B) is their complement: the last p - a columns of their QR's Q
-    for j in range(a):
-        _householder_row(kept, j, FN)
-    return a, part
+                tmp = M[j, i]
+                M[j, i] = M[best, i]
+                M[best, i] = tmp
+            tp = perm[j]
+            perm[j] = perm[best]
+            perm[best] = tp
+        if _householder_row(M, j, FN) == 0.0:
+            full = False
+            break
+    # R[i, c] = M[c, i] (i <= c)
+    if full and abs(M[m - 1, m - 1]) > 1e3 * rank_tol * max(1.0, abs(M[0, 0])):
+        X = _mat(S, w, m, m)  # R⁻¹ (upper triangular) by back substitution
+        _zero2(X)
+        for c in range(m):
+            for i in range(c, -1, -1):
+                acc = 1.0 if i == c else 0.0
+                for t in range(i + 1, c + 1):
+                    acc -= M[t, i] * X[t, c]
+                X[i, c] = acc / M[i, i]
+        fro = 0.0
+        for i in range(m):
+            for c in range(i, m):
+                fro += X[i, c] * X[i, c]
+        if not (floor > 0.0 and fro * floor * floor > 1.0):
+            # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q, as
+            # rows of Qt, by H_t applied to columns t.. (H_t e_j = e_j for t > j)
+            Qt = _mat(S, w + m * m, m, p)
+            _zero2(Qt)
+            for t in range(m - 1, -1, -1):
+                v = FN[t]
+                tau = 2.0 / _dot4(v, v, t, p)
+                Qt[t, t] = 1.0
+                for j in range(t, m):
+                    qj = Qt[j]
+                    f = tau * _dot4(v, qj, t, p)
+                    for i in range(t, p):
+                        qj[i] -= f * v[i]
+            for j in range(m):
+                fs[j] = 1.0
+                for i in range(p):
+                    FV[i, j] = Qt[j, i]
+                for c in range(m):
+                    FU[j, perm[c]] = X[c, j]
+            return True
+    return False
 
 
 @_declared(_M, _I, _MC, _I, _S)
 def _null_apply(Z, p, FN, r, S):
     """``Z[:, :p - r]`` = ``Z[:, :p]`` times columns r..p-1 of ``Q = H_0 ... H_{r-1}``, the
-    reflectors of :func:`_wide_factor` (their vectors the rows ``FN[:r]``), in place:
+    reflectors of :func:`_wide_qr` (their vectors the rows ``FN[:r]``), in place:
     ``Q = I - V T Vᵀ``
     (LAPACK's compact WY form, ``dlarft``), so each row ``z`` of Z becomes ``z - ((z V) T) Vᵀ``,
     about ``2 n p r`` multiply-adds (against ``n p (p - r)`` for the product with an explicit
@@ -750,13 +710,13 @@ def _min_norm_factor(B, rank_tol, damping, band, S, SI, FV, fs, FU, FN):
     fraction of a step the damping withheld): with ``Vr = FV[:, :r]``, ``sr = fs[:r]``, ``Urt =
     FU[:r]`` (FV, FN (p, p), fs (p,), FU (p, m) given by the caller), y = Vr @ ((Urt @ rhs) /
     sr), and null(B) = ``FN[:, :p - r]``, or, when implicit, the reflectors of
-    :func:`_wide_factor` in ``FN[:r]`` (:func:`_null_apply`).
+    :func:`_wide_qr` in ``FN[:r]`` (:func:`_null_apply`).
 
     As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
     when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
     ``σ > rank_tol max(1, σ_max)``, by the Jacobi SVD (the reference takes LAPACK's; same
     rank test, same solution up to rounding). A wide B of more than 7 columns (a level's rows
-    in a large null space) by :func:`_wide_factor`. With ``damping`` (``Λ²``) > 0 each kept
+    in a large null space) by :func:`_wide_qr`, else by the SVD of its transpose. With ``damping`` (``Λ²``) > 0 each kept
     direction's step is damped near a rank loss (:func:`_svd_factor`), except where the QR
     proves ``σ_min >= ε = band max(1, ||B||_F)`` (:mod:`hqp_bench.qp.damping`). The damped
     factors are taken here too, so that the level's code links none of the factorisations:
@@ -766,15 +726,41 @@ def _min_norm_factor(B, rank_tol, damping, band, S, SI, FV, fs, FU, FN):
         _eye(FN[:, :p])
         return 0, False, 0.0
     floor = band * max(1.0, _frobenius(B)) if damping > 0.0 else 0.0
+    wide = m <= p and p > 7
     if max(m, p) <= 7:
         ok, k = _qr_factor(B, rank_tol, floor, S, SI, FV, fs, FU, FN)
         if ok:
             return k, False, 0.0
-    elif m <= p:
-        rank, part = _wide_factor(B, rank_tol, floor, damping, band, S, SI, FV, fs, FU, FN)
-        return rank, True, part
-    rank, part = _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN)
-    return rank, False, part
+    elif wide and m <= 7:
+        if _wide_qr(B, rank_tol, floor, S, SI, FV, fs, FU, FN):
+            return m, True, 0.0
+    if not wide:
+        rank, part = _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN)
+        return rank, False, part
+    # wide: the SVD of Bᵀ (m columns, not p: its left singular vectors are B's right ones),
+    # by the same code, then null(B) implicit as the QR's: that of the kept right singular
+    # vectors, by the QR of those orthonormal vectors (their reflectors the rows FN[:r])
+    Bt = _mat(S, 0, p, m)
+    for i in range(p):
+        for j in range(m):
+            Bt[i, j] = B[j, i]
+    w = p * m
+    Vb = _mat(S, w, m, m)
+    w += m * m
+    Ub = _mat(S, w, m, p)
+    w += m * p
+    Nb = _mat(S, w, m, m)
+    w += m * m
+    rank, part = _svd_factor(Bt, rank_tol, damping, band, _rest(S, w), Vb, fs, Ub, Nb)
+    for a in range(rank):
+        for i in range(p):
+            FV[i, a] = Ub[a, i]
+        for r in range(m):
+            FU[a, r] = Vb[r, a]
+    kept = Ub[:rank]
+    for j in range(rank):
+        _householder_row(kept, j, FN)
+    return rank, True, part
 
 
 _min_norm_factor_at = _at("_min_norm_factor")  # by address (_at)
