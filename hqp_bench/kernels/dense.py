@@ -7,6 +7,14 @@ the arena it is given: :mod:`.arena`) and forms every sum in the same order, so 
 give the same answers to the bit where they take the same path. The SVD is a one-sided Jacobi
 SVD for any number of columns (LAPACK's, through ``numpy.linalg.svd``, would allocate its work
 arrays on every call).
+
+A wide level of more than 7 columns (a level's rows in a large null space, where the
+reference takes LAPACK's SVD) has a path of its own: the QR of its transpose
+(:func:`_wide_qr`, else the SVD of the transpose), its null space kept as Householder
+reflectors and applied to the basis in compact WY form (:func:`_null_apply`), no p x p matrix
+formed; there the sums run in several independent partial sums (:func:`_dot4`, blocks of rows),
+a fixed order, and the answers agree with the reference's to rounding. Blocked loops elsewhere
+(:func:`_feasible`, :func:`_mm_cols`, :func:`_mv4`) keep each sum's order: the same bits.
 """
 
 from __future__ import annotations
