@@ -7,16 +7,24 @@ the arena it is given: :mod:`.arena`) and forms every sum in the same order, so 
 give the same answers to the bit where they take the same path. The SVD is a one-sided Jacobi
 SVD for any number of columns (LAPACK's, through ``numpy.linalg.svd``, would allocate its work
 arrays on every call).
+
+A wide level of more than 7 columns (a level's rows in a large null space, where the
+reference takes LAPACK's SVD) has a path of its own: the QR of its transpose
+(:func:`_wide_qr`, else the SVD of the transpose), its null space kept as Householder
+reflectors and applied to the basis in compact WY form (:func:`_null_apply`), no p x p matrix
+formed; there the sums run in several independent partial sums (:func:`_dot4`, blocks of rows),
+a fixed order, and the answers agree with the reference's to rounding. Blocked loops elsewhere
+(:func:`_feasible`, :func:`_mm_cols`, :func:`_mv4`) keep each sum's order: the same bits.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 # CALLED_AT: build's compile listener reads it from the module of a helper called by address
-from hqp_bench.kernels.arena import (CALLED_AT, _F, _I, _IV, _M, _MC, _S, _SI, _V, _VC, _at,  # noqa: F401
-                                     _called_at, _declared, _mat, _vec)
+from hqp_bench.kernels.arena import (CALLED_AT, _B, _F, _I, _IV, _M, _MC, _S, _SI, _V, _VC, _at,  # noqa: F401
+                                     _called_at, _declared, _mat, _rest, _vec)
 from hqp_bench.kernels.build import require_keyed_cache
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
@@ -82,6 +90,62 @@ def _mm(A, B, out):
                     out[i, j] += a * B[t, j]
 
 
+@njit(cache=True, _nrt=False)
+def _mm_cols(A, Z, p, out):
+    """``out = A @ Z[:, :p]`` (out (m, p)), each entry's sum over Z's rows in the order of
+    :func:`_mm` (the same bits), two rows of A by four columns of Z at a time: eight
+    independent sums share each load (a level's ``A Z`` at n = 56 took 6.9 µs by :func:`_mm`,
+    3.7 µs so)."""
+    m, n = A.shape
+    for i in range(0, m, 2):
+        two = i + 1 < m
+        ai = A[i]
+        bi = A[i + 1] if two else ai
+        for j in range(0, p, 4):
+            nj = min(4, p - j)  # a short block repeats column j, not written
+            j1 = j + 1 if nj > 1 else j
+            j2 = j + 2 if nj > 2 else j
+            j3 = j + 3 if nj > 3 else j
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            b0 = 0.0
+            b1 = 0.0
+            b2 = 0.0
+            b3 = 0.0
+            for t in range(n):
+                a = ai[t]
+                b = bi[t]
+                z0 = Z[t, j]
+                z1 = Z[t, j1]
+                z2 = Z[t, j2]
+                z3 = Z[t, j3]
+                a0 += a * z0
+                a1 += a * z1
+                a2 += a * z2
+                a3 += a * z3
+                b0 += b * z0
+                b1 += b * z1
+                b2 += b * z2
+                b3 += b * z3
+            out[i, j] = a0
+            if nj > 1:
+                out[i, j1] = a1
+            if nj > 2:
+                out[i, j2] = a2
+            if nj > 3:
+                out[i, j3] = a3
+            if two:
+                out[i + 1, j] = b0
+                if nj > 1:
+                    out[i + 1, j1] = b1
+                if nj > 2:
+                    out[i + 1, j2] = b2
+                if nj > 3:
+                    out[i + 1, j3] = b3
+
+
 @_declared(_M, _V, _V)
 def _mv(A, v, out):
     """``out = A @ v`` (out (m,), not aliasing v)."""
@@ -119,24 +183,72 @@ def _mtv(E, e, out):
 
 @_declared(_M, _V, _V, _I, _V, _F)
 def _feasible(C, lo, hi, mc, x, feas_tol):
+    """Whether ``x`` satisfies the rows ``C[:mc]`` (``lo <= C x <= hi``): within ``feas_tol``
+    absolutely, or each row within ``feas_tol (1 + |C_i x|)``. Four rows at a time (four
+    independent sums; each row's sum in column order, as one at a time)."""
     if mc == 0:
         return True
     worst = -np.inf
     n = x.shape[0]
     ok = True
-    for i in range(mc):
-        cx = 0.0
+    for i0 in range(0, mc, 4):
+        nb = min(4, mc - i0)  # a short block repeats row i0
+        r0 = C[i0]
+        r1 = C[i0 + 1] if nb > 1 else r0
+        r2 = C[i0 + 2] if nb > 2 else r0
+        r3 = C[i0 + 3] if nb > 3 else r0
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
         for j in range(n):
-            cx += C[i, j] * x[j]
-        d = max(lo[i] - cx, cx - hi[i])
-        if d > worst:
-            worst = d
-        tol = feas_tol * (1.0 + abs(cx))
-        if cx < lo[i] - tol or cx > hi[i] + tol:
-            ok = False
+            xj = x[j]
+            c0 += r0[j] * xj
+            c1 += r1[j] * xj
+            c2 += r2[j] * xj
+            c3 += r3[j] * xj
+        for b in range(nb):
+            cx = c0 if b == 0 else (c1 if b == 1 else (c2 if b == 2 else c3))
+            i = i0 + b
+            d = max(lo[i] - cx, cx - hi[i])
+            if d > worst:
+                worst = d
+            tol = feas_tol * (1.0 + abs(cx))
+            if cx < lo[i] - tol or cx > hi[i] + tol:
+                ok = False
     if worst <= feas_tol:
         return True
     return ok
+
+
+@njit(cache=True, _nrt=False)
+def _mv4(A, v, out):
+    """``out = A @ v`` as :func:`_mv` (each sum in column order: the same bits), four rows at
+    a time (four independent sums)."""
+    m, kk = A.shape
+    for i in range(0, m, 4):
+        nb = min(4, m - i)  # a short block repeats row i, not written
+        r0 = A[i]
+        r1 = A[i + 1] if nb > 1 else r0
+        r2 = A[i + 2] if nb > 2 else r0
+        r3 = A[i + 3] if nb > 3 else r0
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for t in range(kk):
+            vt = v[t]
+            a0 += r0[t] * vt
+            a1 += r1[t] * vt
+            a2 += r2[t] * vt
+            a3 += r3[t] * vt
+        out[i] = a0
+        if nb > 1:
+            out[i + 1] = a1
+        if nb > 2:
+            out[i + 2] = a2
+        if nb > 3:
+            out[i + 3] = a3
 
 
 # ------------------------------------------------------------------ factorisations
@@ -384,26 +496,279 @@ def _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN):
     return a, part
 
 
-@_called_at(_I, _MC, _F, _S, _SI, _MC, _VC, _MC, _MC)
-def _min_norm_factor(B, rank_tol, S, SI, FV, fs, FU, FN):
-    """The minimum-norm factors of B (m x p), returning its rank r: with ``Vr = FV[:, :r]``,
-    ``sr = fs[:r]``, ``Urt = FU[:r]`` and ``null = FN[:, :p - r]`` (FV, FN (p, p), fs (p,),
-    FU (p, m) given by the caller), y = Vr @ ((Urt @ rhs) / sr) and null(B) = null.
+@njit(cache=True, _nrt=False)
+def _dot4(a, b, j0, j1):
+    """``sum(a[j0:j1] * b[j0:j1])`` in four interleaved partial sums (independent chains of
+    additions, so the processor need not wait on each one; a fixed order, so the same bits on
+    every machine)."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    t = j0
+    while t + 3 < j1:
+        s0 += a[t] * b[t]
+        s1 += a[t + 1] * b[t + 1]
+        s2 += a[t + 2] * b[t + 2]
+        s3 += a[t + 3] * b[t + 3]
+        t += 4
+    while t < j1:
+        s0 += a[t] * b[t]
+        t += 1
+    return (s0 + s1) + (s2 + s3)
+
+
+@njit(cache=True, _nrt=False)
+def _householder_row(M, j, Vt):
+    """Step j of the Householder QR of ``Mᵀ`` (p x k), done on the rows of M (k x p, each
+    contiguous): the reflector ``H_j = I - 2 v vᵀ / vᵀv`` that zeroes ``M[j, j + 1:]``
+    (LAPACK's sign: ``R_jj = -sign(M_jj) ||M[j, j:]||``), ``v`` into ``Vt[j]`` (0 before j),
+    applied to the rows j.. of M; returns ``R_jj`` (0: the row is zero, nothing done)."""
+    k, p = M.shape
+    mj = M[j]
+    nx = np.sqrt(_dot4(mj, mj, j, p))
+    if nx == 0.0:
+        return 0.0
+    alpha = -nx if mj[j] >= 0.0 else nx
+    v = Vt[j]
+    for i in range(j):
+        v[i] = 0.0
+    for i in range(j, p):
+        v[i] = mj[i]
+    v[j] -= alpha
+    tau = 1.0 / (nx * nx - alpha * mj[j])  # 2 / vᵀv: vᵀv = 2 (||x||² - α x_j), no cancellation
+    for c in range(j + 1, k):
+        mc = M[c]
+        f = tau * _dot4(v, mc, j, p)
+        for i in range(j, p):
+            mc[i] -= f * v[i]
+    for i in range(j + 1, p):
+        mj[i] = 0.0
+    mj[j] = alpha
+    return alpha
+
+
+@njit(cache=True, _nrt=False)
+def _wide_qr(B, rank_tol, floor, S, SI, FV, fs, FU, FN):
+    """The pivoted Householder QR of a wide ``Bᵀ`` (B m x p, m <= 7 <= p), done on B's rows
+    (Bᵀ's columns): True when it proves B of full rank m, as :func:`_qr_factor` proves it (the
+    Faddeev-Kublanovskaya bound holds for R's m <= 7 columns whatever p; with ``floor`` > 0
+    also ``1 / ||R⁻¹||_F >= floor``, no direction damped), the factors then in
+    :func:`_min_norm_factor`'s buffers with the null space implicit: null(B) = columns m..p-1 of
+    ``Q = H_0 ... H_{m-1}``, the Householder vectors the rows ``FN[:m]`` (0 before the diagonal;
+    :func:`_null_apply` narrows a basis by them). No p x p matrix is formed: for a 6 x 56
+    level the Jacobi SVD of B and the product with its explicit null space took 0.7 ms.
+    Scratch: B's copy (m x p), R⁻¹ (m x m), Q₁ᵀ (m x p); the pivots (m ints)."""
+    m, p = B.shape
+    M = _mat(S, 0, m, p)
+    w = m * p
+    _copy2(M, B)
+    perm = _vec(SI, 0, m)
+    for j in range(m):
+        perm[j] = j
+    full = True
+    for j in range(m):
+        best = j
+        bn = -1.0
+        for c in range(j, m):
+            acc = _dot4(M[c], M[c], j, p)
+            if acc > bn:
+                bn = acc
+                best = c
+        if best != j:
+            for i in range(p):
+                tmp = M[j, i]
+                M[j, i] = M[best, i]
+                M[best, i] = tmp
+            tp = perm[j]
+            perm[j] = perm[best]
+            perm[best] = tp
+        if _householder_row(M, j, FN) == 0.0:
+            full = False
+            break
+    # R[i, c] = M[c, i] (i <= c)
+    if full and abs(M[m - 1, m - 1]) > 1e3 * rank_tol * max(1.0, abs(M[0, 0])):
+        X = _mat(S, w, m, m)  # R⁻¹ (upper triangular) by back substitution
+        _zero2(X)
+        for c in range(m):
+            for i in range(c, -1, -1):
+                acc = 1.0 if i == c else 0.0
+                for t in range(i + 1, c + 1):
+                    acc -= M[t, i] * X[t, c]
+                X[i, c] = acc / M[i, i]
+        fro = 0.0
+        for i in range(m):
+            for c in range(i, m):
+                fro += X[i, c] * X[i, c]
+        if not (floor > 0.0 and fro * floor * floor > 1.0):
+            # Bᵀ[:, perm] = Q R: y = Q₁ R⁻ᵀ r[perm], Q₁ = the first m columns of Q, as
+            # rows of Qt, by H_t applied to columns t.. (H_t e_j = e_j for t > j)
+            Qt = _mat(S, w + m * m, m, p)
+            _zero2(Qt)
+            for t in range(m - 1, -1, -1):
+                v = FN[t]
+                tau = 2.0 / _dot4(v, v, t, p)
+                Qt[t, t] = 1.0
+                for j in range(t, m):
+                    qj = Qt[j]
+                    f = tau * _dot4(v, qj, t, p)
+                    for i in range(t, p):
+                        qj[i] -= f * v[i]
+            for j in range(m):
+                fs[j] = 1.0
+                for i in range(p):
+                    FV[i, j] = Qt[j, i]
+                for c in range(m):
+                    FU[j, perm[c]] = X[c, j]
+            return True
+    return False
+
+
+@_declared(_M, _I, _MC, _I, _S)
+def _null_apply(Z, p, FN, r, S):
+    """``Z[:, :p - r]`` = ``Z[:, :p]`` times columns r..p-1 of ``Q = H_0 ... H_{r-1}``, the
+    reflectors of :func:`_wide_qr` (their vectors the rows ``FN[:r]``), in place:
+    ``Q = I - V T Vᵀ``
+    (LAPACK's compact WY form, ``dlarft``), so each row ``z`` of Z becomes ``z - ((z V) T) Vᵀ``,
+    about ``2 n p r`` multiply-adds (against ``n p (p - r)`` for the product with an explicit
+    basis). Four rows at a time: four independent sums share each load of V (one row at a
+    time took twice as long at n = 56, each sum waiting on the one before). Scratch: T (r x
+    r), ``z V`` and ``z V T`` of four rows (4 r each)."""
+    n = Z.shape[0]
+    if r == 0:
+        return
+    Vt = FN[:r]
+    T = _mat(S, 0, r, r)
+    w = r * r
+    zv = _vec(S, w, 4 * r)
+    w += 4 * r
+    y = _vec(S, w, 4 * r)
+    _zero2(T)
+    for j in range(r):  # T[:j, j] = -τ_j T[:j, :j] V[:, :j]ᵀ v_j, T[j, j] = τ_j
+        tau = 2.0 / _dot4(Vt[j], Vt[j], j, p)
+        for a in range(j):
+            zv[a] = _dot4(Vt[a], Vt[j], j, p)
+        for a in range(j):
+            acc = 0.0
+            for b in range(a, j):
+                acc += T[a, b] * zv[b]
+            T[a, j] = -tau * acc
+        T[j, j] = tau
+    for i in range(0, n, 4):
+        nb = min(4, n - i)  # rows i..i+nb-1; a short block repeats row i, not written back
+        z0 = Z[i]
+        z1 = Z[i + 1] if nb > 1 else z0
+        z2 = Z[i + 2] if nb > 2 else z0
+        z3 = Z[i + 3] if nb > 3 else z0
+        for j in range(r):  # zv = z V
+            vj = Vt[j]
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            for t in range(j, p):
+                v = vj[t]
+                a0 += z0[t] * v
+                a1 += z1[t] * v
+                a2 += z2[t] * v
+                a3 += z3[t] * v
+            zv[4 * j] = a0
+            zv[4 * j + 1] = a1
+            zv[4 * j + 2] = a2
+            zv[4 * j + 3] = a3
+        for j in range(r):  # y = zv T
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            c3 = 0.0
+            for a in range(j + 1):
+                tt = T[a, j]
+                c0 += zv[4 * a] * tt
+                c1 += zv[4 * a + 1] * tt
+                c2 += zv[4 * a + 2] * tt
+                c3 += zv[4 * a + 3] * tt
+            y[4 * j] = c0
+            y[4 * j + 1] = c1
+            y[4 * j + 2] = c2
+            y[4 * j + 3] = c3
+        for t in range(r, p):  # z -= y Vᵀ from column r on (the rest is dropped), r left
+            s0 = z0[t]
+            s1 = z1[t]
+            s2 = z2[t]
+            s3 = z3[t]
+            for j in range(r):
+                v = Vt[j, t]
+                s0 -= y[4 * j] * v
+                s1 -= y[4 * j + 1] * v
+                s2 -= y[4 * j + 2] * v
+                s3 -= y[4 * j + 3] * v
+            c = t - r
+            z0[c] = s0
+            if nb > 1:
+                z1[c] = s1
+            if nb > 2:
+                z2[c] = s2
+            if nb > 3:
+                z3[c] = s3
+
+
+@_called_at(types.Tuple((_I, _B, _F)), _MC, _F, _F, _F, _S, _SI, _MC, _VC, _MC, _MC)
+def _min_norm_factor(B, rank_tol, damping, band, S, SI, FV, fs, FU, FN):
+    """The minimum-norm factors of B (m x p), returning (its rank r, implicit, the largest
+    fraction of a step the damping withheld): with ``Vr = FV[:, :r]``, ``sr = fs[:r]``, ``Urt =
+    FU[:r]`` (FV, FN (p, p), fs (p,), FU (p, m) given by the caller), y = Vr @ ((Urt @ rhs) /
+    sr), and null(B) = ``FN[:, :p - r]``, or, when implicit, the reflectors of
+    :func:`_wide_qr` in ``FN[:r]`` (:func:`_null_apply`).
 
     As the reference (``HierarchicalQP._factorise``): up to 7 rows and columns, a pivoted QR
     when it proves full rank (:func:`_qr_factor`); otherwise the rank is the SVD's,
     ``σ > rank_tol max(1, σ_max)``, by the Jacobi SVD (the reference takes LAPACK's; same
-    rank test, same solution up to rounding). Scratch: W (m x p), V (p x p), σ (p)."""
+    rank test, same solution up to rounding). A wide B of more than 7 columns (a level's rows
+    in a large null space) by :func:`_wide_qr`, else by the SVD of its transpose. With ``damping`` (``Λ²``) > 0 each kept
+    direction's step is damped near a rank loss (:func:`_svd_factor`), except where the QR
+    proves ``σ_min >= ε = band max(1, ||B||_F)`` (:mod:`hqp_bench.qp.damping`). The damped
+    factors are taken here too, so that the level's code links none of the factorisations:
+    each is built once, in this function's library. Scratch: W (m x p), V (p x p), σ (p)."""
     m, p = B.shape
     if m == 0 or p == 0:
         _eye(FN[:, :p])
-        return 0
+        return 0, False, 0.0
+    floor = band * max(1.0, _frobenius(B)) if damping > 0.0 else 0.0
+    wide = m <= p and p > 7
     if max(m, p) <= 7:
-        ok, k = _qr_factor(B, rank_tol, 0.0, S, SI, FV, fs, FU, FN)
+        ok, k = _qr_factor(B, rank_tol, floor, S, SI, FV, fs, FU, FN)
         if ok:
-            return k
-    rank, _ = _svd_factor(B, rank_tol, 0.0, 0.0, S, FV, fs, FU, FN)
-    return rank
+            return k, False, 0.0
+    elif wide and m <= 7:
+        if _wide_qr(B, rank_tol, floor, S, SI, FV, fs, FU, FN):
+            return m, True, 0.0
+    if not wide:
+        rank, part = _svd_factor(B, rank_tol, damping, band, S, FV, fs, FU, FN)
+        return rank, False, part
+    # wide: the SVD of Bᵀ (m columns, not p: its left singular vectors are B's right ones),
+    # by the same code, then null(B) implicit as the QR's: that of the kept right singular
+    # vectors, by the QR of those orthonormal vectors (their reflectors the rows FN[:r])
+    Bt = _mat(S, 0, p, m)
+    for i in range(p):
+        for j in range(m):
+            Bt[i, j] = B[j, i]
+    w = p * m
+    Vb = _mat(S, w, m, m)
+    w += m * m
+    Ub = _mat(S, w, m, p)
+    w += m * p
+    Nb = _mat(S, w, m, m)
+    w += m * m
+    rank, part = _svd_factor(Bt, rank_tol, damping, band, _rest(S, w), Vb, fs, Ub, Nb)
+    for a in range(rank):
+        for i in range(p):
+            FV[i, a] = Ub[a, i]
+        for r in range(m):
+            FU[a, r] = Vb[r, a]
+    kept = Ub[:rank]
+    for j in range(rank):
+        _householder_row(kept, j, FN)
+    return rank, True, part
 
 
 _min_norm_factor_at = _at("_min_norm_factor")  # by address (_at)
