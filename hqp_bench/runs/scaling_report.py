@@ -98,6 +98,7 @@ def targets(result: dict) -> list[tuple[str, str, str]]:
     if ineq:
         worst = max(ineq, key=lambda q: q["backend_qp_per_solve"])
         out.append((f"inequality: backend QPs per solve 0 at every point ({head} core)",
+                    f"0 at all {len(ineq)} points" if worst["backend_qp_per_solve"] == 0 else
                     f"at most {worst['backend_qp_per_solve']:.2f} (n = {worst['n']}, "
                     f"{worst['levels']} levels, {worst['kind']})",
                     "met" if worst["backend_qp_per_solve"] == 0 else "missed"))
