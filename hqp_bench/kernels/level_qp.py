@@ -359,7 +359,7 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
     w += p
     ud = _vec(S, w, p + 1)
     w += p + 1
-    g0v = _vec(S, w, p)
+    kkt_res = _vec(S, w, p)
     w += p
     side = _vec(SI, 0, mi)
     at_lo = _vec(SI, mi, mc)
@@ -415,7 +415,7 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
             # (with penalised rows its H holds their normal equations, the square of their
             # condition: the exact steps answer then, from the augmented system)
             if n_pen == 0 and vmax <= 0.0 and umin >= -ltol and _stationary(H, g, CZ, yd, q, act_row, act_sign,
-                                                             ud, ltol, g0v):
+                                                             ud, ltol, kkt_res):
                 for j in range(q):
                     if ud[j] > 1e3 * ltol:
                         strong_inh[act_row[j]] = 1
@@ -549,6 +549,29 @@ def _reached_rows(CZ, reach):
 
 
 @njit(cache=True, _nrt=False)
+def _level_residual(Ae, be, Zp, x_p, Be, re):
+    """A level's rows in the free directions, ``Be = Ae Z``, and what they still miss at
+    ``x_p``, ``re = be - Ae x_p``."""
+    _mm(Ae, Zp, Be)
+    _mv(Ae, x_p, re)
+    for a in range(Ae.shape[0]):
+        re[a] = be[a] - re[a]
+
+
+@njit(cache=True, _nrt=False)
+def _damping_rows(E, first, V, lam):
+    """The damping rows ``sqrt(λ_j) v_jᵀ`` of the directions with ``λ_j > 0`` into ``E`` from
+    row ``first`` (columns 0..p-1, ``V`` p x p)."""
+    d = first
+    for j in range(V.shape[1]):
+        if lam[j] > 0.0:
+            rt = np.sqrt(lam[j])
+            for i in range(V.shape[0]):
+                E[d, i] = rt * V[i, j]
+            d += 1
+
+
+@njit(cache=True, _nrt=False)
 def _damping_of(Be, W, V, sig, lam, rank_tol, damping, band):
     """The damping of ``Be`` = ``Ae Z`` (:mod:`hqp_bench.qp.damping`): its Jacobi SVD (``W`` =
     U Σ, ``V``), the singular values into ``sig`` and each direction's ``λ²`` into ``lam`` (0:
@@ -646,10 +669,7 @@ def _level_qp_hinge(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, h
         w += me * p
         re = _vec(S, w, me)
         w += me
-        _mm(Ae, Zp, Be)
-        _mv(Ae, x_p, re)
-        for a in range(me):
-            re[a] = be[a] - re[a]
+        _level_residual(Ae, be, Zp, x_p, Be, re)
         nd = 0  # damped directions
         dm = me if damping > 0.0 else 0  # the SVD's scratch, when damped
         dp = p if damping > 0.0 else 0
@@ -672,13 +692,7 @@ def _level_qp_hinge(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, h
         _copy2(E[:me], Be)
         _copy(e[:me], re)
         if nd:
-            d = me
-            for j in range(dp):
-                if lam[j] > 0.0:
-                    rt = np.sqrt(lam[j])
-                    for i in range(p):
-                        E[d, i] = rt * V[i, j]
-                    d += 1
+            _damping_rows(E, me, V, lam)
     y0 = _vec(S, w, p)
     w += p
     _zero(y0)
@@ -793,10 +807,7 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         w += me * p
         re = _vec(S, w, me)
         w += me
-        _mm(Ae, Zp, Be)
-        _mv(Ae, x_p, re)
-        for a in range(me):
-            re[a] = be[a] - re[a]
+        _level_residual(Ae, be, Zp, x_p, Be, re)
         nd = 0  # damped directions
         dm = me if damping > 0.0 else 0  # the SVD's scratch, when damped
         dp = p if damping > 0.0 else 0
@@ -821,13 +832,7 @@ def _level_qp(x_p, Z, p, Ae, be, Ai, li, ui, C, c_lo, c_hi, mc, y_guess, has_gue
         for a in range(mi):
             E[me + a, p + a] = 1.0
         if nd:
-            d = me + mi
-            for j in range(dp):
-                if lam[j] > 0.0:
-                    rt = np.sqrt(lam[j])
-                    for i in range(p):
-                        E[d, i] = rt * V[i, j]
-                    d += 1
+            _damping_rows(E, me + mi, V, lam)
     v0 = _vec(S, w, nv)
     w += nv
     _zero(v0)
