@@ -847,3 +847,25 @@ def _lu_solve(K, rhs, a, b):
 
 
 # ------------------------------------------------------------------ the level QP
+
+
+@njit(cache=True, _nrt=False)
+def _cholesky(A, L):
+    """``L`` lower triangular with ``L Lᵀ = A`` (A symmetric positive definite; only its lower
+    triangle is read). Returns False at a pivot that is not positive."""
+    n = A.shape[0]
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True

@@ -21,7 +21,7 @@ from numba import njit
 
 from hqp_bench.kernels.arena import _IC, _MC, _S, _SI, _VC, _declared, _mat, _vec
 from hqp_bench.kernels.build import require_keyed_cache
-from hqp_bench.kernels.dense import _zero
+from hqp_bench.kernels.dense import _cholesky, _zero
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
 
@@ -46,21 +46,8 @@ def _inverse_cholesky(H, L, Li):
     """``L`` = the lower Cholesky factor of ``H`` and ``Li`` = ``L⁻¹`` (lower triangular);
     False when H is not (numerically) positive definite."""
     n = H.shape[0]
-    for j in range(n):
-        s = H[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = np.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            t = H[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / d
-        for i in range(j):
-            L[i, j] = 0.0
+    if not _cholesky(H, L):
+        return False
     for i in range(n):  # row i of L⁻¹ by forward substitution
         for j in range(i + 1, n):
             Li[i, j] = 0.0

@@ -16,32 +16,11 @@ import numpy as np
 from numba import njit
 
 from hqp_bench.kernels.build import require_keyed_cache
+from hqp_bench.kernels.dense import _cholesky
 from hqp_bench.kernels.mujoco_calls import (_check_columns, _fwd_position, _fwd_velocity, _full_m,
                                             _jac_dot, _jac_site, _ptr, _step)
 
 require_keyed_cache(__name__)  # (cached under the build key: imported through build.load)
-
-
-@njit(cache=True, _nrt=False)
-def _cholesky(A, L):
-    """``L`` lower triangular with ``L Lᵀ = A`` (A symmetric positive definite; only its lower
-    triangle is read). Returns False at a pivot that is not positive."""
-    n = A.shape[0]
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            return False
-        L[j, j] = np.sqrt(d)
-        for i in range(j + 1, n):
-            v = A[i, j]
-            for k in range(j):
-                v -= L[i, k] * L[j, k]
-            L[i, j] = v / L[j, j]
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
 
 
 @njit(cache=True, _nrt=False)
