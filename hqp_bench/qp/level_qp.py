@@ -1,8 +1,9 @@
 """The reference core's level QP: one level of the cascade as a small QP over the free
 directions and the slacks of its inequality rows, answered by an exact primal active-set step
 (:meth:`LevelQP._polish`) when it settles, else by the QP backends (:class:`BackendChain`: the
-main backend warm, then cold, then the exact fallback backend), whose answer the active-set
-step then makes exact on its active set.
+main backend warm, then cold, then the exact fallback backend; a level with no inequality rows
+of its own the exact fallback first), whose answer the active-set step then makes exact on its
+active set.
 
 :class:`LevelQP` is a part of :class:`~hqp_bench.qp.reference.ReferenceCore` (it reads the
 core's tolerances, backends and ``_eye``).
@@ -171,7 +172,12 @@ class LevelQP:
                 res = QPResult(polished[0], True, "", backend=False)
         if polished is None:
             H, g = backend_problem()
-            res = self.backends.solve(key, H, g, G, lo_all, hi_all)
+            # A level with no inequality rows of its own (only inherited ones) goes to the
+            # exact dual active-set backend first, as the compiled core's level QP goes to its
+            # own (kernels/dual_qp.py): tens of active rows at n = 28-56, where the iterative
+            # backend took 10 s a solve (proxsuite, n = 56, 5 levels; 40 ms this way)
+            exact = self.backends.exact(key, H, g, G, lo_all, hi_all) if mi == 0 else None
+            res = exact if exact is not None else self.backends.solve(key, H, g, G, lo_all, hi_all)
             if not res.ok:
                 return None if res.x is None else (x_p + Z @ res.x[:p], res)
             v = res.x

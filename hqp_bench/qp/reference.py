@@ -34,8 +34,10 @@ How the cascade is solved (and why it is robust):
   constrained optimum (exact). Otherwise, and for every level with inequality rows, the level is
   a small QP over ``(y, slacks of its inequality rows)``: an exact primal active-set step
   (KKT-checked, started from the unconstrained point) answers it on most ticks; when it does not
-  settle, the QP backend (proxsuite, warm-started per level slot) solves it with a tiny Tikhonov
-  term and the active-set step makes that answer exact on its active set. Rows with a non-zero
+  settle, the QP backend (proxsuite, warm-started per level slot; for a level with no
+  inequality rows of its own the exact fallback backend first, quadprog's dual active set, as
+  the compiled core's level QP takes its own) solves it with a tiny Tikhonov term and the
+  active-set step makes that answer exact on its active set. Rows with a non-zero
   multiplier are active on the whole optimal set and are pinned too.
 * The final answer is the minimum-norm point of the last optimal set (:meth:`finish`).
 * A QP that does not report success is re-solved cold, then by the exact quadprog backend; if

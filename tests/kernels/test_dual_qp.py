@@ -211,3 +211,29 @@ def test_the_level_qp_in_y_matches_the_slack_formulation(dual_qp):
         assert np.all(cy >= lo_r - 1e-9 * (1 + np.abs(cy))) and np.all(cy <= hi_r + 1e-9 * (1 + np.abs(cy)))
         strong_seen += int(own.any() or inh.any())
     assert checked == 300 and strong_seen >= 100
+
+
+def test_the_reference_core_sends_levels_without_own_rows_to_the_exact_dual_backend(dual_qp):
+    """The reference core's counterpart: a level with only inherited inequality rows whose
+    primal steps do not settle goes to quadprog (the exact dual active set) before proxsuite,
+    as the kernel's goes to its own dual active set; the answer is the compiled core's."""
+    from hqp_bench.qp.hqp import HierarchicalQP
+    from hqp_bench.runs.scaling_problems import synthetic_problem
+
+    ref = HierarchicalQP(28, core="reference")  # proxsuite the main backend
+    calls = []
+    main = ref.reference.backend
+    real_solve = main.solve
+
+    def counted(*args, **kwargs):
+        calls.append(args[0])
+        return real_solve(*args, **kwargs)
+
+    main.solve = counted
+    comp = HierarchicalQP(28)
+    for problem in synthetic_problem(28, 5, True, variants=2):
+        sr = ref.solve(problem.levels(), problem.hard_level())
+        sc = comp.solve(problem.levels(), problem.hard_level())
+        assert sr.ok and np.abs(sr.x - sc.x).max() <= 1e-5 * (1.0 + np.abs(sc.x).max())
+    assert ref.reference.backends.n_fallback > 0  # quadprog answered levels
+    assert not calls, f"proxsuite was asked {len(calls)} times"
