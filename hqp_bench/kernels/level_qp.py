@@ -78,6 +78,100 @@ def _most_violated(gn, lo_r, hi_r):
     return vmax, vi
 
 
+@njit(cache=True, _nrt=False)
+def _working_set(at_lo, at_hi, idx):
+    """The rows held at a bound (``at_lo`` or ``at_hi``) into ``idx``; returns how many."""
+    k = 0
+    for i in range(at_lo.shape[0]):
+        if at_lo[i] or at_hi[i]:
+            idx[k] = i
+            k += 1
+    return k
+
+
+@njit(cache=True, _nrt=False)
+def _kkt_solve(K, rhs, a_lu, sol, limit, S):
+    """``sol`` = the solution of ``K sol = rhs`` by Gaussian elimination (in the copy
+    ``a_lu``); the minimum-norm least squares instead when K is singular or the answer is not
+    finite or beyond ``limit`` (scratch ``S``: the least squares')."""
+    ok = _lu_solve(K, rhs, a_lu, sol)
+    if ok:
+        big = 0.0
+        fin = True
+        for i in range(sol.shape[0]):
+            if not np.isfinite(sol[i]):
+                fin = False
+            elif abs(sol[i]) > big:
+                big = abs(sol[i])
+        ok = fin and big <= limit
+    if not ok:
+        _lstsq(K, rhs, 2.220446049250313e-16 * K.shape[0], S, sol)
+
+
+@njit(cache=True, _nrt=False)
+def _inconsistent_row(R, idx, k, at_lo, lo, hi, x, feas_tol, last):
+    """When a working row of ``R`` (``idx[:k]``, held at ``lo`` or ``hi``) misses its target at
+    ``x`` beyond ``feas_tol`` (dependent, inconsistent rows), the one that misses most but the
+    newest (``last``), to drop; else -1."""
+    worst_res = -2.0
+    worst = -1
+    bad = False
+    for a in range(k):
+        i = idx[a]
+        t = lo[i] if at_lo[i] else hi[i]
+        gx = 0.0
+        for j in range(x.shape[0]):
+            gx += R[i, j] * x[j]
+        res = abs(gx - t)
+        if res > feas_tol * (1.0 + abs(t)):
+            bad = True
+        if i == last:
+            res = -1.0
+        if res > worst_res:
+            worst_res = res
+            worst = i
+    return worst if bad else -1
+
+
+@njit(cache=True, _nrt=False)
+def _hold_most_violated(gv, lo_r, hi_r, at_lo, at_hi):
+    """The row of ``gv`` most beyond its bounds (:func:`_most_violated`) held at that bound;
+    returns it, or -1 when no row is beyond."""
+    vmax, vi = _most_violated(gv, lo_r, hi_r)
+    if gv.shape[0] == 0 or not vmax > 0:
+        return -1
+    if gv[vi] < lo_r[vi]:
+        at_lo[vi] = 1
+    else:
+        at_hi[vi] = 1
+    return vi
+
+
+@njit(cache=True, _nrt=False)
+def _wrong_multiplier(sol, first, idx, k, at_lo):
+    """(how wrong, which) the worst multiplier of the working set is: the KKT solution's
+    ``mu = sol[first:first + k]`` gives ``λ = -mu``; a row held at its lower bound needs
+    ``λ >= 0``, at its upper one ``λ <= 0``."""
+    wmax = -np.inf
+    wi = -1
+    for a in range(k):
+        i = idx[a]
+        lam = -sol[first + a]
+        wv = -lam if at_lo[i] else lam
+        if wv > wmax or wi < 0:
+            wmax = wv
+            wi = i
+    return wmax, wi
+
+
+@njit(cache=True, _nrt=False)
+def _strong_rows(sol, first, idx, k, threshold, strong):
+    """The working rows whose multiplier exceeds ``threshold`` in size, as 1 in ``strong``."""
+    for a in range(k):
+        if abs(sol[first + a]) > threshold:
+            strong[idx[a]] = 1
+
+
 @_declared(_MC, _VC, _MC, _VC, _VC, _VC, _VC, _VC, _B, _F, _S, _SI, _VC, _IC)
 def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong):
     """Exact ``min ||E v - e||`` s.t. ``lo <= G v <= hi`` by primal active-set steps from ``v``
@@ -85,8 +179,8 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     strong rows (a multiplier well above zero) to ``strong`` (mg,) as 0/1.
 
     Scratch: EᵀE (nv x nv), Eᵀe (nv), G v before and after the step (mg each), the KKT
-    matrix and right-hand side (at most nk = nv + mg square), their LU copies, the least
-    squares answer (nk), the SVD's scratch for that; ints: the bounds held at lower and at
+    matrix and right-hand side (at most nk = nv + mg square), their LU copies, the solution
+    (nk), the least squares' scratch; ints: the bounds held at lower and at
     upper, the active row indices (mg each)."""
     nv = E.shape[1]
     mg = G.shape[0]
@@ -106,8 +200,6 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     wa = w
     w += nk * nk
     wb = w
-    w += nk
-    wl = w
     w += nk
     at_lo = _vec(SI, 0, mg)
     at_hi = _vec(SI, mg, mg)
@@ -130,11 +222,7 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
     scale += amax
     _ifill(strong, 0)
     for _ in range(_POLISH_ITER):
-        k = 0
-        for i in range(mg):
-            if at_lo[i] or at_hi[i]:
-                idx[k] = i
-                k += 1
+        k = _working_set(at_lo, at_hi, idx)
         nkk = nv + k
         K = _mat(S, wK, nkk, nkk)
         rhs = _vec(S, wr, nkk)
@@ -149,69 +237,25 @@ def _polish(E, e, G, lo, hi, lo_r, hi_r, v, cold, feas_tol, S, SI, v_out, strong
                 K[j, nv + a] = G[i, j]
             rhs[nv + a] = lo[i] if at_lo[i] else hi[i]
         sol = _vec(S, wb, nkk)
-        a_lu = _mat(S, wa, nkk, nkk)
-        ok = _lu_solve(K, rhs, a_lu, sol)
-        if ok:
-            big = 0.0
-            fin = True
-            for i in range(sol.shape[0]):
-                if not np.isfinite(sol[i]):
-                    fin = False
-                elif abs(sol[i]) > big:
-                    big = abs(sol[i])
-            ok = fin and big <= 1e12 * scale
-        if not ok:
-            sol = _vec(S, wl, nkk)
-            _lstsq(K, rhs, 2.220446049250313e-16 * nkk, _rest(S, w), sol)
+        _kkt_solve(K, rhs, _mat(S, wa, nkk, nkk), sol, 1e12 * scale, _rest(S, w))
         v_new = sol[:nv]
-        if k:
-            worst_res = -2.0
-            worst = -1
-            bad = False
-            for a in range(k):
-                i = idx[a]
-                t = lo[i] if at_lo[i] else hi[i]
-                gx = 0.0
-                for j in range(nv):
-                    gx += G[i, j] * v_new[j]
-                res = abs(gx - t)
-                if res > feas_tol * (1.0 + abs(t)):
-                    bad = True
-                if i == last:
-                    res = -1.0
-                if res > worst_res:
-                    worst_res = res
-                    worst = i
-            if bad:
-                at_lo[worst] = 0
-                at_hi[worst] = 0
-                continue
+        worst = _inconsistent_row(G, idx, k, at_lo, lo, hi, v_new, feas_tol, last)
+        if worst >= 0:
+            at_lo[worst] = 0
+            at_hi[worst] = 0
+            continue
         _mv(G, v_new, gn)
-        vmax, vi = _most_violated(gn, lo_r, hi_r)
-        if mg and vmax > 0:
-            if gn[vi] < lo_r[vi]:
-                at_lo[vi] = 1
-            else:
-                at_hi[vi] = 1
+        vi = _hold_most_violated(gn, lo_r, hi_r, at_lo, at_hi)
+        if vi >= 0:
             last = vi
             continue
         if not k:
             _copy(v_out, v_new)
             return True
         ltol = 1e-9 * scale
-        wmax = -np.inf
-        wi = -1
-        for a in range(k):
-            i = idx[a]
-            lam = -sol[nv + a]
-            wv = -lam if at_lo[i] else lam
-            if wv > wmax or wi < 0:
-                wmax = wv
-                wi = i
+        wmax, wi = _wrong_multiplier(sol, nv, idx, k, at_lo)
         if wmax <= ltol:
-            for a in range(k):
-                if abs(sol[nv + a]) > 1e3 * ltol:
-                    strong[idx[a]] = 1
+            _strong_rows(sol, nv, idx, k, 1e3 * ltol, strong)
             _copy(v_out, v_new)
             return True
         at_lo[wi] = 0
@@ -324,9 +368,9 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
     inherited rows (multiplier non-zero) to ``strong_inh`` (mc), as 0/1.
 
     Scratch: E0ᵀE0, H (p x p each), E0ᵀe0, g (p each), A y (mi), CZ y (mc), the KKT matrix and
-    its LU copy ((p + mi + mc)² each), its right-hand side, solution and least squares answer
-    (p + mi + mc each), the dual answer (p), multipliers (p + 1) and stationarity residual (p), then the dual's or the least
-    squares' scratch; ints: the sides (mi), the bounds held at lower and upper, the working
+    its LU copy ((p + mi + mc)² each), its right-hand side and solution (p + mi + mc each), the
+    dual answer (p), multipliers (p + 1) and stationarity residual (p), then the dual's or the
+    least squares' scratch; ints: the sides (mi), the bounds held at lower and upper, the working
     set's indices (mc each), the dual's active rows and their bounds (p + 1 each), the
     penalised rows' indices (mi)."""
     p = E0.shape[1]
@@ -352,8 +396,6 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
     wr = w
     w += nk
     wb = w
-    w += nk
-    wl = w
     w += nk
     yd = _vec(S, w, p)
     w += p
@@ -435,11 +477,7 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
             if side[a] != 0:
                 idx_p[n_pen] = a
                 n_pen += 1
-        k = 0
-        for i in range(mc):
-            if at_lo[i] or at_hi[i]:
-                idx[k] = i
-                k += 1
+        k = _working_set(at_lo, at_hi, idx)
         o = p + n_pen
         nkk = o + k
         K = _mat(S, wK, nkk, nkk)
@@ -461,69 +499,25 @@ def _hinge_solve(E0, e0, A, lo_o, hi_o, CZ, lo_x, hi_x, lo_r, hi_r, y0, feas_tol
                 K[j, o + b] = CZ[i, j]
             rhs[o + b] = lo_x[i] if at_lo[i] else hi_x[i]
         sol = _vec(S, wb, nkk)
-        ok = _lu_solve(K, rhs, _mat(S, wa, nkk, nkk), sol)
-        if ok:
-            big = 0.0
-            fin = True
-            for i in range(nkk):
-                if not np.isfinite(sol[i]):
-                    fin = False
-                elif abs(sol[i]) > big:
-                    big = abs(sol[i])
-            ok = fin and big <= 1e12 * (1.0 + amax)
-        if not ok:
-            sol = _vec(S, wl, nkk)
-            _lstsq(K, rhs, 2.220446049250313e-16 * nkk, _rest(S, w), sol)
+        _kkt_solve(K, rhs, _mat(S, wa, nkk, nkk), sol, 1e12 * (1.0 + amax), _rest(S, w))
         y = sol[:p]
-        if k:
-            worst_res = -2.0
-            worst = -1
-            bad = False
-            for a in range(k):
-                i = idx[a]
-                t = lo_x[i] if at_lo[i] else hi_x[i]
-                gx = 0.0
-                for j in range(p):
-                    gx += CZ[i, j] * y[j]
-                res = abs(gx - t)
-                if res > feas_tol * (1.0 + abs(t)):
-                    bad = True
-                if i == last:
-                    res = -1.0
-                if res > worst_res:
-                    worst_res = res
-                    worst = i
-            if bad:  # dependent, inconsistent working rows: drop the worst but the newest
-                at_lo[worst] = 0
-                at_hi[worst] = 0
-                continue
+        worst = _inconsistent_row(CZ, idx, k, at_lo, lo_x, hi_x, y, feas_tol, last)
+        if worst >= 0:  # dependent, inconsistent working rows: drop the worst but the newest
+            at_lo[worst] = 0
+            at_hi[worst] = 0
+            continue
         _mv(A, y, ay)
         if _new_sides(ay, lo_o, hi_o, side):
             continue
         _mv(CZ, y, cy)
-        vmax, vi = _most_violated(cy, lo_r, hi_r)
-        if mc and vmax > 0:
-            if cy[vi] < lo_r[vi]:
-                at_lo[vi] = 1
-            else:
-                at_hi[vi] = 1
+        vi = _hold_most_violated(cy, lo_r, hi_r, at_lo, at_hi)
+        if vi >= 0:
             last = vi
             continue
-        # stationarity: H y - g + CWᵀ mu = 0, so grad = CWᵀ λ with λ = -mu; a row held at its
-        # lower bound needs λ >= 0, at its upper one λ <= 0
-        wmax = -np.inf
-        wv_i = -1
-        for a in range(k):
-            i = idx[a]
-            lam = -sol[o + a]
-            wv = -lam if at_lo[i] else lam
-            if wv > wmax or wv_i < 0:
-                wmax = wv
-                wv_i = i
+        # stationarity: H y - g + CWᵀ mu = 0 (see _wrong_multiplier)
+        wmax, wv_i = _wrong_multiplier(sol, o, idx, k, at_lo)
         if k == 0 or wmax <= ltol:
-            for a in range(k):
-                if abs(sol[o + a]) > 1e3 * ltol:
-                    strong_inh[idx[a]] = 1
+            _strong_rows(sol, o, idx, k, 1e3 * ltol, strong_inh)
             _own_strong(ay, lo_o, hi_o, side, ltol, strong_own)
             _copy(y_out, y)
             return True
