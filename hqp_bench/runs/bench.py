@@ -18,6 +18,7 @@ import numpy as np
 from hqp_bench.machine import host_probe_us
 from hqp_bench.qp.backends import backend_names
 from hqp_bench.runs.runner import run_scenario
+from hqp_bench.runs.tick_parts import parts_line, tick_parts
 
 SCENARIOS = ["joint_limit", "singularity", "obstacle", "swap3"]
 
@@ -126,7 +127,12 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
             n = min(base.n_ticks, tr.n_ticks)
             runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
     floor = _floor_figures(runs, cores)
+    # where swap3's loop tick goes (the plant's calls, the controller, the rest; no recording)
+    parts = (tick_parts("swap3", duration if duration else 8.0,
+                        (f"controller.backend={backends[0]}", f"controller.core={cores[0]}"))
+             if "swap3" in runs_names else None)
     return {"runs": runs, "recording": recording, "realtime": realtime, "floor": floor,
+            "loop_parts": parts,
             "compile_s": compile_s, "compiled_now": _core.compiled_now,
             "machine": machine_facts()}
 
@@ -262,6 +268,8 @@ def table(result: dict) -> str:
                      + (f"; swap3's loop tick p50 {loop * 1e6:.1f} µs = "
                         f"{fl['loop_vs_floor']:.1f}x the floor" if loop else "")
                      + f" (mj_step from Python {fl['mj_step_python_s'] * 1e6:.1f} µs)")
+    if result.get("loop_parts"):
+        lines.append(parts_line(result["loop_parts"]))
     if result.get("compile_s") is not None:
         how = "compiled" if result.get("compiled_now") else "loaded from numba's cache"
         lines.append(f"compiled HQP core: {how} in {result['compile_s']:.2f} s")

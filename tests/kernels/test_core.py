@@ -421,6 +421,11 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     assert fl["loop_tick_p50_s"] == runs["swap3"]["loop_tick_p50_s"] > 0
     assert fl["loop_vs_floor"] == pytest.approx(fl["loop_tick_p50_s"] / fl["floor_tick_s"])
     assert "C floor of a Panda tick" in text
+    parts = res["loop_parts"]  # swap3's loop tick split into its parts, medians
+    assert parts["scenario"] == "swap3" and parts["ticks"] == 99
+    assert all(parts[f"{p}_p50_us"] > 0 for p in ("plant_read", "controller", "plant_write",
+                                                   "plant_step", "loop_rest", "loop"))
+    assert "swap3's loop tick (no recording, medians, µs)" in text
     # as re-read from its --json file (non-finite -> null): the table still prints
     res["recording"]["p99_noise"] = math.nan
     reread = json.loads(dumps(res))
