@@ -41,6 +41,7 @@ CORES = ("compiled", "reference")
 _kernel = None  # the module hqp_bench.kernels.cascade once loaded
 _rows = None  # the module hqp_bench.kernels.rows once loaded
 _floor = None  # the module hqp_bench.kernels.floor once built (floor_kernel)
+_plant = None  # the module hqp_bench.kernels.plant_tick once loaded (plant_kernel)
 _load_error: str | None = None
 compile_s: float | None = None  # wall seconds the first load (compile or cache load) took
 compiled_now = False  # True when that load compiled (numba's cache missed)
@@ -104,7 +105,7 @@ def load():
     Raises :class:`CoreUnavailable` with a one-line cause when numba is missing or the
     kernel does not build; ``core="reference"`` does not need it.
     """
-    global _kernel, _rows, _load_error, compile_s
+    global _kernel, _rows, _plant, _load_error, compile_s
     if _kernel is not None:
         return _kernel
     if _load_error is not None:
@@ -115,6 +116,7 @@ def load():
             from numba import typeof
 
             from hqp_bench.kernels import cascade as K
+            from hqp_bench.kernels import plant_tick as PK
             from hqp_bench.kernels import rows as RK
 
             _set_mujoco_addresses(RK)  # before the row functions' warm-up calls MuJoCo
@@ -138,6 +140,7 @@ def load():
                 K.run_program.compile(tuple(typeof(a) for a in (*program, ws.scratch, ws.iscratch,
                                                                  helper_at)))
                 _warm_up_rows(RK, in_helper=False)
+                _compile_plant(PK)
                 # the program's τ on its own, for a tick whose q̈ the program does not form
                 K._torque(np.eye(2), np.zeros(2), np.ones(2), np.zeros(2), np.zeros((2, 2)),
                           np.zeros(1, dtype=np.int64))
@@ -152,10 +155,11 @@ def load():
         _load_error = _unavailable(exc)
         raise CoreUnavailable(_load_error) from exc
     compile_s = time.perf_counter() - t0
-    _kernel, _rows = K, RK
+    _kernel, _rows, _plant = K, RK, PK
     global compiled_now
     # any function built rather than loaded (a cache left half-filled rebuilds only a part)
-    compiled_now = any(sum(f.stats.cache_misses.values()) for f in _kernel_functions((K, *K.MODULES, *RK.MODULES)))
+    compiled_now = any(sum(f.stats.cache_misses.values())
+                       for f in _kernel_functions((K, *K.MODULES, *RK.MODULES, PK)))
     if compiled_now:  # a build, not a cache load: say what the wait was
         print(f"hqp-bench: compiled the HQP core in {compile_s:.1f} s (numba; cached in "
               f"{K.run_program.stats.cache_path} for later runs)", file=sys.stderr)
@@ -444,6 +448,35 @@ def floor_kernel():
                           np.zeros(n), 0)
         _floor = F
     return _floor
+
+
+def plant_signatures() -> dict:
+    """The plant kernel's entries (:mod:`hqp_bench.kernels.plant_tick`) and the one signature
+    each is built for: the plant's own buffers, C-contiguous and writable (a call with any
+    other types raises ``TypeError``: nothing compiles at a call)."""
+    from numba import types
+
+    f1, i1, b1 = types.float64[::1], types.int64[::1], types.boolean[::1]
+    f2 = types.float64[:, ::1]
+    return {"drive_checks": (f1, f1, f1, f2, i1),
+            "drive_write": (f1, f1, f1, f2, i1, f1, b1, f1),
+            "plant_step": (i1, i1)}
+
+
+def _compile_plant(PK) -> None:
+    """Compile (or load from the cache) the plant kernel's entries for their signatures."""
+    for name, args in plant_signatures().items():
+        dispatcher = getattr(PK, name)
+        dispatcher.compile(args)
+        dispatcher.disable_compile()
+
+
+def plant_kernel():
+    """The plant's compiled per-tick work (:mod:`hqp_bench.kernels.plant_tick`), loaded with
+    the core (:class:`CoreUnavailable` when it cannot be)."""
+    if _plant is None:
+        load()
+    return _plant
 
 
 def rows_kernel():

@@ -69,3 +69,34 @@ REF_GIVEN = -1
 REF_HOLD = 0
 REF_QUINTIC = 1
 REF_ELLIPSE = 2
+
+# The drives' compiled write and checks (:mod:`hqp_bench.kernels.plant_tick`): their answers,
+DRIVE_APPLIED = 0  # the command is applied
+DRIVE_ENABLING = 1  # the first command: it enables the drives and is applied
+DRIVE_REFUSED = 2  # not applied: a reflex tripped before
+DRIVE_BAD_INPUT = 3  # not n finite values (or tables of another layout): nothing changed
+DRIVE_TRIP = 4  # + k: check k trips now (the command refused from now on)
+# the state they keep (``iw[DRIVE_I_STATE]``),
+DRIVE_WAITING = 0  # switched on, waiting for the first command
+DRIVE_ENABLED = 1  # operation enabled: every command checked
+DRIVE_REFUSING = 2  # after a trip: every command refused
+# the kinds of check, in hqp_bench.robots.limits.REFLEX_KINDS' order,
+DRIVE_KIND_TORQUE_RATE = 0
+DRIVE_KIND_VELOCITY = 1
+DRIVE_KIND_ACCELERATION = 2
+DRIVE_KIND_JERK = 3
+# the rows of their float table ``fw`` (n columns, one per joint),
+DRIVE_F_LO = 0  # the saturation: -torque
+DRIVE_F_HI = 1  # +torque
+DRIVE_F_PREV = 2  # the last command applied
+DRIVE_F_ACC_PREV = 3  # the acceleration it was applied at
+DRIVE_F_DIFF = 4  # the values the last check compared (|Δτ|, |q̇|, |q̈|, |Δq̈|)
+DRIVE_F_BOUND = 5  # + k: check k's per-tick bound
+# and the slots of their integer table ``iw``.
+DRIVE_I_STATE = 0
+DRIVE_I_TICKS = 1  # commands taken
+DRIVE_I_CHECKS = 2  # how many checks
+DRIVE_I_JOINT = 3  # the joint a trip names
+DRIVE_I_KIND = 4  # + k: check k's kind (DRIVE_KIND_*)
+
+__all__ += [name for name in list(globals()) if name.startswith("DRIVE_")]

@@ -17,6 +17,10 @@ simulated arm, per tick, on the command the controller wrote:
   (:meth:`~hqp_bench.model.plant.MujocoPlant.step`).
 
 Nothing here knows MuJoCo: the plant hands in the command, the velocity and the acceleration.
+A tick's write (:meth:`Drives.write`: the finiteness, the saturation and the checks) is one
+call of the compiled plant kernel (:mod:`hqp_bench.kernels.plant_tick`); the state machine,
+the events and the reflex's report stay here. Without the compiled core (it cannot load, or
+``Drives(..., compiled=False)``) the same rules run in numpy (:meth:`Drives._command_numpy`).
 """
 
 from __future__ import annotations
@@ -28,6 +32,15 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.kernels.build import CoreUnavailable, plant_kernel
+from hqp_bench.kernels.codes import (DRIVE_APPLIED, DRIVE_BAD_INPUT, DRIVE_ENABLED,
+                                     DRIVE_ENABLING, DRIVE_F_ACC_PREV, DRIVE_F_BOUND,
+                                     DRIVE_F_DIFF, DRIVE_F_HI, DRIVE_F_LO, DRIVE_F_PREV,
+                                     DRIVE_I_CHECKS, DRIVE_I_JOINT, DRIVE_I_KIND, DRIVE_I_STATE,
+                                     DRIVE_I_TICKS, DRIVE_KIND_ACCELERATION, DRIVE_KIND_JERK,
+                                     DRIVE_KIND_TORQUE_RATE, DRIVE_KIND_VELOCITY, DRIVE_REFUSED,
+                                     DRIVE_REFUSING, DRIVE_TRIP, DRIVE_WAITING)
 from hqp_bench.robots.limits import REFLEX_KINDS, REFLEX_UNITS, DriveLimits, Limits  # noqa: F401
 from hqp_bench.signals.events import Event
 
@@ -138,9 +151,16 @@ def powered_off_at(events: Iterable[Any]) -> float | None:
     return next((float(ev.t) for ev in events if ev.kind == EVENT_POWERED_OFF), None)
 
 
+#: the compiled checks' code of each reflex kind
+_KIND_CODES = {"torque_rate": DRIVE_KIND_TORQUE_RATE, "velocity": DRIVE_KIND_VELOCITY,
+               "acceleration": DRIVE_KIND_ACCELERATION, "jerk": DRIVE_KIND_JERK}
+
+
 @dataclass
 class Drives:
-    """The drives of ``limits.n`` joints with joint names ``joints``, at tick ``dt`` (s)."""
+    """The drives of ``limits.n`` joints with joint names ``joints``, at tick ``dt`` (s).
+    ``compiled``: check through the compiled plant kernel when the compiled core loads (else,
+    and with False, the numpy implementation of the same rules)."""
 
     limits: DriveLimits
     joints: Sequence[str]
@@ -149,13 +169,11 @@ class Drives:
     events: list[Event] = field(default_factory=list)
     reflex: Reflex | None = None
     powered_off_at: float | None = None
+    compiled: bool = True
 
     def __post_init__(self) -> None:
         lim = self.limits
-        self._prev = np.zeros(lim.n)  # the last command
-        self._acc_prev = np.zeros(lim.n)
-        self._ticks = 0  # commands seen
-        self._diff = np.empty(lim.n)
+        n = lim.n
         # the per-tick bounds of the checked quantities: (kind, bound, scale to its unit)
         self._checks = []
         for kind in lim.reflexes:
@@ -165,6 +183,25 @@ class Drives:
             else:
                 self._checks.append((kind, bound, 1.0))
         self.brake_torque = np.asarray(lim.brake_torque or lim.torque, dtype=float)
+        # the tables both implementations keep their numbers in (hqp_bench.kernels.plant_tick)
+        self._fw = fw = np.zeros((DRIVE_F_BOUND + len(self._checks), n))
+        fw[DRIVE_F_HI] = np.asarray(lim.torque, dtype=float)
+        fw[DRIVE_F_LO] = -fw[DRIVE_F_HI]
+        self._iw = iw = np.zeros(DRIVE_I_KIND + len(self._checks), dtype=np.int64)
+        iw[DRIVE_I_CHECKS] = len(self._checks)
+        for k, (kind, bound, _) in enumerate(self._checks):
+            fw[DRIVE_F_BOUND + k] = bound
+            iw[DRIVE_I_KIND + k] = _KIND_CODES[kind]
+        self._prev = fw[DRIVE_F_PREV]  # the last command
+        self._acc_prev = fw[DRIVE_F_ACC_PREV]
+        self._diff = fw[DRIVE_F_DIFF]
+        self._state_seen: DriveState | None = None  # the state iw[DRIVE_I_STATE] stands for
+        self.kernel = None  # the compiled plant kernel, when in use
+        if self.compiled:
+            try:
+                self.kernel = plant_kernel()
+            except CoreUnavailable:
+                pass
 
     @property
     def state(self) -> DriveState:
@@ -174,16 +211,101 @@ class Drives:
     def enabled(self) -> bool:
         return self.machine.state is DriveState.OPERATION_ENABLED
 
+    def _sync(self) -> None:
+        """The kernel's state from the machine's (after a transition made outside a check)."""
+        st = self.machine.state
+        self._iw[DRIVE_I_STATE] = (DRIVE_WAITING if st is DriveState.SWITCHED_ON else
+                                   DRIVE_ENABLED if st is DriveState.OPERATION_ENABLED else
+                                   DRIVE_REFUSING)
+        self._state_seen = st
+
     def command(self, t: float, tau: np.ndarray, qd: np.ndarray, qacc: np.ndarray) -> bool:
         """Take the command ``tau`` of the tick at time ``t`` with the measured velocity ``qd``
         and the acceleration ``qacc`` of the last tick; False when the drives do not apply it
         (a reflex tripped now or earlier, see the module)."""
+        kernel = self.kernel
+        if kernel is None:
+            return self._command_numpy(t, tau, qd, qacc)
+        if self.machine.state is not self._state_seen:
+            self._sync()
+        try:
+            code = kernel.drive_checks(_vector(tau), _vector(qd), _vector(qacc), self._fw,
+                                       self._iw)
+        except TypeError:  # not vectors
+            code = DRIVE_BAD_INPUT
+        if code == DRIVE_APPLIED:
+            return True
+        if code == DRIVE_BAD_INPUT:
+            raise ValueError(f"drives: the command, the velocity and the acceleration need "
+                             f"{self.limits.n} values each, got {np.shape(tau)}, "
+                             f"{np.shape(qd)}, {np.shape(qacc)}")
+        return self._outcome(code, t)
+
+    def write(self, tau: np.ndarray, qd: np.ndarray, qacc: np.ndarray, applied: np.ndarray,
+              saturated: np.ndarray, ctrl: np.ndarray, clock) -> bool | None:
+        """A tick's write: the command ``tau`` (float64) clipped at the torque limits into
+        ``applied`` (``saturated``: the joints it clipped) and checked (:meth:`command`, with
+        the velocity ``qd`` and acceleration ``qacc``); ``applied`` is 0 and ``saturated``
+        False when the drives do not apply it; ``ctrl`` (the actuators' controls) gets
+        ``applied``. ``clock()`` gives the tick's time, asked for only when a reflex trips.
+        Returns whether the command is applied, or None (nothing changed) when ``tau`` is not
+        n finite values. The vectors are the plant's own: C-contiguous, writable, n values."""
+        kernel = self.kernel
+        if kernel is None:
+            return self._write_numpy(tau, qd, qacc, applied, saturated, ctrl, clock)
+        if self.machine.state is not self._state_seen:
+            self._sync()
+        try:
+            code = kernel.drive_write(tau, qd, qacc, self._fw, self._iw, applied, saturated, ctrl)
+        except TypeError:  # not a C-contiguous, writable float64 vector: a contiguous copy
+            tau = np.array(tau, dtype=float)
+            if tau.ndim != 1:
+                return None
+            code = kernel.drive_write(tau, qd, qacc, self._fw, self._iw, applied, saturated, ctrl)
+        if code == DRIVE_APPLIED:
+            return True
+        if code == DRIVE_BAD_INPUT:
+            return None
+        return self._outcome(code, clock)
+
+    def _outcome(self, code: int, t) -> bool:
+        """The state machine and the events after the compiled checks answered ``code`` (not
+        ``DRIVE_APPLIED``); ``t`` the time or a callable that gives it."""
+        if code == DRIVE_ENABLING:
+            self.machine.enable()
+            self._state_seen = self.machine.state
+            return True
+        if code == DRIVE_REFUSED:
+            return False
+        kind, bound, scale = self._checks[code - DRIVE_TRIP]
+        j = int(self._iw[DRIVE_I_JOINT])
+        self._trip(t() if callable(t) else t, kind, j, float(self._diff[j] * scale),
+                   float(bound[j] * scale))
+        self._state_seen = self.machine.state
+        return False
+
+    # ------------------------------------------------ the same rules in numpy (no kernel)
+    def _write_numpy(self, tau, qd, qacc, applied, saturated, ctrl, clock) -> bool | None:
+        if tau.shape != (self.limits.n,) or not all_finite(tau):
+            return None
+        fw = self._fw
+        clip_into(tau, fw[DRIVE_F_LO], fw[DRIVE_F_HI], out=applied)
+        np.not_equal(applied, tau, out=saturated)
+        ok = self._command_numpy(clock, tau, qd, qacc)
+        if not ok:
+            applied[:] = 0.0  # refused: no motor torque after a reflex
+            saturated[:] = False
+        ctrl[:] = applied
+        return ok
+
+    def _command_numpy(self, t, tau: np.ndarray, qd: np.ndarray, qacc: np.ndarray) -> bool:
         m = self.machine
+        iw = self._iw
         if m.state is DriveState.SWITCHED_ON:
             m.enable()  # the first valid command enables the drives: no previous one to compare
             self._prev[:] = tau
             self._acc_prev[:] = qacc
-            self._ticks = 1
+            iw[DRIVE_I_TICKS] = 1
             return True
         if m.state is not DriveState.OPERATION_ENABLED:
             return False
@@ -197,16 +319,17 @@ class Drives:
                 diff[:] = qacc
             else:  # jerk: the change of the acceleration over the last tick
                 np.subtract(qacc, self._acc_prev, out=diff)
-                if self._ticks < 2:  # no acceleration before the first step
+                if iw[DRIVE_I_TICKS] < 2:  # no acceleration before the first step
                     continue
             np.abs(diff, out=diff)
             if (diff > bound).any():
                 j = int(np.argmax(diff / bound))
-                self._trip(t, kind, j, float(diff[j] * scale), float(bound[j] * scale))
+                self._trip(t() if callable(t) else t, kind, j, float(diff[j] * scale),
+                           float(bound[j] * scale))
                 return False
         self._prev[:] = tau
         self._acc_prev[:] = qacc
-        self._ticks += 1
+        iw[DRIVE_I_TICKS] += 1
         return True
 
     def _trip(self, t: float, kind: str, joint: int, value: float, limit: float) -> None:
@@ -226,3 +349,11 @@ class Drives:
 __all__ = ["DriveLimits", "DriveState", "DriveStateError", "DriveStateMachine", "Drives",
            "Reflex", "REFLEX_KINDS", "REFLEX_UNITS", "TRANSITIONS", "EVENT_REFLEX",
            "EVENT_POWERED_OFF", "first_reflex", "powered_off_at"]
+
+
+def _vector(a) -> np.ndarray:
+    """``a`` as the kernel takes it: a C-contiguous, writable float64 array (a copy if not)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous \
+            and a.flags.writeable:
+        return a
+    return np.array(a, dtype=float)

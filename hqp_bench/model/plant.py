@@ -22,7 +22,8 @@ from typing import Any, Iterable, Protocol
 import mujoco
 import numpy as np
 
-from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.kernels.build import mujoco_at
+from hqp_bench.kernels.mujoco_c import handles as c_handles
 from hqp_bench.model.drives import DriveLimits, Drives, DriveState
 from hqp_bench.model.robot import DEFAULT_MODEL, load_model
 from hqp_bench.robots import RobotDescription, robot_of_model
@@ -126,7 +127,7 @@ class MujocoPlant:
         if not (math.isfinite(self.dt) and self.dt > 0):  # 0 would divide, < 0 run backwards
             raise ValueError(f"plant: the model's timestep must be > 0 s, got {self.dt:g}")
         self.robot = robot if robot is not None else robot_of_model(self.model)
-        # the drives' limits, read-only (their negation is kept for the saturation)
+        # the drives' limits (the torque limits kept read-only: tau_max)
         if drives is None:
             drives = (self.robot.limits if self.robot is not None else
                       DriveLimits(torque=tuple(np.abs(self.model.actuator_ctrlrange[:, 1]))))
@@ -139,9 +140,14 @@ class MujocoPlant:
         self.drives = Drives(drives, joints, self.dt)
         self.events = self.drives.events  # the drives' reflex and power-off events
         self._tau_max = np.asarray(drives.torque, dtype=float)
-        self._tau_min = -self._tau_max
-        self._tau_max.flags.writeable = self._tau_min.flags.writeable = False
+        self._tau_max.flags.writeable = False
         self._qacc = self.data.qacc
+        # the compiled plant kernel when the drives use it: mj_step at its address, with the
+        # model's and data's C handles (hqp_bench.kernels.mujoco_c; made again for the braked
+        # model, _close_brakes), while the arena has room (step)
+        self._kernel = self.drives.kernel
+        self._hd = c_handles(self.model, self.data) if self._kernel is not None else None
+        self._arena_half = int(self.model.narena) // 2
         if q0 is None:
             key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "ready")
             q0 = self.model.key_qpos[key] if key >= 0 else np.zeros(self.model.nq)
@@ -205,6 +211,8 @@ class MujocoPlant:
         m.dof_solref[:] = BRAKE_SOLREF
         m.dof_solimp[:] = BRAKE_SOLIMP
         self._ctrl[:] = 0.0
+        if self._hd is not None:  # the copy's handles (the sizes of the data's model: a copy)
+            self._hd = np.array([m._address, self.data._address, m.nv], dtype=np.int64)
         self.drives.power_off(float(self.data.time))
 
     @property
@@ -243,19 +251,25 @@ class MujocoPlant:
         d = self.data
         return JointState(t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy())
 
+    def _time(self) -> float:
+        return float(self.data.time)
+
     def write(self, tau: np.ndarray) -> None:
+        """Hand the drives the command ``tau`` (n finite values, Nm): they clip it at the
+        torque limits (``applied``, ``saturated``), check it and apply it, or refuse it after
+        a reflex (:meth:`~hqp_bench.model.drives.Drives.write`: one compiled call)."""
         if type(tau) is not np.ndarray or tau.dtype != np.float64:
             tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n,) or not all_finite(tau):
+        if self.drives.write(tau, self._qvel, self._qacc, self.applied, self.saturated,
+                             self._ctrl, self._time) is None:
             raise ValueError(f"plant: torque must be {self.n} finite values, got {tau!r}")
-        clip_into(tau, self._tau_min, self._tau_max, out=self.applied)
-        np.not_equal(self.applied, tau, out=self.saturated)
-        if not self.drives.command(float(self.data.time), tau, self._qvel, self._qacc):
-            self.applied[:] = 0.0  # refused: no motor torque after a reflex
-            self.saturated[:] = False
-        self._ctrl[:] = self.applied
 
     def step(self) -> None:
+        """One tick: the fault reaction if a reflex tripped, friction and pushes if any, then
+        ``mj_step`` (called from the compiled plant kernel at its address while the most of
+        the arena any step used is at most half of it: a MuJoCo error inside a kernel call
+        would end the process, and the only error ``mj_step`` can meet is the arena's; beyond,
+        through the bindings, where it is a ``FatalError``)."""
         if self.drives.state is DriveState.FAULT:
             self._close_brakes()
         m, d = self.model, self.data
@@ -270,7 +284,11 @@ class MujocoPlant:
                     d.xfrc_applied[bid, :3] += force
                     active = True
             self.push_active = active
-        mujoco.mj_step(m, d)
+        hd = self._hd
+        if hd is not None and d.maxuse_arena <= self._arena_half:
+            self._kernel.plant_step(mujoco_at, hd)
+        else:
+            mujoco.mj_step(m, d)
         self.tick += 1
         if self.delay_ticks:
             slot = self.tick % (self.delay_ticks + 1)
