@@ -37,6 +37,7 @@ QD_NOISE_RATIO = 10.0  # default velocity-noise std (rad/s) per rad of position-
 # default constraint, 20 ms, let the Panda's elbow creep at 0.09 rad/s).
 BRAKE_SOLREF = (0.001, 1.0)
 BRAKE_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+_FAULT = DriveState.FAULT  # (a global: an Enum member's lookup costs 0.1 µs a tick)
 
 
 @dataclass(frozen=True)
@@ -270,7 +271,7 @@ class MujocoPlant:
         the arena any step used is at most half of it: a MuJoCo error inside a kernel call
         would end the process, and the only error ``mj_step`` can meet is the arena's; beyond,
         through the bindings, where it is a ``FatalError``)."""
-        if self.drives.state is DriveState.FAULT:
+        if self.drives.machine.state is _FAULT:
             self._close_brakes()
         m, d = self.model, self.data
         if self.friction:
