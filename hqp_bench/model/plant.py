@@ -143,11 +143,11 @@ class MujocoPlant:
         self._tau_max = np.asarray(drives.torque, dtype=float)
         self._tau_max.flags.writeable = False
         self._qacc = self.data.qacc
-        # the compiled plant kernel when the drives use it: mj_step at its address, with the
-        # model's and data's C handles (hqp_bench.kernels.mujoco_c; made again for the braked
-        # model, _close_brakes), while the arena has room (step)
+        # the compiled plant kernel when the drives use it: mj_step at its address with the
+        # model's and data's C handles (hqp_bench.kernels.mujoco_c), made after a first step
+        # of the model through the bindings (step), while the arena has room
         self._kernel = self.drives.kernel
-        self._hd = c_handles(self.model, self.data) if self._kernel is not None else None
+        self._hd: np.ndarray | None = None
         self._arena_half = int(self.model.narena) // 2
         if q0 is None:
             key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "ready")
@@ -212,8 +212,7 @@ class MujocoPlant:
         m.dof_solref[:] = BRAKE_SOLREF
         m.dof_solimp[:] = BRAKE_SOLIMP
         self._ctrl[:] = 0.0
-        if self._hd is not None:  # the copy's handles (the sizes of the data's model: a copy)
-            self._hd = np.array([m._address, self.data._address, m.nv], dtype=np.int64)
+        self._hd = None  # the braked model's first step through the bindings, too
         self.drives.power_off(float(self.data.time))
 
     @property
@@ -252,6 +251,14 @@ class MujocoPlant:
         d = self.data
         return JointState(t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy())
 
+    def _step_handles(self) -> np.ndarray:
+        """``[mjModel*, mjData*, nv]`` of the model and data ``step`` steps: the data's own
+        model, or the braked copy of it (:meth:`_close_brakes`: the same sizes)."""
+        m, d = self.model, self.data
+        if d.model._address == m._address:
+            return c_handles(m, d)
+        return np.array([m._address, d._address, m.nv], dtype=np.int64)
+
     def _time(self) -> float:
         return float(self.data.time)
 
@@ -267,10 +274,15 @@ class MujocoPlant:
 
     def step(self) -> None:
         """One tick: the fault reaction if a reflex tripped, friction and pushes if any, then
-        ``mj_step`` (called from the compiled plant kernel at its address while the most of
-        the arena any step used is at most half of it: a MuJoCo error inside a kernel call
-        would end the process, and the only error ``mj_step`` can meet is the arena's; beyond,
-        through the bindings, where it is a ``FatalError``)."""
+        ``mj_step``: from the compiled plant kernel at its address, without the bindings'
+        conversions, after a first step through the bindings (of the model and of its braked
+        copy) and while the most of the arena any step used is at most half of it. A MuJoCo
+        error inside a kernel call would end the process (the bindings make it a
+        ``FatalError``): an error of the model itself shows on that first step; the one
+        error of a step's state we know of is an arena overflow (``mj_stackAlloc: out of
+        memory``), which would now need a step to use more than twice what any step used
+        before. A state that is not finite is no error: MuJoCo warns and resets the data, in
+        either call."""
         if self.drives.machine.state is _FAULT:
             self._close_brakes()
         m, d = self.model, self.data
@@ -290,6 +302,8 @@ class MujocoPlant:
             self._kernel.plant_step(mujoco_at, hd)
         else:
             mujoco.mj_step(m, d)
+            if hd is None and self._kernel is not None:
+                self._hd = self._step_handles()
         self.tick += 1
         if self.delay_ticks:
             slot = self.tick % (self.delay_ticks + 1)

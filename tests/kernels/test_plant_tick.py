@@ -171,9 +171,8 @@ def _plants(**kw):
     """A plant on the compiled kernel and one on the numpy rules and the bindings."""
     fast = MujocoPlant(load_model(DEFAULT_MODEL), **kw)
     slow = MujocoPlant(load_model(DEFAULT_MODEL), **kw)
-    slow.drives.kernel = None
-    slow._hd = None
-    assert fast.drives.kernel is not None and fast._hd is not None
+    slow.drives.kernel = slow._kernel = None
+    assert fast.drives.kernel is not None and fast._hd is None  # (after a first step)
     return fast, slow
 
 
@@ -268,9 +267,10 @@ def test_the_plant_steps_at_the_address_unless_the_arena_is_half_used(PK, monkey
         assert np.array_equal(fast.true_state().qd, slow.true_state().qd)
         assert np.array_equal(fast.friction_force, slow.friction_force)
     assert fast.powered_off and slow.powered_off  # braked (the model copied) at tick 81
-    assert len(calls) == 120  # the slow plant's steps only
+    # the slow plant's steps, and the fast one's first step of its model and of the braked copy
+    assert len(calls) == 120 + 2 and fast._hd is not None
     fast._arena_half = -1  # as if more than half the arena had been used: the bindings
     fast.step()
     slow.step()
-    assert len(calls) == 122
+    assert len(calls) == 124
     assert np.array_equal(fast.data.qpos, slow.data.qpos)
