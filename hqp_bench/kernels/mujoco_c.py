@@ -5,7 +5,8 @@ binding's conversion and checks of its arguments, for work of well under a micro
 (``mj_jacSite`` on 7 joints). The compiled core therefore calls the few functions a tick needs
 (``mujoco_calls.MUJOCO_CALLS``) directly, with the raw ``mjModel*`` and ``mjData*`` of the
 controller's own robot model (:func:`handles`), from inside the kernel calls that use their
-results: the model update, the frame task's Jacobians, the loop's end-effector diagnostics.
+results: the model update, the frame task's Jacobians, the loop's end-effector diagnostics;
+and ``mj_step`` with the plant's own (:mod:`.plant_tick`).
 
 :func:`addresses` finds the functions in the C library that the bindings load (the same file,
 so the same code), and checks that library's version against the bindings' and each declaration

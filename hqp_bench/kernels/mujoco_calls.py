@@ -34,7 +34,7 @@ MUJOCO_CALLS = {
                         "const mjtNum[3]", "int")),
     "mj_geomDistance": ("mjtNum", ("const mjModel*", "mjData*", "int", "int", "mjtNum",
                                    "mjtNum[6]")),
-    "mj_step": ("void", ("const mjModel*", "mjData*")),  # (the floor of a tick: floor.py)
+    "mj_step": ("void", ("const mjModel*", "mjData*")),  # (plant_tick.py, floor.py)
 }
 _C_SCALARS = {"void": (ir.VoidType(), types.void), "int": (ir.IntType(32), types.int32),
               "mjtNum": (ir.DoubleType(), types.float64)}
