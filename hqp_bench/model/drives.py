@@ -265,6 +265,13 @@ class Drives:
         if code == DRIVE_APPLIED:
             return True
         if code == DRIVE_BAD_INPUT:
+            n = self.limits.n
+            if qd.shape != (n,) or qacc.shape != (n,) or applied.shape != (n,) \
+                    or saturated.shape != (n,) or ctrl.shape != (n,):
+                raise ValueError(f"drives: the velocity, acceleration, applied torque, "
+                                 f"saturation flags and controls need {n} values each, got "
+                                 f"{qd.shape}, {qacc.shape}, {applied.shape}, "
+                                 f"{saturated.shape}, {ctrl.shape}")
             return None
         return self._outcome(code, clock)
 

@@ -220,6 +220,14 @@ def test_bad_torque_is_a_value_error_naming_it_and_changes_nothing(PK, bad):
     assert np.array_equal(p.applied, applied) and p.drives.enabled
 
 
+def test_write_names_buffers_of_another_length(PK):
+    d = Drives(PANDA_LIMITS, JOINTS, DT)
+    z = np.zeros(7)
+    with pytest.raises(ValueError, match=r"need 7 values each, got \(9,\)"):
+        d.write(z, np.zeros(9), z, z.copy(), np.zeros(7, dtype=bool), z.copy(), lambda: 0.0)
+    assert d.write(z, z, z, z.copy(), np.zeros(7, dtype=bool), z.copy(), lambda: 0.0)
+
+
 def test_any_vector_layout_writes_the_same(PK):
     base = np.linspace(-100, 100, 14)
     ro = base[::2].copy()
