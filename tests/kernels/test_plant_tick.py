@@ -250,10 +250,14 @@ def test_mj_step_at_its_address_is_mujoco_s_to_the_bit(PK):
         d.qpos[:] = m.key_qpos[0]
         d.qvel[:] = rng.normal(0, 0.5, m.nv) if d is a else a.qvel
     hd = handles(m, a)
-    for _ in range(400):
+    for tick in range(400):
         a.ctrl[:] = b.ctrl[:] = rng.uniform(-20, 20, m.nu)
+        if tick == 300:  # not finite: no error, MuJoCo warns and resets the data in both
+            a.qvel[2] = b.qvel[2] = np.nan
         PK.plant_step(core.mujoco_at, hd)
         mujoco.mj_step(m, b)
+    bad = mujoco.mjtWarning.mjWARN_BADQVEL
+    assert a.warning[bad].number == b.warning[bad].number == 1
     assert a.time == b.time
     for name in ("qpos", "qvel", "qacc", "qfrc_constraint", "xpos", "act"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
