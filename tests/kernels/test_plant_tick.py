@@ -242,7 +242,8 @@ def test_any_vector_layout_writes_the_same(PK):
 # ------------------------------------------------------------------ mj_step at its address
 
 
-def test_mj_step_at_its_address_is_mujoco_s_to_the_bit(PK):
+def test_mj_step_at_its_address_is_mujoco_s_to_the_bit(PK, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # (MuJoCo logs its warnings to MUJOCO_LOG.TXT here)
     m = load_model(DEFAULT_MODEL)
     a, b = mujoco.MjData(m), mujoco.MjData(m)
     rng = np.random.default_rng(3)
