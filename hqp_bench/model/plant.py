@@ -22,7 +22,8 @@ from typing import Any, Iterable, Protocol
 import mujoco
 import numpy as np
 
-from hqp_bench.arrays import all_finite, clip_into
+from hqp_bench.kernels.build import mujoco_at
+from hqp_bench.kernels.mujoco_c import handles as c_handles
 from hqp_bench.model.drives import DriveLimits, Drives, DriveState
 from hqp_bench.model.robot import DEFAULT_MODEL, load_model
 from hqp_bench.robots import RobotDescription, robot_of_model
@@ -36,6 +37,7 @@ QD_NOISE_RATIO = 10.0  # default velocity-noise std (rad/s) per rad of position-
 # default constraint, 20 ms, let the Panda's elbow creep at 0.09 rad/s).
 BRAKE_SOLREF = (0.001, 1.0)
 BRAKE_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+_FAULT = DriveState.FAULT  # (a global: an Enum member's lookup costs 0.1 µs a tick)
 
 
 @dataclass(frozen=True)
@@ -126,7 +128,7 @@ class MujocoPlant:
         if not (math.isfinite(self.dt) and self.dt > 0):  # 0 would divide, < 0 run backwards
             raise ValueError(f"plant: the model's timestep must be > 0 s, got {self.dt:g}")
         self.robot = robot if robot is not None else robot_of_model(self.model)
-        # the drives' limits, read-only (their negation is kept for the saturation)
+        # the drives' limits (the torque limits kept read-only: tau_max)
         if drives is None:
             drives = (self.robot.limits if self.robot is not None else
                       DriveLimits(torque=tuple(np.abs(self.model.actuator_ctrlrange[:, 1]))))
@@ -139,9 +141,14 @@ class MujocoPlant:
         self.drives = Drives(drives, joints, self.dt)
         self.events = self.drives.events  # the drives' reflex and power-off events
         self._tau_max = np.asarray(drives.torque, dtype=float)
-        self._tau_min = -self._tau_max
-        self._tau_max.flags.writeable = self._tau_min.flags.writeable = False
+        self._tau_max.flags.writeable = False
         self._qacc = self.data.qacc
+        # the compiled plant kernel when the drives use it: mj_step at its address with the
+        # model's and data's C handles (hqp_bench.kernels.mujoco_c), made after a first step
+        # of the model through the bindings (step), while the arena has room
+        self._kernel = self.drives.kernel
+        self._hd: np.ndarray | None = None
+        self._arena_half = int(self.model.narena) // 2
         if q0 is None:
             key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, "ready")
             q0 = self.model.key_qpos[key] if key >= 0 else np.zeros(self.model.nq)
@@ -205,6 +212,7 @@ class MujocoPlant:
         m.dof_solref[:] = BRAKE_SOLREF
         m.dof_solimp[:] = BRAKE_SOLIMP
         self._ctrl[:] = 0.0
+        self._hd = None  # the braked model's first step through the bindings, too
         self.drives.power_off(float(self.data.time))
 
     @property
@@ -243,20 +251,39 @@ class MujocoPlant:
         d = self.data
         return JointState(t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy())
 
+    def _step_handles(self) -> np.ndarray:
+        """``[mjModel*, mjData*, nv]`` of the model and data ``step`` steps: the data's own
+        model, or the braked copy of it (:meth:`_close_brakes`: the same sizes)."""
+        m, d = self.model, self.data
+        if d.model._address == m._address:
+            return c_handles(m, d)
+        return np.array([m._address, d._address, m.nv], dtype=np.int64)
+
+    def _time(self) -> float:
+        return float(self.data.time)
+
     def write(self, tau: np.ndarray) -> None:
+        """Hand the drives the command ``tau`` (n finite values, Nm): they clip it at the
+        torque limits (``applied``, ``saturated``), check it and apply it, or refuse it after
+        a reflex (:meth:`~hqp_bench.model.drives.Drives.write`: one compiled call)."""
         if type(tau) is not np.ndarray or tau.dtype != np.float64:
             tau = np.asarray(tau, dtype=float)
-        if tau.shape != (self.n,) or not all_finite(tau):
+        if self.drives.write(tau, self._qvel, self._qacc, self.applied, self.saturated,
+                             self._ctrl, self._time) is None:
             raise ValueError(f"plant: torque must be {self.n} finite values, got {tau!r}")
-        clip_into(tau, self._tau_min, self._tau_max, out=self.applied)
-        np.not_equal(self.applied, tau, out=self.saturated)
-        if not self.drives.command(float(self.data.time), tau, self._qvel, self._qacc):
-            self.applied[:] = 0.0  # refused: no motor torque after a reflex
-            self.saturated[:] = False
-        self._ctrl[:] = self.applied
 
     def step(self) -> None:
-        if self.drives.state is DriveState.FAULT:
+        """One tick: the fault reaction if a reflex tripped, friction and pushes if any, then
+        ``mj_step``: from the compiled plant kernel at its address, without the bindings'
+        conversions, after a first step through the bindings (of the model and of its braked
+        copy) and while the most of the arena any step used is at most half of it. A MuJoCo
+        error inside a kernel call would end the process (the bindings make it a
+        ``FatalError``): an error of the model itself shows on that first step; the one
+        error of a step's state we know of is an arena overflow (``mj_stackAlloc: out of
+        memory``), which would now need a step to use more than twice what any step used
+        before. A state that is not finite is no error: MuJoCo warns and resets the data, in
+        either call."""
+        if self.drives.machine.state is _FAULT:
             self._close_brakes()
         m, d = self.model, self.data
         if self.friction:
@@ -270,7 +297,13 @@ class MujocoPlant:
                     d.xfrc_applied[bid, :3] += force
                     active = True
             self.push_active = active
-        mujoco.mj_step(m, d)
+        hd = self._hd
+        if hd is not None and d.maxuse_arena <= self._arena_half:
+            self._kernel.plant_step(mujoco_at, hd)
+        else:
+            mujoco.mj_step(m, d)
+            if hd is None and self._kernel is not None:
+                self._hd = self._step_handles()
         self.tick += 1
         if self.delay_ticks:
             slot = self.tick % (self.delay_ticks + 1)
