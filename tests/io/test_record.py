@@ -376,11 +376,13 @@ def test_signal_during_batched_writing_leaves_readable_file(tmp_path, sig):
     assert proc.returncode != 0 and "KeyboardInterrupt" in err
     last = max([written] + [int(x) for x in out.split()])
     tr = record.load(path)
-    # whole batches only (a signal during a batch is held back until the batch is in)
+    # whole batches only (a signal during a batch is held back until the batch is in); the
+    # batch after the last count printed may be in too: the signal can arrive between a
+    # batch's write and the print of its count
     assert tr.interrupted and tr.n_ticks in (last, last + 200)
     assert tr.meta == {"scenario": "subprocess"}
     js = _decoded(path, [record.TOPIC_JOINT_STATES])[record.TOPIC_JOINT_STATES]
-    assert len(js) == last
+    assert len(js) == tr.n_ticks
     assert list(js[-1][2].position) == tr.q[-1].tolist()
 
 
