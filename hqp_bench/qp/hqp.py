@@ -81,7 +81,16 @@ class HierarchicalQP:
         ``slot`` names the cascade for warm starting: cascades solved every tick under the same
         slot reuse each other's QP objects level by level.
         """
-        return self.chain.solve(HQPProblem(levels, hard), slot)
+        problem = HQPProblem(levels, hard)
+        first = self.compiled
+        if first is None:
+            return self.chain.solve(problem, slot)
+        # the chain compiled -> reference, without its loop (0.5 µs of a 12 µs solve)
+        sol = first.solve(problem, slot)
+        if sol is not None:
+            return sol
+        self.chain.handed_over += 1
+        return self.reference.solve(problem, slot)
 
     def prepare(self, levels: list[Level], hard: Level | None = None) -> PreparedProblem:
         """The cascade of ``levels`` under ``hard`` built once for repeated solves: write new

@@ -1,11 +1,13 @@
 """A cascade built once and solved again as its numbers change: the fast path of the public
 solver API (:meth:`hqp_bench.qp.hqp.HierarchicalQP.prepare`).
 
-:meth:`HierarchicalQP.solve <hqp_bench.qp.hqp.HierarchicalQP.solve>` builds the compiled
-core's tables for every call (rows stacked, bounds, level table, the solution's slacks level by
-level). A controller's loop does that once per stack structure and then only writes numbers.
-:class:`PreparedProblem` gives user code the same: the levels' rows and bounds are copied once
-into the kernel's tables, and :meth:`~PreparedProblem.solve` is one kernel call on them.
+:meth:`HierarchicalQP.solve <hqp_bench.qp.hqp.HierarchicalQP.solve>` takes new
+:class:`~hqp_bench.qp.problem.Level` objects on every call and copies their rows and bounds into
+the compiled core's tables of that structure (kept for the last few structures:
+:class:`~hqp_bench.qp.compiled.CascadeTables`). :class:`PreparedProblem` gives user code the
+tables themselves, as a controller's loop holds its tick program's: the levels' rows and bounds
+are copied once, new numbers are written into the tables, and :meth:`~PreparedProblem.solve` is
+one kernel call on them.
 
 Numbers go in two ways:
 
@@ -37,12 +39,10 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from hqp_bench.kernels.codes import BAD_ROWS, PRM_HEADER, SOLVED
-from hqp_bench.kernels.workspace import (NO_DYNAMICS, ArenaFull, _one_cascade_tables,
-                                         helper_at, stack)
-from hqp_bench.qp.compiled import kernel_header
-from hqp_bench.qp.damping import NO_DAMPING
-from hqp_bench.qp.problem import HQPProblem, HQPSolution, HQPStatus, Level
+from hqp_bench.kernels.codes import BAD_ROWS, SOLVED
+from hqp_bench.kernels.workspace import ArenaFull, helper_at
+from hqp_bench.qp.compiled import PreparedSolution, TableLayout
+from hqp_bench.qp.problem import HQPProblem, HQPSolution, Level
 
 if TYPE_CHECKING:
     from hqp_bench.qp.hqp import HierarchicalQP
@@ -50,8 +50,6 @@ if TYPE_CHECKING:
 __all__ = ["LevelView", "PreparedProblem", "PreparedSolution"]
 
 HARD = "hard"  # the name of the hard rows (update(), level())
-_TQ = 6  # floats of the kernel's tq table (3, 2)
-_OUT = 7  # ints of its out array for one cascade (6 + cascades)
 
 
 class LevelView:
@@ -80,76 +78,6 @@ class LevelView:
         return f"LevelView({self.name!r}, m={self.m}, n={self.A.shape[1]})"
 
 
-class _Layout:
-    """Where a prepared problem's numbers are in its tables, one float64 buffer: ``x`` (n), the
-    kernel's ``tq`` (3, 2), its ``out`` (7) and level table (4, L + 1) as int64 views of the
-    same bytes, the rows (m + mh, n), the bounds table (5, m + mh: lower, upper, then the
-    kernel's own). The first :attr:`snap` floats are all a solution reads, so that its copy of
-    them is one copy (a copy of the ints apart cost 0.26 µs more a solve, measured)."""
-
-    __slots__ = ("n", "m", "mh", "L", "spans", "out0", "lvl0", "rows0", "fb0", "snap", "size")
-
-    def __init__(self, n: int, spans: list[tuple[int, int]], mh: int) -> None:
-        self.n, self.spans, self.mh, self.L = n, spans, mh, len(spans)
-        self.m = m = spans[-1][1] if spans else 0
-        self.out0 = n + _TQ
-        self.lvl0 = self.out0 + _OUT
-        self.rows0 = self.lvl0 + 4 * (self.L + 1)
-        self.fb0 = self.rows0 + (m + mh) * n
-        self.snap = self.fb0 + 2 * (m + mh)
-        self.size = self.fb0 + 5 * (m + mh)
-
-
-class PreparedSolution(HQPSolution):
-    """An :class:`~hqp_bench.qp.problem.HQPSolution` of a kernel-solved prepared cascade
-    (status SOLVED), read from its own copy of the tables taken after the kernel call: ``x``
-    (the kernel's answer, a copy of its own), ``n_qp``, ``freedom``, ``withheld`` and the
-    ``slacks`` (``lower <= A x + w <= upper``, as :meth:`Level.slack
-    <hqp_bench.qp.problem.Level.slack>`), the slacks worked out when first read."""
-
-    __slots__ = ("x", "_f", "_layout", "_slacks")
-    status = HQPStatus.SOLVED
-
-    def __init__(self, f: np.ndarray, layout: _Layout) -> None:
-        self._f = f
-        self._layout = layout
-        self._slacks = None
-        self.x = f[:layout.n].copy()  # its own: the slacks are of f's, whatever is done to x
-
-    @property
-    def slacks(self) -> list[np.ndarray]:  # type: ignore[override]
-        out = self._slacks
-        if out is None:
-            lay, f = self._layout, self._f
-            x = f[:lay.n]
-            n, m, mh = lay.n, lay.m, lay.mh
-            fb = lay.fb0 - lay.rows0  # the bounds' start, from the rows' start
-            t = f[lay.rows0:lay.snap]
-            rows = t[:m * n].reshape(m, n)
-            ax = np.empty(m)
-            for a, b in lay.spans:  # level by level: the products of Level.slack, to the bit
-                np.matmul(rows[a:b], x, out=ax[a:b])
-            w = np.maximum(ax, t[fb:fb + m])  # (elementwise: the same stacked or not)
-            np.minimum(w, t[fb + m + mh:fb + 2 * m + mh], out=w)
-            w -= ax
-            out = self._slacks = [w[a:b] for a, b in lay.spans]
-        return out
-
-    @property
-    def freedom(self) -> list[int]:  # type: ignore[override]
-        lay = self._layout
-        start = lay.lvl0 + 2 * (lay.L + 1)  # the level table's row 2
-        return self._f[start:start + lay.L].view(np.int64).tolist()
-
-    @property
-    def n_qp(self) -> int:  # type: ignore[override]
-        return int(self._f[self._layout.out0 + 3:self._layout.out0 + 4].view(np.int64)[0])
-
-    @property
-    def withheld(self) -> float:  # type: ignore[override]
-        return float(self._f[self._layout.n + 5])  # tq[2, 1]
-
-
 class PreparedProblem:
     """The cascade of ``levels`` (highest priority first) under the ``hard`` rows, prepared for
     repeated solves by ``hqp`` (:meth:`HierarchicalQP.prepare
@@ -163,47 +91,30 @@ class PreparedProblem:
         self._hqp = hqp
         n = hqp.n
         self.names = tuple(lvl.name for lvl in problem.levels)
-        ends = np.cumsum([lvl.m for lvl in problem.levels], dtype=int).tolist()
-        spans = list(zip([0] + ends[:-1], ends))  # each level's rows (start, end)
         mh = 0 if hard is None else hard.m
-        lay = self._layout = _Layout(n, spans, mh)
-        m, M = lay.m, lay.m + mh
-        # the tables, one buffer (_Layout), so that a solution's copy of what it reads is one
-        # copy; the kernel's arrays are C-contiguous views of it
-        f = self._f = np.zeros(lay.size)
-        self._rows = f[lay.rows0:lay.fb0].reshape(M, n)
-        fb = f[lay.fb0:].reshape(5, M)
         self._core = core = hqp.compiled
         if core is not None:
-            c = stack(problem.levels, core.hard_block(hard), n)
-            if (c.out.shape, c.lvl.shape, c.tq.shape) != ((_OUT,), (4, lay.L + 1), (3, 2)):
-                raise RuntimeError(f"the kernel's cascade tables changed shape (out "
-                                   f"{c.out.shape}, level table {c.lvl.shape}, tq "
-                                   f"{c.tq.shape}): _Layout must follow them")
-            self._rows[:] = c.rows
-            fb[:] = c.fb
-            c.rows, c.fb, c.xs, c.tq = self._rows, fb, f[:n].reshape(1, n), \
-                f[n:n + _TQ].reshape(3, 2)
-            c.x = c.xs[0]
-            ints = f[lay.out0:lay.rows0].view(np.int64)  # (the same bytes: see _Layout)
-            ints[_OUT:] = c.lvl.ravel()
-            c.out, c.lvl = ints[:_OUT], ints[_OUT:].reshape(4, lay.L + 1)
-            self._status = ints[:1]
-            self._snap = f[:lay.snap]
-            # the header of HierarchicalQP.solve's call (an undamped cascade of weight 1),
-            # written once: the core's settings are a frozen dataclass
-            kernel_header(core.settings, NO_DAMPING, c.prm[:PRM_HEADER], 0.0, 0.0)
-            self._cascade = c
-            self._entry = core.kernel.run_program
-            self._ws = core.workspace
-            self._bind()
+            # the compiled core's tables of this structure (one buffer: a solution's copy of
+            # what it reads is one copy), this problem's own, not those the core keeps
+            t = self._tables = core.tables(problem.levels, hard)
+            lay = self._layout = t.layout
+            self._rows, fb = t.rows, t.fb
+            self._cascade, self._entry, self._ws = t.cascade, t.entry, t.ws
+            self._status, self._snap = t.status, t.snap
+            self._args = t.args
         else:
-            self._cascade = self._entry = None
-            for a, lvl in zip(spans, problem.levels):
+            self._cascade = self._entry = self._tables = None
+            lay = self._layout = TableLayout.of(n, [lvl.m for lvl in problem.levels], mh)
+            m, M = lay.m, lay.m + mh
+            f = np.zeros(lay.size)
+            self._rows = f[lay.rows0:lay.fb0].reshape(M, n)
+            fb = f[lay.fb0:].reshape(5, M)
+            for a, lvl in zip(lay.spans, problem.levels):
                 self._rows[a[0]:a[1]] = lvl.A
                 fb[0, a[0]:a[1]], fb[1, a[0]:a[1]] = lvl.lower, lvl.upper
             if hard is not None:
                 self._rows[m:], fb[0, m:], fb[1, m:] = hard.A, hard.lower, hard.upper
+        spans, m = lay.spans, lay.m
         self._lower, self._upper = fb[0], fb[1]
         self._views: dict = {}
         for key in range(lay.L):
@@ -214,21 +125,6 @@ class PreparedProblem:
             self._views.setdefault(name, self._views[key])
         if mh:
             self._views[HARD] = LevelView(HARD, self._rows[m:], fb[:2, m:])
-
-    def _bind(self) -> None:
-        """The kernel's arguments, bound once: the cascade's tables and the workspace's
-        snapshot buffers, grown for this cascade if need be (as :meth:`Workspace.run
-        <hqp_bench.kernels.workspace.Workspace.run>` grows them). A later call through the
-        same workspace may replace its buffers by larger ones; those bound here stay this
-        problem's, large enough for it (a call starts from the hard rows, reading no snapshot
-        an earlier call left), so nothing is checked per solve."""
-        ws, c = self._ws, self._cascade
-        L, R = c.L, c.rows.shape[0]
-        if L > ws.L or R > ws.R:
-            ws.ensure(ws.K, max(L, ws.L), max(R, ws.R, 2 * ws.R if R > ws.R else 0))
-        rmap, pref, refmap, roots = _one_cascade_tables(c.M)
-        self._args = (c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, c.meta, pref, refmap, roots,
-                      ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb, c.prm, c.out, *NO_DYNAMICS[:3], c.tq)
 
     # ------------------------------------------------------------------ numbers in
     def level(self, level: int | str) -> LevelView:
