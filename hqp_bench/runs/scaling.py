@@ -24,10 +24,13 @@ around ``HierarchicalQP.solve`` (or the tick's ``ProgramSolver.solve`` / ``Casca
 (level) solves and backend calls per solve, and the largest answer difference to the first
 core/backend. The physical floor is measured in the same run: ``mj_step`` of the generated
 n-DoF chain (:mod:`hqp_bench.model.chain`) and the LAPACK calls of the same factorisations
-(:func:`lapack_floor`). Exponents of time in n and in L are fitted by log-log least squares.
+(:func:`lapack_floor`). The public solver API is timed beside the kernel call it wraps
+(:func:`public_api_times`) and beside DAQP's hierarchical mode on the same problems, with and
+without binding torque limits (:mod:`.scaling_daqp`; DAQP is the optional extra ``bench``,
+without it the table says so). Exponents of time in n and in L are fitted by log-log least squares.
 
 The problems are :mod:`.scaling_problems`, the timing and the floors :mod:`.scaling_timing`, the
-fits, targets, table and plot :mod:`.scaling_report`; this module runs the points and the CLI.
+DAQP baseline :mod:`.scaling_daqp`, the fits, targets, table and plot :mod:`.scaling_report`; this module runs the points and the CLI.
 
 Figures only: no test asserts a time.
 """
@@ -45,6 +48,7 @@ from hqp_bench.io.jsonout import dumps
 from hqp_bench.qp.backends import backend_names
 from hqp_bench.runs.scaling_problems import (ROWS, SEED, TRANSITION_BETA, VARIANTS,  # noqa: F401
                                              Problem, synthetic_problem, transition_plan)
+from hqp_bench.runs.scaling_daqp import daqp_comparison
 from hqp_bench.runs.scaling_report import fits, headline_core, plot, table, targets  # noqa: F401
 from hqp_bench.runs.scaling_timing import (BUDGET_S, MAX_REPS, MIN_REPS,  # noqa: F401
                                            available_cores, lapack_floor, make_hqp,
@@ -108,7 +112,7 @@ def scaling_bench(sizes=SIZES, level_counts=LEVEL_COUNTS, backends=BACKENDS, cor
     naive = ([naive_cascade_point(n, 3, budget, min_reps, max_reps) for n in sizes if n >= 28]
              if 3 in level_counts and "proxsuite" in backends else [])
     return {"scaling": points, "fit": fit, "floor": floors, "cores": list(cores),
-            "public_api": public_api_times(), "naive_cascade": naive,
+            "public_api": public_api_times(), "daqp": daqp_comparison(), "naive_cascade": naive,
             "backends": list(backends), "machine": machine_facts(),
             "setup": {"rows_per_level": ROWS, "variants": VARIANTS, "budget_s": budget,
                       "min_reps": min_reps, "max_reps": max_reps, "seed": SEED,

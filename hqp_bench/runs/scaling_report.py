@@ -125,6 +125,24 @@ def targets(result: dict) -> list[tuple[str, str, str]]:
                         f"({p['tick_mean_s'] / nv['tick_mean_s']:.2f}x; its level residuals "
                         f"within {nv.get('max_residual_vs_compiled', float('nan')):.1e})",
                         "met" if p["tick_mean_s"] < nv["tick_mean_s"] else "missed"))
+    api = result.get("public_api") or {}
+    if api:
+        ratio = api["solve_prebuilt_s"] / api["kernel_call_s"]
+        out.append((f"HierarchicalQP.solve (n = {api['n']}, {api['levels']} levels, torque limits) "
+                    "<= 1.2x the kernel call",
+                    f"{api['solve_prebuilt_s'] * 1e6:.1f} vs {api['kernel_call_s'] * 1e6:.1f} µs "
+                    f"({ratio:.2f}x; with its arguments bound {api['kernel_bare_s'] * 1e6:.1f} µs, "
+                    f"{api['solve_prebuilt_s'] / api['kernel_bare_s']:.2f}x; prebuilt Levels, fresh "
+                    f"ones {api['solve_fresh_s'] * 1e6:.1f} µs)",
+                    "met" if ratio <= 1.2 else "missed"))
+    dq = result.get("daqp") or {}
+    if dq.get("installed"):
+        rows = dq["sets"]
+        faster = all(r["ours_s"] < min(r["daqp_s"], r["daqp_weighted_s"]) for r in rows)
+        out.append(("HierarchicalQP.solve faster than DAQP's hierarchical mode (same problems)",
+                    "; ".join(f"{r['set']}: {r['ours_s'] * 1e6:.1f} vs {r['daqp_s'] * 1e6:.1f} / "
+                              f"{r['daqp_weighted_s'] * 1e6:.1f} µs (weighted)" for r in rows),
+                    "met" if faster else "missed"))
     a = _find(result, n=7, levels=3, kind="transition", core=head, backend=be)
     b = _find(result, n=7, levels=3, kind="equality", core=head, backend=be)
     if a and b:
@@ -180,6 +198,7 @@ def table(result: dict) -> str:
                      + f"; prepared / kernel call {api['prepared_vs_kernel']:.2f}x, prepared "
                      f"views / kernel call {api['views_vs_kernel']:.2f}x (/ bare call "
                      f"{api['views_vs_bare']:.2f}x)")
+    lines.extend(daqp_lines(result.get("daqp")))
     lines.append("")
     lines.append("targets (this run):")
     met = targets(result)
@@ -192,6 +211,35 @@ def table(result: dict) -> str:
     lines.append(f"machine: {m['cpu']}, {m['cores']} cores; python {m['python']}, numpy "
                  f"{m['numpy']}, mujoco {m['mujoco']}; cores timed: {', '.join(result['cores'])}")
     return "\n".join(lines)
+
+
+def daqp_lines(dq: dict | None) -> list[str]:
+    """The DAQP comparison's lines of the table (:mod:`hqp_bench.runs.scaling_daqp`)."""
+    if dq is None:
+        return []
+    if not dq.get("installed"):
+        return ["", "DAQP: not installed (the optional extra: pip install 'hqp-bench[bench]'); "
+                "its comparison is skipped"]
+    first = dq["sets"][0]
+    lines = ["", f"DAQP {dq['version']} hierarchical mode against HierarchicalQP.solve (n = "
+                 f"{first['n']}, {first['levels']} levels, torque limits hard; median µs a solve; "
+                 f"max|Δx| and torque-row violation against our answer over {first['variants']} "
+                 "variants; daqp: its documented call, rows scaled to unit norm; daqp_weighted: "
+                 "every row's soft weight rho_soft, the plain ||w||² per level):"]
+    for r in dq["sets"]:
+        parts = [f"ours {r['ours_s'] * 1e6:.1f}"]
+        for way in ("daqp", "daqp_weighted"):
+            lost = r[f"{way}_lost_level"]
+            parts.append(f"{way} {r[f'{way}_s'] * 1e6:.1f} (max|Δx| {r[f'{way}_max_dx']:.1e}, "
+                         f"violation {r[f'{way}_violation']:.1e}, "
+                         + (f"loses {lost}'s optimum by {r[f'{way}_lost_by']:.3g}" if lost and
+                            r[f"{way}_lost_by"] > 0 else
+                            f"{lost} below ours by {-r[f'{way}_lost_by']:.3g}" if lost else
+                            "every level's optimum kept")
+                         + f", exit {','.join(map(str, r[f'{way}_exitflags']))})")
+        lines.append(f"  {r['set']} ({r['bound_rows']} torque rows at a bound; ours' violation "
+                     f"{r['ours_violation']:.1e}): " + "; ".join(parts))
+    return lines
 
 
 def plot(result: dict, path: str | Path) -> Path:

@@ -16,6 +16,7 @@ from hqp_bench.runs import scaling
 from hqp_bench.model import chain
 from hqp_bench.cli.app import main
 from hqp_bench.model.robot import RobotModel
+from hqp_bench.qp.hqp import Level
 from hqp_bench.scenario.loading import load_scenario
 
 # ------------------------------------------------------------------------------ the chains
@@ -222,6 +223,91 @@ def test_targets_report_the_inequality_and_baseline_verdicts():
                     "proxsuite QPs"] == "met"
 
 
+# ------------------------------------------------------------------------------ DAQP
+
+
+def test_daqp_solves_our_hierarchy_with_even_soft_weights_and_another_without():
+    """DAQP's hierarchical mode on the public API's problems (n = 7, 3 levels under the
+    torque rows): with every row's soft weight equal it is our cascade to its tolerances
+    (measured 1.0e-7 without binding limits, 2.5e-8 with two torque rows at a bound: atol
+    1e-6); its documented call scales each row to unit norm, so it answers the hierarchy of
+    the row-normalised levels (within 1e-6 of our solve of those) and not ours (4.4 apart)."""
+    pytest.importorskip("daqp")
+    from hqp_bench.runs.scaling_daqp import DaqpHierarchy, binding_problems
+
+    free = scaling.synthetic_problem(7, 3, False, variants=3)
+    bind = binding_problems(free)
+    hqp = scaling.make_hqp(7, "compiled")
+    for problems, at_bound in ((free, False), (bind, True)):
+        dq = DaqpHierarchy(problems[0])
+        for p in problems:
+            hard = p.hard_level()
+            ours = hqp.solve(p.levels(), hard).x
+            tau = hard.A @ ours
+            assert np.any((tau <= hard.lower + 1e-9) | (tau >= hard.upper - 1e-9)) == at_bound
+            x, flag = dq.solve_weighted(*dq.arrays(p))
+            assert flag > 0
+            np.testing.assert_allclose(x, ours, rtol=0, atol=1e-6)
+            x, flag = dq.solve(*dq.arrays(p))
+            assert flag > 0 and np.abs(x - ours).max() > 1.0
+            unit = []
+            for lvl in p.levels():
+                s = np.linalg.norm(lvl.A, axis=1)
+                unit.append(Level.equality(lvl.A / s[:, None], lvl.lower / s))
+            np.testing.assert_allclose(x, hqp.solve(unit, hard).x, rtol=0, atol=1e-6)
+
+
+def test_lost_level_names_the_first_level_whose_residual_grew():
+    rng = np.random.default_rng(4)
+    A1, A2 = rng.normal(size=(2, 4)), rng.normal(size=(2, 4))
+    levels = [Level.equality(A1, np.zeros(2), "a"), Level.equality(A2, np.ones(2), "b")]
+    x = scaling.make_hqp(4).solve(levels).x
+    from hqp_bench.runs.scaling_daqp import lost_level
+
+    assert lost_level(levels, x, x) == (None, 0.0)
+    k, by = lost_level(levels, x + 1e-3 * rng.normal(size=4), x)
+    assert k == 0 and by > 0.0
+    null = np.linalg.svd(A1)[2][2:]  # moving in level a's null space: only b can change
+    k, by = lost_level(levels, x + 0.1 * null[0], x)
+    assert k == 1 and by > 0.0  # x is b's optimum within a's null space
+
+
+def test_daqp_comparison_reports_each_set_and_way():
+    pytest.importorskip("daqp")
+    from hqp_bench.runs.scaling_daqp import WAYS, daqp_comparison
+
+    r = daqp_comparison(reps=8)
+    assert r["installed"] and r["version"]
+    free, bind = r["sets"]
+    assert (free["set"], bind["set"]) == ("limits free", "limits binding")
+    assert free["bound_rows"] == 0 < bind["bound_rows"]
+    for row in (free, bind):
+        assert all(0.0 < row[f"{w}_s"] < 1.0 for w in ("ours",) + WAYS)
+        assert row["daqp_weighted_max_dx"] < 1e-6 and row["daqp_weighted_lost_level"] is None
+        assert row["daqp_max_dx"] > 1.0 and row["daqp_lost_by"] > 0.0
+        assert row["ours_violation"] < 1e-9 and row["daqp_weighted_violation"] < 1e-6
+    assert free["daqp_lost_level"] == "T2" and bind["daqp_lost_level"] == "T1"
+    from hqp_bench.runs.scaling_report import daqp_lines
+
+    lines = "\n".join(daqp_lines(r))
+    assert "limits binding (" in lines and "loses T1's optimum" in lines
+
+
+def test_without_daqp_the_bench_says_so_and_goes_on(monkeypatch, capsys):
+    import sys
+
+    from hqp_bench.runs.scaling_daqp import daqp_comparison
+
+    monkeypatch.setitem(sys.modules, "daqp", None)  # import daqp raises ImportError
+    assert daqp_comparison() == {"installed": False}
+    code = main(["bench", "--scaling", "--sizes", "7", "--levels", "1", "--budget", "0",
+                 "--quiet", "--backend", "quadprog"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "DAQP: not installed (the optional extra: pip install 'hqp-bench[bench]')" in out
+    assert "targets (this run):" in out and "faster than DAQP" not in out
+
+
 # ------------------------------------------------------------------------------ the CLI
 
 
@@ -251,6 +337,13 @@ def test_bench_scaling_writes_json_with_the_documented_keys(tmp_path, capsys):
     assert api["views_vs_kernel"] == pytest.approx(api["prepared_views_s"] / api["kernel_call_s"])
     assert api["views_vs_bare"] == pytest.approx(api["prepared_views_s"] / api["kernel_bare_s"])
     assert "public API (n = 7, 3 levels" in printed
+    assert "HierarchicalQP.solve (n = 7, 3 levels, torque limits) <= 1.2x the kernel call" in printed
+    if data["daqp"]["installed"]:  # DAQP beside it, in the same run
+        assert [r["set"] for r in data["daqp"]["sets"]] == ["limits free", "limits binding"]
+        assert f"DAQP {data['daqp']['version']} hierarchical mode" in printed
+        assert "faster than DAQP's hierarchical mode" in printed
+    else:
+        assert "DAQP: not installed" in printed
 
 
 @pytest.mark.parametrize("args,msg", [
