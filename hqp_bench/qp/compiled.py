@@ -141,6 +141,20 @@ class PreparedSolution(HQPSolution):
         return float(self._f[self._layout.n + 5])  # tq[2, 1]
 
 
+def _overload(dispatcher, args: tuple):
+    """The compiled overload of the numba ``dispatcher`` for the types of ``args``, to be
+    called on arguments of those types without the dispatcher's resolution of them (0.8 of
+    its 5.7 µs on the 24 arrays of ``run_program``, measured); the dispatcher itself where it
+    has no such overload (it compiles or refuses, as when called)."""
+    overloads = getattr(dispatcher, "overloads", None)
+    if not overloads:
+        return dispatcher
+    from numba import typeof
+
+    cres = overloads.get(tuple(typeof(a) for a in args))
+    return dispatcher if cres is None else cres.entry_point
+
+
 class CascadeTables:
     """The kernel's one-cascade program for one structure (the row counts of the levels and
     of the hard rows, ``n`` columns), built from ``levels`` and the ``hard`` block of
@@ -148,7 +162,9 @@ class CascadeTables:
     (:class:`TableLayout`): ``rows`` (m + mh, n) and ``fb`` (5, m + mh: the bounds, then the
     kernel's own) are views of it, the kernel's arguments are bound once (:meth:`bind`) and
     its header is that of an undamped cascade of weight 1 until :meth:`run` writes the
-    damping. New numbers of the same structure are copied in (:meth:`load`); nothing else of
+    damping; ``entry`` is ``run_program``'s compiled overload for those arguments' types
+    (they are the same arrays on every call; the arenas, when they grow, arrays of the same
+    types). New numbers of the same structure are copied in (:meth:`load`); nothing else of
     the tables is reset, as in the controller's tick programs: a one-cascade call starts from
     its hard rows and writes every table it reads before reading it."""
 
@@ -182,15 +198,16 @@ class CascadeTables:
         # each level's rows and bounds in the tables, and the hard rows' (load: a write into
         # a view made once costs 0.2 µs, where a concatenation of the levels took 1.8 a table)
         fb = self.fb
-        self._dest = [(self.rows[a:b], fb[:2, a:b], fb[0, a:b], fb[1, a:b]) for a, b in lay.spans]
+        self._dest = [(self.rows[a:b], fb[0, a:b], fb[1, a:b]) for a, b in lay.spans]
         m = lay.m
         self._hard_dest = (self.rows[m:], fb[0, m:], fb[1, m:])
         # the header of an undamped cascade of weight 1; the core's settings are a frozen
         # dataclass, so only the damping slots change later (run)
         kernel_header(core.settings, NO_DAMPING, c.prm[:PRM_HEADER], 0.0, 0.0)
-        self.entry = core.kernel.run_program
         self.ws = core.workspace
         self.bind()
+        self.entry = _overload(core.kernel.run_program,
+                               (*self.args, self.ws.scratch, self.ws.iscratch, helper_at))
 
     def bind(self) -> None:
         """The kernel's arguments, bound once: the tables and the workspace's snapshot
@@ -212,16 +229,13 @@ class CascadeTables:
         the same values :func:`~hqp_bench.kernels.workspace.stack` writes. True when every
         level's ``A`` is C-contiguous and aligned (its slacks may then come from the tables)."""
         plain = True
-        for (A, both, lo, hi), lvl in zip(self._dest, levels):
+        for (A, lo, hi), lvl in zip(self._dest, levels):
             a = lvl.A
             A[...] = a
             if a.flags.num & _C_ALIGNED != _C_ALIGNED:
                 plain = False
-            if lvl.lower is lvl.upper:  # an equality level's one array (Level.equality)
-                both[...] = lvl.lower
-            else:
-                lo[...] = lvl.lower
-                hi[...] = lvl.upper
+            lo[...] = lvl.lower
+            hi[...] = lvl.upper
         if hard is not None:
             A, lo, hi = self._hard_dest
             A[...] = hard.A
@@ -279,12 +293,16 @@ class CompiledCore:
         """The cascade in one kernel call; None when the kernel does not settle it (the next
         core solves it, with the QP backend for the level in question). Its damping: that of
         a cascade of weight 1 (``Λ²`` = ``problem.damping``)."""
-        levels = problem.levels
-        hard = problem.hard
+        return self.solve_levels(problem.levels, problem.hard, problem.damping, problem.band)
+
+    def solve_levels(self, levels: tuple, hard: Level | None = None, damping: float = 0.0,
+                     band: float = 0.0) -> HQPSolution | None:
+        """:meth:`solve` of the problem of ``levels`` (a tuple), ``hard``, ``damping`` (Λ²) and
+        ``band``, without the :class:`~hqp_bench.qp.problem.HQPProblem` around them."""
         if self.keep <= 0:
-            problem.check_columns(self.n)
+            HQPProblem(levels, hard).check_columns(self.n)
             c = stack(levels, self.hard_block(hard), self.n)
-            info = self.run(c, blend_damping=problem.damping, band=problem.band)
+            info = self.run(c, blend_damping=damping, band=band)
             if info[0] != SOLVED:
                 return None
             x = c.x.copy()
@@ -295,12 +313,12 @@ class CompiledCore:
         key = (tuple([lvl.A.shape for lvl in levels]), None if hard is None else hard.A.shape)
         t = self._tables.get(key)
         if t is None:
-            problem.check_columns(self.n)
+            HQPProblem(levels, hard).check_columns(self.n)
             t = self.tables(levels, hard, key)
             plain = all([_plain(lvl.A) for lvl in levels])
         else:
             plain = t.load(levels, hard)
-        if t.run(problem.damping, problem.band) != SOLVED:
+        if t.run(damping, band) != SOLVED:
             return None
         return t.solution() if plain else t.solution(levels)
 

@@ -81,16 +81,17 @@ class HierarchicalQP:
         ``slot`` names the cascade for warm starting: cascades solved every tick under the same
         slot reuse each other's QP objects level by level.
         """
-        problem = HQPProblem(levels, hard)
         first = self.compiled
         if first is None:
-            return self.chain.solve(problem, slot)
-        # the chain compiled -> reference, without its loop (0.5 µs of a 12 µs solve)
-        sol = first.solve(problem, slot)
+            return self.chain.solve(HQPProblem(levels, hard), slot)
+        # the chain compiled -> reference, without its loop and, unless the compiled core
+        # declines, without the HQPProblem (together 0.6 µs of a 12 µs solve)
+        levels = tuple(levels)
+        sol = first.solve_levels(levels, hard)
         if sol is not None:
             return sol
         self.chain.handed_over += 1
-        return self.reference.solve(problem, slot)
+        return self.reference.solve(HQPProblem(levels, hard), slot)
 
     def prepare(self, levels: list[Level], hard: Level | None = None) -> PreparedProblem:
         """The cascade of ``levels`` under ``hard`` built once for repeated solves: write new
