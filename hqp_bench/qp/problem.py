@@ -8,6 +8,7 @@ without importing a solver (:mod:`hqp_bench.qp.hqp` re-exports all of these).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import lru_cache
@@ -50,9 +51,12 @@ class Level:
         if not (type(hi) is np.ndarray and hi.dtype == np.float64 and hi.ndim == 1):
             hi = np.atleast_1d(np.asarray(hi, dtype=float)).ravel()
         m = A.shape[0]
+        # (lo <= hi everywhere: no NaN, so lo < inf everywhere iff its largest is, and hi >
+        # -inf iff its smallest is; a reduction and a scalar test cost 1.5 µs, a comparison of
+        # every row and all() 2.2; math.isfinite on the sum 0.8 less than np.isfinite)
         if A.ndim != 2 or lo.shape != (m,) or hi.shape != (m,) or not (
-                np.isfinite(A.sum()) and (lo <= hi).all() and (lo < np.inf).all()
-                and (hi > -np.inf).all()):
+                math.isfinite(A.sum()) and (lo <= hi).all()
+                and (m == 0 or (lo.max() < np.inf and hi.min() > -np.inf))):
             self._explain(A, lo, hi)  # raises with the reason
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "lower", lo)
@@ -106,7 +110,7 @@ class Level:
         """
         if not (type(A) is np.ndarray and A.dtype == np.float64 and A.ndim == 2
                 and type(b) is np.ndarray and b.dtype == np.float64 and b.shape == (A.shape[0],)
-                and np.isfinite(A.sum() + b.sum())):
+                and math.isfinite(A.sum() + b.sum())):
             return cls(A, b, b, name)  # the checked constructor: converts or explains
         return cls.trusted_equality(A, b, name)
 
