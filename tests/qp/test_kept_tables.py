@@ -207,3 +207,20 @@ def test_bad_numbers_are_named_by_level_and_do_not_stay_in_the_tables():
     for solver in (kept, built):  # a kept structure's shapes are checked before its tables
         with pytest.raises(ValueError, match="level 'wide': A has 6 columns, solver expects 5"):
             solver.solve([wide, good[1]], limits)
+
+
+def test_empty_levels_and_hard_rows_of_no_row():
+    """Levels and hard rows of no row, no levels at all: each structure kept and solved as the
+    per-call tables solve it, twice (the second from its kept tables)."""
+    n = 4
+    rng = np.random.default_rng(0)
+    kept, built = _pair(n)
+    empty = Level(np.zeros((0, n)), np.zeros(0), np.zeros(0), "empty")
+    hard = Level(rng.normal(size=(n, n)), -np.full(n, 5.0), np.full(n, 5.0), "hard")
+    no_rows = Level(np.zeros((0, n)), np.zeros(0), np.zeros(0), "no rows")
+    task = Level.equality(rng.normal(size=(2, n)), rng.normal(size=2), "task")
+    for levels, h in (([empty], None), ([], hard), ([], None), ([empty, task], hard),
+                      ([task, empty], no_rows), ([task], no_rows), ([task], None)):
+        for again in range(2):
+            label = ([lvl.name for lvl in levels], None if h is None else h.name, again)
+            _assert_same(kept.solve(levels, h), built.solve(levels, h), label)
