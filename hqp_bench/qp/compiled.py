@@ -169,9 +169,10 @@ class CascadeTables:
     its hard rows and writes every table it reads before reading it."""
 
     __slots__ = ("layout", "f", "rows", "fb", "cascade", "args", "status", "snap", "prm",
-                 "entry", "ws", "_dest", "_hard_dest")
+                 "entry", "ws", "_dest", "_hard_dest", "_hard_shape", "_header", "_call")
 
-    def __init__(self, core: "CompiledCore", levels, hard: tuple[np.ndarray, np.ndarray]) -> None:
+    def __init__(self, core: "CompiledCore", levels, hard: tuple[np.ndarray, np.ndarray],
+                 hard_shape: tuple | None = None) -> None:
         n = core.n
         mh = hard[0].shape[0]
         lay = self.layout = TableLayout.of(n, [lvl.A.shape[0] for lvl in levels], mh)
@@ -201,6 +202,7 @@ class CascadeTables:
         self._dest = [(self.rows[a:b], fb[0, a:b], fb[1, a:b]) for a, b in lay.spans]
         m = lay.m
         self._hard_dest = (self.rows[m:], fb[0, m:], fb[1, m:])
+        self._hard_shape = hard_shape
         # the header of an undamped cascade of weight 1; the core's settings are a frozen
         # dataclass, so only the damping slots change later (run)
         kernel_header(core.settings, NO_DAMPING, c.prm[:PRM_HEADER], 0.0, 0.0)
@@ -208,6 +210,8 @@ class CascadeTables:
         self.bind()
         self.entry = _overload(core.kernel.run_program,
                                (*self.args, self.ws.scratch, self.ws.iscratch, helper_at))
+        self._header = (0.0, 0.0)  # (Λ², band) in the header
+        self._call = ()  # the arguments with the arenas they were last called with
 
     def bind(self) -> None:
         """The kernel's arguments, bound once: the tables and the workspace's snapshot
@@ -243,15 +247,50 @@ class CascadeTables:
             hi[...] = hard.upper
         return plain
 
+    def load_same(self, levels, hard: Level | None) -> bool | None:
+        """:meth:`load` if ``levels`` and ``hard`` have these tables' shapes (a structure's
+        next call needs no key then), else None, the numbers then partly written (the next
+        load of these tables writes all of them)."""
+        dest = self._dest
+        if len(levels) != len(dest):
+            return None
+        hs = self._hard_shape
+        if hard is None:
+            if hs is not None:
+                return None
+        elif hard.A.shape != hs:
+            return None
+        plain = True
+        for (A, lo, hi), lvl in zip(dest, levels):
+            a = lvl.A
+            if a.shape != A.shape:
+                return None
+            A[...] = a
+            if a.flags.num & _C_ALIGNED != _C_ALIGNED:
+                plain = False
+            lo[...] = lvl.lower
+            hi[...] = lvl.upper
+        if hard is not None:
+            A, lo, hi = self._hard_dest
+            A[...] = hard.A
+            lo[...] = hard.lower
+            hi[...] = hard.upper
+        return plain
+
     def run(self, blend_damping: float = 0.0, band: float = 0.0) -> int:
         """One kernel call on the numbers as they are (the damping ``Λ² = blend_damping`` in
         ``band``); returns its status."""
-        prm = self.prm
-        prm[PRM_BLEND_DAMPING] = blend_damping
-        prm[PRM_BAND] = band
+        if self._header != (blend_damping, band):
+            prm = self.prm
+            prm[PRM_BLEND_DAMPING] = blend_damping
+            prm[PRM_BAND] = band
+            self._header = (blend_damping, band)
         ws = self.ws
+        call = self._call
+        if not call or call[-3] is not ws.scratch or call[-2] is not ws.iscratch:
+            call = self._call = (*self.args, ws.scratch, ws.iscratch, helper_at)
         try:
-            self.entry(*self.args, ws.scratch, ws.iscratch, helper_at)
+            self.entry(*call)
         except ArenaFull:  # the arenas grow and the call is repeated (Workspace.call)
             ws.call(self.entry, *self.args)
         return self.status.item()
@@ -288,6 +327,7 @@ class CompiledCore:
         self._prm = np.zeros(PRM_HEADER)
         self.keep = int(keep)
         self._tables: dict[tuple, CascadeTables] = {}
+        self._last: CascadeTables | None = None  # the tables of the last call
 
     def solve(self, problem: HQPProblem, slot: str = "") -> HQPSolution | None:
         """The cascade in one kernel call; None when the kernel does not settle it (the next
@@ -309,15 +349,20 @@ class CompiledCore:
             return HQPSolution(x=x, slacks=[lvl.slack(x) for lvl in levels], n_qp=int(info[2]),
                                status=HQPStatus.SOLVED, freedom=c.freedom.tolist(),
                                withheld=float(c.tq[2, 1]))
-        # the structure: the shapes (a hit has the columns checked when its tables were made)
-        key = (tuple([lvl.A.shape for lvl in levels]), None if hard is None else hard.A.shape)
-        t = self._tables.get(key)
-        if t is None:
-            HQPProblem(levels, hard).check_columns(self.n)
-            t = self.tables(levels, hard, key)
-            plain = all([_plain(lvl.A) for lvl in levels])
-        else:
-            plain = t.load(levels, hard)
+        # the structure: the shapes (a hit has the columns checked when its tables were made);
+        # the last call's tables first, their shapes checked as the numbers go in
+        t = self._last
+        plain = None if t is None else t.load_same(levels, hard)
+        if plain is None:
+            key = (tuple([lvl.A.shape for lvl in levels]), None if hard is None else hard.A.shape)
+            t = self._tables.get(key)
+            if t is None:
+                HQPProblem(levels, hard).check_columns(self.n)
+                t = self.tables(levels, hard, key)
+                plain = all([_plain(lvl.A) for lvl in levels])
+            else:
+                plain = t.load(levels, hard)
+            self._last = t
         if t.run(damping, band) != SOLVED:
             return None
         return t.solution() if plain else t.solution(levels)
@@ -325,7 +370,8 @@ class CompiledCore:
     def tables(self, levels, hard: Level | None, key: tuple | None = None) -> CascadeTables:
         """New :class:`CascadeTables` of ``levels`` under ``hard`` (kept under ``key`` if
         given, the oldest kept going when ``keep`` are)."""
-        t = CascadeTables(self, levels, self.hard_block(hard))
+        t = CascadeTables(self, levels, self.hard_block(hard),
+                          None if hard is None else hard.A.shape)
         if key is not None:
             kept = self._tables
             if len(kept) >= self.keep:

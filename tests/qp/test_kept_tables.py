@@ -224,3 +224,26 @@ def test_empty_levels_and_hard_rows_of_no_row():
         for again in range(2):
             label = ([lvl.name for lvl in levels], None if h is None else h.name, again)
             _assert_same(kept.solve(levels, h), built.solve(levels, h), label)
+
+
+def test_structures_differing_after_their_first_level_alternate():
+    """Two structures alike up to their second level (same level count, same first level and
+    hard rows) solved in turn: the last call's tables are tried first and the second level's
+    shape sends the call to its own tables, the numbers written into the wrong ones before
+    that overwritten on their next use."""
+    n = 6
+    rng = np.random.default_rng(12)
+    kept, built = _pair(n)
+    hard = Level(rng.normal(size=(n, n)), -np.full(n, 20.0), np.full(n, 20.0), "hard")
+    out = []
+    for step in range(12):
+        top = Level.equality(rng.normal(size=(2, n)), rng.normal(size=2), "top")
+        for m in (3, 1):
+            b = rng.normal(size=m)
+            low = Level(rng.normal(size=(m, n)), b - 0.5, b + 0.5, "low")
+            last = Level.equality(rng.normal(size=(1, n)), rng.normal(size=1), "last")
+            out.append((kept.solve([top, low, last], hard), built.solve([top, low, last], hard),
+                        (step, m)))
+    for got, want, label in out:
+        _assert_same(got, want, label)
+    assert len(kept.compiled._tables) == 2
