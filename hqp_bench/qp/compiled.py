@@ -228,29 +228,13 @@ class CascadeTables:
         self.args = (c.rows, c.fb, c.lvl, rmap, c.refs_x, c.xs, c.meta, pref, refmap, roots,
                      ws.sX, ws.sZ, ws.sI, ws.sC, ws.sCb, c.prm, c.out, *NO_DYNAMICS[:3], c.tq)
 
-    def load(self, levels, hard: Level | None) -> bool:
-        """The numbers of ``levels`` and ``hard`` (of this structure) into the rows and bounds:
-        the same values :func:`~hqp_bench.kernels.workspace.stack` writes. True when every
-        level's ``A`` is C-contiguous and aligned (its slacks may then come from the tables)."""
-        plain = True
-        for (A, lo, hi), lvl in zip(self._dest, levels):
-            a = lvl.A
-            A[...] = a
-            if a.flags.num & _C_ALIGNED != _C_ALIGNED:
-                plain = False
-            lo[...] = lvl.lower
-            hi[...] = lvl.upper
-        if hard is not None:
-            A, lo, hi = self._hard_dest
-            A[...] = hard.A
-            lo[...] = hard.lower
-            hi[...] = hard.upper
-        return plain
-
-    def load_same(self, levels, hard: Level | None) -> bool | None:
-        """:meth:`load` if ``levels`` and ``hard`` have these tables' shapes (a structure's
-        next call needs no key then), else None, the numbers then partly written (the next
-        load of these tables writes all of them)."""
+    def load(self, levels, hard: Level | None) -> bool | None:
+        """The numbers of ``levels`` and ``hard`` into the rows and bounds (the same values
+        :func:`~hqp_bench.kernels.workspace.stack` writes) if they have these tables' shapes
+        (checked as they go in: the core tries its last call's tables so, without a key),
+        else None, the numbers then partly written (the next load writes all of them). True
+        when every level's ``A`` is C-contiguous and aligned (its slacks may then come from
+        the tables: ``_C_ALIGNED``)."""
         dest = self._dest
         if len(levels) != len(dest):
             return None
@@ -352,7 +336,7 @@ class CompiledCore:
         # the structure: the shapes (a hit has the columns checked when its tables were made);
         # the last call's tables first, their shapes checked as the numbers go in
         t = self._last
-        plain = None if t is None else t.load_same(levels, hard)
+        plain = None if t is None else t.load(levels, hard)
         if plain is None:
             key = (tuple([lvl.A.shape for lvl in levels]), None if hard is None else hard.A.shape)
             t = self._tables.get(key)
