@@ -40,7 +40,8 @@ class HierarchicalQP:
     """Strict lexicographic solver for a list of :class:`Level` (eqs. 5 and 8).
 
     Keep one instance per cascade that is solved every tick: the backend keeps one warm QP
-    object per level slot and problem shape. ``core`` names the first core of its
+    object per level slot and problem shape, the compiled core the kernel's tables of the last
+    few structures (:class:`~hqp_bench.qp.compiled.CascadeTables`). ``core`` names the first core of its
     :class:`~hqp_bench.qp.cores.FallbackChain` (:data:`~hqp_bench.qp.cores.HQP_CORES`); the
     chain always ends with the reference core, which answers every problem.
     """
@@ -97,7 +98,8 @@ class HierarchicalQP:
         """The cascade of ``levels`` under ``hard`` built once for repeated solves: write new
         numbers into the views of ``level(k)`` (or with ``update``) and call ``solve``
         (:class:`~hqp_bench.qp.prepared.PreparedProblem`; the same answers as :meth:`solve`,
-        without rebuilding the kernel's tables on every call)."""
+        the numbers written straight into the kernel's tables where :meth:`solve` copies them
+        from the levels on every call)."""
         return PreparedProblem(self, levels, hard)
 
     def solve_problem(self, problem: HQPProblem, slot: str = "") -> HQPSolution:
