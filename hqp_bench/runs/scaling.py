@@ -15,7 +15,9 @@ Synthetic but realistic hierarchies, seeded (:func:`synthetic_problem`):
   swap of task levels 2 and 3 at β = 0.5: the blended cascade and the cascades its entries are
   offset by, solved as the controller solves a tick (the compiled core's tick program,
   :class:`~hqp_bench.transition.program_solver.ProgramSolver`; the reference core's
-  :class:`~hqp_bench.transition.solver.CascadeSolver`).
+  :class:`~hqp_bench.transition.solver.CascadeSolver`); their target's ratio is taken against
+  the plain cascade through the same tick program (``plain_program`` in the JSON), since a
+  plain point's ``HierarchicalQP.solve`` keeps its tables and writes no spec.
 
 Every point is timed for every QP backend and every core the installed
 :class:`~hqp_bench.qp.hqp.HierarchicalQP` offers (:func:`available_cores`), on ``VARIANTS``
@@ -111,8 +113,18 @@ def scaling_bench(sizes=SIZES, level_counts=LEVEL_COUNTS, backends=BACKENDS, cor
                        exponent_levels_range=s["exponent_levels_range"])
     naive = ([naive_cascade_point(n, 3, budget, min_reps, max_reps) for n in sizes if n >= 28]
              if 3 in level_counts and "proxsuite" in backends else [])
+    # the transition point's like without a transition: the plain cascade through the same
+    # tick program (HierarchicalQP.solve, the plain point, keeps its tables and writes no spec)
+    plain_program = None
+    if "compiled" in cores and TRANSITION_N in sizes and 3 in level_counts:
+        plain_program = measure_point(synthetic_problem(TRANSITION_N, 3, False), "plain_program",
+                                      "compiled", backends[0], budget, min_reps, max_reps)
+        x0 = plain_program.pop("_x0")
+        plain_program.update(n=TRANSITION_N, levels=3, backend=backends[0], max_dx_vs_plain=float(
+            np.abs(x0 - reference_x[(TRANSITION_N, 3, "equality")]).max()))
     return {"scaling": points, "fit": fit, "floor": floors, "cores": list(cores),
             "public_api": public_api_times(), "daqp": daqp_comparison(), "naive_cascade": naive,
+            "plain_program": plain_program,
             "backends": list(backends), "machine": machine_facts(),
             "setup": {"rows_per_level": ROWS, "variants": VARIANTS, "budget_s": budget,
                       "min_reps": min_reps, "max_reps": max_reps, "seed": SEED,

@@ -145,7 +145,19 @@ def targets(result: dict) -> list[tuple[str, str, str]]:
                     "met" if faster else "missed"))
     a = _find(result, n=7, levels=3, kind="transition", core=head, backend=be)
     b = _find(result, n=7, levels=3, kind="equality", core=head, backend=be)
-    if a and b:
+    pp = result.get("plain_program")
+    if a and pp and head == "compiled" and pp["backend"] == be:
+        # like for like: the plain cascade through the same tick program (a plain solve keeps
+        # its tables; the tick program's rows are written through ProgramSolver)
+        ratio = a["tick_mean_s"] / pp["tick_mean_s"]
+        r50 = a["tick_p50_s"] / pp["tick_p50_s"]
+        out.append(("transition tick (n = 7, 3 levels) <= 1.5x plain",
+                    f"{ratio:.2f}x ({a['tick_mean_s'] * 1e6:.0f} / {pp['tick_mean_s'] * 1e6:.0f} "
+                    f"µs; p50 {r50:.2f}x; the plain cascade through the same tick program"
+                    + (f"; against HierarchicalQP.solve {a['tick_mean_s'] / b['tick_mean_s']:.2f}x"
+                       if b else "") + ")",
+                    "met" if ratio <= 1.5 else "missed"))
+    elif a and b:
         ratio = a["tick_mean_s"] / b["tick_mean_s"]
         r50 = a["tick_p50_s"] / b["tick_p50_s"]
         out.append(("transition tick (n = 7, 3 levels) <= 1.5x plain",

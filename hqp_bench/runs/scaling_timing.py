@@ -36,18 +36,28 @@ def make_hqp(n: int, core: str = "reference", backend: str = "proxsuite") -> Hie
     return HierarchicalQP(n, core=core, backend=backend)
 
 class _Timed:
-    """Solves one kind of point and reports (seconds, level solves, backend calls, x, ok)."""
+    """Solves one kind of point and reports (seconds, level solves, backend calls, x, ok).
+    Kind ``plain_program``: the plain cascade as the controller solves a tick without a
+    transition, through the compiled core's tick program (the like of a transition point)."""
 
     def __init__(self, hqp: HierarchicalQP, kind: str, names: list[str]) -> None:
         self.hqp = hqp
-        self.transition = kind.startswith("transition")
+        self.transition = kind.startswith("transition") or kind == "plain_program"
         self.program = None  # the compiled core's tick programs, kept across the variants
         if self.transition:
-            from hqp_bench.transition.specs import blended_spec
+            from hqp_bench.transition.specs import blended_spec, plain_spec
 
-            plan = transition_plan(names)
-            self.roots_of = lambda b: [blended_spec(plan, b)]
-            self.spec = blended_spec(plan, TRANSITION_BETA)
+            if kind == "plain_program":
+                if hqp.compiled is None:
+                    raise ValueError("a plain_program point runs the compiled core's tick "
+                                     "program")
+                spec = plain_spec(names)
+                self.roots_of = lambda b: [spec]
+                self.spec = spec
+            else:
+                plan = transition_plan(names)
+                self.roots_of = lambda b: [blended_spec(plan, b)]
+                self.spec = blended_spec(plan, TRANSITION_BETA)
             if hqp.compiled is not None:
                 from hqp_bench.transition.program_solver import ProgramSolver
 

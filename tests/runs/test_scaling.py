@@ -338,6 +338,11 @@ def test_bench_scaling_writes_json_with_the_documented_keys(tmp_path, capsys):
     assert api["views_vs_bare"] == pytest.approx(api["prepared_views_s"] / api["kernel_bare_s"])
     assert "public API (n = 7, 3 levels" in printed
     assert "HierarchicalQP.solve (n = 7, 3 levels, torque limits) <= 1.2x the kernel call" in printed
+    if "compiled" in scaling.available_cores():  # the transition tick against its like
+        pp = data["plain_program"]
+        assert 0.0 < pp["tick_mean_s"] < 1.0 and pp["qp_per_solve"] == 2.0 and pp["ok"]
+        assert pp["max_dx_vs_plain"] < 1e-9  # the plain cascade: HierarchicalQP.solve's x
+        assert "the plain cascade through the same tick program" in printed
     if data["daqp"]["installed"]:  # DAQP beside it, in the same run
         assert [r["set"] for r in data["daqp"]["sets"]] == ["limits free", "limits binding"]
         assert f"DAQP {data['daqp']['version']} hierarchical mode" in printed
