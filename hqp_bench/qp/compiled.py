@@ -300,7 +300,7 @@ class CompiledCore:
     slacks are worked out at once)."""
 
     name = "compiled"
-    KEEP = 8  # structures kept: a controller's cascades or a user's few hierarchies
+    KEEP = 8  # structures kept, each with its tables (about (m + mh) (n + 5) floats)
 
     def __init__(self, n: int, settings: SolverSettings = SolverSettings(),
                  keep: int = KEEP) -> None:
