@@ -40,7 +40,8 @@ class HierarchicalQP:
     """Strict lexicographic solver for a list of :class:`Level` (eqs. 5 and 8).
 
     Keep one instance per cascade that is solved every tick: the backend keeps one warm QP
-    object per level slot and problem shape. ``core`` names the first core of its
+    object per level slot and problem shape, the compiled core the kernel's tables of the last
+    few structures (:class:`~hqp_bench.qp.compiled.CascadeTables`). ``core`` names the first core of its
     :class:`~hqp_bench.qp.cores.FallbackChain` (:data:`~hqp_bench.qp.cores.HQP_CORES`); the
     chain always ends with the reference core, which answers every problem.
     """
@@ -81,13 +82,24 @@ class HierarchicalQP:
         ``slot`` names the cascade for warm starting: cascades solved every tick under the same
         slot reuse each other's QP objects level by level.
         """
-        return self.chain.solve(HQPProblem(levels, hard), slot)
+        first = self.compiled
+        if first is None:
+            return self.chain.solve(HQPProblem(levels, hard), slot)
+        # the chain compiled -> reference, without its loop and, unless the compiled core
+        # declines, without the HQPProblem (together 0.6 µs of a 12 µs solve)
+        levels = tuple(levels)
+        sol = first.solve_levels(levels, hard)
+        if sol is not None:
+            return sol
+        self.chain.handed_over += 1
+        return self.reference.solve(HQPProblem(levels, hard), slot)
 
     def prepare(self, levels: list[Level], hard: Level | None = None) -> PreparedProblem:
         """The cascade of ``levels`` under ``hard`` built once for repeated solves: write new
         numbers into the views of ``level(k)`` (or with ``update``) and call ``solve``
         (:class:`~hqp_bench.qp.prepared.PreparedProblem`; the same answers as :meth:`solve`,
-        without rebuilding the kernel's tables on every call)."""
+        the numbers written straight into the kernel's tables where :meth:`solve` copies them
+        from the levels on every call)."""
         return PreparedProblem(self, levels, hard)
 
     def solve_problem(self, problem: HQPProblem, slot: str = "") -> HQPSolution:
