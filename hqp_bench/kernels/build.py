@@ -486,6 +486,24 @@ def rows_kernel():
     return _rows
 
 
+
+def compiled_overload(dispatcher, args: tuple):
+    """The compiled overload of the numba ``dispatcher`` for the types of ``args`` (its
+    ``entry_point``), or the dispatcher itself where it has none (it then compiles or refuses,
+    as when called). The dispatcher works out every argument's type on every call (about 30
+    ns an array: 0.8 µs of ``run_program``'s 24, measured); the entry point does not, nor does
+    it check them: call it only with arguments of the types of ``args``, the same objects on
+    every call or arrays checked to have their dtype, dimensions, layout and writability
+    (each caller says which, where it keeps one)."""
+    overloads = getattr(dispatcher, "overloads", None)
+    if not overloads:
+        return dispatcher
+    from numba import typeof
+
+    cres = overloads.get(tuple(typeof(a) for a in args))
+    return dispatcher if cres is None else cres.entry_point
+
+
 # the row kernel's entries the helper process builds: the pair rows only, the others here
 # (measured, see HELPER_BUILDS: the helper's part then ends about 5 s after this one's, not 11)
 ROWS_IN_HELPER = ("pair_row",)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hqp_bench.kernels.build import load as load_kernel
+from hqp_bench.kernels.build import compiled_overload, load as load_kernel
 from hqp_bench.kernels.codes import (PRM_BAND, PRM_BLEND_DAMPING, PRM_DAMPING, PRM_FEAS_TOL,
                                      PRM_HEADER, PRM_RANK_TOL, PRM_RELAX_TOL, SOLVED)
 from hqp_bench.kernels.workspace import (NO_DYNAMICS, ArenaFull, Cascade, Workspace,
@@ -141,20 +141,6 @@ class PreparedSolution(HQPSolution):
         return float(self._f[self._layout.n + 5])  # tq[2, 1]
 
 
-def _overload(dispatcher, args: tuple):
-    """The compiled overload of the numba ``dispatcher`` for the types of ``args``, to be
-    called on arguments of those types without the dispatcher's resolution of them (0.8 of
-    its 5.7 µs on the 24 arrays of ``run_program``, measured); the dispatcher itself where it
-    has no such overload (it compiles or refuses, as when called)."""
-    overloads = getattr(dispatcher, "overloads", None)
-    if not overloads:
-        return dispatcher
-    from numba import typeof
-
-    cres = overloads.get(tuple(typeof(a) for a in args))
-    return dispatcher if cres is None else cres.entry_point
-
-
 class CascadeTables:
     """The kernel's one-cascade program for one structure (the row counts of the levels and
     of the hard rows, ``n`` columns), built from ``levels`` and the ``hard`` block of
@@ -208,8 +194,8 @@ class CascadeTables:
         kernel_header(core.settings, NO_DAMPING, c.prm[:PRM_HEADER], 0.0, 0.0)
         self.ws = core.workspace
         self.bind()
-        self.entry = _overload(core.kernel.run_program,
-                               (*self.args, self.ws.scratch, self.ws.iscratch, helper_at))
+        self.entry = compiled_overload(core.kernel.run_program,
+                                       (*self.args, self.ws.scratch, self.ws.iscratch, helper_at))
         self._header = (0.0, 0.0)  # (Λ², band) in the header
         self._call = ()  # the arguments with the arenas they were last called with
 
