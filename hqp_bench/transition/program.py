@@ -28,7 +28,8 @@ from typing import Iterable
 import numpy as np
 
 from hqp_bench.kernels.codes import META_COLUMNS, META_FIRST_LEVEL, PRM_HEADER, meta_row
-from hqp_bench.kernels.workspace import NO_DYNAMICS
+from hqp_bench.kernels.build import compiled_overload
+from hqp_bench.kernels.workspace import NO_DYNAMICS, ArenaFull, helper_at
 from hqp_bench.transition.betas import ONE_MINUS_S, S, Beta, BetaKind
 from hqp_bench.transition.specs import Entry, Spec
 
@@ -191,6 +192,7 @@ class TickProgram:
         self.hard = self.hard_views()
         self.n_cascades, self.max_levels = C, max_levels
         self.max_rows = max_rows + mh  # inherited rows of a cascade: at most its own + hard
+        self._call: tuple | None = None  # run's bound arguments (bind)
 
     def slot(self, beta: Beta, task: str = "") -> int:
         """The ``prm`` slot of a β reference (``task``: the entry's, for the message)."""
@@ -232,13 +234,41 @@ class TickProgram:
         and the torque limits ``tau_max`` (or an empty array: none), the kernel writes the
         hard rows itself and, for a one-root program, the tick's q̈ and τ into :attr:`tq`
         (without them: the hard rows as written, no τ).
-        Returns the kernel's status."""
+        Returns the kernel's status.
+
+        The call's arguments are bound once (:meth:`bind`) and made again when one of the
+        arrays that are not the program's own is another object than last time: the
+        workspace's buffers (replaced when they grow), its arenas, ``M``, ``h``, ``tau_max``
+        (the controller passes the robot model's own arrays on every tick)."""
+        call = self._call
+        if (call is None or call[0] is not kernel or call[1] is not workspace.sX
+                or call[2] is not workspace.scratch or call[3] is not workspace.iscratch
+                or call[4] is not M or call[5] is not h or call[6] is not tau_max):
+            self.bind(kernel, workspace, M, h, tau_max)
+            call = self._call
+        try:
+            call[7](*call[8])
+        except ArenaFull:  # the arenas grow and the call is repeated (Workspace.call)
+            workspace.call(call[7], *call[8][:-3])
+        return int(self.out[0])
+
+    def bind(self, kernel, workspace, M: np.ndarray = NO_DYNAMICS[0],
+             h: np.ndarray = NO_DYNAMICS[1], tau_max: np.ndarray = NO_DYNAMICS[2]) -> tuple:
+        """``(entry, args)``: ``run_program``'s arguments for this program in ``workspace``
+        (grown for it; the arenas and the helpers' addresses last) and its compiled overload
+        for their types (:func:`~hqp_bench.kernels.build.compiled_overload`), which checks
+        no type. That is safe because every argument stays the same object until :meth:`run`
+        sees another and binds again: the program's tables are made once, the workspace
+        replaces its buffers and arenas when they grow (never another type into the same
+        object), and the dynamics are the caller's."""
         workspace.ensure(self.n_cascades, self.max_levels, self.max_rows)
         w = workspace
-        w.call(kernel.run_program, self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs,
-               self.meta, self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI, w.sC, w.sCb,
-               self.prm, self.out, M, h, tau_max, self.tq)
-        return int(self.out[0])
+        args = (self.rows, self.fb, self.lv, self.rmap, self.refx, self.xs, self.meta,
+                self.pref, self.refmap, self.roots, w.sX, w.sZ, w.sI, w.sC, w.sCb, self.prm,
+                self.out, M, h, tau_max, self.tq, w.scratch, w.iscratch, helper_at)
+        entry = compiled_overload(kernel.run_program, args)
+        self._call = (kernel, w.sX, w.scratch, w.iscratch, M, h, tau_max, entry, args)
+        return entry, args
 
     @property
     def n_qp(self) -> int:

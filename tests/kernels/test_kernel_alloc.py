@@ -48,27 +48,30 @@ def nrt_stats():
 
 
 class _Recorder:
-    """Wraps :meth:`Workspace.call`: per kernel call, its NRT allocations, how many cascades
-    it ran, how often the arenas grew."""
+    """Wraps :meth:`TickProgram.run` (the controller's kernel call, with its arguments bound
+    once: :meth:`TickProgram.bind`): per call, its NRT allocations, how many cascades it
+    ran, how often the arenas grew."""
 
     def __init__(self, monkeypatch):
         self.calls: list[tuple[int, int, int, int]] = []  # (allocs, cascades run, growths, rows)
-        call = Workspace.call
+        run = TickProgram.run
         rec = self
 
-        def measured(ws, entry, *args):
+        def measured(prog, kernel, ws, *dynamics):
             grown = ws.grown
+            args = (prog.rows, prog.fb, prog.lv, prog.rmap, prog.refx, prog.xs, prog.meta,
+                    prog.pref, prog.refmap, prog.roots, prog.prm, prog.out, *dynamics)
             _probe(*args, ws.scratch, ws.iscratch)  # compiled once per argument types
             a0 = _allocs()
             _probe(*args, ws.scratch, ws.iscratch)
             assert _allocs() - a0 >= len(args), "the NRT counters are off"
             a0 = _allocs()
-            call(ws, entry, *args)
+            status = run(prog, kernel, ws, *dynamics)
             extra = _allocs() - a0
-            out = args[16]  # run_program's ``out``: [4] the cascades it ran
-            rec.calls.append((extra, out[4], ws.grown - grown, args[0].shape[0]))
+            rec.calls.append((extra, prog.out[4], ws.grown - grown, prog.rows.shape[0]))
+            return status
 
-        monkeypatch.setattr(Workspace, "call", measured)
+        monkeypatch.setattr(TickProgram, "run", measured)
 
 
 def _run_scenario(name, seconds, overrides=()):
@@ -168,12 +171,8 @@ def _one_call(monkeypatch, order):
     """The program of ``order`` (:func:`_three_level_program`) and the arguments of its kernel
     call, the arenas and the address table left out."""
     prog, _ = _three_level_program(order)
-    calls = []
-    with monkeypatch.context() as m:
-        m.setattr(Workspace, "call", lambda ws, entry, *args: calls.append(args))
-        prog.run(core.load(), Workspace(prog.n))
-    (args,) = calls
-    return prog, args
+    _, args = prog.bind(core.load(), Workspace(prog.n))
+    return prog, args[:-3]
 
 
 @pytest.mark.parametrize("order", [("E", "D", "I"), ("E", "I", "F")])
