@@ -274,7 +274,7 @@ class Controller:
         settle). Returns (q̈, state, n_qp, n_backend_qp):
         ``state`` is the first root that failed, else the last root."""
         run = self.schedule.running
-        if run is not None and (own := strategy_named(run.request.strategy)).solves_itself:
+        if run is not None and (own := run.strategy).solves_itself:
             st = own.solve(StrategyTick(run.plan, s, lambda name: self._level(Entry(name)),
                                         self._hard(), self.hqp))
             return st.x, st, st.n_qp, st.n_backend
@@ -303,7 +303,7 @@ class Controller:
         """Λ² of the blended cascade at profile value ``s`` during a running transition of a
         strategy that damps, with torque limits (else 0: the exact cascade)."""
         run = self.schedule.running
-        if run is None or not self.torque_limits or not strategy_named(run.request.strategy).damped:
+        if run is None or not self.torque_limits or not run.strategy.damped:
             return 0.0
         return self.transition_damping.blend_strength(s)
 
@@ -370,7 +370,7 @@ class Controller:
         if self.schedule.running is not None:
             self.reference_use.add_damping(t, float(prog.tq[2, 1]))
         if prog.roots.shape[0] > 1:  # several roots: the kernel leaves their blend and τ to us
-            strat = strategy_named(self.schedule.running.request.strategy)
+            strat = self.schedule.running.strategy
             qdd = strat.combine(s, [prog.x(i) for i in range(prog.roots.shape[0])])
             return qdd, self._torque(qdd), prog.n_qp, 0
         tq = prog.tq[:2].copy()  # the tick's own q̈ and τ (one array, two rows)
@@ -436,7 +436,7 @@ class Controller:
                     split[name] = (sa.n_kept, sa.directions, beta)
         run = self.schedule.running
         programs = self.use_programs and not (
-            run is not None and strategy_named(run.request.strategy).solves_itself)
+            run is not None and run.strategy.solves_itself)
         solved = self._solve_program(t, s, group_beta, split) if programs else None
         if solved is None and programs:
             self.n_program_misses += 1

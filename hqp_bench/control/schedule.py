@@ -14,7 +14,7 @@ from typing import Callable, Sequence
 from hqp_bench.signals.events import Event
 from hqp_bench.transition.plans import ARRIVE, DEPART, TransitionPlan
 from hqp_bench.transition.profiles import Activation
-from hqp_bench.transition.strategies import strategy as strategy_named
+from hqp_bench.transition.strategies import Strategy, strategy as strategy_named
 
 
 @dataclass
@@ -31,11 +31,14 @@ class TransitionRequest:
 
 @dataclass
 class RunningTransition:
-    """The transition being carried out: its request, plan (eqs. 11-17) and activation."""
+    """The transition being carried out: its request, plan (eqs. 11-17), activation and the
+    request's registered strategy (looked up once, when it starts: the controller asks it
+    several things every tick)."""
 
     request: TransitionRequest
     plan: TransitionPlan
     activation: Activation
+    strategy: Strategy
 
     @property
     def key(self) -> tuple:
@@ -74,13 +77,14 @@ class TransitionSchedule:
                 # A request delayed by the one before it starts on the tick that one ended.
                 start = t if req.start < self.last_end else req.start
                 act = Activation(start, req.duration, req.profile)
-                self.running = RunningTransition(req, plan, act)
+                strategy = strategy_named(req.strategy)
+                self.running = RunningTransition(req, plan, act, strategy)
                 events.append(Event(t, "transition_start",
                                     f"{req.label} [{req.strategy}, {req.duration:g} s]"))
                 for name in plan.order:
                     if plan.kind[name] == ARRIVE and name not in plan.old:
                         events.append(Event(t, "task_inserted", name))
-                if strategy_named(req.strategy).instant:
+                if strategy.instant:
                     self.running.activation = Activation(act.start, 0.0, req.profile)
             run = self.running
             s = run.activation(t)

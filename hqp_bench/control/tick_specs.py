@@ -8,7 +8,7 @@ from __future__ import annotations
 from hqp_bench.control.avoidance_level import AVOID
 from hqp_bench.transition.betas import BetaSource, split_beta
 from hqp_bench.transition.specs import Spec, blended_spec, plain_spec, split_spec, with_group
-from hqp_bench.transition.strategies import Strategy, strategy as strategy_named
+from hqp_bench.transition.strategies import Strategy
 
 
 def tick_specs(stack: tuple[str, ...], running, betas: BetaSource, n_group: int,
@@ -40,7 +40,7 @@ def tick_specs(stack: tuple[str, ...], running, betas: BetaSource, n_group: int,
             blended_spec(plan, betas, wrap(old), wrap(new)), split, betas)
         return with_group(AVOID, n_group, betas, inner, body)
 
-    strat = strategy_named(running.request.strategy)
+    strat = running.strategy
     return strat.roots_of(plan, betas, wrap(old), wrap(new), blended), strat
 
 
