@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from hqp_bench.arrays import all_finite
-from hqp_bench.kernels.build import mujoco_at, rows_kernel
+from hqp_bench.kernels.build import compiled_overload, mujoco_at, rows_kernel
 from hqp_bench.kernels.mujoco_c import handles as c_handles
 from hqp_bench.resources import models_dir
 
@@ -82,6 +82,7 @@ class RobotModel:
         # model's and data's C handles for its MuJoCo calls (hqp_bench.kernels.mujoco_c)
         self.kernel = None
         self._handles: tuple | None = None
+        self._update_call: tuple | None = None  # update's compiled call (_bind_update)
 
     def use_compiled(self, kernel) -> None:
         """Update through the compiled core's :func:`~hqp_bench.kernels.rows.robot_update`
@@ -125,7 +126,7 @@ class RobotModel:
         """A copy or pickle: without the views of the data and the handles (the original's
         memory), which :meth:`__setstate__` makes anew for the copy's data."""
         state = dict(self.__dict__)
-        for key in ("_qpos", "_qvel", "_bias", "_passive", "_handles"):
+        for key in ("_qpos", "_qvel", "_bias", "_passive", "_handles", "_update_call"):
             state[key] = None
         state["kernel"] = self.kernel is not None  # (a module: loaded again by the copy)
         return state
@@ -147,14 +148,22 @@ class RobotModel:
         """Set the measured state and recompute kinematics, ``M`` and ``h``. Returns False,
         having changed nothing, when an entry of ``q`` or ``qd`` is not finite."""
         qpos, qvel = self._qpos, self._qvel
-        if self.kernel is not None:  # the same calls (and the check), from the kernel
+        kernel = self.kernel
+        if kernel is not None:  # the same calls (and the check), from the kernel
             # (as it was built for: writable, C-contiguous float64 vectors)
             if type(q) is not np.ndarray or q.dtype != np.float64 or not q.flags.carray:
                 q = np.array(q, dtype=float)
             if type(qd) is not np.ndarray or qd.dtype != np.float64 or not qd.flags.carray:
                 qd = np.array(qd, dtype=float)
-            if not self.kernel.robot_update(mujoco_at, self.handles, q, qd, qpos, qvel, self._M,
-                                            self._h, self._bias, self._passive):
+            bound = self._update_call
+            if bound is None or bound[0] is not kernel or bound[1] is not self.data:
+                bound = self._bind_update(kernel)
+            # the overload checks no type: q and q̇ are checked above (writable, aligned,
+            # C-contiguous float64) and here of one dimension; the others are the data's and
+            # the model's own arrays, bound with it (any other q: the dispatcher)
+            update = bound[2] if q.ndim == 1 and qd.ndim == 1 else kernel.robot_update
+            if not update(mujoco_at, bound[3], q, qd, qpos, qvel, self._M, self._h, self._bias,
+                          self._passive):
                 return False
         else:
             if not all_finite(q, qd):
@@ -169,6 +178,20 @@ class RobotModel:
         self.q = qpos.copy()
         self.qd = qvel.copy()
         return True
+
+    def _bind_update(self, kernel) -> tuple:
+        """``(kernel, data, overload, handles)`` of :meth:`update`'s compiled call:
+        ``robot_update``'s overload for the types of its arguments (the dispatcher works them
+        out on every call: 1.1 of its 4.8 µs, measured), q and q̇ of the data's own type
+        (C-contiguous, writable float64 vectors, as update checks them); made again when the
+        kernel or the data is replaced."""
+        handles = self.handles
+        qpos, qvel = self._qpos, self._qvel
+        entry = compiled_overload(kernel.robot_update,
+                                  (mujoco_at, handles, qpos, qvel, qpos, qvel, self._M, self._h,
+                                   self._bias, self._passive))
+        self._update_call = (kernel, self.data, entry, handles)
+        return self._update_call
 
     @property
     def M(self) -> np.ndarray:
