@@ -504,38 +504,6 @@ def compiled_overload(dispatcher, args: tuple):
     return dispatcher if cres is None else cres.entry_point
 
 
-class HeldOverloads:
-    """The compiled overloads (:func:`compiled_overload`) of one numba dispatcher for a
-    caller whose arguments keep their types while a few objects stay the same: ``entry(args,
-    held)`` is the overload for the types of ``args``, where ``held`` are those of its
-    arguments whose type could change between calls (the others' types are fixed by their
-    owner: say so where it is called). It is worked out again when one of ``held`` is another
-    object, and kept for the last few sets of them, by the first one's identity (the objects
-    are kept too, so no other object can take their ids while kept)."""
-
-    __slots__ = ("dispatcher", "_kept")
-    KEEP = 8  # sets of held objects (a task is written into a few buffers: its programs')
-
-    def __init__(self, dispatcher) -> None:
-        self.dispatcher = dispatcher
-        self._kept: dict[int, tuple[tuple, object]] = {}
-
-    def entry(self, args: tuple, held: tuple):
-        hit = self._kept.get(id(held[0]))
-        if hit is not None:
-            kept = hit[0]
-            for a, b in zip(kept, held):
-                if a is not b:
-                    break
-            else:
-                return hit[1]
-        kept = self._kept
-        if len(kept) >= self.KEEP:
-            kept.clear()
-        entry = compiled_overload(self.dispatcher, args)
-        kept[id(held[0])] = (held, entry)
-        return entry
-
 # the row kernel's entries the helper process builds: the pair rows only, the others here
 # (measured, see HELPER_BUILDS: the helper's part then ends about 5 s after this one's, not 11)
 ROWS_IN_HELPER = ("pair_row",)

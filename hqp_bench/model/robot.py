@@ -76,8 +76,8 @@ class RobotModel:
         self._h = np.zeros(self.n)
         self._jacdot = np.zeros((6, self.n))
         self._site_cache: dict[str, int] = {}
-        self._q = np.zeros(self.n)
-        self._qd = np.zeros(self.n)
+        self.q = np.zeros(self.n)
+        self.qd = np.zeros(self.n)
         # the compiled row assembly when the compiled core is in use (use_compiled), and the
         # model's and data's C handles for its MuJoCo calls (hqp_bench.kernels.mujoco_c)
         self.kernel = None
@@ -175,21 +175,9 @@ class RobotModel:
             mujoco.mj_fwdVelocity(m, d)  # qfrc_bias by the RNE without accelerations
             mujoco.mj_fullM(m, d, self._M)
             np.subtract(self._bias, self._passive, out=self._h)
-        self._q = qpos.copy()
-        self._qd = qvel.copy()
+        self.q = qpos.copy()
+        self.qd = qvel.copy()
         return True
-
-    # read-only: always this model's own C-contiguous, writable float64 copies, which the
-    # tasks' compiled row calls count on (tasks/posture.py, tasks/frame.py: they check no type)
-    @property
-    def q(self) -> np.ndarray:
-        """The joint positions of the last :meth:`update` (a copy of its own, (n,))."""
-        return self._q
-
-    @property
-    def qd(self) -> np.ndarray:
-        """The joint velocities of the last :meth:`update` (a copy of its own, (n,))."""
-        return self._qd
 
     def _bind_update(self, kernel) -> tuple:
         """``(kernel, data, overload, handles)`` of :meth:`update`'s compiled call:

@@ -14,7 +14,7 @@ from typing import Literal
 import numpy as np
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.kernels.build import HeldOverloads, mujoco_at, rows_kernel
+from hqp_bench.kernels.build import mujoco_at, rows_kernel
 from hqp_bench.tasks.base import GainRow, Task, TaskRows, TracksSiteTarget, pd_gains
 from hqp_bench.tasks.registry import ModelFacts, TaskShape, TaskSpecBase, register_task_type
 from hqp_bench.trajectory import Hold, Trajectory
@@ -69,7 +69,6 @@ class FrameTask(Task, TracksSiteTarget):
         self._e = np.zeros(6)
         self._site: tuple | None = None
         self._jd: np.ndarray | None = None
-        self._calls: HeldOverloads | None = None  # write_rows' compiled calls
 
     pose_target = True
 
@@ -128,19 +127,9 @@ class FrameTask(Task, TracksSiteTarget):
         ref = self._ref  # the trajectory's samples in, (p_ref, v_ref, a_ref) out
         kind, p0, p1, vec = self.trajectory.kernel_input(t, ref)
         # J and J̇ (mj_jacSite, mj_jacDot) are taken by the kernel itself
-        args = (mujoco_at, robot.handles, sid, body, A, self._jd, robot.qd, p, R, self.R_ref,
-                self.origin, kind, p0, p1, vec, float(t), ref, self._gains, lower, upper,
-                self._e)
-        # the overload checks no type; held: the arguments whose type could change. The
-        # others' are fixed: the address table, a RobotModel's handles and q̇ (its own
-        # copy, a read-only attribute), the site's ids and views (_bind), the trajectory
-        # form's kind and numbers (an int, floats) and this task's own buffers
-        calls = self._calls
-        if calls is None:
-            calls = self._calls = HeldOverloads(rows_kernel().frame_bounds)
-        held = (A, lower, upper, robot, self.origin, self.R_ref, vec)
-        norm = (calls.entry(args, held) if type(robot) is RobotModel
-                else calls.dispatcher)(*args)
+        norm = rows_kernel().frame_bounds(mujoco_at, robot.handles, sid, body, A, self._jd,
+                                          robot.qd, p, R, self.R_ref, self.origin, kind, p0, p1,
+                                          vec, float(t), ref, self._gains, lower, upper, self._e)
         self.target_pos = ref[0].copy()
         self.set_error(self._e[:3] if self.position_only else self._e, norm)
 

@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from hqp_bench.model.robot import RobotModel
-from hqp_bench.kernels.build import HeldOverloads, rows_kernel
+from hqp_bench.kernels.build import rows_kernel
 from hqp_bench.spec_base import unknown
 from hqp_bench.tasks.base import GainRow, Task, TaskRows, pd_gains
 from hqp_bench.tasks.registry import (
@@ -60,7 +60,6 @@ class JointTask(Task):
         self._J: np.ndarray | None = None
         self._e = np.zeros(self.dim)
         self._ref = np.zeros((3, self.dim))  # the trajectory's offset, velocity, acceleration
-        self._calls: HeldOverloads | None = None  # write_rows' compiled calls
 
     def start(self, robot: RobotModel, t: float) -> None:
         if self.joints.max() >= robot.n or self.joints.min() < 0:
@@ -95,18 +94,9 @@ class JointTask(Task):
         if self._J is None:
             self.start(robot, t)
         kind, p0, p1, vec = self.trajectory.kernel_input(t, self._ref)
-        args = (robot.q, robot.qd, self.joints, self.origin, kind, p0, p1, vec, float(t),
-                self._ref, self._gains, A, lower, upper, self._e)
-        # the overload checks no type; held: the arguments whose type could change. The
-        # others' are fixed: a RobotModel's q and q̇ (its own float64 copies, read-only
-        # attributes), the joints (ints, made once), the trajectory form's kind and numbers
-        # (an int, floats) and this task's own buffers
-        calls = self._calls
-        if calls is None:
-            calls = self._calls = HeldOverloads(rows_kernel().joint_bounds)
-        held = (A, lower, upper, robot, self.origin, vec)
-        norm = (calls.entry(args, held) if type(robot) is RobotModel
-                else calls.dispatcher)(*args)
+        norm = rows_kernel().joint_bounds(robot.q, robot.qd, self.joints, self.origin, kind, p0,
+                                          p1, vec, float(t), self._ref, self._gains, A, lower,
+                                          upper, self._e)
         self.set_error(self._e, norm)
 
 
