@@ -486,7 +486,6 @@ def rows_kernel():
     return _rows
 
 
-
 def compiled_overload(dispatcher, args: tuple):
     """The compiled overload of the numba ``dispatcher`` for the types of ``args`` (its
     ``entry_point``), or the dispatcher itself where it has none (it then compiles or refuses,
