@@ -88,6 +88,10 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
         _core.load()
         compile_s = _core.compile_s
     variants = _variants(backends, cores)
+    # the C floor of a tick, sampled between the runs (compiled core only): the least sample
+    # is the one the host slowed least, so the loop's ratio to it is never read too low
+    floor_samples: list[dict] = []
+    sample_floor = _floor_sampler(cores, floor_samples)
     # the host probe between two runs: the one after a run is the one before the next
     probe = host_probe_us()
     for backend, core, suffix in variants:
@@ -110,6 +114,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
                                      abrupt=abrupt, out=Path(tmp), quiet=quiet,
                                      duration=duration, label=key)
                     after = host_probe_us()
+                    sample_floor()
                     runs[key] = _run_figures(r.metrics, r.rtf, backend, core, [probe, after],
                                              r.trace)
                     probe = after
@@ -126,7 +131,7 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
             base = traces[key.split("@")[0]]
             n = min(base.n_ticks, tr.n_ticks)
             runs[key]["max_tau_diff_vs_default"] = float(np.abs(base.tau[:n] - tr.tau[:n]).max())
-    floor = _floor_figures(runs, cores)
+    floor = _floor_figures(runs, floor_samples)
     # where swap3's loop tick goes (the plant's calls, the controller, the rest; no recording)
     parts = (tick_parts("swap3", duration if duration else 8.0,
                         (f"controller.backend={backends[0]}", f"controller.core={cores[0]}"))
@@ -137,16 +142,33 @@ def bench(scenarios: list[str] | None = None, backends: tuple[str, ...] = ("prox
             "machine": machine_facts()}
 
 
-def _floor_figures(runs: dict, cores: tuple[str, ...]) -> dict | None:
-    """The C floor of a Panda tick (:func:`hqp_bench.runs.floor.floor_tick_s`), measured now,
-    beside swap3's loop tick (recording on) of this bench: ``floor_tick_s``,
-    ``loop_tick_p50_s``, ``loop_vs_floor``. None without the compiled core (the floor is its
-    kernel)."""
+def _floor_sampler(cores: tuple[str, ...], samples: list[dict]):
+    """A function that appends one :func:`hqp_bench.runs.floor.floor_tick_s` (3 blocks, about
+    20 ms) to ``samples`` each time it is called; it does nothing without the compiled core
+    (the floor is its kernel)."""
     if "compiled" not in cores:
-        return None
+        return lambda: None
     from hqp_bench.runs.floor import floor_tick_s
 
-    floor = floor_tick_s()
+    return lambda: samples.append(floor_tick_s(blocks=FLOOR_SAMPLE_BLOCKS))
+
+
+#: blocks of each floor sample taken between the bench's runs (runs.floor: 400 ticks a block)
+FLOOR_SAMPLE_BLOCKS = 3
+
+
+def _floor_figures(runs: dict, samples: list[dict]) -> dict | None:
+    """The C floor of a Panda tick (:func:`hqp_bench.runs.floor.floor_tick_s`) beside swap3's
+    loop tick (recording on) of this bench: ``floor_tick_s`` the least of the samples taken
+    between the runs (``floor_samples_s``: each sample's median block; a loaded host only
+    slows a sample, so the least is the floor's best estimate, and the loop's ratio to it is
+    never read too low), ``mj_step_python_s`` that sample's, ``loop_tick_p50_s``,
+    ``loop_vs_floor``. None without samples (no compiled core)."""
+    if not samples:
+        return None
+    best = min(samples, key=lambda f: f["floor_tick_s"])
+    floor = dict(best)
+    floor["floor_samples_s"] = [f["floor_tick_s"] for f in samples]
     swap3 = runs.get("swap3")
     loop = swap3.get("loop_tick_p50_s") if swap3 else None
     floor["loop_tick_p50_s"] = loop
@@ -263,8 +285,11 @@ def table(result: dict) -> str:
     fl = result.get("floor")
     if fl:
         loop = fl.get("loop_tick_p50_s")
+        spread = fl.get("floor_samples_s") or [fl["floor_tick_s"]]
         lines.append(f"C floor of a Panda tick (mj_step, the model quantities, a Cholesky and a "
                      f"6x7 least squares in one compiled loop): {fl['floor_tick_s'] * 1e6:.1f} µs"
+                     f" (the least of {len(spread)} samples between the runs, "
+                     f"{min(spread) * 1e6:.1f}-{max(spread) * 1e6:.1f})"
                      + (f"; swap3's loop tick p50 {loop * 1e6:.1f} µs = "
                         f"{fl['loop_vs_floor']:.1f}x the floor" if loop else "")
                      + f" (mj_step from Python {fl['mj_step_python_s'] * 1e6:.1f} µs)")

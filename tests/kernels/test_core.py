@@ -420,6 +420,9 @@ def test_bench_compares_the_cores_side_by_side_and_reports_compile_s():
     assert 0 < fl["floor_tick_s"] < 1e-2 and 0 < fl["mj_step_python_s"] < 1e-2
     assert fl["loop_tick_p50_s"] == runs["swap3"]["loop_tick_p50_s"] > 0
     assert fl["loop_vs_floor"] == pytest.approx(fl["loop_tick_p50_s"] / fl["floor_tick_s"])
+    # one floor sample after each of the 4 scenario runs; the floor is the least of them
+    assert len(fl["floor_samples_s"]) == 4 and fl["floor_tick_s"] == min(fl["floor_samples_s"])
+    assert "the least of 4 samples between the runs" in text
     assert "C floor of a Panda tick" in text
     parts = res["loop_parts"]  # swap3's loop tick split into its parts, medians
     assert parts["scenario"] == "swap3" and parts["ticks"] == 99
